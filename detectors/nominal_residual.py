@@ -1,0 +1,71 @@
+"""The paper's detector: the nominal model closed with the same PI, driven by the measured output.
+
+References
+----------
+.. [1] Behnia et al., arXiv 2506.03298 (2025), Section III, eqs. (mnonlinear),
+   (mcontnon), (resnon).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.detector import Detector
+
+__all__ = ["NominalResidual"]
+
+
+class NominalResidual(Detector):
+    """Nominal-model input residual ``r = u_p - u_mc`` (paper eq. resnon).
+
+    A copy of the nominal plant ``(z_mp, x_mp)`` is closed with the loop's PI
+    controller, whose reference is the measured plant output ``y``:
+    ``u_mc = u_ff(y) + kp (y - x_mp) + ki s_mc``, ``s_mc' = y - x_mp``.  The
+    model is integrated between samples with RK4 and ``u_mc`` held.
+
+    The model starts at rest at the first measurement: ``x_mp = y_0``,
+    ``z_mp = z*_n(y_0)``, ``s_mc = 0``.  Nothing else about the run is used.
+
+    Parameters
+    ----------
+    saturate : bool
+        Apply the model's pump saturation to ``u_mc`` (default True).
+
+    Notes
+    -----
+    Under model mismatch the residual does not go to zero without attack
+    (the paper's Theorem 1 claims it does): the plant's integrator settles
+    where the true plant needs, the model's where the nominal one needs, so
+    ``r`` settles at ``u*_true(y) - u*_nominal(y)``, volts at the paper's
+    parameters.  Alarms therefore look at the residual's change from a
+    commissioning baseline (see :mod:`rzda_compare.metrics`).
+    """
+
+    def __init__(self, saturate=True):
+        self.saturate = saturate
+
+    def _reset(self, setup, rng):
+        B = setup.n_runs
+        self.model_ = setup.model
+        self.controller_ = setup.controller
+        self.state_ = None  # (B, 4) z_mp, x_mp; built at the first sample
+        self.s_ = np.zeros((B, 2))
+        self.u_mc_ = np.zeros((B, 2))
+        self._h = setup.Ts / setup.n_sub
+
+    def _update(self, u_p, y):
+        m = self.model_
+        if self.state_ is None:
+            z0, _ = m.steady_state(np.maximum(y, 1e-6))
+            self.state_ = np.concatenate([z0, y], axis=1)
+        x_mp = self.state_[:, 2:]
+        u_mc = self.controller_.output(self.s_, y, x_mp)
+        if self.saturate:
+            u_mc = m.saturate(u_mc)
+        self.u_mc_ = u_mc
+        r = u_p - u_mc
+        # advance the model over one sample with u_mc held
+        self.s_ = self.s_ + self.setup_.Ts * (y - x_mp)
+        self.state_ = rk4_autonomous(lambda s: m.rhs(s, u_mc), self.state_, self._h, self.setup_.n_sub)
+        return r

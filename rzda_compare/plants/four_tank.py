@@ -1,0 +1,330 @@
+"""The quadruple-tank process in the normal form of Behnia et al. [1]_.
+
+State convention used everywhere in the package: a state array has a
+trailing axis of length 4 holding ``(z1, z2, x1, x2)`` (the paper's
+zero-dynamics coordinates ``z`` and the measured levels ``x = (h1, h2)``);
+any leading axes are batch axes.  Units are cm, s, V.
+
+References
+----------
+.. [1] K. Behnia, H.A. Talebi, F. Abdollahi, "Online detection and mitigation
+   of robust zero dynamics anomaly behavior in MIMO nonlinear control
+   systems", arXiv 2506.03298 (2025), eqs. (nonsys), (nonsys2), (contsim).
+.. [2] K.H. Johansson, "The quadruple-tank process: a multivariable laboratory
+   process with an adjustable zero", IEEE TCST 8(3), 2000.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FourTankParams", "FourTank", "TRUE", "NOMINAL", "four_tank", "interpolate_params"]
+
+
+@dataclass(frozen=True)
+class FourTankParams:
+    """Physical parameters of the four-tank process (immutable).
+
+    Tank 3 sits above tank 1 and shares its area ``A_L`` and outlet ``a_L``;
+    tank 4 sits above tank 2 (``A_R``, ``a_R``).  Pump 1 sends the fraction
+    ``sigma1`` of its flow ``k1*u1`` to tank 1 and ``1 - sigma1`` to tank 4;
+    pump 2 sends ``sigma2`` to tank 2 and ``1 - sigma2`` to tank 3.
+
+    Parameters
+    ----------
+    A_L, A_R : float
+        Cross-sections of the left (1, 3) and right (2, 4) tanks [cm^2].
+    a_L, a_R : float
+        Outlet cross-sections [cm^2].
+    k1, k2 : float
+        Pump gains [cm^3 / (V s)].
+    sigma1, sigma2 : float
+        Valve split ratios, each in (0, 1).  ``sigma1 + sigma2 < 1`` is the
+        non-minimum-phase setting P+ of [2]_.
+    g : float
+        Gravity [cm/s^2].  The paper prints 9.81; the levels are in cm, so
+        981 is the consistent value (DESIGN.md errata).
+    u_min, u_max : float
+        Pump voltage saturation [V].
+
+    Raises
+    ------
+    ValueError
+        If a parameter is non-physical; the message names it and its value.
+    """
+
+    A_L: float = 28.0
+    A_R: float = 32.0
+    a_L: float = 0.071
+    a_R: float = 0.057
+    k1: float = 3.14
+    k2: float = 3.29
+    sigma1: float = 0.43
+    sigma2: float = 0.34
+    g: float = 981.0
+    u_min: float = 0.0
+    u_max: float = 10.0
+
+    def __post_init__(self):
+        for name in ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "g"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"FourTankParams.{name} must be a finite number > 0 (got {value!r})")
+        for name in ("sigma1", "sigma2"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 < value < 1.0):
+                raise ValueError(f"FourTankParams.{name} must lie in (0, 1) (got {value!r})")
+        if not (math.isfinite(self.u_min) and math.isfinite(self.u_max) and self.u_min < self.u_max):
+            raise ValueError(
+                f"FourTankParams.u_min must be < u_max, both finite (got {self.u_min!r}, {self.u_max!r})"
+            )
+
+    def replace(self, **changes) -> FourTankParams:
+        """Return a copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+#: The plant of paper §V (Johansson's P+ setting) with g in cm/s^2.
+TRUE = FourTankParams()
+#: The defender's and attacker's nominal model of paper §V.
+NOMINAL = FourTankParams(A_L=30.0, A_R=34.0, a_L=0.101, a_R=0.057, k1=3.14, k2=3.5)
+
+_PHYSICAL = ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "sigma1", "sigma2")
+
+
+def interpolate_params(factor: float, start: FourTankParams = TRUE,
+                       end: FourTankParams = NOMINAL) -> FourTankParams:
+    """Parameters ``start + factor * (end - start)`` for the physical fields.
+
+    ``factor = 0`` gives ``start``, ``1`` gives ``end``; values above 1
+    extrapolate.  Used to sweep the model mismatch.
+    """
+    changes = {n: getattr(start, n) + factor * (getattr(end, n) - getattr(start, n)) for n in _PHYSICAL}
+    return start.replace(**changes)
+
+
+def _sqrt0(h):
+    """sqrt of a level, an empty (or numerically negative) tank has no outflow."""
+    return np.sqrt(np.maximum(h, 0.0))
+
+
+class FourTank:
+    """The four-tank process in normal form ``z' = H(z, x)``, ``x' = F(z, x) + G u``.
+
+    Use :func:`four_tank` to build one.  All methods accept leading batch
+    axes.
+
+    Notes
+    -----
+    ``z1 = h3 - T2 h2``, ``z2 = h4 - T1 h1`` with
+    ``T1 = (1 - sigma1) A_L / (sigma1 A_R)``, ``T2 = (1 - sigma2) A_R / (sigma2 A_L)``,
+    so the pump voltages do not enter ``z'``.  ``H`` uses ``sqrt(2 g)``
+    in both components (the paper's ``sqrt(2) g`` in ``H_sigma1`` is a typo).
+    """
+
+    n_z = 2
+    n_x = 2
+    n_u = 2
+
+    def __init__(self, params: FourTankParams = TRUE):
+        if not isinstance(params, FourTankParams):
+            raise TypeError(f"params must be a FourTankParams (got {type(params).__name__})")
+        self.params = params
+        p = params
+        self.T1 = (1 - p.sigma1) * p.A_L / (p.sigma1 * p.A_R)
+        self.T2 = (1 - p.sigma2) * p.A_R / (p.sigma2 * p.A_L)
+        s2g = math.sqrt(2 * p.g)
+        self._cL = s2g * p.a_L / p.A_L
+        self._cR = s2g * p.a_R / p.A_R
+        # coefficient of (sqrt(h2) - sqrt(h4)) in H1 and of (sqrt(h1) - sqrt(h3)) in H2
+        self._c12 = s2g * (1 - p.sigma2) * p.a_R / (p.sigma2 * p.A_L)
+        self._c21 = s2g * (1 - p.sigma1) * p.a_L / (p.sigma1 * p.A_R)
+        #: diagonal of G [cm/(V s)]
+        self.g_diag = np.array([p.sigma1 * p.k1 / p.A_L, p.sigma2 * p.k2 / p.A_R])
+        # static map u* -> outflow: M u = (a_L sqrt(2 g h1), a_R sqrt(2 g h2))
+        self._M = np.array([[p.sigma1 * p.k1, (1 - p.sigma2) * p.k2],
+                            [(1 - p.sigma1) * p.k1, p.sigma2 * p.k2]])
+        self._Minv = np.linalg.inv(self._M)
+
+    def __repr__(self):
+        return f"FourTank({self.params!r})"
+
+    # --- coordinates -------------------------------------------------------
+    def to_levels(self, state):
+        """``(..., 4)`` normal-form state ``(z1, z2, x1, x2)`` -> levels ``(h1, h2, h3, h4)``."""
+        s = np.asarray(state, dtype=float)
+        z1, z2, x1, x2 = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
+        return np.stack([x1, x2, z1 + self.T2 * x2, z2 + self.T1 * x1], axis=-1)
+
+    def from_levels(self, h):
+        """Levels ``(..., 4)`` ``(h1, h2, h3, h4)`` -> normal-form state ``(z1, z2, x1, x2)``."""
+        h = np.asarray(h, dtype=float)
+        h1, h2, h3, h4 = h[..., 0], h[..., 1], h[..., 2], h[..., 3]
+        return np.stack([h3 - self.T2 * h2, h4 - self.T1 * h1, h1, h2], axis=-1)
+
+    # --- the normal form ------------------------------------------------------
+    def H(self, z, x):
+        """Zero dynamics ``H(z, x)`` (paper eq. nonsys2), shapes ``(..., 2)``."""
+        z = np.asarray(z, dtype=float)
+        x = np.asarray(x, dtype=float)
+        sh1, sh2 = _sqrt0(x[..., 0]), _sqrt0(x[..., 1])
+        sh3 = _sqrt0(z[..., 0] + self.T2 * x[..., 1])
+        sh4 = _sqrt0(z[..., 1] + self.T1 * x[..., 0])
+        return np.stack([-self._cL * sh3 + self._c12 * (sh2 - sh4),
+                         -self._cR * sh4 + self._c21 * (sh1 - sh3)], axis=-1)
+
+    def F(self, z, x):
+        """Drift of the measured levels ``F(z, x)`` (paper eq. nonsys22)."""
+        z = np.asarray(z, dtype=float)
+        x = np.asarray(x, dtype=float)
+        sh1, sh2 = _sqrt0(x[..., 0]), _sqrt0(x[..., 1])
+        sh3 = _sqrt0(z[..., 0] + self.T2 * x[..., 1])
+        sh4 = _sqrt0(z[..., 1] + self.T1 * x[..., 0])
+        return np.stack([self._cL * (sh3 - sh1), self._cR * (sh4 - sh2)], axis=-1)
+
+    def saturate(self, u):
+        """Pump voltage saturation ``[u_min, u_max]``."""
+        return np.clip(u, self.params.u_min, self.params.u_max)
+
+    def rhs(self, state, u):
+        """Vectorised right-hand side ``d(z, x)/dt`` for states ``(..., 4)`` and inputs ``(..., 2)``.
+
+        The input is saturated here: saturation is a property of the pumps.
+        This is the fast path used by the engine; it does not validate.
+        """
+        z = state[..., :2]
+        x = state[..., 2:]
+        u = np.clip(u, self.params.u_min, self.params.u_max)
+        return np.concatenate([self.H(z, x), self.F(z, x) + self.g_diag * u], axis=-1)
+
+    def project(self, state):
+        """Clip a normal-form state to the physical set: all four levels >= 0."""
+        x = np.maximum(state[..., 2:], 0.0)
+        z1 = np.maximum(state[..., 0], -self.T2 * x[..., 1])
+        z2 = np.maximum(state[..., 1], -self.T1 * x[..., 0])
+        return np.concatenate([z1[..., None], z2[..., None], x], axis=-1)
+
+    def dF_dz(self, z, x, h_min=1e-6):
+        """Diagonal of ``dF/dz`` at ``(z, x)``, shape ``(..., 2)`` (``F1`` depends on ``z1`` only, ``F2`` on ``z2``)."""
+        h3 = np.maximum(np.asarray(z)[..., 0] + self.T2 * np.asarray(x)[..., 1], h_min)
+        h4 = np.maximum(np.asarray(z)[..., 1] + self.T1 * np.asarray(x)[..., 0], h_min)
+        return np.stack([self._cL / (2 * np.sqrt(h3)), self._cR / (2 * np.sqrt(h4))], axis=-1)
+
+    def rhs_levels(self, h, u):
+        """The same model written as the four tank balances (independent form, for checks)."""
+        p = self.params
+        h = np.asarray(h, dtype=float)
+        u = np.clip(np.asarray(u, dtype=float), p.u_min, p.u_max)
+        q = np.sqrt(2 * p.g) * np.stack([p.a_L * _sqrt0(h[..., 0]), p.a_R * _sqrt0(h[..., 1]),
+                                         p.a_L * _sqrt0(h[..., 2]), p.a_R * _sqrt0(h[..., 3])], axis=-1)
+        u1, u2 = u[..., 0], u[..., 1]
+        return np.stack([(-q[..., 0] + q[..., 2] + p.sigma1 * p.k1 * u1) / p.A_L,
+                         (-q[..., 1] + q[..., 3] + p.sigma2 * p.k2 * u2) / p.A_R,
+                         (-q[..., 2] + (1 - p.sigma2) * p.k2 * u2) / p.A_L,
+                         (-q[..., 3] + (1 - p.sigma1) * p.k1 * u1) / p.A_R], axis=-1)
+
+    # --- steady states ---------------------------------------------------------
+    def steady_input(self, x_ref, *, check=True):
+        """Steady pump voltages ``u*`` that hold the lower levels at ``x_ref`` (paper eq. contsim).
+
+        ``u* = M^{-1} (a_L sqrt(2 g r1), a_R sqrt(2 g r2))``.  This is the
+        static feedforward of the PI controller.
+
+        Raises
+        ------
+        ValueError
+            If ``check`` and a level is not > 0.
+        """
+        r = np.asarray(x_ref, dtype=float)
+        if check and not np.all(r > 0):
+            bad = r[~(r > 0)].ravel()[0]
+            raise ValueError(f"reference level must be > 0 cm (got {bad!r})")
+        p = self.params
+        out = np.sqrt(2 * p.g) * np.stack([p.a_L * _sqrt0(r[..., 0]), p.a_R * _sqrt0(r[..., 1])], axis=-1)
+        return out @ self._Minv.T
+
+    def steady_state(self, x_ref):
+        """Steady state for lower levels ``x_ref``: returns ``(z*, u*)``.
+
+        Parameters
+        ----------
+        x_ref : array_like, shape (..., 2)
+            Levels ``(h1, h2)`` [cm], each > 0.
+
+        Returns
+        -------
+        z_star : ndarray, shape (..., 2)
+        u_star : ndarray, shape (..., 2)
+
+        Raises
+        ------
+        ValueError
+            If a level is not > 0, or the steady input is negative (the
+            levels cannot be held by pumps that only push water).
+        """
+        r = np.asarray(x_ref, dtype=float)
+        u = self.steady_input(r)
+        if np.any(u < 0):
+            raise ValueError(
+                f"x_ref={r.tolist()} cannot be held: its steady pump voltage {u.tolist()} is negative"
+            )
+        p = self.params
+        h3 = ((1 - p.sigma2) * p.k2 * u[..., 1] / p.a_L) ** 2 / (2 * p.g)
+        h4 = ((1 - p.sigma1) * p.k1 * u[..., 0] / p.a_R) ** 2 / (2 * p.g)
+        z = np.stack([h3 - self.T2 * r[..., 1], h4 - self.T1 * r[..., 0]], axis=-1)
+        return z, u
+
+    def equilibrium(self, x_ref):
+        """Full normal-form equilibrium state ``(z1*, z2*, x1*, x2*)`` for ``x_ref``."""
+        z, _ = self.steady_state(x_ref)
+        return np.concatenate([z, np.broadcast_to(np.asarray(x_ref, float), z.shape)], axis=-1)
+
+    # --- linear algebra helpers -------------------------------------------------
+    def zero_dynamics_jacobian(self, z, x, eps=1e-6):
+        """``dH/dz`` at ``(z, x)`` by central differences (2 x 2)."""
+        z = np.asarray(z, float)
+        J = np.empty((2, 2))
+        for j in range(2):
+            dz = np.zeros(2)
+            dz[j] = eps
+            J[:, j] = (self.H(z + dz, x) - self.H(z - dz, x)) / (2 * eps)
+        return J
+
+    def nlsys(self, name="four_tank"):
+        """The same model as a python-control ``NonlinearIOSystem``.
+
+        States ``z1, z2, x1, x2``; inputs ``u1, u2`` (saturated inside);
+        outputs ``y1, y2`` (= ``x1, x2``).  For ``linearize``,
+        ``find_operating_point`` and ``zeros``.
+        """
+        import control as ct
+
+        def updfcn(t, s, u, params):
+            return self.rhs(np.asarray(s, float), np.asarray(u, float))
+
+        def outfcn(t, s, u, params):
+            return np.asarray(s, float)[2:]
+
+        return ct.nlsys(updfcn, outfcn, name=name, states=["z1", "z2", "x1", "x2"],
+                        inputs=["u1", "u2"], outputs=["y1", "y2"])
+
+
+def four_tank(params: FourTankParams = TRUE) -> FourTank:
+    """The four-tank process with the given parameters (``TRUE`` by default).
+
+    Examples
+    --------
+    >>> import rzda_compare as rc
+    >>> plant = rc.four_tank(rc.TRUE)
+    >>> z_star, u_star = plant.steady_state([10.0, 10.0])
+    >>> [round(float(v), 3) for v in u_star]
+    [2.614, 2.954]
+    """
+    return FourTank(params)

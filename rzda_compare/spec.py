@@ -1,0 +1,267 @@
+"""Study specifications: TOML files validated into plain, typed dictionaries.
+
+Every error names the field path and what is wrong, e.g.
+``attack.onset: must be < attack.end (got 1000 >= 700)``.  Validation runs
+before anything is simulated or written.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+
+__all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA"]
+
+
+class SpecError(ValueError):
+    """An invalid study specification; ``str(err)`` is ``"<field.path>: <reason>"``."""
+
+    def __init__(self, path, reason):
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+_NUM = (int, float)
+
+# field -> (types, default, check) ; check(value) returns an error string or None
+def _pos(v):
+    return None if (math.isfinite(v) and v > 0) else f"must be > 0 (got {v!r})"
+
+
+def _nonneg(v):
+    return None if (math.isfinite(v) and v >= 0) else f"must be >= 0 (got {v!r})"
+
+
+def _int_pos(v):
+    return None if v >= 1 else f"must be an integer >= 1 (got {v!r})"
+
+
+PLANT_PARAMS = ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "sigma1", "sigma2", "g")
+
+SCHEMA = {
+    "name": (str, None, None),
+    "description": (str, "", None),
+    "plant": {
+        "true": ((str, dict), "TRUE", None),
+        "nominal": ((str, dict), "NOMINAL", None),
+        "u_min": (_NUM, 0.0, None),
+        "u_max": (_NUM, 10.0, None),
+    },
+    "reference": {
+        "kind": (str, "constant", lambda v: None if v in ("constant", "steps", "sine", "ramp")
+                 else f"must be one of ['constant', 'ramp', 'sine', 'steps'] (got {v!r})"),
+        "level": ((_NUM, list), None, None),
+        "levels": (list, None, None),
+        "times": (list, None, None),
+        "offset": (_NUM, None, None),
+        "amplitude": (_NUM, None, None),
+        "omega": (_NUM, None, None),
+        "start": (_NUM, None, None),
+        "stop": (_NUM, None, None),
+        "t0": (_NUM, None, None),
+        "t1": (_NUM, None, None),
+    },
+    "noise": {
+        "noise_std": (_NUM, None, _nonneg),
+        "noise_power": (_NUM, None, _nonneg),
+        "noise_ts": (_NUM, None, _pos),
+    },
+    "attack": {
+        "kind": (str, "robust_zda", lambda v: None if v == "robust_zda"
+                 else f"must be 'robust_zda' (got {v!r})"),
+        "onset": (_NUM, 700.0, _nonneg),
+        "end": (_NUM, 1000.0, _pos),
+        "delta0": ((_NUM, list), 0.05, None),
+        "x_star": (list, None, None),
+    },
+    "detector": {
+        "name": (str, "nominal_residual", None),
+        "params": (dict, {}, None),
+    },
+    "alarm": {
+        "window": (list, [400.0, 700.0], None),
+        "n_sigma": (_NUM, 5.0, _pos),
+        "floor": (_NUM, 0.05, _nonneg),
+    },
+    "mitigation": {
+        "variants": (list, ["literal", "bias_aware"], None),
+        "lam": (_NUM, 1.0, _pos),
+        "norm": (str, "channel", lambda v: None if v in ("channel", "frobenius")
+                 else f"must be 'channel' or 'frobenius' (got {v!r})"),
+        "h_min": (_NUM, 0.05, _pos),
+        "x_star_window": (_NUM, 20.0, _pos),
+    },
+    "sim": {
+        "Ts": (_NUM, 0.5, _pos),
+        "n_sub": (int, 2, _int_pos),
+        "horizon": (_NUM, 1200.0, _pos),
+        "n_runs": (int, 1, _int_pos),
+        "seed": (int, 0, None),
+    },
+}
+
+
+def _typename(types):
+    types = types if isinstance(types, tuple) else (types,)
+    flat = []
+    for t in types:
+        flat.extend(t if isinstance(t, tuple) else (t,))
+    names = {int: "integer", float: "number", str: "string", list: "array", dict: "table", bool: "boolean"}
+    out = sorted({names.get(t, t.__name__) for t in flat})
+    if "integer" in out and "number" in out:
+        out.remove("integer")
+    return " or ".join(out)
+
+
+def _check_type(value, types):
+    flat = []
+    for t in (types if isinstance(types, tuple) else (types,)):
+        flat.extend(t if isinstance(t, tuple) else (t,))
+    if isinstance(value, bool):
+        return bool in flat
+    return isinstance(value, tuple(flat))
+
+
+def _validate_table(data, schema, prefix):
+    out = {}
+    if not isinstance(data, dict):
+        raise SpecError(prefix.rstrip("."), f"must be a table (got {type(data).__name__})")
+    unknown = sorted(set(data) - set(schema))
+    if unknown:
+        raise SpecError(prefix + unknown[0], f"unknown key (known: {', '.join(sorted(schema))})")
+    for key, rule in schema.items():
+        path = prefix + key
+        if isinstance(rule, dict):
+            out[key] = _validate_table(data.get(key, {}), rule, path + ".")
+            continue
+        types, default, check = rule
+        if key not in data:
+            out[key] = copy.deepcopy(default)
+            continue
+        value = data[key]
+        if not _check_type(value, types):
+            raise SpecError(path, f"must be a {_typename(types)} (got {type(value).__name__} {value!r})")
+        if check is not None:
+            msg = check(value)
+            if msg:
+                raise SpecError(path, msg)
+        out[key] = value
+    return out
+
+
+def _numbers(path, value, n=None):
+    if not isinstance(value, list) or not all(isinstance(v, _NUM) and not isinstance(v, bool) for v in value):
+        raise SpecError(path, f"must be an array of numbers (got {value!r})")
+    if n is not None and len(value) != n:
+        raise SpecError(path, f"must have {n} entries (got {len(value)})")
+    return [float(v) for v in value]
+
+
+def validate_spec(data: dict) -> dict:
+    """Validate a spec dictionary; returns it with defaults filled in.
+
+    Raises
+    ------
+    SpecError
+        With the field path and the reason.
+    """
+    spec = _validate_table(data, SCHEMA, "")
+    if not spec["name"]:
+        raise SpecError("name", "is required (a short study name)")
+    a = spec["attack"]
+    if not a["onset"] < a["end"]:
+        raise SpecError("attack.onset", f"must be < attack.end (got {a['onset']:g} >= {a['end']:g})")
+    s = spec["sim"]
+    if a["end"] > s["horizon"]:
+        raise SpecError("attack.end", f"must be <= sim.horizon (got {a['end']:g} > {s['horizon']:g})")
+    if isinstance(a["delta0"], list):
+        a["delta0"] = _numbers("attack.delta0", a["delta0"], 2)
+    if a["x_star"] is not None:
+        a["x_star"] = _numbers("attack.x_star", a["x_star"], 2)
+        if min(a["x_star"]) <= 0:
+            raise SpecError("attack.x_star", f"levels must be > 0 cm (got {a['x_star']})")
+    al = spec["alarm"]
+    w = _numbers("alarm.window", al["window"], 2)
+    if not (0 <= w[0] < w[1]):
+        raise SpecError("alarm.window", f"must satisfy 0 <= t0 < t1 (got {w})")
+    if w[1] > a["onset"] + 1e-9:
+        raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g}): "
+                        "the commissioning window has to be attack-free")
+    al["window"] = w
+    n = spec["noise"]
+    if n["noise_std"] is not None and n["noise_power"] is not None:
+        raise SpecError("noise", "give noise_std or noise_power, not both")
+    if n["noise_power"] is not None and n["noise_ts"] is None:
+        raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
+    for v in spec["mitigation"]["variants"]:
+        if v not in ("literal", "bias_aware"):
+            raise SpecError("mitigation.variants", f"entries must be 'literal' or 'bias_aware' (got {v!r})")
+    for which in ("true", "nominal"):
+        p = spec["plant"][which]
+        path = f"plant.{which}"
+        if isinstance(p, str):
+            if p not in ("TRUE", "NOMINAL"):
+                raise SpecError(path, f"must be 'TRUE', 'NOMINAL' or a table of parameters (got {p!r})")
+        else:
+            bad = sorted(set(p) - set(PLANT_PARAMS))
+            if bad:
+                raise SpecError(f"{path}.{bad[0]}", f"unknown key (known: {', '.join(PLANT_PARAMS)})")
+            for k, v in p.items():
+                if not isinstance(v, _NUM) or isinstance(v, bool):
+                    raise SpecError(f"{path}.{k}", f"must be a number (got {v!r})")
+    pl = spec["plant"]
+    if not pl["u_min"] < pl["u_max"]:
+        raise SpecError("plant.u_min", f"must be < plant.u_max (got {pl['u_min']:g} >= {pl['u_max']:g})")
+    # build the reference once to check its parameters
+    from .references import reference_from_spec
+
+    try:
+        reference_from_spec(reference_table(spec))
+    except ValueError as exc:
+        raise SpecError("reference", str(exc).removeprefix("reference: ").removeprefix("reference.")) from None
+    for which in ("true", "nominal"):
+        try:
+            plant_params(spec, which)
+        except (ValueError, TypeError) as exc:
+            raise SpecError(f"plant.{which}", str(exc)) from None
+    return spec
+
+
+def reference_table(spec):
+    """The reference parameters of a validated spec (``None`` entries dropped)."""
+    return {k: v for k, v in spec["reference"].items() if v is not None}
+
+
+def plant_params(spec, which):
+    """``FourTankParams`` for ``which`` in ``{"true", "nominal"}`` of a validated spec."""
+    from .plants.four_tank import NOMINAL, TRUE
+
+    p = spec["plant"][which]
+    base = {"TRUE": TRUE, "NOMINAL": NOMINAL}[p] if isinstance(p, str) else (TRUE if which == "true"
+                                                                               else NOMINAL)
+    changes = {} if isinstance(p, str) else {k: float(v) for k, v in p.items()}
+    changes.update(u_min=float(spec["plant"]["u_min"]), u_max=float(spec["plant"]["u_max"]))
+    return base.replace(**changes)
+
+
+def load_spec(path) -> dict:
+    """Read and validate a TOML spec file.
+
+    Raises
+    ------
+    SpecError
+        For a file that cannot be read or parsed, or an invalid spec.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SpecError(str(path), f"cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(str(path), f"not valid TOML ({exc})") from None
+    return validate_spec(data)
