@@ -244,7 +244,7 @@ class FourTank:
         """
         r = np.asarray(x_ref, dtype=float)
         if check and not np.all(r > 0):
-            bad = r[~(r > 0)].ravel()[0]
+            bad = float(r[~(r > 0)].ravel()[0])
             raise ValueError(f"reference level must be > 0 cm (got {bad!r})")
         p = self.params
         out = np.sqrt(2 * p.g) * np.stack([p.a_L * _sqrt0(r[..., 0]), p.a_R * _sqrt0(r[..., 1])], axis=-1)

@@ -1,0 +1,118 @@
+"""Plant: steady states, coordinates, linearisation, parameter checks."""
+
+import control as ct
+import numpy as np
+import pytest
+
+import rzda_compare as rc
+from rzda_compare.plants.four_tank import FourTankParams
+
+
+@pytest.mark.parametrize("params", [rc.TRUE, rc.NOMINAL], ids=["TRUE", "NOMINAL"])
+@pytest.mark.parametrize("level", [(10.0, 10.0), (5.0, 5.0), (2.0, 2.0), (12.0, 11.0)])
+def test_steady_state_satisfies_tank_balances(params, level):
+    plant = rc.four_tank(params)
+    z, u = plant.steady_state(level)
+    s = np.r_[z, level]
+    # both the normal form and the independent four-balance form vanish
+    np.testing.assert_allclose(plant.rhs(s, u), 0.0, atol=1e-9)
+    np.testing.assert_allclose(plant.rhs_levels(plant.to_levels(s), u), 0.0, atol=1e-9)
+
+
+def test_paper_operating_point_values():
+    z, u = rc.four_tank(rc.TRUE).steady_state([10.0, 10.0])
+    # closed form: u* = M^-1 (a sqrt(2 g r)); Johansson's P+ plant at 10 cm
+    M = np.array([[0.43 * 3.14, 0.66 * 3.29], [0.57 * 3.14, 0.34 * 3.29]])
+    q = np.sqrt(2 * 981 * 10.0) * np.array([0.071, 0.057])
+    np.testing.assert_allclose(u, np.linalg.solve(M, q), rtol=1e-12)
+
+
+def test_normal_form_matches_tank_balances_off_equilibrium():
+    plant = rc.four_tank(rc.TRUE)
+    rng = np.random.default_rng(0)
+    h = rng.uniform(0.5, 20.0, size=(50, 4))
+    u = rng.uniform(0.0, 10.0, size=(50, 2))
+    dh = plant.rhs_levels(h, u)
+    ds = plant.rhs(plant.from_levels(h), u)
+    # z1 = h3 - T2 h2, z2 = h4 - T1 h1
+    np.testing.assert_allclose(ds[:, 0], dh[:, 2] - plant.T2 * dh[:, 1], atol=1e-12)
+    np.testing.assert_allclose(ds[:, 1], dh[:, 3] - plant.T1 * dh[:, 0], atol=1e-12)
+    np.testing.assert_allclose(ds[:, 2:], dh[:, :2], atol=1e-12)
+
+
+def test_pump_voltage_does_not_enter_zero_dynamics():
+    plant = rc.four_tank(rc.TRUE)
+    s = plant.equilibrium([10.0, 10.0])
+    a = plant.rhs(s, np.array([1.0, 1.0]))
+    b = plant.rhs(s, np.array([7.0, 3.0]))
+    np.testing.assert_allclose(a[:2], b[:2], atol=1e-12)
+
+
+def test_coordinates_round_trip():
+    plant = rc.four_tank(rc.NOMINAL)
+    h = np.array([[1.0, 2.0, 3.0, 4.0], [10.0, 9.0, 4.0, 3.0]])
+    np.testing.assert_allclose(plant.to_levels(plant.from_levels(h)), h, atol=1e-12)
+
+
+def test_linearisation_has_one_rhp_zero_equal_to_zero_dynamics_eigenvalue():
+    plant = rc.four_tank(rc.TRUE)
+    z, u = plant.steady_state([10.0, 10.0])
+    lin = plant.nlsys().linearize(np.r_[z, 10.0, 10.0], u)
+    zeros = ct.zeros(ct.ss(lin.A, lin.B, lin.C, lin.D))
+    rhp = zeros[zeros.real > 0]
+    assert len(rhp) == 1
+    # analytic Jacobian of H at the operating point (independent of the finite differences)
+    p = rc.TRUE
+    h = plant.to_levels(np.r_[z, 10.0, 10.0])
+    s2g = np.sqrt(2 * p.g)
+    d3, d4 = 1 / (2 * np.sqrt(h[2])), 1 / (2 * np.sqrt(h[3]))
+    c12 = s2g * (1 - p.sigma2) * p.a_R / (p.sigma2 * p.A_L)
+    c21 = s2g * (1 - p.sigma1) * p.a_L / (p.sigma1 * p.A_R)
+    J = -np.array([[s2g * p.a_L / p.A_L * d3, c12 * d4], [c21 * d3, s2g * p.a_R / p.A_R * d4]])
+    lam = np.linalg.eigvals(J)
+    assert np.isclose(rhp[0].real, lam.real.max(), rtol=1e-6)
+    assert abs(rhp[0].imag) < 1e-9
+    # and the linearised plant itself is stable (open loop)
+    assert np.all(np.linalg.eigvals(lin.A).real < 0)
+
+
+def test_find_operating_point_agrees_with_steady_state():
+    plant = rc.four_tank(rc.TRUE)
+    z, u = plant.steady_state([10.0, 10.0])
+    op = ct.find_operating_point(plant.nlsys(), x0=np.r_[z + 0.5, 10.5, 9.5], u0=u + 0.2,
+                                 y0=[10.0, 10.0], iy=[0, 1])
+    np.testing.assert_allclose(op.inputs, u, rtol=1e-6)
+    np.testing.assert_allclose(op.states, np.r_[z, 10.0, 10.0], atol=1e-5)
+
+
+@pytest.mark.parametrize("field, value", [("A_L", 0.0), ("a_R", -0.1), ("sigma1", 1.2), ("sigma2", 0.0),
+                                          ("k1", float("nan"))])
+def test_non_physical_parameters_are_refused(field, value):
+    with pytest.raises(ValueError, match=rf"FourTankParams\.{field} .*\(got {value!r}\)"):
+        FourTankParams(**{field: value})
+
+
+def test_saturation_limits_are_checked():
+    with pytest.raises(ValueError, match="u_min must be < u_max"):
+        FourTankParams(u_min=5.0, u_max=5.0)
+
+
+def test_reference_level_must_be_positive():
+    with pytest.raises(ValueError, match=r"reference level must be > 0 cm \(got -1.0\)"):
+        rc.four_tank().steady_state([10.0, -1.0])
+
+
+def test_parameters_are_immutable_and_interpolate():
+    with pytest.raises(AttributeError):
+        rc.TRUE.A_L = 1.0
+    assert rc.interpolate_params(0.0) == rc.TRUE
+    mid = rc.interpolate_params(0.5)
+    assert mid.a_L == pytest.approx(0.5 * (0.071 + 0.101))
+    assert rc.interpolate_params(1.0).a_L == pytest.approx(rc.NOMINAL.a_L)
+
+
+def test_levels_stay_non_negative_when_a_tank_runs_dry():
+    plant = rc.four_tank(rc.TRUE)
+    s = plant.from_levels(np.array([[1e-4, 5.0, 1e-4, 0.0]]))
+    out = plant.project(s + 0.1 * plant.rhs(s, np.zeros((1, 2))))
+    assert np.all(plant.to_levels(out) >= -1e-12)
