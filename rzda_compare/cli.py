@@ -24,7 +24,8 @@ def _fmt(v, nd=4):
     return f"{v:.{nd}g}"
 
 
-def _print_summary(name, table, out=sys.stdout):
+def _print_summary(name, table, out=None):
+    out = sys.stdout if out is None else out
     from .study import PAPER_CLAIMS, summarize
 
     s = summarize(table)

@@ -1,0 +1,48 @@
+"""The rzda command: runs a spec; bad input exits 2 with one line naming the field, writing nothing."""
+
+from pathlib import Path
+
+import pytest
+
+from rzda_compare.cli import main
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+GOOD = (STUDIES / "paper_a.toml").read_text()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.replace("[sim]", "[sim]\ntua = 3"), "sim.tua: unknown key"),
+    (lambda s: s.replace("Ts = 0.5", "Ts = \"fast\""), "sim.Ts: must be a number (got str 'fast')"),
+    (lambda s: s.replace("Ts = 0.5", "Ts = -0.5"), "sim.Ts: must be > 0 (got -0.5)"),
+    (lambda s: s.replace("end = 1000.0", "end = 600.0"), "attack.onset: must be < attack.end (got 700 >= 600)"),
+    (lambda s: s.replace("level = 10.0", "level = -2.0"), "reference"),
+    (lambda s: s.replace('name = "nominal_residual"', 'name = "nope"'), "unknown detector 'nope'"),
+])
+def test_bad_spec_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, edit, message):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(edit(GOOD))
+    out = tmp_path / "out"
+    assert main(["run", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert message in err
+    assert not out.exists()
+
+
+def test_missing_spec_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_run_prints_indices_and_writes_table(tmp_path, capsys):
+    spec = tmp_path / "short.toml"
+    spec.write_text(GOOD.replace("horizon = 1200.0", "horizon = 1000.0").replace("Ts = 0.5", "Ts = 1.0"))
+    assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert "recovery_bias_aware" in text and "gamma" in text and "paper claims" in text
+    assert (tmp_path / "o" / "results.csv").exists()
+
+
+def test_list_shows_registered_detectors(capsys):
+    assert main(["list"]) == 0
+    assert "nominal_residual" in capsys.readouterr().out
