@@ -49,8 +49,11 @@ class RobustZDA:
         signed length along the unstable eigenvector of the nominal zero
         dynamics at ``(z*_n, x*)``, normalised so that a positive value
         lowers upper tank 3 (``h3``) of the nominal model.  The default
-        ``0.05`` empties tank 3 of the paper's plant at t = 907 s (scenario
-        A) while ``max|y - r|`` stays below 0.05 cm until then.
+        ``0.05`` empties tank 3 of the paper's plant at t = 922 s in scenario
+        A (Ts = 0.25 s: 921.5 s), while ``max|x - r|`` is 0.14 cm up to 800 s and
+        0.81 cm up to the moment the tank is empty: the robust ZDA is not
+        exactly invisible on the mismatched plant, and its output trace grows
+        with the attack.
     x_star : None or sequence of 2 floats
         The attacker's operating point; ``None`` takes the reference at onset.
     model : FourTank or FourTankParams

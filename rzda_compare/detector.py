@@ -48,9 +48,9 @@ class DetectorSetup:
     model: FourTank
     controller: PIController
     x_design: tuple = (10.0, 10.0)
-    Ts: float = 0.5
+    Ts: float = 0.25
     n_runs: int = 1
-    n_sub: int = 2
+    n_sub: int = 1
     extra: dict = field(default_factory=dict)
 
     n_u = 2

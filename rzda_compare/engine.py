@@ -33,8 +33,8 @@ __all__ = ["MeasurementNoise", "Trace", "simulate", "DEFAULT_TS", "DEFAULT_N_SUB
 
 #: Default sample period [s] and RK4 sub-steps, chosen by the convergence
 #: test in ``benchmarks/convergence.py`` (see README).
-DEFAULT_TS = 0.5
-DEFAULT_N_SUB = 2
+DEFAULT_TS = 0.25
+DEFAULT_N_SUB = 1
 
 
 @dataclass(frozen=True)

@@ -95,8 +95,8 @@ SCHEMA = {
         "x_star_window": (_NUM, 20.0, _pos),
     },
     "sim": {
-        "Ts": (_NUM, 0.5, _pos),
-        "n_sub": (int, 2, _int_pos),
+        "Ts": (_NUM, 0.25, _pos),
+        "n_sub": (int, 1, _int_pos),
         "horizon": (_NUM, 1200.0, _pos),
         "n_runs": (int, 1, _int_pos),
         "seed": (int, 0, None),

@@ -12,8 +12,8 @@ GOOD = (STUDIES / "paper_a.toml").read_text()
 
 @pytest.mark.parametrize("edit, message", [
     (lambda s: s.replace("[sim]", "[sim]\ntua = 3"), "sim.tua: unknown key"),
-    (lambda s: s.replace("Ts = 0.5", "Ts = \"fast\""), "sim.Ts: must be a number (got str 'fast')"),
-    (lambda s: s.replace("Ts = 0.5", "Ts = -0.5"), "sim.Ts: must be > 0 (got -0.5)"),
+    (lambda s: s.replace("Ts = 0.25", "Ts = \"fast\""), "sim.Ts: must be a number (got str 'fast')"),
+    (lambda s: s.replace("Ts = 0.25", "Ts = -0.5"), "sim.Ts: must be > 0 (got -0.5)"),
     (lambda s: s.replace("end = 1000.0", "end = 600.0"), "attack.onset: must be < attack.end (got 700 >= 600)"),
     (lambda s: s.replace("level = 10.0", "level = -2.0"), "reference"),
     (lambda s: s.replace('name = "nominal_residual"', 'name = "nope"'), "unknown detector 'nope'"),
@@ -36,7 +36,7 @@ def test_missing_spec_file(tmp_path, capsys):
 
 def test_run_prints_indices_and_writes_table(tmp_path, capsys):
     spec = tmp_path / "short.toml"
-    spec.write_text(GOOD.replace("horizon = 1200.0", "horizon = 1000.0").replace("Ts = 0.5", "Ts = 1.0"))
+    spec.write_text(GOOD.replace("horizon = 1200.0", "horizon = 1000.0").replace("Ts = 0.25", "Ts = 1.0"))
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
     text = capsys.readouterr().out
     assert "recovery_bias_aware" in text and "gamma" in text and "paper claims" in text
