@@ -3,10 +3,13 @@
 The closed loop of scenario A (true plant, PI with nominal feedforward, robust
 ZDA from 700 s to 1000 s, 1200 s horizon) simulated three ways in one process:
 
-* ``rzda_compare.simulate``: the batched sampled-data engine (Ts = 0.5 s, RK4, 2 sub-steps);
-* python-control ``input_output_response`` on the same loop written as one
-  continuous ``nlsys`` (plant, PI and attack generator), output every 0.5 s;
-* a per-run ``scipy.integrate.solve_ivp`` loop on the same ODE (RK45, default tolerances).
+* ``rzda_compare.simulate``: the batched sampled-data engine (default Ts = 0.25 s, one RK4 step per sample);
+* python-control ``input_output_response`` on the same sampled-data loop: one call per
+  sample period for the plant with the held input (there is no mixed continuous/discrete
+  simulation in python-control), controller and attack updated in Python between calls;
+* the same with ``scipy.integrate.solve_ivp`` (RK45, default tolerances) per sample period;
+* for context only, both tools on the loop approximated as one continuous ODE (continuous
+  PI, no sampling): a different, smoother model that adaptive steps cross in a few hundred steps.
 
 The two per-run tools cost the same for every run, so they are timed on
 ``--per-run-samples`` runs and scaled to the batch size (stated as such in the output).
@@ -22,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 import rzda_compare as rc
 
-HORIZON, TS = 1200.0, 0.5
+HORIZON, TS = 1200.0, rc.DEFAULT_TS
 
 
 def closed_loop_ode():
@@ -74,15 +77,66 @@ def time_solve_ivp(n):
     return (time.perf_counter() - t0) / n
 
 
+def sampled_loop(step):
+    """The sampled-data loop (ZOH at TS) with ``step(s, u) -> s`` integrating the plant over one sample."""
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    r = np.array([10.0, 10.0])
+    d, xs, zn = attack.start(r, 1)
+    d = d[0]
+    kp, ki, uff = np.array(ctrl.kp), np.array(ctrl.ki), ctrl.u_ff(r)
+    s, c = s0[:4].copy(), s0[4:6].copy()
+    for k in range(int(round(HORIZON / TS)) + 1):
+        t = k * TS
+        e = r - s[2:]
+        u = uff + kp * e + ki * c
+        c = c + TS * e
+        if 700.0 <= t < 1000.0:
+            u = u + attack.alpha(d, xs, zn)
+            d = attack.advance(d, xs, zn, TS, 1)
+        s = step(s, np.clip(u, 0, 10))
+    return s
+
+
+def time_iosys_zoh(n):
+    plant = rc.four_tank(rc.TRUE)
+    sys = ct.nlsys(lambda t, x, u, params: plant.rhs(np.asarray(x), np.asarray(u)), None, states=4, inputs=2,
+                   outputs=4, name="plant")
+    T = np.array([0.0, TS])
+
+    def step(s, u):
+        return ct.input_output_response(sys, T, np.column_stack([u, u]), s).states[:, -1]
+
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sampled_loop(step)
+    return (time.perf_counter() - t0) / n
+
+
+def time_solve_ivp_zoh(n):
+    plant = rc.four_tank(rc.TRUE)
+
+    def step(s, u):
+        return solve_ivp(lambda t, x: plant.rhs(x, u), (0.0, TS), s).y[:, -1]
+
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sampled_loop(step)
+    return (time.perf_counter() - t0) / n
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 100, 1000])
     ap.add_argument("--per-run-samples", type=int, default=3)
     a = ap.parse_args()
-    per_io = time_iosys(a.per_run_samples)
-    per_ivp = time_solve_ivp(a.per_run_samples)
-    print(f"per run: input_output_response {per_io:.3f} s, solve_ivp {per_ivp:.3f} s "
-          f"(mean of {a.per_run_samples} runs; scaled linearly to the batch below)")
+    per_io = time_iosys_zoh(1)
+    per_ivp = time_solve_ivp_zoh(1)
+    cont_io = time_iosys(a.per_run_samples)
+    cont_ivp = time_solve_ivp(a.per_run_samples)
+    print("same sampled-data loop (ZOH at Ts, plant integrated over each sample), per run: "
+          f"input_output_response {per_io:.2f} s, solve_ivp {per_ivp:.2f} s (1 run each, scaled linearly below)")
+    print("for context, the loop approximated as one continuous ODE (continuous PI, default tolerances), per run: "
+          f"input_output_response {cont_io:.3f} s, solve_ivp {cont_ivp:.3f} s (mean of {a.per_run_samples})")
     print(f"{'runs':>6}{'engine [s]':>12}{'engine runs/s':>15}{'iosys runs/s':>14}{'ivp runs/s':>12}"
           f"{'x iosys':>10}{'x solve_ivp':>13}")
     for B in a.batches:
