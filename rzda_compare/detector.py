@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 import inspect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,7 +51,6 @@ class DetectorSetup:
     Ts: float = 0.25
     n_runs: int = 1
     n_sub: int = 1
-    extra: dict = field(default_factory=dict)
 
     n_u = 2
     n_y = 2
@@ -128,10 +127,3 @@ class Detector:
     def _update(self, u_p, y):  # pragma: no cover - abstract
         raise NotImplementedError
 
-
-def _is_controller(obj):
-    return isinstance(obj, PIController)
-
-
-def _is_model(obj):
-    return isinstance(obj, FourTank)
