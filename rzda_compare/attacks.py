@@ -17,14 +17,16 @@ from .plants.four_tank import NOMINAL, FourTank, FourTankParams
 __all__ = ["RobustZDA", "rk4_autonomous"]
 
 
-def rk4_autonomous(f, y, h, n):
-    """``n`` classical RK4 steps of size ``h`` for ``y' = f(y)``."""
+def rk4_autonomous(f, y, h, n, project=None):
+    """``n`` classical RK4 steps of size ``h`` for ``y' = f(y)``, each followed by ``project`` if given."""
     for _ in range(n):
         k1 = f(y)
         k2 = f(y + 0.5 * h * k1)
         k3 = f(y + 0.5 * h * k2)
         k4 = f(y + h * k3)
         y = y + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        if project is not None:
+            y = project(y)
     return y
 
 

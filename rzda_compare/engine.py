@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attacks import RobustZDA
+from .attacks import RobustZDA, rk4_autonomous
 from .control import PIController
 from .detector import Detector, DetectorSetup
 from .metrics import AlarmRule, CommissionedAlarm
@@ -165,16 +165,6 @@ class Trace:
             return cls(**{k: d[k] for k in d.files})
 
 
-def _rk4(f, y, h, n, project):
-    for _ in range(n):
-        k1 = f(y)
-        k2 = f(y + 0.5 * h * k1)
-        k3 = f(y + 0.5 * h * k2)
-        k4 = f(y + h * k3)
-        y = project(y + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4))
-    return y
-
-
 def simulate(plant: FourTank, controller: PIController, reference, *, horizon=1200.0,
              Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: RobustZDA | None = None,
              detector: Detector | None = None, alarm: AlarmRule | None = None,
@@ -302,7 +292,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         rec["alpha"][:, k] = alpha
         rec["z_r"][:, k] = z_r
         rec["u_p"][:, k] = u_p
-        state = _rk4(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
+        state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
 
     st = rec.pop("state")
     levels = plant.to_levels(st)
