@@ -43,18 +43,46 @@ def _print_summary(name, table, out=None):
 
 def _load_and_check(path):
     from .registry import make_detector
-    from .spec import load_spec
+    from .spec import SpecError, load_spec
 
     spec = load_spec(path)
     make_detector(spec["detector"]["name"], **spec["detector"]["params"])
+    for i, d in enumerate(spec["detectors"]):
+        try:
+            make_detector(d["name"], **d["params"])
+        except (ValueError, TypeError) as exc:
+            raise SpecError(f"detectors[{i}]", str(exc).removeprefix("detector.params: ")) from None
     return spec
 
 
+def _print_detector_summary(name, summary, out=None):
+    out = sys.stdout if out is None else out
+    print(f"\n== {name}: thresholds at a false-alarm probability of "
+          f"{summary['target_far'].dropna().iloc[0]:g} per run" if "target_far" in summary else f"\n== {name}",
+          file=out)
+    print(f"{'detector':<30}{'threshold':>11}{'FAR':>7}{'missed':>8}{'delay [s]':>11}{'AUC':>7}"
+          f"{'AUC early':>10}  information", file=out)
+    for _, row in summary.iterrows():
+        if row["status"] != "ok":
+            print(f"{row['detector']:<30} FAILED: {row['error']}", file=out)
+            continue
+        print(f"{row['detector']:<30}{_fmt(row['threshold']):>11}{row['far']:>7.2f}{row['missed_rate']:>8.2f}"
+              f"{_fmt(row['delay_median']):>11}{row['auc']:>7.3f}{row['auc_early']:>10.3f}  {row['information']}",
+              file=out)
+
+
 def cmd_run(args):
-    from .study import run_scenario, write_scenario
+    from .study import run_detector_study, run_scenario, write_detector_study, write_scenario
 
     spec = _load_and_check(args.spec)
     t0 = time.perf_counter()
+    if spec["detectors"]:
+        res = run_detector_study(spec)
+        out = write_detector_study(res, args.out)
+        if not args.quiet:
+            _print_detector_summary(spec["name"], res.summary)
+            print(f"wrote {out}/summary.csv, runs.csv, roc.csv ({time.perf_counter() - t0:.1f} s)")
+        return 1 if (res.summary["status"] != "ok").any() else 0
     res = run_scenario(spec)
     out = write_scenario(res, args.out)
     if not args.quiet:

@@ -43,6 +43,10 @@ class DetectorSetup:
         Batch size B.
     n_sub : int
         RK4 sub-steps per sample for model-based detectors.
+    reference : callable, optional
+        ``reference(t) -> (N, 2)``, the loop's reference [cm].  Oracle
+        information: only detectors with ``oracle = True`` may use it, and
+        every output that shows them says so.
     """
 
     model: FourTank
@@ -51,6 +55,32 @@ class DetectorSetup:
     Ts: float = 0.25
     n_runs: int = 1
     n_sub: int = 1
+    reference: object = None
+
+    def __post_init__(self):
+        if not isinstance(self.model, FourTank):
+            raise TypeError(f"DetectorSetup.model must be a FourTank (got {type(self.model).__name__})")
+        if not isinstance(self.controller, PIController):
+            raise TypeError(f"DetectorSetup.controller must be a PIController (got "
+                            f"{type(self.controller).__name__})")
+        xd = tuple(float(v) for v in np.ravel(self.x_design))
+        if len(xd) != 2 or not all(np.isfinite(v) and v > 0 for v in xd):
+            raise ValueError(f"DetectorSetup.x_design must be 2 levels > 0 cm (got {self.x_design!r})")
+        object.__setattr__(self, "x_design", xd)
+        if not (np.isfinite(self.Ts) and self.Ts > 0):
+            raise ValueError(f"DetectorSetup.Ts must be > 0 (got {self.Ts!r})")
+        for name in ("n_runs", "n_sub"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise ValueError(f"DetectorSetup.{name} must be an integer >= 1 (got {v!r})")
+        if self.reference is not None and not callable(self.reference):
+            raise TypeError("DetectorSetup.reference must be callable, reference(t) -> (N, 2)")
+
+    def replace(self, **changes):
+        """A copy with some fields changed."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
 
     n_u = 2
     n_y = 2
@@ -59,12 +89,22 @@ class DetectorSetup:
 class Detector:
     """Base class of all detectors.
 
-    Subclasses implement ``_reset(setup, rng)`` and ``_update(u_p, y)``;
-    this class checks the inputs once and keeps the sample counter.
+    Subclasses implement ``_reset(setup, rng)`` and ``_update(u_p, y)``
+    (and optionally a vectorised ``_run(u_p, y)``); this class checks the
+    inputs once and keeps the sample counter.
+
+    Attributes
+    ----------
+    n_residuals : int
+        Residual channels ``n_r`` (a subclass may set ``n_residuals_`` in
+        ``_reset`` when it depends on a hyperparameter).
+    oracle : bool
+        True when the detector uses information a real defender does not
+        have (the reference); such detectors are labelled in every output.
     """
 
-    #: number of residual channels (subclasses may set it in ``_reset``)
     n_residuals = 2
+    oracle = False
 
     @classmethod
     def _param_names(cls):
@@ -97,16 +137,59 @@ class Detector:
         """Build the run state for ``setup.n_runs`` runs."""
         if not isinstance(setup, DetectorSetup):
             raise TypeError(f"{type(self).__name__}.reset() needs a DetectorSetup (got {type(setup).__name__})")
+        if self.oracle and setup.reference is None:
+            raise ValueError(f"{type(self).__name__} is an oracle detector: it needs DetectorSetup.reference")
         self.setup_ = setup
         self.n_samples_ = 0
+        self.n_residuals_ = int(self.n_residuals)
         self._reset(setup, np.random.default_rng(seed))
         return self
+
+    def describe(self) -> dict:
+        """Scalar facts about the reset detector worth a column in a results table (default: none)."""
+        return {}
+
+    def _check_reset(self, method):
+        if not hasattr(self, "setup_"):
+            raise NotResetError(f"{type(self).__name__}.{method}() called before reset(); call reset(setup) first")
+
+    def run(self, u_p, y):
+        """A whole trace: ``u_p``, ``y`` ``(B, N, 2)`` -> residuals ``(B, N, n_r)``.
+
+        Continues from the current state, exactly as ``N`` calls of
+        :meth:`update` would (subclasses may override ``_run`` for speed).
+        """
+        self._check_reset("run")
+        name = type(self).__name__
+        u_p = np.asarray(u_p, dtype=float)
+        y = np.asarray(y, dtype=float)
+        B = self.setup_.n_runs
+        k0 = self.n_samples_
+        if u_p.ndim != 3 or u_p.shape[0] != B or u_p.shape[2] != 2 or y.shape != u_p.shape:
+            raise ValueError(f"{name}.run() from sample {k0}: expected u_p and y of shape ({B}, N, 2), "
+                             f"got {u_p.shape} and {y.shape}")
+        for label, arr in (("u_p", u_p), ("y", y)):
+            bad = ~np.isfinite(arr).all(axis=(0, 2))
+            if bad.any():
+                raise ValueError(f"{name}.run() at sample {k0 + int(np.argmax(bad))}: non-finite value in {label}")
+        out = self._run(u_p, y)
+        self.n_samples_ = k0 + u_p.shape[1]
+        return out
+
+    def _run(self, u_p, y):
+        """Default ``run``: ``_update`` sample by sample (inputs already checked)."""
+        N = u_p.shape[1]
+        out = np.empty((u_p.shape[0], N, self.n_residuals_))
+        k0 = self.n_samples_
+        for k in range(N):
+            self.n_samples_ = k0 + k
+            out[:, k] = self._update(u_p[:, k], y[:, k])
+        return out
 
     def update(self, u_p, y):
         """One sample for the batch: ``u_p`` ``(B, 2)``, ``y`` ``(B, 2)`` -> residual ``(B, n_r)``."""
         name = type(self).__name__
-        if not hasattr(self, "setup_"):
-            raise NotResetError(f"{name}.update() called before reset(); call reset(setup) first")
+        self._check_reset("update")
         u_p = np.asarray(u_p, dtype=float)
         y = np.asarray(y, dtype=float)
         B = self.setup_.n_runs

@@ -24,7 +24,9 @@ import numpy as np
 
 __all__ = [
     "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_index", "detection_time",
-    "attack_success_rate", "max_tracking_error", "emptied_time",
+    "attack_success_rate", "max_tracking_error", "emptied_time", "false_alarm",
+    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "first_event", "alarm_in_window",
+    "roc_curve", "auc",
 ]
 
 
@@ -187,3 +189,213 @@ def emptied_time(t, levels, tol=1e-3):
     for b in np.flatnonzero(has):
         tank[b] = 3 if empty[b, first[b], 0] else 4
     return times, tank
+
+
+# --- one judging rule for every detector --------------------------------------------------------------
+
+STATISTICS = ("norm", "rms", "cusum")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """How a residual becomes a decision; the same rule judges every detector.
+
+    1. *Centre and scale*: each run's residual minus its own mean over the
+       attack-free commissioning window ``[t0, t1)`` (this removes the
+       model-mismatch bias), divided per channel by a scale learned from the
+       calibration runs (pooled standard deviation in the same window).
+    2. *Statistic* ``s_k`` from ``t1`` on (0 before): ``"norm"`` the
+       instantaneous RMS over channels; ``"rms"`` its causal moving RMS
+       over ``window`` seconds; ``"cusum"`` ``g_k = max(0, g_{k-1} + norm_k - drift)``,
+       reset to 0 after every alarm (it re-arms).
+    3. *Alarm* when ``s_k > h``; ``h`` is calibrated on attack-free runs at
+       a target false-alarm probability per run (:func:`calibrate_threshold`).
+
+    Parameters
+    ----------
+    statistic : {"norm", "rms", "cusum"}
+    window : float
+        Moving-RMS window [s] (``"rms"``).
+    drift : float
+        CUSUM drift in scaled units (``"cusum"``); with unit-variance noise
+        the norm's mean is about 0.9, so the default 1.0 sits just above it.
+    commissioning : (float, float)
+        Attack-free window ``[t0, t1)`` [s] for centring and scaling; monitoring starts at ``t1``.
+    scale_floor : float
+        Smallest per-channel scale (noise-free residuals have standard deviation 0).
+    """
+
+    statistic: str = "rms"
+    window: float = 10.0
+    drift: float = 1.0
+    commissioning: tuple = (400.0, 700.0)
+    scale_floor: float = 1e-6
+
+    def __post_init__(self):
+        if self.statistic not in STATISTICS:
+            raise ValueError(f"evaluation.statistic must be one of {list(STATISTICS)} (got {self.statistic!r})")
+        if not self.window > 0:
+            raise ValueError(f"evaluation.window must be > 0 s (got {self.window!r})")
+        if not self.drift >= 0:
+            raise ValueError(f"evaluation.drift must be >= 0 (got {self.drift!r})")
+        t0, t1 = self.commissioning
+        if not 0 <= t0 < t1:
+            raise ValueError(f"evaluation.commissioning must satisfy 0 <= t0 < t1 (got {list(self.commissioning)})")
+        if not self.scale_floor > 0:
+            raise ValueError(f"evaluation.scale_floor must be > 0 (got {self.scale_floor!r})")
+
+    def _window_mask(self, t):
+        t = np.asarray(t)
+        sel = (t >= self.commissioning[0] - 1e-9) & (t < self.commissioning[1] - 1e-9)
+        if not np.any(sel):
+            raise ValueError(f"evaluation.commissioning {list(self.commissioning)} contains no sample of the run")
+        return sel
+
+    def scale(self, t, r_calibration):
+        """Per-channel scale ``(n_r,)`` from attack-free calibration residuals ``(B, N, n_r)``."""
+        sel = self._window_mask(t)
+        seg = np.asarray(r_calibration, float)[:, sel, :]
+        dev = seg - seg.mean(axis=1, keepdims=True)
+        return np.maximum(np.sqrt(np.mean(dev ** 2, axis=(0, 1))), self.scale_floor)
+
+    def standardize(self, t, r, scale):
+        """``(r - run's commissioning mean) / scale``, shape ``(B, N, n_r)``."""
+        sel = self._window_mask(t)
+        r = np.asarray(r, float)
+        return (r - r[:, sel, :].mean(axis=1, keepdims=True)) / np.asarray(scale, float)
+
+    def statistic_of(self, t, r_std):
+        """The statistic ``(B, N)`` of standardised residuals; for ``"cusum"`` without re-arming.
+
+        Before the end of commissioning the statistic is 0 (not monitored).
+        The first crossing of any threshold by the returned CUSUM is also the
+        first alarm of the re-arming CUSUM, so per-run maxima calibrate both.
+        """
+        t = np.asarray(t)
+        z = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
+        live = t >= self.commissioning[1] - 1e-9
+        z = np.where(live[None, :], z, 0.0)
+        if self.statistic == "norm":
+            return z
+        if self.statistic == "rms":
+            dt = float(np.median(np.diff(t)))
+            w = max(1, int(round(self.window / dt)))
+            c = np.cumsum(np.pad(z ** 2, ((0, 0), (1, 0))), axis=1)
+            k = np.arange(1, z.shape[1] + 1)
+            lo = np.maximum(k - w, 0)
+            # average only over monitored samples so the window does not reach into commissioning
+            n_live = np.cumsum(np.pad(live.astype(float), (1, 0)))
+            cnt = np.maximum(n_live[k] - n_live[lo], 1.0)
+            return np.where(live[None, :], np.sqrt((c[:, k] - c[:, lo]) / cnt), 0.0)
+        g = np.zeros_like(z)
+        acc = np.zeros(z.shape[0])
+        for k in range(z.shape[1]):
+            if live[k]:
+                acc = np.maximum(0.0, acc + z[:, k] - self.drift)
+            g[:, k] = acc
+        return g
+
+    def alarms(self, t, r_std, thresholds):
+        """Alarm events ``(B, N, H)`` for thresholds ``(H,)``; a re-arming CUSUM resets after each."""
+        h = np.atleast_1d(np.asarray(thresholds, float))
+        if self.statistic != "cusum":
+            s = self.statistic_of(t, r_std)
+            return s[:, :, None] > h[None, None, :]
+        t = np.asarray(t)
+        live = t >= self.commissioning[1] - 1e-9
+        z = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
+        B, N = z.shape
+        out = np.zeros((B, N, h.size), dtype=bool)
+        acc = np.zeros((B, h.size))
+        for k in range(N):
+            if not live[k]:
+                continue
+            acc = np.maximum(0.0, acc + z[:, k, None] - self.drift)
+            fire = acc > h[None, :]
+            out[:, k] = fire
+            acc = np.where(fire, 0.0, acc)
+        return out
+
+
+def monitored_max(t, stat, t_from, t_to=None):
+    """Per-run maximum of a statistic ``(B, N)`` over ``[t_from, t_to)`` (``t_to=None``: to the end)."""
+    t = np.asarray(t)
+    sel = t >= t_from - 1e-9
+    if t_to is not None:
+        sel &= t < t_to - 1e-9
+    if not np.any(sel):
+        raise ValueError(f"no sample in [{t_from:g}, {t_to}) to monitor")
+    return np.asarray(stat)[:, sel].max(axis=1)
+
+
+def calibrate_threshold(null_maxima, target_far):
+    """Smallest threshold whose false-alarm fraction on attack-free runs is at most ``target_far``.
+
+    ``null_maxima`` holds each calibration run's maximum statistic; a run
+    raises a false alarm when its maximum exceeds the threshold.  With ``n``
+    runs, ``floor(target_far * n)`` of them may exceed it.
+
+    Raises
+    ------
+    ValueError
+        If ``target_far`` is outside ``(0, 1)`` or there are fewer than
+        ``1 / target_far`` runs (the target cannot be resolved).
+    """
+    m = np.sort(np.asarray(null_maxima, float))[::-1]
+    if not 0 < target_far < 1:
+        raise ValueError(f"calibration.target_far must lie in (0, 1) (got {target_far!r})")
+    if m.size * target_far < 1 - 1e-12:
+        raise ValueError(f"calibration.n_runs: {m.size} attack-free runs cannot resolve a false-alarm "
+                         f"probability of {target_far:g}; need at least {int(np.ceil(1 / target_far))}")
+    return float(m[int(np.floor(target_far * m.size + 1e-9))])
+
+
+def first_event(t, events, t_from, t_to=None):
+    """Index of the first event per run in ``[t_from, t_to)``; ``-1`` when none.  ``events`` is ``(B, N)``."""
+    t = np.asarray(t)
+    sel = t >= t_from - 1e-9
+    if t_to is not None:
+        sel &= t < t_to - 1e-9
+    ev = np.asarray(events) & sel[None, :]
+    return np.where(ev.any(axis=1), np.argmax(ev, axis=1), -1)
+
+
+def alarm_in_window(t, ev: Evaluation, r_std, thresholds, t_from, t_to=None):
+    """``(B, H)``: whether each run raises an alarm in ``[t_from, t_to)`` at each threshold."""
+    h = np.atleast_1d(np.asarray(thresholds, float))
+    if ev.statistic != "cusum":
+        return monitored_max(t, ev.statistic_of(t, r_std), t_from, t_to)[:, None] > h[None, :]
+    t = np.asarray(t)
+    sel = t >= t_from - 1e-9
+    if t_to is not None:
+        sel &= t < t_to - 1e-9
+    return ev.alarms(t, r_std, h)[:, sel, :].any(axis=1)
+
+
+def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=200):
+    """ROC of a detector from standardised residuals of attack-free and attacked runs.
+
+    Both probabilities are measured on the same window ``[t_from, t_to)``
+    (normally the attack window): the false-alarm probability is the
+    fraction of attack-free runs with an alarm in it, the detection
+    probability that of attacked runs.  A detector blind to the attack
+    therefore has an AUC of 0.5.  Returns ``(thresholds, pfa, pd)`` with
+    thresholds decreasing from ``+inf`` to ``-inf``.
+    """
+    s0 = monitored_max(t, ev.statistic_of(t, r_null), t_from, t_to)
+    s1 = monitored_max(t, ev.statistic_of(t, r_attack), t_from, t_to)
+    cand = np.unique(np.concatenate([s0, s1]))
+    if cand.size > n_thresholds:
+        cand = np.unique(np.quantile(cand, np.linspace(0, 1, n_thresholds)))
+    # a threshold just below each candidate makes the runs reaching it count as alarms
+    h = np.concatenate([[np.inf], np.nextafter(cand, -np.inf)[::-1], [-np.inf]])
+    pfa = alarm_in_window(t, ev, r_null, h, t_from, t_to).mean(axis=0)
+    pd = alarm_in_window(t, ev, r_attack, h, t_from, t_to).mean(axis=0)
+    return h, pfa, pd
+
+
+def auc(pfa, pd):
+    """Area under a ROC curve given as arrays sorted by increasing ``pfa`` (trapezoidal rule)."""
+    order = np.lexsort((pd, pfa))
+    x, y = np.asarray(pfa)[order], np.asarray(pd)[order]
+    return float(np.sum(np.diff(x) * (y[1:] + y[:-1]) / 2))

@@ -10,7 +10,13 @@ __all__ = ["GROUP", "available_detectors", "get_detector", "make_detector"]
 GROUP = "rzda_compare.detectors"
 
 # Fallback when the distribution's metadata is not installed (running from a source tree).
-_BUILTIN = {"nominal_residual": "detectors.nominal_residual:NominalResidual"}
+_BUILTIN = {
+    "nominal_residual": "detectors.nominal_residual:NominalResidual",
+    "luenberger": "detectors.luenberger:Luenberger",
+    "ukf": "detectors.ukf:UKF",
+    "linear_zda_filter": "detectors.linear_zda_filter:LinearZDAFilter",
+    "controller_replica": "detectors.controller_replica:ControllerReplica",
+}
 
 
 def available_detectors() -> dict:

@@ -81,6 +81,22 @@ SCHEMA = {
         "name": (str, "nominal_residual", None),
         "params": (dict, {}, None),
     },
+    "detectors": (list, [], None),
+    "design": {
+        "point": (list, None, None),
+    },
+    "evaluation": {
+        "statistic": (str, "rms", lambda v: None if v in ("norm", "rms", "cusum")
+                      else f"must be one of ['cusum', 'norm', 'rms'] (got {v!r})"),
+        "window": (_NUM, 10.0, _pos),
+        "drift": (_NUM, 1.0, _nonneg),
+        "commissioning": (list, [400.0, 700.0], None),
+        "early": (_NUM, 60.0, _pos),
+    },
+    "calibration": {
+        "n_runs": (int, 200, _int_pos),
+        "target_far": (_NUM, 0.01, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
+    },
     "alarm": {
         "window": (list, [400.0, 700.0], None),
         "n_sigma": (_NUM, 5.0, _pos),
@@ -191,6 +207,23 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g}): "
                         "the commissioning window has to be attack-free")
     al["window"] = w
+    ev = spec["evaluation"]
+    w = _numbers("evaluation.commissioning", ev["commissioning"], 2)
+    if not (0 <= w[0] < w[1]):
+        raise SpecError("evaluation.commissioning", f"must satisfy 0 <= t0 < t1 (got {w})")
+    if w[1] > a["onset"] + 1e-9:
+        raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g})")
+    ev["commissioning"] = w
+    if spec["design"]["point"] is not None:
+        spec["design"]["point"] = _numbers("design.point", spec["design"]["point"], 2)
+        if min(spec["design"]["point"]) <= 0:
+            raise SpecError("design.point", f"levels must be > 0 cm (got {spec['design']['point']})")
+    spec["detectors"] = _validate_detectors(spec["detectors"])
+    if spec["detectors"]:
+        cal = spec["calibration"]
+        if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
+            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot resolve "
+                            f"target_far = {cal['target_far']:g}; need at least {math.ceil(1 / cal['target_far'])}")
     n = spec["noise"]
     if n["noise_std"] is not None and n["noise_power"] is not None:
         raise SpecError("noise", "give noise_std or noise_power, not both")
@@ -228,6 +261,32 @@ def validate_spec(data: dict) -> dict:
         except (ValueError, TypeError) as exc:
             raise SpecError(f"plant.{which}", str(exc)) from None
     return spec
+
+
+def _validate_detectors(entries):
+    """``detectors``: an array of tables ``{name, label, params}``; labels default to names and must be unique."""
+    out = []
+    for i, d in enumerate(entries):
+        path = f"detectors[{i}]"
+        if not isinstance(d, dict):
+            raise SpecError(path, f"must be a table with a name (got {d!r})")
+        unknown = sorted(set(d) - {"name", "label", "params"})
+        if unknown:
+            raise SpecError(f"{path}.{unknown[0]}", "unknown key (known: label, name, params)")
+        if not isinstance(d.get("name"), str) or not d["name"]:
+            raise SpecError(f"{path}.name", "is required (a registry name or 'module:Class')")
+        params = d.get("params", {})
+        if not isinstance(params, dict):
+            raise SpecError(f"{path}.params", f"must be a table (got {params!r})")
+        label = d.get("label", d["name"])
+        if not isinstance(label, str) or not label:
+            raise SpecError(f"{path}.label", f"must be a non-empty string (got {label!r})")
+        out.append({"name": d["name"], "label": label, "params": dict(params)})
+    labels = [d["label"] for d in out]
+    for i, lab in enumerate(labels):
+        if lab in labels[:i]:
+            raise SpecError(f"detectors[{i}].label", f"duplicate label {lab!r}; give each entry its own label")
+    return out
 
 
 def reference_table(spec):

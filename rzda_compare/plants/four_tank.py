@@ -297,6 +297,29 @@ class FourTank:
             J[:, j] = (self.H(z + dz, x) - self.H(z - dz, x)) / (2 * eps)
         return J
 
+    def linearize(self, x_ref, Ts=None):
+        """The model linearised at the equilibrium for levels ``x_ref`` with python-control.
+
+        States are deviations of ``(z1, z2, x1, x2)``, inputs of ``u``, outputs
+        of ``(h1, h2)`` from the equilibrium.  With ``Ts`` the result is
+        discretised with a zero-order hold (``control.c2d``).
+
+        Returns
+        -------
+        sys : control.StateSpace
+        s_eq : ndarray (4,)  equilibrium state
+        u_eq : ndarray (2,)  equilibrium input [V]
+        """
+        import control as ct
+
+        x_ref = np.asarray(x_ref, float)
+        s_eq = self.equilibrium(x_ref)
+        u_eq = self.steady_input(x_ref)
+        sys = ct.linearize(self.nlsys(), s_eq, u_eq)
+        if Ts is not None:
+            sys = ct.c2d(sys, Ts, method="zoh")
+        return sys, s_eq, u_eq
+
     def nlsys(self, name="four_tank"):
         """The same model as a python-control ``NonlinearIOSystem``.
 

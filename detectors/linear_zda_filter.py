@@ -1,0 +1,113 @@
+"""Linear ZDA filter: the paper's detector with the nominal loop linearised at the design point.
+
+References
+----------
+.. [1] Behnia et al., arXiv 2506.03298 (2025), eq. (resnon), here linearised.
+.. [2] F. Pasqualetti, F. Dörfler, F. Bullo, IEEE TAC 58(11), 2013: a zero-dynamics
+   attack of the linear model excites the input zero direction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rzda_compare.detector import Detector
+
+__all__ = ["LinearZDAFilter", "input_zero_direction"]
+
+
+def input_zero_direction(A, B, C, D, zero):
+    """Input zero direction ``u0`` (unit norm, first non-zero entry > 0) of a real invariant zero.
+
+    ``[[zero I - A, -B], [C, D]] [x0; u0] = 0`` is solved by the right
+    singular vector of the smallest singular value of the Rosenbrock matrix.
+    """
+    A, B, C, D = (np.asarray(M, float) for M in (A, B, C, D))
+    n = A.shape[0]
+    R = np.block([[zero * np.eye(n) - A, -B], [C, D]])
+    _, sv, Vt = np.linalg.svd(R)
+    v = Vt[-1]
+    u0 = v[n:] / np.linalg.norm(v[n:])
+    if u0[np.flatnonzero(np.abs(u0) > 1e-12)[0]] < 0:
+        u0 = -u0
+    return u0, float(sv[-1])
+
+
+class LinearZDAFilter(Detector):
+    """Input residual ``u_p - u_hat`` of the nominal model + PI loop, linearised at the design point.
+
+    In deviation variables ``dy = y - x*`` the filter is the discrete LTI
+    system (nominal plant linearised with ``control.linearize`` and
+    discretised with ``control.c2d``; state ``w = (ds_m, c)``)::
+
+        du_hat = (J + Kp) dy - Kp C ds_m + Ki c
+        ds_m+  = A ds_m + B du_hat
+        c+     = c + Ts (dy - C ds_m)
+
+    with ``J = du*/dx`` the linearised feedforward.  ``u_hat = u*_n + du_hat``.
+    It is what :class:`~detectors.nominal_residual.NominalResidual`
+    becomes when the nominal model is replaced by its linearisation.
+
+    The nominal plant's right-half-plane invariant zero at the design point
+    (``control.zeros``) and its input zero direction ``u0`` are computed in
+    ``reset`` (``zero_``, ``zero_direction_``): a zero-dynamics attack of
+    the linear model is an input along ``u0`` growing as ``exp(zero t)``.
+
+    Parameters
+    ----------
+    project : bool
+        Return the residual's projection on ``u0`` (one channel, [V])
+        instead of the two-channel residual.
+    """
+
+    def __init__(self, project=False):
+        self.project = project
+
+    def _reset(self, setup, rng):
+        import control as ct
+
+        model, ctrl, Ts = setup.model, setup.controller, setup.Ts
+        xd = np.asarray(setup.x_design, float)
+        sysc, s_eq, u_eq = model.linearize(xd)
+        zeros = np.asarray(ct.zeros(sysc))
+        rhp = zeros[(np.abs(zeros.imag) < 1e-9) & (zeros.real > 0)].real
+        if rhp.size:
+            self.zero_ = float(rhp.max())
+            self.zero_direction_, _ = input_zero_direction(sysc.A, sysc.B, sysc.C, sysc.D, self.zero_)
+        else:
+            self.zero_ = float("nan")
+            self.zero_direction_ = np.full(2, np.nan)
+        sysd = ct.c2d(sysc, Ts, method="zoh")
+        A, B, C = np.asarray(sysd.A), np.asarray(sysd.B), np.asarray(sysd.C)
+        eps = 1e-5 * xd
+        J = np.column_stack([(ctrl.u_ff(xd + e) - ctrl.u_ff(xd - e)) / (2 * e[j])
+                             for j, e in enumerate(np.diag(eps))])
+        Kp, Ki = np.diag(ctrl._kp), np.diag(ctrl._ki)
+        Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(2)]])
+        Bf = np.vstack([B @ (J + Kp), Ts * np.eye(2)])
+        Cf = np.hstack([-Kp @ C, Ki])
+        Df = J + Kp
+        #: the filter dy -> du_hat as a python-control system
+        self.filter_ = ct.ss(Af, Bf, Cf, Df, Ts)
+        self._mats = (Af, Bf, Cf, Df)
+        self.s_eq_, self.u_eq_, self.x_eq_ = s_eq, ctrl.u_ff(xd), xd
+        self.dc_ = np.linalg.solve(np.eye(4) - A, B @ J)  # ds_m at rest per unit dy
+        self.w_ = None
+        if self.project:
+            self.n_residuals_ = 1
+
+    def _update(self, u_p, y):
+        Af, Bf, Cf, Df = self._mats
+        dy = y - self.x_eq_
+        if self.w_ is None:  # at rest at the first measurement
+            self.w_ = np.concatenate([dy @ self.dc_.T, np.zeros_like(dy)], axis=1)
+        du = self.w_ @ Cf.T + dy @ Df.T
+        self.w_ = self.w_ @ Af.T + dy @ Bf.T
+        r = u_p - (self.u_eq_ + du)
+        if self.project:
+            return r @ self.zero_direction_[:, None]
+        return r
+
+    def describe(self):
+        return {"zero": self.zero_, "zero_dir_1": float(self.zero_direction_[0]),
+                "zero_dir_2": float(self.zero_direction_[1])}

@@ -1,0 +1,96 @@
+"""Linearised Luenberger observer residual (a baseline).
+
+References
+----------
+.. [1] F. Pasqualetti, F. Dörfler, F. Bullo, "Attack detection and
+   identification in cyber-physical systems", IEEE TAC 58(11), 2013
+   (observer-based detection filters).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rzda_compare.detector import Detector
+
+__all__ = ["Luenberger"]
+
+
+class Luenberger(Detector):
+    """Output residual ``y - y_hat`` of a linear observer of the nominal plant.
+
+    The nominal model is linearised at the design operating point
+    (``control.linearize``) and discretised at ``Ts`` with a zero-order hold
+    (``control.c2d``).  In deviation variables around the design point
+    ``(s*, u*)`` the observer is the one-step predictor
+
+        ``s_hat[k+1] = A s_hat[k] + B (u_p[k] - u*) + L (y[k] - x* - C s_hat[k])``
+
+    driven by the measured plant input ``u_p``; the residual is the
+    innovation ``y[k] - x* - C s_hat[k]`` [cm].
+
+    Parameters
+    ----------
+    gain : {"dlqe", "place"}
+        Observer gain: the stationary Kalman gain (``control.dlqe``) for
+        process noise ``q_std`` and measurement noise ``r_std``, or pole
+        placement (``control.place`` on the dual system) at ``poles``.
+    q_std : float
+        Process-noise standard deviation per sample on every state [cm] (``dlqe``).
+    r_std : float
+        Measurement-noise standard deviation [cm] (``dlqe``).
+    poles : sequence of 4 floats, optional
+        Discrete-time observer poles (``place``); default ``exp(-Ts / 20 s)``
+        spread over ``0.98 .. 0.95``.
+
+    Notes
+    -----
+    An observer driven by the *actual* plant input checks that ``(u_p, y)``
+    is consistent with the plant model.  An actuator attack passes through
+    the real plant, so it keeps that consistency: for an exact linear model
+    the innovation does not depend on the input at all.  What this residual
+    sees of an attack is only model mismatch and the nonlinearity the
+    attack drives the plant into.
+    """
+
+    def __init__(self, gain="dlqe", q_std=0.01, r_std=0.1, poles=None):
+        self.gain = gain
+        self.q_std = q_std
+        self.r_std = r_std
+        self.poles = poles
+
+    def _reset(self, setup, rng):
+        import control as ct
+
+        if self.gain not in ("dlqe", "place"):
+            raise ValueError(f"Luenberger.gain must be 'dlqe' or 'place' (got {self.gain!r})")
+        sysd, s_eq, u_eq = setup.model.linearize(setup.x_design, Ts=setup.Ts)
+        A, B, C = np.asarray(sysd.A), np.asarray(sysd.B), np.asarray(sysd.C)
+        if self.gain == "dlqe":
+            if not (self.q_std > 0 and self.r_std > 0):
+                raise ValueError(f"Luenberger.q_std and r_std must be > 0 (got {self.q_std!r}, {self.r_std!r})")
+            L, _, _ = ct.dlqe(A, np.eye(4), C, self.q_std ** 2 * np.eye(4), self.r_std ** 2 * np.eye(2))
+        else:
+            poles = self.poles
+            if poles is None:
+                poles = np.exp(-setup.Ts / np.array([20.0, 25.0, 30.0, 35.0]))
+            poles = np.asarray(poles, float)
+            if poles.shape != (4,) or np.any(np.abs(poles) >= 1):
+                raise ValueError(f"Luenberger.poles must be 4 values inside the unit circle (got {self.poles!r})")
+            L = np.asarray(ct.place(A.T, C.T, poles)).T
+        self.A_, self.B_, self.C_, self.L_ = A, B, C, np.asarray(L)
+        self.s_eq_, self.u_eq_ = s_eq, u_eq
+        self.observer_poles_ = np.linalg.eigvals(A - self.L_ @ C)
+        self.s_hat_ = None
+
+    def _update(self, u_p, y):
+        if self.s_hat_ is None:
+            # start at the equilibrium of the first measurement, in deviation variables
+            s0 = self.setup_.model.equilibrium(np.maximum(y, 1e-6))
+            self.s_hat_ = s0 - self.s_eq_
+        innov = y - self.s_eq_[2:] - self.s_hat_ @ self.C_.T
+        self.s_hat_ = self.s_hat_ @ self.A_.T + (u_p - self.u_eq_) @ self.B_.T + innov @ self.L_.T
+        return innov
+
+    def describe(self):
+        return {"observer_pole_max": float(np.max(np.abs(self.observer_poles_)))}

@@ -1,0 +1,162 @@
+"""Unscented Kalman filter innovation residual on the nominal nonlinear model (a baseline).
+
+References
+----------
+.. [1] E.A. Wan, R. van der Merwe, "The unscented Kalman filter for
+   nonlinear estimation", IEEE AS-SPCC 2000 (scaled sigma points).
+.. [2] R. Labbe, filterpy, ``filterpy.kalman.UnscentedKalmanFilter``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.detector import Detector
+
+__all__ = ["UKF"]
+
+
+def _hx(s):
+    return s[2:]
+
+
+class UKF(Detector):
+    """Innovation of an unscented Kalman filter of the nominal plant, with ``u_p`` as known input.
+
+    State ``(z1, z2, x1, x2)``; process model: the nominal plant integrated
+    over one sample with RK4 and ``u_p`` held; measurement ``(h1, h2)``.
+    Sigma points and weights are filterpy's ``MerweScaledSigmaPoints``.
+    At each sample the filter is updated with ``y[k]`` (the innovation
+    ``y[k] - y_hat[k|k-1]`` is the residual) and then predicts ``k+1``
+    with ``u_p[k]``.  The first sample initialises the state at the
+    equilibrium of ``y[0]`` (residual 0).
+
+    Parameters
+    ----------
+    normalize : bool
+        Return the innovation whitened by its covariance, ``chol(S)^-1 nu``
+        (dimensionless), instead of ``nu`` [cm].
+    q_std : float
+        Process-noise standard deviation per sample on every state [cm].
+    r_std : float
+        Assumed measurement-noise standard deviation [cm].
+    p0_std : float
+        Initial state standard deviation [cm].
+    alpha, beta, kappa : float
+        Merwe scaled sigma-point parameters.
+    backend : {"batched", "filterpy"}
+        ``"filterpy"`` runs one ``filterpy.kalman.UnscentedKalmanFilter``
+        per run (about 1 ms per sample and run on this machine);
+        ``"batched"`` runs the same equations vectorised over the batch.
+        The two agree to round-off (tested).
+
+    Notes
+    -----
+    Like any filter driven by the actual plant input, the innovation checks
+    consistency of ``(u_p, y)`` with the model; an actuator attack does
+    not break it.  The UKF also estimates the upper-tank states, so it
+    follows the attack's zero-dynamics drift instead of flagging it.
+    """
+
+    def __init__(self, normalize=True, q_std=0.01, r_std=0.1, p0_std=1.0, alpha=0.1, beta=2.0, kappa=0.0,
+                 backend="batched"):
+        self.normalize = normalize
+        self.q_std = q_std
+        self.r_std = r_std
+        self.p0_std = p0_std
+        self.alpha = alpha
+        self.beta = beta
+        self.kappa = kappa
+        self.backend = backend
+
+    def _reset(self, setup, rng):
+        from filterpy.kalman import MerweScaledSigmaPoints
+
+        if self.backend not in ("batched", "filterpy"):
+            raise ValueError(f"UKF.backend must be 'batched' or 'filterpy' (got {self.backend!r})")
+        for name in ("q_std", "r_std", "p0_std", "alpha"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"UKF.{name} must be > 0 (got {getattr(self, name)!r})")
+        self.points_ = MerweScaledSigmaPoints(4, alpha=self.alpha, beta=self.beta, kappa=self.kappa)
+        self.Q_ = self.q_std ** 2 * np.eye(4)
+        self.R_ = self.r_std ** 2 * np.eye(2)
+        self.x_ = None
+        self.filters_ = None
+
+    # --- the process model --------------------------------------------------
+    def _fx(self, s, u):
+        m, st = self.setup_.model, self.setup_
+        return rk4_autonomous(lambda v: m.rhs(v, u), s, st.Ts / st.n_sub, st.n_sub)
+
+    def _init_state(self, y):
+        return self.setup_.model.equilibrium(np.maximum(y, 1e-6))
+
+    def _update(self, u_p, y):
+        if self.backend == "filterpy":
+            return self._update_filterpy(u_p, y)
+        B = y.shape[0]
+        Wm, Wc = self.points_.Wm, self.points_.Wc
+        if self.x_ is None:
+            self.x_ = self._init_state(y)
+            self.P_ = np.tile(self.p0_std ** 2 * np.eye(4), (B, 1, 1))
+            nu_out = np.zeros((B, 2))
+        else:
+            sf = self.sigmas_f_                               # (B, 9, 4)
+            sh = sf[..., 2:]                                  # h(x) = (x1, x2)
+            zp = np.einsum("j,bjk->bk", Wm, sh)
+            dz = sh - zp[:, None, :]
+            S = np.einsum("j,bjk,bjl->bkl", Wc, dz, dz) + self.R_
+            dx = sf - self.x_[:, None, :]
+            Pxz = np.einsum("j,bjk,bjl->bkl", Wc, dx, dz)
+            K = np.linalg.solve(S, np.swapaxes(Pxz, 1, 2)).swapaxes(1, 2)  # Pxz S^-1
+            nu = y - zp
+            self.x_ = self.x_ + np.einsum("bkl,bl->bk", K, nu)
+            self.P_ = self.P_ - K @ S @ np.swapaxes(K, 1, 2)
+            nu_out = self._whiten(nu, S) if self.normalize else nu
+        # predict k+1 with u_p[k]; like filterpy, redraw the sigma points from the prior
+        sf = self._fx(self._sigma_points(self.x_, self.P_), u_p[:, None, :])
+        self.x_ = np.einsum("j,bjk->bk", Wm, sf)
+        d = sf - self.x_[:, None, :]
+        self.P_ = np.einsum("j,bjk,bjl->bkl", Wc, d, d) + self.Q_
+        self.sigmas_f_ = self._sigma_points(self.x_, self.P_)
+        return nu_out
+
+    def _sigma_points(self, x, P):
+        """Merwe scaled sigma points ``(B, 9, 4)``, ordered as filterpy's."""
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        L = np.linalg.cholesky(self.alpha ** 2 * (4 + self.kappa) * P)  # columns of L = rows of filterpy's U
+        Lt = np.swapaxes(L, 1, 2)
+        return np.concatenate([x[:, None, :], x[:, None, :] + Lt, x[:, None, :] - Lt], axis=1)
+
+    @staticmethod
+    def _whiten(nu, S):
+        Ls = np.linalg.cholesky(S)
+        return np.linalg.solve(Ls, nu[..., None])[..., 0]
+
+    def _update_filterpy(self, u_p, y):
+        from filterpy.kalman import UnscentedKalmanFilter
+
+        B = y.shape[0]
+        out = np.zeros((B, 2))
+        if self.filters_ is None:
+            x0 = self._init_state(y)
+            self.filters_ = []
+            for b in range(B):
+                f = UnscentedKalmanFilter(4, 2, self.setup_.Ts, hx=_hx, fx=self._fx_one,
+                                          points=self.points_)
+                f.x = x0[b].copy()
+                f.P = self.p0_std ** 2 * np.eye(4)
+                f.Q = self.Q_.copy()
+                f.R = self.R_.copy()
+                self.filters_.append(f)
+        else:
+            for b, f in enumerate(self.filters_):
+                f.update(y[b])
+                out[b] = self._whiten(f.y, f.S) if self.normalize else f.y
+        for b, f in enumerate(self.filters_):
+            f.predict(u=u_p[b])
+        return out
+
+    def _fx_one(self, s, dt, u):
+        return self._fx(s, u)
