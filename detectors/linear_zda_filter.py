@@ -87,8 +87,6 @@ class LinearZDAFilter(Detector):
         Bf = np.vstack([B @ (J + Kp), Ts * np.eye(2)])
         Cf = np.hstack([-Kp @ C, Ki])
         Df = J + Kp
-        #: the filter dy -> du_hat as a python-control system
-        self.filter_ = ct.ss(Af, Bf, Cf, Df, Ts)
         self._mats = (Af, Bf, Cf, Df)
         self.s_eq_, self.u_eq_, self.x_eq_ = s_eq, ctrl.u_ff(xd), xd
         self.dc_ = np.linalg.solve(np.eye(4) - A, B @ J)  # ds_m at rest per unit dy
@@ -107,6 +105,13 @@ class LinearZDAFilter(Detector):
         if self.project:
             return r @ self.zero_direction_[:, None]
         return r
+
+    def filter_system(self):
+        """The filter ``dy -> du_hat`` as a python-control discrete ``StateSpace`` (after ``reset``)."""
+        import control as ct
+
+        self._check_reset("filter_system")
+        return ct.ss(*self._mats, self.setup_.Ts)
 
     def describe(self):
         return {"zero": self.zero_, "zero_dir_1": float(self.zero_direction_[0]),

@@ -51,7 +51,11 @@ def _load_and_check(path):
         try:
             make_detector(d["name"], **d["params"])
         except (ValueError, TypeError) as exc:
-            raise SpecError(f"detectors[{i}]", str(exc).removeprefix("detector.params: ")) from None
+            msg = str(exc)
+            for field in ("name", "params"):
+                if msg.startswith(f"detector.{field}: "):
+                    raise SpecError(f"detectors[{i}].{field}", msg.removeprefix(f"detector.{field}: ")) from None
+            raise SpecError(f"detectors[{i}]", msg) from None
     return spec
 
 

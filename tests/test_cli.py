@@ -46,3 +46,36 @@ def test_run_prints_indices_and_writes_table(tmp_path, capsys):
 def test_list_shows_registered_detectors(capsys):
     assert main(["list"]) == 0
     assert "nominal_residual" in capsys.readouterr().out
+
+
+def test_run_detector_study_prints_the_comparison(tmp_path, capsys):
+    spec = tmp_path / "det.toml"
+    spec.write_text("""name = "tiny"
+[reference]
+level = 10.0
+[noise]
+noise_std = 0.1
+[[detectors]]
+name = "nominal_residual"
+[[detectors]]
+name = "controller_replica"
+[calibration]
+n_runs = 20
+target_far = 0.05
+[sim]
+n_runs = 4
+horizon = 1000.0
+""")
+    assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert "controller_replica" in text and "(oracle)" in text and "AUC" in text
+    for name in ("summary.csv", "runs.csv", "roc.csv", "spec.json", "residuals_example.npz"):
+        assert (tmp_path / "o" / name).exists()
+
+
+def test_unknown_detector_in_a_comparison_exits_2(tmp_path, capsys):
+    spec = tmp_path / "det.toml"
+    spec.write_text('name = "tiny"\n[[detectors]]\nname = "nope"\n')
+    assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert "detectors[0].name: unknown detector 'nope'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

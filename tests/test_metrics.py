@@ -58,3 +58,111 @@ def test_emptied_time_reports_tank():
 def test_bad_alarm_rule():
     with pytest.raises(ValueError, match=r"alarm.window must satisfy 0 <= t0 < t1 \(got \[700, 400\]\)"):
         rc.AlarmRule(window=(700, 400))
+
+
+# --- the shared evaluation rule -----------------------------------------------------------------------
+
+from rzda_compare.metrics import (  # noqa: E402
+    Evaluation,
+    alarm_in_window,
+    auc,
+    calibrate_threshold,
+    first_event,
+    monitored_max,
+    roc_curve,
+)
+
+T = np.arange(0, 100.0, 1.0)  # 1 s samples
+
+
+def _ev(**kw):
+    return Evaluation(commissioning=(10.0, 40.0), **kw)
+
+
+def test_standardize_removes_each_runs_commissioning_mean_and_scales():
+    rng = np.random.default_rng(0)
+    r = rng.normal(size=(4, T.size, 2)) * [2.0, 0.5] + [[[3.0, -1.0]], [[0.0, 5.0]], [[1.0, 1.0]], [[2.0, 2.0]]]
+    ev = _ev()
+    scale = ev.scale(T, r)
+    np.testing.assert_allclose(scale, [2.0, 0.5], rtol=0.2)
+    z = ev.standardize(T, r, scale)
+    sel = (T >= 10) & (T < 40)
+    np.testing.assert_allclose(z[:, sel].mean(axis=1), 0, atol=1e-12)
+
+
+def test_norm_and_rms_statistics():
+    z = np.zeros((1, T.size, 2))
+    z[0, 50:, 0] = 2.0  # a step of 2 in one channel -> norm sqrt(2)
+    s = _ev(statistic="norm").statistic_of(T, z)
+    np.testing.assert_allclose(s[0, 50:], np.sqrt(2.0))
+    assert np.all(s[0, :50] == 0)
+    rms = _ev(statistic="rms", window=5.0).statistic_of(T, z)
+    np.testing.assert_allclose(rms[0, 50:55], np.sqrt(2.0 * np.arange(1, 6) / 5.0))  # the window fills up
+    np.testing.assert_allclose(rms[0, 55:], np.sqrt(2.0))
+
+
+def test_cusum_accumulates_and_rearms_after_each_alarm():
+    z = np.zeros((1, T.size, 1))
+    z[0, 50:, 0] = 3.0  # norm 3, drift 1 -> +2 per sample
+    ev = _ev(statistic="cusum", drift=1.0)
+    g = ev.statistic_of(T, z)
+    np.testing.assert_allclose(g[0, 50:53], [2.0, 4.0, 6.0])
+    al = ev.alarms(T, z, [5.0])[0, :, 0]
+    # alarms every third sample: 2, 4, 6 > 5 -> alarm, reset, 2, 4, 6 ...
+    assert list(np.flatnonzero(al)[:3]) == [52, 55, 58]
+    assert first_event(T, al[None], 0.0)[0] == 52
+
+
+def test_commissioning_is_not_monitored():
+    z = np.zeros((1, T.size, 1))
+    z[0, 20, 0] = 100.0
+    for stat in ("norm", "rms", "cusum"):
+        assert monitored_max(T, _ev(statistic=stat).statistic_of(T, z), 40.0)[0] == 0.0
+
+
+def test_calibrated_threshold_allows_the_target_fraction_of_runs():
+    m = np.arange(1.0, 201.0)  # 200 runs
+    h = calibrate_threshold(m, 0.01)
+    assert h == 198.0 and np.sum(m > h) == 2
+    with pytest.raises(ValueError, match="50 attack-free runs cannot resolve a false-alarm probability of 0.01; "
+                                         "need at least 100"):
+        calibrate_threshold(m[:50], 0.01)
+    with pytest.raises(ValueError, match=r"target_far must lie in \(0, 1\)"):
+        calibrate_threshold(m, 1.5)
+
+
+@pytest.mark.parametrize("stat", ["norm", "rms", "cusum"])
+def test_roc_of_a_blind_and_of_a_perfect_detector(stat):
+    rng = np.random.default_rng(1)
+    null = rng.normal(size=(50, T.size, 2))
+    ev = _ev(statistic=stat)
+    _, pfa, pd = roc_curve(T, ev, null, null.copy(), 50.0, 90.0)
+    assert auc(pfa, pd) == pytest.approx(0.5)
+    att = null.copy()
+    att[:, 50:90] += 20.0
+    h, pfa, pd = roc_curve(T, ev, null, att, 50.0, 90.0)
+    assert auc(pfa, pd) == pytest.approx(1.0)
+    assert pfa[0] == pd[0] == 0 and pfa[-1] == pd[-1] == 1
+    assert np.all(np.diff(pfa) >= 0) and np.all(np.diff(pd) >= 0)
+
+
+def test_alarm_in_window_matches_the_alarm_events():
+    rng = np.random.default_rng(2)
+    z = rng.normal(size=(20, T.size, 2))
+    for stat in ("norm", "rms", "cusum"):
+        ev = _ev(statistic=stat)
+        h = [1.0, 2.0, 4.0]
+        direct = alarm_in_window(T, ev, z, h, 60.0, 80.0)
+        events = ev.alarms(T, z, h)
+        sel = (T >= 60) & (T < 80)
+        np.testing.assert_array_equal(direct, events[:, sel, :].any(axis=1))
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"statistic": "max"}, "evaluation.statistic must be one of"),
+    ({"window": 0.0}, "evaluation.window must be > 0 s"),
+    ({"commissioning": (50.0, 10.0)}, "evaluation.commissioning must satisfy 0 <= t0 < t1"),
+])
+def test_evaluation_rejects_bad_parameters(kw, message):
+    with pytest.raises(ValueError, match=message):
+        Evaluation(**kw)

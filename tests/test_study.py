@@ -66,3 +66,79 @@ def test_scenario_c_bias_aware_recovery_holds():
     row = _row(res, "recovery_bias_aware")
     assert np.isnan(row.emptied_time)
     assert row.gamma < 0.3
+
+
+# --- detectors compared on the same traces ---------------------------------------------------------------
+
+from rzda_compare.study import run_detector_study, score_detectors, simulate_detector_traces  # noqa: E402
+
+SMALL = {
+    "name": "small_detectors", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
+    "attack": {"onset": 700.0, "end": 1000.0},
+    "detectors": [{"name": "nominal_residual"}, {"name": "ukf"}, {"name": "controller_replica"},
+                  {"name": "luenberger", "label": "broken", "params": {"gain": "bogus"}}],
+    "calibration": {"n_runs": 20, "target_far": 0.05},
+    "sim": {"n_runs": 6, "horizon": 1000.0},
+}
+
+
+@pytest.fixture(scope="module")
+def small_study():
+    spec = rc.validate_spec(SMALL)
+    traces = simulate_detector_traces(spec)
+    return spec, traces, score_detectors(spec, traces)
+
+
+def test_detector_study_scores_every_detector_on_the_same_traces(small_study):
+    spec, traces, res = small_study
+    s = res.summary.set_index("detector")
+    assert list(s.index) == ["nominal_residual", "ukf", "controller_replica", "broken"]
+    ok = s[s.status == "ok"]
+    assert (ok.far_calibration <= 0.05).all()
+    assert s.loc["controller_replica", "information"] == "u_p, y, r (oracle)"
+    assert s.loc["nominal_residual", "information"] == "u_p, y"
+    # the oracle sees the attack at once; the paper's detector within the attack window
+    assert s.loc["controller_replica", "delay_median"] == 0.0
+    assert s.loc["nominal_residual", "missed_rate"] == 0.0
+    assert 0.0 <= s.loc["ukf", "auc"] <= 1.0
+    # common random numbers: attacked and attack-free runs share the noise before the onset
+    k = int(700 / 0.25)
+    np.testing.assert_array_equal(traces["normal"].y[:, :k], traces["attacked"].y[:, :k])
+    assert not set(traces["calibration"].run_ids) & set(traces["normal"].run_ids)
+    runs = res.runs
+    assert len(runs) == 3 * 2 * 6 and set(runs.kind) == {"normal", "attacked"}
+
+
+def test_a_failing_detector_is_a_row_not_a_crash(small_study):
+    _, _, res = small_study
+    row = res.summary.set_index("detector").loc["broken"]
+    assert row.status == "failed"
+    assert row.error == "ValueError: Luenberger.gain must be 'dlqe' or 'place' (got 'bogus')"
+
+
+def test_scoring_is_a_pure_function_of_the_traces(small_study):
+    spec, traces, res = small_study
+    again = score_detectors(spec, traces)
+    pd_cols = ["threshold", "far", "missed_rate", "auc"]
+    np.testing.assert_array_equal(again.summary[pd_cols].to_numpy(float), res.summary[pd_cols].to_numpy(float))
+
+
+@pytest.mark.parametrize("edit, message", [
+    ({"detectors": [{"label": "x"}]}, "detectors[0].name: is required"),
+    ({"detectors": [{"name": "ukf"}, {"name": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
+    ({"detectors": [{"name": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
+    ({"calibration": {"n_runs": 20, "target_far": 0.01}}, "calibration.n_runs: 20 attack-free runs cannot resolve"),
+    ({"evaluation": {"commissioning": [400.0, 800.0]}}, "evaluation.commissioning: must end by attack.onset"),
+    ({"design": {"point": [10.0]}}, "design.point: must have 2 entries"),
+])
+def test_detector_spec_errors_name_the_field(edit, message):
+    with pytest.raises(rc.SpecError) as exc:
+        rc.validate_spec({**SMALL, **edit})
+    assert str(exc.value).startswith(message)
+
+
+def test_shipped_detector_study_spec_is_valid():
+    spec = rc.load_spec(STUDIES / "detectors_at_design_point.toml")
+    assert spec["calibration"]["n_runs"] * spec["calibration"]["target_far"] >= 3  # the 1 % quantile is resolved
+    assert {d["name"] for d in spec["detectors"]} == set(rc.available_detectors())
+    assert run_detector_study  # the runner the CLI calls

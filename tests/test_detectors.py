@@ -1,0 +1,135 @@
+"""Every registered detector passes the contract suite; each baseline is checked against its reference."""
+
+import numpy as np
+import pytest
+
+import rzda_compare as rc
+from detectors.controller_replica import ControllerReplica
+from detectors.linear_zda_filter import LinearZDAFilter
+from detectors.luenberger import Luenberger
+from detectors.nominal_residual import NominalResidual
+from detectors.ukf import UKF
+from rzda_compare.registry import available_detectors, make_detector
+from rzda_compare.testing import contract_setup, parametrize_with_checks
+
+REGISTERED = [make_detector(name) for name in available_detectors()]
+VARIANTS = [Luenberger(gain="place"), LinearZDAFilter(project=True), UKF(normalize=False)]
+
+
+def test_every_builtin_detector_is_registered():
+    assert set(available_detectors()) >= {"nominal_residual", "luenberger", "ukf", "linear_zda_filter",
+                                          "controller_replica"}
+
+
+@parametrize_with_checks(REGISTERED + VARIANTS)
+def test_contract(detector, check):
+    check(detector)
+
+
+@pytest.mark.slow
+@parametrize_with_checks([UKF(backend="filterpy")])
+def test_contract_filterpy_backend(detector, check):
+    check(detector)
+
+
+@pytest.fixture(scope="module")
+def attacked():
+    """Scenario A loop (mismatched plant), noise 0.05 cm, 2 runs, to 900 s."""
+    nominal = rc.four_tank(rc.NOMINAL)
+    ctrl = rc.paper_pi(nominal)
+    ref = rc.Constant(10.0)
+    tr = rc.simulate(rc.four_tank(rc.TRUE), ctrl, ref, horizon=900.0, attack=rc.RobustZDA(model=nominal),
+                     noise=rc.MeasurementNoise(std=0.05), n_runs=2)
+    setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), n_runs=2, reference=ref)
+    return tr, setup
+
+
+def test_linearization_matches_finite_differences_of_the_plant():
+    m = rc.four_tank(rc.NOMINAL)
+    sys, s_eq, u_eq = m.linearize([10.0, 10.0])
+    eps = 1e-6
+    J = np.column_stack([(m.rhs(s_eq + e, u_eq) - m.rhs(s_eq - e, u_eq)) / (2 * eps) for e in eps * np.eye(4)])
+    np.testing.assert_allclose(sys.A, J, rtol=1e-5, atol=1e-9)  # python-control uses forward differences
+    np.testing.assert_allclose(np.diag(sys.B[2:]), m.g_diag)
+    np.testing.assert_allclose(m.rhs(s_eq, u_eq), 0, atol=1e-12)
+
+
+def test_luenberger_gain_is_the_stationary_kalman_gain():
+    import control as ct
+
+    d = Luenberger(q_std=0.02, r_std=0.2).reset(contract_setup(1))
+    L, _, _ = ct.dlqe(d.A_, np.eye(4), d.C_, 0.02 ** 2 * np.eye(4), 0.2 ** 2 * np.eye(2))
+    np.testing.assert_allclose(d.L_, L)
+    assert np.all(np.abs(d.observer_poles_) < 1)
+    p = Luenberger(gain="place", poles=[0.9, 0.91, 0.92, 0.93]).reset(contract_setup(1))
+    np.testing.assert_allclose(np.sort(p.observer_poles_.real), [0.9, 0.91, 0.92, 0.93], atol=1e-8)
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"gain": "kalman"}, "Luenberger.gain must be 'dlqe' or 'place'"),
+    ({"gain": "place", "poles": [1.1, 0.5, 0.5, 0.5]}, "Luenberger.poles must be 4 values inside the unit circle"),
+])
+def test_luenberger_bad_hyperparameters(bad, message):
+    with pytest.raises(ValueError, match=message):
+        Luenberger(**bad).reset(contract_setup(1))
+
+
+def test_ukf_batched_equals_filterpy(attacked):
+    tr, setup = attacked
+    sl = slice(2000, 2400)  # around the attack onset (700 s = sample 2800 is outside; mid-run is enough)
+    u, y = tr.u_p[:, :2400], tr.y[:, :2400]
+    a = UKF().reset(setup).run(u, y)
+    b = UKF(backend="filterpy").reset(setup).run(u, y)
+    np.testing.assert_allclose(a[:, sl], b[:, sl], atol=1e-8)
+    assert np.abs(a[:, sl]).max() > 0.5  # whitened innovations of unit size, not zeros
+
+
+def test_ukf_bad_backend():
+    with pytest.raises(ValueError, match="UKF.backend must be 'batched' or 'filterpy'"):
+        UKF(backend="cuda").reset(contract_setup(1))
+
+
+def test_linear_zda_filter_equals_its_python_control_system(attacked):
+    import control as ct
+
+    tr, setup = attacked
+    d = LinearZDAFilter().reset(setup.replace(n_runs=1))
+    r = d.run(tr.u_p[:1], tr.y[:1])[0]
+    sysd = d.filter_system()
+    dy = tr.y[0] - np.asarray(setup.x_design)
+    w0 = np.concatenate([d.dc_ @ dy[0], np.zeros(2)])
+    resp = ct.forced_response(sysd, T=tr.t, U=dy.T, X0=w0)
+    np.testing.assert_allclose(r, tr.u_p[0] - (d.u_eq_ + resp.outputs.T), atol=1e-9)
+
+
+def test_linear_zda_filter_zero_and_direction(attacked):
+    tr, setup = attacked
+    d = LinearZDAFilter().reset(setup)
+    m = setup.model
+    z_eq, _ = m.steady_state(np.array([10.0, 10.0]))
+    eig = np.linalg.eigvals(m.zero_dynamics_jacobian(z_eq, np.array([10.0, 10.0])))
+    assert d.zero_ == pytest.approx(eig.real.max(), rel=1e-6)  # the RHP zero is the unstable zero-dynamics pole
+    a = tr.alpha[0, int(800 / 0.25)]
+    cos = abs(a @ d.zero_direction_) / np.linalg.norm(a)
+    assert cos > 0.99  # the robust ZDA pushes along the linear input zero direction
+
+
+def test_linear_zda_filter_agrees_with_the_nonlinear_detector_near_the_design_point(attacked):
+    tr, setup = attacked
+    k = int(750 / 0.25)
+    a = LinearZDAFilter().reset(setup).run(tr.u_p[:, :k], tr.y[:, :k])
+    b = NominalResidual().reset(setup).run(tr.u_p[:, :k], tr.y[:, :k])
+    assert np.abs(a - b).max() < 0.02  # volts, against a residual bias of about 2.8 V
+
+
+def test_controller_replica_recovers_the_attack_exactly(attacked):
+    tr, setup = attacked
+    r = ControllerReplica().reset(setup).run(tr.u_p, tr.y)
+    inside = (tr.u_c + tr.alpha > 0) & (tr.u_c + tr.alpha < 10)  # away from saturation
+    np.testing.assert_allclose(r[inside], tr.alpha[inside], atol=1e-9)
+    assert ControllerReplica.oracle and not NominalResidual.oracle
+
+
+def test_oracle_needs_the_reference():
+    with pytest.raises(ValueError, match="ControllerReplica is an oracle detector: it needs DetectorSetup.reference"):
+        ControllerReplica().reset(contract_setup(1).replace(reference=None))

@@ -1,0 +1,143 @@
+"""The contract suite itself: each check catches the fault it is for, with a pinned message."""
+
+import numpy as np
+import pytest
+
+from rzda_compare.detector import Detector
+from rzda_compare.testing import CHECKS, check_detector, parametrize_with_checks
+
+
+class Good(Detector):
+    """A minimal correct detector: the measured output minus the design point."""
+
+    def __init__(self, gain=1.0):
+        self.gain = gain
+
+    def _reset(self, setup, rng):
+        self.x_ = np.asarray(setup.x_design)
+
+    def _update(self, u_p, y):
+        return self.gain * (y - self.x_) * 0.01
+
+
+class SetsStateInInit(Good):
+    def __init__(self, gain=1.0):
+        self.gain = gain
+        self.cache_ = {}
+
+
+class ChangesParam(Good):
+    def __init__(self, gain=1.0):
+        self.gain = float(gain) * 2
+
+
+class NoResetCheck(Good):
+    def update(self, u_p, y):
+        return np.zeros((np.shape(y)[0], 2))
+
+
+class WrongShape(Good):
+    def _update(self, u_p, y):
+        return np.zeros((y.shape[0], 3))
+
+
+class Unseeded(Good):
+    def _update(self, u_p, y):
+        return np.random.default_rng().standard_normal(y.shape) * 0.01
+
+
+class KeepsState(Good):
+    def _reset(self, setup, rng):
+        self.x_ = np.asarray(setup.x_design)
+        if not hasattr(self, "acc_"):
+            self.acc_ = np.zeros((setup.n_runs, 2))
+
+    def _update(self, u_p, y):
+        self.acc_ = self.acc_ + 1e-4
+        return self.acc_
+
+
+class MutatesInput(Good):
+    def _update(self, u_p, y):
+        y -= 0.0 * y + 1e-3  # in place
+        return super()._update(u_p, y)
+
+
+class Unpicklable(Good):
+    def _reset(self, setup, rng):
+        super()._reset(setup, rng)
+        self.f_ = lambda v: v
+
+
+class MixesRuns(Good):
+    def _update(self, u_p, y):
+        return 0.01 * (y - y.mean(axis=0))
+
+
+class FastRunDisagrees(Good):
+    def _run(self, u_p, y):
+        return super()._run(u_p, y) + 1e-3
+
+
+class Loud(Good):
+    def _update(self, u_p, y):
+        return y
+
+
+class SilentNaN(Good):
+    def update(self, u_p, y):
+        self._check_reset("update")
+        return self._update(np.asarray(u_p), np.asarray(y))
+
+
+def _failures(det):
+    return {r["check"]: r["message"] for r in check_detector(det) if not r["passed"]}
+
+
+def test_a_correct_detector_passes_every_check():
+    rows = check_detector(Good())
+    assert [r["check"] for r in rows] == [c.__name__ for c in CHECKS]
+    assert all(r["passed"] for r in rows), rows
+
+
+@pytest.mark.parametrize("det, check, message", [
+    (SetsStateInInit(), "check_init_stores_params",
+     "SetsStateInInit: __init__ sets run state ['cache_'] (run state belongs in reset)"),
+    (ChangesParam(), "check_init_stores_params",
+     "ChangesParam: __init__ changed parameter 'gain': given 2.0, stored 4.0"),
+    (NoResetCheck(), "check_update_before_reset",
+     "NoResetCheck: update() before reset() did not raise NotResetError"),
+    (WrongShape(), "check_output_shape",
+     "WrongShape: update() returned shape (3, 3), expected (3, 2) (n_residuals_ = 2)"),
+    (KeepsState(), "check_reset_clears_state",
+     "KeepsState: after reset() the outputs differ from a fresh instance (max 0.0601; state survived reset)"),
+    (MutatesInput(), "check_inputs_not_mutated", "MutatesInput: update() or run() modified its inputs"),
+    (Unpicklable(), "check_pickle",
+     "Unpicklable: cannot be pickled (AttributeError: Can't pickle local object "
+     "'Unpicklable._reset.<locals>.<lambda>')"),
+    (MixesRuns(), "check_batch_equals_single",
+     "MixesRuns: run 0 in a batch of 3 differs from the same run alone (max 0.0015)"),
+    (FastRunDisagrees(), "check_run_matches_update",
+     "FastRunDisagrees: run() differs from repeated update() (max 0.001)"),
+    (Loud(), "check_quiet_on_nominal_plant",
+     "Loud: max |residual| = 10 on the attack-free exact nominal plant (bound 0.5)"),
+    (SilentNaN(), "check_bad_input", "SilentNaN: update() with a wrong batch size did not raise ValueError"),
+])
+def test_each_check_catches_its_fault(det, check, message):
+    fails = _failures(det)
+    assert fails.get(check) == message, fails
+
+
+def test_unseeded_randomness_is_caught():
+    fails = _failures(Unseeded())
+    assert fails["check_seed_determinism"].startswith("Unseeded: two runs with seed 7 differ (max ")
+
+
+def test_check_detector_needs_an_instance():
+    with pytest.raises(TypeError, match="needs a Detector instance"):
+        check_detector(Good)
+
+
+@parametrize_with_checks([Good(), Good(gain=2.0)])
+def test_parametrize_with_checks_runs_every_check(detector, check):
+    check(detector)
