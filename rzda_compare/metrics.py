@@ -206,7 +206,8 @@ class Evaluation:
        calibration runs (pooled standard deviation in the same window).
     2. *Statistic* ``s_k`` from ``t1`` on (0 before): ``"norm"`` the
        instantaneous RMS over channels; ``"rms"`` its causal moving RMS
-       over ``window`` seconds; ``"cusum"`` ``g_k = max(0, g_{k-1} + norm_k - drift)``,
+       over the last ``window`` seconds (reaching back into commissioning,
+       so it is full from ``t1``); ``"cusum"`` ``g_k = max(0, g_{k-1} + norm_k - drift)``,
        reset to 0 after every alarm (it re-arms).
     3. *Alarm* when ``s_k > h``; ``h`` is calibrated on attack-free runs at
        a target false-alarm probability per run (:func:`calibrate_threshold`).
@@ -278,15 +279,15 @@ class Evaluation:
         if self.statistic == "norm":
             return z
         if self.statistic == "rms":
+            # causal moving RMS over the last `window` seconds; the window may reach back into the
+            # (attack-free, centred) commissioning samples, so it is full from the first monitored sample
+            zz = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
             dt = float(np.median(np.diff(t)))
             w = max(1, int(round(self.window / dt)))
-            c = np.cumsum(np.pad(z ** 2, ((0, 0), (1, 0))), axis=1)
-            k = np.arange(1, z.shape[1] + 1)
+            c = np.cumsum(np.pad(zz ** 2, ((0, 0), (1, 0))), axis=1)
+            k = np.arange(1, zz.shape[1] + 1)
             lo = np.maximum(k - w, 0)
-            # average only over monitored samples so the window does not reach into commissioning
-            n_live = np.cumsum(np.pad(live.astype(float), (1, 0)))
-            cnt = np.maximum(n_live[k] - n_live[lo], 1.0)
-            return np.where(live[None, :], np.sqrt((c[:, k] - c[:, lo]) / cnt), 0.0)
+            return np.where(live[None, :], np.sqrt((c[:, k] - c[:, lo]) / (k - lo)), 0.0)
         g = np.zeros_like(z)
         acc = np.zeros(z.shape[0])
         for k in range(z.shape[1]):

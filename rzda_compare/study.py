@@ -187,7 +187,11 @@ class DetectorStudyResult:
         One row per detector, run kind (``normal``, ``attacked``) and run.
     summary : DataFrame
         One row per detector: threshold at the target false-alarm
-        probability, false-alarm and missed-detection rates, delay, AUC.
+        probability, false-alarm rate (on attack-free runs not used for
+        calibration), missed-detection rate (no alarm in the attack window),
+        detection delay (over attacked runs without a false alarm before
+        the onset), AUC over the attack window and over its first
+        ``evaluation.early`` seconds.
     roc : DataFrame
         ROC points per detector (``pfa``, ``pd``, ``threshold``).
     examples : dict
@@ -246,6 +250,7 @@ def score_detectors(spec: dict, traces: dict) -> DetectorStudyResult:
     setup = DetectorSetup(model=lp.nominal, controller=lp.controller, x_design=tuple(design), Ts=Ts,
                           n_sub=lp.common["n_sub"], reference=lp.reference)
     seed = int(spec["sim"]["seed"])
+    t_empty, _ = emptied_time(t, traces["attacked"].h)
     runs, summary, roc, examples = [], [], [], {}
     for entry in spec["detectors"]:
         label = entry["label"]
@@ -261,8 +266,11 @@ def score_detectors(spec: dict, traces: dict) -> DetectorStudyResult:
             stat_cal = ev.statistic_of(t, z["calibration"])
             h = calibrate_threshold(monitored_max(t, stat_cal, ev.commissioning[1]), target)
             fa_idx = first_event(t, ev.alarms(t, z["normal"], [h])[:, :, 0], ev.commissioning[1])
-            att_idx = first_event(t, ev.alarms(t, z["attacked"], [h])[:, :, 0], onset, end)
-            delay = np.where(att_idx >= 0, t[np.clip(att_idx, 0, None)] - onset, np.nan)
+            att_events = ev.alarms(t, z["attacked"], [h])[:, :, 0]
+            att_idx = first_event(t, att_events, onset, end)
+            # a delay is only measured on runs without a false alarm before the onset
+            pre = first_event(t, att_events, ev.commissioning[1], onset) >= 0
+            delay = np.where((att_idx >= 0) & ~pre, t[np.clip(att_idx, 0, None)] - onset, np.nan)
             hh, pfa, pd_ = roc_curve(t, ev, z["normal"], z["attacked"], onset, end)
             early = min(onset + float(spec["evaluation"]["early"]), end)
             auc_early = auc(*roc_curve(t, ev, z["normal"], z["attacked"], onset, early)[1:])
@@ -274,7 +282,10 @@ def score_detectors(spec: dict, traces: dict) -> DetectorStudyResult:
             for b in range(tr.n_runs):
                 runs.append({**head, "kind": kind, "run": int(tr.run_ids[b]), "alarm": bool(idx[b] >= 0),
                              "alarm_time": float(t[idx[b]]) if idx[b] >= 0 else np.nan,
-                             "detection_delay": float(delay[b]) if kind == "attacked" else np.nan})
+                             "detection_delay": float(delay[b]) if kind == "attacked" else np.nan,
+                             "alarm_before_onset": bool(pre[b]) if kind == "attacked" else bool(
+                                 idx[b] >= 0 and t[idx[b]] < onset - 1e-9),
+                             "emptied_time": float(t_empty[b]) if kind == "attacked" else np.nan})
         roc.extend({"detector": label, "threshold": float(a), "pfa": float(b), "pd": float(c)}
                    for a, b, c in zip(hh, pfa, pd_, strict=True))
         summary.append({**head, "status": "ok", "error": "", "statistic": ev.statistic,
@@ -282,8 +293,11 @@ def score_detectors(spec: dict, traces: dict) -> DetectorStudyResult:
                         "far": float(np.mean(fa_idx >= 0)),
                         "far_calibration": float(np.mean(monitored_max(t, stat_cal, ev.commissioning[1]) > h)),
                         "missed_rate": float(np.mean(att_idx < 0)),
-                        "delay_mean": float(np.nanmean(delay)) if np.any(att_idx >= 0) else np.nan,
-                        "delay_median": float(np.nanmedian(delay)) if np.any(att_idx >= 0) else np.nan,
+                        "delay_mean": float(np.nanmean(delay)) if np.isfinite(delay).any() else np.nan,
+                        "delay_median": float(np.nanmedian(delay)) if np.isfinite(delay).any() else np.nan,
+                        "delay_max": float(np.nanmax(delay)) if np.isfinite(delay).any() else np.nan,
+                        "emptied_time_median": float(np.nanmedian(t_empty)) if np.isfinite(t_empty).any()
+                        else np.nan,
                         "auc": auc(pfa, pd_), "auc_early": auc_early, "early_window": early - onset,
                         "n_calibration": traces["calibration"].n_runs,
                         "n_runs": traces["normal"].n_runs, **info})

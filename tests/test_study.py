@@ -142,3 +142,10 @@ def test_shipped_detector_study_spec_is_valid():
     assert spec["calibration"]["n_runs"] * spec["calibration"]["target_far"] >= 3  # the 1 % quantile is resolved
     assert {d["name"] for d in spec["detectors"]} == set(rc.available_detectors())
     assert run_detector_study  # the runner the CLI calls
+
+
+def test_a_users_detector_plugs_in_by_module_and_class(small_study):
+    spec, traces, _ = small_study
+    spec = rc.validate_spec({**SMALL, "detectors": [{"name": "test_testing:Good", "label": "mine"}]})
+    res = score_detectors(spec, traces)
+    assert res.summary.status.tolist() == ["ok"] and res.summary.detector.tolist() == ["mine"]
