@@ -14,12 +14,16 @@ from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
 from .metrics import (
     AlarmRule,
     CommissionedAlarm,
+    Evaluation,
     alarm_index,
     attack_success_rate,
+    auc,
+    calibrate_threshold,
     detection_time,
     emptied_time,
     false_alarm,
     max_tracking_error,
+    roc_curve,
 )
 from .mitigation import NNRecovery
 from .plants import NOMINAL, TRUE, FourTank, FourTankParams, four_tank, interpolate_params
@@ -33,7 +37,8 @@ __all__ = [
     "RobustZDA", "PIController", "paper_pi", "Detector", "DetectorSetup", "NotResetError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",
-    "emptied_time", "false_alarm", "max_tracking_error", "NNRecovery",
+    "emptied_time", "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",
+    "NNRecovery",
     "NOMINAL", "TRUE", "FourTank", "FourTankParams", "four_tank", "interpolate_params",
     "Constant", "Ramp", "Sine", "Steps", "reference_from_spec",
     "available_detectors", "get_detector", "make_detector", "SpecError", "load_spec", "validate_spec",
