@@ -1,13 +1,13 @@
 """The ``rzda`` command: ``rzda run SPEC --out DIR``, ``rzda reproduce``, ``rzda list``.
 
-Exit status: 0 success, 1 a run failed, 2 invalid input (nothing written).
+Exit status: 0 success, 1 some case or detector failed (the others
+completed), 2 invalid input (nothing simulated or written).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ def _fmt(v, nd=4):
     return f"{v:.{nd}g}"
 
 
-def _print_summary(name, table, out=None):
+def _print_scenario(name, table, out=None):
     out = sys.stdout if out is None else out
     from .study import PAPER_CLAIMS, summarize
 
@@ -41,58 +41,55 @@ def _print_summary(name, table, out=None):
         print(f"paper claims: detection time {claim['detection_time']:g} s, gamma {claim['gamma']:g}", file=out)
 
 
-def _load_and_check(path):
-    from .registry import make_detector
-    from .spec import SpecError, load_spec
-
-    spec = load_spec(path)
-    make_detector(spec["detector"]["name"], **spec["detector"]["params"])
-    for i, d in enumerate(spec["detectors"]):
-        try:
-            make_detector(d["name"], **d["params"])
-        except (ValueError, TypeError) as exc:
-            msg = str(exc)
-            for field in ("name", "params"):
-                if msg.startswith(f"detector.{field}: "):
-                    raise SpecError(f"detectors[{i}].{field}", msg.removeprefix(f"detector.{field}: ")) from None
-            raise SpecError(f"detectors[{i}]", msg) from None
-    return spec
-
-
-def _print_detector_summary(name, summary, out=None):
+def _print_detection(name, summary, out=None):
     out = sys.stdout if out is None else out
-    print(f"\n== {name}: thresholds at a false-alarm probability of "
-          f"{summary['target_far'].dropna().iloc[0]:g} per run" if "target_far" in summary else f"\n== {name}",
-          file=out)
-    print(f"{'detector':<30}{'threshold':>11}{'FAR':>7}{'missed':>8}{'delay [s]':>11}{'AUC':>7}"
+    target = summary["target_far"].dropna()
+    print(f"\n== {name}" + (f": thresholds at a false-alarm probability of {target.iloc[0]:g} per run"
+                            if len(target) else ""), file=out)
+    swept = [c for c in summary.columns if "." in c]
+    lead = "".join(f"{c:>18}  " for c in swept)
+    print(f"{lead}{'detector':<30}{'threshold':>11}{'FAR':>7}{'missed':>8}{'delay [s]':>11}{'AUC':>7}"
           f"{'AUC early':>10}  information", file=out)
     for _, row in summary.iterrows():
+        lead = "".join(f"{str(row[c]):>18}  " for c in swept)
         if row["status"] != "ok":
-            print(f"{row['detector']:<30} FAILED: {row['error']}", file=out)
+            print(f"{lead}{str(row['detector']):<30} FAILED: {row['error']}", file=out)
             continue
-        print(f"{row['detector']:<30}{_fmt(row['threshold']):>11}{row['far']:>7.2f}{row['missed_rate']:>8.2f}"
+        print(f"{lead}{row['detector']:<30}{_fmt(row['threshold']):>11}{row['far']:>7.2f}{row['missed_rate']:>8.2f}"
               f"{_fmt(row['delay_median']):>11}{row['auc']:>7.3f}{row['auc_early']:>10.3f}  {row['information']}",
               file=out)
 
 
-def cmd_run(args):
-    from .study import run_detector_study, run_scenario, write_detector_study, write_scenario
+def _print_study(name, res):
+    if not res.summary.empty and "target_far" in res.summary:
+        _print_detection(name, res.summary)
+    elif not res.summary.empty:
+        for _, row in res.summary.iterrows():
+            print(f"case {row['case']}: FAILED: {row['error']}")
+    if not res.scenario.empty and "kind" in res.scenario:
+        for case, g in res.scenario.groupby("case", sort=True):
+            ok = g[g["status"] == "ok"]
+            if len(ok):
+                _print_scenario(name if g["case"].nunique() == 1 and res.n_cases == 1 else f"{name} case {case}", ok)
 
-    spec = _load_and_check(args.spec)
-    t0 = time.perf_counter()
-    if spec["detectors"]:
-        res = run_detector_study(spec)
-        out = write_detector_study(res, args.out)
-        if not args.quiet:
-            _print_detector_summary(spec["name"], res.summary)
-            print(f"wrote {out}/summary.csv, runs.csv, roc.csv ({time.perf_counter() - t0:.1f} s)")
-        return 1 if (res.summary["status"] != "ok").any() else 0
-    res = run_scenario(spec)
-    out = write_scenario(res, args.out)
+
+def _progress_mode(args):
+    return "none" if args.quiet else "auto"
+
+
+def cmd_run(args):
+    from .study import run_study
+
+    res = run_study(args.spec, args.out, jobs=args.jobs, scheduler=args.scheduler, dask_workers=args.dask_workers,
+                    progress=_progress_mode(args), retry_failed=args.retry_failed)
     if not args.quiet:
-        _print_summary(spec["name"], res.table)
-        print(f"wrote {out}/results.csv and traces ({time.perf_counter() - t0:.1f} s)")
-    return 0
+        import json
+
+        name = json.loads((Path(args.out) / "manifest.json").read_text()).get("spec_name", "")
+        _print_study(name, res)
+        print(f"\n{res.n_cases} case(s), {res.n_failed} failed, {res.n_computed} task(s) computed; "
+              f"wrote {res.out}/results.csv, summary.csv, scenario.csv ({res.wall_time:.1f} s)")
+    return 1 if res.failed else 0
 
 
 def _studies_dir():
@@ -105,25 +102,30 @@ def _studies_dir():
 
 
 def cmd_reproduce(args):
-    from .study import run_scenario, write_scenario
+    import time
 
-    specs = [_load_and_check(_studies_dir() / f"{n}.toml") for n in PAPER_SPECS]
+    from .study import expand_cases, run_study
+
+    specs = [_studies_dir() / f"{n}.toml" for n in PAPER_SPECS]
+    for p in specs:  # validate all before running any
+        expand_cases(p)
     out = Path(args.out)
-    tables = []
     t0 = time.perf_counter()
-    for spec in specs:
-        res = run_scenario(spec)
-        write_scenario(res, out / spec["name"])
-        tables.append(res.table)
+    tables, failed = [], False
+    for p, name in zip(specs, PAPER_SPECS, strict=True):
+        res = run_study(p, out / name, jobs=args.jobs, progress=_progress_mode(args))
+        failed |= res.failed
+        tables.append(res.scenario)
         if not args.quiet:
-            _print_summary(spec["name"], res.table)
+            _print_study(name, res)
     table = pd.concat(tables, ignore_index=True)
-    tmp = out / "results.csv.tmp"
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / ".scenario.csv.tmp"
     table.to_csv(tmp, index=False)
-    tmp.replace(out / "results.csv")
+    tmp.replace(out / "scenario.csv")
     if not args.quiet:
-        print(f"\nwrote {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
-    return 0
+        print(f"\nwrote {out}/scenario.csv ({time.perf_counter() - t0:.1f} s)")
+    return 1 if failed else 0
 
 
 def cmd_list(args):
@@ -134,16 +136,31 @@ def cmd_list(args):
     return 0
 
 
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {v})")
+    return v
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="rzda", description="Robust zero-dynamics attack detection, compared.")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a study spec (TOML)")
+    r = sub.add_parser("run", help="run a study spec (TOML); resumes an interrupted run in the same --out")
     r.add_argument("spec", help="path of the TOML spec")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (joblib)")
+    r.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    r.add_argument("--dask-workers", type=_positive_int, default=None, help="start a local Dask cluster")
+    r.add_argument("--retry-failed", action="store_true", help="compute failed cases again")
+    r.add_argument("--quiet", action="store_true", help="no progress and no summary")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("reproduce", help="run the paper's scenarios A-C")
     rp.add_argument("--out", default="reports/reproduction")
+    rp.add_argument("--jobs", type=_positive_int, default=1)
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)
     ls = sub.add_parser("list", help="list registered detectors")
@@ -153,11 +170,12 @@ def build_parser():
 
 def main(argv=None):
     from .spec import SpecError
+    from .study import StudyError
 
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, ValueError, TypeError) as exc:
+    except (SpecError, StudyError, ValueError, TypeError) as exc:
         print(f"rzda: error: {exc}", file=sys.stderr)
         return 2
 

@@ -25,8 +25,8 @@ import numpy as np
 __all__ = [
     "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_index", "detection_time",
     "attack_success_rate", "max_tracking_error", "emptied_time", "false_alarm",
-    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "first_event", "alarm_in_window",
-    "roc_curve", "auc",
+    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "first_event", "roc_from_maxima",
+    "roc_curve", "reduce_statistic", "auc",
 ]
 
 
@@ -202,8 +202,8 @@ class Evaluation:
 
     1. *Centre and scale*: each run's residual minus its own mean over the
        attack-free commissioning window ``[t0, t1)`` (this removes the
-       model-mismatch bias), divided per channel by a scale learned from the
-       calibration runs (pooled standard deviation in the same window).
+       model-mismatch bias), divided per channel by its own standard
+       deviation in that window (floored at ``scale_floor``).
     2. *Statistic* ``s_k`` from ``t1`` on (0 before): ``"norm"`` the
        instantaneous RMS over channels; ``"rms"`` its causal moving RMS
        over the last ``window`` seconds (reaching back into commissioning,
@@ -252,18 +252,19 @@ class Evaluation:
             raise ValueError(f"evaluation.commissioning {list(self.commissioning)} contains no sample of the run")
         return sel
 
-    def scale(self, t, r_calibration):
-        """Per-channel scale ``(n_r,)`` from attack-free calibration residuals ``(B, N, n_r)``."""
-        sel = self._window_mask(t)
-        seg = np.asarray(r_calibration, float)[:, sel, :]
-        dev = seg - seg.mean(axis=1, keepdims=True)
-        return np.maximum(np.sqrt(np.mean(dev ** 2, axis=(0, 1))), self.scale_floor)
+    def standardize(self, t, r):
+        """Each run's residual minus its commissioning mean, divided by its commissioning standard deviation.
 
-    def standardize(self, t, r, scale):
-        """``(r - run's commissioning mean) / scale``, shape ``(B, N, n_r)``."""
+        Per channel, floored at ``scale_floor``; shape ``(B, N, n_r)``.
+        Every run is judged on its own commissioning, so runs can be scored
+        in any grouping (blocks, workers) with the same result.
+        """
         sel = self._window_mask(t)
         r = np.asarray(r, float)
-        return (r - r[:, sel, :].mean(axis=1, keepdims=True)) / np.asarray(scale, float)
+        seg = r[:, sel, :]
+        mean = seg.mean(axis=1, keepdims=True)
+        std = np.maximum(seg.std(axis=1, keepdims=True), self.scale_floor)
+        return (r - mean) / std
 
     def statistic_of(self, t, r_std):
         """The statistic ``(B, N)`` of standardised residuals; for ``"cusum"`` without re-arming.
@@ -361,38 +362,56 @@ def first_event(t, events, t_from, t_to=None):
     return np.where(ev.any(axis=1), np.argmax(ev, axis=1), -1)
 
 
-def alarm_in_window(t, ev: Evaluation, r_std, thresholds, t_from, t_to=None):
-    """``(B, H)``: whether each run raises an alarm in ``[t_from, t_to)`` at each threshold."""
-    h = np.atleast_1d(np.asarray(thresholds, float))
-    if ev.statistic != "cusum":
-        return monitored_max(t, ev.statistic_of(t, r_std), t_from, t_to)[:, None] > h[None, :]
-    t = np.asarray(t)
-    sel = t >= t_from - 1e-9
-    if t_to is not None:
-        sel &= t < t_to - 1e-9
-    return ev.alarms(t, r_std, h)[:, sel, :].any(axis=1)
+def roc_from_maxima(null_maxima, attack_maxima, n_thresholds=400):
+    """ROC from per-run maxima of a statistic over the same window of attack-free and attacked runs.
 
-
-def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=200):
-    """ROC of a detector from standardised residuals of attack-free and attacked runs.
-
-    Both probabilities are measured on the same window ``[t_from, t_to)``
-    (normally the attack window): the false-alarm probability is the
-    fraction of attack-free runs with an alarm in it, the detection
-    probability that of attacked runs.  A detector blind to the attack
-    therefore has an AUC of 0.5.  Returns ``(thresholds, pfa, pd)`` with
-    thresholds decreasing from ``+inf`` to ``-inf``.
+    A run raises an alarm at threshold ``h`` when its maximum exceeds ``h``.
+    Returns ``(thresholds, pfa, pd)`` with thresholds decreasing from
+    ``+inf`` to ``-inf`` (so the curve runs from ``(0, 0)`` to ``(1, 1)``).
     """
-    s0 = monitored_max(t, ev.statistic_of(t, r_null), t_from, t_to)
-    s1 = monitored_max(t, ev.statistic_of(t, r_attack), t_from, t_to)
+    s0 = np.asarray(null_maxima, float)
+    s1 = np.asarray(attack_maxima, float)
     cand = np.unique(np.concatenate([s0, s1]))
     if cand.size > n_thresholds:
         cand = np.unique(np.quantile(cand, np.linspace(0, 1, n_thresholds)))
     # a threshold just below each candidate makes the runs reaching it count as alarms
     h = np.concatenate([[np.inf], np.nextafter(cand, -np.inf)[::-1], [-np.inf]])
-    pfa = alarm_in_window(t, ev, r_null, h, t_from, t_to).mean(axis=0)
-    pd = alarm_in_window(t, ev, r_attack, h, t_from, t_to).mean(axis=0)
+    pfa = (s0[:, None] > h[None, :]).mean(axis=0)
+    pd = (s1[:, None] > h[None, :]).mean(axis=0)
     return h, pfa, pd
+
+
+def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=400):
+    """ROC of a detector from residuals of attack-free and attacked runs over ``[t_from, t_to)``.
+
+    Both probabilities are measured on the same window: the false-alarm
+    probability is the fraction of attack-free runs whose statistic exceeds
+    the threshold in it, the detection probability that of attacked runs;
+    a detector blind to the attack has an AUC of 0.5.  (For the CUSUM the
+    statistic is taken without re-arming: the first crossing is the same.)
+    """
+    s0 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_null)), t_from, t_to)
+    s1 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_attack)), t_from, t_to)
+    return roc_from_maxima(s0, s1, n_thresholds)
+
+
+def reduce_statistic(t, stat, t1, onset, end, early_end):
+    """What the scores need of one detector's statistic ``(B, N)``, per run.
+
+    ``max_monitored`` over ``[t1, end of run]`` (false alarms, calibration),
+    ``max_pre`` over ``[t1, onset)``, ``max_window`` over ``[onset, end)``,
+    ``max_early`` over ``[onset, early_end)``, and ``stat_window``, the
+    statistic itself over ``[onset, end)`` (detection delay at any threshold).
+    """
+    t = np.asarray(t)
+    stat = np.asarray(stat)
+    win = (t >= onset - 1e-9) & (t < end - 1e-9)
+    out = {"max_monitored": monitored_max(t, stat, t1),
+           "max_window": monitored_max(t, stat, onset, end),
+           "max_early": monitored_max(t, stat, onset, early_end),
+           "stat_window": stat[:, win]}
+    out["max_pre"] = monitored_max(t, stat, t1, onset) if onset > t1 + 1e-9 else np.zeros(stat.shape[0])
+    return out
 
 
 def auc(pfa, pd):

@@ -8,11 +8,13 @@ before anything is simulated or written.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tomllib
 from pathlib import Path
 
-__all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA"]
+__all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA", "expand_spec", "load_study", "read_spec_file",
+           "spec_hash"]
 
 
 class SpecError(ValueError):
@@ -47,6 +49,7 @@ SCHEMA = {
     "plant": {
         "true": ((str, dict), "TRUE", None),
         "nominal": ((str, dict), "NOMINAL", None),
+        "mismatch": (_NUM, None, lambda v: None if math.isfinite(v) else f"must be a finite number (got {v!r})"),
         "u_min": (_NUM, 0.0, None),
         "u_max": (_NUM, 10.0, None),
     },
@@ -103,7 +106,7 @@ SCHEMA = {
         "floor": (_NUM, 0.05, _nonneg),
     },
     "mitigation": {
-        "variants": (list, ["literal", "bias_aware"], None),
+        "variants": (list, [], None),
         "lam": (_NUM, 1.0, _pos),
         "norm": (str, "channel", lambda v: None if v in ("channel", "frobenius")
                  else f"must be 'channel' or 'frobenius' (got {v!r})"),
@@ -116,6 +119,11 @@ SCHEMA = {
         "horizon": (_NUM, 1200.0, _pos),
         "n_runs": (int, 1, _int_pos),
         "seed": (int, 0, None),
+        "block_runs": (int, 100, _int_pos),
+        "save_traces": (bool, True, None),
+    },
+    "sweep": {
+        "zip": (list, [], None),
     },
 }
 
@@ -185,6 +193,11 @@ def validate_spec(data: dict) -> dict:
         With the field path and the reason.
     """
     spec = _validate_table(data, SCHEMA, "")
+    if spec["plant"]["mismatch"] is not None and "nominal" in data.get("plant", {}):
+        raise SpecError("plant.mismatch", "give plant.nominal or plant.mismatch, not both")
+    for i, group in enumerate(spec["sweep"]["zip"]):
+        if group:
+            raise SpecError(f"sweep.zip[{i}]", "names fields that are not swept in this case (a list sweeps a field)")
     if not spec["name"]:
         raise SpecError("name", "is required (a short study name)")
     a = spec["attack"]
@@ -298,12 +311,177 @@ def plant_params(spec, which):
     """``FourTankParams`` for ``which`` in ``{"true", "nominal"}`` of a validated spec."""
     from .plants.four_tank import NOMINAL, TRUE
 
+    if which == "nominal" and spec["plant"].get("mismatch") is not None:
+        from .plants.four_tank import interpolate_params
+
+        true = plant_params(spec, "true")
+        return interpolate_params(float(spec["plant"]["mismatch"]), start=true, end=NOMINAL.replace(
+            u_min=true.u_min, u_max=true.u_max))
     p = spec["plant"][which]
     base = {"TRUE": TRUE, "NOMINAL": NOMINAL}[p] if isinstance(p, str) else (TRUE if which == "true"
                                                                                else NOMINAL)
     changes = {} if isinstance(p, str) else {k: float(v) for k, v in p.items()}
     changes.update(u_min=float(spec["plant"]["u_min"]), u_max=float(spec["plant"]["u_max"]))
     return base.replace(**changes)
+
+
+# --- sweeps ---------------------------------------------------------------------------------------------
+
+#: Fields whose value is a list of numbers: a list of such lists sweeps them.
+VECTOR_FIELDS = ("design.point", "attack.x_star", "alarm.window", "evaluation.commissioning")
+#: Fields that take a number or a pair: a list of numbers (or of pairs) sweeps them.
+SCALAR_OR_PAIR = ("reference.level", "attack.delta0")
+#: List-valued fields that are never swept (sweep the whole table instead).
+FIXED_LISTS = ("reference.levels", "reference.times", "mitigation.variants", "sweep.zip")
+
+
+def _label(v):
+    if isinstance(v, (dict, list)):
+        return json.dumps(v, sort_keys=True, separators=(",", ":"))
+    return v
+
+
+def _find_sweeps(data):
+    """``[(path, values, labels)]`` for every swept field of a raw spec, in schema order."""
+    found = []
+    for key, rule in SCHEMA.items():
+        if key not in data or not isinstance(rule, dict):
+            continue
+        v = data[key]
+        if isinstance(v, list):  # an array of tables sweeps the whole section
+            if not v or not all(isinstance(t, dict) for t in v):
+                raise SpecError(key, "must be a table, or a non-empty array of tables to sweep it")
+            labels = [t.get("label", _label({k: x for k, x in t.items() if k != "label"})) for t in v]
+            found.append((key, [{k: x for k, x in t.items() if k != "label"} for t in v], labels))
+            continue
+        if not isinstance(v, dict):
+            continue
+        for sub, subrule in rule.items():
+            path = f"{key}.{sub}"
+            val = v.get(sub)
+            if not isinstance(val, list) or path in FIXED_LISTS or isinstance(subrule, dict):
+                continue
+            if path in VECTOR_FIELDS:
+                if not val or not all(isinstance(x, list) for x in val):
+                    continue  # a plain vector, not a sweep
+            elif path in SCALAR_OR_PAIR:
+                if not val:
+                    raise SpecError(path, "an empty list sweeps nothing")
+            else:
+                types = subrule[0] if isinstance(subrule[0], tuple) else (subrule[0],)
+                if list in types:
+                    continue
+                if not val:
+                    raise SpecError(path, "an empty list sweeps nothing")
+            found.append((path, val, [_label(x) for x in val]))
+    return found
+
+
+def _set(data, path, value):
+    parts = path.split(".")
+    d = data
+    for p in parts[:-1]:
+        d = d.setdefault(p, {})
+    d[parts[-1]] = copy.deepcopy(value)
+
+
+def expand_spec(data: dict) -> list[dict]:
+    """Expand a raw spec's sweeps into cases: ``[{"index", "params", "data"}]``.
+
+    A list given for a field sweeps it (see ``studies/README.md``); the
+    cases are the cartesian product of the swept fields, except that the
+    fields of each group in ``sweep.zip`` move together.  ``params`` maps
+    each swept field path to its value's label; ``data`` is the case's
+    spec with no sweep left in it (not yet validated).
+
+    Raises
+    ------
+    SpecError
+        For an empty sweep, an unknown or unswept field in ``sweep.zip``,
+        or zipped fields of different lengths.
+    """
+    import itertools
+
+    if not isinstance(data, dict):
+        raise SpecError("spec", f"must be a table (got {type(data).__name__})")
+    sweeps = _find_sweeps(data)
+    by_path = {p: (vals, labs) for p, vals, labs in sweeps}
+    zips = data.get("sweep", {}).get("zip", []) if isinstance(data.get("sweep"), dict) else []
+    if not isinstance(zips, list) or not all(isinstance(g, list) for g in zips):
+        raise SpecError("sweep.zip", "must be an array of arrays of field paths, e.g. [[\"a.b\", \"c.d\"]]")
+    grouped = set()
+    groups = []
+    for i, g in enumerate(zips):
+        for path in g:
+            if not isinstance(path, str) or path not in by_path:
+                swept = ", ".join(by_path) or "none"
+                raise SpecError(f"sweep.zip[{i}]", f"{path!r} is not a swept field (swept: {swept})")
+            if path in grouped:
+                raise SpecError(f"sweep.zip[{i}]", f"{path!r} is in more than one zip group")
+            grouped.add(path)
+        lens = {p: len(by_path[p][0]) for p in g}
+        if len(set(lens.values())) > 1:
+            detail = ", ".join(f"{p} has {n}" for p, n in lens.items())
+            raise SpecError(f"sweep.zip[{i}]", f"zipped fields must have the same number of values ({detail})")
+        if g:
+            groups.append(list(g))
+    axes = []
+    for path, _, _ in sweeps:
+        if path in grouped:
+            g = next(g for g in groups if g[0] == path) if any(g[0] == path for g in groups) else None
+            if g is not None:
+                axes.append(g)
+        else:
+            axes.append([path])
+    base = copy.deepcopy(data)
+    base.pop("sweep", None)
+    cases = []
+    ranges = [range(len(by_path[a[0]][0])) for a in axes]
+    for index, combo in enumerate(itertools.product(*ranges)):
+        case = copy.deepcopy(base)
+        params = {}
+        for axis, j in zip(axes, combo, strict=True):
+            for path in axis:
+                vals, labs = by_path[path]
+                _set(case, path, vals[j])
+                params[path] = labs[j]
+        cases.append({"index": index, "params": params, "data": case})
+    return cases
+
+
+def spec_hash(data: dict) -> str:
+    """SHA-256 of a raw spec's canonical JSON (what identifies a study's results)."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def read_spec_file(path) -> dict:
+    """Read a TOML spec file into a raw dictionary (not validated)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SpecError(str(path), f"cannot read ({exc.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(str(path), f"not valid TOML ({exc})") from None
+
+
+def load_study(path_or_data):
+    """A study: ``(raw spec, cases)`` with every case validated (nothing is simulated).
+
+    ``path_or_data`` is a TOML file path or a raw dictionary.  Each case is
+    ``{"index", "params", "spec"}`` with ``spec`` validated by
+    :func:`validate_spec`.
+    """
+    data = path_or_data if isinstance(path_or_data, dict) else read_spec_file(path_or_data)
+    cases = expand_spec(data)
+    out = []
+    for c in cases:
+        out.append({"index": c["index"], "params": c["params"], "spec": validate_spec(c["data"])})
+    return data, out
 
 
 def load_spec(path) -> dict:
@@ -314,13 +492,8 @@ def load_spec(path) -> dict:
     SpecError
         For a file that cannot be read or parsed, or an invalid spec.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpecError(str(path), f"cannot read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(str(path), f"not valid TOML ({exc})") from None
-    return validate_spec(data)
+    data = read_spec_file(path)
+    cases = expand_spec(data)
+    if len(cases) != 1:
+        raise SpecError("spec", f"sweeps {len(cases)} cases; load it with load_study()")
+    return validate_spec(cases[0]["data"])

@@ -40,7 +40,7 @@ def test_run_prints_indices_and_writes_table(tmp_path, capsys):
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
     text = capsys.readouterr().out
     assert "recovery_bias_aware" in text and "gamma" in text and "paper claims" in text
-    assert (tmp_path / "o" / "results.csv").exists()
+    assert (tmp_path / "o" / "scenario.csv").exists() and list((tmp_path / "o" / "traces").glob("*/attacked.npz"))
 
 
 def test_list_shows_registered_detectors(capsys):
@@ -69,7 +69,7 @@ horizon = 1000.0
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
     text = capsys.readouterr().out
     assert "controller_replica" in text and "(oracle)" in text and "AUC" in text
-    for name in ("summary.csv", "runs.csv", "roc.csv", "spec.json", "residuals_example.npz"):
+    for name in ("summary.csv", "results.csv", "scenario.csv", "spec.json", "manifest.json"):
         assert (tmp_path / "o" / name).exists()
 
 
@@ -79,3 +79,40 @@ def test_unknown_detector_in_a_comparison_exits_2(tmp_path, capsys):
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 2
     assert "detectors[0].name: unknown detector 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+SMOKE = STUDIES / "smoke.toml"
+
+
+def test_a_folder_of_another_spec_exits_2_and_is_kept(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 0
+    other = tmp_path / "other.toml"
+    other.write_text(SMOKE.read_text().replace("n_runs = 4", "n_runs = 5"))
+    before = (out / "results.csv").read_bytes()
+    assert main(["run", str(other), "--out", str(out), "--quiet"]) == 2
+    assert "holds the results of another spec ('smoke'" in capsys.readouterr().err
+    assert (out / "results.csv").read_bytes() == before
+
+
+def test_some_failed_cases_exit_1(tmp_path, monkeypatch, capsys):
+    import rzda_compare.study as study
+
+    real = study.simulate
+
+    def flaky(*args, **kw):
+        if kw["noise"].sigma == 0.1:
+            raise FloatingPointError("boom")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(study, "simulate", flaky)
+    assert main(["run", str(SMOKE), "--out", str(tmp_path / "o")]) == 1
+    captured = capsys.readouterr()
+    assert "FAILED: FloatingPointError: boom" in captured.out
+    assert "[2/2] case 1 (noise.noise_std=0.1) FAILED; failures 1" in captured.err
+
+
+def test_bad_jobs_value_is_a_usage_error(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", str(SMOKE), "--out", str(tmp_path / "o"), "--jobs", "0"])
+    assert exc.value.code == 2

@@ -64,11 +64,11 @@ def test_bad_alarm_rule():
 
 from rzda_compare.metrics import (  # noqa: E402
     Evaluation,
-    alarm_in_window,
     auc,
     calibrate_threshold,
     first_event,
     monitored_max,
+    reduce_statistic,
     roc_curve,
 )
 
@@ -79,15 +79,17 @@ def _ev(**kw):
     return Evaluation(commissioning=(10.0, 40.0), **kw)
 
 
-def test_standardize_removes_each_runs_commissioning_mean_and_scales():
+def test_standardize_uses_each_runs_own_commissioning_mean_and_spread():
     rng = np.random.default_rng(0)
     r = rng.normal(size=(4, T.size, 2)) * [2.0, 0.5] + [[[3.0, -1.0]], [[0.0, 5.0]], [[1.0, 1.0]], [[2.0, 2.0]]]
     ev = _ev()
-    scale = ev.scale(T, r)
-    np.testing.assert_allclose(scale, [2.0, 0.5], rtol=0.2)
-    z = ev.standardize(T, r, scale)
+    z = ev.standardize(T, r)
     sel = (T >= 10) & (T < 40)
     np.testing.assert_allclose(z[:, sel].mean(axis=1), 0, atol=1e-12)
+    np.testing.assert_allclose(z[:, sel].std(axis=1), 1, atol=1e-12)
+    np.testing.assert_array_equal(ev.standardize(T, r[1:2]), z[1:2])  # a run alone is scored as in a batch
+    flat = np.zeros((1, T.size, 1))
+    assert np.all(ev.standardize(T, flat) == 0)  # noise-free: the floor, no division by zero
 
 
 def test_norm_and_rms_statistics():
@@ -146,16 +148,14 @@ def test_roc_of_a_blind_and_of_a_perfect_detector(stat):
     assert np.all(np.diff(pfa) >= 0) and np.all(np.diff(pd) >= 0)
 
 
-def test_alarm_in_window_matches_the_alarm_events():
-    rng = np.random.default_rng(2)
-    z = rng.normal(size=(20, T.size, 2))
-    for stat in ("norm", "rms", "cusum"):
-        ev = _ev(statistic=stat)
-        h = [1.0, 2.0, 4.0]
-        direct = alarm_in_window(T, ev, z, h, 60.0, 80.0)
-        events = ev.alarms(T, z, h)
-        sel = (T >= 60) & (T < 80)
-        np.testing.assert_array_equal(direct, events[:, sel, :].any(axis=1))
+def test_reduce_statistic_windows():
+    stat = np.tile(np.arange(T.size, dtype=float), (2, 1))
+    red = reduce_statistic(T, stat, 40.0, 60.0, 90.0, 70.0)
+    assert red["max_monitored"].tolist() == [99.0, 99.0]
+    assert red["max_pre"].tolist() == [59.0, 59.0]
+    assert red["max_window"].tolist() == [89.0, 89.0]
+    assert red["max_early"].tolist() == [69.0, 69.0]
+    assert red["stat_window"].shape == (2, 30)
 
 
 @pytest.mark.parametrize("kw, message", [

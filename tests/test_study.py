@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
-from rzda_compare.study import run_scenario, write_scenario
+from rzda_compare.study import run_scenario
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
 
@@ -52,13 +52,6 @@ def test_no_detector_alarm_before_onset_in_noise_free_scenario(scenario_a):
     assert _row(scenario_a, "attacked").detection_time > 0.0
 
 
-def test_results_written(scenario_a, tmp_path):
-    out = write_scenario(scenario_a, tmp_path / "a")
-    assert (out / "results.csv").exists() and (out / "traces_attacked.npz").exists()
-    tr = rc.Trace.load(out / "traces_normal.npz")
-    np.testing.assert_array_equal(tr.h, scenario_a.traces["normal"].h)
-
-
 @pytest.mark.slow
 def test_scenario_c_bias_aware_recovery_holds():
     res = run_scenario(rc.load_spec(STUDIES / "paper_c.toml"))
@@ -68,9 +61,14 @@ def test_scenario_c_bias_aware_recovery_holds():
     assert row.gamma < 0.3
 
 
-# --- detectors compared on the same traces ---------------------------------------------------------------
+# --- the study runner ------------------------------------------------------------------------------------
 
-from rzda_compare.study import run_detector_study, score_detectors, simulate_detector_traces  # noqa: E402
+import json  # noqa: E402
+
+import pandas as pd  # noqa: E402
+
+import rzda_compare.study as study  # noqa: E402
+from rzda_compare.study import expand_cases, plan_tasks, run_study  # noqa: E402
 
 SMALL = {
     "name": "small_detectors", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
@@ -78,74 +76,154 @@ SMALL = {
     "detectors": [{"name": "nominal_residual"}, {"name": "ukf"}, {"name": "controller_replica"},
                   {"name": "luenberger", "label": "broken", "params": {"gain": "bogus"}}],
     "calibration": {"n_runs": 20, "target_far": 0.05},
-    "sim": {"n_runs": 6, "horizon": 1000.0},
+    "sim": {"n_runs": 6, "horizon": 1000.0, "block_runs": 8},
 }
 
 
 @pytest.fixture(scope="module")
-def small_study():
-    spec = rc.validate_spec(SMALL)
-    traces = simulate_detector_traces(spec)
-    return spec, traces, score_detectors(spec, traces)
+def small_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("small")
+    return run_study(SMALL, out, progress="none")
 
 
-def test_detector_study_scores_every_detector_on_the_same_traces(small_study):
-    spec, traces, res = small_study
-    s = res.summary.set_index("detector")
+def test_every_detector_is_scored_on_the_same_traces(small_study):
+    s = small_study.summary.set_index("detector")
     assert list(s.index) == ["nominal_residual", "ukf", "controller_replica", "broken"]
     ok = s[s.status == "ok"]
     assert (ok.far_calibration <= 0.05).all()
     assert s.loc["controller_replica", "information"] == "u_p, y, r (oracle)"
     assert s.loc["nominal_residual", "information"] == "u_p, y"
-    # the oracle sees the attack at once; the paper's detector within the attack window
-    assert s.loc["controller_replica", "delay_median"] == 0.0
+    assert s.loc["controller_replica", "delay_median"] == 0.0  # the oracle sees the attack at once
     assert s.loc["nominal_residual", "missed_rate"] == 0.0
-    assert 0.0 <= s.loc["ukf", "auc"] <= 1.0
-    # common random numbers: attacked and attack-free runs share the noise before the onset
-    k = int(700 / 0.25)
-    np.testing.assert_array_equal(traces["normal"].y[:, :k], traces["attacked"].y[:, :k])
-    assert not set(traces["calibration"].run_ids) & set(traces["normal"].run_ids)
-    runs = res.runs
-    assert len(runs) == 3 * 2 * 6 and set(runs.kind) == {"normal", "attacked"}
+    r = small_study.results
+    ok_rows = r[r.status == "ok"]
+    # row = case x detector x run kind x run: 20 calibration + 6 + 6 evaluation runs per detector
+    assert len(ok_rows) == 3 * (20 + 6 + 6)
+    assert not ok_rows.duplicated(["case", "detector", "kind", "run"]).any()
+    assert set(ok_rows[ok_rows.kind == "calibration"].run) == set(range(6, 26))
 
 
 def test_a_failing_detector_is_a_row_not_a_crash(small_study):
-    _, _, res = small_study
-    row = res.summary.set_index("detector").loc["broken"]
+    row = small_study.summary.set_index("detector").loc["broken"]
     assert row.status == "failed"
     assert row.error == "ValueError: Luenberger.gain must be 'dlqe' or 'place' (got 'bogus')"
+    assert small_study.failed
 
 
-def test_scoring_is_a_pure_function_of_the_traces(small_study):
-    spec, traces, res = small_study
-    again = score_detectors(spec, traces)
-    pd_cols = ["threshold", "far", "missed_rate", "auc"]
-    np.testing.assert_array_equal(again.summary[pd_cols].to_numpy(float), res.summary[pd_cols].to_numpy(float))
+def test_common_random_numbers_in_a_block():
+    _, (case,) = expand_cases({**SMALL, "detectors": []})
+    lp = study._loop(case.spec)
+    a = study.simulate(lp.plant, lp.controller, lp.reference, run_ids=[0, 1], **lp.common)
+    b = study.simulate(lp.plant, lp.controller, lp.reference, attack=lp.attack, run_ids=[0, 1], **lp.common)
+    k = int(700 / 0.25)
+    np.testing.assert_array_equal(a.y[:, :k], b.y[:, :k])
 
 
-@pytest.mark.parametrize("edit, message", [
-    ({"detectors": [{"label": "x"}]}, "detectors[0].name: is required"),
-    ({"detectors": [{"name": "ukf"}, {"name": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
-    ({"detectors": [{"name": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
-    ({"calibration": {"n_runs": 20, "target_far": 0.01}}, "calibration.n_runs: 20 attack-free runs cannot resolve"),
-    ({"evaluation": {"commissioning": [400.0, 800.0]}}, "evaluation.commissioning: must end by attack.onset"),
-    ({"design": {"point": [10.0]}}, "design.point: must have 2 entries"),
-])
-def test_detector_spec_errors_name_the_field(edit, message):
-    with pytest.raises(rc.SpecError) as exc:
-        rc.validate_spec({**SMALL, **edit})
-    assert str(exc.value).startswith(message)
+def test_recalibration_from_the_stored_table_needs_no_simulation(small_study):
+    again = study.summarize_detection(small_study.results, 0.05)
+    s = small_study.summary.set_index("detector")
+    for _, row in again.iterrows():
+        assert row.threshold == s.loc[row.detector, "threshold"]
+        assert row.auc == pytest.approx(s.loc[row.detector, "auc"])
+    with pytest.raises(ValueError, match=r"missing column\(s\) \['max_window'\]"):
+        study.summarize_detection(small_study.results.drop(columns=["max_window"]), 0.05)
 
 
-def test_shipped_detector_study_spec_is_valid():
-    spec = rc.load_spec(STUDIES / "detectors_at_design_point.toml")
-    assert spec["calibration"]["n_runs"] * spec["calibration"]["target_far"] >= 3  # the 1 % quantile is resolved
-    assert {d["name"] for d in spec["detectors"]} == set(rc.available_detectors())
-    assert run_detector_study  # the runner the CLI calls
-
-
-def test_a_users_detector_plugs_in_by_module_and_class(small_study):
-    spec, traces, _ = small_study
-    spec = rc.validate_spec({**SMALL, "detectors": [{"name": "test_testing:Good", "label": "mine"}]})
-    res = score_detectors(spec, traces)
+def test_a_users_detector_plugs_in_by_module_and_class(tmp_path):
+    spec = {**SMALL, "detectors": [{"name": "test_testing:Good", "label": "mine"}]}
+    res = run_study(spec, tmp_path / "o", progress="none")
     assert res.summary.status.tolist() == ["ok"] and res.summary.detector.tolist() == ["mine"]
+
+
+SMOKE = STUDIES / "smoke.toml"
+
+
+def _read(out):
+    return {n: pd.read_csv(out / f"{n}.csv") for n in ("results", "summary")}
+
+
+def test_the_smoke_study_writes_tables_and_a_manifest(tmp_path):
+    res = run_study(SMOKE, tmp_path / "o", progress="none")
+    assert not res.failed and res.n_cases == 2
+    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert man["spec_name"] == "smoke" and len(man["spec_hash"]) == 64
+    assert man["versions"]["numpy"] and man["cases"][1]["params"] == {"noise.noise_std": 0.1}
+    assert man["cases"][0]["evaluation_runs"] == [0, 4] and man["cases"][0]["calibration_runs"] == [4, 24]
+    s = _read(tmp_path / "o")["summary"]
+    assert "noise.noise_std" in s.columns and sorted(s["noise.noise_std"].unique()) == [0.05, 0.1]
+
+
+def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(tmp_path, monkeypatch):
+    clean = tmp_path / "clean"
+    run_study(SMOKE, clean, progress="none")
+    n_tasks = len(plan_tasks(expand_cases(SMOKE)[1]))
+    calls = []
+    real = study.run_task
+
+    def interrupted(task):
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        calls.append(task.key)
+        return real(task)
+
+    monkeypatch.setattr(study, "run_task", interrupted)
+    out = tmp_path / "killed"
+    with pytest.raises(KeyboardInterrupt):
+        run_study(SMOKE, out, progress="none")
+    assert len(list((out / "tasks").rglob("*.pkl"))) == 4
+    assert len(pd.read_csv(out / "summary.csv")) == 3  # the first case (3 tasks) was finished and written
+    resumed = []
+
+    def counting(task):
+        resumed.append(task.key)
+        return real(task)
+
+    monkeypatch.setattr(study, "run_task", counting)
+    res = run_study(SMOKE, out, progress="none")
+    assert len(resumed) == n_tasks - 4 and not set(resumed) & set(calls)
+    for name, table in _read(out).items():
+        pd.testing.assert_frame_equal(table, _read(clean)[name], check_exact=True)
+    assert res.n_computed == n_tasks - 4
+    resumed.clear()
+    run_study(SMOKE, out, progress="none")  # everything done: nothing computed
+    assert resumed == []
+
+
+def test_a_raising_case_gives_failed_rows_and_the_others_finish(tmp_path, monkeypatch):
+    real = study.simulate
+
+    def flaky(*args, **kw):
+        if kw["noise"].sigma == 0.1:
+            raise FloatingPointError("step size underflow")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(study, "simulate", flaky)
+    res = run_study(SMOKE, tmp_path / "o", progress="none")
+    assert res.failed and res.n_failed == 1
+    s = res.summary
+    bad = s[s["noise.noise_std"] == 0.1]
+    assert (bad.status == "failed").all() and len(bad) == 3
+    assert set(bad.error) == {"FloatingPointError: step size underflow"}
+    assert (s[s["noise.noise_std"] == 0.05].status == "ok").all()
+
+
+def test_an_output_folder_of_another_spec_is_refused(tmp_path):
+    out = tmp_path / "o"
+    run_study(SMOKE, out, progress="none")
+    before = (out / "summary.csv").read_bytes()
+    other = rc.spec.read_spec_file(SMOKE)
+    other["sim"]["n_runs"] = 5
+    with pytest.raises(study.StudyError, match="holds the results of another spec \\('smoke'"):
+        run_study(other, out, progress="none")
+    assert (out / "summary.csv").read_bytes() == before
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    with pytest.raises(study.StudyError, match="is not empty and holds no study manifest"):
+        run_study(SMOKE, tmp_path / "busy", progress="none")
+
+
+@pytest.mark.parametrize("name", ["paper_a", "paper_b", "paper_c", "detectors_at_design_point", "smoke",
+                                  "operating_points", "references", "noise", "mismatch"])
+def test_every_shipped_study_is_valid(name):
+    raw, cases = expand_cases(STUDIES / f"{name}.toml")
+    assert cases and raw["name"] == name

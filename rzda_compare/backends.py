@@ -1,0 +1,114 @@
+"""Where a study's tasks run: in this process, on joblib workers, or on a Dask cluster.
+
+:func:`execute` yields task results as they finish, in any order; the
+runner writes each one to disk before asking for the next, so an
+interrupted study loses at most the tasks that were running.  The results
+do not depend on the back end: every task is a pure function of its case
+spec and run ids.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+__all__ = ["execute", "Progress"]
+
+
+def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
+    """Run ``rzda_compare.study.run_task`` on every task; yield the results as they finish.
+
+    ``scheduler`` (a Dask scheduler address) or ``dask_workers`` (a local
+    Dask cluster of that many processes) select Dask; otherwise ``jobs > 1``
+    selects joblib's process pool, and ``jobs == 1`` runs in this process.
+    """
+    from .study import run_task
+
+    tasks = list(tasks)
+    if not tasks:
+        return
+    if scheduler is not None or dask_workers is not None:
+        yield from _dask(tasks, run_task, scheduler, dask_workers)
+    elif jobs > 1:
+        from joblib import Parallel, delayed
+
+        par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
+        yield from par(delayed(run_task)(t) for t in tasks)
+    else:
+        for t in tasks:
+            yield run_task(t)
+
+
+def _dask(tasks, fn, scheduler, dask_workers):
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise RuntimeError("the Dask back end needs the optional dependencies: pip install 'rzda-compare[dask]'") \
+            from None
+    cluster = None
+    if scheduler is not None:
+        client = Client(scheduler)
+    elif isinstance(dask_workers, LocalCluster):  # an existing in-process cluster (tests)
+        client = Client(dask_workers)
+    else:
+        cluster = LocalCluster(n_workers=int(dask_workers), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = client.map(fn, tasks, pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class Progress:
+    """Cases done, failures and ETA: a tqdm bar on a terminal, plain lines otherwise, or nothing.
+
+    Parameters
+    ----------
+    total, done : int
+        Cases in the study and cases already finished (resumed).
+    mode : {"auto", "bar", "lines", "none"}
+        ``"auto"`` is a bar when standard error is a terminal, lines otherwise.
+    """
+
+    def __init__(self, total, done=0, mode="auto", name="", stream=None):
+        self.stream = sys.stderr if stream is None else stream
+        if mode == "auto":
+            mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "lines"
+        if mode not in ("bar", "lines", "none"):
+            raise ValueError(f"progress must be 'auto', 'bar', 'lines' or 'none' (got {mode!r})")
+        self.mode, self.total, self.done, self.failed = mode, total, done, 0
+        self._start_done = done
+        self._t0 = time.perf_counter()
+        self.name = name
+        self._bar = None
+        if mode == "bar":
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, initial=done, desc=name or "cases", unit="case", file=self.stream,
+                             dynamic_ncols=True)
+            self._bar.set_postfix(failed=0)
+        elif mode == "lines" and done:
+            print(f"{name}: resuming, {done} of {total} cases already done", file=self.stream, flush=True)
+
+    def case_done(self, case, failed):
+        self.done += 1
+        self.failed += bool(failed)
+        if self._bar is not None:
+            self._bar.update(1)
+            self._bar.set_postfix(failed=self.failed)
+        elif self.mode == "lines":
+            el = time.perf_counter() - self._t0
+            new = self.done - self._start_done
+            eta = el / new * (self.total - self.done) if new else float("nan")
+            params = ", ".join(f"{k}={v}" for k, v in case.params) or "no sweep"
+            print(f"[{self.done}/{self.total}] case {case.index} ({params}) {'FAILED' if failed else 'done'}; "
+                  f"failures {self.failed}; elapsed {el:.0f} s, eta {eta:.0f} s", file=self.stream, flush=True)
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()

@@ -1,0 +1,59 @@
+"""The same spec and seeds give the same tables, value for value, on every back end."""
+
+import io
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rzda_compare.backends import Progress
+from rzda_compare.study import expand_cases, run_study
+
+SMOKE = Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"
+
+
+def _tables(out):
+    return {n: pd.read_csv(out / f"{n}.csv") for n in ("results", "summary")}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    run_study(SMOKE, out, jobs=1, progress="none")
+    return _tables(out)
+
+
+def _same(a, b):
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name], check_exact=True)
+
+
+def test_joblib_workers_give_the_serial_tables(serial, tmp_path):
+    run_study(SMOKE, tmp_path / "j2", jobs=2, progress="none")
+    _same(serial, _tables(tmp_path / "j2"))
+
+
+def test_a_dask_local_cluster_gives_the_serial_tables(serial, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        run_study(SMOKE, tmp_path / "dask", dask_workers=cluster, progress="none")
+    _same(serial, _tables(tmp_path / "dask"))
+
+
+def test_plain_progress_lines_name_cases_failures_and_eta():
+    _, cases = expand_cases(SMOKE)
+    buf = io.StringIO()
+    p = Progress(total=2, mode="lines", name="smoke", stream=buf)
+    p.case_done(cases[0], failed=False)
+    p.case_done(cases[1], failed=True)
+    lines = buf.getvalue().splitlines()
+    assert lines[0].startswith("[1/2] case 0 (noise.noise_std=0.05) done; failures 0; elapsed ")
+    assert lines[1].startswith("[2/2] case 1 (noise.noise_std=0.1) FAILED; failures 1; elapsed ")
+    assert "eta" in lines[0]
+
+
+def test_auto_progress_is_plain_lines_when_not_a_terminal():
+    assert Progress(total=1, mode="auto", stream=io.StringIO()).mode == "lines"
+    with pytest.raises(ValueError, match="progress must be"):
+        Progress(total=1, mode="fancy")

@@ -1,0 +1,91 @@
+"""Spec expansion: a list sweeps a field, cartesian product, zipped groups, errors with field paths."""
+
+import pytest
+
+import rzda_compare as rc
+from rzda_compare.spec import expand_spec, load_study
+
+BASE = {"name": "s", "reference": {"kind": "constant", "level": 10.0}}
+
+
+def _params(data):
+    return [c["params"] for c in expand_spec(data)]
+
+
+def test_no_list_no_sweep():
+    (case,) = expand_spec(BASE)
+    assert case["params"] == {} and case["data"]["reference"]["level"] == 10.0
+
+
+def test_cartesian_product_in_schema_order():
+    data = {**BASE, "reference": {"kind": "constant", "level": [5.0, 10.0]}, "noise": {"noise_std": [0.0, 0.1, 0.2]}}
+    ps = _params(data)
+    assert len(ps) == 6
+    assert ps[:3] == [{"reference.level": 5.0, "noise.noise_std": v} for v in (0.0, 0.1, 0.2)]
+    assert ps[3]["reference.level"] == 10.0
+
+
+def test_zipped_fields_move_together():
+    data = {**BASE, "reference": {"kind": "constant", "level": [2.0, 5.0, 10.0]},
+            "design": {"point": [[2.0, 2.0], [5.0, 5.0], [10.0, 10.0]]}, "noise": {"noise_std": [0.0, 0.1]},
+            "sweep": {"zip": [["reference.level", "design.point"]]}}
+    cases = expand_spec(data)
+    assert len(cases) == 6
+    for c in cases:
+        assert c["data"]["design"]["point"] == [c["data"]["reference"]["level"]] * 2
+    assert "sweep" not in cases[0]["data"]
+
+
+def test_vectors_are_not_sweeps_but_lists_of_vectors_are():
+    assert _params({**BASE, "alarm": {"window": [400.0, 700.0]}}) == [{}]
+    ps = _params({**BASE, "alarm": {"window": [[400.0, 700.0], [600.0, 700.0]]}})
+    assert [p["alarm.window"] for p in ps] == ["[400.0,700.0]", "[600.0,700.0]"]
+
+
+def test_an_array_of_tables_sweeps_a_whole_section_with_labels():
+    data = {**BASE, "reference": [{"label": "flat", "kind": "constant", "level": 10.0},
+                                  {"kind": "sine", "offset": 10.0, "amplitude": 1.0, "omega": 0.05}]}
+    raw, cases = load_study(data)
+    assert [c["params"]["reference"] for c in cases][0] == "flat"
+    assert cases[1]["spec"]["reference"]["kind"] == "sine"
+    assert "label" not in cases[0]["spec"]["reference"]
+
+
+def test_mismatch_factor_interpolates_the_nominal_model():
+    _, cases = load_study({**BASE, "plant": {"mismatch": [0.0, 1.0, 1.5]}})
+    nominal = [rc.spec.plant_params(c["spec"], "nominal") for c in cases]
+    assert nominal[0] == rc.TRUE
+    assert nominal[1] == rc.NOMINAL
+    assert nominal[2].a_L == pytest.approx(rc.TRUE.a_L + 1.5 * (rc.NOMINAL.a_L - rc.TRUE.a_L))
+
+
+@pytest.mark.parametrize("data, message", [
+    ({**BASE, "noise": {"noise_std": []}}, "noise.noise_std: an empty list sweeps nothing"),
+    ({**BASE, "sweep": {"zip": [["noise.noise_std"]]}}, "sweep.zip[0]: 'noise.noise_std' is not a swept field"),
+    ({**BASE, "reference": {"kind": "constant", "level": [1.0, 2.0]}, "noise": {"noise_std": [0.0]},
+      "sweep": {"zip": [["reference.level", "noise.noise_std"]]}},
+     "sweep.zip[0]: zipped fields must have the same number of values (reference.level has 2, noise.noise_std has 1)"),
+    ({**BASE, "reference": [1, 2]}, "reference: must be a table, or a non-empty array of tables to sweep it"),
+])
+def test_sweep_errors_name_the_field(data, message):
+    with pytest.raises(rc.SpecError) as exc:
+        expand_spec(data)
+    assert str(exc.value).startswith(message)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({**BASE, "noise": {"noise_std": [0.1, -1.0]}}, "noise.noise_std: must be >= 0 (got -1.0)"),
+    ({**BASE, "attack": {"onset": [700.0, 1100.0]}}, "attack.onset: must be < attack.end (got 1100 >= 1000)"),
+    ({**BASE, "plant": {"mismatch": 0.5, "nominal": "NOMINAL"}}, "plant.mismatch: give plant.nominal or"),
+    ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].name: is required"),
+    ({**BASE, "detectors": [{"name": "ukf"}, {"name": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
+    ({**BASE, "detectors": [{"name": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
+    ({**BASE, "detectors": [{"name": "ukf"}], "calibration": {"n_runs": 20, "target_far": 0.01}},
+     "calibration.n_runs: 20 attack-free runs cannot resolve"),
+    ({**BASE, "evaluation": {"commissioning": [400.0, 800.0]}}, "evaluation.commissioning: must end by attack.onset"),
+    ({**BASE, "design": {"point": [10.0]}}, "design.point: must have 2 entries"),
+])
+def test_every_case_is_validated_before_anything_runs(data, message):
+    with pytest.raises(rc.SpecError) as exc:
+        load_study(data)
+    assert str(exc.value).startswith(message)
