@@ -86,7 +86,7 @@ class Luenberger(Detector):
     def _update(self, u_p, y):
         if self.s_hat_ is None:
             # start at the equilibrium of the first measurement, in deviation variables
-            s0 = self.setup_.model.equilibrium(np.maximum(y, 1e-6))
+            s0 = self.setup_.model.rest_state(y)
             self.s_hat_ = s0 - self.s_eq_
         innov = y - self.s_eq_[2:] - self.s_hat_ @ self.C_.T
         self.s_hat_ = self.s_hat_ @ self.A_.T + (u_p - self.u_eq_) @ self.B_.T + innov @ self.L_.T

@@ -25,7 +25,9 @@ class NominalResidual(Detector):
     model is integrated between samples with RK4 and ``u_mc`` held.
 
     The model starts at rest at the first measurement: ``x_mp = y_0``,
-    ``z_mp = z*_n(y_0)``, ``s_mc = 0``.  Nothing else about the run is used.
+    ``z_mp`` from ``FourTank.rest_state(y_0)`` (the equilibrium of ``y_0``,
+    or the nearest consistent state when a noisy ``y_0`` would need a
+    negative pump voltage), ``s_mc = 0``.  Nothing else about the run is used.
 
     Parameters
     ----------
@@ -57,8 +59,7 @@ class NominalResidual(Detector):
     def _update(self, u_p, y):
         m = self.model_
         if self.state_ is None:
-            z0, _ = m.steady_state(np.maximum(y, 1e-6))
-            self.state_ = np.concatenate([z0, y], axis=1)
+            self.state_ = m.rest_state(y)
         x_mp = self.state_[:, 2:]
         u_mc = self.controller_.output(self.s_, y, x_mp)
         if self.saturate:

@@ -29,8 +29,8 @@ class UKF(Detector):
     Sigma points and weights are filterpy's ``MerweScaledSigmaPoints``.
     At each sample the filter is updated with ``y[k]`` (the innovation
     ``y[k] - y_hat[k|k-1]`` is the residual) and then predicts ``k+1``
-    with ``u_p[k]``.  The first sample initialises the state at the
-    equilibrium of ``y[0]`` (residual 0).
+    with ``u_p[k]``.  The first sample initialises the state at rest at
+    ``y[0]`` (``FourTank.rest_state``; residual 0).
 
     Parameters
     ----------
@@ -90,7 +90,7 @@ class UKF(Detector):
         return rk4_autonomous(lambda v: m.rhs(v, u), s, st.Ts / st.n_sub, st.n_sub)
 
     def _init_state(self, y):
-        return self.setup_.model.equilibrium(np.maximum(y, 1e-6))
+        return self.setup_.model.rest_state(y)
 
     def _update(self, u_p, y):
         if self.backend == "filterpy":

@@ -47,7 +47,12 @@ def _dask(tasks, fn, scheduler, dask_workers):
             from None
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        from .study import StudyError
+
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
     elif isinstance(dask_workers, LocalCluster):  # an existing in-process cluster (tests)
         client = Client(dask_workers)
     else:

@@ -13,7 +13,7 @@ import numpy as np
 
 from .plants.four_tank import NOMINAL, FourTank, FourTankParams
 
-__all__ = ["PIController", "paper_pi"]
+__all__ = ["PIController", "paper_pi", "closed_loop_poles"]
 
 #: Johansson's P+ gains with the 0.5 V/cm sensor gain folded in (paper eq. contsim).
 PAPER_KP = (0.75, -0.06)
@@ -82,3 +82,16 @@ class PIController:
 def paper_pi(model=None) -> PIController:
     """The PI of paper eq. (contsim) in the corrected reading, feedforward from ``model`` (nominal by default)."""
     return PIController(PAPER_KP, PAPER_KI, model=model)
+
+
+def closed_loop_poles(plant, controller: PIController, x_ref, sign=+1):
+    """Poles [1/s] of ``plant`` linearised at ``x_ref`` in closed loop with the PI's gains.
+
+    ``sign=+1``: ``e = r - y`` (the corrected reading); ``sign=-1``: ``e = y - r``
+    (as printed).  The integrator state is ``c' = e``.
+    """
+    sys, _, _ = plant.linearize(x_ref)
+    A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+    Kp, Ki = np.diag(controller.kp), np.diag(controller.ki)
+    Acl = np.block([[A - sign * B @ Kp @ C, B @ Ki], [-sign * C, np.zeros((2, 2))]])
+    return np.linalg.eigvals(Acl)

@@ -3,18 +3,11 @@
 import numpy as np
 
 import rzda_compare as rc
-from rzda_compare.control import PAPER_KI, PAPER_KP
+from rzda_compare.control import PAPER_KI, PAPER_KP, closed_loop_poles
 
 
 def _closed_loop_poles(sign):
-    plant = rc.four_tank(rc.TRUE)
-    z, u = plant.steady_state([10.0, 10.0])
-    lin = plant.nlsys().linearize(np.r_[z, 10.0, 10.0], u)
-    A, B, C = lin.A, lin.B, lin.C
-    Kp, Ki = np.diag(PAPER_KP), np.diag(PAPER_KI)
-    # sign=+1: e = r - y (corrected); sign=-1: e = y - r (as printed); c' = e
-    Acl = np.block([[A - sign * B @ Kp @ C, B @ Ki], [-sign * C, np.zeros((2, 2))]])
-    return np.linalg.eigvals(Acl)
+    return closed_loop_poles(rc.four_tank(rc.TRUE), rc.PIController(PAPER_KP, PAPER_KI), [10.0, 10.0], sign)
 
 
 def test_corrected_pi_is_stable_and_slow():

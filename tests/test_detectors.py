@@ -133,3 +133,14 @@ def test_controller_replica_recovers_the_attack_exactly(attacked):
 def test_oracle_needs_the_reference():
     with pytest.raises(ValueError, match="ControllerReplica is an oracle detector: it needs DetectorSetup.reference"):
         ControllerReplica().reset(contract_setup(1).replace(reference=None))
+
+
+@pytest.mark.parametrize("name", sorted(available_detectors()))
+def test_a_first_sample_that_no_steady_state_explains_is_handled(name):
+    # noise at 5 cm can give a first sample whose steady pump voltage is negative
+    setup = contract_setup(1)
+    y = np.array([[5.8, 4.3]])
+    u = np.array([[2.0, 2.0]])
+    det = make_detector(name).reset(setup)
+    r = det.run(np.repeat(u[:, None], 5, axis=1), np.repeat(y[:, None], 5, axis=1))
+    assert np.all(np.isfinite(r))

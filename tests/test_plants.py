@@ -116,3 +116,15 @@ def test_levels_stay_non_negative_when_a_tank_runs_dry():
     s = plant.from_levels(np.array([[1e-4, 5.0, 1e-4, 0.0]]))
     out = plant.project(s + 0.1 * plant.rhs(s, np.zeros((1, 2))))
     assert np.all(plant.to_levels(out) >= -1e-12)
+
+
+def test_rest_state_is_the_equilibrium_where_feasible_and_finite_where_not():
+    m = rc.four_tank(rc.NOMINAL)
+    np.testing.assert_allclose(m.rest_state([10.0, 10.0]), m.equilibrium([10.0, 10.0]), atol=1e-12)
+    y = np.array([5.8, 4.3])  # a noisy first sample at 5 cm: its steady input is negative
+    assert (m.steady_input(y) < 0).any()
+    with pytest.raises(ValueError, match="cannot be held"):
+        m.equilibrium(y)
+    s = m.rest_state(y)
+    assert np.all(np.isfinite(s)) and np.all(m.to_levels(s) >= 0)
+    np.testing.assert_array_equal(s[2:], y)

@@ -281,6 +281,22 @@ class FourTank:
         z = np.stack([h3 - self.T2 * r[..., 1], h4 - self.T1 * r[..., 0]], axis=-1)
         return z, u
 
+    def rest_state(self, x):
+        """A state at rest for measured levels ``x``, defined for any levels (it never raises).
+
+        The steady input for ``x`` is clipped to the pump range and the upper
+        tanks are set to the levels that input holds.  Where ``x`` is a
+        feasible steady state this is :meth:`equilibrium`; where it is not
+        (a noisy first measurement can ask for a negative pump voltage) it
+        is the nearest consistent state.  Model-based detectors start here.
+        """
+        x = np.maximum(np.asarray(x, dtype=float), 0.0)
+        u = np.clip(self.steady_input(x, check=False), 0.0, self.params.u_max)
+        p = self.params
+        h3 = ((1 - p.sigma2) * p.k2 * u[..., 1] / p.a_L) ** 2 / (2 * p.g)
+        h4 = ((1 - p.sigma1) * p.k1 * u[..., 0] / p.a_R) ** 2 / (2 * p.g)
+        return np.stack([h3 - self.T2 * x[..., 1], h4 - self.T1 * x[..., 0], x[..., 0], x[..., 1]], axis=-1)
+
     def equilibrium(self, x_ref):
         """Full normal-form equilibrium state ``(z1*, z2*, x1*, x2*)`` for ``x_ref``."""
         z, _ = self.steady_state(x_ref)
