@@ -54,6 +54,7 @@ class NominalResidual(Detector):
         self.state_ = None  # (B, 4) z_mp, x_mp; built at the first sample
         self.s_ = np.zeros((B, 2))
         self.u_mc_ = np.zeros((B, 2))
+        self.y_model_ = np.full((B, 2), np.nan)
         self._h = setup.Ts / setup.n_sub
 
     def _update(self, u_p, y):
@@ -61,6 +62,7 @@ class NominalResidual(Detector):
         if self.state_ is None:
             self.state_ = m.rest_state(y)
         x_mp = self.state_[:, 2:]
+        self.y_model_ = x_mp.copy()  # the model's output, recorded by the engine
         u_mc = self.controller_.output(self.s_, y, x_mp)
         if self.saturate:
             u_mc = m.saturate(u_mc)

@@ -1,4 +1,4 @@
-"""The ``rzda`` command: ``rzda run SPEC --out DIR``, ``rzda reproduce``, ``rzda list``.
+"""The ``rzda`` command: ``rzda run SPEC --out DIR``, ``rzda report DIR``, ``rzda reproduce``, ``rzda list``.
 
 Exit status: 0 success, 1 some case or detector failed (the others
 completed), 2 invalid input (nothing simulated or written).
@@ -7,6 +7,7 @@ completed), 2 invalid input (nothing simulated or written).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -16,6 +17,14 @@ import pandas as pd
 __all__ = ["main"]
 
 PAPER_SPECS = ("paper_a", "paper_b", "paper_c")
+#: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design
+#: point, and moderate versions of three sweeps.
+REPRODUCE = PAPER_SPECS + ("detectors_at_design_point", "operating_points", "references", "noise")
+#: The moderate versions: fewer runs per case than the shipped sweeps.
+MODERATE = {"sim.n_runs": 30, "calibration.n_runs": 100}
+#: ``--quick``: a pipeline check in about a minute (coarse Ts, a few runs), not results.
+QUICK = {"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
+         "calibration.target_far": 0.05}
 
 
 def _fmt(v, nd=4):
@@ -101,31 +110,69 @@ def _studies_dir():
     return Path(str(files("rzda_compare") / "studies"))
 
 
+def _override(raw, changes):
+    import copy
+
+    raw = copy.deepcopy(raw)
+    for path, value in changes.items():
+        section, key = path.split(".")
+        if section == "calibration" and not raw.get("detectors"):
+            continue
+        if key == "n_runs" and section == "sim":
+            value = min(value, int(raw.get("sim", {}).get("n_runs", 1)))
+        raw.setdefault(section, {})[key] = value
+    return raw
+
+
+def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
+    """Run the reproduction studies into ``out/<name>`` and write ``out/report.pdf``; returns the failure flag."""
+    from .report import build_report
+    from .spec import read_spec_file
+    from .study import expand_cases, run_study
+
+    raws = []
+    for name in names:
+        raw = read_spec_file(_studies_dir() / f"{name}.toml")
+        if name not in PAPER_SPECS and name != "detectors_at_design_point":
+            raw = _override(raw, MODERATE)
+        if quick:
+            raw = _override(raw, QUICK)
+        expand_cases(raw)  # validate every study before running any
+        raws.append((name, raw))
+    out = Path(out)
+    failed = False
+    folders = []
+    for name, raw in raws:
+        res = run_study(raw, out / name, jobs=jobs, progress=progress)
+        failed |= res.failed
+        folders.append(out / name)
+        if progress != "none":
+            _print_study(name, res)
+    tables = [pd.read_csv(f / "scenario.csv") for f in folders if (f / "scenario.csv").stat().st_size > 1]
+    tmp = out / ".scenario.csv.tmp"
+    pd.concat(tables, ignore_index=True).to_csv(tmp, index=False)
+    tmp.replace(out / "scenario.csv")
+    build_report(folders, out / "report.pdf", title="rzda-compare: reproduction of Behnia et al. (2025)")
+    return failed
+
+
 def cmd_reproduce(args):
     import time
 
-    from .study import expand_cases, run_study
-
-    specs = [_studies_dir() / f"{n}.toml" for n in PAPER_SPECS]
-    for p in specs:  # validate all before running any
-        expand_cases(p)
-    out = Path(args.out)
     t0 = time.perf_counter()
-    tables, failed = [], False
-    for p, name in zip(specs, PAPER_SPECS, strict=True):
-        res = run_study(p, out / name, jobs=args.jobs, progress=_progress_mode(args))
-        failed |= res.failed
-        tables.append(res.scenario)
-        if not args.quiet:
-            _print_study(name, res)
-    table = pd.concat(tables, ignore_index=True)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".scenario.csv.tmp"
-    table.to_csv(tmp, index=False)
-    tmp.replace(out / "scenario.csv")
+    failed = reproduce(args.out, jobs=args.jobs, quick=args.quick, progress=_progress_mode(args))
     if not args.quiet:
-        print(f"\nwrote {out}/scenario.csv ({time.perf_counter() - t0:.1f} s)")
+        print(f"\nwrote {args.out}/report.pdf and {args.out}/scenario.csv ({time.perf_counter() - t0:.1f} s)")
     return 1 if failed else 0
+
+
+def cmd_report(args):
+    from .report import build_report
+
+    pdf = build_report(args.dirs, args.pdf)
+    if not args.quiet:
+        print(f"wrote {pdf}")
+    return 0
 
 
 def cmd_list(args):
@@ -158,24 +205,32 @@ def build_parser():
     r.add_argument("--retry-failed", action="store_true", help="compute failed cases again")
     r.add_argument("--quiet", action="store_true", help="no progress and no summary")
     r.set_defaults(func=cmd_run)
-    rp = sub.add_parser("reproduce", help="run the paper's scenarios A-C")
+    rp = sub.add_parser("reproduce", help="the paper's scenarios, the detectors compared, moderate sweeps, one PDF")
     rp.add_argument("--out", default="reports/reproduction")
-    rp.add_argument("--jobs", type=_positive_int, default=1)
+    rp.add_argument("--jobs", type=_positive_int, default=max(1, min(2, os.cpu_count() or 1)),
+                    help="local worker processes (default: up to 2)")
+    rp.add_argument("--quick", action="store_true", help="a pipeline check (Ts = 1 s, a few runs), not results")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)
+    rep = sub.add_parser("report", help="write a PDF report from stored study folders (no simulation)")
+    rep.add_argument("dirs", nargs="+", help="study output folder(s)")
+    rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
+    rep.add_argument("--quiet", action="store_true")
+    rep.set_defaults(func=cmd_report)
     ls = sub.add_parser("list", help="list registered detectors")
     ls.set_defaults(func=cmd_list)
     return p
 
 
 def main(argv=None):
+    from .report import ReportError
     from .spec import SpecError
     from .study import StudyError
 
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, StudyError, ValueError, TypeError) as exc:
+    except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:
         print(f"rzda: error: {exc}", file=sys.stderr)
         return 2
 

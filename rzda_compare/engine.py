@@ -107,6 +107,7 @@ class Trace:
     residual : the in-loop detector's residual ``u_p - u_mc`` [V] (``nan`` without one)
     u_mc : the nominal model's controller output [V]
     alarm : in-loop alarm state ``(B, N)``
+    y_mc : output of the in-loop detector's nominal model [cm] (``nan`` when it has none)
     """
 
     t: np.ndarray
@@ -124,6 +125,7 @@ class Trace:
     alarm: np.ndarray
     run_ids: np.ndarray
     info: dict = field(default_factory=dict)
+    y_mc: np.ndarray | None = None
 
     @property
     def n_runs(self):
@@ -134,7 +136,8 @@ class Trace:
         sl = slice(i, i + 1)
         kw = {k: getattr(self, k)[sl] for k in ("y", "x", "z", "h", "u_c", "alpha", "z_r", "u_p",
                                                 "residual", "u_mc", "alarm")}
-        return Trace(t=self.t, r=self.r, run_ids=self.run_ids[sl], info=dict(self.info), **kw)
+        y_mc = None if self.y_mc is None else self.y_mc[sl]
+        return Trace(t=self.t, r=self.r, run_ids=self.run_ids[sl], info=dict(self.info), y_mc=y_mc, **kw)
 
     def to_pandas(self):
         """Long table: one row per run and sample, one column per signal component."""
@@ -157,6 +160,8 @@ class Trace:
         """Write the arrays to a compressed ``.npz`` file."""
         arrays = {k: getattr(self, k) for k in ("t", "r", "y", "x", "z", "h", "u_c", "alpha", "z_r",
                                                 "u_p", "residual", "u_mc", "alarm", "run_ids")}
+        if self.y_mc is not None:
+            arrays["y_mc"] = self.y_mc
         np.savez_compressed(path, **arrays)
 
     @classmethod
@@ -252,6 +257,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
     shape2 = (B, N, 2)
     rec = {k: np.zeros(shape2) for k in ("y", "u_c", "alpha", "z_r", "u_p", "u_mc")}
     rec["residual"] = np.full(shape2, np.nan)
+    rec["y_mc"] = np.full(shape2, np.nan)
     rec["state"] = np.zeros((B, N, 4))
     rec["alarm"] = np.zeros((B, N), dtype=bool)
     h = Ts / n_sub
@@ -280,6 +286,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
             res = detector.update(u_p, y)
             rec["residual"][:, k] = res
             rec["u_mc"][:, k] = getattr(detector, "u_mc_", np.nan)
+            rec["y_mc"][:, k] = getattr(detector, "y_model_", np.nan)
             if cal is not None:
                 al = cal.update(tk, res)
                 rec["alarm"][:, k] = al

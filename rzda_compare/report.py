@@ -1,0 +1,239 @@
+"""Multi-page PDF reports built from stored study folders only (never re-simulating).
+
+``build_report(folders, pdf)`` reads each folder's ``manifest.json``,
+``spec.json``, ``summary.csv``, ``results.csv``, ``scenario.csv`` and
+``traces/<case>/<kind>.npz`` and writes one PDF.  The PDF carries no
+timestamp of its own, so the same inputs give the same bytes; the date it
+shows is the study's, from its manifest.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["ReportError", "build_report", "errata_rows", "load_study_folder"]
+
+
+class ReportError(ValueError):
+    """A folder that cannot be reported on; the message says what is missing."""
+
+
+_TABLES = {
+    "summary": {"case", "detector", "status"},
+    "results": {"case", "detector", "kind", "status", "max_window", "max_early"},
+    "scenario": {"case", "kind", "gamma", "gamma_attack_window", "detection_time"},
+}
+
+
+def _read_table(folder, name):
+    p = folder / f"{name}.csv"
+    if not p.exists():
+        raise ReportError(f"{folder}: {name}.csv is missing (run `rzda run SPEC --out {folder}` first)")
+    try:
+        t = pd.read_csv(p)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+    if len(t):
+        ok = t[t["status"] == "ok"] if "status" in t else t
+        need = _TABLES[name] if len(ok) else {"case", "status"}
+        missing = sorted(need - set(t.columns))
+        if missing:
+            raise ReportError(f"{folder}/{name}.csv is missing column(s) {missing}")
+    return t
+
+
+def load_study_folder(folder) -> dict:
+    """Everything a report needs from one study folder, checked.
+
+    Raises
+    ------
+    ReportError
+        If the folder, its manifest, a table or a needed column is missing.
+    """
+    from .engine import Trace
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such folder")
+    man = folder / "manifest.json"
+    if not man.exists():
+        raise ReportError(f"{folder}: no study results here (manifest.json is missing)")
+    manifest = json.loads(man.read_text())
+    spec = json.loads((folder / "spec.json").read_text()) if (folder / "spec.json").exists() else {}
+    tables = {name: _read_table(folder, name) for name in _TABLES}
+    if all(t.empty for t in tables.values()):
+        raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
+    traces = {}
+    for case in manifest.get("cases", []):
+        tdir = folder / "traces" / case["case_id"]
+        if tdir.is_dir():
+            traces[case["case"]] = {p.stem: Trace.load(p) for p in sorted(tdir.glob("*.npz"))}
+    return {"folder": folder, "manifest": manifest, "spec": spec, "traces": traces, **tables}
+
+
+def _spec_text(spec, indent=""):
+    lines = []
+    scalars = {k: v for k, v in spec.items() if not isinstance(v, (dict, list)) or
+               (isinstance(v, list) and not any(isinstance(x, dict) for x in v))}
+    for k, v in scalars.items():
+        lines.append(f"{indent}{k} = {json.dumps(v)}")
+    for k, v in spec.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines.extend(_spec_text(v, indent="  ").splitlines())
+        elif isinstance(v, list) and any(isinstance(x, dict) for x in v):
+            for x in v:
+                lines.append(f"[[{k}]]")
+                lines.extend(_spec_text(x, indent="  ").splitlines())
+    return "\n".join(lines)
+
+
+def errata_rows():
+    """Each correction of the printed equations with evidence computed here (cheap numbers only)."""
+    from .control import closed_loop_poles, paper_pi
+    from .plants.four_tank import NOMINAL, TRUE, FourTank
+
+    true, nominal = FourTank(TRUE), FourTank(NOMINAL)
+    r = np.array([10.0, 10.0])
+    good = closed_loop_poles(true, paper_pi(nominal), r, sign=+1).real.max()
+    bad = closed_loop_poles(true, paper_pi(nominal), r, sign=-1).real.max()
+    gap = true.steady_input(r) - nominal.steady_input(r)
+    return [
+        ("g = 9.81", "levels are in cm", "g = 981 cm/s^2"),
+        ("PI on y - r", f"linearised loop at 10 cm has a pole at {bad:+.4f} 1/s (diverges)",
+         f"e = r - y; slowest pole {good:+.5f} 1/s"),
+        ("sqrt(2) g in H_sigma1", "typo", "sqrt(2 g)"),
+        ("alpha = -G^-1 (F_n(d + z*_n, x*) - F_n(z*, x*))", "a step at onset, visible in the output",
+         "second term F_n(z*_n, x*): alpha(onset) = 0"),
+        ("z_r = G^-1 F_n(w, x*)", "not the attack's map", "z_r = -G^-1 (F_n(w + z*_n, x*) - F_n(z*_n, x*))"),
+        ("dphi/dw / ||dphi/dw||^2 (2x2)", "Frobenius norm starves channel 1", "per-channel rule (phi is separable)"),
+        ("noise power 0.01", "a spectral density", "sigma = sqrt(P / T), T = 0.1 s"),
+        ("Theorem 1: residual -> 0 without attack",
+         f"residual settles at u*_true - u*_nominal = ({gap[0]:.2f}, {gap[1]:.2f}) V at 10 cm",
+         "alarms on the deviation from a commissioning baseline"),
+    ]
+
+
+def _errata_text():
+    out = []
+    for printed, wrong, done in errata_rows():
+        out.append(f"printed:      {printed}\nwhat goes wrong: {wrong}\nimplemented:  {done}\n")
+    return "\n".join(out)
+
+
+def _swept_axes(summary):
+    return [c for c in summary.columns if "." in c or c == "reference"]
+
+
+def _study_pages(st):
+    from .plots import (
+        fig_axis,
+        fig_detection_table,
+        fig_heatmap,
+        fig_mitigation,
+        fig_recovery_signal,
+        fig_residuals,
+        fig_roc,
+        fig_scenario_outputs,
+        fig_upper_tanks,
+    )
+    from .study import PAPER_CLAIMS
+
+    name = st["manifest"].get("spec_name") or st["folder"].name
+    spec = st["spec"]
+    attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
+    onset, end = float(attack.get("onset", 700.0)), float(attack.get("end", 1000.0))
+    pages = []
+    sc = st["scenario"]
+    if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
+        tr = st["traces"][0]
+        claims = PAPER_CLAIMS.get(name)
+        pages.append(_indices_page(name, sc, claims))
+        pages.append(fig_scenario_outputs(tr, name, onset, end))
+        pages.append(fig_residuals(tr, name, onset, end))
+        pages.append(fig_upper_tanks(tr, name, onset, end))
+        if any(k.startswith("recovery") for k in tr):
+            pages.append(fig_recovery_signal(tr, name, onset, end))
+        if sc["kind"].astype(str).str.startswith("recovery").sum():
+            pages.append(fig_mitigation(sc[sc.status == "ok"] if "status" in sc else sc, name, claims))
+    sm = st["summary"]
+    if not sm.empty and "threshold" in sm:
+        axes = _swept_axes(sm)
+        if not axes:
+            pages.append(fig_detection_table(sm, name))
+            pages.append(fig_roc(st["results"], name))
+        else:
+            for ax in axes:
+                others = [a for a in axes if a != ax]
+                data = sm if not others else sm.groupby([ax, "detector"], as_index=False, sort=False).mean(
+                    numeric_only=True).assign(status="ok")
+                pages.append(fig_axis(data, ax, name))
+            if len(axes) == 2:
+                pages.append(fig_heatmap(sm, axes[0], axes[1], name))
+    return pages
+
+
+def _indices_page(name, sc, claims):
+    from .plots import fig_text
+    from .study import summarize
+
+    ok = sc[sc.status == "ok"] if "status" in sc else sc
+    s = summarize(ok)
+    lines = [f"{'run kind':<24}{'detection [s]':>15}{'gamma':>10}{'gamma (window)':>16}{'max|x-r| [cm]':>15}"
+             f"{'emptied at [s]':>16}{'false alarms':>14}"]
+    for kind, row in s.iterrows():
+        def f(v):
+            return "-" if not np.isfinite(v) else f"{v:.4g}"
+        lines.append(f"{kind:<24}{f(row.detection_time):>15}{f(row.gamma):>10}{f(row.gamma_attack_window):>16}"
+                     f"{f(row.max_track_err_attack):>15}{f(row.emptied_time):>16}{int(row.false_alarms):>14}")
+    if claims:
+        lines.append("")
+        lines.append(f"paper claims: detection time {claims['detection_time']:g} s, gamma {claims['gamma']:g}")
+    lines.append("")
+    lines.append(f"runs per kind: {int(s['runs'].iloc[0])} (means over runs)")
+    return fig_text(f"{name}: measured indices beside the paper's", "\n".join(lines), fontsize=10)
+
+
+def build_report(folders, pdf=None, title=None) -> Path:
+    """Write one PDF for one or more study folders; returns its path.
+
+    ``pdf`` defaults to ``<first folder>/report.pdf``.  Raises
+    :class:`ReportError` (nothing written) when a folder has no results or
+    a table lacks columns.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from .plots import fig_text
+
+    folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
+    if not folders:
+        raise ReportError("no study folder given")
+    studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
+    pdf = Path(pdf) if pdf is not None else folders[0] / "report.pdf"
+    first = studies[0]["manifest"]
+    names = ", ".join(s["manifest"].get("spec_name") or s["folder"].name for s in studies)
+    versions = "\n".join(f"  {k} {v}" for k, v in (first.get("versions") or {}).items())
+    body = (f"studies: {names}\nrun on: {first.get('created', '?')}\n"
+            f"git revision: {first.get('git_revision')}\n\nversions:\n{versions}")
+    tmp = pdf.with_name(f".{pdf.name}.tmp")
+    with PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
+        def add(fig):
+            out.savefig(fig)
+            plt.close(fig)
+
+        add(fig_text(title or "rzda-compare report", body, fontsize=10))
+        for st in studies:
+            add(fig_text(f"spec: {st['manifest'].get('spec_name')}", _spec_text(st["spec"]), fontsize=8))
+            for fig in _study_pages(st):
+                add(fig)
+        add(fig_text("Errata: what is implemented instead of the printed equations", _errata_text(), fontsize=10))
+    tmp.replace(pdf)
+    return pdf

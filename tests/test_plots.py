@@ -1,0 +1,104 @@
+"""Every figure is a pure function of a small table or trace set, with labelled axes."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import rzda_compare as rc
+from rzda_compare import plots
+
+DETS = ["nominal_residual", "ukf", "my_detector"]
+
+
+@pytest.fixture(scope="module")
+def traces():
+    nominal = rc.four_tank(rc.NOMINAL)
+    ctrl = rc.paper_pi(nominal)
+    common = dict(horizon=900.0, Ts=1.0, detector_model=nominal)
+    from detectors.nominal_residual import NominalResidual
+
+    det = NominalResidual
+    att = rc.RobustZDA(onset=700.0, end=800.0, model=nominal)
+    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
+    out = {"normal": rc.simulate(plant, ctrl, ref, detector=det(), **common),
+           "attacked": rc.simulate(plant, ctrl, ref, attack=att, detector=det(), **common)}
+    out["recovery_bias_aware"] = rc.simulate(plant, ctrl, ref, attack=att, detector=det(), alarm=rc.AlarmRule(),
+                                             mitigator=rc.NNRecovery(), **common)
+    return out
+
+
+def _summary(axes):
+    rows = []
+    rng = np.random.default_rng(0)
+    grid = [(a, b) for a in (2.0, 10.0) for b in (0.0, 0.1)]
+    for a, b in grid:
+        for d in DETS:
+            rows.append({"case": len(rows), "detector": d, "status": "ok", "reference.level": a,
+                         "noise.noise_std": b, "threshold": 1.4, "far": 0.01, "missed_rate": rng.uniform(),
+                         "delay_median": rng.uniform(0, 100), "delay_max": 120.0, "auc": 1.0,
+                         "auc_early": rng.uniform(), "information": "u_p, y", "target_far": 0.01})
+    s = pd.DataFrame(rows)
+    return s if len(axes) == 2 else s[s["noise.noise_std"] == 0.0].drop(columns=["noise.noise_std"])
+
+
+def _results():
+    rng = np.random.default_rng(1)
+    rows = []
+    for d in DETS:
+        for kind, shift in (("normal", 0.0), ("attacked", 1.0)):
+            for run in range(10):
+                rows.append({"case": 0, "detector": d, "status": "ok", "kind": kind, "run": run,
+                             "max_window": rng.normal() + shift, "max_early": rng.normal() + shift / 2})
+    return pd.DataFrame(rows)
+
+
+def _labels(fig):
+    return [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes if ax.get_visible() and ax.has_data()]
+
+
+def test_scenario_figures_label_axes_with_units(traces):
+    for f in (plots.fig_scenario_outputs, plots.fig_residuals, plots.fig_upper_tanks, plots.fig_recovery_signal):
+        fig = f(traces, "A", 700.0, 800.0)
+        labels = _labels(fig)
+        assert labels and all(x == "time [s]" and "[" in y for x, y in labels), (f.__name__, labels)
+
+
+def test_outputs_show_the_detectors_model_output(traces):
+    fig = plots.fig_scenario_outputs(traces, "A", 700.0, 800.0)
+    names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "nominal model (detector), attacked" in names and "reference" in names
+
+
+def test_roc_legend_names_detectors_and_auc():
+    fig = plots.fig_roc(_results(), "design")
+    names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert [n.split(" (AUC")[0] for n in names] == DETS
+    assert fig.axes[0].get_xlabel() == "false-alarm probability in the window [-]"
+
+
+def test_axis_and_heatmap_figures():
+    fig = plots.fig_axis(_summary(["reference.level"]), "reference.level", "op")
+    assert fig.axes[0].get_xlabel() == "reference level [cm]"
+    assert {t.get_text() for t in fig.axes[0].get_legend().get_texts()} == set(DETS)
+    cat = _summary(["reference.level"]).assign(reference=lambda d: d["reference.level"].map({2.0: "a", 10.0: "b"}))
+    assert plots.fig_axis(cat, "reference", "refs").axes[0].get_xlabel() == "reference"
+    hm = plots.fig_heatmap(_summary(["reference.level", "noise.noise_std"]), "reference.level", "noise.noise_std",
+                           "2d")
+    assert [ax.get_title() for ax in hm.axes if ax.get_title()] == DETS
+
+
+def test_tables_text_and_mitigation_figures():
+    fig = plots.fig_detection_table(_summary(["reference.level"]).iloc[:3], "t")
+    assert "false-alarm probability of 0.01" in fig._suptitle.get_text()
+    sc = pd.DataFrame({"kind": ["recovery_literal", "recovery_bias_aware"], "gamma": [3.0, 0.07],
+                       "gamma_attack_window": [2.0, 0.003]})
+    fig = plots.fig_mitigation(sc, "A", {"gamma": 0.0, "detection_time": 0.0})
+    assert fig.axes[0].get_ylabel() == "attack success rate gamma [-]"
+    assert plots.fig_text("title", "body").texts
+
+
+def test_detector_colours_are_fixed_per_name():
+    a = plots.detector_colors(["ukf", "nominal_residual"])
+    b = plots.detector_colors(["nominal_residual", "mine", "ukf"])
+    assert a["ukf"] == b["ukf"] and a["nominal_residual"] == b["nominal_residual"]
+    assert b["mine"] not in (a["ukf"], a["nominal_residual"])

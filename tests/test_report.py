@@ -1,0 +1,94 @@
+"""Reports are built from stored folders only; same inputs, same bytes; bad folders exit 2."""
+
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rzda_compare.cli import main
+from rzda_compare.report import ReportError, build_report, errata_rows
+from rzda_compare.study import run_study
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+
+
+def _pages(pdf):
+    return len(re.findall(rb"/Type /Page\b(?!s)", Path(pdf).read_bytes()))
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    run_study(STUDIES / "smoke.toml", out, progress="none")
+    return out
+
+
+@pytest.fixture(scope="module")
+def paper_a(tmp_path_factory):
+    from rzda_compare.spec import read_spec_file
+
+    raw = read_spec_file(STUDIES / "paper_a.toml")
+    raw["sim"]["Ts"] = 1.0
+    out = tmp_path_factory.mktemp("paper_a")
+    run_study(raw, out, progress="none")
+    return out
+
+
+def test_a_swept_study_report_has_title_spec_axis_and_errata_pages(smoke, tmp_path):
+    pdf = build_report(smoke, tmp_path / "r.pdf")
+    assert _pages(pdf) == 4  # title, spec, performance against noise.noise_std, errata
+    data = pdf.read_bytes()
+    assert b"/CreationDate" not in data and b"rzda-compare" in data
+
+
+def test_the_same_folder_gives_the_same_bytes(smoke, tmp_path):
+    a = build_report(smoke, tmp_path / "a.pdf").read_bytes()
+    b = build_report(smoke, tmp_path / "b.pdf").read_bytes()
+    assert a == b
+
+
+def test_a_paper_scenario_gets_its_figures(paper_a, smoke, tmp_path):
+    pdf = build_report([paper_a, smoke], tmp_path / "both.pdf")
+    # title, then paper_a: spec, indices, outputs, residuals, upper tanks, recovery signal, mitigation;
+    # smoke: spec, axis; errata
+    assert _pages(pdf) == 1 + 7 + 2 + 1
+    assert (paper_a / "traces").is_dir() and not list((paper_a / "report.pdf").parent.glob("report.pdf"))
+
+
+def test_errata_evidence_is_computed():
+    rows = dict((r[0], r[1:]) for r in errata_rows())
+    assert "+0.0285 1/s" in rows["PI on y - r"][0]
+    assert "(1.98, -2.80) V" in rows["Theorem 1: residual -> 0 without attack"][0]
+
+
+def test_report_of_a_folder_without_results_exits_2(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main(["report", str(tmp_path / "empty")]) == 2
+    assert "no study results here (manifest.json is missing)" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    assert not (tmp_path / "empty" / "report.pdf").exists()
+
+
+def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(smoke, bad)
+    pd.read_csv(bad / "results.csv").drop(columns=["max_early"]).to_csv(bad / "results.csv", index=False)
+    assert main(["report", str(bad)]) == 2
+    assert "results.csv is missing column(s) ['max_early']" in capsys.readouterr().err
+    with pytest.raises(ReportError):
+        build_report(bad)
+
+
+@pytest.mark.slow
+def test_rzda_reproduce_quick_writes_one_pdf(tmp_path, capsys):
+    out = tmp_path / "repro"
+    assert main(["reproduce", "--out", str(out), "--quick", "--quiet"]) == 0
+    assert _pages(out / "report.pdf") > 25
+    for name in ("paper_a", "paper_b", "paper_c", "detectors_at_design_point", "operating_points", "references",
+                 "noise"):
+        assert (out / name / "summary.csv").exists()
+    assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 3
