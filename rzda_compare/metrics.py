@@ -223,7 +223,10 @@ class Evaluation:
     commissioning : (float, float)
         Attack-free window ``[t0, t1)`` [s] for centring and scaling; monitoring starts at ``t1``.
     scale_floor : float
-        Smallest per-channel scale (noise-free residuals have standard deviation 0).
+        Smallest per-channel scale, in the residual's units (noise-free
+        residuals have standard deviation 0).  A change smaller than this is
+        treated as no change: thresholds are never below 1 in scaled units
+        (``threshold_floor``), so round-off (``1e-15``) never raises an alarm.
     """
 
     statistic: str = "rms"
@@ -231,6 +234,9 @@ class Evaluation:
     drift: float = 1.0
     commissioning: tuple = (400.0, 700.0)
     scale_floor: float = 1e-6
+
+    #: smallest threshold, in scaled units: a change of one ``scale_floor`` on a noise-free channel
+    threshold_floor = 1.0
 
     def __post_init__(self):
         if self.statistic not in STATISTICS:

@@ -412,7 +412,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             return np.concatenate([r["detectors"][lab][kind][name] for r in res])
 
         cal_max = cat(cal_res, "calibration", "max_monitored")
-        h = calibrate_threshold(cal_max, target)
+        h = max(calibrate_threshold(cal_max, target), Evaluation.threshold_floor)
         t_w = ev_res[0]["t_window"]
         run_ids = np.concatenate([r["run_ids"] for r in ev_res])
         emptied = np.concatenate([r["emptied"] for r in ev_res])
@@ -472,7 +472,7 @@ def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFram
     for (case, det), g in ok.groupby(["case", "detector"], sort=True):
         cal = g[g.kind == "calibration"].max_monitored.to_numpy()
         nrm, att = g[g.kind == "normal"], g[g.kind == "attacked"]
-        h = calibrate_threshold(cal, target_far)
+        h = max(calibrate_threshold(cal, target_far), Evaluation.threshold_floor)
         rows.append({"case": case, "detector": det, "threshold": h, "target_far": target_far,
                      "far": float(np.mean(nrm.max_monitored.to_numpy() > h)),
                      "detected_rate": float(np.mean(att.max_window.to_numpy() > h)),
