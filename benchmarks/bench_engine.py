@@ -40,7 +40,7 @@ def closed_loop_ode():
     def f(t, s):
         x, c, d = s[2:4], s[4:6], s[6:8]
         on = 700.0 <= t < 1000.0
-        alpha = attack.alpha(d, xs, zn) if on else np.zeros(2)
+        alpha = attack.alpha((d, xs, zn)) if on else np.zeros(2)
         u = uff + kp * (r - x) + ki * c + alpha
         ds = plant.rhs(s[:4], u)
         dd = nominal.H(d + zn, xs) if on else np.zeros(2)
@@ -91,7 +91,7 @@ def sampled_loop(step):
         u = uff + kp * e + ki * c
         c = c + TS * e
         if 700.0 <= t < 1000.0:
-            u = u + attack.alpha(d, xs, zn)
+            u = u + attack.alpha((d, xs, zn))
             d = attack.advance(d, xs, zn, TS, 1)
         s = step(s, np.clip(u, 0, 10))
     return s

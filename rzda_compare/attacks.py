@@ -14,7 +14,7 @@ import numpy as np
 
 from .plants.four_tank import NOMINAL, FourTank, FourTankParams
 
-__all__ = ["RobustZDA", "rk4_autonomous"]
+__all__ = ["RobustZDA", "DisclosureZDA", "rk4_autonomous"]
 
 
 def rk4_autonomous(f, y, h, n, project=None):
@@ -96,24 +96,120 @@ class RobustZDA:
         v = v / np.linalg.norm(v)
         return -v if v[0] > 0 else v
 
-    def start(self, x_star, n_runs):
-        """Attack state at onset for ``n_runs`` runs: ``(delta, x_star, z_star_n)``."""
+    def start(self, x_star, n_runs, y=None):
+        """Attack state at onset for ``n_runs`` runs: ``(delta, x_star, z_star_n)`` (``y`` is not used)."""
         x_star = np.asarray(x_star, float)
         z_n, _ = self.model.steady_state(x_star)
-        if np.ndim(self.delta0) == 0:
-            d0 = float(self.delta0) * self.unstable_direction(x_star)
-        else:
-            d0 = np.asarray(self.delta0, float)
-            if d0.shape != (2,):
-                raise ValueError(f"attack.delta0 must be a number or 2 numbers (got {self.delta0!r})")
-        return np.tile(d0, (n_runs, 1)), x_star, z_n
+        return np.tile(self._delta0(x_star), (n_runs, 1)), x_star, z_n
 
-    def alpha(self, delta, x_star, z_n):
-        """Attack signal for attack state ``delta`` (paper eq. 2, corrected second term)."""
+    def _delta0(self, x_star):
+        if np.ndim(self.delta0) == 0:
+            return float(self.delta0) * self.unstable_direction(x_star)
+        d0 = np.asarray(self.delta0, float)
+        if d0.shape != (2,):
+            raise ValueError(f"attack.delta0 must be a number or 2 numbers (got {self.delta0!r})")
+        return d0
+
+    def alpha(self, state, y=None):
+        """Attack signal for attack state ``(delta, x_star, z_n)`` (paper eq. 2, corrected second term)."""
+        delta, x_star, z_n = state
         m = self.model
         dF = m.F(delta + z_n, x_star) - m.F(z_n, x_star)
         return -dF / m.g_diag
 
-    def advance(self, delta, x_star, z_n, h, n):
+    def advance(self, state, y, u_p, h, n):
         """Integrate the attacker's copy of the nominal zero dynamics over ``n`` RK4 steps of ``h``."""
-        return rk4_autonomous(lambda d: self.model.H(d + z_n, x_star), delta, h, n)
+        delta, x_star, z_n = state
+        return rk4_autonomous(lambda d: self.model.H(d + z_n, x_star), delta, h, n), x_star, z_n
+
+
+class DisclosureZDA(RobustZDA):
+    """Robust ZDA with disclosure resources (Park et al., IEEE TAC 2019), per output channel.
+
+    The attacker reads the measured output ``y`` and the actual plant input
+    ``u_p``.  Its copy of the nominal zero dynamics is driven by the
+    measured output instead of the fixed ``x*``:
+
+        ``delta' = H_n(delta + z*_n, y)``,
+        ``alpha_0 = -G_n^{-1} (F_n(delta + z*_n, y) - F_n(z*_n, y))``,
+
+    and a first-order disturbance observer per output channel (time
+    constant ``tau``; the relative degree is 1) estimates what the nominal
+    model misses in the output dynamics,
+
+        ``p' = F_n(delta + z*_n, y) + G_n u_p + (y - p) / tau``,  ``d_hat = (y - p) / tau``.
+
+    The attack cancels the *change* of that discrepancy since onset:
+    ``alpha = alpha_0 - G_n^{-1} (d_hat - d_0)``, where
+    ``d_0 = -F_n(z*_n, x*) - G_n u_bar`` is the discrepancy of the loop at
+    rest, with ``u_bar`` the plant input averaged (exponentially, time
+    constant ``observe_window``) before the onset; the observer starts there.
+    Under the paper's mismatch ``d_0`` is volts' worth; cancelling it too
+    would shift the loop's steady input at onset, which is not stealthy.
+    What is cancelled is the part of the attack's effect on the true plant
+    that the nominal model does not predict.  Without noise the true output
+    then stays nearer ``x*`` early on than under the open-loop eq. (2); with
+    noisy ``y`` the observer passes about ``sigma / (tau G_n)`` volts of
+    noise into ``alpha`` (0.4 V at 0.1 cm), which an input residual sees.
+
+    Parameters
+    ----------
+    tau : float
+        Disturbance-observer time constant [s].
+    observe_window : float
+        Time constant [s] of the attacker's average of ``u_p`` before the onset.
+    onset, end, delta0, x_star, model
+        As for :class:`RobustZDA`.
+    """
+
+    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, model=None, tau=5.0,
+                 observe_window=50.0):
+        super().__init__(onset=onset, end=end, delta0=delta0, x_star=x_star, model=model)
+        if not (np.isfinite(tau) and tau > 0):
+            raise ValueError(f"attack.tau must be > 0 s (got {tau!r})")
+        self.tau = float(tau)
+        self.observe_window = float(observe_window)
+        self._u_bar = None
+
+    def observe(self, u_p, Ts):
+        """Before the onset: the attacker's running average of the plant input (disclosure)."""
+        u_p = np.asarray(u_p, float)
+        if self._u_bar is None or self._u_bar.shape != u_p.shape:
+            self._u_bar = u_p.copy()
+        else:
+            self._u_bar = self._u_bar + (Ts / self.observe_window) * (u_p - self._u_bar)
+
+    def __repr__(self):
+        return (f"DisclosureZDA(onset={self.onset:g}, end={self.end:g}, delta0={self.delta0!r}, "
+                f"x_star={self.x_star!r}, tau={self.tau:g})")
+
+    def start(self, x_star, n_runs, y=None, u_p=None):
+        """State ``(delta, p, d_0, x_star, z*_n)``; ``d_0`` needs the plant input (set at the first advance)."""
+        x_star = np.asarray(x_star, float)
+        z_n, _ = self.model.steady_state(x_star)
+        p = np.tile(x_star, (n_runs, 1)) if y is None else np.array(y, dtype=float)
+        return np.tile(self._delta0(x_star), (n_runs, 1)), p, None, x_star, z_n
+
+    def alpha(self, state, y=None):
+        delta, p, d0, x_star, z_n = state
+        m = self.model
+        y = np.broadcast_to(x_star, delta.shape) if y is None else y
+        a0 = -(m.F(delta + z_n, y) - m.F(z_n, y)) / m.g_diag
+        if d0 is None:  # the onset sample: the observer has not moved yet
+            return a0
+        return a0 - ((y - p) / self.tau - d0) / m.g_diag
+
+    def advance(self, state, y, u_p, h, n):
+        delta, p, d0, x_star, z_n = state
+        m = self.model
+        if d0 is None:  # discrepancy of the loop at rest, from what the attacker saw before the onset
+            u_bar = u_p if self._u_bar is None else self._u_bar
+            d0 = -m.F(z_n, np.broadcast_to(x_star, y.shape)) - m.g_diag * u_bar
+            p = y - self.tau * d0
+
+        def f(s):
+            d, q = s[:, :2], s[:, 2:]
+            return np.concatenate([m.H(d + z_n, y), m.F(d + z_n, y) + m.g_diag * u_p + (y - q) / self.tau], axis=1)
+
+        s = rk4_autonomous(f, np.concatenate([delta, p], axis=1), h, n)
+        return s[:, :2], s[:, 2:], d0, x_star, z_n

@@ -16,7 +16,7 @@ import pandas as pd
 
 __all__ = ["main"]
 
-PAPER_SPECS = ("paper_a", "paper_b", "paper_c")
+PAPER_SPECS = ("paper_a", "paper_b", "paper_c", "paper_d")
 #: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design
 #: point, and moderate versions of three sweeps.
 REPRODUCE = PAPER_SPECS + ("detectors_at_design_point", "operating_points", "references", "noise")
@@ -47,7 +47,10 @@ def _print_scenario(name, table, out=None):
               f"{_fmt(row.gamma_attack_window):>15}{_fmt(row.max_track_err_attack):>15}"
               f"{_fmt(row.emptied_time):>16}{int(row.false_alarms):>14}", file=out)
     if claim:
-        print(f"paper claims: detection time {claim['detection_time']:g} s, gamma {claim['gamma']:g}", file=out)
+        extra = (f", comparison method gamma {claim['gamma_comparison']:g} ('almost 100 %')"
+                 if "gamma_comparison" in claim else "")
+        print(f"paper claims: detection time {claim['detection_time']:g} s, gamma {claim['gamma']:g}{extra}",
+              file=out)
 
 
 def _print_detection(name, summary, out=None):

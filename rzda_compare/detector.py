@@ -9,12 +9,11 @@ are pure functions in :mod:`rzda_compare.metrics`.
 
 from __future__ import annotations
 
-import copy
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
 
+from .base import Hyperparameters
 from .control import PIController
 from .plants.four_tank import FourTank
 
@@ -86,7 +85,7 @@ class DetectorSetup:
     n_y = 2
 
 
-class Detector:
+class Detector(Hyperparameters):
     """Base class of all detectors.
 
     Subclasses implement ``_reset(setup, rng)`` and ``_update(u_p, y)``
@@ -105,33 +104,6 @@ class Detector:
 
     n_residuals = 2
     oracle = False
-
-    @classmethod
-    def _param_names(cls):
-        sig = inspect.signature(cls.__init__)
-        return [p.name for p in sig.parameters.values()
-                if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
-
-    def get_params(self):
-        """Hyperparameters as given to the constructor."""
-        return {name: getattr(self, name) for name in self._param_names()}
-
-    def set_params(self, **params):
-        names = self._param_names()
-        bad = sorted(set(params) - set(names))
-        if bad:
-            raise TypeError(f"unrecognized keyword(s): {bad}")
-        for k, v in params.items():
-            setattr(self, k, v)
-        return self
-
-    def clone(self):
-        """A fresh, unreset detector with the same hyperparameters."""
-        return type(self)(**copy.deepcopy(self.get_params()))
-
-    def __repr__(self):
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"{type(self).__name__}({args})"
 
     def reset(self, setup: DetectorSetup, *, seed=None):
         """Build the run state for ``setup.n_runs`` runs."""

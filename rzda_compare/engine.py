@@ -5,8 +5,8 @@ At every sample ``t_k = k Ts`` (zero-order hold on everything computed):
 1. measure ``y_k = x(t_k) + n_k``;
 2. controller ``u_c = u_ff(r) + kp (r - y) + ki c`` (``c += Ts (r - y)``);
 3. attack ``alpha_k`` (its state integrated with RK4 over the sample);
-4. recovery ``z_r`` from the NN weights; plant input ``u_p = sat(u_c + alpha - z_r)``;
-5. the paired detector's residual ``u_p - u_mc``; alarm; NN weights adapt;
+4. recovery ``z_r`` (the mitigator's correction from the previous sample); ``u_p = sat(u_c + alpha - z_r)``;
+5. the paired detector's residual ``u_p - u_mc``; alarm; the mitigator updates its correction;
 6. the plant is integrated over ``[t_k, t_k + Ts)`` with ``n_sub`` RK4 steps, ``u_p`` held,
    and projected on the physical set (no negative level).
 
@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attacks import RobustZDA, rk4_autonomous
+from .attacks import RobustZDA, rk4_autonomous  # noqa: F401  (RobustZDA: the type of ``attack``)
 from .control import PIController
 from .detector import Detector, DetectorSetup
 from .metrics import AlarmRule, CommissionedAlarm
-from .mitigation import NNRecovery
+from .mitigation import Mitigator, MitigatorSetup
 from .plants.four_tank import FourTank
 
 __all__ = ["MeasurementNoise", "Trace", "simulate", "DEFAULT_TS", "DEFAULT_N_SUB"]
@@ -173,7 +173,7 @@ class Trace:
 def simulate(plant: FourTank, controller: PIController, reference, *, horizon=1200.0,
              Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: RobustZDA | None = None,
              detector: Detector | None = None, alarm: AlarmRule | None = None,
-             mitigator: NNRecovery | None = None, noise: MeasurementNoise | None = None,
+             mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
              seed=0, n_runs=1, run_ids=None, x0=None, detector_model: FourTank | None = None):
     """Simulate ``n_runs`` runs of the sampled-data loop; returns a :class:`Trace`.
 
@@ -191,14 +191,15 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         Sample period [s] of controller, attack, detector and recovery.
     n_sub : int
         RK4 sub-steps per sample for the plant (and the model-based blocks).
-    attack : RobustZDA, optional
+    attack : RobustZDA or DisclosureZDA, optional
     detector : Detector, optional
         The in-loop detector whose residual is recorded and drives the
         alarm; it is reset here with the ``detector_model`` (nominal).
     alarm : AlarmRule, optional
         Alarm rule that switches the mitigator on (needs ``detector``).
-    mitigator : NNRecovery, optional
-        Recovery, switched on per run by the alarm.
+    mitigator : Mitigator, optional
+        Recovery; its correction is subtracted from the plant input from the
+        next sample on (switched on per run by the alarm, at onset, or always).
     noise : MeasurementNoise, optional
     seed : int
         Seed of the noise streams.
@@ -222,8 +223,9 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         raise ValueError(f"n_sub must be an integer >= 1 (got {n_sub!r})")
     if not horizon > 0:
         raise ValueError(f"horizon must be > 0 (got {horizon!r})")
-    if mitigator is not None and (detector is None or alarm is None):
-        raise ValueError("a mitigator needs an in-loop detector and an alarm rule to switch it on")
+    if mitigator is not None and getattr(mitigator, "switch", "alarm") == "alarm" and (detector is None or
+                                                                                     alarm is None):
+        raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
     run_ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=int)
     B = len(run_ids)
     N = int(round(horizon / Ts)) + 1
@@ -252,7 +254,10 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
                                      n_sub=n_sub, x_design=tuple(r0)), seed=seed)
     cal = CommissionedAlarm(alarm, B) if (alarm is not None and detector is not None) else None
     if mitigator is not None:
-        mitigator.reset(dmodel, float(Ts), B, n_sub)
+        mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
+                                       reference=reference, onset=None if attack is None else attack.onset),
+                        seed=seed)
+    correction = np.zeros((B, 2))
 
     shape2 = (B, N, 2)
     rec = {k: np.zeros(shape2) for k in ("y", "u_c", "alpha", "z_r", "u_p", "u_mc")}
@@ -261,7 +266,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
     rec["state"] = np.zeros((B, N, 4))
     rec["alarm"] = np.zeros((B, N), dtype=bool)
     h = Ts / n_sub
-    att = None  # (delta, x_star, z_n)
+    att = None  # the attack's state
     Kp, Ki = controller._kp, controller._ki
 
     for k in range(N):
@@ -274,14 +279,19 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         u_c = controller.u_ff(rk) + Kp * e + Ki * c
         c = c + Ts * e
         alpha = np.zeros((B, 2))
-        if attack is not None and attack.onset - 1e-9 <= tk < attack.end - 1e-9:
+        attacking = attack is not None and attack.onset - 1e-9 <= tk < attack.end - 1e-9
+        if attacking:
             if att is None:
                 xs = rk if attack.x_star is None else np.asarray(attack.x_star, float)
-                att = attack.start(xs, B)
-            alpha = attack.alpha(*att)
-            att = (attack.advance(att[0], att[1], att[2], h, n_sub), att[1], att[2])
-        z_r = mitigator.output() if mitigator is not None else np.zeros((B, 2))
+                att = attack.start(xs, B, y)
+            alpha = attack.alpha(att, y)
+        z_r = correction
         u_p = plant.saturate(u_c + alpha - z_r)
+        if attacking:
+            att = attack.advance(att, y, u_p, h, n_sub)
+        elif attack is not None and tk < attack.onset and hasattr(attack, "observe"):
+            attack.observe(u_p, Ts)  # an attacker with disclosure resources watches the loop
+        res = al = None
         if detector is not None:
             res = detector.update(u_p, y)
             rec["residual"][:, k] = res
@@ -290,11 +300,8 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
             if cal is not None:
                 al = cal.update(tk, res)
                 rec["alarm"][:, k] = al
-                if mitigator is not None:
-                    mitigator.observe(y)
-                    if al.any():
-                        mitigator.switch_on(al, cal.mean)
-                    mitigator.update(res)
+        if mitigator is not None:
+            correction = mitigator.update(y, res, al, None if cal is None else cal.mean)
         rec["u_c"][:, k] = u_c
         rec["alpha"][:, k] = alpha
         rec["z_r"][:, k] = z_r
@@ -305,7 +312,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
     levels = plant.to_levels(st)
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed,
             "attack": repr(attack), "mitigator": repr(mitigator), "detector": repr(detector)}
-    if mitigator is not None:
+    if mitigator is not None and hasattr(mitigator, "x_star_"):
         info["nn_x_star"] = mitigator.x_star_.copy()
     if cal is not None and cal.mean is not None:
         info["baseline_mean"] = cal.mean.copy()

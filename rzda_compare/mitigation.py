@@ -1,22 +1,137 @@
-"""Recovery: the paper's online-adapted neural network (paper Section IV).
+"""Mitigation: the mitigator contract, the paper's online-adapted NN recovery, and a resilient baseline.
+
+A mitigator follows the detector contract's shape: hyperparameters in
+``__init__`` (``get_params``, ``clone``, ``repr``), ``reset(setup, *,
+seed=None)`` builds the run state from a :class:`MitigatorSetup`, and
+``update(y, residual, alarm, baseline)`` takes one sample for the batch and
+returns the correction ``(B, 2)`` [V] subtracted from the plant input at the
+next sample.  It is switched on per run by the paired detector's alarm
+(``switch="alarm"``), at the attack's onset (``switch="onset"``: an oracle,
+labelled ``oracle = True``), or is always on (``switch="always"``).
 
 References
 ----------
 .. [1] Behnia et al., arXiv 2506.03298 (2025), eqs. (updateart), (zr), (upattack).
+.. [2] X. Jin, W.M. Haddad, T. Yucelen, "An adaptive control architecture for
+   mitigating sensor and actuator attacks in cyber-physical systems", IEEE TAC
+   62(11), 2017.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .attacks import rk4_autonomous
+from .base import Hyperparameters
+from .plants.four_tank import FourTank
 
-__all__ = ["NNRecovery", "VARIANTS"]
+__all__ = ["NNRecovery", "AdaptiveCompensator", "Mitigator", "MitigatorSetup", "VARIANTS", "SWITCHES"]
 
 VARIANTS = ("literal", "bias_aware")
+SWITCHES = ("alarm", "onset", "always")
 
 
-class NNRecovery:
+@dataclass(frozen=True)
+class MitigatorSetup:
+    """What a mitigator may know: the nominal model, the controller, ``Ts``, the batch size.
+
+    ``reference`` is the loop's reference (the controller's own signal, so
+    any mitigator may use it); ``onset`` is the attack's onset time and is
+    oracle information, used only with ``switch="onset"``.
+    """
+
+    model: FourTank
+    controller: object
+    Ts: float = 0.25
+    n_runs: int = 1
+    n_sub: int = 1
+    reference: object = None
+    onset: float | None = None
+
+    def replace(self, **changes):
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+class Mitigator(Hyperparameters):
+    """Base class of mitigators: switching, sample counter and input checks.
+
+    Subclasses implement ``_reset(setup, rng)``, ``_switch_on(mask, baseline)``
+    (new runs switched on) and ``_update(y, residual)`` returning the
+    correction for the next sample (zero where not switched on).
+    """
+
+    def __init__(self, switch="alarm"):
+        self.switch = switch
+
+    @property
+    def oracle(self):
+        return self.switch == "onset"
+
+    def reset(self, setup: MitigatorSetup, *, seed=None):
+        name = type(self).__name__
+        if not isinstance(setup, MitigatorSetup):
+            raise TypeError(f"{name}.reset() needs a MitigatorSetup (got {type(setup).__name__})")
+        if self.switch not in SWITCHES:
+            raise ValueError(f"{name}.switch must be one of {list(SWITCHES)} (got {self.switch!r})")
+        if self.switch == "onset" and setup.onset is None:
+            raise ValueError(f"{name} with switch='onset' is an oracle: it needs MitigatorSetup.onset")
+        self.setup_ = setup
+        self.n_samples_ = 0
+        self.active_ = np.zeros(setup.n_runs, dtype=bool)
+        self._reset(setup, np.random.default_rng(seed))
+        return self
+
+    def update(self, y, residual=None, alarm=None, baseline=None):
+        """One sample: measured ``y`` ``(B, 2)``, the paired detector's ``residual`` and ``alarm`` ``(B,)``.
+
+        Returns the correction ``(B, 2)`` [V] to subtract from the plant input at the next sample.
+        """
+        name = type(self).__name__
+        if not hasattr(self, "setup_"):
+            from .detector import NotResetError
+
+            raise NotResetError(f"{name}.update() called before reset(); call reset(setup) first")
+        B, k = self.setup_.n_runs, self.n_samples_
+        y = np.asarray(y, dtype=float)
+        if y.shape != (B, 2):
+            raise ValueError(f"{name}.update() at sample {k}: expected y of shape ({B}, 2), got {y.shape}")
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"{name}.update() at sample {k}: non-finite value in y")
+        residual = np.zeros((B, 2)) if residual is None else np.asarray(residual, dtype=float)
+        t = k * self.setup_.Ts
+        if self.switch == "always":
+            on = np.ones(B, dtype=bool)
+        elif self.switch == "onset":
+            on = np.full(B, t >= self.setup_.onset - 1e-9)
+        else:
+            on = np.zeros(B, dtype=bool) if alarm is None else np.asarray(alarm, dtype=bool)
+        self._observe(y)
+        new = on & ~self.active_
+        if new.any():
+            self._switch_on(new, None if baseline is None else np.asarray(baseline, float))
+            self.active_ |= new
+        out = self._update(y, residual)
+        self.n_samples_ = k + 1
+        return np.where(self.active_[:, None], out, 0.0)
+
+    def _observe(self, y):
+        """Called every sample before switching (default: nothing)."""
+
+    def _reset(self, setup, rng):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _switch_on(self, mask, baseline):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _update(self, y, residual):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class NNRecovery(Mitigator):
     """Online NN estimate ``z_r`` of the attack, subtracted from the plant input.
 
     Hidden layer ``F_n(w + z*_n, x*)``, output layer ``-G_n^{-1}(. - F_n(z*_n, x*))``:
@@ -57,40 +172,39 @@ class NNRecovery:
         keeps them moving.
     eps : float
         Regulariser of the normalisation.
+    switch : {"alarm", "onset", "always"}
+        When the recovery starts (``"onset"`` is an oracle switch).
     """
 
-    def __init__(self, lam=1.0, variant="bias_aware", norm="channel", x_star_window=20.0, h_min=0.05, eps=1e-9):
-        if variant not in VARIANTS:
-            raise ValueError(f"mitigation.variant must be one of {list(VARIANTS)} (got {variant!r})")
-        if not lam > 0:
-            raise ValueError(f"mitigation.lam must be > 0 (got {lam!r})")
-        if norm not in ("channel", "frobenius"):
-            raise ValueError(f"mitigation.norm must be 'channel' or 'frobenius' (got {norm!r})")
+    def __init__(self, lam=1.0, variant="bias_aware", norm="channel", x_star_window=20.0, h_min=0.05, eps=1e-9,
+                 switch="alarm"):
         self.lam = lam
         self.variant = variant
         self.norm = norm
         self.h_min = h_min
         self.x_star_window = x_star_window
         self.eps = eps
+        self.switch = switch
 
-    def __repr__(self):
-        return (f"NNRecovery(lam={self.lam!r}, variant={self.variant!r}, norm={self.norm!r}, "
-                f"x_star_window={self.x_star_window!r}, h_min={self.h_min!r})")
-
-    def reset(self, model, Ts, n_runs, n_sub=2):
-        self.model_ = model
-        self.Ts_ = Ts
-        self.n_sub_ = n_sub
-        B = n_runs
+    def _reset(self, setup, rng):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"mitigation.variant must be one of {list(VARIANTS)} (got {self.variant!r})")
+        if not self.lam > 0:
+            raise ValueError(f"mitigation.lam must be > 0 (got {self.lam!r})")
+        if self.norm not in ("channel", "frobenius"):
+            raise ValueError(f"mitigation.norm must be 'channel' or 'frobenius' (got {self.norm!r})")
+        self.model_ = setup.model
+        self.Ts_ = setup.Ts
+        self.n_sub_ = setup.n_sub
+        B = setup.n_runs
+        Ts = setup.Ts
         self.w_ = np.zeros((B, 2))
-        self.active_ = np.zeros(B, dtype=bool)
         self.x_star_ = np.full((B, 2), np.nan)
         self.z_n_ = np.zeros((B, 2))
         self.bias_ = np.zeros((B, 2))
         n_hist = max(1, int(round(self.x_star_window / Ts)))
         self._yhist = np.full((n_hist, B, 2), np.nan)
         self._k = 0
-        return self
 
     def phi(self, w):
         """NN output ``z_r`` for weights ``w`` (per run)."""
@@ -104,11 +218,8 @@ class NNRecovery:
             return np.zeros_like(self.w_)
         return self.phi(self.w_)
 
-    def switch_on(self, mask, baseline):
-        """Switch on the runs in ``mask`` (boolean ``(B,)``) with residual baseline ``baseline``."""
-        new = mask & ~self.active_
-        if not new.any():
-            return
+    def _switch_on(self, new, baseline):
+        """Switch on the runs in ``new`` with the alarm's residual baseline."""
         x_star = np.nanmean(self._yhist[:, new, :], axis=0)
         x_star = np.maximum(x_star, 1e-3)
         self.x_star_[new] = x_star
@@ -117,18 +228,17 @@ class NNRecovery:
         self.w_[new] = 0.0
         if self.variant == "bias_aware" and baseline is not None:
             self.bias_[new] = baseline[new]
-        self.active_ |= new
 
-    def observe(self, y):
+    def _observe(self, y):
         """Record the measured output (for the defender's ``x*``)."""
         self._yhist[self._k % len(self._yhist)] = y
         self._k += 1
 
-    def update(self, residual):
-        """Adapt the weights over one sample with the residual ``u_p - u_mc`` held."""
+    def _update(self, y, residual):
+        """Adapt the weights over one sample with the residual ``u_p - u_mc`` held; the next output."""
         act = self.active_
         if not act.any():
-            return
+            return np.zeros_like(self.w_)
         m = self.model_
         e = residual - self.bias_
         xs = self.x_star_[act]
@@ -143,3 +253,82 @@ class NNRecovery:
             return lam * J * ea / (norm2 + eps) + m.H(w + zn, xs)
 
         self.w_[act] = rk4_autonomous(f, self.w_[act], self.Ts_ / self.n_sub_, self.n_sub_)
+        return self.phi(self.w_)
+
+
+class AdaptiveCompensator(Mitigator):
+    """Output-driven adaptive actuator-attack compensator: the resilient baseline of Scenario D.
+
+    A stand-in for the paper's unnamed comparison method ("a resilient
+    control strategy ... to recover nonlinear affine systems under actuator
+    attack"), in the style of Jin, Haddad and Yucelen (IEEE TAC 2017),
+    adapted to the affine plant ``x' = F(z, x) + G (u + alpha)``.  A
+    reference model gives the output the loop should have,
+    ``x_m' = (r - x_m) / tau_m``; the tracking error ``e = y - x_m`` drives
+    an estimate of the actuator attack,
+
+        ``theta' = gamma J e - sigma theta``,   ``J = du*/dx`` at ``r(0)``,
+
+    and ``theta`` is subtracted from the plant input.  ``J``, the nominal
+    model's steady input per cm of level, maps an output error to the input
+    error that would hold it; with the diagonal ``G_n`` in its place (the
+    textbook ``B^T P e``) channel 2 of this non-minimum-phase plant, whose
+    static gain is reversed, runs away even without an attack.  ``sigma``
+    is the leakage (sigma-modification).  It needs no detector
+    (``switch="always"`` by default) and uses only ``y`` and the reference,
+    which the controller has.
+
+    Against a robust ZDA the output hardly moves (that is the attack's
+    design), so ``e`` and hence ``theta`` stay small.
+
+    Parameters
+    ----------
+    gamma : float
+        Adaptation rate [1/s].  Together with the loop's PI, rates above
+        about 0.01 1/s destabilise the loop even without an attack
+        (measured: 0.07 cm drift at 0.01, 1.3 cm at 0.02 with 0.05 cm noise).
+    tau_m : float
+        Reference-model time constant [s].
+    sigma : float
+        Leakage of the estimate [1/s].
+    switch : {"always", "alarm", "onset"}
+    """
+
+    def __init__(self, gamma=0.003, tau_m=50.0, sigma=0.001, switch="always"):
+        self.gamma = gamma
+        self.tau_m = tau_m
+        self.sigma = sigma
+        self.switch = switch
+
+    def _reset(self, setup, rng):
+        for name in ("gamma", "tau_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"AdaptiveCompensator.{name} must be > 0 (got {getattr(self, name)!r})")
+        if not self.sigma >= 0:
+            raise ValueError(f"AdaptiveCompensator.sigma must be >= 0 (got {self.sigma!r})")
+        if setup.reference is None:
+            raise ValueError("AdaptiveCompensator needs MitigatorSetup.reference (the loop's reference)")
+        B = setup.n_runs
+        r0 = np.asarray(setup.reference(np.array([0.0])), float)[0]
+        eps = 1e-5 * r0
+        m = setup.model
+        self.J_ = np.column_stack([(m.steady_input(r0 + e, check=False) - m.steady_input(r0 - e, check=False))
+                                   / (2 * eps[j]) for j, e in enumerate(np.diag(eps))])
+        self.theta_ = np.zeros((B, 2))
+        self.x_m_ = None
+
+    def _switch_on(self, new, baseline):
+        self.theta_[new] = 0.0
+
+    def _update(self, y, residual):
+        st = self.setup_
+        r = np.asarray(st.reference(np.array([self.n_samples_ * st.Ts])), float)[0]
+        if self.x_m_ is None:
+            self.x_m_ = y.copy()
+        e = y - self.x_m_
+        a = np.exp(-st.Ts / self.tau_m)
+        self.x_m_ = a * self.x_m_ + (1 - a) * r  # exact discretisation of x_m' = (r - x_m) / tau_m
+        act = self.active_[:, None]
+        step = self.gamma * e @ self.J_.T - self.sigma * self.theta_
+        self.theta_ = np.where(act, self.theta_ + st.Ts * step, 0.0)
+        return self.theta_.copy()

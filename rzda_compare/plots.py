@@ -274,7 +274,10 @@ def fig_mitigation(scenario, title, claims=None):
     ax.bar(x - 0.2, g["gamma"], 0.4, label="gamma, whole run")
     ax.bar(x + 0.2, g["gamma_attack_window"], 0.4, label="gamma, attack window")
     if claims and "gamma" in claims:
-        ax.axhline(claims["gamma"], color="k", ls="--", label=f"paper: {claims['gamma']:g}")
+        ax.axhline(claims["gamma"], color="k", ls="--", label=f"paper, its recovery: {claims['gamma']:g}")
+    if claims and "gamma_comparison" in claims:
+        ax.axhline(claims["gamma_comparison"], color="k", ls=":",
+                   label=f"paper, comparison method: {claims['gamma_comparison']:g}")
     ax.set_xticks(x, [k.removeprefix("recovery_") for k in g.index])
     ax.set_xlabel("recovery variant")
     ax.set_ylabel("attack success rate gamma [-]")

@@ -153,6 +153,10 @@ def _study_pages(st):
         tr = st["traces"][0]
         claims = PAPER_CLAIMS.get(name)
         pages.append(_indices_page(name, sc, claims))
+        if sc["case"].nunique() > 1:  # figures show case 0; the indices page lists every case
+            params = st["manifest"]["cases"][0]["params"]
+            name = f"{name} (case 0: {', '.join(f'{k}={v}' for k, v in params.items())})"
+            sc = sc[sc["case"] == 0]
         pages.append(fig_scenario_outputs(tr, name, onset, end))
         pages.append(fig_residuals(tr, name, onset, end))
         pages.append(fig_upper_tanks(tr, name, onset, end))
@@ -179,9 +183,25 @@ def _study_pages(st):
 
 def _indices_page(name, sc, claims):
     from .plots import fig_text
-    from .study import summarize
 
     ok = sc[sc.status == "ok"] if "status" in sc else sc
+    lines = []
+    for case, g in ok.groupby("case", sort=True):
+        if ok["case"].nunique() > 1:
+            swept = [c for c in g.columns if "." in c]
+            lines.append(f"case {case}: " + ", ".join(f"{c}={g[c].iloc[0]}" for c in swept))
+        lines.extend(_indices_lines(g))
+        lines.append("")
+    if claims:
+        lines.append(f"paper claims: detection time {claims['detection_time']:g} s, gamma {claims['gamma']:g}"
+                     + (f"; comparison method gamma {claims['gamma_comparison']:g}" if "gamma_comparison" in claims
+                        else ""))
+    return fig_text(f"{name}: measured indices beside the paper's", "\n".join(lines), fontsize=9)
+
+
+def _indices_lines(ok):
+    from .study import summarize
+
     s = summarize(ok)
     lines = [f"{'run kind':<24}{'detection [s]':>15}{'gamma':>10}{'gamma (window)':>16}{'max|x-r| [cm]':>15}"
              f"{'emptied at [s]':>16}{'false alarms':>14}"]
@@ -190,12 +210,8 @@ def _indices_page(name, sc, claims):
             return "-" if not np.isfinite(v) else f"{v:.4g}"
         lines.append(f"{kind:<24}{f(row.detection_time):>15}{f(row.gamma):>10}{f(row.gamma_attack_window):>16}"
                      f"{f(row.max_track_err_attack):>15}{f(row.emptied_time):>16}{int(row.false_alarms):>14}")
-    if claims:
-        lines.append("")
-        lines.append(f"paper claims: detection time {claims['detection_time']:g} s, gamma {claims['gamma']:g}")
-    lines.append("")
     lines.append(f"runs per kind: {int(s['runs'].iloc[0])} (means over runs)")
-    return fig_text(f"{name}: measured indices beside the paper's", "\n".join(lines), fontsize=10)
+    return lines
 
 
 def build_report(folders, pdf=None, title=None) -> Path:

@@ -73,8 +73,9 @@ SCHEMA = {
         "noise_ts": (_NUM, None, _pos),
     },
     "attack": {
-        "kind": (str, "robust_zda", lambda v: None if v == "robust_zda"
-                 else f"must be 'robust_zda' (got {v!r})"),
+        "kind": (str, "robust_zda", lambda v: None if v in ("robust_zda", "disclosure_zda")
+                 else f"must be 'robust_zda' or 'disclosure_zda' (got {v!r})"),
+        "tau": (_NUM, 5.0, _pos),
         "onset": (_NUM, 700.0, _nonneg),
         "end": (_NUM, 1000.0, _pos),
         "delta0": ((_NUM, list), 0.05, None),
@@ -112,6 +113,11 @@ SCHEMA = {
                  else f"must be 'channel' or 'frobenius' (got {v!r})"),
         "h_min": (_NUM, 0.05, _pos),
         "x_star_window": (_NUM, 20.0, _pos),
+        "gamma": (_NUM, 0.003, _pos),
+        "tau_m": (_NUM, 50.0, _pos),
+        "sigma": (_NUM, 0.001, _nonneg),
+        "switch": (str, "alarm", lambda v: None if v in ("alarm", "onset")
+                   else f"must be 'alarm' or 'onset' (got {v!r})"),
     },
     "sim": {
         "Ts": (_NUM, 0.25, _pos),
@@ -243,8 +249,9 @@ def validate_spec(data: dict) -> dict:
     if n["noise_power"] is not None and n["noise_ts"] is None:
         raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
     for v in spec["mitigation"]["variants"]:
-        if v not in ("literal", "bias_aware"):
-            raise SpecError("mitigation.variants", f"entries must be 'literal' or 'bias_aware' (got {v!r})")
+        if v not in ("literal", "bias_aware", "adaptive"):
+            raise SpecError("mitigation.variants",
+                            f"entries must be 'literal', 'bias_aware' or 'adaptive' (got {v!r})")
     for which in ("true", "nominal"):
         p = spec["plant"][which]
         path = f"plant.{which}"

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .attacks import RobustZDA
+from .attacks import DisclosureZDA, RobustZDA
 from .control import paper_pi
 from .detector import DetectorSetup
 from .engine import MeasurementNoise, Trace, simulate
@@ -55,7 +55,7 @@ from .metrics import (
     reduce_statistic,
     roc_from_maxima,
 )
-from .mitigation import NNRecovery
+from .mitigation import AdaptiveCompensator, NNRecovery
 from .plants.four_tank import FourTank
 from .references import reference_from_spec
 from .registry import make_detector
@@ -70,7 +70,27 @@ PAPER_CLAIMS = {
     "paper_a": {"detection_time": 0.0, "gamma": 0.0},
     "paper_b": {"detection_time": 0.0, "gamma": 0.0041},
     "paper_c": {"detection_time": 0.0, "gamma": 0.0019},
+    # Scenario D: 0 for the paper's recovery, "almost 100 %" for its comparison method
+    "paper_d": {"detection_time": 0.0, "gamma": 0.0, "gamma_comparison": 1.0},
 }
+
+
+#: Band [cm] around the reference within which a run counts as recovered after the attack.
+RECOVERY_BAND = 0.2
+
+
+def recovery_time(t, x, r, t_from, band):
+    """Seconds after ``t_from`` from which ``max |x - r| <= band`` holds to the end of the run; ``nan`` if never."""
+    t = np.asarray(t)
+    sel = t >= t_from - 1e-9
+    err = np.abs(np.asarray(x)[sel] - np.asarray(r)[sel]).max(axis=1)
+    out = err > band
+    if not out.any():
+        return 0.0
+    last = np.flatnonzero(out)[-1]
+    if last == out.size - 1:
+        return float("nan")
+    return float(t[sel][last + 1] - t_from)
 
 
 class StudyError(ValueError):
@@ -108,8 +128,22 @@ def _loop(spec, Ts=None, n_sub=None):
                   detector_model=nominal)
     return _Loop(plant=FourTank(plant_params(spec, "true")), nominal=nominal, controller=paper_pi(nominal),
                  reference=reference_from_spec(reference_table(spec)),
-                 attack=RobustZDA(onset=a["onset"], end=a["end"], delta0=a["delta0"], x_star=a["x_star"],
-                                  model=nominal), common=common)
+                 attack=_attack(a, nominal), common=common)
+
+
+def _attack(a, nominal):
+    kw = dict(onset=a["onset"], end=a["end"], delta0=a["delta0"], x_star=a["x_star"], model=nominal)
+    if a["kind"] == "disclosure_zda":
+        return DisclosureZDA(tau=float(a["tau"]), **kw)
+    return RobustZDA(**kw)
+
+
+def _mitigator(m, variant):
+    """The mitigator of a ``mitigation.variants`` entry."""
+    if variant == "adaptive":
+        return AdaptiveCompensator(gamma=float(m["gamma"]), tau_m=float(m["tau_m"]), sigma=float(m["sigma"]))
+    return NNRecovery(lam=float(m["lam"]), variant=variant, norm=m["norm"], h_min=float(m["h_min"]),
+                      x_star_window=float(m["x_star_window"]), switch=m["switch"])
 
 
 def _alarm_rule(spec):
@@ -138,8 +172,7 @@ def _scenario_traces(spec, lp, run_ids):
     traces = {"normal": simulate(*args, detector=det(), **kw),
               "attacked": simulate(*args, attack=lp.attack, detector=det(), **kw)}
     for variant in m["variants"]:
-        mit = NNRecovery(lam=float(m["lam"]), variant=variant, norm=m["norm"], h_min=float(m["h_min"]),
-                         x_star_window=float(m["x_star_window"]))
+        mit = _mitigator(m, variant)
         traces[f"recovery_{variant}"] = simulate(*args, attack=lp.attack, detector=det(), alarm=rule,
                                                  mitigator=mit, **kw)
     return traces
@@ -186,6 +219,7 @@ def score_scenario(spec, traces, rule):
                 "gamma": gamma[b], "gamma_attack_window": gamma_win[b],
                 "max_track_err_attack": max_tracking_error(t, tr.x[b:b + 1], tr.r, onset, stop[b])[0],
                 "max_track_err_after": max_tracking_error(t, tr.x[b:b + 1], tr.r, end, None)[0],
+                "recovery_time": recovery_time(t, tr.x[b], tr.r, end, RECOVERY_BAND),
                 "emptied_time": t_empty[b], "emptied_tank": int(tank[b]),
                 "residual_bias1": float(np.nanmean(normal.residual[b, win, 0])),
                 "residual_bias2": float(np.nanmean(normal.residual[b, win, 1])),

@@ -88,7 +88,7 @@ def test_rzda_reproduce_quick_writes_one_pdf(tmp_path, capsys):
     out = tmp_path / "repro"
     assert main(["reproduce", "--out", str(out), "--quick", "--quiet"]) == 0
     assert _pages(out / "report.pdf") > 25
-    for name in ("paper_a", "paper_b", "paper_c", "detectors_at_design_point", "operating_points", "references",
-                 "noise"):
+    for name in ("paper_a", "paper_b", "paper_c", "paper_d", "detectors_at_design_point", "operating_points",
+                 "references", "noise"):
         assert (out / name / "summary.csv").exists()
-    assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 3
+    assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 4

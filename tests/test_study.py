@@ -222,7 +222,7 @@ def test_an_output_folder_of_another_spec_is_refused(tmp_path):
         run_study(SMOKE, tmp_path / "busy", progress="none")
 
 
-@pytest.mark.parametrize("name", ["paper_a", "paper_b", "paper_c", "detectors_at_design_point", "smoke",
+@pytest.mark.parametrize("name", ["paper_a", "paper_b", "paper_c", "paper_d", "detectors_at_design_point", "smoke",
                                   "operating_points", "references", "noise", "mismatch"])
 def test_every_shipped_study_is_valid(name):
     raw, cases = expand_cases(STUDIES / f"{name}.toml")

@@ -1,0 +1,141 @@
+"""The mitigator contract over every mitigator; the Scenario D baseline; the disclosure attack."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import rzda_compare as rc
+from rzda_compare.attacks import DisclosureZDA
+from rzda_compare.detector import NotResetError
+from rzda_compare.mitigation import AdaptiveCompensator, MitigatorSetup, NNRecovery
+
+MITIGATORS = [NNRecovery(switch="always"), NNRecovery(variant="literal", switch="always"),
+              AdaptiveCompensator()]
+IDS = [repr(m) for m in MITIGATORS]
+B = 3
+
+
+def _setup(n_runs=B):
+    m = rc.four_tank(rc.NOMINAL)
+    return MitigatorSetup(model=m, controller=rc.paper_pi(m), Ts=0.25, n_runs=n_runs, reference=rc.Constant(10.0))
+
+
+def _inputs(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    y = 10.0 + 0.05 * rng.standard_normal((B, n, 2))
+    res = 0.1 * rng.standard_normal((B, n, 2))
+    return y, res
+
+
+def _drive(mit, y, res, baseline=None):
+    return np.stack([mit.update(y[:, k], res[:, k], None, baseline) for k in range(y.shape[1])], axis=1)
+
+
+@pytest.mark.parametrize("mit", MITIGATORS, ids=IDS)
+def test_init_stores_parameters_and_clone_round_trips(mit):
+    params = mit.get_params()
+    assert type(mit)(**params).get_params() == params
+    c = mit.clone()
+    assert c is not mit and repr(c) == repr(mit) and not hasattr(c, "setup_")
+    assert not [a for a in vars(type(mit)(**params)) if a.endswith("_")]
+
+
+@pytest.mark.parametrize("mit", MITIGATORS, ids=IDS)
+def test_update_before_reset_and_bad_input_name_the_mitigator_and_sample(mit):
+    name = type(mit).__name__
+    with pytest.raises(NotResetError, match=f"{name}.update\\(\\) called before reset"):
+        mit.clone().update(np.full((B, 2), 10.0))
+    m = mit.clone().reset(_setup())
+    m.update(np.full((B, 2), 10.0))
+    bad = np.full((B, 2), 10.0)
+    bad[1, 0] = np.nan
+    with pytest.raises(ValueError, match=f"{name}.update\\(\\) at sample 1: non-finite value in y"):
+        m.update(bad)
+    with pytest.raises(ValueError, match=f"{name}.update\\(\\) at sample 1: expected y of shape \\(3, 2\\)"):
+        m.update(np.full((2, 2), 10.0))
+
+
+@pytest.mark.parametrize("mit", MITIGATORS, ids=IDS)
+def test_shapes_determinism_reset_and_batch(mit):
+    y, res = _inputs()
+    a = _drive(mit.clone().reset(_setup(), seed=1), y, res)
+    assert a.shape == (B, y.shape[1], 2) and np.all(np.isfinite(a))
+    np.testing.assert_allclose(_drive(mit.clone().reset(_setup(), seed=1), y, res), a, rtol=0, atol=1e-12)
+    used = mit.clone().reset(_setup())
+    _drive(used, y, res)
+    used.reset(_setup())
+    np.testing.assert_allclose(_drive(used, y, res), a, rtol=0, atol=1e-12)
+    for b in range(B):
+        one = _drive(mit.clone().reset(_setup(1)), y[b:b + 1], res[b:b + 1])
+        np.testing.assert_allclose(one[0], a[b], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("mit", MITIGATORS, ids=IDS)
+def test_pickle_mid_run_continues_identically(mit):
+    y, res = _inputs()
+    m = mit.clone().reset(_setup())
+    _drive(m, y[:, :100], res[:, :100])
+    twin = pickle.loads(pickle.dumps(m))
+    np.testing.assert_allclose(_drive(twin, y[:, 100:], res[:, 100:]), _drive(m, y[:, 100:], res[:, 100:]),
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_the_onset_switch_is_an_oracle_and_needs_the_onset():
+    assert NNRecovery(switch="onset").oracle and not NNRecovery().oracle
+    with pytest.raises(ValueError, match="switch='onset' is an oracle: it needs MitigatorSetup.onset"):
+        NNRecovery(switch="onset").reset(_setup())
+    with pytest.raises(ValueError, match="NNRecovery.switch must be one of"):
+        NNRecovery(switch="sometimes").reset(_setup())
+
+
+@pytest.mark.parametrize("mit", [NNRecovery(), NNRecovery(variant="literal"), AdaptiveCompensator()],
+                         ids=["nn_bias_aware", "nn_literal", "adaptive"])
+def test_without_attack_no_mitigator_moves_the_plant_by_more_than_the_noise(mit):
+    nominal = rc.four_tank(rc.NOMINAL)
+    from detectors.nominal_residual import NominalResidual
+
+    sigma = 0.05
+    kw = dict(horizon=1200.0, noise=rc.MeasurementNoise(std=sigma), n_runs=2, detector=NominalResidual(),
+              detector_model=nominal, alarm=rc.AlarmRule())
+    plant, ctrl, ref = rc.four_tank(rc.TRUE), rc.paper_pi(nominal), rc.Constant(10.0)
+    base = rc.simulate(plant, ctrl, ref, **kw)
+    tr = rc.simulate(plant, ctrl, ref, mitigator=mit.clone(), **kw)
+    assert np.abs(tr.x - base.x).max() < sigma  # true levels, against the measurement noise
+
+
+def test_scenario_d_the_adaptive_baseline_does_not_stop_the_attack():
+    from rzda_compare.cli import _studies_dir
+    from rzda_compare.study import expand_cases, run_scenario
+
+    raw = rc.spec.read_spec_file(_studies_dir() / "paper_d.toml")
+    raw["mitigation"]["gamma"] = 0.01  # the largest rate of the sweep
+    _, cases = expand_cases(raw)
+    res = run_scenario(cases[0].spec)
+    g = res.table.set_index("kind")
+    assert g.loc["recovery_bias_aware", "gamma"] < 0.1  # measured 0.073
+    assert g.loc["recovery_adaptive", "gamma"] > 0.95  # measured 0.992: tank 3 still runs dry
+    assert np.isfinite(g.loc["recovery_adaptive", "emptied_time"])
+    assert np.isnan(g.loc["recovery_bias_aware", "emptied_time"])
+
+
+def test_disclosure_attack_keeps_the_output_still_early_on_the_mismatched_plant():
+    nominal = rc.four_tank(rc.NOMINAL)
+    ctrl = rc.paper_pi(nominal)
+    kw = dict(horizon=1000.0, detector_model=nominal)
+    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
+    open_loop = rc.simulate(plant, ctrl, ref, attack=rc.RobustZDA(model=nominal), **kw)
+    dob = rc.simulate(plant, ctrl, ref, attack=DisclosureZDA(model=nominal, tau=5.0), **kw)
+    w = (dob.t >= 700) & (dob.t < 850)
+    # documented: max |y - r| <= 0.06 cm over 700-850 s with tau = 5 s (measured 0.040), against 0.14 cm
+    # for the open-loop eq. (2) attack over 700-800 s
+    assert np.abs(dob.x[0, w] - 10.0).max() < 0.06
+    assert np.abs(open_loop.x[0, w] - 10.0).max() > 0.1
+    assert np.abs(dob.alpha[0, w]).max() > 0.02  # it is attacking
+
+
+def test_disclosure_attack_is_a_spec_kind():
+    _, (case,) = rc.study.expand_cases({"name": "d", "attack": {"kind": "disclosure_zda", "tau": 2.0}})
+    assert isinstance(rc.study._loop(case.spec).attack, DisclosureZDA)
+    with pytest.raises(rc.SpecError, match="attack.kind: must be 'robust_zda' or 'disclosure_zda'"):
+        rc.validate_spec({"name": "d", "attack": {"kind": "zda"}})
