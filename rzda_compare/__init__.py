@@ -7,7 +7,7 @@ Flat public API::
     trace = rc.simulate(plant, rc.paper_pi(), rc.Constant(10.0), attack=rc.RobustZDA())
 """
 
-from .attacks import RobustZDA
+from .attacks import DisclosureZDA, RobustZDA
 from .control import PIController, paper_pi
 from .detector import Detector, DetectorSetup, NotResetError
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
@@ -25,7 +25,7 @@ from .metrics import (
     max_tracking_error,
     roc_curve,
 )
-from .mitigation import NNRecovery
+from .mitigation import AdaptiveCompensator, Mitigator, MitigatorSetup, NNRecovery
 from .plants import NOMINAL, TRUE, FourTank, FourTankParams, four_tank, interpolate_params
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector
@@ -34,7 +34,8 @@ from .spec import SpecError, load_spec, validate_spec
 __version__ = "0.1.0"
 
 __all__ = [
-    "RobustZDA", "PIController", "paper_pi", "Detector", "DetectorSetup", "NotResetError",
+    "RobustZDA", "DisclosureZDA", "AdaptiveCompensator", "Mitigator", "MitigatorSetup",
+    "PIController", "paper_pi", "Detector", "DetectorSetup", "NotResetError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",
     "emptied_time", "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",
