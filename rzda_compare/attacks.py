@@ -152,21 +152,37 @@ class DisclosureZDA(RobustZDA):
     noisy ``y`` the observer passes about ``sigma / (tau G_n)`` volts of
     noise into ``alpha`` (0.4 V at 0.1 cm), which an input residual sees.
 
+    With ``drive="reference"`` the zero-dynamics copy and ``alpha_0`` use
+    ``x*`` instead of ``y`` (the open-loop eq. (2) plus the observer).
+
+    Measured on scenario A without noise (``tau = 5 s``): driven by the
+    output, ``max |y - r|`` is 0.040 cm over 700-850 s, but the observer also
+    cancels the attack's own push on the true plant, so its zero dynamics
+    hardly move early and the output drifts by 2.4 cm later.  Driven by
+    ``x*``, ``max |y - r|`` is 0.56 cm until tank 3 runs dry at 970 s,
+    against 0.81 cm (dry at 921.5 s) for eq. (2).
+
     Parameters
     ----------
     tau : float
         Disturbance-observer time constant [s].
     observe_window : float
         Time constant [s] of the attacker's average of ``u_p`` before the onset.
+    drive : {"output", "reference"}
+        What drives the attacker's zero-dynamics copy: the measured output
+        (Park et al.) or the fixed ``x*``.
     onset, end, delta0, x_star, model
         As for :class:`RobustZDA`.
     """
 
     def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, model=None, tau=5.0,
-                 observe_window=50.0):
+                 observe_window=50.0, drive="output"):
         super().__init__(onset=onset, end=end, delta0=delta0, x_star=x_star, model=model)
         if not (np.isfinite(tau) and tau > 0):
             raise ValueError(f"attack.tau must be > 0 s (got {tau!r})")
+        if drive not in ("output", "reference"):
+            raise ValueError(f"attack.drive must be 'output' or 'reference' (got {drive!r})")
+        self.drive = drive
         self.tau = float(tau)
         self.observe_window = float(observe_window)
         self._u_bar = None
@@ -181,7 +197,7 @@ class DisclosureZDA(RobustZDA):
 
     def __repr__(self):
         return (f"DisclosureZDA(onset={self.onset:g}, end={self.end:g}, delta0={self.delta0!r}, "
-                f"x_star={self.x_star!r}, tau={self.tau:g})")
+                f"x_star={self.x_star!r}, tau={self.tau:g}, drive={self.drive!r})")
 
     def start(self, x_star, n_runs, y=None, u_p=None):
         """State ``(delta, p, d_0, x_star, z*_n)``; ``d_0`` needs the plant input (set at the first advance)."""
@@ -190,11 +206,15 @@ class DisclosureZDA(RobustZDA):
         p = np.tile(x_star, (n_runs, 1)) if y is None else np.array(y, dtype=float)
         return np.tile(self._delta0(x_star), (n_runs, 1)), p, None, x_star, z_n
 
+    def _drive(self, y, x_star, shape):
+        return np.broadcast_to(x_star, shape) if (y is None or self.drive == "reference") else y
+
     def alpha(self, state, y=None):
         delta, p, d0, x_star, z_n = state
         m = self.model
+        yd = self._drive(y, x_star, delta.shape)
         y = np.broadcast_to(x_star, delta.shape) if y is None else y
-        a0 = -(m.F(delta + z_n, y) - m.F(z_n, y)) / m.g_diag
+        a0 = -(m.F(delta + z_n, yd) - m.F(z_n, yd)) / m.g_diag
         if d0 is None:  # the onset sample: the observer has not moved yet
             return a0
         return a0 - ((y - p) / self.tau - d0) / m.g_diag
@@ -207,9 +227,12 @@ class DisclosureZDA(RobustZDA):
             d0 = -m.F(z_n, np.broadcast_to(x_star, y.shape)) - m.g_diag * u_bar
             p = y - self.tau * d0
 
+        yd = self._drive(y, x_star, delta.shape)
+
         def f(s):
             d, q = s[:, :2], s[:, 2:]
-            return np.concatenate([m.H(d + z_n, y), m.F(d + z_n, y) + m.g_diag * u_p + (y - q) / self.tau], axis=1)
+            return np.concatenate([m.H(d + z_n, yd), m.F(d + z_n, yd) + m.g_diag * u_p + (y - q) / self.tau],
+                                  axis=1)
 
         s = rk4_autonomous(f, np.concatenate([delta, p], axis=1), h, n)
         return s[:, :2], s[:, 2:], d0, x_star, z_n

@@ -76,6 +76,8 @@ SCHEMA = {
         "kind": (str, "robust_zda", lambda v: None if v in ("robust_zda", "disclosure_zda")
                  else f"must be 'robust_zda' or 'disclosure_zda' (got {v!r})"),
         "tau": (_NUM, 5.0, _pos),
+        "drive": (str, "output", lambda v: None if v in ("output", "reference")
+                  else f"must be 'output' or 'reference' (got {v!r})"),
         "onset": (_NUM, 700.0, _nonneg),
         "end": (_NUM, 1000.0, _pos),
         "delta0": ((_NUM, list), 0.05, None),

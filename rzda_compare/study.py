@@ -134,7 +134,7 @@ def _loop(spec, Ts=None, n_sub=None):
 def _attack(a, nominal):
     kw = dict(onset=a["onset"], end=a["end"], delta0=a["delta0"], x_star=a["x_star"], model=nominal)
     if a["kind"] == "disclosure_zda":
-        return DisclosureZDA(tau=float(a["tau"]), **kw)
+        return DisclosureZDA(tau=float(a["tau"]), drive=a["drive"], **kw)
     return RobustZDA(**kw)
 
 

@@ -139,3 +139,22 @@ def test_disclosure_attack_is_a_spec_kind():
     assert isinstance(rc.study._loop(case.spec).attack, DisclosureZDA)
     with pytest.raises(rc.SpecError, match="attack.kind: must be 'robust_zda' or 'disclosure_zda'"):
         rc.validate_spec({"name": "d", "attack": {"kind": "zda"}})
+
+
+def test_disclosure_attack_driven_by_x_star_is_stealthier_while_the_zero_dynamics_diverge():
+    nominal = rc.four_tank(rc.NOMINAL)
+    ctrl = rc.paper_pi(nominal)
+    kw = dict(horizon=1000.0, detector_model=nominal)
+    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
+    normal = rc.simulate(plant, ctrl, ref, **kw)
+    runs = {name: rc.simulate(plant, ctrl, ref, attack=att, **kw) for name, att in (
+        ("open_loop", rc.RobustZDA(model=nominal)), ("dob", DisclosureZDA(model=nominal, drive="reference")))}
+    out = {}
+    for name, tr in runs.items():
+        t_empty, tank = rc.emptied_time(tr.t, tr.h)
+        assert tank[0] == 3 and 700 < t_empty[0] < 1000  # the zero dynamics diverge: tank 3 runs dry
+        w = (tr.t >= 700) & (tr.t < t_empty[0])
+        out[name] = np.abs(tr.x[0, w] - 10.0).max()
+        assert np.abs(tr.z[0] - normal.z[0]).max() > 5.0
+    # documented: max |y - r| until tank 3 is empty < 0.6 cm (measured 0.56) against 0.81 cm for eq. (2)
+    assert out["dob"] < 0.6 < out["open_loop"]
