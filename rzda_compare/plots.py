@@ -283,5 +283,9 @@ def fig_mitigation(scenario, title, claims=None):
     ax.set_ylabel("attack success rate gamma [-]")
     ax.set_yscale("symlog", linthresh=0.01)
     ax.legend()
+    if "recovery_adaptive" in g.index:
+        fig.text(0.05, 0.02, "adaptive: AdaptiveCompensator, an output-driven adaptive actuator-attack compensator "
+                 "(Jin, Haddad, Yucelen, IEEE TAC 2017 style), a stand-in for the paper's unnamed comparison method",
+                 fontsize=8)
     fig.suptitle(f"{title}: mitigation compared")
     return fig

@@ -94,6 +94,9 @@ def test_tables_text_and_mitigation_figures():
                        "gamma_attack_window": [2.0, 0.003]})
     fig = plots.fig_mitigation(sc, "A", {"gamma": 0.0, "detection_time": 0.0})
     assert fig.axes[0].get_ylabel() == "attack success rate gamma [-]"
+    d = pd.concat([sc, pd.DataFrame({"kind": ["recovery_adaptive"], "gamma": [1.0], "gamma_attack_window": [1.0]})])
+    assert any("stand-in for the paper's unnamed comparison method" in t.get_text()
+               for t in plots.fig_mitigation(d, "D").texts)
     assert plots.fig_text("title", "body").texts
 
 
