@@ -83,6 +83,9 @@ class RobustZDA:
         return (f"RobustZDA(onset={self.onset:g}, end={self.end:g}, delta0={self.delta0!r}, "
                 f"x_star={self.x_star!r})")
 
+    def observe(self, u_p, Ts):
+        """Before the onset: what the attacker sees of the loop (the open-loop attack needs nothing)."""
+
     def unstable_direction(self, x_star):
         """Unit unstable eigenvector of ``dH_n/dz`` at ``(z*_n, x*)``, sign: lowers ``h3``."""
         z_n, _ = self.model.steady_state(x_star)

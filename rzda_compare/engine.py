@@ -289,7 +289,7 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         u_p = plant.saturate(u_c + alpha - z_r)
         if attacking:
             att = attack.advance(att, y, u_p, h, n_sub)
-        elif attack is not None and tk < attack.onset and hasattr(attack, "observe"):
+        elif attack is not None and tk < attack.onset:
             attack.observe(u_p, Ts)  # an attacker with disclosure resources watches the loop
         res = al = None
         if detector is not None:

@@ -25,7 +25,7 @@ import numpy as np
 __all__ = [
     "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_index", "detection_time",
     "attack_success_rate", "max_tracking_error", "emptied_time", "false_alarm",
-    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "first_event", "roc_from_maxima",
+    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "roc_from_maxima",
     "roc_curve", "reduce_statistic", "auc",
 ]
 
@@ -280,19 +280,18 @@ class Evaluation:
         first alarm of the re-arming CUSUM, so per-run maxima calibrate both.
         """
         t = np.asarray(t)
-        z = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
+        norm = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
         live = t >= self.commissioning[1] - 1e-9
-        z = np.where(live[None, :], z, 0.0)
+        z = np.where(live[None, :], norm, 0.0)
         if self.statistic == "norm":
             return z
         if self.statistic == "rms":
             # causal moving RMS over the last `window` seconds; the window may reach back into the
             # (attack-free, centred) commissioning samples, so it is full from the first monitored sample
-            zz = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
             dt = float(np.median(np.diff(t)))
             w = max(1, int(round(self.window / dt)))
-            c = np.cumsum(np.pad(zz ** 2, ((0, 0), (1, 0))), axis=1)
-            k = np.arange(1, zz.shape[1] + 1)
+            c = np.cumsum(np.pad(norm ** 2, ((0, 0), (1, 0))), axis=1)
+            k = np.arange(1, norm.shape[1] + 1)
             lo = np.maximum(k - w, 0)
             return np.where(live[None, :], np.sqrt((c[:, k] - c[:, lo]) / (k - lo)), 0.0)
         g = np.zeros_like(z)
@@ -356,16 +355,6 @@ def calibrate_threshold(null_maxima, target_far):
         raise ValueError(f"calibration.n_runs: {m.size} attack-free runs cannot resolve a false-alarm "
                          f"probability of {target_far:g}; need at least {int(np.ceil(1 / target_far))}")
     return float(m[int(np.floor(target_far * m.size + 1e-9))])
-
-
-def first_event(t, events, t_from, t_to=None):
-    """Index of the first event per run in ``[t_from, t_to)``; ``-1`` when none.  ``events`` is ``(B, N)``."""
-    t = np.asarray(t)
-    sel = t >= t_from - 1e-9
-    if t_to is not None:
-        sel &= t < t_to - 1e-9
-    ev = np.asarray(events) & sel[None, :]
-    return np.where(ev.any(axis=1), np.argmax(ev, axis=1), -1)
 
 
 def roc_from_maxima(null_maxima, attack_maxima, n_thresholds=400):

@@ -212,12 +212,6 @@ class NNRecovery(Mitigator):
         dF = m.F(w + self.z_n_, self.x_star_) - m.F(self.z_n_, self.x_star_)
         return np.where(self.active_[:, None], -dF / m.g_diag, 0.0)
 
-    def output(self):
-        """Current recovery signal ``z_r`` ``(B, 2)`` (zero where not switched on)."""
-        if not self.active_.any():
-            return np.zeros_like(self.w_)
-        return self.phi(self.w_)
-
     def _switch_on(self, new, baseline):
         """Switch on the runs in ``new`` with the alarm's residual baseline."""
         x_star = np.nanmean(self._yhist[:, new, :], axis=0)

@@ -691,10 +691,8 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         else:
             todo.append(t)
     bar = Progress(total=len(cases), done=len(done_cases), mode=progress, name=raw.get("name", ""))
-    n_failed = 0
 
     def finish_ready():
-        nonlocal n_failed
         for c in cases:
             if c.case_id in done_cases:
                 continue
@@ -707,7 +705,6 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
                 traces = next((r.get("traces") for r in res if r.get("traces")), None)
                 _write_case(out, c, tables, traces)
                 done_cases.add(c.case_id)
-                n_failed += bool(failed)
                 _combine(out, cases)
                 bar.case_done(c, failed)
 
@@ -721,14 +718,14 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         finish_ready()
     bar.close()
     tables = _combine(out, cases)
-    n_failed_total = 0
+    n_failed = 0  # from the case files, so cases finished before a resume count too
     for c in cases:
         p = out / "cases" / c.case_id / "summary.csv"
         if p.exists() and p.stat().st_size > 1:
             try:
-                n_failed_total += bool((pd.read_csv(p).get("status", pd.Series(["ok"])) != "ok").any())
+                n_failed += bool((pd.read_csv(p).get("status", pd.Series(["ok"])) != "ok").any())
             except pd.errors.EmptyDataError:
                 pass
     return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
-                       n_cases=len(cases), n_failed=max(n_failed, n_failed_total), n_computed=len(todo),
+                       n_cases=len(cases), n_failed=n_failed, n_computed=len(todo),
                        wall_time=time.perf_counter() - t0)

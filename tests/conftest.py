@@ -10,3 +10,21 @@ import pytest  # noqa: E402
 def _close_figures():
     yield
     plt.close("all")
+
+
+@pytest.fixture
+def fail_noise_case(monkeypatch):
+    """Make every simulation of the case with noise sigma 0.1 raise ``FloatingPointError(message)``."""
+    import rzda_compare.study as study
+
+    def install(message):
+        real = study.simulate
+
+        def flaky(*args, **kw):
+            if kw["noise"].sigma == 0.1:
+                raise FloatingPointError(message)
+            return real(*args, **kw)
+
+        monkeypatch.setattr(study, "simulate", flaky)
+
+    return install

@@ -95,17 +95,8 @@ def test_a_folder_of_another_spec_exits_2_and_is_kept(tmp_path, capsys):
     assert (out / "results.csv").read_bytes() == before
 
 
-def test_some_failed_cases_exit_1(tmp_path, monkeypatch, capsys):
-    import rzda_compare.study as study
-
-    real = study.simulate
-
-    def flaky(*args, **kw):
-        if kw["noise"].sigma == 0.1:
-            raise FloatingPointError("boom")
-        return real(*args, **kw)
-
-    monkeypatch.setattr(study, "simulate", flaky)
+def test_some_failed_cases_exit_1(tmp_path, fail_noise_case, capsys):
+    fail_noise_case("boom")
     assert main(["run", str(SMOKE), "--out", str(tmp_path / "o")]) == 1
     captured = capsys.readouterr()
     assert "FAILED: FloatingPointError: boom" in captured.out

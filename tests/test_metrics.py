@@ -66,7 +66,6 @@ from rzda_compare.metrics import (  # noqa: E402
     Evaluation,
     auc,
     calibrate_threshold,
-    first_event,
     monitored_max,
     reduce_statistic,
     roc_curve,
@@ -112,7 +111,7 @@ def test_cusum_accumulates_and_rearms_after_each_alarm():
     al = ev.alarms(T, z, [5.0])[0, :, 0]
     # alarms every third sample: 2, 4, 6 > 5 -> alarm, reset, 2, 4, 6 ...
     assert list(np.flatnonzero(al)[:3]) == [52, 55, 58]
-    assert first_event(T, al[None], 0.0)[0] == 52
+    assert np.flatnonzero(al)[0] == 52  # the first alarm
 
 
 def test_commissioning_is_not_monitored():

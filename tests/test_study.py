@@ -189,15 +189,8 @@ def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(
     assert resumed == []
 
 
-def test_a_raising_case_gives_failed_rows_and_the_others_finish(tmp_path, monkeypatch):
-    real = study.simulate
-
-    def flaky(*args, **kw):
-        if kw["noise"].sigma == 0.1:
-            raise FloatingPointError("step size underflow")
-        return real(*args, **kw)
-
-    monkeypatch.setattr(study, "simulate", flaky)
+def test_a_raising_case_gives_failed_rows_and_the_others_finish(tmp_path, fail_noise_case):
+    fail_noise_case("step size underflow")
     res = run_study(SMOKE, tmp_path / "o", progress="none")
     assert res.failed and res.n_failed == 1
     s = res.summary
