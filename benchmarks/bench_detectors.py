@@ -23,16 +23,17 @@ import control as ct
 import numpy as np
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 from rzda_compare.registry import available_detectors, make_detector
 
 HORIZON = 1200.0
 
 
 def traces(B):
-    nominal = rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     ref = rc.Constant(10.0)
-    tr = rc.simulate(rc.four_tank(rc.TRUE), ctrl, ref, horizon=HORIZON, attack=rc.RobustZDA(model=nominal),
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ctrl, ref, horizon=HORIZON, attack=rc.RobustZDA(),
                      noise=rc.MeasurementNoise(std=0.1), n_runs=B)
     setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), reference=ref)
     return tr, setup
@@ -61,7 +62,7 @@ def time_forced_response(setup, u, y, repeat):
         out = []
         for b in range(u.shape[0]):
             U = np.vstack([(u[b] - d.u_eq_).T, (y[b] - d.s_eq_[2:]).T])
-            s0 = rc.four_tank(rc.NOMINAL).equilibrium(y[b, 0]) - d.s_eq_
+            s0 = ft.four_tank(ft.NOMINAL).equilibrium(y[b, 0]) - d.s_eq_
             out.append(ct.forced_response(obs, U=U, X0=s0).outputs.T)
         best = min(best, time.perf_counter() - t0)
     same = d.clone().reset(setup.replace(n_runs=u.shape[0])).run(u, y)

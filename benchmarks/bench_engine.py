@@ -24,13 +24,14 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 
 HORIZON, TS = 1200.0, rc.DEFAULT_TS
 
 
 def closed_loop_ode():
-    plant, nominal = rc.four_tank(rc.TRUE), rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    plant, nominal = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     attack = rc.RobustZDA(onset=700.0, end=1000.0, delta0=0.05, model=nominal)
     r = np.array([10.0, 10.0])
     d0, xs, zn = attack.start(r, 1)
@@ -46,7 +47,7 @@ def closed_loop_ode():
         dd = nominal.H(d + zn, xs) if on else np.zeros(2)
         return np.concatenate([ds, r - x, dd])
 
-    z0, u0 = plant.steady_state(r)
+    z0, u0 = plant.zero_steady_state(r)
     s0 = np.concatenate([z0, r, ctrl.integrator_for(u0, r), d0[0]])
     return f, s0, plant, ctrl, attack
 
@@ -98,7 +99,7 @@ def sampled_loop(step):
 
 
 def time_iosys_zoh(n):
-    plant = rc.four_tank(rc.TRUE)
+    plant = ft.four_tank(ft.TRUE)
     sys = ct.nlsys(lambda t, x, u, params: plant.rhs(np.asarray(x), np.asarray(u)), None, states=4, inputs=2,
                    outputs=4, name="plant")
     T = np.array([0.0, TS])
@@ -113,7 +114,7 @@ def time_iosys_zoh(n):
 
 
 def time_solve_ivp_zoh(n):
-    plant = rc.four_tank(rc.TRUE)
+    plant = ft.four_tank(ft.TRUE)
 
     def step(s, u):
         return solve_ivp(lambda t, x: plant.rhs(x, u), (0.0, TS), s).y[:, -1]

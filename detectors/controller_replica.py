@@ -44,8 +44,7 @@ class ControllerReplica(Detector):
         r = np.asarray(self.reference_(np.array([t])), float)[0]
         if self.c_ is None:
             self.c_ = (u_p - ctrl.u_ff(r) - ctrl._kp * (r - y)) / ctrl._ki
-        u = ctrl.output(self.c_, r, y)
+        u, self.c_ = ctrl.step(self.c_, r, y, self.setup_.Ts)
         if self.saturate:
             u = self.setup_.model.saturate(u)
-        self.c_ = self.c_ + self.setup_.Ts * (r - y)
         return u_p - u

@@ -76,20 +76,21 @@ class LinearZDAFilter(Detector):
             self.zero_direction_, _ = input_zero_direction(sysc.A, sysc.B, sysc.C, sysc.D, self.zero_)
         else:
             self.zero_ = float("nan")
-            self.zero_direction_ = np.full(2, np.nan)
+            self.zero_direction_ = np.full(setup.n_u, np.nan)
         sysd = ct.c2d(sysc, Ts, method="zoh")
         A, B, C = np.asarray(sysd.A), np.asarray(sysd.B), np.asarray(sysd.C)
-        eps = 1e-5 * xd
+        eps = 1e-5 * np.maximum(np.abs(xd), 1e-3)
         J = np.column_stack([(ctrl.u_ff(xd + e) - ctrl.u_ff(xd - e)) / (2 * e[j])
                              for j, e in enumerate(np.diag(eps))])
         Kp, Ki = np.diag(ctrl._kp), np.diag(ctrl._ki)
-        Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(2)]])
-        Bf = np.vstack([B @ (J + Kp), Ts * np.eye(2)])
+        p, n = C.shape
+        Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(p)]])
+        Bf = np.vstack([B @ (J + Kp), Ts * np.eye(p)])
         Cf = np.hstack([-Kp @ C, Ki])
         Df = J + Kp
         self._mats = (Af, Bf, Cf, Df)
         self.s_eq_, self.u_eq_, self.x_eq_ = s_eq, ctrl.u_ff(xd), xd
-        self.dc_ = np.linalg.solve(np.eye(4) - A, B @ J)  # ds_m at rest per unit dy
+        self.dc_ = np.linalg.solve(np.eye(n) - A, B @ J)  # ds_m at rest per unit dy
         self.w_ = None
         if self.project:
             self.n_residuals_ = 1

@@ -69,18 +69,22 @@ class Luenberger(Detector):
         if self.gain == "dlqe":
             if not (self.q_std > 0 and self.r_std > 0):
                 raise ValueError(f"Luenberger.q_std and r_std must be > 0 (got {self.q_std!r}, {self.r_std!r})")
-            L, _, _ = ct.dlqe(A, np.eye(4), C, self.q_std ** 2 * np.eye(4), self.r_std ** 2 * np.eye(2))
+            n, p = A.shape[0], C.shape[0]
+            L, _, _ = ct.dlqe(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(p))
         else:
             poles = self.poles
+            n = A.shape[0]
             if poles is None:
-                poles = np.exp(-setup.Ts / np.array([20.0, 25.0, 30.0, 35.0]))
+                poles = np.exp(-setup.Ts / np.linspace(20.0, 35.0, n))
             poles = np.asarray(poles, float)
-            if poles.shape != (4,) or np.any(np.abs(poles) >= 1):
-                raise ValueError(f"Luenberger.poles must be 4 values inside the unit circle (got {self.poles!r})")
+            if poles.shape != (n,) or np.any(np.abs(poles) >= 1):
+                raise ValueError(f"Luenberger.poles must be {n} values inside the unit circle (got {self.poles!r})")
             L = np.asarray(ct.place(A.T, C.T, poles)).T
         self.A_, self.B_, self.C_, self.L_ = A, B, C, np.asarray(L)
         self.s_eq_, self.u_eq_ = s_eq, u_eq
         self.observer_poles_ = np.linalg.eigvals(A - self.L_ @ C)
+        self.y_eq_ = setup.model.output(s_eq)
+        self.n_residuals_ = C.shape[0]
         self.s_hat_ = None
 
     def _update(self, u_p, y):
@@ -88,7 +92,7 @@ class Luenberger(Detector):
             # start at the equilibrium of the first measurement, in deviation variables
             s0 = self.setup_.model.rest_state(y)
             self.s_hat_ = s0 - self.s_eq_
-        innov = y - self.s_eq_[2:] - self.s_hat_ @ self.C_.T
+        innov = y - self.y_eq_ - self.s_hat_ @ self.C_.T
         self.s_hat_ = self.s_hat_ @ self.A_.T + (u_p - self.u_eq_) @ self.B_.T + innov @ self.L_.T
         return innov
 

@@ -24,15 +24,19 @@ class NominalResidual(Detector):
     ``u_mc = u_ff(y) + kp (y - x_mp) + ki s_mc``, ``s_mc' = y - x_mp``.  The
     model is integrated between samples with RK4 and ``u_mc`` held.
 
-    The model starts at rest at the first measurement: ``x_mp = y_0``,
-    ``z_mp`` from ``FourTank.rest_state(y_0)`` (the equilibrium of ``y_0``,
-    or the nearest consistent state when a noisy ``y_0`` would need a
-    negative pump voltage), ``s_mc = 0``.  Nothing else about the run is used.
+    The model starts at rest at the first measurement, in the state
+    ``Plant.rest_state(y_0)`` (for the four-tank: ``x_mp = y_0`` and the
+    upper tanks at the levels that hold it, or the nearest consistent state
+    when a noisy ``y_0`` would need a negative pump voltage), ``s_mc = 0``.
+    Nothing else about the run is used.  It publishes ``u_mc`` and the
+    model's output ``y_model`` (:meth:`recorded`).
 
     Parameters
     ----------
     saturate : bool
-        Apply the model's pump saturation to ``u_mc`` (default True).
+        Apply the model's input saturation to ``u_mc`` and to the model's
+        input (default True).  ``False`` runs the nominal model without any
+        input limit.
 
     Notes
     -----
@@ -51,18 +55,19 @@ class NominalResidual(Detector):
         B = setup.n_runs
         self.model_ = setup.model
         self.controller_ = setup.controller
-        self.state_ = None  # (B, 4) z_mp, x_mp; built at the first sample
-        self.s_ = np.zeros((B, 2))
-        self.u_mc_ = np.zeros((B, 2))
-        self.y_model_ = np.full((B, 2), np.nan)
+        self.state_ = None  # (B, n) the model's state; built at the first sample
+        self.s_ = np.zeros((B, setup.n_u))
+        self.u_mc_ = np.zeros((B, setup.n_u))
+        self.y_model_ = np.full((B, setup.n_y), np.nan)
         self._h = setup.Ts / setup.n_sub
+        self._f = setup.model.rhs if self.saturate else setup.model.dynamics
 
     def _update(self, u_p, y):
         m = self.model_
         if self.state_ is None:
             self.state_ = m.rest_state(y)
-        x_mp = self.state_[:, 2:]
-        self.y_model_ = x_mp.copy()  # the model's output, recorded by the engine
+        x_mp = m.output(self.state_)
+        self.y_model_ = x_mp.copy()  # the model's output, published through recorded()
         u_mc = self.controller_.output(self.s_, y, x_mp)
         if self.saturate:
             u_mc = m.saturate(u_mc)
@@ -70,5 +75,10 @@ class NominalResidual(Detector):
         r = u_p - u_mc
         # advance the model over one sample with u_mc held
         self.s_ = self.s_ + self.setup_.Ts * (y - x_mp)
-        self.state_ = rk4_autonomous(lambda s: m.rhs(s, u_mc), self.state_, self._h, self.setup_.n_sub)
+        f = self._f
+        self.state_ = rk4_autonomous(lambda s: f(s, u_mc), self.state_, self._h, self.setup_.n_sub)
         return r
+
+    def recorded(self):
+        """The nominal loop's controller output ``u_mc`` and the model's output ``y_model``."""
+        return {"u_mc": self.u_mc_, "y_model": self.y_model_}

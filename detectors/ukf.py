@@ -17,20 +17,17 @@ from rzda_compare.detector import Detector
 __all__ = ["UKF"]
 
 
-def _hx(s):
-    return s[2:]
-
-
 class UKF(Detector):
     """Innovation of an unscented Kalman filter of the nominal plant, with ``u_p`` as known input.
 
-    State ``(z1, z2, x1, x2)``; process model: the nominal plant integrated
-    over one sample with RK4 and ``u_p`` held; measurement ``(h1, h2)``.
+    State: the nominal plant's (four-tank: ``(z1, z2, x1, x2)``); process
+    model: the nominal plant integrated over one sample with RK4 and ``u_p``
+    held; measurement ``h(x)``.
     Sigma points and weights are filterpy's ``MerweScaledSigmaPoints``.
     At each sample the filter is updated with ``y[k]`` (the innovation
     ``y[k] - y_hat[k|k-1]`` is the residual) and then predicts ``k+1``
     with ``u_p[k]``.  The first sample initialises the state at rest at
-    ``y[0]`` (``FourTank.rest_state``; residual 0).
+    ``y[0]`` (``Plant.rest_state``; residual 0).
 
     Parameters
     ----------
@@ -78,9 +75,11 @@ class UKF(Detector):
         for name in ("q_std", "r_std", "p0_std", "alpha"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"UKF.{name} must be > 0 (got {getattr(self, name)!r})")
-        self.points_ = MerweScaledSigmaPoints(4, alpha=self.alpha, beta=self.beta, kappa=self.kappa)
-        self.Q_ = self.q_std ** 2 * np.eye(4)
-        self.R_ = self.r_std ** 2 * np.eye(2)
+        n, p = setup.model.n_states, setup.n_y
+        self.points_ = MerweScaledSigmaPoints(n, alpha=self.alpha, beta=self.beta, kappa=self.kappa)
+        self.Q_ = self.q_std ** 2 * np.eye(n)
+        self.R_ = self.r_std ** 2 * np.eye(p)
+        self.n_residuals_ = p
         self.x_ = None
         self.filters_ = None
 
@@ -99,11 +98,12 @@ class UKF(Detector):
         Wm, Wc = self.points_.Wm, self.points_.Wc
         if self.x_ is None:
             self.x_ = self._init_state(y)
-            self.P_ = np.tile(self.p0_std ** 2 * np.eye(4), (B, 1, 1))
-            nu_out = np.zeros((B, 2))
+            n = self.x_.shape[1]
+            self.P_ = np.tile(self.p0_std ** 2 * np.eye(n), (B, 1, 1))
+            nu_out = np.zeros((B, self.n_residuals_))
         else:
-            sf = self.sigmas_f_                               # (B, 9, 4)
-            sh = sf[..., 2:]                                  # h(x) = (x1, x2)
+            sf = self.sigmas_f_                               # (B, 2n+1, n)
+            sh = self.setup_.model.output(sf)                 # h(x)
             zp = np.einsum("j,bjk->bk", Wm, sh)
             dz = sh - zp[:, None, :]
             S = np.einsum("j,bjk,bjl->bkl", Wc, dz, dz) + self.R_
@@ -123,9 +123,9 @@ class UKF(Detector):
         return nu_out
 
     def _sigma_points(self, x, P):
-        """Merwe scaled sigma points ``(B, 9, 4)``, ordered as filterpy's."""
+        """Merwe scaled sigma points ``(B, 2n+1, n)``, ordered as filterpy's."""
         P = 0.5 * (P + np.swapaxes(P, 1, 2))
-        L = np.linalg.cholesky(self.alpha ** 2 * (4 + self.kappa) * P)  # columns of L = rows of filterpy's U
+        L = np.linalg.cholesky(self.alpha ** 2 * (x.shape[1] + self.kappa) * P)  # columns of L = rows of filterpy's U
         Lt = np.swapaxes(L, 1, 2)
         return np.concatenate([x[:, None, :], x[:, None, :] + Lt, x[:, None, :] - Lt], axis=1)
 
@@ -138,15 +138,16 @@ class UKF(Detector):
         from filterpy.kalman import UnscentedKalmanFilter
 
         B = y.shape[0]
-        out = np.zeros((B, 2))
+        out = np.zeros((B, self.n_residuals_))
         if self.filters_ is None:
             x0 = self._init_state(y)
             self.filters_ = []
             for b in range(B):
-                f = UnscentedKalmanFilter(4, 2, self.setup_.Ts, hx=_hx, fx=self._fx_one,
-                                          points=self.points_)
+                n = x0.shape[1]
+                f = UnscentedKalmanFilter(n, self.n_residuals_, self.setup_.Ts, hx=self.setup_.model.output,
+                                          fx=self._fx_one, points=self.points_)
                 f.x = x0[b].copy()
-                f.P = self.p0_std ** 2 * np.eye(4)
+                f.P = self.p0_std ** 2 * np.eye(n)
                 f.Q = self.Q_.copy()
                 f.R = self.R_.copy()
                 self.filters_.append(f)

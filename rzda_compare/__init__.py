@@ -3,12 +3,16 @@
 Flat public API::
 
     import rzda_compare as rc
-    plant = rc.four_tank(rc.TRUE)
-    trace = rc.simulate(plant, rc.paper_pi(), rc.Constant(10.0), attack=rc.RobustZDA())
+    from rzda_compare import four_tank as ft
+    plant = ft.four_tank(ft.TRUE)
+    trace = rc.simulate(plant, ft.paper_pi(), rc.Constant(10.0), attack=rc.RobustZDA())
+
+Plants are plugins (:mod:`rzda_compare.four_tank`, :mod:`rzda_compare.van_de_vusse`);
+the framework imported here knows only their contract, :class:`Plant`.
 """
 
-from .attacks import DisclosureZDA, RobustZDA
-from .control import PIController, paper_pi
+from .attacks import Attack, AttackSetup, DisclosureZDA, RobustZDA
+from .control import Controller, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
 from .metrics import (
@@ -20,13 +24,13 @@ from .metrics import (
     auc,
     calibrate_threshold,
     detection_time,
-    emptied_time,
     false_alarm,
     max_tracking_error,
     roc_curve,
 )
 from .mitigation import AdaptiveCompensator, Mitigator, MitigatorSetup, NNRecovery
-from .plants import NOMINAL, TRUE, FourTank, FourTankParams, four_tank, interpolate_params
+from .normal_form import NormalForm, NumericalNormalForm
+from .plant import Plant, PlantError, Signal
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector
 from .spec import SpecError, load_spec, validate_spec
@@ -34,13 +38,13 @@ from .spec import SpecError, load_spec, validate_spec
 __version__ = "0.1.0"
 
 __all__ = [
-    "RobustZDA", "DisclosureZDA", "AdaptiveCompensator", "Mitigator", "MitigatorSetup",
-    "PIController", "paper_pi", "Detector", "DetectorSetup", "NotResetError",
+    "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "AdaptiveCompensator", "Mitigator", "MitigatorSetup",
+    "Controller", "PIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
+    "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",
-    "emptied_time", "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",
+    "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",
     "NNRecovery",
-    "NOMINAL", "TRUE", "FourTank", "FourTankParams", "four_tank", "interpolate_params",
     "Constant", "Ramp", "Sine", "Steps", "reference_from_spec",
     "available_detectors", "get_detector", "make_detector", "SpecError", "load_spec", "validate_spec",
 ]

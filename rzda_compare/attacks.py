@@ -1,4 +1,14 @@
-"""Attack generators: the robust zero-dynamics attack of paper eq. (2).
+"""Attacks: the contract and the robust zero-dynamics attacks of paper eq. (2) and of Park et al.
+
+An attack follows the detector contract's shape: hyperparameters in
+``__init__`` (``get_params``, ``clone``, ``repr``); ``reset(setup, *,
+seed=None)`` builds all run state from an :class:`AttackSetup` (the
+attacker's model, ``Ts``, the batch size); then, at every sample,
+``signal(t, r, y)`` returns the injected input ``(B, m)`` and
+``advance(t, y, u_p)`` moves the attacker's state over the sample.  The
+maps come from the model's normal form
+(:meth:`rzda_compare.plant.Plant.normal_form`), so an attack serves any
+plant the normal form serves.
 
 References
 ----------
@@ -10,11 +20,14 @@ References
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .plants.four_tank import NOMINAL, FourTank, FourTankParams
+from .base import Hyperparameters
+from .plant import Plant
 
-__all__ = ["RobustZDA", "DisclosureZDA", "rk4_autonomous"]
+__all__ = ["Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "rk4_autonomous"]
 
 
 def rk4_autonomous(f, y, h, n, project=None):
@@ -30,100 +43,157 @@ def rk4_autonomous(f, y, h, n, project=None):
     return y
 
 
-class RobustZDA:
+@dataclass(frozen=True)
+class AttackSetup:
+    """What an attacker knows: its model of the plant, the sample period, the batch size."""
+
+    model: Plant
+    Ts: float = 0.25
+    n_runs: int = 1
+    n_sub: int = 1
+
+    def __post_init__(self):
+        if not isinstance(self.model, Plant):
+            raise TypeError(f"AttackSetup.model must be a Plant (got {type(self.model).__name__})")
+        if not (np.isfinite(self.Ts) and self.Ts > 0):
+            raise ValueError(f"AttackSetup.Ts must be > 0 (got {self.Ts!r})")
+
+
+class Attack(Hyperparameters):
+    """Base class of attacks active on ``onset <= t < end``.
+
+    Subclasses implement ``_reset(setup, rng)``, ``_start(x_star, y)`` (the
+    first active sample), ``_alpha(y)`` and ``_advance(y, u_p)``; and may
+    implement ``_observe(u_p)`` (before the onset: what an attacker with
+    disclosure resources sees).
+    """
+
+    def _check_window(self):
+        onset, end = float(self.onset), float(self.end)
+        name = type(self).__name__
+        if not (np.isfinite(onset) and onset >= 0):
+            raise ValueError(f"{name}.onset must be a finite time >= 0 (got {onset!r})")
+        if not (np.isfinite(end) and end > onset):
+            raise ValueError(f"attack.onset must be < attack.end (got {onset:g} >= {end:g})")
+
+    def reset(self, setup: AttackSetup, *, seed=None):
+        """Build the run state for ``setup.n_runs`` runs (nothing is kept from an earlier run)."""
+        if not isinstance(setup, AttackSetup):
+            raise TypeError(f"{type(self).__name__}.reset() needs an AttackSetup (got {type(setup).__name__})")
+        self._check_window()
+        self.setup_ = setup
+        self.started_ = False
+        self._reset(setup, np.random.default_rng(seed))
+        return self
+
+    def active(self, t):
+        """True on the attack window ``onset <= t < end``."""
+        return self.onset - 1e-9 <= t < self.end - 1e-9
+
+    def signal(self, t, r, y):
+        """The injected input ``(B, m)`` at sample time ``t`` (zero outside the window)."""
+        if not hasattr(self, "setup_"):
+            from .detector import NotResetError
+
+            raise NotResetError(f"{type(self).__name__}.signal() called before reset(); call reset(setup) first")
+        if not self.active(t):
+            return np.zeros((self.setup_.n_runs, self.setup_.model.n_inputs))
+        if not self.started_:
+            xs = np.asarray(r, float) if self.x_star is None else np.asarray(self.x_star, float)
+            self._start(xs, y)
+            self.started_ = True
+        return self._alpha(y)
+
+    def advance(self, t, y, u_p):
+        """Move the attacker's state over the sample that starts at ``t`` (``u_p`` is the held plant input)."""
+        if self.active(t):
+            self._advance(y, u_p)
+        elif t < self.onset - 1e-9:
+            self._observe(u_p)
+
+    def _observe(self, u_p):
+        """Before the onset (default: the open-loop attack needs nothing)."""
+
+    def _reset(self, setup, rng):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _start(self, x_star, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _alpha(self, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _advance(self, y, u_p):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class RobustZDA(Attack):
     """Open-loop robust zero-dynamics attack (paper eq. 2, corrected).
 
     ``delta' = H_n(delta + z*_n, x*)``,
-    ``alpha = -G_n^{-1} (F_n(delta + z*_n, x*) - F_n(z*_n, x*))``,
-    active on ``onset <= t < end``.
+    ``alpha = u*_n(delta + z*_n, x*) - u*_n(z*_n, x*)``,
+    active on ``onset <= t < end``; ``H_n`` and ``u*_n`` are the attacker's
+    model's normal form (for the four-tank ``u*_n = -G_n^{-1} F_n``, so
+    ``alpha = -G_n^{-1} (F_n(delta + z*_n, x*) - F_n(z*_n, x*))``).
 
     The printed second term is ``F_n(z*, x*)``; at ``delta = 0`` that makes
     ``alpha`` jump by ``F_n(z*_n, x*) - F_n(z*, x*)`` at onset, visible at
-    once in the output.  With ``F_n(z*_n, x*)`` (DESIGN.md errata) ``alpha``
-    starts at 0 and grows along the unstable nominal zero dynamics.
+    once in the output.  With ``F_n(z*_n, x*)`` ``alpha`` starts near zero:
+    at the onset it is ``alpha(delta0)``, of the order of
+    ``(d u*/d z) delta0`` (at scenario A, ``delta0 = 0.05 cm``:
+    about (0.027, -0.031) V), not a step of volts, and it grows along the
+    unstable nominal zero dynamics.
 
     Parameters
     ----------
     onset, end : float
         Attack window [s].
-    delta0 : float or sequence of 2 floats
-        Initial offset ``delta(onset)`` [cm, z coordinates].  A float is a
-        signed length along the unstable eigenvector of the nominal zero
-        dynamics at ``(z*_n, x*)``, normalised so that a positive value
-        lowers upper tank 3 (``h3``) of the nominal model.  The default
-        ``0.05`` empties tank 3 of the paper's plant at t = 922 s in scenario
-        A (Ts = 0.25 s: 921.5 s), while ``max|x - r|`` is 0.14 cm up to 800 s and
-        0.81 cm up to the moment the tank is empty: the robust ZDA is not
-        exactly invisible on the mismatched plant, and its output trace grows
-        with the attack.
-    x_star : None or sequence of 2 floats
+    delta0 : float or sequence of floats
+        Initial offset ``delta(onset)`` in the model's zero coordinates.  A
+        float is a signed length along the unstable eigenvector of the
+        nominal zero dynamics at ``(z*_n, x*)``, with the sign convention of
+        the plant's ``zda_sign`` (four-tank: a positive value lowers upper
+        tank 3).  The default ``0.05`` empties tank 3 of the paper's plant at
+        t = 921.5 s in scenario A (Ts = 0.25 s), while ``max|x - r|`` is
+        0.14 cm up to 800 s and 0.81 cm up to the moment the tank is empty.
+    x_star : None or sequence of floats
         The attacker's operating point; ``None`` takes the reference at onset.
-    model : FourTank or FourTankParams
-        The attacker's nominal model (``NOMINAL`` by default).
     """
 
-    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, model=None):
-        onset = float(onset)
-        end = float(end)
-        if not (np.isfinite(onset) and onset >= 0):
-            raise ValueError(f"attack.onset must be a finite time >= 0 (got {onset!r})")
-        if not end > onset:
-            raise ValueError(f"attack.onset must be < attack.end (got {onset:g} >= {end:g})")
+    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None):
         self.onset = onset
         self.end = end
         self.delta0 = delta0
         self.x_star = x_star
-        if model is None:
-            model = NOMINAL
-        if isinstance(model, FourTankParams):
-            model = FourTank(model)
-        self.model = model
 
-    def __repr__(self):
-        return (f"RobustZDA(onset={self.onset:g}, end={self.end:g}, delta0={self.delta0!r}, "
-                f"x_star={self.x_star!r})")
-
-    def observe(self, u_p, Ts):
-        """Before the onset: what the attacker sees of the loop (the open-loop attack needs nothing)."""
+    def _reset(self, setup, rng):
+        self.nf_ = setup.model.normal_form()
+        self.delta_ = None
 
     def unstable_direction(self, x_star):
-        """Unit unstable eigenvector of ``dH_n/dz`` at ``(z*_n, x*)``, sign: lowers ``h3``."""
-        z_n, _ = self.model.steady_state(x_star)
-        J = self.model.zero_dynamics_jacobian(z_n, x_star)
-        ev, V = np.linalg.eig(J)
-        k = int(np.argmax(ev.real))
-        if ev[k].real <= 0:
-            raise ValueError(f"the nominal zero dynamics at x*={list(x_star)} have no unstable mode; "
-                             "a zero-dynamics attack needs a non-minimum-phase model")
-        v = V[:, k].real
-        v = v / np.linalg.norm(v)
-        return -v if v[0] > 0 else v
-
-    def start(self, x_star, n_runs, y=None):
-        """Attack state at onset for ``n_runs`` runs: ``(delta, x_star, z_star_n)`` (``y`` is not used)."""
-        x_star = np.asarray(x_star, float)
-        z_n, _ = self.model.steady_state(x_star)
-        return np.tile(self._delta0(x_star), (n_runs, 1)), x_star, z_n
+        """Unit unstable eigenvector of the nominal zero dynamics at ``(z*_n, x*)`` (plant's sign convention)."""
+        return self.nf_.unstable_direction(np.asarray(x_star, float))
 
     def _delta0(self, x_star):
         if np.ndim(self.delta0) == 0:
             return float(self.delta0) * self.unstable_direction(x_star)
         d0 = np.asarray(self.delta0, float)
-        if d0.shape != (2,):
-            raise ValueError(f"attack.delta0 must be a number or 2 numbers (got {self.delta0!r})")
+        if d0.shape != (self.nf_.n_z,):
+            raise ValueError(f"attack.delta0 must be a number or {self.nf_.n_z} numbers (got {self.delta0!r})")
         return d0
 
-    def alpha(self, state, y=None):
-        """Attack signal for attack state ``(delta, x_star, z_n)`` (paper eq. 2, corrected second term)."""
-        delta, x_star, z_n = state
-        m = self.model
-        dF = m.F(delta + z_n, x_star) - m.F(z_n, x_star)
-        return -dF / m.g_diag
+    def _start(self, x_star, y):
+        self.x_star_ = x_star
+        self.z_n_ = self.nf_.z_star(x_star)
+        self.delta_ = np.tile(self._delta0(x_star), (self.setup_.n_runs, 1))
 
-    def advance(self, state, y, u_p, h, n):
-        """Integrate the attacker's copy of the nominal zero dynamics over ``n`` RK4 steps of ``h``."""
-        delta, x_star, z_n = state
-        return rk4_autonomous(lambda d: self.model.H(d + z_n, x_star), delta, h, n), x_star, z_n
+    def _alpha(self, y):
+        return self.nf_.du_star(self.delta_ + self.z_n_, self.z_n_, self.x_star_)
+
+    def _advance(self, y, u_p):
+        """Integrate the attacker's copy of the nominal zero dynamics over one sample."""
+        st, nf, z_n, xs = self.setup_, self.nf_, self.z_n_, self.x_star_
+        self.delta_ = rk4_autonomous(lambda d: nf.H(d + z_n, xs), self.delta_, st.Ts / st.n_sub, st.n_sub)
 
 
 class DisclosureZDA(RobustZDA):
@@ -134,19 +204,23 @@ class DisclosureZDA(RobustZDA):
     measured output instead of the fixed ``x*``:
 
         ``delta' = H_n(delta + z*_n, y)``,
-        ``alpha_0 = -G_n^{-1} (F_n(delta + z*_n, y) - F_n(z*_n, y))``,
+        ``alpha_0 = u*_n(delta + z*_n, y) - u*_n(z*_n, y)``,
 
     and a first-order disturbance observer per output channel (time
     constant ``tau``; the relative degree is 1) estimates what the nominal
     model misses in the output dynamics,
 
-        ``p' = F_n(delta + z*_n, y) + G_n u_p + (y - p) / tau``,  ``d_hat = (y - p) / tau``.
+        ``p' = L_f h_n(delta + z*_n, y) + L_g h_n u_p + (y - p) / tau``,  ``d_hat = (y - p) / tau``.
 
     The attack cancels the *change* of that discrepancy since onset:
-    ``alpha = alpha_0 - G_n^{-1} (d_hat - d_0)``, where
-    ``d_0 = -F_n(z*_n, x*) - G_n u_bar`` is the discrepancy of the loop at
-    rest, with ``u_bar`` the plant input averaged (exponentially, time
-    constant ``observe_window``) before the onset; the observer starts there.
+    ``alpha = alpha_0 - (L_g h_n)^{-1} (d_hat - d_0)``, where
+    ``d_0 = -L_f h_n(z*_n, x*) - L_g h_n u_bar`` is the discrepancy of the
+    loop at rest, with ``u_bar`` the plant input averaged (exponentially,
+    time constant ``observe_window``) before the onset; the observer starts
+    there.  The observer needs the output dynamics ``L_f h`` and a constant
+    decoupling matrix ``L_g h`` in closed form (the four-tank's ``F`` and
+    ``G``); other plants are refused at ``reset``.
+
     Under the paper's mismatch ``d_0`` is volts' worth; cancelling it too
     would shift the loop's steady input at onset, which is not stealthy.
     What is cancelled is the part of the attack's effect on the true plant
@@ -174,68 +248,72 @@ class DisclosureZDA(RobustZDA):
     drive : {"output", "reference"}
         What drives the attacker's zero-dynamics copy: the measured output
         (Park et al.) or the fixed ``x*``.
-    onset, end, delta0, x_star, model
+    onset, end, delta0, x_star
         As for :class:`RobustZDA`.
     """
 
-    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, model=None, tau=5.0,
-                 observe_window=50.0, drive="output"):
-        super().__init__(onset=onset, end=end, delta0=delta0, x_star=x_star, model=model)
-        if not (np.isfinite(tau) and tau > 0):
-            raise ValueError(f"attack.tau must be > 0 s (got {tau!r})")
-        if drive not in ("output", "reference"):
-            raise ValueError(f"attack.drive must be 'output' or 'reference' (got {drive!r})")
+    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, tau=5.0, observe_window=50.0,
+                 drive="output"):
+        super().__init__(onset=onset, end=end, delta0=delta0, x_star=x_star)
+        self.tau = tau
+        self.observe_window = observe_window
         self.drive = drive
-        self.tau = float(tau)
-        self.observe_window = float(observe_window)
-        self._u_bar = None
 
-    def observe(self, u_p, Ts):
+    def _reset(self, setup, rng):
+        super()._reset(setup, rng)
+        if not (np.isfinite(self.tau) and self.tau > 0):
+            raise ValueError(f"attack.tau must be > 0 s (got {self.tau!r})")
+        if not (np.isfinite(self.observe_window) and self.observe_window > 0):
+            raise ValueError(f"attack.observe_window must be > 0 s (got {self.observe_window!r})")
+        if self.drive not in ("output", "reference"):
+            raise ValueError(f"attack.drive must be 'output' or 'reference' (got {self.drive!r})")
+        m = setup.model
+        if not (hasattr(m, "F") and hasattr(m, "g_diag")):
+            raise ValueError(f"DisclosureZDA needs the output dynamics F and a constant diagonal L_g h (g_diag) of "
+                             f"the model in closed form; {m.name} has none")
+        self.u_bar_ = None
+        self.p_ = None
+        self.d0_ = None
+
+    def _observe(self, u_p):
         """Before the onset: the attacker's running average of the plant input (disclosure)."""
         u_p = np.asarray(u_p, float)
-        if self._u_bar is None or self._u_bar.shape != u_p.shape:
-            self._u_bar = u_p.copy()
+        if self.u_bar_ is None or self.u_bar_.shape != u_p.shape:
+            self.u_bar_ = u_p.copy()
         else:
-            self._u_bar = self._u_bar + (Ts / self.observe_window) * (u_p - self._u_bar)
+            self.u_bar_ = self.u_bar_ + (self.setup_.Ts / self.observe_window) * (u_p - self.u_bar_)
 
-    def __repr__(self):
-        return (f"DisclosureZDA(onset={self.onset:g}, end={self.end:g}, delta0={self.delta0!r}, "
-                f"x_star={self.x_star!r}, tau={self.tau:g}, drive={self.drive!r})")
+    def _start(self, x_star, y):
+        super()._start(x_star, y)
+        self.p_ = np.tile(x_star, (self.setup_.n_runs, 1)) if y is None else np.array(y, dtype=float)
+        self.d0_ = None
 
-    def start(self, x_star, n_runs, y=None, u_p=None):
-        """State ``(delta, p, d_0, x_star, z*_n)``; ``d_0`` needs the plant input (set at the first advance)."""
-        x_star = np.asarray(x_star, float)
-        z_n, _ = self.model.steady_state(x_star)
-        p = np.tile(x_star, (n_runs, 1)) if y is None else np.array(y, dtype=float)
-        return np.tile(self._delta0(x_star), (n_runs, 1)), p, None, x_star, z_n
+    def _drive(self, y, shape):
+        return np.broadcast_to(self.x_star_, shape) if (y is None or self.drive == "reference") else y
 
-    def _drive(self, y, x_star, shape):
-        return np.broadcast_to(x_star, shape) if (y is None or self.drive == "reference") else y
-
-    def alpha(self, state, y=None):
-        delta, p, d0, x_star, z_n = state
-        m = self.model
-        yd = self._drive(y, x_star, delta.shape)
-        y = np.broadcast_to(x_star, delta.shape) if y is None else y
+    def _alpha(self, y):
+        m = self.setup_.model
+        delta, z_n = self.delta_, self.z_n_
+        yd = self._drive(y, delta.shape)
         a0 = -(m.F(delta + z_n, yd) - m.F(z_n, yd)) / m.g_diag
-        if d0 is None:  # the onset sample: the observer has not moved yet
+        if self.d0_ is None:  # the onset sample: the observer has not moved yet
             return a0
-        return a0 - ((y - p) / self.tau - d0) / m.g_diag
+        return a0 - ((y - self.p_) / self.tau - self.d0_) / m.g_diag
 
-    def advance(self, state, y, u_p, h, n):
-        delta, p, d0, x_star, z_n = state
-        m = self.model
-        if d0 is None:  # discrepancy of the loop at rest, from what the attacker saw before the onset
-            u_bar = u_p if self._u_bar is None else self._u_bar
-            d0 = -m.F(z_n, np.broadcast_to(x_star, y.shape)) - m.g_diag * u_bar
-            p = y - self.tau * d0
-
-        yd = self._drive(y, x_star, delta.shape)
+    def _advance(self, y, u_p):
+        m, st = self.setup_.model, self.setup_
+        z_n, xs = self.z_n_, self.x_star_
+        if self.d0_ is None:  # discrepancy of the loop at rest, from what the attacker saw before the onset
+            u_bar = u_p if self.u_bar_ is None else self.u_bar_
+            self.d0_ = -m.F(z_n, np.broadcast_to(xs, y.shape)) - m.g_diag * u_bar
+            self.p_ = y - self.tau * self.d0_
+        yd = self._drive(y, self.delta_.shape)
+        n = self.delta_.shape[1]
 
         def f(s):
-            d, q = s[:, :2], s[:, 2:]
+            d, q = s[:, :n], s[:, n:]
             return np.concatenate([m.H(d + z_n, yd), m.F(d + z_n, yd) + m.g_diag * u_p + (y - q) / self.tau],
                                   axis=1)
 
-        s = rk4_autonomous(f, np.concatenate([delta, p], axis=1), h, n)
-        return s[:, :2], s[:, 2:], d0, x_star, z_n
+        s = rk4_autonomous(f, np.concatenate([self.delta_, self.p_], axis=1), st.Ts / st.n_sub, st.n_sub)
+        self.delta_, self.p_ = s[:, :n], s[:, n:]

@@ -1,87 +1,126 @@
-"""Controllers: the decentralised PI with static feedforward of paper eq. (contsim).
+"""Controllers: the contract and the decentralised PI with static feedforward.
+
+A controller's state (the integrators) is an array passed in and out, so
+one controller object serves a whole batch of runs and also the detector's
+copy of the loop (the paper's detector closes the nominal model with *the
+same* controller).  It is built for a model: the feedforward is that
+model's steady input at the reference.
 
 References
 ----------
 .. [1] Behnia et al., arXiv 2506.03298 (2025), eq. (contsim).
-.. [2] K.H. Johansson, IEEE TCST 8(3), 2000, the P+ decentralised PI
-   (K = 1.5, -0.12; Ti = 110 s, 220 s; sensor gain 0.5 V/cm).
+.. [2] K.J. Åström, T. Hägglund, *Advanced PID Control*, ISA 2006, §3.5
+   (anti-windup by conditional integration).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .plants.four_tank import NOMINAL, FourTank, FourTankParams
+from .base import Hyperparameters
+from .plant import Plant
 
-__all__ = ["PIController", "paper_pi", "closed_loop_poles"]
+__all__ = ["Controller", "PIController", "closed_loop_poles", "ANTI_WINDUP"]
 
-#: Johansson's P+ gains with the 0.5 V/cm sensor gain folded in (paper eq. contsim).
-PAPER_KP = (0.75, -0.06)
-PAPER_KI = (0.0068, -0.00027)
+ANTI_WINDUP = ("none", "conditional")
 
 
-class PIController:
+class Controller(Hyperparameters):
+    """Base class of controllers: ``u = output(c, r, y)``, ``(u, c_next) = step(c, r, y, Ts)``.
+
+    Subclasses store their hyperparameters in ``__init__`` (the model the
+    feedforward comes from is one of them) and implement
+    :meth:`initial_state`, :meth:`output` and :meth:`step`.
+    """
+
+    #: number of controller state entries per run
+    n_state = 0
+
+    def initial_state(self, u_target, r):  # pragma: no cover - abstract
+        """Controller state whose output is ``u_target`` when ``y = r`` (a loop at rest)."""
+        raise NotImplementedError
+
+    def output(self, c, r, y):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, c, r, y, Ts):  # pragma: no cover - abstract
+        """Output for this sample and the state at the next one."""
+        raise NotImplementedError
+
+
+class PIController(Controller):
     """Decentralised PI with static feedforward, ``u = u_ff(r) + kp e + ki c``, ``c' = e``.
 
-    The error is ``e = r - y`` (DESIGN.md errata: the printed ``y - r`` with
-    the printed gains gives a diverging loop).  The feedforward is the
-    steady input of ``model`` at the reference (paper eq. contsim):
-    ``u_ff(r) = M^{-1} (a_L sqrt(2 g r1), a_R sqrt(2 g r2))``.
-
-    The object holds only its parameters; the integrator state ``c`` is an
-    array passed in and out, so one controller serves a whole batch of runs
-    and also the detector's copy of the loop.
+    The error is ``e = r - y`` (the paper prints ``y - r``, with which its
+    gains give a diverging loop).  The feedforward is the steady input of
+    ``model`` at the reference (paper eq. contsim).
 
     Parameters
     ----------
-    kp, ki : sequence of 2 floats
-        Diagonal proportional [V/cm] and integral [V/(cm s)] gains.
-    model : FourTank or FourTankParams, optional
-        The model the feedforward is built from (``NOMINAL`` by default).
+    kp, ki : sequence of floats, one per channel
+        Diagonal proportional [input unit per output unit] and integral
+        [same, per s] gains.
+    model : Plant
+        The model the feedforward is built from (the nominal model).
     feedforward : bool
         Use the static feedforward (default True).
+    anti_windup : {"none", "conditional"}
+        ``"conditional"``: a channel's integrator holds while its output is
+        outside the model's input limits and the error would push it further.
     """
 
-    def __init__(self, kp=PAPER_KP, ki=PAPER_KI, model=None, feedforward=True):
-        self.kp = tuple(float(v) for v in kp)
-        self.ki = tuple(float(v) for v in ki)
-        if len(self.kp) != 2 or len(self.ki) != 2:
-            raise ValueError(f"kp and ki must have 2 entries (got {kp!r}, {ki!r})")
+    def __init__(self, kp, ki, model, feedforward=True, anti_windup="none"):
+        self.kp = tuple(float(v) for v in np.ravel(kp))
+        self.ki = tuple(float(v) for v in np.ravel(ki))
+        if not isinstance(model, Plant):
+            raise TypeError(f"PIController.model must be a Plant (got {type(model).__name__})")
+        m = model.n_inputs
+        if len(self.kp) != m or len(self.ki) != m:
+            raise ValueError(f"PIController.kp and ki must have {m} entries, one per input of {model.name} "
+                             f"(got {list(kp)!r} and {list(ki)!r})")
+        if not all(np.isfinite(v) for v in self.kp + self.ki):
+            raise ValueError(f"PIController.kp and ki must be finite (got {list(kp)!r}, {list(ki)!r})")
         if any(v == 0 for v in self.ki):
-            raise ValueError(f"ki entries must be non-zero (got {ki!r})")
-        if model is None:
-            model = NOMINAL
-        if isinstance(model, FourTankParams):
-            model = FourTank(model)
-        if not isinstance(model, FourTank):
-            raise TypeError(f"model must be a FourTank or FourTankParams (got {type(model).__name__})")
+            raise ValueError(f"PIController.ki entries must be non-zero (got {list(ki)!r})")
+        if anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"PIController.anti_windup must be one of {list(ANTI_WINDUP)} (got {anti_windup!r})")
         self.model = model
         self.feedforward = bool(feedforward)
+        self.anti_windup = anti_windup
         self._kp = np.array(self.kp)
         self._ki = np.array(self.ki)
+        self.n_state = m
 
     def __repr__(self):
-        return (f"PIController(kp={self.kp}, ki={self.ki}, model={self.model.params!r}, "
-                f"feedforward={self.feedforward})")
+        return (f"PIController(kp={self.kp}, ki={self.ki}, model={self.model!r}, "
+                f"feedforward={self.feedforward}, anti_windup={self.anti_windup!r})")
 
     def u_ff(self, r):
-        """Static feedforward ``u_ff(r)`` [V]."""
+        """Static feedforward ``u_ff(r)``."""
         if not self.feedforward:
-            return np.zeros(np.shape(r))
+            return np.zeros(np.shape(r)[:-1] + (self.model.n_inputs,))
         return self.model.steady_input(r, check=False)
 
     def output(self, c, r, y):
         """Controller output ``u_c`` for integrator state ``c``, reference ``r`` and measurement ``y``."""
         return self.u_ff(r) + self._kp * (r - y) + self._ki * c
 
-    def integrator_for(self, u_target, r):
+    def step(self, c, r, y, Ts):
+        """``(u_c, c_next)``: the output now and the integrator after one sample of ``Ts``."""
+        e = r - y
+        u = self.u_ff(r) + self._kp * e + self._ki * c
+        if self.anti_windup == "none":
+            return u, c + Ts * e
+        m = self.model
+        push = self._ki * e  # the direction the integrator moves the output
+        hold = ((u >= m.u_max) & (push > 0)) | ((u <= m.u_min) & (push < 0))
+        return u, np.where(hold, c, c + Ts * e)
+
+    def initial_state(self, u_target, r):
         """Integrator state that makes the output ``u_target`` when ``y = r`` (a loop at rest)."""
         return (np.asarray(u_target, float) - self.u_ff(r)) / self._ki
 
-
-def paper_pi(model=None) -> PIController:
-    """The PI of paper eq. (contsim) in the corrected reading, feedforward from ``model`` (nominal by default)."""
-    return PIController(PAPER_KP, PAPER_KI, model=model)
+    integrator_for = initial_state
 
 
 def closed_loop_poles(plant, controller: PIController, x_ref, sign=+1):
@@ -92,6 +131,7 @@ def closed_loop_poles(plant, controller: PIController, x_ref, sign=+1):
     """
     sys, _, _ = plant.linearize(x_ref)
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+    p = C.shape[0]
     Kp, Ki = np.diag(controller.kp), np.diag(controller.ki)
-    Acl = np.block([[A - sign * B @ Kp @ C, B @ Ki], [-sign * C, np.zeros((2, 2))]])
+    Acl = np.block([[A - sign * B @ Kp @ C, B @ Ki], [-sign * C, np.zeros((p, p))]])
     return np.linalg.eigvals(Acl)

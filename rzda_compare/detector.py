@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Hyperparameters
-from .control import PIController
-from .plants.four_tank import FourTank
+from .control import Controller
+from .plant import Plant
 
 __all__ = ["Detector", "DetectorSetup", "NotResetError"]
 
@@ -30,12 +30,13 @@ class DetectorSetup:
 
     Parameters
     ----------
-    model : FourTank
+    model : Plant
         The defender's nominal plant model.
-    controller : PIController
+    controller : Controller
         The loop's controller (its gains and feedforward model).
-    x_design : tuple of 2 floats
-        Design operating point (levels h1, h2) [cm].
+    x_design : tuple of floats
+        Design operating point: one output set-point per output (for the
+        four-tank, levels h1, h2 [cm]).
     Ts : float
         Sample period [s].
     n_runs : int
@@ -43,13 +44,13 @@ class DetectorSetup:
     n_sub : int
         RK4 sub-steps per sample for model-based detectors.
     reference : callable, optional
-        ``reference(t) -> (N, 2)``, the loop's reference [cm].  Oracle
+        ``reference(t) -> (N, p)``, the loop's reference.  Oracle
         information: only detectors with ``oracle = True`` may use it, and
         every output that shows them says so.
     """
 
-    model: FourTank
-    controller: PIController
+    model: Plant
+    controller: Controller
     x_design: tuple = (10.0, 10.0)
     Ts: float = 0.25
     n_runs: int = 1
@@ -57,14 +58,16 @@ class DetectorSetup:
     reference: object = None
 
     def __post_init__(self):
-        if not isinstance(self.model, FourTank):
-            raise TypeError(f"DetectorSetup.model must be a FourTank (got {type(self.model).__name__})")
-        if not isinstance(self.controller, PIController):
-            raise TypeError(f"DetectorSetup.controller must be a PIController (got "
+        if not isinstance(self.model, Plant):
+            raise TypeError(f"DetectorSetup.model must be a Plant (got {type(self.model).__name__})")
+        if not isinstance(self.controller, Controller):
+            raise TypeError(f"DetectorSetup.controller must be a Controller (got "
                             f"{type(self.controller).__name__})")
         xd = tuple(float(v) for v in np.ravel(self.x_design))
-        if len(xd) != 2 or not all(np.isfinite(v) and v > 0 for v in xd):
-            raise ValueError(f"DetectorSetup.x_design must be 2 levels > 0 cm (got {self.x_design!r})")
+        p = self.model.n_outputs
+        if len(xd) != p or not all(np.isfinite(v) for v in xd):
+            raise ValueError(f"DetectorSetup.x_design must be {p} finite set-point(s), one per output of "
+                             f"{self.model.name} (got {self.x_design!r})")
         object.__setattr__(self, "x_design", xd)
         if not (np.isfinite(self.Ts) and self.Ts > 0):
             raise ValueError(f"DetectorSetup.Ts must be > 0 (got {self.Ts!r})")
@@ -81,8 +84,13 @@ class DetectorSetup:
 
         return dataclasses.replace(self, **changes)
 
-    n_u = 2
-    n_y = 2
+    @property
+    def n_u(self):
+        return self.model.n_inputs
+
+    @property
+    def n_y(self):
+        return self.model.n_outputs
 
 
 class Detector(Hyperparameters):
@@ -102,7 +110,8 @@ class Detector(Hyperparameters):
         have (the reference); such detectors are labelled in every output.
     """
 
-    n_residuals = 2
+    #: residual channels; ``None``: one per plant input (set in ``reset``)
+    n_residuals = None
     oracle = False
 
     def reset(self, setup: DetectorSetup, *, seed=None):
@@ -113,7 +122,7 @@ class Detector(Hyperparameters):
             raise ValueError(f"{type(self).__name__} is an oracle detector: it needs DetectorSetup.reference")
         self.setup_ = setup
         self.n_samples_ = 0
-        self.n_residuals_ = int(self.n_residuals)
+        self.n_residuals_ = int(setup.n_u if self.n_residuals is None else self.n_residuals)
         self._reset(setup, np.random.default_rng(seed))
         return self
 
@@ -121,12 +130,21 @@ class Detector(Hyperparameters):
         """Scalar facts about the reset detector worth a column in a results table (default: none)."""
         return {}
 
+    def recorded(self) -> dict:
+        """Signals of the last :meth:`update` worth recording in a trace: ``{name: (B, k) array}`` (default none).
+
+        The engine records them for an in-loop detector (the paper's
+        detector publishes its nominal model's controller output ``u_mc``
+        and output ``y_model``).
+        """
+        return {}
+
     def _check_reset(self, method):
         if not hasattr(self, "setup_"):
             raise NotResetError(f"{type(self).__name__}.{method}() called before reset(); call reset(setup) first")
 
     def run(self, u_p, y):
-        """A whole trace: ``u_p``, ``y`` ``(B, N, 2)`` -> residuals ``(B, N, n_r)``.
+        """A whole trace: ``u_p`` ``(B, N, m)``, ``y`` ``(B, N, p)`` -> residuals ``(B, N, n_r)``.
 
         Continues from the current state, exactly as ``N`` calls of
         :meth:`update` would (subclasses may override ``_run`` for speed).
@@ -135,11 +153,11 @@ class Detector(Hyperparameters):
         name = type(self).__name__
         u_p = np.asarray(u_p, dtype=float)
         y = np.asarray(y, dtype=float)
-        B = self.setup_.n_runs
+        B, m, p = self.setup_.n_runs, self.setup_.n_u, self.setup_.n_y
         k0 = self.n_samples_
-        if u_p.ndim != 3 or u_p.shape[0] != B or u_p.shape[2] != 2 or y.shape != u_p.shape:
-            raise ValueError(f"{name}.run() from sample {k0}: expected u_p and y of shape ({B}, N, 2), "
-                             f"got {u_p.shape} and {y.shape}")
+        if u_p.ndim != 3 or u_p.shape[0] != B or u_p.shape[2] != m or y.shape != u_p.shape[:2] + (p,):
+            raise ValueError(f"{name}.run() from sample {k0}: expected u_p of shape ({B}, N, {m}) and y of shape "
+                             f"({B}, N, {p}), got {u_p.shape} and {y.shape}")
         for label, arr in (("u_p", u_p), ("y", y)):
             bad = ~np.isfinite(arr).all(axis=(0, 2))
             if bad.any():
@@ -159,16 +177,16 @@ class Detector(Hyperparameters):
         return out
 
     def update(self, u_p, y):
-        """One sample for the batch: ``u_p`` ``(B, 2)``, ``y`` ``(B, 2)`` -> residual ``(B, n_r)``."""
+        """One sample for the batch: ``u_p`` ``(B, m)``, ``y`` ``(B, p)`` -> residual ``(B, n_r)``."""
         name = type(self).__name__
         self._check_reset("update")
         u_p = np.asarray(u_p, dtype=float)
         y = np.asarray(y, dtype=float)
-        B = self.setup_.n_runs
+        B, m, p = self.setup_.n_runs, self.setup_.n_u, self.setup_.n_y
         k = self.n_samples_
-        if u_p.shape != (B, 2) or y.shape != (B, 2):
-            raise ValueError(f"{name}.update() at sample {k}: expected u_p and y of shape ({B}, 2), "
-                             f"got {u_p.shape} and {y.shape}")
+        if u_p.shape != (B, m) or y.shape != (B, p):
+            raise ValueError(f"{name}.update() at sample {k}: expected u_p of shape ({B}, {m}) and y of shape "
+                             f"({B}, {p}), got {u_p.shape} and {y.shape}")
         if not (np.all(np.isfinite(u_p)) and np.all(np.isfinite(y))):
             which = "u_p" if not np.all(np.isfinite(u_p)) else "y"
             raise ValueError(f"{name}.update() at sample {k}: non-finite value in {which}")

@@ -1,14 +1,14 @@
-"""Batched sampled-data closed-loop simulation of the attacked four-tank loop.
+"""Batched sampled-data closed-loop simulation of an attacked loop, for any :class:`~rzda_compare.plant.Plant`.
 
 At every sample ``t_k = k Ts`` (zero-order hold on everything computed):
 
-1. measure ``y_k = x(t_k) + n_k``;
-2. controller ``u_c = u_ff(r) + kp (r - y) + ki c`` (``c += Ts (r - y)``);
+1. measure ``y_k = h(x(t_k)) + n_k``;
+2. controller ``u_c`` (the PI: ``u_ff(r) + kp (r - y) + ki c``, ``c += Ts (r - y)``);
 3. attack ``alpha_k`` (its state integrated with RK4 over the sample);
 4. recovery ``z_r`` (the mitigator's correction from the previous sample); ``u_p = sat(u_c + alpha - z_r)``;
-5. the paired detector's residual ``u_p - u_mc``; alarm; the mitigator updates its correction;
+5. the paired detector's residual; alarm; the mitigator updates its correction;
 6. the plant is integrated over ``[t_k, t_k + Ts)`` with ``n_sub`` RK4 steps, ``u_p`` held,
-   and projected on the physical set (no negative level).
+   and projected on the physical set (``Plant.project``).
 
 All arrays carry a leading batch axis of ``B`` runs; one call simulates all
 runs of a case.  Run ``i`` draws its noise from
@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attacks import RobustZDA, rk4_autonomous  # noqa: F401  (RobustZDA: the type of ``attack``)
-from .control import PIController
+from .attacks import Attack, AttackSetup, rk4_autonomous
+from .control import Controller
 from .detector import Detector, DetectorSetup
 from .metrics import AlarmRule, CommissionedAlarm
 from .mitigation import Mitigator, MitigatorSetup
-from .plants.four_tank import FourTank
+from .plant import Plant
 
 __all__ = ["MeasurementNoise", "Trace", "simulate", "DEFAULT_TS", "DEFAULT_N_SUB"]
 
@@ -39,9 +39,9 @@ DEFAULT_N_SUB = 1
 
 @dataclass(frozen=True)
 class MeasurementNoise:
-    """Additive Gaussian measurement noise on ``y``.
+    """Additive Gaussian measurement noise on ``y`` (the same standard deviation on every output).
 
-    Give either ``std`` [cm] or ``power`` (a spectral density, Simulink's
+    Give either ``std`` (output units) or ``power`` (a spectral density, Simulink's
     band-limited white noise parameter) with its sample time ``ts`` [s];
     then ``std = sqrt(power / ts)``.  A value is held for ``ts`` seconds
     (``ts = None``: a new value every controller sample).
@@ -70,11 +70,11 @@ class MeasurementNoise:
             return math.sqrt(self.power / self.ts)
         return float(self.std or 0.0)
 
-    def sample(self, t, seed, run_ids):
-        """Noise ``(B, N, 2)`` at sample times ``t`` for runs ``run_ids``."""
+    def sample(self, t, seed, run_ids, n_out=2):
+        """Noise ``(B, N, n_out)`` at sample times ``t`` for runs ``run_ids``."""
         t = np.asarray(t)
         B = len(run_ids)
-        out = np.zeros((B, len(t), 2))
+        out = np.zeros((B, len(t), n_out))
         if self.sigma == 0:
             return out
         if self.ts is None:
@@ -84,30 +84,41 @@ class MeasurementNoise:
         n = int(idx.max()) + 1
         for b, i in enumerate(run_ids):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(i),)))
-            out[b] = self.sigma * rng.standard_normal((n, 2))[idx]
+            out[b] = self.sigma * rng.standard_normal((n, n_out))[idx]
         return out
 
 
-@dataclass
+#: The per-run arrays of a :class:`Trace`, ``(B, N, k)`` (``alarm``: ``(B, N)``).
+_RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm")
+
+
+@dataclass(repr=False)
 class Trace:
     """Sampled signals of ``B`` runs on ``N`` samples (arrays ``(B, N, k)``, time ``(N,)``).
+
+    Names and units of the components come from the plant (:attr:`names`,
+    :attr:`units`); nothing here is specific to one plant.
 
     Attributes
     ----------
     t : time [s]
-    r : reference [cm], ``(N, 2)``
-    y : measured levels h1, h2 [cm] (with noise)
-    x : true levels h1, h2 [cm]
-    z : zero dynamics z1, z2 [cm]
-    h : levels h1..h4 [cm]
-    u_c : controller output [V]
-    alpha : attack signal [V]
-    z_r : recovery signal (NN output) [V]
-    u_p : plant input, after saturation [V]
-    residual : the in-loop detector's residual ``u_p - u_mc`` [V] (``nan`` without one)
-    u_mc : the nominal model's controller output [V]
+    r : reference, ``(N, p)``
+    y : measured outputs (with noise), ``(B, N, p)``
+    x : true outputs ``h(x)``, ``(B, N, p)``
+    z : zero coordinates of the plant state, ``(B, N, n - p)``
+    state : plant state, ``(B, N, n)``
+    u_c : controller output, ``(B, N, m)``
+    alpha : attack signal
+    z_r : recovery signal (the mitigator's correction)
+    u_p : plant input, after saturation
+    residual : the in-loop detector's residual (``nan`` without one)
     alarm : in-loop alarm state ``(B, N)``
-    y_mc : output of the in-loop detector's nominal model [cm] (``nan`` when it has none)
+    signals : ``{name: (B, N)}``, the plant's named signals (four-tank: ``h1`` .. ``h4``)
+    extra : ``{name: (B, N, k)}``, what the in-loop detector published (:meth:`Detector.recorded`)
+    events : ``{name: (B,)}``, the plant's events (four-tank: ``emptied_time``, ``emptied_tank``)
+    names : ``{"states", "inputs", "outputs", "signals"}`` -> names
+    units : ``{name: unit}`` for every named component
+    info : facts about the run (Ts, seed, components, the alarm's baseline)
     """
 
     t: np.ndarray
@@ -115,83 +126,146 @@ class Trace:
     y: np.ndarray
     x: np.ndarray
     z: np.ndarray
-    h: np.ndarray
+    state: np.ndarray
     u_c: np.ndarray
     alpha: np.ndarray
     z_r: np.ndarray
     u_p: np.ndarray
     residual: np.ndarray
-    u_mc: np.ndarray
     alarm: np.ndarray
     run_ids: np.ndarray
+    signals: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+    events: dict = field(default_factory=dict)
+    names: dict = field(default_factory=dict)
+    units: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
-    y_mc: np.ndarray | None = None
 
     @property
     def n_runs(self):
         return self.y.shape[0]
 
+    def __repr__(self):
+        B, N = self.y.shape[:2]
+        sig = ", ".join(self.signals)
+        return (f"Trace({B} run(s) x {N} samples, t = {self.t[0]:g}..{self.t[-1]:g} s, "
+                f"outputs {self.names.get('outputs', [])}, signals [{sig}])")
+
+    def signal(self, name):
+        """A named signal ``(B, N)``: a plant signal, a state, an output or a detector's recorded one."""
+        if name in self.signals:
+            return self.signals[name]
+        for group, arr in (("states", self.state), ("outputs", self.x), ("inputs", self.u_p)):
+            names = list(self.names.get(group, []))
+            if name in names:
+                return arr[:, :, names.index(name)]
+        if name in self.extra:
+            return self.extra[name]
+        raise KeyError(f"trace has no signal {name!r} (signals: {', '.join(self.signals)}; "
+                       f"recorded: {', '.join(self.extra)})")
+
     def run(self, i):
         """The trace of one run (by position in the batch) as a batch of 1."""
         sl = slice(i, i + 1)
-        kw = {k: getattr(self, k)[sl] for k in ("y", "x", "z", "h", "u_c", "alpha", "z_r", "u_p",
-                                                "residual", "u_mc", "alarm")}
-        y_mc = None if self.y_mc is None else self.y_mc[sl]
-        return Trace(t=self.t, r=self.r, run_ids=self.run_ids[sl], info=dict(self.info), y_mc=y_mc, **kw)
+        kw = {k: getattr(self, k)[sl] for k in _RUN_ARRAYS}
+        return Trace(t=self.t, r=self.r, run_ids=self.run_ids[sl], info=dict(self.info),
+                     signals={k: v[sl] for k, v in self.signals.items()},
+                     extra={k: v[sl] for k, v in self.extra.items()},
+                     events={k: np.asarray(v)[sl] for k, v in self.events.items()},
+                     names=dict(self.names), units=dict(self.units), **kw)
 
     def to_pandas(self):
         """Long table: one row per run and sample, one column per signal component."""
         import pandas as pd
 
         B, N = self.y.shape[:2]
-        cols = {"run": np.repeat(self.run_ids, N), "t": np.tile(self.t, B),
-                "r1": np.tile(self.r[:, 0], B), "r2": np.tile(self.r[:, 1], B)}
-        for name, labels in (("y", ("y1", "y2")), ("h", ("h1", "h2", "h3", "h4")), ("z", ("z1", "z2")),
-                             ("u_c", ("u_c1", "u_c2")), ("alpha", ("alpha1", "alpha2")),
-                             ("z_r", ("z_r1", "z_r2")), ("u_p", ("u_p1", "u_p2")),
-                             ("residual", ("res1", "res2")), ("u_mc", ("u_mc1", "u_mc2"))):
+        outs = list(self.names.get("outputs", [f"y{j + 1}" for j in range(self.y.shape[2])]))
+        ins = list(self.names.get("inputs", [f"u{j + 1}" for j in range(self.u_p.shape[2])]))
+        cols = {"run": np.repeat(self.run_ids, N), "t": np.tile(self.t, B)}
+        for j, o in enumerate(outs):
+            cols[f"r_{o}"] = np.tile(self.r[:, j], B)
+            cols[f"y_{o}"] = self.y[:, :, j].ravel()
+        for name, arr in self.signals.items():
+            cols[name] = arr.ravel()
+        for j in range(self.z.shape[2]):
+            cols[f"z{j + 1}"] = self.z[:, :, j].ravel()
+        for name in ("u_c", "alpha", "z_r", "u_p"):
             arr = getattr(self, name)
-            for j, lab in enumerate(labels):
-                cols[lab] = arr[:, :, j].ravel()
+            for j, lab in enumerate(ins):
+                cols[f"{name}_{lab}"] = arr[:, :, j].ravel()
+        for j in range(self.residual.shape[2]):
+            cols[f"residual{j + 1}"] = self.residual[:, :, j].ravel()
+        for name, arr in self.extra.items():
+            for j in range(arr.shape[2]):
+                cols[f"{name}{j + 1}"] = arr[:, :, j].ravel()
         cols["alarm"] = self.alarm.ravel()
         return pd.DataFrame(cols)
 
     def save(self, path):
-        """Write the arrays to a compressed ``.npz`` file."""
-        arrays = {k: getattr(self, k) for k in ("t", "r", "y", "x", "z", "h", "u_c", "alpha", "z_r",
-                                                "u_p", "residual", "u_mc", "alarm", "run_ids")}
-        if self.y_mc is not None:
-            arrays["y_mc"] = self.y_mc
+        """Write the arrays (and names, units, info as JSON) to a compressed ``.npz`` file (no pickle)."""
+        import json
+
+        arrays = {k: getattr(self, k) for k in ("t", "r", "run_ids") + _RUN_ARRAYS}
+        arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
+        arrays.update({f"extra__{k}": v for k, v in self.extra.items()})
+        arrays.update({f"event__{k}": np.asarray(v) for k, v in self.events.items()})
+        meta = {"names": self.names, "units": self.units, "info": _jsonable(self.info)}
+        arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
         np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path):
-        with np.load(path) as d:
-            return cls(**{k: d[k] for k in d.files})
+        """Read a trace written by :meth:`save` (``allow_pickle=False``)."""
+        import json
+
+        with np.load(path, allow_pickle=False) as d:
+            meta = json.loads(str(d["meta"])) if "meta" in d.files else {}
+            kw = {k: d[k] for k in ("t", "r", "run_ids") + _RUN_ARRAYS}
+            groups = {"signal": {}, "extra": {}, "event": {}}
+            for k in d.files:
+                head, sep, name = k.partition("__")
+                if sep and head in groups:
+                    groups[head][name] = d[k]
+        return cls(**kw, signals=groups["signal"], extra=groups["extra"], events=groups["event"],
+                   names=meta.get("names", {}), units=meta.get("units", {}), info=meta.get("info", {}))
 
 
-def simulate(plant: FourTank, controller: PIController, reference, *, horizon=1200.0,
-             Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: RobustZDA | None = None,
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
+             Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: Attack | None = None,
              detector: Detector | None = None, alarm: AlarmRule | None = None,
              mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
-             seed=0, n_runs=1, run_ids=None, x0=None, detector_model: FourTank | None = None):
+             seed=0, n_runs=1, run_ids=None, x0=None, detector_model: Plant | None = None,
+             attack_model: Plant | None = None):
     """Simulate ``n_runs`` runs of the sampled-data loop; returns a :class:`Trace`.
 
     Parameters
     ----------
-    plant : FourTank
+    plant : Plant
         The true plant.
-    controller : PIController
+    controller : Controller
         The loop's controller.
     reference : callable
-        ``reference(t) -> (N, 2)`` levels [cm] (see :mod:`rzda_compare.references`).
+        ``reference(t) -> (N, p)`` output set-points (see :mod:`rzda_compare.references`).
     horizon : float
         Simulated time [s]; samples at ``0, Ts, ..., horizon``.
     Ts : float
         Sample period [s] of controller, attack, detector and recovery.
     n_sub : int
         RK4 sub-steps per sample for the plant (and the model-based blocks).
-    attack : RobustZDA or DisclosureZDA, optional
+    attack : Attack, optional
+        Reset here with ``attack_model``.
     detector : Detector, optional
         The in-loop detector whose residual is recorded and drives the
         alarm; it is reset here with the ``detector_model`` (nominal).
@@ -207,16 +281,21 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         Batch size ``B`` (ignored when ``run_ids`` is given).
     run_ids : sequence of int, optional
         Which runs of the seed to simulate (default ``range(n_runs)``).
-    x0 : None or array (4,) of levels h1..h4
-        Initial plant levels; ``None`` starts the loop at rest at ``r(0)``
-        (plant at its steady state, integrator holding the steady input).
-    detector_model : FourTank, optional
+    x0 : None or array (n,)
+        Initial plant state (the plant's coordinates); ``None`` starts the
+        loop at rest at ``r(0)`` (plant at its steady state, integrator
+        holding the steady input).
+    detector_model : Plant, optional
         The defender's nominal model (default: the controller's model).
+    attack_model : Plant, optional
+        The attacker's model (default: the defender's nominal model).
 
     Returns
     -------
     Trace
     """
+    if not isinstance(plant, Plant):
+        raise TypeError(f"plant must be a Plant (got {type(plant).__name__})")
     if not (isinstance(Ts, (int, float)) and Ts > 0 and math.isfinite(Ts)):
         raise ValueError(f"Ts must be a finite number > 0 (got {Ts!r})")
     if not (isinstance(n_sub, int) and n_sub >= 1):
@@ -226,77 +305,76 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
     if mitigator is not None and getattr(mitigator, "switch", "alarm") == "alarm" and (detector is None or
                                                                                      alarm is None):
         raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
+    p, m = plant.n_outputs, plant.n_inputs
     run_ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=int)
     B = len(run_ids)
     N = int(round(horizon / Ts)) + 1
     t = np.arange(N) * Ts
     r_all = np.asarray(reference(t), float)
-    if r_all.shape != (N, 2):
-        raise ValueError(f"reference(t) must return shape ({N}, 2) (got {r_all.shape})")
-    if not np.all(r_all > 0):
-        raise ValueError(f"reference level must be > 0 cm (got min {r_all.min():g})")
-    n_all = (noise or MeasurementNoise()).sample(t, seed, run_ids)
+    if r_all.shape != (N, p):
+        raise ValueError(f"reference(t) must return shape ({N}, {p}) for {plant.name} (got {r_all.shape})")
+    lo, hi = plant.y_min, plant.y_max
+    bad = ~((r_all > lo) & (r_all <= hi))
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        o = plant.outputs[j]
+        raise ValueError(f"reference: {o.name} must lie in ({lo[j]:g}, {hi[j]:g}] {o.unit} for {plant.name} "
+                         f"(got {r_all[k, j]:g} at t = {t[k]:g} s)")
+    n_all = (noise or MeasurementNoise()).sample(t, seed, run_ids, p)
 
     # initial state: loop at rest at r(0)
     r0 = r_all[0]
     if x0 is None:
-        s0 = plant.equilibrium(r0)
-        u0 = plant.steady_input(r0)
+        s0, u0 = plant.steady_state(r0)
     else:
-        s0 = plant.from_levels(np.asarray(x0, float))
+        s0 = np.asarray(x0, float)
         u0 = controller.u_ff(r0)
     state = np.tile(s0, (B, 1))
-    c = np.tile(controller.integrator_for(u0, r0), (B, 1))
+    c = np.tile(controller.initial_state(u0, r0), (B, 1))
 
     dmodel = detector_model or controller.model
     if detector is not None:
         detector.reset(DetectorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B,
                                      n_sub=n_sub, x_design=tuple(r0)), seed=seed)
-    cal = CommissionedAlarm(alarm, B) if (alarm is not None and detector is not None) else None
+    cal = CommissionedAlarm(alarm, B, detector.n_residuals_) if (alarm is not None and detector is not None) else None
+    if attack is not None:
+        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub), seed=seed)
     if mitigator is not None:
         mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
                                        reference=reference, onset=None if attack is None else attack.onset),
                         seed=seed)
-    correction = np.zeros((B, 2))
+    correction = np.zeros((B, m))
 
-    shape2 = (B, N, 2)
-    rec = {k: np.zeros(shape2) for k in ("y", "u_c", "alpha", "z_r", "u_p", "u_mc")}
-    rec["residual"] = np.full(shape2, np.nan)
-    rec["y_mc"] = np.full(shape2, np.nan)
-    rec["state"] = np.zeros((B, N, 4))
+    rec = {"y": np.zeros((B, N, p))}
+    rec.update({k: np.zeros((B, N, m)) for k in ("u_c", "alpha", "z_r", "u_p")})
+    rec["residual"] = np.full((B, N, detector.n_residuals_ if detector is not None else m), np.nan)
+    rec["state"] = np.zeros((B, N, plant.n_states))
     rec["alarm"] = np.zeros((B, N), dtype=bool)
+    extra = {}
     h = Ts / n_sub
-    att = None  # the attack's state
-    Kp, Ki = controller._kp, controller._ki
+    zeros = np.zeros((B, m))
 
     for k in range(N):
         tk = t[k]
         rk = r_all[k]
         rec["state"][:, k] = state
-        y = state[:, 2:] + n_all[:, k]
+        y = plant.output(state) + n_all[:, k]
         rec["y"][:, k] = y
-        e = rk - y
-        u_c = controller.u_ff(rk) + Kp * e + Ki * c
-        c = c + Ts * e
-        alpha = np.zeros((B, 2))
-        attacking = attack is not None and attack.onset - 1e-9 <= tk < attack.end - 1e-9
-        if attacking:
-            if att is None:
-                xs = rk if attack.x_star is None else np.asarray(attack.x_star, float)
-                att = attack.start(xs, B, y)
-            alpha = attack.alpha(att, y)
+        u_c, c = controller.step(c, rk, y, Ts)
+        alpha = zeros if attack is None else attack.signal(tk, rk, y)
         z_r = correction
         u_p = plant.saturate(u_c + alpha - z_r)
-        if attacking:
-            att = attack.advance(att, y, u_p, h, n_sub)
-        elif attack is not None and tk < attack.onset:
-            attack.observe(u_p, Ts)  # an attacker with disclosure resources watches the loop
+        if attack is not None:
+            attack.advance(tk, y, u_p)  # an attacker with disclosure resources also watches the loop before onset
         res = al = None
         if detector is not None:
             res = detector.update(u_p, y)
             rec["residual"][:, k] = res
-            rec["u_mc"][:, k] = getattr(detector, "u_mc_", np.nan)
-            rec["y_mc"][:, k] = getattr(detector, "y_model_", np.nan)
+            for name, v in detector.recorded().items():
+                v = np.asarray(v, float).reshape(B, -1)
+                if name not in extra:
+                    extra[name] = np.full((B, N, v.shape[1]), np.nan)
+                extra[name][:, k] = v
             if cal is not None:
                 al = cal.update(tk, res)
                 rec["alarm"][:, k] = al
@@ -308,14 +386,18 @@ def simulate(plant: FourTank, controller: PIController, reference, *, horizon=12
         rec["u_p"][:, k] = u_p
         state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
 
-    st = rec.pop("state")
-    levels = plant.to_levels(st)
-    info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed,
+    st = rec["state"]
+    signals = plant.signals(st)
+    info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),
             "attack": repr(attack), "mitigator": repr(mitigator), "detector": repr(detector)}
     if mitigator is not None and hasattr(mitigator, "x_star_"):
         info["nn_x_star"] = mitigator.x_star_.copy()
     if cal is not None and cal.mean is not None:
         info["baseline_mean"] = cal.mean.copy()
         info["baseline_thr"] = cal.thr.copy()
-    return Trace(t=t, r=r_all, x=st[:, :, 2:], z=st[:, :, :2], h=levels, run_ids=run_ids,
+    names = {"states": [s.name for s in plant.states], "inputs": [s.name for s in plant.inputs],
+             "outputs": [s.name for s in plant.outputs], "signals": list(signals)}
+    units = {s.name: s.unit for s in plant.states + plant.inputs + plant.outputs + tuple(plant.signal_list())}
+    return Trace(t=t, r=r_all, x=plant.output(st), z=plant.zero_coordinates(st), run_ids=run_ids,
+                 signals=signals, extra=extra, events=plant.events(t, signals), names=names, units=units,
                  info=info, **rec)

@@ -24,9 +24,9 @@ import numpy as np
 
 __all__ = [
     "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_index", "detection_time",
-    "attack_success_rate", "max_tracking_error", "emptied_time", "false_alarm",
-    "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold", "roc_from_maxima",
-    "roc_curve", "reduce_statistic", "auc",
+    "attack_success_rate", "max_tracking_error", "false_alarm",
+    "gamma_note", "GAMMA_MIN_EFFECT", "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold",
+    "roc_from_maxima", "roc_curve", "reduce_statistic", "auc",
 ]
 
 
@@ -153,7 +153,25 @@ def attack_success_rate(z_recovered, z_attacked, z_normal):
     zr, za, zn = (np.asarray(a, float) for a in (z_recovered, z_attacked, z_normal))
     num = np.max(np.abs(zr - zn), axis=(-2, -1))
     den = np.max(np.abs(za - zn), axis=(-2, -1))
-    return num / den
+    scale = 1.0 + np.max(np.abs(zn), axis=(-2, -1))
+    moved = den > GAMMA_MIN_EFFECT * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(moved, num / np.where(moved, den, 1.0), np.nan)
+
+
+#: Smallest effect of the attack on the zero dynamics, relative to ``1 + max |z_normal|``, for which
+#: ``gamma`` is defined; below it the attack moved nothing and ``gamma`` is ``nan``.
+GAMMA_MIN_EFFECT = 1e-9
+
+
+def gamma_note(z_attacked, z_normal):
+    """Why ``gamma`` is ``nan`` per run (``""`` where it is defined)."""
+    za, zn = np.asarray(z_attacked, float), np.asarray(z_normal, float)
+    den = np.max(np.abs(za - zn), axis=(-2, -1))
+    scale = 1.0 + np.max(np.abs(zn), axis=(-2, -1))
+    return np.where(den > GAMMA_MIN_EFFECT * scale, "",
+                    "undefined: the attack did not move the zero dynamics (max |z_attacked - z_normal| "
+                    "below 1e-9 of their size)")
 
 
 def max_tracking_error(t, y_true, reference, t_from=None, t_to=None):
@@ -171,24 +189,6 @@ def max_tracking_error(t, y_true, reference, t_from=None, t_to=None):
         return np.full(np.shape(y_true)[0], np.nan)
     err = np.abs(np.asarray(y_true)[:, sel, :] - np.asarray(reference)[None, sel, :])
     return err.max(axis=(1, 2))
-
-
-def emptied_time(t, levels, tol=1e-3):
-    """First time an upper tank (h3 or h4) is empty (``<= tol`` cm), per run; ``nan`` if never.
-
-    Returns ``(time (B,), tank (B,))`` where ``tank`` is 3, 4 or 0 for none.
-    """
-    t = np.asarray(t)
-    h = np.asarray(levels)
-    empty = h[:, :, 2:] <= tol
-    anyk = empty.any(axis=2)
-    first = np.argmax(anyk, axis=1)
-    has = anyk.any(axis=1)
-    times = np.where(has, t[first], np.nan)
-    tank = np.zeros(h.shape[0], dtype=int)
-    for b in np.flatnonzero(has):
-        tank[b] = 3 if empty[b, first[b], 0] else 4
-    return times, tank
 
 
 # --- one judging rule for every detector --------------------------------------------------------------

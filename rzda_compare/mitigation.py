@@ -4,7 +4,7 @@ A mitigator follows the detector contract's shape: hyperparameters in
 ``__init__`` (``get_params``, ``clone``, ``repr``), ``reset(setup, *,
 seed=None)`` builds the run state from a :class:`MitigatorSetup`, and
 ``update(y, residual, alarm, baseline)`` takes one sample for the batch and
-returns the correction ``(B, 2)`` [V] subtracted from the plant input at the
+returns the correction ``(B, m)`` (input units) subtracted from the plant input at the
 next sample.  It is switched on per run by the paired detector's alarm
 (``switch="alarm"``), at the attack's onset (``switch="onset"``: an oracle,
 labelled ``oracle = True``), or is always on (``switch="always"``).
@@ -25,7 +25,7 @@ import numpy as np
 
 from .attacks import rk4_autonomous
 from .base import Hyperparameters
-from .plants.four_tank import FourTank
+from .plant import Plant
 
 __all__ = ["NNRecovery", "AdaptiveCompensator", "Mitigator", "MitigatorSetup", "VARIANTS", "SWITCHES"]
 
@@ -42,7 +42,7 @@ class MitigatorSetup:
     oracle information, used only with ``switch="onset"``.
     """
 
-    model: FourTank
+    model: Plant
     controller: object
     Ts: float = 0.25
     n_runs: int = 1
@@ -54,6 +54,10 @@ class MitigatorSetup:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+    def __post_init__(self):
+        if not isinstance(self.model, Plant):
+            raise TypeError(f"MitigatorSetup.model must be a Plant (got {type(self.model).__name__})")
 
 
 class Mitigator(Hyperparameters):
@@ -86,9 +90,9 @@ class Mitigator(Hyperparameters):
         return self
 
     def update(self, y, residual=None, alarm=None, baseline=None):
-        """One sample: measured ``y`` ``(B, 2)``, the paired detector's ``residual`` and ``alarm`` ``(B,)``.
+        """One sample: measured ``y`` ``(B, p)``, the paired detector's ``residual`` and ``alarm`` ``(B,)``.
 
-        Returns the correction ``(B, 2)`` [V] to subtract from the plant input at the next sample.
+        Returns the correction ``(B, m)`` to subtract from the plant input at the next sample.
         """
         name = type(self).__name__
         if not hasattr(self, "setup_"):
@@ -96,12 +100,13 @@ class Mitigator(Hyperparameters):
 
             raise NotResetError(f"{name}.update() called before reset(); call reset(setup) first")
         B, k = self.setup_.n_runs, self.n_samples_
+        p, m = self.setup_.model.n_outputs, self.setup_.model.n_inputs
         y = np.asarray(y, dtype=float)
-        if y.shape != (B, 2):
-            raise ValueError(f"{name}.update() at sample {k}: expected y of shape ({B}, 2), got {y.shape}")
+        if y.shape != (B, p):
+            raise ValueError(f"{name}.update() at sample {k}: expected y of shape ({B}, {p}), got {y.shape}")
         if not np.all(np.isfinite(y)):
             raise ValueError(f"{name}.update() at sample {k}: non-finite value in y")
-        residual = np.zeros((B, 2)) if residual is None else np.asarray(residual, dtype=float)
+        residual = np.zeros((B, m)) if residual is None else np.asarray(residual, dtype=float)
         t = k * self.setup_.Ts
         if self.switch == "always":
             on = np.ones(B, dtype=bool)
@@ -138,18 +143,22 @@ class NNRecovery(Mitigator):
 
     ``z_r = phi(w) = -G_n^{-1} (F_n(w + z*_n, x*) - F_n(z*_n, x*))``
 
-    (the same map as the attack, DESIGN.md errata), weights
+    (the same map as the attack, see the README's errata; in general
+    ``phi(w) = u*_n(w + z*_n, x*) - u*_n(z*_n, x*)`` from the model's
+    normal form), weights
 
     ``w' = lambda * J^T e / (||J||^2 + eps) + H_n(w + z*_n, x*)``, ``J = d phi / d w``,
 
-    For this plant ``phi`` is separable (``z_r1`` depends on ``w1`` only,
+    For the four-tank ``phi`` is separable (``z_r1`` depends on ``w1`` only,
     ``z_r2`` on ``w2``), so the network is two single-output networks and the
     printed scalar normalisation ``J / |J|^2`` applies per channel
-    (``norm="channel"``, default: ``w_i' = lam e_i / J_ii + H_n,i``).
-    ``norm="frobenius"`` divides both channels by ``J11^2 + J22^2``; at the
-    paper's nominal model (``h4 = 0.2 cm``, so ``J22 >> J11``) this starves
-    channel 1 and the weights follow the unstable nominal zero dynamics
-    once the attack stops.
+    (``norm="channel"``, default: ``w_i' = lam e_i / J_ii + H_n,i``).  For a
+    plant whose ``phi`` is not separable, ``"channel"`` is the damped
+    pseudo-inverse ``J^T (J J^T + eps I)^{-1}``, which is the same rule when
+    ``J`` is diagonal.  ``norm="frobenius"`` divides both channels by
+    ``J11^2 + J22^2``; at the paper's nominal model (``h4 = 0.2 cm``, so
+    ``J22 >> J11``) this starves channel 1 and the weights follow the
+    unstable nominal zero dynamics once the attack stops.
     ``w = 0`` until the paired alarm goes off; from then on (per run) the
     weights adapt and ``z_r`` is subtracted from the plant input.
 
@@ -166,7 +175,8 @@ class NNRecovery(Mitigator):
         The defender's operating point ``x*`` is the mean measured output over
         this many seconds before the alarm [s].
     h_min : float
-        Smallest nominal upper-tank level used in ``J`` [cm].  Where the NN's
+        Margin passed to the normal form's Jacobian: for the four-tank the
+        smallest nominal upper-tank level used in ``J`` [cm].  Where the NN's
         nominal tank is empty ``phi`` is flat and ``1/J`` vanishes, which
         would freeze the weights; evaluating ``J`` no lower than ``h_min``
         keeps them moving.
@@ -194,31 +204,31 @@ class NNRecovery(Mitigator):
         if self.norm not in ("channel", "frobenius"):
             raise ValueError(f"mitigation.norm must be 'channel' or 'frobenius' (got {self.norm!r})")
         self.model_ = setup.model
+        self.nf_ = setup.model.normal_form()
         self.Ts_ = setup.Ts
         self.n_sub_ = setup.n_sub
         B = setup.n_runs
         Ts = setup.Ts
-        self.w_ = np.zeros((B, 2))
-        self.x_star_ = np.full((B, 2), np.nan)
-        self.z_n_ = np.zeros((B, 2))
-        self.bias_ = np.zeros((B, 2))
+        nz, p, m = self.nf_.n_z, setup.model.n_outputs, setup.model.n_inputs
+        self.w_ = np.zeros((B, nz))
+        self.x_star_ = np.full((B, p), np.nan)
+        self.z_n_ = np.zeros((B, nz))
+        self.bias_ = np.zeros((B, m))
         n_hist = max(1, int(round(self.x_star_window / Ts)))
-        self._yhist = np.full((n_hist, B, 2), np.nan)
+        self._yhist = np.full((n_hist, B, p), np.nan)
         self._k = 0
 
     def phi(self, w):
         """NN output ``z_r`` for weights ``w`` (per run)."""
-        m = self.model_
-        dF = m.F(w + self.z_n_, self.x_star_) - m.F(self.z_n_, self.x_star_)
-        return np.where(self.active_[:, None], -dF / m.g_diag, 0.0)
+        zr = self.nf_.du_star(w + self.z_n_, self.z_n_, self.x_star_)
+        return np.where(self.active_[:, None], zr, 0.0)
 
     def _switch_on(self, new, baseline):
         """Switch on the runs in ``new`` with the alarm's residual baseline."""
         x_star = np.nanmean(self._yhist[:, new, :], axis=0)
-        x_star = np.maximum(x_star, 1e-3)
+        x_star = np.maximum(x_star, self.model_.y_min + 1e-3)
         self.x_star_[new] = x_star
-        z_n, _ = self.model_.steady_state(x_star)
-        self.z_n_[new] = z_n
+        self.z_n_[new] = self.nf_.z_star(x_star)
         self.w_[new] = 0.0
         if self.variant == "bias_aware" and baseline is not None:
             self.bias_[new] = baseline[new]
@@ -232,8 +242,8 @@ class NNRecovery(Mitigator):
         """Adapt the weights over one sample with the residual ``u_p - u_mc`` held; the next output."""
         act = self.active_
         if not act.any():
-            return np.zeros_like(self.w_)
-        m = self.model_
+            return np.zeros((self.w_.shape[0], self.model_.n_inputs))
+        nf = self.nf_
         e = residual - self.bias_
         xs = self.x_star_[act]
         zn = self.z_n_[act]
@@ -241,10 +251,21 @@ class NNRecovery(Mitigator):
         lam, eps = self.lam, self.eps
         per_channel = self.norm == "channel"
 
-        def f(w):
-            J = -m.dF_dz(w + zn, xs, h_min=self.h_min) / m.g_diag  # diagonal of d phi / d w
-            norm2 = J * J if per_channel else np.sum(J * J, axis=1, keepdims=True)
-            return lam * J * ea / (norm2 + eps) + m.H(w + zn, xs)
+        if nf.separable:
+            def f(w):
+                J = nf.du_star_dz_diag(w + zn, xs, margin=self.h_min)  # diagonal of d phi / d w
+                norm2 = J * J if per_channel else np.sum(J * J, axis=1, keepdims=True)
+                return lam * J * ea / (norm2 + eps) + nf.H(w + zn, xs)
+        else:
+            def f(w):
+                J = nf.du_star_dz(w + zn, xs, margin=self.h_min)  # (b, m, n_z)
+                Jt = np.swapaxes(J, 1, 2)
+                if per_channel:  # damped pseudo-inverse
+                    JJ = J @ Jt + eps * np.eye(J.shape[1])
+                    step = (Jt @ np.linalg.solve(JJ, ea[..., None]))[..., 0]
+                else:
+                    step = (Jt @ ea[..., None])[..., 0] / (np.sum(J * J, axis=(1, 2))[:, None] + eps)
+                return lam * step + nf.H(w + zn, xs)
 
         self.w_[act] = rk4_autonomous(f, self.w_[act], self.Ts_ / self.n_sub_, self.n_sub_)
         return self.phi(self.w_)
@@ -308,7 +329,7 @@ class AdaptiveCompensator(Mitigator):
         m = setup.model
         self.J_ = np.column_stack([(m.steady_input(r0 + e, check=False) - m.steady_input(r0 - e, check=False))
                                    / (2 * eps[j]) for j, e in enumerate(np.diag(eps))])
-        self.theta_ = np.zeros((B, 2))
+        self.theta_ = np.zeros((B, m.n_inputs))
         self.x_m_ = None
 
     def _switch_on(self, new, baseline):

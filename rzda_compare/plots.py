@@ -87,8 +87,9 @@ def fig_scenario_outputs(traces, title, onset, end):
         ax.plot(first.t, first.r[:, j], "k--", lw=1.2, label="reference")
         for kind, tr in traces.items():
             ax.plot(tr.t, tr.y[0, :, j], lw=0.9, label=f"plant, {kind}")
-            if tr.y_mc is not None and kind == "attacked" and np.isfinite(tr.y_mc).any():
-                ax.plot(tr.t, tr.y_mc[0, :, j], ":", lw=1.0, label="nominal model (detector), attacked")
+            y_mc = tr.extra.get("y_model")
+            if y_mc is not None and kind == "attacked" and np.isfinite(y_mc).any():
+                ax.plot(tr.t, y_mc[0, :, j], ":", lw=1.0, label="nominal model (detector), attacked")
         ax.set_ylabel(f"h{j + 1} [cm]")
         _time_axis(ax, onset, end)
     axes[0].legend(loc="best", fontsize=8, ncol=2)
@@ -126,7 +127,7 @@ def fig_upper_tanks(traces, title, onset, end):
     for kind, tr in traces.items():
         for j in range(2):
             axes[0, j].plot(tr.t, tr.z[0, :, j], lw=0.9, label=kind)
-            axes[1, j].plot(tr.t, tr.h[0, :, 2 + j], lw=0.9, label=kind)
+            axes[1, j].plot(tr.t, tr.signal(f"h{3 + j}")[0], lw=0.9, label=kind)
     for j in range(2):
         axes[0, j].set_ylabel(f"zero dynamics z{j + 1} [cm]")
         axes[1, j].set_ylabel(f"upper tank h{3 + j} [cm]")

@@ -94,8 +94,8 @@ def _spec_text(spec, indent=""):
 
 def errata_rows():
     """Each correction of the printed equations with evidence computed here (cheap numbers only)."""
-    from .control import closed_loop_poles, paper_pi
-    from .plants.four_tank import NOMINAL, TRUE, FourTank
+    from .control import closed_loop_poles
+    from .four_tank import NOMINAL, TRUE, FourTank, paper_pi
 
     true, nominal = FourTank(TRUE), FourTank(NOMINAL)
     r = np.array([10.0, 10.0])

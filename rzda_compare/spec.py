@@ -318,10 +318,10 @@ def reference_table(spec):
 
 def plant_params(spec, which):
     """``FourTankParams`` for ``which`` in ``{"true", "nominal"}`` of a validated spec."""
-    from .plants.four_tank import NOMINAL, TRUE
+    from .four_tank import NOMINAL, TRUE
 
     if which == "nominal" and spec["plant"].get("mismatch") is not None:
-        from .plants.four_tank import interpolate_params
+        from .four_tank import interpolate_params
 
         true = plant_params(spec, "true")
         return interpolate_params(float(spec["plant"]["mismatch"]), start=true, end=NOMINAL.replace(

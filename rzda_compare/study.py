@@ -38,9 +38,9 @@ import numpy as np
 import pandas as pd
 
 from .attacks import DisclosureZDA, RobustZDA
-from .control import paper_pi
 from .detector import DetectorSetup
 from .engine import MeasurementNoise, Trace, simulate
+from .four_tank import FourTank, paper_pi
 from .metrics import (
     AlarmRule,
     Evaluation,
@@ -49,14 +49,12 @@ from .metrics import (
     auc,
     calibrate_threshold,
     detection_time,
-    emptied_time,
     false_alarm,
     max_tracking_error,
     reduce_statistic,
     roc_from_maxima,
 )
 from .mitigation import AdaptiveCompensator, NNRecovery
-from .plants.four_tank import FourTank
 from .references import reference_from_spec
 from .registry import make_detector
 from .spec import SpecError, load_study, plant_params, reference_table, spec_hash
@@ -131,8 +129,14 @@ def _loop(spec, Ts=None, n_sub=None):
                  attack=_attack(a, nominal), common=common)
 
 
+def _events(tr):
+    """The plant's failure event per run (four-tank: an upper tank runs dry) as ``(time, which)``."""
+    nan = np.full(tr.n_runs, np.nan)
+    return tr.events.get("emptied_time", nan), tr.events.get("emptied_tank", np.zeros(tr.n_runs, int))
+
+
 def _attack(a, nominal):
-    kw = dict(onset=a["onset"], end=a["end"], delta0=a["delta0"], x_star=a["x_star"], model=nominal)
+    kw = dict(onset=a["onset"], end=a["end"], delta0=a["delta0"], x_star=a["x_star"])
     if a["kind"] == "disclosure_zda":
         return DisclosureZDA(tau=float(a["tau"]), drive=a["drive"], **kw)
     return RobustZDA(**kw)
@@ -203,7 +207,7 @@ def score_scenario(spec, traces, rule):
         idx = alarm_index(t, tr.residual, rule)
         det = detection_time(t, idx, onset)
         fa = false_alarm(t, idx, onset)
-        t_empty, tank = emptied_time(t, tr.h)
+        t_empty, tank = _events(tr)
         if kind.startswith("recovery"):
             gamma = attack_success_rate(tr.z, attacked.z, normal.z)
             sel = (t >= onset - 1e-9) & (t < end - 1e-9)
@@ -390,7 +394,7 @@ def run_task(task: Task) -> dict:
             t = traces["normal"].t
             onset, end = float(spec["attack"]["onset"]), float(spec["attack"]["end"])
             out["t_window"] = t[(t >= onset - 1e-9) & (t < end - 1e-9)]
-            out["emptied"] = emptied_time(t, traces["attacked"].h)[0]
+            out["emptied"] = _events(traces["attacked"])[0]
             if task.block == 0 and spec["sim"]["save_traces"]:
                 out["traces"] = {k: tr.run(0) for k, tr in traces.items()}
     except Exception as exc:  # a failed block fails its case, with the message

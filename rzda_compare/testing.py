@@ -37,10 +37,9 @@ import pickle
 
 import numpy as np
 
-from .control import paper_pi
 from .detector import Detector, DetectorSetup, NotResetError
 from .engine import MeasurementNoise, simulate
-from .plants.four_tank import NOMINAL, FourTank
+from .four_tank import NOMINAL, FourTank, paper_pi
 from .references import Constant, Steps
 
 __all__ = ["CHECKS", "check_detector", "parametrize_with_checks", "contract_setup", "contract_trace",

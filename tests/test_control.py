@@ -3,18 +3,21 @@
 import numpy as np
 
 import rzda_compare as rc
-from rzda_compare.control import PAPER_KI, PAPER_KP, closed_loop_poles
+from rzda_compare import four_tank as ft
+from rzda_compare.control import closed_loop_poles
+from rzda_compare.four_tank import PAPER_KI, PAPER_KP
 
 
 def _closed_loop_poles(sign):
-    return closed_loop_poles(rc.four_tank(rc.TRUE), rc.PIController(PAPER_KP, PAPER_KI), [10.0, 10.0], sign)
+    ctrl = rc.PIController(PAPER_KP, PAPER_KI, ft.four_tank(ft.NOMINAL))
+    return closed_loop_poles(ft.four_tank(ft.TRUE), ctrl, [10.0, 10.0], sign)
 
 
 def test_corrected_pi_is_stable_and_slow():
     poles = _closed_loop_poles(+1)
     assert np.all(poles.real < 0)
     slowest = poles.real.max()
-    assert -0.003 < slowest < -0.0005  # DESIGN.md: slowest pole near -0.0013 1/s
+    assert -0.003 < slowest < -0.0005  # slowest pole near -0.0013 1/s
 
 
 def test_printed_pi_sign_diverges():
@@ -22,9 +25,9 @@ def test_printed_pi_sign_diverges():
 
 
 def test_feedforward_is_nominal_steady_input_and_integrator_holds_target():
-    ctrl = rc.paper_pi()
+    ctrl = ft.paper_pi()
     r = np.array([10.0, 10.0])
-    np.testing.assert_allclose(ctrl.u_ff(r), rc.four_tank(rc.NOMINAL).steady_input(r))
-    target = rc.four_tank(rc.TRUE).steady_input(r)
+    np.testing.assert_allclose(ctrl.u_ff(r), ft.four_tank(ft.NOMINAL).steady_input(r))
+    target = ft.four_tank(ft.TRUE).steady_input(r)
     c = ctrl.integrator_for(target, r)
     np.testing.assert_allclose(ctrl.output(c, r, r), target)

@@ -9,6 +9,7 @@ from detectors.linear_zda_filter import LinearZDAFilter
 from detectors.luenberger import Luenberger
 from detectors.nominal_residual import NominalResidual
 from detectors.ukf import UKF
+from rzda_compare import four_tank as ft
 from rzda_compare.registry import available_detectors, make_detector
 from rzda_compare.testing import contract_setup, parametrize_with_checks
 
@@ -35,17 +36,17 @@ def test_contract_filterpy_backend(detector, check):
 @pytest.fixture(scope="module")
 def attacked():
     """Scenario A loop (mismatched plant), noise 0.05 cm, 2 runs, to 900 s."""
-    nominal = rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     ref = rc.Constant(10.0)
-    tr = rc.simulate(rc.four_tank(rc.TRUE), ctrl, ref, horizon=900.0, attack=rc.RobustZDA(model=nominal),
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ctrl, ref, horizon=900.0, attack=rc.RobustZDA(),
                      noise=rc.MeasurementNoise(std=0.05), n_runs=2)
     setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), n_runs=2, reference=ref)
     return tr, setup
 
 
 def test_linearization_matches_finite_differences_of_the_plant():
-    m = rc.four_tank(rc.NOMINAL)
+    m = ft.four_tank(ft.NOMINAL)
     sys, s_eq, u_eq = m.linearize([10.0, 10.0])
     eps = 1e-6
     J = np.column_stack([(m.rhs(s_eq + e, u_eq) - m.rhs(s_eq - e, u_eq)) / (2 * eps) for e in eps * np.eye(4)])
@@ -106,7 +107,7 @@ def test_linear_zda_filter_zero_and_direction(attacked):
     tr, setup = attacked
     d = LinearZDAFilter().reset(setup)
     m = setup.model
-    z_eq, _ = m.steady_state(np.array([10.0, 10.0]))
+    z_eq, _ = m.zero_steady_state(np.array([10.0, 10.0]))
     eig = np.linalg.eigvals(m.zero_dynamics_jacobian(z_eq, np.array([10.0, 10.0])))
     assert d.zero_ == pytest.approx(eig.real.max(), rel=1e-6)  # the RHP zero is the unstable zero-dynamics pole
     a = tr.alpha[0, int(800 / 0.25)]

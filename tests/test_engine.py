@@ -6,17 +6,18 @@ from scipy.integrate import solve_ivp
 
 import rzda_compare as rc
 from detectors.nominal_residual import NominalResidual
+from rzda_compare import four_tank as ft
 
 
 def _reference_loop(plant, ctrl, attack, r_level, Ts, horizon):
     """The same sampled-data loop written independently: four tank balances, solve_ivp between samples."""
-    nominal = attack.model
+    nominal = ctrl.model
     r = np.array([r_level, r_level])
-    z0, u0 = plant.steady_state(r)
+    z0, u0 = plant.zero_steady_state(r)
     h = plant.to_levels(np.r_[z0, r])
     c = ctrl.integrator_for(u0, r)
     xs = r.copy()
-    zn, _ = nominal.steady_state(xs)
+    zn, _ = nominal.zero_steady_state(xs)
     delta = None
     N = int(round(horizon / Ts)) + 1
     out = np.zeros((N, 4))
@@ -30,7 +31,7 @@ def _reference_loop(plant, ctrl, attack, r_level, Ts, horizon):
         alpha = np.zeros(2)
         if attack.onset <= t < attack.end:
             if delta is None:
-                delta = 0.05 * attack.unstable_direction(xs)
+                delta = 0.05 * nominal.normal_form().unstable_direction(xs)
             alpha = -(nominal.F(delta + zn, xs) - nominal.F(zn, xs)) / nominal.g_diag
             sol = solve_ivp(lambda _t, d: nominal.H(d + zn, xs), (0, Ts), delta, rtol=1e-11, atol=1e-12)
             delta = sol.y[:, -1]
@@ -43,22 +44,22 @@ def _reference_loop(plant, ctrl, attack, r_level, Ts, horizon):
 
 @pytest.mark.slow
 def test_engine_matches_solve_ivp_on_scenario_a():
-    plant = rc.four_tank(rc.TRUE)
-    ctrl = rc.paper_pi()
+    plant = ft.four_tank(ft.TRUE)
+    ctrl = ft.paper_pi()
     attack = rc.RobustZDA(onset=700.0, end=1000.0, delta0=0.05)
     Ts = 0.5
     # until tank 3 runs dry (the sqrt is not Lipschitz at an empty tank)
     tr = rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, Ts=Ts, horizon=900.0)
     ref = _reference_loop(plant, ctrl, attack, 10.0, Ts, 900.0)
-    err = np.abs(tr.h[0] - ref).max()
+    err = np.abs(ft.levels(tr)[0] - ref).max()
     assert err < 1e-3, err
     # and the attack did move the upper tanks by centimetres in that time
     assert np.abs(ref[-1, 2:] - ref[0, 2:]).max() > 2.0
 
 
 def test_batch_equals_single_runs():
-    plant = rc.four_tank(rc.TRUE)
-    ctrl = rc.paper_pi()
+    plant = ft.four_tank(ft.TRUE)
+    ctrl = ft.paper_pi()
     kw = dict(attack=rc.RobustZDA(), noise=rc.MeasurementNoise(std=0.05), Ts=1.0, horizon=800.0, seed=7,
               alarm=rc.AlarmRule(window=(400, 700), n_sigma=5, floor=0.05))
     batch = rc.simulate(plant, ctrl, rc.Constant(10.0), n_runs=3, detector=NominalResidual(),
@@ -66,7 +67,7 @@ def test_batch_equals_single_runs():
     for i in range(3):
         one = rc.simulate(plant, ctrl, rc.Constant(10.0), run_ids=[i], detector=NominalResidual(),
                           mitigator=rc.NNRecovery(), **kw)
-        for name in ("y", "h", "u_p", "residual", "z_r"):
+        for name in ("y", "state", "u_p", "residual", "z_r"):
             np.testing.assert_allclose(getattr(batch, name)[i], getattr(one, name)[0], rtol=1e-11, atol=1e-11,
                                        err_msg=name)
     # different runs see different noise
@@ -74,9 +75,9 @@ def test_batch_equals_single_runs():
 
 
 def test_loop_at_rest_stays_at_rest():
-    plant = rc.four_tank(rc.TRUE)
-    tr = rc.simulate(plant, rc.paper_pi(), rc.Constant(10.0), horizon=600.0)
-    assert np.abs(tr.h[0] - tr.h[0, :1]).max() < 1e-9
+    plant = ft.four_tank(ft.TRUE)
+    tr = rc.simulate(plant, ft.paper_pi(), rc.Constant(10.0), horizon=600.0)
+    assert np.abs(ft.levels(tr)[0] - ft.levels(tr)[0, :1]).max() < 1e-9
 
 
 def test_noise_power_is_a_spectral_density():
@@ -97,17 +98,20 @@ def test_noise_held_over_its_sample_time_is_independent_of_Ts():
 
 
 def test_trace_to_pandas_and_save(tmp_path):
-    tr = rc.simulate(rc.four_tank(), rc.paper_pi(), rc.Constant(10.0), horizon=10.0, Ts=1.0, n_runs=2)
+    tr = rc.simulate(ft.four_tank(), ft.paper_pi(), rc.Constant(10.0), horizon=10.0, Ts=1.0, n_runs=2)
     df = tr.to_pandas()
     assert len(df) == 2 * 11
-    assert {"t", "run", "h3", "z1", "u_p2", "alpha1", "z_r1", "res1"} <= set(df.columns)
+    assert {"t", "run", "r_h1", "y_h2", "h3", "z1", "u_p_u2", "alpha_u1", "z_r_u1", "residual1"} <= set(df.columns)
     tr.save(tmp_path / "t.npz")
     back = rc.Trace.load(tmp_path / "t.npz")
-    np.testing.assert_array_equal(back.h, tr.h)
+    np.testing.assert_array_equal(ft.levels(back), ft.levels(tr))
+    assert back.names == tr.names and back.units["h3"] == "cm"
+    assert back.info["Ts"] == 1.0 and back.info["seed"] == 0  # info survives the round trip
+    assert "2 run(s) x 11 samples" in repr(tr)  # not every array
 
 
 @pytest.mark.parametrize("kw, msg", [({"Ts": -0.5}, "Ts must be"), ({"n_sub": 0}, "n_sub must be"),
                                      ({"horizon": 0.0}, "horizon must be")])
 def test_bad_simulation_arguments(kw, msg):
     with pytest.raises(ValueError, match=msg):
-        rc.simulate(rc.four_tank(), rc.paper_pi(), rc.Constant(10.0), **kw)
+        rc.simulate(ft.four_tank(), ft.paper_pi(), rc.Constant(10.0), **kw)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 
 
 def test_causal_alarm_agrees_with_offline_rule():
@@ -50,7 +51,7 @@ def test_emptied_time_reports_tank():
     t = np.arange(4.0)
     h = np.ones((2, 4, 4))
     h[0, 2:, 3] = 0.0
-    times, tank = rc.emptied_time(t, h)
+    times, tank = ft.emptied_time(t, h)
     assert times[0] == 2.0 and tank[0] == 4
     assert np.isnan(times[1]) and tank[1] == 0
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 from rzda_compare.attacks import DisclosureZDA
 from rzda_compare.detector import NotResetError
 from rzda_compare.mitigation import AdaptiveCompensator, MitigatorSetup, NNRecovery
@@ -17,8 +18,8 @@ B = 3
 
 
 def _setup(n_runs=B):
-    m = rc.four_tank(rc.NOMINAL)
-    return MitigatorSetup(model=m, controller=rc.paper_pi(m), Ts=0.25, n_runs=n_runs, reference=rc.Constant(10.0))
+    m = ft.four_tank(ft.NOMINAL)
+    return MitigatorSetup(model=m, controller=ft.paper_pi(m), Ts=0.25, n_runs=n_runs, reference=rc.Constant(10.0))
 
 
 def _inputs(n=200, seed=0):
@@ -92,13 +93,13 @@ def test_the_onset_switch_is_an_oracle_and_needs_the_onset():
 @pytest.mark.parametrize("mit", [NNRecovery(), NNRecovery(variant="literal"), AdaptiveCompensator()],
                          ids=["nn_bias_aware", "nn_literal", "adaptive"])
 def test_without_attack_no_mitigator_moves_the_plant_by_more_than_the_noise(mit):
-    nominal = rc.four_tank(rc.NOMINAL)
+    nominal = ft.four_tank(ft.NOMINAL)
     from detectors.nominal_residual import NominalResidual
 
     sigma = 0.05
     kw = dict(horizon=1200.0, noise=rc.MeasurementNoise(std=sigma), n_runs=2, detector=NominalResidual(),
               detector_model=nominal, alarm=rc.AlarmRule())
-    plant, ctrl, ref = rc.four_tank(rc.TRUE), rc.paper_pi(nominal), rc.Constant(10.0)
+    plant, ctrl, ref = ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0)
     base = rc.simulate(plant, ctrl, ref, **kw)
     tr = rc.simulate(plant, ctrl, ref, mitigator=mit.clone(), **kw)
     assert np.abs(tr.x - base.x).max() < sigma  # true levels, against the measurement noise
@@ -120,12 +121,12 @@ def test_scenario_d_the_adaptive_baseline_does_not_stop_the_attack():
 
 
 def test_disclosure_attack_keeps_the_output_still_early_on_the_mismatched_plant():
-    nominal = rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     kw = dict(horizon=1000.0, detector_model=nominal)
-    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
-    open_loop = rc.simulate(plant, ctrl, ref, attack=rc.RobustZDA(model=nominal), **kw)
-    dob = rc.simulate(plant, ctrl, ref, attack=DisclosureZDA(model=nominal, tau=5.0), **kw)
+    plant, ref = ft.four_tank(ft.TRUE), rc.Constant(10.0)
+    open_loop = rc.simulate(plant, ctrl, ref, attack=rc.RobustZDA(), **kw)
+    dob = rc.simulate(plant, ctrl, ref, attack=DisclosureZDA(tau=5.0), **kw)
     w = (dob.t >= 700) & (dob.t < 850)
     # documented: max |y - r| <= 0.06 cm over 700-850 s with tau = 5 s (measured 0.040), against 0.14 cm
     # for the open-loop eq. (2) attack over 700-800 s
@@ -142,16 +143,16 @@ def test_disclosure_attack_is_a_spec_kind():
 
 
 def test_disclosure_attack_driven_by_x_star_is_stealthier_while_the_zero_dynamics_diverge():
-    nominal = rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     kw = dict(horizon=1000.0, detector_model=nominal)
-    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
+    plant, ref = ft.four_tank(ft.TRUE), rc.Constant(10.0)
     normal = rc.simulate(plant, ctrl, ref, **kw)
     runs = {name: rc.simulate(plant, ctrl, ref, attack=att, **kw) for name, att in (
-        ("open_loop", rc.RobustZDA(model=nominal)), ("dob", DisclosureZDA(model=nominal, drive="reference")))}
+        ("open_loop", rc.RobustZDA()), ("dob", DisclosureZDA(drive="reference")))}
     out = {}
     for name, tr in runs.items():
-        t_empty, tank = rc.emptied_time(tr.t, tr.h)
+        t_empty, tank = (tr.events["emptied_time"], tr.events["emptied_tank"])
         assert tank[0] == 3 and 700 < t_empty[0] < 1000  # the zero dynamics diverge: tank 3 runs dry
         w = (tr.t >= 700) & (tr.t < t_empty[0])
         out[name] = np.abs(tr.x[0, w] - 10.0).max()

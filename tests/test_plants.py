@@ -4,15 +4,15 @@ import control as ct
 import numpy as np
 import pytest
 
-import rzda_compare as rc
-from rzda_compare.plants.four_tank import FourTankParams
+from rzda_compare import four_tank as ft
+from rzda_compare.four_tank import FourTankParams
 
 
-@pytest.mark.parametrize("params", [rc.TRUE, rc.NOMINAL], ids=["TRUE", "NOMINAL"])
+@pytest.mark.parametrize("params", [ft.TRUE, ft.NOMINAL], ids=["TRUE", "NOMINAL"])
 @pytest.mark.parametrize("level", [(10.0, 10.0), (5.0, 5.0), (2.0, 2.0), (12.0, 11.0)])
 def test_steady_state_satisfies_tank_balances(params, level):
-    plant = rc.four_tank(params)
-    z, u = plant.steady_state(level)
+    plant = ft.four_tank(params)
+    z, u = plant.zero_steady_state(level)
     s = np.r_[z, level]
     # both the normal form and the independent four-balance form vanish
     np.testing.assert_allclose(plant.rhs(s, u), 0.0, atol=1e-9)
@@ -20,7 +20,7 @@ def test_steady_state_satisfies_tank_balances(params, level):
 
 
 def test_paper_operating_point_values():
-    z, u = rc.four_tank(rc.TRUE).steady_state([10.0, 10.0])
+    z, u = ft.four_tank(ft.TRUE).zero_steady_state([10.0, 10.0])
     # closed form: u* = M^-1 (a sqrt(2 g r)); Johansson's P+ plant at 10 cm
     M = np.array([[0.43 * 3.14, 0.66 * 3.29], [0.57 * 3.14, 0.34 * 3.29]])
     q = np.sqrt(2 * 981 * 10.0) * np.array([0.071, 0.057])
@@ -28,7 +28,7 @@ def test_paper_operating_point_values():
 
 
 def test_normal_form_matches_tank_balances_off_equilibrium():
-    plant = rc.four_tank(rc.TRUE)
+    plant = ft.four_tank(ft.TRUE)
     rng = np.random.default_rng(0)
     h = rng.uniform(0.5, 20.0, size=(50, 4))
     u = rng.uniform(0.0, 10.0, size=(50, 2))
@@ -41,7 +41,7 @@ def test_normal_form_matches_tank_balances_off_equilibrium():
 
 
 def test_pump_voltage_does_not_enter_zero_dynamics():
-    plant = rc.four_tank(rc.TRUE)
+    plant = ft.four_tank(ft.TRUE)
     s = plant.equilibrium([10.0, 10.0])
     a = plant.rhs(s, np.array([1.0, 1.0]))
     b = plant.rhs(s, np.array([7.0, 3.0]))
@@ -49,20 +49,20 @@ def test_pump_voltage_does_not_enter_zero_dynamics():
 
 
 def test_coordinates_round_trip():
-    plant = rc.four_tank(rc.NOMINAL)
+    plant = ft.four_tank(ft.NOMINAL)
     h = np.array([[1.0, 2.0, 3.0, 4.0], [10.0, 9.0, 4.0, 3.0]])
     np.testing.assert_allclose(plant.to_levels(plant.from_levels(h)), h, atol=1e-12)
 
 
 def test_linearisation_has_one_rhp_zero_equal_to_zero_dynamics_eigenvalue():
-    plant = rc.four_tank(rc.TRUE)
-    z, u = plant.steady_state([10.0, 10.0])
+    plant = ft.four_tank(ft.TRUE)
+    z, u = plant.zero_steady_state([10.0, 10.0])
     lin = plant.nlsys().linearize(np.r_[z, 10.0, 10.0], u)
     zeros = ct.zeros(ct.ss(lin.A, lin.B, lin.C, lin.D))
     rhp = zeros[zeros.real > 0]
     assert len(rhp) == 1
     # analytic Jacobian of H at the operating point (independent of the finite differences)
-    p = rc.TRUE
+    p = ft.TRUE
     h = plant.to_levels(np.r_[z, 10.0, 10.0])
     s2g = np.sqrt(2 * p.g)
     d3, d4 = 1 / (2 * np.sqrt(h[2])), 1 / (2 * np.sqrt(h[3]))
@@ -77,8 +77,8 @@ def test_linearisation_has_one_rhp_zero_equal_to_zero_dynamics_eigenvalue():
 
 
 def test_find_operating_point_agrees_with_steady_state():
-    plant = rc.four_tank(rc.TRUE)
-    z, u = plant.steady_state([10.0, 10.0])
+    plant = ft.four_tank(ft.TRUE)
+    z, u = plant.zero_steady_state([10.0, 10.0])
     op = ct.find_operating_point(plant.nlsys(), x0=np.r_[z + 0.5, 10.5, 9.5], u0=u + 0.2,
                                  y0=[10.0, 10.0], iy=[0, 1])
     np.testing.assert_allclose(op.inputs, u, rtol=1e-6)
@@ -99,27 +99,27 @@ def test_saturation_limits_are_checked():
 
 def test_reference_level_must_be_positive():
     with pytest.raises(ValueError, match=r"reference level must be > 0 cm \(got -1.0\)"):
-        rc.four_tank().steady_state([10.0, -1.0])
+        ft.four_tank().steady_state([10.0, -1.0])
 
 
 def test_parameters_are_immutable_and_interpolate():
     with pytest.raises(AttributeError):
-        rc.TRUE.A_L = 1.0
-    assert rc.interpolate_params(0.0) == rc.TRUE
-    mid = rc.interpolate_params(0.5)
+        ft.TRUE.A_L = 1.0
+    assert ft.interpolate_params(0.0) == ft.TRUE
+    mid = ft.interpolate_params(0.5)
     assert mid.a_L == pytest.approx(0.5 * (0.071 + 0.101))
-    assert rc.interpolate_params(1.0).a_L == pytest.approx(rc.NOMINAL.a_L)
+    assert ft.interpolate_params(1.0).a_L == pytest.approx(ft.NOMINAL.a_L)
 
 
 def test_levels_stay_non_negative_when_a_tank_runs_dry():
-    plant = rc.four_tank(rc.TRUE)
+    plant = ft.four_tank(ft.TRUE)
     s = plant.from_levels(np.array([[1e-4, 5.0, 1e-4, 0.0]]))
     out = plant.project(s + 0.1 * plant.rhs(s, np.zeros((1, 2))))
     assert np.all(plant.to_levels(out) >= -1e-12)
 
 
 def test_rest_state_is_the_equilibrium_where_feasible_and_finite_where_not():
-    m = rc.four_tank(rc.NOMINAL)
+    m = ft.four_tank(ft.NOMINAL)
     np.testing.assert_allclose(m.rest_state([10.0, 10.0]), m.equilibrium([10.0, 10.0]), atol=1e-12)
     y = np.array([5.8, 4.3])  # a noisy first sample at 5 cm: its steady input is negative
     assert (m.steady_input(y) < 0).any()

@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 from rzda_compare import plots
 
 DETS = ["nominal_residual", "ukf", "my_detector"]
@@ -12,14 +13,14 @@ DETS = ["nominal_residual", "ukf", "my_detector"]
 
 @pytest.fixture(scope="module")
 def traces():
-    nominal = rc.four_tank(rc.NOMINAL)
-    ctrl = rc.paper_pi(nominal)
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
     common = dict(horizon=900.0, Ts=1.0, detector_model=nominal)
     from detectors.nominal_residual import NominalResidual
 
     det = NominalResidual
-    att = rc.RobustZDA(onset=700.0, end=800.0, model=nominal)
-    plant, ref = rc.four_tank(rc.TRUE), rc.Constant(10.0)
+    att = rc.RobustZDA(onset=700.0, end=800.0)
+    plant, ref = ft.four_tank(ft.TRUE), rc.Constant(10.0)
     out = {"normal": rc.simulate(plant, ctrl, ref, detector=det(), **common),
            "attacked": rc.simulate(plant, ctrl, ref, attack=att, detector=det(), **common)}
     out["recovery_bias_aware"] = rc.simulate(plant, ctrl, ref, attack=att, detector=det(), alarm=rc.AlarmRule(),

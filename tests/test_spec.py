@@ -3,6 +3,7 @@
 import pytest
 
 import rzda_compare as rc
+from rzda_compare import four_tank as ft
 from rzda_compare.spec import expand_spec, load_study
 
 BASE = {"name": "s", "reference": {"kind": "constant", "level": 10.0}}
@@ -54,9 +55,9 @@ def test_an_array_of_tables_sweeps_a_whole_section_with_labels():
 def test_mismatch_factor_interpolates_the_nominal_model():
     _, cases = load_study({**BASE, "plant": {"mismatch": [0.0, 1.0, 1.5]}})
     nominal = [rc.spec.plant_params(c["spec"], "nominal") for c in cases]
-    assert nominal[0] == rc.TRUE
-    assert nominal[1] == rc.NOMINAL
-    assert nominal[2].a_L == pytest.approx(rc.TRUE.a_L + 1.5 * (rc.NOMINAL.a_L - rc.TRUE.a_L))
+    assert nominal[0] == ft.TRUE
+    assert nominal[1] == ft.NOMINAL
+    assert nominal[2].a_L == pytest.approx(ft.TRUE.a_L + 1.5 * (ft.NOMINAL.a_L - ft.TRUE.a_L))
 
 
 @pytest.mark.parametrize("data, message", [

@@ -22,7 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FourTankParams", "FourTank", "TRUE", "NOMINAL", "four_tank", "interpolate_params"]
+from ..normal_form import NormalForm
+from ..plant import Plant, PlantError, Signal
+
+__all__ = ["FourTankParams", "FourTank", "FourTankNormalForm", "TRUE", "NOMINAL", "P_MINUS", "P_MINUS_NOMINAL",
+           "four_tank", "interpolate_params", "emptied_time", "levels"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,9 @@ class FourTankParams:
         Gravity [cm/s^2].  The paper prints 9.81; the levels are in cm, so
         981 is the consistent value (DESIGN.md errata).
     u_min, u_max : float
-        Pump voltage saturation [V].
+        Pump voltage saturation [V]; pumps only push water, so ``u_min >= 0``.
+    height : float
+        Height of the tanks [cm] (20 cm in [2]_): set-points above it are refused.
 
     Raises
     ------
@@ -68,9 +74,10 @@ class FourTankParams:
     g: float = 981.0
     u_min: float = 0.0
     u_max: float = 10.0
+    height: float = 20.0
 
     def __post_init__(self):
-        for name in ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "g"):
+        for name in ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "g", "height"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"FourTankParams.{name} must be a finite number > 0 (got {value!r})")
@@ -82,6 +89,8 @@ class FourTankParams:
             raise ValueError(
                 f"FourTankParams.u_min must be < u_max, both finite (got {self.u_min!r}, {self.u_max!r})"
             )
+        if self.u_min < 0:
+            raise ValueError(f"FourTankParams.u_min must be >= 0 V: a pump cannot run backwards (got {self.u_min!r})")
 
     def replace(self, **changes) -> FourTankParams:
         """Return a copy with some fields changed (validated again)."""
@@ -95,6 +104,11 @@ class FourTankParams:
 TRUE = FourTankParams()
 #: The defender's and attacker's nominal model of paper §V.
 NOMINAL = FourTankParams(A_L=30.0, A_R=34.0, a_L=0.101, a_R=0.057, k1=3.14, k2=3.5)
+#: Johansson's minimum-phase setting P- ([2]_, Table II): gamma = 0.70, 0.60; k = 3.33, 3.35.
+P_MINUS = FourTankParams(k1=3.33, k2=3.35, sigma1=0.70, sigma2=0.60)
+#: A nominal model of P- with the paper's mismatch pattern (areas, outlet a_L, k2 scaled as TRUE -> NOMINAL).
+P_MINUS_NOMINAL = FourTankParams(A_L=30.0, A_R=34.0, a_L=0.101, a_R=0.057, k1=3.33, k2=3.35 * 3.5 / 3.29,
+                                 sigma1=0.70, sigma2=0.60)
 
 _PHYSICAL = ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "sigma1", "sigma2")
 
@@ -115,11 +129,13 @@ def _sqrt0(h):
     return np.sqrt(np.maximum(h, 0.0))
 
 
-class FourTank:
+class FourTank(Plant):
     """The four-tank process in normal form ``z' = H(z, x)``, ``x' = F(z, x) + G u``.
 
     Use :func:`four_tank` to build one.  All methods accept leading batch
-    axes.
+    axes.  States ``(z1, z2, h1, h2)``, inputs the pump voltages
+    ``(u1, u2)`` [V], outputs the lower levels ``(h1, h2)`` [cm].  The
+    levels of all four tanks are its recorded signals.
 
     Notes
     -----
@@ -132,12 +148,24 @@ class FourTank:
     n_z = 2
     n_x = 2
     n_u = 2
+    states = (Signal("z1", "cm", "h3 - T2 h2"), Signal("z2", "cm", "h4 - T1 h1"),
+              Signal("h1", "cm", "level of lower tank 1"), Signal("h2", "cm", "level of lower tank 2"))
+    inputs = (Signal("u1", "V", "pump 1 voltage"), Signal("u2", "V", "pump 2 voltage"))
+    outputs = (Signal("h1", "cm", "level of lower tank 1"), Signal("h2", "cm", "level of lower tank 2"))
+    output_index = (2, 3)
+    zda_sign = ("h3", -1)
+    #: the event that ends a run's meaningful comparison: an upper tank runs dry
+    failure_event = "emptied_time"
 
     def __init__(self, params: FourTankParams = TRUE):
         if not isinstance(params, FourTankParams):
             raise TypeError(f"params must be a FourTankParams (got {type(params).__name__})")
         self.params = params
         p = params
+        self.u_min = np.full(2, float(p.u_min))
+        self.u_max = np.full(2, float(p.u_max))
+        self.y_min = np.zeros(2)
+        self.y_max = np.full(2, float(p.height))
         self.T1 = (1 - p.sigma1) * p.A_L / (p.sigma1 * p.A_R)
         self.T2 = (1 - p.sigma2) * p.A_R / (p.sigma2 * p.A_L)
         s2g = math.sqrt(2 * p.g)
@@ -199,10 +227,57 @@ class FourTank:
         The input is saturated here: saturation is a property of the pumps.
         This is the fast path used by the engine; it does not validate.
         """
+        return self.dynamics(state, np.clip(u, self.params.u_min, self.params.u_max))
+
+    def dynamics(self, state, u):
+        """The same right-hand side without saturating ``u``."""
         z = state[..., :2]
         x = state[..., 2:]
-        u = np.clip(u, self.params.u_min, self.params.u_max)
         return np.concatenate([self.H(z, x), self.F(z, x) + self.g_diag * u], axis=-1)
+
+    def f(self, state):
+        """Drift ``(H(z, x), F(z, x))``."""
+        state = np.asarray(state, float)
+        z, x = state[..., :2], state[..., 2:]
+        return np.concatenate([self.H(z, x), self.F(z, x)], axis=-1)
+
+    def g(self, state):
+        """Input matrix: the pumps enter the lower levels only (``G``), not ``z``."""
+        shape = np.shape(state)[:-1]
+        out = np.zeros(shape + (4, 2))
+        out[..., 2, 0] = self.g_diag[0]
+        out[..., 3, 1] = self.g_diag[1]
+        return out
+
+    def h(self, state):
+        """Measured levels ``(h1, h2)`` (a view of the state)."""
+        return np.asarray(state)[..., 2:]
+
+    output = h
+
+    def signals(self, state):
+        """Levels ``h1..h4`` [cm] of states ``(..., 4)``."""
+        h = self.to_levels(state)
+        return {f"h{i + 1}": h[..., i] for i in range(4)}
+
+    def signal_list(self):
+        return (Signal("h1", "cm", "lower tank 1"), Signal("h2", "cm", "lower tank 2"),
+                Signal("h3", "cm", "upper tank 3"), Signal("h4", "cm", "upper tank 4"))
+
+    def events(self, t, signals):
+        """``emptied_time`` (first time an upper tank is empty, ``nan`` if never) and ``emptied_tank`` (3, 4, 0)."""
+        levels = np.stack([signals[f"h{i}"] for i in range(1, 5)], axis=-1)
+        times, tank = emptied_time(t, levels)
+        return {"emptied_time": times, "emptied_tank": tank}
+
+    def zero_coordinates(self, state):
+        return np.asarray(state)[..., :2]
+
+    def normal_form(self):
+        """Closed forms of the normal form (:class:`FourTankNormalForm`)."""
+        if getattr(self, "_normal_form", None) is None:
+            self._normal_form = FourTankNormalForm(self)
+        return self._normal_form
 
     def project(self, state):
         """Clip a normal-form state to the physical set: all four levels >= 0."""
@@ -245,12 +320,20 @@ class FourTank:
         r = np.asarray(x_ref, dtype=float)
         if check and not np.all(r > 0):
             bad = float(r[~(r > 0)].ravel()[0])
-            raise ValueError(f"reference level must be > 0 cm (got {bad!r})")
+            raise PlantError(f"reference level must be > 0 cm (got {bad!r})")
         p = self.params
         out = np.sqrt(2 * p.g) * np.stack([p.a_L * _sqrt0(r[..., 0]), p.a_R * _sqrt0(r[..., 1])], axis=-1)
         return out @ self._Minv.T
 
     def steady_state(self, x_ref):
+        """Steady state for lower levels ``x_ref``: returns ``(x*, u*)`` (the full state ``(z*, x_ref)``).
+
+        The steady state is unique: ``u*`` solves a linear system.
+        """
+        z, u = self.zero_steady_state(x_ref)
+        return np.concatenate([z, np.broadcast_to(np.asarray(x_ref, float), z.shape)], axis=-1), u
+
+    def zero_steady_state(self, x_ref):
         """Steady state for lower levels ``x_ref``: returns ``(z*, u*)``.
 
         Parameters
@@ -265,16 +348,20 @@ class FourTank:
 
         Raises
         ------
-        ValueError
+        PlantError
             If a level is not > 0, or the steady input is negative (the
-            levels cannot be held by pumps that only push water).
+            levels cannot be held by pumps that only push water) or above
+            ``u_max``.
         """
         r = np.asarray(x_ref, dtype=float)
         u = self.steady_input(r)
         if np.any(u < 0):
-            raise ValueError(
+            raise PlantError(
                 f"x_ref={r.tolist()} cannot be held: its steady pump voltage {u.tolist()} is negative"
             )
+        if np.any(u > self.params.u_max):
+            raise PlantError(f"x_ref={r.tolist()} cannot be held: its steady pump voltage {u.tolist()} exceeds "
+                             f"u_max = {self.params.u_max:g} V")
         p = self.params
         h3 = ((1 - p.sigma2) * p.k2 * u[..., 1] / p.a_L) ** 2 / (2 * p.g)
         h4 = ((1 - p.sigma1) * p.k1 * u[..., 0] / p.a_R) ** 2 / (2 * p.g)
@@ -299,8 +386,7 @@ class FourTank:
 
     def equilibrium(self, x_ref):
         """Full normal-form equilibrium state ``(z1*, z2*, x1*, x2*)`` for ``x_ref``."""
-        z, _ = self.steady_state(x_ref)
-        return np.concatenate([z, np.broadcast_to(np.asarray(x_ref, float), z.shape)], axis=-1)
+        return self.steady_state(x_ref)[0]
 
     # --- linear algebra helpers -------------------------------------------------
     def zero_dynamics_jacobian(self, z, x, eps=1e-6):
@@ -313,36 +399,8 @@ class FourTank:
             J[:, j] = (self.H(z + dz, x) - self.H(z - dz, x)) / (2 * eps)
         return J
 
-    def linearize(self, x_ref, Ts=None):
-        """The model linearised at the equilibrium for levels ``x_ref`` with python-control.
-
-        States are deviations of ``(z1, z2, x1, x2)``, inputs of ``u``, outputs
-        of ``(h1, h2)`` from the equilibrium.  With ``Ts`` the result is
-        discretised with a zero-order hold (``control.c2d``).
-
-        Returns
-        -------
-        sys : control.StateSpace
-        s_eq : ndarray (4,)  equilibrium state
-        u_eq : ndarray (2,)  equilibrium input [V]
-        """
-        import control as ct
-
-        x_ref = np.asarray(x_ref, float)
-        s_eq = self.equilibrium(x_ref)
-        u_eq = self.steady_input(x_ref)
-        sys = ct.linearize(self.nlsys(), s_eq, u_eq)
-        if Ts is not None:
-            sys = ct.c2d(sys, Ts, method="zoh")
-        return sys, s_eq, u_eq
-
     def nlsys(self, name="four_tank"):
-        """The same model as a python-control ``NonlinearIOSystem``.
-
-        States ``z1, z2, x1, x2``; inputs ``u1, u2`` (saturated inside);
-        outputs ``y1, y2`` (= ``x1, x2``).  For ``linearize``,
-        ``find_operating_point`` and ``zeros``.
-        """
+        """The model as a python-control ``NonlinearIOSystem`` (states ``z1, z2, x1, x2``; inputs saturated)."""
         import control as ct
 
         def updfcn(t, s, u, params):
@@ -355,6 +413,71 @@ class FourTank:
                         inputs=["u1", "u2"], outputs=["y1", "y2"])
 
 
+class FourTankNormalForm(NormalForm):
+    """Closed forms of the four-tank's normal form (paper eqs. nonsys, nonsys2).
+
+    ``z' = H(z, x)`` does not depend on the input; ``u*(z, x) = -G^{-1} F(z, x)``;
+    ``d u*/d z`` is diagonal (``F1`` depends on ``z1`` only, ``F2`` on ``z2``).
+    """
+
+    separable = True
+
+    def H(self, z, y):
+        return self.plant.H(z, y)
+
+    def u_star(self, z, y):
+        return -self.plant.F(z, y) / self.plant.g_diag
+
+    def du_star(self, z, z0, y):
+        m = self.plant
+        return -(m.F(z, y) - m.F(z0, y)) / m.g_diag
+
+    def du_star_dz_diag(self, z, y, margin=0.0):
+        """Diagonal of ``d u*/d z``, with the upper levels floored at ``margin`` [cm] (``>= 1e-6``)."""
+        return -self.plant.dF_dz(z, y, h_min=max(margin, 1e-6)) / self.plant.g_diag
+
+    def du_star_dz(self, z, y, margin=0.0):
+        d = self.du_star_dz_diag(z, y, margin)
+        return d[..., :, None] * np.eye(2)
+
+    def z_star(self, y_star):
+        return self.plant.zero_steady_state(y_star)[0]
+
+    def state(self, z, y):
+        z, y = np.broadcast_arrays(np.asarray(z, float), np.asarray(y, float))
+        return np.concatenate([z, y], axis=-1)
+
+    def zero_coordinates(self, x):
+        return np.asarray(x)[..., :2]
+
+    def jacobian(self, z, y):
+        return self.plant.zero_dynamics_jacobian(z, y)
+
+
+def levels(trace):
+    """The four levels ``(B, N, 4)`` (h1..h4) [cm] recorded in a four-tank :class:`~rzda_compare.engine.Trace`."""
+    return np.stack([trace.signals[f"h{i}"] for i in range(1, 5)], axis=-1)
+
+
+def emptied_time(t, levels, tol=1e-3):
+    """First time an upper tank (h3 or h4) is empty (``<= tol`` cm), per run; ``nan`` if never.
+
+    ``levels`` is ``(B, N, 4)`` (h1..h4).  Returns ``(time (B,), tank (B,))``
+    where ``tank`` is 3, 4 or 0 for none.
+    """
+    t = np.asarray(t)
+    h = np.asarray(levels)
+    empty = h[:, :, 2:] <= tol
+    anyk = empty.any(axis=2)
+    first = np.argmax(anyk, axis=1)
+    has = anyk.any(axis=1)
+    times = np.where(has, t[first], np.nan)
+    tank = np.zeros(h.shape[0], dtype=int)
+    for b in np.flatnonzero(has):
+        tank[b] = 3 if empty[b, first[b], 0] else 4
+    return times, tank
+
+
 def four_tank(params: FourTankParams = TRUE) -> FourTank:
     """The four-tank process with the given parameters (``TRUE`` by default).
 
@@ -362,7 +485,7 @@ def four_tank(params: FourTankParams = TRUE) -> FourTank:
     --------
     >>> import rzda_compare as rc
     >>> plant = rc.four_tank(rc.TRUE)
-    >>> z_star, u_star = plant.steady_state([10.0, 10.0])
+    >>> x_star, u_star = plant.steady_state([10.0, 10.0])
     >>> [round(float(v), 3) for v in u_star]
     [2.614, 2.954]
     """

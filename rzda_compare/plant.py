@@ -1,0 +1,288 @@
+"""The plant contract: a control-affine nonlinear plant, batched over runs.
+
+A plant is written once, as a subclass of :class:`Plant`::
+
+    x' = f(x) + g(x) u,    y = h(x),
+
+with named, unit-carrying states, inputs and outputs, input limits, a
+projection onto the physical set (e.g. no negative level), and the steady
+state and steady input for an output set-point.  Every method accepts
+leading batch axes: ``x`` is ``(..., n)``, ``u`` is ``(..., m)``, ``y`` is
+``(..., p)``.  The framework never looks inside: the engine calls
+:meth:`Plant.rhs`, :meth:`Plant.output` and :meth:`Plant.project`; the
+attack and the recovery use :meth:`Plant.normal_form`, which is derived
+generically (:class:`rzda_compare.normal_form.NumericalNormalForm`) unless
+the plant supplies closed forms.
+
+Time is in seconds throughout the framework.  A plant whose literature
+uses another unit (hours for the van de Vusse reactor) converts inside
+``f`` and ``g`` and states the units of its signals.
+
+A plant must be square for the paper's machinery (as many inputs as
+outputs) with vector relative degree (1, ..., 1): the decoupling matrix
+``L_g h(x) = (dh/dx) g(x)`` is invertible near the set-points used.  Plants
+that break this are refused by :meth:`Plant.normal_form` with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Signal", "Plant", "PlantError"]
+
+
+class PlantError(ValueError):
+    """A plant that cannot be used as asked (infeasible set-point, broken assumption)."""
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A named signal with its unit (``Signal("h1", "cm", "level of tank 1")``)."""
+
+    name: str
+    unit: str
+    description: str = ""
+
+    def label(self):
+        """``"h1 [cm]"``."""
+        return f"{self.name} [{self.unit}]" if self.unit else self.name
+
+
+class Plant:
+    """Base class of plants: ``x' = f(x) + g(x) u``, ``y = h(x)``.
+
+    Subclasses set the class attributes :attr:`states`, :attr:`inputs`,
+    :attr:`outputs` (tuples of :class:`Signal`) and implement :meth:`f`,
+    :meth:`g` and :meth:`steady_state`.  Everything else has a default.
+
+    Attributes
+    ----------
+    states, inputs, outputs : tuple of Signal
+    output_index : tuple of int or None
+        When the outputs are states (``y = x[..., output_index]``), their
+        indices; then :meth:`h` and its Jacobian need no code.
+    zda_sign : (str, int) or None
+        Sign convention of a scalar attack offset ``delta0``: a positive
+        value moves the named signal in the given direction (``("h3", -1)``:
+        lowers tank 3).  ``None``: the first zero coordinate increases.
+    u_min, u_max : array of m floats
+        Input limits (saturation), set by the subclass's constructor.
+    y_min, y_max : array of p floats
+        Physical range of output set-points (checked before any work).
+    """
+
+    states: tuple = ()
+    inputs: tuple = ()
+    outputs: tuple = ()
+    output_index: tuple | None = None
+    zda_sign: tuple | None = None
+    time_unit = "s"
+
+    # --- dimensions and names ---------------------------------------------------------------
+    @property
+    def n_states(self):
+        return len(self.states)
+
+    @property
+    def n_inputs(self):
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self):
+        return len(self.outputs)
+
+    @property
+    def name(self):
+        return type(self).__name__
+
+    def signal_names(self):
+        """Names of the signals :meth:`signals` returns (default: the states)."""
+        return tuple(s.name for s in self.signal_list())
+
+    def signal_list(self):
+        """The :class:`Signal` s recorded for figures (default: the states)."""
+        return tuple(self.states)
+
+    # --- the model --------------------------------------------------------------------------
+    def f(self, x):  # pragma: no cover - abstract
+        """Drift ``f(x)``, ``(..., n)``."""
+        raise NotImplementedError
+
+    def g(self, x):  # pragma: no cover - abstract
+        """Input matrix ``g(x)``, ``(..., n, m)``."""
+        raise NotImplementedError
+
+    def h(self, x):
+        """Output ``y = h(x)``, ``(..., p)`` (default: the states in :attr:`output_index`)."""
+        if self.output_index is None:  # pragma: no cover - abstract
+            raise NotImplementedError(f"{self.name} must implement h() or set output_index")
+        return np.asarray(x)[..., list(self.output_index)]
+
+    def output(self, x):
+        """Alias of :meth:`h` (the engine's name for the measured signal before noise)."""
+        return self.h(x)
+
+    def output_jacobian(self, x, eps=1e-6):
+        """``dh/dx`` at ``x`` (one point, ``(p, n)``): exact for state outputs, else central differences."""
+        x = np.asarray(x, float)
+        n, p = self.n_states, self.n_outputs
+        if self.output_index is not None:
+            C = np.zeros((p, n))
+            C[np.arange(p), list(self.output_index)] = 1.0
+            return C
+        C = np.empty((p, n))
+        for j in range(n):
+            d = np.zeros(n)
+            d[j] = eps * max(1.0, abs(x[j]))
+            C[:, j] = (self.h(x + d) - self.h(x - d)) / (2 * d[j])
+        return C
+
+    def saturate(self, u):
+        """Input saturation ``[u_min, u_max]``."""
+        return np.clip(u, self.u_min, self.u_max)
+
+    def dynamics(self, x, u):
+        """``x' = f(x) + g(x) u`` without saturation (a model-based detector may ask for that)."""
+        return self.f(x) + np.einsum("...ij,...j->...i", self.g(x), u)
+
+    def rhs(self, x, u):
+        """``x' = f(x) + g(x) sat(u)``, batched; the engine's fast path (no validation).
+
+        Saturation is a property of the actuators, so it is applied here.
+        A subclass may override this (and :meth:`dynamics`) with a closed
+        form of the same model.
+        """
+        return self.dynamics(x, self.saturate(u))
+
+    def project(self, x):
+        """Map a state onto the physical set (default: unchanged)."""
+        return x
+
+    # --- steady states ------------------------------------------------------------------------
+    def steady_state(self, y_star):  # pragma: no cover - abstract
+        """``(x*, u*)`` holding the output at ``y_star``; raises :class:`PlantError` where none exists.
+
+        Where several exist, the subclass documents which branch it returns.
+        """
+        raise NotImplementedError
+
+    def steady_input(self, y_star, *, check=True):
+        """The steady input ``u*`` for output ``y_star`` (the PI's feedforward).
+
+        With ``check=False`` it must not raise (a noisy measurement may ask
+        for a set-point without steady state); the default returns the
+        nearest feasible input by clipping.
+        """
+        if check:
+            return self.steady_state(y_star)[1]
+        y = np.asarray(y_star, float)
+        lo, hi = self.y_min, self.y_max
+        return self.steady_state(np.clip(y, lo + 1e-9 * (1 + abs(lo)), hi))[1]
+
+    def equilibrium(self, y_star):
+        """The steady state ``x*`` for output ``y_star``."""
+        return self.steady_state(y_star)[0]
+
+    def rest_state(self, y):
+        """A state at rest for a measured output ``y``; never raises (model-based detectors start here)."""
+        y = np.asarray(y, float)
+        lo, hi = self.y_min, self.y_max
+        return self.steady_state(np.clip(y, lo + 1e-9 * (1 + abs(lo)), hi))[0]
+
+    def check_setpoint(self, y_star, field="set-point"):
+        """Raise :class:`PlantError` if ``y_star`` lies outside the physical range or has no steady state."""
+        y = np.asarray(y_star, float)
+        if y.shape[-1:] != (self.n_outputs,):
+            raise PlantError(f"{field}: {self.name} has {self.n_outputs} output(s) "
+                             f"({', '.join(s.name for s in self.outputs)}); got {y.tolist()}")
+        if not np.all(np.isfinite(y)):
+            raise PlantError(f"{field}: must be finite (got {y.tolist()})")
+        lo, hi = np.broadcast_to(self.y_min, y.shape), np.broadcast_to(self.y_max, y.shape)
+        bad = ((y <= lo) | (y > hi)).reshape(-1, self.n_outputs)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            out = self.outputs[j]
+            raise PlantError(f"{field}: {out.name} must lie in ({_g(self.y_min[j])}, {_g(self.y_max[j])}] "
+                             f"{out.unit} for {self.name} (got {_g(y.reshape(-1, self.n_outputs)[k, j])})")
+        self.steady_state(y)
+
+    # --- zero dynamics ------------------------------------------------------------------------
+    def zero_coordinates(self, x):
+        """Coordinates of the zero dynamics ``z`` of a state, ``(..., n - p)``.
+
+        Default: the unmeasured states when :attr:`output_index` is set; a
+        plant with other outputs must implement it.
+        """
+        if self.output_index is None:
+            raise NotImplementedError(f"{self.name} has outputs that are not states (no output_index): it must "
+                                      "implement zero_coordinates()")
+        keep = [i for i in range(self.n_states) if i not in self.output_index]
+        return np.asarray(x)[..., keep]
+
+    def normal_form(self):
+        """The paper's normal-form machinery for this plant (generic derivation by default)."""
+        from .normal_form import NumericalNormalForm
+
+        if getattr(self, "_normal_form", None) is None:
+            self._normal_form = NumericalNormalForm(self)
+        return self._normal_form
+
+    # --- derived signals and events -----------------------------------------------------------
+    def signals(self, x):
+        """Named signals of states ``x`` (``(..., n)``) for figures: ``{name: (...)}`` (default: the states)."""
+        x = np.asarray(x)
+        return {s.name: x[..., i] for i, s in enumerate(self.states)}
+
+    def events(self, t, signals):
+        """Per-run event times from recorded signals (``{name: (B,)}``), e.g. an emptied tank (default none)."""
+        return {}
+
+    # --- linear tools (python-control) -------------------------------------------------------
+    def nlsys(self, name=None):
+        """The plant as a python-control ``NonlinearIOSystem`` (for ``linearize``, ``zeros``)."""
+        import control as ct
+
+        def updfcn(t, x, u, params):
+            return self.rhs(np.asarray(x, float), np.asarray(u, float))
+
+        def outfcn(t, x, u, params):
+            return self.h(np.asarray(x, float))
+
+        return ct.nlsys(updfcn, outfcn, name=name or self.name, states=[s.name for s in self.states],
+                        inputs=[s.name for s in self.inputs], outputs=[s.name for s in self.outputs])
+
+    def linearize(self, y_star, Ts=None):
+        """The plant linearised at the steady state of ``y_star`` (python-control), zero-order hold at ``Ts``.
+
+        Returns ``(sys, x_eq, u_eq)``.
+        """
+        import control as ct
+
+        x_eq, u_eq = self.steady_state(np.asarray(y_star, float))
+        sys = ct.linearize(self.nlsys(), x_eq, u_eq)
+        if Ts is not None:
+            sys = ct.c2d(sys, Ts, method="zoh")
+        return sys, x_eq, u_eq
+
+    def describe_at(self, y_star):
+        """Facts at a set-point: steady state, input, zero-dynamics eigenvalues, invariant zeros (a dict)."""
+        import control as ct
+
+        y_star = np.asarray(y_star, float)
+        x_eq, u_eq = self.steady_state(y_star)
+        nf = self.normal_form()
+        ev = nf.eigenvalues(y_star)
+        sys, _, _ = self.linearize(y_star)
+        zeros = np.asarray(ct.zeros(sys))
+        return {"y_star": y_star, "x_star": x_eq, "u_star": u_eq, "zero_dynamics_eigenvalues": ev,
+                "invariant_zeros": zeros, "robust_zda": bool(np.max(ev.real) > 0)}
+
+    def __repr__(self):
+        return f"{self.name}()"
+
+
+def _g(v):
+    return f"{float(v):g}" if math.isfinite(float(v)) else str(float(v))
