@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Hyperparameters
+from .base import Hyperparameters, Param, ParamError
 from .plant import Plant
 
 __all__ = ["Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "rk4_autonomous"]
@@ -160,11 +160,20 @@ class RobustZDA(Attack):
         The attacker's operating point; ``None`` takes the reference at onset.
     """
 
-    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None):
-        self.onset = onset
-        self.end = end
-        self.delta0 = delta0
-        self.x_star = x_star
+    parameters = {
+        "onset": Param(700.0, "start of the attack", unit="s", low=0),
+        "end": Param(1000.0, "end of the attack (exclusive)", unit="s", low=0, low_open=True),
+        "delta0": Param(0.05, "initial offset of the attacker's zero-dynamics copy: a length along the unstable "
+                        "eigenvector (plant's sign convention), or one value per zero coordinate",
+                        unit="zero-coordinate units", type="number or numbers"),
+        "x_star": Param(None, "the attacker's operating point (default: the reference at onset)", type="numbers",
+                        unit="output units", nullable=True),
+    }
+
+    @classmethod
+    def _check_params(cls, v, path):
+        if not v["onset"] < v["end"]:
+            raise ParamError(f"{path}.onset", f"must be < {path}.end (got {v['onset']:g} >= {v['end']:g})")
 
     def _reset(self, setup, rng):
         self.nf_ = setup.model.normal_form()
@@ -252,12 +261,14 @@ class DisclosureZDA(RobustZDA):
         As for :class:`RobustZDA`.
     """
 
-    def __init__(self, onset=700.0, end=1000.0, delta0=0.05, x_star=None, tau=5.0, observe_window=50.0,
-                 drive="output"):
-        super().__init__(onset=onset, end=end, delta0=delta0, x_star=x_star)
-        self.tau = tau
-        self.observe_window = observe_window
-        self.drive = drive
+    parameters = {
+        **RobustZDA.parameters,
+        "tau": Param(5.0, "disturbance-observer time constant", unit="s", low=0, low_open=True),
+        "observe_window": Param(50.0, "time constant of the attacker's average of u_p before the onset", unit="s",
+                                low=0, low_open=True),
+        "drive": Param("output", "what drives the zero-dynamics copy: the measured output or x*",
+                       choices=("output", "reference")),
+    }
 
     def _reset(self, setup, rng):
         super()._reset(setup, rng)

@@ -1,26 +1,247 @@
-"""Hyperparameter handling shared by detectors and mitigators (scikit-learn's convention).
+"""Hyperparameters: declared once per class, validated from data, scikit-learn's constructor convention.
 
-The constructor stores each hyperparameter unchanged under its own name and
-builds no run state; ``get_params``, ``set_params``, ``clone`` and ``repr``
-are derived from the constructor's signature.
+A component class declares its parameters once, as a class attribute::
+
+    class MyDetector(Detector):
+        parameters = {
+            "window": Param(10.0, "averaging window", unit="s", low=0, low_open=True),
+            "project": Param(False, "project the residual on the input zero direction"),
+        }
+
+and gets a constructor that stores each of them unchanged under its own
+name (no run state), ``get_params``, ``set_params``, ``clone`` and a
+readable ``repr``.  The same declaration validates a study spec (the
+message names the field and what is wrong) and writes the field table of
+``studies/README.md``.  A class may instead write its own ``__init__``;
+its parameters are then the signature's, checked by name only.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
+import math
+from dataclasses import dataclass
 
-__all__ = ["Hyperparameters"]
+__all__ = ["Hyperparameters", "Param", "ParamError"]
+
+
+class ParamError(ValueError):
+    """An invalid parameter value; ``str(err)`` is ``"<field>: <reason>"``."""
+
+    def __init__(self, path, reason):
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+_TYPES = ("number", "integer", "boolean", "string", "numbers", "number or numbers", "table")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter.
+
+    Parameters
+    ----------
+    default : object
+        Default value (``None`` allowed when ``nullable``).
+    doc : str
+        One line: what it means.
+    unit : str
+        Unit (``""`` for dimensionless).
+    type : str
+        ``"number"``, ``"integer"``, ``"boolean"``, ``"string"``, ``"numbers"`` (an array),
+        ``"number or numbers"`` or ``"table"``; inferred from ``default`` when not given.
+    choices : tuple, optional
+        Allowed values (strings).
+    low, high : float, optional
+        Bounds on numbers (every entry of an array); ``low_open`` / ``high_open`` make them strict.
+    length : int, optional
+        Required length of an array.
+    nullable : bool
+        ``None`` (absent in TOML) is allowed: "not given".
+    finite : bool
+        Numbers must be finite (default True).
+    """
+
+    default: object
+    doc: str
+    unit: str = ""
+    type: str = ""
+    choices: tuple | None = None
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    length: int | None = None
+    nullable: bool = False
+    finite: bool = True
+
+    def __post_init__(self):
+        if not self.type:
+            object.__setattr__(self, "type", _infer(self.default))
+        if self.type not in _TYPES:
+            raise ValueError(f"Param.type must be one of {_TYPES} (got {self.type!r})")
+
+    def constraint(self):
+        """The constraint in words (``"> 0"``, ``"one of 'a', 'b'"``), for docs and messages."""
+        parts = []
+        if self.choices:
+            parts.append("one of " + ", ".join(repr(c) for c in self.choices))
+        if self.low is not None:
+            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high is not None:
+            parts.append(f"{'<' if self.high_open else '<='} {self.high:g}")
+        if self.length is not None:
+            parts.append(f"{self.length} entries")
+        return ", ".join(parts)
+
+    def check(self, value, path):
+        """The value, coerced (ints to floats for numbers, lists to lists of floats); raises :class:`ParamError`."""
+        if value is None:
+            if self.nullable:
+                return None
+            raise ParamError(path, f"is required ({self.doc})")
+        t = self.type
+        if t == "boolean":
+            if not isinstance(value, bool):
+                raise ParamError(path, f"must be true or false (got {_show(value)})")
+            return value
+        if t == "string":
+            if not isinstance(value, str):
+                raise ParamError(path, f"must be a string (got {_show(value)})")
+            if self.choices and value not in self.choices:
+                raise ParamError(path, f"must be one of {', '.join(repr(c) for c in self.choices)} (got {value!r})")
+            return value
+        if t == "table":
+            if not isinstance(value, dict):
+                raise ParamError(path, f"must be a table (got {_show(value)})")
+            return dict(value)
+        if t == "integer":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ParamError(path, f"must be an integer (got {_show(value)})")
+            self._bounds(value, path)
+            return value
+        if t == "number" or (t == "number or numbers" and not isinstance(value, list)):
+            return self._number(value, path)
+        if not isinstance(value, list):
+            raise ParamError(path, f"must be an array of numbers (got {_show(value)})")
+        if self.length is not None and len(value) != self.length:
+            raise ParamError(path, f"must have {self.length} entries (got {len(value)})")
+        if not value:
+            raise ParamError(path, "must not be empty")
+        return [self._number(v, f"{path}[{i}]") for i, v in enumerate(value)]
+
+    def _number(self, value, path):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParamError(path, f"must be a number (got {_show(value)})")
+        value = float(value)
+        if self.finite and not math.isfinite(value):
+            raise ParamError(path, f"must be a finite number (got {value!r})")
+        self._bounds(value, path)
+        return value
+
+    def _bounds(self, value, path):
+        lo, hi = self.low, self.high
+        bad = ((lo is not None and (value <= lo if self.low_open else value < lo)) or
+               (hi is not None and (value >= hi if self.high_open else value > hi)) or
+               (isinstance(value, float) and math.isnan(value)))
+        if bad:
+            unit = f" {self.unit}" if self.unit else ""
+            raise ParamError(path, f"must be {self.constraint()}{unit} (got {value:g})")
+
+
+def _infer(default):
+    if isinstance(default, bool):
+        return "boolean"
+    if isinstance(default, int):
+        return "integer"
+    if isinstance(default, float):
+        return "number"
+    if isinstance(default, str):
+        return "string"
+    if isinstance(default, (list, tuple)):
+        return "numbers"
+    if isinstance(default, dict):
+        return "table"
+    raise ValueError(f"cannot infer the type of a parameter with default {default!r}; give Param(type=...)")
+
+
+def _show(value):
+    kind = {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+    text = repr(value)
+    return f"{kind} {text if len(text) <= 40 else text[:37] + '...'}"
 
 
 class Hyperparameters:
-    """Base class: parameters from ``__init__``'s signature."""
+    """Base class: parameters declared in ``parameters`` (or read from ``__init__``'s signature)."""
+
+    #: ``{name: Param}``; when a class declares it and writes no ``__init__``, one is made from it.
+    parameters: dict = {}
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if "parameters" in cls.__dict__ and "__init__" not in cls.__dict__:
+            cls.__init__ = _make_init(cls, cls.parameters)
+
+    @classmethod
+    def declared_parameters(cls) -> dict:
+        """``{name: Param}`` of the class (the nearest declaration); ``{}`` when it writes its own ``__init__``."""
+        for klass in cls.__mro__:
+            if "parameters" in klass.__dict__:
+                return dict(klass.__dict__["parameters"])
+            if "__init__" in klass.__dict__ and klass is not object:
+                return {}
+        return {}
 
     @classmethod
     def _param_names(cls):
+        declared = cls.declared_parameters()
+        if declared:
+            return list(declared)
         sig = inspect.signature(cls.__init__)
         return [p.name for p in sig.parameters.values()
                 if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+
+    @classmethod
+    def validate_params(cls, params: dict, path: str = "params") -> dict:
+        """Check a table of parameters against the declaration; returns it with defaults filled in.
+
+        Unknown names are an error; with a declaration, every value is
+        checked (type, range, choices) and :meth:`_check_params` sees the
+        whole table (constraints between fields).  Nothing is instantiated.
+
+        Raises
+        ------
+        ParamError
+            ``"<path>.<name>: <reason>"``.
+        """
+        if not isinstance(params, dict):
+            raise ParamError(path, f"must be a table (got {_show(params)})")
+        names = cls._param_names()
+        unknown = sorted(set(params) - set(names))
+        if unknown:
+            raise ParamError(f"{path}.{unknown[0]}", f"unknown parameter of {cls.__name__} "
+                             f"(known: {', '.join(names) or 'none'})")
+        declared = cls.declared_parameters()
+        if not declared:
+            return dict(params)
+        out = {}
+        for name, p in declared.items():
+            value = params.get(name, copy.deepcopy(p.default))
+            out[name] = p.check(value, f"{path}.{name}")
+        cls._check_params(out, path)
+        return out
+
+    @classmethod
+    def _check_params(cls, values: dict, path: str):
+        """Constraints between parameters (default none); raise :class:`ParamError` naming the field."""
+
+    def _validated(self):
+        """This instance's parameters checked against the declaration (for ``reset``)."""
+        return type(self).validate_params(self.get_params(), type(self).__name__)
 
     def get_params(self):
         """Hyperparameters as given to the constructor."""
@@ -42,3 +263,28 @@ class Hyperparameters:
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+
+def _make_init(cls, declared):
+    names = list(declared)
+
+    def __init__(self, *args, **kwargs):
+        if len(args) > len(names):
+            raise TypeError(f"{cls.__name__}() takes at most {len(names)} positional argument(s)")
+        given = dict(zip(names, args, strict=False))
+        dup = sorted(set(given) & set(kwargs))
+        if dup:
+            raise TypeError(f"{cls.__name__}() got multiple values for {dup}")
+        given.update(kwargs)
+        bad = sorted(set(given) - set(names))
+        if bad:
+            raise TypeError(f"unrecognized keyword(s): {bad}")
+        for name in names:
+            setattr(self, name, given[name] if name in given else copy.deepcopy(declared[name].default))
+
+    __init__.__signature__ = inspect.Signature(
+        [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)] +
+        [inspect.Parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=declared[n].default) for n in names])
+    __init__.__doc__ = f"Store the hyperparameters of {cls.__name__} (see the class docstring)."
+    __init__._from_parameters = True
+    return __init__

@@ -1,4 +1,5 @@
-"""The ``rzda`` command: ``rzda run SPEC --out DIR``, ``rzda report DIR``, ``rzda reproduce``, ``rzda list``.
+"""The ``rzda`` command: ``rzda run SPEC --out DIR``, ``rzda report DIR``, ``rzda reproduce``, ``rzda list``,
+``rzda plant NAME``.
 
 Exit status: 0 success, 1 some case or detector failed (the others
 completed), 2 invalid input (nothing simulated or written).
@@ -33,24 +34,22 @@ def _fmt(v, nd=4):
     return f"{v:.{nd}g}"
 
 
-def _print_scenario(name, table, out=None):
+def _print_scenario(name, table, out=None, claim=None):
     out = sys.stdout if out is None else out
-    from .study import PAPER_CLAIMS, summarize
+    from .study import summarize
 
     s = summarize(table)
-    claim = PAPER_CLAIMS.get(name, {})
+    claim = claim or {}
+    events = [c for c in s.columns if c.endswith("_time") and c != "detection_time"]
     print(f"\n== {name}", file=out)
-    print(f"{'run kind':<22}{'detection [s]':>14}{'gamma':>10}{'gamma(window)':>15}"
-          f"{'max|x-r| [cm]':>15}{'emptied at [s]':>16}{'false alarms':>14}", file=out)
+    print(f"{'run kind':<22}{'detection [s]':>14}{'gamma':>10}{'gamma(window)':>15}{'max|x-r|':>15}"
+          + "".join(f"{e.replace('_time', ' at [s]'):>16}" for e in events) + f"{'false alarms':>14}", file=out)
     for kind, row in s.iterrows():
         print(f"{kind:<22}{_fmt(row.detection_time):>14}{_fmt(row.gamma):>10}"
               f"{_fmt(row.gamma_attack_window):>15}{_fmt(row.max_track_err_attack):>15}"
-              f"{_fmt(row.emptied_time):>16}{int(row.false_alarms):>14}", file=out)
+              + "".join(f"{_fmt(row[e]):>16}" for e in events) + f"{int(row.false_alarms):>14}", file=out)
     if claim:
-        extra = (f", comparison method gamma {claim['gamma_comparison']:g} ('almost 100 %')"
-                 if "gamma_comparison" in claim else "")
-        print(f"paper claims: detection time {claim['detection_time']:g} s, gamma {claim['gamma']:g}{extra}",
-              file=out)
+        print("paper claims: " + ", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in claim.items()), file=out)
 
 
 def _print_detection(name, summary, out=None):
@@ -73,6 +72,7 @@ def _print_detection(name, summary, out=None):
 
 
 def _print_study(name, res):
+    claim = (res.spec or {}).get("claims") or {}
     if not res.summary.empty and "target_far" in res.summary:
         _print_detection(name, res.summary)
     elif not res.summary.empty:
@@ -82,7 +82,8 @@ def _print_study(name, res):
         for case, g in res.scenario.groupby("case", sort=True):
             ok = g[g["status"] == "ok"]
             if len(ok):
-                _print_scenario(name if g["case"].nunique() == 1 and res.n_cases == 1 else f"{name} case {case}", ok)
+                _print_scenario(name if g["case"].nunique() == 1 and res.n_cases == 1 else f"{name} case {case}", ok,
+                                claim=claim)
 
 
 def _progress_mode(args):
@@ -179,10 +180,90 @@ def cmd_report(args):
 
 
 def cmd_list(args):
-    from .registry import available_detectors
+    from .registry import GROUPS, available
 
-    for name, target in available_detectors().items():
-        print(f"{name:<20} {target}")
+    for kind in GROUPS:
+        print(f"{kind}s:")
+        for name, target in available(kind).items():
+            print(f"  {name:<22} {target}")
+    return 0
+
+
+def plant_report(name, at=None, preset=None):
+    """Lines describing a registered plant at output set-points (``rzda plant``)."""
+    from .control import closed_loop_poles
+    from .plant import PlantError
+    from .registry import resolve
+
+    cls = resolve("plant", name)
+    preset = preset or next(iter(cls.presets), None)
+    plant = cls.from_spec(preset)
+    lines = [f"{name} ({cls.__name__}), preset {preset!r} (presets: {', '.join(cls.presets) or 'none'})",
+             "  states:  " + ", ".join(s.label() for s in plant.states),
+             "  inputs:  " + ", ".join(s.label() for s in plant.inputs)
+             + f", limits {plant.u_min.tolist()} .. {plant.u_max.tolist()}",
+             "  outputs: " + ", ".join(s.label() for s in plant.outputs)
+             + f", set-points in ({plant.y_min.tolist()}, {plant.y_max.tolist()}]"]
+    points = at if at else [None]
+    for y in points:
+        if y is None:
+            y = np.asarray(cls.example_setpoint() if hasattr(cls, "example_setpoint") else
+                           0.5 * (plant.y_min + plant.y_max), float)
+        y = np.broadcast_to(np.asarray(y, float), (plant.n_outputs,))
+        lines.append(f"\nat y* = {y.tolist()} {plant.outputs[0].unit}:")
+        try:
+            d = plant.describe_at(y)
+        except PlantError as exc:
+            lines.append(f"  no steady state: {exc}")
+            continue
+        lines.append("  steady state x*: " + ", ".join(f"{s.name} = {v:.6g} {s.unit}"
+                                                       for s, v in zip(plant.states, d["x_star"], strict=True)))
+        if hasattr(plant, "signals"):
+            sig = plant.signals(d["x_star"])
+            extra = [k for k in sig if k not in {s.name for s in plant.states}]
+            if extra:
+                lines.append("  signals: " + ", ".join(f"{k} = {float(sig[k]):.6g}" for k in sig))
+        lines.append("  steady input u*: " + ", ".join(f"{s.name} = {v:.6g} {s.unit}"
+                                                      for s, v in zip(plant.inputs, d["u_star"], strict=True)))
+        ev = np.sort_complex(d["zero_dynamics_eigenvalues"])
+        lines.append("  zero-dynamics eigenvalues [1/s]: " + ", ".join(_c(e) for e in ev))
+        zs = np.sort_complex(np.asarray(d["invariant_zeros"]))
+        lines.append("  invariant zeros of the linearisation (control.zeros) [1/s]: "
+                     + (", ".join(_c(z) for z in zs) or "none"))
+        if d["robust_zda"]:
+            lines.append(f"  robust ZDA: exists (non-minimum phase: an unstable zero-dynamics mode at "
+                         f"{max(e.real for e in ev):+.4g} 1/s)")
+        else:
+            lines.append("  robust ZDA: none grows (minimum phase: every zero-dynamics mode is stable)")
+        ctrl_table = cls.controller_of.get(preset)
+        if ctrl_table:
+            from .registry import resolve as _r
+
+            kw = {k: v for k, v in ctrl_table.items() if k != "kind"}
+            nominal = cls.from_spec(cls.nominal_of.get(preset, preset))
+            ctrl = _r("controller", ctrl_table["kind"])(**kw, model=nominal)
+            poles = closed_loop_poles(plant, ctrl, y)
+            lines.append(f"  closed loop with the preset's controller ({ctrl_table['kind']}, feedforward from "
+                         f"{cls.nominal_of.get(preset, preset)!r}): slowest pole {poles.real.max():+.4g} 1/s")
+    return lines
+
+
+def _c(z):
+    z = complex(z)
+    return f"{z.real:+.5g}" if abs(z.imag) < 1e-12 else f"{z.real:+.5g}{z.imag:+.5g}j"
+
+
+def cmd_fields(args):
+    from .spec import fields_markdown
+
+    print(fields_markdown(), end="")
+    return 0
+
+
+def cmd_plant(args):
+    at = [[float(v) for v in pt.split(",")] for pt in args.at] if args.at else None
+    for line in plant_report(args.name, at, args.preset):
+        print(line)
     return 0
 
 
@@ -220,8 +301,16 @@ def build_parser():
     rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
     rep.add_argument("--quiet", action="store_true")
     rep.set_defaults(func=cmd_report)
-    ls = sub.add_parser("list", help="list registered detectors")
+    ls = sub.add_parser("list", help="list the registered plants, controllers, attacks, detectors and mitigators")
     ls.set_defaults(func=cmd_list)
+    fl = sub.add_parser("fields", help="the parameter tables of every registered component (markdown)")
+    fl.set_defaults(func=cmd_fields)
+    pl = sub.add_parser("plant", help="a registered plant at output set-points: steady state, zero dynamics, zeros")
+    pl.add_argument("name", help="registry name (rzda list)")
+    pl.add_argument("--at", nargs="+", default=None, metavar="Y",
+                    help="output set-point(s), components separated by commas: --at 10,10 5,5")
+    pl.add_argument("--preset", default=None, help="parameter set (default: the plant's first)")
+    pl.set_defaults(func=cmd_plant)
     return p
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Hyperparameters
+from .base import Hyperparameters, Param
 from .plant import Plant
 
 __all__ = ["Controller", "PIController", "closed_loop_poles", "ANTI_WINDUP"]
@@ -68,6 +68,18 @@ class PIController(Controller):
         ``"conditional"``: a channel's integrator holds while its output is
         outside the model's input limits and the error would push it further.
     """
+
+    parameters = {
+        "kp": Param([1.0], "proportional gains, one per channel", unit="input unit per output unit", type="numbers"),
+        "ki": Param([0.01], "integral gains, one per channel (non-zero)", unit="input unit per output unit per s",
+                    type="numbers"),
+        "feedforward": Param(True, "add the nominal model's steady input at the reference"),
+        "anti_windup": Param("none", "integrator anti-windup", choices=ANTI_WINDUP),
+    }
+
+    @classmethod
+    def _param_names(cls):
+        return [*cls.parameters, "model"]
 
     def __init__(self, kp, ki, model, feedforward=True, anti_windup="none"):
         self.kp = tuple(float(v) for v in np.ravel(kp))

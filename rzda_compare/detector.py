@@ -75,8 +75,12 @@ class DetectorSetup:
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 raise ValueError(f"DetectorSetup.{name} must be an integer >= 1 (got {v!r})")
-        if self.reference is not None and not callable(self.reference):
-            raise TypeError("DetectorSetup.reference must be callable, reference(t) -> (N, 2)")
+        if self.reference is not None:
+            if not callable(self.reference):
+                raise TypeError("DetectorSetup.reference must be callable, reference(t) -> (N, p)")
+            from .references import reference_for
+
+            object.__setattr__(self, "reference", reference_for(self.reference, p))
 
     def replace(self, **changes):
         """A copy with some fields changed."""

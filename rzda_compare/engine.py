@@ -28,6 +28,7 @@ from .detector import Detector, DetectorSetup
 from .metrics import AlarmRule, CommissionedAlarm
 from .mitigation import Mitigator, MitigatorSetup
 from .plant import Plant
+from .references import reference_for
 
 __all__ = ["MeasurementNoise", "Trace", "simulate", "DEFAULT_TS", "DEFAULT_N_SUB"]
 
@@ -310,6 +311,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
     B = len(run_ids)
     N = int(round(horizon / Ts)) + 1
     t = np.arange(N) * Ts
+    reference = reference_for(reference, p)  # one value for every output, unless given per output
     r_all = np.asarray(reference(t), float)
     if r_all.shape != (N, p):
         raise ValueError(f"reference(t) must return shape ({N}, {p}) for {plant.name} (got {r_all.shape})")
@@ -396,8 +398,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         info["baseline_mean"] = cal.mean.copy()
         info["baseline_thr"] = cal.thr.copy()
     names = {"states": [s.name for s in plant.states], "inputs": [s.name for s in plant.inputs],
-             "outputs": [s.name for s in plant.outputs], "signals": list(signals)}
-    units = {s.name: s.unit for s in plant.states + plant.inputs + plant.outputs + tuple(plant.signal_list())}
+             "outputs": [s.name for s in plant.outputs], "signals": list(signals),
+             "zero": [s.name for s in plant.zero_signals()]}
+    units = {s.name: s.unit for s in plant.states + plant.inputs + plant.outputs + tuple(plant.signal_list())
+             + tuple(plant.zero_signals())}
     return Trace(t=t, r=r_all, x=plant.output(st), z=plant.zero_coordinates(st), run_ids=run_ids,
                  signals=signals, extra=extra, events=plant.events(t, signals), names=names, units=units,
                  info=info, **rec)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .attacks import rk4_autonomous
-from .base import Hyperparameters
+from .base import Hyperparameters, Param
 from .plant import Plant
 
 __all__ = ["NNRecovery", "AdaptiveCompensator", "Mitigator", "MitigatorSetup", "VARIANTS", "SWITCHES"]
@@ -58,6 +58,10 @@ class MitigatorSetup:
     def __post_init__(self):
         if not isinstance(self.model, Plant):
             raise TypeError(f"MitigatorSetup.model must be a Plant (got {type(self.model).__name__})")
+        if self.reference is not None:
+            from .references import reference_for
+
+            object.__setattr__(self, "reference", reference_for(self.reference, self.model.n_outputs))
 
 
 class Mitigator(Hyperparameters):
@@ -186,15 +190,19 @@ class NNRecovery(Mitigator):
         When the recovery starts (``"onset"`` is an oracle switch).
     """
 
-    def __init__(self, lam=1.0, variant="bias_aware", norm="channel", x_star_window=20.0, h_min=0.05, eps=1e-9,
-                 switch="alarm"):
-        self.lam = lam
-        self.variant = variant
-        self.norm = norm
-        self.h_min = h_min
-        self.x_star_window = x_star_window
-        self.eps = eps
-        self.switch = switch
+    parameters = {
+        "lam": Param(1.0, "learning rate lambda", unit="1/s", low=0, low_open=True),
+        "variant": Param("bias_aware", "error e = u_p - u_mc as printed, or minus the alarm's commissioning baseline",
+                         choices=VARIANTS),
+        "norm": Param("channel", "normalisation of the weight update: per channel (pseudo-inverse) or Frobenius",
+                      choices=("channel", "frobenius")),
+        "x_star_window": Param(20.0, "x* is the mean measured output over this long before the alarm", unit="s",
+                               low=0, low_open=True),
+        "h_min": Param(0.05, "margin of the Jacobian d phi/d w (four-tank: smallest upper level used)",
+                       unit="state units", low=0, low_open=True),
+        "eps": Param(1e-9, "regulariser of the normalisation", low=0, low_open=True),
+        "switch": Param("alarm", "when the recovery starts (onset: an oracle switch)", choices=SWITCHES),
+    }
 
     def _reset(self, setup, rng):
         if self.variant not in VARIANTS:
@@ -309,11 +317,12 @@ class AdaptiveCompensator(Mitigator):
     switch : {"always", "alarm", "onset"}
     """
 
-    def __init__(self, gamma=0.003, tau_m=50.0, sigma=0.001, switch="always"):
-        self.gamma = gamma
-        self.tau_m = tau_m
-        self.sigma = sigma
-        self.switch = switch
+    parameters = {
+        "gamma": Param(0.003, "adaptation rate", unit="1/s", low=0, low_open=True),
+        "tau_m": Param(50.0, "reference-model time constant", unit="s", low=0, low_open=True),
+        "sigma": Param(0.001, "leakage of the estimate (sigma-modification)", unit="1/s", low=0),
+        "switch": Param("always", "when the compensation starts (onset: an oracle switch)", choices=SWITCHES),
+    }
 
     def _reset(self, setup, rng):
         for name in ("gamma", "tau_m"):

@@ -26,10 +26,13 @@ that break this are refused by :meth:`Plant.normal_form` with the reason.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .base import Param, ParamError
 
 __all__ = ["Signal", "Plant", "PlantError"]
 
@@ -80,6 +83,60 @@ class Plant:
     output_index: tuple | None = None
     zda_sign: tuple | None = None
     time_unit = "s"
+    #: name of the event in :meth:`events` after which a run has left the plant's operating region
+    failure_event: str | None = None
+
+    # --- building from a spec ------------------------------------------------------------------
+    #: the frozen dataclass of the plant's parameters (its constructor's only argument)
+    Params = None
+    #: ``{field: (unit, one-line meaning)}`` of :attr:`Params`, for docs and messages
+    param_docs: dict = {}
+    #: named parameter sets ``{name: Params(...)}``; the first is the default truth
+    presets: dict = {}
+    #: ``{preset: preset of its nominal model}`` (used when a spec names no nominal model)
+    nominal_of: dict = {}
+    #: ``{preset: {"kind": ..., <controller parameters>}}``: a controller that stabilises the preset
+    controller_of: dict = {}
+
+    @classmethod
+    def from_spec(cls, preset=None, **overrides):
+        """The plant of a preset with some parameters changed (``overrides`` are field values)."""
+        if cls.Params is None:
+            if preset is not None or overrides:
+                raise ValueError(f"{cls.__name__} has no parameters to set")
+            return cls()
+        name = preset if preset is not None else next(iter(cls.presets), None)
+        if name is None:
+            base = cls.Params()
+        elif name not in cls.presets:
+            raise ValueError(f"unknown preset {name!r} of {cls.__name__} (presets: {', '.join(cls.presets)})")
+        else:
+            base = cls.presets[name]
+        fields = {f.name for f in dataclasses.fields(cls.Params)}
+        bad = sorted(set(overrides) - fields)
+        if bad:
+            raise ParamError(bad[0], f"unknown parameter of {cls.__name__} (known: {', '.join(sorted(fields))})")
+        return cls(dataclasses.replace(base, **overrides))
+
+    @classmethod
+    def parameter_table(cls) -> dict:
+        """``{field: Param}`` of :attr:`Params` (defaults from the first preset), for docs and spec checks."""
+        if cls.Params is None:
+            return {}
+        base = next(iter(cls.presets.values()), None) or cls.Params()
+        out = {}
+        for f in dataclasses.fields(cls.Params):
+            unit, doc = cls.param_docs.get(f.name, ("", f.name))
+            out[f.name] = Param(getattr(base, f.name), doc, unit=unit)
+        return out
+
+    def interpolate(self, other, factor):
+        """Parameters ``self + factor * (other - self)`` field by field (numbers only): a model-mismatch axis."""
+        a, b = self.params, other.params
+        changes = {f.name: getattr(a, f.name) + factor * (getattr(b, f.name) - getattr(a, f.name))
+                   for f in dataclasses.fields(a) if isinstance(getattr(a, f.name), (int, float))
+                   and not isinstance(getattr(a, f.name), bool) and getattr(a, f.name) != getattr(b, f.name)}
+        return type(self)(dataclasses.replace(a, **changes))
 
     # --- dimensions and names ---------------------------------------------------------------
     @property
@@ -222,6 +279,12 @@ class Plant:
         keep = [i for i in range(self.n_states) if i not in self.output_index]
         return np.asarray(x)[..., keep]
 
+    def zero_signals(self):
+        """The :class:`Signal` s of the zero coordinates (default: the unmeasured states)."""
+        if self.output_index is None:
+            return tuple(Signal(f"z{j + 1}", "") for j in range(self.n_states - self.n_outputs))
+        return tuple(s for i, s in enumerate(self.states) if i not in self.output_index)
+
     def normal_form(self):
         """The paper's normal-form machinery for this plant (generic derivation by default)."""
         from .normal_form import NumericalNormalForm
@@ -239,6 +302,11 @@ class Plant:
     def events(self, t, signals):
         """Per-run event times from recorded signals (``{name: (B,)}``), e.g. an emptied tank (default none)."""
         return {}
+
+    @classmethod
+    def report_notes(cls):
+        """``[(printed, what goes wrong, implemented)]``: notes with evidence for reports (default none)."""
+        return []
 
     # --- linear tools (python-control) -------------------------------------------------------
     def nlsys(self, name=None):

@@ -78,19 +78,27 @@ def _time_axis(ax, onset=None, end=None):
         ax.axvspan(onset, end, color="0.9", zorder=0, label="attack")
 
 
+def _label(tr, group, j, fallback):
+    names = tr.names.get(group, [])
+    if j < len(names):
+        return f"{names[j]} [{tr.units.get(names[j], '')}]"
+    return fallback
+
+
 def fig_scenario_outputs(traces, title, onset, end):
-    """Measured outputs ``y1, y2`` against the reference, with and without attack and recovery."""
+    """Measured outputs against the reference, with and without attack and recovery."""
     _style()
-    fig, axes = plt.subplots(2, 1, figsize=PAGE, sharex=True)
+    first = next(iter(traces.values()))
+    fig, axes = plt.subplots(first.y.shape[2], 1, figsize=PAGE, sharex=True, squeeze=False)
+    axes = axes[:, 0]
     for j, ax in enumerate(axes):
-        first = next(iter(traces.values()))
         ax.plot(first.t, first.r[:, j], "k--", lw=1.2, label="reference")
         for kind, tr in traces.items():
             ax.plot(tr.t, tr.y[0, :, j], lw=0.9, label=f"plant, {kind}")
             y_mc = tr.extra.get("y_model")
             if y_mc is not None and kind == "attacked" and np.isfinite(y_mc).any():
                 ax.plot(tr.t, y_mc[0, :, j], ":", lw=1.0, label="nominal model (detector), attacked")
-        ax.set_ylabel(f"h{j + 1} [cm]")
+        ax.set_ylabel(_label(first, "outputs", j, f"y{j + 1}"))
         _time_axis(ax, onset, end)
     axes[0].legend(loc="best", fontsize=8, ncol=2)
     fig.suptitle(f"{title}: outputs and reference")
@@ -101,19 +109,21 @@ def fig_residuals(traces, title, onset, end):
     """Residual ``r = u_p - u_mc`` and residual minus attack, per channel (attacked run)."""
     _style()
     tr = traces["attacked"]
-    fig, axes = plt.subplots(2, 2, figsize=PAGE, sharex=True)
-    for j in range(2):
+    n = tr.residual.shape[2]
+    fig, axes = plt.subplots(2, n, figsize=PAGE, sharex=True, squeeze=False)
+    for j in range(n):
+        unit = tr.units.get(tr.names.get("inputs", [""] * n)[j], "") if j < len(tr.names.get("inputs", [])) else ""
         ax = axes[0, j]
         for kind in ("normal", "attacked"):
             if kind in traces:
                 ax.plot(traces[kind].t, traces[kind].residual[0, :, j], lw=0.9, label=kind)
-        ax.set_ylabel(f"residual r{j + 1} = u_p - u_mc [V]")
+        ax.set_ylabel(f"residual r{j + 1} = u_p - u_mc [{unit}]")
         _time_axis(ax, onset, end)
         ax.legend(fontsize=8)
         ax = axes[1, j]
         ax.plot(tr.t, tr.residual[0, :, j] - tr.alpha[0, :, j], lw=0.9, color="C2", label="attacked: r - alpha")
         ax.plot(tr.t, tr.alpha[0, :, j], lw=0.9, color="C3", label="attack alpha")
-        ax.set_ylabel(f"channel {j + 1} [V]")
+        ax.set_ylabel(f"channel {j + 1} [{unit}]")
         _time_axis(ax, onset, end)
         ax.legend(fontsize=8)
     fig.suptitle(f"{title}: residuals (the in-loop nominal_residual detector)")
@@ -121,20 +131,29 @@ def fig_residuals(traces, title, onset, end):
 
 
 def fig_upper_tanks(traces, title, onset, end):
-    """Zero dynamics ``z1, z2`` and upper-tank levels ``h3, h4`` with and without recovery."""
+    """Zero coordinates and the plant's unmeasured signals (four-tank: ``h3, h4``) with and without recovery."""
     _style()
-    fig, axes = plt.subplots(2, 2, figsize=PAGE, sharex=True)
+    first = next(iter(traces.values()))
+    outs = set(first.names.get("outputs", []))
+    hidden = [s for s in first.signals if s not in outs]
+    n = max(first.z.shape[2], len(hidden), 1)
+    fig, axes = plt.subplots(2, n, figsize=PAGE, sharex=True, squeeze=False)
     for kind, tr in traces.items():
-        for j in range(2):
+        for j in range(tr.z.shape[2]):
             axes[0, j].plot(tr.t, tr.z[0, :, j], lw=0.9, label=kind)
-            axes[1, j].plot(tr.t, tr.signal(f"h{3 + j}")[0], lw=0.9, label=kind)
-    for j in range(2):
-        axes[0, j].set_ylabel(f"zero dynamics z{j + 1} [cm]")
-        axes[1, j].set_ylabel(f"upper tank h{3 + j} [cm]")
+        for j, name in enumerate(hidden):
+            axes[1, j].plot(tr.t, tr.signals[name][0], lw=0.9, label=kind)
+    zn = first.names.get("zero", [])
+    for j in range(n):
+        if j < first.z.shape[2]:
+            name = zn[j] if j < len(zn) else f"z{j + 1}"
+            axes[0, j].set_ylabel(f"{name} [{first.units.get(name, '')}] (zero dynamics)")
+        if j < len(hidden):
+            axes[1, j].set_ylabel(f"{hidden[j]} [{first.units.get(hidden[j], '')}] (not measured)")
         for i in range(2):
             _time_axis(axes[i, j], onset, end)
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"{title}: zero dynamics and upper tanks")
+    fig.suptitle(f"{title}: zero dynamics and unmeasured states")
     return fig
 
 
@@ -142,9 +161,10 @@ def fig_recovery_signal(traces, title, onset, end):
     """The NN output ``z_r`` against the attack ``alpha`` for each recovery variant."""
     _style()
     rec = {k: tr for k, tr in traces.items() if k.startswith("recovery")}
-    fig, axes = plt.subplots(len(rec) or 1, 2, figsize=PAGE, sharex=True, squeeze=False)
+    n = next(iter(traces.values())).alpha.shape[2]
+    fig, axes = plt.subplots(len(rec) or 1, n, figsize=PAGE, sharex=True, squeeze=False)
     for i, (kind, tr) in enumerate(rec.items()):
-        for j in range(2):
+        for j in range(n):
             ax = axes[i, j]
             ax.plot(tr.t, tr.alpha[0, :, j], lw=1.0, color="C3", label="attack alpha")
             ax.plot(tr.t, tr.z_r[0, :, j], lw=1.0, ls="--", color="C0", label="NN output z_r")

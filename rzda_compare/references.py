@@ -1,28 +1,34 @@
-"""Reference signals (the same level for both measured tanks unless two are given)."""
+"""Reference signals: output set-points over time.
+
+A reference is a callable ``r(t) -> (N, k)``: ``k = 1`` (one value, the
+same for every output of the plant) unless a level is given per output.
+The plant's physical range is checked where the reference meets a plant
+(spec validation and :func:`rzda_compare.engine.simulate`), not here.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Constant", "Steps", "Sine", "Ramp", "reference_from_spec"]
+__all__ = ["Constant", "Steps", "Sine", "Ramp", "reference_from_spec", "reference_for"]
 
 
 def _pair(v, name):
-    a = np.broadcast_to(np.asarray(v, float), (2,)).copy()
-    if not np.all(a > 0):
-        raise ValueError(f"{name}: reference level must be > 0 cm (got {np.asarray(v).tolist()})")
+    a = np.atleast_1d(np.asarray(v, float)).copy()
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be a finite number or a vector of them (got {np.asarray(v).tolist()})")
     return a
 
 
 class Constant:
-    """``r(t) = level`` [cm]."""
+    """``r(t) = level`` (a number, or one per output)."""
 
     def __init__(self, level=10.0):
         self.level = _pair(level, "reference.level")
 
     def __call__(self, t):
         t = np.asarray(t, float)
-        return np.broadcast_to(self.level, t.shape + (2,)).copy()
+        return np.broadcast_to(self.level, t.shape + self.level.shape).copy()
 
     def __repr__(self):
         return f"Constant(level={self.level.tolist()})"
@@ -41,6 +47,8 @@ class Steps:
         if any(b <= a for a, b in zip(times[:-1], times[1:], strict=True)):
             raise ValueError(f"reference.times must increase (got {list(times)})")
         self.levels = [_pair(v, "reference.levels") for v in levels]
+        if len({lv.shape for lv in self.levels}) > 1:
+            raise ValueError("reference.levels: give every level as a number, or every level with the same length")
         self.times = [float(v) for v in times]
 
     def __call__(self, t):
@@ -53,27 +61,27 @@ class Steps:
 
 
 class Sine:
-    """``r(t) = offset + amplitude * sin(omega * t)`` [cm], omega in rad/s."""
+    """``r(t) = offset + amplitude * sin(omega * t)``, omega in rad/s (the same on every output)."""
 
     def __init__(self, offset=10.0, amplitude=1.0, omega=0.05):
         self.offset = float(offset)
         self.amplitude = float(amplitude)
         self.omega = float(omega)
-        if not self.offset - abs(self.amplitude) > 0:
-            raise ValueError(f"reference: offset - |amplitude| must be > 0 cm (got {self.offset} and "
-                             f"{self.amplitude})")
+        for name in ("offset", "amplitude", "omega"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"reference.{name} must be a finite number (got {getattr(self, name)!r})")
 
     def __call__(self, t):
         t = np.asarray(t, float)
         v = self.offset + self.amplitude * np.sin(self.omega * t)
-        return np.stack([v, v], axis=-1)
+        return v[..., None]
 
     def __repr__(self):
         return f"Sine(offset={self.offset}, amplitude={self.amplitude}, omega={self.omega})"
 
 
 class Ramp:
-    """``start`` until ``t0``, linear to ``stop`` at ``t1``, then ``stop`` [cm]."""
+    """``start`` until ``t0``, linear to ``stop`` at ``t1``, then ``stop`` (the same on every output)."""
 
     def __init__(self, start=8.0, stop=12.0, t0=200.0, t1=600.0):
         self.start = float(start)
@@ -82,6 +90,8 @@ class Ramp:
         self.t1 = float(t1)
         _pair(self.start, "reference.start")
         _pair(self.stop, "reference.stop")
+        if not (np.isfinite(self.t0) and np.isfinite(self.t1)):
+            raise ValueError(f"reference.t0 and t1 must be finite (got {self.t0}, {self.t1})")
         if not self.t1 > self.t0:
             raise ValueError(f"reference.t0 must be < reference.t1 (got {self.t0} >= {self.t1})")
 
@@ -89,7 +99,7 @@ class Ramp:
         t = np.asarray(t, float)
         f = np.clip((t - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
         v = self.start + f * (self.stop - self.start)
-        return np.stack([v, v], axis=-1)
+        return v[..., None]
 
     def __repr__(self):
         return f"Ramp(start={self.start}, stop={self.stop}, t0={self.t0}, t1={self.t1})"
@@ -108,3 +118,25 @@ def reference_from_spec(spec: dict):
         return _KINDS[kind](**spec)
     except TypeError as exc:
         raise ValueError(f"reference: {exc}") from None
+
+
+class PerOutput:
+    """A reference whose ``(N, 1)`` values are repeated on ``n_outputs`` outputs (picklable)."""
+
+    def __init__(self, reference, n_outputs):
+        self.reference = reference
+        self.n_outputs = int(n_outputs)
+
+    def __call__(self, t):
+        v = np.asarray(self.reference(t), float)
+        return np.repeat(v, self.n_outputs, axis=-1) if v.shape[-1] == 1 and self.n_outputs > 1 else v
+
+    def __repr__(self):
+        return repr(self.reference)
+
+
+def reference_for(reference, n_outputs):
+    """``reference`` with one value repeated on every one of ``n_outputs`` outputs, unless it gives one per output."""
+    if isinstance(reference, PerOutput) and reference.n_outputs == n_outputs:
+        return reference
+    return PerOutput(reference, n_outputs)

@@ -92,35 +92,19 @@ def _spec_text(spec, indent=""):
     return "\n".join(lines)
 
 
-def errata_rows():
-    """Each correction of the printed equations with evidence computed here (cheap numbers only)."""
-    from .control import closed_loop_poles
-    from .four_tank import NOMINAL, TRUE, FourTank, paper_pi
+def errata_rows(plant_kinds=("four_tank",)):
+    """Notes with evidence from the plants' plugins (``Plant.report_notes``): the errata of the paper."""
+    from .registry import resolve
 
-    true, nominal = FourTank(TRUE), FourTank(NOMINAL)
-    r = np.array([10.0, 10.0])
-    good = closed_loop_poles(true, paper_pi(nominal), r, sign=+1).real.max()
-    bad = closed_loop_poles(true, paper_pi(nominal), r, sign=-1).real.max()
-    gap = true.steady_input(r) - nominal.steady_input(r)
-    return [
-        ("g = 9.81", "levels are in cm", "g = 981 cm/s^2"),
-        ("PI on y - r", f"linearised loop at 10 cm has a pole at {bad:+.4f} 1/s (diverges)",
-         f"e = r - y; slowest pole {good:+.5f} 1/s"),
-        ("sqrt(2) g in H_sigma1", "typo", "sqrt(2 g)"),
-        ("alpha = -G^-1 (F_n(d + z*_n, x*) - F_n(z*, x*))", "a step at onset, visible in the output",
-         "second term F_n(z*_n, x*): alpha(onset) = 0"),
-        ("z_r = G^-1 F_n(w, x*)", "not the attack's map", "z_r = -G^-1 (F_n(w + z*_n, x*) - F_n(z*_n, x*))"),
-        ("dphi/dw / ||dphi/dw||^2 (2x2)", "Frobenius norm starves channel 1", "per-channel rule (phi is separable)"),
-        ("noise power 0.01", "a spectral density", "sigma = sqrt(P / T), T = 0.1 s"),
-        ("Theorem 1: residual -> 0 without attack",
-         f"residual settles at u*_true - u*_nominal = ({gap[0]:.2f}, {gap[1]:.2f}) V at 10 cm",
-         "alarms on the deviation from a commissioning baseline"),
-    ]
+    rows = []
+    for kind in dict.fromkeys(plant_kinds):
+        rows.extend(resolve("plant", kind).report_notes())
+    return rows
 
 
-def _errata_text():
+def _errata_text(kinds):
     out = []
-    for printed, wrong, done in errata_rows():
+    for printed, wrong, done in errata_rows(kinds):
         out.append(f"printed:      {printed}\nwhat goes wrong: {wrong}\nimplemented:  {done}\n")
     return "\n".join(out)
 
@@ -141,8 +125,6 @@ def _study_pages(st):
         fig_scenario_outputs,
         fig_upper_tanks,
     )
-    from .study import PAPER_CLAIMS
-
     name = st["manifest"].get("spec_name") or st["folder"].name
     spec = st["spec"]
     attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
@@ -151,7 +133,7 @@ def _study_pages(st):
     sc = st["scenario"]
     if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
         tr = st["traces"][0]
-        claims = PAPER_CLAIMS.get(name)
+        claims = spec.get("claims") or None
         pages.append(_indices_page(name, sc, claims))
         if sc["case"].nunique() > 1:  # figures show case 0; the indices page lists every case
             params = st["manifest"]["cases"][0]["params"]
@@ -203,13 +185,15 @@ def _indices_lines(ok):
     from .study import summarize
 
     s = summarize(ok)
-    lines = [f"{'run kind':<24}{'detection [s]':>15}{'gamma':>10}{'gamma (window)':>16}{'max|x-r| [cm]':>15}"
-             f"{'emptied at [s]':>16}{'false alarms':>14}"]
+    events = [c for c in s.columns if c.endswith("_time") and c != "detection_time"]
+    lines = [f"{'run kind':<24}{'detection [s]':>15}{'gamma':>10}{'gamma (window)':>16}{'max|x-r|':>15}"
+             + "".join(f"{e.replace('_time', ' at [s]'):>16}" for e in events) + f"{'false alarms':>14}"]
     for kind, row in s.iterrows():
         def f(v):
             return "-" if not np.isfinite(v) else f"{v:.4g}"
         lines.append(f"{kind:<24}{f(row.detection_time):>15}{f(row.gamma):>10}{f(row.gamma_attack_window):>16}"
-                     f"{f(row.max_track_err_attack):>15}{f(row.emptied_time):>16}{int(row.false_alarms):>14}")
+                     f"{f(row.max_track_err_attack):>15}" + "".join(f"{f(row[e]):>16}" for e in events)
+                     + f"{int(row.false_alarms):>14}")
     lines.append(f"runs per kind: {int(s['runs'].iloc[0])} (means over runs)")
     return lines
 
@@ -250,6 +234,10 @@ def build_report(folders, pdf=None, title=None) -> Path:
             add(fig_text(f"spec: {st['manifest'].get('spec_name')}", _spec_text(st["spec"]), fontsize=8))
             for fig in _study_pages(st):
                 add(fig)
-        add(fig_text("Errata: what is implemented instead of the printed equations", _errata_text(), fontsize=10))
+        kinds = [(st["spec"].get("plant") or {}).get("kind", "four_tank") if isinstance(st["spec"].get("plant"), dict)
+                 else "four_tank" for st in studies]
+        text = _errata_text(kinds)
+        if text:
+            add(fig_text("Errata: what is implemented instead of the printed equations", text, fontsize=10))
     tmp.replace(pdf)
     return pdf

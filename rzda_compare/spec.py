@@ -13,8 +13,11 @@ import math
 import tomllib
 from pathlib import Path
 
+from .base import ParamError
+from .registry import RegistryError, resolve
+
 __all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA", "expand_spec", "load_study", "read_spec_file",
-           "spec_hash"]
+           "spec_hash", "build_plants", "build_controller", "build", "reference_table"]
 
 
 class SpecError(ValueError):
@@ -41,18 +44,12 @@ def _int_pos(v):
     return None if v >= 1 else f"must be an integer >= 1 (got {v!r})"
 
 
-PLANT_PARAMS = ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "sigma1", "sigma2", "g")
-
+#: Framework sections: field -> (types, default, check).  The component sections (``plant``,
+#: ``controller``, ``attack``, ``detector``, ``detectors``, ``mitigators``) are validated from the
+#: parameters each component class declares (:mod:`rzda_compare.base`).
 SCHEMA = {
     "name": (str, None, None),
     "description": (str, "", None),
-    "plant": {
-        "true": ((str, dict), "TRUE", None),
-        "nominal": ((str, dict), "NOMINAL", None),
-        "mismatch": (_NUM, None, lambda v: None if math.isfinite(v) else f"must be a finite number (got {v!r})"),
-        "u_min": (_NUM, 0.0, None),
-        "u_max": (_NUM, 10.0, None),
-    },
     "reference": {
         "kind": (str, "constant", lambda v: None if v in ("constant", "steps", "sine", "ramp")
                  else f"must be one of ['constant', 'ramp', 'sine', 'steps'] (got {v!r})"),
@@ -72,22 +69,6 @@ SCHEMA = {
         "noise_power": (_NUM, None, _nonneg),
         "noise_ts": (_NUM, None, _pos),
     },
-    "attack": {
-        "kind": (str, "robust_zda", lambda v: None if v in ("robust_zda", "disclosure_zda")
-                 else f"must be 'robust_zda' or 'disclosure_zda' (got {v!r})"),
-        "tau": (_NUM, 5.0, _pos),
-        "drive": (str, "output", lambda v: None if v in ("output", "reference")
-                  else f"must be 'output' or 'reference' (got {v!r})"),
-        "onset": (_NUM, 700.0, _nonneg),
-        "end": (_NUM, 1000.0, _pos),
-        "delta0": ((_NUM, list), 0.05, None),
-        "x_star": (list, None, None),
-    },
-    "detector": {
-        "name": (str, "nominal_residual", None),
-        "params": (dict, {}, None),
-    },
-    "detectors": (list, [], None),
     "design": {
         "point": (list, None, None),
     },
@@ -108,32 +89,31 @@ SCHEMA = {
         "n_sigma": (_NUM, 5.0, _pos),
         "floor": (_NUM, 0.05, _nonneg),
     },
-    "mitigation": {
-        "variants": (list, [], None),
-        "lam": (_NUM, 1.0, _pos),
-        "norm": (str, "channel", lambda v: None if v in ("channel", "frobenius")
-                 else f"must be 'channel' or 'frobenius' (got {v!r})"),
-        "h_min": (_NUM, 0.05, _pos),
-        "x_star_window": (_NUM, 20.0, _pos),
-        "gamma": (_NUM, 0.003, _pos),
-        "tau_m": (_NUM, 50.0, _pos),
-        "sigma": (_NUM, 0.001, _nonneg),
-        "switch": (str, "alarm", lambda v: None if v in ("alarm", "onset")
-                   else f"must be 'alarm' or 'onset' (got {v!r})"),
-    },
     "sim": {
         "Ts": (_NUM, 0.25, _pos),
         "n_sub": (int, 1, _int_pos),
         "horizon": (_NUM, 1200.0, _pos),
         "n_runs": (int, 1, _int_pos),
-        "seed": (int, 0, None),
+        "seed": (int, 0, lambda v: None if v >= 0 else f"must be an integer >= 0 (got {v!r})"),
         "block_runs": (int, 100, _int_pos),
         "save_traces": (bool, True, None),
     },
     "sweep": {
         "zip": (list, [], None),
     },
+    "claims": (dict, {}, lambda v: next((f"{k}: must be a number (got {x!r})" for k, x in v.items()
+                                         if isinstance(x, bool) or not isinstance(x, _NUM)), None)),
 }
+#: Component sections: their defaults.
+COMPONENT_DEFAULTS = {
+    "plant": {"kind": "four_tank"},
+    "controller": {"kind": "pi"},
+    "attack": {"kind": "robust_zda"},
+    "detector": {"kind": "nominal_residual"},
+    "detectors": [],
+    "mitigators": [],
+}
+_TOP_KEYS = set(SCHEMA) | set(COMPONENT_DEFAULTS)
 
 
 def _typename(types):
@@ -193,33 +173,40 @@ def _numbers(path, value, n=None):
 
 
 def validate_spec(data: dict) -> dict:
-    """Validate a spec dictionary; returns it with defaults filled in.
+    """Validate a spec dictionary; returns it with defaults filled in (components resolved, nothing built).
 
     Raises
     ------
     SpecError
         With the field path and the reason.
     """
-    spec = _validate_table(data, SCHEMA, "")
-    if spec["plant"]["mismatch"] is not None and "nominal" in data.get("plant", {}):
-        raise SpecError("plant.mismatch", "give plant.nominal or plant.mismatch, not both")
+    if not isinstance(data, dict):
+        raise SpecError("spec", f"must be a table (got {type(data).__name__})")
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise SpecError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    spec = _validate_table({k: v for k, v in data.items() if k in SCHEMA}, SCHEMA, "")
     for i, group in enumerate(spec["sweep"]["zip"]):
         if group:
             raise SpecError(f"sweep.zip[{i}]", "names fields that are not swept in this case (a list sweeps a field)")
     if not spec["name"]:
         raise SpecError("name", "is required (a short study name)")
+    try:
+        spec["plant"] = _validate_plant(data.get("plant", {}))
+        spec["controller"] = _validate_component("controller", data.get("controller", {}), "controller",
+                                                 flat=True, default_kind="pi")
+        spec["attack"] = _validate_component("attack", data.get("attack", {}), "attack", flat=True,
+                                             default_kind="robust_zda")
+        spec["detector"] = _validate_component("detector", data.get("detector", {}), "detector",
+                                               default_kind="nominal_residual")
+        spec["detectors"] = _validate_list("detector", data.get("detectors", []), "detectors")
+        spec["mitigators"] = _validate_list("mitigator", data.get("mitigators", []), "mitigators")
+    except (ParamError, RegistryError) as exc:
+        raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
     a = spec["attack"]
-    if not a["onset"] < a["end"]:
-        raise SpecError("attack.onset", f"must be < attack.end (got {a['onset']:g} >= {a['end']:g})")
     s = spec["sim"]
     if a["end"] > s["horizon"]:
         raise SpecError("attack.end", f"must be <= sim.horizon (got {a['end']:g} > {s['horizon']:g})")
-    if isinstance(a["delta0"], list):
-        a["delta0"] = _numbers("attack.delta0", a["delta0"], 2)
-    if a["x_star"] is not None:
-        a["x_star"] = _numbers("attack.x_star", a["x_star"], 2)
-        if min(a["x_star"]) <= 0:
-            raise SpecError("attack.x_star", f"levels must be > 0 cm (got {a['x_star']})")
     al = spec["alarm"]
     w = _numbers("alarm.window", al["window"], 2)
     if not (0 <= w[0] < w[1]):
@@ -236,10 +223,7 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g})")
     ev["commissioning"] = w
     if spec["design"]["point"] is not None:
-        spec["design"]["point"] = _numbers("design.point", spec["design"]["point"], 2)
-        if min(spec["design"]["point"]) <= 0:
-            raise SpecError("design.point", f"levels must be > 0 cm (got {spec['design']['point']})")
-    spec["detectors"] = _validate_detectors(spec["detectors"])
+        spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
     if spec["detectors"]:
         cal = spec["calibration"]
         if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
@@ -250,65 +234,240 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("noise", "give noise_std or noise_power, not both")
     if n["noise_power"] is not None and n["noise_ts"] is None:
         raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
-    for v in spec["mitigation"]["variants"]:
-        if v not in ("literal", "bias_aware", "adaptive"):
-            raise SpecError("mitigation.variants",
-                            f"entries must be 'literal', 'bias_aware' or 'adaptive' (got {v!r})")
-    for which in ("true", "nominal"):
-        p = spec["plant"][which]
-        path = f"plant.{which}"
-        if isinstance(p, str):
-            if p not in ("TRUE", "NOMINAL"):
-                raise SpecError(path, f"must be 'TRUE', 'NOMINAL' or a table of parameters (got {p!r})")
-        else:
-            bad = sorted(set(p) - set(PLANT_PARAMS))
-            if bad:
-                raise SpecError(f"{path}.{bad[0]}", f"unknown key (known: {', '.join(PLANT_PARAMS)})")
-            for k, v in p.items():
-                if not isinstance(v, _NUM) or isinstance(v, bool):
-                    raise SpecError(f"{path}.{k}", f"must be a number (got {v!r})")
-    pl = spec["plant"]
-    if not pl["u_min"] < pl["u_max"]:
-        raise SpecError("plant.u_min", f"must be < plant.u_max (got {pl['u_min']:g} >= {pl['u_max']:g})")
-    # build the reference once to check its parameters
     from .references import reference_from_spec
 
     try:
         reference_from_spec(reference_table(spec))
     except ValueError as exc:
         raise SpecError("reference", str(exc).removeprefix("reference: ").removeprefix("reference.")) from None
-    for which in ("true", "nominal"):
-        try:
-            plant_params(spec, which)
-        except (ValueError, TypeError) as exc:
-            raise SpecError(f"plant.{which}", str(exc)) from None
+    _check_physics(spec)
     return spec
 
 
-def _validate_detectors(entries):
-    """``detectors``: an array of tables ``{name, label, params}``; labels default to names and must be unique."""
+def _kind_of(table, path, default_kind):
+    kind = table.get("kind", default_kind)
+    if not isinstance(kind, str) or not kind:
+        raise SpecError(f"{path}.kind", f"must be a registry name or 'module:Class' (got {kind!r})")
+    return kind
+
+
+def _validate_component(group, table, path, *, flat=False, default_kind=None, label=False):
+    """``{kind, params}`` (or, ``flat``, ``{kind, **params}``) of one component, its class resolved first."""
+    if not isinstance(table, dict):
+        raise SpecError(path, f"must be a table (got {type(table).__name__} {table!r})")
+    kind = _kind_of(table, path, default_kind)
+    try:
+        cls = resolve(group, kind)
+    except RegistryError as exc:
+        raise SpecError(f"{path}.kind", str(exc)) from None
+    if flat:
+        params = {k: v for k, v in table.items() if k not in ("kind", "label")}
+        prefix = path
+    else:
+        known = {"kind", "params"} | ({"label"} if label else set())
+        bad = sorted(set(table) - known)
+        if bad:
+            raise SpecError(f"{path}.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+        params = table.get("params", {})
+        prefix = f"{path}.params"
+    if group == "controller":
+        out = {"kind": kind, "params": _controller_params(cls, params, prefix)}
+        return out
+    values = cls.validate_params(params, prefix)
+    return {"kind": kind, **values} if flat else {"kind": kind, "params": values}
+
+
+def _controller_params(cls, params, prefix):
+    """Controller parameters as given; gains not given come from the true plant's preset (see ``_check_physics``)."""
+    if not isinstance(params, dict):
+        raise SpecError(prefix, f"must be a table (got {params!r})")
+    declared = cls.declared_parameters()
+    unknown = sorted(set(params) - set(declared))
+    if unknown:
+        raise SpecError(f"{prefix}.{unknown[0]}", f"unknown parameter of {cls.__name__} "
+                        f"(known: {', '.join(declared) or 'none'})")
+    return {k: declared[k].check(v, f"{prefix}.{k}") for k, v in params.items()}
+
+
+def _validate_list(group, entries, path):
+    """An array of ``{kind, label, params}``; labels default to kinds and must be unique."""
+    if not isinstance(entries, list):
+        raise SpecError(path, f"must be an array of tables (got {entries!r})")
     out = []
     for i, d in enumerate(entries):
-        path = f"detectors[{i}]"
+        p = f"{path}[{i}]"
         if not isinstance(d, dict):
-            raise SpecError(path, f"must be a table with a name (got {d!r})")
-        unknown = sorted(set(d) - {"name", "label", "params"})
-        if unknown:
-            raise SpecError(f"{path}.{unknown[0]}", "unknown key (known: label, name, params)")
-        if not isinstance(d.get("name"), str) or not d["name"]:
-            raise SpecError(f"{path}.name", "is required (a registry name or 'module:Class')")
-        params = d.get("params", {})
-        if not isinstance(params, dict):
-            raise SpecError(f"{path}.params", f"must be a table (got {params!r})")
-        label = d.get("label", d["name"])
-        if not isinstance(label, str) or not label:
-            raise SpecError(f"{path}.label", f"must be a non-empty string (got {label!r})")
-        out.append({"name": d["name"], "label": label, "params": dict(params)})
+            raise SpecError(p, f"must be a table with a kind (got {d!r})")
+        if "kind" not in d:
+            raise SpecError(f"{p}.kind", "is required (a registry name or 'module:Class')")
+        entry = _validate_component(group, d, p, label=True)
+        lab = d.get("label", d["kind"])
+        if not isinstance(lab, str) or not lab:
+            raise SpecError(f"{p}.label", f"must be a non-empty string (got {lab!r})")
+        out.append({"kind": entry["kind"], "label": lab, "params": entry["params"]})
     labels = [d["label"] for d in out]
     for i, lab in enumerate(labels):
         if lab in labels[:i]:
-            raise SpecError(f"detectors[{i}].label", f"duplicate label {lab!r}; give each entry its own label")
+            raise SpecError(f"{path}[{i}].label", f"duplicate label {lab!r}; give each entry its own label")
     return out
+
+
+def _plant_model(cls, value, path):
+    """``{"preset", "params"}`` from a preset name or a table ``{preset = ..., <field> = ...}``."""
+    if isinstance(value, str):
+        value = {"preset": value}
+    if not isinstance(value, dict):
+        raise SpecError(path, f"must be a preset name or a table of parameters (got {value!r})")
+    preset = value.get("preset")
+    if preset is not None and preset not in cls.presets:
+        raise SpecError(f"{path}.preset" if "preset" in value and len(value) > 1 else path,
+                        f"unknown preset {preset!r} of {cls.__name__} (presets: {', '.join(cls.presets)})")
+    table = cls.parameter_table()
+    params = {}
+    for k, v in value.items():
+        if k == "preset":
+            continue
+        if k not in table:
+            raise SpecError(f"{path}.{k}", f"unknown parameter of {cls.__name__} (known: preset, "
+                            f"{', '.join(table)})")
+        params[k] = table[k].check(v, f"{path}.{k}")
+    try:
+        cls.from_spec(preset, **params)
+    except (ValueError, TypeError) as exc:
+        raise SpecError(path, str(exc)) from None
+    return {"preset": preset, "params": params}
+
+
+def _validate_plant(table):
+    if not isinstance(table, dict):
+        raise SpecError("plant", f"must be a table (got {table!r})")
+    known = {"kind", "true", "nominal", "mismatch"}
+    bad = sorted(set(table) - known)
+    if bad:
+        raise SpecError(f"plant.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+    kind = _kind_of(table, "plant", "four_tank")
+    try:
+        cls = resolve("plant", kind)
+    except RegistryError as exc:
+        raise SpecError("plant.kind", str(exc)) from None
+    first = next(iter(cls.presets), None)
+    true = _plant_model(cls, table.get("true", first), "plant.true") if cls.presets else {"preset": None,
+                                                                                          "params": {}}
+    mismatch = table.get("mismatch")
+    if mismatch is not None:
+        if isinstance(mismatch, bool) or not isinstance(mismatch, _NUM) or not math.isfinite(mismatch):
+            raise SpecError("plant.mismatch", f"must be a finite number (got {mismatch!r})")
+    default_nominal = cls.nominal_of.get(true["preset"] or first, true["preset"])
+    nominal = _plant_model(cls, table.get("nominal", default_nominal), "plant.nominal") if cls.presets else true
+    return {"kind": kind, "true": true, "nominal": nominal, "mismatch": mismatch}
+
+
+def _check_physics(spec):
+    """Set-points inside the plants' ranges with steady states; a controller that stabilises the loop."""
+    import numpy as np
+
+    from .plant import PlantError
+
+    true, nominal = build_plants(spec)
+    ctrl = spec["controller"]
+    preset = spec["plant"]["true"]["preset"]
+    base = dict(type(true).controller_of.get(preset, {}))
+    if ctrl["kind"] != base.get("kind", ctrl["kind"]):
+        base = {}
+    missing = [k for k in ("kp", "ki") if k not in ctrl["params"] and k not in base]
+    if ctrl["kind"] == "pi" and missing:
+        raise SpecError(f"controller.{missing[0]}", f"is required: {type(true).__name__} preset {preset!r} "
+                        "declares no PI gains")
+    ctrl["params"] = {**{k: v for k, v in base.items() if k != "kind"}, **ctrl["params"]}
+    from .references import reference_for, reference_from_spec
+
+    ref = reference_for(reference_from_spec(reference_table(spec)), true.n_outputs)
+    horizon = float(spec["sim"]["horizon"])
+    t = np.linspace(0.0, horizon, 2001)
+    r = np.asarray(ref(t), float)
+    for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+        if r.shape[1:] != (model.n_outputs,):
+            raise SpecError("reference", f"gives {r.shape[1]} level(s) but {model.name} has {model.n_outputs} "
+                            f"output(s) ({', '.join(o.name for o in model.outputs)})")
+        lo, hi = model.y_min, model.y_max
+        bad = ~((r > lo) & (r <= hi))
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            o = model.outputs[j]
+            raise SpecError("reference", f"{o.name} = {r[k, j]:g} {o.unit} at t = {t[k]:g} s is outside the "
+                            f"physical range ({lo[j]:g}, {hi[j]:g}] {o.unit} of {model.name} ({which})")
+    points = [("reference", r[0])]
+    if spec["design"]["point"] is not None:
+        points.append(("design.point", np.asarray(spec["design"]["point"], float)))
+    onset = float(spec["attack"]["onset"])
+    xs = spec["attack"].get("x_star")
+    points.append(("attack.x_star" if xs is not None else "reference",
+                   np.asarray(xs if xs is not None else ref(np.array([onset]))[0], float)))
+    for path, y in points:
+        for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+            try:
+                model.check_setpoint(y, field=path)
+            except PlantError as exc:
+                raise SpecError(path, f"{str(exc).removeprefix(path + ': ')} ({which})") from None
+    try:
+        controller = build_controller(spec, nominal)
+    except (ValueError, TypeError) as exc:
+        raise SpecError("controller", str(exc)) from None
+    _check_stability(true, controller, r[0])
+    delta0 = spec["attack"].get("delta0")
+    if np.ndim(delta0) == 0 and delta0 is not None:
+        try:
+            nominal.normal_form().unstable_direction(points[-1][1])
+        except PlantError as exc:
+            raise SpecError("attack.delta0", f"{exc}; give delta0 as one offset per zero coordinate to run the "
+                            "attack anyway (it decays)") from None
+
+
+def _check_stability(plant, controller, y):
+    import numpy as np
+
+    from .control import PIController, closed_loop_poles
+
+    if not isinstance(controller, PIController):
+        return
+    key = (repr(plant.params) if hasattr(plant, "params") else repr(plant), repr(controller), tuple(np.ravel(y)))
+    worst = _STABILITY.get(key)
+    if worst is None:
+        worst = float(closed_loop_poles(plant, controller, y).real.max())
+        _STABILITY[key] = worst
+    if worst >= 0:
+        raise SpecError("controller", f"does not stabilise the linearised loop of {plant.name} at y* = "
+                        f"{np.ravel(y).tolist()}: closed-loop pole at {worst:+.4g} 1/s (gains kp = "
+                        f"{list(controller.kp)}, ki = {list(controller.ki)}); give controller.kp and "
+                        "controller.ki for this plant")
+
+
+_STABILITY: dict = {}
+
+
+def build_plants(spec):
+    """``(true, nominal)`` plants of a validated spec (the nominal one with ``plant.mismatch`` applied)."""
+    pl = spec["plant"]
+    cls = resolve("plant", pl["kind"])
+    true = cls.from_spec(pl["true"]["preset"], **pl["true"]["params"])
+    nominal = cls.from_spec(pl["nominal"]["preset"], **pl["nominal"]["params"])
+    if pl["mismatch"] is not None:
+        nominal = true.interpolate(nominal, float(pl["mismatch"]))
+    return true, nominal
+
+
+def build_controller(spec, model):
+    """The loop's controller of a validated spec, with its feedforward from ``model``."""
+    c = spec["controller"]
+    cls = resolve("controller", c["kind"])
+    return cls(**c["params"], model=model)
+
+
+def build(group, entry):
+    """A component of ``group`` from a validated ``{kind, params}`` (or flat) entry."""
+    cls = resolve(group, entry["kind"])
+    params = entry["params"] if "params" in entry else {k: v for k, v in entry.items() if k != "kind"}
+    return cls(**params)
 
 
 def reference_table(spec):
@@ -316,32 +475,16 @@ def reference_table(spec):
     return {k: v for k, v in spec["reference"].items() if v is not None}
 
 
-def plant_params(spec, which):
-    """``FourTankParams`` for ``which`` in ``{"true", "nominal"}`` of a validated spec."""
-    from .four_tank import NOMINAL, TRUE
-
-    if which == "nominal" and spec["plant"].get("mismatch") is not None:
-        from .four_tank import interpolate_params
-
-        true = plant_params(spec, "true")
-        return interpolate_params(float(spec["plant"]["mismatch"]), start=true, end=NOMINAL.replace(
-            u_min=true.u_min, u_max=true.u_max))
-    p = spec["plant"][which]
-    base = {"TRUE": TRUE, "NOMINAL": NOMINAL}[p] if isinstance(p, str) else (TRUE if which == "true"
-                                                                               else NOMINAL)
-    changes = {} if isinstance(p, str) else {k: float(v) for k, v in p.items()}
-    changes.update(u_min=float(spec["plant"]["u_min"]), u_max=float(spec["plant"]["u_max"]))
-    return base.replace(**changes)
-
-
 # --- sweeps ---------------------------------------------------------------------------------------------
 
 #: Fields whose value is a list of numbers: a list of such lists sweeps them.
-VECTOR_FIELDS = ("design.point", "attack.x_star", "alarm.window", "evaluation.commissioning")
+VECTOR_FIELDS = ("design.point", "alarm.window", "evaluation.commissioning")
 #: Fields that take a number or a pair: a list of numbers (or of pairs) sweeps them.
-SCALAR_OR_PAIR = ("reference.level", "attack.delta0")
+SCALAR_OR_PAIR = ("reference.level",)
 #: List-valued fields that are never swept (sweep the whole table instead).
-FIXED_LISTS = ("reference.levels", "reference.times", "mitigation.variants", "sweep.zip")
+FIXED_LISTS = ("reference.levels", "reference.times", "sweep.zip")
+#: Sections that an array of tables sweeps as a whole.
+SWEEPABLE_SECTIONS = tuple(k for k, v in SCHEMA.items() if isinstance(v, dict)) + ("plant", "controller", "attack")
 
 
 def _label(v):
@@ -350,11 +493,46 @@ def _label(v):
     return v
 
 
-def _find_sweeps(data):
-    """``[(path, values, labels)]`` for every swept field of a raw spec, in schema order."""
+def _param_sweep(param, val):
+    """True when ``val`` given for a declared ``param`` is a sweep of its values."""
+    if not isinstance(val, list):
+        return False
+    if param.type == "numbers":
+        return bool(val) and all(isinstance(x, list) for x in val)
+    if param.type == "table":
+        return False
+    return True
+
+
+def _component_sweeps(group, table, path, flat, default_kind):
+    """Swept parameters of one component table (by the class's declared types)."""
+    if not isinstance(table, dict):
+        return []
+    kind = table.get("kind", default_kind)
+    try:
+        cls = resolve(group, kind)
+    except RegistryError as exc:
+        raise SpecError(f"{path}.kind", str(exc)) from None
+    declared = cls.declared_parameters()
+    params = {k: v for k, v in table.items() if k not in ("kind", "label")} if flat else table.get("params", {})
+    prefix = path if flat else f"{path}.params"
     found = []
-    for key, rule in SCHEMA.items():
-        if key not in data or not isinstance(rule, dict):
+    if not isinstance(params, dict):
+        return found
+    for name, val in params.items():
+        p = declared.get(name)
+        if p is not None and _param_sweep(p, val):
+            if not val:
+                raise SpecError(f"{prefix}.{name}", "an empty list sweeps nothing")
+            found.append((f"{prefix}.{name}", val, [_label(x) for x in val]))
+    return found
+
+
+def _find_sweeps(data):
+    """``[(path, values, labels)]`` for every swept field of a raw spec."""
+    found = []
+    for key in SWEEPABLE_SECTIONS:
+        if key not in data:
             continue
         v = data[key]
         if isinstance(v, list):  # an array of tables sweeps the whole section
@@ -365,6 +543,18 @@ def _find_sweeps(data):
             continue
         if not isinstance(v, dict):
             continue
+        if key == "plant":
+            for sub in ("true", "nominal", "mismatch"):
+                val = v.get(sub)
+                if isinstance(val, list):
+                    if not val:
+                        raise SpecError(f"plant.{sub}", "an empty list sweeps nothing")
+                    found.append((f"plant.{sub}", val, [_label(x) for x in val]))
+            continue
+        if key in ("controller", "attack"):
+            found.extend(_component_sweeps(key, v, key, True, COMPONENT_DEFAULTS[key]["kind"]))
+            continue
+        rule = SCHEMA[key]
         for sub, subrule in rule.items():
             path = f"{key}.{sub}"
             val = v.get(sub)
@@ -383,14 +573,25 @@ def _find_sweeps(data):
                 if not val:
                     raise SpecError(path, "an empty list sweeps nothing")
             found.append((path, val, [_label(x) for x in val]))
+    if isinstance(data.get("detector"), dict):
+        found.extend(_component_sweeps("detector", data["detector"], "detector", False, "nominal_residual"))
+    for group, key in (("detector", "detectors"), ("mitigator", "mitigators")):
+        entries = data.get(key)
+        if isinstance(entries, list):
+            for i, d in enumerate(entries):
+                if isinstance(d, dict) and "kind" in d:
+                    found.extend(_component_sweeps(group, d, f"{key}[{i}]", False, None))
     return found
 
 
 def _set(data, path, value):
-    parts = path.split(".")
+    import re
+
     d = data
+    parts = path.split(".")
     for p in parts[:-1]:
-        d = d.setdefault(p, {})
+        m = re.fullmatch(r"(\w+)\[(\d+)\]", p)
+        d = d[m.group(1)][int(m.group(2))] if m else d.setdefault(p, {})
     d[parts[-1]] = copy.deepcopy(value)
 
 
@@ -506,3 +707,40 @@ def load_spec(path) -> dict:
     if len(cases) != 1:
         raise SpecError("spec", f"sweeps {len(cases)} cases; load it with load_study()")
     return validate_spec(cases[0]["data"])
+
+
+# --- the component field tables, derived from the declarations --------------------------------------------
+
+def _fmt_default(v):
+    if v is None:
+        return "unset"
+    if isinstance(v, bool):
+        return f"`{str(v).lower()}`"
+    if isinstance(v, str):
+        return f'`"{v}"`'
+    return f"`{v}`"
+
+
+def fields_markdown() -> str:
+    """Markdown tables of every registered component's parameters (``rzda fields``; in ``studies/README.md``)."""
+    from .registry import GROUPS, available
+
+    where = {"plant": "`[plant]` `true` / `nominal` tables (beside `preset`)", "controller": "`[controller]`",
+             "attack": "`[attack]`", "detector": "`params` of `[detector]` and `[[detectors]]`",
+             "mitigator": "`params` of `[[mitigators]]`"}
+    out = []
+    for group in GROUPS:
+        for name in available(group):
+            cls = resolve(group, name)
+            table = cls.parameter_table() if group == "plant" else cls.declared_parameters()
+            head = f"**{group} `{name}`** ({cls.__module__}.{cls.__name__}), in {where[group]}"
+            if group == "plant":
+                head += "; presets: " + ", ".join(f'`"{p}"`' for p in cls.presets)
+            out.append(head)
+            out.append("")
+            out.append("| parameter | unit | default | constraint | meaning |")
+            out.append("|---|---|---|---|---|")
+            for pname, p in table.items():
+                out.append(f"| `{pname}` | {p.unit} | {_fmt_default(p.default)} | {p.constraint()} | {p.doc} |")
+            out.append("")
+    return "\n".join(out).rstrip() + "\n"

@@ -15,16 +15,16 @@ def _close_figures():
 @pytest.fixture
 def fail_noise_case(monkeypatch):
     """Make every simulation of the case with noise sigma 0.1 raise ``FloatingPointError(message)``."""
-    import rzda_compare.study as study
+    import rzda_compare.study.loop as loop
 
     def install(message):
-        real = study.simulate
+        real = loop.simulate
 
         def flaky(*args, **kw):
             if kw["noise"].sigma == 0.1:
                 raise FloatingPointError(message)
             return real(*args, **kw)
 
-        monkeypatch.setattr(study, "simulate", flaky)
+        monkeypatch.setattr(loop, "simulate", flaky)
 
     return install

@@ -16,7 +16,7 @@ GOOD = (STUDIES / "paper_a.toml").read_text()
     (lambda s: s.replace("Ts = 0.25", "Ts = -0.5"), "sim.Ts: must be > 0 (got -0.5)"),
     (lambda s: s.replace("end = 1000.0", "end = 600.0"), "attack.onset: must be < attack.end (got 700 >= 600)"),
     (lambda s: s.replace("level = 10.0", "level = -2.0"), "reference"),
-    (lambda s: s.replace('name = "nominal_residual"', 'name = "nope"'), "unknown detector 'nope'"),
+    (lambda s: s.replace('kind = "nominal_residual"', 'kind = "nope"'), "unknown detector 'nope'"),
 ])
 def test_bad_spec_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, edit, message):
     spec = tmp_path / "bad.toml"
@@ -56,9 +56,9 @@ level = 10.0
 [noise]
 noise_std = 0.1
 [[detectors]]
-name = "nominal_residual"
+kind = "nominal_residual"
 [[detectors]]
-name = "controller_replica"
+kind = "controller_replica"
 [calibration]
 n_runs = 20
 target_far = 0.05
@@ -75,9 +75,9 @@ horizon = 1000.0
 
 def test_unknown_detector_in_a_comparison_exits_2(tmp_path, capsys):
     spec = tmp_path / "det.toml"
-    spec.write_text('name = "tiny"\n[[detectors]]\nname = "nope"\n')
+    spec.write_text('name = "tiny"\n[[detectors]]\nkind = "nope"\n')
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 2
-    assert "detectors[0].name: unknown detector 'nope'" in capsys.readouterr().err
+    assert "detectors[0].kind: unknown detector 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
-from detectors.controller_replica import ControllerReplica
-from detectors.linear_zda_filter import LinearZDAFilter
-from detectors.luenberger import Luenberger
-from detectors.nominal_residual import NominalResidual
-from detectors.ukf import UKF
 from rzda_compare import four_tank as ft
+from rzda_compare.detectors.controller_replica import ControllerReplica
+from rzda_compare.detectors.linear_zda_filter import LinearZDAFilter
+from rzda_compare.detectors.luenberger import Luenberger
+from rzda_compare.detectors.nominal_residual import NominalResidual
+from rzda_compare.detectors.ukf import UKF
 from rzda_compare.registry import available_detectors, make_detector
 from rzda_compare.testing import contract_setup, parametrize_with_checks
 

@@ -5,8 +5,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import rzda_compare as rc
-from detectors.nominal_residual import NominalResidual
 from rzda_compare import four_tank as ft
+from rzda_compare.detectors.nominal_residual import NominalResidual
 
 
 def _reference_loop(plant, ctrl, attack, r_level, Ts, horizon):

@@ -94,7 +94,7 @@ def test_the_onset_switch_is_an_oracle_and_needs_the_onset():
                          ids=["nn_bias_aware", "nn_literal", "adaptive"])
 def test_without_attack_no_mitigator_moves_the_plant_by_more_than_the_noise(mit):
     nominal = ft.four_tank(ft.NOMINAL)
-    from detectors.nominal_residual import NominalResidual
+    from rzda_compare.detectors.nominal_residual import NominalResidual
 
     sigma = 0.05
     kw = dict(horizon=1200.0, noise=rc.MeasurementNoise(std=sigma), n_runs=2, detector=NominalResidual(),
@@ -110,7 +110,7 @@ def test_scenario_d_the_adaptive_baseline_does_not_stop_the_attack():
     from rzda_compare.study import expand_cases, run_scenario
 
     raw = rc.spec.read_spec_file(_studies_dir() / "paper_d.toml")
-    raw["mitigation"]["gamma"] = 0.01  # the largest rate of the sweep
+    raw["mitigators"][1]["params"]["gamma"] = 0.01  # the largest rate of the sweep
     _, cases = expand_cases(raw)
     res = run_scenario(cases[0].spec)
     g = res.table.set_index("kind")
@@ -137,8 +137,9 @@ def test_disclosure_attack_keeps_the_output_still_early_on_the_mismatched_plant(
 
 def test_disclosure_attack_is_a_spec_kind():
     _, (case,) = rc.study.expand_cases({"name": "d", "attack": {"kind": "disclosure_zda", "tau": 2.0}})
-    assert isinstance(rc.study._loop(case.spec).attack, DisclosureZDA)
-    with pytest.raises(rc.SpecError, match="attack.kind: must be 'robust_zda' or 'disclosure_zda'"):
+    attack = rc.study.build_loop(case.spec).attack()
+    assert isinstance(attack, DisclosureZDA) and attack.tau == 2.0
+    with pytest.raises(rc.SpecError, match=r"attack.kind: unknown attack 'zda' \(registered: disclosure_zda"):
         rc.validate_spec({"name": "d", "attack": {"kind": "zda"}})
 
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
-from detectors.nominal_residual import NominalResidual
 from rzda_compare import four_tank as ft
+from rzda_compare.detectors.nominal_residual import NominalResidual
 
 
 def _run(true_params, level=10.0, horizon=600.0):
@@ -53,7 +53,7 @@ def test_params_clone_repr():
 def test_registry_finds_the_paper_detector():
     assert "nominal_residual" in rc.available_detectors()
     assert rc.get_detector("nominal_residual") is NominalResidual
-    assert rc.get_detector("detectors.nominal_residual:NominalResidual") is NominalResidual
+    assert rc.get_detector("rzda_compare.detectors.nominal_residual:NominalResidual") is NominalResidual
     with pytest.raises(ValueError, match="unknown detector 'nope'"):
         rc.get_detector("nope")
 

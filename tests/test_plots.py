@@ -16,7 +16,7 @@ def traces():
     nominal = ft.four_tank(ft.NOMINAL)
     ctrl = ft.paper_pi(nominal)
     common = dict(horizon=900.0, Ts=1.0, detector_model=nominal)
-    from detectors.nominal_residual import NominalResidual
+    from rzda_compare.detectors.nominal_residual import NominalResidual
 
     det = NominalResidual
     att = rc.RobustZDA(onset=700.0, end=800.0)

@@ -53,11 +53,18 @@ def test_an_array_of_tables_sweeps_a_whole_section_with_labels():
 
 
 def test_mismatch_factor_interpolates_the_nominal_model():
-    _, cases = load_study({**BASE, "plant": {"mismatch": [0.0, 1.0, 1.5]}})
-    nominal = [rc.spec.plant_params(c["spec"], "nominal") for c in cases]
+    _, cases = load_study({**BASE, "plant": {"mismatch": [0.0, 1.0, 1.25]}})
+    nominal = [rc.spec.build_plants(c["spec"])[1].params for c in cases]
     assert nominal[0] == ft.TRUE
     assert nominal[1] == ft.NOMINAL
-    assert nominal[2].a_L == pytest.approx(ft.TRUE.a_L + 1.5 * (ft.NOMINAL.a_L - ft.TRUE.a_L))
+    assert nominal[2].a_L == pytest.approx(ft.TRUE.a_L + 1.25 * (ft.NOMINAL.a_L - ft.TRUE.a_L))
+
+
+def test_a_nominal_model_that_cannot_hold_the_set_point_is_refused_before_running():
+    # extrapolated to 1.5 the nominal model needs a negative voltage on pump 1 at 10 cm
+    with pytest.raises(rc.SpecError, match=r"^reference: x_ref=\[10.0, 10.0\] cannot be held: its steady pump "
+                                           r"voltage \[-0.35.* is negative \(plant.nominal\)"):
+        load_study({**BASE, "plant": {"mismatch": 1.5}})
 
 
 @pytest.mark.parametrize("data, message", [
@@ -77,14 +84,15 @@ def test_sweep_errors_name_the_field(data, message):
 @pytest.mark.parametrize("data, message", [
     ({**BASE, "noise": {"noise_std": [0.1, -1.0]}}, "noise.noise_std: must be >= 0 (got -1.0)"),
     ({**BASE, "attack": {"onset": [700.0, 1100.0]}}, "attack.onset: must be < attack.end (got 1100 >= 1000)"),
-    ({**BASE, "plant": {"mismatch": 0.5, "nominal": "NOMINAL"}}, "plant.mismatch: give plant.nominal or"),
-    ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].name: is required"),
-    ({**BASE, "detectors": [{"name": "ukf"}, {"name": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
-    ({**BASE, "detectors": [{"name": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
-    ({**BASE, "detectors": [{"name": "ukf"}], "calibration": {"n_runs": 20, "target_far": 0.01}},
+    ({**BASE, "plant": {"nominal": "NOMINAL"}}, "plant.nominal: unknown preset 'NOMINAL' of FourTank"),
+    ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is a function"),
+    ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].kind: is required"),
+    ({**BASE, "detectors": [{"kind": "ukf"}, {"kind": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
+    ({**BASE, "detectors": [{"kind": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
+    ({**BASE, "detectors": [{"kind": "ukf"}], "calibration": {"n_runs": 20, "target_far": 0.01}},
      "calibration.n_runs: 20 attack-free runs cannot resolve"),
     ({**BASE, "evaluation": {"commissioning": [400.0, 800.0]}}, "evaluation.commissioning: must end by attack.onset"),
-    ({**BASE, "design": {"point": [10.0]}}, "design.point: must have 2 entries"),
+    ({**BASE, "design": {"point": [10.0]}}, "design.point: FourTank has 2 output(s) (h1, h2); got [10.0]"),
 ])
 def test_every_case_is_validated_before_anything_runs(data, message):
     with pytest.raises(rc.SpecError) as exc:

@@ -70,11 +70,24 @@ import pandas as pd  # noqa: E402
 import rzda_compare.study as study  # noqa: E402
 from rzda_compare.study import expand_cases, plan_tasks, run_study  # noqa: E402
 
+
+class Exploding(rc.Detector):
+    """A detector that fails on its first sample (for the failure-is-a-row test)."""
+
+    parameters = {}
+
+    def _reset(self, setup, rng):
+        pass
+
+    def _update(self, u_p, y):
+        raise FloatingPointError("the residual overflowed")
+
+
 SMALL = {
     "name": "small_detectors", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
     "attack": {"onset": 700.0, "end": 1000.0},
-    "detectors": [{"name": "nominal_residual"}, {"name": "ukf"}, {"name": "controller_replica"},
-                  {"name": "luenberger", "label": "broken", "params": {"gain": "bogus"}}],
+    "detectors": [{"kind": "nominal_residual"}, {"kind": "ukf"}, {"kind": "controller_replica"},
+                  {"kind": "test_study:Exploding", "label": "broken"}],
     "calibration": {"n_runs": 20, "target_far": 0.05},
     "sim": {"n_runs": 6, "horizon": 1000.0, "block_runs": 8},
 }
@@ -106,15 +119,15 @@ def test_every_detector_is_scored_on_the_same_traces(small_study):
 def test_a_failing_detector_is_a_row_not_a_crash(small_study):
     row = small_study.summary.set_index("detector").loc["broken"]
     assert row.status == "failed"
-    assert row.error == "ValueError: Luenberger.gain must be 'dlqe' or 'place' (got 'bogus')"
+    assert row.error == "FloatingPointError: the residual overflowed"
     assert small_study.failed
 
 
 def test_common_random_numbers_in_a_block():
     _, (case,) = expand_cases({**SMALL, "detectors": []})
-    lp = study._loop(case.spec)
-    a = study.simulate(lp.plant, lp.controller, lp.reference, run_ids=[0, 1], **lp.common)
-    b = study.simulate(lp.plant, lp.controller, lp.reference, attack=lp.attack, run_ids=[0, 1], **lp.common)
+    lp = study.build_loop(case.spec)
+    a = lp.simulate([0, 1])
+    b = lp.simulate([0, 1], attack=True)
     k = int(700 / 0.25)
     np.testing.assert_array_equal(a.y[:, :k], b.y[:, :k])
 
@@ -130,7 +143,7 @@ def test_recalibration_from_the_stored_table_needs_no_simulation(small_study):
 
 
 def test_a_users_detector_plugs_in_by_module_and_class(tmp_path):
-    spec = {**SMALL, "detectors": [{"name": "test_testing:Good", "label": "mine"}]}
+    spec = {**SMALL, "detectors": [{"kind": "test_testing:Good", "label": "mine"}]}
     res = run_study(spec, tmp_path / "o", progress="none")
     assert res.summary.status.tolist() == ["ok"] and res.summary.detector.tolist() == ["mine"]
 

@@ -4,6 +4,7 @@ A plugin of the framework: nothing in :mod:`rzda_compare` outside this
 subpackage imports it.
 """
 
+from . import paper  # noqa: F401  (the errata notes of reports)
 from .controllers import P_MINUS_KI, P_MINUS_KP, PAPER_KI, PAPER_KP, p_minus_pi, paper_pi
 from .plant import (
     NOMINAL,

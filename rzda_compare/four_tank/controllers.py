@@ -40,3 +40,9 @@ def paper_pi(model=None) -> PIController:
 def p_minus_pi(model=None) -> PIController:
     """Johansson's PI for the minimum-phase setting P-, feedforward from ``model`` (``P_MINUS_NOMINAL``)."""
     return PIController(P_MINUS_KP, P_MINUS_KI, model=_model(model, P_MINUS_NOMINAL))
+
+
+_PAPER = {"kind": "pi", "kp": list(PAPER_KP), "ki": list(PAPER_KI)}
+_JOHANSSON_P_MINUS = {"kind": "pi", "kp": list(P_MINUS_KP), "ki": list(P_MINUS_KI)}
+FourTank.controller_of = {"P+": _PAPER, "P+ nominal": _PAPER, "P-": _JOHANSSON_P_MINUS,
+                          "P- nominal": _JOHANSSON_P_MINUS}

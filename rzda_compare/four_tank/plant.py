@@ -156,6 +156,16 @@ class FourTank(Plant):
     zda_sign = ("h3", -1)
     #: the event that ends a run's meaningful comparison: an upper tank runs dry
     failure_event = "emptied_time"
+    Params = FourTankParams
+    param_docs = {
+        "A_L": ("cm^2", "cross-section of tanks 1 and 3"), "A_R": ("cm^2", "cross-section of tanks 2 and 4"),
+        "a_L": ("cm^2", "outlet of tanks 1 and 3"), "a_R": ("cm^2", "outlet of tanks 2 and 4"),
+        "k1": ("cm^3/(V s)", "gain of pump 1"), "k2": ("cm^3/(V s)", "gain of pump 2"),
+        "sigma1": ("", "fraction of pump 1's flow into tank 1, in (0, 1)"),
+        "sigma2": ("", "fraction of pump 2's flow into tank 2, in (0, 1)"),
+        "g": ("cm/s^2", "gravity"), "u_min": ("V", "lowest pump voltage (>= 0)"),
+        "u_max": ("V", "highest pump voltage"), "height": ("cm", "height of the tanks (highest set-point)"),
+    }
 
     def __init__(self, params: FourTankParams = TRUE):
         if not isinstance(params, FourTankParams):
@@ -490,3 +500,7 @@ def four_tank(params: FourTankParams = TRUE) -> FourTank:
     [2.614, 2.954]
     """
     return FourTank(params)
+
+
+FourTank.presets = {"P+": TRUE, "P+ nominal": NOMINAL, "P-": P_MINUS, "P- nominal": P_MINUS_NOMINAL}
+FourTank.nominal_of = {"P+": "P+ nominal", "P-": "P- nominal"}

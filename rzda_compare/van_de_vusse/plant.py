@@ -223,6 +223,10 @@ class VanDeVusse(Plant):
     outputs = (Signal("cB", "mol/L", "concentration of B"),)
     output_index = (1,)
     zda_sign = ("cA", +1)
+    Params = VanDeVusseParams
+    param_docs = {"k1": ("1/h", "rate constant of A -> B"), "k2": ("1/h", "rate constant of B -> C"),
+                  "k3": ("L/(mol h)", "rate constant of 2 A -> D"), "cA0": ("mol/L", "feed concentration of A"),
+                  "D_max": ("1/h", "highest dilution rate (the lowest is 0)")}
 
     def __init__(self, params: VanDeVusseParams = VDV_TRUE):
         if not isinstance(params, VanDeVusseParams):
@@ -379,3 +383,9 @@ def vdv_pi(model=None):
     if isinstance(model, VanDeVusseParams):
         model = VanDeVusse(model)
     return PIController(VDV_KP, VDV_KI, model)
+
+
+VanDeVusse.presets = {"literature": VDV_TRUE, "nominal": VDV_NOMINAL}
+VanDeVusse.nominal_of = {"literature": "nominal"}
+VanDeVusse.controller_of = {name: {"kind": "pi", "kp": list(VDV_KP), "ki": list(VDV_KI)}
+                            for name in VanDeVusse.presets}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
 __all__ = ["NominalResidual"]
@@ -48,8 +49,7 @@ class NominalResidual(Detector):
     commissioning baseline (see :mod:`rzda_compare.metrics`).
     """
 
-    def __init__(self, saturate=True):
-        self.saturate = saturate
+    parameters = {"saturate": Param(True, "apply the model's input saturation to u_mc and to the model's input")}
 
     def _reset(self, setup, rng):
         B = setup.n_runs

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
 __all__ = ["LinearZDAFilter", "input_zero_direction"]
@@ -60,8 +61,7 @@ class LinearZDAFilter(Detector):
         instead of the two-channel residual.
     """
 
-    def __init__(self, project=False):
-        self.project = project
+    parameters = {"project": Param(False, "return the residual's projection on the input zero direction u0")}
 
     def _reset(self, setup, rng):
         import control as ct

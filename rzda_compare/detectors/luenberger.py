@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
 __all__ = ["Luenberger"]
@@ -53,11 +54,15 @@ class Luenberger(Detector):
     attack drives the plant into.
     """
 
-    def __init__(self, gain="dlqe", q_std=0.01, r_std=0.1, poles=None):
-        self.gain = gain
-        self.q_std = q_std
-        self.r_std = r_std
-        self.poles = poles
+    parameters = {
+        "gain": Param("dlqe", "observer gain: stationary Kalman gain or pole placement", choices=("dlqe", "place")),
+        "q_std": Param(0.01, "process-noise standard deviation per sample on every state (dlqe)",
+                       unit="state units", low=0, low_open=True),
+        "r_std": Param(0.1, "measurement-noise standard deviation (dlqe)", unit="output units", low=0,
+                       low_open=True),
+        "poles": Param(None, "discrete-time observer poles (place); default exp(-Ts / (20..35 s))",
+                       type="numbers", nullable=True, low=-1, high=1, low_open=True, high_open=True),
+    }
 
     def _reset(self, setup, rng):
         import control as ct

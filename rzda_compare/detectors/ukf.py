@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
 __all__ = ["UKF"]
@@ -56,16 +57,19 @@ class UKF(Detector):
     follows the attack's zero-dynamics drift instead of flagging it.
     """
 
-    def __init__(self, normalize=True, q_std=0.01, r_std=0.1, p0_std=1.0, alpha=0.1, beta=2.0, kappa=0.0,
-                 backend="batched"):
-        self.normalize = normalize
-        self.q_std = q_std
-        self.r_std = r_std
-        self.p0_std = p0_std
-        self.alpha = alpha
-        self.beta = beta
-        self.kappa = kappa
-        self.backend = backend
+    parameters = {
+        "normalize": Param(True, "whiten the innovation by its covariance (dimensionless residual)"),
+        "q_std": Param(0.01, "process-noise standard deviation per sample on every state", unit="state units",
+                       low=0, low_open=True),
+        "r_std": Param(0.1, "assumed measurement-noise standard deviation", unit="output units", low=0,
+                       low_open=True),
+        "p0_std": Param(1.0, "initial state standard deviation", unit="state units", low=0, low_open=True),
+        "alpha": Param(0.1, "Merwe sigma-point spread", low=0, low_open=True),
+        "beta": Param(2.0, "Merwe prior-distribution parameter (2: Gaussian)"),
+        "kappa": Param(0.0, "Merwe secondary scaling"),
+        "backend": Param("batched", "vectorised over runs, or one filterpy UnscentedKalmanFilter per run",
+                         choices=("batched", "filterpy")),
+    }
 
     def _reset(self, setup, rng):
         from filterpy.kalman import MerweScaledSigmaPoints

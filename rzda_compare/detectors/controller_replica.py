@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
 __all__ = ["ControllerReplica"]
@@ -30,8 +31,7 @@ class ControllerReplica(Detector):
 
     oracle = True
 
-    def __init__(self, saturate=True):
-        self.saturate = saturate
+    parameters = {"saturate": Param(True, "saturate the replica's output like the actuators")}
 
     def _reset(self, setup, rng):
         self.controller_ = setup.controller

@@ -1,0 +1,107 @@
+"""The closed loop of a validated case spec: every component is built here, in one place.
+
+Nothing else in the package reads the component sections of a spec; the
+runner, the scenario scoring and the detector reductions receive a
+:class:`Loop`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..detector import DetectorSetup
+from ..engine import MeasurementNoise, simulate
+from ..metrics import AlarmRule, Evaluation
+from ..references import reference_for, reference_from_spec
+from ..spec import build, build_controller, build_plants, reference_table
+
+__all__ = ["Loop", "build_loop"]
+
+
+@dataclass
+class Loop:
+    """The pieces of one case's closed loop, built from its validated spec.
+
+    ``attack()``, ``in_loop_detector()``, ``mitigator(label)`` and
+    ``detector(label)`` return fresh objects (each simulation resets its own).
+    """
+
+    spec: dict
+    plant: object
+    nominal: object
+    controller: object
+    reference: object
+    noise: MeasurementNoise
+    alarm: AlarmRule
+    evaluation: Evaluation
+    Ts: float
+    n_sub: int
+    horizon: float
+    seed: int
+
+    @property
+    def onset(self):
+        return float(self.spec["attack"]["onset"])
+
+    @property
+    def end(self):
+        return float(self.spec["attack"]["end"])
+
+    def attack(self):
+        return build("attack", self.spec["attack"])
+
+    def in_loop_detector(self):
+        return build("detector", self.spec["detector"])
+
+    @property
+    def mitigator_labels(self):
+        return [m["label"] for m in self.spec["mitigators"]]
+
+    def mitigator(self, label):
+        entry = next(m for m in self.spec["mitigators"] if m["label"] == label)
+        return build("mitigator", entry)
+
+    @property
+    def detector_entries(self):
+        return self.spec["detectors"]
+
+    def detector(self, entry):
+        return build("detector", entry)
+
+    def detector_setup(self, n_runs):
+        """What a passive detector knows: the nominal model, the controller, the design point, ``Ts``."""
+        design = self.spec["design"]["point"] or [float(v) for v in self.reference(np.array([0.0]))[0]]
+        return DetectorSetup(model=self.nominal, controller=self.controller, x_design=tuple(design), Ts=self.Ts,
+                             n_sub=self.n_sub, n_runs=n_runs, reference=self.reference)
+
+    def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None):
+        """One batch of runs of this loop (the noise of run ``i`` is the same whatever else is simulated)."""
+        return simulate(self.plant, self.controller, self.reference, horizon=self.horizon, Ts=self.Ts,
+                        n_sub=self.n_sub, noise=self.noise, seed=self.seed, run_ids=run_ids,
+                        detector_model=self.nominal, attack=self.attack() if attack else None,
+                        detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None)
+
+
+def _noise(spec):
+    n = spec["noise"]
+    if n["noise_power"] is not None:
+        return MeasurementNoise(power=float(n["noise_power"]), ts=float(n["noise_ts"]))
+    return MeasurementNoise(std=float(n["noise_std"] or 0.0), ts=n["noise_ts"])
+
+
+def build_loop(spec, *, Ts=None, n_sub=None) -> Loop:
+    """The :class:`Loop` of a validated (unswept) spec; ``Ts`` and ``n_sub`` override the spec's."""
+    sim = spec["sim"]
+    plant, nominal = build_plants(spec)
+    a = spec["alarm"]
+    e = spec["evaluation"]
+    return Loop(spec=spec, plant=plant, nominal=nominal, controller=build_controller(spec, nominal),
+                reference=reference_for(reference_from_spec(reference_table(spec)), plant.n_outputs),
+                noise=_noise(spec),
+                alarm=AlarmRule(window=tuple(a["window"]), n_sigma=float(a["n_sigma"]), floor=float(a["floor"])),
+                evaluation=Evaluation(statistic=e["statistic"], window=float(e["window"]), drift=float(e["drift"]),
+                                      commissioning=tuple(e["commissioning"])),
+                Ts=float(sim["Ts"] if Ts is None else Ts), n_sub=int(sim["n_sub"] if n_sub is None else n_sub),
+                horizon=float(sim["horizon"]), seed=int(sim["seed"]))

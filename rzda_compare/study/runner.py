@@ -1,0 +1,123 @@
+"""The study runner: spec -> cases -> tasks -> tables, resumable, on any back end."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from .cases import expand_cases, plan_tasks
+from .store import StudyError, combine, prepare_out, read_task, task_path, write_case, write_task
+from .tasks import finalize_case
+
+__all__ = ["StudyResult", "run_study"]
+
+
+@dataclass
+class StudyResult:
+    """What :func:`run_study` produced: the three tables and the counts."""
+
+    out: Path
+    results: pd.DataFrame
+    summary: pd.DataFrame
+    scenario: pd.DataFrame
+    n_cases: int
+    n_failed: int
+    n_computed: int
+    wall_time: float
+    spec: dict = None
+
+    @property
+    def failed(self):
+        return self.n_failed > 0
+
+
+def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress="auto",
+              retry_failed=False) -> StudyResult:
+    """Run a study; resumable: finished tasks and cases in ``out`` are not computed again.
+
+    Parameters
+    ----------
+    spec : path or dict
+        The study spec (TOML path or raw dictionary).
+    out : path
+        Output folder (created; refused if it holds another spec's results).
+    jobs : int
+        Local worker processes (joblib) when > 1.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``).
+    dask_workers : int, optional
+        Start a local Dask cluster with this many worker processes.
+    progress : {"auto", "bar", "lines", "none"}
+        Progress report on standard error.
+    retry_failed : bool
+        Compute cases that failed in an earlier run again.
+    """
+    from ..backends import Progress, execute
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    raw, cases = expand_cases(spec)
+    if not isinstance(jobs, int) or jobs < 1:
+        raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
+    prepare_out(out, raw, cases)
+    tasks = plan_tasks(cases)
+    by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
+    done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
+    if retry_failed:
+        for c in cases:
+            p = out / "cases" / c.case_id / "summary.csv"
+            if c.case_id in done_cases and p.exists() and "failed" in p.read_text():
+                done_cases.discard(c.case_id)
+                (out / "cases" / c.case_id / "done").unlink()
+                for t in by_case[c.case_id]:
+                    task_path(out, t).unlink(missing_ok=True)
+    results = {}
+    todo = []
+    for t in tasks:
+        if t.case.case_id in done_cases:
+            continue
+        res = read_task(out, t)
+        if res is not None:
+            results[t.key] = res
+        else:
+            todo.append(t)
+    bar = Progress(total=len(cases), done=len(done_cases), mode=progress, name=raw.get("name", ""))
+
+    def finish_ready():
+        for c in cases:
+            if c.case_id in done_cases:
+                continue
+            keys = [t.key for t in by_case[c.case_id]]
+            if all(k in results for k in keys):
+                res = [results[k] for k in keys]
+                tables = finalize_case(c, res)
+                failed = any(r["status"] != "ok" for r in res) or (
+                    not tables["summary"].empty and (tables["summary"]["status"] != "ok").any())
+                traces = next((r.get("traces") for r in res if r.get("traces")), None)
+                write_case(out, c, tables, traces)
+                done_cases.add(c.case_id)
+                combine(out, cases)
+                bar.case_done(c, failed)
+
+    finish_ready()  # cases whose tasks all finished before an interruption
+    for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
+        task = next(t for t in todo if t.key == res["key"])
+        write_task(out, task, res)
+        results[res["key"]] = res
+        finish_ready()
+    bar.close()
+    tables = combine(out, cases)
+    n_failed = 0  # from the case files, so cases finished before a resume count too
+    for c in cases:
+        p = out / "cases" / c.case_id / "summary.csv"
+        if p.exists() and p.stat().st_size > 1:
+            try:
+                n_failed += bool((pd.read_csv(p).get("status", pd.Series(["ok"])) != "ok").any())
+            except pd.errors.EmptyDataError:
+                pass
+    return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
+                       n_cases=len(cases), n_failed=n_failed, n_computed=len(todo),
+                       wall_time=time.perf_counter() - t0, spec=raw)

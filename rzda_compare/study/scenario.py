@@ -1,0 +1,145 @@
+"""The paper's scenarios: attack-free, attacked, attacked with each recovery, and their indices.
+
+All run kinds of a scenario share their noise streams (common random numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..engine import Trace
+from ..metrics import (
+    alarm_index,
+    attack_success_rate,
+    detection_time,
+    false_alarm,
+    gamma_note,
+    max_tracking_error,
+)
+from .loop import build_loop
+
+__all__ = ["ScenarioResult", "run_scenario", "scenario_traces", "score_scenario", "summarize", "load_traces",
+           "recovery_time", "RECOVERY_BAND"]
+
+#: Band (output units) around the reference within which a run counts as recovered after the attack.
+RECOVERY_BAND = 0.2
+
+
+def recovery_time(t, x, r, t_from, band):
+    """Seconds after ``t_from`` from which ``max |x - r| <= band`` holds to the end of the run; ``nan`` if never."""
+    t = np.asarray(t)
+    sel = t >= t_from - 1e-9
+    err = np.abs(np.asarray(x)[sel] - np.asarray(r)[sel]).max(axis=1)
+    out = err > band
+    if not out.any():
+        return 0.0
+    last = np.flatnonzero(out)[-1]
+    if last == out.size - 1:
+        return float("nan")
+    return float(t[sel][last + 1] - t_from)
+
+
+@dataclass
+class ScenarioResult:
+    spec: dict
+    table: pd.DataFrame
+    traces: dict  # kind -> Trace
+
+
+def scenario_traces(lp, run_ids):
+    """``{"normal", "attacked", "recovery_<label>" ...}`` traces with the in-loop detector."""
+    traces = {"normal": lp.simulate(run_ids, detector=lp.in_loop_detector()),
+              "attacked": lp.simulate(run_ids, attack=True, detector=lp.in_loop_detector())}
+    for label in lp.mitigator_labels:
+        traces[f"recovery_{label}"] = lp.simulate(run_ids, attack=True, detector=lp.in_loop_detector(),
+                                                  mitigator=lp.mitigator(label))
+    return traces
+
+
+def run_scenario(spec: dict, *, Ts=None, n_sub=None, run_ids=None) -> ScenarioResult:
+    """Simulate a validated (unswept) spec's scenario: attack-free, attacked, attacked with each recovery.
+
+    ``Ts`` and ``n_sub`` override the spec (used by the convergence test);
+    ``run_ids`` default to ``range(sim.n_runs)``.
+    """
+    lp = build_loop(spec, Ts=Ts, n_sub=n_sub)
+    run_ids = np.arange(int(spec["sim"]["n_runs"])) if run_ids is None else np.asarray(run_ids)
+    traces = scenario_traces(lp, run_ids)
+    return ScenarioResult(spec=spec, table=score_scenario(lp, traces), traces=traces)
+
+
+def failure_times(lp, tr):
+    """Per run, the time the plant left its operating region (its ``failure_event``; ``nan`` if never)."""
+    name = getattr(lp.plant, "failure_event", None)
+    return np.asarray(tr.events[name], float) if name in tr.events else np.full(tr.n_runs, np.nan)
+
+
+def score_scenario(lp, traces):
+    """Tidy table: one row per run kind and run, with every index (the plant's events as columns)."""
+    spec, rule = lp.spec, lp.alarm
+    onset, end = lp.onset, lp.end
+    normal, attacked = traces["normal"], traces["attacked"]
+    t = normal.t
+    rows = []
+    fa_normal = false_alarm(t, alarm_index(t, normal.residual, rule), np.inf)
+    win = (t >= rule.window[0]) & (t < rule.window[1])
+    note = gamma_note(attacked.z, normal.z)
+    for kind, tr in traces.items():
+        idx = alarm_index(t, tr.residual, rule)
+        det = detection_time(t, idx, onset)
+        fa = false_alarm(t, idx, onset)
+        t_fail = failure_times(lp, tr)
+        if kind.startswith("recovery"):
+            gamma = attack_success_rate(tr.z, attacked.z, normal.z)
+            sel = (t >= onset - 1e-9) & (t < end - 1e-9)
+            gamma_win = attack_success_rate(tr.z[:, sel], attacked.z[:, sel], normal.z[:, sel])
+        else:
+            gamma = gamma_win = np.full(tr.n_runs, np.nan)
+        stop = np.where(np.isfinite(t_fail) & (t_fail < end), t_fail, end)
+        for b in range(tr.n_runs):
+            row = {
+                "scenario": spec["name"], "kind": kind, "run": int(tr.run_ids[b]),
+                "detection_time": det[b] if kind != "normal" else np.nan,
+                "false_alarm": bool(fa[b]) if kind != "normal" else bool(fa_normal[b]),
+                "gamma": gamma[b], "gamma_attack_window": gamma_win[b],
+                "max_track_err_attack": max_tracking_error(t, tr.x[b:b + 1], tr.r, onset, stop[b])[0],
+                "max_track_err_after": max_tracking_error(t, tr.x[b:b + 1], tr.r, end, None)[0],
+                "recovery_time": recovery_time(t, tr.x[b], tr.r, end, RECOVERY_BAND),
+            }
+            for name, v in tr.events.items():
+                v = np.asarray(v)
+                row[name] = v[b].item() if v.dtype.kind in "iub" else float(v[b])
+            for j in range(normal.residual.shape[2]):
+                row[f"residual_bias{j + 1}"] = float(np.nanmean(normal.residual[b, win, j]))
+            row["peak_u_p"] = float(np.max(tr.u_p[b]))
+            if kind.startswith("recovery") and note[b]:
+                row["gamma_note"] = str(note[b])
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def summarize(table: pd.DataFrame) -> pd.DataFrame:
+    """Mean over runs of the headline scenario indices, one row per run kind.
+
+    The plant's event times (columns ``*_time`` other than the detection and
+    recovery times, e.g. the four-tank's ``emptied_time``) are included.
+    """
+    events = [c for c in table.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
+    cols = ["detection_time", "gamma", "gamma_attack_window", "max_track_err_attack"] + events
+    g = table.groupby("kind", sort=False)[cols].mean()
+    g["false_alarms"] = table.groupby("kind", sort=False)["false_alarm"].sum()
+    g["runs"] = table.groupby("kind", sort=False).size()
+    return g
+
+
+def load_traces(folder):
+    """``kind -> Trace`` from the ``traces_<kind>.npz`` or ``<kind>.npz`` files of a folder."""
+    from pathlib import Path
+
+    out = {}
+    for p in sorted(Path(folder).glob("*.npz")):
+        out[p.stem.removeprefix("traces_")] = Trace.load(p)
+    return out

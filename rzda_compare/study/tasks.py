@@ -1,0 +1,198 @@
+"""Task running: simulate one block of a case's runs, reduce every detector, and turn a case's tasks into tables.
+
+Because every run is judged on its own commissioning window, the blocks
+are independent: the same spec and seeds give the same tables whatever the
+blocks run on.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+
+from ..metrics import Evaluation, auc, calibrate_threshold, reduce_statistic, roc_from_maxima
+from .cases import Case, Task
+from .loop import build_loop
+from .scenario import failure_times, scenario_traces, score_scenario
+
+__all__ = ["run_task", "finalize_case", "summarize_detection"]
+
+
+def _reduce_detectors(lp, traces):
+    """Per detector and trace kind: the per-run reductions of its statistic (or the detector's error)."""
+    ev = lp.evaluation
+    onset, end = lp.onset, lp.end
+    early = min(onset + float(lp.spec["evaluation"]["early"]), end)
+    out = {}
+    for entry in lp.detector_entries:
+        label = entry["label"]
+        try:
+            det = lp.detector(entry)
+            red = {"oracle": bool(det.oracle)}
+            for kind, tr in traces.items():
+                det.reset(lp.detector_setup(tr.n_runs), seed=lp.seed)
+                r = det.run(tr.u_p, tr.y)
+                stat = ev.statistic_of(tr.t, ev.standardize(tr.t, r))
+                red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
+            red["describe"] = det.describe()
+            out[label] = red
+        except Exception as exc:  # a failing detector is a row, not a crash
+            out[label] = {"error": f"{type(exc).__name__}: {exc}"}
+    return out
+
+
+def run_task(task: Task) -> dict:
+    """Simulate one block and reduce it; never raises (a failure is returned with its message).
+
+    Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "emptied", "event",
+    "run_ids"}``.
+    """
+    spec = task.case.spec
+    out = {"key": task.key, "status": "ok", "error": "", "run_ids": list(task.run_ids)}
+    try:
+        lp = build_loop(spec)
+        run_ids = np.asarray(task.run_ids)
+        out["event"] = getattr(lp.plant, "failure_event", None)
+        if task.part == "calibration":
+            traces = {"calibration": lp.simulate(run_ids)}
+        elif lp.mitigator_labels:
+            traces = scenario_traces(lp, run_ids)
+            out["scenario"] = score_scenario(lp, traces).to_dict("records")
+        else:
+            traces = {"normal": lp.simulate(run_ids), "attacked": lp.simulate(run_ids, attack=True)}
+        passive = {k: v for k, v in traces.items() if k in ("calibration", "normal", "attacked")}
+        out["detectors"] = _reduce_detectors(lp, passive)
+        if task.part == "evaluation":
+            t = traces["normal"].t
+            out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
+            out["emptied"] = failure_times(lp, traces["attacked"])
+            if task.block == 0 and spec["sim"]["save_traces"]:
+                out["traces"] = {k: tr.run(0) for k, tr in traces.items()}
+    except Exception as exc:  # a failed block fails its case, with the message
+        out.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+    return out
+
+
+# --- from task results to tables -----------------------------------------------------------------------
+
+def _case_columns(case):
+    cols = {"case": case.index, "case_id": case.case_id}
+    cols.update({k: v for k, v in case.params})
+    return cols
+
+
+def finalize_case(case: Case, results: list[dict]) -> dict:
+    """The case's tables from its task results: ``{"results", "summary", "scenario"}`` DataFrames.
+
+    Thresholds are calibrated here, on the calibration runs of all blocks.
+    A failed task gives the case rows with ``status="failed"``.
+    """
+    spec = case.spec
+    head = _case_columns(case)
+    failed = [r for r in results if r["status"] != "ok"]
+    labels = [d["label"] for d in spec["detectors"]]
+    entries = {d["label"]: d for d in spec["detectors"]}
+    event = results[0].get("event") if results else None
+    if failed:
+        msg = failed[0]["error"]
+        rows = [{**head, "detector": lab, "status": "failed", "error": msg} for lab in labels] or [
+            {**head, "detector": "", "status": "failed", "error": msg}]
+        return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(rows),
+                "scenario": pd.DataFrame([{**head, "status": "failed", "error": msg}])}
+    ev_res = sorted((r for r in results if r["key"].split("/")[1].startswith("evaluation")), key=lambda r: r["key"])
+    cal_res = sorted((r for r in results if r["key"].split("/")[1].startswith("calibration")), key=lambda r: r["key"])
+    scenario = pd.DataFrame([{**head, "status": "ok", "error": "", **row} for r in ev_res
+                             for row in r.get("scenario", [])])
+    target = float(spec["calibration"]["target_far"])
+    onset = float(spec["attack"]["onset"])
+    rows, summary = [], []
+    for lab in labels:
+        entry = entries[lab]
+        base = {**head, "detector": lab, "registry_name": entry["kind"],
+                "params": json.dumps(entry["params"], sort_keys=True)}
+        errs = [r["detectors"][lab]["error"] for r in ev_res + cal_res if "error" in r["detectors"][lab]]
+        if errs:
+            rows.append({**base, "status": "failed", "error": errs[0]})
+            summary.append({**base, "status": "failed", "error": errs[0]})
+            continue
+        oracle = ev_res[0]["detectors"][lab]["oracle"]
+        base["information"] = "u_p, y, r (oracle)" if oracle else "u_p, y"
+
+        def cat(res, kind, name, lab=lab):
+            return np.concatenate([r["detectors"][lab][kind][name] for r in res])
+
+        cal_max = cat(cal_res, "calibration", "max_monitored")
+        h = max(calibrate_threshold(cal_max, target), Evaluation.threshold_floor)
+        t_w = ev_res[0]["t_window"]
+        run_ids = np.concatenate([r["run_ids"] for r in ev_res])
+        emptied = np.concatenate([r["emptied"] for r in ev_res])
+        stat_w = np.concatenate([r["detectors"][lab]["attacked"]["stat_window"] for r in ev_res])
+        exceed = stat_w > h
+        first = np.where(exceed.any(axis=1), np.argmax(exceed, axis=1), -1)
+        pre = cat(ev_res, "attacked", "max_pre") > h
+        delay = np.where((first >= 0) & ~pre, t_w[np.clip(first, 0, None)] - onset, np.nan)
+        cal_ids = np.concatenate([r["run_ids"] for r in cal_res])
+        for i, rid in enumerate(cal_ids):
+            rows.append({**base, "status": "ok", "error": "", "kind": "calibration", "run": int(rid),
+                         "max_monitored": cal_max[i], "threshold": h, "alarm": bool(cal_max[i] > h)})
+        for kind in ("normal", "attacked"):
+            mm, mw, me, mp = (cat(ev_res, kind, n) for n in ("max_monitored", "max_window", "max_early", "max_pre"))
+            for i, rid in enumerate(run_ids):
+                row = {**base, "status": "ok", "error": "", "kind": kind, "run": int(rid), "max_monitored": mm[i],
+                       "max_pre": mp[i], "max_window": mw[i], "max_early": me[i], "threshold": h}
+                if kind == "normal":
+                    row["alarm"] = bool(mm[i] > h)
+                else:
+                    row.update(alarm=bool(first[i] >= 0), alarm_before_onset=bool(pre[i]),
+                               detection_delay=float(delay[i]))
+                    if event:
+                        row[event] = float(emptied[i])
+                rows.append(row)
+        describe = ev_res[0]["detectors"][lab]["describe"]
+        summary.append({**base, "status": "ok", "error": "", **_detection_scores(
+            h, target, cal_max, cat(ev_res, "normal", "max_monitored"), first, delay, emptied, event,
+            (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
+            (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early"))), **describe})
+    return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario}
+
+
+def _detection_scores(h, target, cal_max, normal_max, first, delay, emptied, event, window, early):
+    finite = np.isfinite(delay)
+    out = {"threshold": h, "target_far": target,
+            "far": float(np.mean(normal_max > h)), "far_calibration": float(np.mean(cal_max > h)),
+            "missed_rate": float(np.mean(first < 0)),
+            "delay_mean": float(np.mean(delay[finite])) if finite.any() else np.nan,
+            "delay_median": float(np.median(delay[finite])) if finite.any() else np.nan,
+            "delay_max": float(np.max(delay[finite])) if finite.any() else np.nan}
+    if event:
+        out[f"{event}_median"] = float(np.nanmedian(emptied)) if np.isfinite(emptied).any() else np.nan
+    out.update({"auc": auc(*roc_from_maxima(*window)[1:]), "auc_early": auc(*roc_from_maxima(*early)[1:]),
+                "n_calibration": int(cal_max.size), "n_runs": int(normal_max.size)})
+    return out
+
+
+def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFrame:
+    """Recalibrate a stored ``results.csv`` at another false-alarm target, without simulating.
+
+    Uses the per-run maxima only: threshold, false-alarm and detection rates
+    (alarm anywhere in the attack window) and AUC per case and detector.
+    """
+    need = {"case", "detector", "kind", "max_monitored", "max_window"}
+    missing = sorted(need - set(results.columns))
+    if missing:
+        raise ValueError(f"results table is missing column(s) {missing}")
+    ok = results[results.get("status", "ok") == "ok"]
+    rows = []
+    for (case, det), g in ok.groupby(["case", "detector"], sort=True):
+        cal = g[g.kind == "calibration"].max_monitored.to_numpy()
+        nrm, att = g[g.kind == "normal"], g[g.kind == "attacked"]
+        h = max(calibrate_threshold(cal, target_far), Evaluation.threshold_floor)
+        rows.append({"case": case, "detector": det, "threshold": h, "target_far": target_far,
+                     "far": float(np.mean(nrm.max_monitored.to_numpy() > h)),
+                     "detected_rate": float(np.mean(att.max_window.to_numpy() > h)),
+                     "auc": auc(*roc_from_maxima(nrm.max_window.to_numpy(), att.max_window.to_numpy())[1:])})
+    return pd.DataFrame(rows)
+
+

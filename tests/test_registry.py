@@ -1,0 +1,73 @@
+"""Registries: every declared entry point resolves to a class of its contract; nothing else can be named."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from rzda_compare.registry import GROUPS, RegistryError, available, resolve
+from rzda_compare.spec import SpecError, fields_markdown, load_study
+
+ROOT = Path(__file__).resolve().parent.parent
+DECLARED = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]
+
+
+@pytest.mark.parametrize("kind", list(GROUPS))
+def test_the_installed_registry_is_what_pyproject_declares(kind):
+    # the installed metadata must carry every entry point of pyproject.toml (and no stale one)
+    assert available(kind) == dict(sorted(DECLARED[GROUPS[kind]].items()))
+
+
+@pytest.mark.parametrize("kind, name", [(k, n) for k in GROUPS for n in DECLARED[GROUPS[k]]])
+def test_every_registered_component_resolves_to_its_contract(kind, name):
+    cls = resolve(kind, name)
+    assert isinstance(cls, type)
+
+
+def test_every_detector_module_in_the_detectors_folder_is_registered():
+    modules = {p.stem for p in (ROOT / "rzda_compare" / "detectors").glob("*.py") if p.stem != "__init__"}
+    registered = {v.split(":")[0].rsplit(".", 1)[1] for v in DECLARED[GROUPS["detector"]].values()}
+    assert modules == registered
+
+
+@pytest.mark.parametrize("kind, name, message", [
+    ("detector", "subprocess:run", "detector 'subprocess:run' is a function, not a subclass of "
+                                   "rzda_compare.detector.Detector"),
+    ("detector", "os:system", "detector 'os:system' is a builtin_function_or_method, not a subclass"),
+    ("detector", "rzda_compare.mitigation:NNRecovery", "is a class NNRecovery, not a subclass of "
+                                                       "rzda_compare.detector.Detector"),
+    ("plant", "builtins:dict", "is a class dict, not a subclass of rzda_compare.plant.Plant"),
+    ("attack", "nope", "unknown attack 'nope' (registered: disclosure_zda, robust_zda"),
+    ("mitigator", "no_such_module_xyz:Thing", "cannot import module 'no_such_module_xyz'"),
+])
+def test_a_name_of_the_wrong_contract_is_refused_without_calling_it(kind, name, message):
+    with pytest.raises(RegistryError) as exc:
+        resolve(kind, name)
+    assert message in str(exc.value)
+
+
+def test_a_spec_naming_a_command_runs_nothing(tmp_path, monkeypatch):
+    sentinel = tmp_path / "sentinel"
+    monkeypatch.chdir(tmp_path)
+    for section in ({"detectors": [{"kind": "subprocess:run", "params": {"args": ["touch", str(sentinel)]}}]},
+                    {"detector": {"kind": "os:system", "params": {"command": f"touch {sentinel}"}}},
+                    {"mitigators": [{"kind": "subprocess:call", "params": {"args": ["touch", str(sentinel)]}}]}):
+        with pytest.raises(SpecError, match="not a subclass of"):
+            load_study({"name": "evil", **section})
+    assert not sentinel.exists()
+
+
+def test_a_detector_in_the_current_folder_plugs_in_without_pythonpath(tmp_path, monkeypatch):
+    (tmp_path / "my_local_detector.py").write_text(
+        "from rzda_compare import Detector\n\n\nclass Mine(Detector):\n    parameters = {}\n\n"
+        "    def _reset(self, setup, rng):\n        pass\n\n    def _update(self, u_p, y):\n        return u_p * 0\n")
+    monkeypatch.chdir(tmp_path)
+    cls = resolve("detector", "my_local_detector:Mine")
+    assert cls.__name__ == "Mine"
+
+
+def test_the_field_tables_of_the_studies_readme_are_generated_from_the_declarations():
+    text = (ROOT / "studies" / "README.md").read_text()
+    begin, end = "<!-- rzda fields: begin -->\n", "<!-- rzda fields: end -->"
+    block = text[text.index(begin) + len(begin):text.index(end)]
+    assert block == fields_markdown(), "run `rzda fields` and paste its output between the markers"
