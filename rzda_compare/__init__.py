@@ -12,6 +12,7 @@ the framework imported here knows only their contract, :class:`Plant`.
 """
 
 from .attacks import Attack, AttackSetup, DisclosureZDA, RobustZDA
+from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
@@ -40,7 +41,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "AdaptiveCompensator", "Mitigator", "MitigatorSetup",
     "Controller", "PIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
-    "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm",
+    "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",
     "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",

@@ -97,6 +97,8 @@ class Plant:
     nominal_of: dict = {}
     #: ``{preset: {"kind": ..., <controller parameters>}}``: a controller that stabilises the preset
     controller_of: dict = {}
+    #: ``{preset: output set-point}``: its usual operating point (the contract loop runs there)
+    setpoints: dict = {}
 
     @classmethod
     def from_spec(cls, preset=None, **overrides):

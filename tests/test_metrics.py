@@ -166,3 +166,13 @@ def test_reduce_statistic_windows():
 def test_evaluation_rejects_bad_parameters(kw, message):
     with pytest.raises(ValueError, match=message):
         Evaluation(**kw)
+
+
+def test_gamma_is_nan_with_a_reason_when_the_attack_moved_nothing():
+    z = np.zeros((2, 5, 2))
+    moved = z.copy()
+    moved[1, 3, 0] = 0.5
+    g = rc.attack_success_rate(z + 0.1, np.stack([z[0], moved[1]]), z)
+    assert np.isnan(g[0]) and g[1] == pytest.approx(0.2)
+    note = rc.metrics.gamma_note(np.stack([z[0], moved[1]]), z)
+    assert note[0].startswith("undefined: the attack did not move the zero dynamics") and note[1] == ""

@@ -90,19 +90,51 @@ def test_the_onset_switch_is_an_oracle_and_needs_the_onset():
         NNRecovery(switch="sometimes").reset(_setup())
 
 
-@pytest.mark.parametrize("mit", [NNRecovery(), NNRecovery(variant="literal"), AdaptiveCompensator()],
-                         ids=["nn_bias_aware", "nn_literal", "adaptive"])
-def test_without_attack_no_mitigator_moves_the_plant_by_more_than_the_noise(mit):
-    nominal = ft.four_tank(ft.NOMINAL)
+def _attack_free_with_recovery_on(mit, horizon=1200.0, plant="P+"):
+    """The attack-free loop with the recovery switched on at 700 s (an oracle switch on a null attack)."""
     from rzda_compare.detectors.nominal_residual import NominalResidual
 
-    sigma = 0.05
-    kw = dict(horizon=1200.0, noise=rc.MeasurementNoise(std=sigma), n_runs=2, detector=NominalResidual(),
+    nominal = ft.FourTank.from_spec(f"{plant} nominal")
+    ctrl = ft.paper_pi(nominal) if plant == "P+" else ft.p_minus_pi(nominal)
+    kw = dict(horizon=horizon, noise=rc.MeasurementNoise(std=0.05), n_runs=2, detector=NominalResidual(),
               detector_model=nominal, alarm=rc.AlarmRule())
-    plant, ctrl, ref = ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0)
-    base = rc.simulate(plant, ctrl, ref, **kw)
-    tr = rc.simulate(plant, ctrl, ref, mitigator=mit.clone(), **kw)
-    assert np.abs(tr.x - base.x).max() < sigma  # true levels, against the measurement noise
+    true, ref = ft.FourTank.from_spec(plant), rc.Constant(10.0)
+    base = rc.simulate(true, ctrl, ref, **kw)
+    # delta0 = 0: alpha is round-off (below 1e-9 V up to 1200 s; the copy sits on an unstable equilibrium)
+    null = rc.RobustZDA(onset=700.0, end=horizon, delta0=[0.0, 0.0])
+    return base, rc.simulate(true, ctrl, ref, mitigator=mit, attack=null, **kw)
+
+
+@pytest.mark.parametrize("mit, bound", [(NNRecovery(switch="onset"), 0.1), (AdaptiveCompensator(), 0.05)],
+                         ids=["nn_bias_aware", "adaptive"])
+def test_switched_on_without_an_attack_a_recovery_moves_the_plant_by_about_the_noise(mit, bound):
+    base, tr = _attack_free_with_recovery_on(mit)
+    assert np.abs(tr.alpha).max() < 1e-6
+    assert np.abs(tr.z_r).max() > 0  # it is on and acting
+    # measured 0.064 cm (bias_aware NN) and 0.020 cm (adaptive) against sigma = 0.05 cm of noise
+    assert np.abs(tr.x - base.x).max() < bound
+
+
+def test_the_literal_recovery_switched_on_without_an_attack_learns_the_bias_and_moves_the_plant():
+    base, tr = _attack_free_with_recovery_on(NNRecovery(variant="literal", switch="onset"))
+    assert np.abs(tr.x - base.x).max() > 10.0  # measured 58 cm: the mismatch bias is learned as attack
+
+
+@pytest.mark.slow
+def test_after_the_attack_the_nn_cancels_the_pi_integral_action_and_both_drift():
+    # the known limitation of the paper's recovery when it keeps running: its error u_p - u_mc - b
+    # contains every change of u_p the PI makes, so it cancels the PI's integral action; u_c and z_r
+    # ramp together while u_p = u_c - z_r stays bounded.  On P- (minimum phase) both run away.
+    from rzda_compare.detectors.nominal_residual import NominalResidual
+
+    nominal = ft.FourTank.from_spec("P- nominal")
+    tr = rc.simulate(ft.FourTank.from_spec("P-"), ft.p_minus_pi(nominal), rc.Constant(10.0), horizon=2400.0,
+                     detector=NominalResidual(), detector_model=nominal, alarm=rc.AlarmRule(),
+                     mitigator=NNRecovery(switch="onset"), attack=rc.RobustZDA(delta0=[-0.05, 0.0]))
+    late = tr.t >= 2300
+    assert np.abs(tr.z_r[0, late, 0]).min() > 100.0 and np.abs(tr.u_c[0, late, 0]).min() > 100.0  # measured 500 V
+    assert np.abs(tr.u_p[0, late]).max() <= 10.0
+    assert np.abs(tr.u_c[0, late, 0] - tr.z_r[0, late, 0] - tr.u_p[0, late, 0]).max() < 1e-9 + 10.0
 
 
 def test_scenario_d_the_adaptive_baseline_does_not_stop_the_attack():

@@ -60,6 +60,12 @@ def test_mismatch_factor_interpolates_the_nominal_model():
     assert nominal[2].a_L == pytest.approx(ft.TRUE.a_L + 1.25 * (ft.NOMINAL.a_L - ft.TRUE.a_L))
 
 
+def test_p_minus_runs_with_its_own_gains_and_an_explicit_offset():
+    _, (case,) = load_study({**BASE, "plant": {"true": "P-"}, "attack": {"delta0": [[-0.05, 0.0]]}})
+    assert case["spec"]["controller"]["params"]["kp"] == list(ft.P_MINUS_KP)
+    assert case["spec"]["plant"]["nominal"]["preset"] == "P- nominal"
+
+
 def test_a_nominal_model_that_cannot_hold_the_set_point_is_refused_before_running():
     # extrapolated to 1.5 the nominal model needs a negative voltage on pump 1 at 10 cm
     with pytest.raises(rc.SpecError, match=r"^reference: x_ref=\[10.0, 10.0\] cannot be held: its steady pump "
@@ -85,6 +91,14 @@ def test_sweep_errors_name_the_field(data, message):
     ({**BASE, "noise": {"noise_std": [0.1, -1.0]}}, "noise.noise_std: must be >= 0 (got -1.0)"),
     ({**BASE, "attack": {"onset": [700.0, 1100.0]}}, "attack.onset: must be < attack.end (got 1100 >= 1000)"),
     ({**BASE, "plant": {"nominal": "NOMINAL"}}, "plant.nominal: unknown preset 'NOMINAL' of FourTank"),
+    ({**BASE, "plant": {"true": "P-"}, "controller": {"kp": [0.75, -0.06], "ki": [0.0068, -0.00027]}},
+     "controller: does not stabilise the linearised loop of FourTank at y* = [10.0, 10.0]: closed-loop pole at "
+     "+0.001154 1/s"),
+    ({**BASE, "plant": {"true": "P-"}}, "attack.delta0: the zero dynamics of FourTank at y* = [10.0, 10.0] have no "
+                                        "unstable mode (eigenvalues [-0.1915, -0.01229] 1/s): the plant is minimum"),
+    ({**BASE, "reference": {"kind": "constant", "level": 25.0}}, "reference: h1 = 25 cm at t = 0 s is outside the "
+                                                                  "physical range (0, 20] cm of FourTank"),
+    ({**BASE, "plant": {"true": {"preset": "P+", "u_min": -1.0}}}, "plant.true: FourTankParams.u_min must be >= 0 V"),
     ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is a function"),
     ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].kind: is required"),
     ({**BASE, "detectors": [{"kind": "ukf"}, {"kind": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),

@@ -141,3 +141,55 @@ def test_check_detector_needs_an_instance():
 @parametrize_with_checks([Good(), Good(gain=2.0)])
 def test_parametrize_with_checks_runs_every_check(detector, check):
     check(detector)
+
+
+# --- attacks, mitigators and plants: every registered one passes its suite ----------------------------------
+
+from rzda_compare.testing import check_components  # noqa: E402
+
+
+@pytest.mark.parametrize("kind", ["attack", "mitigator", "plant"])
+def test_every_registered_component_passes_its_suite(kind):
+    failed = []
+    for obj, check in check_components(kind):
+        try:
+            check(obj)
+        except AssertionError as exc:
+            failed.append(f"{obj!r} {check.__name__}: {exc}")
+    assert not failed, "\n".join(failed)
+
+
+def test_the_attack_suite_catches_an_attack_that_keeps_state_between_runs():
+    from rzda_compare.attacks import RobustZDA
+    from rzda_compare.testing import check_attack
+
+    class Drifting(RobustZDA):
+        """Grows by 1 mV per run it has seen: reset() keeps state."""
+
+        def _reset(self, setup, rng):
+            super()._reset(setup, rng)
+            self.runs_seen = getattr(self, "runs_seen", -1) + 1
+
+        def _alpha(self, y):
+            return super()._alpha(y) + 1e-3 * self.runs_seen
+
+    rows = {r["check"]: r for r in check_attack(Drifting(onset=20.0, end=60.0))}
+    assert not rows["check_attack_reuse"]["passed"]
+    assert rows["check_attack_reuse"]["message"].startswith("Drifting: a reused attack object gives another signal")
+    assert not rows["check_attack_batch_equals_single"]["passed"]  # the single runs reuse one object too
+    assert all(r["passed"] for k, r in rows.items() if k not in ("check_attack_reuse",
+                                                                 "check_attack_batch_equals_single"))
+
+
+def test_the_plant_suite_catches_a_wrong_steady_state():
+    from rzda_compare.four_tank import FourTank
+    from rzda_compare.testing import check_plant
+
+    class Off(FourTank):
+        def steady_state(self, x_ref):
+            x, u = super().steady_state(x_ref)
+            return x, u * 1.01
+
+    rows = {r["check"]: r for r in check_plant(Off())}
+    assert not rows["check_plant_steady_state"]["passed"]
+    assert rows["check_plant_steady_state"]["message"].startswith("Off: x' = ")

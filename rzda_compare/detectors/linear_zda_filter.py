@@ -115,5 +115,4 @@ class LinearZDAFilter(Detector):
         return ct.ss(*self._mats, self.setup_.Ts)
 
     def describe(self):
-        return {"zero": self.zero_, "zero_dir_1": float(self.zero_direction_[0]),
-                "zero_dir_2": float(self.zero_direction_[1])}
+        return {"zero": self.zero_, **{f"zero_dir_{j + 1}": float(v) for j, v in enumerate(self.zero_direction_)}}

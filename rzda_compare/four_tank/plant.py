@@ -504,3 +504,4 @@ def four_tank(params: FourTankParams = TRUE) -> FourTank:
 
 FourTank.presets = {"P+": TRUE, "P+ nominal": NOMINAL, "P-": P_MINUS, "P- nominal": P_MINUS_NOMINAL}
 FourTank.nominal_of = {"P+": "P+ nominal", "P-": "P- nominal"}
+FourTank.setpoints = {name: (10.0, 10.0) for name in FourTank.presets}

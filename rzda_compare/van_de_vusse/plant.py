@@ -387,5 +387,6 @@ def vdv_pi(model=None):
 
 VanDeVusse.presets = {"literature": VDV_TRUE, "nominal": VDV_NOMINAL}
 VanDeVusse.nominal_of = {"literature": "nominal"}
+VanDeVusse.setpoints = {name: (1.117,) for name in VanDeVusse.presets}  # Doyle et al.'s operating point
 VanDeVusse.controller_of = {name: {"kind": "pi", "kp": list(VDV_KP), "ki": list(VDV_KI)}
                             for name in VanDeVusse.presets}
