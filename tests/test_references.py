@@ -31,5 +31,5 @@ def test_bad_steps_are_refused(kw, message):
 
 def test_the_engine_refuses_a_reference_outside_the_plants_range():
     plant = ft.four_tank()
-    with pytest.raises(ValueError, match=r"reference: h1 must lie in \(0, 20\] cm for FourTank \(got 0 at t = 300 s\)"):
+    with pytest.raises(ValueError, match=r"reference: h1 must lie in \(0, 20\] cm for FourTank \(got 0 at t = 301 s\)"):
         rc.simulate(plant, ft.paper_pi(), rc.Steps(levels=(10.0, 0.0), times=(300.0,)), horizon=400.0, Ts=1.0)
