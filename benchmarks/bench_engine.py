@@ -25,6 +25,7 @@ from scipy.integrate import solve_ivp
 
 import rzda_compare as rc
 from rzda_compare import four_tank as ft
+from rzda_compare.attacks import rk4_autonomous
 
 HORIZON, TS = 1200.0, rc.DEFAULT_TS
 
@@ -32,16 +33,18 @@ HORIZON, TS = 1200.0, rc.DEFAULT_TS
 def closed_loop_ode():
     plant, nominal = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
     ctrl = ft.paper_pi(nominal)
-    attack = rc.RobustZDA(onset=700.0, end=1000.0, delta0=0.05, model=nominal)
+    attack = rc.RobustZDA(onset=700.0, end=1000.0, delta0=0.05)
     r = np.array([10.0, 10.0])
-    d0, xs, zn = attack.start(r, 1)
+    nf = nominal.normal_form()  # the attack's maps, written out for the per-run reference loops
+    xs, zn = r, nf.z_star(r)
+    d0 = (0.05 * nf.unstable_direction(r))[None]
     kp, ki = np.array(ctrl.kp), np.array(ctrl.ki)
     uff = ctrl.u_ff(r)
 
     def f(t, s):
         x, c, d = s[2:4], s[4:6], s[6:8]
         on = 700.0 <= t < 1000.0
-        alpha = attack.alpha((d, xs, zn)) if on else np.zeros(2)
+        alpha = nf.du_star(d + zn, zn, xs) if on else np.zeros(2)
         u = uff + kp * (r - x) + ki * c + alpha
         ds = plant.rhs(s[:4], u)
         dd = nominal.H(d + zn, xs) if on else np.zeros(2)
@@ -82,8 +85,9 @@ def sampled_loop(step):
     """The sampled-data loop (ZOH at TS) with ``step(s, u) -> s`` integrating the plant over one sample."""
     f, s0, plant, ctrl, attack = closed_loop_ode()
     r = np.array([10.0, 10.0])
-    d, xs, zn = attack.start(r, 1)
-    d = d[0]
+    nf = ctrl.model.normal_form()
+    xs, zn = r, nf.z_star(r)
+    d = 0.05 * nf.unstable_direction(r)
     kp, ki, uff = np.array(ctrl.kp), np.array(ctrl.ki), ctrl.u_ff(r)
     s, c = s0[:4].copy(), s0[4:6].copy()
     for k in range(int(round(HORIZON / TS)) + 1):
@@ -92,8 +96,8 @@ def sampled_loop(step):
         u = uff + kp * e + ki * c
         c = c + TS * e
         if 700.0 <= t < 1000.0:
-            u = u + attack.alpha((d, xs, zn))
-            d = attack.advance(d, xs, zn, TS, 1)
+            u = u + nf.du_star(d + zn, zn, xs)
+            d = rk4_autonomous(lambda v: nf.H(v + zn, xs), d, TS, 1)
         s = step(s, np.clip(u, 0, 10))
     return s
 
