@@ -381,7 +381,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
                 al = cal.update(tk, res)
                 rec["alarm"][:, k] = al
         if mitigator is not None:
-            correction = mitigator.update(y, res, al, None if cal is None else cal.mean)
+            correction = mitigator.update(y, res, al, None if cal is None else cal.mean, u_c=u_c)
         rec["u_c"][:, k] = u_c
         rec["alpha"][:, k] = alpha
         rec["z_r"][:, k] = z_r

@@ -29,7 +29,7 @@ from .plant import Plant
 
 __all__ = ["NNRecovery", "AdaptiveCompensator", "Mitigator", "MitigatorSetup", "VARIANTS", "SWITCHES"]
 
-VARIANTS = ("literal", "bias_aware")
+VARIANTS = ("literal", "bias_aware", "pi_aware")
 SWITCHES = ("alarm", "onset", "always")
 
 
@@ -93,8 +93,11 @@ class Mitigator(Hyperparameters):
         self._reset(setup, np.random.default_rng(seed))
         return self
 
-    def update(self, y, residual=None, alarm=None, baseline=None):
+    def update(self, y, residual=None, alarm=None, baseline=None, u_c=None):
         """One sample: measured ``y`` ``(B, p)``, the paired detector's ``residual`` and ``alarm`` ``(B,)``.
+
+        ``u_c`` is the loop's own controller output at this sample (the
+        defender's signal; a mitigator may use it).
 
         Returns the correction ``(B, m)`` to subtract from the plant input at the next sample.
         """
@@ -118,6 +121,7 @@ class Mitigator(Hyperparameters):
             on = np.full(B, t >= self.setup_.onset - 1e-9)
         else:
             on = np.zeros(B, dtype=bool) if alarm is None else np.asarray(alarm, dtype=bool)
+        self.u_c_ = None if u_c is None else np.asarray(u_c, dtype=float)
         self._observe(y)
         new = on & ~self.active_
         if new.any():
@@ -175,6 +179,11 @@ class NNRecovery(Mitigator):
         (``alpha - z_r + u_c - u_mc``).  ``bias_aware``: ``e = u_p - u_mc - b``
         with ``b`` the residual's commissioning baseline (the alarm's), so the
         model-mismatch bias of the residual is not learned as attack.
+        ``pi_aware``: ``e = u_p - u_mc - b - (u_c - u_c(switch-on))``: the
+        loop's own controller output is the defender's signal, and removing
+        its change since the switch-on keeps the NN from cancelling the PI's
+        integral action (which ``bias_aware`` does once the attack stops:
+        ``u_c`` and ``z_r`` then drift together).
     x_star_window : float
         The defender's operating point ``x*`` is the mean measured output over
         this many seconds before the alarm [s].
@@ -192,8 +201,8 @@ class NNRecovery(Mitigator):
 
     parameters = {
         "lam": Param(1.0, "learning rate lambda", unit="1/s", low=0, low_open=True),
-        "variant": Param("bias_aware", "error e = u_p - u_mc as printed, or minus the alarm's commissioning baseline",
-                         choices=VARIANTS),
+        "variant": Param("bias_aware", "error e = u_p - u_mc as printed, minus the alarm's commissioning baseline, "
+                         "or also minus the PI's change since the switch-on", choices=VARIANTS),
         "norm": Param("channel", "normalisation of the weight update: per channel (pseudo-inverse) or Frobenius",
                       choices=("channel", "frobenius")),
         "x_star_window": Param(20.0, "x* is the mean measured output over this long before the alarm", unit="s",
@@ -222,6 +231,7 @@ class NNRecovery(Mitigator):
         self.x_star_ = np.full((B, p), np.nan)
         self.z_n_ = np.zeros((B, nz))
         self.bias_ = np.zeros((B, m))
+        self.u_c0_ = np.zeros((B, m))
         n_hist = max(1, int(round(self.x_star_window / Ts)))
         self._yhist = np.full((n_hist, B, p), np.nan)
         self._k = 0
@@ -238,8 +248,12 @@ class NNRecovery(Mitigator):
         self.x_star_[new] = x_star
         self.z_n_[new] = self.nf_.z_star(x_star)
         self.w_[new] = 0.0
-        if self.variant == "bias_aware" and baseline is not None:
+        if self.variant in ("bias_aware", "pi_aware") and baseline is not None:
             self.bias_[new] = baseline[new]
+        if self.variant == "pi_aware":
+            if self.u_c_ is None:
+                raise ValueError("NNRecovery(variant='pi_aware') needs the controller output u_c in update()")
+            self.u_c0_[new] = self.u_c_[new]
 
     def _observe(self, y):
         """Record the measured output (for the defender's ``x*``)."""
@@ -253,6 +267,8 @@ class NNRecovery(Mitigator):
             return np.zeros((self.w_.shape[0], self.model_.n_inputs))
         nf = self.nf_
         e = residual - self.bias_
+        if self.variant == "pi_aware":
+            e = e - (self.u_c_ - self.u_c0_)
         xs = self.x_star_[act]
         zn = self.z_n_[act]
         ea = e[act]

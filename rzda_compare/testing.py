@@ -427,7 +427,7 @@ def _feed(m, n=400, alarm_at=200):
     for k in range(n):
         alarm = np.full(_N_BATCH, k >= alarm_at)
         res = u_p[:, k] - u_p[:, 0] + 0.05
-        out.append(mit.update(y[:, k], res, alarm, np.zeros_like(res)))
+        out.append(mit.update(y[:, k], res, alarm, np.zeros_like(res), u_c=u_p[:, k]))
     return np.stack(out, axis=1), mit
 
 

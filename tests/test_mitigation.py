@@ -121,6 +121,23 @@ def test_the_literal_recovery_switched_on_without_an_attack_learns_the_bias_and_
 
 
 @pytest.mark.slow
+def test_the_pi_aware_error_keeps_the_loop_still_after_the_attack():
+    # P+ scenario A on a 2400 s horizon: bias_aware drifts by 8.9 cm over 1800-2400 s, pi_aware 0.39 cm
+    from rzda_compare.detectors.nominal_residual import NominalResidual
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    out = {}
+    for variant in ("bias_aware", "pi_aware"):
+        tr = rc.simulate(ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0), horizon=2400.0,
+                         detector=NominalResidual(), detector_model=nominal, alarm=rc.AlarmRule(),
+                         mitigator=NNRecovery(variant=variant), attack=rc.RobustZDA())
+        late = tr.t >= 1800
+        out[variant] = np.abs(tr.x[0, late] - 10.0).max()
+    assert out["bias_aware"] > 5.0
+    assert out["pi_aware"] < 1.0
+
+
+@pytest.mark.slow
 def test_after_the_attack_the_nn_cancels_the_pi_integral_action_and_both_drift():
     # the known limitation of the paper's recovery when it keeps running: its error u_p - u_mc - b
     # contains every change of u_p the PI makes, so it cancels the PI's integral action; u_c and z_r
