@@ -206,12 +206,14 @@ class Hyperparameters:
                 if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
     @classmethod
-    def validate_params(cls, params: dict, path: str = "params") -> dict:
+    def validate_params(cls, params: dict, path: str = "params", *, defaults: bool = True) -> dict:
         """Check a table of parameters against the declaration; returns it with defaults filled in.
 
         Unknown names are an error; with a declaration, every value is
         checked (type, range, choices) and :meth:`_check_params` sees the
-        whole table (constraints between fields).  Nothing is instantiated.
+        whole table (constraints between fields).  With ``defaults=False``
+        only the given values are checked and returned (the caller fills
+        the others).  Nothing is instantiated.
 
         Raises
         ------
@@ -220,14 +222,16 @@ class Hyperparameters:
         """
         if not isinstance(params, dict):
             raise ParamError(path, f"must be a table (got {_show(params)})")
-        names = cls._param_names()
+        declared = cls.declared_parameters()
+        names = list(declared) or cls._param_names()
         unknown = sorted(set(params) - set(names))
         if unknown:
             raise ParamError(f"{path}.{unknown[0]}", f"unknown parameter of {cls.__name__} "
                              f"(known: {', '.join(names) or 'none'})")
-        declared = cls.declared_parameters()
         if not declared:
             return dict(params)
+        if not defaults:
+            return {k: declared[k].check(v, f"{path}.{k}") for k, v in params.items()}
         out = {}
         for name, p in declared.items():
             value = params.get(name, copy.deepcopy(p.default))

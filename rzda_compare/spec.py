@@ -270,23 +270,10 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
             raise SpecError(f"{path}.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
         params = table.get("params", {})
         prefix = f"{path}.params"
-    if group == "controller":
-        out = {"kind": kind, "params": _controller_params(cls, params, prefix)}
-        return out
+    if group == "controller":  # gains not given come from the true plant's preset (see _check_physics)
+        return {"kind": kind, "params": cls.validate_params(params, prefix, defaults=False)}
     values = cls.validate_params(params, prefix)
     return {"kind": kind, **values} if flat else {"kind": kind, "params": values}
-
-
-def _controller_params(cls, params, prefix):
-    """Controller parameters as given; gains not given come from the true plant's preset (see ``_check_physics``)."""
-    if not isinstance(params, dict):
-        raise SpecError(prefix, f"must be a table (got {params!r})")
-    declared = cls.declared_parameters()
-    unknown = sorted(set(params) - set(declared))
-    if unknown:
-        raise SpecError(f"{prefix}.{unknown[0]}", f"unknown parameter of {cls.__name__} "
-                        f"(known: {', '.join(declared) or 'none'})")
-    return {k: declared[k].check(v, f"{prefix}.{k}") for k, v in params.items()}
 
 
 def _validate_list(group, entries, path):
