@@ -11,6 +11,7 @@ Plants are plugins (:mod:`rzda_compare.four_tank`, :mod:`rzda_compare.van_de_vus
 the framework imported here knows only their contract, :class:`Plant`.
 """
 
+from . import study  # noqa: E402  (rc.study.run_study, ...)
 from .attacks import Attack, AttackSetup, DisclosureZDA, RobustZDA
 from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles
@@ -35,6 +36,7 @@ from .plant import Plant, PlantError, Signal
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector
 from .spec import SpecError, load_spec, validate_spec
+from .study import run_scenario, run_study  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -48,4 +50,5 @@ __all__ = [
     "NNRecovery",
     "Constant", "Ramp", "Sine", "Steps", "reference_from_spec",
     "available_detectors", "get_detector", "make_detector", "SpecError", "load_spec", "validate_spec",
+    "study", "run_study", "run_scenario",
 ]
