@@ -86,6 +86,10 @@ class Attack(Hyperparameters):
         self._reset(setup, np.random.default_rng(seed))
         return self
 
+    @classmethod
+    def check_model(cls, model):
+        """Raise ``ValueError`` when the attack cannot run on ``model`` (checked before a study runs; default: any)."""
+
     def active(self, t):
         """True on the attack window ``onset <= t < end``."""
         return self.onset - 1e-9 <= t < self.end - 1e-9
@@ -278,13 +282,16 @@ class DisclosureZDA(RobustZDA):
             raise ValueError(f"attack.observe_window must be > 0 s (got {self.observe_window!r})")
         if self.drive not in ("output", "reference"):
             raise ValueError(f"attack.drive must be 'output' or 'reference' (got {self.drive!r})")
-        m = setup.model
-        if not (hasattr(m, "F") and hasattr(m, "g_diag")):
-            raise ValueError(f"DisclosureZDA needs the output dynamics F and a constant diagonal L_g h (g_diag) of "
-                             f"the model in closed form; {m.name} has none")
+        self.check_model(setup.model)
         self.u_bar_ = None
         self.p_ = None
         self.d0_ = None
+
+    @classmethod
+    def check_model(cls, model):
+        if not (hasattr(model, "F") and hasattr(model, "g_diag")):
+            raise ValueError(f"DisclosureZDA needs the output dynamics F and a constant diagonal L_g h (g_diag) of "
+                             f"the model in closed form; {model.name} has none")
 
     def _observe(self, u_p):
         """Before the onset: the attacker's running average of the plant input (disclosure)."""

@@ -401,6 +401,10 @@ def _check_physics(spec):
     except (ValueError, TypeError) as exc:
         raise SpecError("controller", str(exc)) from None
     _check_stability(true, controller, r[0])
+    try:
+        resolve("attack", spec["attack"]["kind"]).check_model(nominal)
+    except ValueError as exc:
+        raise SpecError("attack.kind", str(exc)) from None
     delta0 = spec["attack"].get("delta0")
     if np.ndim(delta0) == 0 and delta0 is not None:
         try:

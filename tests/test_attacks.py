@@ -59,3 +59,9 @@ def test_a_minimum_phase_model_has_no_direction_to_grow_along():
     att = rc.RobustZDA().reset(rc.AttackSetup(model=ft.FourTank.from_spec("P- nominal")))
     with pytest.raises(rc.PlantError, match="minimum phase"):
         att.signal(700.0, np.array([10.0, 10.0]), np.full((1, 2), 10.0))
+
+
+def test_the_disclosure_attack_on_a_plant_without_closed_forms_is_refused_before_running():
+    with pytest.raises(rc.SpecError, match=r"^attack.kind: DisclosureZDA needs the output dynamics F .* VanDeVusse"):
+        rc.spec.load_study({"name": "d", "plant": {"kind": "van_de_vusse"}, "reference": {"level": 1.117},
+                            "attack": {"kind": "disclosure_zda"}})
