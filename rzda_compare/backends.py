@@ -70,50 +70,83 @@ def _dask(tasks, fn, scheduler, dask_workers):
 
 
 class Progress:
-    """Cases done, failures and ETA: a tqdm bar on a terminal, plain lines otherwise, or nothing.
+    """Tasks done, cases finished, failures and ETA: a tqdm bar on a terminal, plain lines otherwise, or nothing.
 
     Parameters
     ----------
     total, done : int
-        Cases in the study and cases already finished (resumed).
+        Tasks in the study and tasks already finished (resumed).
     mode : {"auto", "bar", "lines", "none"}
         ``"auto"`` is a bar when standard error is a terminal, lines otherwise.
+    name : str
+        The study's name (the bar's title, the head of every line).
+    n_cases, cases_done : int
+        Cases in the study and cases already finished.
+    jobs : int
+        Worker processes (stated in the first line).
+    every : float
+        Lines mode: seconds between two task lines (a finished case always prints one).
     """
 
-    def __init__(self, total, done=0, mode="auto", name="", stream=None):
+    def __init__(self, total, done=0, mode="auto", name="", stream=None, *, n_cases=None, cases_done=0, jobs=1,
+                 every=10.0):
         self.stream = sys.stderr if stream is None else stream
         if mode == "auto":
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "lines"
         if mode not in ("bar", "lines", "none"):
             raise ValueError(f"progress must be 'auto', 'bar', 'lines' or 'none' (got {mode!r})")
-        self.mode, self.total, self.done, self.failed = mode, total, done, 0
+        self.mode, self.total, self.done = mode, total, done
+        self.n_cases = total if n_cases is None else n_cases
+        self.cases_done, self.failed = cases_done, 0
         self._start_done = done
-        self._t0 = time.perf_counter()
-        self.name = name
+        self._t0 = self._last = time.perf_counter()
+        self.every = every
+        self.name = name or "study"
         self._bar = None
         if mode == "bar":
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, initial=done, desc=name or "cases", unit="case", file=self.stream,
+            self._bar = tqdm(total=total, initial=done, desc=self.name, unit="task", file=self.stream,
                              dynamic_ncols=True)
-            self._bar.set_postfix(failed=0)
-        elif mode == "lines" and done:
-            print(f"{name}: resuming, {done} of {total} cases already done", file=self.stream, flush=True)
+            self._bar.set_postfix_str(self._postfix())
+        elif mode == "lines":
+            resumed = f", {done} already done" if done else ""
+            print(f"{self.name}: {self.n_cases} case(s), {total} task(s){resumed}; {jobs} worker(s)",
+                  file=self.stream, flush=True)
 
-    def case_done(self, case, failed):
+    def _postfix(self):
+        return f"cases {self.cases_done}/{self.n_cases}, failed {self.failed}"
+
+    def _eta(self):
+        el = time.perf_counter() - self._t0
+        new = self.done - self._start_done
+        return el, (el / new * (self.total - self.done) if new else float("nan"))
+
+    def task_done(self, task):
         self.done += 1
-        self.failed += bool(failed)
         if self._bar is not None:
             self._bar.update(1)
-            self._bar.set_postfix(failed=self.failed)
+        elif self.mode == "lines" and time.perf_counter() - self._last >= self.every:
+            el, eta = self._eta()
+            self._line(f"[task {self.done}/{self.total}] case {task.case.index} {task.part} block {task.block} done; "
+                       f"elapsed {el:.0f} s, eta {eta:.0f} s")
+
+    def case_done(self, case, failed):
+        self.cases_done += 1
+        self.failed += bool(failed)
+        if self._bar is not None:
+            self._bar.set_postfix_str(self._postfix())
         elif self.mode == "lines":
-            el = time.perf_counter() - self._t0
-            new = self.done - self._start_done
-            eta = el / new * (self.total - self.done) if new else float("nan")
+            el, eta = self._eta()
             params = ", ".join(f"{k}={v}" for k, v in case.params) or "no sweep"
-            print(f"[{self.done}/{self.total}] case {case.index} ({params}) {'FAILED' if failed else 'done'}; "
-                  f"failures {self.failed}; elapsed {el:.0f} s, eta {eta:.0f} s", file=self.stream, flush=True)
+            self._line(f"[{self.cases_done}/{self.n_cases}] case {case.index} ({params}) "
+                       f"{'FAILED' if failed else 'done'}; failures {self.failed}; elapsed {el:.0f} s, eta {eta:.0f} s")
+
+    def _line(self, text):
+        self._last = time.perf_counter()
+        print(f"{self.name}: {text}", file=self.stream, flush=True)
 
     def close(self):
         if self._bar is not None:
             self._bar.close()
+            self._bar = None

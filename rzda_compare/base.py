@@ -248,8 +248,23 @@ class Hyperparameters:
         return type(self).validate_params(self.get_params(), type(self).__name__)
 
     def get_params(self):
-        """Hyperparameters as given to the constructor."""
-        return {name: getattr(self, name) for name in self._param_names()}
+        """Hyperparameters as given to the constructor.
+
+        Raises
+        ------
+        AttributeError
+            When an ``__init__`` argument is not stored under its own name (the
+            convention ``clone`` and the study runner rely on); the message says so.
+        """
+        out = {}
+        for name in self._param_names():
+            try:
+                out[name] = getattr(self, name)
+            except AttributeError:
+                raise AttributeError(f"{type(self).__name__}: __init__ takes {name!r} but stores no attribute "
+                                     f"{name!r}; store every __init__ argument unchanged under its own name "
+                                     f"(self.{name} = {name})") from None
+        return out
 
     def set_params(self, **params):
         names = self._param_names()
@@ -265,7 +280,11 @@ class Hyperparameters:
         return type(self)(**copy.deepcopy(self.get_params()))
 
     def __repr__(self):
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        try:
+            params = self.get_params()
+        except AttributeError:  # a repr never raises; the contract checks say what is wrong
+            return f"{type(self).__name__}(<parameters not stored under their names>)"
+        args = ", ".join(f"{k}={v!r}" for k, v in params.items())
         return f"{type(self).__name__}({args})"
 
 

@@ -57,7 +57,9 @@ def _print_detection(name, summary, out=None):
     target = summary["target_far"].dropna()
     print(f"\n== {name}" + (f": thresholds at a false-alarm probability of {target.iloc[0]:g} per run"
                             if len(target) else ""), file=out)
-    swept = [c for c in summary.columns if "." in c]
+    from .spec import swept_columns
+
+    swept = swept_columns(summary)
     lead = "".join(f"{c:>18}  " for c in swept)
     print(f"{lead}{'detector':<30}{'threshold':>11}{'FAR':>7}{'missed':>8}{'delay [s]':>11}{'AUC':>7}"
           f"{'AUC early':>10}  information", file=out)
@@ -79,11 +81,14 @@ def _print_study(name, res):
         for _, row in res.summary.iterrows():
             print(f"case {row['case']}: FAILED: {row['error']}")
     if not res.scenario.empty and "kind" in res.scenario:
+        from .spec import swept_columns
+
         for case, g in res.scenario.groupby("case", sort=True):
             ok = g[g["status"] == "ok"]
             if len(ok):
-                _print_scenario(name if g["case"].nunique() == 1 and res.n_cases == 1 else f"{name} case {case}", ok,
-                                claim=claim)
+                label = ", ".join(f"{c}={g[c].iloc[0]}" for c in swept_columns(g))
+                title = name if res.n_cases == 1 else f"{name} case {case}" + (f" ({label})" if label else "")
+                _print_scenario(title, ok, claim=claim)
 
 
 def _progress_mode(args):
@@ -92,17 +97,29 @@ def _progress_mode(args):
 
 def cmd_run(args):
     from .study import run_study
+    from .study.store import StudyInterrupted
 
-    res = run_study(args.spec, args.out, jobs=args.jobs, scheduler=args.scheduler, dask_workers=args.dask_workers,
-                    progress=_progress_mode(args), retry_failed=args.retry_failed)
+    try:
+        res = run_study(args.spec, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                        dask_workers=args.dask_workers, progress=_progress_mode(args),
+                        retry_failed=args.retry_failed, force=args.force)
+    except StudyInterrupted as exc:
+        print(f"rzda: {exc}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}", file=sys.stderr)
+        return 130
     if not args.quiet:
-        import json
-
-        name = json.loads((Path(args.out) / "manifest.json").read_text()).get("spec_name", "")
-        _print_study(name, res)
+        _print_study(res.spec.get("name", ""), res)
         print(f"\n{res.n_cases} case(s), {res.n_failed} failed, {res.n_computed} task(s) computed; "
               f"wrote {res.out}/results.csv, summary.csv, scenario.csv ({res.wall_time:.1f} s)")
+    if res.n_failed_kept:
+        print(f"rzda: {res.n_failed_kept} case(s) failed in an earlier run and were not computed again; "
+              "add --retry-failed to compute them again", file=sys.stderr)
     return 1 if res.failed else 0
+
+
+def _quote(text):
+    import shlex
+
+    return shlex.quote(str(text))
 
 
 def _studies_dir():
@@ -277,9 +294,39 @@ def _positive_int(text):
     return v
 
 
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rzda-compare")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+        return "unknown (not installed)"
+
+
+class _Help(argparse.HelpFormatter):
+    """Help that states each option's default (when it has one worth stating)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if "%(default)" not in text and d not in (None, False, argparse.SUPPRESS) and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="rzda", description="Robust zero-dynamics attack detection, compared.")
-    sub = p.add_subparsers(dest="command", required=True)
+    fmt = _Help
+    p = argparse.ArgumentParser(prog="rzda", description="Robust zero-dynamics attack detection, compared.",
+                                epilog="exit status: 0 success, 1 some case or detector failed, 2 invalid input "
+                                "(nothing simulated or written), 130 interrupted (resumable)")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add = sub.add_parser
+
+    def add_parser(name, **kw):
+        return _add(name, formatter_class=fmt, description=kw.get("help"), **kw)
+
+    sub.add_parser = add_parser
     r = sub.add_parser("run", help="run a study spec (TOML); resumes an interrupted run in the same --out")
     r.add_argument("spec", help="path of the TOML spec")
     r.add_argument("--out", required=True, help="output folder")
@@ -287,19 +334,21 @@ def build_parser():
     r.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     r.add_argument("--dask-workers", type=_positive_int, default=None, help="start a local Dask cluster")
     r.add_argument("--retry-failed", action="store_true", help="compute failed cases again")
+    r.add_argument("--force", action="store_true",
+                   help="resume a folder written by another version of the code (with a warning)")
     r.add_argument("--quiet", action="store_true", help="no progress and no summary")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("reproduce", help="the paper's scenarios, the detectors compared, moderate sweeps, one PDF")
-    rp.add_argument("--out", default="reports/reproduction")
+    rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")
     rp.add_argument("--jobs", type=_positive_int, default=max(1, min(2, os.cpu_count() or 1)),
-                    help="local worker processes (default: up to 2)")
+                    help="local worker processes (up to 2 by default)")
     rp.add_argument("--quick", action="store_true", help="a pipeline check (Ts = 1 s, a few runs), not results")
-    rp.add_argument("--quiet", action="store_true")
+    rp.add_argument("--quiet", action="store_true", help="no progress and no tables")
     rp.set_defaults(func=cmd_reproduce)
     rep = sub.add_parser("report", help="write a PDF report from stored study folders (no simulation)")
     rep.add_argument("dirs", nargs="+", help="study output folder(s)")
     rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
-    rep.add_argument("--quiet", action="store_true")
+    rep.add_argument("--quiet", action="store_true", help="print nothing on success")
     rep.set_defaults(func=cmd_report)
     ls = sub.add_parser("list", help="list the registered plants, controllers, attacks, detectors and mitigators")
     ls.set_defaults(func=cmd_list)
@@ -323,8 +372,15 @@ def main(argv=None):
     try:
         return args.func(args)
     except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:
-        print(f"rzda: error: {exc}", file=sys.stderr)
+        print(f"rzda: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("rzda: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc):
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -118,6 +118,16 @@ class Detector(Hyperparameters):
     n_residuals = None
     oracle = False
 
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        for public, hook in (("reset", "_reset"), ("update", "_update")):
+            overrides = public in cls.__dict__
+            has_hook = any(hook in k.__dict__ for k in cls.__mro__ if k is not Detector and k is not object)
+            if overrides and not has_hook:
+                raise TypeError(f"{cls.__name__} overrides {public}(); a detector implements {hook}() instead "
+                                f"({public}() checks the inputs and calls {hook}(): _reset(self, setup, rng), "
+                                "_update(self, u_p, y) -> (B, n_r))")
+
     def reset(self, setup: DetectorSetup, *, seed=None):
         """Build the run state for ``setup.n_runs`` runs."""
         if not isinstance(setup, DetectorSetup):
@@ -166,7 +176,11 @@ class Detector(Hyperparameters):
             bad = ~np.isfinite(arr).all(axis=(0, 2))
             if bad.any():
                 raise ValueError(f"{name}.run() at sample {k0 + int(np.argmax(bad))}: non-finite value in {label}")
-        out = self._run(u_p, y)
+        out = np.asarray(self._run(u_p, y))
+        want = (B, u_p.shape[1], self.n_residuals_)
+        if out.shape != want:
+            raise ValueError(f"{name}.run() from sample {k0}: the residual has shape {out.shape}; the contract "
+                             f"is (n_runs, N, n_residuals) = {want}")
         self.n_samples_ = k0 + u_p.shape[1]
         return out
 
@@ -175,9 +189,14 @@ class Detector(Hyperparameters):
         N = u_p.shape[1]
         out = np.empty((u_p.shape[0], N, self.n_residuals_))
         k0 = self.n_samples_
+        want = (u_p.shape[0], self.n_residuals_)
         for k in range(N):
             self.n_samples_ = k0 + k
-            out[:, k] = self._update(u_p[:, k], y[:, k])
+            r = np.asarray(self._update(u_p[:, k], y[:, k]))
+            if r.shape != want:
+                raise ValueError(f"{type(self).__name__}._update() at sample {k0 + k}: the residual has shape "
+                                 f"{r.shape}; the contract is (n_runs, n_residuals) = {want}")
+            out[:, k] = r
         return out
 
     def update(self, u_p, y):
@@ -194,7 +213,10 @@ class Detector(Hyperparameters):
         if not (np.all(np.isfinite(u_p)) and np.all(np.isfinite(y))):
             which = "u_p" if not np.all(np.isfinite(u_p)) else "y"
             raise ValueError(f"{name}.update() at sample {k}: non-finite value in {which}")
-        r = self._update(u_p, y)
+        r = np.asarray(self._update(u_p, y))
+        if r.shape != (B, self.n_residuals_):
+            raise ValueError(f"{name}.update() at sample {k}: the residual has shape {r.shape}; the contract is "
+                             f"(n_runs, n_residuals) = {(B, self.n_residuals_)}")
         self.n_samples_ = k + 1
         return r
 

@@ -9,7 +9,7 @@ window* ``[t0, t1)`` declared by the spec, the residual's per-channel mean
 raised at the first sample where any channel satisfies
 ``|r_j - b_j| > max(n_sigma * s_j, floor_j)``.  The residual's raw size is
 not used: under model mismatch the nominal-model residual settles at a bias
-of volts without any attack (DESIGN.md, last erratum).
+of volts without any attack (see the errata in the report and the README).
 
 References
 ----------

@@ -42,10 +42,13 @@ class Steps:
 
     def __init__(self, levels=(5.0, 3.7, 2.7, 2.0), times=(300.0, 500.0, 705.0)):
         if len(levels) != len(times) + 1:
-            raise ValueError(f"reference.levels must have one entry more than reference.times "
+            raise ValueError(f"reference.levels: must have one entry more than reference.times "
                              f"(got {len(levels)} and {len(times)})")
+        tt = np.asarray(times, float)
+        if not np.all(np.isfinite(tt)) or np.any(tt < 0):
+            raise ValueError(f"reference.times: must be finite numbers >= 0 (got {list(times)})")
         if any(b <= a for a, b in zip(times[:-1], times[1:], strict=True)):
-            raise ValueError(f"reference.times must increase (got {list(times)})")
+            raise ValueError(f"reference.times: must increase (got {list(times)})")
         self.levels = [_pair(v, "reference.levels") for v in levels]
         if len({lv.shape for lv in self.levels}) > 1:
             raise ValueError("reference.levels: give every level as a number, or every level with the same length")
@@ -69,7 +72,7 @@ class Sine:
         self.omega = float(omega)
         for name in ("offset", "amplitude", "omega"):
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"reference.{name} must be a finite number (got {getattr(self, name)!r})")
+                raise ValueError(f"reference.{name}: must be a finite number (got {getattr(self, name)!r})")
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -90,10 +93,11 @@ class Ramp:
         self.t1 = float(t1)
         _pair(self.start, "reference.start")
         _pair(self.stop, "reference.stop")
-        if not (np.isfinite(self.t0) and np.isfinite(self.t1)):
-            raise ValueError(f"reference.t0 and t1 must be finite (got {self.t0}, {self.t1})")
+        for name in ("t0", "t1"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"reference.{name}: must be a finite number (got {getattr(self, name)!r})")
         if not self.t1 > self.t0:
-            raise ValueError(f"reference.t0 must be < reference.t1 (got {self.t0} >= {self.t1})")
+            raise ValueError(f"reference.t0: must be < reference.t1 (got {self.t0} >= {self.t1})")
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -113,7 +117,7 @@ def reference_from_spec(spec: dict):
     spec = dict(spec)
     kind = spec.pop("kind", "constant")
     if kind not in _KINDS:
-        raise ValueError(f"reference.kind must be one of {sorted(_KINDS)} (got {kind!r})")
+        raise ValueError(f"reference.kind: must be one of {sorted(_KINDS)} (got {kind!r})")
     try:
         return _KINDS[kind](**spec)
     except TypeError as exc:

@@ -64,9 +64,19 @@ def _base(kind):
     raise KeyError(kind)
 
 
-def available(kind: str) -> dict:
-    """Registry name -> ``"module:Class"`` for every registered component of ``kind``."""
-    return dict(sorted((ep.name, ep.value) for ep in entry_points(group=GROUPS[kind])))
+_AVAILABLE: dict = {}
+
+
+def available(kind: str, *, refresh=False) -> dict:
+    """Registry name -> ``"module:Class"`` for every registered component of ``kind``.
+
+    Read from the installed entry points once per process (reading them
+    takes milliseconds, and a sweep resolves every component of every case);
+    ``refresh=True`` reads them again, e.g. after installing a plugin.
+    """
+    if refresh or kind not in _AVAILABLE:
+        _AVAILABLE[kind] = dict(sorted((ep.name, ep.value) for ep in entry_points(group=GROUPS[kind])))
+    return dict(_AVAILABLE[kind])
 
 
 def _import(target, kind):

@@ -29,20 +29,50 @@ _TABLES = {
 }
 
 
+def _csv(p):
+    """A table written by the study runner, or :class:`ReportError` naming the file when it is damaged."""
+    data = p.read_bytes()
+    rerun = "run the study's `rzda run SPEC --out FOLDER` again to rewrite it"
+    if not data:
+        raise ReportError(f"{p}: is empty (0 bytes; the runner writes at least a line); {rerun}")
+    if not data.endswith(b"\n"):
+        raise ReportError(f"{p}: is cut short (its last line is incomplete); {rerun}")
+    try:
+        return pd.read_csv(p)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise ReportError(f"{p}: cannot be read as a table ({' '.join(str(exc).split())}); {rerun}") from None
+
+
+def _case_rows(folder, name):
+    """Rows the finished cases wrote for table ``name`` (``None`` when the folder has no case tables)."""
+    cases = folder / "cases"
+    if not cases.is_dir():
+        return None
+    n = 0
+    for d in sorted(cases.iterdir()):
+        p = d / f"{name}.csv"
+        if (d / "done").exists() and p.exists() and p.stat().st_size > 1:
+            n += len(_csv(p))
+    return n
+
+
 def _read_table(folder, name):
     p = folder / f"{name}.csv"
     if not p.exists():
-        raise ReportError(f"{folder}: {name}.csv is missing (run `rzda run SPEC --out {folder}` first)")
-    try:
-        t = pd.read_csv(p)
-    except pd.errors.EmptyDataError:
-        return pd.DataFrame()
+        raise ReportError(f"{p}: is missing (run `rzda run SPEC --out {folder}` first)")
+    t = _csv(p)
+    expected = _case_rows(folder, name)
+    if expected is not None and len(t) != expected:
+        raise ReportError(f"{p}: has {len(t)} row(s) but the finished cases wrote {expected}; the file is damaged "
+                          f"or was edited; run the study's `rzda run SPEC --out {folder}` again to rewrite it")
     if len(t):
         ok = t[t["status"] == "ok"] if "status" in t else t
         need = _TABLES[name] if len(ok) else {"case", "status"}
         missing = sorted(need - set(t.columns))
         if missing:
-            raise ReportError(f"{folder}/{name}.csv is missing column(s) {missing}")
+            raise ReportError(f"{p}: is missing column(s) {missing}")
     return t
 
 
@@ -62,8 +92,8 @@ def load_study_folder(folder) -> dict:
     man = folder / "manifest.json"
     if not man.exists():
         raise ReportError(f"{folder}: no study results here (manifest.json is missing)")
-    manifest = json.loads(man.read_text())
-    spec = json.loads((folder / "spec.json").read_text()) if (folder / "spec.json").exists() else {}
+    manifest = _json(man)
+    spec = _json(folder / "spec.json") if (folder / "spec.json").exists() else {}
     tables = {name: _read_table(folder, name) for name in _TABLES}
     if all(t.empty for t in tables.values()):
         raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
@@ -71,8 +101,30 @@ def load_study_folder(folder) -> dict:
     for case in manifest.get("cases", []):
         tdir = folder / "traces" / case["case_id"]
         if tdir.is_dir():
-            traces[case["case"]] = {p.stem: Trace.load(p) for p in sorted(tdir.glob("*.npz"))}
+            traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
     return {"folder": folder, "manifest": manifest, "spec": spec, "traces": traces, **tables}
+
+
+def _json(p):
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"{p}: cannot be read ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise ReportError(f"{p}: is not a JSON object (got {type(data).__name__})")
+    if p.name == "manifest.json":
+        cases = data.get("cases", [])
+        if not isinstance(cases, list) or not all(isinstance(c, dict) and isinstance(c.get("case_id"), str)
+                                                  and isinstance(c.get("case"), int) for c in cases):
+            raise ReportError(f"{p}: 'cases' is not a list of {{case, case_id}} entries; the manifest is damaged")
+    return data
+
+
+def _trace(Trace, p):
+    try:
+        return Trace.load(p)
+    except Exception as exc:  # noqa: BLE001 - a damaged npz raises zipfile, OSError, ValueError or KeyError
+        raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
 
 
 def _spec_text(spec, indent=""):
@@ -110,7 +162,9 @@ def _errata_text(kinds):
 
 
 def _swept_axes(summary):
-    return [c for c in summary.columns if "." in c or c == "reference"]
+    from .spec import swept_columns
+
+    return swept_columns(summary)
 
 
 def _study_pages(st):
@@ -170,7 +224,7 @@ def _indices_page(name, sc, claims):
     lines = []
     for case, g in ok.groupby("case", sort=True):
         if ok["case"].nunique() > 1:
-            swept = [c for c in g.columns if "." in c]
+            swept = _swept_axes(g)
             lines.append(f"case {case}: " + ", ".join(f"{c}={g[c].iloc[0]}" for c in swept))
         lines.extend(_indices_lines(g))
         lines.append("")
@@ -216,8 +270,15 @@ def build_report(folders, pdf=None, title=None) -> Path:
     folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
     if not folders:
         raise ReportError("no study folder given")
-    studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
+    for f in folders:
+        if not f.is_dir():
+            raise ReportError(f"{f}: no such folder")
     pdf = Path(pdf) if pdf is not None else folders[0] / "report.pdf"
+    if pdf.is_dir():
+        raise ReportError(f"--pdf {pdf}: is a folder; give a file name, e.g. {pdf / 'report.pdf'}")
+    if not pdf.parent.is_dir():
+        raise ReportError(f"--pdf {pdf}: its folder {pdf.parent} does not exist")
+    studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
     first = studies[0]["manifest"]
     names = ", ".join(s["manifest"].get("spec_name") or s["folder"].name for s in studies)
     versions = "\n".join(f"  {k} {v}" for k, v in (first.get("versions") or {}).items())

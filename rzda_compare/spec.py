@@ -101,8 +101,9 @@ SCHEMA = {
     "sweep": {
         "zip": (list, [], None),
     },
-    "claims": (dict, {}, lambda v: next((f"{k}: must be a number (got {x!r})" for k, x in v.items()
-                                         if isinstance(x, bool) or not isinstance(x, _NUM)), None)),
+    "claims": (dict, {}, lambda v: next((f"{k}: must be a finite number (got {x!r})" for k, x in v.items()
+                                         if isinstance(x, bool) or not isinstance(x, _NUM)
+                                         or not math.isfinite(x)), None)),
 }
 #: Component sections: their defaults.
 COMPONENT_DEFAULTS = {
@@ -155,7 +156,9 @@ def _validate_table(data, schema, prefix):
             continue
         value = data[key]
         if not _check_type(value, types):
-            raise SpecError(path, f"must be a {_typename(types)} (got {type(value).__name__} {value!r})")
+            tn = _typename(types)
+            raise SpecError(path, f"must be {'an' if tn[0] in 'aeiou' else 'a'} {tn} (got {type(value).__name__} "
+                            f"{value!r})")
         if check is not None:
             msg = check(value)
             if msg:
@@ -205,6 +208,8 @@ def validate_spec(data: dict) -> dict:
         raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
     a = spec["attack"]
     s = spec["sim"]
+    if s["Ts"] >= s["horizon"]:
+        raise SpecError("sim.Ts", f"must be < sim.horizon (got {s['Ts']:g} >= {s['horizon']:g})")
     if a["end"] > s["horizon"]:
         raise SpecError("attack.end", f"must be <= sim.horizon (got {a['end']:g} > {s['horizon']:g})")
     al = spec["alarm"]
@@ -214,6 +219,9 @@ def validate_spec(data: dict) -> dict:
     if w[1] > a["onset"] + 1e-9:
         raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g}): "
                         "the commissioning window has to be attack-free")
+    if w[1] - w[0] < s["Ts"]:
+        raise SpecError("alarm.window", f"must be at least one sample long (got {w[1] - w[0]:g} s < sim.Ts = "
+                        f"{s['Ts']:g} s)")
     al["window"] = w
     ev = spec["evaluation"]
     w = _numbers("evaluation.commissioning", ev["commissioning"], 2)
@@ -221,7 +229,15 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("evaluation.commissioning", f"must satisfy 0 <= t0 < t1 (got {w})")
     if w[1] > a["onset"] + 1e-9:
         raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g})")
+    if w[1] - w[0] < s["Ts"]:
+        raise SpecError("evaluation.commissioning", f"must be at least one sample long (got {w[1] - w[0]:g} s < "
+                        f"sim.Ts = {s['Ts']:g} s)")
     ev["commissioning"] = w
+    if ev["window"] > s["horizon"]:
+        raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev['window']:g} > {s['horizon']:g} s)")
+    if ev["early"] > a["end"] - a["onset"] + 1e-9:
+        raise SpecError("evaluation.early", f"must be <= the attack's duration attack.end - attack.onset "
+                        f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
     if spec["design"]["point"] is not None:
         spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
     if spec["detectors"]:
@@ -239,7 +255,11 @@ def validate_spec(data: dict) -> dict:
     try:
         reference_from_spec(reference_table(spec))
     except ValueError as exc:
-        raise SpecError("reference", str(exc).removeprefix("reference: ").removeprefix("reference.")) from None
+        msg = str(exc)
+        head, sep, reason = msg.partition(": ")
+        if sep and head.startswith("reference.") and " " not in head:
+            raise SpecError(head, reason) from None
+        raise SpecError("reference", msg.removeprefix("reference: ")) from None
     _check_physics(spec)
     return spec
 
@@ -355,7 +375,10 @@ def _check_physics(spec):
 
     from .plant import PlantError
 
-    true, nominal = build_plants(spec)
+    try:
+        true, nominal = build_plants(spec)
+    except (ValueError, TypeError) as exc:
+        raise SpecError("plant.mismatch" if spec["plant"]["mismatch"] is not None else "plant", str(exc)) from None
     ctrl = spec["controller"]
     preset = spec["plant"]["true"]["preset"]
     base = dict(type(true).controller_of.get(preset, {}))
@@ -406,12 +429,71 @@ def _check_physics(spec):
     except ValueError as exc:
         raise SpecError("attack.kind", str(exc)) from None
     delta0 = spec["attack"].get("delta0")
+    y_attack = points[-1][1]
+    if delta0 is not None and np.ndim(delta0) == 1:
+        n_z = int(np.shape(nominal.zero_coordinates(nominal.rest_state(y_attack)))[-1])
+        if len(delta0) != n_z:
+            raise SpecError("attack.delta0", f"must be a number or {n_z} numbers, one per zero coordinate of "
+                            f"{nominal.name} (got {len(delta0)})")
     if np.ndim(delta0) == 0 and delta0 is not None:
         try:
             nominal.normal_form().unstable_direction(points[-1][1])
         except PlantError as exc:
             raise SpecError("attack.delta0", f"{exc}; give delta0 as one offset per zero coordinate to run the "
                             "attack anyway (it decays)") from None
+    _probe_detectors(spec, true, nominal, controller, ref)
+
+
+#: Probe inputs: samples and runs of the short attack-free record every detector is tried on.
+_PROBE_SAMPLES, _PROBE_RUNS = 4, 2
+_PROBED: dict = {}
+
+
+def _probe_detectors(spec, true, nominal, controller, ref):
+    """Build, reset and run every detector on a few attack-free samples at rest, before the study runs.
+
+    Parameter values a detector checks only in ``reset`` (e.g. pole counts)
+    and a residual of the wrong shape are refused here, naming the entry,
+    instead of failing after everything is simulated.  One RK4 sub-step per
+    sample (the probe checks the contract, not accuracy); cached per
+    detector and loop, so a sweep over noise or seeds probes once.
+    """
+    import numpy as np
+
+    from .detector import DetectorSetup
+
+    design = spec["design"]["point"] or [float(v) for v in ref(np.array([0.0]))[0]]
+    entries = [("detector", spec["detector"])] + [(f"detectors[{i}]", d) for i, d in enumerate(spec["detectors"])]
+    loop_key = json.dumps([spec["plant"], spec["controller"], design, spec["sim"]["Ts"], reference_table(spec)],
+                          sort_keys=True, default=str)
+    for path, entry in entries:
+        key = (loop_key, json.dumps(entry, sort_keys=True, default=str))
+        if key in _PROBED:
+            msg = _PROBED[key]
+        else:
+            msg = None
+            try:
+                det = build("detector", entry)
+                setup = DetectorSetup(model=nominal, controller=controller, x_design=tuple(design),
+                                      Ts=float(spec["sim"]["Ts"]), n_sub=1,
+                                      n_runs=_PROBE_RUNS, reference=ref)
+                det.reset(setup, seed=0)
+                y0 = np.asarray(design, float)
+                u0 = true.steady_state(y0)[1]
+                shape = (_PROBE_RUNS, _PROBE_SAMPLES)
+                det.run(np.broadcast_to(u0, shape + u0.shape), np.broadcast_to(y0, shape + y0.shape))
+            except Exception as exc:  # noqa: BLE001 - whatever a user's detector raises is the message
+                msg = f"{type(exc).__name__}: {exc}"
+            _PROBED[key] = msg
+        if msg:
+            import re
+
+            cls = resolve("detector", entry["kind"])
+            m = re.match(rf"\w+: {cls.__name__}\.(\w+)", msg)
+            if m and m.group(1) in cls.declared_parameters():
+                path = f"{path}.params.{m.group(1)}"
+            raise SpecError(path, f"{entry['kind']} fails on a short attack-free record before the study runs "
+                            f"({msg})")
 
 
 def _check_stability(plant, controller, y):
@@ -476,6 +558,12 @@ SCALAR_OR_PAIR = ("reference.level",)
 FIXED_LISTS = ("reference.levels", "reference.times", "sweep.zip")
 #: Sections that an array of tables sweeps as a whole.
 SWEEPABLE_SECTIONS = tuple(k for k, v in SCHEMA.items() if isinstance(v, dict)) + ("plant", "controller", "attack")
+
+
+def swept_columns(table) -> list:
+    """The columns of a study table that hold swept fields (``noise.noise_std``, or a whole section such as
+    ``reference`` when an array of tables sweeps it), in table order."""
+    return [c for c in table.columns if "." in c or c in SWEEPABLE_SECTIONS]
 
 
 def _label(v):
@@ -605,9 +693,20 @@ def expand_spec(data: dict) -> list[dict]:
 
     if not isinstance(data, dict):
         raise SpecError("spec", f"must be a table (got {type(data).__name__})")
+    sw = data.get("sweep", {})
+    if not isinstance(sw, dict):
+        raise SpecError("sweep", f"must be a table (got {type(sw).__name__})")
+    unknown = sorted(set(sw) - set(SCHEMA["sweep"]))
+    if unknown:
+        raise SpecError(f"sweep.{unknown[0]}", f"unknown key (known: {', '.join(sorted(SCHEMA['sweep']))}); a "
+                        "field is swept by giving it a list where it is")
     sweeps = _find_sweeps(data)
     by_path = {p: (vals, labs) for p, vals, labs in sweeps}
-    zips = data.get("sweep", {}).get("zip", []) if isinstance(data.get("sweep"), dict) else []
+    n_cases = math.prod(len(v) for _, v, _ in sweeps) if sweeps else 1
+    if n_cases > MAX_CASES:
+        raise SpecError("sweep", f"the swept fields give {n_cases:.3g} cases (before zipping), more than the "
+                        f"limit of {MAX_CASES}; sweep fewer values or split the study")
+    zips = sw.get("zip", [])
     if not isinstance(zips, list) or not all(isinstance(g, list) for g in zips):
         raise SpecError("sweep.zip", "must be an array of arrays of field paths, e.g. [[\"a.b\", \"c.d\"]]")
     grouped = set()
@@ -650,6 +749,10 @@ def expand_spec(data: dict) -> list[dict]:
     return cases
 
 
+#: The most cases a spec may sweep (each is validated before anything runs).
+MAX_CASES = 100_000
+
+
 def spec_hash(data: dict) -> str:
     """SHA-256 of a raw spec's canonical JSON (what identifies a study's results)."""
     import hashlib
@@ -661,9 +764,11 @@ def read_spec_file(path) -> dict:
     """Read a TOML spec file into a raw dictionary (not validated)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SpecError(str(path), f"cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(str(path), f"is not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from rzda_compare.backends import Progress
-from rzda_compare.study import expand_cases, run_study
+from rzda_compare.study import expand_cases, plan_tasks, run_study
 
 SMOKE = Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"
 
@@ -41,16 +41,26 @@ def test_a_dask_local_cluster_gives_the_serial_tables(serial, tmp_path):
     _same(serial, _tables(tmp_path / "dask"))
 
 
-def test_plain_progress_lines_name_cases_failures_and_eta():
+def test_plain_progress_lines_name_the_study_cases_failures_and_eta():
     _, cases = expand_cases(SMOKE)
+    tasks = plan_tasks(cases)
     buf = io.StringIO()
-    p = Progress(total=2, mode="lines", name="smoke", stream=buf)
+    p = Progress(total=len(tasks), mode="lines", name="smoke", stream=buf, n_cases=2, jobs=2, every=0.0)
+    p.task_done(tasks[0])
     p.case_done(cases[0], failed=False)
     p.case_done(cases[1], failed=True)
     lines = buf.getvalue().splitlines()
-    assert lines[0].startswith("[1/2] case 0 (noise.noise_std=0.05) done; failures 0; elapsed ")
-    assert lines[1].startswith("[2/2] case 1 (noise.noise_std=0.1) FAILED; failures 1; elapsed ")
-    assert "eta" in lines[0]
+    assert lines[0] == f"smoke: 2 case(s), {len(tasks)} task(s); 2 worker(s)"
+    assert lines[1].startswith(f"smoke: [task 1/{len(tasks)}] case 0 evaluation block 0 done; elapsed ")
+    assert lines[2].startswith("smoke: [1/2] case 0 (noise.noise_std=0.05) done; failures 0; elapsed ")
+    assert lines[3].startswith("smoke: [2/2] case 1 (noise.noise_std=0.1) FAILED; failures 1; elapsed ")
+    assert "eta" in lines[2]
+
+
+def test_progress_lines_on_resume_say_what_is_done():
+    buf = io.StringIO()
+    Progress(total=6, done=4, mode="lines", name="smoke", stream=buf, n_cases=2)
+    assert buf.getvalue() == "smoke: 2 case(s), 6 task(s), 4 already done; 1 worker(s)\n"
 
 
 def test_auto_progress_is_plain_lines_when_not_a_terminal():

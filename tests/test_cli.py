@@ -107,3 +107,193 @@ def test_bad_jobs_value_is_a_usage_error(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["run", str(SMOKE), "--out", str(tmp_path / "o"), "--jobs", "0"])
     assert exc.value.code == 2
+
+
+# --- the output folder: lock, interruption, code version ----------------------------------------------------
+
+SMOKE = STUDIES / "smoke.toml"
+#: smoke with many small tasks (12 per case), so a run lasts long enough to be interrupted.
+SLOW = SMOKE.read_text().replace("block_runs = 10", "block_runs = 2").replace("Ts = 1.0", "Ts = 0.5")
+
+
+def _rzda(*args, **kw):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "rzda_compare", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_a_folder_another_run_is_writing_to_is_refused(tmp_path, capsys):
+    from rzda_compare.study.store import FolderLock
+
+    out = tmp_path / "o"
+    out.mkdir()
+    with FolderLock(out):
+        assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rzda: error: --out {out}: another rzda run is writing to this folder (pid ")
+    assert len(err.splitlines()) == 1
+    assert [p.name for p in out.iterdir()] == [".lock"]  # nothing written
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 0  # the lock is gone with its holder
+
+
+def test_two_runs_of_different_specs_on_one_fresh_folder_exactly_one_is_refused(tmp_path):
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text(SLOW)
+    b.write_text(SLOW.replace('name = "smoke"', 'name = "smoke-b"'))
+    out = tmp_path / "o"
+    procs = [_rzda("run", a, "--out", out, "--quiet"), _rzda("run", b, "--out", out, "--quiet")]
+    codes = []
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        codes.append((p.returncode, err))
+    assert sorted(c for c, _ in codes) == [0, 2], codes
+    refused = next(err for c, err in codes if c == 2)
+    assert "another rzda run is writing" in refused or "holds the results of another spec" in refused
+    import json
+
+    assert json.loads((out / "manifest.json").read_text())["spec_name"] in ("smoke", "smoke-b")
+
+
+def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
+    import signal
+    import time
+
+    spec = tmp_path / "slow.toml"
+    spec.write_text(SLOW)
+    out = tmp_path / "o"
+    p = _rzda("run", spec, "--out", out, "--quiet")
+    deadline = time.monotonic() + 300
+    while not list((out / "tasks").rglob("*.npz")) and time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.05)
+    assert p.poll() is None, "the study ended before it could be interrupted"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("rzda: interrupted; ")
+    assert lines[0].endswith(f"resume with: rzda run {spec} --out {out}")
+    assert "case(s) finished" in lines[0] and "are saved in" in lines[0]
+    assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
+    import pandas as pd
+
+    assert len(pd.read_csv(out / "summary.csv")) == 6  # 2 cases x 3 detectors
+
+
+def test_resuming_a_folder_of_other_code_is_refused_unless_forced(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "o"
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    m["code"] = {"version": "0.0.1", "source": "0123456789abcdef"}
+    (out / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "was written by rzda-compare 0.0.1 (source 0123456789abcdef)" in err and "--force" in err
+    assert len(err.splitlines()) == 1
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet", "--force"]) == 0
+    assert "rzda: warning:" in capsys.readouterr().err
+
+
+def test_out_pointing_at_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "file.txt"
+    f.write_text("keep me")
+    assert main(["run", str(SMOKE), "--out", str(f), "--quiet"]) == 2
+    assert f"--out {f}: is a file" in capsys.readouterr().err
+    assert f.read_text() == "keep me"
+
+
+def test_version_and_python_m(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.startswith("rzda ")
+    p = _rzda("--version")
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0 and out.startswith("rzda ")
+
+
+def test_help_states_the_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: reports/reproduction)" in text
+
+
+def test_a_kept_failed_case_says_retry_failed(tmp_path, fail_noise_case, capsys):
+    out = tmp_path / "o"
+    fail_noise_case("step size underflow")
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 1
+    capsys.readouterr()
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 1
+    assert "1 case(s) failed in an earlier run and were not computed again; add --retry-failed" in \
+        capsys.readouterr().err
+
+
+USER_DETECTOR = '''
+import numpy as np
+from rzda_compare import Detector, Param
+
+
+class Drift(Detector):
+    """u_p minus its first sample (a user's detector, in the current folder)."""
+
+    parameters = {"scale": Param(1.0, "gain", low=0)}
+
+    def _reset(self, setup, rng):
+        self.u0_ = None
+
+    def _update(self, u_p, y):
+        if self.u0_ is None:
+            self.u0_ = u_p.copy()
+        return self.scale * (u_p - self.u0_)
+
+
+class WrongShape(Drift):
+    def _update(self, u_p, y):
+        return np.zeros((u_p.shape[0], 5))
+'''
+
+
+def test_a_user_detector_in_the_current_folder_runs_by_module_class_without_pythonpath(tmp_path):
+    import os
+
+    (tmp_path / "my_detectors.py").write_text(USER_DETECTOR)
+    spec = SMOKE.read_text().replace('kind = "luenberger"', 'kind = "my_detectors:Drift"')
+    spec = spec.replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
+    (tmp_path / "mine.toml").write_text(spec)
+    (tmp_path / "wrong.toml").write_text(spec.replace("my_detectors:Drift", "my_detectors:WrongShape"))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = _rzda("run", "mine.toml", "--out", "o", "--quiet", cwd=tmp_path, env=env)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    import pandas as pd
+
+    s = pd.read_csv(tmp_path / "o" / "summary.csv").set_index("detector")
+    assert s.loc["my_detectors:Drift", "status"] == "ok"
+    p = _rzda("run", "wrong.toml", "--out", "w", "--quiet", cwd=tmp_path, env=env)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 2 and not (tmp_path / "w").exists()
+    assert err.startswith("rzda: error: detectors[1]: my_detectors:WrongShape fails on a short attack-free record "
+                          "before the study runs (ValueError: WrongShape._update() at sample 0: the residual has "
+                          "shape (2, 5); the contract is (n_runs, n_residuals) = (2, 2))"), err
+
+
+def test_terminal_tables_keep_the_label_of_a_swept_reference_table(tmp_path, capsys):
+    text = SMOKE.read_text().replace('[reference]\nkind = "constant"\nlevel = 10.0\n',
+                                     '[[reference]]\nlabel = "low"\nlevel = 8.0\n\n'
+                                     '[[reference]]\nlabel = "high"\nlevel = 12.0\n')
+    text = text.replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
+    assert "[[reference]]" in text
+    spec = tmp_path / "refs.toml"
+    spec.write_text(text)
+    assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if "nominal_residual" in line]
+    assert len(rows) == 2 and rows[0].split()[0] == "low" and rows[1].split()[0] == "high"
+    header = next(line for line in out.splitlines() if "information" in line)
+    assert header.split()[0] == "reference"

@@ -21,7 +21,7 @@ def test_one_value_for_every_output_or_one_per_output():
 
 @pytest.mark.parametrize("kw, message", [
     (dict(levels=(1.0, 2.0), times=()), "one entry more than reference.times"),
-    (dict(levels=(1.0, 2.0, 3.0), times=(500.0, 300.0)), "reference.times must increase"),
+    (dict(levels=(1.0, 2.0, 3.0), times=(500.0, 300.0)), "reference.times: must increase"),
     (dict(levels=(1.0, [2.0, 3.0]), times=(300.0,)), "every level as a number, or every level with the same length"),
 ])
 def test_bad_steps_are_refused(kw, message):

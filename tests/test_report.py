@@ -78,9 +78,66 @@ def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys):
     shutil.copytree(smoke, bad)
     pd.read_csv(bad / "results.csv").drop(columns=["max_early"]).to_csv(bad / "results.csv", index=False)
     assert main(["report", str(bad)]) == 2
-    assert "results.csv is missing column(s) ['max_early']" in capsys.readouterr().err
+    assert "results.csv: is missing column(s) ['max_early']" in capsys.readouterr().err
     with pytest.raises(ReportError):
         build_report(bad)
+
+
+def _damaged(smoke, tmp_path, how):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(smoke, bad)
+    how(bad)
+    return bad
+
+
+@pytest.mark.parametrize("name", ["results", "summary"])
+@pytest.mark.parametrize("how, message", [
+    (lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]), "is cut short"),
+    (lambda p: p.write_bytes(b""), "is empty (0 bytes"),
+    (lambda p: p.write_text(p.read_text().splitlines()[0] + "\n"), "has 0 row(s) but the finished cases wrote"),
+    (lambda p: p.write_text("\n".join(p.read_text().splitlines()[:3]) + "\n"), "has 2 row(s) but"),
+], ids=["truncated", "empty", "header-only", "rows-lost"])
+def test_report_on_a_damaged_table_exits_2_naming_the_file(smoke, tmp_path, capsys, name, how, message):
+    bad = _damaged(smoke, tmp_path, lambda d: how(d / f"{name}.csv"))
+    assert main(["report", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith(f"rzda: error: {bad / (name + '.csv')}: ") and message in err
+    assert not (bad / "report.pdf").exists()
+
+
+@pytest.mark.parametrize("how, file, message", [
+    (lambda d: (d / "manifest.json").write_text('{"cases": [{"ca'), "manifest.json", "cannot be read"),
+    (lambda d: (d / "manifest.json").write_text("[1, 2]"), "manifest.json", "is not a JSON object"),
+    (lambda d: (d / "manifest.json").write_text('{"cases": [{"case": 0}]}'), "manifest.json", "damaged"),
+    (lambda d: (d / "spec.json").write_text("{"), "spec.json", "cannot be read"),
+], ids=["manifest-cut", "manifest-list", "manifest-cases", "spec-cut"])
+def test_report_on_a_damaged_manifest_exits_2_naming_the_file(smoke, tmp_path, capsys, how, file, message):
+    bad = _damaged(smoke, tmp_path, how)
+    assert main(["report", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rzda: error: {bad / file}: ") and message in err and len(err.splitlines()) == 1
+
+
+def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(paper_a, bad)
+    trace = sorted((bad / "traces").rglob("*.npz"))[0]
+    trace.write_bytes(trace.read_bytes()[:200])
+    assert main(["report", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1
+
+
+def test_report_pdf_pointing_at_a_folder_exits_2(smoke, tmp_path, capsys):
+    assert main(["report", str(smoke), "--pdf", str(tmp_path)]) == 2
+    assert f"--pdf {tmp_path}: is a folder" in capsys.readouterr().err
+    assert main(["report", str(smoke), "--pdf", str(tmp_path / "no" / "r.pdf")]) == 2
+    assert "does not exist" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rzda_compare as rc
-from rzda_compare.study import run_scenario
+from rzda_compare.study import StudyInterrupted, run_scenario
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
 
@@ -72,7 +72,7 @@ from rzda_compare.study import expand_cases, plan_tasks, run_study  # noqa: E402
 
 
 class Exploding(rc.Detector):
-    """A detector that fails on its first sample (for the failure-is-a-row test)."""
+    """A detector that fails after 100 samples (for the failure-is-a-row test: it passes the probe)."""
 
     parameters = {}
 
@@ -80,7 +80,9 @@ class Exploding(rc.Detector):
         pass
 
     def _update(self, u_p, y):
-        raise FloatingPointError("the residual overflowed")
+        if self.n_samples_ >= 100:
+            raise FloatingPointError("the residual overflowed")
+        return np.zeros((u_p.shape[0], 2))
 
 
 SMALL = {
@@ -181,10 +183,11 @@ def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(
 
     monkeypatch.setattr(study, "run_task", interrupted)
     out = tmp_path / "killed"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(StudyInterrupted, match=r"1 of 2 case\(s\) finished and 1 task\(s\) of unfinished cases"):
         run_study(SMOKE, out, progress="none")
-    assert len(list((out / "tasks").rglob("*.pkl"))) == 4
-    assert len(pd.read_csv(out / "summary.csv")) == 3  # the first case (3 tasks) was finished and written
+    # the first case (3 tasks) was finished, written, and its task files removed; the 4th task is kept
+    assert [p.name for p in (out / "tasks").rglob("*") if p.is_file()] == ["evaluation-0000.npz"]
+    assert len(pd.read_csv(out / "summary.csv")) == 3
     resumed = []
 
     def counting(task):
@@ -200,6 +203,75 @@ def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(
     resumed.clear()
     run_study(SMOKE, out, progress="none")  # everything done: nothing computed
     assert resumed == []
+    assert not (out / "tasks").exists()  # every case final: no task file left
+
+
+def test_no_file_in_a_finished_study_folder_is_a_pickle(tmp_path):
+    run_study(SMOKE, tmp_path / "o", progress="none")
+    files = [p for p in (tmp_path / "o").rglob("*") if p.is_file()]
+    assert files
+    for p in files:
+        head = p.read_bytes()[:2]
+        assert head[:1] != b"\x80", f"{p} looks like a pickle"
+
+
+def test_a_damaged_task_file_is_computed_again_with_a_warning(tmp_path, monkeypatch, capsys):
+    from rzda_compare.study.store import task_path
+
+    calls = []
+    real = study.run_task
+
+    def interrupted(task):
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        calls.append(task.key)
+        return real(task)
+
+    monkeypatch.setattr(study, "run_task", interrupted)
+    out = tmp_path / "o"
+    with pytest.raises(StudyInterrupted):
+        run_study(SMOKE, out, progress="none")
+    first = plan_tasks(expand_cases(SMOKE)[1])[0]
+    p = task_path(out, first)
+    p.write_bytes(p.read_bytes()[:100])  # cut short
+    monkeypatch.setattr(study, "run_task", real)
+    capsys.readouterr()
+    res = run_study(SMOKE, out, progress="none")
+    assert f"{p}: cannot be read" in capsys.readouterr().err
+    assert not res.failed and res.n_computed == len(plan_tasks(expand_cases(SMOKE)[1]))
+
+
+def test_a_planted_pickle_in_the_task_folder_is_never_unpickled(tmp_path, monkeypatch):
+    import pickle
+
+    from rzda_compare.study.store import task_path
+
+    out = tmp_path / "o"
+    calls = []
+    real = study.run_task
+
+    def interrupted(task):
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        calls.append(task.key)
+        return real(task)
+
+    monkeypatch.setattr(study, "run_task", interrupted)
+    with pytest.raises(StudyInterrupted):
+        run_study(SMOKE, out, progress="none")
+    sentinel = tmp_path / "SENTINEL"
+
+    class Boom:
+        def __reduce__(self):
+            return (open, (str(sentinel), "w"))
+
+    t = plan_tasks(expand_cases(SMOKE)[1])[1]
+    task_path(out, t).parent.mkdir(parents=True, exist_ok=True)
+    task_path(out, t).write_bytes(pickle.dumps(Boom()))
+    task_path(out, t).with_suffix(".pkl").write_bytes(pickle.dumps(Boom()))
+    monkeypatch.setattr(study, "run_task", real)
+    run_study(SMOKE, out, progress="none")
+    assert not sentinel.exists()
 
 
 def test_a_raising_case_gives_failed_rows_and_the_others_finish(tmp_path, fail_noise_case):

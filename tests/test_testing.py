@@ -193,3 +193,28 @@ def test_the_plant_suite_catches_a_wrong_steady_state():
     rows = {r["check"]: r for r in check_plant(Off())}
     assert not rows["check_plant_steady_state"]["passed"]
     assert rows["check_plant_steady_state"]["message"].startswith("Off: x' = ")
+
+
+class StoresUnderAnotherName(Good):
+    def __init__(self, gain=1.0):
+        self.k = gain
+
+
+def test_a_parameter_stored_under_another_name_is_a_failed_check_not_an_error():
+    det = StoresUnderAnotherName()
+    assert repr(det) == "StoresUnderAnotherName(<parameters not stored under their names>)"
+    failures = _failures(det)
+    assert "check_init_stores_params" in failures
+    assert ("StoresUnderAnotherName: __init__ takes 'gain' but stores no attribute 'gain'"
+            in failures["check_init_stores_params"])
+    parametrize_with_checks([det])  # the ids are built without raising
+
+
+def test_a_detector_overriding_reset_instead_of_the_hook_is_refused_at_class_definition():
+    with pytest.raises(TypeError, match=r"Mine overrides reset\(\); a detector implements _reset\(\) instead"):
+        class Mine(Detector):
+            def reset(self, setup, seed=None):
+                return self
+
+            def update(self, u_p, y):
+                return y

@@ -51,7 +51,7 @@ class FourTankParams:
         non-minimum-phase setting P+ of [2]_.
     g : float
         Gravity [cm/s^2].  The paper prints 9.81; the levels are in cm, so
-        981 is the consistent value (DESIGN.md errata).
+        981 is the consistent value (the report's errata; ``four_tank/paper.py``).
     u_min, u_max : float
         Pump voltage saturation [V]; pumps only push water, so ``u_min >= 0``.
     height : float

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 
 from ..spec import load_study
 
-__all__ = ["Case", "Task", "expand_cases", "plan_tasks"]
+__all__ = ["Case", "Task", "expand_cases", "plan_tasks", "estimate_resources", "check_resources", "MAX_RUN_STEPS"]
 
 
 @dataclass(frozen=True)
@@ -48,14 +49,104 @@ class Task:
 
 
 def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
-    """``(raw spec, cases)``: every case validated (components resolved, parameters checked) before anything runs."""
+    """``(raw spec, cases)``: every case validated (components resolved, parameters checked, the
+    resources estimated) before anything runs."""
     raw, cases = load_study(data_or_path)
     out = []
     for c in cases:
         cid = hashlib.sha256(json.dumps(c["spec"], sort_keys=True, default=str).encode()).hexdigest()[:12]
         out.append(Case(index=c["index"], case_id=f"{c['index']:04d}-{cid}", params=tuple(c["params"].items()),
                         spec=c["spec"]))
+    check_resources(out)
     return raw, out
+
+
+#: The most run-steps (runs x samples x sub-steps, summed over a study) a spec may ask for: about a
+#: CPU-week at the engine's speed.  A bigger study is split into several specs.
+MAX_RUN_STEPS = 1e12
+#: Factor on the memory estimate for numpy's temporaries.  The estimate counts 8 bytes per recorded
+#: number of every trace a task holds (the engine keeps 193 bytes per run-sample on the four-tank).
+_SAFETY = 2.0
+
+
+def _physical_memory():
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return None
+
+
+def _bytes_per_run_sample(case, dims):
+    n_x, n_u, n_y, n_sig = dims
+    per_trace = 8 * (2 * n_x + 2 * n_y + 5 * n_u + n_sig + 2)
+    n_traces = 2 + len(case.spec["mitigators"])
+    detectors = 8 * 4 * n_u  # one detector's residual and statistic at a time
+    return _SAFETY * (n_traces * per_trace + detectors)
+
+
+def _fmt_bytes(b):
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if b < 1000 or unit == "TB":
+            return f"{b:.3g} {unit}"
+        b /= 1000
+    return f"{b:.3g} TB"  # pragma: no cover
+
+
+def estimate_resources(cases) -> list[dict]:
+    """Per case: samples per run, runs per task, memory per task (an estimate, bytes) and run-steps."""
+    from ..spec import build_plants
+
+    dims = {}
+    out = []
+    for c in cases:
+        key = json.dumps(c.spec["plant"], sort_keys=True)
+        if key not in dims:
+            true, _ = build_plants(c.spec)
+            dims[key] = (true.n_states, true.n_inputs, true.n_outputs, len(true.signal_list()))
+        sim = c.spec["sim"]
+        n = int(math.floor(float(sim["horizon"]) / float(sim["Ts"]) + 1e-9)) + 1
+        runs = min(int(sim["block_runs"]), max(c.n_eval, c.n_calibration))
+        kinds = 2 + len(c.spec["mitigators"])
+        out.append({"samples": n, "runs_per_task": runs, "task_bytes": runs * n * _bytes_per_run_sample(c, dims[key]),
+                    "run_bytes": n * _bytes_per_run_sample(c, dims[key]),
+                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim["n_sub"])})
+    return out
+
+
+def check_resources(cases, *, jobs=1, memory=None):
+    """Refuse a study whose tasks cannot fit in memory or whose total work is beyond :data:`MAX_RUN_STEPS`.
+
+    The message gives the estimate, the limit and the field to change.
+    """
+    from ..spec import SpecError
+
+    memory = _physical_memory() if memory is None else memory
+    est = estimate_resources(cases)
+    for c, e in zip(cases, est, strict=True):
+        if memory is None:
+            break
+        sim = c.spec["sim"]
+        where = f" (case {c.index})" if len(cases) > 1 else ""
+        if e["run_bytes"] > 0.5 * memory:
+            raise SpecError("sim.Ts", f"one run of {e['samples']:.3g} samples (sim.horizon {sim['horizon']:g} s / "
+                            f"sim.Ts {sim['Ts']:g} s) needs about {_fmt_bytes(e['run_bytes'])} of memory, more than "
+                            f"half of this machine's {_fmt_bytes(memory)}{where}; raise sim.Ts or shorten sim.horizon")
+        if jobs * e["task_bytes"] > 0.5 * memory:
+            field = "sim.block_runs" if jobs == 1 else "--jobs"
+            raise SpecError(field, f"{jobs} task(s) at once of {e['runs_per_task']} runs x {e['samples']} samples "
+                            f"need about {_fmt_bytes(jobs * e['task_bytes'])} of memory, more than half of this "
+                            f"machine's {_fmt_bytes(memory)}{where}; lower sim.block_runs (one run needs about "
+                            f"{_fmt_bytes(e['run_bytes'])})" + (" or --jobs" if jobs > 1 else ""))
+    total = float(sum(e["run_steps"] for e in est))
+    if total > MAX_RUN_STEPS:
+        c = cases[0].spec
+        raise SpecError("sim", f"the study asks for {total:.3g} run-steps (runs x samples x sub-steps over "
+                        f"{len(cases)} case(s); sim.n_runs {c['sim']['n_runs']}, calibration.n_runs "
+                        f"{c['calibration']['n_runs']}, sim.n_sub {c['sim']['n_sub']}, {est[0]['samples']} samples "
+                        f"per run), more than the limit of {MAX_RUN_STEPS:.0e} (about a CPU-week); split it into "
+                        "several studies")
 
 
 def plan_tasks(cases) -> list[Task]:

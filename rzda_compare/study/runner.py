@@ -8,8 +8,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from .cases import expand_cases, plan_tasks
-from .store import StudyError, combine, prepare_out, read_task, task_path, write_case, write_task
+from .cases import check_resources, expand_cases, plan_tasks
+from .store import (
+    FolderLock,
+    StudyError,
+    StudyInterrupted,
+    check_out,
+    combine,
+    drop_tasks,
+    prepare_out,
+    read_task,
+    task_path,
+    write_case,
+    write_task,
+)
 from .tasks import finalize_case
 
 __all__ = ["StudyResult", "run_study"]
@@ -28,6 +40,8 @@ class StudyResult:
     n_computed: int
     wall_time: float
     spec: dict = None
+    #: Cases that failed in an earlier run and were kept (not computed again without ``retry_failed``).
+    n_failed_kept: int = 0
 
     @property
     def failed(self):
@@ -35,7 +49,7 @@ class StudyResult:
 
 
 def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress="auto",
-              retry_failed=False) -> StudyResult:
+              retry_failed=False, force=False) -> StudyResult:
     """Run a study; resumable: finished tasks and cases in ``out`` are not computed again.
 
     Parameters
@@ -43,7 +57,8 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     spec : path or dict
         The study spec (TOML path or raw dictionary).
     out : path
-        Output folder (created; refused if it holds another spec's results).
+        Output folder (created; refused if it holds another spec's results, was
+        written by other code, or another run is writing to it).
     jobs : int
         Local worker processes (joblib) when > 1.
     scheduler : str, optional
@@ -54,26 +69,59 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         Progress report on standard error.
     retry_failed : bool
         Compute cases that failed in an earlier run again.
+    force : bool
+        Resume a folder written by another version of the code (with a warning).
+
+    Raises
+    ------
+    SpecError
+        For an invalid spec (nothing is written).
+    StudyError
+        For an output folder that cannot be used (nothing is written).
+    StudyInterrupted
+        On Ctrl-C: every finished task is saved; the same call resumes.
     """
     from ..backends import Progress, execute
 
     t0 = time.perf_counter()
     out = Path(out)
     raw, cases = expand_cases(spec)
-    if not isinstance(jobs, int) or jobs < 1:
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
-    prepare_out(out, raw, cases)
+    check_resources(cases, jobs=jobs)
+    check_out(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):
+        prepare_out(out, raw, cases, force=force)
+        return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0, Progress, execute)
+
+
+def _case_failed(out, case):
+    p = out / "cases" / case.case_id / "summary.csv"
+    if not (p.exists() and p.stat().st_size > 1):
+        return False
+    try:
+        return bool((pd.read_csv(p).get("status", pd.Series(["ok"])) != "ok").any())
+    except (pd.errors.EmptyDataError, pd.errors.ParserError):
+        return True
+
+
+def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0, Progress, execute):
     tasks = plan_tasks(cases)
     by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
     done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
-    if retry_failed:
-        for c in cases:
-            p = out / "cases" / c.case_id / "summary.csv"
-            if c.case_id in done_cases and p.exists() and "failed" in p.read_text():
+    kept_failed = 0
+    for c in cases:
+        if c.case_id in done_cases and _case_failed(out, c):
+            if retry_failed:
                 done_cases.discard(c.case_id)
                 (out / "cases" / c.case_id / "done").unlink()
-                for t in by_case[c.case_id]:
-                    task_path(out, t).unlink(missing_ok=True)
+                drop_tasks(out, c)
+            else:
+                kept_failed += 1
+    for c in cases:  # task files of finished cases are not read again
+        if c.case_id in done_cases:
+            drop_tasks(out, c)
     results = {}
     todo = []
     for t in tasks:
@@ -84,7 +132,8 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
             results[t.key] = res
         else:
             todo.append(t)
-    bar = Progress(total=len(cases), done=len(done_cases), mode=progress, name=raw.get("name", ""))
+    bar = Progress(total=len(tasks), done=len(tasks) - len(todo), mode=progress, name=raw.get("name", ""),
+                   n_cases=len(cases), cases_done=len(done_cases), jobs=jobs)
 
     def finish_ready():
         for c in cases:
@@ -99,25 +148,27 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
                 traces = next((r.get("traces") for r in res if r.get("traces")), None)
                 write_case(out, c, tables, traces)
                 done_cases.add(c.case_id)
+                drop_tasks(out, c)
+                for k in keys:
+                    results.pop(k)
                 combine(out, cases)
                 bar.case_done(c, failed)
 
-    finish_ready()  # cases whose tasks all finished before an interruption
-    for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
-        task = next(t for t in todo if t.key == res["key"])
-        write_task(out, task, res)
-        results[res["key"]] = res
-        finish_ready()
+    try:
+        finish_ready()  # cases whose tasks all finished before an interruption
+        for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
+            task = next(t for t in todo if t.key == res["key"])
+            write_task(out, task, res)
+            results[res["key"]] = res
+            bar.task_done(task)
+            finish_ready()
+    except KeyboardInterrupt:
+        bar.close()
+        saved = sum(1 for t in tasks if t.case.case_id not in done_cases and task_path(out, t).exists())
+        raise StudyInterrupted(out, len(done_cases), len(cases), saved) from None
     bar.close()
     tables = combine(out, cases)
-    n_failed = 0  # from the case files, so cases finished before a resume count too
-    for c in cases:
-        p = out / "cases" / c.case_id / "summary.csv"
-        if p.exists() and p.stat().st_size > 1:
-            try:
-                n_failed += bool((pd.read_csv(p).get("status", pd.Series(["ok"])) != "ok").any())
-            except pd.errors.EmptyDataError:
-                pass
+    n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: cases of earlier runs count too
     return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
                        n_cases=len(cases), n_failed=n_failed, n_computed=len(todo),
-                       wall_time=time.perf_counter() - t0, spec=raw)
+                       wall_time=time.perf_counter() - t0, spec=raw, n_failed_kept=kept_failed)

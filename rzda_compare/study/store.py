@@ -4,7 +4,8 @@ Output folder::
 
     manifest.json     spec hash, versions, git revision, cases and their seeds
     spec.json         the spec as given
-    tasks/<case>/     one file per finished task (what a resumed study skips)
+    tasks/<case>/     one ``.npz`` per finished task of an unfinished case (what a resumed study
+                      skips); removed when the case's tables are written
     cases/<case>/     the case's tables, written when its last task finishes
     results.csv       row = case x detector x run kind x run (swept fields as columns)
     summary.csv       row = case x detector: threshold, false alarms, misses, delay, AUC
@@ -12,27 +13,43 @@ Output folder::
     traces/<case>/    run 0 of every run kind (``Trace`` npz), for figures
 
 Every table file is written atomically (a temporary file, then a rename).
+Nothing in the folder is read with pickle: task results are numpy arrays
+(``allow_pickle=False``) and JSON, so a folder someone hands you cannot run
+code when it is resumed or reported.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
-import pickle
+import shutil
 import sys
 import time
+from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..spec import spec_hash
 from .cases import Case
 
-__all__ = ["StudyError", "prepare_out", "task_path", "write_task", "read_task", "write_case", "combine"]
+__all__ = ["StudyError", "StudyInterrupted", "FolderLock", "check_out", "code_version", "prepare_out", "task_path",
+           "write_task", "read_task", "drop_tasks", "write_case", "combine"]
 
 
 class StudyError(ValueError):
     """A study that cannot start (e.g. an output folder holding another spec's results)."""
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: what is saved and how to resume (``str(err)`` is one line)."""
+
+    def __init__(self, out, cases_done, n_cases, tasks_saved):
+        self.out, self.cases_done, self.n_cases, self.tasks_saved = out, cases_done, n_cases, tasks_saved
+        super().__init__(f"interrupted; {cases_done} of {n_cases} case(s) finished and {tasks_saved} task(s) of "
+                         f"unfinished cases are saved in {out}")
 
 
 # --- the runner -----------------------------------------------------------------------------------------
@@ -75,25 +92,111 @@ def _git_revision():
         return None
 
 
-def prepare_out(out: Path, raw: dict, cases: list[Case]):
-    """Create or check the output folder; refuse one that holds another spec's results."""
+@lru_cache(maxsize=1)
+def code_version():
+    """``{"version", "source"}``: the package version and a hash of its Python source files.
+
+    A resumed study refuses a folder written by other code (its finished
+    tasks would be mixed with results of this code).
+    """
+    import hashlib
+    from importlib.metadata import PackageNotFoundError, version
+
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    try:
+        v = version("rzda-compare")
+    except PackageNotFoundError:
+        v = None
+    return {"version": v, "source": h.hexdigest()[:16]}
+
+
+class FolderLock:
+    """An exclusive lock on a study folder (``<out>/.lock``), held while a run writes to it."""
+
+    def __init__(self, out: Path):
+        self.path = Path(out) / ".lock"
+        self._fh = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        self._fh = open(self.path, "a+")  # noqa: SIM115 - held until __exit__
+        try:
+            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._fh.seek(0)
+            holder = self._fh.read().strip() or "another process"
+            self._fh.close()
+            self._fh = None
+            raise StudyError(f"--out {self.path.parent}: another rzda run is writing to this folder "
+                             f"({holder}); wait for it to finish or choose another folder") from None
+        self._fh.seek(0)
+        self._fh.truncate()
+        self._fh.write(f"pid {os.getpid()}")
+        self._fh.flush()
+        return self
+
+    def __exit__(self, *exc):
+        if self._fh is not None:
+            import fcntl
+
+            self._fh.seek(0)
+            self._fh.truncate()
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
+        return False
+
+
+def check_out(out: Path):
+    """Refuse an ``--out`` that is a file (before anything is written)."""
+    if out.exists() and not out.is_dir():
+        raise StudyError(f"--out {out}: is a file, not a folder; choose a folder")
+
+
+def _hidden(p: Path):
+    return p.name.startswith(".")
+
+
+def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
+    """Create or check the output folder; refuse one that holds another spec's results or other code's.
+
+    ``force`` resumes a folder written by another code version, with a warning.
+    """
     h = spec_hash(raw)
     manifest = out / "manifest.json"
+    code = code_version()
     if manifest.exists():
         try:
             old = json.loads(manifest.read_text())
+            if not isinstance(old, dict):
+                raise ValueError("not a JSON object")
         except (OSError, ValueError) as exc:
-            raise StudyError(f"--out {out}: manifest.json cannot be read ({exc}); remove the folder or choose "
-                             "another") from None
+            raise StudyError(f"{manifest}: cannot be read ({exc}); remove the folder or choose another") from None
         if old.get("spec_hash") != h:
             raise StudyError(f"--out {out}: holds the results of another spec ({old.get('spec_name')!r}, hash "
                              f"{str(old.get('spec_hash'))[:12]}); choose another folder or remove it")
+        was = old.get("code") or {}
+        if was != code:
+            what = (f"rzda-compare {was.get('version')} (source {was.get('source')})" if was
+                    else "a version of rzda-compare that recorded no code version")
+            msg = (f"--out {out}: was written by {what}; this is rzda-compare {code['version']} (source "
+                   f"{code['source']}), so its finished tasks could differ from what this code computes")
+            if not force:
+                raise StudyError(msg + "; run into a new folder, or pass --force to resume anyway")
+            print(f"rzda: warning: {msg}; resuming anyway (--force)", file=sys.stderr)
         return old
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(not _hidden(p) for p in out.iterdir()):
         raise StudyError(f"--out {out}: is not empty and holds no study manifest; choose another folder")
     out.mkdir(parents=True, exist_ok=True)
-    info = {"spec_name": raw.get("name"), "spec_hash": h, "versions": _versions(), "git_revision": _git_revision(),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    info = {"spec_name": raw.get("name"), "spec_hash": h, "code": code, "versions": _versions(),
+            "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "cases": [{"case": c.index, "case_id": c.case_id, "params": dict(c.params),
                        "seed": int(c.spec["sim"]["seed"]), "evaluation_runs": [0, c.n_eval],
                        "calibration_runs": [c.n_eval, c.n_eval + c.n_calibration]} for c in cases]}
@@ -103,7 +206,18 @@ def prepare_out(out: Path, raw: dict, cases: list[Case]):
 
 
 def task_path(out, task):
-    return out / "tasks" / task.case.case_id / f"{task.part}-{task.block:04d}.pkl"
+    return out / "tasks" / task.case.case_id / f"{task.part}-{task.block:04d}.npz"
+
+
+def drop_tasks(out, case):
+    """Remove a case's task files (once its tables are written they are not read again)."""
+    folder = out / "tasks" / case.case_id
+    if folder.exists():
+        shutil.rmtree(folder, ignore_errors=True)
+    try:
+        (out / "tasks").rmdir()
+    except OSError:
+        pass
 
 
 def write_case(out, case, tables, traces):
@@ -143,14 +257,82 @@ def combine(out, cases):
     return tables
 
 
+def _encode(obj, arrays):
+    """JSON-able structure with every array (and trace) moved into ``arrays``."""
+    from ..engine import Trace
+
+    if isinstance(obj, dict):
+        if not all(isinstance(k, str) for k in obj):
+            raise TypeError(f"task result keys must be strings (got {sorted(map(repr, obj))})")
+        return {k: _encode(v, arrays) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_encode(v, arrays) for v in obj]
+    if isinstance(obj, Trace):
+        buf = io.BytesIO()
+        obj.save(buf)
+        key = f"a{len(arrays)}"
+        arrays[key] = np.frombuffer(buf.getvalue(), dtype=np.uint8)
+        return {"__trace__": key}
+    if isinstance(obj, np.ndarray):
+        if obj.dtype == object:
+            raise TypeError("task results cannot hold object arrays")
+        key = f"a{len(arrays)}"
+        arrays[key] = obj
+        return {"__array__": key}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    raise TypeError(f"task results cannot hold {type(obj).__name__}")
+
+
+def _decode(node, arrays):
+    from ..engine import Trace
+
+    if isinstance(node, dict):
+        if set(node) == {"__array__"}:
+            return arrays[node["__array__"]]
+        if set(node) == {"__trace__"}:
+            return Trace.load(io.BytesIO(arrays[node["__trace__"]].tobytes()))
+        return {k: _decode(v, arrays) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_decode(v, arrays) for v in node]
+    return node
+
+
 def write_task(out, task, result):
-    """Store a finished task's result (what a resumed study reads instead of computing it)."""
+    """Store a finished task's result (what a resumed study reads instead of computing it).
+
+    Arrays go into an ``.npz`` file, the rest into a JSON string inside it:
+    no pickle, so reading a task file never runs code.
+    """
     p = task_path(out, task)
     p.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_bytes(p, pickle.dumps(result))
+    arrays = {}
+    meta = json.dumps(_encode(result, arrays))
+    buf = io.BytesIO()
+    np.savez(buf, __meta__=np.array(meta), **arrays)
+    _atomic_bytes(p, buf.getvalue())
 
 
 def read_task(out, task):
-    """A stored task result, or ``None`` when the task has not finished."""
+    """A stored task result, or ``None`` when the task has not finished.
+
+    A damaged file (cut short, not written by :func:`write_task`) is removed
+    with a warning and its task is computed again.
+    """
     p = task_path(out, task)
-    return pickle.loads(p.read_bytes()) if p.exists() else None
+    if not p.exists():
+        return None
+    try:
+        with np.load(p, allow_pickle=False) as d:
+            arrays = {k: d[k] for k in d.files}
+        result = _decode(json.loads(str(arrays.pop("__meta__"))), arrays)
+        if not isinstance(result, dict) or result.get("key") != task.key:
+            raise ValueError("not the result of this task")
+    except Exception as exc:  # noqa: BLE001 - any damage means: compute it again
+        print(f"rzda: warning: {p}: cannot be read ({type(exc).__name__}: {exc}); computing this task again",
+              file=sys.stderr)
+        p.unlink(missing_ok=True)
+        return None
+    return result
