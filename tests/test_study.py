@@ -305,3 +305,20 @@ def test_an_output_folder_of_another_spec_is_refused(tmp_path):
 def test_every_shipped_study_is_valid(name):
     raw, cases = expand_cases(STUDIES / f"{name}.toml")
     assert cases and raw["name"] == name
+
+
+def test_the_resource_estimate_refuses_tasks_that_cannot_fit_naming_the_field():
+    from rzda_compare.spec import SpecError
+    from rzda_compare.study.cases import check_resources, estimate_resources
+
+    _, cases = expand_cases(SMOKE)
+    (e, _) = estimate_resources(cases)
+    assert e["samples"] == 1001 and e["runs_per_task"] == 10
+    assert e["task_bytes"] == 10 * e["run_bytes"] and 1e5 < e["run_bytes"] < 1e7
+    check_resources(cases, memory=1e12)  # fits
+    with pytest.raises(SpecError, match=r"^sim.block_runs: 1 task\(s\) at once of 10 runs x 1001 samples need about"):
+        check_resources(cases, memory=2 * e["run_bytes"])
+    with pytest.raises(SpecError, match=r"^--jobs: 2 task\(s\) at once"):
+        check_resources(cases, jobs=2, memory=30 * e["run_bytes"])
+    with pytest.raises(SpecError, match=r"^sim.Ts: one run of 1001 samples"):
+        check_resources(cases, memory=e["run_bytes"])

@@ -130,7 +130,7 @@ def check_resources(cases, *, jobs=1, memory=None):
         sim = c.spec["sim"]
         where = f" (case {c.index})" if len(cases) > 1 else ""
         if e["run_bytes"] > 0.5 * memory:
-            raise SpecError("sim.Ts", f"one run of {e['samples']:.3g} samples (sim.horizon {sim['horizon']:g} s / "
+            raise SpecError("sim.Ts", f"one run of {e['samples']} samples (sim.horizon {sim['horizon']:g} s / "
                             f"sim.Ts {sim['Ts']:g} s) needs about {_fmt_bytes(e['run_bytes'])} of memory, more than "
                             f"half of this machine's {_fmt_bytes(memory)}{where}; raise sim.Ts or shorten sim.horizon")
         if jobs * e["task_bytes"] > 0.5 * memory:
@@ -142,7 +142,17 @@ def check_resources(cases, *, jobs=1, memory=None):
     total = float(sum(e["run_steps"] for e in est))
     if total > MAX_RUN_STEPS:
         c = cases[0].spec
-        raise SpecError("sim", f"the study asks for {total:.3g} run-steps (runs x samples x sub-steps over "
+        kinds = 2 + len(c["mitigators"])
+        n_eval, n_cal = int(c["sim"]["n_runs"]) * kinds, cases[0].n_calibration
+        if int(c["sim"]["n_sub"]) > 10:
+            field = "sim.n_sub"
+        elif est[0]["samples"] > 1e6:
+            field = "sim.Ts"
+        elif len(cases) > 1000 and est[0]["run_steps"] * 1000 < MAX_RUN_STEPS:
+            field = "sweep"
+        else:
+            field = "calibration.n_runs" if n_cal > n_eval else "sim.n_runs"
+        raise SpecError(field, f"the study asks for {total:.4g} run-steps (runs x samples x sub-steps over "
                         f"{len(cases)} case(s); sim.n_runs {c['sim']['n_runs']}, calibration.n_runs "
                         f"{c['calibration']['n_runs']}, sim.n_sub {c['sim']['n_sub']}, {est[0]['samples']} samples "
                         f"per run), more than the limit of {MAX_RUN_STEPS:.0e} (about a CPU-week); split it into "
