@@ -112,8 +112,9 @@ def test_bad_jobs_value_is_a_usage_error(tmp_path):
 # --- the output folder: lock, interruption, code version ----------------------------------------------------
 
 SMOKE = STUDIES / "smoke.toml"
-#: smoke with many small tasks (12 per case), so a run lasts long enough to be interrupted.
-SLOW = SMOKE.read_text().replace("block_runs = 10", "block_runs = 2").replace("Ts = 1.0", "Ts = 0.5")
+#: smoke, one case of 12 small tasks, so a run lasts long enough to be interrupted.
+SLOW = SMOKE.read_text().replace("block_runs = 10", "block_runs = 2").replace("noise_std = [0.05, 0.1]",
+                                                                             "noise_std = 0.05")
 
 
 def _rzda(*args, **kw):
@@ -139,7 +140,7 @@ def test_a_folder_another_run_is_writing_to_is_refused(tmp_path, capsys):
 
 
 def test_two_runs_of_different_specs_on_one_fresh_folder_exactly_one_is_refused(tmp_path):
-    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"  # whichever comes second is refused, overlapping or not
     a.write_text(SLOW)
     b.write_text(SLOW.replace('name = "smoke"', 'name = "smoke-b"'))
     out = tmp_path / "o"
@@ -179,7 +180,7 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
     import pandas as pd
 
-    assert len(pd.read_csv(out / "summary.csv")) == 6  # 2 cases x 3 detectors
+    assert len(pd.read_csv(out / "summary.csv")) == 3  # 3 detectors
 
 
 def test_resuming_a_folder_of_other_code_is_refused_unless_forced(tmp_path, capsys):
