@@ -34,9 +34,27 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
 
         par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
         yield from par(delayed(run_task)(t) for t in tasks)
+        from joblib.externals.loky import get_reusable_executor
+
+        get_reusable_executor().shutdown(wait=True)  # nothing left for an exit handler a late Ctrl-C would break
     else:
         for t in tasks:
             yield run_task(t)
+
+
+def check_scheduler(address):
+    """Connect to a Dask scheduler once and close; :class:`StudyError` naming it when that fails."""
+    from .study import StudyError
+
+    try:
+        from distributed import Client
+    except ImportError:
+        raise StudyError("--scheduler: the Dask back end needs the optional dependencies: "
+                         "pip install 'rzda-compare[dask]'") from None
+    try:
+        Client(address, timeout="10s").close()
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise StudyError(f"--scheduler {address}: cannot connect to a Dask scheduler ({exc})") from None
 
 
 def _dask(tasks, fn, scheduler, dask_workers):

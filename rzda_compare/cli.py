@@ -106,13 +106,19 @@ def cmd_run(args):
     except StudyInterrupted as exc:
         print(f"rzda: {exc}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}", file=sys.stderr)
         return 130
-    if not args.quiet:
-        _print_study(res.spec.get("name", ""), res)
-        print(f"\n{res.n_cases} case(s), {res.n_failed} failed, {res.n_computed} task(s) computed; "
-              f"wrote {res.out}/results.csv, summary.csv, scenario.csv ({res.wall_time:.1f} s)")
-    if res.n_failed_kept:
-        print(f"rzda: {res.n_failed_kept} case(s) failed in an earlier run and were not computed again; "
-              "add --retry-failed to compute them again", file=sys.stderr)
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the study is complete: print its tables
+    try:
+        if not args.quiet:
+            _print_study(res.spec.get("name", ""), res)
+            print(f"\n{res.n_cases} case(s), {res.n_failed} failed, {res.n_computed} task(s) computed; "
+                  f"wrote {res.out}/results.csv, summary.csv, scenario.csv ({res.wall_time:.1f} s)")
+        if res.n_failed_kept:
+            print(f"rzda: {res.n_failed_kept} case(s) failed in an earlier run and were not computed again; "
+                  "add --retry-failed to compute them again", file=sys.stderr)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return 1 if res.failed else 0
 
 
@@ -161,6 +167,9 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
         expand_cases(raw)  # validate every study before running any
         raws.append((name, raw))
     out = Path(out)
+    from .study.store import check_out
+
+    check_out(out)
     failed = False
     folders = []
     for name, raw in raws:
@@ -226,7 +235,11 @@ def plant_report(name, at=None, preset=None):
         if y is None:
             y = np.asarray(cls.example_setpoint() if hasattr(cls, "example_setpoint") else
                            0.5 * (plant.y_min + plant.y_max), float)
-        y = np.broadcast_to(np.asarray(y, float), (plant.n_outputs,))
+        y = np.asarray(y, float)
+        if y.size not in (1, plant.n_outputs):
+            raise ValueError(f"--at {','.join(f'{v:g}' for v in y)}: {name} has {plant.n_outputs} output(s) "
+                             f"({', '.join(s.name for s in plant.outputs)}); give one number or {plant.n_outputs}")
+        y = np.broadcast_to(y, (plant.n_outputs,))
         lines.append(f"\nat y* = {y.tolist()} {plant.outputs[0].unit}:")
         try:
             d = plant.describe_at(y)
@@ -277,8 +290,22 @@ def cmd_fields(args):
     return 0
 
 
+def _setpoints(texts):
+    """``--at 10,10 5,5`` as lists of finite numbers; a ValueError naming ``--at`` otherwise."""
+    out = []
+    for text in texts:
+        try:
+            pt = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--at {text!r}: give numbers separated by commas, e.g. --at 10,10") from None
+        if not all(np.isfinite(pt)):
+            raise ValueError(f"--at {text!r}: set-points must be finite numbers")
+        out.append(pt)
+    return out
+
+
 def cmd_plant(args):
-    at = [[float(v) for v in pt.split(",")] for pt in args.at] if args.at else None
+    at = _setpoints(args.at) if args.at else None
     for line in plant_report(args.name, at, args.preset):
         print(line)
     return 0
@@ -303,6 +330,13 @@ def _version():
         return "unknown (not installed)"
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (exit 2), like every other error of the command."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 class _Help(argparse.HelpFormatter):
     """Help that states each option's default (when it has one worth stating)."""
 
@@ -316,7 +350,7 @@ class _Help(argparse.HelpFormatter):
 
 def build_parser():
     fmt = _Help
-    p = argparse.ArgumentParser(prog="rzda", description="Robust zero-dynamics attack detection, compared.",
+    p = _Parser(prog="rzda", description="Robust zero-dynamics attack detection, compared.",
                                 epilog="exit status: 0 success, 1 some case or detector failed, 2 invalid input "
                                 "(nothing simulated or written), 130 interrupted (resumable)")
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -357,7 +391,8 @@ def build_parser():
     pl = sub.add_parser("plant", help="a registered plant at output set-points: steady state, zero dynamics, zeros")
     pl.add_argument("name", help="registry name (rzda list)")
     pl.add_argument("--at", nargs="+", default=None, metavar="Y",
-                    help="output set-point(s), components separated by commas: --at 10,10 5,5")
+                    help="output set-point(s), components separated by commas: --at 10,10 5,5 "
+                    "(a negative first component: --at=-5,5)")
     pl.add_argument("--preset", default=None, help="parameter set (default: the plant's first)")
     pl.set_defaults(func=cmd_plant)
     return p

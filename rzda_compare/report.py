@@ -10,6 +10,7 @@ shows is the study's, from its manifest.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +104,24 @@ def load_study_folder(folder) -> dict:
         if tdir.is_dir():
             traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
     return {"folder": folder, "manifest": manifest, "spec": spec, "traces": traces, **tables}
+
+
+def _incomplete(st):
+    """One line per reason the folder's results are not final (unfinished cases, a run still writing)."""
+    from .study.store import FolderLock, StudyError
+
+    folder, cases = st["folder"], st["manifest"].get("cases", [])
+    done = sum((folder / "cases" / c["case_id"] / "done").exists() for c in cases)
+    out = []
+    if done < len(cases):
+        out.append(f"{folder}: {done} of {len(cases)} case(s) finished; the report shows those only")
+    if (folder / ".lock").exists():
+        try:
+            with FolderLock(folder):
+                pass
+        except StudyError:
+            out.append(f"{folder}: an rzda run is still writing to it")
+    return out
 
 
 def _json(p):
@@ -278,12 +297,21 @@ def build_report(folders, pdf=None, title=None) -> Path:
         raise ReportError(f"--pdf {pdf}: is a folder; give a file name, e.g. {pdf / 'report.pdf'}")
     if not pdf.parent.is_dir():
         raise ReportError(f"--pdf {pdf}: its folder {pdf.parent} does not exist")
+    if pdf.suffix.lower() != ".pdf":
+        raise ReportError(f"--pdf {pdf}: must end in .pdf (a report never overwrites another kind of file)")
+    if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
+        raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
     studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
     first = studies[0]["manifest"]
     names = ", ".join(s["manifest"].get("spec_name") or s["folder"].name for s in studies)
     versions = "\n".join(f"  {k} {v}" for k, v in (first.get("versions") or {}).items())
     body = (f"studies: {names}\nrun on: {first.get('created', '?')}\n"
             f"git revision: {first.get('git_revision')}\n\nversions:\n{versions}")
+    notes = [n for st in studies for n in _incomplete(st)]
+    for n in notes:
+        print(f"rzda: warning: {n}", file=sys.stderr)
+    if notes:
+        body += "\n\nINCOMPLETE:\n" + "\n".join(f"  {n}" for n in notes)
     tmp = pdf.with_name(f".{pdf.name}.tmp")
     with PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
         def add(fig):

@@ -240,11 +240,16 @@ def validate_spec(data: dict) -> dict:
                         f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
     if spec["design"]["point"] is not None:
         spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
+    if not spec["detectors"] and not spec["mitigators"]:
+        raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
+                        "to run the paper's scenario")
     if spec["detectors"]:
         cal = spec["calibration"]
         if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
+            need = 1 / cal["target_far"]
             raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot resolve "
-                            f"target_far = {cal['target_far']:g}; need at least {math.ceil(1 / cal['target_far'])}")
+                            f"target_far = {cal['target_far']:g}; need at least "
+                            f"{math.ceil(need) if need < 1e9 else format(need, '.3g')}")
     n = spec["noise"]
     if n["noise_std"] is not None and n["noise_power"] is not None:
         raise SpecError("noise", "give noise_std or noise_power, not both")
@@ -311,6 +316,11 @@ def _validate_list(group, entries, path):
         lab = d.get("label", d["kind"])
         if not isinstance(lab, str) or not lab:
             raise SpecError(f"{p}.label", f"must be a non-empty string (got {lab!r})")
+        if not lab.isprintable():
+            raise SpecError(f"{p}.label", f"must not hold control characters (got {lab!r})")
+        if group == "mitigator" and (any(ch in lab for ch in '/\\') or lab.startswith(".")):
+            raise SpecError(f"{p}.label", f"must not contain '/' or '\\' or start with '.' (it names the run kind "
+                            f"recovery_<label> and its trace file; got {lab!r})")
         out.append({"kind": entry["kind"], "label": lab, "params": entry["params"]})
     labels = [d["label"] for d in out]
     for i, lab in enumerate(labels):
@@ -482,6 +492,7 @@ def _probe_detectors(spec, true, nominal, controller, ref):
                 u0 = true.steady_state(y0)[1]
                 shape = (_PROBE_RUNS, _PROBE_SAMPLES)
                 det.run(np.broadcast_to(u0, shape + u0.shape), np.broadcast_to(y0, shape + y0.shape))
+                det.get_params()  # every __init__ argument stored under its own name (clone, workers)
             except Exception as exc:  # noqa: BLE001 - whatever a user's detector raises is the message
                 msg = f"{type(exc).__name__}: {exc}"
             _PROBED[key] = msg

@@ -298,3 +298,46 @@ def test_terminal_tables_keep_the_label_of_a_swept_reference_table(tmp_path, cap
     assert len(rows) == 2 and rows[0].split()[0] == "low" and rows[1].split()[0] == "high"
     header = next(line for line in out.splitlines() if "information" in line)
     assert header.split()[0] == "reference"
+
+
+def test_a_changed_user_module_is_refused_on_resume(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "resume_det.py").write_text(USER_DETECTOR)
+    spec = SMOKE.read_text().replace('kind = "luenberger"', 'kind = "resume_det:Drift"')
+    spec = spec.replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
+    (tmp_path / "s.toml").write_text(spec)
+    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == 0
+    (tmp_path / "resume_det.py").write_text(USER_DETECTOR.replace("self.scale * (u_p", "0.5 * self.scale * (u_p"))
+    capsys.readouterr()
+    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--out o: module(s) resume_det changed since this folder was written" in err and "--force" in err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", str(SMOKE), "--out", "o", "--jobs", "2", "--dask-workers", "2"],
+     "--jobs and --dask-workers: give one way to run the tasks"),
+    (["run", str(SMOKE), "--out", "o", "--scheduler", "notanaddress"], "--scheduler notanaddress: cannot connect"),
+    (["run", str(SMOKE), "--out", ""], "--out '.': give a folder name"),
+    (["reproduce", "--out", "afile", "--quick"], "--out afile: is a file"),
+    (["report", str(STUDIES), "--pdf", "x.csv"], "--pdf x.csv: must end in .pdf"),
+])
+def test_bad_command_lines_exit_2_writing_nothing(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("keep")
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_report_never_overwrites_a_file_that_is_not_a_pdf(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 0
+    before = (out / "results.csv").read_bytes()
+    assert main(["report", str(out), "--pdf", str(out / "results.csv")]) == 2
+    assert "must end in .pdf" in capsys.readouterr().err
+    (tmp_path / "notes.pdf").write_text("my notes")
+    assert main(["report", str(out), "--pdf", str(tmp_path / "notes.pdf")]) == 2
+    assert "exists and is not a PDF" in capsys.readouterr().err
+    assert (out / "results.csv").read_bytes() == before and (tmp_path / "notes.pdf").read_text() == "my notes"

@@ -149,3 +149,19 @@ def test_rzda_reproduce_quick_writes_one_pdf(tmp_path, capsys):
                  "references", "noise"):
         assert (out / name / "summary.csv").exists()
     assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 4
+
+
+def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "half"
+    shutil.copytree(smoke, bad)
+    case = sorted((bad / "cases").iterdir())[1]
+    shutil.rmtree(case)  # the second case never finished
+    from rzda_compare.study.cases import expand_cases
+    from rzda_compare.study.store import combine
+
+    combine(bad, expand_cases(STUDIES / "smoke.toml")[1])
+    assert main(["report", str(bad)]) == 0
+    err = capsys.readouterr().err
+    assert f"rzda: warning: {bad}: 1 of 2 case(s) finished; the report shows those only" in err

@@ -126,7 +126,7 @@ def test_a_failing_detector_is_a_row_not_a_crash(small_study):
 
 
 def test_common_random_numbers_in_a_block():
-    _, (case,) = expand_cases({**SMALL, "detectors": []})
+    _, (case,) = expand_cases({**SMALL, "detectors": [{"kind": "nominal_residual"}]})
     lp = study.build_loop(case.spec)
     a = lp.simulate([0, 1])
     b = lp.simulate([0, 1], attack=True)
@@ -322,3 +322,26 @@ def test_the_resource_estimate_refuses_tasks_that_cannot_fit_naming_the_field():
         check_resources(cases, jobs=2, memory=30 * e["run_bytes"])
     with pytest.raises(SpecError, match=r"^sim.Ts: one run of 1001 samples"):
         check_resources(cases, memory=e["run_bytes"])
+
+
+class LateNaN(rc.Detector):
+    """A detector whose residual turns NaN after 800 samples (passes the probe, fails the study)."""
+
+    parameters = {}
+
+    def _reset(self, setup, rng):
+        pass
+
+    def _update(self, u_p, y):
+        v = np.nan if self.n_samples_ >= 800 else 0.0
+        return np.full((u_p.shape[0], 2), v)
+
+
+def test_a_residual_that_is_not_finite_fails_its_detector_with_the_sample():
+    spec = {**SMALL, "detectors": [{"kind": "nominal_residual"}, {"kind": "test_study:LateNaN", "label": "nan"}],
+            "sim": {"n_runs": 2, "horizon": 1000.0, "Ts": 1.0}}
+    _, (case,) = expand_cases(spec)
+    res = study.run_task(plan_tasks([case])[0])
+    assert res["detectors"]["nan"] == {"error": "FloatingPointError: the residual is not finite from sample 800 "
+                                                "(t = 800 s, normal runs) on"}
+    assert "error" not in res["detectors"]["nominal_residual"]

@@ -88,6 +88,14 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     raw, cases = expand_cases(spec)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
+    given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
+                                  ("--scheduler", scheduler is not None)) if v]
+    if len(given) > 1:
+        raise StudyError(f"{' and '.join(given)}: give one way to run the tasks, not {len(given)}")
+    if scheduler is not None:
+        from ..backends import check_scheduler
+
+        check_scheduler(scheduler)  # before anything is written
     check_resources(cases, jobs=jobs)
     check_out(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -162,13 +170,13 @@ def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed,
             results[res["key"]] = res
             bar.task_done(task)
             finish_ready()
+        bar.close()
+        tables = combine(out, cases)
+        n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: earlier runs' cases count too
     except KeyboardInterrupt:
         bar.close()
         saved = sum(1 for t in tasks if t.case.case_id not in done_cases and task_path(out, t).exists())
         raise StudyInterrupted(out, len(done_cases), len(cases), saved) from None
-    bar.close()
-    tables = combine(out, cases)
-    n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: cases of earlier runs count too
     return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
                        n_cases=len(cases), n_failed=n_failed, n_computed=len(todo),
                        wall_time=time.perf_counter() - t0, spec=raw, n_failed_kept=kept_failed)

@@ -92,26 +92,57 @@ def _git_revision():
         return None
 
 
-@lru_cache(maxsize=1)
-def code_version():
-    """``{"version", "source"}``: the package version and a hash of its Python source files.
+_ROOT = Path(__file__).resolve().parent.parent
 
-    A resumed study refuses a folder written by other code (its finished
-    tasks would be mixed with results of this code).
-    """
+
+@lru_cache(maxsize=1)
+def _package_version():
     import hashlib
     from importlib.metadata import PackageNotFoundError, version
 
-    root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
-    for f in sorted(root.rglob("*.py")):
-        h.update(f.relative_to(root).as_posix().encode())
+    for f in sorted(_ROOT.rglob("*.py")):
+        h.update(f.relative_to(_ROOT).as_posix().encode())
         h.update(f.read_bytes())
     try:
         v = version("rzda-compare")
     except PackageNotFoundError:
         v = None
-    return {"version": v, "source": h.hexdigest()[:16]}
+    return v, h.hexdigest()[:16]
+
+
+def _component_sources(cases):
+    """``{module: hash}`` of the source files of the components a study names from outside the package."""
+    import hashlib
+
+    from ..registry import resolve
+
+    out = {}
+    for c in cases or ():
+        s = c.spec
+        named = [("plant", s["plant"]["kind"]), ("controller", s["controller"]["kind"]),
+                 ("attack", s["attack"]["kind"]), ("detector", s["detector"]["kind"])]
+        named += [("detector", d["kind"]) for d in s["detectors"]]
+        named += [("mitigator", m["kind"]) for m in s["mitigators"]]
+        for group, kind in named:
+            mod = sys.modules.get(resolve(group, kind).__module__)
+            f = getattr(mod, "__file__", None)
+            if not f or mod.__name__ in out or Path(f).resolve().is_relative_to(_ROOT):
+                continue
+            out[mod.__name__] = hashlib.sha256(Path(f).read_bytes()).hexdigest()[:16]
+    return dict(sorted(out.items()))
+
+
+def code_version(cases=None):
+    """``{"version", "source", "components"}``: the package version, a hash of its Python source files,
+    and hashes of the source files of components the study takes from elsewhere (your ``module:Class``,
+    another package's plugin).
+
+    A resumed study refuses a folder written by other code (its finished
+    tasks would be mixed with results of this code).
+    """
+    v, src = _package_version()
+    return {"version": v, "source": src, "components": _component_sources(cases)}
 
 
 class FolderLock:
@@ -155,7 +186,9 @@ class FolderLock:
 
 
 def check_out(out: Path):
-    """Refuse an ``--out`` that is a file (before anything is written)."""
+    """Refuse an ``--out`` that is empty or a file (before anything is written)."""
+    if not str(out) or str(out) == ".":
+        raise StudyError(f"--out {str(out)!r}: give a folder name for the study (not the current folder)")
     if out.exists() and not out.is_dir():
         raise StudyError(f"--out {out}: is a file, not a folder; choose a folder")
 
@@ -171,7 +204,7 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
     """
     h = spec_hash(raw)
     manifest = out / "manifest.json"
-    code = code_version()
+    code = code_version(cases)
     if manifest.exists():
         try:
             old = json.loads(manifest.read_text())
@@ -184,10 +217,16 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
                              f"{str(old.get('spec_hash'))[:12]}); choose another folder or remove it")
         was = old.get("code") or {}
         if was != code:
-            what = (f"rzda-compare {was.get('version')} (source {was.get('source')})" if was
-                    else "a version of rzda-compare that recorded no code version")
-            msg = (f"--out {out}: was written by {what}; this is rzda-compare {code['version']} (source "
-                   f"{code['source']}), so its finished tasks could differ from what this code computes")
+            changed = sorted(m for m in set(code["components"]) | set(was.get("components") or {})
+                             if code["components"].get(m) != (was.get("components") or {}).get(m))
+            if was and was.get("source") == code["source"] and changed:
+                msg = (f"--out {out}: module(s) {', '.join(changed)} changed since this folder was written, so its "
+                       "finished tasks could differ from what the code computes now")
+            else:
+                what = (f"rzda-compare {was.get('version')} (source {was.get('source')})" if was
+                        else "a version of rzda-compare that recorded no code version")
+                msg = (f"--out {out}: was written by {what}; this is rzda-compare {code['version']} (source "
+                       f"{code['source']}), so its finished tasks could differ from what this code computes")
             if not force:
                 raise StudyError(msg + "; run into a new folder, or pass --force to resume anyway")
             print(f"rzda: warning: {msg}; resuming anyway (--force)", file=sys.stderr)

@@ -34,6 +34,11 @@ def _reduce_detectors(lp, traces):
             for kind, tr in traces.items():
                 det.reset(lp.detector_setup(tr.n_runs), seed=lp.seed)
                 r = det.run(tr.u_p, tr.y)
+                bad = ~np.isfinite(r).all(axis=(0, 2))
+                if bad.any():
+                    k = int(np.argmax(bad))
+                    raise FloatingPointError(f"the residual is not finite from sample {k} (t = {tr.t[k]:g} s, "
+                                             f"{kind} runs) on")
                 stat = ev.statistic_of(tr.t, ev.standardize(tr.t, r))
                 red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
             red["describe"] = det.describe()
