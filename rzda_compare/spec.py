@@ -240,9 +240,6 @@ def validate_spec(data: dict) -> dict:
                         f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
     if spec["design"]["point"] is not None:
         spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
-    if not spec["detectors"] and not spec["mitigators"]:
-        raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
-                        "to run the paper's scenario")
     if spec["detectors"]:
         cal = spec["calibration"]
         if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
@@ -266,6 +263,9 @@ def validate_spec(data: dict) -> dict:
             raise SpecError(head, reason) from None
         raise SpecError("reference", msg.removeprefix("reference: ")) from None
     _check_physics(spec)
+    if not spec["detectors"] and not spec["mitigators"]:
+        raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
+                        "to run the paper's scenario")
     return spec
 
 

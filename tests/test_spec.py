@@ -6,7 +6,7 @@ import rzda_compare as rc
 from rzda_compare import four_tank as ft
 from rzda_compare.spec import expand_spec, load_study
 
-BASE = {"name": "s", "reference": {"kind": "constant", "level": 10.0}}
+BASE = {"name": "s", "reference": {"kind": "constant", "level": 10.0}, "detectors": [{"kind": "nominal_residual"}]}
 
 
 def _params(data):
