@@ -13,7 +13,7 @@ Reference points a user would reach for instead, in the same run:
 * ``luenberger[ct.forced_response]``: the same observer as a python-control
   ``StateSpace`` simulated with ``control.forced_response``, one call per run.
 
-Usage: ``python benchmarks/bench_detectors.py [--batch 100] [--repeat 3]``.
+Usage: ``python benchmarks/bench_detectors.py [--batch 100] [--repeat 3] [--quick]``.
 """
 
 import argparse
@@ -29,11 +29,11 @@ from rzda_compare.registry import available_detectors, make_detector
 HORIZON = 1200.0
 
 
-def traces(B):
+def traces(B, horizon=HORIZON):
     nominal = ft.four_tank(ft.NOMINAL)
     ctrl = ft.paper_pi(nominal)
     ref = rc.Constant(10.0)
-    tr = rc.simulate(ft.four_tank(ft.TRUE), ctrl, ref, horizon=HORIZON, attack=rc.RobustZDA(),
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ctrl, ref, horizon=horizon, attack=rc.RobustZDA(),
                      noise=rc.MeasurementNoise(std=0.1), n_runs=B)
     setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), reference=ref)
     return tr, setup
@@ -74,8 +74,12 @@ def main():
     ap.add_argument("--batch", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--per-run-samples", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="a few seconds: 100 s traces, a batch of 4, once")
     args = ap.parse_args()
-    tr, setup = traces(args.batch)
+    horizon = HORIZON
+    if args.quick:
+        horizon, args.batch, args.repeat, args.per_run_samples = 100.0, 4, 1, 1
+    tr, setup = traces(args.batch, horizon)
     u, y = tr.u_p, tr.y
     rows = []
     for name in available_detectors():
@@ -91,7 +95,7 @@ def main():
     t_frb, err = time_forced_response(setup, u, y, 1)
     rows.append(("luenberger[ct.forced_response]", t_fr1, t_frb, ""))
     N = u.shape[1]
-    print(f"residuals of {N} samples ({HORIZON:g} s at Ts = {setup.Ts:g} s); best of {args.repeat}")
+    print(f"residuals of {N} samples ({horizon:g} s at Ts = {setup.Ts:g} s); best of {args.repeat}")
     print(f"{'detector':<32}{'1 run [s]':>11}{f'{args.batch} runs [s]':>14}{'per run-sample [us]':>21}")
     for name, t1, tb, mark in rows:
         print(f"{name:<32}{t1:>11.3f}{tb:>13.2f}{mark:1}{tb / (args.batch * N) * 1e6:>21.2f}")

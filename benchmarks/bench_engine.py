@@ -1,19 +1,25 @@
-"""Throughput of the batched engine against what a user would write instead.
+"""Throughput of the batched engine against what a user would write instead, in CPU time.
 
 The closed loop of scenario A (true plant, PI with nominal feedforward, robust
-ZDA from 700 s to 1000 s, 1200 s horizon) simulated three ways in one process:
+ZDA from 700 s to 1000 s, 1200 s horizon, Ts = 0.25 s, one RK4 step per
+sample) simulated by:
 
-* ``rzda_compare.simulate``: the batched sampled-data engine (default Ts = 0.25 s, one RK4 step per sample);
-* python-control ``input_output_response`` on the same sampled-data loop: one call per
-  sample period for the plant with the held input (there is no mixed continuous/discrete
-  simulation in python-control), controller and attack updated in Python between calls;
-* the same with ``scipy.integrate.solve_ivp`` (RK45, default tolerances) per sample period;
+* ``rzda_compare.simulate``: the batched sampled-data engine, at several batch sizes;
+* a plain per-run Python loop of the same sampled-data model (controller, attack, one RK4
+  step of the plant per sample), written with scalar ``math`` (the fastest peer without a
+  compiler) and with the plant's numpy ``rhs`` (what a researcher writes first);
+* python-control: the same loop as one discrete-time ``nlsys`` (its update is the sample:
+  controller, attack, one RK4 step) run by ``input_output_response``, once per run;
+* python-control ``input_output_response`` per sample on the continuous plant with the
+  held input (one call per sample period), and the same with ``scipy.integrate.solve_ivp``;
 * for context only, both tools on the loop approximated as one continuous ODE (continuous
-  PI, no sampling): a different, smoother model that adaptive steps cross in a few hundred steps.
+  PI, no sampling): a different, smoother model that adaptive steps cross quickly.
 
-The two per-run tools cost the same for every run, so they are timed on
-``--per-run-samples`` runs and scaled to the batch size (stated as such in the output).
-Usage: ``python benchmarks/bench_engine.py [--batches 1 100 1000]``.
+The per-run peers cost the same for every run: they are timed on one run (on
+``--peer-horizon`` seconds, scaled to the horizon for the per-sample tools) and
+scaled to the batch, as stated in the output.  The headline is the engine's
+cost per run at the largest batch against the fastest peer.
+Usage: ``python benchmarks/bench_engine.py [--batches 1 100 1000] [--quick]``.
 """
 
 import argparse
@@ -55,33 +61,23 @@ def closed_loop_ode():
     return f, s0, plant, ctrl, attack
 
 
-def time_engine(B):
+def cpu(fn, repeat=1):
+    """Best CPU time of ``repeat`` calls of ``fn()`` (this process; the engine runs in it)."""
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def time_engine(B, horizon=HORIZON, repeat=1):
     f, s0, plant, ctrl, attack = closed_loop_ode()
-    t0 = time.perf_counter()
-    rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=HORIZON, Ts=TS, n_runs=B)
-    return time.perf_counter() - t0
+    return cpu(lambda: rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=horizon, Ts=TS,
+                                   n_runs=B), repeat)
 
 
-def time_iosys(n):
-    f, s0, *_ = closed_loop_ode()
-    sys = ct.nlsys(lambda t, x, u, params: f(t, x), None, states=8, inputs=0, outputs=8, name="loop")
-    T = np.arange(0, HORIZON + TS / 2, TS)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        ct.input_output_response(sys, T, 0, s0)
-    return (time.perf_counter() - t0) / n
-
-
-def time_solve_ivp(n):
-    f, s0, *_ = closed_loop_ode()
-    T = np.arange(0, HORIZON + TS / 2, TS)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        solve_ivp(f, (0, HORIZON), s0, t_eval=T)
-    return (time.perf_counter() - t0) / n
-
-
-def sampled_loop(step):
+def sampled_loop(step, horizon=HORIZON):
     """The sampled-data loop (ZOH at TS) with ``step(s, u) -> s`` integrating the plant over one sample."""
     f, s0, plant, ctrl, attack = closed_loop_ode()
     r = np.array([10.0, 10.0])
@@ -90,7 +86,7 @@ def sampled_loop(step):
     d = 0.05 * nf.unstable_direction(r)
     kp, ki, uff = np.array(ctrl.kp), np.array(ctrl.ki), ctrl.u_ff(r)
     s, c = s0[:4].copy(), s0[4:6].copy()
-    for k in range(int(round(HORIZON / TS)) + 1):
+    for k in range(int(round(horizon / TS)) + 1):
         t = k * TS
         e = r - s[2:]
         u = uff + kp * e + ki * c
@@ -102,7 +98,119 @@ def sampled_loop(step):
     return s
 
 
-def time_iosys_zoh(n):
+def rk4_step(plant):
+    def step(s, u):
+        k1 = plant.rhs(s, u)
+        k2 = plant.rhs(s + 0.5 * TS * k1, u)
+        k3 = plant.rhs(s + 0.5 * TS * k2, u)
+        k4 = plant.rhs(s + TS * k3, u)
+        return s + TS / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return step
+
+
+def scalar_loop(horizon=HORIZON):
+    """The same sampled-data loop in scalar Python (``math.sqrt``, no arrays): plant, PI and the attack's
+    maps written out (the nominal model's ``u*`` difference and zero dynamics at ``x* = r``).  The
+    fastest loop one writes without a compiler."""
+    import math
+
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    P = plant
+    T1, T2, cL, cR, c12, c21 = P.T1, P.T2, P._cL, P._cR, P._c12, P._c21
+    g1, g2 = (float(v) for v in P.g_diag)
+    r = np.array([10.0, 10.0])
+    nf = ctrl.model.normal_form()
+    zn = nf.z_star(r)
+    d = 0.05 * nf.unstable_direction(r)
+    kp1, kp2 = (float(v) for v in ctrl.kp)
+    ki1, ki2 = (float(v) for v in ctrl.ki)
+    uf1, uf2 = (float(v) for v in ctrl.u_ff(r))
+
+    M = ctrl.model
+    mT1, mT2, mcL, mcR, mc12, mc21 = M.T1, M.T2, M._cL, M._cR, M._c12, M._c21
+    mg1, mg2 = (float(v) for v in M.g_diag)
+    xs1, xs2 = 10.0, 10.0
+    zn1, zn2 = (float(v) for v in zn)
+    d1, d2 = (float(v) for v in d)
+    sq = math.sqrt
+
+    def H_nom(w1, w2):  # the nominal zero dynamics at x* along w = z - z*
+        sh1, sh2 = sq(xs1), sq(xs2)
+        sh3, sh4 = sq(max(w1 + zn1 + mT2 * xs2, 0.0)), sq(max(w2 + zn2 + mT1 * xs1, 0.0))
+        return -mcL * sh3 + mc12 * (sh2 - sh4), -mcR * sh4 + mc21 * (sh1 - sh3)
+
+    f0 = (sq(max(zn1 + mT2 * xs2, 0.0)), sq(max(zn2 + mT1 * xs1, 0.0)))
+
+    def rhs(z1, z2, x1, x2, u1, u2):
+        sh1, sh2 = math.sqrt(max(x1, 0.0)), math.sqrt(max(x2, 0.0))
+        sh3, sh4 = math.sqrt(max(z1 + T2 * x2, 0.0)), math.sqrt(max(z2 + T1 * x1, 0.0))
+        return (-cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3),
+                cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2)
+
+    z1, z2, x1, x2 = (float(v) for v in s0[:4])
+    c1, c2 = (float(v) for v in s0[4:6])
+    h = TS
+    for k in range(int(round(horizon / TS)) + 1):
+        t = k * TS
+        e1, e2 = 10.0 - x1, 10.0 - x2
+        u1, u2 = uf1 + kp1 * e1 + ki1 * c1, uf2 + kp2 * e2 + ki2 * c2
+        c1, c2 = c1 + TS * e1, c2 + TS * e2
+        if 700.0 <= t < 1000.0:
+            u1 -= mcL * (sq(max(d1 + zn1 + mT2 * xs2, 0.0)) - f0[0]) / mg1
+            u2 -= mcR * (sq(max(d2 + zn2 + mT1 * xs1, 0.0)) - f0[1]) / mg2
+            a1 = H_nom(d1, d2)
+            a2 = H_nom(d1 + h / 2 * a1[0], d2 + h / 2 * a1[1])
+            a3 = H_nom(d1 + h / 2 * a2[0], d2 + h / 2 * a2[1])
+            a4 = H_nom(d1 + h * a3[0], d2 + h * a3[1])
+            d1 += h / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
+            d2 += h / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+        u1, u2 = min(max(u1, 0.0), 10.0), min(max(u2, 0.0), 10.0)
+        k1 = rhs(z1, z2, x1, x2, u1, u2)
+        k2 = rhs(z1 + h / 2 * k1[0], z2 + h / 2 * k1[1], x1 + h / 2 * k1[2], x2 + h / 2 * k1[3], u1, u2)
+        k3 = rhs(z1 + h / 2 * k2[0], z2 + h / 2 * k2[1], x1 + h / 2 * k2[2], x2 + h / 2 * k2[3], u1, u2)
+        k4 = rhs(z1 + h * k3[0], z2 + h * k3[1], x1 + h * k3[2], x2 + h * k3[3], u1, u2)
+        z1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        z2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        x1 += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        x2 += h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+    return np.array([z1, z2, x1, x2])
+
+
+def time_scalar_loop(horizon, repeat):
+    return cpu(lambda: scalar_loop(horizon), repeat)
+
+
+def time_python_loop(horizon, repeat):
+    """The plain per-run loop: the same sampled-data model, one RK4 step of the plant per sample."""
+    plant = ft.four_tank(ft.TRUE)
+    return cpu(lambda: sampled_loop(rk4_step(plant), horizon), repeat)
+
+
+def time_nlsys_discrete(horizon, repeat):
+    """python-control: the sampled loop as one discrete-time nlsys (update = one sample), one call per run."""
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    r = np.array([10.0, 10.0])
+    nf = ctrl.model.normal_form()
+    xs, zn = r, nf.z_star(r)
+    kp, ki, uff = np.array(ctrl.kp), np.array(ctrl.ki), ctrl.u_ff(r)
+    step = rk4_step(plant)
+
+    def update(t, x, u, params):
+        s, c, d = x[:4], x[4:6], x[6:8]
+        e = r - s[2:]
+        v = uff + kp * e + ki * c
+        if 700.0 <= t < 1000.0:
+            v = v + nf.du_star(d + zn, zn, xs)
+            d = rk4_autonomous(lambda w: nf.H(w + zn, xs), d, TS, 1)
+        return np.concatenate([step(s, np.clip(v, 0, 10)), c + TS * e, d])
+
+    sys = ct.nlsys(update, None, states=8, inputs=0, outputs=8, dt=TS, name="loop")
+    T = np.arange(0, horizon + TS / 2, TS)
+    x0 = np.concatenate([s0[:6], 0.05 * nf.unstable_direction(r)])
+    return cpu(lambda: ct.input_output_response(sys, T, 0, x0), repeat)
+
+
+def time_iosys_zoh(horizon):
     plant = ft.four_tank(ft.TRUE)
     sys = ct.nlsys(lambda t, x, u, params: plant.rhs(np.asarray(x), np.asarray(u)), None, states=4, inputs=2,
                    outputs=4, name="plant")
@@ -111,43 +219,60 @@ def time_iosys_zoh(n):
     def step(s, u):
         return ct.input_output_response(sys, T, np.column_stack([u, u]), s).states[:, -1]
 
-    t0 = time.perf_counter()
-    for _ in range(n):
-        sampled_loop(step)
-    return (time.perf_counter() - t0) / n
+    return cpu(lambda: sampled_loop(step, horizon))
 
 
-def time_solve_ivp_zoh(n):
+def time_solve_ivp_zoh(horizon):
     plant = ft.four_tank(ft.TRUE)
 
     def step(s, u):
         return solve_ivp(lambda t, x: plant.rhs(x, u), (0.0, TS), s).y[:, -1]
 
-    t0 = time.perf_counter()
-    for _ in range(n):
-        sampled_loop(step)
-    return (time.perf_counter() - t0) / n
+    return cpu(lambda: sampled_loop(step, horizon))
 
 
 def main():
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 100, 1000])
-    ap.add_argument("--per-run-samples", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many for the cheap timings")
+    ap.add_argument("--peer-horizon", type=float, default=120.0,
+                    help="seconds simulated by the per-sample peers (scaled to the horizon)")
+    ap.add_argument("--quick", action="store_true", help="a few seconds: short horizon, small batches")
     a = ap.parse_args()
-    per_io = time_iosys_zoh(1)
-    per_ivp = time_solve_ivp_zoh(1)
-    cont_io = time_iosys(a.per_run_samples)
-    cont_ivp = time_solve_ivp(a.per_run_samples)
-    print("same sampled-data loop (ZOH at Ts, plant integrated over each sample), per run: "
-          f"input_output_response {per_io:.2f} s, solve_ivp {per_ivp:.2f} s (1 run each, scaled linearly below)")
-    print("for context, the loop approximated as one continuous ODE (continuous PI, default tolerances), per run: "
-          f"input_output_response {cont_io:.3f} s, solve_ivp {cont_ivp:.3f} s (mean of {a.per_run_samples})")
-    print(f"{'runs':>6}{'engine [s]':>12}{'engine runs/s':>15}{'iosys runs/s':>14}{'ivp runs/s':>12}"
-          f"{'x iosys':>10}{'x solve_ivp':>13}")
+    horizon = HORIZON
+    if a.quick:
+        horizon, a.batches, a.repeat, a.peer_horizon = 100.0, [1, 10], 1, 10.0
+    scale = horizon / a.peer_horizon
+    peers = {
+        "plain Python loop (scalar math, RK4), per run": time_scalar_loop(horizon, a.repeat),
+        "plain Python loop (numpy RK4), per run": time_python_loop(horizon, a.repeat),
+        "python-control discrete nlsys, per run": time_nlsys_discrete(horizon, a.repeat),
+        "python-control input_output_response per sample, per run": time_iosys_zoh(a.peer_horizon) * scale,
+        "solve_ivp per sample, per run": time_solve_ivp_zoh(a.peer_horizon) * scale,
+    }
+    cont_io = cpu(lambda: ct.input_output_response(
+        ct.nlsys(lambda t, x, u, p: closed_loop_ode()[0](t, x), None, states=8, inputs=0, outputs=8),
+        np.arange(0, horizon + TS / 2, TS), 0, closed_loop_ode()[1]))
+    cont_ivp = cpu(lambda: solve_ivp(closed_loop_ode()[0], (0, horizon), closed_loop_ode()[1],
+                                     t_eval=np.arange(0, horizon + TS / 2, TS)))
+    N = int(round(horizon / TS)) + 1
+    print(f"scenario A loop, {horizon:g} s at Ts = {TS:g} s ({N} samples), CPU time; per-sample peers timed on "
+          f"{a.peer_horizon:g} s and scaled x{scale:g}")
+    for name, t in peers.items():
+        print(f"  {name:<62}{t:>9.3f} s")
+    print(f"  for context, the loop as one continuous ODE: input_output_response {cont_io:.3f} s, solve_ivp "
+          f"{cont_ivp:.3f} s per run")
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    eng = rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=horizon, Ts=TS).state[0, -1]
+    loop = sampled_loop(rk4_step(ft.four_tank(ft.TRUE)), horizon)
+    print(f"  final state against the engine's: numpy loop {np.max(np.abs(loop - eng)):.1e} cm, scalar loop "
+          f"{np.max(np.abs(scalar_loop(horizon) - eng)):.1e} cm (the two loops agree to 0 with each other)")
+    fastest = min(peers, key=peers.get)
+    print(f"\n{'runs':>6}{'engine [s]':>12}{'per run [ms]':>14}{'per run-step [ns]':>19}   "
+          f"vs {fastest.removesuffix(', per run')}")
     for B in a.batches:
-        te = time_engine(B)
-        print(f"{B:>6}{te:>12.2f}{B / te:>15.1f}{1 / per_io:>14.2f}{1 / per_ivp:>12.2f}"
-              f"{per_io * B / te:>10.1f}{per_ivp * B / te:>13.1f}")
+        te = time_engine(B, horizon, a.repeat if B <= 100 else 1)
+        print(f"{B:>6}{te:>12.3f}{te / B * 1e3:>14.2f}{te / (B * N) * 1e9:>19.0f}{peers[fastest] * B / te:>9.1f}x")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ and attacked) and 1000 calibration runs, in blocks of 100 runs.  Both runs
 start from an empty output folder; the script checks that they write the
 same tables, value for value.
 
-Usage: ``python benchmarks/bench_study.py [--jobs 1 2] [--spec PATH]``.
+Usage: ``python benchmarks/bench_study.py [--jobs 1 2] [--spec PATH] [--quick]``.
 """
 
 import argparse
@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from rzda_compare.spec import read_spec_file
 from rzda_compare.study import expand_cases, plan_tasks, run_study
 
 HERE = Path(__file__).resolve().parent
@@ -26,11 +27,19 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(HERE / "mc_1000.toml"))
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--quick", action="store_true", help="a few seconds: the same spec at Ts = 1 s, 4 + 20 runs")
     args = ap.parse_args()
+    spec = args.spec
+    if args.quick:
+        spec = read_spec_file(args.spec)
+        spec["sim"].update(Ts=1.0, n_runs=4, block_runs=4)
+        spec["calibration"].update(n_runs=20, target_far=0.05)
+    args.spec = spec
     _, cases = expand_cases(args.spec)
     n_tasks = len(plan_tasks(cases))
     runs = sum(2 * c.n_eval + c.n_calibration for c in cases)
-    print(f"{args.spec}: {len(cases)} case(s), {runs} simulated runs, {n_tasks} tasks; {os.cpu_count()} cores")
+    name = spec if isinstance(spec, str) else "mc_1000 (quick)"
+    print(f"{name}: {len(cases)} case(s), {runs} simulated runs, {n_tasks} tasks; {os.cpu_count()} cores")
     times, tables = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for j in args.jobs:

@@ -3,7 +3,7 @@
 Runs scenarios A and C (noise-free, so the comparison is not blurred by a
 different noise realisation) at the default (Ts, n_sub) and with each halved,
 and prints detection time, gamma and gamma over the attack window with the
-relative change.  Usage: ``python benchmarks/convergence.py``.
+relative change.  Usage: ``python benchmarks/convergence.py [--quick]``.
 """
 
 from pathlib import Path
@@ -23,11 +23,17 @@ def indices(spec, Ts, n_sub):
             "gamma_attack_window": row.gamma_attack_window, "emptied_time": att.emptied_time}
 
 def main():
-    for name in ("paper_a", "paper_c"):
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a few seconds: scenario A at Ts = 1 s and 0.5 s")
+    args = ap.parse_args()
+    grid, default = (GRID[:2], GRID[0]) if args.quick else (GRID, DEFAULT)
+    for name in ("paper_a",) if args.quick else ("paper_a", "paper_c"):
         spec = rc.load_spec(STUDIES / f"{name}.toml")
-        res = {g: indices(spec, *g) for g in GRID}
-        ref = res[DEFAULT]
-        print(f"\n{name}: indices vs (Ts, n_sub); change relative to the default {DEFAULT}")
+        res = {g: indices(spec, *g) for g in grid}
+        ref = res[default]
+        print(f"\n{name}: indices vs (Ts, n_sub); change relative to {default}")
         print(f"{'Ts':>6}{'n_sub':>6}{'det [s]':>10}{'gamma':>10}{'gamma_win':>11}{'empty [s]':>11}   max rel. change")
         for (Ts, n), v in res.items():
             rel = max(abs(v[k] - ref[k]) / abs(ref[k]) for k in ("detection_time", "gamma", "emptied_time"))
