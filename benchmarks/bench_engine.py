@@ -86,7 +86,7 @@ def sampled_loop(step, horizon=HORIZON):
     d = 0.05 * nf.unstable_direction(r)
     kp, ki, uff = np.array(ctrl.kp), np.array(ctrl.ki), ctrl.u_ff(r)
     s, c = s0[:4].copy(), s0[4:6].copy()
-    for k in range(int(round(horizon / TS)) + 1):
+    for k in range(int(round(horizon / TS))):  # the state after the last step is the one at t = horizon
         t = k * TS
         e = r - s[2:]
         u = uff + kp * e + ki * c
@@ -150,7 +150,7 @@ def scalar_loop(horizon=HORIZON):
     z1, z2, x1, x2 = (float(v) for v in s0[:4])
     c1, c2 = (float(v) for v in s0[4:6])
     h = TS
-    for k in range(int(round(horizon / TS)) + 1):
+    for k in range(int(round(horizon / TS))):  # the state after the last step is the one at t = horizon
         t = k * TS
         e1, e2 = 10.0 - x1, 10.0 - x2
         u1, u2 = uf1 + kp1 * e1 + ki1 * c1, uf2 + kp2 * e2 + ki2 * c2
@@ -265,8 +265,9 @@ def main():
     f, s0, plant, ctrl, attack = closed_loop_ode()
     eng = rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=horizon, Ts=TS).state[0, -1]
     loop = sampled_loop(rk4_step(ft.four_tank(ft.TRUE)), horizon)
-    print(f"  final state against the engine's: numpy loop {np.max(np.abs(loop - eng)):.1e} cm, scalar loop "
-          f"{np.max(np.abs(scalar_loop(horizon) - eng)):.1e} cm (the two loops agree to 0 with each other)")
+    print(f"  same model: the state at {horizon:g} s differs from the engine's by {np.max(np.abs(loop - eng)):.1e} cm "
+          f"(numpy loop) and {np.max(np.abs(scalar_loop(horizon) - eng)):.1e} cm (scalar loop); the engine also "
+          "clips an emptied tank's level at 0")
     fastest = min(peers, key=peers.get)
     print(f"\n{'runs':>6}{'engine [s]':>12}{'per run [ms]':>14}{'per run-step [ns]':>19}   "
           f"vs {fastest.removesuffix(', per run')}")
