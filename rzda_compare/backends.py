@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["execute", "Progress"]
+__all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers"]
 
 
 def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
@@ -34,12 +34,19 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
 
         par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
         yield from par(delayed(run_task)(t) for t in tasks)
-        from joblib.externals.loky import get_reusable_executor
-
-        get_reusable_executor().shutdown(wait=True)  # nothing left for an exit handler a late Ctrl-C would break
     else:
         for t in tasks:
             yield run_task(t)
+
+
+def shutdown_workers():
+    """Stop joblib's reusable worker processes (kept between studies; ``rzda`` stops them before it exits,
+    so a late Ctrl-C does not meet loky's exit handler)."""
+    try:
+        from joblib.externals.loky import get_reusable_executor
+    except ImportError:  # pragma: no cover
+        return
+    get_reusable_executor().shutdown(wait=True)
 
 
 def check_scheduler(address):

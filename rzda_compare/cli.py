@@ -405,7 +405,13 @@ def main(argv=None):
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        try:
+            return args.func(args)
+        finally:
+            if getattr(args, "jobs", 1) > 1:
+                from .backends import shutdown_workers
+
+                shutdown_workers()
     except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:
         print(f"rzda: error: {_one_line(exc)}", file=sys.stderr)
         return 2
