@@ -168,20 +168,27 @@ def test_the_smoke_study_writes_tables_and_a_manifest(tmp_path):
     assert "noise.noise_std" in s.columns and sorted(s["noise.noise_std"].unique()) == [0.05, 0.1]
 
 
-def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(tmp_path, monkeypatch):
-    clean = tmp_path / "clean"
-    run_study(SMOKE, clean, progress="none")
-    n_tasks = len(plan_tasks(expand_cases(SMOKE)[1]))
+def _interrupt_after(monkeypatch, n):
+    """Make ``run_task`` raise KeyboardInterrupt (Ctrl-C) after ``n`` tasks; returns the keys it computed."""
     calls = []
     real = study.run_task
 
     def interrupted(task):
-        if len(calls) == 4:
+        if len(calls) == n:
             raise KeyboardInterrupt
         calls.append(task.key)
         return real(task)
 
     monkeypatch.setattr(study, "run_task", interrupted)
+    return calls
+
+
+def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(tmp_path, monkeypatch):
+    clean = tmp_path / "clean"
+    run_study(SMOKE, clean, progress="none")
+    n_tasks = len(plan_tasks(expand_cases(SMOKE)[1]))
+    real = study.run_task
+    calls = _interrupt_after(monkeypatch, 4)
     out = tmp_path / "killed"
     with pytest.raises(StudyInterrupted, match=r"1 of 2 case\(s\) finished and 1 task\(s\) of unfinished cases"):
         run_study(SMOKE, out, progress="none")
@@ -218,16 +225,8 @@ def test_no_file_in_a_finished_study_folder_is_a_pickle(tmp_path):
 def test_a_damaged_task_file_is_computed_again_with_a_warning(tmp_path, monkeypatch, capsys):
     from rzda_compare.study.store import task_path
 
-    calls = []
     real = study.run_task
-
-    def interrupted(task):
-        if len(calls) == 1:
-            raise KeyboardInterrupt
-        calls.append(task.key)
-        return real(task)
-
-    monkeypatch.setattr(study, "run_task", interrupted)
+    _interrupt_after(monkeypatch, 1)
     out = tmp_path / "o"
     with pytest.raises(StudyInterrupted):
         run_study(SMOKE, out, progress="none")
@@ -247,16 +246,8 @@ def test_a_planted_pickle_in_the_task_folder_is_never_unpickled(tmp_path, monkey
     from rzda_compare.study.store import task_path
 
     out = tmp_path / "o"
-    calls = []
     real = study.run_task
-
-    def interrupted(task):
-        if len(calls) == 1:
-            raise KeyboardInterrupt
-        calls.append(task.key)
-        return real(task)
-
-    monkeypatch.setattr(study, "run_task", interrupted)
+    _interrupt_after(monkeypatch, 1)
     with pytest.raises(StudyInterrupted):
         run_study(SMOKE, out, progress="none")
     sentinel = tmp_path / "SENTINEL"

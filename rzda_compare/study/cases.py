@@ -87,11 +87,11 @@ def _bytes_per_run_sample(case, dims):
 
 
 def _fmt_bytes(b):
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if b < 1000 or unit == "TB":
+    for unit in ("B", "kB", "MB", "GB"):
+        if b < 1000:
             return f"{b:.3g} {unit}"
         b /= 1000
-    return f"{b:.3g} TB"  # pragma: no cover
+    return f"{b:.3g} TB"
 
 
 def estimate_resources(cases) -> list[dict]:

@@ -81,8 +81,6 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     StudyInterrupted
         On Ctrl-C: every finished task is saved; the same call resumes.
     """
-    from ..backends import Progress, execute
-
     t0 = time.perf_counter()
     out = Path(out)
     raw, cases = expand_cases(spec)
@@ -96,12 +94,13 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         from ..backends import check_scheduler
 
         check_scheduler(scheduler)  # before anything is written
-    check_resources(cases, jobs=jobs)
+    if jobs > 1:  # expand_cases checked one task at a time
+        check_resources(cases, jobs=jobs)
     check_out(out)
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out):
         prepare_out(out, raw, cases, force=force)
-        return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0, Progress, execute)
+        return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0)
 
 
 def _case_failed(out, case):
@@ -114,7 +113,9 @@ def _case_failed(out, case):
         return True
 
 
-def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0, Progress, execute):
+def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0):
+    from ..backends import Progress, execute
+
     tasks = plan_tasks(cases)
     by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
     done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
