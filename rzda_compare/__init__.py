@@ -11,7 +11,7 @@ Plants are plugins (:mod:`rzda_compare.four_tank`, :mod:`rzda_compare.van_de_vus
 the framework imported here knows only their contract, :class:`Plant`.
 """
 
-from . import study  # noqa: E402  (rc.study.run_study, ...)
+from . import study, style  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
 from .attacks import Attack, AttackSetup, DisclosureZDA, RobustZDA
 from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles

@@ -19,8 +19,11 @@ __all__ = ["main"]
 
 PAPER_SPECS = ("paper_a", "paper_b", "paper_c", "paper_d")
 #: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design
-#: point, and moderate versions of three sweeps.
-REPRODUCE = PAPER_SPECS + ("detectors_at_design_point", "operating_points", "references", "noise")
+#: point, moderate versions of three sweeps, and the fair test whose verdict the report's summary states.
+REPRODUCE = PAPER_SPECS + ("detectors_at_design_point", "operating_points", "references", "noise",
+                           "where_linear_fails")
+#: run as shipped (their own run counts), never the moderate version
+AS_SHIPPED = PAPER_SPECS + ("detectors_at_design_point", "where_linear_fails")
 #: The moderate versions: fewer runs per case than the shipped sweeps.
 MODERATE = {"sim.n_runs": 30, "calibration.n_runs": 100}
 #: ``--quick``: a pipeline check in about a minute (coarse Ts, a few runs), not results.
@@ -194,7 +197,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
     raws = []
     for name in names:
         raw = read_spec_file(_studies_dir() / f"{name}.toml")
-        if name not in PAPER_SPECS and name != "detectors_at_design_point":
+        if name not in AS_SHIPPED:
             raw = _override(raw, MODERATE)
         if quick:
             raw = _override(raw, QUICK)

@@ -326,8 +326,29 @@ class Plant:
 
     @classmethod
     def report_notes(cls):
-        """``[(printed, what goes wrong, implemented)]``: notes with evidence for reports (default none)."""
+        """``[(printed, what goes wrong, implemented[, key])]``: notes with evidence for reports (default none).
+
+        The optional ``key`` names the note for :meth:`report_reasons`.
+        """
         return []
+
+    @classmethod
+    def report_reasons(cls):
+        """``{(study, index): (reason, note keys)}``: why a measured index differs from a paper's (default none).
+
+        ``index`` is ``detection_time``, ``false_alarms`` or ``gamma:<mitigator label>``; a study or label of
+        ``*`` matches any.  The report's summary prints the reason beside the numbers.
+        """
+        return {}
+
+    @classmethod
+    def report_figures(cls):
+        """``[(figure, what it shows, study, page key)]``: a paper's figures, mapped to report pages (default none).
+
+        Page keys: ``outputs``, ``residuals``, ``zero``, ``recovery``, ``gamma``, ``cases``, ``indices``;
+        ``None`` for a figure that is not a plot of data.
+        """
+        return ()
 
     # --- linear tools (python-control) -------------------------------------------------------
     def nlsys(self, name=None):

@@ -1,31 +1,41 @@
-"""Figures as pure functions of tables and traces: each returns a new ``matplotlib.figure.Figure``.
+"""Figures as pure functions of tables and traces.
 
-Every axis is labelled with its unit; detectors are named by their
-registry names (or the spec's labels) with one colour each across all
-figures; nothing here reads files or simulates.
+Two layers:
+
+* ``plot_*`` draw on an axes they are given (``ax=``) and return it;
+* ``fig_*`` compose one report page (a new :class:`matplotlib.figure.Figure`,
+  A4 landscape, the bottom strip left free for a caption) from those.
+
+Colours, line styles and display names come from :mod:`rzda_compare.style`,
+so a run kind, a detector or a mitigator looks the same on every page.
+Nothing here changes matplotlib's global state, reads files or simulates;
+enter :func:`rzda_compare.style.context` for the report's look.
 """
 
 from __future__ import annotations
 
 import textwrap
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg", force=False)
+from . import style
+from .metrics import auc, roc_from_maxima
+from .stats import INTERVALS
+from .style import detector_colors, detector_name, field_name, fmt, run_kind_name, run_kind_style
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from .metrics import auc, roc_from_maxima  # noqa: E402
-from .stats import INTERVALS  # noqa: E402
-
-__all__ = ["detector_colors", "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_upper_tanks",
-           "fig_recovery_signal", "fig_roc", "fig_detection_table", "fig_axis", "fig_heatmap", "fig_mitigation",
-           "fig_verdict", "METRICS", "PAGE"]
+__all__ = ["PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_table", "table_height",
+           "plot_attack_window", "plot_run_kinds", "plot_residual_band", "plot_limits", "mark_event", "page_legend",
+           "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_upper_tanks", "fig_recovery_signal",
+           "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_detector_metrics", "fig_axis",
+           "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors"]
 
 #: A4 landscape [in]
 PAGE = (11.69, 8.27)
+#: page regions (figure fraction): the axes live between BOTTOM and TOP; the caption below CAPTION_TOP
+TOP, BOTTOM, LEFT, RIGHT, CAPTION_TOP = 0.86, 0.19, 0.07, 0.97, 0.105
 
 #: summary column -> axis label (with unit)
 METRICS = {
@@ -37,166 +47,522 @@ METRICS = {
     "threshold": "threshold [scaled residual]",
 }
 
-_KNOWN = ("nominal_residual", "linear_zda_filter", "linear_zda_filter/projection", "luenberger", "ukf",
-          "controller_replica", "input_drift", "data_driven")
+#: verdict -> cell colour of the verdict map
+VERDICT_COLORS = {"holds": "#4c9a5f", "false alarms": "#e0a030", "misses": "#c8453c",
+                  "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e"}
 
 
-def detector_colors(names):
-    """One fixed colour per detector name (the built-in ones keep theirs in every figure)."""
-    pal = plt.get_cmap("tab10").colors
-    out = {}
-    extra = len(_KNOWN)
-    for n in sorted(set(names), key=lambda s: (s not in _KNOWN, s)):
-        if n in _KNOWN:
-            out[n] = pal[_KNOWN.index(n)]
-        else:
-            out[n] = pal[extra % len(pal)]
-            extra += 1
-    return out
+# --- pages -------------------------------------------------------------------------------------
+def new_page(nrows=1, ncols=1, *, title="", subtitle="", top=TOP, bottom=BOTTOM, left=LEFT, right=RIGHT,
+             hspace=0.35, wspace=0.25, sharex=False, axes=True, **kw):
+    """A new A4-landscape page with a grid of axes (or none) under a left-aligned title.
+
+    Returns ``(fig, axes)`` with ``axes`` a 2-D array (``None`` when ``axes=False``).
+    """
+    fig = Figure(figsize=PAGE)
+    FigureCanvasAgg(fig)
+    if title:
+        fig.text(LEFT - 0.03, 0.965, title, fontsize=13, weight="bold", va="top")
+    if subtitle:
+        fig.text(LEFT - 0.03, 0.925, "\n".join(textwrap.wrap(subtitle, 165)), fontsize=8.5, va="top", color="0.25")
+    if not axes:
+        return fig, None
+    ax = fig.subplots(nrows, ncols, squeeze=False, sharex=sharex, **kw)
+    fig.subplots_adjust(left=left, right=right, top=top, bottom=bottom, hspace=hspace, wspace=wspace)
+    return fig, ax
 
 
-def _style():
-    import seaborn as sns
+def caption(fig, text, width=160):
+    """A short caption under the figure (what to see); returns the text artist."""
+    lines = []
+    for para in str(text).split("\n"):
+        lines.extend(textwrap.wrap(para, width) or [""])
+    return fig.text(LEFT - 0.03, CAPTION_TOP, "\n".join(lines[:5]), fontsize=8.5, va="top", color="0.15")
 
-    sns.set_theme(style="whitegrid", context="paper", font_scale=1.1)
+
+def _char_in(fontsize):
+    """A generous average character width [in] of the report's font (digits are 0.64 em wide)."""
+    return 0.6 * fontsize / 72
+
+
+class _Measure:
+    """Text widths and line heights [in] measured with the figure's renderer, for wrapping table cells."""
+
+    def __init__(self, fig, fontsize, weight="normal"):
+        from matplotlib.font_manager import FontProperties
+
+        self.fig, self.r = fig, fig.canvas.get_renderer()
+        self.prop = FontProperties(size=fontsize, weight=weight)
+        self._h = {}
+
+    def width(self, s):
+        return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
+
+    def height(self, n):
+        if n not in self._h:
+            t = self.fig.text(0, 0, "\n".join(["Ág()[]|"] * n), fontproperties=self.prop)
+            self._h[n] = t.get_window_extent(self.r).height / self.fig.dpi
+            t.remove()
+        return self._h[n]
+
+    def wrap(self, text, avail):
+        lines = []
+        for para in str(text).split("\n"):
+            cur = ""
+            for word in para.split(" "):
+                cand = f"{cur} {word}" if cur else word
+                if self.width(cand) <= avail:
+                    cur = cand
+                    continue
+                if cur:
+                    lines.append(cur)
+                while self.width(word) > avail and len(word) > 1:  # a word longer than the cell: break it
+                    k = max(1, int(len(word) * avail / self.width(word)))
+                    lines.append(word[:k])
+                    word = word[k:]
+                cur = word
+            lines.append(cur)
+        return "\n".join(lines)
+
+
+def table_height(fig, ax, rows, widths, fontsize=8, header=None):
+    """Height (axes fraction) that :func:`draw_table` would use for ``rows``."""
+    return sum(_layout(fig, ax, rows, widths, fontsize, header)[1])
+
+
+def _layout(fig, ax, rows, widths, fontsize, header):
+    box = ax.get_position()
+    w_in, h_in = box.width * fig.get_figwidth(), box.height * fig.get_figheight()
+    pad = 0.5 * fontsize / 72
+    body, bold = _Measure(fig, fontsize), _Measure(fig, fontsize, "bold")
+    lines = ([(header, bold)] if header is not None else []) + [(r, body) for r in rows]
+    wrapped, heights = [], []
+    for row, m in lines:
+        cells = [m.wrap(c, w * w_in - 2 * pad) for c, w in zip(row, widths, strict=True)]
+        wrapped.append(cells)
+        heights.append((m.height(max(c.count("\n") + 1 for c in cells)) + 0.7 * fontsize / 72) / h_in)
+    return wrapped, heights, pad / w_in
+
+
+def draw_table(ax, rows, widths, *, header=None, top=1.0, fontsize=8, colors=None, weights=None):
+    """A table whose cells wrap their text (measured) to fit: ``widths`` are axes fractions per column.
+
+    ``colors`` is ``{(row, col): facecolor}`` over the body rows; ``weights`` ``{row: "bold"}``.
+    Returns the axes y of the table's bottom edge (so tables can be stacked).
+    """
+    from matplotlib.table import Table
+
+    fig = ax.figure
+    ax.set_axis_off()
+    wrapped, heights, pad = _layout(fig, ax, rows, widths, fontsize, header)
+    total = sum(heights)
+    tab = Table(ax, bbox=(0, top - total, sum(widths), total))
+    tab.auto_set_font_size(False)
+    off = 1 if header is not None else 0
+    for i, (row, h) in enumerate(zip(wrapped, heights, strict=True)):
+        head = i < off
+        for j, (text, w) in enumerate(zip(row, widths, strict=True)):
+            face = "#e8edf3" if head else (colors or {}).get((i - off, j), "white")
+            cell = tab.add_cell(i, j, w, h, text=text, loc="left", facecolor=face, edgecolor="0.75")
+            cell.PAD = pad / w
+            cell.set_text_props(fontsize=fontsize, va="center", parse_math=False,
+                                weight="bold" if head else (weights or {}).get(i - off, "normal"))
+    ax.add_table(tab)
+    return top - total
 
 
 def fig_text(title, body, fontsize=9):
-    """A page of text (title page, spec, errata)."""
-    _style()
-    fig = plt.figure(figsize=PAGE)
-    fig.text(0.05, 0.94, title, fontsize=16, weight="bold", va="top")
+    """A page of wrapped text."""
+    fig, _ = new_page(title=title, axes=False)
+    width = int((PAGE[0] * (RIGHT - LEFT + 0.03)) / _char_in(fontsize))
     lines = []
     for para in body.split("\n"):
-        lines.extend(textwrap.wrap(para, 150) or [""])
-    fig.text(0.05, 0.88, "\n".join(lines[:70]), fontsize=fontsize, va="top", family="monospace")
+        lines.extend(textwrap.wrap(para, width) or [""])
+    fig.text(LEFT - 0.03, 0.89, "\n".join(lines[:int(0.78 * PAGE[1] * 72 / (fontsize * 1.25))]), fontsize=fontsize,
+             va="top")
     return fig
 
 
-def _time_axis(ax, onset=None, end=None):
-    ax.set_xlabel("time [s]")
+# --- trace primitives ----------------------------------------------------------------------------
+def plot_attack_window(ax, onset, end, label=True):
+    """The attack window shaded (``label``: add it to the legend)."""
     if onset is not None:
-        ax.axvspan(onset, end, color="0.9", zorder=0, label="attack")
+        ax.axvspan(onset, end, color=style.EVENT_COLORS["attack"], zorder=0, lw=0,
+                   label="attack window" if label else None)
+    return ax
 
 
-def _label(tr, group, j, fallback):
-    names = tr.names.get(group, [])
-    if j < len(names):
-        return f"{names[j]} [{tr.units.get(names[j], '')}]"
-    return fallback
+def plot_run_kinds(ax, t, series, *, names=None, clip=(), lw=1.1):
+    """One line per run kind (``{kind: y}``) in its colour and style; the kinds in ``clip`` never set the
+    y-limits: where they leave the axes a triangle marks the exit and the legend says "off scale"."""
+    names = names or {}
+    kept = [np.asarray(y, float) for k, y in series.items() if k not in clip]
+    for kind, y in series.items():
+        s = run_kind_style(kind)
+        ax.plot(t, y, color=s["color"], ls=s["ls"], lw=lw, label=names.get(kind, s["name"]))
+    if clip and kept:
+        _clip_to(ax, t, kept, {k: y for k, y in series.items() if k in clip})
+    return ax
 
 
-def fig_scenario_outputs(traces, title, onset, end):
-    """Measured outputs against the reference, with and without attack and recovery."""
-    _style()
+def _clip_to(ax, t, kept, clipped):
+    vals = np.concatenate([k[np.isfinite(k)] for k in kept]) if kept else np.array([0.0])
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+    lo, hi = lo - pad, hi + pad
+    ax.set_ylim(lo, hi)
+    for kind, y in clipped.items():
+        y = np.asarray(y, float)
+        out = np.flatnonzero((y > hi) | (y < lo))
+        if out.size:
+            i = out[0]
+            up = y[i] > hi
+            ax.plot([t[i]], [hi if up else lo], marker="^" if up else "v", ms=8, color=run_kind_style(kind)["color"],
+                    clip_on=False, zorder=5, ls="none", label="triangle: a run leaves the axes (off scale)")
+
+
+def plot_residual_band(ax, t0, t1, mean, thr, label="alarm threshold"):
+    """The alarm's band ``mean +- thr`` from ``t0`` (start of the commissioning window) to ``t1``."""
+    ax.fill_between([t0, t1], [mean - thr] * 2, [mean + thr] * 2, color=style.EVENT_COLORS["threshold"], alpha=0.12,
+                    lw=0, label=label)
+    for v in (mean - thr, mean + thr):
+        ax.plot([t0, t1], [v, v], color=style.EVENT_COLORS["threshold"], lw=0.7, ls="--")
+    return ax
+
+
+def mark_event(ax, t, label, color=None, ls="-."):
+    """A vertical line at an event (an alarm, a failure) with its label in the legend."""
+    ax.axvline(t, color=color or style.EVENT_COLORS["alarm"], lw=1.0, ls=ls, label=label)
+    return ax
+
+
+def plot_limits(ax, lo, hi, label="saturation limit"):
+    """Dashed lines at an input's limits."""
+    for k, v in enumerate((lo, hi)):
+        if np.isfinite(v):
+            ax.axhline(v, color=style.EVENT_COLORS["saturation"], lw=0.8, ls=(0, (4, 3)),
+                       label=label if k == 0 or not np.isfinite(lo) else None)
+    return ax
+
+
+def _unit(tr, name):
+    return tr.units.get(name, "")
+
+
+def page_legend(fig, axes, ncol=4, y=0.905):
+    """One legend for a whole page: the distinct entries of ``axes``, in a row under the title."""
+    seen = {}
+    for ax in np.ravel(axes):
+        if ax.get_visible():
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                seen.setdefault(lab, h)
+    if seen:
+        fig.legend(seen.values(), seen.keys(), loc="upper left", bbox_to_anchor=(LEFT - 0.01, y), ncol=ncol,
+                   fontsize=7.5, frameon=False, borderaxespad=0.0)
+
+
+def _legend(ax, **kw):
+    h, labels = ax.get_legend_handles_labels()
+    seen = dict(zip(labels, h, strict=True))
+    if seen:
+        ax.legend(seen.values(), seen.keys(), **{"fontsize": 7, "loc": "best", **kw})
+
+
+def fig_scenario_outputs(traces, title, onset, end, *, names=None, clip=(), u_limits=None, subtitle=""):
+    """Measured outputs against the reference (left) and the plant inputs with their limits (right).
+
+    ``clip``: run kinds that must not set the axes (a failed recovery); ``u_limits = (lo, hi)`` per input.
+    """
     first = next(iter(traces.values()))
-    fig, axes = plt.subplots(first.y.shape[2], 1, figsize=PAGE, sharex=True, squeeze=False)
-    axes = axes[:, 0]
-    for j, ax in enumerate(axes):
-        ax.plot(first.t, first.r[:, j], "k--", lw=1.2, label="reference")
-        for kind, tr in traces.items():
-            ax.plot(tr.t, tr.y[0, :, j], lw=0.9, label=f"plant, {kind}")
-            y_mc = tr.extra.get("y_model")
-            if y_mc is not None and kind == "attacked" and np.isfinite(y_mc).any():
-                ax.plot(tr.t, y_mc[0, :, j], ":", lw=1.0, label="nominal model (detector), attacked")
-        ax.set_ylabel(_label(first, "outputs", j, f"y{j + 1}"))
-        _time_axis(ax, onset, end)
-    axes[0].legend(loc="best", fontsize=8, ncol=2)
-    fig.suptitle(f"{title}: outputs and reference")
+    p, m = first.y.shape[2], first.u_p.shape[2]
+    rows = max(p, m)
+    fig, axes = new_page(rows, 2, title=f"{title}: outputs and plant inputs", subtitle=subtitle, sharex=True,
+                         top=0.8)
+    outs, ins = first.names.get("outputs", []), first.names.get("inputs", [])
+    for j in range(p):
+        ax = axes[j, 0]
+        ax.plot(first.t, first.r[:, j], color=style.EVENT_COLORS["reference"], ls=(0, (6, 3)), lw=1.0,
+                label="reference")
+        plot_run_kinds(ax, first.t, {k: tr.y[0, :, j] for k, tr in traces.items()}, names=names, clip=clip)
+        att = traces.get("attacked")
+        y_mc = att.extra.get("y_model") if att is not None else None
+        if y_mc is not None and np.isfinite(y_mc).any():
+            ax.plot(att.t, y_mc[0, :, j], color=style.EVENT_COLORS["model"], ls=":", lw=1.2,
+                    label="nominal model in the detector, attacked run")
+        n = outs[j] if j < len(outs) else f"y{j + 1}"
+        ax.set_ylabel(style.signal_label(n, _unit(first, n), "measured"))
+        plot_attack_window(ax, onset, end)
+    for j in range(m):
+        ax = axes[j, 1]
+        plot_run_kinds(ax, first.t, {k: tr.u_p[0, :, j] for k, tr in traces.items()}, names=names)
+        if u_limits is not None:
+            plot_limits(ax, u_limits[0][j], u_limits[1][j])
+        n = ins[j] if j < len(ins) else f"u{j + 1}"
+        ax.set_ylabel(style.signal_label(n, _unit(first, n), "plant input"))
+        plot_attack_window(ax, onset, end)
+    for i in range(rows):
+        for k in range(2):
+            if (k == 0 and i >= p) or (k == 1 and i >= m):
+                axes[i, k].set_visible(False)
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[-1, 1].set_xlabel("time [s]")
+    page_legend(fig, axes)
     return fig
 
 
-def fig_residuals(traces, title, onset, end):
-    """Residual ``r = u_p - u_mc`` and residual minus attack, per channel (attacked run)."""
-    _style()
+def fig_residuals(traces, title, onset, end, *, band=None, alarm=None, subtitle=""):
+    """The in-loop residual with its alarm band and the alarm instant (top), the residual minus the attack
+    and the attack (bottom), per channel.
+
+    ``band = (t0, mean, thr)`` with ``mean``/``thr`` per channel; ``alarm``: time of the alarm [s] or ``None``.
+    """
     tr = traces["attacked"]
     n = tr.residual.shape[2]
-    fig, axes = plt.subplots(2, n, figsize=PAGE, sharex=True, squeeze=False)
+    fig, axes = new_page(2, n, title=f"{title}: residuals of the paper's detector", subtitle=subtitle, sharex=True,
+                         top=0.8)
+    ins = tr.names.get("inputs", [])
     for j in range(n):
-        unit = tr.units.get(tr.names.get("inputs", [""] * n)[j], "") if j < len(tr.names.get("inputs", [])) else ""
+        unit = _unit(tr, ins[j]) if j < len(ins) else ""
         ax = axes[0, j]
-        for kind in ("normal", "attacked"):
-            if kind in traces:
-                ax.plot(traces[kind].t, traces[kind].residual[0, :, j], lw=0.9, label=kind)
-        ax.set_ylabel(f"residual r{j + 1} = u_p - u_mc [{unit}]")
-        _time_axis(ax, onset, end)
-        ax.legend(fontsize=8)
+        if "normal" in traces:
+            s = run_kind_style("normal")
+            ax.plot(traces["normal"].t, traces["normal"].residual[0, :, j], color=s["color"], lw=1.0, label=s["name"])
+        s = run_kind_style("attacked")
+        ax.plot(tr.t, tr.residual[0, :, j], color=s["color"], lw=1.0, label="attacked")
+        if band is not None:
+            plot_residual_band(ax, band[0], tr.t[-1], band[1][j], band[2][j])
+        if alarm is not None and np.isfinite(alarm):
+            mark_event(ax, alarm, f"alarm at {alarm:.1f} s ({alarm - onset:.1f} s after onset)")
+        if band is not None and alarm is not None and np.isfinite(alarm):
+            _zoom(ax, tr, traces.get("normal"), j, band, alarm, onset)
+        ax.set_ylabel(f"residual r{j + 1} = u_p{j + 1} - u_mc{j + 1} [{unit}]")
+        plot_attack_window(ax, onset, end)
         ax = axes[1, j]
-        ax.plot(tr.t, tr.residual[0, :, j] - tr.alpha[0, :, j], lw=0.9, color="C2", label="attacked: r - alpha")
-        ax.plot(tr.t, tr.alpha[0, :, j], lw=0.9, color="C3", label="attack alpha")
+        ax.plot(tr.t, tr.alpha[0, :, j], color=style.EVENT_COLORS["alpha"], lw=1.0, label="attack alpha")
+        ax.plot(tr.t, tr.residual[0, :, j] - tr.alpha[0, :, j], color="#2a6fb0", lw=1.0,
+                label="residual minus attack, r - alpha")
         ax.set_ylabel(f"channel {j + 1} [{unit}]")
-        _time_axis(ax, onset, end)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"{title}: residuals (the in-loop nominal_residual detector)")
+        ax.set_xlabel("time [s]")
+        plot_attack_window(ax, onset, end, label=False)
+    page_legend(fig, axes)
     return fig
 
 
-def fig_upper_tanks(traces, title, onset, end):
-    """Zero coordinates and the plant's unmeasured signals (four-tank: ``h3, h4``) with and without recovery."""
-    _style()
+def _zoom(ax, tr, normal, j, band, alarm, onset):
+    """An inset around the alarm where the band is too thin to see on the panel's scale."""
+    lo, hi = ax.get_ylim()
+    if 2 * band[2][j] > 0.08 * (hi - lo):
+        return
+    t0, t1 = onset - 0.5 * max(alarm - onset, 10.0), alarm + 0.6 * max(alarm - onset, 10.0)
+    sel = (tr.t >= t0) & (tr.t <= t1)
+    ins = ax.inset_axes((0.04, 0.5, 0.36, 0.44))
+    if normal is not None:
+        ins.plot(normal.t[sel], normal.residual[0, sel, j], color=run_kind_style("normal")["color"], lw=0.9)
+    ins.plot(tr.t[sel], tr.residual[0, sel, j], color=run_kind_style("attacked")["color"], lw=1.0)
+    m, w = band[1][j], band[2][j]
+    ins.fill_between([t0, t1], [m - w] * 2, [m + w] * 2, color=style.EVENT_COLORS["threshold"], alpha=0.15, lw=0)
+    for v in (m - w, m + w):
+        ins.axhline(v, color=style.EVENT_COLORS["threshold"], lw=0.7, ls="--")
+    ins.axvline(alarm, color=style.EVENT_COLORS["alarm"], lw=1.0, ls="-.")
+    ins.axvline(onset, color="0.4", lw=0.8, ls=":")
+    r = tr.residual[0, sel, j]
+    span = max(3 * w, float(np.nanmax(np.abs(r - m))) if np.isfinite(r).any() else w)
+    ins.set_ylim(m - min(span, 4 * w), m + min(span, 4 * w))
+    ins.set_xlim(t0, t1)
+    ins.tick_params(labelsize=6)
+    ins.set_title("zoom: the alarm", fontsize=7, pad=2)
+
+
+def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle=""):
+    """Zero coordinates (top) and the plant's unmeasured signals (bottom), one line per run kind.
+
+    ``failure = (event, {kind: time})``: where a run left the plant's operating region (four-tank: a tank
+    emptied), marked on the unmeasured signal that reached its lower limit.
+    """
     first = next(iter(traces.values()))
     outs = set(first.names.get("outputs", []))
     hidden = [s for s in first.signals if s not in outs]
-    n = max(first.z.shape[2], len(hidden), 1)
-    fig, axes = plt.subplots(2, n, figsize=PAGE, sharex=True, squeeze=False)
-    for kind, tr in traces.items():
-        for j in range(tr.z.shape[2]):
-            axes[0, j].plot(tr.t, tr.z[0, :, j], lw=0.9, label=kind)
-        for j, name in enumerate(hidden):
-            axes[1, j].plot(tr.t, tr.signals[name][0], lw=0.9, label=kind)
+    nz = first.z.shape[2]
+    n = max(nz, len(hidden), 1)
+    fig, axes = new_page(2, n, title=f"{title}: zero dynamics and unmeasured states", subtitle=subtitle,
+                         sharex=True, top=0.8)
     zn = first.names.get("zero", [])
+    for j in range(nz):
+        ax = axes[0, j]
+        plot_run_kinds(ax, first.t, {k: tr.z[0, :, j] for k, tr in traces.items()}, names=names, clip=clip)
+        name = zn[j] if j < len(zn) else f"z{j + 1}"
+        ax.set_ylabel(style.signal_label(name, _unit(first, name), "zero dynamics"))
+        plot_attack_window(ax, onset, end)
+    for j, name in enumerate(hidden):
+        ax = axes[1, j]
+        plot_run_kinds(ax, first.t, {k: tr.signals[name][0] for k, tr in traces.items()}, names=names, clip=clip)
+        ax.set_ylabel(style.signal_label(name, _unit(first, name), "not measured"))
+        plot_attack_window(ax, onset, end, label=False)
+        if failure is not None:
+            event, times = failure
+            for kind, te in times.items():
+                if not np.isfinite(te) or kind not in traces:
+                    continue
+                tr = traces[kind]
+                i = int(np.clip(np.searchsorted(tr.t, te), 0, tr.t.size - 1))
+                y = tr.signals[name][0]
+                if y[i] <= np.nanmin(y) + 1e-2 * max(1e-9, np.nanmax(y) - np.nanmin(y)):
+                    ax.plot([te], [y[i]], marker="X", ms=9, color=style.EVENT_COLORS["empty"], ls="none",
+                            clip_on=False, zorder=6,
+                            label=f"cross: {event} ({run_kind_style(kind)['name']}, {te:.1f} s)")
     for j in range(n):
-        if j < first.z.shape[2]:
-            name = zn[j] if j < len(zn) else f"z{j + 1}"
-            axes[0, j].set_ylabel(f"{name} [{first.units.get(name, '')}] (zero dynamics)")
-        if j < len(hidden):
-            axes[1, j].set_ylabel(f"{hidden[j]} [{first.units.get(hidden[j], '')}] (not measured)")
-        for i in range(2):
-            _time_axis(axes[i, j], onset, end)
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"{title}: zero dynamics and unmeasured states")
+        axes[1, j].set_xlabel("time [s]")
+        for i, count in ((0, nz), (1, len(hidden))):
+            if j >= count:
+                axes[i, j].set_visible(False)
+    page_legend(fig, axes)
     return fig
 
 
-def fig_recovery_signal(traces, title, onset, end):
-    """The NN output ``z_r`` against the attack ``alpha`` for each recovery variant."""
-    _style()
+def fig_recovery_signal(traces, title, onset, end, *, names=None, subtitle=""):
+    """Each mitigator's output (its correction) against the attack ``alpha``, one row per mitigator, each
+    row on its own scale (a recovery that fails cannot squeeze the others)."""
     rec = {k: tr for k, tr in traces.items() if k.startswith("recovery")}
     n = next(iter(traces.values())).alpha.shape[2]
-    fig, axes = plt.subplots(len(rec) or 1, n, figsize=PAGE, sharex=True, squeeze=False)
+    fig, axes = new_page(max(len(rec), 1), n, title=f"{title}: recovery signal against the attack",
+                         subtitle=subtitle, sharex=True, hspace=0.45, top=0.83)
+    names = names or {}
     for i, (kind, tr) in enumerate(rec.items()):
+        s = run_kind_style(kind)
+        ins = tr.names.get("inputs", [])
         for j in range(n):
             ax = axes[i, j]
-            ax.plot(tr.t, tr.alpha[0, :, j], lw=1.0, color="C3", label="attack alpha")
-            ax.plot(tr.t, tr.z_r[0, :, j], lw=1.0, ls="--", color="C0", label="NN output z_r")
-            ax.set_ylabel(f"{kind}\nchannel {j + 1} [V]")
-            _time_axis(ax, onset, end)
-            ax.legend(fontsize=8)
-    fig.suptitle(f"{title}: recovery signal against the attack")
+            unit = _unit(tr, ins[j]) if j < len(ins) else ""
+            ax.plot(tr.t, tr.alpha[0, :, j], color=style.EVENT_COLORS["alpha"], lw=1.0, label="attack alpha")
+            ax.plot(tr.t, tr.z_r[0, :, j], color=s["color"], ls=s["ls"], lw=1.2,
+                    label=f"{names.get(kind, s['name'])}: its output")
+            ax.set_ylabel(f"channel {j + 1} [{unit}]")
+            ax.set_title(names.get(kind, s["name"]), fontsize=9, loc="left")
+            plot_attack_window(ax, onset, end, label=i == 0 and j == 0)
+    for j in range(n):
+        axes[-1, j].set_xlabel("time [s]")
+    page_legend(fig, axes, y=0.9)
     return fig
 
 
-def fig_roc(results, title):
-    """ROC per detector over the attack window, from the per-run maxima of a results table (one case)."""
-    _style()
-    fig, axes = plt.subplots(1, 2, figsize=PAGE)
-    ok = results[(results["status"] == "ok") & results["kind"].isin(["normal", "attacked"])]
-    colors = detector_colors(ok["detector"].unique())
-    for ax, col, name in ((axes[0], "max_window", "attack window"), (axes[1], "max_early", "first 60 s")):
-        for det, g in ok.groupby("detector", sort=False):
-            _, pfa, pd_ = roc_from_maxima(g[g.kind == "normal"][col], g[g.kind == "attacked"][col])
-            ax.plot(pfa, pd_, lw=1.5, color=colors[det], label=f"{det} (AUC {auc(pfa, pd_):.2f})")
-        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
-        ax.set_xlabel("false-alarm probability in the window [-]")
-        ax.set_ylabel("detection probability [-]")
-        ax.set_title(name)
-        ax.set_xlim(0, 1)
-        ax.set_ylim(0, 1.02)
-        ax.legend(fontsize=8, loc="lower right")
-    fig.suptitle(f"{title}: ROC curves")
+def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle=""):
+    """Every case of a swept scenario on one page: zero coordinates (top) and unmeasured signals (bottom).
+
+    A run kind whose trace is the same in every case is drawn once; one that differs is drawn per case in
+    its colour with a line style per case, labelled by ``labels[case]``.
+    """
+    names = names or {}
+    cases = sorted(traces_by_case)
+    first = traces_by_case[cases[0]]
+    any_tr = next(iter(first.values()))
+    outs = set(any_tr.names.get("outputs", []))
+    hidden = [s for s in any_tr.signals if s not in outs]
+    nz = any_tr.z.shape[2]
+    n = max(nz, len(hidden), 1)
+    fig, axes = new_page(2, n, title=f"{title}: all {len(cases)} cases", subtitle=subtitle, sharex=True, top=0.8)
+    dashes = ("-", "--", ":", "-.", (0, (1, 1)), (0, (5, 1)))
+
+    def same(kind):
+        ref = first[kind].z[0]
+        return all(kind in traces_by_case[c] and traces_by_case[c][kind].z[0].shape == ref.shape
+                   and np.allclose(traces_by_case[c][kind].z[0], ref, equal_nan=True) for c in cases)
+
+    for kind in first:
+        s = run_kind_style(kind)
+        each = [cases[0]] if same(kind) else cases
+        for k, c in enumerate(each):
+            tr = traces_by_case[c].get(kind)
+            if tr is None:
+                continue
+            ls = s["ls"] if len(each) == 1 else dashes[k % len(dashes)]
+            lab = names.get(kind, s["name"]) + ("" if len(each) == 1 else f", {labels.get(c, c)}")
+            for j in range(nz):
+                axes[0, j].plot(tr.t, tr.z[0, :, j], color=s["color"], ls=ls, lw=1.1, label=lab)
+            for j, name in enumerate(hidden):
+                axes[1, j].plot(tr.t, tr.signals[name][0], color=s["color"], ls=ls, lw=1.1, label=lab)
+    zn = any_tr.names.get("zero", [])
+    for j in range(n):
+        for i, count in ((0, nz), (1, len(hidden))):
+            ax = axes[i, j]
+            if j >= count:
+                ax.set_visible(False)
+                continue
+            plot_attack_window(ax, onset, end, label=i == 0 and j == 0)
+            name = (zn[j] if j < len(zn) else f"z{j + 1}") if i == 0 else hidden[j]
+            ax.set_ylabel(style.signal_label(name, _unit(any_tr, name), "zero dynamics" if i == 0 else "not measured"))
+        axes[1, j].set_xlabel("time [s]")
+    page_legend(fig, axes, ncol=3)
     return fig
 
 
+def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None, subtitle="", xmax=None):
+    """Attack success rate gamma per recovery (and case), on a linear axis with the paper's values.
+
+    One row per case and recovery; a filled dot for the whole run, a hollow one for the attack window,
+    each with its 95 % bootstrap interval over runs when there are several runs.  A value beyond the
+    axis is drawn at its edge with a triangle and its number; the axis never hides the paper's values.
+    """
+    from .stats import bootstrap_interval
+
+    names = names or {}
+    rec = scenario[scenario["kind"].astype(str).str.startswith("recovery")]
+    claims = claims or {}
+    paper = [v for k, v in claims.items() if k.startswith("gamma")]
+    cases = list(dict.fromkeys(rec["case"])) if "case" in rec else [None]
+    rows = []
+    for case in cases:
+        g = rec if case is None else rec[rec["case"] == case]
+        for kind, h in g.groupby("kind", sort=False):
+            label = names.get(kind, run_kind_name(kind))
+            if case_labels and case in case_labels and len(cases) > 1:
+                label = f"{label}\n{case_labels[case]}"
+            vals = {}
+            for col in ("gamma", "gamma_attack_window"):
+                x = h[col].to_numpy(float)
+                x = x[np.isfinite(x)]
+                lo, hi = bootstrap_interval(lambda r: r.mean(axis=1), x) if x.size >= 2 else (np.nan, np.nan)
+                vals[col] = (x.mean() if x.size else np.nan, lo, hi, x.size)
+            rows.append((kind, label, vals))
+    fig, axes = new_page(1, 1, title=f"{title}: attack success rate gamma per recovery", subtitle=subtitle,
+                         left=0.26)
+    ax = axes[0, 0]
+    finite = [v[0] for _, _, vals in rows for v in vals.values() if np.isfinite(v[0])]
+    top = xmax or max([1.2] + [1.15 * p for p in paper])
+    for i, (kind, _, vals) in enumerate(rows):
+        s = run_kind_style(kind)
+        for col, dy, face in (("gamma", -0.12, s["color"]), ("gamma_attack_window", 0.12, "white")):
+            v, lo, hi, n = vals[col]
+            if not np.isfinite(v):
+                continue
+            y = i + dy
+            if v > top:
+                ax.plot([top], [y], marker=">", ms=9, color=s["color"], clip_on=False, ls="none")
+                ax.text(top * 0.985, y, f"{v:.3g} (off scale)", ha="right", va="center", fontsize=7.5)
+                continue
+            if np.isfinite(lo):
+                ax.plot([lo, min(hi, top)], [y, y], color=s["color"], lw=1.6)
+            ax.plot([v], [y], marker="o", ms=7, mfc=face, mec=s["color"], mew=1.5, ls="none")
+            ax.text(v + 0.012 * top, y, f"{v:.3g}", ha="left", va="center", fontsize=7.5)
+    if "gamma" in claims:
+        ax.axvline(claims["gamma"], color=style.EVENT_COLORS["paper"], ls=(0, (5, 3)), lw=1.2,
+                   label=f"paper, its recovery: {claims['gamma']:g}")
+    if "gamma_comparison" in claims:
+        ax.axvline(claims["gamma_comparison"], color=style.EVENT_COLORS["paper"], ls=":", lw=1.4,
+                   label=f"paper, comparison method: {claims['gamma_comparison']:g}")
+    ax.axvline(1.0, color="0.5", lw=0.8, label="1 = as bad as no recovery")
+    ax.plot([], [], marker="o", color="0.3", ls="none", label="gamma over the whole run")
+    ax.plot([], [], marker="o", mfc="white", mec="0.3", ls="none", label="gamma over the attack window")
+    ax.set_yticks(range(len(rows)), [r[1] for r in rows])
+    ax.set_ylim(len(rows) - 0.5, -0.6)
+    ax.set_xlim(-0.02 * top, top)
+    ax.set_xlabel("attack success rate gamma = ||z_r - z_n|| / ||z_a - z_n|| [-] (0: attack fully undone)")
+    ax.grid(axis="y", visible=False)
+    _legend(ax, loc="lower right")
+    del finite
+    return fig
+
+
+# --- detector statistics ------------------------------------------------------------------------
 def _bounds(row, c):
     """``(lo, hi)`` of score ``c`` in a summary row, or ``None`` (no interval columns, or undefined)."""
     lo, hi = row.get(f"{c}_lo", np.nan), row.get(f"{c}_hi", np.nan)
@@ -213,49 +579,133 @@ def _notes(ok):
     return list(dict.fromkeys(n for n in ok["calibration_note"].dropna().astype(str) if n))
 
 
-def fig_detection_table(summary, title):
-    """Threshold, false alarms, misses, delay and AUC per detector, as a table figure.
+def _pct(v):
+    return "-" if not np.isfinite(v) else f"{100 * v:.3g} %"
 
-    Where the summary has ``<score>_lo`` and ``<score>_hi`` columns, each score's cell shows its 95 %
-    interval on a second line; a calibration note, if any, is printed under the table.
-    """
-    _style()
-    cols = [("detector", "detector"), ("information", "uses"), ("threshold", "threshold"),
-            ("far", "false alarms"), ("missed_rate", "missed"), ("delay_median", "delay median [s]"),
-            ("delay_max", "delay max [s]"), ("auc", "AUC"), ("auc_early", "AUC 60 s")]
+
+def _cell(row, c):
+    """A table cell of a summary score: value and interval; "not detected" for a delay of no detection."""
+    v = row.get(c, np.nan)
+    if not isinstance(v, (float, int, np.floating)) or isinstance(v, bool):
+        return str(v)
+    rate = c in ("far", "missed_rate", "late_rate", "far_calibration")
+    if c.startswith("delay") and not np.isfinite(v):
+        return "not detected" if row.get("missed_rate", 0) == 1 else "-"
+    text = _pct(v) if rate else fmt(v)
+    if rate and c == "missed_rate" and v == 1:
+        text = "100 % (all missed)"
+    b = _bounds(row, c)
+    if b and np.isfinite(v):
+        text += f"\n[{_pct(b[0])}, {_pct(b[1])}]" if rate else f"\n[{fmt(b[0])}, {fmt(b[1])}]"
+    return text
+
+
+#: columns of the detector table: (summary column, header, width)
+_TABLE_COLS = (("detector", "detector", 0.15), ("information", "uses", 0.13), ("threshold", "threshold", 0.07),
+               ("far", "false alarms", 0.1), ("missed_rate", "missed", 0.11), ("late_rate", "after failure", 0.09),
+               ("delay_median", "delay median [s]", 0.1), ("delay_max", "delay max [s]", 0.07),
+               ("auc", "AUC", 0.09), ("auc_early", "AUC, first 60 s", 0.09))
+
+
+def fig_detection_table(summary, title, subtitle=""):
+    """Threshold, false alarms, misses, delay and AUC per detector, as a table (each score with its
+    95 % interval when the summary has ``<score>_lo``/``_hi``); a calibration note goes under it."""
     ok = summary[summary["status"] == "ok"] if "status" in summary else summary
-    cells = []
+    cols = [c for c in _TABLE_COLS if c[0] in ok or c[0] in ("detector",)]
+    widths = np.array([c[2] for c in cols])
+    widths = list(widths / widths.sum())
+    rows = []
     for _, row in ok.iterrows():
-        line = []
-        for c, _ in cols:
-            v = row.get(c, np.nan)
-            if isinstance(v, float):
-                text = "-" if not np.isfinite(v) else f"{v:.3g}"
-                b = _bounds(row, c)
-                line.append(text + (f"\n[{b[0]:.3g}, {b[1]:.3g}]" if b and np.isfinite(v) else ""))
-            else:
-                line.append(str(v))
-        cells.append(line)
-    two_lines = any("\n" in c for line in cells for c in line)
-    fig = plt.figure(figsize=PAGE)
-    ax = fig.add_subplot(111)
-    ax.axis("off")
-    if cells:
-        tab = ax.table(cellText=cells, colLabels=[c[1] for c in cols], loc="center", cellLoc="center")
-        tab.auto_set_font_size(False)
-        tab.set_fontsize(9)
-        tab.auto_set_column_width(list(range(len(cols))))
-        tab.scale(1, 2.8 if two_lines else 1.6)
-        if two_lines:
-            for (r, _), cell in tab.get_celld().items():
-                if r == 0:  # the header keeps one line's height
-                    cell.set_height(cell.get_height() * 1.6 / 2.8)
+        line = [detector_name(row["detector"]) if c == "detector" else _cell(row, c) for c, _, _ in cols]
+        rows.append(line)
     target = ok["target_far"].dropna().iloc[0] if "target_far" in ok and ok["target_far"].notna().any() else None
     note = f"thresholds calibrated at a false-alarm probability of {target:g} per run" if target else ""
-    fig.suptitle(f"{title}: detectors compared\n{note}")
-    foot = ([f"in brackets: {INTERVALS}"] if two_lines else []) + [f"note: {n}" for n in _notes(ok)]
+    fig, axes = new_page(1, 1, title=f"{title}: detectors compared", subtitle=note or subtitle, bottom=0.14)
+    ax = axes[0, 0]
+    colors = {}
+    for i, (_, row) in enumerate(ok.iterrows()):
+        if row.get("missed_rate", 0) == 1:
+            colors[(i, [c[0] for c in cols].index("missed_rate"))] = "#f6d5d2"
+    draw_table(ax, rows, widths, header=[c[1] for c in cols], fontsize=8, colors=colors)
+    two = any("\n[" in c for line in rows for c in line)
+    foot = ([f"in brackets: {INTERVALS}"] if two else []) + [f"note: {n}" for n in _notes(ok)]
     if foot:
-        fig.text(0.05, 0.03, "\n".join(textwrap.fill(f, 150) for f in foot), fontsize=8, va="bottom")
+        caption(fig, "\n".join(foot))
+    return fig
+
+
+def fig_detector_metrics(summary, title, subtitle=""):
+    """Delay, false alarms, misses and early AUC per detector as dots with 95 % interval bars.
+
+    A detector that misses every attack has no delay: it is written "not detected" instead of a dot,
+    and its missed rate is labelled "missed 100 %".
+    """
+    ok = summary[summary["status"] == "ok"] if "status" in summary else summary
+    dets = list(ok["detector"])
+    colors = detector_colors(dets)
+    fig, axes = new_page(1, 4, title=f"{title}: detector scores with 95 % intervals", subtitle=subtitle,
+                         wspace=0.12, left=0.17)
+    for k, (ax, m) in enumerate(zip(axes[0], ("delay_median", "far", "missed_rate", "auc_early"), strict=True)):
+        rate = m in ("far", "missed_rate")
+        scale = 100.0 if rate else 1.0
+        for i, (_, row) in enumerate(ok.iterrows()):
+            v = float(row.get(m, np.nan))
+            b = _bounds(row, m)
+            c = colors[row["detector"]]
+            if not np.isfinite(v):
+                ax.text(0.02, i, "not detected" if row.get("missed_rate", 0) == 1 else "undefined",
+                        transform=ax.get_yaxis_transform(), va="center", fontsize=7.5, color="0.3")
+                continue
+            if b:
+                ax.plot([b[0] * scale, b[1] * scale], [i, i], color=c, lw=2.0, alpha=0.7)
+            ax.plot([v * scale], [i], marker="o", ms=6, color=c, ls="none")
+            if m == "missed_rate" and v == 1:
+                ax.text(v * scale, i - 0.3, "missed 100 %", ha="right", va="bottom", fontsize=7.5, color="0.2")
+        ax.set_yticks(range(len(dets)), [detector_name(d) for d in dets] if k == 0 else [""] * len(dets))
+        ax.set_ylim(len(dets) - 0.5, -0.7)
+        label = {"far": "false alarms [%]", "missed_rate": "missed attacks [%]",
+                 "delay_median": "detection delay, median [s]", "auc_early": "AUC, first 60 s [-]"}[m]
+        ax.set_xlabel(label)
+        if rate:
+            ax.set_xlim(-3, 103)
+        elif m == "auc_early":
+            ax.set_xlim(-0.03, 1.03)
+            ax.axvline(0.5, color="0.6", lw=0.8, ls=":")
+        else:
+            ax.set_xlim(left=0)
+        ax.grid(axis="y", visible=False)
+    target = ok["target_far"].dropna() if "target_far" in ok else pd.Series(dtype=float)
+    if len(target):
+        axes[0, 1].axvline(100 * target.iloc[0], color="0.3", lw=0.9, ls="--")
+    return fig
+
+
+def fig_roc(results, title, cases=None, labels=None, subtitle=""):
+    """ROC per detector, from the per-run maxima of a results table.
+
+    Without ``cases`` (one case): two panels, the whole attack window and its first 60 s.  With
+    ``cases``: one panel per case (first 60 s of the attack), titled by ``labels[case]``.
+    """
+    ok = results[(results["status"] == "ok") & results["kind"].isin(["normal", "attacked"])]
+    colors = detector_colors(ok["detector"].unique())
+    if cases is None:
+        panels = [(ok, "max_window", "whole attack window"), (ok, "max_early", "first 60 s of the attack")]
+    else:
+        panels = [(ok[ok["case"] == c], "max_early", (labels or {}).get(c, f"case {c}")) for c in cases]
+    fig, axes = new_page(1, len(panels), title=f"{title}: ROC curves", subtitle=subtitle, wspace=0.2)
+    for ax, (data, col, name) in zip(axes[0], panels, strict=True):
+        for det, g in data.groupby("detector", sort=False):
+            _, pfa, pd_ = roc_from_maxima(g[g.kind == "normal"][col], g[g.kind == "attacked"][col])
+            ax.plot(pfa, pd_, lw=1.5, color=colors[det], label=f"{detector_name(det)} (AUC {auc(pfa, pd_):.2f})",
+                    clip_on=False)
+        ax.plot([0, 1], [0, 1], color="0.5", ls=":", lw=0.8)
+        ax.set_xlabel("false-alarm probability in the window [-]")
+        ax.set_title("\n".join(textwrap.wrap(name, 50)), fontsize=9)
+        ax.set_xlim(-0.03, 1.0)  # a perfect detector's curve runs up the left edge: keep it off the spine
+        ax.set_ylim(0, 1.04)
+        ax.set_aspect("equal", adjustable="box")
+        ax.legend(fontsize=6.5, loc="lower right")
+    axes[0, 0].set_ylabel("detection probability [-]")
     return fig
 
 
@@ -277,99 +727,97 @@ def _yerr(g, m):
     return np.where(defined, err, np.nan)
 
 
-def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate", "auc_early")):
-    """Performance against one swept axis, one line (or bar) per detector.
+def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate", "auc_early"), *, name=None,
+             subtitle=""):
+    """Performance against one swept axis, one line (or bar group) per detector.
 
     With one row per axis value and detector, and ``<metric>_lo`` / ``<metric>_hi`` columns in the
     summary, each point carries its 95 % interval as an error bar; the detectors are shifted slightly
-    sideways so that their bars do not hide each other.  Several rows per axis value and detector are
-    averaged (seaborn, with its own bootstrap band over the rows).
+    sideways so that their bars do not hide each other.  Several rows per axis value and detector
+    (a mean over other swept axes) are averaged, without error bars.  A detector that detects nothing
+    at an axis value has no delay there: a cross on the axis marks it.
     """
-    import seaborn as sns
-
-    _style()
     ok = summary[summary["status"] == "ok"].copy()
     colors = detector_colors(ok["detector"].unique())
-    fig, axes = plt.subplots(2, 2, figsize=PAGE)
+    name = name or field_name(axis)
+    fig, axes = new_page(2, 2, title=f"{title}: against {name}", subtitle=subtitle, hspace=0.4, right=0.8)
     numeric = _is_numeric(ok[axis])
     if not numeric:
         ok[axis] = ok[axis].astype(str)
     single = not ok.duplicated([axis, "detector"]).any()
+    if not single:  # a mean over the other swept axes: no interval survives averaging
+        ok = ok[[axis, "detector"] + [m for m in metrics if m in ok]].groupby([axis, "detector"], as_index=False,
+                                                                              sort=False).mean()
     dets = list(dict.fromkeys(ok["detector"]))
     cats = list(dict.fromkeys(ok[axis]))
     shown = False
     for ax, m in zip(axes.ravel(), metrics, strict=False):
-        first = ax is axes[0, 0]
-        if not single and numeric:
-            sns.lineplot(data=ok, x=axis, y=m, hue="detector", palette=colors, marker="o", ax=ax, legend=first)
-        elif not single:  # categories (e.g. reference families): bars, no lines between them
-            sns.barplot(data=ok, x=axis, y=m, hue="detector", palette=colors, ax=ax, legend=first)
-        elif numeric:
+        if numeric:
             xs = np.sort(ok[axis].unique().astype(float))
             step = float(np.min(np.diff(xs))) if xs.size > 1 else 1.0
-            # side by side only where there are bars to keep apart
             shift = 0.15 * step / max(len(dets) - 1, 1) if _yerr(ok, m) is not None else 0.0
             for j, det in enumerate(dets):
                 g = ok[ok.detector == det].sort_values(axis)
-                yerr = _yerr(g, m)
+                yerr = _yerr(g, m) if single else None
                 shown |= yerr is not None
-                ax.errorbar(g[axis].to_numpy(float) + (j - (len(dets) - 1) / 2) * shift, g[m].to_numpy(float),
-                            yerr=yerr, color=colors[det], marker="o", ms=4, lw=1.5, elinewidth=0.8, capsize=2,
-                            label=det if first else None)
+                x = g[axis].to_numpy(float) + (j - (len(dets) - 1) / 2) * shift
+                y = g[m].to_numpy(float)
+                ax.errorbar(x, y, yerr=yerr, color=colors[det], marker="o", ms=4, lw=1.5, elinewidth=0.8, capsize=2,
+                            label=detector_name(det))
+                if m.startswith("delay") and (~np.isfinite(y)).any():
+                    ax.plot(x[~np.isfinite(y)], np.zeros((~np.isfinite(y)).sum()), marker="x", ms=7, ls="none",
+                            color=colors[det], clip_on=False)
         else:
             width = 0.8 / len(dets)
             for j, det in enumerate(dets):
                 g = ok[ok.detector == det].set_index(axis).reindex(cats).reset_index()
-                yerr = _yerr(g, m)
+                yerr = _yerr(g, m) if single else None
                 shown |= yerr is not None
                 ax.bar(np.arange(len(cats)) + (j - (len(dets) - 1) / 2) * width, g[m].to_numpy(float), width,
                        yerr=yerr, color=colors[det], capsize=2, error_kw={"elinewidth": 0.8},
-                       label=det if first else None)
-            ax.set_xticks(np.arange(len(cats)), cats)
+                       label=detector_name(det))
+            ax.set_xticks(np.arange(len(cats)), [textwrap.fill(str(c), 22) for c in cats], fontsize=7)
         ax.set_ylabel(METRICS.get(m, m))
-        ax.set_xlabel(_axis_label(axis))
-    if single or axes[0, 0].get_legend() is not None:
-        axes[0, 0].legend(fontsize=7, title="detector")
-    fig.suptitle(f"{title}: against {axis}")
+        ax.set_xlabel(name)
+    h, labs = axes[0, 0].get_legend_handles_labels()
+    fig.legend(h, labs, loc="upper left", bbox_to_anchor=(0.81, TOP), fontsize=7.5, title="detector")
+    notes = []
     if shown:
-        caption = f"error bars: {INTERVALS}" + ("; the detectors are shifted sideways to keep their bars apart"
-                                                if numeric else "")
-        fig.text(0.05, 0.01, textwrap.fill(caption, 150), fontsize=8, va="bottom")
+        notes.append(f"error bars: {INTERVALS}" + ("; the detectors are shifted sideways to keep their bars apart"
+                                                   if numeric else ""))
+    if not single:
+        notes.append("each point is the mean over the other swept fields (no interval)")
+    if notes:
+        caption(fig, "; ".join(notes))
     return fig
 
 
-def _axis_label(axis):
-    units = {"reference.level": "reference level [cm]", "noise.noise_std": "noise standard deviation [cm]",
-             "plant.mismatch": "mismatch factor [-]", "reference": "reference"}
-    return units.get(axis, axis)
-
-
-def fig_heatmap(summary, x, y, title, metric="auc_early"):
-    """A two-axis sweep: ``metric`` over ``x`` and ``y``, one panel per detector."""
-    import seaborn as sns
-
-    _style()
+def fig_heatmap(summary, x, y, title, metric="auc_early", *, names=None, subtitle=""):
+    """A two-axis sweep: ``metric`` over ``x`` and ``y``, one panel per detector (numbers in the cells)."""
+    names = names or {}
     ok = summary[summary["status"] == "ok"]
     dets = list(dict.fromkeys(ok["detector"]))
     n = len(dets)
-    cols = min(3, n)
+    cols = min(4, n)
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=PAGE, squeeze=False)
+    fig, axes = new_page(rows, cols, title=f"{title}: {METRICS.get(metric, metric)}", subtitle=subtitle,
+                         hspace=0.6, wspace=0.35)
+    vmax = 1.0 if "auc" in metric else float(np.nanmax(ok[metric])) if len(ok) else 1.0
     for ax, det in zip(axes.ravel(), dets, strict=False):
         g = ok[ok.detector == det].pivot_table(index=y, columns=x, values=metric)
-        sns.heatmap(g, ax=ax, annot=True, fmt=".2g", cbar=False, vmin=0, vmax=1 if "auc" in metric else None)
-        ax.set_title(det)
-        ax.set_xlabel(_axis_label(x))
-        ax.set_ylabel(_axis_label(y))
+        ax.imshow(g.to_numpy(float), cmap="viridis", vmin=0, vmax=vmax, aspect="auto")
+        for (i, j), v in np.ndenumerate(g.to_numpy(float)):
+            ax.text(j, i, fmt(v, 2), ha="center", va="center", fontsize=7,
+                    color="white" if np.isfinite(v) and v < 0.6 * vmax else "black")
+        ax.set_xticks(range(g.shape[1]), [fmt(c) if isinstance(c, float) else str(c) for c in g.columns], fontsize=7)
+        ax.set_yticks(range(g.shape[0]), [fmt(c) if isinstance(c, float) else str(c) for c in g.index], fontsize=7)
+        ax.set_title(detector_name(det), fontsize=9)
+        ax.set_xlabel(names.get(x, field_name(x)), fontsize=8)
+        ax.set_ylabel(names.get(y, field_name(y)), fontsize=8)
+        ax.grid(False)
     for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    fig.suptitle(f"{title}: {METRICS.get(metric, metric)}")
+        ax.set_visible(False)
     return fig
-
-
-#: verdict -> cell colour of the verdict map
-VERDICT_COLORS = {"holds": "#4c9a5f", "false alarms": "#e0a030", "misses": "#c8453c",
-                  "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e"}
 
 
 def _short(value):
@@ -382,7 +830,7 @@ def _short(value):
 def verdict_conditions(summary, axes, names=None):
     """One label per case: the swept values in words, a field left out where it has its first case's value.
 
-    ``names`` maps a swept column to its display name (default: the column).
+    ``names`` maps a swept column to its display name (default: :func:`rzda_compare.style.field_name`).
     Returns ``{case: label}``.
     """
     names = names or {}
@@ -390,26 +838,25 @@ def verdict_conditions(summary, axes, names=None):
     first = cases.iloc[0]
     out = {}
     for _, row in cases.iterrows():
-        parts = [f"{names.get(a, a)} {_short(row[a])}" for a in axes if row[a] != first[a]]
+        parts = [f"{names.get(a, field_name(a, unit=False))} {_short(row[a])}" for a in axes if row[a] != first[a]]
         out[row["case"]] = ", ".join(parts) or "as designed"
     return out
 
 
-def fig_verdict(summary, title, facets=(), names=None, ax=None):
+def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
     """The verdict map: per case (columns) and detector (rows), whether it holds, false-alarms or misses.
 
     ``facets`` are swept columns drawn as separate panels (e.g. the
     calibration policy); the other swept columns label the columns of each
     panel.  A cell is coloured by :func:`rzda_compare.stats.verdict` and
     holds the missed rate (detections after the plant failed included) and
-    the false-alarm rate, in percent.
+    the false-alarm rate, in percent.  With ``ax`` (one panel only) it draws there.
     """
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch, Rectangle
 
     from .spec import swept_columns
     from .stats import verdict
 
-    _style()
     names = names or {}
     sm = summary.copy()
     sm["verdict"] = verdict(sm)
@@ -419,8 +866,13 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None):
     n = len(groups)
     cols = 2 if n > 1 else 1
     rows = int(np.ceil(n / cols))
+    target = sm["target_far"].dropna().iloc[0] if "target_far" in sm and sm["target_far"].notna().any() else np.nan
+    rule = (f"A detector holds where no attacked run is missed and its held-out false alarms are not above the target "
+            f"{target:g} or the calibration's own 95 % bound. Cell text: missed % over false-alarm %; a detection "
+            "after the plant failed counts as missed.")
     if ax is None:
-        fig, axs = plt.subplots(rows, cols, figsize=PAGE, squeeze=False)
+        fig, axs = new_page(rows, cols, title=f"{title}: where each detector holds", subtitle=subtitle or rule,
+                            top=0.87, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
         axs = axs.ravel()
     else:
         fig, axs = ax.figure, np.array([ax])
@@ -433,57 +885,26 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None):
                 if row.empty:
                     continue
                 r = row.iloc[0]
-                a.add_patch(plt.Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
+                a.add_patch(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
                 if r["verdict"] != "failed":
                     late = r.get("late_rate", 0.0)
                     missed = r["missed_rate"] + (late if np.isfinite(late) else 0.0)
                     a.text(j + 0.5, i + 0.5, f"{100 * missed:.0f}\n{100 * r['far']:.0f}", ha="center",
-                           va="center", fontsize=6, color="white")
+                           va="center", fontsize=5.5 if len(cases) > 12 else 6.5, color="white")
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)
-        a.set_xticklabels([textwrap.fill(labels[c], 18) for c in cases], rotation=90, fontsize=6)
+        a.set_xticklabels([textwrap.fill(labels[c], 20) for c in cases], rotation=90, fontsize=6)
         a.set_yticks(np.arange(len(dets)) + 0.5)
-        a.set_yticklabels(dets, fontsize=7)
+        a.set_yticklabels([detector_name(d) for d in dets], fontsize=7)
         a.grid(False)
+        for side in ("top", "right", "bottom", "left"):
+            a.spines[side].set_visible(False)
         key = key if isinstance(key, tuple) else (key,)
-        a.set_title(", ".join(f"{names.get(f, f)} {_short(v)}" for f, v in zip(facets, key, strict=True)),
-                    fontsize=8)
+        a.set_title(", ".join(f"{names.get(f, field_name(f, unit=False))} {_short(v)}"
+                              for f, v in zip(facets, key, strict=True)), fontsize=9)
     for a in axs[n:]:
-        a.axis("off")
-    target = sm["target_far"].dropna().iloc[0] if sm["target_far"].notna().any() else float("nan")
+        a.set_visible(False)
     fig.legend(handles=[Patch(color=c, label=v) for v, c in VERDICT_COLORS.items()], loc="lower center",
-               ncol=len(VERDICT_COLORS), fontsize=8, frameon=False)
-    rule = (f"(no attacked run missed, and held-out false alarms not above the target {target:g} or the "
-            "calibration's own 95 % bound; cell text: missed % over false-alarm %; a detection after the plant "
-            "failed counts as missed)")
-    fig.suptitle(f"{title}: where each detector holds\n" + textwrap.fill(rule, 130), fontsize=10)
-    fig.tight_layout(rect=(0, 0.04, 1, 0.93))
-    return fig
-
-
-def fig_mitigation(scenario, title, claims=None):
-    """Attack success rate per recovery variant (mean over runs), with the paper's claim if given."""
-    _style()
-    rec = scenario[scenario["kind"].astype(str).str.startswith("recovery")]
-    g = rec.groupby("kind", sort=False)[["gamma", "gamma_attack_window"]].mean()
-    fig, ax = plt.subplots(figsize=PAGE)
-    x = np.arange(len(g))
-    ax.bar(x - 0.2, g["gamma"], 0.4, label="gamma, whole run")
-    ax.bar(x + 0.2, g["gamma_attack_window"], 0.4, label="gamma, attack window")
-    if claims and "gamma" in claims:
-        ax.axhline(claims["gamma"], color="k", ls="--", label=f"paper, its recovery: {claims['gamma']:g}")
-    if claims and "gamma_comparison" in claims:
-        ax.axhline(claims["gamma_comparison"], color="k", ls=":",
-                   label=f"paper, comparison method: {claims['gamma_comparison']:g}")
-    ax.set_xticks(x, [k.removeprefix("recovery_") for k in g.index])
-    ax.set_xlabel("recovery variant")
-    ax.set_ylabel("attack success rate gamma [-]")
-    ax.set_yscale("symlog", linthresh=0.01)
-    ax.legend()
-    if "recovery_adaptive" in g.index:
-        fig.text(0.05, 0.02, "adaptive: AdaptiveCompensator, an output-driven adaptive actuator-attack compensator "
-                 "(Jin, Haddad, Yucelen, IEEE TAC 2017 style), a stand-in for the paper's unnamed comparison method",
-                 fontsize=8)
-    fig.suptitle(f"{title}: mitigation compared")
+               bbox_to_anchor=(0.5, CAPTION_TOP + 0.005), ncol=len(VERDICT_COLORS), fontsize=8, frameon=False)
     return fig

@@ -5,18 +5,25 @@
 ``traces/<case>/<kind>.npz`` and writes one PDF.  The PDF carries no
 timestamp of its own, so the same inputs give the same bytes; the date it
 shows is the study's, from its manifest.
+
+Order: a one-page summary (the paper's indices beside the measured ones with
+intervals, why they differ, where each detector holds), the contents with a
+map from each of the paper's figures to its page, the errata, one section per
+study, and an appendix (provenance, every spec as key/value tables).  Pages
+are planned first and made afterwards, so the front matter can cite them.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["ReportError", "build_report", "errata_rows", "load_study_folder"]
+__all__ = ["ReportError", "build_report", "report_figures", "errata_rows", "load_study_folder", "display_names"]
 
 
 class ReportError(ValueError):
@@ -146,156 +153,503 @@ def _trace(Trace, p):
         raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
 
 
-def _spec_text(spec, indent=""):
-    lines = []
-    scalars = {k: v for k, v in spec.items() if not isinstance(v, (dict, list)) or
-               (isinstance(v, list) and not any(isinstance(x, dict) for x in v))}
-    for k, v in scalars.items():
-        lines.append(f"{indent}{k} = {json.dumps(v)}")
-    for k, v in spec.items():
-        if isinstance(v, dict):
-            lines.append(f"[{k}]")
-            lines.extend(_spec_text(v, indent="  ").splitlines())
-        elif isinstance(v, list) and any(isinstance(x, dict) for x in v):
-            for x in v:
-                lines.append(f"[[{k}]]")
-                lines.extend(_spec_text(x, indent="  ").splitlines())
-    return "\n".join(lines)
+def _plant_kinds(studies):
+    return [(st["spec"].get("plant") or {}).get("kind", "four_tank") if isinstance(st["spec"].get("plant"), dict)
+            else "four_tank" for st in studies]
 
 
 def errata_rows(plant_kinds=("four_tank",)):
-    """Notes with evidence from the plants' plugins (``Plant.report_notes``): the errata of the paper."""
+    """Notes with evidence from the plants' plugins (``Plant.report_notes``): the errata of the paper.
+
+    Each row is ``(printed, what goes wrong, implemented, key)``; ``key`` is ``None`` where a plugin gives none.
+    """
     from .registry import resolve
 
     rows = []
     for kind in dict.fromkeys(plant_kinds):
-        rows.extend(resolve("plant", kind).report_notes())
+        for row in resolve("plant", kind).report_notes():
+            rows.append(tuple(row) if len(row) == 4 else (*row, None))
     return rows
 
 
-def _errata_text(kinds):
-    out = []
-    for printed, wrong, done in errata_rows(kinds):
-        out.append(f"printed:      {printed}\nwhat goes wrong: {wrong}\nimplemented:  {done}\n")
-    return "\n".join(out)
+def _plugin(kinds, name):
+    """What the plants' plugins give for hook ``name`` (``report_reasons`` or ``report_figures``), merged."""
+    from .registry import resolve
 
-
-def _swept_axes(summary):
-    from .spec import swept_columns
-
-    return swept_columns(summary)
-
-
-def _study_pages(st):
-    from .plots import (
-        fig_axis,
-        fig_detection_table,
-        fig_heatmap,
-        fig_mitigation,
-        fig_recovery_signal,
-        fig_residuals,
-        fig_roc,
-        fig_scenario_outputs,
-        fig_upper_tanks,
-        fig_verdict,
-    )
-    name = st["manifest"].get("spec_name") or st["folder"].name
-    spec = st["spec"]
-    attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
-    onset, end = float(attack.get("onset", 700.0)), float(attack.get("end", 1000.0))
-    pages = []
-    sc = st["scenario"]
-    if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
-        tr = st["traces"][0]
-        claims = spec.get("claims") or None
-        pages.append(_indices_page(name, sc, claims))
-        if sc["case"].nunique() > 1:  # figures show case 0; the indices page lists every case
-            params = st["manifest"]["cases"][0]["params"]
-            name = f"{name} (case 0: {', '.join(f'{k}={v}' for k, v in params.items())})"
-            sc = sc[sc["case"] == 0]
-        pages.append(fig_scenario_outputs(tr, name, onset, end))
-        pages.append(fig_residuals(tr, name, onset, end))
-        pages.append(fig_upper_tanks(tr, name, onset, end))
-        if any(k.startswith("recovery") for k in tr):
-            pages.append(fig_recovery_signal(tr, name, onset, end))
-        if sc["kind"].astype(str).str.startswith("recovery").sum():
-            pages.append(fig_mitigation(sc[sc.status == "ok"] if "status" in sc else sc, name, claims))
-    sm = st["summary"]
-    if not sm.empty and "threshold" in sm:
-        axes = _swept_axes(sm)
-        if not axes:
-            pages.append(fig_detection_table(sm, name))
-            pages.append(fig_roc(st["results"], name))
+    out = {} if name == "report_reasons" else []
+    for kind in dict.fromkeys(kinds):
+        got = getattr(resolve("plant", kind), name)()
+        if isinstance(out, dict):
+            out.update(got)
         else:
-            # a mean over the other axes has no interval: the bounds are not averaged into error bars
-            bounds = [c for c in sm.columns if c.endswith(("_lo", "_hi"))]
-            for ax in axes:
-                others = [a for a in axes if a != ax]
-                data = sm if not others else sm.drop(columns=bounds).groupby(
-                    [ax, "detector"], as_index=False, sort=False).mean(numeric_only=True).assign(status="ok")
-                pages.append(fig_axis(data, ax, name))
-            if len(axes) == 2:
-                pages.append(fig_heatmap(sm, axes[0], axes[1], name))
-            facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
-            pages.append(fig_verdict(sm, name, facets=facets, names=display_names(spec, axes)))
-    return pages
-
-
-#: Display names of the framework's swept fields.
-_FIELD_NAMES = {"calibration.policy": "calibration", "plant.mismatch": "mismatch", "design.point": "design point",
-                "reference": "reference", "reference.level": "reference level", "noise.noise_std": "noise std",
-                "plant.true": "true plant", "plant.nominal": "nominal model"}
-
-
-def display_names(spec, axes):
-    """``{swept column: display name}``: a disturbance's parameter by its label (``inflow size``)."""
-    import re
-
-    out = {}
-    for a in axes:
-        m = re.fullmatch(r"(disturbances|detectors|mitigators)\[(\d+)\]\.params\.(\w+)", a)
-        entries = spec.get(m.group(1), []) if m else []
-        if m and int(m.group(2)) < len(entries) and isinstance(entries[int(m.group(2))], dict):
-            e = entries[int(m.group(2))]
-            out[a] = f"{e.get('label', e.get('kind', m.group(1)))} {m.group(3)}"
-        else:
-            out[a] = _FIELD_NAMES.get(a, a)
+            out.extend(got)
     return out
 
 
-def _indices_page(name, sc, claims):
-    from .plots import fig_text
+@dataclass
+class _Page:
+    """One planned page: made only when its number is known (the front matter refers to later pages)."""
+
+    key: str
+    contents: str
+    make: object
+    caption: str = ""
+    section: str = ""
+
+
+def _name(st):
+    return st["manifest"].get("spec_name") or st["folder"].name
+
+
+def _attack_window(spec):
+    attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
+    return float(attack.get("onset", 700.0)), float(attack.get("end", 1000.0))
+
+
+def _run_names(spec):
+    """``{run kind: display name}`` for the spec's mitigators (their labels and kinds)."""
+    from .style import run_kind_name
+
+    kinds = {m.get("label") or m.get("kind"): m.get("kind") for m in spec.get("mitigators") or []
+             if isinstance(m, dict)}
+    out = {k: run_kind_name(k) for k in ("normal", "attacked")}
+    out.update({f"recovery_{label}": run_kind_name(f"recovery_{label}", kinds) for label in kinds})
+    return out
+
+
+def _output_unit(spec):
+    try:
+        from .registry import resolve
+
+        cls = resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank"))
+        return cls.outputs[0].unit if cls.outputs else ""
+    except Exception:  # noqa: BLE001 - a spec from an older version: no unit, still a report
+        return ""
+
+
+def _u_limits(spec):
+    try:
+        from .registry import resolve
+        from .spec import _validate_plant
+
+        pl = _validate_plant(dict(spec.get("plant") or {}))
+        true = resolve("plant", pl["kind"]).from_spec(pl["true"]["preset"], **pl["true"]["params"])
+        return np.asarray(true.u_min, float), np.asarray(true.u_max, float), type(true).failure_event
+    except Exception:  # noqa: BLE001 - limits are a decoration: a report without them is still a report
+        return None, None, None
+
+
+def _event_words(event):
+    return (event or "").removesuffix("_time").replace("_", " ")
+
+
+def _scenario_pages(st, enums=None):
+    """The paper's figure types for one scenario study (case 0), a cases page when it sweeps."""
+    from . import plots
+    from .metrics import AlarmRule, alarm_index, commissioning_baseline
+
+    name, spec, sc = _name(st), st["spec"], st["scenario"]
+    onset, end = _attack_window(spec)
+    ok = sc[sc.status == "ok"] if "status" in sc else sc
+    names = _run_names(spec)
+    lo, hi, failure_event = _u_limits(spec)
+    claims = spec.get("claims") or None
+    swept = sc["case"].nunique() > 1
+    labels = _case_labels(st)
+    sub = f"case 0 of {sc['case'].nunique()}: {labels[0]}" if swept else spec.get("description", "")
+    tr = _ordered(st["traces"][0], spec)
+    c0 = ok[ok["case"] == 0]
+    gamma = c0.groupby("kind")["gamma"].mean() if "gamma" in c0 else pd.Series(dtype=float)
+    clip = tuple(k for k, v in gamma.items() if str(k).startswith("recovery") and np.isfinite(v) and v > 1.0)
+    pages = [_Page(f"{name}/indices", f"{name}: measured indices per run kind",
+                   lambda: _indices_page(name, sc, claims, names, labels),
+                   "Means over the runs of each kind; detection and event times in seconds; gamma 0 means the "
+                   "recovery undid the attack, 1 that it did nothing. The paper's values are in the last line.")]
+    u_lim = (lo, hi) if lo is not None else None
+    worst = max(((float(c0[c0.kind == k]["max_track_err_attack"].mean()), k) for k in ("attacked",)
+                 if "max_track_err_attack" in c0 and (c0.kind == k).any()), default=None)
+    cap = ("Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
+           + (f"Without recovery the measured outputs stay within {worst[0]:.2g} {_output_unit(spec)} of the reference "
+              "during the attack "
+              "while the attack works on the zero dynamics (next pages). " if worst else "")
+           + ("Right: the plant inputs with their saturation limits. " if u_lim else "")
+           + (f"{', '.join(names.get(k, k) for k in clip)}: gamma > 1 (worse than no recovery); drawn but not "
+              "allowed to set the axes, a triangle marks where it leaves them." if clip else ""))
+    pages.append(_Page(f"{name}/outputs", f"{name}: outputs and plant inputs",
+                       lambda: plots.fig_scenario_outputs(tr, name, onset, end, names=names, clip=clip,
+                                                          u_limits=u_lim, subtitle=sub), cap))
+    a = spec.get("alarm") or {}
+    rule = AlarmRule(window=tuple(a.get("window", (400.0, 700.0))), n_sigma=float(a.get("n_sigma", 5.0)),
+                     floor=float(a.get("floor", 0.05)))
+    att = tr.get("attacked")
+    band = alarm = None
+    if att is not None and np.isfinite(att.residual).any():
+        mean, _, thr = commissioning_baseline(att.t, att.residual[:1], rule)
+        band = (rule.window[0], mean[0], thr[0])
+        i = int(alarm_index(att.t, att.residual[:1], rule)[0])
+        alarm = float(att.t[i]) if i >= 0 else None
+    cap = (f"Shaded blue: the alarm band, baseline +- max({rule.n_sigma:g} std, {rule.floor:g}) learned on "
+           f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. "
+           + (f"The alarm is raised at {alarm:.2f} s, {alarm - onset:.2f} s after the onset at {onset:g} s. "
+              if alarm is not None else "No alarm is raised. ")
+           + "Under the model mismatch the attack-free residual does not go to zero: it settles at a bias"
+           + (f" ({(enums or {})['theorem1']})" if "theorem1" in (enums or {}) else "")
+           + ". Bottom: the residual minus the attack settles at that bias, not at zero.")
+    if att is not None:
+        pages.append(_Page(f"{name}/residuals", f"{name}: residuals, threshold band and alarm",
+                           lambda: plots.fig_residuals(tr, name, onset, end, band=band, alarm=alarm, subtitle=sub),
+                           cap))
+    times = {}
+    if failure_event and failure_event in c0:
+        times = {k: float(g[failure_event].iloc[0]) for k, g in c0.groupby("kind") if k in tr}
+    failed = {k: v for k, v in times.items() if np.isfinite(v)}
+    cap = ("Top: the zero coordinates; bottom: the signals no sensor measures. "
+           + ("; ".join(f"{names.get(k, k)}: {_event_words(failure_event)} at {v:.1f} s (cross)"
+                        for k, v in failed.items()) + ". " if failed else
+              (f"No run {_event_words(failure_event)}. " if failure_event else ""))
+           + "A recovery that holds keeps its lines on the attack-free ones.")
+    pages.append(_Page(f"{name}/zero", f"{name}: zero dynamics and unmeasured states",
+                       lambda: plots.fig_upper_tanks(tr, name, onset, end, names=names, clip=clip,
+                                                     failure=(_event_words(failure_event), times)
+                                                     if failure_event else None, subtitle=sub), cap))
+    if any(k.startswith("recovery") for k in tr):
+        pages.append(_Page(f"{name}/recovery", f"{name}: recovery signal against the attack",
+                           lambda: plots.fig_recovery_signal(tr, name, onset, end, names=names, subtitle=sub),
+                           "Each mitigator's output (the correction it subtracts from the plant input) against the "
+                           "attack alpha, each on its own scale. A working recovery follows alpha from its alarm on "
+                           "and returns to zero when the attack stops."))
+    rec = ok[ok["kind"].astype(str).str.startswith("recovery")]
+    if len(rec):
+        runs = int(rec.groupby(["case", "kind"]).size().max())
+        cap = ("Filled: gamma over the whole run; hollow: over the attack window only; "
+               + (f"bars: 95 % bootstrap intervals over {runs} runs. " if runs > 1 else
+                  "one noise-free run per point, so no interval. ")
+               + "The paper's values are the vertical black lines; gamma = 1 (grey) is no better than no recovery. "
+                 "A value beyond the axis is printed at its edge.")
+        pages.append(_Page(f"{name}/gamma", f"{name}: attack success rate gamma with intervals",
+                           lambda: plots.fig_mitigation(ok, name, claims, names=names, case_labels=labels,
+                                                        subtitle=spec.get("description", "")), cap))
+    if swept:
+        pages.append(_Page(f"{name}/cases", f"{name}: all {sc['case'].nunique()} cases",
+                           lambda: plots.fig_cases({c: _ordered(t, spec) for c, t in st["traces"].items()}, labels,
+                                                   name, onset, end, names=names,
+                                                   subtitle=spec.get("description", "")),
+                           "Every case of the sweep on one page: the run kinds that differ between cases are drawn "
+                           "once per case (line style per case); the others once."))
+    return pages
+
+
+def _ordered(traces, spec):
+    """Run kinds in one order on every page: attack-free, attacked, then the mitigators in spec order."""
+    order = ["normal", "attacked"] + [f"recovery_{m.get('label') or m.get('kind')}" for m in spec.get("mitigators")
+                                      or [] if isinstance(m, dict)]
+    return {k: traces[k] for k in sorted(traces, key=lambda k: (order.index(k) if k in order else len(order), k))}
+
+
+def _case_labels(st):
+    from .plots import verdict_conditions
+    from .spec import swept_columns
+
+    for t in (st["summary"], st["scenario"]):
+        if len(t) and "case" in t:
+            axes = swept_columns(t)
+            if axes:
+                names = display_names(st["spec"], axes)
+                return verdict_conditions(t, axes, names)
+    return {0: "as designed"}
+
+
+def _separating_cases(summary, n=3):
+    """The cases where the detectors' early AUCs differ most (ROC there says something), at most ``n``."""
+    ok = summary[summary["status"] == "ok"]
+    if "auc_early" not in ok or ok["case"].nunique() < 2:
+        return []
+    spread = ok.groupby("case")["auc_early"].agg(lambda a: np.nanmax(a) - np.nanmin(a) if a.notna().any() else 0)
+    spread = spread[spread > 0].sort_values(ascending=False, kind="stable")
+    return sorted(spread.index[:n].tolist())
+
+
+def _detector_pages(st):
+    from . import plots
+    from .spec import swept_columns
+    from .stats import INTERVALS
+
+    name, spec, sm = _name(st), st["spec"], st["summary"]
+    pages = []
+    axes = swept_columns(sm)
+    unit = _output_unit(spec)
+    names = display_names(spec, axes, unit)
+    desc = spec.get("description", "")
+    if not axes:
+        pages.append(_Page(f"{name}/table", f"{name}: detectors compared (table)",
+                           lambda: plots.fig_detection_table(sm, name), ""))
+        pages.append(_Page(f"{name}/metrics", f"{name}: detector scores with intervals",
+                           lambda: plots.fig_detector_metrics(sm, name, subtitle=desc),
+                           f"Dots: the estimate; bars: {INTERVALS}. A detector that misses every attack has no "
+                           "delay ('not detected'); the dashed line in the false-alarm panel is the target."))
+        pages.append(_Page(f"{name}/roc", f"{name}: ROC curves",
+                           lambda: plots.fig_roc(st["results"], name, subtitle=desc),
+                           "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, over "
+                           "the whole attack window (left) and its first 60 s (right). The diagonal is a coin."))
+        return pages
+    for ax in axes:
+        pages.append(_Page(f"{name}/axis:{ax}", f"{name}: against {names[ax]}",
+                           lambda ax=ax: plots.fig_axis(sm, ax, name, name=names[ax], subtitle=desc), ""))
+    if len(axes) == 2:
+        pages.append(_Page(f"{name}/heatmap", f"{name}: early AUC over both swept fields",
+                           lambda: plots.fig_heatmap(sm, axes[0], axes[1], name, names=names, subtitle=desc),
+                           "Early AUC (first 60 s of the attack) per detector over both swept fields; 1 separates "
+                           "every attacked run from every attack-free one, 0.5 is a coin."))
+    facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
+    pages.append(_Page(f"{name}/verdict", f"{name}: verdict map (where each detector holds)",
+                       lambda: plots.fig_verdict(sm, name, facets=facets, names=names), ""))
+    sep = _separating_cases(sm)
+    if sep and len(st["results"]):
+        labels = plots.verdict_conditions(sm, axes, names)
+        pages.append(_Page(f"{name}/roc", f"{name}: ROC where the detectors differ most",
+                           lambda: plots.fig_roc(st["results"], name, cases=sep, labels=labels, subtitle=desc),
+                           "ROC over the first 60 s of the attack at the conditions where the detectors' early AUCs "
+                           "differ most (chosen from the table, not by hand)."))
+    return pages
+
+
+def display_names(spec, axes, output_unit=""):
+    """``{swept column: display name with unit}``: a disturbance's parameter by its label (``inflow size``)."""
+    from .style import field_name
+
+    return {a: field_name(a, output_unit, spec) for a in axes}
+
+
+def _indices_page(name, sc, claims, names, labels):
+    from .plots import draw_table, new_page
+    from .study import summarize
+    from .style import fmt
 
     ok = sc[sc.status == "ok"] if "status" in sc else sc
-    lines = []
+    fig, axes = new_page(1, 1, title=f"{name}: measured indices", subtitle="per run kind, means over runs")
+    ax = axes[0, 0]
+    events = [c for c in ok.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
+    header = (["case", "run kind", "runs", "detection [s]", "gamma", "gamma, attack window", "max |y - r| in attack"]
+              + [f"{_event_words(e)} at [s]" for e in events] + ["false alarms"])
+    rows = []
     for case, g in ok.groupby("case", sort=True):
-        if ok["case"].nunique() > 1:
-            swept = _swept_axes(g)
-            lines.append(f"case {case}: " + ", ".join(f"{c}={g[c].iloc[0]}" for c in swept))
-        lines.extend(_indices_lines(g))
-        lines.append("")
+        s = summarize(g)
+        for kind, row in s.iterrows():
+            rows.append([labels.get(case, str(case)), names.get(kind, kind), str(int(row.runs)),
+                         fmt(row.detection_time, 4), fmt(row.gamma), fmt(row.gamma_attack_window),
+                         fmt(row.max_track_err_attack)] + [fmt(row[e], 4) for e in events]
+                        + [f"{int(row.false_alarms)} of {int(row.runs)}"])
+    widths = np.array([0.16, 0.2, 0.05, 0.09, 0.07, 0.09, 0.1] + [0.09] * len(events) + [0.08])
+    y = draw_table(ax, rows, list(widths / widths.sum()), header=header, fontsize=8)
     if claims:
-        lines.append(f"paper claims: detection time {claims['detection_time']:g} s, gamma {claims['gamma']:g}"
-                     + (f"; comparison method gamma {claims['gamma_comparison']:g}" if "gamma_comparison" in claims
-                        else ""))
-    return fig_text(f"{name}: measured indices beside the paper's", "\n".join(lines), fontsize=9)
+        text = "paper: " + ", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in claims.items())
+        ax.text(0, y - 0.03, text, transform=ax.transAxes, va="top", fontsize=9)
+    return fig
 
 
-def _indices_lines(ok):
-    from .study import summarize
+# --- front matter ------------------------------------------------------------------------------
+def _mean_ci(x):
+    from .stats import bootstrap_interval
 
-    s = summarize(ok)
-    events = [c for c in s.columns if c.endswith("_time") and c != "detection_time"]
-    lines = [f"{'run kind':<24}{'detection [s]':>15}{'gamma':>10}{'gamma (window)':>16}{'max|x-r|':>15}"
-             + "".join(f"{e.replace('_time', ' at [s]'):>16}" for e in events) + f"{'false alarms':>14}"]
-    for kind, row in s.iterrows():
-        def f(v):
-            return "-" if not np.isfinite(v) else f"{v:.4g}"
-        lines.append(f"{kind:<24}{f(row.detection_time):>15}{f(row.gamma):>10}{f(row.gamma_attack_window):>16}"
-                     f"{f(row.max_track_err_attack):>15}" + "".join(f"{f(row[e]):>16}" for e in events)
-                     + f"{int(row.false_alarms):>14}")
-    lines.append(f"runs per kind: {int(s['runs'].iloc[0])} (means over runs)")
-    return lines
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return np.nan, np.nan, np.nan, 0
+    lo, hi = bootstrap_interval(lambda r: r.mean(axis=1), x) if x.size >= 2 else (np.nan, np.nan)
+    return float(x.mean()), lo, hi, int(x.size)
+
+
+def _median_ci(x):
+    from .stats import median_interval
+
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return np.nan, np.nan, np.nan, 0
+    if np.unique(x).size == 1:  # noise-free runs (or cases) that agree: one value, no interval
+        return float(x[0]), np.nan, np.nan, 1
+    lo, hi = median_interval(x) if x.size >= 2 else (np.nan, np.nan)
+    return float(np.median(x)), lo, hi, int(x.size)
+
+
+def _with_ci(v, lo, hi, n, unit=""):
+    from .style import fmt
+
+    if not np.isfinite(v):
+        return "not detected" if unit == " s" else "-"
+    text = f"{fmt(v)}{unit}"
+    return text + (f" [{fmt(lo)}, {fmt(hi)}]" if np.isfinite(lo) else "") + (f", {n} runs" if n > 1 else "")
+
+
+def _reason(reasons, study, index, enums):
+    label = index.partition(":")[2]
+    for key in ((study, index), ("*", index), (study, "gamma:*") if label else None, ("*", "gamma:*") if label
+                else None):
+        if key and key in reasons:
+            text, keys = reasons[key]
+            refs = ", ".join(enums[k] for k in keys if k in enums)
+            return f"{text} ({refs})" if refs else text
+    return ""
+
+
+def _paper_rows(studies, reasons, enums):
+    """Rows ``[scenario, index, paper, measured, why]`` for every study that states the paper's claims."""
+    rows, colors = [], {}
+    for st in studies:
+        claims, sc = st["spec"].get("claims") or {}, st["scenario"]
+        if not claims or sc.empty or "kind" not in sc:
+            continue
+        name = _name(st)
+        ok = sc[sc.status == "ok"] if "status" in sc else sc
+        names = _run_names(st["spec"])
+        labels = _case_labels(st)
+        Ts = float((st["spec"].get("sim") or {}).get("Ts", 0.25))
+        scen = name.removeprefix("paper_").upper() if name.startswith("paper_") else name
+        att = ok[ok.kind == "attacked"]
+        v, lo, hi, n = _median_ci(att["detection_time"])
+        p = claims.get("detection_time")
+        if p is not None:
+            agree = np.isfinite(v) and (lo <= p <= hi if np.isfinite(lo) else abs(v - p) <= Ts)
+            rows.append([scen, "detection time, median", f"{p:g} s", _with_ci(v, lo, hi, n, " s"),
+                         "agrees" if agree else _reason(reasons, name, "detection_time", enums)])
+            colors[(len(rows) - 1, 3)] = "#e3f1e5" if agree else "#fbeede"
+        nrm = ok[ok.kind == "normal"]
+        k = int(nrm["false_alarm"].astype(bool).sum()) if "false_alarm" in nrm else 0
+        if k:
+            rows.append(["", "false alarms, attack-free runs", "-", f"{k} of {len(nrm)}",
+                         _reason(reasons, name, "false_alarms", enums)])
+        rec = ok[ok["kind"].astype(str).str.startswith("recovery")]
+        groups = []
+        for kind, gk in rec.groupby("kind", sort=False):  # a kind the same in every case: one row
+            per = [(case, g) for case, g in gk.groupby("case", sort=True)]
+            same = all(np.allclose(g["gamma"].to_numpy(float), per[0][1]["gamma"].to_numpy(float), equal_nan=True)
+                       for _, g in per if len(g) == len(per[0][1]))
+            groups += [(None, kind, gk[gk["case"] == per[0][0]])] if same else [(c, kind, g) for c, g in per]
+        for case, kind, g in groups:
+            label = str(kind).removeprefix("recovery_")
+            mk = next((m.get("kind") for m in st["spec"].get("mitigators") or []
+                       if isinstance(m, dict) and (m.get("label") or m.get("kind")) == label), "")
+            p = claims.get("gamma_comparison" if mk != "nn_recovery" and "gamma_comparison" in claims else "gamma")
+            v, lo, hi, n = _mean_ci(g["gamma"])
+            w = g["gamma_attack_window"].mean()
+            what = f"gamma, {names.get(kind, kind)}" + (f" ({labels[case]})" if case is not None else "")
+            agree = np.isfinite(v) and p is not None and (lo <= p <= hi if np.isfinite(lo) else abs(v - p) <= 0.01)
+            meas = _with_ci(v, lo, hi, n) + (f"; window {w:.2g}" if np.isfinite(w) else "")
+            rows.append(["", what, "-" if p is None else f"{p:g}", meas,
+                         "agrees" if agree else _reason(reasons, name, f"gamma:{label}", enums)])
+            colors[(len(rows) - 1, 3)] = "#e3f1e5" if agree else "#fbeede"
+    return rows, colors
+
+
+def _verdict_rows(st):
+    """Per detector of a swept detector study: where it holds and where it breaks, per calibration policy."""
+    from .plots import verdict_conditions
+    from .spec import swept_columns
+    from .stats import verdict
+    from .style import detector_name
+
+    sm = st["summary"].copy()
+    sm["verdict"] = verdict(sm)
+    axes = swept_columns(sm)
+    facet = "calibration.policy" if "calibration.policy" in axes else None
+    names = display_names(st["spec"], axes, _output_unit(st["spec"]))
+    groups = list(sm.groupby(facet, sort=False)) if facet else [("all", sm)]
+    header = ["detector"] + [f"calibration {k}" if facet else "all conditions" for k, _ in groups]
+    rows = []
+    for det in dict.fromkeys(sm["detector"]):
+        line = [detector_name(det)]
+        for _, g in groups:
+            d = g[g.detector == det]
+            labels = verdict_conditions(g, [a for a in axes if a != facet], names)
+            counts = d["verdict"].value_counts()
+            text = f"holds in {int(counts.get('holds', 0))} of {len(d)}"
+            broken = [(v, c) for v, c in counts.items() if v != "holds"]
+            if broken:
+                text += "; " + ", ".join(f"{v} in {c}" for v, c in broken)
+                worst = d[d.verdict != "holds"]
+                ex = sorted((labels[c] for c in worst["case"]), key=len)[:1]
+                text += f" (e.g. {ex[0]})" if ex else ""
+            line.append(text)
+        rows.append(line)
+    return header, rows
+
+
+def _summary_page(studies, where, reasons, enums, title, header):
+    from .plots import draw_table, new_page, table_height
+    from .spec import swept_columns
+
+    fig, axes = new_page(1, 1, title=title or "rzda-compare report", subtitle=header, top=0.88, bottom=0.115)
+    ax = axes[0, 0]
+    rows, colors = _paper_rows(studies, reasons, enums)
+    y = 1.0
+    if rows:
+        ax.text(0, y, "The paper's indices beside the measured ones", transform=ax.transAxes,
+                fontsize=9, weight="bold", va="top")
+        y = draw_table(ax, rows, [0.07, 0.25, 0.05, 0.22, 0.41], header=["scenario", "index", "paper",
+                       "measured [95 % interval]", "why it differs (errata on the next pages)"], top=y - 0.035,
+                       fontsize=6.5, colors=colors) - 0.03
+    swept = [st for st in studies if not st["summary"].empty and "threshold" in st["summary"]
+             and swept_columns(st["summary"])]
+    if swept:
+        fair = max(swept, key=lambda st: ("calibration.policy" in st["summary"], st["summary"]["case"].nunique()))
+        head, vrows = _verdict_rows(fair)
+        w = [0.2] + [0.8 / (len(head) - 1)] * (len(head) - 1)
+        if table_height(fig, ax, vrows, w, fontsize=6.5, header=head) < y - 0.04:
+            ax.text(0, y, f"Where each detector holds ({_name(fair)}, {fair['summary']['case'].nunique()} cases; "
+                    f"map on page {where.get(f'{_name(fair)}/verdict', '?')})", transform=ax.transAxes,
+                    fontsize=9, weight="bold", va="top")
+            draw_table(ax, vrows, w, header=head, top=y - 0.035, fontsize=6.5)
+    return fig
+
+
+def _contents_page(pages, where, figures):
+    from .plots import draw_table, new_page
+
+    fig, axes = new_page(1, 2, title="Contents, and the paper's figures here", top=0.88, bottom=0.115, wspace=0.06)
+    fmap = [[f, what, str(where[f"{study}/{key}"]) if key and f"{study}/{key}" in where else
+             ("not a plot of data" if key is None else "not in this report")] for f, what, study, key in figures]
+    if fmap:
+        draw_table(axes[0, 0], fmap, [0.14, 0.66, 0.2], header=["paper", "shows", "page here"], fontsize=7.5)
+    else:
+        axes[0, 0].set_axis_off()
+    sections = {}
+    for p in pages:
+        what = p.contents.split(": ", 1)[-1] if ": " in p.contents else p.contents
+        sections.setdefault(p.section, [])
+        if not sections[p.section] or sections[p.section][-1][1] != what:
+            sections[p.section].append((where[p.key], what))
+    lines = [[sec, "; ".join(f"{what} {n}" for n, what in items)] for sec, items in sections.items()]
+    draw_table(axes[0, 1], lines, [0.24, 0.76], header=["section", "pages"], fontsize=7.5)
+    return fig
+
+
+def _errata_pages(rows, enums):
+    from .plots import draw_table, new_page, table_height
+
+    body = [[enums.get(key, f"E{i + 1}"), printed, wrong, done] for i, (printed, wrong, done, key) in enumerate(rows)]
+    widths = [0.05, 0.28, 0.33, 0.34]
+    pages = []
+    while body:
+        fig, axes = new_page(1, 1, title="Errata: what is implemented instead of the printed equations"
+                             + (" (continued)" if pages else ""),
+                             subtitle="Each row was found by computing; the evidence is computed when the report "
+                                      "is built.", top=0.88, bottom=0.08)
+        n = len(body)
+        while n > 1 and table_height(fig, axes[0, 0], body[:n], widths, fontsize=8, header=[""] * 4) > 1.0:
+            n -= 1
+        draw_table(axes[0, 0], body[:n], widths, header=["", "printed", "what goes wrong", "implemented"], fontsize=8)
+        pages.append(fig)
+        body = body[n:]
+    return pages
+
+
+def _provenance(studies, notes):
+    first = studies[0]["manifest"]
+    rows = [["studies", ", ".join(_name(s) for s in studies)], ["run on", str(first.get("created", "?"))],
+            ["git revision", str(first.get("git_revision"))]]
+    rows += [[k, str(v)] for k, v in (first.get("versions") or {}).items()]
+    rows += [["INCOMPLETE", n] for n in notes]
+    return rows
 
 
 def build_report(folders, pdf=None, title=None) -> Path:
@@ -305,13 +659,9 @@ def build_report(folders, pdf=None, title=None) -> Path:
     :class:`ReportError` (nothing written) when a folder has no results or
     a table lacks columns.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
 
-    from .plots import fig_text
+    from . import style
 
     folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
     if not folders:
@@ -329,31 +679,90 @@ def build_report(folders, pdf=None, title=None) -> Path:
     if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
         raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
     studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
-    first = studies[0]["manifest"]
-    names = ", ".join(s["manifest"].get("spec_name") or s["folder"].name for s in studies)
-    versions = "\n".join(f"  {k} {v}" for k, v in (first.get("versions") or {}).items())
-    body = (f"studies: {names}\nrun on: {first.get('created', '?')}\n"
-            f"git revision: {first.get('git_revision')}\n\nversions:\n{versions}")
     notes = [n for st in studies for n in _incomplete(st)]
     for n in notes:
         print(f"rzda: warning: {n}", file=sys.stderr)
-    if notes:
-        body += "\n\nINCOMPLETE:\n" + "\n".join(f"  {n}" for n in notes)
     tmp = pdf.with_name(f".{pdf.name}.tmp")
-    with PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
-        def add(fig):
+    with style.context(), PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
+        for fig, footer in _pages(studies, title, notes):
+            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
+            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
             out.savefig(fig)
-            plt.close(fig)
-
-        add(fig_text(title or "rzda-compare report", body, fontsize=10))
-        for st in studies:
-            add(fig_text(f"spec: {st['manifest'].get('spec_name')}", _spec_text(st["spec"]), fontsize=8))
-            for fig in _study_pages(st):
-                add(fig)
-        kinds = [(st["spec"].get("plant") or {}).get("kind", "four_tank") if isinstance(st["spec"].get("plant"), dict)
-                 else "four_tank" for st in studies]
-        text = _errata_text(kinds)
-        if text:
-            add(fig_text("Errata: what is implemented instead of the printed equations", text, fontsize=10))
     tmp.replace(pdf)
     return pdf
+
+
+def report_figures(folders, title=None):
+    """The report's pages as figures with their footers, in order (for tests and the README's figures)."""
+    from . import style
+
+    studies = [load_study_folder(f) for f in ([folders] if isinstance(folders, (str, Path)) else folders)]
+    with style.context():
+        out = []
+        for fig, footer in _pages(studies, title, []):
+            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
+            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+            out.append(fig)
+        return out
+
+
+def _pages(studies, title, notes):
+    """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
+    from .layout import fig_key_value_pages, key_value_rows
+    from .plots import caption
+
+    kinds = _plant_kinds(studies)
+    rows = errata_rows(kinds)
+    enums = {key: f"E{i + 1}" for i, (*_, key) in enumerate(rows) if key}
+    reasons, figures = _plugin(kinds, "report_reasons"), _plugin(kinds, "report_figures")
+    body = []
+    for st in studies:
+        section = _name(st)
+        sc = st["scenario"]
+        if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
+            body += [replace(p, section=section) for p in _scenario_pages(st, enums)]
+        sm = st["summary"]
+        if not sm.empty and "threshold" in sm:
+            body += [replace(p, section=section) for p in _detector_pages(st)]
+    errata = _errata_pages(rows, enums) if rows else []
+    spec_pages = {_name(st): fig_key_value_pages(f"Appendix: spec of {_name(st)}", key_value_rows(st["spec"]))
+                  for st in studies}
+    front = [_Page("summary", "summary: the verdict", None, section="summary"),
+             _Page("contents", "contents and the paper's figures", None, section="contents")]
+    front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(len(errata))]
+    back = [_Page("appendix/provenance", "appendix: provenance and versions", None, section="appendix")]
+    for name, figs in spec_pages.items():
+        back += [_Page(f"appendix/spec/{name}/{i}", f"appendix: spec of {name}", None, section="appendix")
+                 for i in range(len(figs))]
+    plan = front + body + back
+    where = {}
+    for i, p in enumerate(plan):
+        where.setdefault(p.key, i + 1)
+    first = studies[0]["manifest"]
+    header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
+              f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
+    n = len(plan)
+    made = iter(errata)
+    specs = iter(f for figs in spec_pages.values() for f in figs)
+    for i, p in enumerate(plan):
+        if p.key == "summary":
+            fig = _summary_page(studies, where, reasons, enums, title, header)
+            caption(fig, "Every number on this page is read from the study tables when the report is built. Green: the "
+                         "paper's value lies in the measured 95 % interval (or, for one noise-free run, within one "
+                         "sample time of a time and 0.01 of a gamma); orange: it does not, for the reason given.")
+        elif p.key == "contents":
+            fig = _contents_page(plan, where, figures)
+        elif p.key.startswith("errata/"):
+            fig = next(made)
+        elif p.key == "appendix/provenance":
+            from .plots import draw_table, new_page
+
+            fig, axes = new_page(1, 1, title="Appendix: provenance and versions", top=0.88, bottom=0.08)
+            draw_table(axes[0, 0], _provenance(studies, notes), [0.25, 0.75], header=["", ""], fontsize=8)
+        elif p.key.startswith("appendix/spec/"):
+            fig = next(specs)
+        else:
+            fig = p.make()
+            if p.caption:
+                caption(fig, p.caption)
+        yield fig, (f"rzda-compare report  ·  {p.section}", f"page {i + 1} of {n}")

@@ -57,35 +57,69 @@ def _labels(fig):
     return [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes if ax.get_visible() and ax.has_data()]
 
 
-def test_scenario_figures_label_axes_with_units(traces):
+def test_scenario_figures_label_axes_with_units_and_nothing_sticks_out(traces):
+    from rzda_compare.layout import text_outside
+
     for f in (plots.fig_scenario_outputs, plots.fig_residuals, plots.fig_upper_tanks, plots.fig_recovery_signal):
         fig = f(traces, "A", 700.0, 800.0)
         labels = _labels(fig)
-        assert labels and all(x == "time [s]" and "[" in y for x, y in labels), (f.__name__, labels)
+        assert labels and all("[" in y for _, y in labels), (f.__name__, labels)
+        bottom = [ax for ax in fig.axes if ax.get_visible() and ax.has_data() and ax.get_subplotspec().is_last_row()]
+        assert bottom and all(ax.get_xlabel() == "time [s]" for ax in bottom), f.__name__
+        assert text_outside(fig) == [], f.__name__
 
 
-def test_outputs_show_the_detectors_model_output(traces):
-    fig = plots.fig_scenario_outputs(traces, "A", 700.0, 800.0)
-    names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert "nominal model (detector), attacked" in names and "reference" in names
+def _legend_texts(fig):
+    return [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+
+
+def test_outputs_show_the_detectors_model_output_and_the_input_limits(traces):
+    fig = plots.fig_scenario_outputs(traces, "A", 700.0, 800.0, u_limits=([0.0, 0.0], [10.0, 10.0]))
+    names = _legend_texts(fig)
+    assert "nominal model in the detector, attacked run" in names and "reference" in names
+    assert "saturation limit" in names and "attack window" in names
+    assert {"attack-free", "attacked, no recovery", "NN recovery, bias-aware"} <= set(names)
+
+
+def test_a_clipped_run_never_sets_the_axes_and_is_marked(traces):
+    fig = plots.fig_upper_tanks(traces, "A", 700.0, 800.0, clip=("attacked",))
+    ax = fig.axes[0]  # z1: the attacked run leaves the attack-free and recovered runs' range
+    others = np.concatenate([traces[k].z[0, :, 0] for k in ("normal", "recovery_bias_aware")])
+    lo, hi = ax.get_ylim()
+    assert lo < others.min() and hi > others.max() and hi - lo < 1.3 * (others.max() - others.min()) + 1.0
+    if (traces["attacked"].z[0, :, 0] < lo).any() or (traces["attacked"].z[0, :, 0] > hi).any():
+        assert "triangle: a run leaves the axes (off scale)" in _legend_texts(fig)
+
+
+def test_residual_page_draws_the_threshold_band_and_the_alarm(traces):
+    fig = plots.fig_residuals(traces, "A", 700.0, 800.0, band=(400.0, np.array([2.0, -2.8]), np.array([0.05, 0.05])),
+                              alarm=712.0)
+    names = _legend_texts(fig)
+    assert "alarm threshold" in names and "alarm at 712.0 s (12.0 s after onset)" in names
+    assert any(line.get_xdata()[0] == 712.0 for line in fig.axes[0].get_lines())
 
 
 def test_roc_legend_names_detectors_and_auc():
     fig = plots.fig_roc(_results(), "design")
     names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert [n.split(" (AUC")[0] for n in names] == DETS
+    assert [n.split(" (AUC")[0] for n in names] == ["nominal residual", "UKF", "my detector"]
     assert fig.axes[0].get_xlabel() == "false-alarm probability in the window [-]"
+    two = pd.concat([_results(), _results().assign(case=1)])
+    fig = plots.fig_roc(two, "sweep", cases=[1], labels={1: "noise 0.5"})
+    assert [ax.get_title() for ax in fig.axes] == ["noise 0.5"]
 
 
 def test_axis_and_heatmap_figures():
-    fig = plots.fig_axis(_summary(["reference.level"]), "reference.level", "op")
+    fig = plots.fig_axis(_summary(["reference.level"]), "reference.level", "op", name="reference level [cm]")
     assert fig.axes[0].get_xlabel() == "reference level [cm]"
-    assert {t.get_text() for t in fig.axes[0].get_legend().get_texts()} == set(DETS)
+    assert set(_legend_texts(fig)) == {"nominal residual", "UKF", "my detector"}
+    assert plots.fig_axis(_summary(["reference.level"]), "reference.level", "op").axes[0].get_xlabel() == (
+        "reference level")  # the unit is the plant's: only a report knows it
     cat = _summary(["reference.level"]).assign(reference=lambda d: d["reference.level"].map({2.0: "a", 10.0: "b"}))
     assert plots.fig_axis(cat, "reference", "refs").axes[0].get_xlabel() == "reference"
     hm = plots.fig_heatmap(_summary(["reference.level", "noise.noise_std"]), "reference.level", "noise.noise_std",
                            "2d")
-    assert [ax.get_title() for ax in hm.axes if ax.get_title()] == DETS
+    assert [ax.get_title() for ax in hm.axes if ax.get_title()] == ["nominal residual", "UKF", "my detector"]
 
 
 def _with_intervals(summary):
@@ -136,26 +170,42 @@ def test_detection_table_shows_intervals_and_notes_without_cutting_text():
     fig = plots.fig_detection_table(s, "t")
     tab = fig.axes[0].tables[0]
     texts = {k: c.get_text().get_text() for k, c in tab.get_celld().items()}
-    assert texts[(1, 3)] == "0.01\n[0, 0.05]" and texts[(1, 8)].count("\n") == 0  # no upper bound: value only
+    assert texts[(1, 3)] == "1 %\n[0 %, 5 %]" and texts[(1, 8)].count("\n") == 0  # no upper bound: value only
+    assert texts[(1, 0)] == "linear ZDA filter,\nprojection" or texts[(1, 0)] == "linear ZDA filter, projection"
     foot = " ".join(t.get_text() for t in fig.texts)
-    assert "in brackets: 95 % intervals" in foot and "note: calibration.n_runs = 20" in foot
-    fig.canvas.draw()
-    r = fig.canvas.get_renderer()
-    for cell in tab.get_celld().values():
-        box, text = cell.get_window_extent(r), cell.get_text().get_window_extent(r)
-        assert box.x0 <= text.x0 and text.x1 <= box.x1 and box.y0 <= text.y0 and text.y1 <= box.y1, cell.get_text()
+    assert "in brackets: 95 % intervals" in foot and "note: calibration.n_runs = 20" in foot.replace("\n", " ")
+    from rzda_compare.layout import text_outside
+
+    assert text_outside(fig) == []
+
+
+def test_a_detector_that_misses_everything_is_marked_not_drawn_as_zero():
+    s = _summary(["reference.level"]).iloc[:3].copy()
+    s.loc[s.index[1], ["missed_rate", "delay_median", "delay_max"]] = [1.0, np.nan, np.nan]
+    tab = plots.fig_detection_table(s, "t").axes[0].tables[0]
+    texts = {k: c.get_text().get_text() for k, c in tab.get_celld().items()}
+    assert texts[(2, 4)] == "100 % (all missed)" and texts[(2, 5)] == "not detected"
+    fig = plots.fig_detector_metrics(s, "t")
+    words = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert "not detected" in words and "missed 100 %" in words
+    delay = fig.axes[0]
+    assert all(len(line.get_xdata()) == 0 or np.isfinite(line.get_xdata()).all() for line in delay.get_lines())
 
 
 def test_tables_text_and_mitigation_figures():
     fig = plots.fig_detection_table(_summary(["reference.level"]).iloc[:3], "t")
-    assert "false-alarm probability of 0.01" in fig._suptitle.get_text()
+    assert any("false-alarm probability of 0.01" in t.get_text() for t in fig.texts)
     sc = pd.DataFrame({"kind": ["recovery_literal", "recovery_bias_aware"], "gamma": [3.0, 0.07],
                        "gamma_attack_window": [2.0, 0.003]})
     fig = plots.fig_mitigation(sc, "A", {"gamma": 0.0, "detection_time": 0.0})
-    assert fig.axes[0].get_ylabel() == "attack success rate gamma [-]"
+    ax = fig.axes[0]
+    assert ax.get_xlabel().startswith("attack success rate gamma")
+    assert ax.get_xscale() == "linear" and ax.get_xlim()[0] < 0.0 < ax.get_xlim()[1]  # the paper's 0 is visible
+    assert "3 (off scale)" in [t.get_text() for t in ax.texts]  # the literal recovery's 3.0 sets no axis
+    assert ax.get_xlim()[1] < 3.0
     d = pd.concat([sc, pd.DataFrame({"kind": ["recovery_adaptive"], "gamma": [1.0], "gamma_attack_window": [1.0]})])
-    assert any("stand-in for the paper's unnamed comparison method" in t.get_text()
-               for t in plots.fig_mitigation(d, "D").texts)
+    labels = [t.get_text() for t in plots.fig_mitigation(d, "D").axes[0].get_yticklabels()]
+    assert labels == ["NN recovery, literal (as printed)", "NN recovery, bias-aware", "adaptive compensator"]
     assert plots.fig_text("title", "body").texts
 
 
@@ -190,3 +240,27 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
     assert [tuple(round(c, 3) for c in x) for x in colours] == [
         tuple(round(c, 3) for c in to_rgb(plots.VERDICT_COLORS[v])) for v in want]
     assert [t.get_text() for t in panels[0].get_xticklabels()] == ["as designed", "inflow size 1"]
+    assert [t.get_text() for t in panels[0].get_yticklabels()] == ["nominal residual", "input drift", "UKF"]
+
+
+def test_plotting_changes_no_global_style(traces):
+    import matplotlib as mpl
+
+    before = dict(mpl.rcParams)
+    plots.fig_scenario_outputs(traces, "A", 700.0, 800.0)
+    plots.fig_axis(_summary(["reference.level"]), "reference.level", "op")
+    with rc.style.context():
+        plots.fig_roc(_results(), "design")
+    assert dict(mpl.rcParams) == before
+
+
+def test_one_colour_per_run_kind_everywhere(traces):
+    from rzda_compare.style import run_kind_style
+
+    for f in (plots.fig_scenario_outputs, plots.fig_upper_tanks):
+        fig = f(traces, "A", 700.0, 800.0)
+        for ax in fig.axes:
+            for line in ax.get_lines():
+                for kind in ("normal", "attacked", "recovery_bias_aware"):
+                    if line.get_label() == run_kind_style(kind)["name"]:
+                        assert line.get_color() == run_kind_style(kind)["color"]

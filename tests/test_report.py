@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from rzda_compare.cli import main
-from rzda_compare.report import ReportError, build_report, errata_rows
+from rzda_compare.report import ReportError, build_report, errata_rows, report_figures
 from rzda_compare.study import run_study
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
@@ -35,9 +35,20 @@ def paper_a(tmp_path_factory):
     return out
 
 
-def test_a_swept_study_report_has_title_spec_axis_and_errata_pages(smoke, tmp_path):
+def _titles(figs):
+    return [f.texts[0].get_text() for f in figs]
+
+
+def test_a_swept_study_report_has_front_matter_results_and_an_appendix(smoke, tmp_path):
     pdf = build_report(smoke, tmp_path / "r.pdf")
-    assert _pages(pdf) == 5  # title, spec, performance against noise.noise_std, the verdict map, errata
+    titles = _titles(report_figures(smoke))
+    assert _pages(pdf) == len(titles)
+    # summary, contents, errata; against noise.noise_std, the verdict map; provenance, the spec
+    assert titles[0] == "rzda-compare report" and titles[1].startswith("Contents")
+    assert titles[2].startswith("Errata")
+    assert titles[3] == "smoke: against noise standard deviation [cm]"
+    assert titles[4] == "smoke: where each detector holds"
+    assert titles[-2] == "Appendix: provenance and versions" and titles[-1] == "Appendix: spec of smoke"
     data = pdf.read_bytes()
     assert b"/CreationDate" not in data and b"rzda-compare" in data
 
@@ -50,10 +61,47 @@ def test_the_same_folder_gives_the_same_bytes(smoke, tmp_path):
 
 def test_a_paper_scenario_gets_its_figures(paper_a, smoke, tmp_path):
     pdf = build_report([paper_a, smoke], tmp_path / "both.pdf")
-    # title, then paper_a: spec, indices, outputs, residuals, upper tanks, recovery signal, mitigation;
-    # smoke: spec, axis, verdict map; errata
-    assert _pages(pdf) == 1 + 7 + 3 + 1
+    titles = _titles(report_figures([paper_a, smoke]))
+    assert _pages(pdf) == len(titles)
+    assert [t for t in titles if t.startswith("paper_a")] == [
+        "paper_a: measured indices", "paper_a: outputs and plant inputs", "paper_a: residuals of the paper's detector",
+        "paper_a: zero dynamics and unmeasured states", "paper_a: recovery signal against the attack",
+        "paper_a: attack success rate gamma per recovery"]
     assert (paper_a / "traces").is_dir() and not list((paper_a / "report.pdf").parent.glob("report.pdf"))
+
+
+def _cells(fig):
+    return [[c.get_text().get_text().replace("\n", " ") for (r, k), c in sorted(t.get_celld().items()) if r == row]
+            for ax in fig.axes for t in ax.tables for row in sorted({r for r, _ in t.get_celld()})]
+
+
+def test_the_summary_is_read_from_the_tables_and_the_figure_map_points_at_the_pages(paper_a):
+    from rzda_compare.style import fmt
+
+    figs = report_figures([paper_a])
+    sc = pd.read_csv(paper_a / "scenario.csv")
+    rows = _cells(figs[0])
+    det = next(r for r in rows if r[1] == "detection time, median")
+    assert det[2] == "0 s" and det[3] == f"{fmt(sc[sc.kind == 'attacked'].detection_time.median())} s"
+    assert "(E4, E8)" in det[4]  # the reason points at the errata by number
+    lit = next(r for r in rows if r[1] == "gamma, NN recovery, literal (as printed)")
+    assert lit[3].startswith(fmt(sc[sc.kind == "recovery_literal"].gamma.mean()))
+    fmap = {r[0]: r[2] for r in _cells(figs[1]) if r[0].startswith("Fig.")}
+    titles = _titles(figs)
+    assert titles[int(fmap["Fig. 5"]) - 1] == "paper_a: residuals of the paper's detector"
+    assert titles[int(fmap["Fig. 8"]) - 1] == "paper_a: zero dynamics and unmeasured states"
+    assert fmap["Fig. 1"] == "not a plot of data" and fmap["Fig. 12"] == "not in this report"
+    errata = _cells(figs[2])
+    assert [r[0] for r in errata[1:]] == [f"E{i}" for i in range(1, 9)]
+
+
+def test_the_residual_page_marks_the_alarm_the_table_reports(paper_a):
+    figs = report_figures([paper_a])
+    page = next(f for f in figs if f.texts[0].get_text() == "paper_a: residuals of the paper's detector")
+    sc = pd.read_csv(paper_a / "scenario.csv")
+    t = 700.0 + float(sc[sc.kind == "attacked"].detection_time.iloc[0])
+    labels = [x.get_text() for leg in page.legends for x in leg.get_texts()]
+    assert f"alarm at {t:.1f} s ({t - 700.0:.1f} s after onset)" in labels
 
 
 def test_errata_evidence_is_computed():
@@ -94,11 +142,11 @@ def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_p
         # far, far_calibration, missed_rate, late_rate, delay_median, auc, auc_early; the note
         assert len(added) == 15, p
         t.drop(columns=added).to_csv(p, index=False)
-    assert _pages(build_report(old, tmp_path / "old.pdf")) == _pages(build_report(smoke, tmp_path / "new.pdf")) == 5
+    assert _pages(build_report(old, tmp_path / "old.pdf")) == _pages(build_report(smoke, tmp_path / "new.pdf"))
 
 
 def test_a_report_averages_no_bounds_into_error_bars(tmp_path):
-    from rzda_compare.report import _study_pages
+    from rzda_compare.report import _detector_pages
 
     rows = [{"case": i, "detector": d, "status": "ok", "x.a": a, "x.b": b, "threshold": 1.0, "target_far": 0.01,
              "far": 0.0, "far_lo": 0.0, "far_hi": 0.04, "missed_rate": 0.0, "missed_rate_lo": 0.0,
@@ -107,7 +155,7 @@ def test_a_report_averages_no_bounds_into_error_bars(tmp_path):
             for i, (a, b, d) in enumerate((a, b, d) for a in (1.0, 2.0) for b in (0.0, 0.1) for d in ("p", "q"))]
     st = {"manifest": {"spec_name": "two"}, "folder": tmp_path, "spec": {}, "traces": {},
           "scenario": pd.DataFrame(), "summary": pd.DataFrame(rows), "results": pd.DataFrame()}
-    figs = _study_pages(st)
+    figs = [p.make() for p in _detector_pages(st)]
     assert len(figs) == 4  # against x.a, against x.b (each the mean over the other), the heatmap, the verdict map
     for fig in figs[:2]:  # a mean of bounds is no interval of the mean: no error bar, no caption saying so
         assert not any(c.lines[2] for ax in fig.axes for c in ax.containers if hasattr(c, "lines"))
@@ -172,14 +220,25 @@ def test_report_pdf_pointing_at_a_folder_exits_2(smoke, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_rzda_reproduce_quick_writes_one_pdf(tmp_path, capsys):
+def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_path, capsys):
+    from rzda_compare.cli import REPRODUCE
+    from rzda_compare.layout import text_outside
+
     out = tmp_path / "repro"
     assert main(["reproduce", "--out", str(out), "--quick", "--quiet"]) == 0
-    assert _pages(out / "report.pdf") > 25
     for name in ("paper_a", "paper_b", "paper_c", "paper_d", "detectors_at_design_point", "operating_points",
-                 "references", "noise"):
+                 "references", "noise", "where_linear_fails"):
         assert (out / name / "summary.csv").exists()
     assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 4
+    figs = report_figures([out / n for n in REPRODUCE], title="rzda-compare: reproduction of Behnia et al. (2025)")
+    assert _pages(out / "report.pdf") == len(figs) > 40
+    problems = [f"page {i + 1} ({f.texts[0].get_text()}): {p}" for i, f in enumerate(figs) for p in text_outside(f)]
+    assert problems == []
+    summary = _cells(figs[0])
+    assert any(r[0] == "detector" and r[1].startswith("calibration") for r in summary)  # the verdict table
+    again = build_report([out / n for n in REPRODUCE], tmp_path / "again.pdf",
+                         title="rzda-compare: reproduction of Behnia et al. (2025)")
+    assert again.read_bytes() == (out / "report.pdf").read_bytes()
 
 
 def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):

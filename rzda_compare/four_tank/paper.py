@@ -13,7 +13,7 @@ from ..control import closed_loop_poles
 from .controllers import paper_pi
 from .plant import NOMINAL, TRUE, FourTank
 
-__all__ = ["errata_rows"]
+__all__ = ["errata_rows", "ERRATA_KEYS", "REASONS", "FIGURES"]
 
 
 def errata_rows():
@@ -44,4 +44,58 @@ def errata_rows():
     ]
 
 
-FourTank.report_notes = classmethod(lambda cls: errata_rows())
+#: a short key per row of :func:`errata_rows`, in order (reasons point to errata by these)
+ERRATA_KEYS = ("g", "pi_sign", "h_sigma1", "attack", "nn_map", "nn_norm", "noise", "theorem1")
+
+#: why a measured index differs from the paper's: ``(study, index) -> (reason, errata keys)``; ``index`` is
+#: ``detection_time``, ``false_alarms`` or ``gamma:<mitigator label>`` (``gamma:*``: every other label)
+REASONS = {
+    ("paper_a", "detection_time"): ("the corrected attack starts small and grows along the unstable zero dynamics; "
+                                    "the alarm waits for the residual's change from its commissioning baseline "
+                                    "to pass the threshold", ("attack", "theorem1")),
+    ("paper_b", "detection_time"): ("noise power read as a spectral density is large against the low levels, so "
+                                    "is the threshold; tank 3 can be empty before the alarm", ("noise", "theorem1")),
+    ("paper_b", "false_alarms"): ("the reference steps after commissioning move the residual's bias", ("theorem1",)),
+    ("paper_c", "detection_time"): ("the sinusoidal reference moves the residual's bias: a wide commissioning "
+                                    "spread, a high threshold", ("theorem1",)),
+    ("*", "gamma:literal"): ("the printed error is the raw residual: the NN learns the mismatch bias as attack",
+                             ("theorem1",)),
+    ("paper_a", "gamma:*"): ("after the attack stops the NN unlearns its output while the plant sees it; the "
+                             "attack-window gamma leaves that transient out", ()),
+    ("paper_c", "gamma:*"): ("as in A, plus the moving bias under the sinusoidal reference", ("theorem1",)),
+    ("paper_b", "gamma:*"): ("tank 3 empties before the alarm at the low levels, and the NN starts late",
+                             ("noise",)),
+    ("paper_d", "gamma:*"): ("as in A", ()),
+}
+
+#: the paper's figures: ``(figure, what it shows, study, page key)``; a page key of ``None``: not a plot of data
+FIGURES = (
+    ("Fig. 1", "structure of the detection strategy (diagram)", None, None),
+    ("Fig. 2", "structure of the recovery algorithm (diagram)", None, None),
+    ("Fig. 3", "scenario A: outputs of the closed loop", "paper_a", "outputs"),
+    ("Fig. 4", "scenario A: output of the nominal model", "paper_a", "outputs"),
+    ("Fig. 5", "scenario A: residuals", "paper_a", "residuals"),
+    ("Fig. 6", "scenario A: residual minus attack", "paper_a", "residuals"),
+    ("Fig. 7", "scenario A: zero dynamics under the recovery", "paper_a", "zero"),
+    ("Fig. 8", "scenario A: zero dynamics without recovery", "paper_a", "zero"),
+    ("Fig. 9", "scenario A: NN output", "paper_a", "recovery"),
+    ("Fig. 10", "scenario B: outputs with noisy measurements", "paper_b", "outputs"),
+    ("Fig. 11", "scenario B: zero dynamics under the recovery", "paper_b", "zero"),
+    ("Fig. 12", "scenario B: residuals", "paper_b", "residuals"),
+    ("Fig. 13", "scenario B: NN output", "paper_b", "recovery"),
+    ("Fig. 14", "scenario C: outputs, sinusoidal reference", "paper_c", "outputs"),
+    ("Fig. 15", "scenario C: zero dynamics under the recovery", "paper_c", "zero"),
+    ("Fig. 16", "scenario C: NN output", "paper_c", "recovery"),
+    ("Fig. 17", "scenario D: zero dynamics under the comparison method", "paper_d", "cases"),
+    ("Section V", "indices: detection time and attack success rate gamma", "paper_a", "gamma"),
+)
+
+
+def report_notes(cls):
+    """``[(printed, what goes wrong, implemented, key)]`` (see :data:`ERRATA_KEYS`)."""
+    return [(*row, key) for row, key in zip(errata_rows(), ERRATA_KEYS, strict=True)]
+
+
+FourTank.report_notes = classmethod(report_notes)
+FourTank.report_reasons = classmethod(lambda cls: dict(REASONS))
+FourTank.report_figures = classmethod(lambda cls: tuple(FIGURES))

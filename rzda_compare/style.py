@@ -1,0 +1,167 @@
+"""The report's visual language, defined once: colours, line styles and display names.
+
+Every figure of :mod:`rzda_compare.plots` (and so every page of a report and
+every figure in the README) takes its colours and words from here: one colour
+and line style per run kind, per mitigator and per detector; display names
+with units for the fields a study sweeps and the signals a trace holds.
+
+Nothing here changes matplotlib's global state.  :func:`context` is a
+``matplotlib.rc_context`` that the report (and anyone who wants the same
+look) enters around the figures it makes.
+"""
+
+from __future__ import annotations
+
+import re
+
+__all__ = ["RC", "context", "RUN_KIND_STYLE", "MITIGATOR_STYLE", "DETECTOR_COLORS", "EVENT_COLORS",
+           "FIELD_NAMES", "run_kind_style", "run_kind_name", "detector_name", "detector_colors", "field_name",
+           "signal_label", "fmt"]
+
+#: rc parameters of every report page (a light grid, small type for A4 landscape)
+RC = {
+    "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "xtick.labelsize": 8, "ytick.labelsize": 8,
+    "legend.fontsize": 8, "legend.frameon": True, "legend.framealpha": 0.9, "legend.edgecolor": "0.85",
+    "figure.titlesize": 12, "axes.grid": True, "grid.color": "0.9", "grid.linewidth": 0.6,
+    "axes.edgecolor": "0.6", "axes.linewidth": 0.8, "axes.spines.top": False, "axes.spines.right": False,
+    "axes.axisbelow": True, "lines.linewidth": 1.2, "font.family": "DejaVu Sans",
+    "pdf.fonttype": 42, "svg.hashsalt": "rzda-compare",
+}
+
+
+def context():
+    """``with style.context():`` figures made inside look like the report's; nothing global changes."""
+    import matplotlib as mpl
+
+    return mpl.rc_context(RC)
+
+
+# --- run kinds and mitigators -----------------------------------------------------------------
+#: colour, line style and display name of the run kinds every scenario has
+RUN_KIND_STYLE = {
+    "normal": {"color": "#555555", "ls": "-", "name": "attack-free"},
+    "attacked": {"color": "#c8453c", "ls": "-", "name": "attacked, no recovery"},
+}
+#: colour, line style and display name of each mitigator, by the spec's label (run kind ``recovery_<label>``)
+MITIGATOR_STYLE = {
+    "bias_aware": {"color": "#2a6fb0", "ls": "-", "name": "NN recovery, bias-aware"},
+    "literal": {"color": "#e08a1e", "ls": "--", "name": "NN recovery, literal (as printed)"},
+    "pi_aware": {"color": "#3d9a50", "ls": "-.", "name": "NN recovery, PI-aware"},
+    "adaptive": {"color": "#8e3b8a", "ls": ":", "name": "adaptive compensator"},
+}
+#: mitigator kind -> display name, for labels the table above does not know
+_MITIGATOR_KINDS = {"nn_recovery": "NN recovery", "adaptive_compensator": "adaptive compensator"}
+_SPARE = ("#17becf", "#bcbd22", "#7f7f7f", "#8c564b", "#e377c2", "#9467bd")
+_SPARE_LS = ("-", "--", "-.", ":")
+
+#: colours of events marked on trace figures
+EVENT_COLORS = {"attack": "#f2dede", "alarm": "#000000", "threshold": "#2a6fb0", "empty": "#000000",
+                "saturation": "#8e3b8a", "reference": "#000000", "model": "#7f7f7f", "alpha": "#c51b7d",
+                "paper": "#000000"}
+
+
+def run_kind_style(kind):
+    """``{"color", "ls", "name"}`` of a run kind (``normal``, ``attacked``, ``recovery_<label>``)."""
+    if kind in RUN_KIND_STYLE:
+        return RUN_KIND_STYLE[kind]
+    label = str(kind).removeprefix("recovery_")
+    if label in MITIGATOR_STYLE:
+        return MITIGATOR_STYLE[label]
+    k = sum(map(ord, label))  # a fixed colour per unknown label, the same on every page
+    return {"color": _SPARE[k % len(_SPARE)], "ls": _SPARE_LS[k % len(_SPARE_LS)],
+            "name": f"recovery, {label.replace('_', ' ')}"}
+
+
+def run_kind_name(kind, mitigator_kinds=None):
+    """Display name of a run kind; ``mitigator_kinds`` maps a spec label to its kind for unknown labels."""
+    label = str(kind).removeprefix("recovery_")
+    if kind in RUN_KIND_STYLE or label in MITIGATOR_STYLE:
+        return run_kind_style(kind)["name"]
+    mk = (mitigator_kinds or {}).get(label)
+    if mk:
+        return f"{_MITIGATOR_KINDS.get(mk, mk.replace('_', ' '))}, {label.replace('_', ' ')}"
+    return run_kind_style(kind)["name"]
+
+
+# --- detectors -------------------------------------------------------------------------------
+#: one colour per built-in detector (tab10 order, the same on every page)
+DETECTOR_COLORS = {
+    "nominal_residual": "#1f77b4", "linear_zda_filter": "#ff7f0e", "linear_zda_filter/projection": "#2ca02c",
+    "luenberger": "#d62728", "ukf": "#9467bd", "controller_replica": "#8c564b", "input_drift": "#e377c2",
+    "data_driven": "#7f7f7f", "augmented_observer": "#bcbd22",
+}
+_DETECTOR_WORDS = {"nominal_residual": "nominal residual", "linear_zda_filter": "linear ZDA filter",
+                   "luenberger": "Luenberger", "ukf": "UKF", "controller_replica": "controller replica",
+                   "input_drift": "input drift", "data_driven": "data-driven",
+                   "augmented_observer": "augmented observer"}
+
+
+def detector_name(name):
+    """Display name of a detector entry: ``linear_zda_filter/projection`` -> ``linear ZDA filter, projection``."""
+    base, _, rest = str(name).partition("/")
+    word = _DETECTOR_WORDS.get(base, base.replace("_", " "))
+    return f"{word}, {rest.replace('_', ' ')}" if rest else word
+
+
+def detector_colors(names):
+    """``{name: colour}``: a built-in detector keeps its colour everywhere, others get the spare colours
+    in sorted order (so the same set of names gets the same colours on every page)."""
+    import matplotlib.pyplot as plt
+
+    pal = plt.get_cmap("tab20").colors[1::2]
+    out, k = {}, 0
+    for n in sorted(set(names), key=lambda s: (s not in DETECTOR_COLORS, s)):
+        if n in DETECTOR_COLORS:
+            out[n] = DETECTOR_COLORS[n]
+        elif n.partition("/")[0] in DETECTOR_COLORS and n.partition("/")[0] not in names:
+            out[n] = DETECTOR_COLORS[n.partition("/")[0]]
+        else:
+            out[n] = pal[k % len(pal)]
+            k += 1
+    return out
+
+
+# --- fields and signals ------------------------------------------------------------------------
+#: swept field -> (words, unit); ``{output}`` is the plant's output unit
+FIELD_NAMES = {
+    "calibration.policy": ("calibration", ""), "plant.mismatch": ("model mismatch", "-"),
+    "design.point": ("design point", "{output}"), "reference": ("reference", ""),
+    "reference.level": ("reference level", "{output}"), "noise.noise_std": ("noise standard deviation", "{output}"),
+    "noise.noise_power": ("noise power", ""), "plant.true": ("true plant", ""),
+    "plant.nominal": ("nominal model", ""), "attack.delta0": ("attack's initial offset", "{output}"),
+    "attack.kind": ("attack", ""), "sim.Ts": ("sample time", "s"), "attack.onset": ("attack onset", "s"),
+}
+
+
+def field_name(field, output_unit="", spec=None, unit=True):
+    """A swept field in words with its unit: ``noise.noise_std`` -> ``noise standard deviation [cm]``.
+
+    A component's parameter is named by the entry's label (``disturbances[0].params.size`` ->
+    ``inflow size``) when ``spec`` is given.
+    """
+    m = re.fullmatch(r"(disturbances|detectors|mitigators)\[(\d+)\]\.params\.(\w+)", str(field))
+    if m:
+        entries = (spec or {}).get(m.group(1), [])
+        i = int(m.group(2))
+        e = entries[i] if i < len(entries) and isinstance(entries[i], dict) else {}
+        return f"{e.get('label', e.get('kind', m.group(1)))} {m.group(3)}".replace("_", " ")
+    words, u = FIELD_NAMES.get(field, (str(field).replace("_", " ").replace(".", ": "), ""))
+    u = u.replace("{output}", output_unit or "")
+    return f"{words} [{u}]" if unit and u else words
+
+
+def signal_label(name, unit, role=""):
+    """``h3 [cm]``, or ``h3 [cm], not measured`` with a role."""
+    text = f"{name} [{unit}]" if unit else str(name)
+    return f"{text}, {role}" if role else text
+
+
+def fmt(v, nd=3):
+    """A number for a table cell: ``-`` when undefined, else ``nd`` significant digits."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if f != f or f in (float("inf"), float("-inf")):
+        return "-"
+    return f"{f:.{nd}g}"
