@@ -29,6 +29,8 @@ MODERATE = {"sim.n_runs": 30, "calibration.n_runs": 100}
 #: ``--quick``: a pipeline check in about a minute (coarse Ts, a few runs), not results.
 QUICK = {"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
          "calibration.target_far": 0.05}
+#: ``--quick``, per study: fewer swept values (the fair test keeps its policies and variations, 8 of 32 cases)
+QUICK_SWEEPS = {"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}}
 
 
 def _fmt(v, nd=4):
@@ -200,7 +202,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
         if name not in AS_SHIPPED:
             raw = _override(raw, MODERATE)
         if quick:
-            raw = _override(raw, QUICK)
+            raw = _override(_override(raw, QUICK), QUICK_SWEEPS.get(name, {}))
         expand_cases(raw)  # validate every study before running any
         raws.append((name, raw))
     out = Path(out)

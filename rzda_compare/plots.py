@@ -256,9 +256,16 @@ def page_legend(fig, axes, ncol=4, y=0.905):
         if ax.get_visible():
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
                 seen.setdefault(lab, h)
-    if seen:
-        fig.legend(seen.values(), seen.keys(), loc="upper left", bbox_to_anchor=(LEFT - 0.01, y), ncol=ncol,
-                   fontsize=7.5, frameon=False, borderaxespad=0.0)
+    if not seen:
+        return None
+    r = fig.canvas.get_renderer()
+    for n in range(ncol, 0, -1):  # as many columns as fit the page's width
+        leg = fig.legend(seen.values(), seen.keys(), loc="upper left", bbox_to_anchor=(LEFT - 0.01, y), ncol=n,
+                         fontsize=7.5, frameon=False, borderaxespad=0.0)
+        if (LEFT - 0.01) * fig.bbox.width + leg.get_window_extent(r).width <= 0.99 * fig.bbox.width or n == 1:
+            return leg
+        leg.remove()
+    return None
 
 
 def _legend(ax, **kw):
@@ -409,7 +416,7 @@ def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=N
                 if y[i] <= np.nanmin(y) + 1e-2 * max(1e-9, np.nanmax(y) - np.nanmin(y)):
                     ax.plot([te], [y[i]], marker="X", ms=9, color=style.EVENT_COLORS["empty"], ls="none",
                             clip_on=False, zorder=6,
-                            label=f"cross: {event} ({run_kind_style(kind)['name']}, {te:.1f} s)")
+                            label=f"cross: {event} (times in the caption)")
     for j in range(n):
         axes[1, j].set_xlabel("time [s]")
         for i, count in ((0, nz), (1, len(hidden))):
@@ -827,8 +834,9 @@ def _short(value):
     return text.replace("[", "").replace("]", "").replace(",", ", ") if text.startswith("[") else text
 
 
-def verdict_conditions(summary, axes, names=None):
-    """One label per case: the swept values in words, a field left out where it has its first case's value.
+def verdict_conditions(summary, axes, names=None, every=False):
+    """One label per case: the swept values in words, a field left out where it has its first case's value
+    (unless ``every``: then every swept field is named).
 
     ``names`` maps a swept column to its display name (default: :func:`rzda_compare.style.field_name`).
     Returns ``{case: label}``.
@@ -838,7 +846,8 @@ def verdict_conditions(summary, axes, names=None):
     first = cases.iloc[0]
     out = {}
     for _, row in cases.iterrows():
-        parts = [f"{names.get(a, field_name(a, unit=False))} {_short(row[a])}" for a in axes if row[a] != first[a]]
+        parts = [f"{names.get(a, field_name(a, unit=False))} {_short(row[a])}" for a in axes
+                 if every or row[a] != first[a]]
         out[row["case"]] = ", ".join(parts) or "as designed"
     return out
 
@@ -872,7 +881,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
             "after the plant failed counts as missed.")
     if ax is None:
         fig, axs = new_page(rows, cols, title=f"{title}: where each detector holds", subtitle=subtitle or rule,
-                            top=0.87, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
+                            top=0.83, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
         axs = axs.ravel()
     else:
         fig, axs = ax.figure, np.array([ax])

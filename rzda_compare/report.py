@@ -347,15 +347,17 @@ def _ordered(traces, spec):
 
 
 def _case_labels(st):
+    """``{case: label}`` naming every swept value (a scenario's case 0 is a case like the others)."""
     from .plots import verdict_conditions
     from .spec import swept_columns
+    from .style import field_name
 
     for t in (st["summary"], st["scenario"]):
         if len(t) and "case" in t:
             axes = swept_columns(t)
             if axes:
-                names = display_names(st["spec"], axes)
-                return verdict_conditions(t, axes, names)
+                names = {a: field_name(a, "", st["spec"], unit=False) for a in axes}
+                return verdict_conditions(t, axes, names, every=True)
     return {0: "as designed"}
 
 
@@ -373,6 +375,7 @@ def _detector_pages(st):
     from . import plots
     from .spec import swept_columns
     from .stats import INTERVALS
+    from .style import field_name
 
     name, spec, sm = _name(st), st["spec"], st["summary"]
     pages = []
@@ -392,7 +395,8 @@ def _detector_pages(st):
                            "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, over "
                            "the whole attack window (left) and its first 60 s (right). The diagonal is a coin."))
         return pages
-    for ax in axes:
+    # past two swept fields a mean over the others says little: the verdict map shows every case instead
+    for ax in axes if len(axes) <= 2 else []:
         pages.append(_Page(f"{name}/axis:{ax}", f"{name}: against {names[ax]}",
                            lambda ax=ax: plots.fig_axis(sm, ax, name, name=names[ax], subtitle=desc), ""))
     if len(axes) == 2:
@@ -401,11 +405,18 @@ def _detector_pages(st):
                            "Early AUC (first 60 s of the attack) per detector over both swept fields; 1 separates "
                            "every attacked run from every attack-free one, 0.5 is a coin."))
     facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
+    words = {a: field_name(a, unit, spec, unit=False) for a in axes}  # labels of values: no bracketed unit
+    from .stats import verdict
+    from .style import detector_name
+
+    v = sm.assign(verdict=verdict(sm))
+    held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int((x == 'holds').sum())} of {len(x)}")
+    cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
     pages.append(_Page(f"{name}/verdict", f"{name}: verdict map (where each detector holds)",
-                       lambda: plots.fig_verdict(sm, name, facets=facets, names=names), ""))
+                       lambda: plots.fig_verdict(sm, name, facets=facets, names=words), cap))
     sep = _separating_cases(sm)
     if sep and len(st["results"]):
-        labels = plots.verdict_conditions(sm, axes, names)
+        labels = plots.verdict_conditions(sm, axes, words)
         pages.append(_Page(f"{name}/roc", f"{name}: ROC where the detectors differ most",
                            lambda: plots.fig_roc(st["results"], name, cases=sep, labels=labels, subtitle=desc),
                            "ROC over the first 60 s of the attack at the conditions where the detectors' early AUCs "
@@ -429,6 +440,7 @@ def _indices_page(name, sc, claims, names, labels):
     fig, axes = new_page(1, 1, title=f"{name}: measured indices", subtitle="per run kind, means over runs")
     ax = axes[0, 0]
     events = [c for c in ok.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
+    one = ok["case"].nunique() == 1
     header = (["case", "run kind", "runs", "detection [s]", "gamma", "gamma, attack window", "max |y - r| in attack"]
               + [f"{_event_words(e)} at [s]" for e in events] + ["false alarms"])
     rows = []
@@ -440,6 +452,8 @@ def _indices_page(name, sc, claims, names, labels):
                          fmt(row.max_track_err_attack)] + [fmt(row[e], 4) for e in events]
                         + [f"{int(row.false_alarms)} of {int(row.runs)}"])
     widths = np.array([0.16, 0.2, 0.05, 0.09, 0.07, 0.09, 0.1] + [0.09] * len(events) + [0.08])
+    if one:  # one case: no case column
+        header, rows, widths = header[1:], [r[1:] for r in rows], widths[1:]
     y = draw_table(ax, rows, list(widths / widths.sum()), header=header, fontsize=8)
     if claims:
         text = "paper: " + ", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in claims.items())
@@ -542,8 +556,8 @@ def _paper_rows(studies, reasons, enums):
 
 
 def _verdict_rows(st):
-    """Per detector of a swept detector study: where it holds and where it breaks, per calibration policy."""
-    from .plots import verdict_conditions
+    """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
+    per calibration policy (one line per detector; the verdict map has the conditions)."""
     from .spec import swept_columns
     from .stats import verdict
     from .style import detector_name
@@ -552,54 +566,62 @@ def _verdict_rows(st):
     sm["verdict"] = verdict(sm)
     axes = swept_columns(sm)
     facet = "calibration.policy" if "calibration.policy" in axes else None
-    names = display_names(st["spec"], axes, _output_unit(st["spec"]))
     groups = list(sm.groupby(facet, sort=False)) if facet else [("all", sm)]
-    header = ["detector"] + [f"calibration {k}" if facet else "all conditions" for k, _ in groups]
+    header = ["detector"]
+    for k, _ in groups:
+        where = f"calibration {k}" if facet else "all conditions"
+        header += [f"{where}: holds in", f"{where}: breaks by"]
     rows = []
     for det in dict.fromkeys(sm["detector"]):
         line = [detector_name(det)]
         for _, g in groups:
             d = g[g.detector == det]
-            labels = verdict_conditions(g, [a for a in axes if a != facet], names)
             counts = d["verdict"].value_counts()
-            text = f"holds in {int(counts.get('holds', 0))} of {len(d)}"
-            broken = [(v, c) for v, c in counts.items() if v != "holds"]
-            if broken:
-                text += "; " + ", ".join(f"{v} in {c}" for v, c in broken)
-                worst = d[d.verdict != "holds"]
-                ex = sorted((labels[c] for c in worst["case"]), key=len)[:1]
-                text += f" (e.g. {ex[0]})" if ex else ""
-            line.append(text)
+            line.append(f"{int(counts.get('holds', 0))} of {len(d)}")
+            line.append(", ".join(f"{v} in {c}" for v, c in counts.items() if v != "holds") or "-")
         rows.append(line)
     return header, rows
 
 
-def _summary_page(studies, where, reasons, enums, title, header):
-    from .plots import draw_table, new_page, table_height
+_SUMMARY_CAPTION = ("Every number on this page is read from the study tables when the report is built. Green: the "
+                    "paper's value lies in the measured 95 % interval (or, for one noise-free run, within one sample "
+                    "time of a time and 0.01 of a gamma); orange: it does not, for the reason given.")
+
+
+def _summary_pages(studies, where, reasons, enums, title, header):
+    """The summary: the paper's indices, then where each detector holds (on a second page if it does not fit)."""
+    from .plots import caption, draw_table, new_page, table_height
     from .spec import swept_columns
 
     fig, axes = new_page(1, 1, title=title or "rzda-compare report", subtitle=header, top=0.88, bottom=0.115)
+    pages = [fig]
     ax = axes[0, 0]
     rows, colors = _paper_rows(studies, reasons, enums)
     y = 1.0
     if rows:
         ax.text(0, y, "The paper's indices beside the measured ones", transform=ax.transAxes,
                 fontsize=9, weight="bold", va="top")
-        y = draw_table(ax, rows, [0.07, 0.25, 0.05, 0.22, 0.41], header=["scenario", "index", "paper",
+        y = draw_table(ax, rows, [0.06, 0.28, 0.05, 0.19, 0.42], header=["scenario", "index", "paper",
                        "measured [95 % interval]", "why it differs (errata on the next pages)"], top=y - 0.035,
                        fontsize=6.5, colors=colors) - 0.03
+        caption(fig, _SUMMARY_CAPTION)
     swept = [st for st in studies if not st["summary"].empty and "threshold" in st["summary"]
              and swept_columns(st["summary"])]
     if swept:
         fair = max(swept, key=lambda st: ("calibration.policy" in st["summary"], st["summary"]["case"].nunique()))
         head, vrows = _verdict_rows(fair)
-        w = [0.2] + [0.8 / (len(head) - 1)] * (len(head) - 1)
-        if table_height(fig, ax, vrows, w, fontsize=6.5, header=head) < y - 0.04:
-            ax.text(0, y, f"Where each detector holds ({_name(fair)}, {fair['summary']['case'].nunique()} cases; "
-                    f"map on page {where.get(f'{_name(fair)}/verdict', '?')})", transform=ax.transAxes,
-                    fontsize=9, weight="bold", va="top")
-            draw_table(ax, vrows, w, header=head, top=y - 0.035, fontsize=6.5)
-    return fig
+        k = (len(head) - 1) // 2
+        w = [0.2] + [0.1, 0.3] * k if k == 2 else [0.2] + [0.8 / (len(head) - 1)] * (len(head) - 1)
+        if table_height(fig, ax, vrows, w, fontsize=6.5, header=head) > y - 0.04:
+            fig, axes = new_page(1, 1, title=f"{title or 'rzda-compare report'}: summary (continued)", top=0.88,
+                                 bottom=0.115)
+            pages.append(fig)
+            ax, y = axes[0, 0], 1.0
+        ax.text(0, y, f"Where each detector holds ({_name(fair)}, {fair['summary']['case'].nunique()} cases; "
+                f"map on page {where.get(f'{_name(fair)}/verdict', '?')})", transform=ax.transAxes,
+                fontsize=9, weight="bold", va="top")
+        draw_table(ax, vrows, w, header=head, top=y - 0.035, fontsize=6.5)
+    return pages
 
 
 def _contents_page(pages, where, figures):
@@ -692,21 +714,25 @@ def build_report(folders, pdf=None, title=None) -> Path:
     return pdf
 
 
-def report_figures(folders, title=None):
-    """The report's pages as figures with their footers, in order (for tests and the README's figures)."""
+def report_figures(folders, title=None, keys=False):
+    """The report's pages as figures with their footers, in order (for tests and the README's figures).
+
+    With ``keys``: ``[(page key, figure)]``; a key names a page independently of its number
+    (``summary``, ``paper_a/zero``, ``where_linear_fails/verdict``, ...).
+    """
     from . import style
 
     studies = [load_study_folder(f) for f in ([folders] if isinstance(folders, (str, Path)) else folders)]
     with style.context():
         out = []
-        for fig, footer in _pages(studies, title, []):
+        for key, fig, footer in _pages(studies, title, [], keys=True):
             fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
             fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
-            out.append(fig)
+            out.append((key, fig) if keys else fig)
         return out
 
 
-def _pages(studies, title, notes):
+def _pages(studies, title, notes, keys=False):
     """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
     from .layout import fig_key_value_pages, key_value_rows
     from .plots import caption
@@ -727,8 +753,13 @@ def _pages(studies, title, notes):
     errata = _errata_pages(rows, enums) if rows else []
     spec_pages = {_name(st): fig_key_value_pages(f"Appendix: spec of {_name(st)}", key_value_rows(st["spec"]))
                   for st in studies}
-    front = [_Page("summary", "summary: the verdict", None, section="summary"),
-             _Page("contents", "contents and the paper's figures", None, section="contents")]
+    first = studies[0]["manifest"]
+    header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
+              f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
+    n_summary = len(_summary_pages(studies, {}, reasons, enums, title, header))  # its page numbers come later
+    front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
+             for i in range(n_summary)]
+    front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
     front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(len(errata))]
     back = [_Page("appendix/provenance", "appendix: provenance and versions", None, section="appendix")]
     for name, figs in spec_pages.items():
@@ -738,18 +769,13 @@ def _pages(studies, title, notes):
     where = {}
     for i, p in enumerate(plan):
         where.setdefault(p.key, i + 1)
-    first = studies[0]["manifest"]
-    header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
-              f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
     n = len(plan)
     made = iter(errata)
+    summary = iter(_summary_pages(studies, where, reasons, enums, title, header))
     specs = iter(f for figs in spec_pages.values() for f in figs)
     for i, p in enumerate(plan):
-        if p.key == "summary":
-            fig = _summary_page(studies, where, reasons, enums, title, header)
-            caption(fig, "Every number on this page is read from the study tables when the report is built. Green: the "
-                         "paper's value lies in the measured 95 % interval (or, for one noise-free run, within one "
-                         "sample time of a time and 0.01 of a gamma); orange: it does not, for the reason given.")
+        if p.section == "summary":
+            fig = next(summary)
         elif p.key == "contents":
             fig = _contents_page(plan, where, figures)
         elif p.key.startswith("errata/"):
@@ -758,11 +784,12 @@ def _pages(studies, title, notes):
             from .plots import draw_table, new_page
 
             fig, axes = new_page(1, 1, title="Appendix: provenance and versions", top=0.88, bottom=0.08)
-            draw_table(axes[0, 0], _provenance(studies, notes), [0.25, 0.75], header=["", ""], fontsize=8)
+            draw_table(axes[0, 0], _provenance(studies, notes), [0.25, 0.75], header=["", "value"], fontsize=8)
         elif p.key.startswith("appendix/spec/"):
             fig = next(specs)
         else:
             fig = p.make()
             if p.caption:
                 caption(fig, p.caption)
-        yield fig, (f"rzda-compare report  ·  {p.section}", f"page {i + 1} of {n}")
+        footer = (f"rzda-compare report  ·  {p.section}", f"page {i + 1} of {n}")
+        yield (p.key, fig, footer) if keys else (fig, footer)

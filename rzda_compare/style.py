@@ -90,6 +90,9 @@ DETECTOR_COLORS = {
     "luenberger": "#d62728", "ukf": "#9467bd", "controller_replica": "#8c564b", "input_drift": "#e377c2",
     "data_driven": "#7f7f7f", "augmented_observer": "#bcbd22",
 }
+#: colours of detectors the table above does not know (dark, distinct from the built-ins)
+_SPARE_DETECTORS = ("#17becf", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",
+                    "#31a354", "#756bb1")
 _DETECTOR_WORDS = {"nominal_residual": "nominal residual", "linear_zda_filter": "linear ZDA filter",
                    "luenberger": "Luenberger", "ukf": "UKF", "controller_replica": "controller replica",
                    "input_drift": "input drift", "data_driven": "data-driven",
@@ -106,9 +109,7 @@ def detector_name(name):
 def detector_colors(names):
     """``{name: colour}``: a built-in detector keeps its colour everywhere, others get the spare colours
     in sorted order (so the same set of names gets the same colours on every page)."""
-    import matplotlib.pyplot as plt
-
-    pal = plt.get_cmap("tab20").colors[1::2]
+    pal = _SPARE_DETECTORS
     out, k = {}, 0
     for n in sorted(set(names), key=lambda s: (s not in DETECTOR_COLORS, s)):
         if n in DETECTOR_COLORS:

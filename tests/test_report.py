@@ -59,6 +59,11 @@ def test_the_same_folder_gives_the_same_bytes(smoke, tmp_path):
     assert a == b
 
 
+def test_a_scenario_report_gives_the_same_bytes_every_time(paper_a, smoke, tmp_path):
+    a = build_report([paper_a, smoke], tmp_path / "a.pdf").read_bytes()
+    assert build_report([paper_a, smoke], tmp_path / "b.pdf").read_bytes() == a
+
+
 def test_a_paper_scenario_gets_its_figures(paper_a, smoke, tmp_path):
     pdf = build_report([paper_a, smoke], tmp_path / "both.pdf")
     titles = _titles(report_figures([paper_a, smoke]))
@@ -234,11 +239,8 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
     assert _pages(out / "report.pdf") == len(figs) > 40
     problems = [f"page {i + 1} ({f.texts[0].get_text()}): {p}" for i, f in enumerate(figs) for p in text_outside(f)]
     assert problems == []
-    summary = _cells(figs[0])
-    assert any(r[0] == "detector" and r[1].startswith("calibration") for r in summary)  # the verdict table
-    again = build_report([out / n for n in REPRODUCE], tmp_path / "again.pdf",
-                         title="rzda-compare: reproduction of Behnia et al. (2025)")
-    assert again.read_bytes() == (out / "report.pdf").read_bytes()
+    front = _cells(figs[0]) + (_cells(figs[1]) if "summary (continued)" in figs[1].texts[0].get_text() else [])
+    assert any(r[0] == "detector" and r[1].startswith("calibration") for r in front)  # the verdict table
 
 
 def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):

@@ -50,21 +50,19 @@ ERRATA_KEYS = ("g", "pi_sign", "h_sigma1", "attack", "nn_map", "nn_norm", "noise
 #: why a measured index differs from the paper's: ``(study, index) -> (reason, errata keys)``; ``index`` is
 #: ``detection_time``, ``false_alarms`` or ``gamma:<mitigator label>`` (``gamma:*``: every other label)
 REASONS = {
-    ("paper_a", "detection_time"): ("the corrected attack starts small and grows along the unstable zero dynamics; "
-                                    "the alarm waits for the residual's change from its commissioning baseline "
-                                    "to pass the threshold", ("attack", "theorem1")),
-    ("paper_b", "detection_time"): ("noise power read as a spectral density is large against the low levels, so "
-                                    "is the threshold; tank 3 can be empty before the alarm", ("noise", "theorem1")),
+    ("paper_a", "detection_time"): ("the corrected attack starts small and grows; the alarm tests its change",
+                                    ("attack", "theorem1")),
+    ("paper_b", "detection_time"): ("noise read as a spectral density: a high threshold at these low levels",
+                                    ("noise", "theorem1")),
     ("paper_b", "false_alarms"): ("the reference steps after commissioning move the residual's bias", ("theorem1",)),
-    ("paper_c", "detection_time"): ("the sinusoidal reference moves the residual's bias: a wide commissioning "
-                                    "spread, a high threshold", ("theorem1",)),
-    ("*", "gamma:literal"): ("the printed error is the raw residual: the NN learns the mismatch bias as attack",
+    ("paper_c", "detection_time"): ("the sinusoidal reference moves the residual's bias: a high threshold",
+                                    ("theorem1",)),
+    ("*", "gamma:literal"): ("the printed error is the raw residual: the NN learns the mismatch bias",
                              ("theorem1",)),
-    ("paper_a", "gamma:*"): ("after the attack stops the NN unlearns its output while the plant sees it; the "
-                             "attack-window gamma leaves that transient out", ()),
-    ("paper_c", "gamma:*"): ("as in A, plus the moving bias under the sinusoidal reference", ("theorem1",)),
-    ("paper_b", "gamma:*"): ("tank 3 empties before the alarm at the low levels, and the NN starts late",
-                             ("noise",)),
+    ("paper_a", "gamma:*"): ("the NN unlearns its output after the attack, while the plant sees it", ()),
+    ("paper_b", "gamma:*"): ("tank 3 empties before the alarm at these low levels", ("noise",)),
+    ("paper_c", "gamma:*"): ("as in A, plus the bias moving with the reference", ("theorem1",)),
+    ("paper_d", "detection_time"): ("as in A", ("attack", "theorem1")),
     ("paper_d", "gamma:*"): ("as in A", ()),
 }
 
