@@ -346,7 +346,7 @@ class Plant:
         """``[(figure, what it shows, study, page key)]``: a paper's figures, mapped to report pages (default none).
 
         Page keys: ``outputs``, ``residuals``, ``zero``, ``recovery``, ``gamma``, ``cases``, ``indices``;
-        ``None`` for a figure that is not a plot of data.
+        ``None`` for a figure that is not a plot of data; a study of ``*``: that page of every study.
         """
         return ()
 

@@ -213,12 +213,10 @@ def _clip_to(ax, t, kept, clipped):
     ax.set_ylim(lo, hi)
     for kind, y in clipped.items():
         y = np.asarray(y, float)
-        out = np.flatnonzero((y > hi) | (y < lo))
-        if out.size:
-            i = out[0]
-            up = y[i] > hi
-            ax.plot([t[i]], [hi if up else lo], marker="^" if up else "v", ms=8, color=run_kind_style(kind)["color"],
-                    clip_on=False, zorder=5, ls="none", label="triangle: a run leaves the axes (off scale)")
+        for out, edge, marker in ((np.flatnonzero(y > hi), hi, "^"), (np.flatnonzero(y < lo), lo, "v")):
+            if out.size:  # the first exit through each edge
+                ax.plot([t[out[0]]], [edge], marker=marker, ms=8, color=run_kind_style(kind)["color"],
+                        clip_on=False, zorder=5, ls="none", label="triangle: a run leaves the axes (off scale)")
 
 
 def plot_residual_band(ax, t0, t1, mean, thr, label="alarm threshold"):
@@ -362,7 +360,17 @@ def _zoom(ax, tr, normal, j, band, alarm, onset):
         return
     t0, t1 = onset - 0.5 * max(alarm - onset, 10.0), alarm + 0.6 * max(alarm - onset, 10.0)
     sel = (tr.t >= t0) & (tr.t <= t1)
-    ins = ax.inset_axes((0.04, 0.5, 0.36, 0.44))
+    # the left corner (upper or lower, its title included) that the panel's own traces cross least
+    xf = (tr.t - ax.get_xlim()[0]) / np.ptp(ax.get_xlim())
+    crossing = []
+    for y0, y1 in ((0.58, 0.98), (0.06, 0.46)):
+        n = 0
+        for r in [tr.residual[0, :, j]] + ([normal.residual[0, :, j]] if normal is not None else []):
+            yf = (r - lo) / (hi - lo)
+            n += int(np.sum((xf > 0.1) & (xf < 0.48) & (yf > y0) & (yf < y1)))
+        crossing.append(n)
+    box = (0.12, 0.6, 0.34, 0.32) if crossing[0] <= crossing[1] else (0.12, 0.08, 0.34, 0.32)
+    ins = ax.inset_axes(box)
     if normal is not None:
         ins.plot(normal.t[sel], normal.residual[0, sel, j], color=run_kind_style("normal")["color"], lw=0.9)
     ins.plot(tr.t[sel], tr.residual[0, sel, j], color=run_kind_style("attacked")["color"], lw=1.0)
@@ -443,6 +451,9 @@ def fig_recovery_signal(traces, title, onset, end, *, names=None, subtitle=""):
             ax.plot(tr.t, tr.alpha[0, :, j], color=style.EVENT_COLORS["alpha"], lw=1.0, label="attack alpha")
             ax.plot(tr.t, tr.z_r[0, :, j], color=s["color"], ls=s["ls"], lw=1.2,
                     label=f"{names.get(kind, s['name'])}: its output")
+            a, z = np.abs(tr.alpha[0, :, j]), np.abs(tr.z_r[0, :, j])
+            if np.isfinite(z).any() and np.nanmax(z) > 3 * max(np.nanmax(a), 1e-9):  # it would squeeze alpha
+                _clip_to(ax, tr.t, [tr.alpha[0, :, j]], {kind: tr.z_r[0, :, j]})
             ax.set_ylabel(f"channel {j + 1} [{unit}]")
             ax.set_title(names.get(kind, s["name"]), fontsize=9, loc="left")
             plot_attack_window(ax, onset, end, label=i == 0 and j == 0)
@@ -481,7 +492,8 @@ def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle
             tr = traces_by_case[c].get(kind)
             if tr is None:
                 continue
-            ls = s["ls"] if len(each) == 1 else dashes[k % len(dashes)]
+            others = [d for d in dashes if d != s["ls"]]
+            ls = s["ls"] if k == 0 else others[(k - 1) % len(others)]
             lab = names.get(kind, s["name"]) + ("" if len(each) == 1 else f", {labels.get(c, c)}")
             for j in range(nz):
                 axes[0, j].plot(tr.t, tr.z[0, :, j], color=s["color"], ls=ls, lw=1.1, label=lab)
@@ -503,11 +515,12 @@ def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle
 
 
 def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None, subtitle="", xmax=None):
-    """Attack success rate gamma per recovery (and case), on a linear axis with the paper's values.
+    """Attack success rate gamma per recovery (and case), on linear axes with the paper's values.
 
     One row per case and recovery; a filled dot for the whole run, a hollow one for the attack window,
-    each with its 95 % bootstrap interval over runs when there are several runs.  A value beyond the
-    axis is drawn at its edge with a triangle and its number; the axis never hides the paper's values.
+    each with its 95 % bootstrap interval over runs when there are several runs.  The right panel spans
+    0 to past 1 (a value beyond it is drawn at its edge with a triangle and its number); where some values
+    are small, the left panel zooms on them.  The paper's values are vertical black lines on both.
     """
     from .stats import bootstrap_interval
 
@@ -530,42 +543,53 @@ def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None
                 lo, hi = bootstrap_interval(lambda r: r.mean(axis=1), x) if x.size >= 2 else (np.nan, np.nan)
                 vals[col] = (x.mean() if x.size else np.nan, lo, hi, x.size)
             rows.append((kind, label, vals))
-    fig, axes = new_page(1, 1, title=f"{title}: attack success rate gamma per recovery", subtitle=subtitle,
-                         left=0.26)
-    ax = axes[0, 0]
-    finite = [v[0] for _, _, vals in rows for v in vals.values() if np.isfinite(v[0])]
     top = xmax or max([1.2] + [1.15 * p for p in paper])
-    for i, (kind, _, vals) in enumerate(rows):
-        s = run_kind_style(kind)
-        for col, dy, face in (("gamma", -0.12, s["color"]), ("gamma_attack_window", 0.12, "white")):
-            v, lo, hi, n = vals[col]
-            if not np.isfinite(v):
-                continue
-            y = i + dy
-            if v > top:
-                ax.plot([top], [y], marker=">", ms=9, color=s["color"], clip_on=False, ls="none")
-                ax.text(top * 0.985, y, f"{v:.3g} (off scale)", ha="right", va="center", fontsize=7.5)
-                continue
-            if np.isfinite(lo):
-                ax.plot([lo, min(hi, top)], [y, y], color=s["color"], lw=1.6)
-            ax.plot([v], [y], marker="o", ms=7, mfc=face, mec=s["color"], mew=1.5, ls="none")
-            ax.text(v + 0.012 * top, y, f"{v:.3g}", ha="left", va="center", fontsize=7.5)
-    if "gamma" in claims:
-        ax.axvline(claims["gamma"], color=style.EVENT_COLORS["paper"], ls=(0, (5, 3)), lw=1.2,
-                   label=f"paper, its recovery: {claims['gamma']:g}")
-    if "gamma_comparison" in claims:
-        ax.axvline(claims["gamma_comparison"], color=style.EVENT_COLORS["paper"], ls=":", lw=1.4,
-                   label=f"paper, comparison method: {claims['gamma_comparison']:g}")
-    ax.axvline(1.0, color="0.5", lw=0.8, label="1 = as bad as no recovery")
-    ax.plot([], [], marker="o", color="0.3", ls="none", label="gamma over the whole run")
-    ax.plot([], [], marker="o", mfc="white", mec="0.3", ls="none", label="gamma over the attack window")
-    ax.set_yticks(range(len(rows)), [r[1] for r in rows])
-    ax.set_ylim(len(rows) - 0.5, -0.6)
-    ax.set_xlim(-0.02 * top, top)
-    ax.set_xlabel("attack success rate gamma = ||z_r - z_n|| / ||z_a - z_n|| [-] (0: attack fully undone)")
-    ax.grid(axis="y", visible=False)
-    _legend(ax, loc="lower right")
-    del finite
+    finite = [v[0] for _, _, vals in rows for v in vals.values() if np.isfinite(v[0])]
+    small = [v for v in finite if v < 0.1 * top]
+    zoom = max(small) * 1.35 if small and max(small) > 0 else None
+    fig, axes = new_page(1, 2 if zoom else 1, title=f"{title}: attack success rate gamma per recovery",
+                         subtitle=subtitle, left=0.24, bottom=0.26, wspace=0.08, sharey=True,
+                         width_ratios=[1, 2] if zoom else None)
+    panels = [(axes[0, 0], zoom), (axes[0, 1], top)] if zoom else [(axes[0, 0], top)]
+    for ax, edge in panels:
+        for i, (kind, _, vals) in enumerate(rows):
+            s = run_kind_style(kind)
+            for col, dy, face in (("gamma", -0.12, s["color"]), ("gamma_attack_window", 0.12, "white")):
+                v, lo, hi, n = vals[col]
+                if not np.isfinite(v):
+                    continue
+                y = i + dy
+                if v > edge:
+                    ax.plot([edge], [y], marker=">", ms=8, mfc=face, mec=s["color"], mew=1.5, clip_on=False,
+                            ls="none")
+                    if edge == top:
+                        ax.text(edge * 0.985, y, f"{v:.3g} (off scale)", ha="right", va="center", fontsize=7.5)
+                    continue
+                if np.isfinite(lo):
+                    ax.plot([lo, min(hi, edge)], [y, y], color=s["color"], lw=1.6)
+                ax.plot([v], [y], marker="o", ms=7, mfc=face, mec=s["color"], mew=1.5, ls="none")
+                ax.text(v + 0.012 * edge, y, f"{v:.3g}", ha="left", va="center", fontsize=7.5)
+        if "gamma" in claims:
+            ax.axvline(claims["gamma"], color=style.EVENT_COLORS["paper"], ls=(0, (5, 3)), lw=1.2,
+                       label=f"paper, its recovery: {claims['gamma']:g}")
+        if "gamma_comparison" in claims:
+            ax.axvline(claims["gamma_comparison"], color=style.EVENT_COLORS["paper"], ls=":", lw=1.6,
+                       label=f"paper, comparison method: {claims['gamma_comparison']:g}")
+        if edge >= 1.0 and 1.0 not in paper:
+            ax.axvline(1.0, color="0.5", lw=0.8, label="1 = as bad as no recovery")
+        ax.set_xlim(-0.02 * edge, edge)
+        ax.grid(axis="y", visible=False)
+    ax0 = axes[0, 0]
+    ax0.plot([], [], marker="o", color="0.3", ls="none", label="gamma over the whole run")
+    ax0.plot([], [], marker="o", mfc="white", mec="0.3", ls="none", label="gamma over the attack window")
+    ax0.set_yticks(range(len(rows)), [r[1] for r in rows])
+    ax0.set_ylim(len(rows) - 0.5, -0.6)
+    if zoom:
+        ax0.set_title(f"zoom: 0 to {zoom:.2g}", fontsize=9)
+        axes[0, 1].set_title("full range", fontsize=9)
+    fig.supxlabel("attack success rate gamma = ||z_r - z_n|| / ||z_a - z_n|| [-] (0: the attack undone; "
+                  "1: no better than no recovery)", y=0.2, fontsize=9)
+    page_legend(fig, [a for a, _ in panels], ncol=5, y=0.16)
     return fig
 
 
@@ -586,8 +610,11 @@ def _notes(ok):
     return list(dict.fromkeys(n for n in ok["calibration_note"].dropna().astype(str) if n))
 
 
-def _pct(v):
-    return "-" if not np.isfinite(v) else f"{100 * v:.3g} %"
+def _pct(v, nd=3):
+    if not np.isfinite(v):
+        return "-"
+    x = 100 * v
+    return f"{x:.0f} %" if x >= 10 ** nd else f"{x:.{nd}g} %"
 
 
 def _cell(row, c):
@@ -603,7 +630,7 @@ def _cell(row, c):
         text = "100 % (all missed)"
     b = _bounds(row, c)
     if b and np.isfinite(v):
-        text += f"\n[{_pct(b[0])}, {_pct(b[1])}]" if rate else f"\n[{fmt(b[0])}, {fmt(b[1])}]"
+        text += f"\n[{_pct(b[0], 2)}, {_pct(b[1], 2)}]" if rate else f"\n[{fmt(b[0])}, {fmt(b[1])}]"
     return text
 
 
@@ -668,12 +695,18 @@ def fig_detector_metrics(summary, title, subtitle=""):
             ax.plot([v * scale], [i], marker="o", ms=6, color=c, ls="none")
             if m == "missed_rate" and v == 1:
                 ax.text(v * scale, i - 0.3, "missed 100 %", ha="right", va="bottom", fontsize=7.5, color="0.2")
+            late = float(row.get("late_rate", 0) or 0) if m == "missed_rate" else 0.0
+            if np.isfinite(late) and late > 0:
+                ax.plot([(v + late) * scale], [i], marker="o", ms=6, mfc="white", mec=c, ls="none")
         ax.set_yticks(range(len(dets)), [detector_name(d) for d in dets] if k == 0 else [""] * len(dets))
         ax.set_ylim(len(dets) - 0.5, -0.7)
         label = {"far": "false alarms [%]", "missed_rate": "missed attacks [%]",
                  "delay_median": "detection delay, median [s]", "auc_early": "AUC, first 60 s [-]"}[m]
         ax.set_xlabel(label)
-        if rate:
+        if m == "far":
+            his = [b[1] for _, r in ok.iterrows() if (b := _bounds(r, m))] + list(ok[m].astype(float))
+            ax.set_xlim(-1, 100 * min(1.0, max(his + [0.05]) * 1.15))
+        elif rate:
             ax.set_xlim(-3, 103)
         elif m == "auc_early":
             ax.set_xlim(-0.03, 1.03)
@@ -699,7 +732,8 @@ def fig_roc(results, title, cases=None, labels=None, subtitle=""):
         panels = [(ok, "max_window", "whole attack window"), (ok, "max_early", "first 60 s of the attack")]
     else:
         panels = [(ok[ok["case"] == c], "max_early", (labels or {}).get(c, f"case {c}")) for c in cases]
-    fig, axes = new_page(1, len(panels), title=f"{title}: ROC curves", subtitle=subtitle, wspace=0.2)
+    fig, axes = new_page(1, len(panels), title=f"{title}: ROC curves", subtitle=subtitle, wspace=0.25, top=0.84,
+                         bottom=0.4)
     for ax, (data, col, name) in zip(axes[0], panels, strict=True):
         for det, g in data.groupby("detector", sort=False):
             _, pfa, pd_ = roc_from_maxima(g[g.kind == "normal"][col], g[g.kind == "attacked"][col])
@@ -711,7 +745,8 @@ def fig_roc(results, title, cases=None, labels=None, subtitle=""):
         ax.set_xlim(-0.03, 1.0)  # a perfect detector's curve runs up the left edge: keep it off the spine
         ax.set_ylim(0, 1.04)
         ax.set_aspect("equal", adjustable="box")
-        ax.legend(fontsize=6.5, loc="lower right")
+        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2 if len(panels) < 3 else 1,
+                  frameon=False)
     axes[0, 0].set_ylabel("detection probability [-]")
     return fig
 
@@ -753,11 +788,11 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
         ok[axis] = ok[axis].astype(str)
     single = not ok.duplicated([axis, "detector"]).any()
     if not single:  # a mean over the other swept axes: no interval survives averaging
-        ok = ok[[axis, "detector"] + [m for m in metrics if m in ok]].groupby([axis, "detector"], as_index=False,
-                                                                              sort=False).mean()
+        keep = [m for m in (*metrics, "late_rate") if m in ok]
+        ok = ok[[axis, "detector"] + keep].groupby([axis, "detector"], as_index=False, sort=False).mean()
     dets = list(dict.fromkeys(ok["detector"]))
     cats = list(dict.fromkeys(ok[axis]))
-    shown = False
+    shown = late = False
     for ax, m in zip(axes.ravel(), metrics, strict=False):
         if numeric:
             xs = np.sort(ok[axis].unique().astype(float))
@@ -771,6 +806,10 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
                 y = g[m].to_numpy(float)
                 ax.errorbar(x, y, yerr=yerr, color=colors[det], marker="o", ms=4, lw=1.5, elinewidth=0.8, capsize=2,
                             label=detector_name(det))
+                if m == "missed_rate" and "late_rate" in g and (g["late_rate"].fillna(0) > 0).any():
+                    late = True
+                    ax.plot(x, y + g["late_rate"].fillna(0).to_numpy(float), color=colors[det], ls="--", lw=1.0,
+                            marker="o", mfc="white", ms=4)
                 if m.startswith("delay") and (~np.isfinite(y)).any():
                     ax.plot(x[~np.isfinite(y)], np.zeros((~np.isfinite(y)).sum()), marker="x", ms=7, ls="none",
                             color=colors[det], clip_on=False)
@@ -780,9 +819,13 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
                 g = ok[ok.detector == det].set_index(axis).reindex(cats).reset_index()
                 yerr = _yerr(g, m) if single else None
                 shown |= yerr is not None
-                ax.bar(np.arange(len(cats)) + (j - (len(dets) - 1) / 2) * width, g[m].to_numpy(float), width,
-                       yerr=yerr, color=colors[det], capsize=2, error_kw={"elinewidth": 0.8},
-                       label=detector_name(det))
+                xb = np.arange(len(cats)) + (j - (len(dets) - 1) / 2) * width
+                ax.bar(xb, g[m].to_numpy(float), width, yerr=yerr, color=colors[det], capsize=2,
+                       error_kw={"elinewidth": 0.8}, label=detector_name(det))
+                if m.startswith("delay"):
+                    for xi in xb[~np.isfinite(g[m].to_numpy(float))]:
+                        ax.text(xi, 0, "not detected", rotation=90, ha="center", va="bottom", fontsize=6,
+                                color=colors[det])
             ax.set_xticks(np.arange(len(cats)), [textwrap.fill(str(c), 22) for c in cats], fontsize=7)
         ax.set_ylabel(METRICS.get(m, m))
         ax.set_xlabel(name)
@@ -794,6 +837,8 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
                                                    if numeric else ""))
     if not single:
         notes.append("each point is the mean over the other swept fields (no interval)")
+    if late:
+        notes.append("dashed, hollow: missed or detected only after the plant failed (what the verdict counts)")
     if notes:
         caption(fig, "; ".join(notes))
     return fig
@@ -830,7 +875,7 @@ def fig_heatmap(summary, x, y, title, metric="auc_early", *, names=None, subtitl
 def _short(value):
     if isinstance(value, float):
         return f"{value:g}"
-    text = str(value)
+    text = str(value).replace("_", " ")
     return text.replace("[", "").replace("]", "").replace(",", ", ") if text.startswith("[") else text
 
 
@@ -886,7 +931,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
     else:
         fig, axs = ax.figure, np.array([ax])
     for a, (key, g) in zip(axs, groups, strict=False):
-        labels = verdict_conditions(g, axes, names)
+        labels = verdict_conditions(g, axes, names, every=len(axes) == 1)
         cases = list(labels)
         for j, case in enumerate(cases):
             for i, det in enumerate(dets):
@@ -899,7 +944,8 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
                     late = r.get("late_rate", 0.0)
                     missed = r["missed_rate"] + (late if np.isfinite(late) else 0.0)
                     a.text(j + 0.5, i + 0.5, f"{100 * missed:.0f}\n{100 * r['far']:.0f}", ha="center",
-                           va="center", fontsize=5.5 if len(cases) > 12 else 6.5, color="white")
+                           va="center", fontsize=7 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5,
+                           color="white")
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)

@@ -256,22 +256,28 @@ def _scenario_pages(st, enums=None):
     claims = spec.get("claims") or None
     swept = sc["case"].nunique() > 1
     labels = _case_labels(st)
-    sub = f"case 0 of {sc['case'].nunique()}: {labels[0]}" if swept else spec.get("description", "")
+    sub = (f"the first of {sc['case'].nunique()} cases: {labels[0]} (all cases: the last page of this section)"
+           if swept else spec.get("description", ""))
     tr = _ordered(st["traces"][0], spec)
     c0 = ok[ok["case"] == 0]
     gamma = c0.groupby("kind")["gamma"].mean() if "gamma" in c0 else pd.Series(dtype=float)
     clip = tuple(k for k, v in gamma.items() if str(k).startswith("recovery") and np.isfinite(v) and v > 1.0)
     pages = [_Page(f"{name}/indices", f"{name}: measured indices per run kind",
-                   lambda: _indices_page(name, sc, claims, names, labels),
+                   lambda: _indices_page(name, sc, claims, names, labels, _output_unit(spec)),
                    "Means over the runs of each kind; detection and event times in seconds; gamma 0 means the "
                    "recovery undid the attack, 1 that it did nothing. The paper's values are in the last line.")]
     u_lim = (lo, hi) if lo is not None else None
-    worst = max(((float(c0[c0.kind == k]["max_track_err_attack"].mean()), k) for k in ("attacked",)
-                 if "max_track_err_attack" in c0 and (c0.kind == k).any()), default=None)
-    cap = ("Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
-           + (f"Without recovery the measured outputs stay within {worst[0]:.2g} {_output_unit(spec)} of the reference "
-              "during the attack "
-              "while the attack works on the zero dynamics (next pages). " if worst else "")
+    att0 = c0[c0.kind == "attacked"]
+    err = float(att0["max_track_err_attack"].iloc[0]) if "max_track_err_attack" in att0 and len(att0) else np.nan
+    fail = float(att0[failure_event].iloc[0]) if failure_event and failure_event in att0 and len(att0) else np.nan
+    unit = _output_unit(spec)
+    runs = int(c0.groupby("kind").size().max()) if len(c0) else 1
+    shown = f"Run 0 of {runs} is shown (the indices page has all {runs}). " if runs > 1 else ""
+    until = (f"until the plant fails ({_event_words(failure_event)} at {fail:.1f} s)" if np.isfinite(fail)
+             else "until the attack ends")
+    cap = (shown + "Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
+           + (f"Without recovery the measured outputs stay within {err:.2g} {unit} of the reference from the onset "
+              f"{until}, while the attack works on the zero dynamics (next pages). " if np.isfinite(err) else "")
            + ("Right: the plant inputs with their saturation limits. " if u_lim else "")
            + (f"{', '.join(names.get(k, k) for k in clip)}: gamma > 1 (worse than no recovery); drawn but not "
               "allowed to set the axes, a triangle marks where it leaves them." if clip else ""))
@@ -288,7 +294,7 @@ def _scenario_pages(st, enums=None):
         band = (rule.window[0], mean[0], thr[0])
         i = int(alarm_index(att.t, att.residual[:1], rule)[0])
         alarm = float(att.t[i]) if i >= 0 else None
-    cap = (f"Shaded blue: the alarm band, baseline +- max({rule.n_sigma:g} std, {rule.floor:g}) learned on "
+    cap = (shown + f"Shaded blue: the alarm band, baseline +- max({rule.n_sigma:g} std, {rule.floor:g}) learned on "
            f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. "
            + (f"The alarm is raised at {alarm:.2f} s, {alarm - onset:.2f} s after the onset at {onset:g} s. "
               if alarm is not None else "No alarm is raised. ")
@@ -303,8 +309,13 @@ def _scenario_pages(st, enums=None):
     if failure_event and failure_event in c0:
         times = {k: float(g[failure_event].iloc[0]) for k, g in c0.groupby("kind") if k in tr}
     failed = {k: v for k, v in times.items() if np.isfinite(v)}
-    cap = ("Top: the zero coordinates; bottom: the signals no sensor measures. "
-           + ("; ".join(f"{names.get(k, k)}: {_event_words(failure_event)} at {v:.1f} s (cross)"
+    which = {}
+    prefix = (failure_event or "").removesuffix("_time")
+    for col in [c for c in c0.columns if prefix and c.startswith(prefix + "_") and c != failure_event]:
+        for k, g in c0.groupby("kind"):  # a companion of the event (four-tank: emptied_tank = 3)
+            which[k] = f" ({col.removeprefix(prefix + '_')} {g[col].iloc[0]:g})"
+    cap = (shown + "Top: the zero coordinates; bottom: the signals no sensor measures. "
+           + ("; ".join(f"{names.get(k, k)}: {_event_words(failure_event)}{which.get(k, '')} at {v:.1f} s (cross)"
                         for k, v in failed.items()) + ". " if failed else
               (f"No run {_event_words(failure_event)}. " if failure_event else ""))
            + "A recovery that holds keeps its lines on the attack-free ones.")
@@ -389,7 +400,9 @@ def _detector_pages(st):
         pages.append(_Page(f"{name}/metrics", f"{name}: detector scores with intervals",
                            lambda: plots.fig_detector_metrics(sm, name, subtitle=desc),
                            f"Dots: the estimate; bars: {INTERVALS}. A detector that misses every attack has no "
-                           "delay ('not detected'); the dashed line in the false-alarm panel is the target."))
+                           "delay ('not detected'); the dashed line in the false-alarm panel is the target; a hollow "
+                           "dot adds the runs detected only after the plant failed (the verdict counts them as "
+                           "missed)."))
         pages.append(_Page(f"{name}/roc", f"{name}: ROC curves",
                            lambda: plots.fig_roc(st["results"], name, subtitle=desc),
                            "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, over "
@@ -412,6 +425,10 @@ def _detector_pages(st):
     v = sm.assign(verdict=verdict(sm))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int((x == 'holds').sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
+    rest = [a for a in axes if a not in facets]
+    if len(rest) > 1:
+        first = plots.verdict_conditions(sm, rest, words, every=True)[sm["case"].min()]
+        cap += f" 'as designed' is the first case: {first}; other columns name what differs from it."
     pages.append(_Page(f"{name}/verdict", f"{name}: verdict map (where each detector holds)",
                        lambda: plots.fig_verdict(sm, name, facets=facets, names=words), cap))
     sep = _separating_cases(sm)
@@ -420,7 +437,9 @@ def _detector_pages(st):
         pages.append(_Page(f"{name}/roc", f"{name}: ROC where the detectors differ most",
                            lambda: plots.fig_roc(st["results"], name, cases=sep, labels=labels, subtitle=desc),
                            "ROC over the first 60 s of the attack at the conditions where the detectors' early AUCs "
-                           "differ most (chosen from the table, not by hand)."))
+                           "differ most (chosen from the table, not by hand). An AUC below 0.5 means the attack-free "
+                           "runs reach higher residual maxima in those 60 s than the attacked ones; the verdict uses "
+                           "the alarm times, not this ranking."))
     return pages
 
 
@@ -431,7 +450,7 @@ def display_names(spec, axes, output_unit=""):
     return {a: field_name(a, output_unit, spec) for a in axes}
 
 
-def _indices_page(name, sc, claims, names, labels):
+def _indices_page(name, sc, claims, names, labels, unit=""):
     from .plots import draw_table, new_page
     from .study import summarize
     from .style import fmt
@@ -441,7 +460,8 @@ def _indices_page(name, sc, claims, names, labels):
     ax = axes[0, 0]
     events = [c for c in ok.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
     one = ok["case"].nunique() == 1
-    header = (["case", "run kind", "runs", "detection [s]", "gamma", "gamma, attack window", "max |y - r| in attack"]
+    header = (["case", "run kind", "runs", "detection [s after onset]", "gamma", "gamma, attack window",
+               f"max |y - r|, onset to failure [{unit or '-'}]"]
               + [f"{_event_words(e)} at [s]" for e in events] + ["false alarms"])
     rows = []
     for case, g in ok.groupby("case", sort=True):
@@ -548,7 +568,7 @@ def _paper_rows(studies, reasons, enums):
             w = g["gamma_attack_window"].mean()
             what = f"gamma, {names.get(kind, kind)}" + (f" ({labels[case]})" if case is not None else "")
             agree = np.isfinite(v) and p is not None and (lo <= p <= hi if np.isfinite(lo) else abs(v - p) <= 0.01)
-            meas = _with_ci(v, lo, hi, n) + (f"; window {w:.2g}" if np.isfinite(w) else "")
+            meas = _with_ci(v, lo, hi, n) + (f"; window {w:.3g}" if np.isfinite(w) else "")
             rows.append(["", what, "-" if p is None else f"{p:g}", meas,
                          "agrees" if agree else _reason(reasons, name, f"gamma:{label}", enums)])
             colors[(len(rows) - 1, 3)] = "#e3f1e5" if agree else "#fbeede"
@@ -569,7 +589,7 @@ def _verdict_rows(st):
     groups = list(sm.groupby(facet, sort=False)) if facet else [("all", sm)]
     header = ["detector"]
     for k, _ in groups:
-        where = f"calibration {k}" if facet else "all conditions"
+        where = f"calibration {str(k).replace('_', ' ')}" if facet else "all conditions"
         header += [f"{where}: holds in", f"{where}: breaks by"]
     rows = []
     for det in dict.fromkeys(sm["detector"]):
@@ -628,8 +648,13 @@ def _contents_page(pages, where, figures):
     from .plots import draw_table, new_page
 
     fig, axes = new_page(1, 2, title="Contents, and the paper's figures here", top=0.88, bottom=0.115, wspace=0.06)
-    fmap = [[f, what, str(where[f"{study}/{key}"]) if key and f"{study}/{key}" in where else
-             ("not a plot of data" if key is None else "not in this report")] for f, what, study, key in figures]
+    def pages_of(study, key):
+        if key is None:
+            return "not a plot of data"
+        hits = [str(n) for k, n in where.items() if k == f"{study}/{key}" or (study == "*" and k.endswith(f"/{key}"))]
+        return ", ".join(hits) or "not in this report"
+
+    fmap = [[f, what, pages_of(study, key)] for f, what, study, key in figures]
     if fmap:
         draw_table(axes[0, 0], fmap, [0.14, 0.66, 0.2], header=["paper", "shows", "page here"], fontsize=7.5)
     else:
@@ -641,7 +666,7 @@ def _contents_page(pages, where, figures):
         if not sections[p.section] or sections[p.section][-1][1] != what:
             sections[p.section].append((where[p.key], what))
     lines = [[sec, "; ".join(f"{what} {n}" for n, what in items)] for sec, items in sections.items()]
-    draw_table(axes[0, 1], lines, [0.24, 0.76], header=["section", "pages"], fontsize=7.5)
+    draw_table(axes[0, 1], lines, [0.3, 0.7], header=["section", "pages"], fontsize=7.5)
     return fig
 
 
@@ -732,9 +757,23 @@ def report_figures(folders, title=None, keys=False):
         return out
 
 
+def _spec_pages(name, spec):
+    """A spec as key/value tables; a slightly smaller type when that saves a page (no orphan rows)."""
+    from .layout import fig_key_value_pages, key_value_rows
+
+    rows = key_value_rows(spec)
+    pages = fig_key_value_pages(f"Appendix: spec of {name}", rows)
+    for size in (7.5, 7.0):
+        if len(pages) == 1:
+            break
+        smaller = fig_key_value_pages(f"Appendix: spec of {name}", rows, fontsize=size)
+        if len(smaller) < len(pages):
+            return smaller
+    return pages
+
+
 def _pages(studies, title, notes, keys=False):
     """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
-    from .layout import fig_key_value_pages, key_value_rows
     from .plots import caption
 
     kinds = _plant_kinds(studies)
@@ -751,8 +790,7 @@ def _pages(studies, title, notes, keys=False):
         if not sm.empty and "threshold" in sm:
             body += [replace(p, section=section) for p in _detector_pages(st)]
     errata = _errata_pages(rows, enums) if rows else []
-    spec_pages = {_name(st): fig_key_value_pages(f"Appendix: spec of {_name(st)}", key_value_rows(st["spec"]))
-                  for st in studies}
+    spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
     first = studies[0]["manifest"]
     header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
               f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))

@@ -56,7 +56,7 @@ _SPARE_LS = ("-", "--", "-.", ":")
 
 #: colours of events marked on trace figures
 EVENT_COLORS = {"attack": "#f2dede", "alarm": "#000000", "threshold": "#2a6fb0", "empty": "#000000",
-                "saturation": "#8e3b8a", "reference": "#000000", "model": "#7f7f7f", "alpha": "#c51b7d",
+                "saturation": "#444444", "reference": "#000000", "model": "#7f7f7f", "alpha": "#c51b7d",
                 "paper": "#000000"}
 
 
@@ -101,24 +101,27 @@ _DETECTOR_WORDS = {"nominal_residual": "nominal residual", "linear_zda_filter": 
 
 def detector_name(name):
     """Display name of a detector entry: ``linear_zda_filter/projection`` -> ``linear ZDA filter, projection``."""
-    base, _, rest = str(name).partition("/")
-    word = _DETECTOR_WORDS.get(base, base.replace("_", " "))
-    return f"{word}, {rest.replace('_', ' ')}" if rest else word
+    text = str(name)
+    base = next((b for b in sorted(_DETECTOR_WORDS, key=len, reverse=True) if text.startswith(b)), None)
+    if base is None:
+        return text.replace("_", " ")
+    rest = text[len(base):].lstrip("/ ")
+    return f"{_DETECTOR_WORDS[base]}, {rest}" if rest else _DETECTOR_WORDS[base]
 
 
 def detector_colors(names):
-    """``{name: colour}``: a built-in detector keeps its colour everywhere, others get the spare colours
-    in sorted order (so the same set of names gets the same colours on every page)."""
-    pal = _SPARE_DETECTORS
-    out, k = {}, 0
-    for n in sorted(set(names), key=lambda s: (s not in DETECTOR_COLORS, s)):
-        if n in DETECTOR_COLORS:
-            out[n] = DETECTOR_COLORS[n]
-        elif n.partition("/")[0] in DETECTOR_COLORS and n.partition("/")[0] not in names:
-            out[n] = DETECTOR_COLORS[n.partition("/")[0]]
-        else:
-            out[n] = pal[k % len(pal)]
-            k += 1
+    """``{name: colour}``: a built-in detector keeps its colour everywhere; another name gets a spare colour
+    chosen from its name (so it keeps it on every page), the next free one if that is taken on this page."""
+    out = {n: DETECTOR_COLORS[n] for n in names if n in DETECTOR_COLORS}
+    taken = set(out.values())
+    for n in sorted(set(names) - set(out)):
+        k = sum(map(ord, n)) % len(_SPARE_DETECTORS)
+        for step in range(len(_SPARE_DETECTORS)):
+            c = _SPARE_DETECTORS[(k + step) % len(_SPARE_DETECTORS)]
+            if c not in taken or step == len(_SPARE_DETECTORS) - 1:
+                break
+        out[n] = c
+        taken.add(c)
     return out
 
 
@@ -145,10 +148,24 @@ def field_name(field, output_unit="", spec=None, unit=True):
         entries = (spec or {}).get(m.group(1), [])
         i = int(m.group(2))
         e = entries[i] if i < len(entries) and isinstance(entries[i], dict) else {}
-        return f"{e.get('label', e.get('kind', m.group(1)))} {m.group(3)}".replace("_", " ")
+        label = str(e.get("label", e.get("kind", m.group(1)))).replace("_", " ")
+        p = _declared(m.group(1).removesuffix("s"), e.get("kind"), m.group(3))
+        if p is None or len(p.doc) > 30:  # a long doc is no label: the parameter's name is
+            return f"{label} {m.group(3)}".replace("_", " ") + (f" [{p.unit}]" if p and unit and p.unit else "")
+        return f"{label}, {p.doc}" + (f" [{p.unit}]" if unit and p.unit else "")
     words, u = FIELD_NAMES.get(field, (str(field).replace("_", " ").replace(".", ": "), ""))
     u = u.replace("{output}", output_unit or "")
     return f"{words} [{u}]" if unit and u else words
+
+
+def _declared(group, kind, name):
+    """The declared :class:`~rzda_compare.base.Param` ``name`` of a registered component, or ``None``."""
+    try:
+        from .registry import resolve
+
+        return resolve(group, kind).declared_parameters().get(name)
+    except Exception:  # noqa: BLE001 - an unknown kind or group: the field keeps its code name
+        return None
 
 
 def signal_label(name, unit, role=""):

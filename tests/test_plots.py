@@ -198,9 +198,11 @@ def test_tables_text_and_mitigation_figures():
     sc = pd.DataFrame({"kind": ["recovery_literal", "recovery_bias_aware"], "gamma": [3.0, 0.07],
                        "gamma_attack_window": [2.0, 0.003]})
     fig = plots.fig_mitigation(sc, "A", {"gamma": 0.0, "detection_time": 0.0})
-    ax = fig.axes[0]
-    assert ax.get_xlabel().startswith("attack success rate gamma")
-    assert ax.get_xscale() == "linear" and ax.get_xlim()[0] < 0.0 < ax.get_xlim()[1]  # the paper's 0 is visible
+    zoom, ax = fig.axes[:2]  # the small values get a zoom beside the full range
+    assert fig._supxlabel.get_text().startswith("attack success rate gamma")
+    for a in (zoom, ax):
+        assert a.get_xscale() == "linear" and a.get_xlim()[0] < 0.0 < a.get_xlim()[1]  # the paper's 0 is visible
+    assert zoom.get_xlim()[1] < 0.1 < ax.get_xlim()[1] and "0.07" in [t.get_text() for t in zoom.texts]
     assert "3 (off scale)" in [t.get_text() for t in ax.texts]  # the literal recovery's 3.0 sets no axis
     assert ax.get_xlim()[1] < 3.0
     d = pd.concat([sc, pd.DataFrame({"kind": ["recovery_adaptive"], "gamma": [1.0], "gamma_attack_window": [1.0]})])
@@ -214,6 +216,8 @@ def test_detector_colours_are_fixed_per_name():
     b = plots.detector_colors(["nominal_residual", "mine", "ukf"])
     assert a["ukf"] == b["ukf"] and a["nominal_residual"] == b["nominal_residual"]
     assert b["mine"] not in (a["ukf"], a["nominal_residual"])
+    c = plots.detector_colors(["mine", "augmented_observer h3", "luenberger"])  # another page, other company
+    assert c["mine"] == b["mine"] and len(set(c.values())) == 3
 
 
 def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
@@ -235,11 +239,12 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
     colours = [p.get_facecolor()[:3] for p in panels[0].patches]
     from matplotlib.colors import to_rgb
 
-    # case 0 (as designed): holds, holds, misses; case 1 (inflow 1): holds, false alarms, misses
+    # case 0 (inflow 0): holds, holds, misses; case 1 (inflow 1): holds, false alarms, misses
     want = ["holds", "holds", "misses", "holds", "false alarms", "misses"]
     assert [tuple(round(c, 3) for c in x) for x in colours] == [
         tuple(round(c, 3) for c in to_rgb(plots.VERDICT_COLORS[v])) for v in want]
-    assert [t.get_text() for t in panels[0].get_xticklabels()] == ["as designed", "inflow size 1"]
+    # one swept field besides the facet: every column names its value
+    assert [t.get_text() for t in panels[0].get_xticklabels()] == ["inflow size 0", "inflow size 1"]
     assert [t.get_text() for t in panels[0].get_yticklabels()] == ["nominal residual", "input drift", "UKF"]
 
 

@@ -85,7 +85,7 @@ FIGURES = (
     ("Fig. 15", "scenario C: zero dynamics under the recovery", "paper_c", "zero"),
     ("Fig. 16", "scenario C: NN output", "paper_c", "recovery"),
     ("Fig. 17", "scenario D: zero dynamics under the comparison method", "paper_d", "cases"),
-    ("Section V", "indices: detection time and attack success rate gamma", "paper_a", "gamma"),
+    ("Section V", "indices: detection time and attack success rate gamma", "*", "gamma"),
 )
 
 
