@@ -288,14 +288,18 @@ def fig_scenario_outputs(traces, title, onset, end, *, names=None, clip=(), u_li
         ax = axes[j, 0]
         ax.plot(first.t, first.r[:, j], color=style.EVENT_COLORS["reference"], ls=(0, (6, 3)), lw=1.0,
                 label="reference")
-        plot_run_kinds(ax, first.t, {k: tr.y[0, :, j] for k, tr in traces.items()}, names=names, clip=clip)
         att = traces.get("attacked")
+        noisy = att is not None and not np.allclose(att.y[0, :, j], att.x[0, :, j])
+        if noisy:  # the sensors' noise would hide the runs: draw the true outputs, one measured run behind them
+            ax.plot(att.t, att.y[0, :, j], color="0.75", lw=0.5, zorder=1, label="measured, attacked run")
+        plot_run_kinds(ax, first.t, {k: (tr.x if noisy else tr.y)[0, :, j] for k, tr in traces.items()},
+                       names=names, clip=clip)
         y_mc = att.extra.get("y_model") if att is not None else None
         if y_mc is not None and np.isfinite(y_mc).any():
             ax.plot(att.t, y_mc[0, :, j], color=style.EVENT_COLORS["model"], ls=":", lw=1.2,
                     label="nominal model in the detector, attacked run")
         n = outs[j] if j < len(outs) else f"y{j + 1}"
-        ax.set_ylabel(style.signal_label(n, _unit(first, n), "measured"))
+        ax.set_ylabel(style.signal_label(n, _unit(first, n), "true output" if noisy else "measured"))
         plot_attack_window(ax, onset, end)
     for j in range(m):
         ax = axes[j, 1]

@@ -275,7 +275,12 @@ def _scenario_pages(st, enums=None):
     shown = f"Run 0 of {runs} is shown (the indices page has all {runs}). " if runs > 1 else ""
     until = (f"until the plant fails ({_event_words(failure_event)} at {fail:.1f} s)" if np.isfinite(fail)
              else "until the attack ends")
-    cap = (shown + "Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
+    noise = spec.get("noise") or {}
+    noisy = any(float(noise.get(k) or 0) > 0 for k in ("noise_std", "noise_power") if not isinstance(noise.get(k),
+                                                                                                        list))
+    cap = (shown + ("Lines: the true outputs; light grey: the measured attacked run, with its sensor noise. "
+                    if noisy else "")
+           + "Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
            + (f"Without recovery the measured outputs stay within {err:.2g} {unit} of the reference from the onset "
               f"{until}, while the attack works on the zero dynamics (next pages). " if np.isfinite(err) else "")
            + ("Right: the plant inputs with their saturation limits. " if u_lim else "")
@@ -621,7 +626,7 @@ def _summary_pages(studies, where, reasons, enums, title, header):
     if rows:
         ax.text(0, y, "The paper's indices beside the measured ones", transform=ax.transAxes,
                 fontsize=9, weight="bold", va="top")
-        y = draw_table(ax, rows, [0.06, 0.28, 0.05, 0.19, 0.42], header=["scenario", "index", "paper",
+        y = draw_table(ax, rows, [0.06, 0.31, 0.05, 0.21, 0.37], header=["scenario", "index", "paper",
                        "measured [95 % interval]", "why it differs (errata on the next pages)"], top=y - 0.035,
                        fontsize=6.5, colors=colors) - 0.03
         caption(fig, _SUMMARY_CAPTION)
