@@ -66,9 +66,21 @@ def text_outside(fig, tol=1.0) -> list[str]:
         One line per offending text and container, e.g.
         ``"'threshold [scaled res' sticks out of its table cell by 12.3 px on the right"``; empty if clean.
         Table cells are also checked to lie inside the figure.
+
+    Notes
+    -----
+    Text is measured unhinted, as the PDF backend draws it (hinted Agg text is about 7 % narrower, so a
+    check with hinting would pass cells whose text overflows in the PDF).
     """
+    import matplotlib as mpl
+
     if not hasattr(fig.canvas, "get_renderer"):
         FigureCanvasAgg(fig)
+    with mpl.rc_context({"text.hinting": "no_hinting"}):
+        return _text_outside(fig, tol)
+
+
+def _text_outside(fig, tol):
     fig.canvas.draw()
     renderer, texts, tables, problems = fig.canvas.get_renderer(), [], [], []
 

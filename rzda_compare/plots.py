@@ -96,7 +96,10 @@ class _Measure:
         self._h = {}
 
     def width(self, s):
-        return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
+        import matplotlib as mpl
+
+        with mpl.rc_context({"text.hinting": "no_hinting"}):  # as wide as the PDF draws it (style.RC)
+            return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
 
     def height(self, n):
         if n not in self._h:

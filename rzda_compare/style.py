@@ -26,6 +26,9 @@ RC = {
     "axes.edgecolor": "0.6", "axes.linewidth": 0.8, "axes.spines.top": False, "axes.spines.right": False,
     "axes.axisbelow": True, "lines.linewidth": 1.2, "font.family": "DejaVu Sans",
     "pdf.fonttype": 42, "svg.hashsalt": "rzda-compare",
+    # unhinted text: the Agg renderer then measures text as wide as the PDF draws it (hinted, it measures
+    # about 7 % narrower), so a table cell wrapped to fit on screen also fits in the PDF
+    "text.hinting": "no_hinting",
 }
 
 

@@ -159,10 +159,13 @@ def test_rows_per_page_and_determinism(long_spec):
     assert [len(p.axes[0].tables[0].get_celld()) // 3 - 1 for p in pages] == [7, 7, 7, 7, 7, 5]
     _assert_pages_match(pages, rows, "short pages")
     again = fig_key_value_pages("short pages", rows, rows_per_page=7, fontsize=9)
-    for a, b in zip(pages, again, strict=True):
-        a.canvas.draw()
-        b.canvas.draw()
-        assert np.array_equal(np.asarray(a.canvas.buffer_rgba()), np.asarray(b.canvas.buffer_rgba()))
+    from rzda_compare import style
+
+    with style.context():  # both drawn as the report draws them (text_outside above drew the first so)
+        for a, b in zip(pages, again, strict=True):
+            a.canvas.draw()
+            b.canvas.draw()
+            assert np.array_equal(np.asarray(a.canvas.buffer_rgba()), np.asarray(b.canvas.buffer_rgba()))
 
 
 def test_a_title_too_long_for_one_line_is_wrapped():
