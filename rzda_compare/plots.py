@@ -684,8 +684,10 @@ def fig_detector_metrics(summary, title, subtitle=""):
     ok = summary[summary["status"] == "ok"] if "status" in summary else summary
     dets = list(ok["detector"])
     colors = detector_colors(dets)
+    longest = max((len(detector_name(d)) for d in dets), default=10)
+    left = min(0.35, 0.03 + longest * 7.5 * 0.6 / 72 / PAGE[0])  # room for the longest detector name
     fig, axes = new_page(1, 4, title=f"{title}: detector scores with 95 % intervals", subtitle=subtitle,
-                         wspace=0.12, left=0.17)
+                         wspace=0.12, left=left)
     for k, (ax, m) in enumerate(zip(axes[0], ("delay_median", "far", "missed_rate", "auc_early"), strict=True)):
         rate = m in ("far", "missed_rate")
         scale = 100.0 if rate else 1.0

@@ -190,6 +190,10 @@ def test_a_detector_that_misses_everything_is_marked_not_drawn_as_zero():
     assert "not detected" in words and "missed 100 %" in words
     delay = fig.axes[0]
     assert all(len(line.get_xdata()) == 0 or np.isfinite(line.get_xdata()).all() for line in delay.get_lines())
+    from rzda_compare.layout import text_outside
+
+    s.loc[s.index[2], "detector"] = "augmented_observer h3, h4 (u_p), a long label"
+    assert text_outside(plots.fig_detector_metrics(s, "t")) == []  # the margin makes room for the longest name
 
 
 def test_tables_text_and_mitigation_figures():
