@@ -684,10 +684,8 @@ def fig_detector_metrics(summary, title, subtitle=""):
     ok = summary[summary["status"] == "ok"] if "status" in summary else summary
     dets = list(ok["detector"])
     colors = detector_colors(dets)
-    longest = max((len(detector_name(d)) for d in dets), default=10)
-    left = min(0.35, 0.03 + longest * 7.5 * 0.6 / 72 / PAGE[0])  # room for the longest detector name
     fig, axes = new_page(1, 4, title=f"{title}: detector scores with 95 % intervals", subtitle=subtitle,
-                         wspace=0.12, left=left)
+                         wspace=0.12, left=0.17)
     for k, (ax, m) in enumerate(zip(axes[0], ("delay_median", "far", "missed_rate", "auc_early"), strict=True)):
         rate = m in ("far", "missed_rate")
         scale = 100.0 if rate else 1.0
@@ -726,6 +724,9 @@ def fig_detector_metrics(summary, title, subtitle=""):
     target = ok["target_far"].dropna() if "target_far" in ok else pd.Series(dtype=float)
     if len(target):
         axes[0, 1].axvline(100 * target.iloc[0], color="0.3", lw=0.9, ls="--")
+    r = fig.canvas.get_renderer()  # room on the left for the longest detector name, measured
+    widest = max((t.get_window_extent(r).width for t in axes[0, 0].get_yticklabels()), default=0.0)
+    fig.subplots_adjust(left=min(0.4, (widest + 12) / fig.bbox.width + 0.01))
     return fig
 
 
