@@ -269,13 +269,6 @@ def page_legend(fig, axes, ncol=4, y=0.905):
     return None
 
 
-def _legend(ax, **kw):
-    h, labels = ax.get_legend_handles_labels()
-    seen = dict(zip(labels, h, strict=True))
-    if seen:
-        ax.legend(seen.values(), seen.keys(), **{"fontsize": 7, "loc": "best", **kw})
-
-
 def fig_scenario_outputs(traces, title, onset, end, *, names=None, clip=(), u_limits=None, subtitle=""):
     """Measured outputs against the reference (left) and the plant inputs with their limits (right).
 
