@@ -662,9 +662,11 @@ def fig_detection_table(summary, title, subtitle=""):
             colors[(i, [c[0] for c in cols].index("missed_rate"))] = "#f6d5d2"
     draw_table(ax, rows, widths, header=[c[1] for c in cols], fontsize=8, colors=colors)
     two = any("\n[" in c for line in rows for c in line)
-    foot = ([f"in brackets: {INTERVALS}"] if two else []) + [f"note: {n}" for n in _notes(ok)]
-    if foot:
-        caption(fig, "\n".join(foot))
+    foot = (["Each detector's threshold and scores; red: it misses every attack; 'after failure': detected only "
+             "after the plant failed (the verdict counts it as missed)."] + ([f"In brackets: {INTERVALS}."] if two
+                                                                             else [])
+            + [f"note: {n}" for n in _notes(ok)])
+    caption(fig, "\n".join(foot))
     return fig
 
 
@@ -834,7 +836,7 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
         ax.set_xlabel(name)
     h, labs = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, labs, loc="upper left", bbox_to_anchor=(0.81, TOP), fontsize=7.5, title="detector")
-    notes = []
+    notes = [f"Each panel: one score against {name}, one {'line' if numeric else 'bar'} per detector"]
     if shown:
         notes.append(f"error bars: {INTERVALS}" + ("; the detectors are shifted sideways to keep their bars apart"
                                                    if numeric else ""))
@@ -842,8 +844,7 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
         notes.append("each point is the mean over the other swept fields (no interval)")
     if late:
         notes.append("dashed, hollow: missed or detected only after the plant failed (what the verdict counts)")
-    if notes:
-        caption(fig, "; ".join(notes))
+    caption(fig, "; ".join(notes) + ".")
     return fig
 
 

@@ -173,7 +173,7 @@ def test_detection_table_shows_intervals_and_notes_without_cutting_text():
     assert texts[(1, 3)] == "1 %\n[0 %, 5 %]" and texts[(1, 8)].count("\n") == 0  # no upper bound: value only
     assert texts[(1, 0)] == "linear ZDA filter,\nprojection" or texts[(1, 0)] == "linear ZDA filter, projection"
     foot = " ".join(t.get_text() for t in fig.texts)
-    assert "in brackets: 95 % intervals" in foot and "note: calibration.n_runs = 20" in foot.replace("\n", " ")
+    assert "In brackets: 95 % intervals" in foot and "note: calibration.n_runs = 20" in foot.replace("\n", " ")
     from rzda_compare.layout import text_outside
 
     assert text_outside(fig) == []
