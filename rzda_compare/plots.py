@@ -95,11 +95,8 @@ class _Measure:
         self.prop = FontProperties(size=fontsize, weight=weight)
         self._h = {}
 
-    def width(self, s):
-        import matplotlib as mpl
-
-        with mpl.rc_context({"text.hinting": "no_hinting"}):  # as wide as the PDF draws it (style.RC)
-            return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
+    def width(self, s):  # call inside _unhinted(): as wide as the PDF draws it (style.RC)
+        return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
 
     def height(self, n):
         if n not in self._h:
@@ -134,6 +131,13 @@ def table_height(fig, ax, rows, widths, fontsize=8, header=None):
 
 
 def _layout(fig, ax, rows, widths, fontsize, header):
+    import matplotlib as mpl
+
+    with mpl.rc_context({"text.hinting": "no_hinting"}):  # measured as wide as the PDF draws text
+        return _measured_layout(fig, ax, rows, widths, fontsize, header)
+
+
+def _measured_layout(fig, ax, rows, widths, fontsize, header):
     box = ax.get_position()
     w_in, h_in = box.width * fig.get_figwidth(), box.height * fig.get_figheight()
     pad = 0.5 * fontsize / 72
