@@ -526,7 +526,7 @@ def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None
     0 to past 1 (a value beyond it is drawn at its edge with a triangle and its number); where some values
     are small, the left panel zooms on them.  The paper's values are vertical black lines on both.
     """
-    from .stats import bootstrap_interval
+    from .stats import mean_interval
 
     names = names or {}
     rec = scenario[scenario["kind"].astype(str).str.startswith("recovery")]
@@ -544,8 +544,7 @@ def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None
             for col in ("gamma", "gamma_attack_window"):
                 x = h[col].to_numpy(float)
                 x = x[np.isfinite(x)]
-                lo, hi = bootstrap_interval(lambda r: r.mean(axis=1), x) if x.size >= 2 else (np.nan, np.nan)
-                vals[col] = (x.mean() if x.size else np.nan, lo, hi, x.size)
+                vals[col] = (x.mean() if x.size else np.nan, *mean_interval(x), x.size)
             rows.append((kind, label, vals))
     top = xmax or max([1.2] + [1.15 * p for p in paper])
     finite = [v[0] for _, _, vals in rows for v in vals.values() if np.isfinite(v[0])]

@@ -390,8 +390,8 @@ def _separating_cases(summary, n=3):
 def _detector_pages(st):
     from . import plots
     from .spec import swept_columns
-    from .stats import INTERVALS
-    from .style import field_name
+    from .stats import INTERVALS, verdict
+    from .style import detector_name, field_name
 
     name, spec, sm = _name(st), st["spec"], st["summary"]
     pages = []
@@ -424,9 +424,6 @@ def _detector_pages(st):
                            "every attacked run from every attack-free one, 0.5 is a coin."))
     facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
     words = {a: field_name(a, unit, spec, unit=False) for a in axes}  # labels of values: no bracketed unit
-    from .stats import verdict
-    from .style import detector_name
-
     v = sm.assign(verdict=verdict(sm))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int((x == 'holds').sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
@@ -488,14 +485,13 @@ def _indices_page(name, sc, claims, names, labels, unit=""):
 
 # --- front matter ------------------------------------------------------------------------------
 def _mean_ci(x):
-    from .stats import bootstrap_interval
+    from .stats import mean_interval
 
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if not x.size:
         return np.nan, np.nan, np.nan, 0
-    lo, hi = bootstrap_interval(lambda r: r.mean(axis=1), x) if x.size >= 2 else (np.nan, np.nan)
-    return float(x.mean()), lo, hi, int(x.size)
+    return (float(x.mean()), *mean_interval(x), int(x.size))
 
 
 def _median_ci(x):
@@ -561,8 +557,9 @@ def _paper_rows(studies, reasons, enums):
         groups = []
         for kind, gk in rec.groupby("kind", sort=False):  # a kind the same in every case: one row
             per = [(case, g) for case, g in gk.groupby("case", sort=True)]
-            same = all(np.allclose(g["gamma"].to_numpy(float), per[0][1]["gamma"].to_numpy(float), equal_nan=True)
-                       for _, g in per if len(g) == len(per[0][1]))
+            ref = per[0][1]["gamma"].to_numpy(float)
+            same = all(len(g) == ref.size and np.allclose(g["gamma"].to_numpy(float), ref, equal_nan=True)
+                       for _, g in per)
             groups += [(None, kind, gk[gk["case"] == per[0][0]])] if same else [(c, kind, g) for c, g in per]
         for case, kind, g in groups:
             label = str(kind).removeprefix("recovery_")

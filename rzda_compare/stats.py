@@ -31,8 +31,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats as _st
 
-__all__ = ["BINOMIAL_METHODS", "INTERVALS", "binomial_interval", "bootstrap_interval", "median_interval", "rank_auc",
-           "auc_interval", "certifiable_far", "runs_to_certify", "calibration_note"]
+__all__ = ["BINOMIAL_METHODS", "INTERVALS", "binomial_interval", "bootstrap_interval", "median_interval",
+           "mean_interval", "rank_auc", "auc_interval", "certifiable_far", "runs_to_certify", "calibration_note"]
 
 BINOMIAL_METHODS = ("clopper_pearson", "wilson")
 
@@ -250,6 +250,22 @@ def median_interval(values, *, n_boot=2000, level=0.95, seed=0):
     x = np.asarray(values, float).ravel()
     x = x[np.isfinite(x)]
     return bootstrap_interval(lambda r: np.median(r, axis=1), x, n_boot=n_boot, level=level, seed=seed)
+
+
+def mean_interval(values, *, n_boot=2000, level=0.95, seed=0):
+    """Bootstrap interval of the mean of the finite entries of ``values`` (e.g. gamma over runs).
+
+    Fewer than two finite values give ``(nan, nan)``.  See :func:`bootstrap_interval` for the parameters.
+
+    Examples
+    --------
+    >>> lo, hi = mean_interval([0.50, 0.52, 0.55, 0.53], seed=0)
+    >>> bool(0.50 <= lo <= 0.525 <= hi <= 0.55)
+    True
+    """
+    x = np.asarray(values, float).ravel()
+    x = x[np.isfinite(x)]
+    return bootstrap_interval(lambda r: r.mean(axis=1), x, n_boot=n_boot, level=level, seed=seed)
 
 
 def rank_auc(null_maxima, attack_maxima, axis=-1):

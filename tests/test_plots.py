@@ -87,8 +87,8 @@ def test_a_clipped_run_never_sets_the_axes_and_is_marked(traces):
     others = np.concatenate([traces[k].z[0, :, 0] for k in ("normal", "recovery_bias_aware")])
     lo, hi = ax.get_ylim()
     assert lo < others.min() and hi > others.max() and hi - lo < 1.3 * (others.max() - others.min()) + 1.0
-    if (traces["attacked"].z[0, :, 0] < lo).any() or (traces["attacked"].z[0, :, 0] > hi).any():
-        assert "triangle: a run leaves the axes (off scale)" in _legend_texts(fig)
+    assert (traces["attacked"].z[0, :, 0] < lo).any()  # the attack drives z1 below the others' range
+    assert "triangle: a run leaves the axes (off scale)" in _legend_texts(fig)
 
 
 def test_residual_page_draws_the_threshold_band_and_the_alarm(traces):

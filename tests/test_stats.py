@@ -188,3 +188,13 @@ def test_verdict_holds_false_alarms_and_misses():
                        "far": [0.05, 0.3, 0.0, 0.3, np.nan], "far_lo": [0.01, 0.2, 0.0, 0.2, np.nan],
                        "missed_rate": [0.0, 0.0, 0.1, 1.0, np.nan]})
     assert list(verdict(sm)) == ["holds", "false alarms", "misses", "false alarms, misses", "failed"]
+
+
+def test_mean_interval_is_the_bootstrap_of_the_mean_of_the_finite_values():
+    from rzda_compare.stats import mean_interval
+
+    x = np.random.default_rng(3).normal(0.5, 0.05, 20)
+    lo, hi = mean_interval(np.append(x, np.nan), seed=4)  # a nan (undefined run) is dropped
+    assert (lo, hi) == bootstrap_interval(lambda r: r.mean(axis=1), x, seed=4)
+    assert lo < x.mean() < hi and hi - lo < 0.1
+    assert all(np.isnan(mean_interval([0.3])))  # one value: no interval
