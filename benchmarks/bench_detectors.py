@@ -1,8 +1,10 @@
-"""Residual computation time per detector: one 1200 s trace and a batch of 100.
+"""Residual computation CPU time per detector: one 1200 s trace and a batch of 100, on both back ends.
 
 The traces are those of scenario A (true plant, robust ZDA 700-1000 s) with
 0.1 cm measurement noise, simulated once; each detector is then reset and
-``run`` on the stored ``(u_p, y)`` (4801 samples per run at Ts = 0.25 s).
+``run`` on the stored ``(u_p, y)`` (4801 samples per run at Ts = 0.25 s), with
+``DetectorSetup.backend`` ``"compiled"`` (the default) and ``"numpy"`` (the
+reference path); the last column is their ratio for the batch.
 
 Reference points a user would reach for instead, in the same run:
 
@@ -54,14 +56,16 @@ def inputs_for(det, tr, setup, runs):
     return setup, u, y
 
 
-def time_detector(det, setup, u, y, repeat):
+def time_detector(det, setup, u, y, repeat, backend="compiled"):
+    """Best CPU time of reset + run (the compiled kernels are built, or loaded from the cache, beforehand)."""
+    det.clone().reset(setup.replace(n_runs=u.shape[0], backend=backend)).run(u[:, :3], y[:, :3])
     best = np.inf
     for _ in range(repeat):
         d = det.clone()
-        t0 = time.perf_counter()
-        d.reset(setup.replace(n_runs=u.shape[0]))
+        t0 = time.process_time()
+        d.reset(setup.replace(n_runs=u.shape[0], backend=backend))
         d.run(u, y)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -73,13 +77,13 @@ def time_forced_response(setup, u, y, repeat):
                 setup.Ts)
     best = np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = []
         for b in range(u.shape[0]):
             U = np.vstack([(u[b] - d.u_eq_).T, (y[b] - d.s_eq_[2:]).T])
             s0 = ft.four_tank(ft.NOMINAL).equilibrium(y[b, 0]) - d.s_eq_
             out.append(ct.forced_response(obs, U=U, X0=s0).outputs.T)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     same = d.clone().reset(setup.replace(n_runs=u.shape[0])).run(u, y)
     return best, float(np.max(np.abs(np.stack(out) - same)))
 
@@ -102,20 +106,23 @@ def main():
         s1, u1, y1 = inputs_for(det, tr, setup, 1)
         sb, ub, yb = inputs_for(det, tr, setup, args.batch)
         rows.append((name, time_detector(det, s1, u1, y1, args.repeat), time_detector(det, sb, ub, yb, args.repeat),
-                     ""))
+                     "", time_detector(det, sb, ub, yb, args.repeat, backend="numpy")))
     n = args.per_run_samples
     fp = make_detector("ukf", backend="filterpy")
     one = time_detector(fp, setup, u[:1], y[:1], 1)
     some = time_detector(fp, setup, u[:n], y[:n], 1)
-    rows.append(("ukf[filterpy]", one, some * args.batch / n, "*"))
+    rows.append(("ukf[filterpy]", one, some * args.batch / n, "*", None))
     t_fr1, _ = time_forced_response(setup, u[:1], y[:1], args.repeat)
     t_frb, err = time_forced_response(setup, u, y, 1)
-    rows.append(("luenberger[ct.forced_response]", t_fr1, t_frb, ""))
+    rows.append(("luenberger[ct.forced_response]", t_fr1, t_frb, "", None))
     N = u.shape[1]
-    print(f"residuals of {N} samples ({horizon:g} s at Ts = {setup.Ts:g} s); best of {args.repeat}")
-    print(f"{'detector':<32}{'1 run [s]':>11}{f'{args.batch} runs [s]':>14}{'per run-sample [us]':>21}")
-    for name, t1, tb, mark in rows:
-        print(f"{name:<32}{t1:>11.3f}{tb:>13.2f}{mark:1}{tb / (args.batch * N) * 1e6:>21.2f}")
+    print(f"residuals of {N} samples ({horizon:g} s at Ts = {setup.Ts:g} s); CPU time, best of {args.repeat}")
+    print(f"{'detector':<32}{'1 run [s]':>11}{f'{args.batch} runs [s]':>14}{'per run-sample [us]':>21}"
+          f"{'numpy back end':>16}")
+    for name, t1, tb, mark, tn in rows:
+        vs = f"{tn / tb:>15.1f}x" if tn is not None else ""
+        print(f"{name:<32}{t1:>11.3f}{tb:>13.2f}{mark:1}{tb / (args.batch * N) * 1e6:>21.2f}{vs}")
+    print("(numpy back end: its time for the batch over the compiled one's)")
     by = {r[0]: r for r in rows}
     ukf, fast = by["ukf"], min((r for r in rows if "[" not in r[0]), key=lambda r: r[2])
     print(f"\nukf (batched) vs {fast[0]}: {ukf[2] / fast[2]:.1f}x slower for {args.batch} runs")

@@ -4,7 +4,12 @@ The closed loop of scenario A (true plant, PI with nominal feedforward, robust
 ZDA from 700 s to 1000 s, 1200 s horizon, Ts = 0.25 s, one RK4 step per
 sample) simulated by:
 
-* ``rzda_compare.simulate``: the batched sampled-data engine, at several batch sizes;
+* ``rzda_compare.simulate`` on its compiled back end (the default) and on its numpy
+  back end, at several batch sizes, recording what a detection study reads (``y``, ``u_p``
+  and the state);
+* a compiled single-run loop: the same model written by hand for numba (plant, PI, attack,
+  projection, recording ``y`` and ``u_p``), one run at a time: the reference for the
+  cost of a run-step;
 * a plain per-run Python loop of the same sampled-data model (controller, attack, one RK4
   step of the plant per sample), written with scalar ``math`` (the fastest peer without a
   compiler) and with the plant's numpy ``rhs`` (what a researcher writes first);
@@ -18,7 +23,8 @@ sample) simulated by:
 The per-run peers cost the same for every run: they are timed on one run (on
 ``--peer-horizon`` seconds, scaled to the horizon for the per-sample tools) and
 scaled to the batch, as stated in the output.  The headline is the engine's
-cost per run at the largest batch against the fastest peer.
+cost per run at the largest batch against the fastest peer, and its cost per
+run-step against the compiled single-run loop.
 Usage: ``python benchmarks/bench_engine.py [--batches 1 100 1000] [--quick]``.
 """
 
@@ -71,10 +77,85 @@ def cpu(fn, repeat=1):
     return best
 
 
-def time_engine(B, horizon=HORIZON, repeat=1):
+def time_engine(B, horizon=HORIZON, repeat=1, backend="compiled"):
+    """The engine on ``B`` runs, recording what a detection study reads."""
     f, s0, plant, ctrl, attack = closed_loop_ode()
     return cpu(lambda: rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=horizon, Ts=TS,
-                                   n_runs=B), repeat)
+                                   n_runs=B, backend=backend, record=("y", "u_p")), repeat)
+
+
+def compiled_reference():
+    """The compiled single-run loop: the same sampled-data model written by hand for numba, one run per call.
+
+    Plant (normal form, saturation, projection on non-negative levels), PI, the attack's maps at ``x* = r``
+    with its zero dynamics integrated by RK4, and the recorded ``y`` and ``u_p``.  Returns ``run(horizon)``
+    (the final state) after compiling it.
+    """
+    import math
+
+    from numba import njit
+
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    P, M = plant, ctrl.model
+    r = np.array([10.0, 10.0])
+    nf = M.normal_form()
+    zn = nf.z_star(r)
+    c = np.array([P.T1, P.T2, P._cL, P._cR, P._c12, P._c21, *P.g_diag, M.T1, M.T2, M._cL, M._cR, M._c12, M._c21,
+                  *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki, *ctrl.u_ff(r), *s0[:6]])
+
+    @njit(cache=True)
+    def loop(c, N, h, ry, rup):
+        T1, T2, cL, cR, c12, c21, g1, g2 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+        mT1, mT2, mcL, mcR, mc12, mc21, mg1, mg2 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
+        zn1, zn2, d1, d2, kp1, kp2, ki1, ki2, uf1, uf2 = c[16], c[17], c[18], c[19], c[20], c[21], c[22], c[23], \
+            c[24], c[25]
+        z1, z2, x1, x2, ci1, ci2 = c[26], c[27], c[28], c[29], c[30], c[31]
+        sq = math.sqrt
+        f01, f02 = sq(max(zn1 + mT2 * 10.0, 0.0)), sq(max(zn2 + mT1 * 10.0, 0.0))
+        s10 = sq(10.0)
+        a = np.empty((4, 2))
+        kz1, kz2, kx1, kx2 = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+        for k in range(N):
+            t = k * h
+            ry[k, 0], ry[k, 1] = x1, x2
+            e1, e2 = 10.0 - x1, 10.0 - x2
+            u1, u2 = uf1 + kp1 * e1 + ki1 * ci1, uf2 + kp2 * e2 + ki2 * ci2
+            ci1, ci2 = ci1 + h * e1, ci2 + h * e2
+            if 700.0 <= t < 1000.0:
+                u1 -= mcL * (sq(max(d1 + zn1 + mT2 * 10.0, 0.0)) - f01) / mg1
+                u2 -= mcR * (sq(max(d2 + zn2 + mT1 * 10.0, 0.0)) - f02) / mg2
+                w1, w2 = d1, d2
+                for j in range(4):
+                    sh3, sh4 = sq(max(w1 + zn1 + mT2 * 10.0, 0.0)), sq(max(w2 + zn2 + mT1 * 10.0, 0.0))
+                    a[j, 0], a[j, 1] = -mcL * sh3 + mc12 * (s10 - sh4), -mcR * sh4 + mc21 * (s10 - sh3)
+                    step = h if j == 2 else h / 2
+                    w1, w2 = d1 + step * a[j, 0], d2 + step * a[j, 1]
+                d1 += h / 6 * (a[0, 0] + 2 * a[1, 0] + 2 * a[2, 0] + a[3, 0])
+                d2 += h / 6 * (a[0, 1] + 2 * a[1, 1] + 2 * a[2, 1] + a[3, 1])
+            u1, u2 = min(max(u1, 0.0), 10.0), min(max(u2, 0.0), 10.0)
+            rup[k, 0], rup[k, 1] = u1, u2
+            w = (z1, z2, x1, x2)
+            for j in range(4):
+                sh1, sh2 = sq(max(w[2], 0.0)), sq(max(w[3], 0.0))
+                sh3, sh4 = sq(max(w[0] + T2 * w[3], 0.0)), sq(max(w[1] + T1 * w[2], 0.0))
+                kz1[j], kz2[j] = -cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3)
+                kx1[j], kx2[j] = cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2
+                step = h if j == 2 else h / 2
+                w = (z1 + step * kz1[j], z2 + step * kz2[j], x1 + step * kx1[j], x2 + step * kx2[j])
+            z1 += h / 6 * (kz1[0] + 2 * kz1[1] + 2 * kz1[2] + kz1[3])
+            z2 += h / 6 * (kz2[0] + 2 * kz2[1] + 2 * kz2[2] + kz2[3])
+            x1 += h / 6 * (kx1[0] + 2 * kx1[1] + 2 * kx1[2] + kx1[3])
+            x2 += h / 6 * (kx2[0] + 2 * kx2[1] + 2 * kx2[2] + kx2[3])
+            x1, x2 = max(x1, 0.0), max(x2, 0.0)
+            z1, z2 = max(z1, -T2 * x2), max(z2, -T1 * x1)
+        return np.array([z1, z2, x1, x2])
+
+    def run(horizon):
+        N = int(round(horizon / TS)) + 1
+        return loop(c, N, TS, np.empty((N, 2)), np.empty((N, 2)))
+
+    run(10.0)  # compile (or load the cached machine code)
+    return run
 
 
 def sampled_loop(step, horizon=HORIZON):
@@ -234,46 +315,66 @@ def time_solve_ivp_zoh(horizon):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 100, 1000])
-    ap.add_argument("--repeat", type=int, default=3, help="best of this many for the cheap timings")
+    ap.add_argument("--horizons", type=float, nargs="+", default=[300.0, 1200.0, 4800.0],
+                    help="horizons [s] of the scaling table (at the largest batch)")
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many")
     ap.add_argument("--peer-horizon", type=float, default=120.0,
                     help="seconds simulated by the per-sample peers (scaled to the horizon)")
     ap.add_argument("--quick", action="store_true", help="a few seconds: short horizon, small batches")
     a = ap.parse_args()
     horizon = HORIZON
     if a.quick:
-        horizon, a.batches, a.repeat, a.peer_horizon = 100.0, [1, 10], 1, 10.0
+        horizon, a.batches, a.repeat, a.peer_horizon, a.horizons = 100.0, [1, 10], 1, 10.0, [50.0, 100.0]
     scale = horizon / a.peer_horizon
+    N = int(round(horizon / TS)) + 1
+    reference = compiled_reference()
+    t_ref = cpu(lambda: reference(horizon), max(a.repeat, 3))
     peers = {
-        "plain Python loop (scalar math, RK4), per run": time_scalar_loop(horizon, a.repeat),
-        "plain Python loop (numpy RK4), per run": time_python_loop(horizon, a.repeat),
-        "python-control discrete nlsys, per run": time_nlsys_discrete(horizon, a.repeat),
-        "python-control input_output_response per sample, per run": time_iosys_zoh(a.peer_horizon) * scale,
-        "solve_ivp per sample, per run": time_solve_ivp_zoh(a.peer_horizon) * scale,
+        "compiled single-run loop (numba, hand-written)": t_ref,
+        "plain Python loop (scalar math, RK4)": time_scalar_loop(horizon, a.repeat),
+        "plain Python loop (numpy RK4)": time_python_loop(horizon, a.repeat),
+        "python-control discrete nlsys (same RK4)": time_nlsys_discrete(horizon, a.repeat),
+        "python-control input_output_response per sample": time_iosys_zoh(a.peer_horizon) * scale,
+        "solve_ivp per sample": time_solve_ivp_zoh(a.peer_horizon) * scale,
     }
     cont_io = cpu(lambda: ct.input_output_response(
         ct.nlsys(lambda t, x, u, p: closed_loop_ode()[0](t, x), None, states=8, inputs=0, outputs=8),
         np.arange(0, horizon + TS / 2, TS), 0, closed_loop_ode()[1]))
     cont_ivp = cpu(lambda: solve_ivp(closed_loop_ode()[0], (0, horizon), closed_loop_ode()[1],
                                      t_eval=np.arange(0, horizon + TS / 2, TS)))
-    N = int(round(horizon / TS)) + 1
-    print(f"scenario A loop, {horizon:g} s at Ts = {TS:g} s ({N} samples), CPU time; per-sample peers timed on "
-          f"{a.peer_horizon:g} s and scaled x{scale:g}")
-    for name, t in peers.items():
-        print(f"  {name:<62}{t:>9.3f} s")
-    print(f"  for context, the loop as one continuous ODE: input_output_response {cont_io:.3f} s, solve_ivp "
-          f"{cont_ivp:.3f} s per run")
     f, s0, plant, ctrl, attack = closed_loop_ode()
     eng = rc.simulate(plant, ctrl, rc.Constant(10.0), attack=attack, horizon=horizon, Ts=TS).state[0, -1]
     loop = sampled_loop(rk4_step(ft.four_tank(ft.TRUE)), horizon)
-    print(f"  same model: the state at {horizon:g} s differs from the engine's by {np.max(np.abs(loop - eng)):.1e} cm "
-          f"(numpy loop) and {np.max(np.abs(scalar_loop(horizon) - eng)):.1e} cm (scalar loop); the engine also "
-          "clips an emptied tank's level at 0")
-    fastest = min(peers, key=peers.get)
-    print(f"\n{'runs':>6}{'engine [s]':>12}{'per run [ms]':>14}{'per run-step [ns]':>19}   "
-          f"vs {fastest.removesuffix(', per run')}")
+    print(f"scenario A loop, {horizon:g} s at Ts = {TS:g} s ({N} samples), CPU time, best of {a.repeat}; "
+          f"per-sample peers timed on {a.peer_horizon:g} s and scaled x{scale:g}")
+    print(f"  same model: the final state differs from the engine's by {np.max(np.abs(reference(horizon) - eng)):.1e} "
+          f"cm (compiled loop), {np.max(np.abs(loop - eng)):.1e} cm (numpy loop) and "
+          f"{np.max(np.abs(scalar_loop(horizon) - eng)):.1e} cm (scalar loop, which does not clip an emptied tank)")
+    print(f"\n{'one run of':<52}{'CPU [s]':>10}{'per run-step [ns]':>19}")
+    for name, t in peers.items():
+        print(f"  {name:<50}{t:>10.4f}{t / N * 1e9:>19.0f}")
+    print(f"  for context, the loop as one continuous ODE: input_output_response {cont_io:.3f} s, solve_ivp "
+          f"{cont_ivp:.3f} s per run")
+    fastest = min((k for k in peers if not k.startswith("compiled")), key=peers.get)
+    print(f"\n{'runs':>6}{'backend':>10}{'engine [s]':>12}{'per run [ms]':>14}{'per run-step [ns]':>19}"
+          f"{'vs compiled loop':>18}   {fastest} / engine")
+    last = {}
     for B in a.batches:
-        te = time_engine(B, horizon, a.repeat if B <= 100 else 1)
-        print(f"{B:>6}{te:>12.3f}{te / B * 1e3:>14.2f}{te / (B * N) * 1e9:>19.0f}{peers[fastest] * B / te:>9.1f}x")
+        for backend in ("compiled", "numpy"):
+            te = time_engine(B, horizon, a.repeat, backend)
+            step = te / (B * N)
+            last[backend] = step
+            print(f"{B:>6}{backend:>10}{te:>12.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
+                  f"{step / (t_ref / N):>17.2f}x{peers[fastest] * B / te:>9.1f}x")
+    print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / (t_ref / N):.2f}x the "
+          f"compiled single-run loop per run-step, and is {peers[fastest] / (last['compiled'] * N):.0f}x faster than "
+          f"the fastest peer without a compiler ({fastest}); the numpy back end is "
+          f"{last['numpy'] / last['compiled']:.1f}x slower than the compiled one")
+    B = a.batches[-1]
+    print(f"\nscaling with the horizon at {B} runs (compiled): per run-step [ns]")
+    for hz in a.horizons:
+        n = int(round(hz / TS)) + 1
+        print(f"  {hz:>8g} s{time_engine(B, hz, a.repeat) / (B * n) * 1e9:>10.0f}")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Hyperparameters, Param, ParamError
+from .compiled import check_backend
 from .plant import Plant
 
 __all__ = ["Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "rk4_autonomous"]
@@ -51,10 +52,13 @@ class AttackSetup:
     Ts: float = 0.25
     n_runs: int = 1
     n_sub: int = 1
+    #: ``"compiled"`` or ``"numpy"``: how the attacker's model is integrated (:mod:`rzda_compare.compiled`)
+    backend: str = "compiled"
 
     def __post_init__(self):
         if not isinstance(self.model, Plant):
             raise TypeError(f"AttackSetup.model must be a Plant (got {type(self.model).__name__})")
+        check_backend(self.backend, "AttackSetup.backend")
         if not (np.isfinite(self.Ts) and self.Ts > 0):
             raise ValueError(f"AttackSetup.Ts must be > 0 (got {self.Ts!r})")
 
@@ -67,6 +71,10 @@ class Attack(Hyperparameters):
     implement ``_observe(u_p)`` (before the onset: what an attacker with
     disclosure resources sees).
     """
+
+    #: True when the signal reads neither ``y`` nor ``u_p`` and is the same for every run (an open-loop
+    #: attack): the engine may then compute it once, ahead of the loop
+    open_loop = False
 
     def _check_window(self):
         onset, end = float(self.onset), float(self.end)
@@ -164,6 +172,7 @@ class RobustZDA(Attack):
         The attacker's operating point; ``None`` takes the reference at onset.
     """
 
+    open_loop = True
     parameters = {
         "onset": Param(700.0, "start of the attack", unit="s", low=0),
         "end": Param(1000.0, "end of the attack (exclusive)", unit="s", low=0, low_open=True),
@@ -199,6 +208,15 @@ class RobustZDA(Attack):
         self.x_star_ = x_star
         self.z_n_ = self.nf_.z_star(x_star)
         self.delta_ = np.tile(self._delta0(x_star), (self.setup_.n_runs, 1))
+        self._flow = None
+        if self.setup_.backend == "compiled" and type(self)._advance is RobustZDA._advance:
+            from .compiled import Flow, TraceError, available
+
+            nf, z_n, xs = self.nf_, self.z_n_, self.x_star_
+            try:  # a numerically derived normal form is not traced: its zero dynamics stay on numpy
+                self._flow = Flow(lambda d, u: nf.H(d + z_n, xs), nf.n_z, 0) if available() else None
+            except TraceError:
+                self._flow = None
 
     def _alpha(self, y):
         return self.nf_.du_star(self.delta_ + self.z_n_, self.z_n_, self.x_star_)
@@ -206,6 +224,9 @@ class RobustZDA(Attack):
     def _advance(self, y, u_p):
         """Integrate the attacker's copy of the nominal zero dynamics over one sample."""
         st, nf, z_n, xs = self.setup_, self.nf_, self.z_n_, self.x_star_
+        if self._flow is not None:
+            self.delta_ = self._flow.step(self.delta_, None, st.Ts / st.n_sub, st.n_sub)
+            return
         self.delta_ = rk4_autonomous(lambda d: nf.H(d + z_n, xs), self.delta_, st.Ts / st.n_sub, st.n_sub)
 
 
@@ -265,6 +286,7 @@ class DisclosureZDA(RobustZDA):
         As for :class:`RobustZDA`.
     """
 
+    open_loop = False
     parameters = {
         **RobustZDA.parameters,
         "tau": Param(5.0, "disturbance-observer time constant", unit="s", low=0, low_open=True),

@@ -117,10 +117,18 @@ class PIController(Controller):
         """Controller output ``u_c`` for integrator state ``c``, reference ``r`` and measurement ``y``."""
         return self.u_ff(r) + self._kp * (r - y) + self._ki * c
 
+    def _u_ff_held(self, r):
+        """``u_ff(r)``, computed again only when ``r`` changes (a reference is mostly held)."""
+        last = getattr(self, "_held", None)
+        if last is None or last[0].shape != np.shape(r) or not np.array_equal(last[0], r):
+            r = np.array(r, dtype=float)
+            last = self._held = (r, self.u_ff(r))
+        return last[1]
+
     def step(self, c, r, y, Ts):
         """``(u_c, c_next)``: the output now and the integrator after one sample of ``Ts``."""
         e = r - y
-        u = self.u_ff(r) + self._kp * e + self._ki * c
+        u = self._u_ff_held(r) + self._kp * e + self._ki * c
         if self.anti_windup == "none":
             return u, c + Ts * e
         m = self.model

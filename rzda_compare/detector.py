@@ -51,6 +51,10 @@ class DetectorSetup:
         Signals measured for this detector besides the plant outputs (what
         its :meth:`Detector.extra_measurements` asked for); ``y`` then has
         ``p + len(measured)`` columns, the outputs first.
+    backend : {"compiled", "numpy"}
+        How model-based detectors integrate their model: compiled from the
+        model's numpy code (:mod:`rzda_compare.compiled`, the default) or
+        with numpy (the reference).  A detector may ignore it.
     commissioning : mapping, optional
         An attack-free record of the same loop made at commissioning, before
         the runs the detector watches: ``{"t": (N,), "u_p": (N, m), "y":
@@ -68,6 +72,7 @@ class DetectorSetup:
     reference: object = None
     measured: tuple = ()
     commissioning: object = field(default=None, compare=False)
+    backend: str = "compiled"
 
     def __post_init__(self):
         if not isinstance(self.model, Plant):
@@ -81,6 +86,9 @@ class DetectorSetup:
             raise ValueError(f"DetectorSetup.x_design must be {p} finite set-point(s), one per output of "
                              f"{self.model.name} (got {self.x_design!r})")
         object.__setattr__(self, "x_design", xd)
+        from .compiled import check_backend
+
+        check_backend(self.backend, "DetectorSetup.backend")
         object.__setattr__(self, "measured", tuple(str(n) for n in self.measured))
         unknown = [n for n in self.measured if n not in self.model.signal_names()]
         if unknown:

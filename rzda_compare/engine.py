@@ -17,13 +17,15 @@ runs of a case.  Run ``i`` draws its noise from
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .attacks import Attack, AttackSetup, rk4_autonomous
-from .control import Controller
+from .compiled import DEFAULT_BACKEND, check_backend, plant_flow, plant_kernels
+from .control import Controller, PIController
 from .detector import Detector, DetectorSetup
 from .metrics import AlarmRule, CommissionedAlarm
 from .mitigation import Mitigator, MitigatorSetup
@@ -89,6 +91,9 @@ class MeasurementNoise:
         return out
 
 
+#: The run arrays :func:`simulate` can leave out (``record=``); ``extra``: the in-loop detector's recorded signals.
+RECORDABLE = ("y", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "extra")
+
 #: The per-run arrays of a :class:`Trace`, ``(B, N, k)`` (``alarm``: ``(B, N)``).
 _RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm")
 
@@ -120,6 +125,8 @@ class Trace:
     names : ``{"states", "inputs", "outputs", "signals"}`` -> names
     units : ``{name: unit}`` for every named component
     info : facts about the run (Ts, seed, components, the alarm's baseline)
+
+    An array :func:`simulate` was asked not to record (``record=``) is ``None``.
     """
 
     t: np.ndarray
@@ -144,10 +151,10 @@ class Trace:
 
     @property
     def n_runs(self):
-        return self.y.shape[0]
+        return self.state.shape[0]
 
     def __repr__(self):
-        B, N = self.y.shape[:2]
+        B, N = self.state.shape[:2]
         sig = ", ".join(self.signals)
         return (f"Trace({B} run(s) x {N} samples, t = {self.t[0]:g}..{self.t[-1]:g} s, "
                 f"outputs {self.names.get('outputs', [])}, signals [{sig}])")
@@ -168,7 +175,7 @@ class Trace:
     def run(self, i):
         """The trace of one run (by position in the batch) as a batch of 1."""
         sl = slice(i, i + 1)
-        kw = {k: getattr(self, k)[sl] for k in _RUN_ARRAYS}
+        kw = {k: None if getattr(self, k) is None else getattr(self, k)[sl] for k in _RUN_ARRAYS}
         return Trace(t=self.t, r=self.r, run_ids=self.run_ids[sl], info=dict(self.info),
                      signals={k: v[sl] for k, v in self.signals.items()},
                      extra={k: v[sl] for k, v in self.extra.items()},
@@ -179,7 +186,7 @@ class Trace:
         """Long table: one row per run and sample, one column per signal component."""
         import pandas as pd
 
-        B, N = self.y.shape[:2]
+        B, N = self.state.shape[:2]
         outs = list(self.names.get("outputs", [f"y{j + 1}" for j in range(self.y.shape[2])]))
         ins = list(self.names.get("inputs", [f"u{j + 1}" for j in range(self.u_p.shape[2])]))
         cols = {"run": np.repeat(self.run_ids, N), "t": np.tile(self.t, B)}
@@ -192,21 +199,24 @@ class Trace:
             cols[f"z{j + 1}"] = self.z[:, :, j].ravel()
         for name in ("u_c", "alpha", "z_r", "u_p"):
             arr = getattr(self, name)
+            if arr is None:
+                continue
             for j, lab in enumerate(ins):
                 cols[f"{name}_{lab}"] = arr[:, :, j].ravel()
-        for j in range(self.residual.shape[2]):
+        for j in range(0 if self.residual is None else self.residual.shape[2]):
             cols[f"residual{j + 1}"] = self.residual[:, :, j].ravel()
         for name, arr in self.extra.items():
             for j in range(arr.shape[2]):
                 cols[f"{name}{j + 1}"] = arr[:, :, j].ravel()
-        cols["alarm"] = self.alarm.ravel()
+        if self.alarm is not None:
+            cols["alarm"] = self.alarm.ravel()
         return pd.DataFrame(cols)
 
     def save(self, path):
         """Write the arrays (and names, units, info as JSON) to a compressed ``.npz`` file (no pickle)."""
         import json
 
-        arrays = {k: getattr(self, k) for k in ("t", "r", "run_ids") + _RUN_ARRAYS}
+        arrays = {k: getattr(self, k) for k in ("t", "r", "run_ids") + _RUN_ARRAYS if getattr(self, k) is not None}
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
         arrays.update({f"extra__{k}": v for k, v in self.extra.items()})
         arrays.update({f"event__{k}": np.asarray(v) for k, v in self.events.items()})
@@ -221,7 +231,7 @@ class Trace:
 
         with np.load(path, allow_pickle=False) as d:
             meta = json.loads(str(d["meta"])) if "meta" in d.files else {}
-            kw = {k: d[k] for k in ("t", "r", "run_ids") + _RUN_ARRAYS}
+            kw = {k: d[k] if k in d.files else None for k in ("t", "r", "run_ids") + _RUN_ARRAYS}
             groups = {"signal": {}, "extra": {}, "event": {}}
             for k in d.files:
                 head, sep, name = k.partition("__")
@@ -261,12 +271,130 @@ def _jsonable(v):
     return v
 
 
+def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c, n_all, keep, Ts,
+                 h, n_sub, backend, extra_req, extra_noise, switches):
+    """The engine's loop, sample by sample, every block called on the whole batch; time-major records."""
+    N, B = len(t), state.shape[0]
+    p, m = plant.n_outputs, plant.n_inputs
+    widths = {"y": p, "u_c": m, "alpha": m, "z_r": m, "u_p": m, "state": plant.n_states,
+              "residual": detector.n_residuals_ if detector is not None else m}
+    rec = {k: np.zeros((N, B, w)) for k, w in widths.items() if k in keep or k == "state"}
+    if "residual" in rec:
+        rec["residual"][:] = np.nan
+    if "alarm" in keep:
+        rec["alarm"] = np.zeros((N, B), dtype=bool)
+    # what is not kept is written to a scratch row (one sample), so the loop below has one form
+    scratch = {k: np.zeros((1, B, w)) for k, w in widths.items() if k not in rec}
+    if "alarm" not in rec:
+        scratch["alarm"] = np.zeros((1, B), dtype=bool)
+    put = {k: (rec[k] if k in rec else scratch[k]) for k in list(widths) + ["alarm"]}
+    row = {k: (1 if k in rec else 0) for k in put}
+
+    def store(name, k, value):
+        put[name][k * row[name]] = value
+    extra = {}
+    zeros = np.zeros((B, m))
+    correction = zeros
+    current = plant
+    flow = plant_flow(plant) if backend == "compiled" and applied is None else None
+
+    for k in range(N):
+        tk = t[k]
+        rk = r_all[k]
+        rec["state"][k] = state if applied is None or current is plant else plant.state_from(current, state)
+        y = plant.output(rec["state"][k])
+        if n_all is not None:
+            y = y + n_all[k]
+        store("y", k, y)
+        u_c, c = controller.step(c, rk, y, Ts)
+        alpha = zeros if attack is None else attack.signal(tk, rk, y)
+        z_r = correction
+        u_p = plant.saturate(u_c + alpha - z_r)
+        if attack is not None:
+            attack.advance(tk, y, u_p)  # an attacker with disclosure resources also watches the loop before onset
+        res = al = None
+        if detector is not None:
+            if extra_req:
+                sig = plant.signals(rec["state"][k])
+                y_det = np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]],
+                                       axis=-1)
+                res = detector.update(u_p, y_det)
+            else:
+                res = detector.update(u_p, y)
+            store("residual", k, res)
+            for name, v in detector.recorded().items():
+                v = np.asarray(v, float).reshape(B, -1)
+                if "extra" not in keep:
+                    continue
+                if name not in extra:
+                    extra[name] = np.full((N, B, v.shape[1]), np.nan)
+                extra[name][k] = v
+            if cal is not None:
+                al = cal.update(tk, res)
+                store("alarm", k, al)
+        if mitigator is not None:
+            correction = mitigator.update(y, res, al, None if cal is None else cal.mean, u_c=u_c)
+        store("u_c", k, u_c)
+        store("alpha", k, alpha)
+        store("z_r", k, z_r)
+        store("u_p", k, u_p)
+        if flow is not None:
+            state = flow.step(state, u_p, h, n_sub)
+        elif applied is None:
+            state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
+        else:
+            if k in switches:  # the true plant's parameters change from this sample on
+                state = switches[k].state_from(current, state)
+                current = switches[k]
+            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub)
+    rec = {k: (np.swapaxes(rec[k], 0, 1) if k in rec else None) for k in _RUN_ARRAYS if k not in ("x", "z")}
+    return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
+
+
+def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend):
+    """The plant's compiled kernels when the whole loop can run compiled, else ``None``.
+
+    That is: the compiled back end, a decentralised PI without anti-windup,
+    no in-loop detector, mitigator or disturbance, and no attack or an
+    open-loop one (:attr:`Attack.open_loop`: its signal is known in advance).
+    """
+    if backend != "compiled" or detector is not None or mitigator is not None or applied is not None:
+        return None
+    if type(controller) is not PIController or controller.anti_windup != "none" or \
+            plant.n_inputs != plant.n_outputs or (attack is not None and not getattr(attack, "open_loop", False)):
+        return None
+    return plant_kernels(plant)
+
+
+def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
+    """The loop of :func:`_whole_loop_kernels` in one compiled call; run-major records."""
+    N, B = len(t), c0.shape[0]
+    uff = np.stack([controller._u_ff_held(r) for r in r_all])
+    alpha = np.zeros((N, m))
+    if attack is not None:  # open loop: the same signal for every run, whatever the loop does
+        attack.reset(dataclasses.replace(attack.setup_, n_runs=1), seed=None)
+        for k in range(N):
+            alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
+            attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
+    noise = None if n_all is None else np.swapaxes(n_all, 0, 1)
+    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, noise, controller._kp,
+                                             controller._ki, Ts, h, n_sub, keep_uc="u_c" in keep,
+                                             keep_up="u_p" in keep)
+    rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
+           "alpha": np.broadcast_to(alpha, (B, N, m)) if "alpha" in keep else None,
+           "z_r": np.broadcast_to(np.zeros(m), (B, N, m)) if "z_r" in keep else None,
+           "residual": np.broadcast_to(np.full(m, np.nan), (B, N, m)) if "residual" in keep else None,
+           "alarm": np.broadcast_to(np.zeros((), dtype=bool), (B, N)) if "alarm" in keep else None}
+    return rec, {}
+
+
 def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
              Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: Attack | None = None,
              detector: Detector | None = None, alarm: AlarmRule | None = None,
              mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
              seed=0, n_runs=1, run_ids=None, x0=None, detector_model: Plant | None = None,
-             attack_model: Plant | None = None, disturbances=(), alarm_baseline=None):
+             attack_model: Plant | None = None, disturbances=(), alarm_baseline=None, backend=DEFAULT_BACKEND,
+             record=None):
     """Simulate ``n_runs`` runs of the sampled-data loop; returns a :class:`Trace`.
 
     Parameters
@@ -316,6 +444,17 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         unknown to every other block.  ``u_p`` is recorded as commanded; an
         actuator drift changes what the plant receives.  When one changes the
         plant's parameters, the recorded state stays in ``plant``'s coordinates.
+    record : iterable of str, optional
+        Which run arrays to keep, among :data:`RECORDABLE` (default: all).
+        The plant state is always kept (the true outputs, zero coordinates,
+        signals and events derive from it); an array not kept is ``None``
+        in the trace.  A study records what its reductions read.
+    backend : {"compiled", "numpy"}
+        ``"compiled"`` (default) integrates the plant, the attacker's and the
+        detectors' models with kernels compiled from their numpy code
+        (:mod:`rzda_compare.compiled`); ``"numpy"`` is the reference path.
+        The two agree to round-off (tested); what cannot be compiled runs on
+        numpy with a :class:`~rzda_compare.compiled.CompiledFallbackWarning`.
 
     Returns
     -------
@@ -332,6 +471,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
     if mitigator is not None and getattr(mitigator, "switch", "alarm") == "alarm" and (detector is None or
                                                                                      alarm is None):
         raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
+    check_backend(backend)
+    keep = set(RECORDABLE if record is None else record)
+    if not keep <= set(RECORDABLE):
+        raise ValueError(f"record: unknown array(s) {sorted(keep - set(RECORDABLE))} (known: {', '.join(RECORDABLE)})")
     p, m = plant.n_outputs, plant.n_inputs
     run_ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=int)
     B = len(run_ids)
@@ -348,7 +491,8 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         o = plant.outputs[j]
         raise ValueError(f"reference: {o.name} must lie in ({lo[j]:g}, {hi[j]:g}] {o.unit} for {plant.name} "
                          f"(got {r_all[k, j]:g} at t = {t[k]:g} s)")
-    n_all = (noise or MeasurementNoise()).sample(t, seed, run_ids, p)
+    noise = noise or MeasurementNoise()
+    n_all = np.ascontiguousarray(np.swapaxes(noise.sample(t, seed, run_ids, p), 0, 1)) if noise.sigma > 0 else None
 
     # initial state: loop at rest at r(0)
     r0 = r_all[0]
@@ -361,26 +505,28 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
     c = np.tile(controller.initial_state(u0, r0), (B, 1))
 
     dmodel = detector_model or controller.model
-    extra_req = ()
+    extra_req, extra_noise, switches = (), None, {}
     if detector is not None:
         extra_req = detector.extra_measurements()
         detector.reset(DetectorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B,
-                                     n_sub=n_sub, x_design=tuple(r0), measured=tuple(n for n, _ in extra_req)),
+                                     n_sub=n_sub, x_design=tuple(r0), measured=tuple(n for n, _ in extra_req),
+                                     backend=backend),
                        seed=seed)
         if extra_req:  # the noise of the extra sensors, drawn once (the signals are added sample by sample)
             from .detector import measure_signals
 
             zero = {name: np.zeros((B, N)) for name, _ in extra_req}
-            extra_noise = measure_signals(zero, extra_req, seed, run_ids)
+            extra_noise = np.ascontiguousarray(np.swapaxes(measure_signals(zero, extra_req, seed, run_ids), 0, 1))
     cal = (CommissionedAlarm(alarm, B, detector.n_residuals_, baseline=alarm_baseline)
            if (alarm is not None and detector is not None) else None)
     if attack is not None:
-        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub), seed=seed)
+        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub, backend=backend),
+                     seed=seed)
     if mitigator is not None:
         mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
-                                       reference=reference, onset=None if attack is None else attack.onset),
+                                       reference=reference, onset=None if attack is None else attack.onset,
+                                       backend=backend),
                         seed=seed)
-    correction = np.zeros((B, m))
     applied = None
     if disturbances:
         from .disturbances import DisturbanceSetup, combine_effects
@@ -391,61 +537,17 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         switches = dict(applied.plants)
         if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
             applied = None
-        current = plant
 
-    rec = {"y": np.zeros((B, N, p))}
-    rec.update({k: np.zeros((B, N, m)) for k in ("u_c", "alpha", "z_r", "u_p")})
-    rec["residual"] = np.full((B, N, detector.n_residuals_ if detector is not None else m), np.nan)
-    rec["state"] = np.zeros((B, N, plant.n_states))
-    rec["alarm"] = np.zeros((B, N), dtype=bool)
-    extra = {}
+    # recorded time-major, (N, B, k): each sample writes one contiguous block (the trace holds (B, N, k) views)
     h = Ts / n_sub
-    zeros = np.zeros((B, m))
-
-    for k in range(N):
-        tk = t[k]
-        rk = r_all[k]
-        rec["state"][:, k] = state if applied is None or current is plant else plant.state_from(current, state)
-        y = plant.output(rec["state"][:, k]) + n_all[:, k]
-        rec["y"][:, k] = y
-        u_c, c = controller.step(c, rk, y, Ts)
-        alpha = zeros if attack is None else attack.signal(tk, rk, y)
-        z_r = correction
-        u_p = plant.saturate(u_c + alpha - z_r)
-        if attack is not None:
-            attack.advance(tk, y, u_p)  # an attacker with disclosure resources also watches the loop before onset
-        res = al = None
-        if detector is not None:
-            if extra_req:
-                sig = plant.signals(rec["state"][:, k])
-                y_det = np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[:, k]],
-                                       axis=-1)
-                res = detector.update(u_p, y_det)
-            else:
-                res = detector.update(u_p, y)
-            rec["residual"][:, k] = res
-            for name, v in detector.recorded().items():
-                v = np.asarray(v, float).reshape(B, -1)
-                if name not in extra:
-                    extra[name] = np.full((B, N, v.shape[1]), np.nan)
-                extra[name][:, k] = v
-            if cal is not None:
-                al = cal.update(tk, res)
-                rec["alarm"][:, k] = al
-        if mitigator is not None:
-            correction = mitigator.update(y, res, al, None if cal is None else cal.mean, u_c=u_c)
-        rec["u_c"][:, k] = u_c
-        rec["alpha"][:, k] = alpha
-        rec["z_r"][:, k] = z_r
-        rec["u_p"][:, k] = u_p
-        if applied is None:
-            state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
-        else:
-            if k in switches:  # the true plant's parameters change from this sample on
-                state = switches[k].state_from(current, state)
-                current = switches[k]
-            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub)
-
+    kernels = _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend)
+    if kernels is not None:
+        rec, extra = _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c, n_all, keep, Ts, h, n_sub,
+                                 m)
+    else:
+        rec, extra = _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c,
+                                  n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,
+                                  switches)
     st = rec["state"]
     signals = plant.signals(st)
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),

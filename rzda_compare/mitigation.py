@@ -49,6 +49,8 @@ class MitigatorSetup:
     n_sub: int = 1
     reference: object = None
     onset: float | None = None
+    #: ``"compiled"`` or ``"numpy"`` (:mod:`rzda_compare.compiled`)
+    backend: str = "compiled"
 
     def replace(self, **changes):
         import dataclasses
@@ -58,6 +60,9 @@ class MitigatorSetup:
     def __post_init__(self):
         if not isinstance(self.model, Plant):
             raise TypeError(f"MitigatorSetup.model must be a Plant (got {type(self.model).__name__})")
+        from .compiled import check_backend
+
+        check_backend(self.backend, "MitigatorSetup.backend")
         if self.reference is not None:
             from .references import reference_for
 

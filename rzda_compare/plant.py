@@ -22,6 +22,18 @@ A plant must be square for the paper's machinery (as many inputs as
 outputs) with vector relative degree (1, ..., 1): the decoupling matrix
 ``L_g h(x) = (dh/dx) g(x)`` is invertible near the set-points used.  Plants
 that break this are refused by :meth:`Plant.normal_form` with the reason.
+
+Written once, compiled for free: the compiled back end (:mod:`rzda_compare.compiled`)
+traces :meth:`Plant.rhs` (so :meth:`f`, :meth:`g` or a closed-form ``rhs``),
+:meth:`Plant.project`, :meth:`Plant.output`, :meth:`Plant.saturate` and the
+controller's feedforward once on symbolic values and compiles them.  For
+that, write them with numpy on the last axis, as above: elementwise
+arithmetic and ufuncs (``np.sqrt``, ``np.exp``, ``np.maximum``...),
+indexing, ``np.stack``/``np.concatenate``, ``np.einsum``/``@``,
+``np.where``/``np.clip`` for branches.  A Python ``if``, ``float()`` or a
+``math`` function on a state value cannot be traced; such a plant runs on
+the numpy path (a :class:`~rzda_compare.compiled.CompiledFallbackWarning`
+says why), with the same results.
 """
 
 from __future__ import annotations

@@ -102,6 +102,8 @@ SCHEMA = {
         "seed": (int, 0, lambda v: None if v >= 0 else f"must be an integer >= 0 (got {v!r})"),
         "block_runs": (int, 100, _int_pos),
         "save_traces": (bool, True, None),
+        "backend": (str, "compiled", lambda v: None if v in ("compiled", "numpy")
+                    else f"must be 'compiled' or 'numpy' (got {v!r})"),
     },
     "sweep": {
         "zip": (list, [], None),

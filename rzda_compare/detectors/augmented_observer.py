@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.compiled import model_flow
 from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
@@ -138,10 +139,18 @@ class AugmentedObserver(Detector):
             if self.saturate:
                 u = model.saturate(u)
             self.c_ = self.c_ + self.setup_.Ts * (y_out - x_mp)
+            flow = model_flow(self.setup_, saturate=self.saturate)
+            if flow is not None:
+                self.s_hat_ = flow.step(self.s_hat_, u, self._h, self.setup_.n_sub)
+                return innov
             f = model.rhs if self.saturate else model.dynamics
             self.s_hat_ = rk4_autonomous(lambda x: f(x, u), self.s_hat_, self._h, self.setup_.n_sub)
             return innov
         s = self.s_hat_ + innov @ self.L_.T
+        flow = model_flow(self.setup_, project=True)
+        if flow is not None:
+            self.s_hat_ = flow.step(s, u_p, self._h, self.setup_.n_sub)
+            return innov
         self.s_hat_ = rk4_autonomous(lambda x: model.rhs(x, u_p), s, self._h, self.setup_.n_sub, model.project)
         return innov
 

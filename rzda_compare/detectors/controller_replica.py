@@ -38,6 +38,26 @@ class ControllerReplica(Detector):
         self.reference_ = setup.reference
         self.c_ = None
 
+    def _run(self, u_p, y):
+        """A whole record at once (the PI's integrator is a running sum: ``np.cumsum`` adds in the loop's order)."""
+        from rzda_compare.control import PIController
+
+        ctrl = self.controller_
+        if type(ctrl) is not PIController or ctrl.anti_windup != "none":
+            return super()._run(u_p, y)
+        Ts, N = self.setup_.Ts, u_p.shape[1]
+        r = np.asarray(self.reference_((self.n_samples_ + np.arange(N)) * Ts), float)
+        uff = np.stack([ctrl._u_ff_held(rk) for rk in r])
+        if self.c_ is None:
+            self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - ctrl._kp * (r[0] - y[:, 0])) / ctrl._ki
+        e = r[None] - y
+        c = np.cumsum(np.concatenate([self.c_[:, None], Ts * e], axis=1), axis=1)
+        u = uff[None] + ctrl._kp * e + ctrl._ki * c[:, :N]
+        self.c_ = c[:, N]
+        if self.saturate:
+            u = self.setup_.model.saturate(u)
+        return u_p - u
+
     def _update(self, u_p, y):
         ctrl = self.controller_
         t = self.n_samples_ * self.setup_.Ts

@@ -107,6 +107,23 @@ class LinearZDAFilter(Detector):
             return r @ self.zero_direction_[:, None]
         return r
 
+    def _run(self, u_p, y):
+        """A whole record through the compiled filter (``setup.backend == "compiled"``), else sample by sample."""
+        out = None
+        if self.setup_.backend == "compiled":
+            from rzda_compare.compiled.linear import lti_run
+
+            Af, Bf, Cf, Df = self._mats
+            dy = y - self.x_eq_
+            w0 = self.w_ if self.w_ is not None else np.concatenate([dy[:, 0] @ self.dc_.T,
+                                                                     np.zeros_like(dy[:, 0])], axis=1)
+            out = lti_run(Af, Bf, Cf, Df, w0, dy)
+        if out is None:
+            return super()._run(u_p, y)
+        du, self.w_ = out
+        r = u_p - (self.u_eq_ + du)
+        return r @ self.zero_direction_[:, None] if self.project else r
+
     def filter_system(self):
         """The filter ``dy -> du_hat`` as a python-control discrete ``StateSpace`` (after ``reset``)."""
         import control as ct

@@ -101,5 +101,25 @@ class Luenberger(Detector):
         self.s_hat_ = self.s_hat_ @ self.A_.T + (u_p - self.u_eq_) @ self.B_.T + innov @ self.L_.T
         return innov
 
+    def _run(self, u_p, y):
+        """A whole record through the compiled observer (``setup.backend == "compiled"``), else sample by sample.
+
+        The observer as one linear system: input ``(u_p - u*, y - y*)``, output the innovation.
+        """
+        out = None
+        if self.setup_.backend == "compiled":
+            from rzda_compare.compiled.linear import lti_run
+
+            if self.s_hat_ is None:
+                self.s_hat_ = self.setup_.model.rest_state(y[:, 0]) - self.s_eq_
+            A, B, C, L = self.A_, self.B_, self.C_, self.L_
+            p, m = C.shape[0], B.shape[1]
+            v = np.concatenate([u_p - self.u_eq_, y - self.y_eq_], axis=-1)
+            out = lti_run(A - L @ C, np.hstack([B, L]), -C, np.hstack([np.zeros((p, m)), np.eye(p)]), self.s_hat_, v)
+        if out is None:
+            return super()._run(u_p, y)
+        innov, self.s_hat_ = out
+        return innov
+
     def describe(self):
         return {"observer_pole_max": float(np.max(np.abs(self.observer_poles_)))}

@@ -12,6 +12,7 @@ import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
+from rzda_compare.compiled import model_flow
 from rzda_compare.detector import Detector
 
 __all__ = ["NominalResidual"]
@@ -61,6 +62,7 @@ class NominalResidual(Detector):
         self.y_model_ = np.full((B, setup.n_y), np.nan)
         self._h = setup.Ts / setup.n_sub
         self._f = setup.model.rhs if self.saturate else setup.model.dynamics
+        self._flow = model_flow(setup, saturate=self.saturate)
 
     def _update(self, u_p, y):
         m = self.model_
@@ -75,9 +77,33 @@ class NominalResidual(Detector):
         r = u_p - u_mc
         # advance the model over one sample with u_mc held
         self.s_ = self.s_ + self.setup_.Ts * (y - x_mp)
+        if self._flow is not None:
+            self.state_ = self._flow.step(self.state_, u_mc, self._h, self.setup_.n_sub)
+            return r
         f = self._f
         self.state_ = rk4_autonomous(lambda s: f(s, u_mc), self.state_, self._h, self.setup_.n_sub)
         return r
+
+    def _run(self, u_p, y):
+        """A whole record in one compiled kernel when the setup's back end is compiled (else sample by sample)."""
+        st = self.setup_
+        kern = None
+        if st.backend == "compiled" and st.n_y == st.model.n_outputs:
+            from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
+
+            try:
+                kern = NominalLoopKernel(st.model, st.controller, self.saturate)
+            except TraceError as exc:
+                fallback_warning(f"NominalResidual on {st.model.name}", str(exc))
+        if kern is None:
+            return super()._run(u_p, y)
+        if self.state_ is None:
+            self.state_ = np.ascontiguousarray(self.model_.rest_state(y[:, 0]), dtype=float)
+        X = np.ascontiguousarray(self.state_, dtype=float)
+        C = np.ascontiguousarray(self.s_, dtype=float)
+        res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, y, st.Ts, self._h, st.n_sub)
+        self.state_, self.s_ = X, C
+        return res
 
     def recorded(self):
         """The nominal loop's controller output ``u_mc`` and the model's output ``y_model``."""

@@ -13,6 +13,7 @@ import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
+from rzda_compare.compiled import model_flow
 from rzda_compare.detector import Detector
 
 __all__ = ["UKF"]
@@ -90,7 +91,37 @@ class UKF(Detector):
     # --- the process model --------------------------------------------------
     def _fx(self, s, u):
         m, st = self.setup_.model, self.setup_
+        flow = model_flow(st) if self.backend == "batched" else None
+        if flow is not None:
+            shape = s.shape
+            u = np.broadcast_to(u, shape[:-1] + (m.n_inputs,))
+            return flow.step(s.reshape(-1, shape[-1]), u.reshape(-1, m.n_inputs), st.Ts / st.n_sub,
+                             st.n_sub).reshape(shape)
         return rk4_autonomous(lambda v: m.rhs(v, u), s, st.Ts / st.n_sub, st.n_sub)
+
+    def _run(self, u_p, y):
+        """A whole record: compiled (one kernel for every run and sample) unless ``backend="filterpy"`` or the
+        setup's back end is numpy; the same equations as :meth:`_update`."""
+        st = self.setup_
+        kern = None
+        if self.backend == "batched" and st.backend == "compiled" and st.n_y == st.model.n_outputs:
+            from rzda_compare.compiled import plant_kernels
+
+            kern = plant_kernels(st.model)
+        if kern is None:
+            return super()._run(u_p, y)
+        B, n = u_p.shape[0], st.model.n_states
+        started = np.zeros(B, dtype=bool) if self.x_ is None else np.ones(B, dtype=bool)
+        if self.x_ is None:
+            self.x_ = np.ascontiguousarray(self._init_state(y[:, 0]), dtype=float)
+            self.P_ = np.tile(self.p0_std ** 2 * np.eye(n), (B, 1, 1))
+            self.sigmas_f_ = np.zeros((B, 2 * n + 1, n))
+        x, P, sf = (np.ascontiguousarray(a, dtype=float) for a in (self.x_, self.P_, self.sigmas_f_))
+        pts = self.points_
+        res = kern.ukf(x, P, sf, started, u_p, y, pts.Wm, pts.Wc, self.Q_, self.R_,
+                       self.alpha ** 2 * (n + self.kappa), self.normalize, st.Ts / st.n_sub, st.n_sub)
+        self.x_, self.P_, self.sigmas_f_ = x, P, sf
+        return res
 
     def _init_state(self, y):
         return self.setup_.model.rest_state(y)

@@ -278,9 +278,10 @@ class FourTank(Plant):
     output = h
 
     def signals(self, state):
-        """Levels ``h1..h4`` [cm] of states ``(..., 4)``."""
-        h = self.to_levels(state)
-        return {f"h{i + 1}": h[..., i] for i in range(4)}
+        """Levels ``h1..h4`` [cm] of states ``(..., 4)`` (``h1``, ``h2`` are views of the state)."""
+        s = np.asarray(state, dtype=float)
+        return {"h1": s[..., 2], "h2": s[..., 3], "h3": s[..., 0] + self.T2 * s[..., 3],
+                "h4": s[..., 1] + self.T1 * s[..., 2]}
 
     def signal_list(self):
         return (Signal("h1", "cm", "lower tank 1"), Signal("h2", "cm", "lower tank 2"),
@@ -288,8 +289,7 @@ class FourTank(Plant):
 
     def events(self, t, signals):
         """``emptied_time`` (first time an upper tank is empty, ``nan`` if never) and ``emptied_tank`` (3, 4, 0)."""
-        levels = np.stack([signals[f"h{i}"] for i in range(1, 5)], axis=-1)
-        times, tank = emptied_time(t, levels)
+        times, tank = _emptied(t, signals["h3"], signals["h4"])
         return {"emptied_time": times, "emptied_tank": tank}
 
     def zero_coordinates(self, state):
@@ -487,16 +487,21 @@ def emptied_time(t, levels, tol=1e-3):
     ``levels`` is ``(B, N, 4)`` (h1..h4).  Returns ``(time (B,), tank (B,))``
     where ``tank`` is 3, 4 or 0 for none.
     """
-    t = np.asarray(t)
     h = np.asarray(levels)
-    empty = h[:, :, 2:] <= tol
-    anyk = empty.any(axis=2)
+    return _emptied(t, h[:, :, 2], h[:, :, 3], tol)
+
+
+def _emptied(t, h3, h4, tol=1e-3):
+    """:func:`emptied_time` from the upper levels ``(B, N)`` alone."""
+    t = np.asarray(t)
+    e3, e4 = np.asarray(h3) <= tol, np.asarray(h4) <= tol
+    anyk = e3 | e4
     first = np.argmax(anyk, axis=1)
     has = anyk.any(axis=1)
     times = np.where(has, t[first], np.nan)
-    tank = np.zeros(h.shape[0], dtype=int)
+    tank = np.zeros(anyk.shape[0], dtype=int)
     for b in np.flatnonzero(has):
-        tank[b] = 3 if empty[b, first[b], 0] else 4
+        tank[b] = 3 if e3[b, first[b]] else 4
     return times, tank
 
 

@@ -54,7 +54,7 @@ def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
     raw, cases = load_study(data_or_path)
     out = []
     for c in cases:
-        cid = hashlib.sha256(json.dumps(c["spec"], sort_keys=True, default=str).encode()).hexdigest()[:12]
+        cid = hashlib.sha256(json.dumps(_identity(c["spec"]), sort_keys=True, default=str).encode()).hexdigest()[:12]
         out.append(Case(index=c["index"], case_id=f"{c['index']:04d}-{cid}", params=tuple(c["params"].items()),
                         spec=c["spec"]))
     check_resources(out)
@@ -175,3 +175,9 @@ def plan_tasks(cases) -> list[Task]:
             for j, start in enumerate(range(lo, hi, size)):
                 tasks.append(Task(case=c, part=part, block=j, run_ids=tuple(range(start, min(start + size, hi)))))
     return tasks
+
+
+def _identity(spec):
+    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case)."""
+    sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend"}
+    return {**spec, "sim": sim}

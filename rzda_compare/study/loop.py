@@ -93,7 +93,7 @@ class Loop:
         return DetectorSetup(model=self.nominal, controller=self.controller, x_design=tuple(self.design_point),
                              Ts=self.Ts, n_sub=self.n_sub, n_runs=n_runs,
                              reference=self.reference if reference is None else reference, measured=measured,
-                             commissioning=commissioning)
+                             commissioning=commissioning, backend=self.backend)
 
     def baseline_run_ids(self):
         """Run ids of the commissioned policy's baseline runs: after the evaluation and calibration runs."""
@@ -155,7 +155,12 @@ class Loop:
         return [build("disturbance", d) for d in self.spec["disturbances"]
                 if part == "evaluation" or d["during"] == "all"]
 
-    def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None, part="evaluation"):
+    @property
+    def backend(self):
+        """``sim.backend``: ``"compiled"`` or ``"numpy"``."""
+        return self.spec["sim"].get("backend", "compiled")
+
+    def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None, part="evaluation", record=None):
         """One batch of runs of this loop (the noise of run ``i`` is the same whatever else is simulated).
 
         ``part="calibration"`` simulates attack-free calibration runs: per
@@ -164,6 +169,7 @@ class Loop:
         reference at the design point, no disturbance) instead of the case's.
         Under that policy the in-loop alarm that switches a mitigator uses the
         fixed baseline of :meth:`alarm_baseline` instead of each run's own.
+        ``record`` names the run arrays to keep (:func:`~rzda_compare.engine.simulate`; default all).
         """
         reference = self.reference
         if part == "calibration" and self.policy == "commissioned":
@@ -173,7 +179,7 @@ class Loop:
                         detector_model=self.nominal, attack=self.attack() if attack else None,
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
                         alarm_baseline=self.alarm_baseline() if mitigator is not None else None,
-                        disturbances=self.disturbances(part))
+                        disturbances=self.disturbances(part), backend=self.backend, record=record)
 
 
 def _noise(spec):

@@ -22,6 +22,9 @@ from .scenario import failure_times, scenario_traces, score_scenario
 
 __all__ = ["run_task", "finalize_case", "summarize_detection"]
 
+#: The run arrays a detection task reads (:func:`_reduce_detectors`); the state is always recorded
+READ = ("y", "u_p")
+
 
 def _residuals(lp, det, trs, kinds):
     """A detector's residuals on traces of one setup, in one batch (the fixed per-sample cost paid once).
@@ -100,13 +103,16 @@ def run_task(task: Task) -> dict:
         lp = build_loop(spec)
         run_ids = np.asarray(task.run_ids)
         out["event"] = getattr(lp.plant, "failure_event", None)
+        # the detectors read u_p and y (and the plant's signals, derived from the state); a saved trace everything
+        keep = None if (task.part == "evaluation" and task.block == 0 and spec["sim"]["save_traces"]) else READ
         if task.part == "calibration":
-            traces = {"calibration": lp.simulate(run_ids, part="calibration")}
+            traces = {"calibration": lp.simulate(run_ids, part="calibration", record=READ)}
         elif lp.mitigator_labels:
             traces = scenario_traces(lp, run_ids)
             out["scenario"] = score_scenario(lp, traces).to_dict("records")
         else:
-            traces = {"normal": lp.simulate(run_ids), "attacked": lp.simulate(run_ids, attack=True)}
+            traces = {"normal": lp.simulate(run_ids, record=keep), "attacked": lp.simulate(run_ids, attack=True,
+                                                                                           record=keep)}
         passive = {k: v for k, v in traces.items() if k in ("calibration", "normal", "attacked")}
         out["detectors"] = _reduce_detectors(lp, passive)
         if task.part == "evaluation":

@@ -1,0 +1,200 @@
+"""The compiled back end: tracing a plant's numpy code, the generated kernels, and agreement with numpy.
+
+Tolerances: the plant's traced functions, the engine's state and the
+input-residual detectors round like numpy (each numpy operation is one
+scalar operation in the same order), so they are compared bit for bit or to
+1e-12; matrix products and sums may add in another order (1e-9).  The UKF
+is compared without measurement noise: with noise its recursion amplifies
+round-off on either back end (``benchmarks/bench_study.py``).
+"""
+
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+from test_normal_form import LevelFourTank
+
+import rzda_compare as rc
+from rzda_compare import four_tank as ft
+from rzda_compare.attacks import rk4_autonomous
+from rzda_compare.compiled import (
+    CompiledFallbackWarning,
+    Flow,
+    NominalLoopKernel,
+    PlantKernels,
+    TraceError,
+    cache_dir,
+    check_backend,
+    plant_flow,
+)
+from rzda_compare.compiled.trace import trace
+from rzda_compare.detector import DetectorSetup
+from rzda_compare.registry import make_detector
+from rzda_compare.van_de_vusse import VanDeVusse
+
+PLANT, NOMINAL = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
+CTRL = ft.paper_pi(NOMINAL)
+RNG = np.random.default_rng(7)
+
+
+def _states(n, size=64, low=-2.0, high=15.0):
+    return RNG.uniform(low, high, (size, n))
+
+
+def _eval(traced, *args):
+    """Run a traced function's source with numpy scalars (no compiler): the printed code is what it traced."""
+    ns = {"np": np}
+    exec(traced.source, ns)
+    out = np.empty(traced.n_out)
+    ns[traced.name](*args, traced.consts, out)
+    return out
+
+
+@pytest.mark.parametrize("plant", [PLANT, VanDeVusse(), LevelFourTank(ft.TRUE)], ids=lambda p: p.name)
+def test_the_traced_rhs_projection_and_output_equal_numpy_bit_for_bit(plant):
+    n, m = plant.n_states, plant.n_inputs
+    rhs = trace(plant.rhs, (("x", n), ("u", m)), "rhs")
+    proj = trace(plant.project, (("x", n),), "proj")
+    out = trace(plant.output, (("x", n),), "out")
+    for x, u in zip(_states(n, 32), RNG.uniform(-1.0, 12.0, (32, m)), strict=True):
+        assert np.array_equal(_eval(rhs, x, u), plant.rhs(x, u))
+        assert np.array_equal(_eval(proj, x), plant.project(x))
+        assert np.array_equal(_eval(out, x), plant.output(x))
+
+
+def test_parameters_are_constants_at_run_time_so_one_class_shares_its_code():
+    a, b = trace(PLANT.rhs, (("x", 4), ("u", 2))), trace(NOMINAL.rhs, (("x", 4), ("u", 2)))
+    assert a.source == b.source and not np.array_equal(a.consts, b.consts)
+
+
+def test_a_python_branch_on_a_state_value_is_refused_with_the_reason():
+    def branchy(x, u):
+        return x * 2 if x[0] > 0 else x
+
+    with pytest.raises(TraceError, match="np.where"):
+        trace(branchy, (("x", 2), ("u", 1)))
+    import math
+
+    with pytest.raises(TraceError, match="math function"):
+        trace(lambda x, u: np.stack([math.sqrt(x[0]), x[1]]), (("x", 2), ("u", 1)))
+
+
+def test_np_where_and_clip_are_traced_with_numpys_nan_rules():
+    def f(x, u):
+        return np.stack([np.where(x[0] > 1.0, x[0], -x[1]), np.clip(x[1], 0.0, 2.0), np.maximum(x[0], x[1])])
+
+    t = trace(f, (("x", 2), ("u", 0)))
+    for x in [np.array([3.0, -1.0]), np.array([0.5, 5.0]), np.array([np.nan, 1.0]), np.array([1.0, np.nan])]:
+        np.testing.assert_array_equal(_eval(t, x, np.zeros(0)), f(x, None))
+
+
+@pytest.mark.parametrize("plant", [PLANT, VanDeVusse(), LevelFourTank(ft.TRUE)], ids=lambda p: p.name)
+def test_the_compiled_rk4_step_equals_rk4_autonomous(plant):
+    n, m = plant.n_states, plant.n_inputs
+    x, u = np.abs(_states(n, 50)), RNG.uniform(0.0, 10.0, (50, m))
+    flow = Flow(plant.rhs, n, m, plant.project)
+    want = rk4_autonomous(lambda s: plant.rhs(s, u), x, 0.125, 2, plant.project)
+    np.testing.assert_allclose(flow.step(x, u, 0.125, 2), want, rtol=1e-13, atol=1e-13)
+
+
+def test_a_kernel_is_written_once_to_the_cache_and_loaded_once_per_process():
+    a, b = PlantKernels(PLANT), PlantKernels(NOMINAL)
+    assert a.module is b.module
+    files = list(cache_dir().glob("rzda_kernel_*.py"))
+    assert any(f.read_text().endswith(a.source) for f in files)
+
+
+def test_compiled_objects_pickle_without_their_module():
+    flow = plant_flow(PLANT)
+    twin = pickle.loads(pickle.dumps(flow))
+    x, u = np.abs(_states(4, 5)), np.full((5, 2), 3.0)
+    np.testing.assert_array_equal(twin.step(x, u, 0.25, 1), flow.step(x, u, 0.25, 1))
+    pickle.loads(pickle.dumps(PLANT))
+
+
+def _sim(backend, **kw):
+    kw.setdefault("attack", rc.RobustZDA(onset=300.0, end=500.0, delta0=0.05))
+    return rc.simulate(PLANT, CTRL, rc.Steps([10.0, 8.0], [200.0]), horizon=600.0, n_runs=4, seed=3,
+                       noise=rc.MeasurementNoise(std=0.1), backend=backend, **kw)
+
+
+def test_the_whole_loop_kernel_reproduces_the_numpy_engine_bit_for_bit():
+    a, b = _sim("numpy"), _sim("compiled")
+    for name in ("state", "y", "u_c", "u_p", "alpha"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    np.testing.assert_array_equal(b.events["emptied_time"], a.events["emptied_time"])
+
+
+def test_the_sample_loop_with_an_in_loop_detector_and_mitigator_agrees_with_numpy():
+    kw = dict(detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(100.0, 300.0)),
+              mitigator=rc.NNRecovery())
+    a, b = _sim("numpy", **kw), _sim("compiled", **kw)
+    np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.residual, a.residual, rtol=0, atol=1e-9)
+
+
+def test_record_keeps_only_what_is_asked_and_refuses_unknown_names():
+    tr = _sim("compiled", record=("y", "u_p"))
+    assert tr.u_c is None and tr.alpha is None and tr.residual is None and tr.alarm is None
+    assert tr.y.shape == tr.u_p.shape == (4, 2401, 2) and tr.state.shape == (4, 2401, 4)
+    assert set(tr.signals) == {"h1", "h2", "h3", "h4"}
+    tr.run(0).to_pandas()
+    with pytest.raises(ValueError, match=r"record: unknown array\(s\) \['u'\]"):
+        _sim("compiled", record=("u",))
+
+
+def test_an_unknown_backend_is_refused_naming_the_field():
+    with pytest.raises(ValueError, match="backend must be one of 'compiled', 'numpy'"):
+        check_backend("numba")
+    with pytest.raises(ValueError, match="DetectorSetup.backend"):
+        DetectorSetup(model=NOMINAL, controller=CTRL, backend="fast")
+
+
+def _trace(noise):
+    return rc.simulate(PLANT, CTRL, rc.Constant(10.0), attack=rc.RobustZDA(onset=300.0, end=500.0),
+                       horizon=600.0, n_runs=3, noise=rc.MeasurementNoise(std=noise), record=("y", "u_p"))
+
+
+@pytest.mark.parametrize("name,kw,noise,tol", [
+    ("nominal_residual", {}, 0.1, 1e-11), ("nominal_residual", {"saturate": False}, 0.1, 1e-11),
+    ("linear_zda_filter", {}, 0.1, 1e-9), ("linear_zda_filter", {"project": True}, 0.1, 1e-9),
+    ("luenberger", {}, 0.1, 1e-9), ("controller_replica", {}, 0.1, 0.0),
+    ("ukf", {}, 0.0, 1e-8), ("ukf", {"normalize": False}, 0.0, 1e-8)])
+def test_compiled_detectors_agree_with_their_numpy_path_also_when_continued(name, kw, noise, tol):
+    tr = _trace(noise)
+    out = {}
+    for backend in ("numpy", "compiled"):
+        d = make_detector(name, **kw)
+        d.reset(DetectorSetup(model=NOMINAL, controller=CTRL, n_runs=3, backend=backend,
+                              reference=rc.Constant(10.0)))
+        half = 1000
+        out[backend] = np.concatenate([d.run(tr.u_p[:, :half], tr.y[:, :half]),
+                                       d.run(tr.u_p[:, half:], tr.y[:, half:])], axis=1)
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=tol)
+
+
+def test_the_nominal_loop_kernel_needs_a_pi():
+    with pytest.raises(TraceError, match="decentralised PI"):
+        NominalLoopKernel(NOMINAL, object())
+
+
+class _Branchy(LevelFourTank):
+    """The same plant with a Python branch in its drift: it cannot be traced."""
+
+    def f(self, h):
+        if float(np.asarray(h)[..., 0].ravel()[0]) < -1e9:  # never taken
+            return h
+        return super().f(h)
+
+
+def test_a_plant_that_cannot_be_traced_runs_on_numpy_with_one_warning():
+    plant = _Branchy(ft.TRUE)
+    ctrl = ft.paper_pi(LevelFourTank(ft.NOMINAL))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        b = rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=50.0, n_runs=2, backend="compiled")
+    msgs = [str(w.message) for w in caught if issubclass(w.category, CompiledFallbackWarning)]
+    assert msgs and "float() or a math function" in msgs[0]
+    a = rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=50.0, n_runs=2, backend="numpy")
+    np.testing.assert_array_equal(a.state, b.state)
