@@ -125,6 +125,13 @@ class PIController(Controller):
             last = self._held = (r, self.u_ff(r))
         return last[1]
 
+    def u_ff_sequence(self, r):
+        """``u_ff`` of every row of ``r`` ``(N, p)``, each row computed as :meth:`step` computes it (once per
+        distinct row: a reference is mostly held)."""
+        r = np.asarray(r, dtype=float)
+        rows, index = np.unique(r, axis=0, return_inverse=True)
+        return np.stack([self.u_ff(np.array(row)) for row in rows])[np.ravel(index)]
+
     def step(self, c, r, y, Ts):
         """``(u_c, c_next)``: the output now and the integrator after one sample of ``Ts``."""
         e = r - y

@@ -253,6 +253,8 @@ class Detector(Hyperparameters):
             raise ValueError(f"{name}.run() from sample {k0}: expected u_p of shape ({B}, N, {m}) and y of shape "
                              f"({B}, N, {p}), got {u_p.shape} and {y.shape}")
         for label, arr in (("u_p", u_p), ("y", y)):
+            if np.isfinite(arr).all():  # the common case, one contiguous pass; the sample is found only if not
+                continue
             bad = ~np.isfinite(arr).all(axis=(0, 2))
             if bad.any():
                 raise ValueError(f"{name}.run() at sample {k0 + int(np.argmax(bad))}: non-finite value in {label}")

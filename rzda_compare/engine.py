@@ -275,6 +275,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
                  h, n_sub, backend, extra_req, extra_noise, switches):
     """The engine's loop, sample by sample, every block called on the whole batch; time-major records."""
     N, B = len(t), state.shape[0]
+    n_all = None if n_all is None else np.ascontiguousarray(np.swapaxes(n_all, 0, 1))
     p, m = plant.n_outputs, plant.n_inputs
     widths = {"y": p, "u_c": m, "alpha": m, "z_r": m, "u_p": m, "state": plant.n_states,
               "residual": detector.n_residuals_ if detector is not None else m}
@@ -369,15 +370,14 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
 def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
     """The loop of :func:`_whole_loop_kernels` in one compiled call; run-major records."""
     N, B = len(t), c0.shape[0]
-    uff = np.stack([controller._u_ff_held(r) for r in r_all])
+    uff = controller.u_ff_sequence(r_all)
     alpha = np.zeros((N, m))
     if attack is not None:  # open loop: the same signal for every run, whatever the loop does
         attack.reset(dataclasses.replace(attack.setup_, n_runs=1), seed=None)
         for k in range(N):
             alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
             attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
-    noise = None if n_all is None else np.swapaxes(n_all, 0, 1)
-    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, noise, controller._kp,
+    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, controller._kp,
                                              controller._ki, Ts, h, n_sub, keep_uc="u_c" in keep,
                                              keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
@@ -492,7 +492,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         raise ValueError(f"reference: {o.name} must lie in ({lo[j]:g}, {hi[j]:g}] {o.unit} for {plant.name} "
                          f"(got {r_all[k, j]:g} at t = {t[k]:g} s)")
     noise = noise or MeasurementNoise()
-    n_all = np.ascontiguousarray(np.swapaxes(noise.sample(t, seed, run_ids, p), 0, 1)) if noise.sigma > 0 else None
+    n_all = noise.sample(t, seed, run_ids, p) if noise.sigma > 0 else None  # (B, N, p)
 
     # initial state: loop at rest at r(0)
     r0 = r_all[0]

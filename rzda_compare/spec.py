@@ -503,7 +503,9 @@ def _probe_detectors(spec, true, nominal, controller, ref):
     sample (the probe checks the contract, not accuracy); cached per
     detector and loop, so a sweep over noise or seeds probes once.  A
     detector that learns from commissioning data (``needs_commissioning``)
-    gets a short record at rest with a little seeded noise.
+    gets a short record at rest with a little seeded noise.  The probe runs on
+    the numpy back end: it checks parameters and shapes, which do not depend
+    on the back end, without compiling anything in this process.
     """
     import numpy as np
 
@@ -534,7 +536,7 @@ def _probe_detectors(spec, true, nominal, controller, ref):
                               "y": y0 + 1e-3 * (1 + np.abs(y0)) * rng.standard_normal((n, y0.size))}
                 setup = DetectorSetup(model=nominal, controller=controller, x_design=tuple(design),
                                       Ts=float(spec["sim"]["Ts"]), n_sub=1, n_runs=_PROBE_RUNS, reference=ref,
-                                      measured=tuple(n for n, _ in extra), commissioning=record)
+                                      measured=tuple(n for n, _ in extra), commissioning=record, backend="numpy")
                 det.reset(setup, seed=0)
                 if extra:
                     sig = true.signals(x0)

@@ -350,6 +350,11 @@ def _coded_auc(m):
     def stat(r0, r1):
         b, n0 = r0.shape
         n1 = r1.shape[1]
+        kernel = _compiled_coded_auc()
+        if kernel is not None:  # the same counts, one resample at a time (exact: sums of halves)
+            out = np.empty(b)
+            kernel(np.ascontiguousarray(r0, dtype=np.intp), np.ascontiguousarray(r1, dtype=np.intp), m, out)
+            return out
         c0 = r0.astype(np.intp) + m * np.arange(b)[:, None]
         counts = np.bincount(c0.ravel(), minlength=b * m).reshape(b, m)
         below = np.cumsum(counts, axis=1) - counts
@@ -358,6 +363,39 @@ def _coded_auc(m):
         return wins.sum(axis=1) / (n0 * n1)
 
     return stat
+
+
+_CODED_AUC = []
+
+
+def _coded_auc_loop(r0, r1, m, out):  # pragma: no cover - compiled
+    counts = np.zeros(m)
+    below = np.zeros(m)
+    n0, n1 = r0.shape[1], r1.shape[1]
+    for b in range(r0.shape[0]):
+        counts[:] = 0.0
+        for j in range(n0):
+            counts[r0[b, j]] += 1.0
+        acc = 0.0
+        for c in range(m):
+            below[c] = acc
+            acc += counts[c]
+        wins = 0.0
+        for j in range(n1):
+            wins += below[r1[b, j]] + 0.5 * counts[r1[b, j]]
+        out[b] = wins / (n0 * n1)
+
+
+def _compiled_coded_auc():
+    """:func:`_coded_auc_loop` compiled (numba, cached on disk), or ``None`` without numba."""
+    if not _CODED_AUC:
+        try:
+            from numba import njit
+        except ImportError:
+            _CODED_AUC.append(None)
+        else:
+            _CODED_AUC.append(njit(cache=True, nogil=True)(_coded_auc_loop))
+    return _CODED_AUC[0]
 
 
 def certifiable_far(n_runs, level=0.95):

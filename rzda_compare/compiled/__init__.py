@@ -36,7 +36,7 @@ from .trace import TraceError, trace
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "check_backend", "available", "cache_dir", "Flow", "flow", "TraceError",
            "CompiledFallbackWarning", "plant_flow", "model_flow", "PlantKernels", "plant_kernels",
-           "NominalLoopKernel", "fallback_warning"]
+           "NominalLoopKernel", "fallback_warning", "replica_run"]
 
 #: the simulation back ends: ``"compiled"`` (numba, the default) and ``"numpy"`` (the reference)
 BACKENDS = ("compiled", "numpy")
@@ -260,11 +260,12 @@ def ukf_run(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub,
                         v += Wm[q] * SH[q, j]
                     zp[j] = v
                 for i in range(p):
-                    for j in range(p):
+                    for j in range(i, p):
                         v = 0.0
                         for q in range(ns):
                             v += Wc[q] * (SH[q, i] - zp[i]) * (SH[q, j] - zp[j])
                         S[i, j] = v + R[i, j]
+                        S[j, i] = v + R[j, i]
                 for i in range(n):
                     for j in range(p):
                         v = 0.0
@@ -285,14 +286,11 @@ def ukf_run(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub,
                     for j in range(p):
                         v += K[i, j] * nu[j]
                     X[b, i] += v
-                for i in range(n):  # P -= K S K^T
+                for i in range(n):  # P -= K S K^T, which is K Pxz^T (K = Pxz S^-1)
                     for j in range(n):
                         v = 0.0
                         for a in range(p):
-                            w = 0.0
-                            for c in range(p):
-                                w += S[a, c] * K[j, c]
-                            v += K[i, a] * w
+                            v += K[i, a] * Pxz[j, a]
                         P[b, i, j] -= v
                 if normalize:
                     _lower_solve(Ls, nu, tmp, p)
@@ -312,12 +310,13 @@ def ukf_run(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub,
                 for q in range(ns):
                     v += Wm[q] * SF[b, q, i]
                 X[b, i] = v
-            for i in range(n):
-                for j in range(n):
+            for i in range(n):  # symmetric: each product is formed once
+                for j in range(i, n):
                     v = 0.0
                     for q in range(ns):
                         v += Wc[q] * (SF[b, q, i] - X[b, i]) * (SF[b, q, j] - X[b, j])
                     P[b, i, j] = v + Q[i, j]
+                    P[b, j, i] = v + Q[j, i]
             if not _points(X[b], P[b], scale, Ps, L, pts, n):
                 return k
             for q in range(ns):
@@ -380,6 +379,39 @@ def _nominal_source(parts, n, m, p):
             "            for _ in range(n_sub):\n" + _rk4_block(parts["rhs"], None, n, "um_{}", i16, "r") +
             _each(n, "X[b, {i}] = x_{i}", i8) + _each(m, "C[b, {i}] = ci_{i}", i8) +
             _each(m, "last_u[b, {i}] = um_{i}", i8) + _each(p, "last_y[b, {i}] = xm_{i}", i8))
+
+
+def _replica_source(sat, m, saturate):
+    """The oracle's replica of the loop's PI, driven by the true reference, over a whole record."""
+    i8, i12 = " " * 8, " " * 12
+    clip = (_emit(sat, {"u": "uc_{}"}, "c_sat", "us_{}", "v", i12) if saturate else _each(m, "us_{i} = uc_{i}", i12))
+    return ("@njit(cache=True, nogil=True)\n"
+            "def replica_run(C, r, uff, u_p, y, kp, ki, Ts, c_sat, res):\n"
+            '    """res = u_p - sat(u_ff(r) + kp (r - y) + ki c), c += Ts (r - y); C (B, m) updated in place."""\n'
+            "    for b in range(y.shape[0]):\n" + _each(m, "ci_{i} = C[b, {i}]", i8) +
+            "        for k in range(y.shape[1]):\n" +
+            _each(m, "e_{i} = r[k, {i}] - y[b, k, {i}]", i12) +
+            _each(m, "uc_{i} = uff[k, {i}] + kp[{i}] * e_{i} + ki[{i}] * ci_{i}", i12) +
+            _each(m, "ci_{i} = ci_{i} + Ts * e_{i}", i12) + clip +
+            _each(m, "res[b, k, {i}] = u_p[b, k, {i}] - us_{i}", i12) +
+            _each(m, "C[b, {i}] = ci_{i}", i8))
+
+
+def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
+    """The controller replica's residuals ``(B, N, m)`` (``C`` advanced in place), or ``None`` when not compiled."""
+    if not available():
+        return None
+    try:
+        sat = trace(model.saturate, (("u", model.n_inputs),), "sat")
+    except TraceError as exc:
+        _warn(f"the controller replica on {model.name}", str(exc))
+        return None
+    f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    res = np.empty(np.shape(u_p))
+    mod = _module(_replica_source(sat, model.n_inputs, saturate))
+    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller._kp, controller._ki,
+                    float(Ts), sat.consts, res)
+    return res
 
 
 class NominalLoopKernel(_Compiled):

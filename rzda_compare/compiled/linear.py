@@ -1,4 +1,10 @@
-"""A compiled linear time-invariant filter over a whole record (the linear baselines' ``run``)."""
+"""A compiled linear time-invariant filter over a whole record (the linear baselines' ``run``).
+
+The kernel is generated for the filter's sizes (every value a local scalar, the
+loops unrolled) and cached like the plant kernels (:mod:`rzda_compare.compiled`).
+Offsets and the residual are formed inside it, so a record of a thousand runs
+needs no temporaries of its size.
+"""
 
 from __future__ import annotations
 
@@ -6,52 +12,61 @@ import numpy as np
 
 __all__ = ["lti_run"]
 
-_KERNEL = None
+
+def _sum(terms):
+    return " + ".join(terms) if terms else "0.0"
 
 
-def _lti(A, Bm, C, D, w, v, out):  # pragma: no cover - compiled
-    runs, N, q = v.shape
-    n = A.shape[0]
-    r = C.shape[0]
-    wn = np.empty(n)
-    for b in range(runs):
-        for k in range(N):
-            for i in range(r):
-                acc = 0.0
-                for j in range(n):
-                    acc += C[i, j] * w[b, j]
-                acc2 = 0.0
-                for j in range(q):
-                    acc2 += D[i, j] * v[b, k, j]
-                out[b, k, i] = acc + acc2
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += A[i, j] * w[b, j]
-                acc2 = 0.0
-                for j in range(q):
-                    acc2 += Bm[i, j] * v[b, k, j]
-                wn[i] = acc + acc2
-            for i in range(n):
-                w[b, i] = wn[i]
+def _source(n, widths, r, base):
+    i8, i12 = " " * 8, " " * 12
+    ins = ", ".join(f"v{a}, o{a}" for a in range(len(widths)))
+    lines = ["@njit(cache=True, nogil=True)",
+             f"def lti(A, Bm, C, D, w, {ins}, base, c0, out):",
+             '    """y_k = C w_k + D v_k (or base_k - (c0 + y_k)), w_{k+1} = A w_k + B v_k, v_k = inputs - offsets."""',
+             f"    for b in range({'v0.shape[0]' if widths else 'w.shape[0]'}):"]
+    lines += [f"{i8}w_{i} = w[b, {i}]" for i in range(n)]
+    lines += [f"{i8}for k in range(out.shape[1]):"]
+    q = 0
+    for a, width in enumerate(widths):
+        lines += [f"{i12}v_{q + j} = v{a}[b, k, {j}] - o{a}[{j}]" for j in range(width)]
+        q += width
+    for i in range(r):
+        cw, dv = _sum([f"C[{i}, {j}] * w_{j}" for j in range(n)]), _sum([f"D[{i}, {j}] * v_{j}" for j in range(q)])
+        y = f"({cw}) + ({dv})"
+        lines.append(f"{i12}out[b, k, {i}] = " + (f"base[b, k, {i}] - (c0[{i}] + ({y}))" if base else y))
+    for i in range(n):
+        lines.append(f"{i12}n_{i} = ({_sum([f'A[{i}, {j}] * w_{j}' for j in range(n)])}) + "
+                     f"({_sum([f'Bm[{i}, {j}] * v_{j}' for j in range(q)])})")
+    lines += [f"{i12}w_{i} = n_{i}" for i in range(n)]
+    lines += [f"{i8}w[b, {i}] = w_{i}" for i in range(n)]
+    return "\n".join(lines) + "\n"
 
 
-def lti_run(A, B, C, D, w0, v):
-    """``y_k = C w_k + D v_k``, ``w_{k+1} = A w_k + B v_k`` for every run: ``(y (runs, N, r), w_N (runs, n))``.
+def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
+    """A linear filter over every run's record: ``(out (runs, N, r), w_N (runs, n))``.
 
-    ``w0`` is ``(runs, n)``, ``v`` ``(runs, N, q)``.  Compiled with numba (cached on disk); ``None`` when
-    numba is not installed (the caller then runs its numpy loop).
+    ``v_k`` is the inputs at sample ``k`` minus their offsets, concatenated
+    (``inputs`` is ``[(array (runs, N, q_a), offset (q_a,)), ...]``);
+    ``y_k = C w_k + D v_k``, ``w_{k+1} = A w_k + B v_k``.  ``out`` is ``y``,
+    or ``base - (c0 + y)`` when ``base`` ``(runs, N, r)`` is given (a residual).
+    Compiled with numba (cached on disk); ``None`` when numba is not installed
+    (the caller then runs its numpy loop).
     """
-    global _KERNEL
-    if _KERNEL is None:
-        try:
-            from numba import njit
-        except ImportError:
-            return None
-        _KERNEL = njit(cache=True, nogil=True)(_lti)
+    from . import _module, available
+
+    if not available():
+        return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    A, B, C, D = (f64(m) for m in (A, B, C, D))
+    n, r = A.shape[0], C.shape[0]
     w = np.array(w0, dtype=float, order="C")
-    v = f64(v)
-    out = np.empty(v.shape[:2] + (np.shape(C)[0],))
-    _KERNEL(f64(A), f64(B), f64(C), f64(D), w, v, out)
+    args = []
+    for v, off in inputs:
+        args += [f64(v), f64(np.broadcast_to(off, np.shape(v)[-1:]))]
+    runs, N = np.shape(inputs[0][0])[:2]
+    out = np.empty((runs, N, r))
+    base_arr = f64(base) if base is not None else np.zeros((1, 1, r))
+    c0_arr = f64(np.broadcast_to(0.0 if c0 is None else c0, (r,)))
+    mod = _module(_source(n, [np.shape(v)[-1] for v, _ in inputs], r, base is not None))
+    mod.lti(A, B, C, D, w, *args, base_arr, c0_arr, out)
     return out, w

@@ -39,7 +39,8 @@ class ControllerReplica(Detector):
         self.c_ = None
 
     def _run(self, u_p, y):
-        """A whole record at once (the PI's integrator is a running sum: ``np.cumsum`` adds in the loop's order)."""
+        """A whole record at once: compiled, or with numpy (the PI's integrator is a running sum: ``np.cumsum``
+        adds in the loop's order); both give the residuals of :meth:`_update` exactly."""
         from rzda_compare.control import PIController
 
         ctrl = self.controller_
@@ -47,9 +48,17 @@ class ControllerReplica(Detector):
             return super()._run(u_p, y)
         Ts, N = self.setup_.Ts, u_p.shape[1]
         r = np.asarray(self.reference_((self.n_samples_ + np.arange(N)) * Ts), float)
-        uff = np.stack([ctrl._u_ff_held(rk) for rk in r])
         if self.c_ is None:
             self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - ctrl._kp * (r[0] - y[:, 0])) / ctrl._ki
+        if self.setup_.backend == "compiled" and u_p.shape[2] == y.shape[2]:
+            from rzda_compare.compiled import replica_run
+
+            c = np.array(self.c_, dtype=float, order="C")
+            res = replica_run(self.setup_.model, ctrl, c, r, u_p, y, Ts, self.saturate)
+            if res is not None:
+                self.c_ = c
+                return res
+        uff = ctrl.u_ff_sequence(r)
         e = r[None] - y
         c = np.cumsum(np.concatenate([self.c_[:, None], Ts * e], axis=1), axis=1)
         u = uff[None] + ctrl._kp * e + ctrl._ki * c[:, :N]

@@ -114,14 +114,12 @@ class LinearZDAFilter(Detector):
             from rzda_compare.compiled.linear import lti_run
 
             Af, Bf, Cf, Df = self._mats
-            dy = y - self.x_eq_
-            w0 = self.w_ if self.w_ is not None else np.concatenate([dy[:, 0] @ self.dc_.T,
-                                                                     np.zeros_like(dy[:, 0])], axis=1)
-            out = lti_run(Af, Bf, Cf, Df, w0, dy)
+            dy0 = y[:, 0] - self.x_eq_
+            w0 = self.w_ if self.w_ is not None else np.concatenate([dy0 @ self.dc_.T, np.zeros_like(dy0)], axis=1)
+            out = lti_run(Af, Bf, Cf, Df, w0, [(y, self.x_eq_)], base=u_p, c0=self.u_eq_)  # u_p - (u* + du)
         if out is None:
             return super()._run(u_p, y)
-        du, self.w_ = out
-        r = u_p - (self.u_eq_ + du)
+        r, self.w_ = out
         return r @ self.zero_direction_[:, None] if self.project else r
 
     def filter_system(self):

@@ -114,8 +114,8 @@ class Luenberger(Detector):
                 self.s_hat_ = self.setup_.model.rest_state(y[:, 0]) - self.s_eq_
             A, B, C, L = self.A_, self.B_, self.C_, self.L_
             p, m = C.shape[0], B.shape[1]
-            v = np.concatenate([u_p - self.u_eq_, y - self.y_eq_], axis=-1)
-            out = lti_run(A - L @ C, np.hstack([B, L]), -C, np.hstack([np.zeros((p, m)), np.eye(p)]), self.s_hat_, v)
+            out = lti_run(A - L @ C, np.hstack([B, L]), -C, np.hstack([np.zeros((p, m)), np.eye(p)]), self.s_hat_,
+                          [(u_p, self.u_eq_), (y, self.y_eq_)])
         if out is None:
             return super()._run(u_p, y)
         innov, self.s_hat_ = out

@@ -46,7 +46,7 @@ def _residuals(lp, det, trs, kinds):
     r_all = det.run(np.concatenate([tr.u_p for tr in trs]), np.concatenate(ys))
     out = {}
     for kind, tr, r in zip(kinds, trs, np.split(r_all, np.cumsum(sizes)[:-1]), strict=True):
-        bad = ~np.isfinite(r).all(axis=(0, 2))
+        bad = np.zeros(0, dtype=bool) if np.isfinite(r).all() else ~np.isfinite(r).all(axis=(0, 2))
         if bad.any():
             k = int(np.argmax(bad))
             raise FloatingPointError(f"the residual is not finite from sample {k} (t = {tr.t[k]:g} s, {kind} runs) "
@@ -84,6 +84,8 @@ def _reduce_detectors(lp, traces):
             for kind, tr in traces.items():
                 stat = ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline))
                 red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
+                if kind != "attacked":  # finalize reads the statistic itself only of the attacked runs
+                    red[kind].pop("stat_window")
             red["describe"] = det.describe()
             out[label] = red
         except Exception as exc:  # a failing detector is a row, not a crash
