@@ -8,8 +8,8 @@ sample) simulated by:
   back end, at several batch sizes, recording what a detection study reads (``y``, ``u_p``
   and the state);
 * a compiled single-run loop: the same model written by hand for numba (plant, PI, attack,
-  projection, recording ``y`` and ``u_p``), one run at a time: the reference for the
-  cost of a run-step;
+  projection, recording the state, ``y`` and ``u_p``), one run at a time: the reference for
+  the cost of a run-step;
 * a plain per-run Python loop of the same sampled-data model (controller, attack, one RK4
   step of the plant per sample), written with scalar ``math`` (the fastest peer without a
   compiler) and with the plant's numpy ``rhs`` (what a researcher writes first);
@@ -88,8 +88,8 @@ def compiled_reference():
     """The compiled single-run loop: the same sampled-data model written by hand for numba, one run per call.
 
     Plant (normal form, saturation, projection on non-negative levels), PI, the attack's maps at ``x* = r``
-    with its zero dynamics integrated by RK4, and the recorded ``y`` and ``u_p``.  Returns ``run(horizon)``
-    (the final state) after compiling it.
+    with its zero dynamics integrated by RK4, and the recorded state, ``y`` and ``u_p`` (what the engine
+    records for a study).  Returns ``run(horizon)`` (the state at the last sample) after compiling it.
     """
     import math
 
@@ -104,7 +104,7 @@ def compiled_reference():
                   *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki, *ctrl.u_ff(r), *s0[:6]])
 
     @njit(cache=True)
-    def loop(c, N, h, ry, rup):
+    def loop(c, N, h, rs, ry, rup):
         T1, T2, cL, cR, c12, c21, g1, g2 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
         mT1, mT2, mcL, mcR, mc12, mc21, mg1, mg2 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
         zn1, zn2, d1, d2, kp1, kp2, ki1, ki2, uf1, uf2 = c[16], c[17], c[18], c[19], c[20], c[21], c[22], c[23], \
@@ -117,6 +117,7 @@ def compiled_reference():
         kz1, kz2, kx1, kx2 = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
         for k in range(N):
             t = k * h
+            rs[k, 0], rs[k, 1], rs[k, 2], rs[k, 3] = z1, z2, x1, x2
             ry[k, 0], ry[k, 1] = x1, x2
             e1, e2 = 10.0 - x1, 10.0 - x2
             u1, u2 = uf1 + kp1 * e1 + ki1 * ci1, uf2 + kp2 * e2 + ki2 * ci2
@@ -148,11 +149,11 @@ def compiled_reference():
             x2 += h / 6 * (kx2[0] + 2 * kx2[1] + 2 * kx2[2] + kx2[3])
             x1, x2 = max(x1, 0.0), max(x2, 0.0)
             z1, z2 = max(z1, -T2 * x2), max(z2, -T1 * x1)
-        return np.array([z1, z2, x1, x2])
+        return rs[N - 1]
 
     def run(horizon):
         N = int(round(horizon / TS)) + 1
-        return loop(c, N, TS, np.empty((N, 2)), np.empty((N, 2)))
+        return loop(c, N, TS, np.empty((N, 4)), np.empty((N, 2)), np.empty((N, 2)))
 
     run(10.0)  # compile (or load the cached machine code)
     return run

@@ -472,7 +472,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
                                                                                      alarm is None):
         raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
     check_backend(backend)
-    keep = set(RECORDABLE if record is None else record)
+    keep = set(RECORDABLE if record is None else record) - {"state"}  # the state is always kept
     if not keep <= set(RECORDABLE):
         raise ValueError(f"record: unknown array(s) {sorted(keep - set(RECORDABLE))} (known: {', '.join(RECORDABLE)})")
     p, m = plant.n_outputs, plant.n_inputs

@@ -112,3 +112,12 @@ def test_every_case_is_validated_before_anything_runs(data, message):
     with pytest.raises(rc.SpecError) as exc:
         load_study(data)
     assert str(exc.value).startswith(message)
+
+
+def test_sim_backend_is_checked_and_is_not_part_of_a_cases_id():
+    from rzda_compare.study import expand_cases
+
+    with pytest.raises(rc.SpecError, match=r"^sim\.backend: must be 'compiled' or 'numpy' \(got 'gpu'\)$"):
+        expand_cases({**BASE, "sim": {"backend": "gpu"}})
+    ids = {b: expand_cases({**BASE, "sim": {"backend": b}})[1][0].case_id for b in ("compiled", "numpy")}
+    assert ids["compiled"] == ids["numpy"] == expand_cases(BASE)[1][0].case_id
