@@ -240,6 +240,35 @@ class NNRecovery(Mitigator):
         n_hist = max(1, int(round(self.x_star_window / Ts)))
         self._yhist = np.full((n_hist, B, p), np.nan)
         self._k = 0
+        self._flow = None  # the weights' flow compiled at the first update (False: it cannot be)
+        self._backend = setup.backend
+
+    def _weight_rate(self, w, ea, zn, xs):
+        """``w'`` of a separable network: ``lam J e / (|J|^2 + eps) + H_n(w + z*_n, x*)`` (runs on the last axis)."""
+        nf = self.nf_
+        J = nf.du_star_dz_diag(w + zn, xs, margin=self.h_min)  # diagonal of d phi / d w
+        norm2 = J * J if self.norm == "channel" else np.sum(J * J, axis=-1, keepdims=True)
+        return self.lam * J * ea / (norm2 + self.eps) + nf.H(w + zn, xs)
+
+    def _compiled_step(self, w, ea, zn, xs):
+        """The weights after one sample on the compiled back end, or ``None`` where it does not apply."""
+        if self._flow is None:
+            self._flow = False
+            if self._backend == "compiled" and self.nf_.separable:
+                from .compiled import Flow, TraceError, available
+
+                m, nz = ea.shape[1], zn.shape[1]
+
+                def rate(w, v):
+                    return self._weight_rate(w, v[:m], v[m:m + nz], v[m + nz:])
+
+                try:
+                    self._flow = Flow(rate, nz, m + nz + xs.shape[1]) if available() else False
+                except TraceError:
+                    self._flow = False
+        if self._flow is False:
+            return None
+        return self._flow.step(w, np.concatenate([ea, zn, xs], axis=1), self.Ts_ / self.n_sub_, self.n_sub_)
 
     def phi(self, w):
         """NN output ``z_r`` for weights ``w`` (per run)."""
@@ -281,10 +310,13 @@ class NNRecovery(Mitigator):
         per_channel = self.norm == "channel"
 
         if nf.separable:
+            w_next = self._compiled_step(self.w_[act], ea, zn, xs)
+            if w_next is not None:
+                self.w_[act] = w_next
+                return self.phi(self.w_)
+
             def f(w):
-                J = nf.du_star_dz_diag(w + zn, xs, margin=self.h_min)  # diagonal of d phi / d w
-                norm2 = J * J if per_channel else np.sum(J * J, axis=1, keepdims=True)
-                return lam * J * ea / (norm2 + eps) + nf.H(w + zn, xs)
+                return self._weight_rate(w, ea, zn, xs)
         else:
             def f(w):
                 J = nf.du_star_dz(w + zn, xs, margin=self.h_min)  # (b, m, n_z)

@@ -198,3 +198,43 @@ def test_a_plant_that_cannot_be_traced_runs_on_numpy_with_one_warning():
     assert msgs and "float() or a math function" in msgs[0]
     a = rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=50.0, n_runs=2, backend="numpy")
     np.testing.assert_array_equal(a.state, b.state)
+
+
+@pytest.mark.parametrize("norm", ["channel", "frobenius"])
+def test_the_nn_recoverys_compiled_weight_flow_equals_numpy_bit_for_bit(norm):
+    out = {}
+    for backend in ("numpy", "compiled"):
+        m = rc.NNRecovery(norm=norm, variant="pi_aware")
+        tr = rc.simulate(PLANT, CTRL, rc.Constant(10.0), horizon=900.0, n_runs=2, seed=1, backend=backend,
+                         noise=rc.MeasurementNoise(std=0.05), attack=rc.RobustZDA(),
+                         detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(400.0, 700.0)),
+                         mitigator=m)
+        assert (m._flow not in (None, False)) == (backend == "compiled") and m.active_.all()
+        out[backend] = tr
+    np.testing.assert_array_equal(out["compiled"].z_r, out["numpy"].z_r)
+    np.testing.assert_array_equal(out["compiled"].state, out["numpy"].state)
+
+
+def test_numpy_called_from_another_thread_during_a_trace_is_numpy():
+    import threading
+
+    seen, errors, done = [], [], threading.Event()
+
+    def other():
+        while not done.is_set():
+            try:
+                seen.append((np.empty(3, float).dtype, np.zeros((2, 2), int).dtype, np.full((2,), 1.5, float)[0],
+                             np.asarray([1, 2], dtype=float).dtype))
+            except Exception as exc:  # noqa: BLE001 - any error is the failure
+                errors.append(repr(exc))
+
+    t = threading.Thread(target=other)
+    t.start()
+    try:
+        for _ in range(50):
+            trace(PLANT.rhs, (("x", 4), ("u", 2)))
+    finally:
+        done.set()
+        t.join()
+    assert not errors, errors[0]
+    assert seen and all(s == (np.dtype(float), np.dtype(int), 1.5, np.dtype(float)) for s in seen)

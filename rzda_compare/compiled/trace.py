@@ -347,24 +347,26 @@ _LOCK = threading.Lock()
 
 
 def _creator(original, fill):
-    def make(shape, *args, dtype=None, **kw):
-        if _TRACING.active:
-            value = fill if fill is not None else (args[0] if args else kw.get("fill_value"))
-            out = _empty(shape, dtype=object)
-            out[...] = _unwrap(value) if isinstance(value, TArray) else float(value)
-            return TArray(out)
-        return original(shape, *args, dtype=dtype, **kw)
+    def make(*args, **kw):
+        if not _TRACING.active:  # another thread: numpy exactly as called
+            return original(*args, **kw)
+        shape = args[0] if args else kw["shape"]
+        value = fill if fill is not None else (args[1] if len(args) > 1 else kw.get("fill_value"))
+        out = _empty(shape, dtype=object)
+        out[...] = _unwrap(value) if isinstance(value, TArray) else float(value)
+        return TArray(out)
     return make
 
 
 def _passthrough(original):
-    def conv(a, *args, **kw):
-        if _TRACING.active and isinstance(a, (TArray, Sym)) or (
-                _TRACING.active and isinstance(a, (list, tuple)) and any(isinstance(v, (TArray, Sym)) for v in a)):
+    def conv(*args, **kw):
+        a = args[0] if args else None
+        if _TRACING.active and (isinstance(a, (TArray, Sym)) or (
+                isinstance(a, (list, tuple)) and any(isinstance(v, (TArray, Sym)) for v in a))):
             if isinstance(a, (list, tuple)):
                 return _wrap(_array([_unwrap(v) if isinstance(v, TArray) else v for v in a], dtype=object))
             return a if isinstance(a, TArray) else _wrap(a)
-        return original(a, *args, **kw)
+        return original(*args, **kw)
     return conv
 
 
