@@ -241,22 +241,50 @@ class Trace:
                    names=meta.get("names", {}), units=meta.get("units", {}), info=meta.get("info", {}))
 
 
-def _disturbed_step(plant, state, u_p, applied, k, h, n_sub):
-    """One sample of the true plant under disturbances (inputs, gains and channels held over the sample)."""
+def _disturbed_rate(plant, s, u, w, dx):
+    """``x'`` of the true plant under disturbances: ``rhs(s, u)`` plus the declared inputs' and the channels'
+    parts (``w``, ``dx`` may be ``None``); one definition for the numpy and the compiled step."""
+    d = plant.rhs(s, u)
+    if w is not None:
+        d = d + plant.disturbance_rhs(s, plant.saturate(u), w)
+    if dx is not None:
+        d = d + dx
+    return d
+
+
+def _disturbed_flow(plant, applied):
+    """The compiled step of :func:`_disturbed_rate` (its inputs ``(u, w, dx)`` concatenated), or ``None``."""
+    from .compiled import Flow, TraceError, available
+
+    m = plant.n_inputs
+    nw = 0 if applied.w is None else applied.w.shape[-1]
+    nd = 0 if applied.dx is None else applied.dx.shape[-1]
+
+    def rate(s, v):
+        return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
+
+    try:
+        return Flow(rate, plant.n_states, m + nw + nd, plant.project) if available() else None
+    except TraceError:
+        return None
+
+
+def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):
+    """One sample of the true plant under disturbances (inputs, gains and channels held over the sample).
+
+    ``flows`` (a dict) caches the compiled step per plant; ``None``: the numpy path.
+    """
     u = u_p if applied.gain is None else u_p * applied.gain[:, k]
     w = None if applied.w is None else applied.w[:, k]
     dx = None if applied.dx is None else applied.dx[:, k]
-    u_sat = plant.saturate(u)
-
-    def f(s):
-        d = plant.rhs(s, u)
-        if w is not None:
-            d = d + plant.disturbance_rhs(s, u_sat, w)
-        if dx is not None:
-            d = d + dx
-        return d
-
-    return rk4_autonomous(f, state, h, n_sub, plant.project)
+    if flows is not None:
+        if id(plant) not in flows:
+            flows[id(plant)] = _disturbed_flow(plant, applied)
+        flow = flows[id(plant)]
+        if flow is not None:
+            v = np.concatenate([u] + [a for a in (w, dx) if a is not None], axis=1)
+            return flow.step(state, v, h, n_sub)
+    return rk4_autonomous(lambda s: _disturbed_rate(plant, s, u, w, dx), state, h, n_sub, plant.project)
 
 
 def _jsonable(v):
@@ -298,6 +326,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     correction = zeros
     current = plant
     flow = plant_flow(plant) if backend == "compiled" and applied is None else None
+    dflows = {} if backend == "compiled" else None  # the disturbed plants' compiled steps
 
     for k in range(N):
         tk = t[k]
@@ -347,7 +376,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
             if k in switches:  # the true plant's parameters change from this sample on
                 state = switches[k].state_from(current, state)
                 current = switches[k]
-            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub)
+            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub, dflows)
     rec = {k: (np.swapaxes(rec[k], 0, 1) if k in rec else None) for k in _RUN_ARRAYS if k not in ("x", "z")}
     return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 

@@ -238,3 +238,16 @@ def test_numpy_called_from_another_thread_during_a_trace_is_numpy():
         t.join()
     assert not errors, errors[0]
     assert seen and all(s == (np.dtype(float), np.dtype(int), 1.5, np.dtype(float)) for s in seen)
+
+
+def test_the_disturbed_plant_step_is_compiled_and_equals_numpy_bit_for_bit():
+    from rzda_compare.disturbances import ActuatorDrift, ParameterChange, ProcessDisturbance
+
+    dist = [ProcessDisturbance(channel="q3", size=2.0, start=150.0, stop=400.0),
+            ActuatorDrift(shape="step", size=0.05, start=100.0, stop=None),
+            ParameterChange(at=250.0, params={"sigma1": 0.41})]
+    a, b = (rc.simulate(PLANT, CTRL, rc.Constant(10.0), horizon=500.0, n_runs=2, seed=2, backend=be,
+                        noise=rc.MeasurementNoise(std=0.05), attack=rc.RobustZDA(onset=300.0, end=450.0),
+                        disturbances=dist) for be in ("numpy", "compiled"))
+    np.testing.assert_array_equal(b.state, a.state)
+    np.testing.assert_array_equal(b.u_p, a.u_p)
