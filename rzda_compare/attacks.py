@@ -73,7 +73,8 @@ class Attack(Hyperparameters):
     """
 
     #: True when the signal reads neither ``y`` nor ``u_p`` and is the same for every run (an open-loop
-    #: attack): the engine may then compute it once, ahead of the loop
+    #: attack): the engine may then compute it once, ahead of the loop.  Only a class's own declaration
+    #: counts (a subclass of an open-loop attack is treated as closed-loop unless it declares it too).
     open_loop = False
 
     def _check_window(self):

@@ -386,12 +386,13 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
 
     That is: the compiled back end, a decentralised PI without anti-windup,
     no in-loop detector, mitigator or disturbance, and no attack or an
-    open-loop one (:attr:`Attack.open_loop`: its signal is known in advance).
+    open-loop one (:attr:`Attack.open_loop`, set by the attack's own class: its signal is known in advance).
     """
     if backend != "compiled" or detector is not None or mitigator is not None or applied is not None:
         return None
+    # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
     if type(controller) is not PIController or controller.anti_windup != "none" or \
-            plant.n_inputs != plant.n_outputs or (attack is not None and not getattr(attack, "open_loop", False)):
+            plant.n_inputs != plant.n_outputs or (attack is not None and not type(attack).__dict__.get("open_loop")):
         return None
     return plant_kernels(plant)
 
@@ -410,10 +411,10 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
                                              controller._ki, Ts, h, n_sub, keep_uc="u_c" in keep,
                                              keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
-           "alpha": np.broadcast_to(alpha, (B, N, m)) if "alpha" in keep else None,
-           "z_r": np.broadcast_to(np.zeros(m), (B, N, m)) if "z_r" in keep else None,
-           "residual": np.broadcast_to(np.full(m, np.nan), (B, N, m)) if "residual" in keep else None,
-           "alarm": np.broadcast_to(np.zeros((), dtype=bool), (B, N)) if "alarm" in keep else None}
+           "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
+           "z_r": np.zeros((B, N, m)) if "z_r" in keep else None,
+           "residual": np.full((B, N, m), np.nan) if "residual" in keep else None,
+           "alarm": np.zeros((B, N), dtype=bool) if "alarm" in keep else None}
     return rec, {}
 
 

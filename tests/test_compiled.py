@@ -251,3 +251,53 @@ def test_the_disturbed_plant_step_is_compiled_and_equals_numpy_bit_for_bit():
                         disturbances=dist) for be in ("numpy", "compiled"))
     np.testing.assert_array_equal(b.state, a.state)
     np.testing.assert_array_equal(b.u_p, a.u_p)
+
+
+def test_array_copies_and_reductions_over_everything_are_traced_as_numpy():
+    def f(x, u):
+        h = np.array(x)
+        h[..., 0] = np.maximum(h[..., 0], 1.0)  # must not change x
+        return h + x * np.max(np.stack([x, 2 * x])) + np.min(x) * np.prod(x)
+
+    t = trace(f, (("x", 2), ("u", 0)))
+    x = np.array([0.5, 3.0])
+    np.testing.assert_array_equal(_eval(t, x, np.zeros(0)), f(x, None))
+
+
+def test_the_traced_code_does_not_depend_on_which_parameters_are_equal():
+    import dataclasses
+
+    other = ft.four_tank(dataclasses.replace(ft.TRUE, A_R=ft.TRUE.A_L, k2=1.0))  # equal values, a unit gain
+    a, b = trace(PLANT.rhs, (("x", 4), ("u", 2))), trace(other.rhs, (("x", 4), ("u", 2)))
+    assert a.source == b.source
+
+
+def test_a_changed_plant_is_traced_again_and_a_subclassed_open_loop_attack_is_not_precomputed():
+    plant = LevelFourTank(ft.TRUE)  # Plant.saturate reads u_max
+    ctrl = ft.paper_pi(LevelFourTank(ft.NOMINAL))
+    rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=20.0)
+    plant.u_max = np.full(2, 2.0)
+    a, b = (rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=50.0, backend=be) for be in ("numpy", "compiled"))
+    assert a.u_p.max() == b.u_p.max() == 2.0
+    np.testing.assert_array_equal(a.state, b.state)
+
+    class Feedback(rc.RobustZDA):
+        def _alpha(self, y):
+            return super()._alpha(y) + 0.2 * (y - self.x_star_)[:, ::-1]
+
+    kw = dict(horizon=500.0, n_runs=2, noise=rc.MeasurementNoise(std=0.1), attack=Feedback(onset=300.0, end=450.0))
+    a, b = (rc.simulate(PLANT, CTRL, rc.Constant(10.0), backend=be, **kw) for be in ("numpy", "compiled"))
+    np.testing.assert_allclose(b.alpha, a.alpha, rtol=0, atol=1e-12)
+
+
+def test_an_unwritable_kernel_cache_falls_back_to_numpy(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("RZDA_CACHE_DIR", str(blocker / "kernels"))
+    monkeypatch.setattr("rzda_compare.compiled._MODULES", {})
+    with pytest.warns(CompiledFallbackWarning, match="kernel cache .* cannot be written"):
+        b = rc.simulate(LevelFourTank(ft.TRUE), ft.paper_pi(LevelFourTank(ft.NOMINAL)), rc.Constant(10.0),
+                        horizon=30.0, backend="compiled")
+    a = rc.simulate(LevelFourTank(ft.TRUE), ft.paper_pi(LevelFourTank(ft.NOMINAL)), rc.Constant(10.0),
+                    horizon=30.0, backend="numpy")
+    np.testing.assert_array_equal(a.state, b.state)

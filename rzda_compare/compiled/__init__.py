@@ -92,13 +92,16 @@ def _module(source):
         if mod is not None:
             return mod
         folder = cache_dir()
-        folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"rzda_kernel_{key}.py"
-        if not path.exists() or path.read_text() != text:
-            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, path)  # atomic: a worker never imports half a file
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            if not path.exists() or path.read_text() != text:
+                fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+                with os.fdopen(fd, "w") as fh:
+                    fh.write(text)
+                os.replace(tmp, path)  # atomic: a worker never imports half a file
+        except OSError as exc:
+            raise TraceError(f"the kernel cache {folder} cannot be written ({exc}); set RZDA_CACHE_DIR") from None
         name = f"rzda_kernel_{key}"
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)
@@ -403,12 +406,12 @@ def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
         return None
     try:
         sat = trace(model.saturate, (("u", model.n_inputs),), "sat")
+        mod = _module(_replica_source(sat, model.n_inputs, saturate))
     except TraceError as exc:
         _warn(f"the controller replica on {model.name}", str(exc))
         return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     res = np.empty(np.shape(u_p))
-    mod = _module(_replica_source(sat, model.n_inputs, saturate))
     mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller._kp, controller._ki,
                     float(Ts), sat.consts, res)
     return res
@@ -426,7 +429,7 @@ class NominalLoopKernel(_Compiled):
         from ..control import PIController
 
         n, m, p = model.n_states, model.n_inputs, model.n_outputs
-        if not isinstance(controller, PIController) or m != p:
+        if type(controller) is not PIController or m != p:  # a subclass may change output() or step()
             raise TraceError("the compiled nominal loop needs a decentralised PI with as many inputs as outputs")
         self.parts = {"rhs": trace(model.rhs if saturate else model.dynamics, (("x", n), ("u", m)), "rhs"),
                       "out": trace(model.output, (("x", n),), "out"),
@@ -508,19 +511,19 @@ class PlantKernels(_Compiled):
 
 
 def plant_kernels(plant):
-    """:class:`PlantKernels` of a plant, cached on it; ``None`` (with a warning) when it cannot be compiled."""
-    cache = plant.__dict__
-    if "_compiled_kernels" not in cache:
-        kern = None
-        if not available():
-            _warn(plant.name, "numba is not installed")
-        else:
-            try:
-                kern = PlantKernels(plant)
-            except TraceError as exc:
-                _warn(plant.name, str(exc))
-        cache["_compiled_kernels"] = kern
-    return cache["_compiled_kernels"]
+    """:class:`PlantKernels` of a plant, or ``None`` (with one warning per reason) when it cannot be compiled.
+
+    Traced on every call, so a plant changed since is never run with stale constants; the compiled
+    module itself is loaded once per process (it is named by its source).
+    """
+    if not available():
+        _warn(plant.name, "numba is not installed")
+        return None
+    try:
+        return PlantKernels(plant)
+    except TraceError as exc:
+        _warn(plant.name, str(exc))
+        return None
 
 
 def fallback_warning(what, reason):
@@ -579,14 +582,10 @@ def flow(f, n, m, project=None, *, what="a model"):
 
 def plant_flow(plant, *, saturate=True, project=True):
     """The compiled flow of a plant's ``rhs`` (``saturate=False``: ``dynamics``), projected after every step
-    when ``project``; cached on the plant (``None`` when it cannot be compiled)."""
-    cache = plant.__dict__.setdefault("_compiled_flows", {})
-    key = (saturate, project)
-    if key not in cache:
-        f = plant.rhs if saturate else plant.dynamics
-        cache[key] = flow(f, plant.n_states, plant.n_inputs, plant.project if project else None,
-                          what=f"{plant.name}.{'rhs' if saturate else 'dynamics'}")
-    return cache[key]
+    when ``project`` (``None`` when it cannot be compiled).  Traced on every call (see :func:`plant_kernels`):
+    callers keep it for a run."""
+    f = plant.rhs if saturate else plant.dynamics
+    return flow(f, plant.n_states, plant.n_inputs, plant.project if project else None, what=plant.name)
 
 
 def model_flow(setup, *, saturate=True, project=False):

@@ -52,7 +52,7 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
     Compiled with numba (cached on disk); ``None`` when numba is not installed
     (the caller then runs its numpy loop).
     """
-    from . import _module, available
+    from . import TraceError, _module, _warn, available
 
     if not available():
         return None
@@ -67,6 +67,10 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
     out = np.empty((runs, N, r))
     base_arr = f64(base) if base is not None else np.zeros((1, 1, r))
     c0_arr = f64(np.broadcast_to(0.0 if c0 is None else c0, (r,)))
-    mod = _module(_source(n, [np.shape(v)[-1] for v, _ in inputs], r, base is not None))
+    try:
+        mod = _module(_source(n, [np.shape(v)[-1] for v, _ in inputs], r, base is not None))
+    except TraceError as exc:
+        _warn("a linear filter", str(exc))
+        return None
     mod.lti(A, B, C, D, w, *args, base_arr, c0_arr, out)
     return out, w

@@ -10,8 +10,8 @@ time, so plants of one class with other parameters share the compiled code.
 
 Because each numpy operation becomes one scalar operation in the same
 order, the compiled function rounds like the numpy one (``sqrt`` and the
-arithmetic are correctly rounded in both; transcendental functions may
-differ in the last bit).
+arithmetic are correctly rounded in both; transcendental functions and
+``**`` may differ in the last bit).
 
 What cannot be traced raises :class:`TraceError` with the reason: a
 Python ``if`` or ``float()`` on a state value (write ``np.where`` or
@@ -149,7 +149,7 @@ def _is_zero(v):
 
 
 def _is_one(v):
-    return type(v) in (int, float) and v == 1
+    return type(v) is int and v == 1  # an integer 1 of numpy's own sums, never a parameter
 
 
 def _number(v):
@@ -166,8 +166,12 @@ def _apply(name, args):
         raise TraceError(f"np.{name} is not supported in compiled code")
     if not any(isinstance(a, Sym) for a in args):
         return getattr(np, name)(*[np.float64(a) if not isinstance(a, bool) else a for a in args]).item()
+    raw = args
     args = tuple(a if isinstance(a, Sym) else _number(a) for a in args)
-    key = (name,) + tuple(a.id if isinstance(a, Sym) else (type(a), a) for a in args)
+    # a constant is the same operand only when it is the same object (a parameter used twice), so the
+    # code's structure never depends on parameter values (equal values of different parameters stay apart)
+    key = (name,) + tuple(a.id if isinstance(a, Sym) else ("c", id(r)) for a, r in zip(args, raw, strict=True))
+    _TRACING.keep.append(raw)  # the objects stay alive, so their ids are not reused during the trace
     memo = _TRACING.memo  # the same operation on the same operands is one node (common subexpressions)
     if key not in memo:
         memo[key] = Sym(name, args)
@@ -272,6 +276,17 @@ class TArray(np.lib.mixins.NDArrayOperatorsMixin):
     def sum(self, axis=None, **kw):
         return np.sum(self, axis=axis, **kw)
 
+    def max(self, axis=None, **kw):
+        return np.max(self, axis=axis, **kw)
+
+    def min(self, axis=None, **kw):
+        return np.min(self, axis=axis, **kw)
+
+    def any(self, *a, **k):
+        raise TraceError("a state value decides a Python branch (.any()/.all()); write np.where instead")
+
+    all = any
+
     def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
         out = kwargs.pop("out", None)
         name = ufunc.__name__
@@ -317,8 +332,13 @@ class TArray(np.lib.mixins.NDArrayOperatorsMixin):
                 a, axis = a.ravel(), 0
             return self.__array_ufunc__(np.add, "reduce", TArray(a), axis=axis,
                                         keepdims=kwargs.get("keepdims", False))
-        if name == "prod":
-            return self.__array_ufunc__(np.multiply, "reduce", args[0], axis=kwargs.get("axis", 0))
+        if name in ("prod", "max", "amax", "min", "amin"):
+            uf = {"prod": np.multiply, "max": np.maximum, "amax": np.maximum}.get(name, np.minimum)
+            axis = kwargs.get("axis", args[1] if len(args) > 1 else None)
+            a = _obj(args[0])
+            if axis is None:  # numpy's default: over every element
+                a, axis = a.ravel(), 0
+            return self.__array_ufunc__(uf, "reduce", TArray(a), axis=axis, keepdims=kwargs.get("keepdims", False))
         if name == "clip":
             lo = args[1] if len(args) > 1 else kwargs.get("a_min", kwargs.get("min"))
             hi = args[2] if len(args) > 2 else kwargs.get("a_max", kwargs.get("max"))
@@ -327,10 +347,6 @@ class TArray(np.lib.mixins.NDArrayOperatorsMixin):
         if name == "where" and len(args) == 3:
             c, a, b = (_obj(v) for v in args)
             return _wrap(np.frompyfunc(_select, 3, 1)(c, a, b))
-        if name in ("max", "amax", "min", "amin"):
-            uf = np.maximum if name in ("max", "amax") else np.minimum
-            return self.__array_ufunc__(uf, "reduce", args[0], axis=kwargs.get("axis", args[1] if len(args) > 1
-                                                                              else 0))
         raise TraceError(f"np.{name} is not supported in compiled code")
 
 
@@ -358,14 +374,16 @@ def _creator(original, fill):
     return make
 
 
-def _passthrough(original):
+def _passthrough(original, copy):
     def conv(*args, **kw):
         a = args[0] if args else None
         if _TRACING.active and (isinstance(a, (TArray, Sym)) or (
                 isinstance(a, (list, tuple)) and any(isinstance(v, (TArray, Sym)) for v in a))):
             if isinstance(a, (list, tuple)):
                 return _wrap(_array([_unwrap(v) if isinstance(v, TArray) else v for v in a], dtype=object))
-            return a if isinstance(a, TArray) else _wrap(a)
+            if isinstance(a, TArray):  # np.array copies (unless copy=False), np.asarray does not
+                return TArray(a.a.copy()) if copy and kw.get("copy", True) is not False else a
+            return _wrap(a)
         return original(*args, **kw)
     return conv
 
@@ -373,6 +391,7 @@ def _passthrough(original):
 class _State(threading.local):
     active = False
     memo: dict = {}
+    keep: list = []
 
 
 _TRACING = _State()
@@ -387,14 +406,16 @@ def _tracing():
         saved = {n: getattr(np, n) for n in names}
         try:
             for n, fill in names.items():
-                setattr(np, n, _passthrough(saved[n]) if n.startswith("as") or n == "array"
+                setattr(np, n, _passthrough(saved[n], copy=n == "array") if n.startswith("as") or n == "array"
                         else _creator(saved[n], fill))
             _TRACING.active = True
             _TRACING.memo = {}
+            _TRACING.keep = []
             yield
         finally:
             _TRACING.active = False
             _TRACING.memo = {}
+            _TRACING.keep = []
             for n, f in saved.items():
                 setattr(np, n, f)
 
@@ -423,18 +444,15 @@ class Traced:
             order.append(v)
             stack.extend(a for a in v.args if isinstance(a, Sym))
         order.sort(key=lambda v: v.id)
-        consts, index = [], {}
+        consts = []
 
         def ref(a):
             if isinstance(a, Sym):
                 return ("node", a.id)
             if isinstance(a, bool):
                 return ("lit", repr(a))
-            key = repr(float(a))
-            if key not in index:
-                index[key] = len(consts)
-                consts.append(float(a))
-            return ("const", index[key])
+            consts.append(float(a))  # one slot per use: the code does not depend on which values are equal
+            return ("const", len(consts) - 1)
 
         self._ops = []  # (node id, template, operand refs); inputs: (node id, None, (name, index))
         for v in order:

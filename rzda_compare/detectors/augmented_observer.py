@@ -92,6 +92,7 @@ class AugmentedObserver(Detector):
         return np.concatenate([model.output(s)] + [np.asarray(sig[n])[..., None] for n in self.measure], axis=-1)
 
     def _reset(self, setup, rng):
+        self._flows = {}  # the model's compiled steps, built at their first use
         import control as ct
 
         model = setup.model
@@ -139,7 +140,7 @@ class AugmentedObserver(Detector):
             if self.saturate:
                 u = model.saturate(u)
             self.c_ = self.c_ + self.setup_.Ts * (y_out - x_mp)
-            flow = model_flow(self.setup_, saturate=self.saturate)
+            flow = self._flow("loop", saturate=self.saturate)
             if flow is not None:
                 self.s_hat_ = flow.step(self.s_hat_, u, self._h, self.setup_.n_sub)
                 return innov
@@ -147,12 +148,19 @@ class AugmentedObserver(Detector):
             self.s_hat_ = rk4_autonomous(lambda x: f(x, u), self.s_hat_, self._h, self.setup_.n_sub)
             return innov
         s = self.s_hat_ + innov @ self.L_.T
-        flow = model_flow(self.setup_, project=True)
+        flow = self._flow("input", project=True)
         if flow is not None:
             self.s_hat_ = flow.step(s, u_p, self._h, self.setup_.n_sub)
             return innov
         self.s_hat_ = rk4_autonomous(lambda x: model.rhs(x, u_p), s, self._h, self.setup_.n_sub, model.project)
         return innov
+
+    def _flow(self, key, **kw):
+        """The model's compiled step for this run (built at its first use; ``None`` on numpy)."""
+        flows = self.__dict__.setdefault("_flows", {})
+        if key not in flows:
+            flows[key] = model_flow(self.setup_, **kw)
+        return flows[key]
 
     def describe(self):
         if self.observer_poles_ is None:

@@ -88,7 +88,7 @@ class NominalResidual(Detector):
         """A whole record in one compiled kernel when the setup's back end is compiled (else sample by sample)."""
         st = self.setup_
         kern = None
-        if st.backend == "compiled" and st.n_y == st.model.n_outputs:
+        if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update:
             from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
 
             try:

@@ -87,11 +87,14 @@ class UKF(Detector):
         self.n_residuals_ = p
         self.x_ = None
         self.filters_ = None
+        self._flows = {}  # the model's compiled step, built at its first use
 
     # --- the process model --------------------------------------------------
     def _fx(self, s, u):
         m, st = self.setup_.model, self.setup_
-        flow = model_flow(st) if self.backend == "batched" else None
+        if self.backend == "batched" and "flow" not in self._flows:
+            self._flows["flow"] = model_flow(st)
+        flow = self._flows.get("flow") if self.backend == "batched" else None
         if flow is not None:
             shape = s.shape
             u = np.broadcast_to(u, shape[:-1] + (m.n_inputs,))
@@ -104,7 +107,9 @@ class UKF(Detector):
         setup's back end is numpy; the same equations as :meth:`_update`."""
         st = self.setup_
         kern = None
-        if self.backend == "batched" and st.backend == "compiled" and st.n_y == st.model.n_outputs:
+        own = all(getattr(type(self), name) is getattr(UKF, name) for name in
+                  ("_update", "_fx", "_init_state", "_sigma_points", "_whiten"))  # a subclass's changes are kept
+        if own and self.backend == "batched" and st.backend == "compiled" and st.n_y == st.model.n_outputs:
             from rzda_compare.compiled import plant_kernels
 
             kern = plant_kernels(st.model)
