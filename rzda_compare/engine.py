@@ -442,7 +442,9 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
     n_sub : int
         RK4 sub-steps per sample for the plant (and the model-based blocks).
     attack : Attack, optional
-        Reset here with ``attack_model``.
+        Reset here with ``attack_model``.  An open-loop attack (:attr:`Attack.open_loop`) on the
+        compiled whole-loop path is run once, for one run, ahead of the loop (its signal is the same
+        for every run); it is then left reset for one run.
     detector : Detector, optional
         The in-loop detector whose residual is recorded and drives the
         alarm; it is reset here with the ``detector_model`` (nominal).
