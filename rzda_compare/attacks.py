@@ -211,13 +211,11 @@ class RobustZDA(Attack):
         self.delta_ = np.tile(self._delta0(x_star), (self.setup_.n_runs, 1))
         self._flow = None
         if self.setup_.backend == "compiled" and type(self)._advance is RobustZDA._advance:
-            from .compiled import Flow, TraceError, available
+            from .compiled import flow
 
             nf, z_n, xs = self.nf_, self.z_n_, self.x_star_
-            try:  # a numerically derived normal form is not traced: its zero dynamics stay on numpy
-                self._flow = Flow(lambda d, u: nf.H(d + z_n, xs), nf.n_z, 0) if available() else None
-            except TraceError:
-                self._flow = None
+            # a numerically derived normal form is not traced: its zero dynamics stay on numpy, silently
+            self._flow = flow(lambda d, u: nf.H(d + z_n, xs), nf.n_z, 0, what=None)
 
     def _alpha(self, y):
         return self.nf_.du_star(self.delta_ + self.z_n_, self.z_n_, self.x_star_)

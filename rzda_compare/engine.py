@@ -254,7 +254,7 @@ def _disturbed_rate(plant, s, u, w, dx):
 
 def _disturbed_flow(plant, applied):
     """The compiled step of :func:`_disturbed_rate` (its inputs ``(u, w, dx)`` concatenated), or ``None``."""
-    from .compiled import Flow, TraceError, available
+    from .compiled import flow
 
     m = plant.n_inputs
     nw = 0 if applied.w is None else applied.w.shape[-1]
@@ -263,10 +263,7 @@ def _disturbed_flow(plant, applied):
     def rate(s, v):
         return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
 
-    try:
-        return Flow(rate, plant.n_states, m + nw + nd, plant.project) if available() else None
-    except TraceError:
-        return None
+    return flow(rate, plant.n_states, m + nw + nd, plant.project, what=None)
 
 
 def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):

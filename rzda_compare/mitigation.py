@@ -255,17 +255,14 @@ class NNRecovery(Mitigator):
         if self._flow is None:
             self._flow = False
             if self._backend == "compiled" and self.nf_.separable:
-                from .compiled import Flow, TraceError, available
+                from .compiled import flow
 
                 m, nz = ea.shape[1], zn.shape[1]
 
                 def rate(w, v):
                     return self._weight_rate(w, v[:m], v[m:m + nz], v[m + nz:])
 
-                try:
-                    self._flow = Flow(rate, nz, m + nz + xs.shape[1]) if available() else False
-                except TraceError:
-                    self._flow = False
+                self._flow = flow(rate, nz, m + nz + xs.shape[1], what=None) or False
         if self._flow is False:
             return None
         return self._flow.step(w, np.concatenate([ea, zn, xs], axis=1), self.Ts_ / self.n_sub_, self.n_sub_)

@@ -408,7 +408,7 @@ def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
         sat = trace(model.saturate, (("u", model.n_inputs),), "sat")
         mod = _module(_replica_source(sat, model.n_inputs, saturate))
     except TraceError as exc:
-        _warn(f"the controller replica on {model.name}", str(exc))
+        fallback_warning(f"the controller replica on {model.name}", str(exc))
         return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     res = np.empty(np.shape(u_p))
@@ -517,21 +517,17 @@ def plant_kernels(plant):
     module itself is loaded once per process (it is named by its source).
     """
     if not available():
-        _warn(plant.name, "numba is not installed")
+        fallback_warning(plant.name, "numba is not installed")
         return None
     try:
         return PlantKernels(plant)
     except TraceError as exc:
-        _warn(plant.name, str(exc))
+        fallback_warning(plant.name, str(exc))
         return None
 
 
 def fallback_warning(what, reason):
     """Warn once per ``(what, reason)`` that ``what`` runs on the numpy path because of ``reason``."""
-    _warn(what, reason)
-
-
-def _warn(what, reason):
     key = (what, reason)
     if key not in _WARNED:
         _WARNED.add(key)
@@ -569,15 +565,19 @@ class Flow(_Compiled):
 
 
 def flow(f, n, m, project=None, *, what="a model"):
-    """A :class:`Flow`, or ``None`` (with one :class:`CompiledFallbackWarning` per reason) when it cannot be built."""
+    """A :class:`Flow`, or ``None`` when it cannot be built: with one :class:`CompiledFallbackWarning` per
+    reason naming ``what``, or silently with ``what=None`` (an inner part whose numpy path is cheap)."""
+    reason = None
     if not available():
-        _warn(what, "numba is not installed")
-        return None
-    try:
-        return Flow(f, n, m, project)
-    except TraceError as exc:
-        _warn(what, str(exc))
-        return None
+        reason = "numba is not installed"
+    else:
+        try:
+            return Flow(f, n, m, project)
+        except TraceError as exc:
+            reason = str(exc)
+    if what is not None:
+        fallback_warning(what, reason)
+    return None
 
 
 def plant_flow(plant, *, saturate=True, project=True):

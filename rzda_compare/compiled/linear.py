@@ -52,7 +52,7 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
     Compiled with numba (cached on disk); ``None`` when numba is not installed
     (the caller then runs its numpy loop).
     """
-    from . import TraceError, _module, _warn, available
+    from . import TraceError, _module, available, fallback_warning
 
     if not available():
         return None
@@ -70,7 +70,7 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
     try:
         mod = _module(_source(n, [np.shape(v)[-1] for v, _ in inputs], r, base is not None))
     except TraceError as exc:
-        _warn("a linear filter", str(exc))
+        fallback_warning("a linear filter", str(exc))
         return None
     mod.lti(A, B, C, D, w, *args, base_arr, c0_arr, out)
     return out, w
