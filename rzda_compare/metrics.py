@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_index", "detection_time",
+    "AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_exceedance", "alarm_index",
+    "alarm_margin", "detection_time",
     "attack_success_rate", "max_tracking_error", "false_alarm",
     "gamma_note", "GAMMA_MIN_EFFECT", "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold",
     "roc_from_maxima", "roc_curve", "reduce_statistic", "auc",
@@ -53,8 +54,8 @@ class AlarmRule:
         t0, t1 = self.window
         if not (0 <= t0 < t1):
             raise ValueError(f"alarm.window must satisfy 0 <= t0 < t1 (got {list(self.window)})")
-        if not self.n_sigma > 0:
-            raise ValueError(f"alarm.n_sigma must be > 0 (got {self.n_sigma!r})")
+        if not self.n_sigma >= 0:
+            raise ValueError(f"alarm.n_sigma must be >= 0 (got {self.n_sigma!r})")
         if not self.floor >= 0:
             raise ValueError(f"alarm.floor must be >= 0 (got {self.floor!r})")
 
@@ -75,8 +76,8 @@ def commissioning_baseline(t, r, rule: AlarmRule):
     return mean, std, thr
 
 
-def alarm_index(t, r, rule: AlarmRule, baseline=None):
-    """Index of the first alarm per run (``-1`` when none), shape ``(B,)``.
+def alarm_exceedance(t, r, rule: AlarmRule, baseline=None):
+    """Where the alarm rule is violated, sample by sample (not latched): ``(B, N)`` bool, ``False`` in the window.
 
     ``baseline = (mean, threshold)`` (each ``(n_r,)``) fixes them for every
     run instead of learning them on each run's commissioning window.
@@ -88,9 +89,40 @@ def alarm_index(t, r, rule: AlarmRule, baseline=None):
         B = np.shape(r)[0]
         mean, thr = (np.broadcast_to(np.asarray(b, float), (B, np.shape(r)[2])) for b in baseline)
     after = t >= rule.window[1] - 1e-9
-    exceed = np.any(np.abs(np.asarray(r) - mean[:, None, :]) > thr[:, None, :], axis=2) & after[None, :]
+    return np.any(np.abs(np.asarray(r) - mean[:, None, :]) > thr[:, None, :], axis=2) & after[None, :]
+
+
+def alarm_index(t, r, rule: AlarmRule, baseline=None):
+    """Index of the first alarm per run (``-1`` when none), shape ``(B,)``; see :func:`alarm_exceedance`."""
+    exceed = alarm_exceedance(t, r, rule, baseline)
     first = np.argmax(exceed, axis=1)
     return np.where(exceed.any(axis=1), first, -1)
+
+
+def alarm_margin(t, r, rule: AlarmRule, stats=None):
+    """Per run, the smallest ``n_sigma`` at which :func:`alarm_index` raises no alarm in it: ``(B,)``.
+
+    A sample of channel ``j`` alarms when ``|r_j - b_j| > max(n_sigma s_j, floor)``, that is when its
+    deviation exceeds the floor and ``n_sigma < |r_j - b_j| / s_j``; the margin is the largest such
+    ratio after the window (0 when no deviation exceeds the floor, ``inf`` when one does on a
+    channel with ``s_j = 0``).  ``stats = (mean, std)`` (each ``(n_r,)``) fixes the baseline for
+    every run (the commissioned policy).  A run raises an alarm at ``n_sigma`` exactly when its
+    margin exceeds it, so :func:`calibrate_threshold` on the margins of attack-free runs gives the
+    ``n_sigma`` of a false-alarm budget.
+    """
+    t = np.asarray(t)
+    r = np.asarray(r, float)
+    if stats is None:
+        mean, std, _ = commissioning_baseline(t, r, rule)
+    else:
+        mean, std = (np.broadcast_to(np.asarray(b, float), (r.shape[0], r.shape[2])) for b in stats)
+    after = t >= rule.window[1] - 1e-9
+    dev = np.abs(r[:, after, :] - mean[:, None, :])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(dev > rule.floor, dev / std[:, None, :], 0.0)
+    if ratio.shape[1] == 0:
+        return np.zeros(r.shape[0])
+    return ratio.max(axis=(1, 2))
 
 
 class CommissionedAlarm:

@@ -48,7 +48,7 @@ METRICS = {
 }
 
 #: verdict -> cell colour of the verdict map
-VERDICT_COLORS = {"holds": "#4c9a5f", "false alarms": "#e0a030", "misses": "#c8453c",
+VERDICT_COLORS = {"certified": "#2f7d45", "consistent": "#8cc29a", "false alarms": "#e0a030", "misses": "#c8453c",
                   "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e"}
 
 
@@ -904,19 +904,30 @@ def verdict_conditions(summary, axes, names=None, every=False):
     return out
 
 
+def _missed_or_late(r):
+    """The verdict's missed-or-late rate of a summary row (older tables: missed plus late)."""
+    v = r.get("missed_or_late", np.nan)
+    if v is not None and np.isfinite(v):
+        return float(v)
+    late = r.get("late_rate", 0.0)
+    return float(r.get("missed_rate", np.nan)) + (float(late) if late is not None and np.isfinite(late) else 0.0)
+
+
 def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
     """The verdict map: per case (columns) and detector (rows), whether it holds, false-alarms or misses.
 
     ``facets`` are swept columns drawn as separate panels (e.g. the
     calibration policy); the other swept columns label the columns of each
-    panel.  A cell is coloured by :func:`rzda_compare.stats.verdict` and
-    holds the missed rate (detections after the plant failed included) and
-    the false-alarm rate, in percent.  With ``ax`` (one panel only) it draws there.
+    panel.  A cell is coloured by :func:`rzda_compare.verdict.verdict` and
+    holds the missed-or-late rate over the held-out false-alarm rate, in
+    percent; a corner mark counts the attacked runs that alarmed before the
+    onset (``pre_onset_rate``, false alarms in their own category).  With
+    ``ax`` (one panel only) it draws there.
     """
-    from matplotlib.patches import Patch, Rectangle
+    from matplotlib.patches import Patch, Polygon, Rectangle
 
     from .spec import swept_columns
-    from .stats import verdict
+    from .verdict import verdict, verdict_rule
 
     names = names or {}
     sm = summary.copy()
@@ -927,19 +938,24 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
     n = len(groups)
     cols = 2 if n > 1 else 1
     rows = int(np.ceil(n / cols))
-    target = sm["target_far"].dropna().iloc[0] if "target_far" in sm and sm["target_far"].notna().any() else np.nan
-    rule = (f"A detector holds where no attacked run is missed and its held-out false alarms are not above the target "
-            f"{target:g} or the calibration's own 95 % bound. Cell text: missed % over false-alarm %; a detection "
-            "after the plant failed counts as missed.")
+
+    def first(col):
+        return float(sm[col].dropna().iloc[0]) if col in sm and sm[col].notna().any() else None
+
+    budget = first("far_budget") if first("far_budget") is not None else first("target_far")
+    rule = (verdict_rule(budget, first("deadline"), first("miss_budget")) + " Cell text: missed or late % over "
+            "false-alarm %; a black corner: attacked runs that alarmed before the onset (their number).")
     if ax is None:
-        fig, axs = new_page(rows, cols, title=f"{title}: where each detector holds", subtitle=subtitle or rule,
+        fig, axs = new_page(rows, cols, title=f"{title}: where each detector holds", subtitle="",
                             top=0.83, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
+        fig.text(0.5, 0.885, textwrap.fill(subtitle or rule, 190), ha="center", va="top", fontsize=7.5)
         axs = axs.ravel()
     else:
         fig, axs = ax.figure, np.array([ax])
     for a, (key, g) in zip(axs, groups, strict=False):
         labels = verdict_conditions(g, axes, names, every=len(axes) == 1)
         cases = list(labels)
+        fs = 7 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5
         for j, case in enumerate(cases):
             for i, det in enumerate(dets):
                 row = g[(g["case"] == case) & (g["detector"] == det)]
@@ -948,11 +964,17 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
                 r = row.iloc[0]
                 a.add_patch(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
                 if r["verdict"] != "failed":
-                    late = r.get("late_rate", 0.0)
-                    missed = r["missed_rate"] + (late if np.isfinite(late) else 0.0)
-                    a.text(j + 0.5, i + 0.5, f"{100 * missed:.0f}\n{100 * r['far']:.0f}", ha="center",
-                           va="center", fontsize=7 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5,
-                           color="white")
+                    unmet = _missed_or_late(r)
+                    a.text(j + 0.5, i + 0.5, f"{'-' if not np.isfinite(unmet) else f'{100 * unmet:.0f}'}\n"
+                           f"{100 * r['far']:.0f}", ha="center", va="center", fontsize=fs, color="white")
+                    pre = r.get("pre_onset_rate", 0.0)
+                    n_att = r.get("n_runs", np.nan)
+                    if pre is not None and np.isfinite(pre) and pre > 0:
+                        a.add_patch(Polygon([(j + 0.62, i), (j + 1, i), (j + 1, i + 0.38)], closed=True, color="black",
+                                            lw=0))
+                        count = int(round(pre * n_att)) if np.isfinite(n_att) else None
+                        a.text(j + 0.93, i + 0.05, f"{count}" if count is not None else "", ha="right", va="top",
+                               fontsize=fs - 1.5, color="white")
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)

@@ -247,6 +247,7 @@ def _scenario_pages(st, enums=None):
     """The paper's figure types for one scenario study (case 0), a cases page when it sweeps."""
     from . import plots
     from .metrics import AlarmRule, alarm_index, commissioning_baseline
+    from .study.scenario import example_run
 
     name, spec, sc = _name(st), st["spec"], st["scenario"]
     onset, end = _attack_window(spec)
@@ -260,6 +261,11 @@ def _scenario_pages(st, enums=None):
            if swept else spec.get("description", ""))
     tr = _ordered(st["traces"][0], spec)
     c0 = ok[ok["case"] == 0]
+    shown_id, shown_rule = example_run(c0) if len(c0) and "outcome" in c0 else (0, "the first run")
+    att_tr = tr.get("attacked")
+    if att_tr is not None and att_tr.run_ids is not None and len(att_tr.run_ids):
+        shown_id = int(att_tr.run_ids[0])  # the run the traces hold
+    c0_run = c0[c0["run"] == shown_id] if "run" in c0 else c0
     gamma = c0.groupby("kind")["gamma"].mean() if "gamma" in c0 else pd.Series(dtype=float)
     clip = tuple(k for k, v in gamma.items() if str(k).startswith("recovery") and np.isfinite(v) and v > 1.0)
     pages = [_Page(f"{name}/indices", f"{name}: measured indices per run kind",
@@ -267,12 +273,13 @@ def _scenario_pages(st, enums=None):
                    "Means over the runs of each kind; detection and event times in seconds; gamma 0 means the "
                    "recovery undid the attack, 1 that it did nothing. The paper's values are in the last line.")]
     u_lim = (lo, hi) if lo is not None else None
-    att0 = c0[c0.kind == "attacked"]
+    att0 = c0_run[c0_run.kind == "attacked"]
     err = float(att0["max_track_err_attack"].iloc[0]) if "max_track_err_attack" in att0 and len(att0) else np.nan
     fail = float(att0[failure_event].iloc[0]) if failure_event and failure_event in att0 and len(att0) else np.nan
     unit = _output_unit(spec)
     runs = int(c0.groupby("kind").size().max()) if len(c0) else 1
-    shown = f"Run 0 of {runs} is shown (the indices page has all {runs}). " if runs > 1 else ""
+    shown = (f"Run {shown_id} of {runs} is shown, {shown_rule} (the indices page has all {runs}). "
+             if runs > 1 else "")
     until = (f"until the plant fails ({_event_words(failure_event)} at {fail:.1f} s)" if np.isfinite(fail)
              else "until the attack ends")
     noise = spec.get("noise") or {}
@@ -290,22 +297,53 @@ def _scenario_pages(st, enums=None):
                        lambda: plots.fig_scenario_outputs(tr, name, onset, end, names=names, clip=clip,
                                                           u_limits=u_lim, subtitle=sub), cap))
     a = spec.get("alarm") or {}
-    rule = AlarmRule(window=tuple(a.get("window", (400.0, 700.0))), n_sigma=float(a.get("n_sigma", 5.0)),
-                     floor=float(a.get("floor", 0.05)))
+    n_sigma = a.get("n_sigma", "budget")
+    if "alarm_n_sigma" in c0 and c0["alarm_n_sigma"].notna().any():
+        n_sigma = float(c0["alarm_n_sigma"].dropna().iloc[0])
+    calibrated = a.get("n_sigma", "budget") == "budget"
+    rule = AlarmRule(window=tuple(a.get("window", (400.0, 700.0))),
+                     n_sigma=float(n_sigma) if not isinstance(n_sigma, str) else 5.0, floor=float(a.get("floor", 0.05)))
     att = tr.get("attacked")
     band = alarm = None
+    row_att = att0.iloc[0] if len(att0) else None
     if att is not None and np.isfinite(att.residual).any():
         mean, _, thr = commissioning_baseline(att.t, att.residual[:1], rule)
         band = (rule.window[0], mean[0], thr[0])
         i = int(alarm_index(att.t, att.residual[:1], rule)[0])
         alarm = float(att.t[i]) if i >= 0 else None
-    cap = (shown + f"Shaded blue: the alarm band, baseline +- max({rule.n_sigma:g} std, {rule.floor:g}) learned on "
-           f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. "
-           + (f"The alarm is raised at {alarm:.2f} s, {alarm - onset:.2f} s after the onset at {onset:g} s. "
-              if alarm is not None else "No alarm is raised. ")
+    twin = float(row_att["twin_alarm_time"]) if row_att is not None and "twin_alarm_time" in row_att else np.nan
+    det = float(row_att["detection_time"]) if row_att is not None else np.nan
+    nrm = ok[(ok["case"] == 0) & (ok["kind"] == "normal")] if "kind" in ok else ok.iloc[:0]
+    n_fa = int(nrm["false_alarm"].astype(bool).sum()) if "false_alarm" in nrm else 0
+    budget = (f"{rule.n_sigma:.3g} std, calibrated on attack-free runs to the false-alarm budget; " if calibrated
+              else f"{rule.n_sigma:g} std (fixed by the spec); ")
+    if alarm is None:
+        said = "No alarm is raised. "
+    elif alarm < onset - 1e-9:
+        said = f"The alarm is raised at {alarm:.2f} s, before the onset at {onset:g} s: a false alarm. "
+    elif np.isfinite(det):
+        said = (f"The alarm is raised at {alarm:.2f} s, {alarm - onset:.2f} s after the onset at {onset:g} s"
+                + (f"; the attack-free twin run (the same noise) alarms at {twin:.2f} s" if np.isfinite(twin) else
+                   "; its attack-free twin run (the same noise) does not alarm") + ". ")
+    else:
+        said = (f"The alarm is raised at {alarm:.2f} s, but the attack-free twin run (the same noise) alarms at the "
+                f"same sample: not a detection. ")
+    bias_words = ""
+    if att is not None and getattr(att, "alpha", None) is not None and np.isfinite(att.residual).any():
+        t_ = att.t
+        late = (t_ >= end - 0.1 * (end - onset)) & (t_ < end)
+        win_ = (t_ >= rule.window[0]) & (t_ < rule.window[1])
+        if late.any() and win_.any():
+            gap = np.abs(np.mean((att.residual[0] - att.alpha[0])[late], axis=0)
+                         - np.mean(att.residual[0][win_], axis=0)).max()
+            bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack it differs from the "
+                          f"commissioning bias by up to {gap:.2g} (residual units).")
+    cap = (shown + f"Shaded blue: the alarm band, baseline +- max({budget}floor {rule.floor:g}) learned on "
+           f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. " + said
+           + f"Over the {len(nrm)} attack-free runs the in-loop alarm fires in {n_fa}. "
            + "Under the model mismatch the attack-free residual does not go to zero: it settles at a bias"
            + (f" ({(enums or {})['theorem1']})" if "theorem1" in (enums or {}) else "")
-           + ". Bottom: the residual minus the attack settles at that bias, not at zero.")
+           + "." + bias_words)
     if att is not None:
         pages.append(_Page(f"{name}/residuals", f"{name}: residuals, threshold band and alarm",
                            lambda: plots.fig_residuals(tr, name, onset, end, band=band, alarm=alarm, subtitle=sub),
@@ -390,7 +428,8 @@ def _separating_cases(summary, n=3):
 def _detector_pages(st):
     from . import plots
     from .spec import swept_columns
-    from .stats import INTERVALS, verdict
+    from .stats import INTERVALS
+    from .verdict import verdict
     from .style import detector_name, field_name
 
     name, spec, sm = _name(st), st["spec"], st["summary"]
@@ -581,7 +620,7 @@ def _verdict_rows(st):
     """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
     per calibration policy (one line per detector; the verdict map has the conditions)."""
     from .spec import swept_columns
-    from .stats import verdict
+    from .verdict import verdict
     from .style import detector_name
 
     sm = st["summary"].copy()

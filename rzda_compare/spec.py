@@ -89,9 +89,17 @@ SCHEMA = {
         "n_runs": (int, 200, _int_pos),
         "target_far": (_NUM, 0.01, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
     },
+    "requirements": {
+        "far_budget": (_NUM, None, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
+        "far_per_hour": (_NUM, None, _pos),
+        "deadline": (_NUM, 60.0, _pos),
+        "failure_margin": (_NUM, 0.0, _nonneg),
+        "miss_budget": (_NUM, 0.05, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
+    },
     "alarm": {
         "window": (list, [400.0, 700.0], None),
-        "n_sigma": (_NUM, 5.0, _pos),
+        "n_sigma": ((_NUM, str), "budget", lambda v: (None if v == "budget" else f"must be a number > 0 or "
+                                                      f"\"budget\" (got {v!r})") if isinstance(v, str) else _pos(v)),
         "floor": (_NUM, 0.05, _nonneg),
     },
     "sim": {
@@ -175,6 +183,12 @@ def _validate_table(data, schema, prefix):
     return out
 
 
+def _alarm_budget(spec):
+    from .verdict import Requirements
+
+    return Requirements.from_spec(spec).far_budget
+
+
 def _numbers(path, value, n=None):
     if not isinstance(value, list) or not all(isinstance(v, _NUM) and not isinstance(v, bool) for v in value):
         raise SpecError(path, f"must be an array of numbers (got {value!r})")
@@ -249,6 +263,23 @@ def validate_spec(data: dict) -> dict:
                         f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
     if spec["design"]["point"] is not None:
         spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
+    rq = spec["requirements"]
+    if rq["far_budget"] is not None and rq["far_per_hour"] is not None:
+        raise SpecError("requirements", "give far_budget (per run) or far_per_hour, not both")
+    try:
+        _alarm_budget(spec)
+    except ValueError as exc:
+        raise SpecError("requirements.far_per_hour", f"gives no usable per-run budget ({exc})") from None
+    if rq["deadline"] > a["end"] - a["onset"] + 1e-9:
+        raise SpecError("requirements.deadline", f"must be <= the attack's duration attack.end - attack.onset "
+                        f"(got {rq['deadline']:g} > {a['end'] - a['onset']:g} s)")
+    if spec["mitigators"] and al["n_sigma"] == "budget":
+        cal = spec["calibration"]
+        budget = _alarm_budget(spec)
+        if cal["n_runs"] * budget < 1 - 1e-12:
+            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot calibrate the in-loop "
+                            f"alarm to a false-alarm budget of {budget:.3g} (alarm.n_sigma = \"budget\"); need at "
+                            f"least {math.ceil(1 / budget)}, or give alarm.n_sigma a number")
     if spec["detectors"]:
         cal = spec["calibration"]
         if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:

@@ -268,7 +268,7 @@ def mean_interval(values, *, n_boot=2000, level=0.95, seed=0):
     return bootstrap_interval(lambda r: r.mean(axis=1), x, n_boot=n_boot, level=level, seed=seed)
 
 
-def rank_auc(null_maxima, attack_maxima, axis=-1):
+def rank_auc(null_maxima, attack_maxima, axis=-1, *, paired=False):
     """AUC as the Mann-Whitney statistic: ``P(attacked > attack-free) + P(tie) / 2``, vectorised.
 
     Parameters
@@ -278,6 +278,11 @@ def rank_auc(null_maxima, attack_maxima, axis=-1):
         ``axis``, the other axes (e.g. bootstrap resamples) must agree.
     axis : int
         Axis holding the runs.
+    paired : bool
+        Attack-free and attacked run ``i`` are twins (the same run with and without the attack, with
+        the same noise): compare only runs of different pairs.  A twin pair is not a sample of the
+        two distributions drawn apart (for a detector that does not see the attack its two maxima
+        are equal), so it is left out: the area is over the ``n (n - 1)`` pairs ``i != j``.
 
     Returns
     -------
@@ -290,7 +295,7 @@ def rank_auc(null_maxima, attack_maxima, axis=-1):
     [4]_.  It equals the trapezoidal area under the empirical ROC curve when every distinct maximum
     is a threshold, as in :func:`rzda_compare.metrics.roc_from_maxima` with up to ``n_thresholds``
     distinct values (beyond that ``roc_from_maxima`` thins the thresholds and its area is
-    approximate).
+    approximate).  With ``paired`` the twins' own comparisons are subtracted from that count.
 
     References
     ----------
@@ -300,14 +305,24 @@ def rank_auc(null_maxima, attack_maxima, axis=-1):
     --------
     >>> rank_auc([0.0, 1.0], [1.0, 2.0])
     0.875
+    >>> rank_auc([0.0, 1.0], [1.0, 2.0], paired=True)  # only (run 0 attacked, run 1 free) and (1, 0) compared
+    0.75
     """
     s0 = np.moveaxis(np.asarray(null_maxima, float), axis, -1)
     s1 = np.moveaxis(np.asarray(attack_maxima, float), axis, -1)
     n0, n1 = s0.shape[-1], s1.shape[-1]
     if n0 == 0 or n1 == 0:
         raise ValueError(f"rank_auc needs at least one run of each kind (got {n0} attack-free, {n1} attacked)")
+    if paired and (s0.shape != s1.shape or n0 < 2):
+        raise ValueError(f"paired rank_auc needs the same number (>= 2) of attack-free and attacked runs "
+                         f"(got {n0} and {n1}); run i of each is one twin pair")
     ranks = _st.rankdata(np.concatenate([s0, s1], axis=-1), method="average", axis=-1)
-    out = (ranks[..., n0:].sum(axis=-1) - n1 * (n1 + 1) / 2) / (n0 * n1)
+    wins = ranks[..., n0:].sum(axis=-1) - n1 * (n1 + 1) / 2
+    if not paired:
+        out = wins / (n0 * n1)
+    else:
+        own = np.sum((s1 > s0) + 0.5 * (s1 == s0), axis=-1)
+        out = (wins - own) / (n0 * (n0 - 1))
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -315,11 +330,14 @@ def auc_interval(null_maxima, attack_maxima, *, n_boot=2000, level=0.95, seed=0,
     """Bootstrap interval of the AUC (:func:`rank_auc`) of attack-free against attacked maxima.
 
     By default the attack-free and the attacked runs are resampled independently, each to its own
-    number (stratified).  With ``paired=True`` run ``i`` of both kinds is one unit, resampled
-    together: the design of a study, whose attack-free and attacked run ``i`` share their noise.
-    Fewer than two runs of either kind, or a ``nan`` maximum, give ``(nan, nan)``.  See
-    :func:`bootstrap_interval` for the parameters; the draws are those of resampling the maxima
-    themselves with the same seed.
+    number (stratified).  With ``paired=True`` run ``i`` of both kinds is one unit (the design of a
+    study, whose attack-free and attacked run ``i`` share their noise), resampled together, and the
+    area of each resample compares only draws of different units, as :func:`rank_auc` with
+    ``paired=True`` does for the estimate.  (Comparing a unit drawn twice with itself would weight
+    the twins' own comparisons about twice as much in a resample as in the estimate, and the
+    interval could miss its own estimate.)  Fewer than two runs of either kind, or a ``nan``
+    maximum, give ``(nan, nan)``.  See :func:`bootstrap_interval` for the parameters; the draws are
+    those of resampling the maxima themselves with the same seed.
 
     Examples
     --------
@@ -335,8 +353,25 @@ def auc_interval(null_maxima, attack_maxima, *, n_boot=2000, level=0.95, seed=0,
     u, codes = np.unique(np.concatenate([s0, s1]), return_inverse=True)
     # resample each run's position among the pooled distinct values: the same draws as resampling the
     # values, and the statistic then counts instead of sorting
-    return bootstrap_interval(_coded_auc(u.size), codes[:s0.size], codes[s0.size:], n_boot=n_boot, level=level,
-                              seed=seed, paired=paired)
+    c0, c1 = codes[:s0.size], codes[s0.size:]
+    if not paired:
+        return bootstrap_interval(_coded_auc(u.size), c0, c1, n_boot=n_boot, level=level, seed=seed)
+    if s0.size != s1.size:
+        raise ValueError(f"paired samples must have one size (got sizes {[s0.size, s1.size]}); entry i of each "
+                         "sample belongs to unit i")
+    own = (s1 > s0) + 0.5 * (s1 == s0)
+    whole = _coded_auc(u.size)
+
+    def stat(r0, r1, units):
+        b, n = r0.shape
+        wins = whole(r0, r1) * (n * n)
+        counts = np.bincount((units.astype(np.intp) + n * np.arange(b)[:, None]).ravel(),
+                             minlength=b * n).reshape(b, n).astype(float)
+        same = counts * counts
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (wins - same @ own) / (n * n - same.sum(axis=1))
+
+    return bootstrap_interval(stat, c0, c1, np.arange(s0.size), n_boot=n_boot, level=level, seed=seed, paired=True)
 
 
 def _coded_auc(m):
@@ -462,42 +497,3 @@ def calibration_note(n_runs, target_far, level=0.95):
     return (f"calibration.n_runs = {int(n_runs)} attack-free runs cannot resolve target_far = {target_far:g}: "
             f"even with no false alarm the one-sided {100 * level:g} % upper bound on the false-alarm rate is "
             f"{bound:.3g}; at least {runs_to_certify(target_far, level)} runs are needed")
-
-
-#: The verdicts of :func:`verdict`, in the order figures list them.
-VERDICTS = ("holds", "false alarms", "misses", "false alarms, misses", "failed")
-
-
-def verdict(summary):
-    """Per summary row: does the detector hold?  A ``pandas.Series`` of :data:`VERDICTS`.
-
-    A detector *holds* in a case when it missed no attacked run
-    (``missed_rate == 0``; a run detected only after the plant failed, e.g.
-    after a tank ran dry, counts as missed: ``late_rate``) and its false-alarm rate on the held-out
-    attack-free runs is not significantly above what its calibration allows:
-    the lower end of its exact 95 % interval (``far_lo``) is at most
-    ``max(target_far, far_calibration_hi)``.  A threshold set on ``n``
-    calibration runs is only known to give the target within the interval
-    of its own calibration count (about 0.14 for 3 alarms in 60 runs), so a
-    held-out rate is a breakdown only when it is above that too.  Without
-    interval columns (older tables) ``far <= target_far`` is used.  A failed
-    row is ``"failed"``.
-    """
-    import pandas as pd
-
-    out = []
-    for _, row in summary.iterrows():
-        if row.get("status", "ok") != "ok":
-            out.append("failed")
-            continue
-        far_lo = row.get("far_lo", row.get("far"))
-        allowed = float(row["target_far"])
-        cal_hi = row.get("far_calibration_hi", np.nan)
-        if cal_hi is not None and np.isfinite(cal_hi):
-            allowed = max(allowed, float(cal_hi))
-        fa = bool(float(far_lo) > allowed + 1e-12)
-        late = row.get("late_rate", 0.0)
-        miss = bool(float(row["missed_rate"]) > 0 or (late is not None and np.isfinite(late) and float(late) > 0))
-        out.append({(False, False): "holds", (True, False): "false alarms", (False, True): "misses",
-                    (True, True): "false alarms, misses"}[(fa, miss)])
-    return pd.Series(out, index=summary.index, name="verdict")

@@ -231,8 +231,10 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
     for case, (pol, size) in enumerate([(p, s) for p in ("per_case", "commissioned") for s in (0.0, 1.0)]):
         for d, far_lo, miss in (("nominal_residual", 0.0, 0.0), ("input_drift", 0.3 * size, 0.0), ("ukf", 0.0, 1.0)):
             rows.append({"case": case, "detector": d, "status": "ok", "calibration.policy": pol,
-                         "disturbances[0].params.size": size, "far": far_lo, "far_lo": far_lo, "missed_rate": miss,
-                         "target_far": 0.05})
+                         "disturbances[0].params.size": size, "far": far_lo, "far_lo": far_lo, "far_hi": far_lo + 0.04,
+                         "missed_or_late": miss, "missed_or_late_hi": miss + 0.04 + 0.04 * case, "target_far": 0.05,
+                         "far_budget": 0.05, "miss_budget": 0.05, "pre_onset_rate": 0.1 * (d == "input_drift"),
+                         "n_runs": 40})
     sm = pd.DataFrame(rows)
     names = display_names({"disturbances": [{"kind": "process", "label": "inflow"}]}, ["calibration.policy",
                                                                                      "disturbances[0].params.size"])
@@ -240,11 +242,17 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
     fig = plots.fig_verdict(sm, "t", facets=["calibration.policy"], names=names)
     panels = [a for a in fig.axes if a.patches]
     assert len(panels) == 2
-    colours = [p.get_facecolor()[:3] for p in panels[0].patches]
+    from matplotlib.patches import Rectangle
+
+    colours = [p.get_facecolor()[:3] for p in panels[0].patches if isinstance(p, Rectangle)]
     from matplotlib.colors import to_rgb
 
-    # case 0 (inflow 0): holds, holds, misses; case 1 (inflow 1): holds, false alarms, misses
-    want = ["holds", "holds", "misses", "holds", "false alarms", "misses"]
+    # case 0 (inflow 0): certified, certified, misses; case 1 (inflow 1): consistent (the upper end of the miss
+    # interval is above the budget), false alarms, misses
+    want = ["certified", "certified", "misses", "consistent", "false alarms", "misses"]
+    from matplotlib.patches import Polygon
+
+    assert sum(isinstance(p, Polygon) for p in panels[0].patches) == 2  # input drift's runs alarmed before the onset
     assert [tuple(round(c, 3) for c in x) for x in colours] == [
         tuple(round(c, 3) for c in to_rgb(plots.VERDICT_COLORS[v])) for v in want]
     # one swept field besides the facet: every column names its value

@@ -144,8 +144,9 @@ def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_p
     for p in [old / "summary.csv", *old.glob("cases/*/summary.csv")]:
         t = pd.read_csv(p)
         added = [c for c in t.columns if c.endswith(("_lo", "_hi")) or c == "calibration_note"]
-        # far, far_calibration, missed_rate, late_rate, delay_median, auc, auc_early; the note
-        assert len(added) == 15, p
+        # far, far_calibration, detected, late, missed, pre_onset, missed_or_late, coincident, delay_median,
+        # auc, auc_early; the note
+        assert len(added) == 23, p
         t.drop(columns=added).to_csv(p, index=False)
     assert _pages(build_report(old, tmp_path / "old.pdf")) == _pages(build_report(smoke, tmp_path / "new.pdf"))
 

@@ -149,10 +149,41 @@ def test_rank_auc_equals_the_trapezoidal_area_of_the_roc_with_ties():
 def test_auc_interval_counts_the_same_draws_as_resampling_the_maxima():
     rng = np.random.default_rng(4)
     s0, s1 = np.round(rng.normal(size=60), 1), np.round(rng.normal(0.5, size=80), 1)
-    for paired, b in ((False, s1), (True, s1[:60])):
-        fast = auc_interval(s0, b, seed=9, paired=paired)
-        slow = bootstrap_interval(lambda p, q: rank_auc(p, q, axis=1), s0, b, seed=9, paired=paired)
-        assert fast == pytest.approx(slow, abs=1e-12)
+    fast = auc_interval(s0, s1, seed=9)
+    slow = bootstrap_interval(lambda p, q: rank_auc(p, q, axis=1), s0, s1, seed=9)
+    assert fast == pytest.approx(slow, abs=1e-12)
+
+
+def _brute_paired_auc(p, q, u):
+    """Per resample row: the area over pairs of draws of different units (twins not compared)."""
+    out = []
+    for a, b, w in zip(p, q, u, strict=True):
+        other = w[:, None] != w[None, :]  # attacked draw i against attack-free draw j
+        k = (b[:, None] > a[None, :]) + 0.5 * (b[:, None] == a[None, :])
+        out.append(k[other].mean())
+    return np.array(out)
+
+
+def test_paired_auc_leaves_the_twins_out_of_the_estimate_and_of_every_resample():
+    rng = np.random.default_rng(4)
+    s0, s1 = np.round(rng.normal(size=60), 1), np.round(rng.normal(0.5, size=60), 1)
+    k = (s1[:, None] > s0[None, :]) + 0.5 * (s1[:, None] == s0[None, :])
+    assert rank_auc(s0, s1, paired=True) == pytest.approx(k[~np.eye(60, dtype=bool)].mean(), abs=1e-12)
+    fast = auc_interval(s0, s1, seed=9, paired=True, n_boot=300)
+    slow = bootstrap_interval(_brute_paired_auc, s0, s1, np.arange(60.0), seed=9, paired=True, n_boot=300)
+    assert fast == pytest.approx(slow, abs=1e-12)
+
+
+def test_a_statistic_blind_to_the_attack_has_a_paired_auc_interval_around_one_half():
+    # twins with equal maxima (the detector does not see the attack): the unpaired count of the pairs (i, i) as
+    # ties pulled a resample's area towards 0.5 by twice as much as the estimate's
+    rng = np.random.default_rng(11)
+    s = rng.gumbel(size=40)
+    est = rank_auc(s, s, paired=True)
+    lo, hi = auc_interval(s, s, seed=3, paired=True)
+    assert est == pytest.approx(0.5) and lo <= 0.5 <= hi
+    lo, hi = auc_interval(s, s + 0.01 * rng.normal(size=40), seed=3, paired=True)  # nearly blind
+    assert lo < 0.5 < hi
 
 
 def test_too_few_samples_give_nan():
@@ -177,17 +208,6 @@ def test_bootstrap_refuses_bad_arguments_with_a_message():
 
 def test_the_intervals_are_in_the_flat_api():
     assert rc.binomial_interval is binomial_interval and rc.calibration_note is calibration_note
-
-
-def test_verdict_holds_false_alarms_and_misses():
-    import pandas as pd
-
-    from rzda_compare.stats import verdict
-
-    sm = pd.DataFrame({"status": ["ok", "ok", "ok", "ok", "failed"], "target_far": [0.05] * 5,
-                       "far": [0.05, 0.3, 0.0, 0.3, np.nan], "far_lo": [0.01, 0.2, 0.0, 0.2, np.nan],
-                       "missed_rate": [0.0, 0.0, 0.1, 1.0, np.nan]})
-    assert list(verdict(sm)) == ["holds", "false alarms", "misses", "false alarms, misses", "failed"]
 
 
 def test_mean_interval_is_the_bootstrap_of_the_mean_of_the_finite_values():

@@ -143,9 +143,9 @@ def test_recalibration_from_the_stored_table_needs_no_simulation(small_study):
         assert row.threshold == s.loc[row.detector, "threshold"]
         assert row.auc == pytest.approx(s.loc[row.detector, "auc"])
         assert (row.far, row.far_lo, row.far_hi) == tuple(s.loc[row.detector, ["far", "far_lo", "far_hi"]])
-        k = round(row.detected_rate * row.n_runs)
+        k = round(row.window_alarm_rate * row.n_runs)
         ci = scipy_stats.binomtest(k, row.n_runs).proportion_ci(method="exact")
-        assert (row.detected_rate_lo, row.detected_rate_hi) == pytest.approx((ci.low, ci.high), abs=1e-12)
+        assert (row.window_alarm_rate_lo, row.window_alarm_rate_hi) == pytest.approx((ci.low, ci.high), abs=1e-12)
     assert (again.n_calibration == 20).all() and (again.n_runs == 6).all()
     assert again.calibration_note.str.endswith("at least 59 runs are needed").all()
     with pytest.raises(ValueError, match=r"missing column\(s\) \['max_window'\]"):

@@ -14,14 +14,17 @@ import numpy as np
 
 from ..detector import DetectorSetup
 from ..engine import MeasurementNoise, simulate
-from ..metrics import AlarmRule, Evaluation
+from ..metrics import AlarmRule, Evaluation, alarm_margin, calibrate_threshold
 from ..references import Constant, reference_for, reference_from_spec
 from ..spec import build, build_controller, build_plants, reference_table
+from ..verdict import Requirements
 
 __all__ = ["Loop", "build_loop"]
 
 #: Per process: the commissioned policy's baseline runs, by the spec of their design conditions.
 _BASELINES: dict = {}
+#: Per process: the in-loop alarm's calibrated ``n_sigma``, by the spec of its calibration runs.
+_ALARMS: dict = {}
 
 
 @dataclass
@@ -38,12 +41,50 @@ class Loop:
     controller: object
     reference: object
     noise: MeasurementNoise
-    alarm: AlarmRule
+    alarm_rule: AlarmRule
     evaluation: Evaluation
     Ts: float
     n_sub: int
     horizon: float
     seed: int
+
+    @property
+    def requirements(self) -> Requirements:
+        """The study's operating requirements (``[requirements]``)."""
+        return Requirements.from_spec(self.spec)
+
+    @property
+    def alarm(self) -> AlarmRule:
+        """The in-loop alarm's rule; with ``alarm.n_sigma = "budget"`` its ``n_sigma`` is calibrated.
+
+        Calibrated on ``calibration.n_runs`` attack-free runs with the in-loop detector (the
+        calibration runs: at the case's conditions per case, at the design conditions under the
+        commissioned policy): the smallest ``n_sigma`` at which at most ``far_budget`` of them
+        alarm (:func:`~rzda_compare.metrics.alarm_margin`), the rule every passive detector's
+        threshold follows too.  Computed once per process and calibration setup.
+        """
+        rule = self.alarm_rule
+        if self.spec["alarm"]["n_sigma"] != "budget":
+            return rule
+        budget = self.requirements.far_budget
+        drop = ("name", "description", "claims", "attack", "mitigators", "detectors", "requirements")
+        key = json.dumps([{k: v for k, v in self.spec.items() if k not in drop}, budget, self.Ts, self.n_sub],
+                         sort_keys=True, default=str)
+        if key not in _ALARMS:
+            n_cal = int(self.spec["calibration"]["n_runs"])
+            start = int(self.spec["sim"]["n_runs"])
+            tr = self.simulate(np.arange(start, start + n_cal), part="calibration", detector=self.in_loop_detector(),
+                               record=("residual",))
+            margins = alarm_margin(tr.t, tr.residual, rule, self._alarm_stats())
+            n_sigma = calibrate_threshold(margins, budget)
+            if not np.isfinite(n_sigma):
+                raise ValueError(f"alarm.n_sigma = \"budget\": the in-loop residual of more than {budget:g} of the "
+                                 "attack-free calibration runs leaves alarm.floor on a channel whose commissioning "
+                                 "standard deviation is 0; raise alarm.floor or give alarm.n_sigma a number")
+            if len(_ALARMS) > 32:
+                _ALARMS.clear()
+            _ALARMS[key] = float(n_sigma)
+        return AlarmRule(window=rule.window, n_sigma=_ALARMS[key], floor=rule.floor)
 
     @property
     def onset(self):
@@ -134,14 +175,23 @@ class Loop:
         tr = self.baseline_trace(n_runs=None if self.policy == "commissioned" else 1)
         return {"t": tr.t, "u_p": tr.u_p[0], "y": tr.y[0]}
 
-    def alarm_baseline(self):
-        """The in-loop alarm's fixed ``(mean, threshold)`` under the commissioned policy (``None`` per case)."""
+    def _alarm_stats(self):
+        """The in-loop alarm's fixed ``(mean, std)`` under the commissioned policy (``None`` per case)."""
         if self.policy != "commissioned":
             return None
         tr = self.baseline_trace(in_loop=True)
-        sel = (tr.t >= self.alarm.window[0] - 1e-9) & (tr.t < self.alarm.window[1] - 1e-9)
+        w = self.alarm_rule.window
+        sel = (tr.t >= w[0] - 1e-9) & (tr.t < w[1] - 1e-9)
         seg = tr.residual[:, sel, :].reshape(-1, tr.residual.shape[2])
-        return seg.mean(axis=0), np.maximum(self.alarm.n_sigma * seg.std(axis=0), self.alarm.floor)
+        return seg.mean(axis=0), seg.std(axis=0)
+
+    def alarm_baseline(self):
+        """The in-loop alarm's fixed ``(mean, threshold)`` under the commissioned policy (``None`` per case)."""
+        stats = self._alarm_stats()
+        if stats is None:
+            return None
+        rule = self.alarm
+        return stats[0], np.maximum(rule.n_sigma * stats[1], rule.floor)
 
     def disturbances(self, part="evaluation"):
         """Fresh disturbances present in the runs of ``part`` (``"calibration"`` or ``"evaluation"``).
@@ -195,10 +245,11 @@ def build_loop(spec, *, Ts=None, n_sub=None) -> Loop:
     plant, nominal = build_plants(spec)
     a = spec["alarm"]
     e = spec["evaluation"]
+    n_sigma = 0.0 if a["n_sigma"] == "budget" else float(a["n_sigma"])  # "budget": calibrated by Loop.alarm
     return Loop(spec=spec, plant=plant, nominal=nominal, controller=build_controller(spec, nominal),
                 reference=reference_for(reference_from_spec(reference_table(spec)), plant.n_outputs),
                 noise=_noise(spec),
-                alarm=AlarmRule(window=tuple(a["window"]), n_sigma=float(a["n_sigma"]), floor=float(a["floor"])),
+                alarm_rule=AlarmRule(window=tuple(a["window"]), n_sigma=n_sigma, floor=float(a["floor"])),
                 evaluation=Evaluation(statistic=e["statistic"], window=float(e["window"]), drift=float(e["drift"]),
                                       commissioning=tuple(e["commissioning"])),
                 Ts=float(sim["Ts"] if Ts is None else Ts), n_sub=int(sim["n_sub"] if n_sub is None else n_sub),

@@ -12,17 +12,18 @@ import pandas as pd
 
 from ..engine import Trace
 from ..metrics import (
+    alarm_exceedance,
     alarm_index,
     attack_success_rate,
-    detection_time,
     false_alarm,
     gamma_note,
     max_tracking_error,
 )
+from ..verdict import classify_runs, first_attributable, run_deadlines
 from .loop import build_loop
 
 __all__ = ["ScenarioResult", "run_scenario", "scenario_traces", "score_scenario", "summarize", "load_traces",
-           "recovery_time", "RECOVERY_BAND"]
+           "recovery_time", "RECOVERY_BAND", "example_run"]
 
 #: Band (output units) around the reference within which a run counts as recovered after the attack.
 RECOVERY_BAND = 0.2
@@ -78,21 +79,35 @@ def failure_times(lp, tr):
 
 
 def score_scenario(lp, traces):
-    """Tidy table: one row per run kind and run, with every index (the plant's events as columns)."""
+    """Tidy table: one row per run kind and run, with every index (the plant's events as columns).
+
+    The in-loop alarm is scored as every passive detector is (:mod:`rzda_compare.verdict`): an alarm
+    before the onset is a false alarm (``outcome = "pre_onset"``); the detection time is that of the
+    first sample at or after the onset where the run alarms and its attack-free twin (the
+    ``normal`` run with the same noise) does not; ``outcome`` compares it with the run's deadline.
+    ``twin_alarm_time`` is the twin's first alarm after the onset (``nan`` if none).
+    """
     spec, rule = lp.spec, lp.alarm
     onset, end = lp.onset, lp.end
     normal, attacked = traces["normal"], traces["attacked"]
     t = normal.t
     rows = []
     fixed = lp.alarm_baseline()
-    fa_normal = false_alarm(t, alarm_index(t, normal.residual, rule, fixed), np.inf)
+    req = lp.requirements
+    exceed_normal = alarm_exceedance(t, normal.residual, rule, fixed)
+    fa_normal = exceed_normal.any(axis=1)
+    after = t >= onset - 1e-9
+    twin_first = first_attributable(exceed_normal[:, after], np.zeros_like(exceed_normal[:, after]), 0.5)
+    twin_time = np.where(twin_first >= 0, t[after][np.clip(twin_first, 0, None)], np.nan)
     win = (t >= rule.window[0]) & (t < rule.window[1])
     note = gamma_note(attacked.z, normal.z)
     for kind, tr in traces.items():
-        idx = alarm_index(t, tr.residual, rule, fixed)
-        det = detection_time(t, idx, onset)
-        fa = false_alarm(t, idx, onset)
+        exceed = alarm_exceedance(t, tr.residual, rule, fixed)
+        fa = false_alarm(t, alarm_index(t, tr.residual, rule, fixed), onset)
+        own = first_attributable(exceed[:, after], exceed_normal[:, after], 0.5)
+        t_alarm = np.where(own >= 0, t[after][np.clip(own, 0, None)], np.nan)
         t_fail = failure_times(lp, tr)
+        outcome, det = classify_runs(t_alarm, fa, run_deadlines(onset, req, t_fail), onset)
         if kind.startswith("recovery"):
             gamma = attack_success_rate(tr.z, attacked.z, normal.z)
             sel = (t >= onset - 1e-9) & (t < end - 1e-9)
@@ -104,7 +119,10 @@ def score_scenario(lp, traces):
             row = {
                 "scenario": spec["name"], "kind": kind, "run": int(tr.run_ids[b]),
                 "detection_time": det[b] if kind != "normal" else np.nan,
+                "outcome": str(outcome[b]) if kind != "normal" else "",
                 "false_alarm": bool(fa[b]) if kind != "normal" else bool(fa_normal[b]),
+                "twin_alarm_time": float(twin_time[b]),
+                "alarm_n_sigma": float(rule.n_sigma),
                 "gamma": gamma[b], "gamma_attack_window": gamma_win[b],
                 "max_track_err_attack": max_tracking_error(t, tr.x[b:b + 1], tr.r, onset, stop[b])[0],
                 "max_track_err_after": max_tracking_error(t, tr.x[b:b + 1], tr.r, end, None)[0],
@@ -120,6 +138,22 @@ def score_scenario(lp, traces):
                 row["gamma_note"] = str(note[b])
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def example_run(table):
+    """The run a scenario's pages show, by a stated rule: the attacked run with the median detection time.
+
+    Among the attacked runs detected by the in-loop alarm (``outcome`` detected or late), the one
+    whose detection time is the lower median (ties: the lowest run id); without such a run, the first
+    run.  Returns ``(run id, the rule in words)``.
+    """
+    att = table[table["kind"] == "attacked"].sort_values("run")
+    seen = att[np.isfinite(att["detection_time"].to_numpy(float))]
+    if seen.empty:
+        return int(att["run"].iloc[0]), "the first run (no attacked run was detected)"
+    order = seen.sort_values(["detection_time", "run"], kind="stable")
+    pick = order.iloc[(len(order) - 1) // 2]
+    return int(pick["run"]), "the attacked run with the median detection time"
 
 
 def summarize(table: pd.DataFrame) -> pd.DataFrame:

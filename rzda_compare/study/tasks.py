@@ -13,12 +13,13 @@ import numpy as np
 import pandas as pd
 
 from ..detector import measure_signals
-from ..metrics import Evaluation, auc, calibrate_threshold, reduce_statistic, roc_from_maxima
+from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
 from ..registry import resolve
-from ..stats import auc_interval, binomial_interval, calibration_note, median_interval
+from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
+from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case, Task
 from .loop import build_loop
-from .scenario import failure_times, scenario_traces, score_scenario
+from .scenario import example_run, failure_times, scenario_traces, score_scenario
 
 __all__ = ["run_task", "finalize_case", "summarize_detection"]
 
@@ -84,7 +85,7 @@ def _reduce_detectors(lp, traces):
             for kind, tr in traces.items():
                 stat = ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline))
                 red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
-                if kind != "attacked":  # finalize reads the statistic itself only of the attacked runs
+                if kind == "calibration":  # finalize reads the statistic itself of the attacked runs and their twins
                     red[kind].pop("stat_window")
             red["describe"] = det.describe()
             out[label] = red
@@ -111,7 +112,9 @@ def run_task(task: Task) -> dict:
             traces = {"calibration": lp.simulate(run_ids, part="calibration", record=READ)}
         elif lp.mitigator_labels:
             traces = scenario_traces(lp, run_ids)
-            out["scenario"] = score_scenario(lp, traces).to_dict("records")
+            table = score_scenario(lp, traces)
+            out["scenario"] = table.to_dict("records")
+            out["example_run"], out["example_rule"] = example_run(table)
         else:
             traces = {"normal": lp.simulate(run_ids, record=keep), "attacked": lp.simulate(run_ids, attack=True,
                                                                                            record=keep)}
@@ -122,7 +125,8 @@ def run_task(task: Task) -> dict:
             out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
             out["emptied"] = failure_times(lp, traces["attacked"])
             if task.block == 0 and spec["sim"]["save_traces"]:
-                out["traces"] = {k: tr.run(0) for k, tr in traces.items()}
+                b = int(np.flatnonzero(run_ids == out.get("example_run", run_ids[0]))[0])
+                out["traces"] = {k: tr.run(b) for k, tr in traces.items()}
     except Exception as exc:  # a failed block fails its case, with the message
         out.update(status="failed", error=f"{type(exc).__name__}: {exc}")
     return out
@@ -159,6 +163,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     scenario = pd.DataFrame([{**head, "status": "ok", "error": "", **row} for r in ev_res
                              for row in r.get("scenario", [])])
     target = float(spec["calibration"]["target_far"])
+    req = Requirements.from_spec(spec)
     onset = float(spec["attack"]["onset"])
     rows, summary = [], []
     for position, lab in enumerate(labels):
@@ -185,10 +190,15 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         run_ids = np.concatenate([r["run_ids"] for r in ev_res])
         emptied = np.concatenate([r["emptied"] for r in ev_res])
         stat_w = np.concatenate([r["detectors"][lab]["attacked"]["stat_window"] for r in ev_res])
-        exceed = stat_w > h
-        first = np.where(exceed.any(axis=1), np.argmax(exceed, axis=1), -1)
+        twin_w = np.concatenate([r["detectors"][lab]["normal"]["stat_window"] for r in ev_res])
+        first = first_attributable(stat_w, twin_w, h)
         pre = cat(ev_res, "attacked", "max_pre") > h
-        delay = np.where((first >= 0) & ~pre, t_w[np.clip(first, 0, None)] - onset, np.nan)
+        t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
+        deadlines = run_deadlines(onset, req, emptied if event else None, n_runs=first.size)
+        outcome, delay = classify_runs(t_alarm, pre, deadlines, onset)
+        # the first alarm at or after the onset whatever its cause (a twin's alarm too): what the old scoring counted
+        any_first = np.argmax(stat_w > h, axis=1)
+        coincident = (stat_w > h).any(axis=1) & ~pre & ((first < 0) | (any_first < first))
         cal_ids = np.concatenate([r["run_ids"] for r in cal_res])
         for i, rid in enumerate(cal_ids):
             rows.append({**base, "status": "ok", "error": "", "kind": "calibration", "run": int(rid),
@@ -201,17 +211,18 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                 if kind == "normal":
                     row["alarm"] = bool(mm[i] > h)
                 else:
-                    row.update(alarm=bool(first[i] >= 0), alarm_before_onset=bool(pre[i]),
-                               detection_delay=float(delay[i]))
+                    row.update(alarm=bool(first[i] >= 0 and not pre[i]), alarm_before_onset=bool(pre[i]),
+                               outcome=str(outcome[i]), detection_delay=float(delay[i]), deadline=float(deadlines[i]),
+                               twin_alarm_first=bool(coincident[i]))
                     if event:
                         row[event] = float(emptied[i])
                 rows.append(row)
         describe = ev_res[0]["detectors"][lab]["describe"]
         summary.append({**base, "status": "ok", "error": "", **_detection_scores(
-            h, target, cal_max, cat(ev_res, "normal", "max_monitored"), first, delay, emptied, event,
-            (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
+            h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, emptied,
+            event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            _bootstrap_seeds(int(spec["sim"]["seed"]), case.index, position), onset=onset), **describe})
+            _bootstrap_seeds(int(spec["sim"]["seed"]), case.index, position)), **describe})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario}
 
 
@@ -241,35 +252,40 @@ def _rate(out, name, k, n):
     _with_interval(out, name, *((k / n, binomial_interval(k, n)) if n else (np.nan, (np.nan, np.nan))))
 
 
-def _detection_scores(h, target, cal_max, normal_max, first, delay, emptied, event, window, early, seeds,
-                      onset=np.nan):
+def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, emptied, event, window, early,
+                      seeds):
     """The summary's scores of one detector, each rate and median with a 95 % interval.
 
-    Rates (``far``, ``far_calibration``, ``missed_rate``) get the Clopper-Pearson interval of their
-    count; ``delay_median``, ``auc`` and ``auc_early`` a percentile bootstrap interval, seeded by
-    ``seeds``: the finite delays are resampled; for the AUCs the runs are resampled in pairs, since
-    attack-free and attacked run ``i`` share their noise (common random numbers).
+    The attacked runs' outcomes (:data:`rzda_compare.verdict.OUTCOMES`) are counted over all attacked
+    runs (``detected_rate + late_rate + missed_rate + pre_onset_rate = 1``); ``missed_or_late``, what
+    the verdict reads, over the runs that had not alarmed before the onset.  Rates get the
+    Clopper-Pearson interval of their count; ``delay_median`` (over the detected and the late runs:
+    the first attributable alarm), ``auc`` and ``auc_early`` a percentile bootstrap interval, seeded
+    by ``seeds``.  The AUCs compare attack-free and attacked runs of different twin pairs only
+    (:func:`rzda_compare.stats.rank_auc` with ``paired=True``) and resample the pairs together.
     """
-    finite = np.isfinite(delay)
     n_cal, n_runs = int(cal_max.size), int(normal_max.size)
-    out = {"threshold": h, "target_far": target}
+    n_att = int(outcome.size)
+    out = {"threshold": h, "target_far": target, "far_budget": req.far_budget, "deadline": req.deadline,
+           "miss_budget": req.miss_budget}
     _rate(out, "far", int(np.sum(normal_max > h)), n_runs)
     _rate(out, "far_calibration", int(np.sum(cal_max > h)), n_cal)
-    _rate(out, "missed_rate", int(np.sum(first < 0)), first.size)
-    if event:  # detected, but only after the plant had failed (e.g. a tank ran dry): too late to matter
-        late = np.isfinite(delay) & np.isfinite(emptied) & (onset + np.where(np.isfinite(delay), delay, 0) >
-                                                             emptied + 1e-9)
-        _rate(out, "late_rate", int(np.sum(late)), first.size)
-    out["delay_mean"] = float(np.mean(delay[finite])) if finite.any() else np.nan
-    _with_interval(out, "delay_median", float(np.median(delay[finite])) if finite.any() else np.nan,
+    counts = {k: int(np.sum(outcome == k)) for k in ("detected", "late", "missed", "pre_onset")}
+    for k, c in counts.items():
+        _rate(out, f"{k}_rate", c, n_att)
+    _rate(out, "missed_or_late", counts["missed"] + counts["late"], n_att - counts["pre_onset"])
+    _rate(out, "coincident_rate", int(np.sum(coincident)), n_att)
+    seen = np.isfinite(delay)
+    out["delay_mean"] = float(np.mean(delay[seen])) if seen.any() else np.nan
+    _with_interval(out, "delay_median", float(np.median(delay[seen])) if seen.any() else np.nan,
                    median_interval(delay, seed=seeds["delay_median"]))
-    out["delay_max"] = float(np.max(delay[finite])) if finite.any() else np.nan
+    out["delay_max"] = float(np.max(delay[seen])) if seen.any() else np.nan
     if event:
         out[f"{event}_median"] = float(np.nanmedian(emptied)) if np.isfinite(emptied).any() else np.nan
-    _with_interval(out, "auc", auc(*roc_from_maxima(*window)[1:]),
-                   auc_interval(*window, seed=seeds["auc"], paired=True))
-    _with_interval(out, "auc_early", auc(*roc_from_maxima(*early)[1:]),
-                   auc_interval(*early, seed=seeds["auc_early"], paired=True))
+    for name, (s0, s1) in (("auc", window), ("auc_early", early)):
+        paired = s0.size == s1.size and s0.size >= 2
+        value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan
+        _with_interval(out, name, value, auc_interval(s0, s1, seed=seeds[name], paired=paired))
     out.update({"n_calibration": n_cal, "n_runs": n_runs, "calibration_note": calibration_note(n_cal, target)})
     return out
 
@@ -277,10 +293,13 @@ def _detection_scores(h, target, cal_max, normal_max, first, delay, emptied, eve
 def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFrame:
     """Recalibrate a stored ``results.csv`` at another false-alarm target, without simulating.
 
-    Uses the per-run maxima only: threshold, false-alarm and detection rates
-    (alarm anywhere in the attack window), each with its 95 % Clopper-Pearson
-    interval (``_lo``, ``_hi``), and AUC per case and detector, with the run
-    counts and the :func:`rzda_compare.stats.calibration_note` of the new target.
+    Uses the per-run maxima only: threshold, false-alarm rate and ``window_alarm_rate``, the fraction
+    of attacked runs whose statistic exceeds the threshold anywhere in the attack window, each with
+    its 95 % Clopper-Pearson interval (``_lo``, ``_hi``), and the AUC (twin pairs left out, as in the
+    summary), with the run counts and the :func:`rzda_compare.stats.calibration_note` of the new
+    target.  The window alarm rate is not a detection rate: the per-sample statistics are not stored,
+    so an alarm cannot be checked against its attack-free twin's (:mod:`rzda_compare.verdict`); it is
+    an upper bound on the attributable detections.
     """
     need = {"case", "detector", "kind", "max_monitored", "max_window"}
     missing = sorted(need - set(results.columns))
@@ -291,14 +310,15 @@ def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFram
     for (case, det), g in ok.groupby(["case", "detector"], sort=True):
         cal = g[g.kind == "calibration"].max_monitored.to_numpy()
         nrm, att = g[g.kind == "normal"], g[g.kind == "attacked"]
+        if "run" in g:
+            nrm, att = nrm.sort_values("run"), att.sort_values("run")
         h = max(calibrate_threshold(cal, target_far), Evaluation.threshold_floor)
         row = {"case": case, "detector": det, "threshold": h, "target_far": target_far}
         _rate(row, "far", int(np.sum(nrm.max_monitored.to_numpy() > h)), len(nrm))
-        _rate(row, "detected_rate", int(np.sum(att.max_window.to_numpy() > h)), len(att))
-        row["auc"] = auc(*roc_from_maxima(nrm.max_window.to_numpy(), att.max_window.to_numpy())[1:])
+        _rate(row, "window_alarm_rate", int(np.sum(att.max_window.to_numpy() > h)), len(att))
+        paired = "run" in g and len(nrm) == len(att) >= 2 and (nrm.run.to_numpy() == att.run.to_numpy()).all()
+        row["auc"] = rank_auc(nrm.max_window.to_numpy(), att.max_window.to_numpy(), paired=paired)
         row.update(n_calibration=int(cal.size), n_runs=len(nrm),
                    calibration_note=calibration_note(cal.size, target_far))
         rows.append(row)
     return pd.DataFrame(rows)
-
-

@@ -1,0 +1,131 @@
+"""The verdict: requirements, attributable detections, the grade; a detector blind to the attack detects nothing."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rzda_compare.base import Param
+from rzda_compare.detector import Detector
+from rzda_compare.study import run_study
+from rzda_compare.verdict import (
+    Requirements,
+    classify_runs,
+    first_attributable,
+    run_deadlines,
+    verdict,
+)
+
+
+class OutputNoise(Detector):
+    """Blind to the attack by construction: the measured output's change over one sample, ``y[k] - y[k-1]``.
+
+    Under a robust ZDA the true output stays on its reference, so this residual is the sensor noise's
+    difference: attacked run ``i`` and its attack-free twin (the same noise) alarm at the same samples.
+    """
+
+    reads = ("y",)
+    parameters = {"gain": Param(1.0, "scale of the residual", low=0, low_open=True)}
+
+    def _reset(self, setup, rng):
+        self.last_ = None
+
+    def _run(self, u_p, y):
+        prev = np.concatenate([y[:, :1] if self.last_ is None else self.last_, y[:, :-1]], axis=1)
+        self.last_ = y[:, -1:]
+        return float(self.gain) * (y - prev)
+
+
+BLIND = {
+    "name": "blind", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
+    "attack": {"kind": "robust_zda", "onset": 700.0, "end": 1000.0},
+    "detectors": [{"kind": "test_verdict:OutputNoise", "label": "blind"}, {"kind": "nominal_residual"}],
+    "evaluation": {"statistic": "norm", "commissioning": [400.0, 700.0]},
+    "calibration": {"n_runs": 40, "target_far": 0.25},
+    "requirements": {"far_budget": 0.25},
+    "sim": {"Ts": 0.5, "horizon": 1000.0, "n_runs": 40, "save_traces": False},
+}
+
+
+@pytest.fixture(scope="module")
+def blind(tmp_path_factory):
+    return run_study(BLIND, tmp_path_factory.mktemp("blind"), progress="none")
+
+
+def test_a_detector_blind_to_the_attack_detects_nothing(blind):
+    sm = blind.summary.set_index("detector")
+    row = sm.loc["blind"]
+    # its false alarms after the onset are its twins' too: none is attributed to the attack
+    assert row.detected_rate == 0.0 and row.missed_rate + row.late_rate + row.pre_onset_rate == 1.0
+    assert row.coincident_rate >= 0.2  # what the old scoring counted as detections (10 of 40 runs here)
+    assert row.auc_lo <= 0.5 <= row.auc_hi and row.auc_early_lo <= 0.5 <= row.auc_early_hi
+    assert verdict(sm.reset_index()).iloc[0] in ("misses", "false alarms, misses")
+    # the paper's detector sees the attack at the first samples (noise-free nominal loop, sigma = 0.1 cm)
+    assert sm.loc["nominal_residual"].detected_rate > 0.9
+
+
+def test_attacked_rows_carry_their_outcome_and_the_rates_add_up(blind):
+    att = blind.results[(blind.results.kind == "attacked") & (blind.results.detector == "blind")]
+    assert set(att.outcome) <= {"detected", "late", "missed", "pre_onset"}
+    assert att.alarm_before_onset.sum() == (att.outcome == "pre_onset").sum()
+    assert np.isnan(att.detection_delay[att.outcome == "missed"]).all()
+    sm = blind.summary.set_index("detector").loc["blind"]
+    assert sm.pre_onset_rate == pytest.approx((att.outcome == "pre_onset").mean())
+    # a pre-onset alarm is the twin's false alarm too: before the onset the two runs are the same
+    nrm = blind.results[(blind.results.kind == "normal") & (blind.results.detector == "blind")]
+    pre_twin = nrm.set_index("run").max_pre > nrm.threshold.iloc[0]
+    assert (att.set_index("run").alarm_before_onset == pre_twin).all()
+
+
+def test_an_alarm_counts_where_the_twin_is_quiet():
+    s0 = np.array([[0.0, 2.0, 2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0]])
+    s1 = np.array([[0.0, 2.0, 2.0, 0.0, 2.0], [0.0, 0.0, 2.0, 2.0, 0.0]])
+    assert first_attributable(s1, s0, 1.0).tolist() == [4, 2]
+    with pytest.raises(ValueError, match="one shape"):
+        first_attributable(s1, s0[:1], 1.0)
+
+
+def test_outcomes_by_deadline_and_failure():
+    req = Requirements(far_budget=0.05, deadline=60.0, failure_margin=5.0)
+    dl = run_deadlines(700.0, req, [np.nan, 730.0, 690.0])
+    assert dl.tolist() == [760.0, 725.0, 700.0]  # a plant that fails before the onset: due at the onset
+    out, delay = classify_runs([720.0, 726.0, np.nan], [False, False, False], dl, 700.0)
+    assert out.tolist() == ["detected", "late", "missed"]
+    assert delay[:2].tolist() == [20.0, 26.0] and np.isnan(delay[2])
+    out, delay = classify_runs([720.0], [True], [760.0], 700.0)
+    assert out.tolist() == ["pre_onset"] and np.isnan(delay[0])
+
+
+def test_a_rate_per_hour_is_a_per_run_probability():
+    spec = {"requirements": {"far_per_hour": 0.1}, "sim": {"horizon": 1200.0}, "evaluation": {"commissioning":
+            [400.0, 700.0]}, "calibration": {"target_far": 0.01}}
+    assert Requirements.from_spec(spec).far_budget == pytest.approx(1 - np.exp(-0.1 * 500 / 3600))
+    assert Requirements.from_spec({**spec, "requirements": {}}).far_budget == 0.01  # default: the calibration target
+
+
+def test_the_grades():
+    base = {"status": "ok", "far_budget": 0.05, "miss_budget": 0.05}
+    rows = [
+        {"far": 0.0, "far_hi": 0.03, "missed_or_late": 0.0, "missed_or_late_hi": 0.03},  # certified
+        {"far": 0.025, "far_hi": 0.13, "missed_or_late": 0.0, "missed_or_late_hi": 0.09},  # consistent
+        {"far": 0.12, "far_hi": 0.27, "missed_or_late": 0.0, "missed_or_late_hi": 0.09},  # the 12 % of a 5 % budget
+        {"far": 0.0, "far_hi": 0.09, "missed_or_late": 0.5, "missed_or_late_hi": 0.66},
+        {"far": 0.2, "far_hi": 0.4, "missed_or_late": 0.5, "missed_or_late_hi": 0.66},
+        {"status": "failed"},
+        {"far": 1.0, "far_hi": 1.0, "missed_or_late": np.nan, "missed_or_late_hi": np.nan},  # every run alarmed early
+    ]
+    got = verdict(pd.DataFrame([{**base, **r} for r in rows]))
+    assert got.tolist() == ["certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed",
+                            "false alarms, misses"]
+
+
+def test_bad_requirements_are_refused_naming_the_field():
+    from rzda_compare.spec import SpecError, validate_spec
+
+    base = {"name": "x", "detectors": [{"kind": "nominal_residual"}]}
+    for req, field in (({"far_budget": 1.5}, "requirements.far_budget"), ({"deadline": 0}, "requirements.deadline"),
+                       ({"deadline": 400.0}, "requirements.deadline"),
+                       ({"far_budget": 0.1, "far_per_hour": 1.0}, "requirements"),
+                       ({"miss_budget": 0}, "requirements.miss_budget"), ({"dead_line": 5}, "requirements.dead_line")):
+        with pytest.raises(SpecError) as err:
+            validate_spec({**base, "requirements": req})
+        assert err.value.path == field
