@@ -336,8 +336,8 @@ def _scenario_pages(st, enums=None):
         if late.any() and win_.any():
             gap = np.abs(np.mean((att.residual[0] - att.alpha[0])[late], axis=0)
                          - np.mean(att.residual[0][win_], axis=0)).max()
-            bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack it differs from the "
-                          f"commissioning bias by up to {gap:.2g} (residual units).")
+            bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack it differs "
+                          f"from the commissioning bias by up to {gap:.2g} (residual units).")
     cap = (shown + f"Shaded blue: the alarm band, baseline +- max({budget}floor {rule.floor:g}) learned on "
            f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. " + said
            + f"Over the {len(nrm)} attack-free runs the in-loop alarm fires in {n_fa}. "
@@ -429,8 +429,8 @@ def _detector_pages(st):
     from . import plots
     from .spec import swept_columns
     from .stats import INTERVALS
-    from .verdict import verdict
     from .style import detector_name, field_name
+    from .verdict import verdict
 
     name, spec, sm = _name(st), st["spec"], st["summary"]
     pages = []
@@ -620,8 +620,8 @@ def _verdict_rows(st):
     """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
     per calibration policy (one line per detector; the verdict map has the conditions)."""
     from .spec import swept_columns
-    from .verdict import verdict
     from .style import detector_name
+    from .verdict import verdict
 
     sm = st["summary"].copy()
     sm["verdict"] = verdict(sm)

@@ -198,9 +198,10 @@ def verdict_rule(far_budget=None, deadline=None, miss_budget=None):
     dl = f" ({deadline:g} s after the onset, or before the plant fails)" if deadline is not None and \
         np.isfinite(deadline) else ""
     mb = f" {miss_budget:g}" if miss_budget is not None and np.isfinite(miss_budget) else ""
-    return (f"A detector holds where no attacked run is missed or late by the deadline{dl} and its held-out false-alarm "
-            f"rate is within the budget{fb}; it is certified where the upper ends of the 95 % intervals are within "
-            f"the budgets (false alarms{fb}, missed or late{mb}), consistent where only the observed rates are.")
+    return (f"A detector holds where no attacked run is missed or late by the deadline{dl} and its held-out "
+            f"false-alarm rate is within the budget{fb}; it is certified where the upper ends of the 95 % intervals "
+            f"are within the budgets (false alarms{fb}, missed or late{mb}), consistent where only the observed "
+            "rates are.")
 
 
 def _num(row, name, default=np.nan):
