@@ -392,11 +392,16 @@ def _zoom(ax, tr, normal, j, band, alarm, onset):
     ins.set_title("zoom: the alarm", fontsize=7, pad=2)
 
 
-def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle=""):
+def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle="", upper=None,
+                    upper_label="upper limit"):
     """Zero coordinates (top) and the plant's unmeasured signals (bottom), one line per run kind.
 
     ``failure = (event, {kind: time})``: where a run left the plant's operating region (four-tank: a tank
-    emptied), marked on the unmeasured signal that reached its lower limit.
+    emptied or overflowed), marked on the unmeasured signal that reached its lower limit there, or
+    crossed ``upper`` there.  ``upper``: a number, or ``{signal: number}``, the signals' upper limit
+    (four-tank: the tank height); on a panel where a run goes above it, a thin dashed line labelled
+    ``upper_label`` (not drawn where only an off-scale run, see ``clip``, goes above it).  The trace
+    does not carry the plant's parameters, so the caller passes it.
     """
     first = next(iter(traces.values()))
     outs = set(first.names.get("outputs", []))
@@ -417,6 +422,13 @@ def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=N
         plot_run_kinds(ax, first.t, {k: tr.signals[name][0] for k, tr in traces.items()}, names=names, clip=clip)
         ax.set_ylabel(style.signal_label(name, _unit(first, name), "not measured"))
         plot_attack_window(ax, onset, end, label=False)
+        top = upper.get(name) if isinstance(upper, dict) else upper
+        top = float(top) if top is not None and np.isfinite(top) else None
+        if top is not None:
+            lo, hi = ax.get_ylim()
+            if lo < top < hi and any(np.nanmax(tr.signals[name][0]) > top for tr in traces.values()):
+                ax.axhline(top, color=style.EVENT_COLORS["saturation"], lw=0.7, ls=(0, (4, 3)), label=upper_label)
+                ax.set_ylim(lo, hi)
         if failure is not None:
             event, times = failure
             for kind, te in times.items():
@@ -425,7 +437,8 @@ def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=N
                 tr = traces[kind]
                 i = int(np.clip(np.searchsorted(tr.t, te), 0, tr.t.size - 1))
                 y = tr.signals[name][0]
-                if y[i] <= np.nanmin(y) + 1e-2 * max(1e-9, np.nanmax(y) - np.nanmin(y)):
+                crossed = top is not None and y[i] > top and (i == 0 or not y[i - 1] > top)
+                if crossed or y[i] <= np.nanmin(y) + 1e-2 * max(1e-9, np.nanmax(y) - np.nanmin(y)):
                     ax.plot([te], [y[i]], marker="X", ms=9, color=style.EVENT_COLORS["empty"], ls="none",
                             clip_on=False, zorder=6,
                             label=f"cross: {event} (times in the caption)")
@@ -913,7 +926,24 @@ def _missed_or_late(r):
     return float(r.get("missed_rate", np.nan)) + (float(late) if late is not None and np.isfinite(late) else 0.0)
 
 
-def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
+#: the delay layer of :func:`fig_verdict`: every delay within the deadline, some later, none detected
+DELAY_COLORS = {"within the deadline": "#4c9a5f", "some after the deadline": "#e0a030", "not detected": "#9e9e9e"}
+
+
+def _delay_cell(r):
+    med, top = r.get("delay_median", np.nan), r.get("delay_max", np.nan)
+    dl = r.get("deadline", np.nan)
+    if r.get("status", "ok") != "ok":
+        return VERDICT_COLORS["failed"], ""
+    if med is None or not np.isfinite(med):
+        return DELAY_COLORS["not detected"], "-"
+    late = top is not None and np.isfinite(top) and np.isfinite(dl) and top > dl + 1e-9
+    late = late or float(r.get("late_rate", 0.0) or 0.0) > 0
+    return (DELAY_COLORS["some after the deadline" if late else "within the deadline"],
+            f"{med:.3g}\n{top:.3g}" if np.isfinite(top) else f"{med:.3g}")
+
+
+def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", layer="verdict"):
     """The verdict map: per case (columns) and detector (rows), whether it holds, false-alarms or misses.
 
     ``facets`` are swept columns drawn as separate panels (e.g. the
@@ -945,9 +975,13 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
     budget = first("far_budget") if first("far_budget") is not None else first("target_far")
     rule = (verdict_rule(budget, first("deadline"), first("miss_budget")) + " Cell text: missed or late % over "
             "false-alarm %; a black corner: attacked runs that alarmed before the onset (their number).")
+    if layer == "delay":
+        rule = (f"Median delay of the first attributable alarm over the longest, in seconds after the onset; deadline "
+                f"{first('deadline'):g} s." if first("deadline") is not None else "Median delay over the longest [s].")
     if ax is None:
-        fig, axs = new_page(rows, cols, title=f"{title}: where each detector holds", subtitle="",
-                            top=0.83, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
+        what = "detection delays" if layer == "delay" else "where each detector holds"
+        fig, axs = new_page(rows, cols, title=f"{title}: {what}", subtitle="",
+                            top=0.79, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
         fig.text(0.5, 0.885, textwrap.fill(subtitle or rule, 190), ha="center", va="top", fontsize=7.5)
         axs = axs.ravel()
     else:
@@ -962,6 +996,11 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
                 if row.empty:
                     continue
                 r = row.iloc[0]
+                if layer == "delay":
+                    colour, text = _delay_cell(r)
+                    a.add_patch(Rectangle((j, i), 1, 1, color=colour, ec="white", lw=1))
+                    a.text(j + 0.5, i + 0.5, text, ha="center", va="center", fontsize=fs - 1, color="white")
+                    continue
                 a.add_patch(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
                 if r["verdict"] != "failed":
                     unmet = _missed_or_late(r)
@@ -989,6 +1028,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle=""):
                               for f, v in zip(facets, key, strict=True)), fontsize=9)
     for a in axs[n:]:
         a.set_visible(False)
-    fig.legend(handles=[Patch(color=c, label=v) for v, c in VERDICT_COLORS.items()], loc="lower center",
-               bbox_to_anchor=(0.5, CAPTION_TOP + 0.005), ncol=len(VERDICT_COLORS), fontsize=8, frameon=False)
+    legend = DELAY_COLORS if layer == "delay" else VERDICT_COLORS
+    fig.legend(handles=[Patch(color=c, label=v) for v, c in legend.items()], loc="lower center",
+               bbox_to_anchor=(0.5, CAPTION_TOP + 0.005), ncol=len(legend), fontsize=8, frameon=False)
     return fig

@@ -430,7 +430,7 @@ def _detector_pages(st):
     from .spec import swept_columns
     from .stats import INTERVALS
     from .style import detector_name, field_name
-    from .verdict import verdict
+    from .verdict import HOLDS, verdict
 
     name, spec, sm = _name(st), st["spec"], st["summary"]
     pages = []
@@ -464,7 +464,7 @@ def _detector_pages(st):
     facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
     words = {a: field_name(a, unit, spec, unit=False) for a in axes}  # labels of values: no bracketed unit
     v = sm.assign(verdict=verdict(sm))
-    held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int((x == 'holds').sum())} of {len(x)}")
+    held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
     rest = [a for a in axes if a not in facets]
     if len(rest) > 1:
@@ -472,6 +472,16 @@ def _detector_pages(st):
         cap += f" 'as designed' is the first case: {first}; other columns name what differs from it."
     pages.append(_Page(f"{name}/verdict", f"{name}: verdict map (where each detector holds)",
                        lambda: plots.fig_verdict(sm, name, facets=facets, names=words), cap))
+    if "delay_median" in sm:
+        dl = sm["deadline"].dropna() if "deadline" in sm else pd.Series(dtype=float)
+        pages.append(_Page(f"{name}/delays", f"{name}: detection delays against the deadline",
+                           lambda: plots.fig_verdict(sm, name, facets=facets, names=words, layer="delay"),
+                           "Per case and detector: the median delay of the first attributable alarm (an alarm the "
+                           "attack-free twin does not raise) over the detected and late runs, and below it the "
+                           "longest, in seconds after the onset"
+                           + (f"; the deadline is {float(dl.iloc[0]):g} s (or the plant's failure, if earlier)"
+                              if len(dl) else "") + ". Green: every delay within the deadline; orange: some "
+                           "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
     sep = _separating_cases(sm)
     if sep and len(st["results"]):
         labels = plots.verdict_conditions(sm, axes, words)
@@ -621,7 +631,7 @@ def _verdict_rows(st):
     per calibration policy (one line per detector; the verdict map has the conditions)."""
     from .spec import swept_columns
     from .style import detector_name
-    from .verdict import verdict
+    from .verdict import HOLDS, verdict
 
     sm = st["summary"].copy()
     sm["verdict"] = verdict(sm)
@@ -638,50 +648,117 @@ def _verdict_rows(st):
         for _, g in groups:
             d = g[g.detector == det]
             counts = d["verdict"].value_counts()
-            line.append(f"{int(counts.get('holds', 0))} of {len(d)}")
-            line.append(", ".join(f"{v} in {c}" for v, c in counts.items() if v != "holds") or "-")
+            held = int(counts.get("certified", 0)) + int(counts.get("consistent", 0))
+            line.append(f"{held} of {len(d)}" + (f" ({int(counts['certified'])} certified)"
+                                                 if counts.get("certified", 0) else ""))
+            line.append(", ".join(f"{v} in {c}" for v, c in counts.items() if v not in HOLDS) or "-")
         rows.append(line)
     return header, rows
 
 
-_SUMMARY_CAPTION = ("Every number on this page is read from the study tables when the report is built. Green: the "
-                    "paper's value lies in the measured 95 % interval (or, for one noise-free run, within one sample "
-                    "time of a time and 0.01 of a gamma); orange: it does not, for the reason given.")
+_SUMMARY_CAPTION = ("Every sentence and number on this page is generated from the study tables when the report is "
+                    "built (rzda_compare.conclusions, rzda_compare.verdict). Green: the paper's value lies in the "
+                    "measured 95 % interval (or, for one noise-free run, within one sample time of a time and 0.01 of "
+                    "a gamma), or the claim is met; orange: it is not, for the reason given. A claim that a signal "
+                    "converges to the attack is met when the gap is below 0.1 of the attack's size.")
+
+
+def _fair_studies(studies):
+    """The swept detector studies whose verdict the summary states: those sweeping the calibration policy, or
+    else the one with the most cases."""
+    from .spec import swept_columns
+
+    swept = [st for st in studies if not st["summary"].empty and "threshold" in st["summary"]
+             and swept_columns(st["summary"])]
+    fair = [st for st in swept if "calibration.policy" in st["summary"]]
+    return fair or ([max(swept, key=lambda st: st["summary"]["case"].nunique())] if swept else [])
+
+
+def _plant_words(st):
+    kind = ((st["spec"].get("plant") or {}).get("kind")) or "four_tank"
+    return str(kind).replace("_", " ")
+
+
+def _requirements_sentence(studies):
+    from .verdict import Requirements
+
+    seen = []
+    for st in studies:
+        sm = st["summary"]
+        if sm.empty or "far_budget" not in sm:
+            continue
+        r = sm.dropna(subset=["far_budget"])
+        if r.empty:
+            continue
+        row = r.iloc[0]
+        seen.append(f"{_name(st)}: false alarms in at most {100 * float(row['far_budget']):.3g} % of attack-free runs, "
+                    f"detection within {float(row['deadline']):g} s of the onset (or before the plant fails)")
+    if not seen:
+        return ""
+    return ("Operating requirements (the spec's [requirements]; the verdict is judged against them): " + "; ".join(
+        dict.fromkeys(seen)) + f". Default budgets: the calibration target, {Requirements.deadline:g} s.")
 
 
 def _summary_pages(studies, where, reasons, enums, title, header):
-    """The summary: the paper's indices, then where each detector holds (on a second page if it does not fit)."""
+    """The summary: the verdict in sentences, the paper's claims scored, the paper's indices, where each detector
+    holds; blocks flow onto further pages when they do not fit."""
+    from .conclusions import claim_rows, verdict_sentences
     from .plots import caption, draw_table, new_page, table_height
-    from .spec import swept_columns
 
-    fig, axes = new_page(1, 1, title=title or "rzda-compare report", subtitle=header, top=0.88, bottom=0.115)
-    pages = [fig]
-    ax = axes[0, 0]
+    pages = []
+    state = {}
+
+    def page():
+        fig, axes = new_page(1, 1, title=(title or "rzda-compare report") + (": summary (continued)" if pages else ""),
+                             subtitle=header if not pages else "", top=0.88, bottom=0.115)
+        pages.append(fig)
+        state.update(fig=fig, ax=axes[0, 0], y=1.0)
+
+    def block(heading, rows, widths, head, fontsize=6.5, colors=None):
+        need = table_height(state["fig"], state["ax"], rows, widths, fontsize=fontsize, header=head) + 0.05
+        if need > state["y"] and state["y"] < 0.999:
+            page()
+        state["ax"].text(0, state["y"], heading, transform=state["ax"].transAxes, fontsize=9, weight="bold",
+                         va="top")
+        state["y"] = draw_table(state["ax"], rows, widths, header=head, top=state["y"] - 0.035, fontsize=fontsize,
+                                colors=colors) - 0.03
+
+    page()
+    fair = _fair_studies(studies)
+    lines = []
+    for st in fair:
+        lines += verdict_sentences(st["summary"], plant=f"{_plant_words(st)} ({_name(st)}, "
+                                   f"{st['summary']['case'].nunique()} conditions)")
+    req = _requirements_sentence(fair or studies)
+    if lines:
+        block("The verdict, written from the tables", [[x] for x in lines + ([req] if req else [])], [1.0], None,
+              fontsize=7.5)
+    claims = []
+    for st in studies:
+        sc = st["scenario"]
+        if not (st["spec"].get("claims") and not sc.empty and "kind" in sc):
+            continue
+        scen = _name(st).removeprefix("paper_").upper() if _name(st).startswith("paper_") else _name(st)
+        ok = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
+        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["spec"]), st["spec"].get("claims"))):
+            claims.append([scen if i == 0 else "", claim, measured, met])
+    if claims:
+        colors = {(i, 3): {"yes": "#e3f1e5", "no": "#fbeede"}.get(r[3], "#ffffff") for i, r in enumerate(claims)}
+        block("The paper's claims, each scored with a measured figure", claims, [0.07, 0.38, 0.47, 0.08],
+              ["scenario", "claim", "measured", "met"], colors=colors)
     rows, colors = _paper_rows(studies, reasons, enums)
-    y = 1.0
     if rows:
-        ax.text(0, y, "The paper's indices beside the measured ones", transform=ax.transAxes,
-                fontsize=9, weight="bold", va="top")
-        y = draw_table(ax, rows, [0.06, 0.31, 0.05, 0.21, 0.37], header=["scenario", "index", "paper",
-                       "measured [95 % interval]", "why it differs (errata on the next pages)"], top=y - 0.035,
-                       fontsize=6.5, colors=colors) - 0.03
-        caption(fig, _SUMMARY_CAPTION)
-    swept = [st for st in studies if not st["summary"].empty and "threshold" in st["summary"]
-             and swept_columns(st["summary"])]
-    if swept:
-        fair = max(swept, key=lambda st: ("calibration.policy" in st["summary"], st["summary"]["case"].nunique()))
-        head, vrows = _verdict_rows(fair)
+        block("The paper's indices beside the measured ones", rows, [0.06, 0.31, 0.05, 0.21, 0.37],
+              ["scenario", "index", "paper", "measured [95 % interval]", "why it differs (errata on the next pages)"],
+              colors=colors)
+    for st in fair:
+        head, vrows = _verdict_rows(st)
         k = (len(head) - 1) // 2
         w = [0.2] + [0.1, 0.3] * k if k == 2 else [0.2] + [0.8 / (len(head) - 1)] * (len(head) - 1)
-        if table_height(fig, ax, vrows, w, fontsize=6.5, header=head) > y - 0.04:
-            fig, axes = new_page(1, 1, title=f"{title or 'rzda-compare report'}: summary (continued)", top=0.88,
-                                 bottom=0.115)
-            pages.append(fig)
-            ax, y = axes[0, 0], 1.0
-        ax.text(0, y, f"Where each detector holds ({_name(fair)}, {fair['summary']['case'].nunique()} cases; "
-                f"map on page {where.get(f'{_name(fair)}/verdict', '?')})", transform=ax.transAxes,
-                fontsize=9, weight="bold", va="top")
-        draw_table(ax, vrows, w, header=head, top=y - 0.035, fontsize=6.5)
+        block(f"Where each detector holds ({_name(st)}, {st['summary']['case'].nunique()} cases; map on page "
+              f"{where.get(f'{_name(st)}/verdict', '?')})", vrows, w, head)
+    for fig in pages:
+        caption(fig, _SUMMARY_CAPTION)
     return pages
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from rzda_compare import four_tank as ft
 from rzda_compare.four_tank import FourTankParams
+from rzda_compare.four_tank.plant import FAILURE_CAUSES, overflow_time
 
 
 @pytest.mark.parametrize("params", [ft.TRUE, ft.NOMINAL], ids=["TRUE", "NOMINAL"])
@@ -128,3 +129,94 @@ def test_rest_state_is_the_equilibrium_where_feasible_and_finite_where_not():
     s = m.rest_state(y)
     assert np.all(np.isfinite(s)) and np.all(m.to_levels(s) >= 0)
     np.testing.assert_array_equal(s[2:], y)
+
+
+def _hand_made_levels():
+    """Levels h1..h4 ``(B, N)`` of three runs on t = 0..4 s: an overflow then an emptying, the reverse, neither."""
+    t = np.arange(5.0)
+    sig = {f"h{i}": np.full((3, 5), 5.0) for i in range(1, 5)}
+    sig["h2"][0, 3:] = 20.5  # run 0: tank 2 overflows at 3 s (tank 1 only reaches the height, it does not exceed it)
+    sig["h1"][0, 2:] = 20.0
+    sig["h3"][0, 4] = 0.0  # ... and tank 3 empties at 4 s
+    sig["h3"][1, 1:] = 0.0  # run 1: tank 3 empties at 1 s, tanks 1 and 4 overflow together at 2 s
+    sig["h1"][1, 2:] = 21.0
+    sig["h4"][1, 2:] = 25.0
+    return t, sig
+
+
+def test_overflow_and_failure_events_of_hand_made_levels():
+    t, sig = _hand_made_levels()
+    ev = ft.four_tank(ft.TRUE).events(t, sig)
+    np.testing.assert_array_equal(ev["overflow_time"], [3.0, 2.0, np.nan])
+    np.testing.assert_array_equal(ev["overflow_tank"], [2, 1, 0])  # the lowest tank on a tie
+    np.testing.assert_array_equal(ev["emptied_time"], [4.0, 1.0, np.nan])
+    np.testing.assert_array_equal(ev["emptied_tank"], [3, 3, 0])
+    np.testing.assert_array_equal(ev["failed_time"], [3.0, 1.0, np.nan])
+    np.testing.assert_array_equal(ev["failed_tank"], [2, 3, 0])
+    assert [FAILURE_CAUSES[int(c)] for c in ev["failure_cause"]] == ["overflow", "emptied", ""]
+    assert all(ev[k].dtype.kind == "i" for k in ("overflow_tank", "failed_tank", "failure_cause"))
+    assert ft.four_tank(ft.TRUE).failure_event == "failed_time"
+    # the module function on (B, N, 4) levels, and the plant's own height
+    levels = np.stack([sig[f"h{i}"] for i in range(1, 5)], axis=-1)
+    times, tank = overflow_time(t, levels)
+    np.testing.assert_array_equal(times, ev["overflow_time"])
+    np.testing.assert_array_equal(tank, ev["overflow_tank"])
+    low = ft.four_tank(ft.TRUE.replace(height=4.0)).events(t, sig)
+    np.testing.assert_array_equal(low["overflow_time"], [0.0, 0.0, 0.0])
+
+
+def _inflow_run(Ts):
+    import rzda_compare as rc
+    from rzda_compare.disturbances import ProcessDisturbance
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    return rc.simulate(ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0), horizon=300.0, Ts=Ts,
+                       disturbances=[ProcessDisturbance(channel="q4", size=15.0, start=100.0)])
+
+
+def test_a_simulated_overflow_is_timed_within_one_sample():
+    # 15 cm^3/s into tank 4 from 100 s: more than its outlet passes at 20 cm, so it overflows (at 148.7 s)
+    Ts = 1.0
+    tr = _inflow_run(Ts)
+    fine = _inflow_run(0.05)
+    h = ft.levels(fine)[0, :, 3]
+    i = int(np.argmax(h > 20.0))
+    assert i > 0
+    t_cross = fine.t[i - 1] + (20.0 - h[i - 1]) / (h[i] - h[i - 1]) * (fine.t[i] - fine.t[i - 1])
+    ev = tr.events
+    assert ev["overflow_tank"][0] == 4 and np.isnan(ev["emptied_time"][0])
+    assert t_cross - 1e-6 <= ev["overflow_time"][0] <= t_cross + Ts  # the first sample at or after the crossing
+    assert ev["failed_time"][0] == ev["overflow_time"][0] and ev["failed_tank"][0] == 4
+    assert FAILURE_CAUSES[int(ev["failure_cause"][0])] == "overflow"
+    # the recorded levels agree: the first sample above the height
+    above = (ft.levels(tr)[0] > 20.0).any(axis=1)
+    assert ev["overflow_time"][0] == tr.t[np.argmax(above)]
+
+
+def test_the_robust_zda_empties_tank_3_before_tank_4_overflows():
+    import rzda_compare as rc
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0), attack=rc.RobustZDA(),
+                     horizon=1000.0, detector_model=nominal)
+    ev = tr.events
+    assert ev["emptied_tank"][0] == 3 and ev["overflow_tank"][0] == 4  # measured 921.5 s and 978.5 s (23.6 cm)
+    assert 700.0 < ev["emptied_time"][0] < ev["overflow_time"][0] < 1000.0
+    assert ev["failed_time"][0] == ev["emptied_time"][0] and ev["failed_tank"][0] == 3
+    assert FAILURE_CAUSES[int(ev["failure_cause"][0])] == "emptied"
+
+
+def test_upper_tanks_page_draws_the_height_where_a_level_exceeds_it():
+    from rzda_compare import plots
+
+    traces = {"normal": _inflow_run(1.0)}
+    legend = lambda fig: [t.get_text() for leg in fig.legends for t in leg.get_texts()]  # noqa: E731
+    fig = plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0, upper=20.0, upper_label="tank height",
+                                failure=("failed", {"normal": float(traces["normal"].events["failed_time"][0])}))
+    assert "tank height" in legend(fig) and "cross: failed (times in the caption)" in legend(fig)
+    h4 = [ax for ax in fig.axes if ax.get_visible() and "h4" in ax.get_ylabel()][0]
+    assert any(list(line.get_ydata()) == [20.0, 20.0] and line.get_linestyle() == "--" for line in h4.get_lines())
+    assert "tank height" not in legend(plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0))
+    # a height no level exceeds is not drawn
+    assert "tank height" not in legend(plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0, upper=100.0,
+                                                             upper_label="tank height"))

@@ -26,7 +26,7 @@ from ..normal_form import NormalForm
 from ..plant import Plant, PlantError, Signal
 
 __all__ = ["FourTankParams", "FourTank", "FourTankNormalForm", "TRUE", "NOMINAL", "P_MINUS", "P_MINUS_NOMINAL",
-           "four_tank", "interpolate_params", "emptied_time", "levels"]
+           "four_tank", "interpolate_params", "emptied_time", "overflow_time", "levels", "FAILURE_CAUSES"]
 
 
 @dataclass(frozen=True)
@@ -155,8 +155,9 @@ class FourTank(Plant):
     output_index = (2, 3)
     zda_sign = ("h3", -1)
     disturbance_inputs = tuple(Signal(f"q{i}", "cm^3/s", f"unmeasured inflow into tank {i}") for i in range(1, 5))
-    #: the event that ends a run's meaningful comparison: an upper tank runs dry
-    failure_event = "emptied_time"
+    #: the event that ends a run's meaningful comparison: an upper tank runs dry or a tank overflows,
+    #: whichever comes first (:meth:`events`)
+    failure_event = "failed_time"
     Params = FourTankParams
     param_docs = {
         "A_L": ("cm^2", "cross-section of tanks 1 and 3"), "A_R": ("cm^2", "cross-section of tanks 2 and 4"),
@@ -288,9 +289,26 @@ class FourTank(Plant):
                 Signal("h3", "cm", "upper tank 3"), Signal("h4", "cm", "upper tank 4"))
 
     def events(self, t, signals):
-        """``emptied_time`` (first time an upper tank is empty, ``nan`` if never) and ``emptied_tank`` (3, 4, 0)."""
-        times, tank = _emptied(t, signals["h3"], signals["h4"])
-        return {"emptied_time": times, "emptied_tank": tank}
+        """The failures of each run, from the levels ``h1..h4`` ``(B, N)``; a time is ``nan``, a tank 0 if never.
+
+        ``emptied_time``, ``emptied_tank``: the first sample an upper tank is empty (``<= 1e-3`` cm), tank 3
+        or 4.  ``overflow_time``, ``overflow_tank``: the first sample a level is above ``height``, tank 1-4
+        (the lowest number if several overflow at that sample).  ``failed_time``, ``failed_tank``: the
+        earlier of the two (the emptied tank on a tie), the plant's :attr:`failure_event`.
+        ``failure_cause``: what ``failed_time`` is, 1 an emptied tank, 2 an overflow, 0 neither
+        (:data:`FAILURE_CAUSES`; a number, as every event is; its name does not start with ``failed_``,
+        so the report's caption reads the tank as the event's one companion).
+        """
+        t_empty, k_empty = _emptied(t, signals["h3"], signals["h4"])
+        t_over, k_over = _overflow(t, [signals[f"h{i}"] for i in range(1, 5)], self.params.height)
+        first_empty = np.isfinite(t_empty) & ~(t_over < t_empty)
+        first_over = np.isfinite(t_over) & ~first_empty
+        cause = np.where(first_empty, 1, np.where(first_over, 2, 0))
+        return {"emptied_time": t_empty, "emptied_tank": k_empty,
+                "overflow_time": t_over, "overflow_tank": k_over,
+                "failed_time": np.where(first_empty, t_empty, np.where(first_over, t_over, np.nan)),
+                "failed_tank": np.where(first_empty, k_empty, np.where(first_over, k_over, 0)),
+                "failure_cause": cause}
 
     def zero_coordinates(self, state):
         return np.asarray(state)[..., :2]
@@ -503,6 +521,32 @@ def _emptied(t, h3, h4, tol=1e-3):
     for b in np.flatnonzero(has):
         tank[b] = 3 if e3[b, first[b]] else 4
     return times, tank
+
+
+def overflow_time(t, levels, height=TRUE.height):
+    """First time a level (h1..h4) is above ``height`` [cm], per run; ``nan`` if never.
+
+    ``levels`` is ``(B, N, 4)`` (h1..h4).  Returns ``(time (B,), tank (B,))``
+    where ``tank`` is 1-4 (the lowest if several overflow at that sample) or 0 for none.
+    """
+    h = np.asarray(levels)
+    return _overflow(t, [h[:, :, i] for i in range(h.shape[2])], height)
+
+
+def _overflow(t, hs, height):
+    """:func:`overflow_time` from the levels ``[(B, N), ...]`` of tanks 1, 2, ..."""
+    t = np.asarray(t)
+    over = np.stack([np.asarray(h) > height for h in hs], axis=-1)  # a nan level is not above
+    anyk = over.any(axis=2)
+    first = np.argmax(anyk, axis=1)
+    has = anyk.any(axis=1)
+    times = np.where(has, t[first], np.nan)
+    tank = np.where(has, np.argmax(over[np.arange(over.shape[0]), first], axis=1) + 1, 0)
+    return times, tank
+
+
+#: ``failure_cause`` of :meth:`FourTank.events` -> what failed first
+FAILURE_CAUSES = {0: "", 1: "emptied", 2: "overflow"}
 
 
 def four_tank(params: FourTankParams = TRUE) -> FourTank:

@@ -1,0 +1,146 @@
+"""The conclusions, written from the tables: sentences on where each detector holds, the paper's claims scored.
+
+Everything here is a pure function of stored study tables (a study's ``summary`` and ``scenario``
+DataFrames and its spec); the report's first page and the README's generated blocks
+(``docs/readme_results.py``) both call it, so the two cannot say different things.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .style import detector_name
+from .verdict import HOLDS, verdict
+
+__all__ = ["holds_table", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
+
+#: The paper's detector, by registry name (the one every other detector is set beside).
+PAPER_DETECTOR = "nominal_residual"
+
+#: A claim that a signal converges to the attack (or the output to the reference) is scored as met when
+#: the measured gap is below this fraction of the attack's size (of the recovery band for the output).
+CLAIM_TOLERANCE = 0.1
+
+
+def _pct(v):
+    return "-" if v is None or not np.isfinite(v) else f"{100 * v:.0f} %"
+
+
+def _s(v, unit=" s"):
+    return "-" if v is None or not np.isfinite(v) else f"{v:.3g}{unit}"
+
+
+def holds_table(summary, by=None):
+    """Per detector (and ``by`` group): conditions held, certified, and the rates where it holds.
+
+    Columns: ``detector``, ``group``, ``cases``, ``holds``, ``certified``, ``delay_median`` (the median
+    over the held cases of their median delays), ``far_max`` (the largest held-out false-alarm rate
+    where it holds), ``misses`` and ``false_alarms`` (cases failed by each).
+    """
+    sm = summary.copy()
+    sm["verdict"] = verdict(sm)
+    groups = list(sm.groupby(by, sort=False)) if by and by in sm else [("all", sm)]
+    rows = []
+    for key, g in groups:
+        for det in dict.fromkeys(g["detector"]):
+            d = g[g["detector"] == det]
+            held = d[d["verdict"].isin(HOLDS)]
+            rows.append({"detector": det, "group": key, "cases": len(d), "holds": len(held),
+                         "certified": int((d["verdict"] == "certified").sum()),
+                         "delay_median": float(np.median(held["delay_median"])) if len(held) else np.nan,
+                         "far_max": float(held["far"].max()) if len(held) else np.nan,
+                         "misses": int(d["verdict"].str.contains("misses").sum()),
+                         "false_alarms": int(d["verdict"].str.startswith("false alarms").sum()),
+                         "pre_onset_cases": int((d.get("pre_onset_rate", pd.Series(0.0, index=d.index)) > 0).sum())})
+    return pd.DataFrame(rows)
+
+
+def verdict_sentences(summary, plant="", by="calibration.policy"):
+    """Sentences on a swept detector study's verdict: who holds most, with what delay and false alarms, and
+    what holds where the paper's detector does not.  One list of strings per call, in reading order."""
+    t = holds_table(summary, by)
+    out = []
+    words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
+             "all": ""}
+    for key, g in t.groupby("group", sort=False):
+        n = int(g["cases"].max())
+        how = words.get(str(key), f"{by} {key}")
+        head = f"{plant + ', ' if plant else ''}{how}".strip(", ")
+        best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
+        if best["holds"] == 0:
+            out.append(f"{head}: no detector holds in any of the {n} conditions (each misses an attack by the "
+                       "deadline or exceeds the false-alarm budget).")
+            continue
+        out.append(f"{head}: {detector_name(best['detector'])} holds in {best['holds']} of {n} conditions "
+                   f"({best['certified']} certified), median delay {_s(best['delay_median'])}, false alarms at most "
+                   f"{_pct(best['far_max'])} where it holds.")
+        paper = g[g["detector"] == PAPER_DETECTOR]
+        if len(paper):
+            p = paper.iloc[0]
+            breaks = ", ".join(x for x in (f"misses in {p['misses']}" if p["misses"] else "",
+                                           f"false alarms in {p['false_alarms']}" if p["false_alarms"] else "") if x)
+            out.append(f"The paper's detector holds in {p['holds']} of {n}" + (f" ({breaks})." if breaks else "."))
+            better = g[g["holds"] > p["holds"]]
+            if len(better):
+                out.append("More conditions than the paper's detector: " + "; ".join(
+                    f"{detector_name(r['detector'])} ({r['holds']})" for _, r in better.iterrows()) + ".")
+            else:
+                out.append("No detector holds in more conditions than the paper's.")
+    return out
+
+
+def _mean(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else np.nan
+
+
+def claim_rows(scenario, run_names=None, claims=None):
+    """The paper's qualitative claims, each scored with a figure measured on a scenario study's runs.
+
+    Returns rows ``[claim, measured, met]`` (``met`` is ``"yes"``, ``"no"`` or ``"-"`` where the runs
+    cannot say).  The claims: the in-loop alarm's detection time (against the paper's
+    ``claims.detection_time``); that the residual converges to the attack (Theorem 1: the gap
+    ``RMS(r - bias - alpha) / RMS(alpha)`` over the last tenth of the attack, met below
+    :data:`CLAIM_TOLERANCE`); that each recovery's NN output converges to the attack (``RMS(z_r -
+    alpha) / RMS(alpha)``); that the output follows the reference under recovery (``max |y - r|`` from
+    the onset, met within the recovery band); and that the detector does not interfere with the closed
+    loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).
+    """
+    from .study.scenario import RECOVERY_BAND
+
+    names = run_names or {}
+    claims = claims or {}
+    ok = scenario[scenario["status"] == "ok"] if "status" in scenario else scenario
+    rows = []
+    att = ok[ok["kind"] == "attacked"]
+    nrm = ok[ok["kind"] == "normal"]
+    if len(att):
+        det = att["detection_time"].to_numpy(float)
+        seen = np.isfinite(det)
+        p = claims.get("detection_time")
+        med = float(np.median(det[seen])) if seen.any() else np.nan
+        text = (f"median {med:.3g} s after the onset, {int(seen.sum())} of {len(det)} runs detected"
+                if seen.any() else f"not detected in {len(det)} runs")
+        rows.append(["detection time" + (f" (paper: {p:g} s)" if p is not None else ""), text,
+                     "-" if p is None else ("yes" if seen.all() and abs(med - p) <= 1.0 else "no")])
+        gap = _mean(att.get("residual_attack_gap", pd.Series(dtype=float)))
+        rows.append(["the residual converges to the attack (Theorem 1)",
+                     f"gap {gap:.2g} of the attack's size over its last tenth (bias removed)" if np.isfinite(gap)
+                     else "not measured", "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
+    for kind, g in ok[ok["kind"].astype(str).str.startswith("recovery")].groupby("kind", sort=False):
+        label = names.get(kind, str(kind))
+        gap = _mean(g.get("nn_attack_gap", pd.Series(dtype=float)))
+        rows.append([f"the NN output converges to the attack ({label})",
+                     f"gap {gap:.2g} of the attack's size" if np.isfinite(gap) else "not measured",
+                     "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
+        err = _mean(g["max_track_err_attack"]) if "max_track_err_attack" in g else np.nan
+        rows.append([f"the output follows the reference ({label})",
+                     f"max |y - r| {err:.2g} from the onset (band {RECOVERY_BAND:g})" if np.isfinite(err)
+                     else "not measured", "-" if not np.isfinite(err) else ("yes" if err <= RECOVERY_BAND else "no")])
+    if len(nrm):
+        k = int(nrm["false_alarm"].astype(bool).sum())
+        rows.append(["without interfering with the closed loop (no alarm without attack)",
+                     f"the in-loop alarm fires in {k} of {len(nrm)} attack-free runs", "yes" if k == 0 else "no"])
+    return rows
