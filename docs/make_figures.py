@@ -23,7 +23,8 @@ PAGES = {
     "summary.png": "summary",
     "paper_a_upper_tanks.png": "paper_a/zero",
     "where_linear_fails.png": "where_linear_fails/verdict",
-    "design_point_roc.png": "detectors_at_design_point/roc",
+    "design_point_tradeoff.png": "detectors_at_design_point/tradeoff",
+    "where_linear_fails_delays.png": "where_linear_fails/delays",
     "operating_points.png": "operating_points/axis:reference.level",
 }
 TITLE = "rzda-compare: reproduction of Behnia et al. (2025)"

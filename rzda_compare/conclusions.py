@@ -15,6 +15,9 @@ from .verdict import HOLDS, verdict
 
 __all__ = ["holds_table", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
 
+#: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
+_NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
+
 #: The paper's detector, by registry name (the one every other detector is set beside).
 PAPER_DETECTOR = "nominal_residual"
 
@@ -67,6 +70,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy"):
         n = int(g["cases"].max())
         how = words.get(str(key), f"{by} {key}")
         head = f"{plant + ', ' if plant else ''}{how}".strip(", ")
+        head = head[:1].upper() + head[1:]
         best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
         if best["holds"] == 0:
             out.append(f"{head}: no detector holds in any of the {n} conditions (each misses an attack by the "
@@ -96,7 +100,7 @@ def _mean(x):
     return float(x.mean()) if x.size else np.nan
 
 
-def claim_rows(scenario, run_names=None, claims=None):
+def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
     """The paper's qualitative claims, each scored with a figure measured on a scenario study's runs.
 
     Returns rows ``[claim, measured, met]`` (``met`` is ``"yes"``, ``"no"`` or ``"-"`` where the runs
@@ -106,12 +110,15 @@ def claim_rows(scenario, run_names=None, claims=None):
     :data:`CLAIM_TOLERANCE`); that each recovery's NN output converges to the attack (``RMS(z_r -
     alpha) / RMS(alpha)``); that the output follows the reference under recovery (``max |y - r|`` from
     the onset, met within the recovery band); and that the detector does not interfere with the closed
-    loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).
+    loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).  A run fails
+    where the plant's ``failure_event`` column is set (without it: any event column); the other event
+    columns say how.  The gaps are taken over the last tenth of the attack before the plant failed.
     """
     from .study.scenario import RECOVERY_BAND
 
     names = run_names or {}
     claims = claims or {}
+    failure_event = failure_event if failure_event is not None else ""
     ok = scenario[scenario["status"] == "ok"] if "status" in scenario else scenario
     rows = []
     att = ok[ok["kind"] == "attacked"]
@@ -135,6 +142,22 @@ def claim_rows(scenario, run_names=None, claims=None):
         rows.append([f"the NN output converges to the attack ({label})",
                      f"gap {gap:.2g} of the attack's size" if np.isfinite(gap) else "not measured",
                      "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
+        events = [c for c in g.columns if c.endswith("_time") and c not in _NOT_EVENTS]
+        if events:
+            failed = np.zeros(len(g), bool)
+            words = []
+            for c in events:
+                hit = np.isfinite(g[c].to_numpy(float))
+                if failure_event in g and c == failure_event:
+                    continue
+                failed |= hit
+                if hit.any():
+                    words.append(f"{c.removesuffix('_time').replace('_', ' ')} in {int(hit.sum())}")
+            if failure_event in g:
+                failed = np.isfinite(g[failure_event].to_numpy(float))
+            rows.append([f"the plant stays within its limits under recovery ({label})",
+                         f"{int(failed.sum())} of {len(g)} runs fail" + (f" ({', '.join(words)})" if words else ""),
+                         "yes" if not failed.any() else "no"])
         err = _mean(g["max_track_err_attack"]) if "max_track_err_attack" in g else np.nan
         rows.append([f"the output follows the reference ({label})",
                      f"max |y - r| {err:.2g} from the onset (band {RECOVERY_BAND:g})" if np.isfinite(err)

@@ -30,7 +30,7 @@ __all__ = ["PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_tab
            "plot_attack_window", "plot_run_kinds", "plot_residual_band", "plot_limits", "mark_event", "page_legend",
            "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_upper_tanks", "fig_recovery_signal",
            "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_detector_metrics", "fig_axis",
-           "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors"]
+           "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff"]
 
 #: A4 landscape [in]
 PAGE = (11.69, 8.27)
@@ -319,11 +319,12 @@ def fig_scenario_outputs(traces, title, onset, end, *, names=None, clip=(), u_li
     return fig
 
 
-def fig_residuals(traces, title, onset, end, *, band=None, alarm=None, subtitle=""):
+def fig_residuals(traces, title, onset, end, *, band=None, alarm=None, twin_alarm=None, subtitle=""):
     """The in-loop residual with its alarm band and the alarm instant (top), the residual minus the attack
     and the attack (bottom), per channel.
 
-    ``band = (t0, mean, thr)`` with ``mean``/``thr`` per channel; ``alarm``: time of the alarm [s] or ``None``.
+    ``band = (t0, mean, thr)`` with ``mean``/``thr`` per channel; ``alarm``: time of the alarm [s] or ``None``;
+    ``twin_alarm``: time of the attack-free twin run's first alarm [s] (``None`` or ``nan``: it does not alarm).
     """
     tr = traces["attacked"]
     n = tr.residual.shape[2]
@@ -342,6 +343,8 @@ def fig_residuals(traces, title, onset, end, *, band=None, alarm=None, subtitle=
             plot_residual_band(ax, band[0], tr.t[-1], band[1][j], band[2][j])
         if alarm is not None and np.isfinite(alarm):
             mark_event(ax, alarm, f"alarm at {alarm:.1f} s ({alarm - onset:.1f} s after onset)")
+        if twin_alarm is not None and np.isfinite(twin_alarm):
+            mark_event(ax, twin_alarm, f"attack-free twin's alarm at {twin_alarm:.1f} s", color="0.35", ls=":")
         if band is not None and alarm is not None and np.isfinite(alarm):
             _zoom(ax, tr, traces.get("normal"), j, band, alarm, onset)
         ax.set_ylabel(f"residual r{j + 1} = u_p{j + 1} - u_mc{j + 1} [{unit}]")
@@ -769,6 +772,44 @@ def fig_roc(results, title, cases=None, labels=None, subtitle=""):
         ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2 if len(panels) < 3 else 1,
                   frameon=False)
     axes[0, 0].set_ylabel("detection probability [-]")
+    return fig
+
+
+def fig_tradeoff(tradeoff, title, cases=None, labels=None, subtitle=""):
+    """Detection by the deadline, and the median delay, against the held-out false-alarm rate, per detector.
+
+    ``tradeoff`` is a study's ``tradeoff.csv``: for each calibration target, the threshold set on the
+    calibration runs, the false-alarm rate it gives on the held-out attack-free runs, the share of
+    attacked runs detected by their deadline (attributable alarms) and the median delay.  Without
+    ``cases`` (one case): two panels, detection and delay.  With ``cases``: one detection panel per case,
+    titled by ``labels[case]``.  A filled dot marks the study's own calibration target.
+    """
+    data = tradeoff.copy()
+    colors = detector_colors(data["detector"].unique())
+    if cases is None:
+        panels = [(data, "detected_rate", "detected by the deadline [-]", "detection"),
+                  (data, "delay_median", "median delay of the attributable alarms [s]", "delay")]
+    else:
+        panels = [(data[data["case"] == c], "detected_rate", "detected by the deadline [-]",
+                   (labels or {}).get(c, f"case {c}")) for c in cases]
+    fig, axes = new_page(1, len(panels), title=f"{title}: detection against false alarms", subtitle=subtitle,
+                         wspace=0.25, top=0.84, bottom=0.4)
+    for ax, (d, col, ylabel, name) in zip(axes[0], panels, strict=True):
+        for det, g in d.groupby("detector", sort=False):
+            g = g.sort_values("far")
+            ax.plot(g["far"], g[col], lw=1.4, marker="o", ms=3, mfc="white", color=colors[det],
+                    label=detector_name(det), clip_on=False)
+            own = g[g["calibrated"].astype(bool)] if "calibrated" in g else g.iloc[:0]
+            ax.plot(own["far"], own[col], ls="none", marker="o", ms=5, color=colors[det], clip_on=False)
+        ax.set_xscale("symlog", linthresh=0.01)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("false-alarm rate, held-out attack-free runs [-]")
+        ax.set_ylabel(ylabel)
+        if col == "detected_rate":
+            ax.set_ylim(0, 1.04)
+        ax.set_title("\n".join(textwrap.wrap(str(name), 50)), fontsize=9)
+        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2 if len(panels) < 3 else 1,
+                  frameon=False)
     return fig
 
 

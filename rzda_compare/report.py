@@ -103,6 +103,8 @@ def load_study_folder(folder) -> dict:
     manifest = _json(man)
     spec = _json(folder / "spec.json") if (folder / "spec.json").exists() else {}
     tables = {name: _read_table(folder, name) for name in _TABLES}
+    # written since the trade-off pages exist; older folders have none
+    tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()
     if all(t.empty for t in tables.values()):
         raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
     traces = {}
@@ -239,6 +241,20 @@ def _u_limits(spec):
         return None, None, None
 
 
+def _y_limit(spec):
+    """The top of the true plant's output range (four-tank: the tank height), or ``None``."""
+    try:
+        from .registry import resolve
+        from .spec import _validate_plant
+
+        pl = _validate_plant(dict(spec.get("plant") or {}))
+        true = resolve("plant", pl["kind"]).from_spec(pl["true"]["preset"], **pl["true"]["params"])
+        top = float(np.max(np.asarray(getattr(true, "y_max", np.inf), float)))
+        return top if np.isfinite(top) else None
+    except Exception:  # noqa: BLE001 - a decoration, as the input limits
+        return None
+
+
 def _event_words(event):
     return (event or "").removesuffix("_time").replace("_", " ")
 
@@ -346,7 +362,8 @@ def _scenario_pages(st, enums=None):
            + "." + bias_words)
     if att is not None:
         pages.append(_Page(f"{name}/residuals", f"{name}: residuals, threshold band and alarm",
-                           lambda: plots.fig_residuals(tr, name, onset, end, band=band, alarm=alarm, subtitle=sub),
+                           lambda: plots.fig_residuals(tr, name, onset, end, band=band, alarm=alarm,
+                                                      twin_alarm=twin, subtitle=sub),
                            cap))
     times = {}
     if failure_event and failure_event in c0:
@@ -364,6 +381,7 @@ def _scenario_pages(st, enums=None):
            + "A recovery that holds keeps its lines on the attack-free ones.")
     pages.append(_Page(f"{name}/zero", f"{name}: zero dynamics and unmeasured states",
                        lambda: plots.fig_upper_tanks(tr, name, onset, end, names=names, clip=clip,
+                                                     upper=_y_limit(spec), upper_label="top of the plant's range",
                                                      failure=(_event_words(failure_event), times)
                                                      if failure_event else None, subtitle=sub), cap))
     if any(k.startswith("recovery") for k in tr):
@@ -447,10 +465,15 @@ def _detector_pages(st):
                            "delay ('not detected'); the dashed line in the false-alarm panel is the target; a hollow "
                            "dot adds the runs detected only after the plant failed (the verdict counts them as "
                            "missed)."))
-        pages.append(_Page(f"{name}/roc", f"{name}: ROC curves",
-                           lambda: plots.fig_roc(st["results"], name, subtitle=desc),
-                           "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, over "
-                           "the whole attack window (left) and its first 60 s (right). The diagonal is a coin."))
+        if len(st.get("tradeoff", ())):
+            pages.append(_Page(f"{name}/tradeoff", f"{name}: detection against false alarms",
+                               lambda: plots.fig_tradeoff(st["tradeoff"], name, subtitle=desc), _TRADEOFF_CAPTION))
+        else:
+            pages.append(_Page(f"{name}/roc", f"{name}: ROC curves",
+                               lambda: plots.fig_roc(st["results"], name, subtitle=desc),
+                               "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, "
+                               "over the whole attack window (left) and its first 60 s (right). The diagonal is a "
+                               "coin."))
         return pages
     # past two swept fields a mean over the others says little: the verdict map shows every case instead
     for ax in axes if len(axes) <= 2 else []:
@@ -483,7 +506,13 @@ def _detector_pages(st):
                               if len(dl) else "") + ". Green: every delay within the deadline; orange: some "
                            "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
     sep = _separating_cases(sm)
-    if sep and len(st["results"]):
+    if sep and len(st.get("tradeoff", ())):
+        labels = plots.verdict_conditions(sm, axes, words)
+        pages.append(_Page(f"{name}/tradeoff", f"{name}: detection against false alarms where the detectors differ",
+                           lambda: plots.fig_tradeoff(st["tradeoff"], name, cases=sep, labels=labels, subtitle=desc),
+                           _TRADEOFF_CAPTION + " The conditions are those where the detectors' early AUCs differ most "
+                           "(chosen from the table, not by hand)."))
+    elif sep and len(st["results"]):
         labels = plots.verdict_conditions(sm, axes, words)
         pages.append(_Page(f"{name}/roc", f"{name}: ROC where the detectors differ most",
                            lambda: plots.fig_roc(st["results"], name, cases=sep, labels=labels, subtitle=desc),
@@ -492,6 +521,12 @@ def _detector_pages(st):
                            "runs reach higher residual maxima in those 60 s than the attacked ones; the verdict uses "
                            "the alarm times, not this ranking."))
     return pages
+
+
+_TRADEOFF_CAPTION = ("From the same runs: for each false-alarm target the threshold is set on the calibration runs; "
+                     "x is the false-alarm rate it gives on the held-out attack-free runs, y the share of attacked "
+                     "runs detected by their deadline (an alarm the attack-free twin does not raise; alarms before "
+                     "the onset are not detections) or the median delay. A filled dot is the study's own target.")
 
 
 def display_names(spec, axes, output_unit=""):
@@ -714,14 +749,30 @@ def _summary_pages(studies, where, reasons, enums, title, header):
         pages.append(fig)
         state.update(fig=fig, ax=axes[0, 0], y=1.0)
 
+    def fits(rows, widths, head, fontsize):
+        return table_height(state["fig"], state["ax"], rows, widths, fontsize=fontsize, header=head) + 0.05 \
+            <= state["y"]
+
     def block(heading, rows, widths, head, fontsize=6.5, colors=None):
-        need = table_height(state["fig"], state["ax"], rows, widths, fontsize=fontsize, header=head) + 0.05
-        if need > state["y"] and state["y"] < 0.999:
-            page()
-        state["ax"].text(0, state["y"], heading, transform=state["ax"].transAxes, fontsize=9, weight="bold",
-                         va="top")
-        state["y"] = draw_table(state["ax"], rows, widths, header=head, top=state["y"] - 0.035, fontsize=fontsize,
-                                colors=colors) - 0.03
+        colors = dict(colors or {})
+        start = 0
+        while start < len(rows):
+            n = len(rows) - start
+            while n > 0 and not fits(rows[start:start + n], widths, head, fontsize):
+                n -= 1
+            if n < min(3, len(rows) - start):  # not even a few rows fit here: continue on a new page
+                if state["y"] >= 0.999:
+                    n = max(n, 1)
+                else:
+                    page()
+                    continue
+            part = rows[start:start + n]
+            sub = {(i - start, j): c for (i, j), c in colors.items() if start <= i < start + n}
+            state["ax"].text(0, state["y"], heading + (" (continued)" if start else ""),
+                             transform=state["ax"].transAxes, fontsize=9, weight="bold", va="top")
+            state["y"] = draw_table(state["ax"], part, widths, header=head, top=state["y"] - 0.035,
+                                    fontsize=fontsize, colors=sub) - 0.03
+            start += n
 
     page()
     fair = _fair_studies(studies)
@@ -740,7 +791,9 @@ def _summary_pages(studies, where, reasons, enums, title, header):
             continue
         scen = _name(st).removeprefix("paper_").upper() if _name(st).startswith("paper_") else _name(st)
         ok = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
-        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["spec"]), st["spec"].get("claims"))):
+        event = _u_limits(st["spec"])[2]
+        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["spec"]), st["spec"].get("claims"),
+                                                              event)):
             claims.append([scen if i == 0 else "", claim, measured, met])
     if claims:
         colors = {(i, 3): {"yes": "#e3f1e5", "no": "#fbeede"}.get(r[3], "#ffffff") for i, r in enumerate(claims)}

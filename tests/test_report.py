@@ -162,7 +162,8 @@ def test_a_report_averages_no_bounds_into_error_bars(tmp_path):
     st = {"manifest": {"spec_name": "two"}, "folder": tmp_path, "spec": {}, "traces": {},
           "scenario": pd.DataFrame(), "summary": pd.DataFrame(rows), "results": pd.DataFrame()}
     figs = [p.make() for p in _detector_pages(st)]
-    assert len(figs) == 4  # against x.a, against x.b (each the mean over the other), the heatmap, the verdict map
+    # against x.a, against x.b (each the mean over the other), the heatmap, the verdict map, the delays
+    assert len(figs) == 5
     for fig in figs[:2]:  # a mean of bounds is no interval of the mean: no error bar, no caption saying so
         assert not any(c.lines[2] for ax in fig.axes for c in ax.containers if hasattr(c, "lines"))
         assert not any("error bars" in t.get_text() for t in fig.texts)
@@ -240,8 +241,22 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
     assert _pages(out / "report.pdf") == len(figs) > 40
     problems = [f"page {i + 1} ({f.texts[0].get_text()}): {p}" for i, f in enumerate(figs) for p in text_outside(f)]
     assert problems == []
-    front = _cells(figs[0]) + (_cells(figs[1]) if "summary (continued)" in figs[1].texts[0].get_text() else [])
+    n_front = 1 + sum(1 for f in figs[1:6] if "summary (continued)" in f.texts[0].get_text())
+    front = [r for f in figs[:n_front] for r in _cells(f)]
     assert any(r[0] == "detector" and r[1].startswith("calibration") for r in front)  # the verdict table
+    assert any(r[:1] == ["scenario"] and "claim" in r for r in front)  # the paper's claims, scored
+    from matplotlib.text import Text
+
+    page1 = " ".join(t.get_text() for t in figs[0].findobj(Text)) + " ".join(c for r in _cells(figs[0]) for c in r)
+    assert "The verdict, written from the tables" in page1 and "holds in" in page1
+    # every AUC interval of every study contains its estimate (twin pairs left out of both)
+    for name in REPRODUCE:
+        sm = pd.read_csv(out / name / "summary.csv")
+        if "auc" not in sm:
+            continue
+        for col in ("auc", "auc_early"):
+            ok = sm[sm[f"{col}_lo"].notna()]
+            assert ((ok[f"{col}_lo"] <= ok[col] + 1e-12) & (ok[col] <= ok[f"{col}_hi"] + 1e-12)).all(), (name, col)
 
 
 def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):

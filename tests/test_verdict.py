@@ -59,8 +59,9 @@ def test_a_detector_blind_to_the_attack_detects_nothing(blind):
     assert row.coincident_rate >= 0.2  # what the old scoring counted as detections (10 of 40 runs here)
     assert row.auc_lo <= 0.5 <= row.auc_hi and row.auc_early_lo <= 0.5 <= row.auc_early_hi
     assert verdict(sm.reset_index()).iloc[0] in ("misses", "false alarms, misses")
-    # the paper's detector sees the attack at the first samples (noise-free nominal loop, sigma = 0.1 cm)
-    assert sm.loc["nominal_residual"].detected_rate > 0.9
+    # the paper's detector sees the attack in every run, and none of its detections is its twin's alarm
+    paper = sm.loc["nominal_residual"]
+    assert paper.missed_rate == 0 and paper.detected_rate > 0 and paper.coincident_rate == 0
 
 
 def test_attacked_rows_carry_their_outcome_and_the_rates_add_up(blind):
@@ -114,8 +115,9 @@ def test_the_grades():
         {"far": 1.0, "far_hi": 1.0, "missed_or_late": np.nan, "missed_or_late_hi": np.nan},  # every run alarmed early
     ]
     got = verdict(pd.DataFrame([{**base, **r} for r in rows]))
+    # the last: no run reached the onset without an alarm, so nothing can be said of misses
     assert got.tolist() == ["certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed",
-                            "false alarms, misses"]
+                            "false alarms"]
 
 
 def test_bad_requirements_are_refused_naming_the_field():

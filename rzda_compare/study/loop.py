@@ -25,6 +25,9 @@ __all__ = ["Loop", "build_loop"]
 _BASELINES: dict = {}
 #: Per process: the in-loop alarm's calibrated ``n_sigma``, by the spec of its calibration runs.
 _ALARMS: dict = {}
+#: The in-loop alarm's ``n_sigma`` under ``"budget"`` when the calibration runs are all alike (no noise): the
+#: paper's 5 standard deviations, or just above the attack-free runs' own peak deviation if that is larger.
+NOISE_FREE_N_SIGMA = 5.0
 
 
 @dataclass
@@ -61,7 +64,9 @@ class Loop:
         calibration runs: at the case's conditions per case, at the design conditions under the
         commissioned policy): the smallest ``n_sigma`` at which at most ``far_budget`` of them
         alarm (:func:`~rzda_compare.metrics.alarm_margin`), the rule every passive detector's
-        threshold follows too.  Computed once per process and calibration setup.
+        threshold follows too.  When the calibration runs are all alike (a noise-free loop) there
+        is no false-alarm rate to budget: :data:`NOISE_FREE_N_SIGMA`.  Computed once per process
+        and calibration setup.
         """
         rule = self.alarm_rule
         if self.spec["alarm"]["n_sigma"] != "budget":
@@ -76,7 +81,13 @@ class Loop:
             tr = self.simulate(np.arange(start, start + n_cal), part="calibration", detector=self.in_loop_detector(),
                                record=("residual",))
             margins = alarm_margin(tr.t, tr.residual, rule, self._alarm_stats())
-            n_sigma = calibrate_threshold(margins, budget)
+            top = float(np.max(margins))
+            if np.isfinite(top) and np.ptp(margins) <= 1e-9 * max(1.0, top):
+                # a noise-free loop: every calibration run is the same run, there is no false-alarm rate to
+                # budget and the quantile would sit on the attack-free run's own peak (round-off decides)
+                n_sigma = max(NOISE_FREE_N_SIGMA, top * (1 + 1e-6))
+            else:
+                n_sigma = calibrate_threshold(margins, budget)
             if not np.isfinite(n_sigma):
                 raise ValueError(f"alarm.n_sigma = \"budget\": the in-loop residual of more than {budget:g} of the "
                                  "attack-free calibration runs leaves alarm.floor on a channel whose commissioning "

@@ -101,7 +101,6 @@ def score_scenario(lp, traces):
     twin_time = np.where(twin_first >= 0, t[after][np.clip(twin_first, 0, None)], np.nan)
     win = (t >= rule.window[0]) & (t < rule.window[1])
     note = gamma_note(attacked.z, normal.z)
-    tail = (t >= end - 0.1 * (end - onset) - 1e-9) & (t < end - 1e-9)
     for kind, tr in traces.items():
         exceed = alarm_exceedance(t, tr.residual, rule, fixed)
         fa = false_alarm(t, alarm_index(t, tr.residual, rule, fixed), onset)
@@ -136,6 +135,8 @@ def score_scenario(lp, traces):
                 row[f"residual_bias{j + 1}"] = float(np.nanmean(normal.residual[b, win, j]))
             row["peak_u_p"] = float(np.max(tr.u_p[b]))
             if kind != "normal":
+                # the last tenth of the attack before the plant failed (after a failure no claim applies)
+                tail = (t >= stop[b] - 0.1 * (stop[b] - onset) - 1e-9) & (t < stop[b] - 1e-9)
                 row["residual_attack_gap"] = _gap(tr.residual, tr.alpha, b, tail, normal.residual[b, win].mean(axis=0))
                 row["nn_attack_gap"] = _gap(tr.z_r, tr.alpha, b, tail) if kind.startswith("recovery") else np.nan
             if kind.startswith("recovery") and note[b]:
@@ -145,7 +146,7 @@ def score_scenario(lp, traces):
 
 
 def _gap(signal, alpha, b, tail, bias=0.0):
-    """How far a signal is from the attack over its last tenth: ``RMS(signal - bias - alpha) / RMS(alpha)``.
+    """How far a signal is from the attack over ``tail``: ``RMS(signal - bias - alpha) / RMS(alpha)``.
 
     The paper's claims that the residual (Theorem 1) and the NN output converge to the attack, as a
     number: 0 where they do, 1 where the signal is as far from the attack as the attack from 0.

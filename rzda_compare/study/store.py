@@ -277,7 +277,7 @@ def write_case(out, case, tables, traces):
 
 def combine(out, cases):
     """Concatenate the finished cases' tables in case order into the top-level tables."""
-    frames = {"results": [], "summary": [], "scenario": []}
+    frames = {"results": [], "summary": [], "scenario": [], "tradeoff": []}
     for c in cases:
         folder = out / "cases" / c.case_id
         if not (folder / "done").exists():

@@ -157,7 +157,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         rows = [{**head, "detector": lab, "status": "failed", "error": msg} for lab in labels] or [
             {**head, "detector": "", "status": "failed", "error": msg}]
         return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(rows),
-                "scenario": pd.DataFrame([{**head, "status": "failed", "error": msg}])}
+                "scenario": pd.DataFrame([{**head, "status": "failed", "error": msg}]), "tradeoff": pd.DataFrame()}
     ev_res = sorted((r for r in results if r["key"].split("/")[1].startswith("evaluation")), key=lambda r: r["key"])
     cal_res = sorted((r for r in results if r["key"].split("/")[1].startswith("calibration")), key=lambda r: r["key"])
     scenario = pd.DataFrame([{**head, "status": "ok", "error": "", **row} for r in ev_res
@@ -165,7 +165,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     target = float(spec["calibration"]["target_far"])
     req = Requirements.from_spec(spec)
     onset = float(spec["attack"]["onset"])
-    rows, summary = [], []
+    rows, summary, tradeoff = [], [], []
     for position, lab in enumerate(labels):
         entry = entries[lab]
         base = {**head, "detector": lab, "registry_name": entry["kind"],
@@ -217,13 +217,45 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                     if event:
                         row[event] = float(emptied[i])
                 rows.append(row)
+        tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
+            cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
+            deadlines, onset, target)]
         describe = ev_res[0]["detectors"][lab]["describe"]
         summary.append({**base, "status": "ok", "error": "", **_detection_scores(
             h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, emptied,
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
             _bootstrap_seeds(int(spec["sim"]["seed"]), case.index, position)), **describe})
-    return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario}
+    return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
+            "tradeoff": pd.DataFrame(tradeoff)}
+
+
+#: The false-alarm targets of the trade-off table (those the calibration runs can resolve are kept).
+TRADEOFF_TARGETS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+
+
+def _tradeoff(cal_max, normal_max, stat_w, twin_w, max_pre, t_w, deadlines, onset, target):
+    """Detection against false alarms from the same runs: one row per calibration target.
+
+    For each target the threshold is calibrated on the calibration runs as the summary's is; the
+    held-out false-alarm rate, the share of attacked runs detected by their deadline (attributable
+    alarms, :mod:`rzda_compare.verdict`) and the median delay of the attributable alarms follow.
+    """
+    out = []
+    for tgt in sorted({*TRADEOFF_TARGETS, float(target)}):
+        if cal_max.size * tgt < 1 - 1e-12:
+            continue
+        h = max(calibrate_threshold(cal_max, tgt), Evaluation.threshold_floor)
+        first = first_attributable(stat_w, twin_w, h)
+        t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
+        outcome, delay = classify_runs(t_alarm, max_pre > h, deadlines, onset)
+        seen = np.isfinite(delay)
+        out.append({"target_far": tgt, "threshold": h, "far": float(np.mean(normal_max > h)),
+                    "detected_rate": float(np.mean(outcome == "detected")),
+                    "pre_onset_rate": float(np.mean(outcome == "pre_onset")),
+                    "delay_median": float(np.median(delay[seen])) if seen.any() else np.nan,
+                    "calibrated": bool(abs(tgt - float(target)) < 1e-12)})
+    return out
 
 
 #: First entropy word after ``sim.seed`` of the bootstrap's seeds (ASCII "boot"): keeps them apart from

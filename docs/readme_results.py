@@ -1,0 +1,281 @@
+"""The README's result blocks, generated from study tables.
+
+Each block of the README between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` is written
+by this script from the tables in ``docs/results/`` (copied there from study folders by
+``--collect``), through the same functions the report's summary calls
+(:mod:`rzda_compare.conclusions`, :func:`rzda_compare.verdict.verdict`).  ``tests/test_readme.py``
+regenerates every block from ``docs/results/`` and fails when the README says something else.
+
+    python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps
+    python docs/readme_results.py                                                         # rewrite the blocks
+    python docs/readme_results.py --check                                                 # exit 1 if stale
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
+from rzda_compare.style import detector_name
+from rzda_compare.verdict import verdict
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "docs" / "results"
+README = ROOT / "README.md"
+#: study folder name -> the tables the README reads from it
+STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scenario",), "paper_d": ("scenario",),
+           "detectors_at_design_point": ("summary",), "where_linear_fails": ("summary",),
+           "where_linear_fails_vdv": ("summary",), "operating_points": ("summary",), "references": ("summary",),
+           "noise": ("summary",), "mismatch": ("summary",)}
+
+
+def collect(reproduction, vdv=None, sweeps=None):
+    """Copy the tables and specs the README reads into ``docs/results/<study>/``.
+
+    ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
+    ``sweeps`` a folder holding one sub-folder per shipped sweep run as shipped (the reproduction's
+    sweeps are the moderate versions, not these).
+    """
+    sources = {name: Path(reproduction) / name for name in STUDIES if name not in SWEEPS}
+    if vdv is not None:
+        sources["where_linear_fails_vdv"] = Path(vdv)
+    if sweeps is not None:
+        sources.update({name: Path(sweeps) / name for name in SWEEPS})
+    for name, src in sources.items():
+        if not src.exists():
+            print(f"skipped {name}: {src} does not exist", file=sys.stderr)
+            continue
+        dst = RESULTS / name
+        dst.mkdir(parents=True, exist_ok=True)
+        for table in STUDIES[name]:
+            shutil.copyfile(src / f"{table}.csv", dst / f"{table}.csv")
+        shutil.copyfile(src / "spec.json", dst / "spec.json")
+
+
+def _load(name, table):
+    p = RESULTS / name / f"{table}.csv"
+    return pd.read_csv(p) if p.exists() else None
+
+
+def _spec(name):
+    p = RESULTS / name / "spec.json"
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def _md(header, rows):
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _ci(row, name, scale=1.0, unit="", nd=3):
+    v = row.get(name, np.nan)
+    if v is None or not np.isfinite(v):
+        return "–"
+    lo, hi = row.get(f"{name}_lo", np.nan), row.get(f"{name}_hi", np.nan)
+    def f(x):
+        x = scale * x
+        return f"{x:.{nd}g}" if abs(x) >= 1 or x == 0 else f"{x:.2g}"
+
+    text = f"{f(v)}{unit}"
+    if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi):
+        text += f" [{f(lo)}, {f(hi)}]"
+    return text
+
+
+def block_verdict():
+    """The verdict sentences and the holds table of the fair test, per plant."""
+    parts = []
+    for name, plant in (("where_linear_fails", "four-tank"), ("where_linear_fails_vdv", "van de Vusse reactor")):
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        n = sm["case"].nunique()
+        parts.append(f"**{plant}** (`{name}`, {n} conditions):\n")
+        parts += [f"- {s}" for s in verdict_sentences(sm, plant="")]
+        t = holds_table(sm, "calibration.policy")
+        rows = []
+        for det in dict.fromkeys(t["detector"]):
+            line = [detector_name(det)]
+            for pol in ("per_case", "commissioned"):
+                r = t[(t["detector"] == det) & (t["group"] == pol)]
+                if r.empty:
+                    line += ["–", "–"]
+                    continue
+                r = r.iloc[0]
+                line.append(f"{r['holds']} of {r['cases']}" + (f" ({r['certified']} certified)" if r["certified"]
+                                                               else ""))
+                line.append(f"{r['misses']} / {r['false_alarms']} / {r['pre_onset_cases']}")
+            rows.append(line)
+        parts.append("")
+        parts.append(_md(["detector", "per case: holds in", "per case: misses / false alarms / pre-onset alarms",
+                          "commissioned: holds in", "commissioned: misses / false alarms / pre-onset alarms"], rows))
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
+def block_design_point():
+    """The detectors at the design point: one row per detector, every rate with its interval."""
+    sm = _load("detectors_at_design_point", "summary")
+    if sm is None:
+        return ""
+    sm = sm.assign(verdict=verdict(sm))
+    rows = []
+    for _, r in sm.iterrows():
+        rows.append([detector_name(r["detector"]), _ci(r, "far", 100, " %"), _ci(r, "detected_rate", 100, " %"),
+                     f"{100 * r['late_rate']:.0f} % / {100 * r['missed_rate']:.0f} %",
+                     f"{100 * r['pre_onset_rate']:.0f} %", _ci(r, "delay_median", unit=" s"), _ci(r, "auc_early"),
+                     r["verdict"]])
+    first = sm.iloc[0]
+    head = (f"Budget: false alarms in at most {100 * first['far_budget']:.3g} % of attack-free runs; deadline "
+            f"{first['deadline']:g} s after the onset (or before the plant fails); {int(first['n_runs'])} attacked "
+            f"and {int(first['n_runs'])} attack-free runs, thresholds from {int(first['n_calibration'])} calibration "
+            "runs.\n\n")
+    return head + _md(["detector", "false alarms", "detected by the deadline", "late / missed", "alarmed before onset",
+                       "median delay", "AUC, first 60 s", "verdict"], rows)
+
+
+def _run_names(spec):
+    from rzda_compare.style import run_kind_name
+
+    kinds = {m.get("label") or m.get("kind"): m.get("kind") for m in spec.get("mitigators") or []}
+    out = {k: run_kind_name(k) for k in ("normal", "attacked")}
+    out.update({f"recovery_{label}": run_kind_name(f"recovery_{label}", kinds) for label in kinds})
+    return out
+
+
+def _failure_event(spec):
+    from rzda_compare.registry import resolve
+
+    try:
+        return resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank")).failure_event
+    except Exception:  # noqa: BLE001 - a table without the plant's event still has its claims
+        return None
+
+
+def block_claims():
+    """The paper's claims, each scored with a figure measured on the scenarios' runs."""
+    rows = []
+    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
+        sc, spec = _load(name, "scenario"), _spec(name)
+        if sc is None:
+            continue
+        sc = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
+        for i, (claim, measured, met) in enumerate(claim_rows(sc, _run_names(spec), spec.get("claims"),
+                                                              _failure_event(spec))):
+            rows.append([name.removeprefix("paper_").upper() if i == 0 else "", claim, measured, met])
+    return _md(["scenario", "claim", "measured", "met"], rows) if rows else ""
+
+
+def block_scenarios():
+    """Per scenario and run kind: detection, gamma, false alarms, the emptied tank."""
+    rows = []
+    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
+        sc, spec = _load(name, "scenario"), _spec(name)
+        if sc is None:
+            continue
+        sc = sc[(sc["status"] == "ok") & (sc["case"] == sc["case"].min())]
+        names = _run_names(spec)
+        claims = spec.get("claims") or {}
+        for i, (kind, g) in enumerate(sc.groupby("kind", sort=False)):
+            det = g["detection_time"].to_numpy(float)
+            seen = np.isfinite(det)
+            fa = int(g["false_alarm"].astype(bool).sum())
+            event = _failure_event(spec)
+            empt = g[event].to_numpy(float) if event in g else np.array([np.nan])
+            gam = g["gamma"].to_numpy(float)
+            rows.append([name.removeprefix("paper_").upper() if i == 0 else "", names.get(kind, kind), len(g),
+                         "–" if kind == "normal" else (f"{np.median(det[seen]):.3g} s ({seen.sum()} of {len(det)})"
+                                                       if seen.any() else "not detected"),
+                         f"{np.nanmean(gam):.3g}" if np.isfinite(gam).any() else "–",
+                         f"{fa} of {len(g)}",
+                         f"{np.nanmedian(empt):.4g} s ({np.isfinite(empt).sum()} runs)" if np.isfinite(empt).any()
+                         else "never"])
+        if claims:
+            rows.append(["", "paper", "", f"{claims['detection_time']:g} s" if "detection_time" in claims else "–",
+                         " / ".join(f"{claims[k]:g}" for k in ("gamma", "gamma_comparison") if k in claims) or "–",
+                         "", ""])
+    return _md(["scenario", "run kind", "runs", "detection after onset (median, detected)", "gamma (mean)",
+                "false alarms before onset or without attack", "plant failed (median time)"], rows) if rows else ""
+
+
+#: The shipped sweeps whose per-detector lines the README shows (run as shipped, ``rzda run studies/<name>.toml``).
+SWEEPS = ("operating_points", "references", "noise", "mismatch")
+
+
+def _range(x, unit=" s"):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return "–"
+    lo, hi = x.min(), x.max()
+    return f"{lo:.3g}{unit}" if np.isclose(lo, hi) else f"{lo:.3g}–{hi:.3g}{unit}"
+
+
+def block_sweeps():
+    """Per shipped sweep and detector: where it holds, its median delays and its late and missed rates."""
+    from rzda_compare.spec import swept_columns
+
+    rows = []
+    for name in SWEEPS:
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        sm = sm.assign(verdict=verdict(sm))
+        axis = ", ".join(swept_columns(sm))
+        for i, det in enumerate(dict.fromkeys(sm["detector"])):
+            d = sm[sm["detector"] == det]
+            held = int(d["verdict"].isin(["certified", "consistent"]).sum())
+            rows.append([f"`{name}` ({axis}, {len(d)} cases)" if i == 0 else "", detector_name(det),
+                         f"{held} of {len(d)}", _range(d["delay_median"]), _range(100 * d["late_rate"], " %"),
+                         _range(100 * d["missed_rate"], " %"), _range(100 * d["far"], " %")])
+    return _md(["study", "detector", "holds in", "median delay", "late", "missed", "false alarms"], rows) \
+        if rows else ""
+
+
+BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
+          "sweeps": block_sweeps, "verdict": block_verdict}
+
+
+def render(text):
+    """``text`` with every results block replaced by what the tables give."""
+    for name, make in BLOCKS.items():
+        pat = re.compile(rf"(<!-- results:{name} -->\n)(.*?)(<!-- /results:{name} -->)", re.S)
+        if not pat.search(text):
+            continue
+        body = make()
+        text = pat.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(3), text)
+    return text
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--collect", metavar="REPRODUCTION", help="copy the tables from an `rzda reproduce` folder first")
+    ap.add_argument("--vdv", help="the van de Vusse fair test's folder (studies/where_linear_fails_vdv.toml)")
+    ap.add_argument("--sweeps", help="a folder with one sub-folder per shipped sweep, run as shipped")
+    ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
+    args = ap.parse_args(argv)
+    if args.collect:
+        collect(args.collect, args.vdv, args.sweeps)
+    text = README.read_text()
+    new = render(text)
+    if args.check:
+        if new != text:
+            print("README.md: the results blocks differ from docs/results/; run python docs/readme_results.py",
+                  file=sys.stderr)
+            return 1
+        return 0
+    README.write_text(new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
