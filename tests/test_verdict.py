@@ -1,5 +1,7 @@
 """The verdict: requirements, attributable detections, the grade; a detector blind to the attack detects nothing."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -131,3 +133,24 @@ def test_bad_requirements_are_refused_naming_the_field():
         with pytest.raises(SpecError) as err:
             validate_spec({**base, "requirements": req})
         assert err.value.path == field
+
+
+STORED = sorted((Path(__file__).resolve().parent.parent / "docs" / "results").glob("*/summary.csv"))
+
+
+@pytest.mark.parametrize("path", STORED, ids=[p.parent.name for p in STORED])
+def test_stored_study_tables_keep_the_verdict_and_auc_promises(path):
+    """The shipped studies' tables behind the README: every AUC interval contains its estimate, and no case
+    holds with a delay past its deadline, a false-alarm rate above its budget or a missed run."""
+    from rzda_compare.verdict import HOLDS
+
+    sm = pd.read_csv(path)
+    for col in ("auc", "auc_early"):
+        ok = sm[sm[f"{col}_lo"].notna()]
+        assert ((ok[f"{col}_lo"] <= ok[col] + 1e-12) & (ok[col] <= ok[f"{col}_hi"] + 1e-12)).all(), col
+    held = sm[verdict(sm).isin(HOLDS)]
+    assert (held["far"] <= held["far_budget"] + 1e-12).all()
+    assert (held["delay_max"].fillna(0) <= held["deadline"] + 1e-9).all()
+    assert (held["missed_rate"] == 0).all() and (held["late_rate"] == 0).all()
+    rates = sm[["detected_rate", "late_rate", "missed_rate", "pre_onset_rate"]].sum(axis=1)
+    assert np.allclose(rates[sm["status"] == "ok"], 1.0)
