@@ -76,9 +76,10 @@ def verdict_sentences(summary, plant="", by="calibration.policy"):
             out.append(f"{head}: no detector holds in any of the {n} conditions (each misses an attack by the "
                        "deadline or exceeds the false-alarm budget).")
             continue
+        fa = ("no false alarm where it holds" if best["far_max"] == 0 else
+              f"false alarms at most {_pct(best['far_max'])} where it holds")
         out.append(f"{head}: {detector_name(best['detector'])} holds in {best['holds']} of {n} conditions "
-                   f"({best['certified']} certified), median delay {_s(best['delay_median'])}, false alarms at most "
-                   f"{_pct(best['far_max'])} where it holds.")
+                   f"({best['certified']} certified), median delay {_s(best['delay_median'])}, {fa}.")
         paper = g[g["detector"] == PAPER_DETECTOR]
         if len(paper):
             p = paper.iloc[0]
@@ -87,8 +88,8 @@ def verdict_sentences(summary, plant="", by="calibration.policy"):
             out.append(f"The paper's detector holds in {p['holds']} of {n}" + (f" ({breaks})." if breaks else "."))
             better = g[g["holds"] > p["holds"]]
             if len(better):
-                out.append("More conditions than the paper's detector: " + "; ".join(
-                    f"{detector_name(r['detector'])} ({r['holds']})" for _, r in better.iterrows()) + ".")
+                out.append("Holds in more conditions than the paper's detector: " + "; ".join(
+                    f"{detector_name(r['detector'])} ({r['holds']} of {n})" for _, r in better.iterrows()) + ".")
             else:
                 out.append("No detector holds in more conditions than the paper's.")
     return out
@@ -109,8 +110,9 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
     ``RMS(r - bias - alpha) / RMS(alpha)`` over the last tenth of the attack, met below
     :data:`CLAIM_TOLERANCE`); that each recovery's NN output converges to the attack (``RMS(z_r -
     alpha) / RMS(alpha)``); that the output follows the reference under recovery (``max |y - r|`` from
-    the onset, met within the recovery band); and that the detector does not interfere with the closed
-    loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).  A run fails
+    the onset); and that the detector does not interfere with the closed
+    loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).  The tracking
+    claim is met when the recovery's error is within the band of the attack-free runs' own.  A run fails
     where the plant's ``failure_event`` column is set (without it: any event column); the other event
     columns say how.  The gaps are taken over the last tenth of the attack before the plant failed.
     """
@@ -128,10 +130,15 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
         seen = np.isfinite(det)
         p = claims.get("detection_time")
         med = float(np.median(det[seen])) if seen.any() else np.nan
-        text = (f"median {med:.3g} s after the onset, {int(seen.sum())} of {len(det)} runs detected"
-                if seen.any() else f"not detected in {len(det)} runs")
+        out = att["outcome"].astype(str).to_numpy() if "outcome" in att else np.where(seen, "detected", "missed")
+        counts = {k: int(np.sum(out == k)) for k in ("detected", "late", "missed", "pre_onset")}
+        how = ", ".join(f"{w} {counts[k]}" for k, w in (("late", "late"), ("missed", "missed"),
+                                                       ("pre_onset", "alarmed before the onset")) if counts[k])
+        text = (f"median {med:.3g} s after the onset; {counts['detected']} of {len(det)} runs detected by the "
+                "deadline" + (f" ({how})" if how else "") if seen.any() else f"not detected in {len(det)} runs")
         rows.append(["detection time" + (f" (paper: {p:g} s)" if p is not None else ""), text,
-                     "-" if p is None else ("yes" if seen.all() and abs(med - p) <= 1.0 else "no")])
+                     "-" if p is None else ("yes" if counts["detected"] == len(det) and abs(med - p) <= 1.0
+                                            else "no")])
         gap = _mean(att.get("residual_attack_gap", pd.Series(dtype=float)))
         rows.append(["the residual converges to the attack (Theorem 1)",
                      f"gap {gap:.2g} of the attack's size over its last tenth (bias removed)" if np.isfinite(gap)
@@ -139,7 +146,7 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
     for kind, g in ok[ok["kind"].astype(str).str.startswith("recovery")].groupby("kind", sort=False):
         label = names.get(kind, str(kind))
         gap = _mean(g.get("nn_attack_gap", pd.Series(dtype=float)))
-        rows.append([f"the NN output converges to the attack ({label})",
+        rows.append([f"the recovery's output converges to the attack ({label})",
                      f"gap {gap:.2g} of the attack's size" if np.isfinite(gap) else "not measured",
                      "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
         events = [c for c in g.columns if c.endswith("_time") and c not in _NOT_EVENTS]
@@ -159,9 +166,12 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
                          f"{int(failed.sum())} of {len(g)} runs fail" + (f" ({', '.join(words)})" if words else ""),
                          "yes" if not failed.any() else "no"])
         err = _mean(g["max_track_err_attack"]) if "max_track_err_attack" in g else np.nan
+        base = _mean(nrm["max_track_err_attack"]) if "max_track_err_attack" in nrm and len(nrm) else 0.0
+        base = base if np.isfinite(base) else 0.0
         rows.append([f"the output follows the reference ({label})",
-                     f"max |y - r| {err:.2g} from the onset (band {RECOVERY_BAND:g})" if np.isfinite(err)
-                     else "not measured", "-" if not np.isfinite(err) else ("yes" if err <= RECOVERY_BAND else "no")])
+                     f"max |y - r| {err:.2g} from the onset, {base:.2g} without attack (band {RECOVERY_BAND:g})"
+                     if np.isfinite(err) else "not measured",
+                     "-" if not np.isfinite(err) else ("yes" if err <= base + RECOVERY_BAND else "no")])
     if len(nrm):
         k = int(nrm["false_alarm"].astype(bool).sum())
         rows.append(["without interfering with the closed loop (no alarm without attack)",

@@ -442,7 +442,9 @@ def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=N
                 y = tr.signals[name][0]
                 crossed = top is not None and y[i] > top and (i == 0 or not y[i - 1] > top)
                 if crossed or y[i] <= np.nanmin(y) + 1e-2 * max(1e-9, np.nanmax(y) - np.nanmin(y)):
-                    ax.plot([te], [y[i]], marker="X", ms=9, color=style.EVENT_COLORS["empty"], ls="none",
+                    lo, hi = ax.get_ylim()  # an off-scale run's failure is marked at the edge it left by
+                    ax.plot([te], [min(max(y[i], lo), hi)], marker="X", ms=9, color=style.EVENT_COLORS["empty"],
+                            ls="none",
                             clip_on=False, zorder=6,
                             label=f"cross: {event} (times in the caption)")
     for j in range(n):
@@ -633,7 +635,7 @@ def _pct(v, nd=3):
     if not np.isfinite(v):
         return "-"
     x = 100 * v
-    return f"{x:.0f} %" if x >= 10 ** nd else f"{x:.{nd}g} %"
+    return f"{x:.0f} %" if x >= 10 else f"{x:.{nd}g} %"
 
 
 def _cell(row, c):
@@ -641,7 +643,7 @@ def _cell(row, c):
     v = row.get(c, np.nan)
     if not isinstance(v, (float, int, np.floating)) or isinstance(v, bool):
         return str(v)
-    rate = c in ("far", "missed_rate", "late_rate", "far_calibration")
+    rate = c in ("far", "missed_rate", "late_rate", "far_calibration", "detected_rate")
     if c.startswith("delay") and not np.isfinite(v):
         return "not detected" if row.get("missed_rate", 0) == 1 else "-"
     text = _pct(v) if rate else fmt(v)
@@ -655,7 +657,8 @@ def _cell(row, c):
 
 #: columns of the detector table: (summary column, header, width)
 _TABLE_COLS = (("detector", "detector", 0.15), ("information", "uses", 0.13), ("threshold", "threshold", 0.07),
-               ("far", "false alarms", 0.1), ("missed_rate", "missed", 0.11), ("late_rate", "after failure", 0.09),
+               ("far", "false alarms", 0.1), ("detected_rate", "detected by the deadline", 0.1),
+               ("late_rate", "late", 0.08), ("missed_rate", "missed", 0.1),
                ("delay_median", "delay median [s]", 0.1), ("delay_max", "delay max [s]", 0.07),
                ("auc", "AUC", 0.09), ("auc_early", "AUC, first 60 s", 0.09))
 
@@ -676,14 +679,21 @@ def fig_detection_table(summary, title, subtitle=""):
     fig, axes = new_page(1, 1, title=f"{title}: detectors compared", subtitle=note or subtitle, bottom=0.14)
     ax = axes[0, 0]
     colors = {}
+    names = [c[0] for c in cols]
     for i, (_, row) in enumerate(ok.iterrows()):
-        if row.get("missed_rate", 0) == 1:
-            colors[(i, [c[0] for c in cols].index("missed_rate"))] = "#f6d5d2"
+        if _missed_or_late(row) >= 1 - 1e-12 and "detected_rate" in names:
+            colors[(i, names.index("detected_rate"))] = "#f6d5d2"
+        budget = row.get("far_budget", row.get("target_far", np.nan))
+        if np.isfinite(budget) and float(row.get("far", 0.0)) > budget + 1e-12:
+            colors[(i, names.index("far"))] = "#fbe3c4"
     draw_table(ax, rows, widths, header=[c[1] for c in cols], fontsize=8, colors=colors)
     two = any("\n[" in c for line in rows for c in line)
-    foot = (["Each detector's threshold and scores; red: it misses every attack; 'after failure': detected only "
-             "after the plant failed (the verdict counts it as missed)."] + ([f"In brackets: {INTERVALS}."] if two
-                                                                             else [])
+    dl = ok["deadline"].dropna() if "deadline" in ok else pd.Series(dtype=float)
+    detected = ("Detected: the first alarm after the onset that the attack-free twin run does not raise, within the "
+                f"deadline ({float(dl.iloc[0]):g} s after the onset, or before the plant failed)" if len(dl)
+                else "Detected: an alarm after the onset")
+    foot = ([f"Each detector's threshold and scores. {detected}; late: after it; red: no run detected by the "
+             "deadline; orange: false alarms above the budget."] + ([f"In brackets: {INTERVALS}."] if two else [])
             + [f"note: {n}" for n in _notes(ok)])
     caption(fig, "\n".join(foot))
     return fig
@@ -716,12 +726,12 @@ def fig_detector_metrics(summary, title, subtitle=""):
             ax.plot([v * scale], [i], marker="o", ms=6, color=c, ls="none")
             if m == "missed_rate" and v == 1:
                 ax.text(v * scale, i - 0.3, "missed 100 %", ha="right", va="bottom", fontsize=7.5, color="0.2")
-            late = float(row.get("late_rate", 0) or 0) if m == "missed_rate" else 0.0
+            late = float(row.get("late_rate", 0) or 0) if m == "missed_rate" else 0.0  # missed or late: hollow
             if np.isfinite(late) and late > 0:
                 ax.plot([(v + late) * scale], [i], marker="o", ms=6, mfc="white", mec=c, ls="none")
         ax.set_yticks(range(len(dets)), [detector_name(d) for d in dets] if k == 0 else [""] * len(dets))
         ax.set_ylim(len(dets) - 0.5, -0.7)
-        label = {"far": "false alarms [%]", "missed_rate": "missed attacks [%]",
+        label = {"far": "false alarms [%]", "missed_rate": "missed (dot), or late (hollow) [%]",
                  "delay_median": "detection delay, median [s]", "auc_early": "AUC, first 60 s [-]"}[m]
         ax.set_xlabel(label)
         if m == "far":
@@ -795,10 +805,12 @@ def fig_tradeoff(tradeoff, title, cases=None, labels=None, subtitle=""):
     fig, axes = new_page(1, len(panels), title=f"{title}: detection against false alarms", subtitle=subtitle,
                          wspace=0.25, top=0.84, bottom=0.4)
     for ax, (d, col, ylabel, name) in zip(axes[0], panels, strict=True):
+        shared = {}
         for det, g in d.groupby("detector", sort=False):
             g = g.sort_values("far")
+            k = shared[colors[det]] = shared.get(colors[det], -1) + 1  # a colour already used here: another dash
             ax.plot(g["far"], g[col], lw=1.4, marker="o", ms=3, mfc="white", color=colors[det],
-                    label=detector_name(det), clip_on=False)
+                    ls=("-", "--", ":", "-.")[k % 4], label=detector_name(det), clip_on=False)
             own = g[g["calibrated"].astype(bool)] if "calibrated" in g else g.iloc[:0]
             ax.plot(own["far"], own[col], ls="none", marker="o", ms=5, color=colors[det], clip_on=False)
         ax.set_xscale("symlog", linthresh=0.01)
@@ -900,7 +912,7 @@ def fig_axis(summary, axis, title, metrics=("delay_median", "far", "missed_rate"
     if not single:
         notes.append("each point is the mean over the other swept fields (no interval)")
     if late:
-        notes.append("dashed, hollow: missed or detected only after the plant failed (what the verdict counts)")
+        notes.append("dashed, hollow: missed or detected after the deadline (what the verdict counts)")
     caption(fig, "; ".join(notes) + ".")
     return fig
 
@@ -960,15 +972,16 @@ def verdict_conditions(summary, axes, names=None, every=False):
 
 def _missed_or_late(r):
     """The verdict's missed-or-late rate of a summary row (older tables: missed plus late)."""
-    v = r.get("missed_or_late", np.nan)
-    if v is not None and np.isfinite(v):
-        return float(v)
+    if "missed_or_late" in r:  # nan: every attacked run alarmed before the onset, nothing to say of misses
+        v = r["missed_or_late"]
+        return float(v) if v is not None else np.nan
     late = r.get("late_rate", 0.0)
     return float(r.get("missed_rate", np.nan)) + (float(late) if late is not None and np.isfinite(late) else 0.0)
 
 
 #: the delay layer of :func:`fig_verdict`: every delay within the deadline, some later, none detected
-DELAY_COLORS = {"within the deadline": "#4c9a5f", "some after the deadline": "#e0a030", "not detected": "#9e9e9e"}
+DELAY_COLORS = {"within the deadline": "#4c9a5f", "some after the deadline": "#e0a030",
+                "all after the deadline": "#c8453c", "not detected": "#9e9e9e"}
 
 
 def _delay_cell(r):
@@ -980,7 +993,10 @@ def _delay_cell(r):
         return DELAY_COLORS["not detected"], "-"
     late = top is not None and np.isfinite(top) and np.isfinite(dl) and top > dl + 1e-9
     late = late or float(r.get("late_rate", 0.0) or 0.0) > 0
-    return (DELAY_COLORS["some after the deadline" if late else "within the deadline"],
+    det = r.get("detected_rate", np.nan)
+    key = ("all after the deadline" if late and det is not None and np.isfinite(det) and det == 0 else
+           "some after the deadline" if late else "within the deadline")
+    return (DELAY_COLORS[key],
             f"{med:.3g}\n{top:.3g}" if np.isfinite(top) else f"{med:.3g}")
 
 
@@ -1015,7 +1031,8 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
 
     budget = first("far_budget") if first("far_budget") is not None else first("target_far")
     rule = (verdict_rule(budget, first("deadline"), first("miss_budget")) + " Cell text: missed or late % over "
-            "false-alarm %; a black corner: attacked runs that alarmed before the onset (their number).")
+            "false-alarm %; a black corner: some attacked runs alarmed before the onset (pre_onset_rate in the table); "
+            "'-': every one did, so nothing can be said of misses.")
     if layer == "delay":
         rule = (f"Median delay of the first attributable alarm over the longest, in seconds after the onset; deadline "
                 f"{first('deadline'):g} s." if first("deadline") is not None else "Median delay over the longest [s].")
@@ -1030,7 +1047,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     for a, (key, g) in zip(axs, groups, strict=False):
         labels = verdict_conditions(g, axes, names, every=len(axes) == 1)
         cases = list(labels)
-        fs = 7 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5
+        fs = 6.5 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5
         for j, case in enumerate(cases):
             for i, det in enumerate(dets):
                 row = g[(g["case"] == case) & (g["detector"] == det)]
@@ -1048,13 +1065,9 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
                     a.text(j + 0.5, i + 0.5, f"{'-' if not np.isfinite(unmet) else f'{100 * unmet:.0f}'}\n"
                            f"{100 * r['far']:.0f}", ha="center", va="center", fontsize=fs, color="white")
                     pre = r.get("pre_onset_rate", 0.0)
-                    n_att = r.get("n_runs", np.nan)
                     if pre is not None and np.isfinite(pre) and pre > 0:
                         a.add_patch(Polygon([(j + 0.62, i), (j + 1, i), (j + 1, i + 0.38)], closed=True, color="black",
                                             lw=0))
-                        count = int(round(pre * n_att)) if np.isfinite(n_att) else None
-                        a.text(j + 0.93, i + 0.05, f"{count}" if count is not None else "", ha="right", va="top",
-                               fontsize=fs - 1.5, color="white")
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)

@@ -344,19 +344,16 @@ def _scenario_pages(st, enums=None):
     else:
         said = (f"The alarm is raised at {alarm:.2f} s, but the attack-free twin run (the same noise) alarms at the "
                 f"same sample: not a detection. ")
-    bias_words = ""
-    if att is not None and getattr(att, "alpha", None) is not None and np.isfinite(att.residual).any():
-        t_ = att.t
-        late = (t_ >= end - 0.1 * (end - onset)) & (t_ < end)
-        win_ = (t_ >= rule.window[0]) & (t_ < rule.window[1])
-        if late.any() and win_.any():
-            gap = np.abs(np.mean((att.residual[0] - att.alpha[0])[late], axis=0)
-                         - np.mean(att.residual[0][win_], axis=0)).max()
-            bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack it differs "
-                          f"from the commissioning bias by up to {gap:.2g} (residual units).")
+    gap = float(row_att["residual_attack_gap"]) if row_att is not None and "residual_attack_gap" in row_att else np.nan
+    bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack before the plant "
+                  f"failed, RMS(r - bias - alpha) is {gap:.2g} of RMS(alpha) (0: the residual is the attack plus the "
+                  "commissioning bias, as Theorem 1 claims without the bias)." if np.isfinite(gap) else "")
+    if np.isfinite(fail) and alarm is not None and alarm > fail + 1e-9:
+        said += f"The plant had failed before, at {fail:.1f} s ({_event_words(failure_event)}). "
     cap = (shown + f"Shaded blue: the alarm band, baseline +- max({budget}floor {rule.floor:g}) learned on "
            f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. " + said
-           + f"Over the {len(nrm)} attack-free runs the in-loop alarm fires in {n_fa}. "
+           + (f"Over the {len(nrm)} attack-free runs the in-loop alarm fires in {n_fa}. " if len(nrm) > 1 else
+              f"The attack-free run {'raises an alarm' if n_fa else 'raises no alarm'}. ")
            + "Under the model mismatch the attack-free residual does not go to zero: it settles at a bias"
            + (f" ({(enums or {})['theorem1']})" if "theorem1" in (enums or {}) else "")
            + "." + bias_words)
@@ -366,13 +363,13 @@ def _scenario_pages(st, enums=None):
                                                       twin_alarm=twin, subtitle=sub),
                            cap))
     times = {}
-    if failure_event and failure_event in c0:
-        times = {k: float(g[failure_event].iloc[0]) for k, g in c0.groupby("kind") if k in tr}
+    if failure_event and failure_event in c0_run:
+        times = {k: float(g[failure_event].iloc[0]) for k, g in c0_run.groupby("kind") if k in tr}
     failed = {k: v for k, v in times.items() if np.isfinite(v)}
     which = {}
     prefix = (failure_event or "").removesuffix("_time")
     for col in [c for c in c0.columns if prefix and c.startswith(prefix + "_") and c != failure_event]:
-        for k, g in c0.groupby("kind"):  # a companion of the event (four-tank: emptied_tank = 3)
+        for k, g in c0_run.groupby("kind"):  # a companion of the event (four-tank: emptied_tank = 3)
             which[k] = f" ({col.removeprefix(prefix + '_')} {g[col].iloc[0]:g})"
     cap = (shown + "Top: the zero coordinates; bottom: the signals no sensor measures. "
            + ("; ".join(f"{names.get(k, k)}: {_event_words(failure_event)}{which.get(k, '')} at {v:.1f} s (cross)"
@@ -463,7 +460,7 @@ def _detector_pages(st):
                            lambda: plots.fig_detector_metrics(sm, name, subtitle=desc),
                            f"Dots: the estimate; bars: {INTERVALS}. A detector that misses every attack has no "
                            "delay ('not detected'); the dashed line in the false-alarm panel is the target; a hollow "
-                           "dot adds the runs detected only after the plant failed (the verdict counts them as "
+                           "dot adds the runs detected after the deadline (the verdict counts them with the "
                            "missed)."))
         if len(st.get("tradeoff", ())):
             pages.append(_Page(f"{name}/tradeoff", f"{name}: detection against false alarms",
@@ -544,7 +541,8 @@ def _indices_page(name, sc, claims, names, labels, unit=""):
     ok = sc[sc.status == "ok"] if "status" in sc else sc
     fig, axes = new_page(1, 1, title=f"{name}: measured indices", subtitle="per run kind, means over runs")
     ax = axes[0, 0]
-    events = [c for c in ok.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
+    events = [c for c in ok.columns if c.endswith("_time")
+              and c not in ("detection_time", "recovery_time", "twin_alarm_time")]
     one = ok["case"].nunique() == 1
     header = (["case", "run kind", "runs", "detection [s after onset]", "gamma", "gamma, attack window",
                f"max |y - r|, onset to failure [{unit or '-'}]"]
@@ -661,6 +659,10 @@ def _paper_rows(studies, reasons, enums):
     return rows, colors
 
 
+#: How a verdict that does not hold reads in the "breaks by" column.
+_BREAKS = {"false alarms, misses": "both", "false alarms": "false alarms only", "misses": "misses only"}
+
+
 def _verdict_rows(st):
     """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
     per calibration policy (one line per detector; the verdict map has the conditions)."""
@@ -686,7 +688,7 @@ def _verdict_rows(st):
             held = int(counts.get("certified", 0)) + int(counts.get("consistent", 0))
             line.append(f"{held} of {len(d)}" + (f" ({int(counts['certified'])} certified)"
                                                  if counts.get("certified", 0) else ""))
-            line.append(", ".join(f"{v} in {c}" for v, c in counts.items() if v not in HOLDS) or "-")
+            line.append(", ".join(f"{_BREAKS.get(v, v)} in {c}" for v, c in counts.items() if v not in HOLDS) or "-")
         rows.append(line)
     return header, rows
 
@@ -715,8 +717,6 @@ def _plant_words(st):
 
 
 def _requirements_sentence(studies):
-    from .verdict import Requirements
-
     seen = []
     for st in studies:
         sm = st["summary"]
@@ -731,7 +731,7 @@ def _requirements_sentence(studies):
     if not seen:
         return ""
     return ("Operating requirements (the spec's [requirements]; the verdict is judged against them): " + "; ".join(
-        dict.fromkeys(seen)) + f". Default budgets: the calibration target, {Requirements.deadline:g} s.")
+        dict.fromkeys(seen)) + ".")
 
 
 def _summary_pages(studies, where, reasons, enums, title, header):
@@ -778,8 +778,9 @@ def _summary_pages(studies, where, reasons, enums, title, header):
     fair = _fair_studies(studies)
     lines = []
     for st in fair:
+        per = "per calibration policy" if "calibration.policy" in st["summary"] else "in all"
         lines += verdict_sentences(st["summary"], plant=f"{_plant_words(st)} ({_name(st)}, "
-                                   f"{st['summary']['case'].nunique()} conditions)")
+                                   f"{st['summary']['case'].nunique()} cases, the conditions counted {per})")
     req = _requirements_sentence(fair or studies)
     if lines:
         block("The verdict, written from the tables", [[x] for x in lines + ([req] if req else [])], [1.0], None,

@@ -251,9 +251,9 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
     assert "The verdict, written from the tables" in page1 and "holds in" in page1
     # every AUC interval of every study contains its estimate (twin pairs left out of both)
     for name in REPRODUCE:
-        sm = pd.read_csv(out / name / "summary.csv")
-        if "auc" not in sm:
+        if (out / name / "summary.csv").stat().st_size <= 1:  # a scenario study: no detector table
             continue
+        sm = pd.read_csv(out / name / "summary.csv")
         for col in ("auc", "auc_early"):
             ok = sm[sm[f"{col}_lo"].notna()]
             assert ((ok[f"{col}_lo"] <= ok[col] + 1e-12) & (ok[col] <= ok[f"{col}_hi"] + 1e-12)).all(), (name, col)

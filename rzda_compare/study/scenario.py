@@ -183,7 +183,8 @@ def summarize(table: pd.DataFrame) -> pd.DataFrame:
     The plant's event times (columns ``*_time`` other than the detection and
     recovery times, e.g. the four-tank's ``emptied_time``) are included.
     """
-    events = [c for c in table.columns if c.endswith("_time") and c not in ("detection_time", "recovery_time")]
+    events = [c for c in table.columns if c.endswith("_time")
+              and c not in ("detection_time", "recovery_time", "twin_alarm_time")]
     cols = ["detection_time", "gamma", "gamma_attack_window", "max_track_err_attack"] + events
     g = table.groupby("kind", sort=False)[cols].mean()
     g["false_alarms"] = table.groupby("kind", sort=False)["false_alarm"].sum()

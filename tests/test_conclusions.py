@@ -1,0 +1,50 @@
+"""The conclusions are written from the tables: sentences and the paper's claims follow what the rows say."""
+
+import numpy as np
+import pandas as pd
+
+from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
+
+
+def _summary():
+    rows = []
+    for case, pol in enumerate(["per_case"] * 2 + ["commissioned"] * 2):
+        for det, far, unmet, delay in (("nominal_residual", 0.0, 0.0 if case == 0 else 0.5, 30.0),
+                                        ("input_drift", 0.0, 0.0, 5.0), ("ukf", 0.0, 1.0, np.nan)):
+            if pol == "commissioned" and det != "ukf":
+                far = 1.0
+            rows.append({"case": case, "detector": det, "status": "ok", "calibration.policy": pol, "far": far,
+                         "far_hi": far + 0.09, "far_budget": 0.05, "miss_budget": 0.05, "missed_or_late": unmet,
+                         "missed_or_late_hi": unmet + 0.09, "delay_median": delay, "pre_onset_rate": 0.0})
+    return pd.DataFrame(rows)
+
+
+def test_the_sentences_name_who_holds_most_and_what_beats_the_paper():
+    text = verdict_sentences(_summary(), plant="four tank")
+    assert text[0] == ("Four tank, calibrated per case: input drift holds in 2 of 2 conditions (0 certified), median "
+                       "delay 5 s, no false alarm where it holds.")
+    assert text[1] == "The paper's detector holds in 1 of 2 (misses in 1)."
+    assert text[2] == "Holds in more conditions than the paper's detector: input drift (2 of 2)."
+    assert text[3].endswith("no detector holds in any of the 2 conditions (each misses an attack by the deadline or "
+                            "exceeds the false-alarm budget).")
+    t = holds_table(_summary(), "calibration.policy").set_index(["group", "detector"])
+    assert t.loc[("commissioned", "nominal_residual"), "false_alarms"] == 2
+
+
+def test_each_claim_is_scored_from_the_runs():
+    rows = [{"kind": "normal", "run": 0, "detection_time": np.nan, "false_alarm": False, "max_track_err_attack": 0.1},
+            {"kind": "attacked", "run": 0, "detection_time": 40.0, "outcome": "late", "false_alarm": False,
+             "residual_attack_gap": 0.05, "max_track_err_attack": 0.2, "failed_time": 760.0},
+            {"kind": "recovery_x", "run": 0, "detection_time": 40.0, "outcome": "late", "false_alarm": False,
+             "nn_attack_gap": 0.5, "max_track_err_attack": 1.5, "failed_time": 760.0, "emptied_time": 760.0}]
+    got = {r[0]: r[1:] for r in claim_rows(pd.DataFrame(rows), {"recovery_x": "X"}, {"detection_time": 0.0},
+                                           "failed_time")}
+    assert got["detection time (paper: 0 s)"] == ["median 40 s after the onset; 0 of 1 runs detected by the "
+                                                  "deadline (late 1)", "no"]
+    assert got["the residual converges to the attack (Theorem 1)"][1] == "yes"  # gap 0.05 < 0.1
+    assert got["the recovery's output converges to the attack (X)"][1] == "no"
+    assert got["the plant stays within its limits under recovery (X)"] == ["1 of 1 runs fail (emptied in 1)", "no"]
+    # tracking is judged against the attack-free runs' own error, not against zero
+    assert got["the output follows the reference (X)"] == ["max |y - r| 1.5 from the onset, 0.1 without attack "
+                                                           "(band 0.2)", "no"]
+    assert got["without interfering with the closed loop (no alarm without attack)"][1] == "yes"
