@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
+from rzda_compare.report import _run_names  # the report's names of run kinds, so both say the same
 from rzda_compare.style import detector_name
 from rzda_compare.verdict import verdict
 
@@ -143,13 +144,12 @@ def block_design_point():
                        "median delay", "AUC, first 60 s", "verdict"], rows)
 
 
-def _run_names(spec):
-    from rzda_compare.style import run_kind_name
-
-    kinds = {m.get("label") or m.get("kind"): m.get("kind") for m in spec.get("mitigators") or []}
-    out = {k: run_kind_name(k) for k in ("normal", "attacked")}
-    out.update({f"recovery_{label}": run_kind_name(f"recovery_{label}", kinds) for label in kinds})
-    return out
+def _scenarios():
+    """``(name, first case's scenario rows, spec)`` of each paper scenario in ``docs/results/``."""
+    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
+        sc, spec = _load(name, "scenario"), _spec(name)
+        if sc is not None:
+            yield name, sc[(sc["status"] == "ok") & (sc["case"] == sc["case"].min())], spec
 
 
 def _failure_event(spec):
@@ -164,11 +164,7 @@ def _failure_event(spec):
 def block_claims():
     """The paper's claims, each scored with a figure measured on the scenarios' runs."""
     rows = []
-    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
-        sc, spec = _load(name, "scenario"), _spec(name)
-        if sc is None:
-            continue
-        sc = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
+    for name, sc, spec in _scenarios():
         for i, (claim, measured, met) in enumerate(claim_rows(sc, _run_names(spec), spec.get("claims"),
                                                               _failure_event(spec))):
             rows.append([name.removeprefix("paper_").upper() if i == 0 else "", claim, measured, met])
@@ -178,11 +174,7 @@ def block_claims():
 def block_scenarios():
     """Per scenario and run kind: detection, gamma, false alarms, the emptied tank."""
     rows = []
-    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
-        sc, spec = _load(name, "scenario"), _spec(name)
-        if sc is None:
-            continue
-        sc = sc[(sc["status"] == "ok") & (sc["case"] == sc["case"].min())]
+    for name, sc, spec in _scenarios():
         names = _run_names(spec)
         claims = spec.get("claims") or {}
         for i, (kind, g) in enumerate(sc.groupby("kind", sort=False)):
