@@ -656,11 +656,11 @@ def _cell(row, c):
 
 
 #: columns of the detector table: (summary column, header, width)
-_TABLE_COLS = (("detector", "detector", 0.15), ("information", "uses", 0.13), ("threshold", "threshold", 0.07),
+_TABLE_COLS = (("detector", "detector", 0.14), ("information", "uses", 0.1), ("threshold", "threshold", 0.07),
                ("far", "false alarms", 0.1), ("detected_rate", "detected by the deadline", 0.1),
-               ("late_rate", "late", 0.08), ("missed_rate", "missed", 0.1),
-               ("delay_median", "delay median [s]", 0.1), ("delay_max", "delay max [s]", 0.07),
-               ("auc", "AUC", 0.09), ("auc_early", "AUC, first 60 s", 0.09))
+               ("late_rate", "late", 0.1), ("missed_rate", "missed", 0.1),
+               ("delay_median", "delay median [s]", 0.09), ("delay_max", "delay max [s]", 0.06),
+               ("auc", "AUC", 0.08), ("auc_early", "AUC, first 60 s", 0.08))
 
 
 def fig_detection_table(summary, title, subtitle=""):
@@ -686,7 +686,11 @@ def fig_detection_table(summary, title, subtitle=""):
         budget = row.get("far_budget", row.get("target_far", np.nan))
         if np.isfinite(budget) and float(row.get("far", 0.0)) > budget + 1e-12:
             colors[(i, names.index("far"))] = "#fbe3c4"
-    draw_table(ax, rows, widths, header=[c[1] for c in cols], fontsize=8, colors=colors)
+    header = [c[1] for c in cols]
+    size = 8.0
+    while size > 5.5 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
+        size -= 0.5  # many detectors: a smaller type rather than a table running into the caption
+    draw_table(ax, rows, widths, header=header, fontsize=size, colors=colors)
     two = any("\n[" in c for line in rows for c in line)
     dl = ok["deadline"].dropna() if "deadline" in ok else pd.Series(dtype=float)
     detected = ("Detected: the first alarm after the onset that the attack-free twin run does not raise, within the "

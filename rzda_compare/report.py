@@ -294,8 +294,7 @@ def _scenario_pages(st, enums=None):
     fail = float(att0[failure_event].iloc[0]) if failure_event and failure_event in att0 and len(att0) else np.nan
     unit = _output_unit(spec)
     runs = int(c0.groupby("kind").size().max()) if len(c0) else 1
-    shown = (f"Run {shown_id} of {runs} is shown, {shown_rule} (the indices page has all {runs}). "
-             if runs > 1 else "")
+    shown = f"Run {shown_id} of {runs} is shown, {shown_rule}. " if runs > 1 else ""
     until = (f"until the plant fails ({_event_words(failure_event)} at {fail:.1f} s)" if np.isfinite(fail)
              else "until the attack ends")
     noise = spec.get("noise") or {}
@@ -331,30 +330,29 @@ def _scenario_pages(st, enums=None):
     det = float(row_att["detection_time"]) if row_att is not None else np.nan
     nrm = ok[(ok["case"] == 0) & (ok["kind"] == "normal")] if "kind" in ok else ok.iloc[:0]
     n_fa = int(nrm["false_alarm"].astype(bool).sum()) if "false_alarm" in nrm else 0
-    budget = (f"{rule.n_sigma:.3g} std, calibrated on attack-free runs to the false-alarm budget; " if calibrated
-              else f"{rule.n_sigma:g} std (fixed by the spec); ")
+    budget = (f"{rule.n_sigma:.3g} std (calibrated to the false-alarm budget), " if calibrated
+              else f"{rule.n_sigma:g} std (fixed by the spec), ")
     if alarm is None:
         said = "No alarm is raised. "
     elif alarm < onset - 1e-9:
         said = f"The alarm is raised at {alarm:.2f} s, before the onset at {onset:g} s: a false alarm. "
     elif np.isfinite(det):
-        said = (f"The alarm is raised at {alarm:.2f} s, {alarm - onset:.2f} s after the onset at {onset:g} s"
-                + (f"; the attack-free twin run (the same noise) alarms at {twin:.2f} s" if np.isfinite(twin) else
-                   "; its attack-free twin run (the same noise) does not alarm") + ". ")
+        said = (f"Alarm at {alarm:.2f} s, {alarm - onset:.2f} s after the onset"
+                + (f"; the attack-free twin (the same noise) alarms at {twin:.2f} s" if np.isfinite(twin) else
+                   "; the attack-free twin (the same noise) does not") + ". ")
     else:
         said = (f"The alarm is raised at {alarm:.2f} s, but the attack-free twin run (the same noise) alarms at the "
                 f"same sample: not a detection. ")
     gap = float(row_att["residual_attack_gap"]) if row_att is not None and "residual_attack_gap" in row_att else np.nan
-    bias_words = (f" Bottom: the residual minus the attack; over the last tenth of the attack before the plant "
-                  f"failed, RMS(r - bias - alpha) is {gap:.2g} of RMS(alpha) (0: the residual is the attack plus the "
-                  "commissioning bias, as Theorem 1 claims without the bias)." if np.isfinite(gap) else "")
+    bias_words = (f" Bottom: r - alpha; RMS(r - bias - alpha) over the attack's last tenth before any failure is "
+                  f"{gap:.2g} of RMS(alpha) (Theorem 1: 0)." if np.isfinite(gap) else "")
     if np.isfinite(fail) and alarm is not None and alarm > fail + 1e-9:
-        said += f"The plant had failed before, at {fail:.1f} s ({_event_words(failure_event)}). "
-    cap = (shown + f"Shaded blue: the alarm band, baseline +- max({budget}floor {rule.floor:g}) learned on "
-           f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the same run. " + said
-           + (f"Over the {len(nrm)} attack-free runs the in-loop alarm fires in {n_fa}. " if len(nrm) > 1 else
+        said += f"The plant had already failed, at {fail:.1f} s. "
+    cap = (shown + f"Blue: the alarm band, baseline +- max({budget}{rule.floor:g}) from "
+           f"[{rule.window[0]:g}, {rule.window[1]:g}) s of the run. " + said
+           + (f"It fires in {n_fa} of the {len(nrm)} attack-free runs. " if len(nrm) > 1 else
               f"The attack-free run {'raises an alarm' if n_fa else 'raises no alarm'}. ")
-           + "Under the model mismatch the attack-free residual does not go to zero: it settles at a bias"
+           + "Under the model mismatch the attack-free residual settles at a bias, not at zero"
            + (f" ({(enums or {})['theorem1']})" if "theorem1" in (enums or {}) else "")
            + "." + bias_words)
     if att is not None:
