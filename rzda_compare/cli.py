@@ -101,7 +101,8 @@ def _print_detection(name, summary, out=None):
             print(f"{lead}{str(row['detector']):<{w_det}} FAILED: {row['error']}", file=out)
             continue
         print(f"{lead}{row['detector']:<{w_det}}{_fmt(row['threshold']):>9}"
-              + "".join(f"{c:>{w}}" for c, w in zip(next(it), widths, strict=True)) + f"  {row['information']}",
+              + "".join(f"{c:>{w}}" for c, w in zip(next(it), widths, strict=True)) + f"  {row['information']}"
+              + (" (oracle)" if str(row.get("oracle", "")).lower() == "true" else ""),
               file=out)
     if "far_lo" in ok:
         from .stats import INTERVALS
@@ -245,13 +246,23 @@ def cmd_report(args):
 
 
 def cmd_list(args):
-    from .registry import GROUPS, available
+    from .registry import GROUPS, available, resolve
 
     for kind in GROUPS:
         print(f"{kind}s:")
         for name, target in available(kind).items():
             print(f"  {name:<22} {target}")
+            if kind == "detector":
+                print(f"  {'':<22} {_information_words(resolve('detector', name))}")
     return 0
+
+
+def _information_words(cls):
+    """A detector class's information set with its default parameters, in words (``rzda list``)."""
+    try:
+        return cls().information().label()
+    except Exception as exc:  # noqa: BLE001 - a plugin that cannot be built with its defaults still lists
+        return f"(information set unknown with the default parameters: {type(exc).__name__}: {exc})"
 
 
 def plant_report(name, at=None, preset=None):

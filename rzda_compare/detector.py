@@ -17,7 +17,7 @@ from .base import Hyperparameters
 from .control import Controller
 from .plant import Plant
 
-__all__ = ["Detector", "DetectorSetup", "NotResetError", "measure_signals"]
+__all__ = ["Detector", "DetectorSetup", "Information", "KNOWLEDGE", "NotResetError", "measure_signals"]
 
 
 class NotResetError(RuntimeError):
@@ -154,6 +154,57 @@ class DetectorSetup:
         return self.model.n_outputs + len(self.measured)
 
 
+#: What a defender may know besides the signals it reads, in the order tables list them.
+KNOWLEDGE = {
+    "controller": "the loop's controller law and gains",
+    "nominal_model": "the nominal plant model (and the design point it is linearised at)",
+    "reference": "the reference signal (a real defender does not have it: the oracle's knowledge)",
+    "commissioning": "an attack-free record of the loop at commissioning",
+    "normal_record": "a record of normal operation, legitimate variation included",
+}
+
+
+@dataclass(frozen=True)
+class Information:
+    """A detector's information set: the run signals it reads and what it knows (:data:`KNOWLEDGE`).
+
+    ``reads`` holds ``"u_p"``, ``"y"`` and the names of extra measured signals (e.g. ``"h3"``);
+    ``knows`` a subset of :data:`KNOWLEDGE`.  Sets are compared as sets: two detectors with equal
+    ones are in the same information set.  The oracle knows the reference.
+    """
+
+    reads: tuple = ("u_p", "y")
+    knows: tuple = ()
+
+    def __post_init__(self):
+        unknown = sorted(set(self.knows) - set(KNOWLEDGE))
+        if unknown:
+            raise ValueError(f"Information.knows: unknown item(s) {unknown} (known: {', '.join(KNOWLEDGE)})")
+        order = {k: i for i, k in enumerate(KNOWLEDGE)}
+        object.__setattr__(self, "reads", tuple(dict.fromkeys(self.reads)))
+        object.__setattr__(self, "knows", tuple(sorted(set(self.knows), key=order.get)))
+
+    @property
+    def oracle(self):
+        """True when the set includes the reference, which no real defender has."""
+        return "reference" in self.knows
+
+    def label(self):
+        """``"reads u_p, y; knows controller, nominal model"``: the set in words, for tables."""
+        knows = ", ".join(k.replace("_", " ") for k in self.knows) or "nothing else"
+        return f"reads {', '.join(self.reads)}; knows {knows}"
+
+    def short(self):
+        """``"u_p, y; controller, model"``: the set in a few words, for table cells (``-`` when it knows nothing)."""
+        words = {"nominal_model": "model", "normal_record": "normal record"}
+        knows = ", ".join(words.get(k, k) for k in self.knows) or "-"
+        return f"{', '.join(self.reads)}; {knows}"
+
+    def includes(self, other):
+        """True when this set holds everything ``other`` holds."""
+        return set(other.reads) <= set(self.reads) and set(other.knows) <= set(self.knows)
+
+
 class Detector(Hyperparameters):
     """Base class of all detectors.
 
@@ -177,6 +228,11 @@ class Detector(Hyperparameters):
         The run signals the residual depends on, for the tables (default
         ``("u_p", "y")``; a detector of the plant input alone declares
         ``("u_p",)``).  The reference of an oracle is added to it.
+    knows : tuple of str
+        What it knows besides those signals (:data:`KNOWLEDGE`; default
+        ``("controller", "nominal_model")``, the paper's detector).  With
+        ``reads`` and :meth:`extra_measurements` it makes the detector's
+        :meth:`information` set.
     """
 
     #: residual channels; ``None``: one per plant input (set in ``reset``)
@@ -184,6 +240,7 @@ class Detector(Hyperparameters):
     oracle = False
     needs_commissioning = False
     reads = ("u_p", "y")
+    knows = ("controller", "nominal_model")
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
@@ -209,6 +266,17 @@ class Detector(Hyperparameters):
         self.n_residuals_ = int(setup.n_u if self.n_residuals is None else self.n_residuals)
         self._reset(setup, np.random.default_rng(seed))
         return self
+
+    def information(self) -> Information:
+        """The detector's information set (:class:`Information`): ``reads`` plus its extra measured signals, and
+        ``knows`` (with ``"reference"`` for an oracle, ``"commissioning"`` for one that needs commissioning).
+
+        A detector whose set depends on a hyperparameter overrides this (e.g. what drives its model).
+        """
+        knows = set(self.knows) | ({"reference"} if self.oracle else set()) | (
+            {"commissioning"} if self.needs_commissioning else set())
+        return Information(reads=tuple(self.reads) + tuple(n for n, _ in self.extra_measurements()),
+                           knows=tuple(knows))
 
     def describe(self) -> dict:
         """Scalar facts about the reset detector worth a column in a results table (default: none)."""

@@ -150,3 +150,23 @@ def test_a_first_sample_that_no_steady_state_explains_is_handled(name):
     det.reset(setup)
     r = det.run(np.repeat(u[:, None], 5, axis=1), np.repeat(y[:, None], 5, axis=1))
     assert np.all(np.isfinite(r))
+
+
+def test_every_detector_declares_what_it_reads_and_knows():
+    from rzda_compare.detector import KNOWLEDGE, Information
+    from rzda_compare.detectors.augmented_observer import AugmentedObserver
+
+    sets = {name: make_detector(name).information() for name in available_detectors()}
+    for name, info in sets.items():
+        assert set(info.knows) <= set(KNOWLEDGE) and {"u_p", "y"} & set(info.reads), name
+    assert sets["nominal_residual"] == Information(("u_p", "y"), ("nominal_model", "controller"))  # order is free
+    assert sets["controller_replica"].oracle and not any(i.oracle for n, i in sets.items() if n != "controller_replica")
+    assert sets["input_drift"] == Information(("u_p",), ("commissioning",))
+    assert sets["luenberger"].knows == ("nominal_model",) and sets["data_driven"].knows == ("commissioning",)
+    # a parameter moves the set: the measured signals, and what drives the model
+    loop = AugmentedObserver(measure=["h3"]).information()
+    up = AugmentedObserver(measure=["h3"], drive="u_p").information()
+    assert loop.reads == ("u_p", "y", "h3") and loop.knows == ("controller", "nominal_model")
+    assert up.knows == ("nominal_model",) and loop.includes(up) and not up.includes(loop)
+    with pytest.raises(ValueError, match="unknown item"):
+        Information(knows=("telepathy",))

@@ -107,9 +107,10 @@ def test_every_detector_is_scored_on_the_same_traces(small_study):
     assert list(s.index) == ["nominal_residual", "ukf", "controller_replica", "input_drift", "broken"]
     ok = s[s.status == "ok"]
     assert (ok.far_calibration <= 0.05).all()
-    assert s.loc["controller_replica", "information"] == "u_p, y, r (oracle)"
-    assert s.loc["nominal_residual", "information"] == "u_p, y"
-    assert s.loc["input_drift", "information"] == "u_p"
+    assert s.loc["controller_replica", "information"] == "u_p, y; controller, reference"
+    assert bool(s.loc["controller_replica", "oracle"]) and not bool(s.loc["nominal_residual", "oracle"])
+    assert s.loc["nominal_residual", "information"] == "u_p, y; controller, model"
+    assert (s.loc["input_drift", "reads"], s.loc["input_drift", "knows"]) == ("u_p", "commissioning")
     assert s.loc["controller_replica", "delay_median"] == 0.0  # the oracle sees the attack at once
     assert s.loc["nominal_residual", "missed_rate"] == 0.0
     r = small_study.results

@@ -24,7 +24,7 @@ import numpy as np
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.compiled import model_flow
 from rzda_compare.base import Param
-from rzda_compare.detector import Detector
+from rzda_compare.detector import Detector, Information
 
 __all__ = ["AugmentedObserver"]
 
@@ -85,6 +85,12 @@ class AugmentedObserver(Detector):
     def extra_measurements(self):
         """``((name, noise_std), ...)``: what the engine measures for this detector besides ``y``."""
         return tuple((str(name), float(self.noise_std)) for name in self.measure)
+
+    def information(self):
+        """Reads ``u_p``, ``y`` and the measured signals; knows the nominal model, and the controller when the
+        nominal model is driven by its own loop (``drive = "loop"``), not by the measured ``u_p``."""
+        knows = ("controller", "nominal_model") if self.drive == "loop" else ("nominal_model",)
+        return Information(reads=("u_p", "y") + tuple(str(n) for n in self.measure), knows=knows)
 
     def _measure(self, s):
         model = self.setup_.model

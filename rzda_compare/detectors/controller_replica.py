@@ -29,6 +29,7 @@ class ControllerReplica(Detector):
         Saturate the replica's output like the pumps (default True).
     """
 
+    knows = ("controller",)
     oracle = True
 
     parameters = {"saturate": Param(True, "saturate the replica's output like the actuators")}

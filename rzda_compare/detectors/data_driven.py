@@ -86,6 +86,7 @@ class DataDriven(Detector):
     saturation.
     """
 
+    knows = ()
     needs_commissioning = True
 
     parameters = {

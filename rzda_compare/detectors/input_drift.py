@@ -55,6 +55,7 @@ class InputDrift(Detector):
     plant input's mean, stealthy in the output or not.
     """
 
+    knows = ()
     reads = ("u_p",)
     needs_commissioning = True
 

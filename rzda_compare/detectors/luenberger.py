@@ -54,6 +54,7 @@ class Luenberger(Detector):
     attack drives the plant into.
     """
 
+    knows = ("nominal_model",)
     parameters = {
         "gain": Param("dlqe", "observer gain: stationary Kalman gain or pole placement", choices=("dlqe", "place")),
         "q_std": Param(0.01, "process-noise standard deviation per sample on every state (dlqe)",

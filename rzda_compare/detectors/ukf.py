@@ -58,6 +58,7 @@ class UKF(Detector):
     follows the attack's zero-dynamics drift instead of flagging it.
     """
 
+    knows = ("nominal_model",)
     parameters = {
         "normalize": Param(True, "whiten the innovation by its covariance (dimensionless residual)"),
         "q_std": Param(0.01, "process-noise standard deviation per sample on every state", unit="state units",

@@ -12,9 +12,8 @@ import json
 import numpy as np
 import pandas as pd
 
-from ..detector import measure_signals
+from ..detector import Information, measure_signals
 from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
-from ..registry import resolve
 from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case, Task
@@ -74,7 +73,9 @@ def _reduce_detectors(lp, traces):
         label = entry["label"]
         try:
             det = lp.detector(entry)
-            red = {"oracle": bool(det.oracle), "measured": [n for n, _ in det.extra_measurements()]}
+            info = det.information()
+            red = {"oracle": bool(info.oracle), "measured": [n for n, _ in det.extra_measurements()],
+                   "reads": list(info.reads), "knows": list(info.knows)}
             res = {}
             for kinds in groups.values():
                 trs = [lp.baseline_trace() if k == "baseline" else traces[k] for k in kinds]
@@ -176,10 +177,10 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             rows.append({**base, "status": "failed", "error": errs[0]})
             summary.append({**base, "status": "failed", "error": errs[0]})
             continue
-        oracle = ev_res[0]["detectors"][lab]["oracle"]
-        reads = list(getattr(resolve("detector", entry["kind"]), "reads", ("u_p", "y")))
-        seen = reads + list(ev_res[0]["detectors"][lab].get("measured", []))
-        base["information"] = ", ".join(seen) + (", r (oracle)" if oracle else "")
+        got = ev_res[0]["detectors"][lab]
+        info = Information(reads=tuple(got["reads"]), knows=tuple(got["knows"]))
+        base.update(information=info.short(), reads=", ".join(info.reads), knows=", ".join(info.knows),
+                    oracle=bool(info.oracle))
 
         def cat(res, kind, name, lab=lab):
             return np.concatenate([r["detectors"][lab][kind][name] for r in res])
