@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
+from rzda_compare.conclusions import best_per_set, claim_rows, holds_table, verdict_sentences
 from rzda_compare.report import _run_names  # the report's names of run kinds, so both say the same
 from rzda_compare.style import detector_name
 from rzda_compare.verdict import verdict
@@ -120,6 +120,17 @@ def block_verdict():
         parts.append(_md(["detector", "per case: holds in", "per case: misses / false alarms / pre-onset alarms",
                           "commissioned: holds in", "commissioned: misses / false alarms / pre-onset alarms"], rows))
         parts.append("")
+        best = best_per_set(sm)
+        if len(best):
+            parts.append("The best detector per information set (what it reads; what it knows):\n")
+            parts.append(_md(["calibration", "information set", "best detector", "holds in",
+                              "median delay where it holds"],
+                             [[str(r["group"]).replace("_", " "), f"`{r['information']}`", detector_name(r["detector"])
+                               + (f" (best of {r['detectors']})" if r["detectors"] > 1 else ""),
+                               f"{r['holds']} of {r['cases']}",
+                               f"{r['delay_median']:.3g} s" if r["holds"] and np.isfinite(r["delay_median"]) else "–"]
+                              for _, r in best.iterrows()]))
+            parts.append("")
     return "\n".join(parts).rstrip()
 
 

@@ -13,7 +13,7 @@ import pandas as pd
 from .style import detector_name
 from .verdict import HOLDS, verdict
 
-__all__ = ["holds_table", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
+__all__ = ["holds_table", "best_per_set", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
@@ -56,6 +56,25 @@ def holds_table(summary, by=None):
                          "misses": int(d["verdict"].str.contains("misses").sum()),
                          "false_alarms": int(d["verdict"].str.startswith("false alarms").sum()),
                          "pre_onset_cases": int((d.get("pre_onset_rate", pd.Series(0.0, index=d.index)) > 0).sum())})
+    return pd.DataFrame(rows)
+
+
+def best_per_set(summary, by="calibration.policy"):
+    """Per ``by`` group and information set (the summary's ``information`` column: what a detector reads and
+    knows), the detector that holds in the most conditions, ties broken by certified cases and then the
+    median delay.  Columns: ``group``, ``information``, ``detector``, ``detectors`` (how many share the
+    set), ``cases``, ``holds``, ``certified``, ``delay_median``, ``far_max``.  Empty without the column.
+    """
+    if "information" not in summary:
+        return pd.DataFrame()
+    t = holds_table(summary, by)
+    info = summary.drop_duplicates("detector").set_index("detector")["information"]
+    t["information"] = t["detector"].map(info)
+    rows = []
+    for (group, inf), g in t.groupby(["group", "information"], sort=False):
+        best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
+        rows.append({"group": group, "information": inf, "detector": best["detector"], "detectors": len(g),
+                     **{k: best[k] for k in ("cases", "holds", "certified", "delay_median", "far_max")}})
     return pd.DataFrame(rows)
 
 

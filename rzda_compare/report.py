@@ -735,8 +735,9 @@ def _requirements_sentence(studies):
 def _summary_pages(studies, where, reasons, enums, title, header):
     """The summary: the verdict in sentences, the paper's claims scored, the paper's indices, where each detector
     holds; blocks flow onto further pages when they do not fit."""
-    from .conclusions import claim_rows, verdict_sentences
+    from .conclusions import best_per_set, claim_rows, verdict_sentences
     from .plots import caption, draw_table, new_page, table_height
+    from .style import detector_name
 
     pages = []
     state = {}
@@ -803,6 +804,16 @@ def _summary_pages(studies, where, reasons, enums, title, header):
         block("The paper's indices beside the measured ones", rows, [0.06, 0.31, 0.05, 0.21, 0.37],
               ["scenario", "index", "paper", "measured [95 % interval]", "why it differs (errata on the next pages)"],
               colors=colors)
+    for st in fair:
+        best = best_per_set(st["summary"])
+        if len(best):
+            rows = [[str(r["group"]).replace("_", " "), r["information"], detector_name(r["detector"])
+                     + (f" (best of {r['detectors']})" if r["detectors"] > 1 else ""),
+                     f"{r['holds']} of {r['cases']}", "-" if not np.isfinite(r["delay_median"]) or not r["holds"]
+                     else f"{r['delay_median']:.3g} s"] for _, r in best.iterrows()]
+            block(f"The best detector per information set ({_name(st)}; reads; knows)", rows,
+                  [0.14, 0.34, 0.28, 0.12, 0.12], ["calibration", "information set", "best detector", "holds in",
+                                                   "median delay where it holds"])
     for st in fair:
         head, vrows = _verdict_rows(st)
         k = (len(head) - 1) // 2

@@ -48,3 +48,16 @@ def test_each_claim_is_scored_from_the_runs():
     assert got["the output follows the reference (X)"] == ["max |y - r| 1.5 from the onset, 0.1 without attack "
                                                            "(band 0.2)", "no"]
     assert got["without interfering with the closed loop (no alarm without attack)"][1] == "yes"
+
+
+def test_the_best_detector_of_each_information_set():
+    from rzda_compare.conclusions import best_per_set
+
+    sm = _summary()
+    sm["information"] = sm["detector"].map({"nominal_residual": "u_p, y; controller, model",
+                                            "input_drift": "u_p; commissioning", "ukf": "u_p, y; model"})
+    best = best_per_set(sm).set_index(["group", "information"])
+    assert best.loc[("per_case", "u_p; commissioning"), "detector"] == "input_drift"
+    assert best.loc[("per_case", "u_p, y; controller, model"), "holds"] == 1
+    assert best.loc[("commissioned", "u_p, y; model"), "holds"] == 0
+    assert best_per_set(sm.drop(columns="information")).empty  # tables without information sets
