@@ -97,8 +97,8 @@ def score_scenario(lp, traces):
     exceed_normal = alarm_exceedance(t, normal.residual, rule, fixed)
     fa_normal = exceed_normal.any(axis=1)
     after = t >= onset - 1e-9
-    twin_first = first_attributable(exceed_normal[:, after], np.zeros_like(exceed_normal[:, after]), 0.5)
-    twin_time = np.where(twin_first >= 0, t[after][np.clip(twin_first, 0, None)], np.nan)
+    twin_after = exceed_normal[:, after]
+    twin_time = np.where(twin_after.any(axis=1), t[after][np.argmax(twin_after, axis=1)], np.nan)
     win = (t >= rule.window[0]) & (t < rule.window[1])
     note = gamma_note(attacked.z, normal.z)
     for kind, tr in traces.items():

@@ -74,8 +74,7 @@ def _reduce_detectors(lp, traces):
         try:
             det = lp.detector(entry)
             info = det.information()
-            red = {"oracle": bool(info.oracle), "measured": [n for n, _ in det.extra_measurements()],
-                   "reads": list(info.reads), "knows": list(info.knows)}
+            red = {"reads": list(info.reads), "knows": list(info.knows)}
             res = {}
             for kinds in groups.values():
                 trs = [lp.baseline_trace() if k == "baseline" else traces[k] for k in kinds]
