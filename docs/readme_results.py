@@ -25,7 +25,7 @@ import pandas as pd
 
 from rzda_compare.conclusions import best_per_set, claim_rows, holds_table, verdict_sentences
 from rzda_compare.report import _run_names  # the report's names of run kinds, so both say the same
-from rzda_compare.style import detector_name
+from rzda_compare.style import detector_name, fixed, fmt
 from rzda_compare.verdict import verdict
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,7 +84,7 @@ def _ci(row, name, scale=1.0, unit="", nd=3):
     lo, hi = row.get(f"{name}_lo", np.nan), row.get(f"{name}_hi", np.nan)
     def f(x):
         x = scale * x
-        return f"{x:.{nd}g}" if abs(x) >= 1 or x == 0 else f"{x:.2g}"
+        return fmt(x, nd) if abs(x) >= 1 or x == 0 else fmt(x, 2)
 
     text = f"{f(v)}{unit}"
     if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi):
@@ -128,7 +128,8 @@ def block_verdict():
                              [[str(r["group"]).replace("_", " "), f"`{r['information']}`", detector_name(r["detector"])
                                + (f" (best of {r['detectors']})" if r["detectors"] > 1 else ""),
                                f"{r['holds']} of {r['cases']}",
-                               f"{r['delay_median']:.3g} s" if r["holds"] and np.isfinite(r["delay_median"]) else "–"]
+                               f"{fmt(r['delay_median'], 3)} s" if r["holds"] and np.isfinite(r["delay_median"])
+                               else "–"]
                               for _, r in best.iterrows()]))
             parts.append("")
     return "\n".join(parts).rstrip()
@@ -143,11 +144,11 @@ def block_design_point():
     rows = []
     for _, r in sm.iterrows():
         rows.append([detector_name(r["detector"]), _ci(r, "far", 100, " %"), _ci(r, "detected_rate", 100, " %"),
-                     f"{100 * r['late_rate']:.0f} % / {100 * r['missed_rate']:.0f} %",
-                     f"{100 * r['pre_onset_rate']:.0f} %", _ci(r, "delay_median", unit=" s"), _ci(r, "auc_early"),
+                     f"{fixed(100 * r['late_rate'], 0)} % / {fixed(100 * r['missed_rate'], 0)} %",
+                     f"{fixed(100 * r['pre_onset_rate'], 0)} %", _ci(r, "delay_median", unit=" s"), _ci(r, "auc_early"),
                      r["verdict"]])
     first = sm.iloc[0]
-    head = (f"Budget: false alarms in at most {100 * first['far_budget']:.3g} % of attack-free runs; deadline "
+    head = (f"Budget: false alarms in at most {fmt(100 * first['far_budget'], 3)} % of attack-free runs; deadline "
             f"{first['deadline']:g} s after the onset (or before the plant fails); {int(first['n_runs'])} attacked "
             f"and {int(first['n_runs'])} attack-free runs, thresholds from {int(first['n_calibration'])} calibration "
             "runs.\n\n")
@@ -196,11 +197,11 @@ def block_scenarios():
             empt = g[event].to_numpy(float) if event in g else np.array([np.nan])
             gam = g["gamma"].to_numpy(float)
             rows.append([name.removeprefix("paper_").upper() if i == 0 else "", names.get(kind, kind), len(g),
-                         "–" if kind == "normal" else (f"{np.median(det[seen]):.3g} s ({seen.sum()} of {len(det)})"
+                         "–" if kind == "normal" else (f"{fmt(np.median(det[seen]), 3)} s ({seen.sum()} of {len(det)})"
                                                        if seen.any() else "not detected"),
-                         f"{np.nanmean(gam):.3g}" if np.isfinite(gam).any() else "–",
+                         f"{fmt(np.nanmean(gam), 3)}" if np.isfinite(gam).any() else "–",
                          f"{fa} of {len(g)}",
-                         f"{np.nanmedian(empt):.4g} s ({np.isfinite(empt).sum()} runs)" if np.isfinite(empt).any()
+                         f"{fmt(np.nanmedian(empt), 4)} s ({np.isfinite(empt).sum()} runs)" if np.isfinite(empt).any()
                          else "never"])
         if claims:
             rows.append(["", "paper", "", f"{claims['detection_time']:g} s" if "detection_time" in claims else "–",
@@ -220,7 +221,7 @@ def _range(x, unit=" s"):
     if not x.size:
         return "–"
     lo, hi = x.min(), x.max()
-    return f"{lo:.3g}{unit}" if np.isclose(lo, hi) else f"{lo:.3g}–{hi:.3g}{unit}"
+    return f"{fmt(lo, 3)}{unit}" if np.isclose(lo, hi) else f"{fmt(lo, 3)}–{fmt(hi, 3)}{unit}"
 
 
 def block_sweeps():

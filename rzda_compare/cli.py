@@ -34,9 +34,9 @@ QUICK_SWEEPS = {"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7
 
 
 def _fmt(v, nd=4):
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return "-"
-    return f"{v:.{nd}g}"
+    from .style import fmt
+
+    return "-" if v is None else fmt(v, nd)
 
 
 def _print_scenario(name, table, out=None, claim=None):
@@ -69,11 +69,15 @@ def _ci(row, name, fmt):
 
 
 def _f2(v):
-    return f"{v:.2f}"
+    from .style import fixed
+
+    return fixed(v, 2)
 
 
 def _f1(v):
-    return f"{v:.1f}"
+    from .style import fixed
+
+    return fixed(v, 1)
 
 
 def _print_detection(name, summary, out=None):
@@ -142,9 +146,11 @@ def cmd_run(args):
     try:
         res = run_study(args.spec, args.out, jobs=args.jobs, scheduler=args.scheduler,
                         dask_workers=args.dask_workers, progress=_progress_mode(args),
-                        retry_failed=args.retry_failed, force=args.force)
+                        retry_failed=args.retry_failed, force=args.force, allow_imports=args.allow_imports)
     except StudyInterrupted as exc:
-        print(f"rzda: {exc}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}", file=sys.stderr)
+        again = " --allow-imports" if args.allow_imports else ""
+        print(f"rzda: {exc}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}{again}",
+              file=sys.stderr)
         return 130
     import signal
 
@@ -237,9 +243,13 @@ def cmd_reproduce(args):
 
 
 def cmd_report(args):
+    import contextlib
+
+    from .registry import allow_imports
     from .report import build_report
 
-    pdf = build_report(args.dirs, args.pdf)
+    with allow_imports() if args.allow_imports else contextlib.nullcontext():
+        pdf = build_report(args.dirs, args.pdf)
     if not args.quiet:
         print(f"wrote {pdf}")
     return 0
@@ -280,17 +290,15 @@ def plant_report(name, at=None, preset=None):
              + f", limits {plant.u_min.tolist()} .. {plant.u_max.tolist()}",
              "  outputs: " + ", ".join(s.label() for s in plant.outputs)
              + f", set-points in ({plant.y_min.tolist()}, {plant.y_max.tolist()}]"]
-    points = at if at else [None]
+    points = [_check_setpoint(plant, name, y) for y in at] if at else [_declared_setpoint(cls, plant, preset)]
+    seen = []
     for y in points:
-        if y is None:
-            y = np.asarray(cls.example_setpoint() if hasattr(cls, "example_setpoint") else
-                           0.5 * (plant.y_min + plant.y_max), float)
-        y = np.asarray(y, float)
-        if y.size not in (1, plant.n_outputs):
-            raise ValueError(f"--at {','.join(f'{v:g}' for v in y)}: {name} has {plant.n_outputs} output(s) "
-                             f"({', '.join(s.name for s in plant.outputs)}); give one number or {plant.n_outputs}")
-        y = np.broadcast_to(y, (plant.n_outputs,))
-        lines.append(f"\nat y* = {y.tolist()} {plant.outputs[0].unit}:")
+        if any(np.array_equal(y, s) for s in seen):
+            raise ValueError(f"--at {','.join(f'{v:g}' for v in y)}: the same set-point is given twice")
+        seen.append(y)
+    for y in points:
+        at = ", ".join(f"{o.name} = {v:g} {o.unit}" for o, v in zip(plant.outputs, y, strict=True))
+        lines.append(f"\nat y*: {at}:")
         try:
             d = plant.describe_at(y)
         except PlantError as exc:
@@ -338,6 +346,29 @@ def cmd_fields(args):
 
     print(fields_markdown(), end="")
     return 0
+
+
+def _declared_setpoint(cls, plant, preset):
+    """The preset's declared operating point (``Plant.setpoints``), else the middle of the output range."""
+    y = cls.setpoints.get(preset) if preset in getattr(cls, "setpoints", {}) else None
+    return np.asarray(y if y is not None else 0.5 * (plant.y_min + plant.y_max), float).reshape(plant.n_outputs)
+
+
+def _check_setpoint(plant, name, y):
+    """One ``--at`` point: as many numbers as the plant has outputs, each inside its set-point range."""
+    y = np.asarray(y, float)
+    given = ",".join(f"{v:g}" for v in y)
+    outs = plant.outputs
+    if y.size != plant.n_outputs:
+        example = ",".join(f"{v:g}" for v in 0.5 * (plant.y_min + plant.y_max))
+        raise ValueError(f"--at {given}: {name} has {plant.n_outputs} output(s) ({', '.join(s.name for s in outs)});"
+                         f" give {plant.n_outputs} number(s) separated by commas per set-point, e.g. --at {example}")
+    lo, hi = np.broadcast_to(plant.y_min, y.shape), np.broadcast_to(plant.y_max, y.shape)
+    for s, v, a, b in zip(outs, y, lo, hi, strict=True):
+        if not (a < v <= b):
+            raise ValueError(f"--at {given}: {s.name} = {v:g} {s.unit} is outside the set-point range ({a:g}, {b:g}] "
+                             f"{s.unit} of {name}")
+    return y
 
 
 def _setpoints(texts):
@@ -421,6 +452,9 @@ def build_parser():
     r.add_argument("--force", action="store_true",
                    help="resume a folder written by another version of the code (with a warning)")
     r.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    r.add_argument("--allow-imports", action="store_true",
+                   help="let the spec name components as module:Class (imports and runs that module; off: only "
+                        "registered names)")
     r.set_defaults(func=cmd_run)
     rp = sub.add_parser("reproduce", help="the paper's scenarios, the detectors compared, moderate sweeps, one PDF")
     rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")
@@ -433,6 +467,8 @@ def build_parser():
     rep.add_argument("dirs", nargs="+", help="study output folder(s)")
     rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
     rep.add_argument("--quiet", action="store_true", help="print nothing on success")
+    rep.add_argument("--allow-imports", action="store_true",
+                     help="let the stored specs name plants as module:Class (imports that module)")
     rep.set_defaults(func=cmd_report)
     ls = sub.add_parser("list", help="list the registered plants, controllers, attacks, detectors and mitigators")
     ls.set_defaults(func=cmd_list)

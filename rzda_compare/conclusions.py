@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .style import detector_name
+from .style import detector_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
 __all__ = ["holds_table", "best_per_set", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
@@ -27,11 +27,11 @@ CLAIM_TOLERANCE = 0.1
 
 
 def _pct(v):
-    return "-" if v is None or not np.isfinite(v) else f"{100 * v:.0f} %"
+    return "-" if v is None or not np.isfinite(v) else f"{fixed(100 * v, 0)} %"
 
 
 def _s(v, unit=" s"):
-    return "-" if v is None or not np.isfinite(v) else f"{v:.3g}{unit}"
+    return "-" if v is None or not np.isfinite(v) else f"{fmt(v, 3)}{unit}"
 
 
 def holds_table(summary, by=None):
@@ -153,20 +153,20 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
         counts = {k: int(np.sum(out == k)) for k in ("detected", "late", "missed", "pre_onset")}
         how = ", ".join(f"{w} {counts[k]}" for k, w in (("late", "late"), ("missed", "missed"),
                                                        ("pre_onset", "alarmed before the onset")) if counts[k])
-        text = (f"median {med:.3g} s after the onset; {counts['detected']} of {len(det)} runs detected by the "
+        text = (f"median {fmt(med, 3)} s after the onset; {counts['detected']} of {len(det)} runs detected by the "
                 "deadline" + (f" ({how})" if how else "") if seen.any() else f"not detected in {len(det)} runs")
         rows.append(["detection time" + (f" (paper: {p:g} s)" if p is not None else ""), text,
                      "-" if p is None else ("yes" if counts["detected"] == len(det) and abs(med - p) <= 1.0
                                             else "no")])
         gap = _mean(att.get("residual_attack_gap", pd.Series(dtype=float)))
         rows.append(["the residual converges to the attack (Theorem 1)",
-                     f"gap {gap:.2g} of the attack's size over its last tenth (bias removed)" if np.isfinite(gap)
+                     f"gap {fmt(gap, 2)} of the attack's size over its last tenth (bias removed)" if np.isfinite(gap)
                      else "not measured", "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
     for kind, g in ok[ok["kind"].astype(str).str.startswith("recovery")].groupby("kind", sort=False):
         label = names.get(kind, str(kind))
         gap = _mean(g.get("nn_attack_gap", pd.Series(dtype=float)))
         rows.append([f"the recovery's output converges to the attack ({label})",
-                     f"gap {gap:.2g} of the attack's size" if np.isfinite(gap) else "not measured",
+                     f"gap {fmt(gap, 2)} of the attack's size" if np.isfinite(gap) else "not measured",
                      "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
         events = [c for c in g.columns if c.endswith("_time") and c not in _NOT_EVENTS]
         if events:
@@ -188,7 +188,7 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
         base = _mean(nrm["max_track_err_attack"]) if "max_track_err_attack" in nrm and len(nrm) else 0.0
         base = base if np.isfinite(base) else 0.0
         rows.append([f"the output follows the reference ({label})",
-                     f"max |y - r| {err:.2g} from the onset, {base:.2g} without attack (band {RECOVERY_BAND:g})"
+                     f"max |y - r| {fmt(err, 2)} from the onset, {fmt(base, 2)} without attack (band {RECOVERY_BAND:g})"
                      if np.isfinite(err) else "not measured",
                      "-" if not np.isfinite(err) else ("yes" if err <= base + RECOVERY_BAND else "no")])
     if len(nrm):

@@ -11,25 +11,37 @@ mitigator               ``rzda_compare.mitigators``         :class:`rzda_compare
 disturbance             ``rzda_compare.disturbances``       :class:`rzda_compare.disturbances.Disturbance`
 ======================  ==================================  =====================================
 
-A spec names a component by its registry name or by ``module:Class``.  The
-name is resolved to a class and checked to be a subclass of the kind's base
-class *before* anything is called; a spec can therefore only make the
-package run classes of the right contract.  Importing a module runs its
-top-level code: a spec should name only code you installed or wrote.  A
-``module:Class`` is looked up on ``sys.path`` and, when not found there, in
-the current working directory (a detector in the folder you run from plugs
-in without setting ``PYTHONPATH``).
+A spec names a component by its registry name: an entry point of an installed
+package.  A spec is data, and naming ``module:Class`` in it would import that
+module, which runs the module's top-level code; so a spec may name
+``module:Class`` only when the user opts in, for one run:
+
+- ``rzda run --allow-imports`` (and ``rzda report --allow-imports``);
+- ``RZDA_ALLOW_IMPORTS=1`` in the environment;
+- in Python, ``with rzda_compare.registry.allow_imports(): ...`` or the
+  ``allow_imports=True`` keyword of :func:`rzda_compare.study.run_study`.
+
+Without it, such a spec is refused before anything is imported.  With it, the
+module is imported, then the object is checked to be a subclass of the kind's
+base class *before* anything of it is called, so the study only runs classes
+of the right contract.  A ``module:Class`` is looked up on ``sys.path`` and,
+when not found there, in the current working directory (a detector in the
+folder you run from plugs in without setting ``PYTHONPATH``).  Code that calls
+:func:`resolve` itself (a script, a test) is code the user wrote: it may name
+``module:Class`` without opting in.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
 __all__ = ["GROUPS", "available", "resolve", "available_detectors", "get_detector", "make_detector",
-           "RegistryError"]
+           "RegistryError", "allow_imports", "imports_allowed", "ALLOW_IMPORTS_ENV"]
 
 #: kind -> entry-point group
 GROUPS = {
@@ -71,6 +83,33 @@ def _base(kind):
 
 _AVAILABLE: dict = {}
 
+#: The environment variable that lets specs name ``module:Class`` (``1``, ``true`` or ``yes``).
+ALLOW_IMPORTS_ENV = "RZDA_ALLOW_IMPORTS"
+_ALLOWED = [False]
+
+
+def imports_allowed() -> bool:
+    """Whether a spec may name ``module:Class`` now (:func:`allow_imports` or ``RZDA_ALLOW_IMPORTS``)."""
+    return _ALLOWED[-1] or os.environ.get(ALLOW_IMPORTS_ENV, "").strip().lower() in ("1", "true", "yes")
+
+
+@contextlib.contextmanager
+def allow_imports(allowed: bool = True):
+    """Let specs validated inside the ``with`` block name ``module:Class`` (``allowed=False``: refuse them).
+
+    Examples
+    --------
+    >>> from rzda_compare.registry import allow_imports, imports_allowed
+    >>> with allow_imports():
+    ...     imports_allowed()
+    True
+    """
+    _ALLOWED.append(bool(allowed))
+    try:
+        yield
+    finally:
+        _ALLOWED.pop()
+
 
 def available(kind: str, *, refresh=False) -> dict:
     """Registry name -> ``"module:Class"`` for every registered component of ``kind``.
@@ -111,14 +150,30 @@ def _import(target, kind):
     return obj
 
 
-def resolve(kind: str, name: str):
+def resolve(kind: str, name: str, *, spec: bool = False):
     """The class of ``kind`` for a registry name or ``module:Class``; nothing of it is called.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`GROUPS` (``"plant"``, ``"detector"``, ...).
+    name : str
+        A registry name, or ``"module:Class"``.
+    spec : bool, default False
+        The name comes from a spec (data): ``module:Class`` is refused, before
+        any import, unless :func:`imports_allowed`.
+
+    Returns
+    -------
+    type
+        A subclass of the kind's base class.
 
     Raises
     ------
     RegistryError
-        For an unknown name, a module that cannot be imported, or an object
-        that is not a subclass of the kind's base class.
+        For an unknown name, a ``module:Class`` in a spec without the opt-in, a
+        module that cannot be imported, or an object that is not a subclass of
+        the kind's base class.
     """
     if not isinstance(name, str) or not name:
         raise RegistryError(f"{kind}: expected a registry name or 'module:Class' (got {name!r})")
@@ -126,6 +181,10 @@ def resolve(kind: str, name: str):
     if name in reg:
         obj = _import(reg[name], kind)
     elif ":" in name:
+        if spec and not imports_allowed():
+            raise RegistryError(f"{kind} {name!r} is not registered (registered: {', '.join(reg) or 'none'}); a spec "
+                                f"may name 'module:Class' only with --allow-imports or {ALLOW_IMPORTS_ENV}=1 "
+                                "(that imports the module and runs its code)")
         obj = _import(name, kind)
     else:
         raise RegistryError(f"unknown {kind} {name!r} (registered: {', '.join(reg) or 'none'}; "

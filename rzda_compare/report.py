@@ -112,7 +112,18 @@ def load_study_folder(folder) -> dict:
         tdir = folder / "traces" / case["case_id"]
         if tdir.is_dir():
             traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
-    return {"folder": folder, "manifest": manifest, "spec": spec, "traces": traces, **tables}
+    return {"folder": folder, "manifest": manifest, "spec": spec, "case0": _first_case(folder, spec), "traces": traces,
+            **tables}
+
+
+def _first_case(folder, spec):
+    """The raw spec of the study's first case: every swept field at its first value (what case 0 ran)."""
+    from .spec import SpecError, expand_spec
+
+    try:
+        return expand_spec(spec)[0]["data"] if spec else {}
+    except SpecError as exc:
+        raise ReportError(f"{folder}/spec.json: {exc}") from None
 
 
 def _incomplete(st):
@@ -169,7 +180,7 @@ def errata_rows(plant_kinds=("four_tank",)):
 
     rows = []
     for kind in dict.fromkeys(plant_kinds):
-        for row in resolve("plant", kind).report_notes():
+        for row in resolve("plant", kind, spec=True).report_notes():
             rows.append(tuple(row) if len(row) == 4 else (*row, None))
     return rows
 
@@ -180,7 +191,7 @@ def _plugin(kinds, name):
 
     out = {} if name == "report_reasons" else []
     for kind in dict.fromkeys(kinds):
-        got = getattr(resolve("plant", kind), name)()
+        got = getattr(resolve("plant", kind, spec=True), name)()
         if isinstance(out, dict):
             out.update(got)
         else:
@@ -223,7 +234,7 @@ def _output_unit(spec):
     try:
         from .registry import resolve
 
-        cls = resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank"))
+        cls = resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank"), spec=True)
         return cls.outputs[0].unit if cls.outputs else ""
     except Exception:  # noqa: BLE001 - a spec from an older version: no unit, still a report
         return ""
@@ -235,7 +246,7 @@ def _u_limits(spec):
         from .spec import _validate_plant
 
         pl = _validate_plant(dict(spec.get("plant") or {}))
-        true = resolve("plant", pl["kind"]).from_spec(pl["true"]["preset"], **pl["true"]["params"])
+        true = resolve("plant", pl["kind"], spec=True).from_spec(pl["true"]["preset"], **pl["true"]["params"])
         return np.asarray(true.u_min, float), np.asarray(true.u_max, float), type(true).failure_event
     except Exception:  # noqa: BLE001 - limits are a decoration: a report without them is still a report
         return None, None, None
@@ -248,7 +259,7 @@ def _y_limit(spec):
         from .spec import _validate_plant
 
         pl = _validate_plant(dict(spec.get("plant") or {}))
-        true = resolve("plant", pl["kind"]).from_spec(pl["true"]["preset"], **pl["true"]["params"])
+        true = resolve("plant", pl["kind"], spec=True).from_spec(pl["true"]["preset"], **pl["true"]["params"])
         top = float(np.max(np.asarray(getattr(true, "y_max", np.inf), float)))
         return top if np.isfinite(top) else None
     except Exception:  # noqa: BLE001 - a decoration, as the input limits
@@ -265,7 +276,7 @@ def _scenario_pages(st, enums=None):
     from .metrics import AlarmRule, alarm_index, commissioning_baseline
     from .study.scenario import example_run
 
-    name, spec, sc = _name(st), st["spec"], st["scenario"]
+    name, spec, sc = _name(st), st["case0"], st["scenario"]
     onset, end = _attack_window(spec)
     ok = sc[sc.status == "ok"] if "status" in sc else sc
     names = _run_names(spec)
@@ -618,7 +629,7 @@ def _paper_rows(studies, reasons, enums):
         ok = sc[sc.status == "ok"] if "status" in sc else sc
         names = _run_names(st["spec"])
         labels = _case_labels(st)
-        Ts = float((st["spec"].get("sim") or {}).get("Ts", 0.25))
+        Ts = float((st["case0"].get("sim") or {}).get("Ts", 0.25))
         scen = name.removeprefix("paper_").upper() if name.startswith("paper_") else name
         att = ok[ok.kind == "attacked"]
         v, lo, hi, n = _median_ci(att["detection_time"])

@@ -322,7 +322,7 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
         raise SpecError(path, f"must be a table (got {type(table).__name__} {table!r})")
     kind = _kind_of(table, path, default_kind)
     try:
-        cls = resolve(group, kind)
+        cls = resolve(group, kind, spec=True)
     except RegistryError as exc:
         raise SpecError(f"{path}.kind", str(exc)) from None
     if flat:
@@ -389,7 +389,7 @@ def _plant_model(cls, value, path):
     preset = value.get("preset")
     if preset is not None and preset not in cls.presets:
         raise SpecError(f"{path}.preset" if "preset" in value and len(value) > 1 else path,
-                        f"unknown preset {preset!r} of {cls.__name__} (presets: {', '.join(cls.presets)})")
+                        f"unknown preset {preset!r} of {cls.__name__} (presets: {', '.join(cls.presets) or 'none'})")
     table = cls.parameter_table()
     params = {}
     for k, v in value.items():
@@ -415,18 +415,28 @@ def _validate_plant(table):
         raise SpecError(f"plant.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
     kind = _kind_of(table, "plant", "four_tank")
     try:
-        cls = resolve("plant", kind)
+        cls = resolve("plant", kind, spec=True)
     except RegistryError as exc:
         raise SpecError("plant.kind", str(exc)) from None
     first = next(iter(cls.presets), None)
-    true = _plant_model(cls, table.get("true", first), "plant.true") if cls.presets else {"preset": None,
-                                                                                          "params": {}}
+    none = {"preset": None, "params": {}}
+    for which in ("true", "nominal"):
+        if which in table and cls.Params is None:
+            raise SpecError(f"plant.{which}", f"{cls.__name__} declares no parameters (no Params), so there is no "
+                            f"{which} model to choose; leave plant.{which} out")
+    true = _plant_model(cls, table.get("true", first), "plant.true") if "true" in table or cls.presets else none
     mismatch = table.get("mismatch")
     if mismatch is not None:
         if isinstance(mismatch, bool) or not isinstance(mismatch, _NUM) or not math.isfinite(mismatch):
             raise SpecError("plant.mismatch", f"must be a finite number (got {mismatch!r})")
+        if cls.Params is None:
+            raise SpecError("plant.mismatch", f"{cls.__name__} declares no parameters (no Params), so its models "
+                            "cannot be interpolated; leave plant.mismatch out")
     default_nominal = cls.nominal_of.get(true["preset"] or first, true["preset"])
-    nominal = _plant_model(cls, table.get("nominal", default_nominal), "plant.nominal") if cls.presets else true
+    if "nominal" in table:
+        nominal = _plant_model(cls, table["nominal"], "plant.nominal")
+    else:
+        nominal = _plant_model(cls, default_nominal, "plant.nominal") if cls.presets else true
     return {"kind": kind, "true": true, "nominal": nominal, "mismatch": mismatch}
 
 
@@ -495,7 +505,7 @@ def _check_physics(spec):
         n_z = int(np.shape(nominal.zero_coordinates(nominal.rest_state(y_attack)))[-1])
         if len(delta0) != n_z:
             raise SpecError("attack.delta0", f"must be a number or {n_z} numbers, one per zero coordinate of "
-                            f"{nominal.name} (got {len(delta0)})")
+                            f"{nominal.name} (got {len(delta0)}: {list(delta0)!r})")
     if np.ndim(delta0) == 0 and delta0 is not None:
         try:
             nominal.normal_form().unstable_direction(points[-1][1])
@@ -644,7 +654,10 @@ def reference_table(spec):
 
 #: Fields whose value is a list of numbers: a list of such lists sweeps them.
 VECTOR_FIELDS = ("design.point", "alarm.window", "evaluation.commissioning")
-#: Fields that take a number or a pair: a list of numbers (or of pairs) sweeps them.
+#: Fields that take a number or a vector and are marked *swept by a list*: a list of numbers sweeps numbers,
+#: a list of lists sweeps vectors.  ``reference.level`` is the one such field: the operating point is the
+#: axis studies sweep most, and a constant reference of several outputs is a list of lists ``[[10, 12]]``.
+#: Every other field that may hold a vector reads a flat list as that vector.
 SCALAR_OR_PAIR = ("reference.level",)
 #: List-valued fields that are never swept (sweep the whole table instead).
 FIXED_LISTS = ("reference.levels", "reference.times", "sweep.zip")
@@ -665,10 +678,15 @@ def _label(v):
 
 
 def _param_sweep(param, val):
-    """True when ``val`` given for a declared ``param`` is a sweep of its values."""
+    """True when ``val`` given for a declared ``param`` is a sweep of its values.
+
+    A parameter whose value may be a list (``numbers``, ``strings``, ``number or numbers``) reads a flat
+    list as its value, as numpy and python-control read a vector; a list of lists sweeps it.  Only a
+    parameter of one number (or string, boolean) reads a list as a sweep.
+    """
     if not isinstance(val, list):
         return False
-    if param.type in ("numbers", "strings"):
+    if param.type in ("numbers", "strings", "number or numbers"):
         return bool(val) and all(isinstance(x, list) for x in val)
     if param.type == "table":
         return False
@@ -681,7 +699,7 @@ def _component_sweeps(group, table, path, flat, default_kind):
         return []
     kind = table.get("kind", default_kind)
     try:
-        cls = resolve(group, kind)
+        cls = resolve(group, kind, spec=True)
     except RegistryError as exc:
         raise SpecError(f"{path}.kind", str(exc)) from None
     declared = cls.declared_parameters()

@@ -16,7 +16,7 @@ import re
 
 __all__ = ["RC", "context", "RUN_KIND_STYLE", "MITIGATOR_STYLE", "DETECTOR_COLORS", "EVENT_COLORS",
            "FIELD_NAMES", "run_kind_style", "run_kind_name", "detector_name", "detector_colors", "field_name",
-           "signal_label", "fmt"]
+           "signal_label", "fmt", "fixed"]
 
 #: rc parameters of every report page (a light grid, small type for A4 landscape)
 RC = {
@@ -166,7 +166,7 @@ def _declared(group, kind, name):
     try:
         from .registry import resolve
 
-        return resolve(group, kind).declared_parameters().get(name)
+        return resolve(group, kind, spec=True).declared_parameters().get(name)
     except Exception:  # noqa: BLE001 - an unknown kind or group: the field keeps its code name
         return None
 
@@ -177,12 +177,57 @@ def signal_label(name, unit, role=""):
     return f"{text}, {role}" if role else text
 
 
-def fmt(v, nd=3):
-    """A number for a table cell: ``-`` when undefined, else ``nd`` significant digits."""
+def _decimal(f):
+    from decimal import Decimal
+
+    return Decimal(repr(float(f)))
+
+
+def fixed(v, nd=1, missing="-"):
+    """``v`` with ``nd`` decimals, halves rounded away from zero as printed (``35.25`` -> ``35.3``).
+
+    Every table the package prints or writes (terminal, report, README) rounds through this function or
+    :func:`fmt`, so one number reads the same everywhere; Python's own ``format`` rounds the binary value
+    (``f"{35.25:.1f}"`` is ``35.2``) and ``0.125`` and ``0.375`` the opposite ways.
+
+    Examples
+    --------
+    >>> fixed(35.25), fixed(-0.05, 1), fixed(float("nan"))
+    ('35.3', '-0.1', '-')
+    """
+    from decimal import ROUND_HALF_UP, Decimal
+
     try:
         f = float(v)
     except (TypeError, ValueError):
         return str(v)
     if f != f or f in (float("inf"), float("-inf")):
-        return "-"
-    return f"{f:.{nd}g}"
+        return missing
+    q = _decimal(f).quantize(Decimal(1).scaleb(-nd), rounding=ROUND_HALF_UP)
+    return f"{q:.{nd}f}"
+
+
+def fmt(v, nd=3, missing="-"):
+    """A number for a table cell: ``-`` when undefined, else ``nd`` significant digits, halves rounded away
+    from zero as printed (see :func:`fixed`).
+
+    Examples
+    --------
+    >>> fmt(35.25), fmt(0.0125, 2), fmt(1234.5, 4), fmt(0.0)
+    ('35.3', '0.013', '1235', '0')
+    """
+    import math
+    from decimal import ROUND_HALF_UP, Decimal
+
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if f != f or f in (float("inf"), float("-inf")):
+        return missing
+    if f == 0:
+        return "0"
+    d = _decimal(f)
+    exp = math.floor(math.log10(abs(f)))
+    q = d.quantize(Decimal(1).scaleb(exp - nd + 1), rounding=ROUND_HALF_UP)
+    return f"{float(q):.{nd}g}"

@@ -292,15 +292,20 @@ def test_a_user_detector_in_the_current_folder_runs_by_module_class_without_pyth
     spec = spec.replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
     (tmp_path / "mine.toml").write_text(spec)
     (tmp_path / "wrong.toml").write_text(spec.replace("my_detectors:Drift", "my_detectors:WrongShape"))
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    p = _rzda("run", "mine.toml", "--out", "o", "--quiet", cwd=tmp_path, env=env)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "RZDA_ALLOW_IMPORTS")}
+    p = _rzda("run", "mine.toml", "--out", "refused", "--quiet", cwd=tmp_path, env=env)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 2 and not (tmp_path / "refused").exists()
+    assert err.startswith("rzda: error: detectors[1].kind: detector 'my_detectors:Drift' is not registered"), err
+    assert "--allow-imports" in err and len(err.splitlines()) == 1
+    p = _rzda("run", "mine.toml", "--out", "o", "--quiet", "--allow-imports", cwd=tmp_path, env=env)
     _, err = p.communicate(timeout=600)
     assert p.returncode == 0, err
     import pandas as pd
 
     s = pd.read_csv(tmp_path / "o" / "summary.csv").set_index("detector")
     assert s.loc["my_detectors:Drift", "status"] == "ok"
-    p = _rzda("run", "wrong.toml", "--out", "w", "--quiet", cwd=tmp_path, env=env)
+    p = _rzda("run", "wrong.toml", "--out", "w", "--quiet", "--allow-imports", cwd=tmp_path, env=env)
     _, err = p.communicate(timeout=600)
     assert p.returncode == 2 and not (tmp_path / "w").exists()
     assert err.startswith("rzda: error: detectors[1]: my_detectors:WrongShape fails on a short attack-free record "
@@ -330,10 +335,10 @@ def test_a_changed_user_module_is_refused_on_resume(tmp_path, monkeypatch, capsy
     spec = SMOKE.read_text().replace('kind = "luenberger"', 'kind = "resume_det:Drift"')
     spec = spec.replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
     (tmp_path / "s.toml").write_text(spec)
-    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == 0
+    assert main(["run", "s.toml", "--out", "o", "--quiet", "--allow-imports"]) == 0
     (tmp_path / "resume_det.py").write_text(USER_DETECTOR.replace("self.scale * (u_p", "0.5 * self.scale * (u_p"))
     capsys.readouterr()
-    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == 2
+    assert main(["run", "s.toml", "--out", "o", "--quiet", "--allow-imports"]) == 2
     err = capsys.readouterr().err
     assert "--out o: module(s) resume_det changed since this folder was written" in err and "--force" in err
 
@@ -365,3 +370,34 @@ def test_report_never_overwrites_a_file_that_is_not_a_pdf(tmp_path, capsys):
     assert main(["report", str(out), "--pdf", str(tmp_path / "notes.pdf")]) == 2
     assert "exists and is not a PDF" in capsys.readouterr().err
     assert (out / "results.csv").read_bytes() == before and (tmp_path / "notes.pdf").read_text() == "my notes"
+
+
+# --- rzda plant ---------------------------------------------------------------------------------------------
+
+def test_plant_without_at_analyses_the_presets_declared_operating_point(capsys):
+    from rzda_compare.four_tank import FourTank
+    from rzda_compare.van_de_vusse import VanDeVusse
+
+    assert main(["plant", "van_de_vusse"]) == 0
+    out = capsys.readouterr().out
+    y = VanDeVusse.setpoints[next(iter(VanDeVusse.presets))]
+    assert f"at y*: cB = {y[0]:g} mol/L:" in out  # Doyle et al.'s point, not the middle of the range
+    assert main(["plant", "four_tank", "--preset", "P-"]) == 0
+    assert "at y*: h1 = {:g} cm, h2 = {:g} cm:".format(*FourTank.setpoints["P-"]) in capsys.readouterr().out
+    assert main(["plant", "four_tank", "--at", "8,9", "12,12"]) == 0
+    out = capsys.readouterr().out
+    assert "at y*: h1 = 8 cm, h2 = 9 cm:" in out and "at y*: h1 = 12 cm, h2 = 12 cm:" in out
+
+
+@pytest.mark.parametrize("at, message", [
+    (["10", "10"], "--at 10: four_tank has 2 output(s) (h1, h2); give 2 number(s) separated by commas per set-point"),
+    (["30,30"], "--at 30,30: h1 = 30 cm is outside the set-point range (0, 20] cm of four_tank"),
+    (["10,0"], "--at 10,0: h2 = 0 cm is outside the set-point range (0, 20] cm of four_tank"),
+    (["10,10", "10,10"], "--at 10,10: the same set-point is given twice"),
+    (["10,x"], "--at '10,x': give numbers separated by commas"),
+])
+def test_plant_refuses_set_points_it_would_misread(capsys, at, message):
+    assert main(["plant", "four_tank", "--at", *at]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.startswith(f"rzda: error: {message}")
+    assert len(captured.err.strip().splitlines()) == 1

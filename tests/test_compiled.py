@@ -301,3 +301,23 @@ def test_an_unwritable_kernel_cache_falls_back_to_numpy(tmp_path, monkeypatch):
     a = rc.simulate(LevelFourTank(ft.TRUE), ft.paper_pi(LevelFourTank(ft.NOMINAL)), rc.Constant(10.0),
                     horizon=30.0, backend="numpy")
     np.testing.assert_array_equal(a.state, b.state)
+
+
+def test_a_trace_error_names_the_method_that_holds_the_numpy_call():
+    from rzda_compare.compiled.trace import TraceError, trace
+
+    class Branchy:
+        def f(self, x):
+            if np.any(x > 0):
+                return x
+            return -x
+
+        def g(self, x):
+            return x.no_such_attribute
+
+    with pytest.raises(TraceError, match=r"np\.any is not supported in compiled code \(in "
+                                         r"test_a_trace_error_names.*Branchy\.f, tests/test_compiled\.py:\d+\)"):
+        trace(Branchy().f, (("x", 2),), "f")
+    with pytest.raises(TraceError, match=r"AttributeError: .*no_such_attribute.* \(in .*Branchy\.g, "
+                                         r"tests/test_compiled\.py:\d+\)"):
+        trace(Branchy().g, (("x", 2),), "f")

@@ -31,3 +31,25 @@ def test_the_readme_results_are_the_tables():
     assert {name for name, _ in blocks} == set(mod.BLOCKS)  # every block is in the README
     assert all(body.strip() for _, body in blocks), "a results block is empty: run python docs/readme_results.py"
     assert mod.render(text) == text, "README.md differs from docs/results/: run python docs/readme_results.py"
+
+
+def test_a_number_reads_the_same_in_the_terminal_and_the_readme():
+    """35.25 s (a median of two quarter-second samples) is 35.3 in both: halves round away from zero as printed."""
+    import importlib.util
+    import io
+
+    import pandas as pd
+
+    from rzda_compare.cli import _print_detection
+
+    path = README.parent / "docs" / "readme_results.py"
+    spec = importlib.util.spec_from_file_location("readme_results", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    row = {"case": 0, "detector": "d", "status": "ok", "threshold": 1.0, "target_far": 0.01, "far": 0.0,
+           "missed_rate": 0.0, "delay_median": 35.25, "delay_median_lo": 34.25, "delay_median_hi": 36.75,
+           "auc": 1.0, "auc_early": 1.0, "information": "u_p, y"}
+    out = io.StringIO()
+    _print_detection("s", pd.DataFrame([row]), out=out)
+    assert " 35.3 " in out.getvalue() and "[34.3,36.8]" in out.getvalue()
+    assert mod._ci(row, "delay_median", unit=" s") == "35.3 s [34.3, 36.8]"

@@ -5,7 +5,15 @@ from pathlib import Path
 
 import pytest
 
-from rzda_compare.registry import GROUPS, RegistryError, available, resolve
+from rzda_compare.registry import (
+    ALLOW_IMPORTS_ENV,
+    GROUPS,
+    RegistryError,
+    allow_imports,
+    available,
+    imports_allowed,
+    resolve,
+)
 from rzda_compare.spec import SpecError, fields_markdown, load_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,15 +54,47 @@ def test_a_name_of_the_wrong_contract_is_refused_without_calling_it(kind, name, 
     assert message in str(exc.value)
 
 
-def test_a_spec_naming_a_command_runs_nothing(tmp_path, monkeypatch):
+@pytest.mark.parametrize("allowed, message", [(False, "is not registered"), (True, "not a subclass of")])
+def test_a_spec_naming_a_command_runs_nothing(tmp_path, monkeypatch, allowed, message):
     sentinel = tmp_path / "sentinel"
     monkeypatch.chdir(tmp_path)
     for section in ({"detectors": [{"kind": "subprocess:run", "params": {"args": ["touch", str(sentinel)]}}]},
                     {"detector": {"kind": "os:system", "params": {"command": f"touch {sentinel}"}}},
                     {"mitigators": [{"kind": "subprocess:call", "params": {"args": ["touch", str(sentinel)]}}]}):
-        with pytest.raises(SpecError, match="not a subclass of"):
+        with allow_imports(allowed), pytest.raises(SpecError, match=message):
             load_study({"name": "evil", **section})
     assert not sentinel.exists()
+
+
+ZEN = {"name": "zen", "detectors": [{"kind": "this:Zen"}]}
+
+
+def test_a_spec_naming_module_class_imports_nothing_unless_imports_are_allowed(monkeypatch, capfd):
+    import sys
+
+    monkeypatch.delitem(sys.modules, "this", raising=False)
+    monkeypatch.delenv(ALLOW_IMPORTS_ENV, raising=False)
+    with pytest.raises(SpecError) as exc:
+        load_study(ZEN)
+    assert str(exc.value).startswith("detectors[0].kind: detector 'this:Zen' is not registered")
+    assert "--allow-imports" in str(exc.value)
+    assert "this" not in sys.modules and capfd.readouterr().out == ""  # the Zen of Python was not printed
+    monkeypatch.setenv(ALLOW_IMPORTS_ENV, "1")  # opted in: the module is imported, then the name is checked
+    with pytest.raises(SpecError, match="module 'this' has no attribute 'Zen'"):
+        load_study(ZEN)
+    assert "this" in sys.modules and "Beautiful is better than ugly" in capfd.readouterr().out
+
+
+def test_code_that_calls_resolve_may_name_module_class_without_opting_in(monkeypatch):
+    monkeypatch.delenv(ALLOW_IMPORTS_ENV, raising=False)
+    assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger").__name__ == "Luenberger"
+    with pytest.raises(RegistryError, match="is not registered"):
+        resolve("detector", "rzda_compare.detectors.luenberger:Luenberger", spec=True)
+    with allow_imports():
+        assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger", spec=True).__name__ == "Luenberger"
+        with allow_imports(False):
+            assert not imports_allowed()
+        assert imports_allowed()
 
 
 def test_a_detector_in_the_current_folder_plugs_in_without_pythonpath(tmp_path, monkeypatch):

@@ -99,7 +99,7 @@ def test_sweep_errors_name_the_field(data, message):
     ({**BASE, "reference": {"kind": "constant", "level": 25.0}}, "reference: h1 = 25 cm at t = 0 s is outside the "
                                                                   "physical range (0, 20] cm of FourTank"),
     ({**BASE, "plant": {"true": {"preset": "P+", "u_min": -1.0}}}, "plant.true: FourTankParams.u_min must be >= 0 V"),
-    ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is a function"),
+    ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is not registered"),
     ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].kind: is required"),
     ({**BASE, "detectors": [{"kind": "ukf"}, {"kind": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
     ({**BASE, "detectors": [{"kind": "ukf", "gain": 2}]}, "detectors[0].gain: unknown key"),
@@ -121,3 +121,122 @@ def test_sim_backend_is_checked_and_is_not_part_of_a_cases_id():
         expand_cases({**BASE, "sim": {"backend": "gpu"}})
     ids = {b: expand_cases({**BASE, "sim": {"backend": b}})[1][0].case_id for b in ("compiled", "numpy")}
     assert ids["compiled"] == ids["numpy"] == expand_cases(BASE)[1][0].case_id
+
+
+# --- plants that declare fewer class data ------------------------------------------------------------------
+
+import dataclasses  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from rzda_compare.plant import Plant, Signal  # noqa: E402
+from rzda_compare.registry import allow_imports  # noqa: E402
+from rzda_compare.spec import SpecError, build_plants  # noqa: E402
+
+
+@dataclasses.dataclass(frozen=True)
+class TankParams:
+    a: float = 1.0
+    b: float = 0.5
+
+
+class ParamsNoPresets(Plant):
+    """One tank, ``x' = -a sqrt(x) + b u``; parameters declared, no presets."""
+
+    Params = TankParams
+    states = (Signal("x", "cm"),)
+    inputs = (Signal("u", "V"),)
+    outputs = (Signal("x", "cm"),)
+    output_index = (0,)
+
+    def __init__(self, params=TankParams()):
+        self.params = params
+        self.u_min, self.u_max = np.zeros(1), np.full(1, 10.0)
+        self.y_min, self.y_max = np.zeros(1), np.full(1, 20.0)
+
+    def f(self, x):
+        return -self.params.a * np.sqrt(np.maximum(np.asarray(x, float), 0.0))
+
+    def g(self, x):
+        return np.broadcast_to(np.array([[self.params.b]]), np.shape(x)[:-1] + (1, 1))
+
+
+class NoParams(ParamsNoPresets):
+    Params = None
+
+    def __init__(self):
+        super().__init__(TankParams())
+
+
+def _plant(kind, **table):
+    from rzda_compare.spec import _validate_plant
+
+    with allow_imports():
+        return _validate_plant({"kind": f"test_spec:{kind}", **table})
+
+
+def test_a_true_table_is_applied_to_a_plant_without_presets():
+    pl = _plant("ParamsNoPresets", true={"a": 2.0})
+    true, nominal = build_plants({"plant": pl})
+    assert true.params.a == 2.0 and nominal.params.a == 2.0  # the nominal model defaults to the true one
+    pl = _plant("ParamsNoPresets", true={"a": 2.0}, nominal={"b": 0.25})
+    true, nominal = build_plants({"plant": pl})
+    assert (true.params.a, true.params.b, nominal.params.a, nominal.params.b) == (2.0, 0.5, 1.0, 0.25)
+    with pytest.raises(SpecError, match=r"^plant\.true\.c: unknown parameter of ParamsNoPresets \(known: preset, a"):
+        _plant("ParamsNoPresets", true={"c": 1.0})
+    with pytest.raises(SpecError, match=r"^plant\.true: unknown preset 'P\+' of ParamsNoPresets \(presets: none\)"):
+        _plant("ParamsNoPresets", true="P+")
+
+
+@pytest.mark.parametrize("table, path", [({"true": {"a": 2.0}}, "plant.true"), ({"nominal": "x"}, "plant.nominal"),
+                                         ({"mismatch": 0.5}, "plant.mismatch")])
+def test_a_plant_without_parameters_refuses_models_and_mismatch_by_field(table, path):
+    with pytest.raises(SpecError) as exc:
+        _plant("NoParams", **table)
+    assert str(exc.value).startswith(f"{path}: NoParams declares no parameters (no Params)")
+
+
+def test_mismatch_interpolates_a_plant_without_presets():
+    pl = _plant("ParamsNoPresets", true={"a": 2.0}, nominal={"a": 1.0}, mismatch=0.25)
+    _, nominal = build_plants({"plant": pl})
+    assert nominal.params.a == pytest.approx(1.75)
+
+
+# --- a vector field reads a list as the vector ------------------------------------------------------------
+
+def test_a_list_for_a_number_or_vector_parameter_is_the_vector_and_a_list_of_lists_sweeps_it():
+    (case,) = expand_spec({**BASE, "attack": {"delta0": [0.05, 0.0]}})
+    assert case["params"] == {} and case["data"]["attack"]["delta0"] == [0.05, 0.0]
+    cases = expand_spec({**BASE, "attack": {"delta0": [[0.05, 0.0], [0.1, 0.0]]}})
+    assert [c["data"]["attack"]["delta0"] for c in cases] == [[0.05, 0.0], [0.1, 0.0]]
+    with pytest.raises(rc.SpecError) as exc:  # one number short: the error shows what was given
+        load_study({**BASE, "attack": {"delta0": [0.5]}})
+    assert "attack.delta0" in str(exc.value) and "[0.5]" in str(exc.value)
+
+
+def test_reference_level_is_the_field_marked_swept_by_a_list():
+    assert [c["data"]["reference"]["level"] for c in expand_spec({**BASE, "reference": {"level": [5.0, 10.0]}})] \
+        == [5.0, 10.0]
+    (case,) = expand_spec({**BASE, "reference": {"level": [[10.0, 12.0]]}})
+    assert case["data"]["reference"]["level"] == [10.0, 12.0]
+
+
+def test_the_studies_readme_lists_every_shipped_study_with_its_case_count():
+    import re
+    from pathlib import Path
+
+    from rzda_compare.spec import read_spec_file
+
+    studies = Path(__file__).resolve().parent.parent / "studies"
+    text = (studies / "README.md").read_text().split("## Shipped studies", 1)[1]
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    listed = {}
+    for row in rows:
+        files, *_, cases = [c.strip() for c in row.strip("|").split("|")]
+        for name in re.findall(r"`([\w.]+\.toml)`", files):
+            listed[name] = cases.split()[0]
+    shipped = sorted(p.name for p in studies.glob("*.toml"))
+    assert sorted(listed) == shipped
+    for name in shipped:
+        n = len(expand_spec(read_spec_file(studies / name)))
+        assert listed[name] in (str(n), "1") and (listed[name] == str(n) or n == 1), (name, listed[name], n)

@@ -69,6 +69,8 @@ import pandas as pd  # noqa: E402
 from scipy import stats as scipy_stats  # noqa: E402
 
 import rzda_compare.study as study  # noqa: E402
+from rzda_compare.registry import allow_imports  # noqa: E402
+from rzda_compare.spec import SpecError  # noqa: E402
 from rzda_compare.study import expand_cases, plan_tasks, run_study  # noqa: E402
 
 
@@ -99,7 +101,7 @@ SMALL = {
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("small")
-    return run_study(SMALL, out, progress="none")
+    return run_study(SMALL, out, progress="none", allow_imports=True)  # test_study:Exploding
 
 
 def test_every_detector_is_scored_on_the_same_traces(small_study):
@@ -203,7 +205,10 @@ def test_bootstrap_seeds_differ_per_case_detector_and_score_and_from_the_noise_s
 
 def test_a_users_detector_plugs_in_by_module_and_class(tmp_path):
     spec = {**SMALL, "detectors": [{"kind": "test_testing:Good", "label": "mine"}]}
-    res = run_study(spec, tmp_path / "o", progress="none")
+    with pytest.raises(SpecError, match=r"detectors\[0\]\.kind: detector 'test_testing:Good' is not registered"):
+        run_study(spec, tmp_path / "refused", progress="none")
+    assert not (tmp_path / "refused").exists()
+    res = run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
     assert res.summary.status.tolist() == ["ok"] and res.summary.detector.tolist() == ["mine"]
 
 
@@ -388,7 +393,8 @@ class LateNaN(rc.Detector):
 def test_a_residual_that_is_not_finite_fails_its_detector_with_the_sample():
     spec = {**SMALL, "detectors": [{"kind": "nominal_residual"}, {"kind": "test_study:LateNaN", "label": "nan"}],
             "sim": {"n_runs": 2, "horizon": 1000.0, "Ts": 1.0}}
-    _, (case,) = expand_cases(spec)
+    with allow_imports():
+        _, (case,) = expand_cases(spec)
     res = study.run_task(plan_tasks([case])[0])
     assert res["detectors"]["nan"] == {"error": "FloatingPointError: the residual is not finite from sample 800 "
                                                 "(t = 800 s, normal runs) on"}

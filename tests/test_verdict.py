@@ -50,7 +50,7 @@ BLIND = {
 
 @pytest.fixture(scope="module")
 def blind(tmp_path_factory):
-    return run_study(BLIND, tmp_path_factory.mktemp("blind"), progress="none")
+    return run_study(BLIND, tmp_path_factory.mktemp("blind"), progress="none", allow_imports=True)
 
 
 def test_a_detector_blind_to_the_attack_detects_nothing(blind):

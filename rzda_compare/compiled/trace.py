@@ -36,7 +36,63 @@ _empty, _array, _asarray, _zeros = np.empty, np.array, np.asarray, np.zeros
 
 
 class TraceError(TypeError):
-    """A function that cannot be traced into compiled code (the message says why)."""
+    """A function that cannot be traced into compiled code (the message says why, and where).
+
+    Raised while tracing, the message names the innermost function outside the tracer and numpy that
+    made the call which cannot be compiled, e.g. ``np.all is not supported in compiled code (in
+    VanDeVusse.steady_state, van_de_vusse/plant.py:212)``, so a plant's author knows which method to change.
+    """
+
+    def __init__(self, message):
+        where = _caller() if getattr(_TRACING, "active", False) else None  # raised from inside traced code
+        super().__init__(f"{message} (in {where})" if where and "(in " not in message else message)
+
+
+def _outside(filename):
+    import os
+
+    name = os.path.abspath(filename)
+    here = os.path.dirname(os.path.abspath(__file__))
+    return not (name.startswith(here + os.sep) or name.startswith(os.path.dirname(np.__file__))
+                or name.startswith(os.path.dirname(os.__file__) + os.sep) or name.startswith("<frozen"))
+
+
+def _frame_words(frame_or_code, line=None):
+    """``Class.method, folder/file.py:line`` of a frame (or code object)."""
+    import os
+
+    if frame_or_code is None:
+        return None
+    code = getattr(frame_or_code, "f_code", frame_or_code)
+    line = getattr(frame_or_code, "f_lineno", line if line is not None else code.co_firstlineno)
+    short = os.sep.join(os.path.abspath(code.co_filename).split(os.sep)[-2:])
+    return f"{code.co_qualname}, {short}:{line}"
+
+
+def _innermost_outside(tb):
+    """The innermost frame of a traceback outside the tracer, numpy and the standard library."""
+    found = None
+    while tb is not None:
+        if _outside(tb.tb_frame.f_code.co_filename):
+            found = tb.tb_frame
+        tb = tb.tb_next
+    return found
+
+
+def _caller():
+    """``Class.method, folder/file.py:line`` of the innermost frame on the stack outside the tracer and numpy."""
+    import inspect
+
+    frame = inspect.currentframe()
+    try:
+        f = frame.f_back.f_back if frame is not None and frame.f_back is not None else None
+        while f is not None:
+            if _outside(f.f_code.co_filename):
+                return _frame_words(f)
+            f = f.f_back
+        return None
+    finally:
+        del frame
 
 
 _ids = itertools.count()
@@ -514,10 +570,12 @@ def trace(fn, inputs, name="f"):
         except TraceError:
             raise
         except (TypeError, ValueError, AttributeError, IndexError) as exc:
-            raise TraceError(f"{type(exc).__name__}: {exc}") from None
+            where = _frame_words(_innermost_outside(exc.__traceback__))
+            raise TraceError(f"{type(exc).__name__}: {exc}" + (f" (in {where})" if where else "")) from None
     flat = _obj(out).ravel()
     if _obj(out).ndim > 1:
-        raise TraceError(f"the traced function returned shape {_obj(out).shape}; a 1-d array was expected")
+        raise TraceError(f"the traced function returned shape {_obj(out).shape}; a 1-d array was expected (in "
+                         f"{_frame_words(fn.__code__ if hasattr(fn, '__code__') else None) or fn!r})")
     vals = []
     for v in flat:
         if isinstance(v, Sym):

@@ -49,7 +49,7 @@ class StudyResult:
 
 
 def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress="auto",
-              retry_failed=False, force=False) -> StudyResult:
+              retry_failed=False, force=False, allow_imports=False) -> StudyResult:
     """Run a study; resumable: finished tasks and cases in ``out`` are not computed again.
 
     Parameters
@@ -71,6 +71,10 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         Compute cases that failed in an earlier run again.
     force : bool
         Resume a folder written by another version of the code (with a warning).
+    allow_imports : bool
+        Let the spec name components as ``module:Class``, which imports that
+        module (see :mod:`rzda_compare.registry`); otherwise only registered
+        names are accepted (or ``RZDA_ALLOW_IMPORTS=1`` is set).
 
     Raises
     ------
@@ -83,7 +87,8 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     """
     t0 = time.perf_counter()
     out = Path(out)
-    raw, cases = expand_cases(spec)
+    with _imports(allow_imports):
+        raw, cases = expand_cases(spec)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
     given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
@@ -101,6 +106,14 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     with FolderLock(out):
         prepare_out(out, raw, cases, force=force)
         return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0)
+
+
+def _imports(allowed):
+    import contextlib
+
+    from ..registry import allow_imports
+
+    return allow_imports() if allowed else contextlib.nullcontext()
 
 
 def _case_failed(out, case):

@@ -76,20 +76,25 @@ def _versions():
     return out
 
 
-def _git_revision():
+def _git_revision(here=None):
+    """The source revision: git's, when the package runs from a checkout; else the one its build recorded
+    (``rzda_compare/_revision.txt``, written by ``setup.py`` when installed with ``pip install .`` or from a
+    wheel); ``None`` when neither is known."""
     import subprocess
 
-    here = Path(__file__).resolve().parent.parent
-    try:
-        rev = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=5)
-        if rev.returncode != 0:
-            return None
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain"], capture_output=True, text=True,
-                               timeout=5).stdout.strip()
-        return rev.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
+    here = Path(__file__).resolve().parent.parent if here is None else Path(here)
+    if (here.parent / ".git").exists():
+        try:
+            rev = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                 timeout=5)
+            if rev.returncode == 0:
+                dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain"], capture_output=True,
+                                       text=True, timeout=5).stdout.strip()
+                return rev.stdout.strip() + ("+dirty" if dirty else "")
+        except (OSError, subprocess.SubprocessError):
+            pass
+    recorded = here / "_revision.txt"
+    return recorded.read_text().strip() or None if recorded.exists() else None
 
 
 _ROOT = Path(__file__).resolve().parent.parent
