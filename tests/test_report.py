@@ -273,3 +273,18 @@ def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):
     assert main(["report", str(bad)]) == 0
     err = capsys.readouterr().err
     assert f"rzda: warning: {bad}: 1 of 2 case(s) finished; the report shows those only" in err
+
+
+def test_a_scenario_study_sweeping_the_onset_gets_a_report(tmp_path):
+    """The scenario pages draw the first case: every swept field at its first value."""
+    from rzda_compare.report import build_report
+    from rzda_compare.spec import read_spec_file
+
+    raw = read_spec_file(STUDIES / "paper_a.toml")
+    raw["sim"].update({"Ts": 1.0, "horizon": 1000.0})
+    raw["attack"].update({"onset": [700.0, 720.0], "end": 900.0})
+    raw["mitigators"] = raw["mitigators"][:1]
+    out = tmp_path / "onsets"
+    run_study(raw, out, progress="none")
+    pdf = build_report(out, tmp_path / "r.pdf")
+    assert _pages(pdf) > 3
