@@ -89,10 +89,25 @@ class Attack(Hyperparameters):
         """Build the run state for ``setup.n_runs`` runs (nothing is kept from an earlier run)."""
         if not isinstance(setup, AttackSetup):
             raise TypeError(f"{type(self).__name__}.reset() needs an AttackSetup (got {type(setup).__name__})")
+        self.fill_defaults(setup.model)
         self._check_window()
         self.setup_ = setup
         self.started_ = False
         self._reset(setup, np.random.default_rng(seed))
+        return self
+
+    def fill_defaults(self, model):
+        """Set the declared parameters left ``None`` that the plant gives (``attack.<name>`` of its
+        ``study_defaults``: the attack window, the offset); a spec has filled them already.  Returns ``self``.
+
+        Raises
+        ------
+        ValueError
+            For such a parameter the plant gives no default for.
+        """
+        for name, p in type(self).declared_parameters().items():
+            if p.default is None and not p.nullable and getattr(self, name, None) is None:
+                setattr(self, name, type(model).study_default(f"attack.{name}", f"{type(self).__name__}.{name}"))
         return self
 
     @classmethod
@@ -166,7 +181,7 @@ class RobustZDA(Attack):
         float is a signed length along the unstable eigenvector of the
         nominal zero dynamics at ``(z*_n, x*)``, with the sign convention of
         the plant's ``zda_sign`` (four-tank: a positive value lowers upper
-        tank 3).  The default ``0.05`` empties tank 3 of the paper's plant at
+        tank 3).  The four-tank's default ``0.05`` (its ``study_defaults``) empties tank 3 at
         t = 921.5 s in scenario A (Ts = 0.25 s), while ``max|x - r|`` is
         0.14 cm up to 800 s and 0.81 cm up to the moment the tank is empty.
     x_star : None or sequence of floats
@@ -175,11 +190,13 @@ class RobustZDA(Attack):
 
     open_loop = True
     parameters = {
-        "onset": Param(700.0, "start of the attack", unit="s", low=0),
-        "end": Param(1000.0, "end of the attack (exclusive)", unit="s", low=0, low_open=True),
-        "delta0": Param(0.05, "initial offset of the attacker's zero-dynamics copy: a length along the unstable "
-                        "eigenvector (plant's sign convention), or one value per zero coordinate",
-                        unit="zero-coordinate units", type="number or numbers"),
+        "onset": Param(None, "start of the attack (default: the plant's study_defaults)", unit="s", low=0,
+                       type="number"),
+        "end": Param(None, "end of the attack, exclusive (default: the plant's study_defaults)", unit="s", low=0,
+                     low_open=True, type="number"),
+        "delta0": Param(None, "initial offset of the attacker's zero-dynamics copy: a length along the unstable "
+                        "eigenvector (plant's sign convention), or one value per zero coordinate (default: the "
+                        "plant's study_defaults)", unit="zero-coordinate units", type="number or numbers"),
         "x_star": Param(None, "the attacker's operating point (default: the reference at onset)", type="numbers",
                         unit="output units", nullable=True),
     }

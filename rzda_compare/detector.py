@@ -34,9 +34,9 @@ class DetectorSetup:
         The defender's nominal plant model.
     controller : Controller
         The loop's controller (its gains and feedforward model).
-    x_design : tuple of floats
-        Design operating point: one output set-point per output (for the
-        four-tank, levels h1, h2 [cm]).
+    x_design : tuple of floats, optional
+        Design operating point: one output set-point per output.  Default: the
+        plant's ``study_defaults["reference.level"]`` on every output.
     Ts : float
         Sample period [s].
     n_runs : int
@@ -65,7 +65,7 @@ class DetectorSetup:
 
     model: Plant
     controller: Controller
-    x_design: tuple = (10.0, 10.0)
+    x_design: tuple | None = None
     Ts: float = 0.25
     n_runs: int = 1
     n_sub: int = 1
@@ -80,8 +80,11 @@ class DetectorSetup:
         if not isinstance(self.controller, Controller):
             raise TypeError(f"DetectorSetup.controller must be a Controller (got "
                             f"{type(self.controller).__name__})")
-        xd = tuple(float(v) for v in np.ravel(self.x_design))
         p = self.model.n_outputs
+        if self.x_design is None:  # the plant's usual operating level
+            level = type(self.model).study_default("reference.level", "DetectorSetup.x_design")
+            object.__setattr__(self, "x_design", tuple(np.broadcast_to(np.asarray(level, float), (p,)).tolist()))
+        xd = tuple(float(v) for v in np.ravel(self.x_design))
         if len(xd) != p or not all(np.isfinite(v) for v in xd):
             raise ValueError(f"DetectorSetup.x_design must be {p} finite set-point(s), one per output of "
                              f"{self.model.name} (got {self.x_design!r})")

@@ -415,7 +415,7 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
     return rec, {}
 
 
-def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
+def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
              Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: Attack | None = None,
              detector: Detector | None = None, alarm: AlarmRule | None = None,
              mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
@@ -432,8 +432,9 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         The loop's controller.
     reference : callable
         ``reference(t) -> (N, p)`` output set-points (see :mod:`rzda_compare.references`).
-    horizon : float
-        Simulated time [s]; samples at ``0, Ts, ..., horizon``.
+    horizon : float, optional
+        Simulated time [s]; samples at ``0, Ts, ..., horizon``.  Default: the plant's
+        ``study_defaults["sim.horizon"]``.
     Ts : float
         Sample period [s] of controller, attack, detector and recovery.
     n_sub : int
@@ -495,6 +496,8 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=1200.0,
         raise ValueError(f"Ts must be a finite number > 0 (got {Ts!r})")
     if not (isinstance(n_sub, int) and n_sub >= 1):
         raise ValueError(f"n_sub must be an integer >= 1 (got {n_sub!r})")
+    if horizon is None:
+        horizon = float(type(plant).study_default("sim.horizon", "simulate(horizon=...)"))
     if not horizon > 0:
         raise ValueError(f"horizon must be > 0 (got {horizon!r})")
     if mitigator is not None and getattr(mitigator, "switch", "alarm") == "alarm" and (detector is None or

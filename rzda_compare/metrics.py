@@ -46,11 +46,15 @@ class AlarmRule:
         noise-free and its standard deviation is 0).
     """
 
-    window: tuple = (400.0, 700.0)
+    window: tuple | None = None
     n_sigma: float = 5.0
-    floor: float = 0.05
+    floor: float | None = None
 
     def __post_init__(self):
+        for name in ("window", "floor"):
+            if getattr(self, name) is None:
+                raise ValueError(f"alarm.{name} is required (AlarmRule({name}=...); a study takes it from its spec "
+                                 "or the plant's study_defaults)")
         t0, t1 = self.window
         if not (0 <= t0 < t1):
             raise ValueError(f"alarm.window must satisfy 0 <= t0 < t1 (got {list(self.window)})")
@@ -277,7 +281,7 @@ class Evaluation:
     statistic: str = "rms"
     window: float = 10.0
     drift: float = 1.0
-    commissioning: tuple = (400.0, 700.0)
+    commissioning: tuple | None = None
     scale_floor: float = 1e-6
 
     #: smallest threshold, in scaled units: a change of one ``scale_floor`` on a noise-free channel
@@ -290,6 +294,9 @@ class Evaluation:
             raise ValueError(f"evaluation.window must be > 0 s (got {self.window!r})")
         if not self.drift >= 0:
             raise ValueError(f"evaluation.drift must be >= 0 (got {self.drift!r})")
+        if self.commissioning is None:
+            raise ValueError("evaluation.commissioning is required (Evaluation(commissioning=(t0, t1)); a study takes "
+                             "it from its spec or the plant's study_defaults)")
         t0, t1 = self.commissioning
         if not 0 <= t0 < t1:
             raise ValueError(f"evaluation.commissioning must satisfy 0 <= t0 < t1 (got {list(self.commissioning)})")

@@ -92,6 +92,9 @@ class Mitigator(Hyperparameters):
             raise ValueError(f"{name}.switch must be one of {list(SWITCHES)} (got {self.switch!r})")
         if self.switch == "onset" and setup.onset is None:
             raise ValueError(f"{name} with switch='onset' is an oracle: it needs MitigatorSetup.onset")
+        for pname, p in type(self).declared_parameters().items():  # not given: the plant's
+            if p.default is None and not p.nullable and getattr(self, pname, None) is None:
+                setattr(self, pname, type(setup.model).study_default(f"mitigators.{pname}", f"{name}.{pname}"))
         self.setup_ = setup
         self.n_samples_ = 0
         self.active_ = np.zeros(setup.n_runs, dtype=bool)
@@ -212,8 +215,9 @@ class NNRecovery(Mitigator):
                       choices=("channel", "frobenius")),
         "x_star_window": Param(20.0, "x* is the mean measured output over this long before the alarm", unit="s",
                                low=0, low_open=True),
-        "h_min": Param(0.05, "margin of the Jacobian d phi/d w (four-tank: smallest upper level used)",
-                       unit="state units", low=0, low_open=True),
+        "h_min": Param(None, "margin of the Jacobian d phi/d w from the boundary of the plant's region (four-tank: "
+                       "smallest upper level used; default: the plant's study_defaults)", unit="state units", low=0,
+                       low_open=True, type="number"),
         "eps": Param(1e-9, "regulariser of the normalisation", low=0, low_open=True),
         "switch": Param("alarm", "when the recovery starts (onset: an oracle switch)", choices=SWITCHES),
     }

@@ -113,6 +113,22 @@ class Plant:
     controller_of: dict = {}
     #: ``{preset: output set-point}``: its usual operating point (the contract loop runs there)
     setpoints: dict = {}
+    #: ``{field path: value}``: what a study of this plant takes for a field its spec leaves out, where the
+    #: framework has no default because the value depends on the plant's time and size scales, e.g.
+    #: ``{"sim.horizon": 1200.0, "attack.onset": 700.0, "reference.level": 10.0}``.  Paths name framework
+    #: fields (``sim.horizon``, ``alarm.window``, ``alarm.floor``, ``evaluation.commissioning``,
+    #: ``reference.level`` of a constant reference), the attack's parameters (``attack.<param>``, applied when
+    #: the attack declares the parameter) and the mitigators' (``mitigators.<param>``, applied to every
+    #: mitigator that declares it).  A field neither the spec nor this table gives is required.
+    study_defaults: dict = {}
+
+    @classmethod
+    def study_default(cls, path, what=None):
+        """:attr:`study_defaults` ``[path]``; a ``ValueError`` naming ``what`` (default ``path``) when not declared."""
+        if path not in cls.study_defaults:
+            raise ValueError(f"{what or path} is required: {cls.__name__} declares no default for it "
+                             f"({cls.__name__}.study_defaults has no {path!r})")
+        return cls.study_defaults[path]
 
     @classmethod
     def from_spec(cls, preset=None, **overrides):

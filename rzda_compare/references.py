@@ -23,7 +23,7 @@ def _pair(v, name):
 class Constant:
     """``r(t) = level`` (a number, or one per output)."""
 
-    def __init__(self, level=10.0):
+    def __init__(self, level):
         self.level = _pair(level, "reference.level")
 
     def __call__(self, t):
@@ -37,10 +37,10 @@ class Constant:
 class Steps:
     """Piecewise constant: ``levels[0]`` until ``times[0]``, then ``levels[1]``, ...
 
-    The paper's scenario B holds 5 on ``0 <= t <= 300``, 3.7 on ``(300, 500]`` etc.
+    ``Steps([5.0, 3.7], [300.0])`` holds 5 on ``0 <= t <= 300`` and 3.7 after.
     """
 
-    def __init__(self, levels=(5.0, 3.7, 2.7, 2.0), times=(300.0, 500.0, 705.0)):
+    def __init__(self, levels, times):
         if len(levels) != len(times) + 1:
             raise ValueError(f"reference.levels: must have one entry more than reference.times "
                              f"(got {len(levels)} and {len(times)})")
@@ -66,7 +66,7 @@ class Steps:
 class Sine:
     """``r(t) = offset + amplitude * sin(omega * t)``, omega in rad/s (the same on every output)."""
 
-    def __init__(self, offset=10.0, amplitude=1.0, omega=0.05):
+    def __init__(self, offset, amplitude, omega):
         self.offset = float(offset)
         self.amplitude = float(amplitude)
         self.omega = float(omega)
@@ -86,7 +86,7 @@ class Sine:
 class Ramp:
     """``start`` until ``t0``, linear to ``stop`` at ``t1``, then ``stop`` (the same on every output)."""
 
-    def __init__(self, start=8.0, stop=12.0, t0=200.0, t1=600.0):
+    def __init__(self, start, stop, t0, t1):
         self.start = float(start)
         self.stop = float(stop)
         self.t0 = float(t0)
@@ -118,6 +118,11 @@ def reference_from_spec(spec: dict):
     kind = spec.pop("kind", "constant")
     if kind not in _KINDS:
         raise ValueError(f"reference.kind: must be one of {sorted(_KINDS)} (got {kind!r})")
+    import inspect
+
+    for name, par in inspect.signature(_KINDS[kind]).parameters.items():
+        if par.default is inspect.Parameter.empty and name not in spec:
+            raise ValueError(f"reference.{name}: is required for a {kind} reference")
     try:
         return _KINDS[kind](**spec)
     except TypeError as exc:

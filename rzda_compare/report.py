@@ -118,10 +118,10 @@ def load_study_folder(folder) -> dict:
 
 def _first_case(folder, spec):
     """The raw spec of the study's first case: every swept field at its first value (what case 0 ran)."""
-    from .spec import SpecError, expand_spec
+    from .spec import SpecError, _with_plant_defaults, expand_spec
 
     try:
-        return expand_spec(spec)[0]["data"] if spec else {}
+        return _with_plant_defaults(expand_spec(spec)[0]["data"]) if spec else {}
     except SpecError as exc:
         raise ReportError(f"{folder}/spec.json: {exc}") from None
 
@@ -216,7 +216,7 @@ def _name(st):
 
 def _attack_window(spec):
     attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
-    return float(attack.get("onset", 700.0)), float(attack.get("end", 1000.0))
+    return float(attack["onset"]), float(attack["end"])  # given, or filled from the plant (_first_case)
 
 
 def _run_names(spec):
@@ -327,8 +327,8 @@ def _scenario_pages(st, enums=None):
     if "alarm_n_sigma" in c0 and c0["alarm_n_sigma"].notna().any():
         n_sigma = float(c0["alarm_n_sigma"].dropna().iloc[0])
     calibrated = a.get("n_sigma", "budget") == "budget"
-    rule = AlarmRule(window=tuple(a.get("window", (400.0, 700.0))),
-                     n_sigma=float(n_sigma) if not isinstance(n_sigma, str) else 5.0, floor=float(a.get("floor", 0.05)))
+    rule = AlarmRule(window=tuple(a["window"]), n_sigma=float(n_sigma) if not isinstance(n_sigma, str) else 5.0,
+                     floor=float(a["floor"]))
     att = tr.get("attacked")
     band = alarm = None
     row_att = att0.iloc[0] if len(att0) else None

@@ -79,7 +79,7 @@ SCHEMA = {
                       else f"must be one of ['cusum', 'norm', 'rms'] (got {v!r})"),
         "window": (_NUM, 10.0, _pos),
         "drift": (_NUM, 1.0, _nonneg),
-        "commissioning": (list, [400.0, 700.0], None),
+        "commissioning": (list, None, None),
         "early": (_NUM, 60.0, _pos),
     },
     "calibration": {
@@ -97,15 +97,15 @@ SCHEMA = {
         "miss_budget": (_NUM, 0.05, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
     },
     "alarm": {
-        "window": (list, [400.0, 700.0], None),
+        "window": (list, None, None),
         "n_sigma": ((_NUM, str), "budget", lambda v: (None if v == "budget" else f"must be a number > 0 or "
                                                       f"\"budget\" (got {v!r})") if isinstance(v, str) else _pos(v)),
-        "floor": (_NUM, 0.05, _nonneg),
+        "floor": (_NUM, None, _nonneg),
     },
     "sim": {
         "Ts": (_NUM, 0.25, _pos),
         "n_sub": (int, 1, _int_pos),
-        "horizon": (_NUM, 1200.0, _pos),
+        "horizon": (_NUM, None, _pos),
         "n_runs": (int, 1, _int_pos),
         "seed": (int, 0, lambda v: None if v >= 0 else f"must be an integer >= 0 (got {v!r})"),
         "block_runs": (int, 100, _int_pos),
@@ -210,7 +210,13 @@ def validate_spec(data: dict) -> dict:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise SpecError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    data = _with_plant_defaults(data)
     spec = _validate_table({k: v for k, v in data.items() if k in SCHEMA}, SCHEMA, "")
+    for path in PLANT_SCALED:
+        section, key = path.split(".")
+        if spec[section][key] is None:
+            raise SpecError(path, f"is required: {_plant_class(data).__name__} declares no default for it "
+                            "(its study_defaults)")
     for i, group in enumerate(spec["sweep"]["zip"]):
         if group:
             raise SpecError(f"sweep.zip[{i}]", "names fields that are not swept in this case (a list sweeps a field)")
@@ -307,6 +313,60 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
                         "to run the paper's scenario")
     return spec
+
+
+#: Framework fields without a framework default: their scale is the plant's (its time constants, its
+#: units), so the plant plugin declares them (:attr:`rzda_compare.plant.Plant.study_defaults`) or the spec
+#: gives them.
+PLANT_SCALED = ("sim.horizon", "alarm.window", "alarm.floor", "evaluation.commissioning")
+
+
+def _plant_class(data):
+    table = data.get("plant", {}) if isinstance(data.get("plant", {}), dict) else {}
+    try:
+        return resolve("plant", _kind_of(table, "plant", COMPONENT_DEFAULTS["plant"]["kind"]), spec=True)
+    except RegistryError as exc:
+        raise SpecError("plant.kind", str(exc)) from None
+
+
+def _with_plant_defaults(data):
+    """``data`` with the fields it leaves out taken from the plant's ``study_defaults`` (a copy; ``data`` is kept).
+
+    ``section.key`` fills a framework field (``reference.level`` only for a constant reference), ``attack.<p>``
+    a parameter the attack declares, ``mitigators.<p>`` every mitigator entry whose class declares ``p``.
+    """
+    defaults = _plant_class(data).study_defaults
+    if not defaults:
+        return data
+    data = copy.deepcopy(data)
+    for path, value in defaults.items():
+        section, _, key = path.partition(".")
+        if section == "mitigators":
+            for entry in data.get("mitigators", []) if isinstance(data.get("mitigators"), list) else []:
+                if not isinstance(entry, dict) or not isinstance(entry.get("params", {}), dict):
+                    continue
+                try:
+                    declared = resolve("mitigator", entry.get("kind"), spec=True).declared_parameters()
+                except RegistryError:
+                    continue  # reported with its field path by the validation
+                if key in declared and key not in entry.get("params", {}):
+                    entry.setdefault("params", {})[key] = copy.deepcopy(value)
+            continue
+        table = data.setdefault(section, {})
+        if not isinstance(table, dict) or key in table:
+            continue
+        if section == "attack":
+            try:
+                declared = resolve("attack", table.get("kind", COMPONENT_DEFAULTS["attack"]["kind"]),
+                                   spec=True).declared_parameters()
+            except RegistryError:
+                continue
+            if key not in declared:
+                continue
+        if section == "reference" and (key != "level" or table.get("kind", "constant") != "constant"):
+            continue
+        table[key] = copy.deepcopy(value)
+    return data
 
 
 def _kind_of(table, path, default_kind):

@@ -379,7 +379,7 @@ def parametrize_with_checks(detectors):
 
 def _attack_loop(attack, n_runs=_N_BATCH, seed=3):
     model, ctrl, y0 = contract_loop()
-    a = attack.clone()
+    a = attack.clone().fill_defaults(model)
     horizon = min(float(a.end), float(a.onset) + 200.0) + 10.0
     return simulate(model, ctrl, Constant(y0), horizon=horizon, attack=a, noise=MeasurementNoise(std=0.05),
                     seed=seed, n_runs=n_runs), a
@@ -399,6 +399,7 @@ def check_attack_before_reset(a):
 def check_attack_window(a):
     """The attack is zero outside ``[onset, end)``, finite and ``(B, m)`` inside, and moves the input."""
     name = _name(a)
+    a = a.clone().fill_defaults(contract_loop()[0])
     tr, _ = _attack_loop(a)
     t = tr.t
     outside = (t < a.onset - 1e-9) | (t >= a.end - 1e-9)
@@ -412,7 +413,7 @@ def check_attack_reuse(a):
     """The same attack object simulated twice gives the same signal: ``reset`` keeps nothing from a run."""
     name = _name(a)
     model, ctrl, y0 = contract_loop()
-    att = a.clone()
+    att = a.clone().fill_defaults(model)
     kw = dict(horizon=min(float(att.end), float(att.onset) + 200.0) + 10.0, attack=att,
               noise=MeasurementNoise(std=0.05), seed=3, n_runs=_N_BATCH)
     first = simulate(model, ctrl, Constant(y0), **kw).alpha

@@ -48,9 +48,11 @@ def test_a_reused_attack_object_gives_the_same_signal(attack):
 
 def test_window_and_declared_parameters():
     with pytest.raises(rc.ParamError, match=r"attack.onset: must be < attack.end \(got 900 >= 800\)"):
-        rc.RobustZDA.validate_params({"onset": 900.0, "end": 800.0}, "attack")
+        rc.RobustZDA.validate_params({"onset": 900.0, "end": 800.0, "delta0": 0.05}, "attack")
+    with pytest.raises(rc.ParamError, match=r"attack.delta0: is required"):  # the plant's default: see the spec
+        rc.RobustZDA.validate_params({"onset": 700.0, "end": 800.0}, "attack")
     with pytest.raises(rc.ParamError, match=r"attack.tau: must be > 0 s \(got 0\)"):
-        rc.DisclosureZDA.validate_params({"tau": 0.0}, "attack")
+        rc.DisclosureZDA.validate_params({"tau": 0.0, "onset": 700.0, "end": 800.0, "delta0": 0.05}, "attack")
     with pytest.raises(rc.NotResetError, match="RobustZDA.signal"):
         rc.RobustZDA().signal(0.0, np.zeros(2), np.zeros((1, 2)))
 

@@ -33,6 +33,8 @@ from rzda_compare.detector import DetectorSetup
 from rzda_compare.registry import make_detector
 from rzda_compare.van_de_vusse import VanDeVusse
 
+ALARM = rc.AlarmRule(window=(400.0, 700.0), floor=0.05)  # the four-tank's in-loop alarm
+
 PLANT, NOMINAL = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
 CTRL = ft.paper_pi(NOMINAL)
 RNG = np.random.default_rng(7)
@@ -127,7 +129,7 @@ def test_the_whole_loop_kernel_reproduces_the_numpy_engine_bit_for_bit():
 
 
 def test_the_sample_loop_with_an_in_loop_detector_and_mitigator_agrees_with_numpy():
-    kw = dict(detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(100.0, 300.0)),
+    kw = dict(detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(100.0, 300.0), floor=0.05),
               mitigator=rc.NNRecovery())
     a, b = _sim("numpy", **kw), _sim("compiled", **kw)
     np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-9)
@@ -207,7 +209,7 @@ def test_the_nn_recoverys_compiled_weight_flow_equals_numpy_bit_for_bit(norm):
         m = rc.NNRecovery(norm=norm, variant="pi_aware")
         tr = rc.simulate(PLANT, CTRL, rc.Constant(10.0), horizon=900.0, n_runs=2, seed=1, backend=backend,
                          noise=rc.MeasurementNoise(std=0.05), attack=rc.RobustZDA(),
-                         detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(400.0, 700.0)),
+                         detector=make_detector("nominal_residual"), alarm=ALARM,
                          mitigator=m)
         assert (m._flow not in (None, False)) == (backend == "compiled") and m.active_.all()
         out[backend] = tr

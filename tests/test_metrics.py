@@ -27,7 +27,7 @@ def test_causal_alarm_agrees_with_offline_rule():
 def test_alarm_uses_deviation_from_baseline_not_raw_size():
     t = np.arange(0, 1000, 1.0)
     r = np.full((1, len(t), 2), 3.0)  # a large constant bias is not an alarm
-    assert rc.alarm_index(t, r, rc.AlarmRule(window=(100, 500)))[0] == -1
+    assert rc.alarm_index(t, r, rc.AlarmRule(window=(100, 500), floor=0.05))[0] == -1
 
 
 def test_detection_time_nan_for_false_or_missing_alarm():
@@ -58,7 +58,7 @@ def test_emptied_time_reports_tank():
 
 def test_bad_alarm_rule():
     with pytest.raises(ValueError, match=r"alarm.window must satisfy 0 <= t0 < t1 \(got \[700, 400\]\)"):
-        rc.AlarmRule(window=(700, 400))
+        rc.AlarmRule(window=(700, 400), floor=0.05)
 
 
 # --- the shared evaluation rule -----------------------------------------------------------------------

@@ -11,6 +11,8 @@ from rzda_compare.attacks import DisclosureZDA
 from rzda_compare.detector import NotResetError
 from rzda_compare.mitigation import AdaptiveCompensator, MitigatorSetup, NNRecovery
 
+ALARM = rc.AlarmRule(window=(400.0, 700.0), floor=0.05)  # the four-tank's in-loop alarm
+
 MITIGATORS = [NNRecovery(switch="always"), NNRecovery(variant="literal", switch="always"),
               AdaptiveCompensator()]
 IDS = [repr(m) for m in MITIGATORS]
@@ -97,7 +99,7 @@ def _attack_free_with_recovery_on(mit, horizon=1200.0, plant="P+"):
     nominal = ft.FourTank.from_spec(f"{plant} nominal")
     ctrl = ft.paper_pi(nominal) if plant == "P+" else ft.p_minus_pi(nominal)
     kw = dict(horizon=horizon, noise=rc.MeasurementNoise(std=0.05), n_runs=2, detector=NominalResidual(),
-              detector_model=nominal, alarm=rc.AlarmRule())
+              detector_model=nominal, alarm=ALARM)
     true, ref = ft.FourTank.from_spec(plant), rc.Constant(10.0)
     base = rc.simulate(true, ctrl, ref, **kw)
     # delta0 = 0: alpha is round-off (below 1e-9 V up to 1200 s; the copy sits on an unstable equilibrium)
@@ -129,7 +131,7 @@ def test_the_pi_aware_error_keeps_the_loop_still_after_the_attack():
     out = {}
     for variant in ("bias_aware", "pi_aware"):
         tr = rc.simulate(ft.four_tank(ft.TRUE), ft.paper_pi(nominal), rc.Constant(10.0), horizon=2400.0,
-                         detector=NominalResidual(), detector_model=nominal, alarm=rc.AlarmRule(),
+                         detector=NominalResidual(), detector_model=nominal, alarm=ALARM,
                          mitigator=NNRecovery(variant=variant), attack=rc.RobustZDA())
         late = tr.t >= 1800
         out[variant] = np.abs(tr.x[0, late] - 10.0).max()
@@ -146,7 +148,7 @@ def test_after_the_attack_the_nn_cancels_the_pi_integral_action_and_both_drift()
 
     nominal = ft.FourTank.from_spec("P- nominal")
     tr = rc.simulate(ft.FourTank.from_spec("P-"), ft.p_minus_pi(nominal), rc.Constant(10.0), horizon=2400.0,
-                     detector=NominalResidual(), detector_model=nominal, alarm=rc.AlarmRule(),
+                     detector=NominalResidual(), detector_model=nominal, alarm=ALARM,
                      mitigator=NNRecovery(switch="onset"), attack=rc.RobustZDA(delta0=[-0.05, 0.0]))
     late = tr.t >= 2300
     assert np.abs(tr.z_r[0, late, 0]).min() > 100.0 and np.abs(tr.u_c[0, late, 0]).min() > 100.0  # measured 500 V

@@ -8,6 +8,8 @@ import rzda_compare as rc
 from rzda_compare import four_tank as ft
 from rzda_compare import plots
 
+ALARM = rc.AlarmRule(window=(400.0, 700.0), floor=0.05)  # the four-tank's in-loop alarm
+
 DETS = ["nominal_residual", "ukf", "my_detector"]
 
 
@@ -23,7 +25,7 @@ def traces():
     plant, ref = ft.four_tank(ft.TRUE), rc.Constant(10.0)
     out = {"normal": rc.simulate(plant, ctrl, ref, detector=det(), **common),
            "attacked": rc.simulate(plant, ctrl, ref, attack=att, detector=det(), **common)}
-    out["recovery_bias_aware"] = rc.simulate(plant, ctrl, ref, attack=att, detector=det(), alarm=rc.AlarmRule(),
+    out["recovery_bias_aware"] = rc.simulate(plant, ctrl, ref, attack=att, detector=det(), alarm=ALARM,
                                              mitigator=rc.NNRecovery(), **common)
     return out
 

@@ -240,3 +240,32 @@ def test_the_studies_readme_lists_every_shipped_study_with_its_case_count():
     for name in shipped:
         n = len(expand_spec(read_spec_file(studies / name)))
         assert listed[name] in (str(n), "1") and (listed[name] == str(n) or n == 1), (name, listed[name], n)
+
+
+def test_the_studies_readme_prints_the_plants_study_defaults():
+    from pathlib import Path
+
+    from rzda_compare.four_tank import FourTank
+    from rzda_compare.van_de_vusse import VanDeVusse
+
+    text = (Path(__file__).resolve().parent.parent / "studies" / "README.md").read_text()
+    for key in FourTank.study_defaults:
+        row = f"| `{key}` | {FourTank.study_defaults[key]} | {VanDeVusse.study_defaults.get(key, 'required')} |"
+        assert row in text, row
+
+
+def test_a_plant_without_study_defaults_needs_the_plant_scaled_fields(monkeypatch):
+    from rzda_compare.four_tank import FourTank
+
+    monkeypatch.setattr(FourTank, "study_defaults", {})
+    with pytest.raises(SpecError, match=r"^sim\.horizon: is required: FourTank declares no default for it"):
+        load_study(BASE)
+    spec = {**BASE, "sim": {"horizon": 1200.0}, "alarm": {"window": [400.0, 700.0], "floor": 0.05},
+            "evaluation": {"commissioning": [400.0, 700.0]}}
+    with pytest.raises(SpecError, match=r"^attack\.onset: is required"):
+        load_study(spec)
+    spec["attack"] = {"onset": 700.0, "end": 1000.0, "delta0": 0.05}
+    (case,) = load_study(spec)[1]
+    assert case["spec"]["reference"]["level"] == 10.0  # BASE gives it
+    with pytest.raises(SpecError, match=r"^reference\.level: is required for a constant reference"):
+        load_study({**spec, "reference": {"kind": "constant"}})

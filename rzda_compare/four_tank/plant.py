@@ -566,3 +566,11 @@ def four_tank(params: FourTankParams = TRUE) -> FourTank:
 FourTank.presets = {"P+": TRUE, "P+ nominal": NOMINAL, "P-": P_MINUS, "P- nominal": P_MINUS_NOMINAL}
 FourTank.nominal_of = {"P+": "P+ nominal", "P-": "P- nominal"}
 FourTank.setpoints = {name: (10.0, 10.0) for name in FourTank.presets}
+#: The paper's timeline (commissioning 400-700 s, the attack 700-1000 s, 1200 s simulated) and scales: the
+#: operating level 10 cm, the attacker's 0.05 cm offset, the in-loop alarm's 0.05 V floor, the NN
+#: recovery's 0.05 cm margin on the upper levels.
+FourTank.study_defaults = {
+    "sim.horizon": 1200.0, "alarm.window": [400.0, 700.0], "alarm.floor": 0.05,
+    "evaluation.commissioning": [400.0, 700.0], "reference.level": 10.0,
+    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.05, "mitigators.h_min": 0.05,
+}

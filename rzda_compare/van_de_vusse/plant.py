@@ -395,5 +395,13 @@ def vdv_pi(model=None):
 VanDeVusse.presets = {"literature": VDV_TRUE, "nominal": VDV_NOMINAL}
 VanDeVusse.nominal_of = {"literature": "nominal"}
 VanDeVusse.setpoints = {name: (1.117,) for name in VanDeVusse.presets}  # Doyle et al.'s operating point
+#: The same timeline as the four-tank's studies (commissioning 400-700 s, the attack 700-1000 s, 1200 s),
+#: Doyle et al.'s point, a 0.01 mol/L offset of the attacker, and the alarm floor and NN margin the shipped
+#: reactor studies have always run with.
+VanDeVusse.study_defaults = {
+    "sim.horizon": 1200.0, "alarm.window": [400.0, 700.0], "alarm.floor": 0.05,
+    "evaluation.commissioning": [400.0, 700.0], "reference.level": 1.117,
+    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.01, "mitigators.h_min": 0.05,
+}
 VanDeVusse.controller_of = {name: {"kind": "pi", "kp": list(VDV_KP), "ki": list(VDV_KI)}
                             for name in VanDeVusse.presets}
