@@ -23,7 +23,7 @@ import inspect
 import math
 from dataclasses import dataclass
 
-__all__ = ["Hyperparameters", "Param", "ParamError"]
+__all__ = ["Hyperparameters", "Param", "ParamError", "PlantError"]
 
 
 class ParamError(ValueError):
@@ -33,6 +33,10 @@ class ParamError(ValueError):
         self.path = path
         self.reason = reason
         super().__init__(f"{path}: {reason}")
+
+
+class PlantError(ValueError):
+    """A plant that cannot be used as asked (infeasible set-point, broken assumption)."""
 
 
 _TYPES = ("number", "integer", "boolean", "string", "numbers", "number or numbers", "table", "strings")

@@ -495,7 +495,7 @@ def main(argv=None):
             return args.func(args)
         finally:
             if getattr(args, "jobs", 1) > 1:
-                from .backends import shutdown_workers
+                from .study.backends import shutdown_workers
 
                 shutdown_workers()
     except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:

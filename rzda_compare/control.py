@@ -103,6 +103,16 @@ class PIController(Controller):
         self._ki = np.array(self.ki)
         self.n_state = m
 
+    @property
+    def proportional_gain(self):
+        """``kp`` as an array, one gain per output (read-only copy)."""
+        return self._kp.copy()
+
+    @property
+    def integral_gain(self):
+        """``ki`` as an array, one gain per output (read-only copy)."""
+        return self._ki.copy()
+
     def __repr__(self):
         return (f"PIController(kp={self.kp}, ki={self.ki}, model={self.model!r}, "
                 f"feedforward={self.feedforward}, anti_windup={self.anti_windup!r})")

@@ -404,8 +404,8 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
         for k in range(N):
             alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
             attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
-    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, controller._kp,
-                                             controller._ki, Ts, h, n_sub, keep_uc="u_c" in keep,
+    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, controller.proportional_gain,
+                                             controller.integral_gain, Ts, h, n_sub, keep_uc="u_c" in keep,
                                              keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
@@ -584,8 +584,8 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     signals = plant.signals(st)
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),
             "attack": repr(attack), "mitigator": repr(mitigator), "detector": repr(detector)}
-    if mitigator is not None and hasattr(mitigator, "x_star_"):
-        info["nn_x_star"] = mitigator.x_star_.copy()
+    if mitigator is not None:
+        info.update(mitigator.run_info())
     if cal is not None and cal.mean is not None:
         info["baseline_mean"] = cal.mean.copy()
         info["baseline_thr"] = cal.thr.copy()

@@ -84,6 +84,11 @@ class Mitigator(Hyperparameters):
     def oracle(self):
         return self.switch == "onset"
 
+    def run_info(self) -> dict:
+        """Arrays the engine records in the trace's ``info`` after a run (default: none), e.g. the NN
+        recovery's operating point ``{"nn_x_star": (B, p)}``."""
+        return {}
+
     def reset(self, setup: MitigatorSetup, *, seed=None):
         name = type(self).__name__
         if not isinstance(setup, MitigatorSetup):
@@ -221,6 +226,11 @@ class NNRecovery(Mitigator):
         "eps": Param(1e-9, "regulariser of the normalisation", low=0, low_open=True),
         "switch": Param("alarm", "when the recovery starts (onset: an oracle switch)", choices=SWITCHES),
     }
+
+    def run_info(self):
+        """The operating point ``x*`` each run's recovery took at its alarm, ``{"nn_x_star": (B, p)}``."""
+        x = getattr(self, "x_star_", None)
+        return {} if x is None else {"nn_x_star": np.array(x, copy=True)}
 
     def _reset(self, setup, rng):
         if self.variant not in VARIANTS:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plant import PlantError
+from .base import PlantError
 
 __all__ = ["NormalForm", "NumericalNormalForm"]
 

@@ -44,13 +44,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Param, ParamError
+from .base import Param, ParamError, PlantError
+from .normal_form import NumericalNormalForm
 
 __all__ = ["Signal", "Plant", "PlantError"]
-
-
-class PlantError(ValueError):
-    """A plant that cannot be used as asked (infeasible set-point, broken assumption)."""
 
 
 @dataclass(frozen=True)
@@ -336,8 +333,6 @@ class Plant:
 
     def normal_form(self):
         """The paper's normal-form machinery for this plant (generic derivation by default)."""
-        from .normal_form import NumericalNormalForm
-
         if getattr(self, "_normal_form", None) is None:
             self._normal_form = NumericalNormalForm(self)
         return self._normal_form

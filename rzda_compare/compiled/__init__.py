@@ -412,7 +412,7 @@ def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
         return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     res = np.empty(np.shape(u_p))
-    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller._kp, controller._ki,
+    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller.proportional_gain, controller.integral_gain,
                     float(Ts), sat.consts, res)
     return res
 
@@ -439,7 +439,7 @@ class NominalLoopKernel(_Compiled):
         for name, want in (("rhs", n), ("out", p), ("uff", m), ("sat", m)):
             if name in self.parts and self.parts[name].n_out != want:
                 raise TraceError(f"{name} returns {self.parts[name].n_out} values, not {want}")
-        self.kp, self.ki = controller._kp, controller._ki
+        self.kp, self.ki = controller.proportional_gain, controller.integral_gain
         self.source = _nominal_source(self.parts, n, m, p)
         self.module = _module(self.source)
         self.n, self.m, self.p = n, m, p

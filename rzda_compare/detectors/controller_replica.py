@@ -50,7 +50,7 @@ class ControllerReplica(Detector):
         Ts, N = self.setup_.Ts, u_p.shape[1]
         r = np.asarray(self.reference_((self.n_samples_ + np.arange(N)) * Ts), float)
         if self.c_ is None:
-            self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - ctrl._kp * (r[0] - y[:, 0])) / ctrl._ki
+            self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - ctrl.proportional_gain * (r[0] - y[:, 0])) / ctrl.integral_gain
         if self.setup_.backend == "compiled" and u_p.shape[2] == y.shape[2]:
             from rzda_compare.compiled import replica_run
 
@@ -62,7 +62,7 @@ class ControllerReplica(Detector):
         uff = ctrl.u_ff_sequence(r)
         e = r[None] - y
         c = np.cumsum(np.concatenate([self.c_[:, None], Ts * e], axis=1), axis=1)
-        u = uff[None] + ctrl._kp * e + ctrl._ki * c[:, :N]
+        u = uff[None] + ctrl.proportional_gain * e + ctrl.integral_gain * c[:, :N]
         self.c_ = c[:, N]
         if self.saturate:
             u = self.setup_.model.saturate(u)
@@ -73,7 +73,7 @@ class ControllerReplica(Detector):
         t = self.n_samples_ * self.setup_.Ts
         r = np.asarray(self.reference_(np.array([t])), float)[0]
         if self.c_ is None:
-            self.c_ = (u_p - ctrl.u_ff(r) - ctrl._kp * (r - y)) / ctrl._ki
+            self.c_ = (u_p - ctrl.u_ff(r) - ctrl.proportional_gain * (r - y)) / ctrl.integral_gain
         u, self.c_ = ctrl.step(self.c_, r, y, self.setup_.Ts)
         if self.saturate:
             u = self.setup_.model.saturate(u)

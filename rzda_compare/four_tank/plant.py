@@ -554,8 +554,8 @@ def four_tank(params: FourTankParams = TRUE) -> FourTank:
 
     Examples
     --------
-    >>> import rzda_compare as rc
-    >>> plant = rc.four_tank(rc.TRUE)
+    >>> from rzda_compare import four_tank as ft
+    >>> plant = ft.four_tank(ft.TRUE)
     >>> x_star, u_star = plant.steady_state([10.0, 10.0])
     >>> [round(float(v), 3) for v in u_star]
     [2.614, 2.954]

@@ -96,7 +96,7 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     if len(given) > 1:
         raise StudyError(f"{' and '.join(given)}: give one way to run the tasks, not {len(given)}")
     if scheduler is not None:
-        from ..backends import check_scheduler
+        from .backends import check_scheduler
 
         check_scheduler(scheduler)  # before anything is written
     if jobs > 1:  # expand_cases checked one task at a time
@@ -127,7 +127,7 @@ def _case_failed(out, case):
 
 
 def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0):
-    from ..backends import Progress, execute
+    from .backends import Progress, execute
 
     tasks = plan_tasks(cases)
     by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}

@@ -22,7 +22,7 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
     Dask cluster of that many processes) select Dask; otherwise ``jobs > 1``
     selects joblib's process pool, and ``jobs == 1`` runs in this process.
     """
-    from .study import run_task
+    from .tasks import run_task
 
     tasks = list(tasks)
     if not tasks:
@@ -51,7 +51,7 @@ def shutdown_workers():
 
 def check_scheduler(address):
     """Connect to a Dask scheduler once and close; :class:`StudyError` naming it when that fails."""
-    from .study import StudyError
+    from .store import StudyError
 
     try:
         from distributed import Client
@@ -72,7 +72,7 @@ def _dask(tasks, fn, scheduler, dask_workers):
             from None
     cluster = None
     if scheduler is not None:
-        from .study import StudyError
+        from .store import StudyError
 
         try:
             client = Client(scheduler, timeout="10s")

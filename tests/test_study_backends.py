@@ -6,7 +6,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from rzda_compare.backends import Progress
+from rzda_compare.study.backends import Progress
 from rzda_compare.study import expand_cases, plan_tasks, run_study
 
 SMOKE = Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"
