@@ -6,8 +6,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from rzda_compare.study.backends import Progress
 from rzda_compare.study import expand_cases, plan_tasks, run_study
+from rzda_compare.study.backends import Progress
 
 SMOKE = Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"
 
