@@ -404,9 +404,9 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
         for k in range(N):
             alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
             attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
-    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, controller.proportional_gain,
-                                             controller.integral_gain, Ts, h, n_sub, keep_uc="u_c" in keep,
-                                             keep_up="u_p" in keep)
+    kp, ki = controller.proportional_gain, controller.integral_gain
+    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h, n_sub,
+                                             keep_uc="u_c" in keep, keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
            "z_r": np.zeros((B, N, m)) if "z_r" in keep else None,

@@ -412,8 +412,8 @@ def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
         return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     res = np.empty(np.shape(u_p))
-    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller.proportional_gain, controller.integral_gain,
-                    float(Ts), sat.consts, res)
+    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller.proportional_gain,
+                    controller.integral_gain, float(Ts), sat.consts, res)
     return res
 
 
