@@ -437,7 +437,7 @@ def certifiable_far(n_runs, level=0.95):
     """Smallest false-alarm rate ``n_runs`` attack-free runs can certify: the bound with no false alarm.
 
     The one-sided Clopper-Pearson upper bound at ``level`` with 0 false alarms in ``n`` runs,
-    ``1 - (1 - level)^(1/n)`` (about ``3 / n`` at 95 %: the rule of three [5]_).  Whatever
+    ``1 - (1 - level)^(1/n)`` (about ``3 / n`` at 95 %: the rule of three, Jovanovic & Levy 1997).  Whatever
     threshold a calibration chooses, it cannot show a false-alarm rate below this.
 
     Examples

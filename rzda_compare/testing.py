@@ -6,7 +6,7 @@ Run every check on a detector and get one row per check::
     rows = check_detector(MyDetector())
     assert all(r["passed"] for r in rows), rows
 
-or let pytest run one test per check::
+or let pytest run one test per check (the pattern of scikit-learn's estimator checks [1]_)::
 
     from rzda_compare.testing import parametrize_with_checks
 

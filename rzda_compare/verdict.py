@@ -24,7 +24,10 @@ Without that rule a detector blind to the attack scores its own false alarms
 after the onset as detections.
 
 :func:`verdict` is the one rule that decides, per summary row, whether a
-detector holds; tables, maps, the report and the README all call it.
+detector holds; tables, maps, the report and the README all call it.  The
+deadline and the budget are the two sides of the classical trade-off between
+detection delay and false alarms [1]_; the rates are graded with exact
+binomial intervals [2]_.
 
 References
 ----------
