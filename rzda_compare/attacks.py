@@ -46,7 +46,21 @@ def rk4_autonomous(f, y, h, n, project=None):
 
 @dataclass(frozen=True)
 class AttackSetup:
-    """What an attacker knows: its model of the plant, the sample period, the batch size."""
+    """What an attacker knows: its model of the plant, the sample period, the batch size.
+
+    Parameters
+    ----------
+    model : Plant
+        The attacker's model of the plant (its normal form gives the zero dynamics).
+    Ts : float
+        Sample period [s].
+    n_runs : int
+        Runs in the batch.
+    n_sub : int
+        Integration sub-steps per sample.
+    backend : {"compiled", "numpy"}
+        Where the attacker's model is integrated.
+    """
 
     model: Plant
     Ts: float = 0.25

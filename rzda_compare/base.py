@@ -27,7 +27,15 @@ __all__ = ["Hyperparameters", "Param", "ParamError", "PlantError"]
 
 
 class ParamError(ValueError):
-    """An invalid parameter value; ``str(err)`` is ``"<field>: <reason>"``."""
+    """An invalid parameter value; ``str(err)`` is ``"<field>: <reason>"``.
+
+    Parameters
+    ----------
+    path : str
+        The field's path, e.g. ``attack.onset``.
+    reason : str
+        What is wrong with it.
+    """
 
     def __init__(self, path, reason):
         self.path = path
@@ -61,7 +69,9 @@ class Param:
     choices : tuple, optional
         Allowed values (strings).
     low, high : float, optional
-        Bounds on numbers (every entry of an array); ``low_open`` / ``high_open`` make them strict.
+        Bounds on numbers (every entry of an array).
+    low_open, high_open : bool
+        The bounds are strict.
     length : int, optional
         Required length of an array.
     nullable : bool

@@ -165,6 +165,22 @@ def closed_loop_poles(plant, controller: PIController, x_ref, sign=+1):
 
     ``sign=+1``: ``e = r - y`` (the corrected reading); ``sign=-1``: ``e = y - r``
     (as printed).  The integrator state is ``c' = e``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant, linearised at ``x_ref``.
+    controller : PIController
+        Its gains.
+    x_ref : array_like, shape (p,)
+        The output set-point.
+    sign : {+1, -1}
+        The error's sign convention.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        The closed loop's eigenvalues (states, then the integrators).
     """
     sys, _, _ = plant.linearize(x_ref)
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)

@@ -48,6 +48,15 @@ class MeasurementNoise:
     band-limited white noise parameter) with its sample time ``ts`` [s];
     then ``std = sqrt(power / ts)``.  A value is held for ``ts`` seconds
     (``ts = None``: a new value every controller sample).
+
+    Parameters
+    ----------
+    std : float, optional
+        Standard deviation (output units).
+    power : float, optional
+        Instead of ``std``: a spectral density (output units squared times seconds).
+    ts : float, optional
+        Hold time of a value [s] (required with ``power``).
     """
 
     std: float | None = None
@@ -124,6 +133,7 @@ class Trace:
     events : ``{name: (B,)}``, the plant's events (four-tank: ``emptied_time``, ``emptied_tank``)
     names : ``{"states", "inputs", "outputs", "signals"}`` -> names
     units : ``{name: unit}`` for every named component
+    run_ids : the runs' ids, ``(B,)`` (each run's noise is seeded by its id)
     info : facts about the run (Ts, seed, components, the alarm's baseline)
 
     An array :func:`simulate` was asked not to record (``record=``) is ``None``.

@@ -97,7 +97,25 @@ def alarm_exceedance(t, r, rule: AlarmRule, baseline=None):
 
 
 def alarm_index(t, r, rule: AlarmRule, baseline=None):
-    """Index of the first alarm per run (``-1`` when none), shape ``(B,)``; see :func:`alarm_exceedance`."""
+    """Index of the first alarm per run (``-1`` when none); see :func:`alarm_exceedance`.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    r : array_like, shape (B, N, n_r)
+        Residuals of ``B`` runs.
+    rule : AlarmRule
+        The commissioning window, ``n_sigma`` and floor.
+    baseline : tuple of arrays, optional
+        ``(mean, std)`` of each residual channel, fixed for every run (the commissioned policy);
+        default: each run's own commissioning window.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (B,)
+        The first alarming sample of each run, ``-1`` for a run without alarm.
+    """
     exceed = alarm_exceedance(t, r, rule, baseline)
     first = np.argmax(exceed, axis=1)
     return np.where(exceed.any(axis=1), first, -1)
@@ -135,6 +153,18 @@ class CommissionedAlarm:
     Feed it one sample at a time with :meth:`update`; it returns the alarm
     state ``(B,)`` (latched: once raised it stays raised).  It agrees with
     :func:`alarm_index` sample for sample.
+
+    Parameters
+    ----------
+    rule : AlarmRule
+        The commissioning window, ``n_sigma`` and floor.
+    n_runs : int
+        Runs in the batch.
+    n_r : int
+        Residual channels.
+    baseline : tuple of arrays, optional
+        ``(mean, threshold)`` per channel, the same for every run (a commissioned baseline);
+        default: each run's own commissioning window.
     """
 
     def __init__(self, rule: AlarmRule, n_runs: int, n_r: int = 2, baseline=None):
@@ -173,6 +203,20 @@ def detection_time(t, alarm_idx, onset):
 
     Alarms before onset are false alarms: they are counted by
     :func:`false_alarm` and give ``nan`` here.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    alarm_idx : array_like of int, shape (B,)
+        First alarm index per run (``-1``: none), as :func:`alarm_index` gives.
+    onset : float
+        The attack's onset [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,)
+        Delay of the first alarm after the onset [s], ``nan`` without one.
     """
     t = np.asarray(t)
     idx = np.asarray(alarm_idx)
@@ -185,7 +229,22 @@ def detection_time(t, alarm_idx, onset):
 
 
 def false_alarm(t, alarm_idx, onset):
-    """True where the first alarm came before the attack's onset."""
+    """True where the first alarm came before the attack's onset.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    alarm_idx : array_like of int, shape (B,)
+        First alarm index per run (``-1``: none).
+    onset : float
+        The attack's onset [s].
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (B,)
+        Whether each run's first alarm precedes the onset.
+    """
     t = np.asarray(t)
     idx = np.asarray(alarm_idx)
     return (idx >= 0) & (t[np.clip(idx, 0, len(t) - 1)] < onset - 1e-9)
@@ -194,10 +253,20 @@ def false_alarm(t, alarm_idx, onset):
 def attack_success_rate(z_recovered, z_attacked, z_normal):
     """Attack success rate ``gamma = ||z_r - z_n||_inf / ||z_a - z_n||_inf`` (paper §V).
 
-    Each argument is a zero-dynamics trajectory ``(B, N, 2)`` (or ``(N, 2)``)
-    on the same time grid: with attack and recovery, with attack and no
-    recovery, without attack.  ``||.||_inf`` is the maximum over time and
-    both components of the absolute value.
+    ``||.||_inf`` is the maximum over time and every component of the
+    absolute value.
+
+    Parameters
+    ----------
+    z_recovered, z_attacked, z_normal : array_like, shape (B, N, n_z) or (N, n_z)
+        Zero-dynamics trajectories on the same time grid: with attack and
+        recovery, with attack and no recovery, without attack.
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,) or ()
+        ``gamma`` per run: 0 when the recovery undid the attack, 1 when it did
+        nothing; ``nan`` where the attack did not move the zero dynamics.
     """
     zr, za, zn = (np.asarray(a, float) for a in (z_recovered, z_attacked, z_normal))
     num = np.max(np.abs(zr - zn), axis=(-2, -1))
@@ -224,9 +293,23 @@ def gamma_note(z_attacked, z_normal):
 
 
 def max_tracking_error(t, y_true, reference, t_from=None, t_to=None):
-    """``max |x - r|`` over ``[t_from, t_to)`` and both channels, per run [cm].
+    """``max |y - r|`` over ``[t_from, t_to)`` and every output, per run (output units).
 
-    ``y_true`` is the noise-free level ``(B, N, 2)``; ``reference`` ``(N, 2)``.
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    y_true : array_like, shape (B, N, p)
+        The noise-free outputs of ``B`` runs.
+    reference : array_like, shape (N, p)
+        The reference.
+    t_from, t_to : float, optional
+        The interval (default: the whole record).
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,)
+        The largest tracking error of each run (``nan`` for an empty interval).
     """
     t = np.asarray(t)
     sel = np.ones(t.shape, bool)
@@ -402,9 +485,20 @@ def monitored_max(t, stat, t_from, t_to=None):
 def calibrate_threshold(null_maxima, target_far):
     """Smallest threshold whose false-alarm fraction on attack-free runs is at most ``target_far``.
 
-    ``null_maxima`` holds each calibration run's maximum statistic; a run
-    raises a false alarm when its maximum exceeds the threshold.  With ``n``
-    runs, ``floor(target_far * n)`` of them may exceed it.
+    A run raises a false alarm when its maximum exceeds the threshold.  With
+    ``n`` runs, ``floor(target_far * n)`` of them may exceed it.
+
+    Parameters
+    ----------
+    null_maxima : array_like, shape (n,)
+        Each attack-free calibration run's maximum statistic.
+    target_far : float
+        The false-alarm probability per run, in ``(0, 1)``.
+
+    Returns
+    -------
+    float
+        The threshold (at least :attr:`Evaluation.threshold_floor`).
 
     Raises
     ------
@@ -448,6 +542,25 @@ def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=40
     the threshold in it, the detection probability that of attacked runs;
     a detector blind to the attack has an AUC of 0.5.  (For the CUSUM the
     statistic is taken without re-arming: the first crossing is the same.)
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    ev : Evaluation
+        The statistic and its commissioning window.
+    r_null, r_attack : array_like, shape (B, N, n_r)
+        Residuals of the attack-free and the attacked runs.
+    t_from, t_to : float
+        The window both probabilities are measured on [s].
+    n_thresholds : int
+        At most this many thresholds, at quantiles of the runs' maxima.
+
+    Returns
+    -------
+    thresholds, pfa, pd : numpy.ndarray
+        As :func:`roc_from_maxima`: thresholds decreasing, with the false-alarm and detection
+        probabilities at each.
     """
     s0 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_null)), t_from, t_to)
     s1 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_attack)), t_from, t_to)
@@ -474,7 +587,18 @@ def reduce_statistic(t, stat, t1, onset, end, early_end):
 
 
 def auc(pfa, pd):
-    """Area under a ROC curve given as arrays sorted by increasing ``pfa`` (trapezoidal rule)."""
+    """Area under a ROC curve given as arrays sorted by increasing ``pfa`` (trapezoidal rule).
+
+    Parameters
+    ----------
+    pfa, pd : array_like
+        False-alarm and detection probabilities, as :func:`roc_curve` gives.
+
+    Returns
+    -------
+    float
+        The area, in ``[0, 1]``.
+    """
     order = np.lexsort((pd, pfa))
     x, y = np.asarray(pfa)[order], np.asarray(pd)[order]
     return float(np.sum(np.diff(x) * (y[1:] + y[:-1]) / 2))

@@ -40,6 +40,25 @@ class MitigatorSetup:
     ``reference`` is the loop's reference (the controller's own signal, so
     any mitigator may use it); ``onset`` is the attack's onset time and is
     oracle information, used only with ``switch="onset"``.
+
+    Parameters
+    ----------
+    model : Plant
+        The defender's nominal model.
+    controller : Controller
+        The loop's controller.
+    Ts : float
+        Sample period [s].
+    n_runs : int
+        Runs in the batch.
+    n_sub : int
+        Integration sub-steps per sample.
+    reference : callable, optional
+        The loop's reference ``r(t)``.
+    onset : float, optional
+        The attack's onset [s] (oracle information; ``switch="onset"`` only).
+    backend : {"compiled", "numpy"}
+        Where the mitigator's model is integrated.
     """
 
     model: Plant
@@ -75,6 +94,12 @@ class Mitigator(Hyperparameters):
     Subclasses implement ``_reset(setup, rng)``, ``_switch_on(mask, baseline)``
     (new runs switched on) and ``_update(y, residual)`` returning the
     correction for the next sample (zero where not switched on).
+
+    Parameters
+    ----------
+    switch : {"alarm", "onset", "always"}
+        When the correction starts: at the in-loop alarm, at the attack's onset (an oracle), or from
+        the first sample.
     """
 
     def __init__(self, switch="alarm"):
@@ -197,11 +222,15 @@ class NNRecovery(Mitigator):
         its change since the switch-on keeps the NN from cancelling the PI's
         integral action (which ``bias_aware`` does once the attack stops:
         ``u_c`` and ``z_r`` then drift together).
+    norm : {"channel", "frobenius"}
+        Normalisation of the weight update: per channel (pseudo-inverse of ``J``) or by its
+        Frobenius norm.
     x_star_window : float
         The defender's operating point ``x*`` is the mean measured output over
         this many seconds before the alarm [s].
-    h_min : float
-        Margin passed to the normal form's Jacobian: for the four-tank the
+    h_min : float, optional
+        Margin passed to the normal form's Jacobian (default: the plant's
+        ``study_defaults["mitigators.h_min"]``): for the four-tank the
         smallest nominal upper-tank level used in ``J`` [cm].  Where the NN's
         nominal tank is empty ``phi`` is flat and ``1/J`` vanishes, which
         would freeze the weights; evaluating ``J`` no lower than ``h_min``

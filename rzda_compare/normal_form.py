@@ -47,6 +47,11 @@ class NormalForm:
     separable : bool
         ``d u* / d z`` is diagonal (square, output ``i`` depends on ``z_i``
         only); the NN recovery then adapts each channel on its own.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant whose normal form this is.
     """
 
     separable = False
@@ -161,6 +166,11 @@ class NumericalNormalForm(NormalForm):
     plant's ``f`` and ``g``; ``u*`` solves ``L_g h u = -L_f h``; ``H`` is
     the unmeasured part of ``f + g u*``.  Jacobians are central differences
     (relative step 1e-6).
+
+    Parameters
+    ----------
+    plant : Plant
+        A square plant whose outputs are states.
 
     Raises
     ------

@@ -52,7 +52,17 @@ __all__ = ["Signal", "Plant", "PlantError"]
 
 @dataclass(frozen=True)
 class Signal:
-    """A named signal with its unit (``Signal("h1", "cm", "level of tank 1")``)."""
+    """A named signal with its unit (``Signal("h1", "cm", "level of tank 1")``).
+
+    Parameters
+    ----------
+    name : str
+        The signal's name in traces and tables.
+    unit : str
+        Its unit.
+    description : str
+        One line: what it is.
+    """
 
     name: str
     unit: str

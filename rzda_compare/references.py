@@ -21,7 +21,13 @@ def _pair(v, name):
 
 
 class Constant:
-    """``r(t) = level`` (a number, or one per output)."""
+    """``r(t) = level`` (a number, or one per output).
+
+    Parameters
+    ----------
+    level : float or sequence of floats
+        The level, the same on every output or one per output.
+    """
 
     def __init__(self, level):
         self.level = _pair(level, "reference.level")
@@ -38,6 +44,13 @@ class Steps:
     """Piecewise constant: ``levels[0]`` until ``times[0]``, then ``levels[1]``, ...
 
     ``Steps([5.0, 3.7], [300.0])`` holds 5 on ``0 <= t <= 300`` and 3.7 after.
+
+    Parameters
+    ----------
+    levels : sequence
+        One more level than times; each a number or one per output.
+    times : sequence of float
+        Increasing switching times [s].
     """
 
     def __init__(self, levels, times):
@@ -64,7 +77,15 @@ class Steps:
 
 
 class Sine:
-    """``r(t) = offset + amplitude * sin(omega * t)``, omega in rad/s (the same on every output)."""
+    """``r(t) = offset + amplitude * sin(omega * t)``, omega in rad/s (the same on every output).
+
+    Parameters
+    ----------
+    offset, amplitude : float
+        Output units.
+    omega : float
+        Angular frequency [rad/s].
+    """
 
     def __init__(self, offset, amplitude, omega):
         self.offset = float(offset)
@@ -84,7 +105,15 @@ class Sine:
 
 
 class Ramp:
-    """``start`` until ``t0``, linear to ``stop`` at ``t1``, then ``stop`` (the same on every output)."""
+    """``start`` until ``t0``, linear to ``stop`` at ``t1``, then ``stop`` (the same on every output).
+
+    Parameters
+    ----------
+    start, stop : float
+        The levels before ``t0`` and after ``t1``.
+    t0, t1 : float
+        The ramp's start and end [s].
+    """
 
     def __init__(self, start, stop, t0, t1):
         self.start = float(start)
@@ -113,7 +142,24 @@ _KINDS = {"constant": Constant, "steps": Steps, "sine": Sine, "ramp": Ramp}
 
 
 def reference_from_spec(spec: dict):
-    """Build a reference from a spec table ``{"kind": ..., <parameters>}``."""
+    """Build a reference from a spec table ``{"kind": ..., <parameters>}``.
+
+    Parameters
+    ----------
+    spec : dict
+        ``kind`` (``constant``, ``steps``, ``sine``, ``ramp``; default ``constant``) and the class's
+        parameters.
+
+    Returns
+    -------
+    Constant, Steps, Sine or Ramp
+        The reference, callable as ``r(t)``.
+
+    Raises
+    ------
+    ValueError
+        ``"reference.<field>: <reason>"`` for an unknown kind, a missing or a bad parameter.
+    """
     spec = dict(spec)
     kind = spec.pop("kind", "constant")
     if kind not in _KINDS:

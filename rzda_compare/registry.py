@@ -200,12 +200,34 @@ def resolve(kind: str, name: str, *, spec: bool = False):
 # --- detectors (the first plugin kind; kept for users of 0.1) -------------------------------------------
 
 def available_detectors() -> dict:
-    """Registry name -> ``"module:Class"`` for every registered detector."""
+    """Registry name -> ``"module:Class"`` for every registered detector.
+
+    Returns
+    -------
+    dict
+        Registry name -> ``"module:Class"``.
+    """
     return available("detector")
 
 
 def get_detector(name: str):
-    """The detector class for a registry name or ``module:Class``."""
+    """The detector class for a registry name or ``module:Class``.
+
+    Parameters
+    ----------
+    name : str
+        A registry name or ``"module:Class"``.
+
+    Returns
+    -------
+    type
+        The detector class.
+
+    Raises
+    ------
+    ValueError
+        ``"detector.kind: ..."`` for a name that does not resolve to a Detector.
+    """
     try:
         return resolve("detector", name)
     except RegistryError as exc:
@@ -213,7 +235,20 @@ def get_detector(name: str):
 
 
 def make_detector(name: str, **params):
-    """Instantiate a detector by name with hyperparameters (validated against its declaration)."""
+    """Instantiate a detector by name with hyperparameters (validated against its declaration).
+
+    Parameters
+    ----------
+    name : str
+        A registry name or ``"module:Class"``.
+    **params
+        Its hyperparameters.
+
+    Returns
+    -------
+    Detector
+        The detector, not reset.
+    """
     cls = get_detector(name)
     cls.validate_params(params, "detector.params")
     return cls(**params)

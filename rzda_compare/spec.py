@@ -21,7 +21,15 @@ __all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA", "expand_spec", "
 
 
 class SpecError(ValueError):
-    """An invalid study specification; ``str(err)`` is ``"<field.path>: <reason>"``."""
+    """An invalid study specification; ``str(err)`` is ``"<field.path>: <reason>"``.
+
+    Parameters
+    ----------
+    path : str
+        The field's path, e.g. ``attack.onset``.
+    reason : str
+        What is wrong with it.
+    """
 
     def __init__(self, path, reason):
         self.path = path
@@ -199,6 +207,17 @@ def _numbers(path, value, n=None):
 
 def validate_spec(data: dict) -> dict:
     """Validate a spec dictionary; returns it with defaults filled in (components resolved, nothing built).
+
+    Parameters
+    ----------
+    data : dict
+        One case's raw spec (no sweep left in it; see :func:`expand_spec`).
+
+    Returns
+    -------
+    dict
+        The spec with every default filled in: the framework's, then the plant's
+        ``study_defaults``, then the components' declared parameters.
 
     Raises
     ------
@@ -962,6 +981,16 @@ def load_study(path_or_data):
 
 def load_spec(path) -> dict:
     """Read and validate a TOML spec file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A TOML spec that sweeps nothing.
+
+    Returns
+    -------
+    dict
+        The validated spec (:func:`validate_spec`).
 
     Raises
     ------

@@ -241,6 +241,18 @@ def median_interval(values, *, n_boot=2000, level=0.95, seed=0):
     is that of the median *given* the runs that were detected, as is the median itself.  Fewer than
     two finite values give ``(nan, nan)``.  See :func:`bootstrap_interval` for the other parameters.
 
+    Parameters
+    ----------
+    values : array_like
+        The per-run values; non-finite ones are dropped.
+    n_boot, level, seed
+        As :func:`bootstrap_interval`.
+
+    Returns
+    -------
+    lo, hi : float
+        The percentile interval of the median.
+
     Examples
     --------
     >>> lo, hi = median_interval([30.0, 31.0, np.nan, 35.0, 33.0, 29.0], seed=0)
@@ -338,6 +350,20 @@ def auc_interval(null_maxima, attack_maxima, *, n_boot=2000, level=0.95, seed=0,
     interval could miss its own estimate.)  Fewer than two runs of either kind, or a ``nan``
     maximum, give ``(nan, nan)``.  See :func:`bootstrap_interval` for the parameters; the draws are
     those of resampling the maxima themselves with the same seed.
+
+    Parameters
+    ----------
+    null_maxima, attack_maxima : array_like
+        Per-run maxima of the statistic, attack-free and attacked.
+    n_boot, level, seed
+        As :func:`bootstrap_interval`.
+    paired : bool
+        Run ``i`` of both kinds is one unit (twins).
+
+    Returns
+    -------
+    lo, hi : float
+        The percentile interval of the AUC.
 
     Examples
     --------
@@ -440,6 +466,18 @@ def certifiable_far(n_runs, level=0.95):
     ``1 - (1 - level)^(1/n)`` (about ``3 / n`` at 95 %: the rule of three, Jovanovic & Levy 1997).  Whatever
     threshold a calibration chooses, it cannot show a false-alarm rate below this.
 
+    Parameters
+    ----------
+    n_runs : int
+        Attack-free runs.
+    level : float
+        Confidence level of the one-sided bound.
+
+    Returns
+    -------
+    float
+        The bound.
+
     Examples
     --------
     >>> print(f"{certifiable_far(300):.5f}")
@@ -457,6 +495,18 @@ def runs_to_certify(target_far, level=0.95):
     """Fewest attack-free runs whose :func:`certifiable_far` is at most ``target_far``.
 
     ``ceil(ln(1 - level) / ln(1 - target_far))``: 299 runs for 0.01 and 59 for 0.05 at 95 %.
+
+    Parameters
+    ----------
+    target_far : float
+        The false-alarm rate to certify, in ``(0, 1)``.
+    level : float
+        Confidence level of the one-sided bound.
+
+    Returns
+    -------
+    int
+        The number of runs.
 
     Examples
     --------
@@ -482,6 +532,20 @@ def calibration_note(n_runs, target_far, level=0.95):
     most ``target_far``.  Otherwise no threshold set from these runs can show, at ``level``, that
     its false-alarm rate is at most the target, even though :func:`rzda_compare.metrics.calibrate_threshold`
     accepts any ``n_runs >= 1 / target_far``.
+
+    Parameters
+    ----------
+    n_runs : int
+        Attack-free calibration runs.
+    target_far : float
+        The calibration's false-alarm target.
+    level : float
+        Confidence level of the one-sided bound.
+
+    Returns
+    -------
+    str
+        ``""``, or the sentence.
 
     Examples
     --------

@@ -73,3 +73,43 @@ def test_no_import_cycle():
 
 def test_the_cycle_finder_finds_a_cycle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def _documented(section):
+    names = set()
+    for p in section:
+        names.update(n.strip().lstrip("*") for n in p.name.split(","))
+    return names
+
+
+def test_every_exported_callable_documents_its_parameters_and_returns():
+    """numpydoc sections on everything ``rzda_compare`` exports: each parameter of the signature under
+    Parameters (a dataclass may list its fields under Attributes), and a function's Returns (or Yields)."""
+    import dataclasses
+    import inspect
+
+    from numpydoc.docscrape import ClassDoc, FunctionDoc
+
+    import rzda_compare as rc
+
+    missing = []
+    for name in rc.__all__:
+        obj = getattr(rc, name)
+        if inspect.ismodule(obj) or not callable(obj):
+            continue
+        try:
+            params = [p.name for p in inspect.signature(obj).parameters.values() if p.name != "self"]
+        except (TypeError, ValueError):
+            params = []
+        if inspect.isclass(obj):
+            doc = ClassDoc(obj, config={"show_class_members": False})
+            given = _documented(doc["Parameters"])
+            if dataclasses.is_dataclass(obj):
+                given |= _documented(doc["Attributes"])
+        else:
+            doc = FunctionDoc(obj)
+            given = _documented(doc["Parameters"])
+            if not (doc["Returns"] or doc["Yields"]):
+                missing.append(f"{name}: no Returns")
+        missing += [f"{name}({p}): not under Parameters" for p in params if p not in given]
+    assert missing == []

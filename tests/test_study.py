@@ -241,7 +241,7 @@ def _interrupt_after(monkeypatch, n):
         calls.append(task.key)
         return real(task)
 
-    monkeypatch.setattr(study, "run_task", interrupted)
+    monkeypatch.setattr(study.tasks, "run_task", interrupted)  # where the back ends take it from
     return calls
 
 
@@ -263,7 +263,7 @@ def test_resume_after_an_interruption_recomputes_nothing_and_duplicates_nothing(
         resumed.append(task.key)
         return real(task)
 
-    monkeypatch.setattr(study, "run_task", counting)
+    monkeypatch.setattr(study.tasks, "run_task", counting)
     res = run_study(SMOKE, out, progress="none")
     assert len(resumed) == n_tasks - 4 and not set(resumed) & set(calls)
     for name, table in _read(out).items():
@@ -295,7 +295,7 @@ def test_a_damaged_task_file_is_computed_again_with_a_warning(tmp_path, monkeypa
     first = plan_tasks(expand_cases(SMOKE)[1])[0]
     p = task_path(out, first)
     p.write_bytes(p.read_bytes()[:100])  # cut short
-    monkeypatch.setattr(study, "run_task", real)
+    monkeypatch.setattr(study.tasks, "run_task", real)
     capsys.readouterr()
     res = run_study(SMOKE, out, progress="none")
     assert f"{p}: cannot be read" in capsys.readouterr().err
@@ -322,7 +322,7 @@ def test_a_planted_pickle_in_the_task_folder_is_never_unpickled(tmp_path, monkey
     task_path(out, t).parent.mkdir(parents=True, exist_ok=True)
     task_path(out, t).write_bytes(pickle.dumps(Boom()))
     task_path(out, t).with_suffix(".pkl").write_bytes(pickle.dumps(Boom()))
-    monkeypatch.setattr(study, "run_task", real)
+    monkeypatch.setattr(study.tasks, "run_task", real)
     run_study(SMOKE, out, progress="none")
     assert not sentinel.exists()
 

@@ -76,6 +76,12 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         module (see :mod:`rzda_compare.registry`); otherwise only registered
         names are accepted (or ``RZDA_ALLOW_IMPORTS=1`` is set).
 
+    Returns
+    -------
+    StudyResult
+        The study's tables (``summary``, ``results``, ``scenario``), its folder and counts of the cases
+        computed and failed.
+
     Raises
     ------
     SpecError

@@ -65,6 +65,20 @@ def run_scenario(spec: dict, *, Ts=None, n_sub=None, run_ids=None) -> ScenarioRe
 
     ``Ts`` and ``n_sub`` override the spec (used by the convergence test);
     ``run_ids`` default to ``range(sim.n_runs)``.
+
+    Parameters
+    ----------
+    spec : dict
+        A validated spec with mitigators.
+    Ts, n_sub : float, int, optional
+        Override the spec's sample period and sub-steps.
+    run_ids : sequence of int, optional
+        The runs to simulate.
+
+    Returns
+    -------
+    ScenarioResult
+        The traces of each run kind and the scenario table.
     """
     lp = build_loop(spec, Ts=Ts, n_sub=n_sub)
     run_ids = np.arange(int(spec["sim"]["n_runs"])) if run_ids is None else np.asarray(run_ids)
