@@ -1,0 +1,172 @@
+"""Planning the pages and writing the PDF (``build_report``, ``report_figures``), with the appendix."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from .common import (
+    _name,
+    _Page,
+    _plant_kinds,
+    _plugin,
+    errata_rows,
+)
+from .folders import (
+    ReportError,
+    _incomplete,
+    load_study_folder,
+)
+from .front import (
+    _contents_page,
+    _errata_pages,
+    _summary_pages,
+)
+from .study_pages import (
+    _detector_pages,
+    _scenario_pages,
+)
+
+
+def _provenance(studies, notes):
+    first = studies[0]["manifest"]
+    rows = [["studies", ", ".join(_name(s) for s in studies)], ["run on", str(first.get("created", "?"))],
+            ["git revision", str(first.get("git_revision"))]]
+    rows += [[k, str(v)] for k, v in (first.get("versions") or {}).items()]
+    rows += [["INCOMPLETE", n] for n in notes]
+    return rows
+
+
+def build_report(folders, pdf=None, title=None) -> Path:
+    """Write one PDF for one or more study folders; returns its path.
+
+    ``pdf`` defaults to ``<first folder>/report.pdf``.  Raises
+    :class:`ReportError` (nothing written) when a folder has no results or
+    a table lacks columns.
+    """
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from .. import style
+
+    folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
+    if not folders:
+        raise ReportError("no study folder given")
+    for f in folders:
+        if not f.is_dir():
+            raise ReportError(f"{f}: no such folder")
+    pdf = Path(pdf) if pdf is not None else folders[0] / "report.pdf"
+    if pdf.is_dir():
+        raise ReportError(f"--pdf {pdf}: is a folder; give a file name, e.g. {pdf / 'report.pdf'}")
+    if not pdf.parent.is_dir():
+        raise ReportError(f"--pdf {pdf}: its folder {pdf.parent} does not exist")
+    if pdf.suffix.lower() != ".pdf":
+        raise ReportError(f"--pdf {pdf}: must end in .pdf (a report never overwrites another kind of file)")
+    if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
+        raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
+    studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
+    notes = [n for st in studies for n in _incomplete(st)]
+    for n in notes:
+        print(f"rzda: warning: {n}", file=sys.stderr)
+    tmp = pdf.with_name(f".{pdf.name}.tmp")
+    with style.context(), PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
+        for fig, footer in _pages(studies, title, notes):
+            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
+            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+            out.savefig(fig)
+    tmp.replace(pdf)
+    return pdf
+
+
+def report_figures(folders, title=None, keys=False):
+    """The report's pages as figures with their footers, in order (for tests and the README's figures).
+
+    With ``keys``: ``[(page key, figure)]``; a key names a page independently of its number
+    (``summary``, ``paper_a/zero``, ``where_linear_fails/verdict``, ...).
+    """
+    from .. import style
+
+    studies = [load_study_folder(f) for f in ([folders] if isinstance(folders, (str, Path)) else folders)]
+    with style.context():
+        out = []
+        for key, fig, footer in _pages(studies, title, [], keys=True):
+            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
+            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+            out.append((key, fig) if keys else fig)
+        return out
+
+
+def _spec_pages(name, spec):
+    """A spec as key/value tables; a slightly smaller type when that saves a page (no orphan rows)."""
+    from ..layout import fig_key_value_pages, key_value_rows
+
+    rows = key_value_rows(spec)
+    pages = fig_key_value_pages(f"Appendix: spec of {name}", rows)
+    for size in (7.5, 7.0):
+        if len(pages) == 1:
+            break
+        smaller = fig_key_value_pages(f"Appendix: spec of {name}", rows, fontsize=size)
+        if len(smaller) < len(pages):
+            return smaller
+    return pages
+
+
+def _pages(studies, title, notes, keys=False):
+    """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
+    from ..plots import caption
+
+    kinds = _plant_kinds(studies)
+    rows = errata_rows(kinds)
+    enums = {key: f"E{i + 1}" for i, (*_, key) in enumerate(rows) if key}
+    reasons, figures = _plugin(kinds, "report_reasons"), _plugin(kinds, "report_figures")
+    body = []
+    for st in studies:
+        section = _name(st)
+        sc = st["scenario"]
+        if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
+            body += [replace(p, section=section) for p in _scenario_pages(st, enums)]
+        sm = st["summary"]
+        if not sm.empty and "threshold" in sm:
+            body += [replace(p, section=section) for p in _detector_pages(st)]
+    errata = _errata_pages(rows, enums) if rows else []
+    spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
+    first = studies[0]["manifest"]
+    header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
+              f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
+    n_summary = len(_summary_pages(studies, {}, reasons, enums, title, header))  # its page numbers come later
+    front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
+             for i in range(n_summary)]
+    front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
+    front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(len(errata))]
+    back = [_Page("appendix/provenance", "appendix: provenance and versions", None, section="appendix")]
+    for name, figs in spec_pages.items():
+        back += [_Page(f"appendix/spec/{name}/{i}", f"appendix: spec of {name}", None, section="appendix")
+                 for i in range(len(figs))]
+    plan = front + body + back
+    where = {}
+    for i, p in enumerate(plan):
+        where.setdefault(p.key, i + 1)
+    n = len(plan)
+    made = iter(errata)
+    summary = iter(_summary_pages(studies, where, reasons, enums, title, header))
+    specs = iter(f for figs in spec_pages.values() for f in figs)
+    for i, p in enumerate(plan):
+        if p.section == "summary":
+            fig = next(summary)
+        elif p.key == "contents":
+            fig = _contents_page(plan, where, figures)
+        elif p.key.startswith("errata/"):
+            fig = next(made)
+        elif p.key == "appendix/provenance":
+            from ..plots import draw_table, new_page
+
+            fig, axes = new_page(1, 1, title="Appendix: provenance and versions", top=0.88, bottom=0.08)
+            draw_table(axes[0, 0], _provenance(studies, notes), [0.25, 0.75], header=["", "value"], fontsize=8)
+        elif p.key.startswith("appendix/spec/"):
+            fig = next(specs)
+        else:
+            fig = p.make()
+            if p.caption:
+                caption(fig, p.caption)
+        footer = (f"rzda-compare report  ·  {p.section}", f"page {i + 1} of {n}")
+        yield (p.key, fig, footer) if keys else (fig, footer)

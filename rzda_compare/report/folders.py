@@ -1,0 +1,148 @@
+"""Reading a stored study folder for a report, every table and trace checked (``load_study_folder``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+
+class ReportError(ValueError):
+    """A folder that cannot be reported on; the message says what is missing."""
+
+
+_TABLES = {
+    "summary": {"case", "detector", "status"},
+    "results": {"case", "detector", "kind", "status", "max_window", "max_early"},
+    "scenario": {"case", "kind", "gamma", "gamma_attack_window", "detection_time"},
+}
+
+
+def _csv(p):
+    """A table written by the study runner, or :class:`ReportError` naming the file when it is damaged."""
+    data = p.read_bytes()
+    rerun = "run the study's `rzda run SPEC --out FOLDER` again to rewrite it"
+    if not data:
+        raise ReportError(f"{p}: is empty (0 bytes; the runner writes at least a line); {rerun}")
+    if not data.endswith(b"\n"):
+        raise ReportError(f"{p}: is cut short (its last line is incomplete); {rerun}")
+    try:
+        return pd.read_csv(p)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise ReportError(f"{p}: cannot be read as a table ({' '.join(str(exc).split())}); {rerun}") from None
+
+
+def _case_rows(folder, name):
+    """Rows the finished cases wrote for table ``name`` (``None`` when the folder has no case tables)."""
+    cases = folder / "cases"
+    if not cases.is_dir():
+        return None
+    n = 0
+    for d in sorted(cases.iterdir()):
+        p = d / f"{name}.csv"
+        if (d / "done").exists() and p.exists() and p.stat().st_size > 1:
+            n += len(_csv(p))
+    return n
+
+
+def _read_table(folder, name):
+    p = folder / f"{name}.csv"
+    if not p.exists():
+        raise ReportError(f"{p}: is missing (run `rzda run SPEC --out {folder}` first)")
+    t = _csv(p)
+    expected = _case_rows(folder, name)
+    if expected is not None and len(t) != expected:
+        raise ReportError(f"{p}: has {len(t)} row(s) but the finished cases wrote {expected}; the file is damaged "
+                          f"or was edited; run the study's `rzda run SPEC --out {folder}` again to rewrite it")
+    if len(t):
+        ok = t[t["status"] == "ok"] if "status" in t else t
+        need = _TABLES[name] if len(ok) else {"case", "status"}
+        missing = sorted(need - set(t.columns))
+        if missing:
+            raise ReportError(f"{p}: is missing column(s) {missing}")
+    return t
+
+
+def load_study_folder(folder) -> dict:
+    """Everything a report needs from one study folder, checked.
+
+    Raises
+    ------
+    ReportError
+        If the folder, its manifest, a table or a needed column is missing.
+    """
+    from ..engine import Trace
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such folder")
+    man = folder / "manifest.json"
+    if not man.exists():
+        raise ReportError(f"{folder}: no study results here (manifest.json is missing)")
+    manifest = _json(man)
+    spec = _json(folder / "spec.json") if (folder / "spec.json").exists() else {}
+    tables = {name: _read_table(folder, name) for name in _TABLES}
+    # written since the trade-off pages exist; older folders have none
+    tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()
+    if all(t.empty for t in tables.values()):
+        raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
+    traces = {}
+    for case in manifest.get("cases", []):
+        tdir = folder / "traces" / case["case_id"]
+        if tdir.is_dir():
+            traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
+    return {"folder": folder, "manifest": manifest, "spec": spec, "case0": _first_case(folder, spec), "traces": traces,
+            **tables}
+
+
+def _first_case(folder, spec):
+    """The raw spec of the study's first case: every swept field at its first value (what case 0 ran)."""
+    from ..spec import SpecError, _with_plant_defaults, expand_spec
+
+    try:
+        return _with_plant_defaults(expand_spec(spec)[0]["data"]) if spec else {}
+    except SpecError as exc:
+        raise ReportError(f"{folder}/spec.json: {exc}") from None
+
+
+def _incomplete(st):
+    """One line per reason the folder's results are not final (unfinished cases, a run still writing)."""
+    from ..study.store import FolderLock, StudyError
+
+    folder, cases = st["folder"], st["manifest"].get("cases", [])
+    done = sum((folder / "cases" / c["case_id"] / "done").exists() for c in cases)
+    out = []
+    if done < len(cases):
+        out.append(f"{folder}: {done} of {len(cases)} case(s) finished; the report shows those only")
+    if (folder / ".lock").exists():
+        try:
+            with FolderLock(folder):
+                pass
+        except StudyError:
+            out.append(f"{folder}: an rzda run is still writing to it")
+    return out
+
+
+def _json(p):
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"{p}: cannot be read ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise ReportError(f"{p}: is not a JSON object (got {type(data).__name__})")
+    if p.name == "manifest.json":
+        cases = data.get("cases", [])
+        if not isinstance(cases, list) or not all(isinstance(c, dict) and isinstance(c.get("case_id"), str)
+                                                  and isinstance(c.get("case"), int) for c in cases):
+            raise ReportError(f"{p}: 'cases' is not a list of {{case, case_id}} entries; the manifest is damaged")
+    return data
+
+
+def _trace(Trace, p):
+    try:
+        return Trace.load(p)
+    except Exception as exc:  # noqa: BLE001 - a damaged npz raises zipfile, OSError, ValueError or KeyError
+        raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
