@@ -1,0 +1,357 @@
+"""One case's spec validated: every section, the fields that depend on each other, and the physics
+(set-points, steady states, a stabilising controller, detectors that run on a short record)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ..base import ParamError
+from ..registry import RegistryError, resolve
+from .components import (
+    PLANT_SCALED,
+    _plant_class,
+    _validate_component,
+    _validate_list,
+    _validate_plant,
+    _with_plant_defaults,
+    build,
+    build_controller,
+    build_plants,
+    reference_table,
+)
+from .schema import (
+    _NUM,
+    _TOP_KEYS,
+    SCHEMA,
+    SpecError,
+    _validate_table,
+)
+
+
+def _alarm_budget(spec):
+    from ..verdict import Requirements
+
+    return Requirements.from_spec(spec).far_budget
+
+
+def _numbers(path, value, n=None):
+    if not isinstance(value, list) or not all(isinstance(v, _NUM) and not isinstance(v, bool) for v in value):
+        raise SpecError(path, f"must be an array of numbers (got {value!r})")
+    if n is not None and len(value) != n:
+        raise SpecError(path, f"must have {n} entries (got {len(value)})")
+    return [float(v) for v in value]
+
+
+def validate_spec(data: dict) -> dict:
+    """Validate a spec dictionary; returns it with defaults filled in (components resolved, nothing built).
+
+    Parameters
+    ----------
+    data : dict
+        One case's raw spec (no sweep left in it; see :func:`expand_spec`).
+
+    Returns
+    -------
+    dict
+        The spec with every default filled in: the framework's, then the plant's
+        ``study_defaults``, then the components' declared parameters.
+
+    Raises
+    ------
+    SpecError
+        With the field path and the reason.
+    """
+    if not isinstance(data, dict):
+        raise SpecError("spec", f"must be a table (got {type(data).__name__})")
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise SpecError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    data = _with_plant_defaults(data)
+    spec = _validate_table({k: v for k, v in data.items() if k in SCHEMA}, SCHEMA, "")
+    for path in PLANT_SCALED:
+        section, key = path.split(".")
+        if spec[section][key] is None:
+            raise SpecError(path, f"is required: {_plant_class(data).__name__} declares no default for it "
+                            "(its study_defaults)")
+    for i, group in enumerate(spec["sweep"]["zip"]):
+        if group:
+            raise SpecError(f"sweep.zip[{i}]", "names fields that are not swept in this case (a list sweeps a field)")
+    if not spec["name"]:
+        raise SpecError("name", "is required (a short study name)")
+    try:
+        spec["plant"] = _validate_plant(data.get("plant", {}))
+        spec["controller"] = _validate_component("controller", data.get("controller", {}), "controller",
+                                                 flat=True, default_kind="pi")
+        spec["attack"] = _validate_component("attack", data.get("attack", {}), "attack", flat=True,
+                                             default_kind="robust_zda")
+        spec["detector"] = _validate_component("detector", data.get("detector", {}), "detector",
+                                               default_kind="nominal_residual")
+        spec["detectors"] = _validate_list("detector", data.get("detectors", []), "detectors")
+        spec["mitigators"] = _validate_list("mitigator", data.get("mitigators", []), "mitigators")
+        spec["disturbances"] = _validate_list("disturbance", data.get("disturbances", []), "disturbances")
+    except (ParamError, RegistryError) as exc:
+        raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
+    a = spec["attack"]
+    s = spec["sim"]
+    if s["Ts"] >= s["horizon"]:
+        raise SpecError("sim.Ts", f"must be < sim.horizon (got {s['Ts']:g} >= {s['horizon']:g})")
+    if a["end"] > s["horizon"]:
+        raise SpecError("attack.end", f"must be <= sim.horizon (got {a['end']:g} > {s['horizon']:g})")
+    al = spec["alarm"]
+    w = _numbers("alarm.window", al["window"], 2)
+    if not (0 <= w[0] < w[1]):
+        raise SpecError("alarm.window", f"must satisfy 0 <= t0 < t1 (got {w})")
+    if w[1] > a["onset"] + 1e-9:
+        raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g}): "
+                        "the commissioning window has to be attack-free")
+    if w[1] - w[0] < s["Ts"]:
+        raise SpecError("alarm.window", f"must be at least one sample long (got {w[1] - w[0]:g} s < sim.Ts = "
+                        f"{s['Ts']:g} s)")
+    al["window"] = w
+    ev = spec["evaluation"]
+    w = _numbers("evaluation.commissioning", ev["commissioning"], 2)
+    if not (0 <= w[0] < w[1]):
+        raise SpecError("evaluation.commissioning", f"must satisfy 0 <= t0 < t1 (got {w})")
+    if w[1] > a["onset"] + 1e-9:
+        raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g})")
+    if w[1] - w[0] < s["Ts"]:
+        raise SpecError("evaluation.commissioning", f"must be at least one sample long (got {w[1] - w[0]:g} s < "
+                        f"sim.Ts = {s['Ts']:g} s)")
+    ev["commissioning"] = w
+    if ev["window"] > s["horizon"]:
+        raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev['window']:g} > {s['horizon']:g} s)")
+    if ev["early"] > a["end"] - a["onset"] + 1e-9:
+        raise SpecError("evaluation.early", f"must be <= the attack's duration attack.end - attack.onset "
+                        f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
+    if spec["design"]["point"] is not None:
+        spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
+    rq = spec["requirements"]
+    if rq["far_budget"] is not None and rq["far_per_hour"] is not None:
+        raise SpecError("requirements", "give far_budget (per run) or far_per_hour, not both")
+    try:
+        _alarm_budget(spec)
+    except ValueError as exc:
+        raise SpecError("requirements.far_per_hour", f"gives no usable per-run budget ({exc})") from None
+    if rq["deadline"] > a["end"] - a["onset"] + 1e-9:
+        raise SpecError("requirements.deadline", f"must be <= the attack's duration attack.end - attack.onset "
+                        f"(got {rq['deadline']:g} > {a['end'] - a['onset']:g} s)")
+    if spec["mitigators"] and al["n_sigma"] == "budget":
+        cal = spec["calibration"]
+        budget = _alarm_budget(spec)
+        if cal["n_runs"] * budget < 1 - 1e-12:
+            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot calibrate the in-loop "
+                            f"alarm to a false-alarm budget of {budget:.3g} (alarm.n_sigma = \"budget\"); need at "
+                            f"least {math.ceil(1 / budget)}, or give alarm.n_sigma a number")
+    if spec["detectors"]:
+        cal = spec["calibration"]
+        if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
+            need = 1 / cal["target_far"]
+            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot resolve "
+                            f"target_far = {cal['target_far']:g}; need at least "
+                            f"{math.ceil(need) if need < 1e9 else format(need, '.3g')}")
+    n = spec["noise"]
+    if n["noise_std"] is not None and n["noise_power"] is not None:
+        raise SpecError("noise", "give noise_std or noise_power, not both")
+    if n["noise_power"] is not None and n["noise_ts"] is None:
+        raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
+    from ..references import reference_from_spec
+
+    try:
+        reference_from_spec(reference_table(spec))
+    except ValueError as exc:
+        msg = str(exc)
+        head, sep, reason = msg.partition(": ")
+        if sep and head.startswith("reference.") and " " not in head:
+            raise SpecError(head, reason) from None
+        raise SpecError("reference", msg.removeprefix("reference: ")) from None
+    _check_physics(spec)
+    if not spec["detectors"] and not spec["mitigators"]:
+        raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
+                        "to run the paper's scenario")
+    return spec
+
+
+#: Framework fields without a framework default: their scale is the plant's (its time constants, its
+#: units), so the plant plugin declares them (:attr:`rzda_compare.plant.Plant.study_defaults`) or the spec
+#: gives them.
+
+
+def _check_physics(spec):
+    """Set-points inside the plants' ranges with steady states; a controller that stabilises the loop."""
+    import numpy as np
+
+    from ..plant import PlantError
+
+    try:
+        true, nominal = build_plants(spec)
+    except (ValueError, TypeError) as exc:
+        raise SpecError("plant.mismatch" if spec["plant"]["mismatch"] is not None else "plant", str(exc)) from None
+    ctrl = spec["controller"]
+    preset = spec["plant"]["true"]["preset"]
+    base = dict(type(true).controller_of.get(preset, {}))
+    if ctrl["kind"] != base.get("kind", ctrl["kind"]):
+        base = {}
+    missing = [k for k in ("kp", "ki") if k not in ctrl["params"] and k not in base]
+    if ctrl["kind"] == "pi" and missing:
+        raise SpecError(f"controller.{missing[0]}", f"is required: {type(true).__name__} preset {preset!r} "
+                        "declares no PI gains")
+    ctrl["params"] = {**{k: v for k, v in base.items() if k != "kind"}, **ctrl["params"]}
+    from ..references import reference_for, reference_from_spec
+
+    ref = reference_for(reference_from_spec(reference_table(spec)), true.n_outputs)
+    horizon = float(spec["sim"]["horizon"])
+    t = np.linspace(0.0, horizon, 2001)
+    r = np.asarray(ref(t), float)
+    for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+        if r.shape[1:] != (model.n_outputs,):
+            raise SpecError("reference", f"gives {r.shape[1]} level(s) but {model.name} has {model.n_outputs} "
+                            f"output(s) ({', '.join(o.name for o in model.outputs)})")
+        lo, hi = model.y_min, model.y_max
+        bad = ~((r > lo) & (r <= hi))
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            o = model.outputs[j]
+            raise SpecError("reference", f"{o.name} = {r[k, j]:g} {o.unit} at t = {t[k]:g} s is outside the "
+                            f"physical range ({lo[j]:g}, {hi[j]:g}] {o.unit} of {model.name} ({which})")
+    points = [("reference", r[0])]
+    if spec["design"]["point"] is not None:
+        points.append(("design.point", np.asarray(spec["design"]["point"], float)))
+    onset = float(spec["attack"]["onset"])
+    xs = spec["attack"].get("x_star")
+    points.append(("attack.x_star" if xs is not None else "reference",
+                   np.asarray(xs if xs is not None else ref(np.array([onset]))[0], float)))
+    for path, y in points:
+        for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+            try:
+                model.check_setpoint(y, field=path)
+            except PlantError as exc:
+                raise SpecError(path, f"{str(exc).removeprefix(path + ': ')} ({which})") from None
+    try:
+        controller = build_controller(spec, nominal)
+    except (ValueError, TypeError) as exc:
+        raise SpecError("controller", str(exc)) from None
+    _check_stability(true, controller, r[0])
+    try:
+        resolve("attack", spec["attack"]["kind"]).check_model(nominal)
+    except ValueError as exc:
+        raise SpecError("attack.kind", str(exc)) from None
+    delta0 = spec["attack"].get("delta0")
+    y_attack = points[-1][1]
+    if delta0 is not None and np.ndim(delta0) == 1:
+        n_z = int(np.shape(nominal.zero_coordinates(nominal.rest_state(y_attack)))[-1])
+        if len(delta0) != n_z:
+            raise SpecError("attack.delta0", f"must be a number or {n_z} numbers, one per zero coordinate of "
+                            f"{nominal.name} (got {len(delta0)}: {list(delta0)!r})")
+    if np.ndim(delta0) == 0 and delta0 is not None:
+        try:
+            nominal.normal_form().unstable_direction(points[-1][1])
+        except PlantError as exc:
+            raise SpecError("attack.delta0", f"{exc}; give delta0 as one offset per zero coordinate to run the "
+                            "attack anyway (it decays)") from None
+    _check_disturbances(spec, true)
+    _probe_detectors(spec, true, nominal, controller, ref)
+
+
+def _check_disturbances(spec, true):
+    """Every disturbance can act on the true plant (a channel it has, parameters it knows)."""
+    for i, entry in enumerate(spec["disturbances"]):
+        path = f"disturbances[{i}].params"
+        try:
+            build("disturbance", entry).check_plant(true)
+        except ParamError as exc:
+            raise SpecError(f"{path}.{exc.path}", exc.reason) from None
+        except (ValueError, TypeError) as exc:
+            raise SpecError(path, str(exc)) from None
+
+
+#: Probe inputs: samples and runs of the short attack-free record every detector is tried on.
+_PROBE_SAMPLES, _PROBE_RUNS = 4, 2
+#: Samples of the commissioning record a probed detector that learns from data gets.
+_PROBE_RECORD = 400
+_PROBED: dict = {}
+
+
+def _probe_detectors(spec, true, nominal, controller, ref):
+    """Build, reset and run every detector on a few attack-free samples at rest, before the study runs.
+
+    Parameter values a detector checks only in ``reset`` (e.g. pole counts)
+    and a residual of the wrong shape are refused here, naming the entry,
+    instead of failing after everything is simulated.  One RK4 sub-step per
+    sample (the probe checks the contract, not accuracy); cached per
+    detector and loop, so a sweep over noise or seeds probes once.  A
+    detector that learns from commissioning data (``needs_commissioning``)
+    gets a short record at rest with a little seeded noise.  The probe runs on
+    the numpy back end: it checks parameters and shapes, which do not depend
+    on the back end, without compiling anything in this process.
+    """
+    import numpy as np
+
+    from ..detector import DetectorSetup
+
+    design = spec["design"]["point"] or [float(v) for v in ref(np.array([0.0]))[0]]
+    entries = [("detector", spec["detector"])] + [(f"detectors[{i}]", d) for i, d in enumerate(spec["detectors"])]
+    loop_key = json.dumps([spec["plant"], spec["controller"], design, spec["sim"]["Ts"], reference_table(spec)],
+                          sort_keys=True, default=str)
+    for path, entry in entries:
+        cls = resolve("detector", entry["kind"])
+        key = (loop_key, json.dumps(entry, sort_keys=True, default=str))
+        if key in _PROBED:
+            msg = _PROBED[key]
+        else:
+            msg = None
+            try:
+                det = build("detector", entry)
+                extra = det.extra_measurements()
+                y0 = np.asarray(design, float)
+                x0, u0 = true.steady_state(y0)
+                record = None
+                if getattr(det, "needs_commissioning", False):
+                    rng = np.random.default_rng(0)
+                    n = _PROBE_RECORD
+                    record = {"t": np.arange(n) * float(spec["sim"]["Ts"]),
+                              "u_p": u0 + 1e-3 * (1 + np.abs(u0)) * rng.standard_normal((n, u0.size)),
+                              "y": y0 + 1e-3 * (1 + np.abs(y0)) * rng.standard_normal((n, y0.size))}
+                setup = DetectorSetup(model=nominal, controller=controller, x_design=tuple(design),
+                                      Ts=float(spec["sim"]["Ts"]), n_sub=1, n_runs=_PROBE_RUNS, reference=ref,
+                                      measured=tuple(n for n, _ in extra), commissioning=record, backend="numpy")
+                det.reset(setup, seed=0)
+                if extra:
+                    sig = true.signals(x0)
+                    y0 = np.concatenate([y0, [float(sig[n]) for n, _ in extra]])
+                shape = (_PROBE_RUNS, _PROBE_SAMPLES)
+                det.run(np.broadcast_to(u0, shape + u0.shape), np.broadcast_to(y0, shape + y0.shape))
+                det.get_params()  # every __init__ argument stored under its own name (clone, workers)
+            except Exception as exc:  # noqa: BLE001 - whatever a user's detector raises is the message
+                msg = f"{type(exc).__name__}: {exc}"
+            _PROBED[key] = msg
+        if msg:
+            import re
+
+            m = re.match(rf"\w+: {cls.__name__}\.(\w+)", msg)
+            if m and m.group(1) in cls.declared_parameters():
+                path = f"{path}.params.{m.group(1)}"
+            raise SpecError(path, f"{entry['kind']} fails on a short attack-free record before the study runs "
+                            f"({msg})")
+
+
+def _check_stability(plant, controller, y):
+    import numpy as np
+
+    from ..control import PIController, closed_loop_poles
+
+    if not isinstance(controller, PIController):
+        return
+    key = (repr(plant.params) if hasattr(plant, "params") else repr(plant), repr(controller), tuple(np.ravel(y)))
+    worst = _STABILITY.get(key)
+    if worst is None:
+        worst = float(closed_loop_poles(plant, controller, y).real.max())
+        _STABILITY[key] = worst
+    if worst >= 0:
+        raise SpecError("controller", f"does not stabilise the linearised loop of {plant.name} at y* = "
+                        f"{np.ravel(y).tolist()}: closed-loop pole at {worst:+.4g} 1/s (gains kp = "
+                        f"{list(controller.kp)}, ki = {list(controller.ki)}); give controller.kp and "
+                        "controller.ki for this plant")
+
+
+_STABILITY: dict = {}
