@@ -1,0 +1,100 @@
+"""The detector contract suite, for the package's detectors and for yours.
+
+Run every check on a detector and get one row per check::
+
+    from rzda_compare.testing import check_detector
+    rows = check_detector(MyDetector())
+    assert all(r["passed"] for r in rows), rows
+
+or let pytest run one test per check (the pattern of scikit-learn's estimator checks [1]_)::
+
+    from rzda_compare.testing import parametrize_with_checks
+
+    @parametrize_with_checks([MyDetector(), MyDetector(gain=2.0)])
+    def test_my_detector(detector, check):
+        check(detector)
+
+Each ``check_*`` function takes an unreset detector (it is never modified:
+checks work on clones) and raises ``AssertionError`` with a message that
+starts with the detector's class name.  The test loop is the exact nominal
+plant (true plant = nominal model, so no model mismatch) under the paper's
+PI with a reference step from 10 to 11 cm at 50 s and 0.05 cm measurement
+noise, designed at 10 cm; the quiet check uses the same loop at rest at
+10 cm without noise.  A detector with ``needs_commissioning`` gets, as
+``DetectorSetup.commissioning``, one attack-free run of the same loop (the
+same reference, 0.05 cm noise) with another seed than the checked trace.
+
+References
+----------
+.. [1] scikit-learn, ``sklearn.utils.estimator_checks.parametrize_with_checks``
+   (the pattern followed here).
+"""
+
+from __future__ import annotations
+
+from .component_checks import (
+    ATTACK_CHECKS,
+    MITIGATOR_CHECKS,
+    PLANT_CHECKS,
+    check_attack,
+    check_components,
+    check_mitigator,
+    check_plant,
+)
+from .component_checks import _attack_loop as _attack_loop
+from .component_checks import _feed as _feed
+from .component_checks import _mitigator_setup as _mitigator_setup
+from .component_checks import _preset_of as _preset_of
+from .component_checks import _rows as _rows
+from .component_checks import check_attack_batch_equals_single as check_attack_batch_equals_single
+from .component_checks import check_attack_before_reset as check_attack_before_reset
+from .component_checks import check_attack_reuse as check_attack_reuse
+from .component_checks import check_attack_window as check_attack_window
+from .component_checks import check_mitigator_before_reset as check_mitigator_before_reset
+from .component_checks import check_mitigator_output as check_mitigator_output
+from .component_checks import check_mitigator_reset_clears_state as check_mitigator_reset_clears_state
+from .component_checks import check_plant_dimensions as check_plant_dimensions
+from .component_checks import check_plant_signals as check_plant_signals
+from .component_checks import check_plant_steady_state as check_plant_steady_state
+from .component_checks import check_plant_zero_dynamics as check_plant_zero_dynamics
+from .detector_checks import (
+    CHECKS,
+    check_detector,
+    parametrize_with_checks,
+)
+from .detector_checks import _expect_value_error as _expect_value_error
+from .detector_checks import check_bad_input as check_bad_input
+from .detector_checks import check_batch_equals_single as check_batch_equals_single
+from .detector_checks import check_clone as check_clone
+from .detector_checks import check_init_stores_params as check_init_stores_params
+from .detector_checks import check_inputs_not_mutated as check_inputs_not_mutated
+from .detector_checks import check_output_shape as check_output_shape
+from .detector_checks import check_pickle as check_pickle
+from .detector_checks import check_quiet_on_nominal_plant as check_quiet_on_nominal_plant
+from .detector_checks import check_reset_clears_state as check_reset_clears_state
+from .detector_checks import check_run_matches_update as check_run_matches_update
+from .detector_checks import check_seed_determinism as check_seed_determinism
+from .detector_checks import check_update_before_reset as check_update_before_reset
+from .loop import _HORIZON as _HORIZON
+from .loop import _N_BATCH as _N_BATCH
+from .loop import (
+    CONTRACT_PLANT,
+    QUIET_BOUND,
+    contract_commissioning,
+    contract_setup,
+    contract_trace,
+)
+from .loop import _by_update as _by_update
+from .loop import _close as _close
+from .loop import _commissioning as _commissioning
+from .loop import _equal as _equal
+from .loop import _fresh as _fresh
+from .loop import _name as _name
+from .loop import _reference as _reference
+from .loop import _setup_for as _setup_for
+from .loop import _trace as _trace
+from .loop import contract_loop as contract_loop
+
+__all__ = ["CHECKS", "check_detector", "parametrize_with_checks", "contract_setup", "contract_trace",
+           "contract_commissioning", "QUIET_BOUND", "CONTRACT_PLANT", "ATTACK_CHECKS", "MITIGATOR_CHECKS",
+           "PLANT_CHECKS", "check_attack", "check_mitigator", "check_plant", "check_components"]

@@ -1,0 +1,251 @@
+"""The contracts of attacks, mitigators and plants, and :func:`check_components` over every
+registered one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..detector import NotResetError
+from ..engine import MeasurementNoise, simulate
+from ..references import Constant
+from ..registry import resolve
+from .detector_checks import (
+    CHECKS,
+    check_clone,
+    check_init_stores_params,
+)
+from .loop import (
+    _N_BATCH,
+    _close,
+    _name,
+    contract_loop,
+    contract_trace,
+)
+
+# --- attacks, mitigators, plants ---------------------------------------------------------------------------
+
+def _attack_loop(attack, n_runs=_N_BATCH, seed=3):
+    model, ctrl, y0 = contract_loop()
+    a = attack.clone().fill_defaults(model)
+    horizon = min(float(a.end), float(a.onset) + 200.0) + 10.0
+    return simulate(model, ctrl, Constant(y0), horizon=horizon, attack=a, noise=MeasurementNoise(std=0.05),
+                    seed=seed, n_runs=n_runs), a
+
+
+def check_attack_before_reset(a):
+    """``signal`` before ``reset`` raises ``NotResetError`` naming the attack."""
+    name = _name(a)
+    try:
+        a.clone().signal(0.0, np.zeros(2), np.zeros((1, 2)))
+    except NotResetError as exc:
+        assert name in str(exc), f"{name}: the NotResetError of signal() does not name the attack: {exc}"
+    else:
+        raise AssertionError(f"{name}: signal() before reset() did not raise NotResetError")
+
+
+def check_attack_window(a):
+    """The attack is zero outside ``[onset, end)``, finite and ``(B, m)`` inside, and moves the input."""
+    name = _name(a)
+    a = a.clone().fill_defaults(contract_loop()[0])
+    tr, _ = _attack_loop(a)
+    t = tr.t
+    outside = (t < a.onset - 1e-9) | (t >= a.end - 1e-9)
+    assert tr.alpha.shape == tr.u_p.shape, f"{name}: alpha has shape {tr.alpha.shape}, expected {tr.u_p.shape}"
+    assert np.all(tr.alpha[:, outside] == 0), f"{name}: nonzero attack outside [onset, end)"
+    assert np.all(np.isfinite(tr.alpha)), f"{name}: non-finite attack signal"
+    assert np.abs(tr.alpha[:, ~outside]).max() > 0, f"{name}: the attack never moves the plant input"
+
+
+def check_attack_reuse(a):
+    """The same attack object simulated twice gives the same signal: ``reset`` keeps nothing from a run."""
+    name = _name(a)
+    model, ctrl, y0 = contract_loop()
+    att = a.clone().fill_defaults(model)
+    kw = dict(horizon=min(float(att.end), float(att.onset) + 200.0) + 10.0, attack=att,
+              noise=MeasurementNoise(std=0.05), seed=3, n_runs=_N_BATCH)
+    first = simulate(model, ctrl, Constant(y0), **kw).alpha
+    second = simulate(model, ctrl, Constant(y0), **kw).alpha
+    ok, err = _close(second, first)
+    assert ok, f"{name}: a reused attack object gives another signal (max {err:.3g}); reset() keeps state"
+
+
+def check_attack_batch_equals_single(a):
+    """Run ``b`` of a batch is the same run alone (to 1e-9)."""
+    name = _name(a)
+    batch, _ = _attack_loop(a)
+    model, ctrl, y0 = contract_loop()
+    att = a.clone()
+    for b in range(_N_BATCH):
+        one = simulate(model, ctrl, Constant(y0), horizon=batch.t[-1], attack=att,
+                       noise=MeasurementNoise(std=0.05), seed=3, run_ids=[b])
+        ok, err = _close(one.alpha[0], batch.alpha[b])
+        assert ok, f"{name}: run {b} in a batch differs from the same run alone (max {err:.3g})"
+
+
+#: The attack checks (the shared parameter checks first).
+ATTACK_CHECKS = (check_init_stores_params, check_clone, check_attack_before_reset, check_attack_window,
+                 check_attack_reuse, check_attack_batch_equals_single)
+
+
+def _mitigator_setup(n_runs=_N_BATCH):
+    from ..mitigation import MitigatorSetup
+
+    model, ctrl, y0 = contract_loop()
+    return MitigatorSetup(model=model, controller=ctrl, Ts=0.25, n_runs=n_runs, reference=Constant(y0),
+                          onset=50.0)
+
+
+def check_mitigator_before_reset(m):
+    """``update`` before ``reset`` raises ``NotResetError`` naming the mitigator."""
+    name = _name(m)
+    try:
+        m.clone().update(np.zeros((1, 2)))
+    except NotResetError as exc:
+        assert name in str(exc), f"{name}: the NotResetError of update() does not name the mitigator: {exc}"
+    else:
+        raise AssertionError(f"{name}: update() before reset() did not raise NotResetError")
+
+
+def _feed(m, n=400, alarm_at=200):
+    _, y = contract_trace()
+    u_p, _ = contract_trace()
+    setup = _mitigator_setup()
+    mit = m.clone().reset(setup, seed=0)
+    out = []
+    for k in range(n):
+        alarm = np.full(_N_BATCH, k >= alarm_at)
+        res = u_p[:, k] - u_p[:, 0] + 0.05
+        out.append(mit.update(y[:, k], res, alarm, np.zeros_like(res), u_c=u_p[:, k]))
+    return np.stack(out, axis=1), mit
+
+
+def check_mitigator_output(m):
+    """``update`` returns a finite ``(B, m)`` correction, zero on every run not switched on."""
+    name = _name(m)
+    out, mit = _feed(m)
+    assert out.shape == (_N_BATCH, 400, 2), f"{name}: update() returned shape {out.shape[::2]}, expected (3, 2)"
+    assert np.all(np.isfinite(out)), f"{name}: non-finite correction"
+    if m.switch == "alarm":
+        assert np.all(out[:, :200] == 0), f"{name}: nonzero correction before its alarm"
+
+
+def check_mitigator_reset_clears_state(m):
+    """The same inputs after ``reset`` give the same corrections (nothing kept from the last run)."""
+    name = _name(m)
+    a, _ = _feed(m)
+    b, _ = _feed(m)
+    ok, err = _close(a, b)
+    assert ok, f"{name}: two resets with the same inputs differ (max {err:.3g})"
+
+
+MITIGATOR_CHECKS = (check_init_stores_params, check_clone, check_mitigator_before_reset, check_mitigator_output,
+                    check_mitigator_reset_clears_state)
+
+
+def check_plant_dimensions(p):
+    """``f``, ``g``, ``h``, ``rhs`` have the declared shapes, batched and per point alike."""
+    name = _name(p)
+    y0 = np.asarray(type(p).setpoints.get(_preset_of(p), 0.5 * (p.y_min + p.y_max)), float)
+    x, u = p.steady_state(y0)
+    n, m, q = p.n_states, p.n_inputs, p.n_outputs
+    assert x.shape == (n,) and u.shape == (m,), f"{name}: steady_state gives shapes {x.shape}, {u.shape}"
+    X = np.stack([x, 1.01 * x, 0.99 * x])
+    U = np.stack([u, u, u])
+    assert np.asarray(p.f(X)).shape == (3, n), f"{name}: f(x) of a batch has shape {np.shape(p.f(X))}"
+    assert np.asarray(p.g(X)).shape == (3, n, m), f"{name}: g(x) of a batch has shape {np.shape(p.g(X))}"
+    assert np.asarray(p.h(X)).shape == (3, q), f"{name}: h(x) of a batch has shape {np.shape(p.h(X))}"
+    for i in range(3):
+        ok, err = _close(p.rhs(X, U)[i], p.rhs(X[i], U[i]))
+        assert ok, f"{name}: rhs of a batch differs from rhs of its rows (max {err:.3g})"
+    ok, err = _close(p.rhs(X, U), p.f(X) + np.einsum("bij,bj->bi", p.g(X), p.saturate(U)))
+    assert ok, f"{name}: rhs(x, u) differs from f(x) + g(x) sat(u) (max {err:.3g})"
+
+
+def _preset_of(p):
+    cls = type(p)
+    return next((k for k, v in cls.presets.items() if getattr(p, "params", None) == v), next(iter(cls.presets), None))
+
+
+def check_plant_steady_state(p):
+    """At the steady state of a set-point the model is at rest and its output is the set-point."""
+    name = _name(p)
+    y0 = np.asarray(type(p).setpoints.get(_preset_of(p), 0.5 * (p.y_min + p.y_max)), float)
+    x, u = p.steady_state(y0)
+    xdot = p.rhs(x, u)
+    assert np.max(np.abs(xdot)) <= 1e-9 * (1 + np.max(np.abs(x))), f"{name}: x' = {xdot} at the steady state"
+    assert np.allclose(p.h(x), y0, atol=1e-12), f"{name}: h(x*) = {p.h(x)} differs from y* = {y0}"
+    assert np.allclose(p.project(x), x), f"{name}: project() moves the steady state"
+    big = np.asarray(p.u_max) + 5.0
+    ok, _ = _close(p.rhs(x, big), p.rhs(x, np.asarray(p.u_max, float)))
+    assert ok, f"{name}: rhs() does not saturate the input at u_max"
+
+
+def check_plant_zero_dynamics(p):
+    """The zero-dynamics eigenvalues equal the invariant zeros of the linearisation (python-control), to 1e-6."""
+    import control as ct
+
+    name = _name(p)
+    y0 = np.asarray(type(p).setpoints.get(_preset_of(p), 0.5 * (p.y_min + p.y_max)), float)
+    ev = np.sort_complex(np.asarray(p.normal_form().eigenvalues(y0), complex))
+    zs = np.sort_complex(np.asarray(ct.zeros(p.linearize(y0)[0]), complex))
+    assert ev.shape == zs.shape, f"{name}: {ev.size} zero-dynamics eigenvalues but {zs.size} invariant zeros"
+    err = float(np.max(np.abs(ev - zs))) if ev.size else 0.0
+    assert err <= 1e-6 * (1 + float(np.max(np.abs(zs)))), (
+        f"{name}: zero-dynamics eigenvalues {ev} differ from the invariant zeros {zs} (max {err:.3g})")
+
+
+def check_plant_signals(p):
+    """``signals(x)`` names every signal of ``signal_list()`` with the batch shape of ``x``."""
+    name = _name(p)
+    y0 = np.asarray(type(p).setpoints.get(_preset_of(p), 0.5 * (p.y_min + p.y_max)), float)
+    x, _ = p.steady_state(y0)
+    X = np.stack([x, x])
+    sig = p.signals(X[None])
+    names = [s.name for s in p.signal_list()]
+    assert sorted(sig) == sorted(names), f"{name}: signals() gives {sorted(sig)}, signal_list() names {names}"
+    for k, v in sig.items():
+        assert np.shape(v) == (1, 2), f"{name}: signal {k!r} has shape {np.shape(v)}, expected (1, 2)"
+
+
+PLANT_CHECKS = (check_plant_dimensions, check_plant_steady_state, check_plant_zero_dynamics, check_plant_signals)
+
+
+def _rows(obj, checks, what):
+    rows = []
+    for check in checks:
+        try:
+            check(obj)
+            rows.append({what: repr(obj), "check": check.__name__, "passed": True, "message": ""})
+        except Exception as exc:  # a check that errors is a failed check, with its message
+            msg = str(exc) if isinstance(exc, AssertionError) else f"{type(exc).__name__}: {exc}"
+            rows.append({what: repr(obj), "check": check.__name__, "passed": False, "message": msg})
+    return rows
+
+
+def check_attack(attack) -> list[dict]:
+    """Every attack check on ``attack`` (an unreset :class:`~rzda_compare.attacks.Attack`); one row per check."""
+    return _rows(attack, ATTACK_CHECKS, "attack")
+
+
+def check_mitigator(mitigator) -> list[dict]:
+    """Every mitigator check on ``mitigator``; one row per check."""
+    return _rows(mitigator, MITIGATOR_CHECKS, "mitigator")
+
+
+def check_plant(plant) -> list[dict]:
+    """Every plant check on a :class:`~rzda_compare.plant.Plant` instance; one row per check."""
+    return _rows(plant, PLANT_CHECKS, "plant")
+
+
+def check_components(kind):
+    """``(instance, check)`` pairs for every registered component of ``kind`` (``"attack"``, ``"mitigator"``,
+    ``"plant"``, ``"detector"``) with its default parameters (plants: every preset), for ``pytest.mark.parametrize``.
+    """
+    from ..registry import available
+
+    checks = {"attack": ATTACK_CHECKS, "mitigator": MITIGATOR_CHECKS, "plant": PLANT_CHECKS, "detector": CHECKS}[kind]
+    objs = []
+    for name in available(kind):
+        cls = resolve(kind, name)
+        objs.extend([cls.from_spec(p) for p in cls.presets] if kind == "plant" else [cls()])
+    return [(o, c) for o in objs for c in checks]

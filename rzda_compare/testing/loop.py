@@ -1,0 +1,140 @@
+"""The contract loop every check runs on: a registered plant's exact nominal model under its own
+controller, a reference step, measurement noise; its traces and the detector setups built from it."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ..detector import DetectorSetup
+from ..engine import MeasurementNoise, simulate
+from ..references import Constant, Steps
+from ..registry import resolve
+
+#: The contract loop runs on this registered plant and preset (exact nominal model, no mismatch).
+CONTRACT_PLANT = ("four_tank", "P+ nominal")
+
+#: Loose bound on ``max |residual|`` on the noise-free attack-free nominal trace (in the detector's units).
+QUIET_BOUND = 0.5
+_N_BATCH = 3
+_HORIZON = 150.0
+
+
+def contract_loop(plant=CONTRACT_PLANT):
+    """``(model, controller, design point)`` of the contract loop: a registered plant's preset with its PI."""
+    name, preset = plant
+    cls = resolve("plant", name)
+    model = cls.from_spec(preset)
+    table = dict(cls.controller_of[preset])
+    ctrl = resolve("controller", table.pop("kind"))(**table, model=model)
+    return model, ctrl, np.asarray(cls.setpoints[preset], float)
+
+
+def _reference(y0):
+    return Steps(levels=(y0, 1.1 * y0), times=(50.0,))
+
+
+def contract_setup(n_runs=_N_BATCH, quiet=False, commissioning=False) -> DetectorSetup:
+    """The ``DetectorSetup`` of the contract loop (exact nominal model, at its design point).
+
+    Its ``reference`` is that of :func:`contract_trace` with the same
+    ``quiet``.  ``commissioning=True`` adds an attack-free record of that
+    loop with 0.05 cm noise and another seed (:func:`contract_commissioning`).
+    """
+    model, ctrl, y0 = contract_loop()
+    return DetectorSetup(model=model, controller=ctrl, x_design=tuple(y0), Ts=0.25,
+                         n_runs=n_runs, reference=Constant(y0) if quiet else _reference(y0),
+                         commissioning=contract_commissioning(quiet) if commissioning else None)
+
+
+@functools.lru_cache(maxsize=2)
+def _trace(quiet):
+    model, ctrl, y0 = contract_loop()
+    if quiet:  # at rest at the design point, no noise
+        return simulate(model, ctrl, Constant(y0), horizon=_HORIZON, n_runs=1)
+    return simulate(model, ctrl, _reference(y0), horizon=_HORIZON, noise=MeasurementNoise(std=0.05), seed=3,
+                    n_runs=_N_BATCH)
+
+
+@functools.lru_cache(maxsize=2)
+def _commissioning(quiet):
+    model, ctrl, y0 = contract_loop()
+    ref = Constant(y0) if quiet else _reference(y0)
+    tr = simulate(model, ctrl, ref, horizon=_HORIZON, noise=MeasurementNoise(std=0.05), seed=4, n_runs=1)
+    return tr.t, tr.u_p[0], tr.y[0]
+
+
+def contract_commissioning(quiet=False) -> dict:
+    """An attack-free commissioning record ``{"t", "u_p", "y"}`` of the contract loop (fresh copies).
+
+    One run of the loop of :func:`contract_trace` with the same ``quiet``
+    reference (the 10 -> 11 cm step, or at rest at 10 cm), always with
+    0.05 cm measurement noise and seed 4 (the checked trace uses seed 3).
+    """
+    t, u_p, y = _commissioning(bool(quiet))
+    return {"t": t.copy(), "u_p": u_p.copy(), "y": y.copy()}
+
+
+def contract_trace(quiet=False, detector=None):
+    """``(u_p, y)`` arrays of the contract loop (fresh copies on every call).
+
+    Default: 3 runs ``(3, N, 2)`` with a 10 -> 11 cm reference step at 50 s
+    and 0.05 cm measurement noise.  ``quiet=True``: one run at rest at the
+    design point (10 cm), no noise.  For a ``detector`` that asks for extra
+    measurements (:meth:`Detector.extra_measurements`) they are appended to
+    ``y``, measured as the study runner measures them (with their noise,
+    none when ``quiet``).
+    """
+    tr = _trace(bool(quiet))
+    y = tr.y.copy()
+    extra = () if detector is None else tuple(detector.extra_measurements())
+    if extra:
+        from ..detector import measure_signals
+
+        if quiet:
+            extra = tuple((n, 0.0) for n, _ in extra)
+        y = np.concatenate([y, measure_signals(tr.signals, extra, 3, tr.run_ids)], axis=-1)
+    return tr.u_p.copy(), y
+
+
+def _name(d):
+    return type(d).__name__
+
+
+def _setup_for(d, n_runs=_N_BATCH, quiet=False):
+    setup = contract_setup(n_runs, quiet, commissioning=bool(getattr(d, "needs_commissioning", False)))
+    extra = tuple(n for n, _ in d.extra_measurements())
+    return setup.replace(measured=extra) if extra else setup
+
+
+def _fresh(d, n_runs=_N_BATCH, seed=0, quiet=False):
+    return d.clone().reset(_setup_for(d, n_runs, quiet), seed=seed)
+
+
+def _by_update(d, u_p, y):
+    return np.stack([np.asarray(d.update(u_p[:, k], y[:, k])) for k in range(u_p.shape[1])], axis=1)
+
+
+def _close(a, b):
+    """Equal to round-off: ``max |a - b| <= 1e-9 (1 + max |b|)``.
+
+    Bit-for-bit equality is not asked for: numpy's vectorised reductions can
+    round differently on differently aligned copies of the same data.
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:
+        return False, float("inf")
+    if a.size == 0:
+        return True, 0.0
+    err = float(np.max(np.abs(a - b)))
+    return err <= 1e-9 * (1 + float(np.max(np.abs(b)))), err
+
+
+def _equal(a, b):
+    try:
+        if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+            return np.array_equal(a, b)
+        return bool(a == b) and type(a) is type(b)
+    except Exception:
+        return a is b
