@@ -1,0 +1,127 @@
+"""The ``rzda`` command line: the parser (one-line usage errors, defaults in the help) and ``main``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from .commands import (
+    _positive_int,
+    cmd_fields,
+    cmd_list,
+    cmd_plant,
+    cmd_report,
+    cmd_run,
+)
+from .reproduce import (
+    cmd_reproduce,
+)
+
+
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rzda-compare")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+        return "unknown (not installed)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (exit 2), like every other error of the command."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class _Help(argparse.HelpFormatter):
+    """Help that states each option's default (when it has one worth stating)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if "%(default)" not in text and d not in (None, False, argparse.SUPPRESS) and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
+def build_parser():
+    fmt = _Help
+    p = _Parser(prog="rzda", description="Robust zero-dynamics attack detection, compared.",
+                                epilog="exit status: 0 success, 1 some case or detector failed, 2 invalid input "
+                                "(nothing simulated or written), 130 interrupted (resumable)")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add = sub.add_parser
+
+    def add_parser(name, **kw):
+        return _add(name, formatter_class=fmt, description=kw.get("help"), **kw)
+
+    sub.add_parser = add_parser
+    r = sub.add_parser("run", help="run a study spec (TOML); resumes an interrupted run in the same --out")
+    r.add_argument("spec", help="path of the TOML spec")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (joblib)")
+    r.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    r.add_argument("--dask-workers", type=_positive_int, default=None, help="start a local Dask cluster")
+    r.add_argument("--retry-failed", action="store_true", help="compute failed cases again")
+    r.add_argument("--force", action="store_true",
+                   help="resume a folder written by another version of the code (with a warning)")
+    r.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    r.add_argument("--allow-imports", action="store_true",
+                   help="let the spec name components as module:Class (imports and runs that module; off: only "
+                        "registered names)")
+    r.set_defaults(func=cmd_run)
+    rp = sub.add_parser("reproduce", help="the paper's scenarios, the detectors compared, moderate sweeps, one PDF")
+    rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")
+    rp.add_argument("--jobs", type=_positive_int, default=max(1, min(2, os.cpu_count() or 1)),
+                    help="local worker processes (up to 2 by default)")
+    rp.add_argument("--quick", action="store_true", help="a pipeline check (Ts = 1 s, a few runs), not results")
+    rp.add_argument("--quiet", action="store_true", help="no progress and no tables")
+    rp.set_defaults(func=cmd_reproduce)
+    rep = sub.add_parser("report", help="write a PDF report from stored study folders (no simulation)")
+    rep.add_argument("dirs", nargs="+", help="study output folder(s)")
+    rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
+    rep.add_argument("--quiet", action="store_true", help="print nothing on success")
+    rep.add_argument("--allow-imports", action="store_true",
+                     help="let the stored specs name plants as module:Class (imports that module)")
+    rep.set_defaults(func=cmd_report)
+    ls = sub.add_parser("list", help="list the registered plants, controllers, attacks, detectors and mitigators")
+    ls.set_defaults(func=cmd_list)
+    fl = sub.add_parser("fields", help="the parameter tables of every registered component (markdown)")
+    fl.set_defaults(func=cmd_fields)
+    pl = sub.add_parser("plant", help="a registered plant at output set-points: steady state, zero dynamics, zeros")
+    pl.add_argument("name", help="registry name (rzda list)")
+    pl.add_argument("--at", nargs="+", default=None, metavar="Y",
+                    help="output set-point(s), components separated by commas: --at 10,10 5,5 "
+                    "(a negative first component: --at=-5,5)")
+    pl.add_argument("--preset", default=None, help="parameter set (default: the plant's first)")
+    pl.set_defaults(func=cmd_plant)
+    return p
+
+
+def main(argv=None):
+    from ..report import ReportError
+    from ..spec import SpecError
+    from ..study import StudyError
+
+    args = build_parser().parse_args(argv)
+    try:
+        try:
+            return args.func(args)
+        finally:
+            if getattr(args, "jobs", 1) > 1:
+                from ..study.backends import shutdown_workers
+
+                shutdown_workers()
+    except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:
+        print(f"rzda: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rzda: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc):
+    return " ".join(str(exc).split())
