@@ -195,7 +195,7 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     assert p.poll() is None, "the study ended before it could be interrupted"
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 130
+    assert p.returncode == 130, err  # the message says what ended the run otherwise
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     assert lines[0].startswith("rzda: interrupted; ")
