@@ -1,0 +1,177 @@
+"""The closed loop, sample by sample (any component on numpy or its compiled kernels) or as one
+compiled kernel when every component allows it, with disturbances on the true plant."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..attacks import rk4_autonomous
+from ..compiled import plant_flow, plant_kernels
+from ..control import PIController
+from .records import (
+    _RUN_ARRAYS,
+)
+
+
+def _disturbed_rate(plant, s, u, w, dx):
+    """``x'`` of the true plant under disturbances: ``rhs(s, u)`` plus the declared inputs' and the channels'
+    parts (``w``, ``dx`` may be ``None``); one definition for the numpy and the compiled step."""
+    d = plant.rhs(s, u)
+    if w is not None:
+        d = d + plant.disturbance_rhs(s, plant.saturate(u), w)
+    if dx is not None:
+        d = d + dx
+    return d
+
+
+def _disturbed_flow(plant, applied):
+    """The compiled step of :func:`_disturbed_rate` (its inputs ``(u, w, dx)`` concatenated), or ``None``."""
+    from ..compiled import flow
+
+    m = plant.n_inputs
+    nw = 0 if applied.w is None else applied.w.shape[-1]
+    nd = 0 if applied.dx is None else applied.dx.shape[-1]
+
+    def rate(s, v):
+        return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
+
+    return flow(rate, plant.n_states, m + nw + nd, plant.project, what=None)
+
+
+def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):
+    """One sample of the true plant under disturbances (inputs, gains and channels held over the sample).
+
+    ``flows`` (a dict) caches the compiled step per plant; ``None``: the numpy path.
+    """
+    u = u_p if applied.gain is None else u_p * applied.gain[:, k]
+    w = None if applied.w is None else applied.w[:, k]
+    dx = None if applied.dx is None else applied.dx[:, k]
+    if flows is not None:
+        if id(plant) not in flows:
+            flows[id(plant)] = _disturbed_flow(plant, applied)
+        flow = flows[id(plant)]
+        if flow is not None:
+            v = np.concatenate([u] + [a for a in (w, dx) if a is not None], axis=1)
+            return flow.step(state, v, h, n_sub)
+    return rk4_autonomous(lambda s: _disturbed_rate(plant, s, u, w, dx), state, h, n_sub, plant.project)
+
+
+def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c, n_all, keep, Ts,
+                 h, n_sub, backend, extra_req, extra_noise, switches):
+    """The engine's loop, sample by sample, every block called on the whole batch; time-major records."""
+    N, B = len(t), state.shape[0]
+    n_all = None if n_all is None else np.ascontiguousarray(np.swapaxes(n_all, 0, 1))
+    p, m = plant.n_outputs, plant.n_inputs
+    widths = {"y": p, "u_c": m, "alpha": m, "z_r": m, "u_p": m, "state": plant.n_states,
+              "residual": detector.n_residuals_ if detector is not None else m}
+    rec = {k: np.zeros((N, B, w)) for k, w in widths.items() if k in keep or k == "state"}
+    if "residual" in rec:
+        rec["residual"][:] = np.nan
+    if "alarm" in keep:
+        rec["alarm"] = np.zeros((N, B), dtype=bool)
+    # what is not kept is written to a scratch row (one sample), so the loop below has one form
+    scratch = {k: np.zeros((1, B, w)) for k, w in widths.items() if k not in rec}
+    if "alarm" not in rec:
+        scratch["alarm"] = np.zeros((1, B), dtype=bool)
+    put = {k: (rec[k] if k in rec else scratch[k]) for k in list(widths) + ["alarm"]}
+    row = {k: (1 if k in rec else 0) for k in put}
+
+    def store(name, k, value):
+        put[name][k * row[name]] = value
+    extra = {}
+    zeros = np.zeros((B, m))
+    correction = zeros
+    current = plant
+    flow = plant_flow(plant) if backend == "compiled" and applied is None else None
+    dflows = {} if backend == "compiled" else None  # the disturbed plants' compiled steps
+
+    for k in range(N):
+        tk = t[k]
+        rk = r_all[k]
+        rec["state"][k] = state if applied is None or current is plant else plant.state_from(current, state)
+        y = plant.output(rec["state"][k])
+        if n_all is not None:
+            y = y + n_all[k]
+        store("y", k, y)
+        u_c, c = controller.step(c, rk, y, Ts)
+        alpha = zeros if attack is None else attack.signal(tk, rk, y)
+        z_r = correction
+        u_p = plant.saturate(u_c + alpha - z_r)
+        if attack is not None:
+            attack.advance(tk, y, u_p)  # an attacker with disclosure resources also watches the loop before onset
+        res = al = None
+        if detector is not None:
+            if extra_req:
+                sig = plant.signals(rec["state"][k])
+                y_det = np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]],
+                                       axis=-1)
+                res = detector.update(u_p, y_det)
+            else:
+                res = detector.update(u_p, y)
+            store("residual", k, res)
+            for name, v in detector.recorded().items():
+                v = np.asarray(v, float).reshape(B, -1)
+                if "extra" not in keep:
+                    continue
+                if name not in extra:
+                    extra[name] = np.full((N, B, v.shape[1]), np.nan)
+                extra[name][k] = v
+            if cal is not None:
+                al = cal.update(tk, res)
+                store("alarm", k, al)
+        if mitigator is not None:
+            correction = mitigator.update(y, res, al, None if cal is None else cal.mean, u_c=u_c)
+        store("u_c", k, u_c)
+        store("alpha", k, alpha)
+        store("z_r", k, z_r)
+        store("u_p", k, u_p)
+        if flow is not None:
+            state = flow.step(state, u_p, h, n_sub)
+        elif applied is None:
+            state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
+        else:
+            if k in switches:  # the true plant's parameters change from this sample on
+                state = switches[k].state_from(current, state)
+                current = switches[k]
+            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub, dflows)
+    rec = {k: (np.swapaxes(rec[k], 0, 1) if k in rec else None) for k in _RUN_ARRAYS if k not in ("x", "z")}
+    return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
+
+
+def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend):
+    """The plant's compiled kernels when the whole loop can run compiled, else ``None``.
+
+    That is: the compiled back end, a decentralised PI without anti-windup,
+    no in-loop detector, mitigator or disturbance, and no attack or an
+    open-loop one (:attr:`Attack.open_loop`, set by the attack's own class: its signal is known in advance).
+    """
+    if backend != "compiled" or detector is not None or mitigator is not None or applied is not None:
+        return None
+    # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
+    if type(controller) is not PIController or controller.anti_windup != "none" or \
+            plant.n_inputs != plant.n_outputs or (attack is not None and not type(attack).__dict__.get("open_loop")):
+        return None
+    return plant_kernels(plant)
+
+
+def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
+    """The loop of :func:`_whole_loop_kernels` in one compiled call; run-major records."""
+    N, B = len(t), c0.shape[0]
+    uff = controller.u_ff_sequence(r_all)
+    alpha = np.zeros((N, m))
+    if attack is not None:  # open loop: the same signal for every run, whatever the loop does
+        attack.reset(dataclasses.replace(attack.setup_, n_runs=1), seed=None)
+        for k in range(N):
+            alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
+            attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
+    kp, ki = controller.proportional_gain, controller.integral_gain
+    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h, n_sub,
+                                             keep_uc="u_c" in keep, keep_up="u_p" in keep)
+    rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
+           "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
+           "z_r": np.zeros((B, N, m)) if "z_r" in keep else None,
+           "residual": np.full((B, N, m), np.nan) if "residual" in keep else None,
+           "alarm": np.zeros((B, N), dtype=bool) if "alarm" in keep else None}
+    return rec, {}

@@ -1,0 +1,212 @@
+""":func:`simulate`: the checked entry point that builds the loop's state and runs it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..attacks import Attack, AttackSetup
+from ..compiled import DEFAULT_BACKEND, check_backend
+from ..control import Controller
+from ..detector import Detector, DetectorSetup
+from ..metrics import AlarmRule, CommissionedAlarm
+from ..mitigation import Mitigator, MitigatorSetup
+from ..plant import Plant
+from ..references import reference_for
+from .loop import (
+    _sample_loop,
+    _whole_loop,
+    _whole_loop_kernels,
+)
+from .records import (
+    DEFAULT_N_SUB,
+    DEFAULT_TS,
+    RECORDABLE,
+    MeasurementNoise,
+    Trace,
+)
+
+
+def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
+             Ts=DEFAULT_TS, n_sub=DEFAULT_N_SUB, attack: Attack | None = None,
+             detector: Detector | None = None, alarm: AlarmRule | None = None,
+             mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
+             seed=0, n_runs=1, run_ids=None, x0=None, detector_model: Plant | None = None,
+             attack_model: Plant | None = None, disturbances=(), alarm_baseline=None, backend=DEFAULT_BACKEND,
+             record=None):
+    """Simulate ``n_runs`` runs of the sampled-data loop; returns a :class:`Trace`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The true plant.
+    controller : Controller
+        The loop's controller.
+    reference : callable
+        ``reference(t) -> (N, p)`` output set-points (see :mod:`rzda_compare.references`).
+    horizon : float, optional
+        Simulated time [s]; samples at ``0, Ts, ..., horizon``.  Default: the plant's
+        ``study_defaults["sim.horizon"]``.
+    Ts : float
+        Sample period [s] of controller, attack, detector and recovery.
+    n_sub : int
+        RK4 sub-steps per sample for the plant (and the model-based blocks).
+    attack : Attack, optional
+        Reset here with ``attack_model``.  An open-loop attack (:attr:`Attack.open_loop`) on the
+        compiled whole-loop path is run once, for one run, ahead of the loop (its signal is the same
+        for every run); it is then left reset for one run.
+    detector : Detector, optional
+        The in-loop detector whose residual is recorded and drives the
+        alarm; it is reset here with the ``detector_model`` (nominal).
+    alarm : AlarmRule, optional
+        Alarm rule that switches the mitigator on (needs ``detector``).
+    mitigator : Mitigator, optional
+        Recovery; its correction is subtracted from the plant input from the
+        next sample on (switched on per run by the alarm, at onset, or always).
+    noise : MeasurementNoise, optional
+    seed : int
+        Seed of the noise streams.
+    n_runs : int
+        Batch size ``B`` (ignored when ``run_ids`` is given).
+    run_ids : sequence of int, optional
+        Which runs of the seed to simulate (default ``range(n_runs)``).
+    x0 : None or array (n,)
+        Initial plant state (the plant's coordinates); ``None`` starts the
+        loop at rest at ``r(0)`` (plant at its steady state, integrator
+        holding the steady input).
+    detector_model : Plant, optional
+        The defender's nominal model (default: the controller's model).
+    attack_model : Plant, optional
+        The attacker's model (default: the defender's nominal model).
+    alarm_baseline : (array, array), optional
+        A fixed ``(mean, threshold)`` per residual channel for the alarm
+        instead of each run's own commissioning window (a commissioned alarm).
+    disturbances : sequence of Disturbance
+        Legitimate variation on the true plant (:mod:`rzda_compare.disturbances`),
+        unknown to every other block.  ``u_p`` is recorded as commanded; an
+        actuator drift changes what the plant receives.  When one changes the
+        plant's parameters, the recorded state stays in ``plant``'s coordinates.
+    record : iterable of str, optional
+        Which run arrays to keep, among :data:`RECORDABLE` (default: all).
+        The plant state is always kept (the true outputs, zero coordinates,
+        signals and events derive from it); an array not kept is ``None``
+        in the trace.  A study records what its reductions read.
+    backend : {"compiled", "numpy"}
+        ``"compiled"`` (default) integrates the plant, the attacker's and the
+        detectors' models with kernels compiled from their numpy code
+        (:mod:`rzda_compare.compiled`); ``"numpy"`` is the reference path.
+        The two agree to round-off (tested); what cannot be compiled runs on
+        numpy with a :class:`~rzda_compare.compiled.CompiledFallbackWarning`.
+
+    Returns
+    -------
+    Trace
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(f"plant must be a Plant (got {type(plant).__name__})")
+    if not (isinstance(Ts, (int, float)) and Ts > 0 and math.isfinite(Ts)):
+        raise ValueError(f"Ts must be a finite number > 0 (got {Ts!r})")
+    if not (isinstance(n_sub, int) and n_sub >= 1):
+        raise ValueError(f"n_sub must be an integer >= 1 (got {n_sub!r})")
+    if horizon is None:
+        horizon = float(type(plant).study_default("sim.horizon", "simulate(horizon=...)"))
+    if not horizon > 0:
+        raise ValueError(f"horizon must be > 0 (got {horizon!r})")
+    if mitigator is not None and getattr(mitigator, "switch", "alarm") == "alarm" and (detector is None or
+                                                                                     alarm is None):
+        raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
+    check_backend(backend)
+    keep = set(RECORDABLE if record is None else record) - {"state"}  # the state is always kept
+    if not keep <= set(RECORDABLE):
+        raise ValueError(f"record: unknown array(s) {sorted(keep - set(RECORDABLE))} (known: {', '.join(RECORDABLE)})")
+    p, m = plant.n_outputs, plant.n_inputs
+    run_ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=int)
+    B = len(run_ids)
+    N = int(round(horizon / Ts)) + 1
+    t = np.arange(N) * Ts
+    reference = reference_for(reference, p)  # one value for every output, unless given per output
+    r_all = np.asarray(reference(t), float)
+    if r_all.shape != (N, p):
+        raise ValueError(f"reference(t) must return shape ({N}, {p}) for {plant.name} (got {r_all.shape})")
+    lo, hi = plant.y_min, plant.y_max
+    bad = ~((r_all > lo) & (r_all <= hi))
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        o = plant.outputs[j]
+        raise ValueError(f"reference: {o.name} must lie in ({lo[j]:g}, {hi[j]:g}] {o.unit} for {plant.name} "
+                         f"(got {r_all[k, j]:g} at t = {t[k]:g} s)")
+    noise = noise or MeasurementNoise()
+    n_all = noise.sample(t, seed, run_ids, p) if noise.sigma > 0 else None  # (B, N, p)
+
+    # initial state: loop at rest at r(0)
+    r0 = r_all[0]
+    if x0 is None:
+        s0, u0 = plant.steady_state(r0)
+    else:
+        s0 = np.asarray(x0, float)
+        u0 = controller.u_ff(r0)
+    state = np.tile(s0, (B, 1))
+    c = np.tile(controller.initial_state(u0, r0), (B, 1))
+
+    dmodel = detector_model or controller.model
+    extra_req, extra_noise, switches = (), None, {}
+    if detector is not None:
+        extra_req = detector.extra_measurements()
+        detector.reset(DetectorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B,
+                                     n_sub=n_sub, x_design=tuple(r0), measured=tuple(n for n, _ in extra_req),
+                                     backend=backend),
+                       seed=seed)
+        if extra_req:  # the noise of the extra sensors, drawn once (the signals are added sample by sample)
+            from ..detector import measure_signals
+
+            zero = {name: np.zeros((B, N)) for name, _ in extra_req}
+            extra_noise = np.ascontiguousarray(np.swapaxes(measure_signals(zero, extra_req, seed, run_ids), 0, 1))
+    cal = (CommissionedAlarm(alarm, B, detector.n_residuals_, baseline=alarm_baseline)
+           if (alarm is not None and detector is not None) else None)
+    if attack is not None:
+        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub, backend=backend),
+                     seed=seed)
+    if mitigator is not None:
+        mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
+                                       reference=reference, onset=None if attack is None else attack.onset,
+                                       backend=backend),
+                        seed=seed)
+    applied = None
+    if disturbances:
+        from ..disturbances import DisturbanceSetup, combine_effects
+
+        effects = [d.reset(DisturbanceSetup(plant=plant, t=t, run_ids=tuple(int(i) for i in run_ids), seed=seed,
+                                            position=j)) for j, d in enumerate(disturbances)]
+        applied = combine_effects(plant, t, effects)
+        switches = dict(applied.plants)
+        if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
+            applied = None
+
+    # recorded time-major, (N, B, k): each sample writes one contiguous block (the trace holds (B, N, k) views)
+    h = Ts / n_sub
+    kernels = _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend)
+    if kernels is not None:
+        rec, extra = _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c, n_all, keep, Ts, h, n_sub,
+                                 m)
+    else:
+        rec, extra = _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c,
+                                  n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,
+                                  switches)
+    st = rec["state"]
+    signals = plant.signals(st)
+    info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),
+            "attack": repr(attack), "mitigator": repr(mitigator), "detector": repr(detector)}
+    if mitigator is not None:
+        info.update(mitigator.run_info())
+    if cal is not None and cal.mean is not None:
+        info["baseline_mean"] = cal.mean.copy()
+        info["baseline_thr"] = cal.thr.copy()
+    names = {"states": [s.name for s in plant.states], "inputs": [s.name for s in plant.inputs],
+             "outputs": [s.name for s in plant.outputs], "signals": list(signals),
+             "zero": [s.name for s in plant.zero_signals()]}
+    units = {s.name: s.unit for s in plant.states + plant.inputs + plant.outputs + tuple(plant.signal_list())
+             + tuple(plant.zero_signals())}
+    return Trace(t=t, r=r_all, x=plant.output(st), z=plant.zero_coordinates(st), run_ids=run_ids,
+                 signals=signals, extra=extra, events=plant.events(t, signals), names=names, units=units,
+                 info=info, **rec)
