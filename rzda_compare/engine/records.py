@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: Default sample period [s] and RK4 sub-steps, chosen by the convergence
+#: test in ``benchmarks/convergence.py`` (see README).
 DEFAULT_TS = 0.25
 DEFAULT_N_SUB = 1
 
