@@ -177,10 +177,18 @@ def signal_label(name, unit, role=""):
     return f"{text}, {role}" if role else text
 
 
-def _decimal(f):
-    from decimal import Decimal
+def _rounded(v, exponent, missing):
+    """``(text, None)`` for a value that is not a finite number, else ``(None, v)`` rounded half away from zero
+    to a multiple of ``10**exponent(v)`` (its decimal form, as printed)."""
+    from decimal import ROUND_HALF_UP, Decimal
 
-    return Decimal(repr(float(f)))
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v), None
+    if f != f or f in (float("inf"), float("-inf")):
+        return missing, None
+    return None, Decimal(repr(f)).quantize(Decimal(1).scaleb(exponent(f)), rounding=ROUND_HALF_UP)
 
 
 def fixed(v, nd=1, missing="-"):
@@ -195,16 +203,8 @@ def fixed(v, nd=1, missing="-"):
     >>> fixed(35.25), fixed(-0.05, 1), fixed(float("nan"))
     ('35.3', '-0.1', '-')
     """
-    from decimal import ROUND_HALF_UP, Decimal
-
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if f != f or f in (float("inf"), float("-inf")):
-        return missing
-    q = _decimal(f).quantize(Decimal(1).scaleb(-nd), rounding=ROUND_HALF_UP)
-    return f"{q:.{nd}f}"
+    text, q = _rounded(v, lambda f: -nd, missing)
+    return text if q is None else f"{q:.{nd}f}"
 
 
 def fmt(v, nd=3, missing="-"):
@@ -217,17 +217,6 @@ def fmt(v, nd=3, missing="-"):
     ('35.3', '0.013', '1235', '0')
     """
     import math
-    from decimal import ROUND_HALF_UP, Decimal
 
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if f != f or f in (float("inf"), float("-inf")):
-        return missing
-    if f == 0:
-        return "0"
-    d = _decimal(f)
-    exp = math.floor(math.log10(abs(f)))
-    q = d.quantize(Decimal(1).scaleb(exp - nd + 1), rounding=ROUND_HALF_UP)
-    return f"{float(q):.{nd}g}"
+    text, q = _rounded(v, lambda f: math.floor(math.log10(abs(f))) - nd + 1 if f else 0, missing)
+    return text if q is None else f"{float(q):.{nd}g}"

@@ -239,7 +239,7 @@ def test_the_studies_readme_lists_every_shipped_study_with_its_case_count():
     assert sorted(listed) == shipped
     for name in shipped:
         n = len(expand_spec(read_spec_file(studies / name)))
-        assert listed[name] in (str(n), "1") and (listed[name] == str(n) or n == 1), (name, listed[name], n)
+        assert listed[name] == str(n), (name, listed[name], n)
 
 
 def test_the_studies_readme_prints_the_plants_study_defaults():
