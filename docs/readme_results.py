@@ -24,7 +24,6 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import best_per_set, claim_rows, holds_table, verdict_sentences
-from rzda_compare.report import _run_names  # the report's names of run kinds, so both say the same
 from rzda_compare.style import detector_name, fixed, fmt
 from rzda_compare.verdict import verdict
 
@@ -167,10 +166,17 @@ def _scenarios():
 def _failure_event(spec):
     from rzda_compare.registry import resolve
 
-    try:
-        return resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank")).failure_event
-    except Exception:  # noqa: BLE001 - a table without the plant's event still has its claims
-        return None
+    return resolve("plant", spec["plant"]["kind"]).failure_event
+
+
+def _run_names(spec):
+    """``{run kind: display name}`` of a stored raw spec's mitigators (their labels and kinds)."""
+    from rzda_compare.style import run_kind_name
+
+    kinds = {m.get("label", m["kind"]): m["kind"] for m in spec.get("mitigators", [])}
+    out = {k: run_kind_name(k) for k in ("normal", "attacked")}
+    out.update({f"recovery_{label}": run_kind_name(f"recovery_{label}", kinds) for label in kinds})
+    return out
 
 
 def block_claims():

@@ -107,16 +107,15 @@ class Requirements:
     @classmethod
     def from_spec(cls, spec):
         """The requirements of a validated spec (``[requirements]``; see ``studies/README.md`` for the defaults)."""
-        req = spec.get("requirements") or {}
-        budget = req.get("far_budget")
-        if req.get("far_per_hour") is not None:
-            monitored = float(spec["sim"]["horizon"]) - float(spec["evaluation"]["commissioning"][1])
-            budget = cls.per_run(req["far_per_hour"], monitored)
+        req = spec.requirements
+        budget = req.far_budget
+        if req.far_per_hour is not None:
+            monitored = float(spec.sim.horizon) - float(spec.evaluation.commissioning[1])
+            budget = cls.per_run(req.far_per_hour, monitored)
         if budget is None:
-            budget = float(spec["calibration"]["target_far"])
-        return cls(far_budget=float(budget), deadline=float(req.get("deadline", cls.deadline)),
-                   failure_margin=float(req.get("failure_margin", cls.failure_margin)),
-                   miss_budget=float(req.get("miss_budget", cls.miss_budget)))
+            budget = float(spec.calibration.target_far)
+        return cls(far_budget=float(budget), deadline=float(req.deadline), failure_margin=float(req.failure_margin),
+                   miss_budget=float(req.miss_budget))
 
 
 def first_attributable(stat_attacked, stat_twin, threshold):

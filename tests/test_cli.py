@@ -51,6 +51,10 @@ def test_list_shows_registered_detectors(capsys):
 def test_run_detector_study_prints_the_comparison(tmp_path, capsys):
     spec = tmp_path / "det.toml"
     spec.write_text("""name = "tiny"
+[plant]
+kind = "four_tank"
+[attack]
+kind = "robust_zda"
 [reference]
 level = 10.0
 [noise]
@@ -99,7 +103,8 @@ def test_a_summary_without_intervals_prints_the_values_alone():
 
 def test_unknown_detector_in_a_comparison_exits_2(tmp_path, capsys):
     spec = tmp_path / "det.toml"
-    spec.write_text('name = "tiny"\n[[detectors]]\nkind = "nope"\n')
+    spec.write_text('name = "tiny"\n[plant]\nkind = "four_tank"\n[attack]\nkind = "robust_zda"\n'
+                    '[[detectors]]\nkind = "nope"\n')
     assert main(["run", str(spec), "--out", str(tmp_path / "o")]) == 2
     assert "detectors[0].kind: unknown detector 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

@@ -122,7 +122,8 @@ def test_a_disturbance_refuses_a_channel_or_parameter_the_plant_does_not_have():
 
 
 def _spec(**extra):
-    return {"name": "d", "reference": {"level": 10.0}, "detectors": [{"kind": "nominal_residual"}],
+    return {"name": "d", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+            "reference": {"level": 10.0}, "detectors": [{"kind": "nominal_residual"}],
             "calibration": {"n_runs": 100}, **extra}
 
 

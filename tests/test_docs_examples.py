@@ -37,7 +37,7 @@ def test_the_example_detector_passes_the_detector_suite(examples):
 
 def test_the_example_spec_leaves_every_framework_section_out_and_runs(examples, tmp_path, monkeypatch):
     raw = read_spec_file(EXAMPLES / "my_plant.toml")
-    assert set(raw) == {"name", "plant", "detectors"} and set(raw["plant"]) == {"kind"}
+    assert set(raw) == {"name", "plant", "attack", "detectors"} and set(raw["plant"]) == set(raw["attack"]) == {"kind"}
     monkeypatch.chdir(EXAMPLES)  # as the page says: the modules beside the spec
     assert main(["run", "my_plant.toml", "--out", str(tmp_path / "o"), "--quiet"]) == 2  # imports not allowed
     assert main(["run", "my_plant.toml", "--out", str(tmp_path / "o"), "--quiet", "--allow-imports"]) == 0

@@ -187,12 +187,13 @@ def test_disclosure_attack_keeps_the_output_still_early_on_the_mismatched_plant(
 
 
 def test_disclosure_attack_is_a_spec_kind():
-    _, (case,) = rc.study.expand_cases({"name": "d", "attack": {"kind": "disclosure_zda", "tau": 2.0},
+    _, (case,) = rc.study.expand_cases({"name": "d", "plant": {"kind": "four_tank"},
+                                        "attack": {"kind": "disclosure_zda", "tau": 2.0},
                                                  "detectors": [{"kind": "nominal_residual"}]})
     attack = rc.study.build_loop(case.spec).attack()
     assert isinstance(attack, DisclosureZDA) and attack.tau == 2.0
     with pytest.raises(rc.SpecError, match=r"attack.kind: unknown attack 'zda' \(registered: disclosure_zda"):
-        rc.validate_spec({"name": "d", "attack": {"kind": "zda"}})
+        rc.validate_spec({"name": "d", "plant": {"kind": "four_tank"}, "attack": {"kind": "zda"}})
 
 
 def test_disclosure_attack_driven_by_x_star_is_stealthier_while_the_zero_dynamics_diverge():

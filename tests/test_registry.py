@@ -62,11 +62,12 @@ def test_a_spec_naming_a_command_runs_nothing(tmp_path, monkeypatch, allowed, me
                     {"detector": {"kind": "os:system", "params": {"command": f"touch {sentinel}"}}},
                     {"mitigators": [{"kind": "subprocess:call", "params": {"args": ["touch", str(sentinel)]}}]}):
         with allow_imports(allowed), pytest.raises(SpecError, match=message):
-            load_study({"name": "evil", **section})
+            load_study({"name": "evil", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"}, **section})
     assert not sentinel.exists()
 
 
-ZEN = {"name": "zen", "detectors": [{"kind": "this:Zen"}]}
+ZEN = {"name": "zen", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+       "detectors": [{"kind": "this:Zen"}]}
 
 
 def test_a_spec_naming_module_class_imports_nothing_unless_imports_are_allowed(monkeypatch, capfd):

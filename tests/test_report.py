@@ -159,7 +159,10 @@ def test_a_report_averages_no_bounds_into_error_bars(tmp_path):
              "missed_rate_hi": 0.04, "delay_median": 30.0, "delay_median_lo": 28.0, "delay_median_hi": 33.0,
              "auc_early": 1.0, "auc_early_lo": 1.0, "auc_early_hi": 1.0}
             for i, (a, b, d) in enumerate((a, b, d) for a in (1.0, 2.0) for b in (0.0, 0.1) for d in ("p", "q"))]
-    st = {"manifest": {"spec_name": "two"}, "folder": tmp_path, "spec": {}, "traces": {},
+    from rzda_compare.spec import load_study
+
+    case0 = load_study(Path(__file__).parents[1] / "studies" / "smoke.toml")[1][0]["spec"]
+    st = {"manifest": {"spec_name": "two"}, "folder": tmp_path, "spec": {}, "case0": case0, "traces": {},
           "scenario": pd.DataFrame(), "summary": pd.DataFrame(rows), "results": pd.DataFrame()}
     figs = [p.make() for p in _detector_pages(st)]
     # against x.a, against x.b (each the mean over the other), the heatmap, the verdict map, the delays

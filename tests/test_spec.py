@@ -6,7 +6,8 @@ import rzda_compare as rc
 from rzda_compare import four_tank as ft
 from rzda_compare.spec import expand_spec, load_study
 
-BASE = {"name": "s", "reference": {"kind": "constant", "level": 10.0}, "detectors": [{"kind": "nominal_residual"}]}
+BASE = {"name": "s", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+        "reference": {"kind": "constant", "level": 10.0}, "detectors": [{"kind": "nominal_residual"}]}
 
 
 def _params(data):
@@ -48,12 +49,12 @@ def test_an_array_of_tables_sweeps_a_whole_section_with_labels():
                                   {"kind": "sine", "offset": 10.0, "amplitude": 1.0, "omega": 0.05}]}
     raw, cases = load_study(data)
     assert [c["params"]["reference"] for c in cases][0] == "flat"
-    assert cases[1]["spec"]["reference"]["kind"] == "sine"
-    assert "label" not in cases[0]["spec"]["reference"]
+    assert cases[1]["spec"].reference.kind == "sine"
+    assert "label" not in cases[0]["spec"].reference.model_dump()
 
 
 def test_mismatch_factor_interpolates_the_nominal_model():
-    _, cases = load_study({**BASE, "plant": {"mismatch": [0.0, 1.0, 1.25]}})
+    _, cases = load_study({**BASE, "plant": {"kind": "four_tank", "mismatch": [0.0, 1.0, 1.25]}})
     nominal = [rc.spec.build_plants(c["spec"])[1].params for c in cases]
     assert nominal[0] == ft.TRUE
     assert nominal[1] == ft.NOMINAL
@@ -61,16 +62,18 @@ def test_mismatch_factor_interpolates_the_nominal_model():
 
 
 def test_p_minus_runs_with_its_own_gains_and_an_explicit_offset():
-    _, (case,) = load_study({**BASE, "plant": {"true": "P-"}, "attack": {"delta0": [[-0.05, 0.0]]}})
-    assert case["spec"]["controller"]["params"]["kp"] == list(ft.P_MINUS_KP)
-    assert case["spec"]["plant"]["nominal"]["preset"] == "P- nominal"
+    _, (case,) = load_study({**BASE, "plant": {"kind": "four_tank", "true": "P-"}, "attack": {"kind": "robust_zda",
+                                                                                              "delta0": [[-0.05,
+                                                                                                          0.0]]}})
+    assert case["spec"].controller.params["kp"] == list(ft.P_MINUS_KP)
+    assert case["spec"].plant.nominal.preset == "P- nominal"
 
 
 def test_a_nominal_model_that_cannot_hold_the_set_point_is_refused_before_running():
     # extrapolated to 1.5 the nominal model needs a negative voltage on pump 1 at 10 cm
     with pytest.raises(rc.SpecError, match=r"^reference: x_ref=\[10.0, 10.0\] cannot be held: its steady pump "
                                            r"voltage \[-0.35.* is negative \(plant.nominal\)"):
-        load_study({**BASE, "plant": {"mismatch": 1.5}})
+        load_study({**BASE, "plant": {"kind": "four_tank", "mismatch": 1.5}})
 
 
 @pytest.mark.parametrize("data, message", [
@@ -89,16 +92,21 @@ def test_sweep_errors_name_the_field(data, message):
 
 @pytest.mark.parametrize("data, message", [
     ({**BASE, "noise": {"noise_std": [0.1, -1.0]}}, "noise.noise_std: must be >= 0 (got -1.0)"),
-    ({**BASE, "attack": {"onset": [700.0, 1100.0]}}, "attack.onset: must be < attack.end (got 1100 >= 1000)"),
-    ({**BASE, "plant": {"nominal": "NOMINAL"}}, "plant.nominal: unknown preset 'NOMINAL' of FourTank"),
-    ({**BASE, "plant": {"true": "P-"}, "controller": {"kp": [0.75, -0.06], "ki": [0.0068, -0.00027]}},
+    ({**BASE, "attack": {"kind": "robust_zda", "onset": [700.0, 1100.0]}},
+     "attack.onset: must be < attack.end (got 1100 >= 1000)"),
+    ({**BASE, "plant": {"kind": "four_tank", "nominal": "NOMINAL"}},
+     "plant.nominal: unknown preset 'NOMINAL' of FourTank"),
+    ({**BASE, "plant": {"kind": "four_tank", "true": "P-"}, "controller": {"kp": [0.75, -0.06], "ki": [0.0068,
+                                                                                                       -0.00027]}},
      "controller: does not stabilise the linearised loop of FourTank at y* = [10.0, 10.0]: closed-loop pole at "
      "+0.001154 1/s"),
-    ({**BASE, "plant": {"true": "P-"}}, "attack.delta0: the zero dynamics of FourTank at y* = [10.0, 10.0] have no "
+    ({**BASE, "plant": {"kind": "four_tank", "true": "P-"}},
+     "attack.delta0: the zero dynamics of FourTank at y* = [10.0, 10.0] have no "
                                         "unstable mode (eigenvalues [-0.1915, -0.01229] 1/s): the plant is minimum"),
     ({**BASE, "reference": {"kind": "constant", "level": 25.0}}, "reference: h1 = 25 cm at t = 0 s is outside the "
                                                                   "physical range (0, 20] cm of FourTank"),
-    ({**BASE, "plant": {"true": {"preset": "P+", "u_min": -1.0}}}, "plant.true: FourTankParams.u_min must be >= 0 V"),
+    ({**BASE, "plant": {"kind": "four_tank", "true": {"preset": "P+", "u_min": -1.0}}},
+     "plant.true: FourTankParams.u_min must be >= 0 V"),
     ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is not registered"),
     ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].kind: is required"),
     ({**BASE, "detectors": [{"kind": "ukf"}, {"kind": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),
@@ -117,7 +125,7 @@ def test_every_case_is_validated_before_anything_runs(data, message):
 def test_sim_backend_is_checked_and_is_not_part_of_a_cases_id():
     from rzda_compare.study import expand_cases
 
-    with pytest.raises(rc.SpecError, match=r"^sim\.backend: must be 'compiled' or 'numpy' \(got 'gpu'\)$"):
+    with pytest.raises(rc.SpecError, match=r"^sim\.backend: must be one of \['compiled', 'numpy'\] \(got 'gpu'\)$"):
         expand_cases({**BASE, "sim": {"backend": "gpu"}})
     ids = {b: expand_cases({**BASE, "sim": {"backend": b}})[1][0].case_id for b in ("compiled", "numpy")}
     assert ids["compiled"] == ids["numpy"] == expand_cases(BASE)[1][0].case_id
@@ -131,7 +139,7 @@ import numpy as np  # noqa: E402
 
 from rzda_compare.plant import Plant, Signal  # noqa: E402
 from rzda_compare.registry import allow_imports  # noqa: E402
-from rzda_compare.spec import SpecError, build_plants  # noqa: E402
+from rzda_compare.spec import SpecError, plant_models  # noqa: E402
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,18 +177,18 @@ class NoParams(ParamsNoPresets):
 
 
 def _plant(kind, **table):
-    from rzda_compare.spec import _validate_plant
+    from rzda_compare.spec import PlantSpec, _validate_plant
 
     with allow_imports():
-        return _validate_plant({"kind": f"test_spec:{kind}", **table})
+        return PlantSpec.model_validate(_validate_plant({"kind": f"test_spec:{kind}", **table}))
 
 
 def test_a_true_table_is_applied_to_a_plant_without_presets():
     pl = _plant("ParamsNoPresets", true={"a": 2.0})
-    true, nominal = build_plants({"plant": pl})
+    true, nominal = plant_models(pl)
     assert true.params.a == 2.0 and nominal.params.a == 2.0  # the nominal model defaults to the true one
     pl = _plant("ParamsNoPresets", true={"a": 2.0}, nominal={"b": 0.25})
-    true, nominal = build_plants({"plant": pl})
+    true, nominal = plant_models(pl)
     assert (true.params.a, true.params.b, nominal.params.a, nominal.params.b) == (2.0, 0.5, 1.0, 0.25)
     with pytest.raises(SpecError, match=r"^plant\.true\.c: unknown parameter of ParamsNoPresets \(known: preset, a"):
         _plant("ParamsNoPresets", true={"c": 1.0})
@@ -198,19 +206,19 @@ def test_a_plant_without_parameters_refuses_models_and_mismatch_by_field(table, 
 
 def test_mismatch_interpolates_a_plant_without_presets():
     pl = _plant("ParamsNoPresets", true={"a": 2.0}, nominal={"a": 1.0}, mismatch=0.25)
-    _, nominal = build_plants({"plant": pl})
+    _, nominal = plant_models(pl)
     assert nominal.params.a == pytest.approx(1.75)
 
 
 # --- a vector field reads a list as the vector ------------------------------------------------------------
 
 def test_a_list_for_a_number_or_vector_parameter_is_the_vector_and_a_list_of_lists_sweeps_it():
-    (case,) = expand_spec({**BASE, "attack": {"delta0": [0.05, 0.0]}})
+    (case,) = expand_spec({**BASE, "attack": {"kind": "robust_zda", "delta0": [0.05, 0.0]}})
     assert case["params"] == {} and case["data"]["attack"]["delta0"] == [0.05, 0.0]
-    cases = expand_spec({**BASE, "attack": {"delta0": [[0.05, 0.0], [0.1, 0.0]]}})
+    cases = expand_spec({**BASE, "attack": {"kind": "robust_zda", "delta0": [[0.05, 0.0], [0.1, 0.0]]}})
     assert [c["data"]["attack"]["delta0"] for c in cases] == [[0.05, 0.0], [0.1, 0.0]]
     with pytest.raises(rc.SpecError) as exc:  # one number short: the error shows what was given
-        load_study({**BASE, "attack": {"delta0": [0.5]}})
+        load_study({**BASE, "attack": {"kind": "robust_zda", "delta0": [0.5]}})
     assert "attack.delta0" in str(exc.value) and "[0.5]" in str(exc.value)
 
 
@@ -264,8 +272,66 @@ def test_a_plant_without_study_defaults_needs_the_plant_scaled_fields(monkeypatc
             "evaluation": {"commissioning": [400.0, 700.0]}}
     with pytest.raises(SpecError, match=r"^attack\.onset: is required"):
         load_study(spec)
-    spec["attack"] = {"onset": 700.0, "end": 1000.0, "delta0": 0.05}
+    spec["attack"] = {"kind": "robust_zda", "onset": 700.0, "end": 1000.0, "delta0": 0.05}
     (case,) = load_study(spec)[1]
-    assert case["spec"]["reference"]["level"] == 10.0  # BASE gives it
+    assert case["spec"].reference.level == 10.0  # BASE gives it
     with pytest.raises(SpecError, match=r"^reference\.level: is required for a constant reference"):
         load_study({**spec, "reference": {"kind": "constant"}})
+
+
+# --- the typed spec and its JSON Schema -------------------------------------------------------------------
+
+def test_a_validated_case_is_read_as_attributes_and_dumps_to_its_identity():
+    from rzda_compare.spec import Spec
+
+    (case,) = load_study(BASE)[1]
+    spec = case["spec"]
+    assert isinstance(spec, Spec)
+    assert (spec.sim.Ts, spec.attack.onset, spec.plant.kind, spec.detectors[0].label) == (
+        0.25, 700.0, "four_tank", "nominal_residual")
+    assert spec.detector is None  # no recovery: the in-loop detector is not part of the case
+    assert Spec.from_validated(spec.model_dump()).model_dump() == spec.model_dump()
+
+
+def test_the_json_schema_accepts_every_shipped_study_and_refuses_a_type_error():
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    from rzda_compare.spec import json_schema, read_spec_file
+
+    schema = json_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    check = jsonschema.Draft202012Validator(json.loads(json.dumps(schema)))
+    root = Path(__file__).parents[1]
+    files = sorted((root / "studies").glob("*.toml")) + [root / "benchmarks" / "mc_1000.toml",
+                                                          root / "docs" / "examples" / "my_plant.toml"]
+    for f in files:
+        errors = [e.message for e in check.iter_errors(read_spec_file(f))]
+        assert not errors, f"{f.name}: {errors[:2]}"
+    for bad in ({**BASE, "sim": {"Ts": "fast"}}, {**BASE, "sim": {"dt": 1.0}}, {**BASE,
+                                                                                "calibration": {"target_far": 2}},
+                {**BASE, "detectors": [{"kind": "luenberger", "params": {"poles": "x"}}]}):
+        assert not check.is_valid(bad), bad
+
+
+def test_rzda_schema_prints_the_schema(capsys):
+    import json
+
+    from rzda_compare.cli import main
+
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["properties"]["sim"]["anyOf"][0]["properties"]["Ts"]["anyOf"][0] == {
+        "type": "number", "exclusiveMinimum": 0, "default": 0.25,
+        "description": "sample period of controller, attack and detectors; below horizon", "unit": "s"}
+
+
+def test_the_framework_field_table_in_the_studies_readme_is_generated_from_the_models():
+    from pathlib import Path
+
+    from rzda_compare.spec import sections_markdown
+
+    text = (Path(__file__).parents[1] / "studies" / "README.md").read_text()
+    assert sections_markdown() in text

@@ -89,8 +89,8 @@ class Exploding(rc.Detector):
 
 
 SMALL = {
-    "name": "small_detectors", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
-    "attack": {"onset": 700.0, "end": 1000.0},
+    "name": "small_detectors", "plant": {"kind": "four_tank"}, "reference": {"kind": "constant", "level": 10.0},
+    "noise": {"noise_std": 0.1}, "attack": {"kind": "robust_zda", "onset": 700.0, "end": 1000.0},
     "detectors": [{"kind": "nominal_residual"}, {"kind": "ukf"}, {"kind": "controller_replica"},
                   {"kind": "input_drift"}, {"kind": "test_study:Exploding", "label": "broken"}],
     "calibration": {"n_runs": 20, "target_far": 0.05},
@@ -404,8 +404,9 @@ def test_a_residual_that_is_not_finite_fails_its_detector_with_the_sample():
 # --- calibration policies ----------------------------------------------------------------------------------
 
 def _policy_spec(policy, level=10.0, n=200):
-    return {"name": "policy", "reference": {"level": level}, "design": {"point": [10.0, 10.0]},
-            "noise": {"noise_std": 0.1}, "attack": {"onset": 300.0, "end": 400.0},
+    return {"name": "policy", "plant": {"kind": "four_tank"}, "reference": {"level": level},
+            "design": {"point": [10.0, 10.0]},
+            "noise": {"noise_std": 0.1}, "attack": {"kind": "robust_zda", "onset": 300.0, "end": 400.0},
             "evaluation": {"commissioning": [100.0, 200.0], "early": 60.0}, "alarm": {"window": [100.0, 200.0]},
             "detectors": [{"kind": "nominal_residual"}, {"kind": "luenberger"}],
             "calibration": {"n_runs": n, "target_far": 0.05, "policy": policy},

@@ -38,8 +38,8 @@ class OutputNoise(Detector):
 
 
 BLIND = {
-    "name": "blind", "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
-    "attack": {"kind": "robust_zda", "onset": 700.0, "end": 1000.0},
+    "name": "blind", "plant": {"kind": "four_tank"}, "reference": {"kind": "constant", "level": 10.0},
+    "noise": {"noise_std": 0.1}, "attack": {"kind": "robust_zda", "onset": 700.0, "end": 1000.0},
     "detectors": [{"kind": "test_verdict:OutputNoise", "label": "blind"}, {"kind": "nominal_residual"}],
     "evaluation": {"statistic": "norm", "commissioning": [400.0, 700.0]},
     "calibration": {"n_runs": 40, "target_far": 0.25},
@@ -99,10 +99,15 @@ def test_outcomes_by_deadline_and_failure():
 
 
 def test_a_rate_per_hour_is_a_per_run_probability():
-    spec = {"requirements": {"far_per_hour": 0.1}, "sim": {"horizon": 1200.0}, "evaluation": {"commissioning":
-            [400.0, 700.0]}, "calibration": {"target_far": 0.01}}
-    assert Requirements.from_spec(spec).far_budget == pytest.approx(1 - np.exp(-0.1 * 500 / 3600))
-    assert Requirements.from_spec({**spec, "requirements": {}}).far_budget == 0.01  # default: the calibration target
+    from rzda_compare.spec import validate_spec
+
+    spec = {"name": "h", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+            "detectors": [{"kind": "nominal_residual"}], "requirements": {"far_per_hour": 0.1},
+            "sim": {"horizon": 1200.0}, "evaluation": {"commissioning": [400.0, 700.0]},
+            "calibration": {"target_far": 0.01}}
+    assert Requirements.from_spec(validate_spec(spec)).far_budget == pytest.approx(1 - np.exp(-0.1 * 500 / 3600))
+    default = validate_spec({**spec, "requirements": {}})
+    assert Requirements.from_spec(default).far_budget == 0.01  # default: the calibration target
 
 
 def test_the_grades():
@@ -125,7 +130,8 @@ def test_the_grades():
 def test_bad_requirements_are_refused_naming_the_field():
     from rzda_compare.spec import SpecError, validate_spec
 
-    base = {"name": "x", "detectors": [{"kind": "nominal_residual"}]}
+    base = {"name": "x", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+            "detectors": [{"kind": "nominal_residual"}]}
     for req, field in (({"far_budget": 1.5}, "requirements.far_budget"), ({"deadline": 0}, "requirements.deadline"),
                        ({"deadline": 400.0}, "requirements.deadline"),
                        ({"far_budget": 0.1, "far_per_hour": 1.0}, "requirements"),

@@ -19,6 +19,7 @@ from .commands import cmd_list as cmd_list
 from .commands import cmd_plant as cmd_plant
 from .commands import cmd_report as cmd_report
 from .commands import cmd_run as cmd_run
+from .commands import cmd_schema as cmd_schema
 from .commands import plant_report as plant_report
 from .parser import _Help as _Help
 from .parser import _one_line as _one_line

@@ -154,6 +154,21 @@ def cmd_fields(args):
     return 0
 
 
+def cmd_schema(args):
+    """``rzda schema``: the JSON Schema of a spec file (framework sections and every registered component)."""
+    import json
+
+    from ..spec import json_schema
+
+    text = json.dumps(json_schema(), indent=2) + "\n"
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _declared_setpoint(cls, plant, preset):
     """The preset's declared operating point (``Plant.setpoints``), else the middle of the output range."""
     y = cls.setpoints.get(preset) if preset in getattr(cls, "setpoints", {}) else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from .commands import (
     _positive_int,
@@ -13,6 +14,7 @@ from .commands import (
     cmd_plant,
     cmd_report,
     cmd_run,
+    cmd_schema,
 )
 from .reproduce import (
     cmd_reproduce,
@@ -91,6 +93,9 @@ def build_parser():
     ls.set_defaults(func=cmd_list)
     fl = sub.add_parser("fields", help="the parameter tables of every registered component (markdown)")
     fl.set_defaults(func=cmd_fields)
+    sc = sub.add_parser("schema", help="the JSON Schema of a study spec, for editors (from the declarations)")
+    sc.add_argument("--out", type=Path, default=None, help="write it to this file (default: print it)")
+    sc.set_defaults(func=cmd_schema)
     pl = sub.add_parser("plant", help="a registered plant at output set-points: steady state, zero dynamics, zeros")
     pl.add_argument("name", help="registry name (rzda list)")
     pl.add_argument("--at", nargs="+", default=None, metavar="Y",

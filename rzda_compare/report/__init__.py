@@ -19,7 +19,6 @@ from .build import (
     build_report,
     report_figures,
 )
-from .common import _run_names as _run_names  # the report's names of run kinds (docs/readme_results.py)
 from .common import errata_rows
 from .folders import (
     ReportError,

@@ -9,8 +9,7 @@ import numpy as np
 
 
 def _plant_kinds(studies):
-    return [(st["spec"].get("plant") or {}).get("kind", "four_tank") if isinstance(st["spec"].get("plant"), dict)
-            else "four_tank" for st in studies]
+    return [st["case0"].plant.kind for st in studies]
 
 
 def errata_rows(plant_kinds=("four_tank",)):
@@ -57,55 +56,44 @@ def _name(st):
 
 
 def _attack_window(spec):
-    attack = spec.get("attack", {}) if isinstance(spec.get("attack", {}), dict) else {}
-    return float(attack["onset"]), float(attack["end"])  # given, or filled from the plant (_first_case)
+    """``(onset, end)`` of a validated spec's attack."""
+    return float(spec.attack.onset), float(spec.attack.end)
 
 
 def _run_names(spec):
-    """``{run kind: display name}`` for the spec's mitigators (their labels and kinds)."""
+    """``{run kind: display name}`` for a validated spec's mitigators (their labels and kinds)."""
     from ..style import run_kind_name
 
-    kinds = {m.get("label") or m.get("kind"): m.get("kind") for m in spec.get("mitigators") or []
-             if isinstance(m, dict)}
+    kinds = {m.label: m.kind for m in spec.mitigators}
     out = {k: run_kind_name(k) for k in ("normal", "attacked")}
     out.update({f"recovery_{label}": run_kind_name(f"recovery_{label}", kinds) for label in kinds})
     return out
 
 
-def _output_unit(spec):
-    try:
-        from ..registry import resolve
+def _true_plant(spec):
+    from ..spec import build_plants
 
-        cls = resolve("plant", (spec.get("plant") or {}).get("kind", "four_tank"), spec=True)
-        return cls.outputs[0].unit if cls.outputs else ""
-    except Exception:  # noqa: BLE001 - a spec from an older version: no unit, still a report
-        return ""
+    return build_plants(spec)[0]
+
+
+def _output_unit(spec):
+    """The unit of the true plant's outputs when they share one (else ``""``)."""
+    from ..registry import resolve
+
+    units = {o.unit for o in resolve("plant", spec.plant.kind).outputs}
+    return units.pop() if len(units) == 1 else ""
 
 
 def _u_limits(spec):
-    try:
-        from ..registry import resolve
-        from ..spec import _validate_plant
-
-        pl = _validate_plant(dict(spec.get("plant") or {}))
-        true = resolve("plant", pl["kind"], spec=True).from_spec(pl["true"]["preset"], **pl["true"]["params"])
-        return np.asarray(true.u_min, float), np.asarray(true.u_max, float), type(true).failure_event
-    except Exception:  # noqa: BLE001 - limits are a decoration: a report without them is still a report
-        return None, None, None
+    """``(u_min, u_max, failure event)`` of a validated spec's true plant."""
+    true = _true_plant(spec)
+    return np.asarray(true.u_min, float), np.asarray(true.u_max, float), type(true).failure_event
 
 
 def _y_limit(spec):
     """The top of the true plant's output range (four-tank: the tank height), or ``None``."""
-    try:
-        from ..registry import resolve
-        from ..spec import _validate_plant
-
-        pl = _validate_plant(dict(spec.get("plant") or {}))
-        true = resolve("plant", pl["kind"], spec=True).from_spec(pl["true"]["preset"], **pl["true"]["params"])
-        top = float(np.max(np.asarray(getattr(true, "y_max", np.inf), float)))
-        return top if np.isfinite(top) else None
-    except Exception:  # noqa: BLE001 - a decoration, as the input limits
-        return None
+    top = float(np.max(np.asarray(getattr(_true_plant(spec), "y_max", np.inf), float)))
+    return top if np.isfinite(top) else None
 
 
 def _event_words(event):

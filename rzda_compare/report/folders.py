@@ -94,16 +94,25 @@ def load_study_folder(folder) -> dict:
         tdir = folder / "traces" / case["case_id"]
         if tdir.is_dir():
             traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
-    return {"folder": folder, "manifest": manifest, "spec": spec, "case0": _first_case(folder, spec), "traces": traces,
+    return {"folder": folder, "manifest": manifest, "spec": spec, "case0": _first_case(folder, spec, manifest),
+            "traces": traces,
             **tables}
 
 
-def _first_case(folder, spec):
-    """The raw spec of the study's first case: every swept field at its first value (what case 0 ran)."""
-    from ..spec import SpecError, _with_plant_defaults, expand_spec
+def _first_case(folder, spec, manifest):
+    """The validated spec of the study's first case (:class:`~rzda_compare.spec.Spec`): what case 0 ran.
 
+    Read from ``cases/<id>/spec.json``, written when the case finished; a folder without it (an unfinished
+    case 0, or a folder from before) has its first case validated again from ``spec.json``.
+    """
+    from ..spec import Spec, SpecError, expand_spec, validate_spec
+
+    cases = manifest.get("cases") or []
+    stored = folder / "cases" / cases[0]["case_id"] / "spec.json" if cases else None
+    if stored is not None and stored.exists():
+        return Spec.from_validated(_json(stored))
     try:
-        return _with_plant_defaults(expand_spec(spec)[0]["data"]) if spec else {}
+        return validate_spec(expand_spec(spec)[0]["data"])
     except SpecError as exc:
         raise ReportError(f"{folder}/spec.json: {exc}") from None
 

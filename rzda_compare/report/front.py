@@ -63,14 +63,14 @@ def _paper_rows(studies, reasons, enums):
     """Rows ``[scenario, index, paper, measured, why]`` for every study that states the paper's claims."""
     rows, colors = [], {}
     for st in studies:
-        claims, sc = st["spec"].get("claims") or {}, st["scenario"]
+        claims, sc = st["case0"].claims, st["scenario"]
         if not claims or sc.empty or "kind" not in sc:
             continue
         name = _name(st)
         ok = sc[sc.status == "ok"] if "status" in sc else sc
-        names = _run_names(st["spec"])
+        names = _run_names(st["case0"])
         labels = _case_labels(st)
-        Ts = float((st["case0"].get("sim") or {}).get("Ts", 0.25))
+        Ts = float(st["case0"].sim.Ts)
         scen = name.removeprefix("paper_").upper() if name.startswith("paper_") else name
         att = ok[ok.kind == "attacked"]
         v, lo, hi, n = _median_ci(att["detection_time"])
@@ -95,8 +95,7 @@ def _paper_rows(studies, reasons, enums):
             groups += [(None, kind, gk[gk["case"] == per[0][0]])] if same else [(c, kind, g) for c, g in per]
         for case, kind, g in groups:
             label = str(kind).removeprefix("recovery_")
-            mk = next((m.get("kind") for m in st["spec"].get("mitigators") or []
-                       if isinstance(m, dict) and (m.get("label") or m.get("kind")) == label), "")
+            mk = next((m.kind for m in st["case0"].mitigators if m.label == label), "")
             p = claims.get("gamma_comparison" if mk != "nn_recovery" and "gamma_comparison" in claims else "gamma")
             v, lo, hi, n = _mean_ci(g["gamma"])
             w = g["gamma_attack_window"].mean()
@@ -162,7 +161,7 @@ def _fair_studies(studies):
 
 
 def _plant_words(st):
-    kind = ((st["spec"].get("plant") or {}).get("kind")) or "four_tank"
+    kind = st["case0"].plant.kind
     return str(kind).replace("_", " ")
 
 
@@ -239,12 +238,12 @@ def _summary_pages(studies, where, reasons, enums, title, header):
     claims = []
     for st in studies:
         sc = st["scenario"]
-        if not (st["spec"].get("claims") and not sc.empty and "kind" in sc):
+        if not (st["case0"].claims and not sc.empty and "kind" in sc):
             continue
         scen = _name(st).removeprefix("paper_").upper() if _name(st).startswith("paper_") else _name(st)
         ok = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
-        event = _u_limits(st["spec"])[2]
-        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["spec"]), st["spec"].get("claims"),
+        event = _u_limits(st["case0"])[2]
+        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["case0"]), st["case0"].claims,
                                                               event)):
             claims.append([scen if i == 0 else "", claim, measured, met])
     if claims:

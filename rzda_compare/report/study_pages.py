@@ -28,11 +28,11 @@ def _scenario_pages(st, enums=None):
     ok = sc[sc.status == "ok"] if "status" in sc else sc
     names = _run_names(spec)
     lo, hi, failure_event = _u_limits(spec)
-    claims = spec.get("claims") or None
+    claims = spec.claims or None
     swept = sc["case"].nunique() > 1
     labels = _case_labels(st)
     sub = (f"the first of {sc['case'].nunique()} cases: {labels[0]} (all cases: the last page of this section)"
-           if swept else spec.get("description", ""))
+           if swept else spec.description)
     tr = _ordered(st["traces"][0], spec)
     c0 = ok[ok["case"] == 0]
     shown_id, shown_rule = example_run(c0) if len(c0) and "outcome" in c0 else (0, "the first run")
@@ -55,9 +55,7 @@ def _scenario_pages(st, enums=None):
     shown = f"Run {shown_id} of {runs} is shown, {shown_rule}. " if runs > 1 else ""
     until = (f"until the plant fails ({_event_words(failure_event)} at {fail:.1f} s)" if np.isfinite(fail)
              else "until the attack ends")
-    noise = spec.get("noise") or {}
-    noisy = any(float(noise.get(k) or 0) > 0 for k in ("noise_std", "noise_power") if not isinstance(noise.get(k),
-                                                                                                        list))
+    noisy = any(float(v or 0) > 0 for v in (spec.noise.noise_std, spec.noise.noise_power))
     cap = (shown + ("Lines: the true outputs; light grey: the measured attacked run, with its sensor noise. "
                     if noisy else "")
            + "Dashed black: the reference; dotted grey: the nominal model inside the detector (attacked run). "
@@ -69,13 +67,13 @@ def _scenario_pages(st, enums=None):
     pages.append(_Page(f"{name}/outputs", f"{name}: outputs and plant inputs",
                        lambda: plots.fig_scenario_outputs(tr, name, onset, end, names=names, clip=clip,
                                                           u_limits=u_lim, subtitle=sub), cap))
-    a = spec.get("alarm") or {}
-    n_sigma = a.get("n_sigma", "budget")
+    a = spec.alarm
+    n_sigma = a.n_sigma
     if "alarm_n_sigma" in c0 and c0["alarm_n_sigma"].notna().any():
         n_sigma = float(c0["alarm_n_sigma"].dropna().iloc[0])
-    calibrated = a.get("n_sigma", "budget") == "budget"
-    rule = AlarmRule(window=tuple(a["window"]), n_sigma=float(n_sigma) if not isinstance(n_sigma, str) else 5.0,
-                     floor=float(a["floor"]))
+    calibrated = a.n_sigma == "budget"
+    rule = AlarmRule(window=tuple(a.window), n_sigma=float(n_sigma) if not isinstance(n_sigma, str) else 5.0,
+                     floor=float(a.floor))
     att = tr.get("attacked")
     band = alarm = None
     row_att = att0.iloc[0] if len(att0) else None
@@ -153,12 +151,12 @@ def _scenario_pages(st, enums=None):
                  "A value beyond the axis is printed at its edge.")
         pages.append(_Page(f"{name}/gamma", f"{name}: attack success rate gamma with intervals",
                            lambda: plots.fig_mitigation(ok, name, claims, names=names, case_labels=labels,
-                                                        subtitle=spec.get("description", "")), cap))
+                                                        subtitle=spec.description), cap))
     if swept:
         pages.append(_Page(f"{name}/cases", f"{name}: all {sc['case'].nunique()} cases",
                            lambda: plots.fig_cases({c: _ordered(t, spec) for c, t in st["traces"].items()}, labels,
                                                    name, onset, end, names=names,
-                                                   subtitle=spec.get("description", "")),
+                                                   subtitle=spec.description),
                            "Every case of the sweep on one page: the run kinds that differ between cases are drawn "
                            "once per case (line style per case); the others once."))
     return pages
@@ -166,8 +164,7 @@ def _scenario_pages(st, enums=None):
 
 def _ordered(traces, spec):
     """Run kinds in one order on every page: attack-free, attacked, then the mitigators in spec order."""
-    order = ["normal", "attacked"] + [f"recovery_{m.get('label') or m.get('kind')}" for m in spec.get("mitigators")
-                                      or [] if isinstance(m, dict)]
+    order = ["normal", "attacked"] + [f"recovery_{m.label}" for m in spec.mitigators]
     return {k: traces[k] for k in sorted(traces, key=lambda k: (order.index(k) if k in order else len(order), k))}
 
 
@@ -203,12 +200,12 @@ def _detector_pages(st):
     from ..style import detector_name, field_name
     from ..verdict import HOLDS, verdict
 
-    name, spec, sm = _name(st), st["spec"], st["summary"]
+    name, spec, sm = _name(st), st["case0"], st["summary"]
     pages = []
     axes = swept_columns(sm)
     unit = _output_unit(spec)
-    names = display_names(spec, axes, unit)
-    desc = spec.get("description", "")
+    names = display_names(st["spec"], axes, unit)  # the swept fields, as the raw spec names them
+    desc = spec.description
     if not axes:
         pages.append(_Page(f"{name}/table", f"{name}: detectors compared (table)",
                            lambda: plots.fig_detection_table(sm, name), ""))
@@ -238,7 +235,7 @@ def _detector_pages(st):
                            "Early AUC (first 60 s of the attack) per detector over both swept fields; 1 separates "
                            "every attacked run from every attack-free one, 0.5 is a coin."))
     facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
-    words = {a: field_name(a, unit, spec, unit=False) for a in axes}  # labels of values: no bracketed unit
+    words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
     v = sm.assign(verdict=verdict(sm))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."

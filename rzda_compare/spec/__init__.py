@@ -20,6 +20,7 @@ from .components import (
     build,
     build_controller,
     build_plants,
+    plant_models,
     reference_table,
 )
 from .fields import _fmt_default as _fmt_default
@@ -30,20 +31,18 @@ from .files import (
     read_spec_file,
     spec_hash,
 )
+from .model import AttackSpec, Component, DisturbanceEntry, Entry, PlantModel, PlantSpec, Spec, json_schema
 from .schema import _NUM as _NUM
 from .schema import _TOP_KEYS as _TOP_KEYS
 from .schema import CALIBRATION_POLICIES as CALIBRATION_POLICIES
 from .schema import COMPONENT_DEFAULTS as COMPONENT_DEFAULTS
 from .schema import (
     SCHEMA,
+    SECTIONS,
     SpecError,
+    sections_markdown,
+    validate_sections,
 )
-from .schema import _check_type as _check_type
-from .schema import _int_pos as _int_pos
-from .schema import _nonneg as _nonneg
-from .schema import _pos as _pos
-from .schema import _typename as _typename
-from .schema import _validate_table as _validate_table
 from .sweeps import FIXED_LISTS as FIXED_LISTS
 from .sweeps import MAX_CASES as MAX_CASES
 from .sweeps import SCALAR_OR_PAIR as SCALAR_OR_PAIR
@@ -69,5 +68,7 @@ from .validate import _numbers as _numbers
 from .validate import _probe_detectors as _probe_detectors
 from .validate import validate_spec
 
-__all__ = ["SpecError", "load_spec", "validate_spec", "SCHEMA", "expand_spec", "load_study", "read_spec_file",
+__all__ = ["Spec", "json_schema", "SECTIONS", "sections_markdown", "validate_sections", "plant_models", "AttackSpec",
+           "Component", "DisturbanceEntry", "Entry", "PlantModel", "PlantSpec",
+           "SpecError", "load_spec", "validate_spec", "SCHEMA", "expand_spec", "load_study", "read_spec_file",
            "spec_hash", "build_plants", "build_controller", "build", "reference_table"]

@@ -9,7 +9,6 @@ import math
 from ..registry import RegistryError, resolve
 from .schema import (
     _NUM,
-    COMPONENT_DEFAULTS,
     SpecError,
 )
 
@@ -17,9 +16,11 @@ PLANT_SCALED = ("sim.horizon", "alarm.window", "alarm.floor", "evaluation.commis
 
 
 def _plant_class(data):
-    table = data.get("plant", {}) if isinstance(data.get("plant", {}), dict) else {}
+    table = data.get("plant", {})
+    if not isinstance(table, dict):
+        raise SpecError("plant", f"must be a table (got {table!r})")
     try:
-        return resolve("plant", _kind_of(table, "plant", COMPONENT_DEFAULTS["plant"]["kind"]), spec=True)
+        return resolve("plant", _kind_of(table, "plant", None), spec=True)
     except RegistryError as exc:
         raise SpecError("plant.kind", str(exc)) from None
 
@@ -52,9 +53,8 @@ def _with_plant_defaults(data):
             continue
         if section == "attack":
             try:
-                declared = resolve("attack", table.get("kind", COMPONENT_DEFAULTS["attack"]["kind"]),
-                                   spec=True).declared_parameters()
-            except RegistryError:
+                declared = resolve("attack", table.get("kind"), spec=True).declared_parameters()
+            except (RegistryError, TypeError, ValueError):
                 continue
             if key not in declared:
                 continue
@@ -66,6 +66,8 @@ def _with_plant_defaults(data):
 
 def _kind_of(table, path, default_kind):
     kind = table.get("kind", default_kind)
+    if kind is None:
+        raise SpecError(f"{path}.kind", "is required (a registry name, see `rzda list`, or 'module:Class')")
     if not isinstance(kind, str) or not kind:
         raise SpecError(f"{path}.kind", f"must be a registry name or 'module:Class' (got {kind!r})")
     return kind
@@ -168,7 +170,7 @@ def _validate_plant(table):
     bad = sorted(set(table) - known)
     if bad:
         raise SpecError(f"plant.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
-    kind = _kind_of(table, "plant", "four_tank")
+    kind = _kind_of(table, "plant", None)
     try:
         cls = resolve("plant", kind, spec=True)
     except RegistryError as exc:
@@ -196,30 +198,43 @@ def _validate_plant(table):
 
 
 def build_plants(spec):
-    """``(true, nominal)`` plants of a validated spec (the nominal one with ``plant.mismatch`` applied)."""
-    pl = spec["plant"]
-    cls = resolve("plant", pl["kind"])
-    true = cls.from_spec(pl["true"]["preset"], **pl["true"]["params"])
-    nominal = cls.from_spec(pl["nominal"]["preset"], **pl["nominal"]["params"])
-    if pl["mismatch"] is not None:
-        nominal = true.interpolate(nominal, float(pl["mismatch"]))
+    """``(true, nominal)`` plants of a validated :class:`~rzda_compare.spec.Spec` (``plant.mismatch`` applied)."""
+    return plant_models(spec.plant)
+
+
+def plant_models(plant):
+    """``(true, nominal)`` plants of a validated ``[plant]`` section (:class:`~rzda_compare.spec.PlantSpec`).
+
+    Parameters
+    ----------
+    plant : PlantSpec
+        The section: kind, true and nominal models, mismatch.
+
+    Returns
+    -------
+    tuple
+        The true plant and the nominal model, with ``mismatch`` applied to the latter.
+    """
+    cls = resolve("plant", plant.kind)
+    true = cls.from_spec(plant.true.preset, **plant.true.params)
+    nominal = cls.from_spec(plant.nominal.preset, **plant.nominal.params)
+    if plant.mismatch is not None:
+        nominal = true.interpolate(nominal, float(plant.mismatch))
     return true, nominal
 
 
 def build_controller(spec, model):
     """The loop's controller of a validated spec, with its feedforward from ``model``."""
-    c = spec["controller"]
-    cls = resolve("controller", c["kind"])
-    return cls(**c["params"], model=model)
+    c = spec.controller
+    cls = resolve("controller", c.kind)
+    return cls(**c.params, model=model)
 
 
 def build(group, entry):
-    """A component of ``group`` from a validated ``{kind, params}`` (or flat) entry."""
-    cls = resolve(group, entry["kind"])
-    params = entry["params"] if "params" in entry else {k: v for k, v in entry.items() if k != "kind"}
-    return cls(**params)
+    """A component of ``group`` from a validated entry of a :class:`~rzda_compare.spec.Spec` (``kind``, ``params``)."""
+    return resolve(group, entry.kind)(**entry.params)
 
 
 def reference_table(spec):
     """The reference parameters of a validated spec (``None`` entries dropped)."""
-    return {k: v for k, v in spec["reference"].items() if v is not None}
+    return {k: v for k, v in spec.reference.model_dump().items() if v is not None}

@@ -1,9 +1,22 @@
-"""The framework sections of a spec: field -> (types, default, check), and the checks of one table."""
+"""The framework sections of a spec, declared once as pydantic models: types, defaults, ranges, units, meanings.
+
+Each section (``[sim]``, ``[evaluation]``, ...) is a model whose fields carry
+the type, the default, the constraint and a ``unit`` and ``description``.  The
+same declaration validates a spec (:func:`validate_sections`, every error
+turned into one line naming the field), writes the field table of
+``studies/README.md`` (:func:`sections_markdown`) and the JSON Schema for
+editors (:func:`rzda_compare.spec.json_schema`).  pydantic does the type and
+range checks in strict mode (no string is read as a number, no ``true`` as
+``1``) and generates the JSON Schema from the same models; a hand-written
+checker would have to be kept in step with a hand-written schema.
+"""
 
 from __future__ import annotations
 
-import copy
 import math
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 
 class SpecError(ValueError):
@@ -27,151 +40,329 @@ _NUM = (int, float)
 #: How thresholds are set: on attack-free runs of each case, or once at the design conditions.
 CALIBRATION_POLICIES = ("per_case", "commissioned")
 
-# field -> (types, default, check) ; check(value) returns an error string or None
-def _pos(v):
-    return None if (math.isfinite(v) and v > 0) else f"must be > 0 (got {v!r})"
+#: A number as TOML gives it: an integer stays an integer (a case's id hashes the values as given).
+Number = int | float
+Numbers = list[Number]
 
 
-def _nonneg(v):
-    return None if (math.isfinite(v) and v >= 0) else f"must be >= 0 (got {v!r})"
+class _Reason:
+    """Field metadata: the reason printed for any bad value of the field (instead of the derived one)."""
+
+    def __init__(self, text):
+        self.text = text
 
 
-def _int_pos(v):
-    return None if v >= 1 else f"must be an integer >= 1 (got {v!r})"
+def _finite_table(v):
+    bad = next(((k, x) for k, x in v.items() if isinstance(x, bool) or not isinstance(x, _NUM)
+                or not math.isfinite(x)), None)
+    if bad is not None:
+        raise ValueError(f"{bad[0]}: must be a finite number (got {bad[1]!r})")
+    return v
 
 
-#: Framework sections: field -> (types, default, check).  The component sections (``plant``,
-#: ``controller``, ``attack``, ``detector``, ``detectors``, ``mitigators``) are validated from the
-#: parameters each component class declares (:mod:`rzda_compare.base`).
-SCHEMA = {
-    "name": (str, None, None),
-    "description": (str, "", None),
-    "reference": {
-        "kind": (str, "constant", lambda v: None if v in ("constant", "steps", "sine", "ramp")
-                 else f"must be one of ['constant', 'ramp', 'sine', 'steps'] (got {v!r})"),
-        "level": ((_NUM, list), None, None),
-        "levels": (list, None, None),
-        "times": (list, None, None),
-        "offset": (_NUM, None, None),
-        "amplitude": (_NUM, None, None),
-        "omega": (_NUM, None, None),
-        "start": (_NUM, None, None),
-        "stop": (_NUM, None, None),
-        "t0": (_NUM, None, None),
-        "t1": (_NUM, None, None),
-    },
-    "noise": {
-        "noise_std": (_NUM, None, _nonneg),
-        "noise_power": (_NUM, None, _nonneg),
-        "noise_ts": (_NUM, None, _pos),
-    },
-    "design": {
-        "point": (list, None, None),
-    },
-    "evaluation": {
-        "statistic": (str, "rms", lambda v: None if v in ("norm", "rms", "cusum")
-                      else f"must be one of ['cusum', 'norm', 'rms'] (got {v!r})"),
-        "window": (_NUM, 10.0, _pos),
-        "drift": (_NUM, 1.0, _nonneg),
-        "commissioning": (list, None, None),
-        "early": (_NUM, 60.0, _pos),
-    },
-    "calibration": {
-        "policy": (str, "per_case", lambda v: None if v in CALIBRATION_POLICIES
-                   else f"must be one of {list(CALIBRATION_POLICIES)} (got {v!r})"),
-        "baseline_runs": (int, 20, _int_pos),
-        "n_runs": (int, 200, _int_pos),
-        "target_far": (_NUM, 0.01, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
-    },
-    "requirements": {
-        "far_budget": (_NUM, None, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
-        "far_per_hour": (_NUM, None, _pos),
-        "deadline": (_NUM, 60.0, _pos),
-        "failure_margin": (_NUM, 0.0, _nonneg),
-        "miss_budget": (_NUM, 0.05, lambda v: None if 0 < v < 1 else f"must lie in (0, 1) (got {v!r})"),
-    },
-    "alarm": {
-        "window": (list, None, None),
-        "n_sigma": ((_NUM, str), "budget", lambda v: (None if v == "budget" else f"must be a number > 0 or "
-                                                      f"\"budget\" (got {v!r})") if isinstance(v, str) else _pos(v)),
-        "floor": (_NUM, None, _nonneg),
-    },
-    "sim": {
-        "Ts": (_NUM, 0.25, _pos),
-        "n_sub": (int, 1, _int_pos),
-        "horizon": (_NUM, None, _pos),
-        "n_runs": (int, 1, _int_pos),
-        "seed": (int, 0, lambda v: None if v >= 0 else f"must be an integer >= 0 (got {v!r})"),
-        "block_runs": (int, 100, _int_pos),
-        "save_traces": (bool, True, None),
-        "backend": (str, "compiled", lambda v: None if v in ("compiled", "numpy")
-                    else f"must be 'compiled' or 'numpy' (got {v!r})"),
-    },
-    "sweep": {
-        "zip": (list, [], None),
-    },
-    "claims": (dict, {}, lambda v: next((f"{k}: must be a finite number (got {x!r})" for k, x in v.items()
-                                         if isinstance(x, bool) or not isinstance(x, _NUM)
-                                         or not math.isfinite(x)), None)),
+def _f(default, description, unit="", **constraints):
+    """A field: its default, one line of meaning, its unit, its range (``gt``, ``ge``, ``lt``, ``le``)."""
+    if any(k in constraints for k in ("gt", "ge", "lt", "le")):
+        constraints.setdefault("allow_inf_nan", False)
+    return Field(default, description=description, json_schema_extra={"unit": unit} if unit else None,
+                 **constraints)
+
+
+class Section(BaseModel):
+    """A framework section: unknown keys refused, no coercion, values kept as given."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=False)
+
+
+class ReferenceSection(Section):
+    """``[reference]``: the set-point signal r(t) (its parameters are checked by the reference kind)."""
+
+    kind: Literal["constant", "steps", "sine", "ramp"] = _f("constant", "constant, steps, sine or ramp")
+    level: Number | Numbers | None = _f(None, "constant: the level, or one per output; default the plant's",
+                                        "output units")
+    levels: list | None = _f(None, "steps: levels[0] until times[0], then levels[1], ...", "output units")
+    times: list | None = _f(None, "steps: the switching times", "s")
+    offset: Number | None = _f(None, "sine: offset + amplitude sin(omega t)", "output units")
+    amplitude: Number | None = _f(None, "sine: the amplitude", "output units")
+    omega: Number | None = _f(None, "sine: the angular frequency", "rad/s")
+    start: Number | None = _f(None, "ramp: the level until t0", "output units")
+    stop: Number | None = _f(None, "ramp: the level from t1", "output units")
+    t0: Number | None = _f(None, "ramp: start of the ramp", "s")
+    t1: Number | None = _f(None, "ramp: end of the ramp", "s")
+
+
+class NoiseSection(Section):
+    """``[noise]``: measurement noise on y."""
+
+    noise_std: Number | None = _f(None, "standard deviation (unset: no noise)", "output units", ge=0)
+    noise_power: Number | None = _f(None, "instead of noise_std: a spectral density, sigma = sqrt(power / "
+                                    "noise_ts)", "output units^2 s", ge=0)
+    noise_ts: Number | None = _f(None, "hold time of a noise value (default Ts; required with noise_power)",
+                                 "s", gt=0)
+
+
+class DesignSection(Section):
+    """``[design]``: the detectors' design operating point."""
+
+    point: Numbers | None = _f(None, "design operating point of the detectors (linearisations); default r(0)",
+                               "output units")
+
+
+class EvaluationSection(Section):
+    """``[evaluation]``: one judging rule for every detector."""
+
+    statistic: Literal["norm", "rms", "cusum"] = _f("rms", "norm (instantaneous), rms (moving RMS over window), "
+                                                    "cusum (re-arming, with drift)")
+    window: Number = _f(10.0, "moving-RMS window; at most sim.horizon", "s", gt=0)
+    drift: Number = _f(1.0, "CUSUM drift, in units of the residual's commissioning spread", ge=0)
+    commissioning: Numbers | None = _f(None, "attack-free window [t0, t1]: each run's residual is centred and "
+                                       "scaled on it and monitoring starts at its end; default the plant's", "s")
+    early: Number = _f(60.0, "length of the early attack window of auc_early; at most the attack's duration",
+                       "s", gt=0)
+
+
+class CalibrationSection(Section):
+    """``[calibration]``: how thresholds are set."""
+
+    policy: Literal["per_case", "commissioned"] = _f(
+        "per_case", "per_case: thresholds on attack-free runs of each case; commissioned: baseline and "
+        "thresholds fixed once at the design conditions and used unchanged")
+    baseline_runs: int = _f(20, "commissioned: attack-free runs at the design conditions that fix the baseline",
+                            ge=1)
+    n_runs: int = _f(200, "attack-free calibration runs; at least 1 / target_far", ge=1)
+    target_far: Number = _f(0.01, "false-alarm probability per run the thresholds are set to", gt=0, lt=1)
+
+
+class RequirementsSection(Section):
+    """``[requirements]``: the operator's requirements the verdict is judged against."""
+
+    far_budget: Number | None = _f(None, "tolerated false-alarm probability per attack-free run; default "
+                                   "calibration.target_far", gt=0, lt=1)
+    far_per_hour: Number | None = _f(None, "instead of far_budget: a false-alarm rate per hour of attack-free "
+                                     "operation", "1/h", gt=0)
+    deadline: Number = _f(60.0, "an attack must be detected within this time of its onset (and before the "
+                          "plant's failure less failure_margin)", "s", gt=0)
+    failure_margin: Number = _f(0.0, "how long before the plant's failure event the detection must come", "s",
+                                ge=0)
+    miss_budget: Number = _f(0.05, "largest missed-or-late rate a verdict certifies (upper end of its 95 % "
+                             "interval)", gt=0, lt=1)
+
+
+class AlarmSection(Section):
+    """``[alarm]``: the in-loop alarm that switches a recovery on."""
+
+    window: Numbers | None = _f(None, "commissioning window of the in-loop alarm; ends by attack.onset; default "
+                                "the plant's", "s")
+    n_sigma: Annotated[Number, Field(gt=0, allow_inf_nan=False)] | Literal["budget"] = Field(
+        "budget", description="threshold in commissioning standard deviations, or \"budget\": the smallest that "
+        "meets requirements.far_budget on the calibration runs")
+    floor: Number | None = _f(None, "smallest threshold; default the plant's", "input units", ge=0)
+
+
+class SimSection(Section):
+    """``[sim]``: the simulation."""
+
+    Ts: Number = _f(0.25, "sample period of controller, attack and detectors; below horizon", "s", gt=0)
+    n_sub: int = _f(1, "RK4 steps per sample", ge=1)
+    horizon: Number | None = _f(None, "simulated time; default the plant's", "s", gt=0)
+    n_runs: int = _f(1, "evaluation runs per case, each attack-free and attacked with the same noise", ge=1)
+    seed: int = _f(0, "noise seed; run i uses SeedSequence(seed, spawn_key=(i,))", ge=0)
+    block_runs: int = _f(100, "runs per task (the unit of parallel work, resuming and memory)", ge=1)
+    save_traces: bool = _f(True, "store run 0 of every run kind under traces/<case>/")
+    backend: Literal["compiled", "numpy"] = _f("compiled", "compiled (numba) or numpy; not part of a case's id")
+
+
+class SweepSection(Section):
+    """``[sweep]``: groups of swept fields that move together."""
+
+    zip: list = _f([], "groups of swept field paths that move together, e.g. [[\"a.b\", \"c.d\"]]")
+
+
+#: The framework sections by name, in the order of the docs.
+SECTIONS: dict[str, type[Section]] = {
+    "reference": ReferenceSection, "design": DesignSection, "noise": NoiseSection,
+    "evaluation": EvaluationSection, "calibration": CalibrationSection, "requirements": RequirementsSection,
+    "alarm": AlarmSection, "sim": SimSection, "sweep": SweepSection,
 }
-#: Component sections: their defaults.
-COMPONENT_DEFAULTS = {
-    "plant": {"kind": "four_tank"},
-    "controller": {"kind": "pi"},
-    "attack": {"kind": "robust_zda"},
-    "detector": {"kind": "nominal_residual"},
-    "detectors": [],
-    "mitigators": [],
-    "disturbances": [],
-}
-_TOP_KEYS = set(SCHEMA) | set(COMPONENT_DEFAULTS)
+
+
+class Header(Section):
+    """The top-level fields that are not sections."""
+
+    name: str = _f(None, "study name (in the manifest and the reports); required")
+    description: str = _f("", "free text")
+    claims: Annotated[dict[str, Any], AfterValidator(_finite_table)] = _f(
+        {}, "numbers a paper reports for this study (detection_time, gamma, ...), shown beside the measured ones")
+
+
+#: The framework's fields: section -> field -> FieldInfo (and the top-level ones), read from the models.
+SCHEMA = {**{k: v for k, v in Header.model_fields.items()}, **{s: dict(m.model_fields) for s, m in SECTIONS.items()}}
+#: The component sections (validated from each component class's declared parameters).
+COMPONENT_SECTIONS = ("plant", "controller", "attack", "detector", "detectors", "mitigators", "disturbances")
+#: Component kinds used when a section leaves ``kind`` out: only the controller has one (a PI loop is the
+#: framework's loop); the plant, the attack and the in-loop detector are always named.
+COMPONENT_DEFAULTS = {"controller": {"kind": "pi"}}
+_TOP_KEYS = set(SCHEMA) | set(COMPONENT_SECTIONS)
+
+
+# --- errors: pydantic's turned into one line naming the field ------------------------------------------------
+
+_TYPE_NAMES = {int: "integer", float: "number", str: "string", list: "array", dict: "table", bool: "boolean"}
+
+
+def _accepted(annotation):
+    """The Python types a field accepts (``None`` left out), from its annotation."""
+    import typing
+
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _accepted(typing.get_args(annotation)[0])
+    if origin in (typing.Union, __import__("types").UnionType):
+        out = []
+        for a in typing.get_args(annotation):
+            out.extend(_accepted(a))
+        return out
+    if origin is Literal:
+        return [type(a) for a in typing.get_args(annotation)]
+    if origin is not None:
+        return [origin]
+    return [] if annotation is type(None) else [annotation]
 
 
 def _typename(types):
-    types = types if isinstance(types, tuple) else (types,)
-    flat = []
-    for t in types:
-        flat.extend(t if isinstance(t, tuple) else (t,))
-    names = {int: "integer", float: "number", str: "string", list: "array", dict: "table", bool: "boolean"}
-    out = sorted({names.get(t, t.__name__) for t in flat})
+    out = sorted({_TYPE_NAMES.get(t, t.__name__) for t in types})
     if "integer" in out and "number" in out:
         out.remove("integer")
     return " or ".join(out)
 
 
-def _check_type(value, types):
-    flat = []
-    for t in (types if isinstance(types, tuple) else (types,)):
-        flat.extend(t if isinstance(t, tuple) else (t,))
-    if isinstance(value, bool):
-        return bool in flat
-    return isinstance(value, tuple(flat))
+def _constraint(info):
+    """``(words, reason)``: the field's range in words and an explicit reason, from its metadata."""
+    import typing
+
+    bounds, reason = {}, None
+    metadata = list(info.metadata)
+    for a in typing.get_args(info.annotation):
+        if typing.get_origin(a) is Annotated:
+            for m in typing.get_args(a)[1:]:
+                metadata.extend(getattr(m, "metadata", [m]))
+    for m in metadata:
+        if isinstance(m, _Reason):
+            reason = m.text
+        for key in ("gt", "ge", "lt", "le"):
+            if getattr(m, key, None) is not None:
+                bounds[key] = getattr(m, key)
+    return bounds, reason
 
 
-def _validate_table(data, schema, prefix):
-    out = {}
+def _show(v):
+    return f"{type(v).__name__} {v!r}"
+
+
+def _reason(info, value, kinds):
+    """The one-line reason for a bad ``value`` of a field declared by ``info``."""
+    import typing
+
+    accepted = _accepted(info.annotation)
+    literals = [a for a in typing.get_args(info.annotation) if typing.get_origin(a) is Literal]
+    if typing.get_origin(info.annotation) is Literal:
+        literals = [info.annotation]
+    choices = sorted(x for lit in literals for x in typing.get_args(lit))
+    bounds, _ = _constraint(info)
+    number = isinstance(value, _NUM) and not isinstance(value, bool)
+    if "budget" in choices and (int in accepted or float in accepted):  # a number or a keyword
+        return f"must be a number > 0 or \"budget\" (got {value!r})"
+    if kinds & {"literal_error"} and isinstance(value, str) and str in accepted:
+        return f"must be one of {choices} (got {value!r})"
+    if number and bounds and (int in accepted or float in accepted):
+        if "gt" in bounds and "lt" in bounds:
+            return f"must lie in ({bounds['gt']:g}, {bounds['lt']:g}) (got {value!r})"
+        op, b = next((k, bounds[k]) for k in ("gt", "ge", "lt", "le") if k in bounds)
+        words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}[op]
+        what = "an integer " if float not in accepted else ""
+        return f"must be {what}{words} {b:g} (got {value!r})"
+    if isinstance(value, list) and list in accepted:
+        return f"must be an array of numbers (got {value!r})"
+    if kinds & {"value_error", "assertion_error"}:
+        return None
+    tn = _typename(accepted)
+    return f"must be {'an' if tn[0] in 'aeiou' else 'a'} {tn} (got {_show(value)})"
+
+
+def validate_sections(data, model, prefix=""):
+    """``data`` (a table of the spec) validated by ``model``; returns the validated model.
+
+    Parameters
+    ----------
+    data : dict
+        The table as read from TOML.
+    model : type of pydantic.BaseModel
+        Its declaration (:data:`SECTIONS` or :class:`Header`).
+    prefix : str
+        The table's path with a trailing dot (``"sim."``), for the messages.
+
+    Returns
+    -------
+    pydantic.BaseModel
+        The validated table (values as given, defaults filled in).
+
+    Raises
+    ------
+    SpecError
+        One line naming the first bad field.
+    """
     if not isinstance(data, dict):
-        raise SpecError(prefix.rstrip("."), f"must be a table (got {type(data).__name__})")
-    unknown = sorted(set(data) - set(schema))
-    if unknown:
-        raise SpecError(prefix + unknown[0], f"unknown key (known: {', '.join(sorted(schema))})")
-    for key, rule in schema.items():
-        path = prefix + key
-        if isinstance(rule, dict):
-            out[key] = _validate_table(data.get(key, {}), rule, path + ".")
-            continue
-        types, default, check = rule
-        if key not in data:
-            out[key] = copy.deepcopy(default)
-            continue
-        value = data[key]
-        if not _check_type(value, types):
-            tn = _typename(types)
-            raise SpecError(path, f"must be {'an' if tn[0] in 'aeiou' else 'a'} {tn} (got {type(value).__name__} "
-                            f"{value!r})")
-        if check is not None:
-            msg = check(value)
-            if msg:
-                raise SpecError(path, msg)
-        out[key] = value
-    return out
+        raise SpecError(prefix.rstrip(".") or "spec", f"must be a table (got {type(data).__name__})")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+    first = errors[0]
+    key = first["loc"][0]
+    if first["type"] == "extra_forbidden":
+        raise SpecError(prefix + str(key), f"unknown key (known: {', '.join(sorted(model.model_fields))})") from None
+    kinds = {e["type"] for e in errors if e["loc"][:1] == (key,)}
+    info = model.model_fields[key]
+    value = data[key]
+    reason = _reason(info, value, kinds)
+    if reason is None:  # a validator's own message
+        reason = str(first.get("ctx", {}).get("error", first["msg"]))
+    raise SpecError(prefix + str(key), reason) from None
+
+
+# --- docs: the field table, from the same declarations --------------------------------------------------------
+
+def _default_words(info):
+    v = info.default
+    if v is None:
+        return "unset"
+    if isinstance(v, bool):
+        return f"`{str(v).lower()}`"
+    if isinstance(v, str):
+        return f'`"{v}"`'
+    return f"`{v}`"
+
+
+def sections_markdown() -> str:
+    """Markdown table of the framework sections' fields (in ``studies/README.md``), from the models.
+
+    Returns
+    -------
+    str
+        One table: field, unit, default, constraint, meaning.
+    """
+    out = ["| field | unit | default | constraint | meaning |", "|---|---|---|---|---|"]
+
+    def rows(fields, prefix):
+        for name, info in fields.items():
+            bounds, _ = _constraint(info)
+            words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+            cons = ", ".join(f"{words[k]} {v:g}" for k, v in bounds.items())
+            unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
+            out.append(f"| `{prefix}{name}` | {unit} | {_default_words(info)} | {cons} | {info.description} |")
+
+    rows(Header.model_fields, "")
+    for section, model in SECTIONS.items():
+        out.append(f"| **`[{section}]`** | | | | {model.__doc__.split(': ', 1)[-1]} |")
+        rows(model.model_fields, "")
+    return "\n".join(out) + "\n"

@@ -9,8 +9,9 @@ import math
 from ..registry import RegistryError, resolve
 from .schema import (
     COMPONENT_DEFAULTS,
-    SCHEMA,
+    SECTIONS,
     SpecError,
+    _accepted,
 )
 
 # --- sweeps ---------------------------------------------------------------------------------------------
@@ -25,7 +26,7 @@ SCALAR_OR_PAIR = ("reference.level",)
 #: List-valued fields that are never swept (sweep the whole table instead).
 FIXED_LISTS = ("reference.levels", "reference.times", "sweep.zip")
 #: Sections that an array of tables sweeps as a whole.
-SWEEPABLE_SECTIONS = tuple(k for k, v in SCHEMA.items() if isinstance(v, dict)) + ("plant", "controller", "attack")
+SWEEPABLE_SECTIONS = tuple(SECTIONS) + ("plant", "controller", "attack")
 
 
 def swept_columns(table) -> list:
@@ -61,6 +62,8 @@ def _component_sweeps(group, table, path, flat, default_kind):
     if not isinstance(table, dict):
         return []
     kind = table.get("kind", default_kind)
+    if not isinstance(kind, str):
+        return []  # validation names the missing or bad kind
     try:
         cls = resolve(group, kind, spec=True)
     except RegistryError as exc:
@@ -104,13 +107,12 @@ def _find_sweeps(data):
                     found.append((f"plant.{sub}", val, [_label(x) for x in val]))
             continue
         if key in ("controller", "attack"):
-            found.extend(_component_sweeps(key, v, key, True, COMPONENT_DEFAULTS[key]["kind"]))
+            found.extend(_component_sweeps(key, v, key, True, COMPONENT_DEFAULTS.get(key, {}).get("kind")))
             continue
-        rule = SCHEMA[key]
-        for sub, subrule in rule.items():
+        for sub, info in SECTIONS[key].model_fields.items():
             path = f"{key}.{sub}"
             val = v.get(sub)
-            if not isinstance(val, list) or path in FIXED_LISTS or isinstance(subrule, dict):
+            if not isinstance(val, list) or path in FIXED_LISTS:
                 continue
             if path in VECTOR_FIELDS:
                 if not val or not all(isinstance(x, list) for x in val):
@@ -119,14 +121,13 @@ def _find_sweeps(data):
                 if not val:
                     raise SpecError(path, "an empty list sweeps nothing")
             else:
-                types = subrule[0] if isinstance(subrule[0], tuple) else (subrule[0],)
-                if list in types:
+                if list in _accepted(info.annotation):
                     continue
                 if not val:
                     raise SpecError(path, "an empty list sweeps nothing")
             found.append((path, val, [_label(x) for x in val]))
     if isinstance(data.get("detector"), dict):
-        found.extend(_component_sweeps("detector", data["detector"], "detector", False, "nominal_residual"))
+        found.extend(_component_sweeps("detector", data["detector"], "detector", False, None))
     for group, key in (("detector", "detectors"), ("mitigator", "mitigators"), ("disturbance", "disturbances")):
         entries = data.get(key)
         if isinstance(entries, list):
@@ -169,9 +170,10 @@ def expand_spec(data: dict) -> list[dict]:
     sw = data.get("sweep", {})
     if not isinstance(sw, dict):
         raise SpecError("sweep", f"must be a table (got {type(sw).__name__})")
-    unknown = sorted(set(sw) - set(SCHEMA["sweep"]))
+    unknown = sorted(set(sw) - set(SECTIONS["sweep"].model_fields))
     if unknown:
-        raise SpecError(f"sweep.{unknown[0]}", f"unknown key (known: {', '.join(sorted(SCHEMA['sweep']))}); a "
+        raise SpecError(f"sweep.{unknown[0]}",
+                        f"unknown key (known: {', '.join(sorted(SECTIONS['sweep'].model_fields))}); a "
                         "field is swept by giving it a list where it is")
     sweeps = _find_sweeps(data)
     by_path = {p: (vals, labs) for p, vals, labs in sweeps}

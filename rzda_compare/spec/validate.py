@@ -20,12 +20,14 @@ from .components import (
     build_plants,
     reference_table,
 )
+from .model import Spec
 from .schema import (
     _NUM,
     _TOP_KEYS,
-    SCHEMA,
+    SECTIONS,
+    Header,
     SpecError,
-    _validate_table,
+    validate_sections,
 )
 
 
@@ -68,7 +70,9 @@ def validate_spec(data: dict) -> dict:
     if unknown:
         raise SpecError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
     data = _with_plant_defaults(data)
-    spec = _validate_table({k: v for k, v in data.items() if k in SCHEMA}, SCHEMA, "")
+    spec = validate_sections({k: v for k, v in data.items() if k in Header.model_fields}, Header).model_dump()
+    for section, model in SECTIONS.items():
+        spec[section] = validate_sections(data.get(section, {}), model, section + ".").model_dump()
     for path in PLANT_SCALED:
         section, key = path.split(".")
         if spec[section][key] is None:
@@ -83,77 +87,79 @@ def validate_spec(data: dict) -> dict:
         spec["plant"] = _validate_plant(data.get("plant", {}))
         spec["controller"] = _validate_component("controller", data.get("controller", {}), "controller",
                                                  flat=True, default_kind="pi")
-        spec["attack"] = _validate_component("attack", data.get("attack", {}), "attack", flat=True,
-                                             default_kind="robust_zda")
-        spec["detector"] = _validate_component("detector", data.get("detector", {}), "detector",
-                                               default_kind="nominal_residual")
+        spec["attack"] = _validate_component("attack", data.get("attack", {}), "attack", flat=True)
+        if "detector" in data or data.get("mitigators"):  # the in-loop detector runs only with a recovery
+            spec["detector"] = _validate_component("detector", data.get("detector", {}), "detector")
+        else:
+            spec["detector"] = None
         spec["detectors"] = _validate_list("detector", data.get("detectors", []), "detectors")
         spec["mitigators"] = _validate_list("mitigator", data.get("mitigators", []), "mitigators")
         spec["disturbances"] = _validate_list("disturbance", data.get("disturbances", []), "disturbances")
     except (ParamError, RegistryError) as exc:
         raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
-    a = spec["attack"]
-    s = spec["sim"]
-    if s["Ts"] >= s["horizon"]:
-        raise SpecError("sim.Ts", f"must be < sim.horizon (got {s['Ts']:g} >= {s['horizon']:g})")
-    if a["end"] > s["horizon"]:
-        raise SpecError("attack.end", f"must be <= sim.horizon (got {a['end']:g} > {s['horizon']:g})")
-    al = spec["alarm"]
-    w = _numbers("alarm.window", al["window"], 2)
+    spec = Spec.from_validated(spec)
+    a = spec.attack
+    s = spec.sim
+    if s.Ts >= s.horizon:
+        raise SpecError("sim.Ts", f"must be < sim.horizon (got {s.Ts:g} >= {s.horizon:g})")
+    if a.end > s.horizon:
+        raise SpecError("attack.end", f"must be <= sim.horizon (got {a.end:g} > {s.horizon:g})")
+    al = spec.alarm
+    w = _numbers("alarm.window", al.window, 2)
     if not (0 <= w[0] < w[1]):
         raise SpecError("alarm.window", f"must satisfy 0 <= t0 < t1 (got {w})")
-    if w[1] > a["onset"] + 1e-9:
-        raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g}): "
+    if w[1] > a.onset + 1e-9:
+        raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a.onset:g}): "
                         "the commissioning window has to be attack-free")
-    if w[1] - w[0] < s["Ts"]:
+    if w[1] - w[0] < s.Ts:
         raise SpecError("alarm.window", f"must be at least one sample long (got {w[1] - w[0]:g} s < sim.Ts = "
-                        f"{s['Ts']:g} s)")
-    al["window"] = w
-    ev = spec["evaluation"]
-    w = _numbers("evaluation.commissioning", ev["commissioning"], 2)
+                        f"{s.Ts:g} s)")
+    al.window = w
+    ev = spec.evaluation
+    w = _numbers("evaluation.commissioning", ev.commissioning, 2)
     if not (0 <= w[0] < w[1]):
         raise SpecError("evaluation.commissioning", f"must satisfy 0 <= t0 < t1 (got {w})")
-    if w[1] > a["onset"] + 1e-9:
-        raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a['onset']:g})")
-    if w[1] - w[0] < s["Ts"]:
+    if w[1] > a.onset + 1e-9:
+        raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a.onset:g})")
+    if w[1] - w[0] < s.Ts:
         raise SpecError("evaluation.commissioning", f"must be at least one sample long (got {w[1] - w[0]:g} s < "
-                        f"sim.Ts = {s['Ts']:g} s)")
-    ev["commissioning"] = w
-    if ev["window"] > s["horizon"]:
-        raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev['window']:g} > {s['horizon']:g} s)")
-    if ev["early"] > a["end"] - a["onset"] + 1e-9:
+                        f"sim.Ts = {s.Ts:g} s)")
+    ev.commissioning = w
+    if ev.window > s.horizon:
+        raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev.window:g} > {s.horizon:g} s)")
+    if ev.early > a.end - a.onset + 1e-9:
         raise SpecError("evaluation.early", f"must be <= the attack's duration attack.end - attack.onset "
-                        f"(got {ev['early']:g} > {a['end'] - a['onset']:g} s)")
-    if spec["design"]["point"] is not None:
-        spec["design"]["point"] = _numbers("design.point", spec["design"]["point"])
-    rq = spec["requirements"]
-    if rq["far_budget"] is not None and rq["far_per_hour"] is not None:
+                        f"(got {ev.early:g} > {a.end - a.onset:g} s)")
+    if spec.design.point is not None:
+        spec.design.point = _numbers("design.point", spec.design.point)
+    rq = spec.requirements
+    if rq.far_budget is not None and rq.far_per_hour is not None:
         raise SpecError("requirements", "give far_budget (per run) or far_per_hour, not both")
     try:
         _alarm_budget(spec)
     except ValueError as exc:
         raise SpecError("requirements.far_per_hour", f"gives no usable per-run budget ({exc})") from None
-    if rq["deadline"] > a["end"] - a["onset"] + 1e-9:
+    if rq.deadline > a.end - a.onset + 1e-9:
         raise SpecError("requirements.deadline", f"must be <= the attack's duration attack.end - attack.onset "
-                        f"(got {rq['deadline']:g} > {a['end'] - a['onset']:g} s)")
-    if spec["mitigators"] and al["n_sigma"] == "budget":
-        cal = spec["calibration"]
+                        f"(got {rq.deadline:g} > {a.end - a.onset:g} s)")
+    if spec.mitigators and al.n_sigma == "budget":
+        cal = spec.calibration
         budget = _alarm_budget(spec)
-        if cal["n_runs"] * budget < 1 - 1e-12:
-            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot calibrate the in-loop "
+        if cal.n_runs * budget < 1 - 1e-12:
+            raise SpecError("calibration.n_runs", f"{cal.n_runs} attack-free runs cannot calibrate the in-loop "
                             f"alarm to a false-alarm budget of {budget:.3g} (alarm.n_sigma = \"budget\"); need at "
                             f"least {math.ceil(1 / budget)}, or give alarm.n_sigma a number")
-    if spec["detectors"]:
-        cal = spec["calibration"]
-        if cal["n_runs"] * cal["target_far"] < 1 - 1e-12:
-            need = 1 / cal["target_far"]
-            raise SpecError("calibration.n_runs", f"{cal['n_runs']} attack-free runs cannot resolve "
-                            f"target_far = {cal['target_far']:g}; need at least "
+    if spec.detectors:
+        cal = spec.calibration
+        if cal.n_runs * cal.target_far < 1 - 1e-12:
+            need = 1 / cal.target_far
+            raise SpecError("calibration.n_runs", f"{cal.n_runs} attack-free runs cannot resolve "
+                            f"target_far = {cal.target_far:g}; need at least "
                             f"{math.ceil(need) if need < 1e9 else format(need, '.3g')}")
-    n = spec["noise"]
-    if n["noise_std"] is not None and n["noise_power"] is not None:
+    n = spec.noise
+    if n.noise_std is not None and n.noise_power is not None:
         raise SpecError("noise", "give noise_std or noise_power, not both")
-    if n["noise_power"] is not None and n["noise_ts"] is None:
+    if n.noise_power is not None and n.noise_ts is None:
         raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
     from ..references import reference_from_spec
 
@@ -166,7 +172,7 @@ def validate_spec(data: dict) -> dict:
             raise SpecError(head, reason) from None
         raise SpecError("reference", msg.removeprefix("reference: ")) from None
     _check_physics(spec)
-    if not spec["detectors"] and not spec["mitigators"]:
+    if not spec.detectors and not spec.mitigators:
         raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
                         "to run the paper's scenario")
     return spec
@@ -186,21 +192,21 @@ def _check_physics(spec):
     try:
         true, nominal = build_plants(spec)
     except (ValueError, TypeError) as exc:
-        raise SpecError("plant.mismatch" if spec["plant"]["mismatch"] is not None else "plant", str(exc)) from None
-    ctrl = spec["controller"]
-    preset = spec["plant"]["true"]["preset"]
+        raise SpecError("plant.mismatch" if spec.plant.mismatch is not None else "plant", str(exc)) from None
+    ctrl = spec.controller
+    preset = spec.plant.true.preset
     base = dict(type(true).controller_of.get(preset, {}))
-    if ctrl["kind"] != base.get("kind", ctrl["kind"]):
+    if ctrl.kind != base.get("kind", ctrl.kind):
         base = {}
-    missing = [k for k in ("kp", "ki") if k not in ctrl["params"] and k not in base]
-    if ctrl["kind"] == "pi" and missing:
+    missing = [k for k in ("kp", "ki") if k not in ctrl.params and k not in base]
+    if ctrl.kind == "pi" and missing:
         raise SpecError(f"controller.{missing[0]}", f"is required: {type(true).__name__} preset {preset!r} "
                         "declares no PI gains")
-    ctrl["params"] = {**{k: v for k, v in base.items() if k != "kind"}, **ctrl["params"]}
+    ctrl.params = {**{k: v for k, v in base.items() if k != "kind"}, **ctrl.params}
     from ..references import reference_for, reference_from_spec
 
     ref = reference_for(reference_from_spec(reference_table(spec)), true.n_outputs)
-    horizon = float(spec["sim"]["horizon"])
+    horizon = float(spec.sim.horizon)
     t = np.linspace(0.0, horizon, 2001)
     r = np.asarray(ref(t), float)
     for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
@@ -215,10 +221,10 @@ def _check_physics(spec):
             raise SpecError("reference", f"{o.name} = {r[k, j]:g} {o.unit} at t = {t[k]:g} s is outside the "
                             f"physical range ({lo[j]:g}, {hi[j]:g}] {o.unit} of {model.name} ({which})")
     points = [("reference", r[0])]
-    if spec["design"]["point"] is not None:
-        points.append(("design.point", np.asarray(spec["design"]["point"], float)))
-    onset = float(spec["attack"]["onset"])
-    xs = spec["attack"].get("x_star")
+    if spec.design.point is not None:
+        points.append(("design.point", np.asarray(spec.design.point, float)))
+    onset = float(spec.attack.onset)
+    xs = spec.attack.params.get("x_star")
     points.append(("attack.x_star" if xs is not None else "reference",
                    np.asarray(xs if xs is not None else ref(np.array([onset]))[0], float)))
     for path, y in points:
@@ -233,10 +239,10 @@ def _check_physics(spec):
         raise SpecError("controller", str(exc)) from None
     _check_stability(true, controller, r[0])
     try:
-        resolve("attack", spec["attack"]["kind"]).check_model(nominal)
+        resolve("attack", spec.attack.kind).check_model(nominal)
     except ValueError as exc:
         raise SpecError("attack.kind", str(exc)) from None
-    delta0 = spec["attack"].get("delta0")
+    delta0 = spec.attack.params.get("delta0")
     y_attack = points[-1][1]
     if delta0 is not None and np.ndim(delta0) == 1:
         n_z = int(np.shape(nominal.zero_coordinates(nominal.rest_state(y_attack)))[-1])
@@ -255,7 +261,7 @@ def _check_physics(spec):
 
 def _check_disturbances(spec, true):
     """Every disturbance can act on the true plant (a channel it has, parameters it knows)."""
-    for i, entry in enumerate(spec["disturbances"]):
+    for i, entry in enumerate(spec.disturbances):
         path = f"disturbances[{i}].params"
         try:
             build("disturbance", entry).check_plant(true)
@@ -289,13 +295,15 @@ def _probe_detectors(spec, true, nominal, controller, ref):
 
     from ..detector import DetectorSetup
 
-    design = spec["design"]["point"] or [float(v) for v in ref(np.array([0.0]))[0]]
-    entries = [("detector", spec["detector"])] + [(f"detectors[{i}]", d) for i, d in enumerate(spec["detectors"])]
-    loop_key = json.dumps([spec["plant"], spec["controller"], design, spec["sim"]["Ts"], reference_table(spec)],
+    design = spec.design.point or [float(v) for v in ref(np.array([0.0]))[0]]
+    entries = [("detector", spec.detector)] * (spec.detector is not None) + [(f"detectors[{i}]", d) for i,
+                                                                             d in enumerate(spec.detectors)]
+    loop_key = json.dumps([spec.plant.model_dump(), spec.controller.model_dump(), design, spec.sim.Ts,
+                           reference_table(spec)],
                           sort_keys=True, default=str)
     for path, entry in entries:
-        cls = resolve("detector", entry["kind"])
-        key = (loop_key, json.dumps(entry, sort_keys=True, default=str))
+        cls = resolve("detector", entry.kind)
+        key = (loop_key, json.dumps(entry.model_dump(), sort_keys=True, default=str))
         if key in _PROBED:
             msg = _PROBED[key]
         else:
@@ -309,11 +317,11 @@ def _probe_detectors(spec, true, nominal, controller, ref):
                 if getattr(det, "needs_commissioning", False):
                     rng = np.random.default_rng(0)
                     n = _PROBE_RECORD
-                    record = {"t": np.arange(n) * float(spec["sim"]["Ts"]),
+                    record = {"t": np.arange(n) * float(spec.sim.Ts),
                               "u_p": u0 + 1e-3 * (1 + np.abs(u0)) * rng.standard_normal((n, u0.size)),
                               "y": y0 + 1e-3 * (1 + np.abs(y0)) * rng.standard_normal((n, y0.size))}
                 setup = DetectorSetup(model=nominal, controller=controller, x_design=tuple(design),
-                                      Ts=float(spec["sim"]["Ts"]), n_sub=1, n_runs=_PROBE_RUNS, reference=ref,
+                                      Ts=float(spec.sim.Ts), n_sub=1, n_runs=_PROBE_RUNS, reference=ref,
                                       measured=tuple(n for n, _ in extra), commissioning=record, backend="numpy")
                 det.reset(setup, seed=0)
                 if extra:
@@ -331,7 +339,7 @@ def _probe_detectors(spec, true, nominal, controller, ref):
             m = re.match(rf"\w+: {cls.__name__}\.(\w+)", msg)
             if m and m.group(1) in cls.declared_parameters():
                 path = f"{path}.params.{m.group(1)}"
-            raise SpecError(path, f"{entry['kind']} fails on a short attack-free record before the study runs "
+            raise SpecError(path, f"{entry.kind} fails on a short attack-free record before the study runs "
                             f"({msg})")
 
 

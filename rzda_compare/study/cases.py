@@ -7,7 +7,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
-from ..spec import load_study
+from ..spec import Spec, load_study
 
 __all__ = ["Case", "Task", "expand_cases", "plan_tasks", "estimate_resources", "check_resources", "MAX_RUN_STEPS"]
 
@@ -23,15 +23,15 @@ class Case:
     index: int
     case_id: str
     params: tuple
-    spec: dict = field(compare=False, hash=False)
+    spec: Spec = field(compare=False, hash=False)
 
     @property
     def n_eval(self):
-        return int(self.spec["sim"]["n_runs"])
+        return int(self.spec.sim.n_runs)
 
     @property
     def n_calibration(self):
-        return int(self.spec["calibration"]["n_runs"]) if self.spec["detectors"] else 0
+        return int(self.spec.calibration.n_runs) if self.spec.detectors else 0
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
     raw, cases = load_study(data_or_path)
     out = []
     for c in cases:
-        cid = hashlib.sha256(json.dumps(_identity(c["spec"]), sort_keys=True, default=str).encode()).hexdigest()[:12]
+        cid = hashlib.sha256(json.dumps(_identity(c["spec"].model_dump()), sort_keys=True,
+                                        default=str).encode()).hexdigest()[:12]
         out.append(Case(index=c["index"], case_id=f"{c['index']:04d}-{cid}", params=tuple(c["params"].items()),
                         spec=c["spec"]))
     check_resources(out)
@@ -81,7 +82,7 @@ def _physical_memory():
 def _bytes_per_run_sample(case, dims):
     n_x, n_u, n_y, n_sig = dims
     per_trace = 8 * (2 * n_x + 2 * n_y + 5 * n_u + n_sig + 2)
-    n_traces = 2 + len(case.spec["mitigators"])
+    n_traces = 2 + len(case.spec.mitigators)
     detectors = 8 * 4 * n_u  # one detector's residual and statistic at a time
     return _SAFETY * (n_traces * per_trace + detectors)
 
@@ -101,17 +102,17 @@ def estimate_resources(cases) -> list[dict]:
     dims = {}
     out = []
     for c in cases:
-        key = json.dumps(c.spec["plant"], sort_keys=True)
+        key = json.dumps(c.spec.plant.model_dump(), sort_keys=True)
         if key not in dims:
             true, _ = build_plants(c.spec)
             dims[key] = (true.n_states, true.n_inputs, true.n_outputs, len(true.signal_list()))
-        sim = c.spec["sim"]
-        n = int(math.floor(float(sim["horizon"]) / float(sim["Ts"]) + 1e-9)) + 1
-        runs = min(int(sim["block_runs"]), max(c.n_eval, c.n_calibration))
-        kinds = 2 + len(c.spec["mitigators"])
+        sim = c.spec.sim
+        n = int(math.floor(float(sim.horizon) / float(sim.Ts) + 1e-9)) + 1
+        runs = min(int(sim.block_runs), max(c.n_eval, c.n_calibration))
+        kinds = 2 + len(c.spec.mitigators)
         out.append({"samples": n, "runs_per_task": runs, "task_bytes": runs * n * _bytes_per_run_sample(c, dims[key]),
                     "run_bytes": n * _bytes_per_run_sample(c, dims[key]),
-                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim["n_sub"])})
+                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim.n_sub)})
     return out
 
 
@@ -127,11 +128,11 @@ def check_resources(cases, *, jobs=1, memory=None):
     for c, e in zip(cases, est, strict=True):
         if memory is None:
             break
-        sim = c.spec["sim"]
+        sim = c.spec.sim
         where = f" (case {c.index})" if len(cases) > 1 else ""
         if e["run_bytes"] > 0.5 * memory:
-            raise SpecError("sim.Ts", f"one run of {e['samples']} samples (sim.horizon {sim['horizon']:g} s / "
-                            f"sim.Ts {sim['Ts']:g} s) needs about {_fmt_bytes(e['run_bytes'])} of memory, more than "
+            raise SpecError("sim.Ts", f"one run of {e['samples']} samples (sim.horizon {sim.horizon:g} s / "
+                            f"sim.Ts {sim.Ts:g} s) needs about {_fmt_bytes(e['run_bytes'])} of memory, more than "
                             f"half of this machine's {_fmt_bytes(memory)}{where}; raise sim.Ts or shorten sim.horizon")
         if jobs * e["task_bytes"] > 0.5 * memory:
             field = "sim.block_runs" if jobs == 1 else "--jobs"
@@ -142,9 +143,9 @@ def check_resources(cases, *, jobs=1, memory=None):
     total = float(sum(e["run_steps"] for e in est))
     if total > MAX_RUN_STEPS:
         c = cases[0].spec
-        kinds = 2 + len(c["mitigators"])
-        n_eval, n_cal = int(c["sim"]["n_runs"]) * kinds, cases[0].n_calibration
-        if int(c["sim"]["n_sub"]) > 10:
+        kinds = 2 + len(c.mitigators)
+        n_eval, n_cal = int(c.sim.n_runs) * kinds, cases[0].n_calibration
+        if int(c.sim.n_sub) > 10:
             field = "sim.n_sub"
         elif est[0]["samples"] > 1e6:
             field = "sim.Ts"
@@ -153,8 +154,8 @@ def check_resources(cases, *, jobs=1, memory=None):
         else:
             field = "calibration.n_runs" if n_cal > n_eval else "sim.n_runs"
         raise SpecError(field, f"the study asks for {total:.4g} run-steps (runs x samples x sub-steps over "
-                        f"{len(cases)} case(s); sim.n_runs {c['sim']['n_runs']}, calibration.n_runs "
-                        f"{c['calibration']['n_runs']}, sim.n_sub {c['sim']['n_sub']}, {est[0]['samples']} samples "
+                        f"{len(cases)} case(s); sim.n_runs {c.sim.n_runs}, calibration.n_runs "
+                        f"{c.calibration.n_runs}, sim.n_sub {c.sim.n_sub}, {est[0]['samples']} samples "
                         f"per run), more than the limit of {MAX_RUN_STEPS:.0e} (about a CPU-week); split it into "
                         "several studies")
 
@@ -167,7 +168,7 @@ def plan_tasks(cases) -> list[Task]:
     """
     tasks = []
     for c in cases:
-        size = int(c.spec["sim"]["block_runs"])
+        size = int(c.spec.sim.block_runs)
         parts = [("evaluation", 0, c.n_eval)]
         if c.n_calibration:
             parts.append(("calibration", c.n_eval, c.n_eval + c.n_calibration))

@@ -16,7 +16,7 @@ from ..detector import DetectorSetup
 from ..engine import MeasurementNoise, simulate
 from ..metrics import AlarmRule, Evaluation, alarm_margin, calibrate_threshold
 from ..references import Constant, reference_for, reference_from_spec
-from ..spec import build, build_controller, build_plants, reference_table
+from ..spec import Spec, build, build_controller, build_plants, reference_table
 from ..verdict import Requirements
 
 __all__ = ["Loop", "build_loop"]
@@ -38,7 +38,7 @@ class Loop:
     ``detector(label)`` return fresh objects (each simulation resets its own).
     """
 
-    spec: dict
+    spec: Spec
     plant: object
     nominal: object
     controller: object
@@ -69,15 +69,16 @@ class Loop:
         and calibration setup.
         """
         rule = self.alarm_rule
-        if self.spec["alarm"]["n_sigma"] != "budget":
+        if self.spec.alarm.n_sigma != "budget":
             return rule
         budget = self.requirements.far_budget
         drop = ("name", "description", "claims", "attack", "mitigators", "detectors", "requirements")
-        key = json.dumps([{k: v for k, v in self.spec.items() if k not in drop}, budget, self.Ts, self.n_sub],
+        key = json.dumps([{k: v for k, v in self.spec.model_dump().items() if k not in drop}, budget, self.Ts,
+                          self.n_sub],
                          sort_keys=True, default=str)
         if key not in _ALARMS:
-            n_cal = int(self.spec["calibration"]["n_runs"])
-            start = int(self.spec["sim"]["n_runs"])
+            n_cal = int(self.spec.calibration.n_runs)
+            start = int(self.spec.sim.n_runs)
             tr = self.simulate(np.arange(start, start + n_cal), part="calibration", detector=self.in_loop_detector(),
                                record=("residual",))
             margins = alarm_margin(tr.t, tr.residual, rule, self._alarm_stats())
@@ -99,29 +100,29 @@ class Loop:
 
     @property
     def onset(self):
-        return float(self.spec["attack"]["onset"])
+        return float(self.spec.attack.onset)
 
     @property
     def end(self):
-        return float(self.spec["attack"]["end"])
+        return float(self.spec.attack.end)
 
     def attack(self):
-        return build("attack", self.spec["attack"])
+        return build("attack", self.spec.attack)
 
     def in_loop_detector(self):
-        return build("detector", self.spec["detector"])
+        return build("detector", self.spec.detector)
 
     @property
     def mitigator_labels(self):
-        return [m["label"] for m in self.spec["mitigators"]]
+        return [m.label for m in self.spec.mitigators]
 
     def mitigator(self, label):
-        entry = next(m for m in self.spec["mitigators"] if m["label"] == label)
+        entry = next(m for m in self.spec.mitigators if m.label == label)
         return build("mitigator", entry)
 
     @property
     def detector_entries(self):
-        return self.spec["detectors"]
+        return self.spec.detectors
 
     def detector(self, entry):
         return build("detector", entry)
@@ -129,12 +130,12 @@ class Loop:
     @property
     def design_point(self):
         """The design operating point: ``design.point``, or the reference at ``t = 0``."""
-        return self.spec["design"]["point"] or [float(v) for v in self.reference(np.array([0.0]))[0]]
+        return self.spec.design.point or [float(v) for v in self.reference(np.array([0.0]))[0]]
 
     @property
     def policy(self):
         """The calibration policy, ``"per_case"`` or ``"commissioned"`` (see :meth:`simulate`)."""
-        return self.spec["calibration"]["policy"]
+        return self.spec.calibration.policy
 
     def design_reference(self):
         """A constant reference at the design point (the commissioned policy's calibration runs)."""
@@ -149,8 +150,8 @@ class Loop:
 
     def baseline_run_ids(self):
         """Run ids of the commissioned policy's baseline runs: after the evaluation and calibration runs."""
-        start = int(self.spec["sim"]["n_runs"]) + int(self.spec["calibration"]["n_runs"])
-        return np.arange(start, start + int(self.spec["calibration"]["baseline_runs"]))
+        start = int(self.spec.sim.n_runs) + int(self.spec.calibration.n_runs)
+        return np.arange(start, start + int(self.spec.calibration.baseline_runs))
 
     def baseline_trace(self, *, in_loop=False, n_runs=None):
         """Attack-free runs at the design conditions that fix the commissioned baseline (cached per process).
@@ -163,9 +164,9 @@ class Loop:
         drop = ("name", "description", "claims", "attack", "mitigators")
         if self.policy == "commissioned":  # the design conditions do not depend on the case's reference
             drop += ("reference",)
-        spec = {k: v for k, v in self.spec.items() if k not in drop}
-        spec["disturbances"] = [d for d in self.spec["disturbances"] if d["during"] == "all"
-                                and self.policy != "commissioned"]
+        spec = {k: v for k, v in self.spec.model_dump().items() if k not in drop}
+        spec["disturbances"] = [d.model_dump() for d in self.spec.disturbances
+                                if d.during == "all" and self.policy != "commissioned"]
         ids = self.baseline_run_ids()[:n_runs]
         key = json.dumps([spec, self.design_point, self.Ts, self.n_sub, in_loop, ids.tolist()], sort_keys=True,
                          default=str)
@@ -213,13 +214,13 @@ class Loop:
         """
         if part == "calibration" and self.policy == "commissioned":
             return []
-        return [build("disturbance", d) for d in self.spec["disturbances"]
-                if part == "evaluation" or d["during"] == "all"]
+        return [build("disturbance", d) for d in self.spec.disturbances
+                if part == "evaluation" or d.during == "all"]
 
     @property
     def backend(self):
         """``sim.backend``: ``"compiled"`` or ``"numpy"``."""
-        return self.spec["sim"].get("backend", "compiled")
+        return self.spec.sim.backend
 
     def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None, part="evaluation", record=None):
         """One batch of runs of this loop (the noise of run ``i`` is the same whatever else is simulated).
@@ -244,24 +245,24 @@ class Loop:
 
 
 def _noise(spec):
-    n = spec["noise"]
-    if n["noise_power"] is not None:
-        return MeasurementNoise(power=float(n["noise_power"]), ts=float(n["noise_ts"]))
-    return MeasurementNoise(std=float(n["noise_std"] or 0.0), ts=n["noise_ts"])
+    n = spec.noise
+    if n.noise_power is not None:
+        return MeasurementNoise(power=float(n.noise_power), ts=float(n.noise_ts))
+    return MeasurementNoise(std=float(n.noise_std or 0.0), ts=n.noise_ts)
 
 
 def build_loop(spec, *, Ts=None, n_sub=None) -> Loop:
     """The :class:`Loop` of a validated (unswept) spec; ``Ts`` and ``n_sub`` override the spec's."""
-    sim = spec["sim"]
+    sim = spec.sim
     plant, nominal = build_plants(spec)
-    a = spec["alarm"]
-    e = spec["evaluation"]
-    n_sigma = 0.0 if a["n_sigma"] == "budget" else float(a["n_sigma"])  # "budget": calibrated by Loop.alarm
+    a = spec.alarm
+    e = spec.evaluation
+    n_sigma = 0.0 if a.n_sigma == "budget" else float(a.n_sigma)  # "budget": calibrated by Loop.alarm
     return Loop(spec=spec, plant=plant, nominal=nominal, controller=build_controller(spec, nominal),
                 reference=reference_for(reference_from_spec(reference_table(spec)), plant.n_outputs),
                 noise=_noise(spec),
-                alarm_rule=AlarmRule(window=tuple(a["window"]), n_sigma=n_sigma, floor=float(a["floor"])),
-                evaluation=Evaluation(statistic=e["statistic"], window=float(e["window"]), drift=float(e["drift"]),
-                                      commissioning=tuple(e["commissioning"])),
-                Ts=float(sim["Ts"] if Ts is None else Ts), n_sub=int(sim["n_sub"] if n_sub is None else n_sub),
-                horizon=float(sim["horizon"]), seed=int(sim["seed"]))
+                alarm_rule=AlarmRule(window=tuple(a.window), n_sigma=n_sigma, floor=float(a.floor)),
+                evaluation=Evaluation(statistic=e.statistic, window=float(e.window), drift=float(e.drift),
+                                      commissioning=tuple(e.commissioning)),
+                Ts=float(sim.Ts if Ts is None else Ts), n_sub=int(sim.n_sub if n_sub is None else n_sub),
+                horizon=float(sim.horizon), seed=int(sim.seed))

@@ -81,7 +81,7 @@ def run_scenario(spec: dict, *, Ts=None, n_sub=None, run_ids=None) -> ScenarioRe
         The traces of each run kind and the scenario table.
     """
     lp = build_loop(spec, Ts=Ts, n_sub=n_sub)
-    run_ids = np.arange(int(spec["sim"]["n_runs"])) if run_ids is None else np.asarray(run_ids)
+    run_ids = np.arange(int(spec.sim.n_runs)) if run_ids is None else np.asarray(run_ids)
     traces = scenario_traces(lp, run_ids)
     return ScenarioResult(spec=spec, table=score_scenario(lp, traces), traces=traces)
 
@@ -131,7 +131,7 @@ def score_scenario(lp, traces):
         stop = np.where(np.isfinite(t_fail) & (t_fail < end), t_fail, end)
         for b in range(tr.n_runs):
             row = {
-                "scenario": spec["name"], "kind": kind, "run": int(tr.run_ids[b]),
+                "scenario": spec.name, "kind": kind, "run": int(tr.run_ids[b]),
                 "detection_time": det[b] if kind != "normal" else np.nan,
                 "outcome": str(outcome[b]) if kind != "normal" else "",
                 "false_alarm": bool(fa[b]) if kind != "normal" else bool(fa_normal[b]),

@@ -125,11 +125,12 @@ def _component_sources(cases):
     out = {}
     for c in cases or ():
         s = c.spec
-        named = [("plant", s["plant"]["kind"]), ("controller", s["controller"]["kind"]),
-                 ("attack", s["attack"]["kind"]), ("detector", s["detector"]["kind"])]
-        named += [("detector", d["kind"]) for d in s["detectors"]]
-        named += [("mitigator", m["kind"]) for m in s["mitigators"]]
-        named += [("disturbance", d["kind"]) for d in s.get("disturbances", [])]
+        named = [("plant", s.plant.kind), ("controller", s.controller.kind),
+                 ("attack", s.attack.kind)]
+        named += [("detector", s.detector.kind)] if s.detector is not None else []
+        named += [("detector", d.kind) for d in s.detectors]
+        named += [("mitigator", m.kind) for m in s.mitigators]
+        named += [("disturbance", d.kind) for d in s.disturbances]
         for group, kind in named:
             mod = sys.modules.get(resolve(group, kind).__module__)
             f = getattr(mod, "__file__", None)
@@ -243,7 +244,7 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
     info = {"spec_name": raw.get("name"), "spec_hash": h, "code": code, "versions": _versions(),
             "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "cases": [{"case": c.index, "case_id": c.case_id, "params": dict(c.params),
-                       "seed": int(c.spec["sim"]["seed"]), "evaluation_runs": [0, c.n_eval],
+                       "seed": int(c.spec.sim.seed), "evaluation_runs": [0, c.n_eval],
                        "calibration_runs": [c.n_eval, c.n_eval + c.n_calibration]} for c in cases]}
     _atomic_bytes(manifest, json.dumps(info, indent=2, default=str).encode())
     _atomic_bytes(out / "spec.json", json.dumps(raw, indent=2, sort_keys=True, default=str).encode())
@@ -266,8 +267,11 @@ def drop_tasks(out, case):
 
 
 def write_case(out, case, tables, traces):
+    """A finished case: its tables, its traces, the validated spec it ran (``spec.json``), then ``done``."""
     folder = out / "cases" / case.case_id
     folder.mkdir(parents=True, exist_ok=True)
+    _atomic_bytes(folder / "spec.json", json.dumps(case.spec.model_dump(), indent=2, sort_keys=True,
+                                                   default=str).encode())
     for name, table in tables.items():
         _atomic_csv(table, folder / f"{name}.csv")
     if traces:

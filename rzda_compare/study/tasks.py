@@ -59,7 +59,7 @@ def _reduce_detectors(lp, traces):
     """Per detector and trace kind: the per-run reductions of its statistic (or the detector's error)."""
     ev = lp.evaluation
     onset, end = lp.onset, lp.end
-    early = min(onset + float(lp.spec["evaluation"]["early"]), end)
+    early = min(onset + float(lp.spec.evaluation.early), end)
     commissioned = lp.policy == "commissioned"
     # traces of one setup go through a detector together: the attack-free and attacked runs of a block; the
     # calibration runs and, under the commissioned policy, the baseline runs (both at the design conditions)
@@ -70,7 +70,7 @@ def _reduce_detectors(lp, traces):
         groups.setdefault(True, []).insert(0, "baseline")
     out = {}
     for entry in lp.detector_entries:
-        label = entry["label"]
+        label = entry.label
         try:
             det = lp.detector(entry)
             info = det.information()
@@ -107,7 +107,7 @@ def run_task(task: Task) -> dict:
         run_ids = np.asarray(task.run_ids)
         out["event"] = getattr(lp.plant, "failure_event", None)
         # the detectors read u_p and y (and the plant's signals, derived from the state); a saved trace everything
-        keep = None if (task.part == "evaluation" and task.block == 0 and spec["sim"]["save_traces"]) else READ
+        keep = None if (task.part == "evaluation" and task.block == 0 and spec.sim.save_traces) else READ
         if task.part == "calibration":
             traces = {"calibration": lp.simulate(run_ids, part="calibration", record=READ)}
         elif lp.mitigator_labels:
@@ -124,7 +124,7 @@ def run_task(task: Task) -> dict:
             t = traces["normal"].t
             out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
             out["emptied"] = failure_times(lp, traces["attacked"])
-            if task.block == 0 and spec["sim"]["save_traces"]:
+            if task.block == 0 and spec.sim.save_traces:
                 b = int(np.flatnonzero(run_ids == out.get("example_run", run_ids[0]))[0])
                 out["traces"] = {k: tr.run(b) for k, tr in traces.items()}
     except Exception as exc:  # a failed block fails its case, with the message
@@ -149,8 +149,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     spec = case.spec
     head = _case_columns(case)
     failed = [r for r in results if r["status"] != "ok"]
-    labels = [d["label"] for d in spec["detectors"]]
-    entries = {d["label"]: d for d in spec["detectors"]}
+    labels = [d.label for d in spec.detectors]
+    entries = {d.label: d for d in spec.detectors}
     event = results[0].get("event") if results else None
     if failed:
         msg = failed[0]["error"]
@@ -162,15 +162,15 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     cal_res = sorted((r for r in results if r["key"].split("/")[1].startswith("calibration")), key=lambda r: r["key"])
     scenario = pd.DataFrame([{**head, "status": "ok", "error": "", **row} for r in ev_res
                              for row in r.get("scenario", [])])
-    target = float(spec["calibration"]["target_far"])
+    target = float(spec.calibration.target_far)
     req = Requirements.from_spec(spec)
-    onset = float(spec["attack"]["onset"])
+    onset = float(spec.attack.onset)
     rows, summary, tradeoff = [], [], []
     for position, lab in enumerate(labels):
         entry = entries[lab]
-        base = {**head, "detector": lab, "registry_name": entry["kind"],
-                "params": json.dumps(entry["params"], sort_keys=True),
-                "calibration_policy": spec["calibration"]["policy"]}
+        base = {**head, "detector": lab, "registry_name": entry.kind,
+                "params": json.dumps(entry.params, sort_keys=True),
+                "calibration_policy": spec.calibration.policy}
         errs = [r["detectors"][lab]["error"] for r in ev_res + cal_res if "error" in r["detectors"][lab]]
         if errs:
             rows.append({**base, "status": "failed", "error": errs[0]})
@@ -225,7 +225,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, emptied,
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            _bootstrap_seeds(int(spec["sim"]["seed"]), case.index, position)), **describe})
+            _bootstrap_seeds(int(spec.sim.seed), case.index, position)), **describe})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
 
