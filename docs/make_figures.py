@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rzda_compare.cli import REPRODUCE
+from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.report import report_figures
 
 #: README file name -> page key of the reproduction report
@@ -43,7 +43,7 @@ def main(argv=None):
     ap.add_argument("--dpi", type=float, default=110)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    pages = dict(report_figures([args.reproduction / n for n in REPRODUCE], title=TITLE, keys=True))
+    pages = dict(report_figures([args.reproduction / n for n in BEHNIA2025.studies], title=TITLE, keys=True))
     missing = sorted(set(PAGES.values()) - set(pages))
     if missing:
         raise SystemExit(f"make_figures: the report has no page(s) {missing}")

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import best_per_set, claim_rows, holds_table, verdict_sentences
+from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.style import detector_name, fixed, fmt
 from rzda_compare.verdict import verdict
 
@@ -100,7 +101,7 @@ def block_verdict():
             continue
         n = sm["case"].nunique()
         parts.append(f"**{plant}** (`{name}`, {n} conditions):\n")
-        parts += [f"- {s}" for s in verdict_sentences(sm, plant="")]
+        parts += [f"- {s}" for s in verdict_sentences(sm, plant="", reference=BEHNIA2025.detector)]
         t = holds_table(sm, "calibration.policy")
         rows = []
         for det in dict.fromkeys(t["detector"]):

@@ -13,13 +13,10 @@ import pandas as pd
 from .style import detector_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
-__all__ = ["holds_table", "best_per_set", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE", "PAPER_DETECTOR"]
+__all__ = ["holds_table", "best_per_set", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
-
-#: The paper's detector, by registry name (the one every other detector is set beside).
-PAPER_DETECTOR = "nominal_residual"
 
 #: A claim that a signal converges to the attack (or the output to the reference) is scored as met when
 #: the measured gap is below this fraction of the attack's size (of the recovery band for the output).
@@ -78,9 +75,27 @@ def best_per_set(summary, by="calibration.policy"):
     return pd.DataFrame(rows)
 
 
-def verdict_sentences(summary, plant="", by="calibration.policy"):
+def verdict_sentences(summary, plant="", by="calibration.policy", reference=None):
     """Sentences on a swept detector study's verdict: who holds most, with what delay and false alarms, and
-    what holds where the paper's detector does not.  One list of strings per call, in reading order."""
+    what holds where the paper's detector does not.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        A detector study's ``summary`` table.
+    plant : str
+        Words naming the plant and study, at the head of each sentence.
+    by : str
+        The column the conditions are grouped by (each group gets its sentences).
+    reference : str, optional
+        The paper's detector (a reproduction's :attr:`~rzda_compare.reproduction.Reproduction.detector`): where
+        it holds and which detectors hold in more conditions.
+
+    Returns
+    -------
+    list of str
+        The sentences, in reading order.
+    """
     t = holds_table(summary, by)
     out = []
     words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
@@ -99,7 +114,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy"):
               f"false alarms at most {_pct(best['far_max'])} where it holds")
         out.append(f"{head}: {detector_name(best['detector'])} holds in {best['holds']} of {n} conditions "
                    f"({best['certified']} certified), median delay {_s(best['delay_median'])}, {fa}.")
-        paper = g[g["detector"] == PAPER_DETECTOR]
+        paper = g[g["detector"] == reference] if reference is not None else g.iloc[:0]
         if len(paper):
             p = paper.iloc[0]
             breaks = ", ".join(x for x in (f"misses in {p['misses']}" if p["misses"] else "",

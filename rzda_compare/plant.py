@@ -357,32 +357,6 @@ class Plant:
         """Per-run event times from recorded signals (``{name: (B,)}``), e.g. an emptied tank (default none)."""
         return {}
 
-    @classmethod
-    def report_notes(cls):
-        """``[(printed, what goes wrong, implemented[, key])]``: notes with evidence for reports (default none).
-
-        The optional ``key`` names the note for :meth:`report_reasons`.
-        """
-        return []
-
-    @classmethod
-    def report_reasons(cls):
-        """``{(study, index): (reason, note keys)}``: why a measured index differs from a paper's (default none).
-
-        ``index`` is ``detection_time``, ``false_alarms`` or ``gamma:<mitigator label>``; a study or label of
-        ``*`` matches any.  The report's summary prints the reason beside the numbers.
-        """
-        return {}
-
-    @classmethod
-    def report_figures(cls):
-        """``[(figure, what it shows, study, page key)]``: a paper's figures, mapped to report pages (default none).
-
-        Page keys: ``outputs``, ``residuals``, ``zero``, ``recovery``, ``gamma``, ``cases``, ``indices``;
-        ``None`` for a figure that is not a plot of data; a study of ``*``: that page of every study.
-        """
-        return ()
-
     # --- linear tools (python-control) -------------------------------------------------------
     def nlsys(self, name=None):
         """The plant as a python-control ``NonlinearIOSystem`` (for ``linearize``, ``zeros``)."""

@@ -20,7 +20,8 @@ def _summary():
 
 
 def test_the_sentences_name_who_holds_most_and_what_beats_the_paper():
-    text = verdict_sentences(_summary(), plant="four tank")
+    text = verdict_sentences(_summary(), plant="four tank", reference="nominal_residual")
+    assert not any("paper" in x for x in verdict_sentences(_summary(), plant="four tank"))  # no paper named
     assert text[0] == ("Four tank, calibrated per case: input drift holds in 2 of 2 conditions (0 certified), median "
                        "delay 5 s, no false alarm where it holds.")
     assert text[1] == "The paper's detector holds in 1 of 2 (misses in 1)."

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from rzda_compare.cli import main
+from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.report import ReportError, build_report, errata_rows, report_figures
 from rzda_compare.study import run_study
 
@@ -43,11 +44,12 @@ def test_a_swept_study_report_has_front_matter_results_and_an_appendix(smoke, tm
     pdf = build_report(smoke, tmp_path / "r.pdf")
     titles = _titles(report_figures(smoke))
     assert _pages(pdf) == len(titles)
-    # summary, contents, errata; against noise.noise_std, the verdict map; provenance, the spec
+    # summary, contents; against noise.noise_std, the verdict map; provenance, the spec.  No errata: smoke
+    # belongs to no paper's reproduction
     assert titles[0] == "rzda-compare report" and titles[1].startswith("Contents")
-    assert titles[2].startswith("Errata")
-    assert titles[3] == "smoke: against noise standard deviation [cm]"
-    assert titles[4] == "smoke: where each detector holds"
+    assert not any(t.startswith("Errata") for t in titles)
+    assert titles[2] == "smoke: against noise standard deviation [cm]"
+    assert titles[3] == "smoke: where each detector holds"
     assert titles[-2] == "Appendix: provenance and versions" and titles[-1] == "Appendix: spec of smoke"
     data = pdf.read_bytes()
     assert b"/CreationDate" not in data and b"rzda-compare" in data
@@ -110,7 +112,7 @@ def test_the_residual_page_marks_the_alarm_the_table_reports(paper_a):
 
 
 def test_errata_evidence_is_computed():
-    rows = dict((r[0], r[1:]) for r in errata_rows())
+    rows = dict((r[0], r[1:]) for r in errata_rows(BEHNIA2025))
     assert "+0.0285 1/s" in rows["PI on y - r"][0]
     assert "(1.98, -2.80) V" in rows["Theorem 1: residual -> 0 without attack"][0]
 
@@ -231,7 +233,6 @@ def test_report_pdf_pointing_at_a_folder_exits_2(smoke, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_path, capsys):
-    from rzda_compare.cli import REPRODUCE
     from rzda_compare.layout import text_outside
 
     out = tmp_path / "repro"
@@ -240,7 +241,8 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
                  "references", "noise", "where_linear_fails"):
         assert (out / name / "summary.csv").exists()
     assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 4
-    figs = report_figures([out / n for n in REPRODUCE], title="rzda-compare: reproduction of Behnia et al. (2025)")
+    figs = report_figures([out / n for n in BEHNIA2025.studies],
+                          title="rzda-compare: reproduction of Behnia et al. (2025)")
     assert _pages(out / "report.pdf") == len(figs) > 40
     problems = [f"page {i + 1} ({f.texts[0].get_text()}): {p}" for i, f in enumerate(figs) for p in text_outside(f)]
     assert problems == []
@@ -253,7 +255,7 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
     page1 = " ".join(t.get_text() for t in figs[0].findobj(Text)) + " ".join(c for r in _cells(figs[0]) for c in r)
     assert "The verdict, written from the tables" in page1 and "holds in" in page1
     # every AUC interval of every study contains its estimate (twin pairs left out of both)
-    for name in REPRODUCE:
+    for name in BEHNIA2025.studies:
         if (out / name / "summary.csv").stat().st_size <= 1:  # a scenario study: no detector table
             continue
         sm = pd.read_csv(out / name / "summary.csv")

@@ -27,12 +27,6 @@ from .parser import _Parser as _Parser
 from .parser import _version as _version
 from .parser import build_parser as build_parser
 from .parser import main
-from .reproduce import AS_SHIPPED as AS_SHIPPED
-from .reproduce import MODERATE as MODERATE
-from .reproduce import PAPER_SPECS as PAPER_SPECS
-from .reproduce import QUICK as QUICK
-from .reproduce import QUICK_SWEEPS as QUICK_SWEEPS
-from .reproduce import REPRODUCE as REPRODUCE
 from .reproduce import _override as _override
 from .reproduce import _studies_dir as _studies_dir
 from .reproduce import cmd_reproduce as cmd_reproduce

@@ -70,6 +70,11 @@ def cmd_list(args):
             print(f"  {name:<22} {target}")
             if kind == "detector":
                 print(f"  {'':<22} {_information_words(resolve('detector', name))}")
+    from ..reproduction import available_reproductions
+
+    print("reproductions (rzda reproduce --paper NAME):")
+    for name, rep in available_reproductions().items():
+        print(f"  {name:<22} {rep.title} ({len(rep.studies)} studies)")
     return 0
 
 

@@ -75,7 +75,8 @@ def build_parser():
                    help="let the spec name components as module:Class (imports and runs that module; off: only "
                         "registered names)")
     r.set_defaults(func=cmd_run)
-    rp = sub.add_parser("reproduce", help="the paper's scenarios, the detectors compared, moderate sweeps, one PDF")
+    rp = sub.add_parser("reproduce", help="a registered paper's reproduction: its studies run, one PDF")
+    rp.add_argument("--paper", default=None, help="the reproduction (`rzda list`; default: the only one registered)")
     rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")
     rp.add_argument("--jobs", type=_positive_int, default=max(1, min(2, os.cpu_count() or 1)),
                     help="local worker processes (up to 2 by default)")

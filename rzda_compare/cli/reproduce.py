@@ -1,8 +1,9 @@
-"""``rzda reproduce``: the paper's scenarios, the detectors compared, moderate sweeps and the fair
-test, in one PDF."""
+"""``rzda reproduce``: a registered paper's reproduction (:mod:`rzda_compare.reproduction`), run and
+reported in one PDF."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -11,21 +12,6 @@ from .tables import (
     _print_study,
     _progress_mode,
 )
-
-PAPER_SPECS = ("paper_a", "paper_b", "paper_c", "paper_d")
-#: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design
-#: point, moderate versions of three sweeps, and the fair test whose verdict the report's summary states.
-REPRODUCE = PAPER_SPECS + ("detectors_at_design_point", "operating_points", "references", "noise",
-                           "where_linear_fails")
-#: run as shipped (their own run counts), never the moderate version
-AS_SHIPPED = PAPER_SPECS + ("detectors_at_design_point", "where_linear_fails")
-#: The moderate versions: fewer runs per case than the shipped sweeps.
-MODERATE = {"sim.n_runs": 30, "calibration.n_runs": 100}
-#: ``--quick``: a pipeline check in about a minute (coarse Ts, a few runs), not results.
-QUICK = {"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
-         "calibration.target_far": 0.05}
-#: ``--quick``, per study: fewer swept values (the fair test keeps its policies and variations, 8 of 32 cases)
-QUICK_SWEEPS = {"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}}
 
 
 def _studies_dir():
@@ -51,19 +37,42 @@ def _override(raw, changes):
     return raw
 
 
-def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
-    """Run the reproduction studies into ``out/<name>`` and write ``out/report.pdf``; returns the failure flag."""
+def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=None):
+    """Run a reproduction's studies into ``out/<name>`` and write ``out/report.pdf``; returns the failure flag.
+
+    Parameters
+    ----------
+    out : path
+        The output folder (one study folder per study, the merged ``scenario.csv``, ``report.pdf``).
+    jobs : int
+        Worker processes.
+    quick : bool
+        The reproduction's ``quick`` version: a pipeline check, not results.
+    progress : str
+        ``"auto"``, ``"bar"``, ``"lines"`` or ``"none"``.
+    paper : str or Reproduction, optional
+        The reproduction (default: the only one registered).
+    names : sequence of str, optional
+        A subset of its studies (default all).
+
+    Returns
+    -------
+    bool
+        Whether any case failed.
+    """
     from ..report import build_report
+    from ..reproduction import Reproduction, get_reproduction
     from ..spec import read_spec_file
     from ..study import expand_cases, run_study
 
+    rep = paper if isinstance(paper, Reproduction) else get_reproduction(paper)
     raws = []
-    for name in names:
+    for name in rep.studies if names is None else names:
         raw = read_spec_file(_studies_dir() / f"{name}.toml")
-        if name not in AS_SHIPPED:
-            raw = _override(raw, MODERATE)
+        if name not in rep.as_shipped:
+            raw = _override(raw, rep.moderate)
         if quick:
-            raw = _override(_override(raw, QUICK), QUICK_SWEEPS.get(name, {}))
+            raw = _override(_override(raw, rep.quick), rep.quick_sweeps.get(name, {}))
         expand_cases(raw)  # validate every study before running any
         raws.append((name, raw))
     out = Path(out)
@@ -82,15 +91,22 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", names=REPRODUCE):
     tmp = out / ".scenario.csv.tmp"
     pd.concat(tables, ignore_index=True).to_csv(tmp, index=False)
     tmp.replace(out / "scenario.csv")
-    build_report(folders, out / "report.pdf", title="rzda-compare: reproduction of Behnia et al. (2025)")
+    build_report(folders, out / "report.pdf", title=rep.title, reproduction=rep)
     return failed
 
 
 def cmd_reproduce(args):
     import time
 
+    from ..reproduction import get_reproduction
+
+    try:
+        get_reproduction(args.paper)
+    except ValueError as exc:
+        print(f"rzda: error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
-    failed = reproduce(args.out, jobs=args.jobs, quick=args.quick, progress=_progress_mode(args))
+    failed = reproduce(args.out, jobs=args.jobs, quick=args.quick, progress=_progress_mode(args), paper=args.paper)
     if not args.quiet:
         print(f"\nwrote {args.out}/report.pdf and {args.out}/scenario.csv ({time.perf_counter() - t0:.1f} s)")
     return 1 if failed else 0

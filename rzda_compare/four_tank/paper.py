@@ -1,4 +1,6 @@
-"""The paper's errata on the four-tank, with evidence computed when a report is built.
+"""The reproduction of Behnia et al. (2025) on the four-tank: its studies, errata with evidence, figures.
+
+``rzda reproduce`` runs :data:`BEHNIA2025` (registered as the ``behnia2025`` reproduction).
 
 References
 ----------
@@ -10,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..control import closed_loop_poles
+from ..reproduction import Reproduction
 from .controllers import paper_pi
 from .plant import NOMINAL, TRUE, FourTank
 
-__all__ = ["errata_rows", "ERRATA_KEYS", "REASONS", "FIGURES"]
+__all__ = ["errata_rows", "ERRATA_KEYS", "REASONS", "FIGURES", "Behnia2025", "BEHNIA2025"]
 
 
 def errata_rows():
@@ -89,11 +92,50 @@ FIGURES = (
 )
 
 
-def report_notes(cls):
-    """``[(printed, what goes wrong, implemented, key)]`` (see :data:`ERRATA_KEYS`)."""
-    return [(*row, key) for row, key in zip(errata_rows(), ERRATA_KEYS, strict=True)]
+class Behnia2025(Reproduction):
+    """The paper's reproduction: its errata, the reasons its indices differ, its figures."""
+
+    def notes(self):
+        """``[(printed, what goes wrong, implemented, key)]`` (see :data:`ERRATA_KEYS`).
+
+        Returns
+        -------
+        list of tuple
+        """
+        return [(*row, key) for row, key in zip(errata_rows(), ERRATA_KEYS, strict=True)]
+
+    def reasons(self):
+        """:data:`REASONS`.
+
+        Returns
+        -------
+        dict
+        """
+        return dict(REASONS)
+
+    def figures(self):
+        """:data:`FIGURES`.
+
+        Returns
+        -------
+        tuple
+        """
+        return tuple(FIGURES)
 
 
-FourTank.report_notes = classmethod(report_notes)
-FourTank.report_reasons = classmethod(lambda cls: dict(REASONS))
-FourTank.report_figures = classmethod(lambda cls: tuple(FIGURES))
+_SCENARIOS = ("paper_a", "paper_b", "paper_c", "paper_d")
+#: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design point, moderate
+#: versions of three sweeps, and the fair test whose verdict the report's summary states.
+BEHNIA2025 = Behnia2025(
+    name="behnia2025", title="rzda-compare: reproduction of Behnia et al. (2025)",
+    studies=_SCENARIOS + ("detectors_at_design_point", "operating_points", "references", "noise",
+                          "where_linear_fails"),
+    as_shipped=_SCENARIOS + ("detectors_at_design_point", "where_linear_fails"),
+    moderate={"sim.n_runs": 30, "calibration.n_runs": 100},
+    quick={"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
+           "calibration.target_far": 0.05},
+    # the fair test keeps its policies and variations under --quick: 8 of 32 cases
+    quick_sweeps={"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}},
+    labels={name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
+    detector="nominal_residual",
+)

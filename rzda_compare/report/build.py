@@ -9,8 +9,6 @@ from pathlib import Path
 from .common import (
     _name,
     _Page,
-    _plant_kinds,
-    _plugin,
     errata_rows,
 )
 from .folders import (
@@ -38,12 +36,31 @@ def _provenance(studies, notes):
     return rows
 
 
-def build_report(folders, pdf=None, title=None) -> Path:
+def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
     """Write one PDF for one or more study folders; returns its path.
 
-    ``pdf`` defaults to ``<first folder>/report.pdf``.  Raises
-    :class:`ReportError` (nothing written) when a folder has no results or
-    a table lacks columns.
+    Parameters
+    ----------
+    folders : path or list of paths
+        Study output folders.
+    pdf : path, optional
+        The PDF (default ``<first folder>/report.pdf``).
+    title : str, optional
+        The title on the summary page.
+    reproduction : Reproduction, optional
+        The paper the studies reproduce: its errata, reasons and figures are added (default: the
+        registered reproduction one of the studies belongs to, if any;
+        :func:`~rzda_compare.reproduction.reproduction_of`).
+
+    Returns
+    -------
+    Path
+        The PDF written.
+
+    Raises
+    ------
+    ReportError
+        Nothing written: a folder has no results or a table lacks columns.
     """
     from matplotlib.backends.backend_pdf import PdfPages
 
@@ -70,7 +87,7 @@ def build_report(folders, pdf=None, title=None) -> Path:
         print(f"rzda: warning: {n}", file=sys.stderr)
     tmp = pdf.with_name(f".{pdf.name}.tmp")
     with style.context(), PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
-        for fig, footer in _pages(studies, title, notes):
+        for fig, footer in _pages(studies, title, notes, reproduction=reproduction):
             fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
             fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
             out.savefig(fig)
@@ -78,18 +95,32 @@ def build_report(folders, pdf=None, title=None) -> Path:
     return pdf
 
 
-def report_figures(folders, title=None, keys=False):
+def report_figures(folders, title=None, keys=False, reproduction=None):
     """The report's pages as figures with their footers, in order (for tests and the README's figures).
 
-    With ``keys``: ``[(page key, figure)]``; a key names a page independently of its number
-    (``summary``, ``paper_a/zero``, ``where_linear_fails/verdict``, ...).
+    Parameters
+    ----------
+    folders : path or list of paths
+        Study output folders.
+    title : str, optional
+        The title on the summary page.
+    keys : bool
+        Return ``[(page key, figure)]``; a key names a page independently of its number (``summary``,
+        ``paper_a/zero``, ``where_linear_fails/verdict``, ...).
+    reproduction : Reproduction, optional
+        As for :func:`build_report`.
+
+    Returns
+    -------
+    list
+        The figures (or ``(key, figure)`` pairs).
     """
     from .. import style
 
     studies = [load_study_folder(f) for f in ([folders] if isinstance(folders, (str, Path)) else folders)]
     with style.context():
         out = []
-        for key, fig, footer in _pages(studies, title, [], keys=True):
+        for key, fig, footer in _pages(studies, title, [], keys=True, reproduction=reproduction):
             fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
             fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
             out.append((key, fig) if keys else fig)
@@ -111,14 +142,15 @@ def _spec_pages(name, spec):
     return pages
 
 
-def _pages(studies, title, notes, keys=False):
+def _pages(studies, title, notes, keys=False, reproduction=None):
     """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
     from ..plots import caption
+    from ..reproduction import reproduction_of
 
-    kinds = _plant_kinds(studies)
-    rows = errata_rows(kinds)
+    rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
+    rows = errata_rows(rep)
     enums = {key: f"E{i + 1}" for i, (*_, key) in enumerate(rows) if key}
-    reasons, figures = _plugin(kinds, "report_reasons"), _plugin(kinds, "report_figures")
+    figures = list(rep.figures()) if rep is not None else []
     body = []
     for st in studies:
         section = _name(st)
@@ -133,7 +165,7 @@ def _pages(studies, title, notes, keys=False):
     first = studies[0]["manifest"]
     header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
               f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
-    n_summary = len(_summary_pages(studies, {}, reasons, enums, title, header))  # its page numbers come later
+    n_summary = len(_summary_pages(studies, {}, rep, enums, title, header))  # its page numbers come later
     front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
              for i in range(n_summary)]
     front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
@@ -148,7 +180,7 @@ def _pages(studies, title, notes, keys=False):
         where.setdefault(p.key, i + 1)
     n = len(plan)
     made = iter(errata)
-    summary = iter(_summary_pages(studies, where, reasons, enums, title, header))
+    summary = iter(_summary_pages(studies, where, rep, enums, title, header))
     specs = iter(f for figs in spec_pages.values() for f in figs)
     for i, p in enumerate(plan):
         if p.section == "summary":

@@ -8,36 +8,22 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _plant_kinds(studies):
-    return [st["case0"].plant.kind for st in studies]
+def errata_rows(reproduction=None):
+    """The errata of a reproduction's paper, with evidence (:meth:`~rzda_compare.reproduction.Reproduction.notes`).
 
+    Parameters
+    ----------
+    reproduction : Reproduction, optional
+        The reproduction (none: no rows).
 
-def errata_rows(plant_kinds=("four_tank",)):
-    """Notes with evidence from the plants' plugins (``Plant.report_notes``): the errata of the paper.
-
-    Each row is ``(printed, what goes wrong, implemented, key)``; ``key`` is ``None`` where a plugin gives none.
+    Returns
+    -------
+    list of tuple
+        ``(printed, what goes wrong, implemented, key)``; ``key`` is ``None`` where the plugin gives none.
     """
-    from ..registry import resolve
-
-    rows = []
-    for kind in dict.fromkeys(plant_kinds):
-        for row in resolve("plant", kind, spec=True).report_notes():
-            rows.append(tuple(row) if len(row) == 4 else (*row, None))
-    return rows
-
-
-def _plugin(kinds, name):
-    """What the plants' plugins give for hook ``name`` (``report_reasons`` or ``report_figures``), merged."""
-    from ..registry import resolve
-
-    out = {} if name == "report_reasons" else []
-    for kind in dict.fromkeys(kinds):
-        got = getattr(resolve("plant", kind, spec=True), name)()
-        if isinstance(out, dict):
-            out.update(got)
-        else:
-            out.extend(got)
-    return out
+    if reproduction is None:
+        return []
+    return [tuple(row) if len(row) == 4 else (*row, None) for row in reproduction.notes()]
 
 
 @dataclass

@@ -59,9 +59,10 @@ def _reason(reasons, study, index, enums):
     return ""
 
 
-def _paper_rows(studies, reasons, enums):
+def _paper_rows(studies, rep, enums):
     """Rows ``[scenario, index, paper, measured, why]`` for every study that states the paper's claims."""
     rows, colors = [], {}
+    reasons = rep.reasons() if rep is not None else {}
     for st in studies:
         claims, sc = st["case0"].claims, st["scenario"]
         if not claims or sc.empty or "kind" not in sc:
@@ -71,7 +72,7 @@ def _paper_rows(studies, reasons, enums):
         names = _run_names(st["case0"])
         labels = _case_labels(st)
         Ts = float(st["case0"].sim.Ts)
-        scen = name.removeprefix("paper_").upper() if name.startswith("paper_") else name
+        scen = rep.label(name) if rep is not None else name
         att = ok[ok.kind == "attacked"]
         v, lo, hi, n = _median_ci(att["detection_time"])
         p = claims.get("detection_time")
@@ -183,7 +184,7 @@ def _requirements_sentence(studies):
         dict.fromkeys(seen)) + ".")
 
 
-def _summary_pages(studies, where, reasons, enums, title, header):
+def _summary_pages(studies, where, rep, enums, title, header):
     """The summary: the verdict in sentences, the paper's claims scored, the paper's indices, where each detector
     holds; blocks flow onto further pages when they do not fit."""
     from ..conclusions import best_per_set, claim_rows, verdict_sentences
@@ -230,7 +231,8 @@ def _summary_pages(studies, where, reasons, enums, title, header):
     for st in fair:
         per = "per calibration policy" if "calibration.policy" in st["summary"] else "in all"
         lines += verdict_sentences(st["summary"], plant=f"{_plant_words(st)} ({_name(st)}, "
-                                   f"{st['summary']['case'].nunique()} cases, the conditions counted {per})")
+                                   f"{st['summary']['case'].nunique()} cases, the conditions counted {per})",
+                                   reference=rep.detector if rep is not None else None)
     req = _requirements_sentence(fair or studies)
     if lines:
         block("The verdict, written from the tables", [[x] for x in lines + ([req] if req else [])], [1.0], None,
@@ -240,7 +242,7 @@ def _summary_pages(studies, where, reasons, enums, title, header):
         sc = st["scenario"]
         if not (st["case0"].claims and not sc.empty and "kind" in sc):
             continue
-        scen = _name(st).removeprefix("paper_").upper() if _name(st).startswith("paper_") else _name(st)
+        scen = rep.label(_name(st)) if rep is not None else _name(st)
         ok = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
         event = _u_limits(st["case0"])[2]
         for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["case0"]), st["case0"].claims,
@@ -250,7 +252,7 @@ def _summary_pages(studies, where, reasons, enums, title, header):
         colors = {(i, 3): {"yes": "#e3f1e5", "no": "#fbeede"}.get(r[3], "#ffffff") for i, r in enumerate(claims)}
         block("The paper's claims, each scored with a measured figure", claims, [0.07, 0.38, 0.47, 0.08],
               ["scenario", "claim", "measured", "met"], colors=colors)
-    rows, colors = _paper_rows(studies, reasons, enums)
+    rows, colors = _paper_rows(studies, rep, enums)
     if rows:
         block("The paper's indices beside the measured ones", rows, [0.06, 0.31, 0.05, 0.21, 0.37],
               ["scenario", "index", "paper", "measured [95 % interval]", "why it differs (errata on the next pages)"],
