@@ -341,9 +341,36 @@ class DisclosureZDA(RobustZDA):
 
     @classmethod
     def check_model(cls, model):
-        if not (hasattr(model, "F") and hasattr(model, "g_diag")):
-            raise ValueError(f"DisclosureZDA needs the output dynamics F and a constant diagonal L_g h (g_diag) of "
-                             f"the model in closed form; {model.name} has none")
+        """Refuse a model without the closed forms the attack reads (:attr:`Plant.F`, ``H``, ``g_diag``).
+
+        Parameters
+        ----------
+        model : Plant
+            The attacker's model.
+        """
+        reason = cls._missing(model)
+        if reason:
+            raise ValueError(reason)
+
+    @staticmethod
+    def _missing(model):
+        if model.F is None or model.H is None or model.g_diag is None:
+            return (f"DisclosureZDA needs the output dynamics F and a constant diagonal L_g h (g_diag) of "
+                    f"the model in closed form (Plant.F, Plant.H, Plant.g_diag); {model.name} has none")
+        return None
+
+    def skip(self, model):
+        """The model gives no closed forms F, H, g_diag (:attr:`~rzda_compare.plant.Plant.F`).
+
+        Parameters
+        ----------
+        model : Plant
+
+        Returns
+        -------
+        str or None
+        """
+        return self._missing(model)
 
     def _observe(self, u_p):
         """Before the onset: the attacker's running average of the plant input (disclosure)."""

@@ -271,6 +271,25 @@ class Hyperparameters:
         """This instance's parameters checked against the declaration (for ``reset``)."""
         return type(self).validate_params(self.get_params(), type(self).__name__)
 
+    def skip(self, model):
+        """Why this component cannot run on ``model``, or ``None`` (it can): benchopt's ``skip``.
+
+        A component that needs something a plant may not provide (extra signals, closed forms) says so
+        here instead of failing: the contract suites skip it on that plant with the reason, and a study
+        writes its rows with ``status = "skipped"`` and the reason as the error.
+
+        Parameters
+        ----------
+        model : Plant
+            The plant (the nominal model) it would run on.
+
+        Returns
+        -------
+        str or None
+            The reason, in words.
+        """
+        return None
+
     def get_params(self):
         """Hyperparameters as given to the constructor.
 

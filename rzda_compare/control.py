@@ -47,6 +47,18 @@ class Controller(Hyperparameters):
         """Output for this sample and the state at the next one."""
         raise NotImplementedError
 
+    def pi_form(self):
+        """The controller's law as a decentralised PI, when it is one: what compiled paths run.
+
+        Returns
+        -------
+        tuple of ndarray or None
+            ``(kp, ki)`` (one gain per channel) when ``output`` is ``u_ff(r) + kp (r - y) + ki c`` and
+            ``step`` integrates ``c' = r - y`` with no anti-windup; ``None`` otherwise (the default: the
+            loop runs on numpy, and detectors that rebuild a PI refuse the controller).
+        """
+        return None
+
 
 class PIController(Controller):
     """Decentralised PI with static feedforward, ``u = u_ff(r) + kp e + ki c``, ``c' = e``.
@@ -112,6 +124,16 @@ class PIController(Controller):
     def integral_gain(self):
         """``ki`` as an array, one gain per output (read-only copy)."""
         return self._ki.copy()
+
+    def pi_form(self):
+        """``(kp, ki)`` without anti-windup, unless a subclass changes :meth:`output` or :meth:`step`.
+
+        Returns
+        -------
+        tuple of ndarray or None
+        """
+        own = type(self).output is PIController.output and type(self).step is PIController.step
+        return (self.proportional_gain, self.integral_gain) if own and self.anti_windup == "none" else None
 
     def __repr__(self):
         return (f"PIController(kp={self.kp}, ki={self.ki}, model={self.model!r}, "

@@ -294,13 +294,15 @@ class Detector(Hyperparameters):
         """
         return {}
 
-    def extra_measurements(self) -> tuple:
+    def extra_measurements(self, model=None) -> tuple:
         """``((signal name, noise std), ...)``: signals this detector measures besides ``y`` (default none).
 
         The engine (and the study runner) measures each named signal of the
         true plant (:meth:`Plant.signals`) with Gaussian noise of that
         standard deviation, from its own seeded stream, and appends them to
-        ``y`` in this order; ``setup.measured`` lists them.
+        ``y`` in this order; ``setup.measured`` lists them.  ``model`` (the
+        nominal model) is given where it is known, for a detector whose
+        signals default to the plant's (e.g. every signal that is not an output).
         """
         return ()
 

@@ -147,7 +147,7 @@ def _check_shape(cls, values, path):
 _SHAPE_PARAMS = {
     "shape": Param("step", "time profile: step on [start, stop), ramp to size at stop, or random walk",
                    choices=SHAPES),
-    "start": Param(800.0, "when it begins", unit="s", low=0),
+    "start": Param(None, "when it begins", unit="s", type="number", low=0),
     "stop": Param(None, "step: when it ends; ramp: when it reaches size; random walk: when it freezes (unset: "
                   "never)", unit="s", type="number", nullable=True, low=0),
 }
@@ -170,8 +170,8 @@ class ProcessDisturbance(Disturbance):
     """
 
     parameters = {
-        "channel": Param("q1", "disturbance input of the plant (four-tank q1..q4 [cm^3/s], van de Vusse cA0 "
-                         "[mol/L]) or a state name (added to its derivative)"),
+        "channel": Param(None, "disturbance input of the plant (four-tank q1..q4 [cm^3/s], van de Vusse cA0 "
+                         "[mol/L]) or a state name (added to its derivative)", type="string"),
         "size": Param(1.0, "step height, ramp end value, or random-walk intensity per sqrt(s), in the channel's "
                       "unit"),
         **_SHAPE_PARAMS,
@@ -205,7 +205,7 @@ class ActuatorDrift(Disturbance):
         "input": Param("all", "plant input whose actuator drifts, or all"),
         "size": Param(-0.05, "relative change of the actuator gain (-0.05: 5 % less)", low=-1, low_open=True),
         **{**_SHAPE_PARAMS, "shape": Param("ramp", "time profile of the gain change", choices=SHAPES),
-           "stop": Param(1100.0, "ramp: when the change reaches size; step: when it ends", unit="s",
+           "stop": Param(None, "ramp: when the change reaches size; step: when it ends", unit="s",
                          type="number", nullable=True, low=0)},
     }
     _check_params = classmethod(_check_shape)
@@ -237,7 +237,7 @@ class ParameterChange(Disturbance):
     """
 
     parameters = {
-        "at": Param(800.0, "time of the change", unit="s", low=0),
+        "at": Param(None, "time of the change", unit="s", type="number", low=0),
         "params": Param({}, "new values of the true plant's parameters, e.g. {sigma1 = 0.35}", type="table"),
         "fraction": Param(1.0, "how far each parameter moves to its new value (0: no change)", low=0),
     }

@@ -128,6 +128,13 @@ class Plant:
     #: the attack declares the parameter) and the mitigators' (``mitigators.<param>``, applied to every
     #: mitigator that declares it).  A field neither the spec nor this table gives is required.
     study_defaults: dict = {}
+    #: Optional closed forms of the normal form, for the components that need them (the disclosure attack):
+    #: ``F(z, y)`` the output dynamics ``y' = F(z, y) + g_diag u``, ``H(z, y)`` the zero dynamics ``z' = H(z, y)``,
+    #: ``g_diag`` the constant diagonal of ``L_g h``.  ``None``: the plant gives none, and such a component is
+    #: skipped on it with that reason (:meth:`~rzda_compare.base.Hyperparameters.skip`).
+    F = None
+    H = None
+    g_diag = None
 
     @classmethod
     def study_default(cls, path, what=None):

@@ -53,7 +53,7 @@ OUTCOMES = ("detected", "late", "missed", "pre_onset")
 GRADES = ("certified", "consistent")
 
 #: Every verdict of :func:`verdict`, in the order legends list them.
-VERDICTS = ("certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed")
+VERDICTS = ("certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed", "skipped")
 
 #: The verdicts under which a detector holds.
 HOLDS = frozenset(GRADES)
@@ -219,7 +219,8 @@ def verdict(summary):
 
     The rule, on the study's operating requirements (columns ``far_budget``, ``miss_budget``):
 
-    - ``"failed"``: the row's status is not ``ok``;
+    - ``"skipped"``: the detector cannot run on the plant (status ``skipped``, the reason in ``error``);
+    - ``"failed"``: the row's status is not ``ok`` otherwise;
     - ``"misses"``: some attacked run that had not alarmed before the onset was missed or detected
       after its deadline (``missed_or_late > 0``);
     - ``"false alarms"``: the held-out false-alarm rate ``far`` is above ``far_budget``;
@@ -237,7 +238,7 @@ def verdict(summary):
     out = []
     for _, row in summary.iterrows():
         if row.get("status", "ok") != "ok":
-            out.append("failed")
+            out.append("skipped" if row.get("status") == "skipped" else "failed")
             continue
         budget = _num(row, "far_budget")
         if not np.isfinite(budget):

@@ -67,4 +67,6 @@ def test_a_setup_without_the_extra_signals_is_refused_naming_them():
     model = ft.four_tank(ft.NOMINAL)
     setup = DetectorSetup(model=model, controller=ft.paper_pi(model))
     with pytest.raises(ValueError, match=r"needs DetectorSetup.measured = \('h3', 'h4'\)"):
-        AugmentedObserver().reset(setup)
+        AugmentedObserver(measure=["h3", "h4"]).reset(setup)
+    with pytest.raises(ValueError, match=r"needs DetectorSetup.measured = \('h3', 'h4'\)"):
+        AugmentedObserver().reset(setup)  # unset measure: every signal that is not an output

@@ -142,7 +142,7 @@ def test_a_first_sample_that_no_steady_state_explains_is_handled(name):
     det = make_detector(name)
     setup = contract_setup(1, commissioning=det.needs_commissioning)
     y = np.array([[5.8, 4.3]])
-    extra = [n for n, _ in det.extra_measurements()]
+    extra = [n for n, _ in det.extra_measurements(setup.model)]
     if extra:  # the extra sensors read plausible upper levels
         setup = setup.replace(measured=tuple(extra))
         y = np.concatenate([y, np.full((1, len(extra)), 5.0)], axis=1)

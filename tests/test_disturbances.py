@@ -118,7 +118,7 @@ def test_a_disturbance_refuses_a_channel_or_parameter_the_plant_does_not_have():
     with pytest.raises(ParamError, match="params.sigma9: unknown parameter"):
         ParameterChange(params={"sigma9": 0.3}).check_plant(plant)
     with pytest.raises(ParamError, match="stop: is required"):
-        ProcessDisturbance.validate_params({"shape": "ramp"}, "d")
+        ProcessDisturbance.validate_params({"channel": "q1", "start": 800.0, "shape": "ramp"}, "d")
 
 
 def _spec(**extra):
@@ -128,11 +128,16 @@ def _spec(**extra):
 
 
 @pytest.mark.parametrize("entry, msg", [
-    ({"kind": "process", "params": {"channel": "q7"}}, "disturbances[0].params.channel: FourTank has no"),
-    ({"kind": "process", "during": "sometimes"}, "disturbances[0].during: must be one of"),
-    ({"kind": "parameter_change", "params": {"params": {"A_L": -3.0}}}, "disturbances[0].params"),
-    ({"kind": "actuator_drift", "params": {"input": "u3"}}, "disturbances[0].params.input: FourTank has no input"),
-    ({"kind": "process", "params": {"shape": "ramp", "start": 900.0, "stop": 800.0}},
+    ({"kind": "process", "params": {"channel": "q7", "start": 800.0}},
+     "disturbances[0].params.channel: FourTank has no"),
+    ({"kind": "process", "params": {"channel": "q1", "start": 800.0}, "during": "sometimes"},
+     "disturbances[0].during: must be one of"),
+    ({"kind": "process", "params": {"start": 800.0}}, "disturbances[0].params.channel: is required"),
+    ({"kind": "process", "params": {"channel": "q1"}}, "disturbances[0].params.start: is required"),
+    ({"kind": "parameter_change", "params": {"at": 800.0, "params": {"A_L": -3.0}}}, "disturbances[0].params"),
+    ({"kind": "actuator_drift", "params": {"input": "u3", "start": 800.0, "stop": 1100.0}},
+     "disturbances[0].params.input: FourTank has no input"),
+    ({"kind": "process", "params": {"channel": "q1", "shape": "ramp", "start": 900.0, "stop": 800.0}},
      "disturbances[0].params.stop: must be > start"),
 ])
 def test_spec_refuses_bad_disturbances_naming_the_field(entry, msg):
@@ -142,7 +147,7 @@ def test_spec_refuses_bad_disturbances_naming_the_field(entry, msg):
 
 
 def test_a_disturbance_size_and_the_calibration_policy_are_swept():
-    spec = _spec(disturbances=[{"kind": "process", "params": {"channel": "q3", "size": [0.0, 1.0]}}],
+    spec = _spec(disturbances=[{"kind": "process", "params": {"channel": "q3", "size": [0.0, 1.0], "start": 800.0}}],
                  calibration={"n_runs": 100, "policy": ["per_case", "commissioned"]})
     _, cases = load_study(spec)
     assert [c["params"] for c in cases] == [

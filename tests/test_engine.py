@@ -84,7 +84,7 @@ def test_noise_power_is_a_spectral_density():
     noise = rc.MeasurementNoise(power=0.01, ts=0.1)
     assert noise.sigma == pytest.approx(np.sqrt(0.1))
     t = np.arange(0, 2000, 0.5)
-    n = noise.sample(t, seed=0, run_ids=[0])
+    n = noise.sample(t, seed=0, run_ids=[0], n_out=2)
     assert n[0].std() == pytest.approx(np.sqrt(0.1), rel=0.05)
     with pytest.raises(ValueError, match="noise_ts must be > 0"):
         rc.MeasurementNoise(power=0.01)
@@ -92,8 +92,8 @@ def test_noise_power_is_a_spectral_density():
 
 def test_noise_held_over_its_sample_time_is_independent_of_Ts():
     noise = rc.MeasurementNoise(std=0.1, ts=1.0)
-    a = noise.sample(np.arange(0, 10, 0.5), seed=3, run_ids=[0])
-    b = noise.sample(np.arange(0, 10, 0.25), seed=3, run_ids=[0])
+    a = noise.sample(np.arange(0, 10, 0.5), seed=3, run_ids=[0], n_out=2)
+    b = noise.sample(np.arange(0, 10, 0.25), seed=3, run_ids=[0], n_out=2)
     np.testing.assert_array_equal(a[0], b[0][::2])
 
 

@@ -211,12 +211,12 @@ def test_upper_tanks_page_draws_the_height_where_a_level_exceeds_it():
 
     traces = {"normal": _inflow_run(1.0)}
     legend = lambda fig: [t.get_text() for leg in fig.legends for t in leg.get_texts()]  # noqa: E731
-    fig = plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0, upper=20.0, upper_label="tank height",
+    fig = plots.fig_zero_and_unmeasured(traces, "inflow", 700.0, 800.0, upper=20.0, upper_label="tank height",
                                 failure=("failed", {"normal": float(traces["normal"].events["failed_time"][0])}))
     assert "tank height" in legend(fig) and "cross: failed (times in the caption)" in legend(fig)
     h4 = [ax for ax in fig.axes if ax.get_visible() and "h4" in ax.get_ylabel()][0]
     assert any(list(line.get_ydata()) == [20.0, 20.0] and line.get_linestyle() == "--" for line in h4.get_lines())
-    assert "tank height" not in legend(plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0))
+    assert "tank height" not in legend(plots.fig_zero_and_unmeasured(traces, "inflow", 700.0, 800.0))
     # a height no level exceeds is not drawn
-    assert "tank height" not in legend(plots.fig_upper_tanks(traces, "inflow", 700.0, 800.0, upper=100.0,
+    assert "tank height" not in legend(plots.fig_zero_and_unmeasured(traces, "inflow", 700.0, 800.0, upper=100.0,
                                                              upper_label="tank height"))

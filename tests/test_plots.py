@@ -62,7 +62,8 @@ def _labels(fig):
 def test_scenario_figures_label_axes_with_units_and_nothing_sticks_out(traces):
     from rzda_compare.layout import text_outside
 
-    for f in (plots.fig_scenario_outputs, plots.fig_residuals, plots.fig_upper_tanks, plots.fig_recovery_signal):
+    for f in (plots.fig_scenario_outputs, plots.fig_residuals, plots.fig_zero_and_unmeasured,
+              plots.fig_recovery_signal):
         fig = f(traces, "A", 700.0, 800.0)
         labels = _labels(fig)
         assert labels and all("[" in y for _, y in labels), (f.__name__, labels)
@@ -84,7 +85,7 @@ def test_outputs_show_the_detectors_model_output_and_the_input_limits(traces):
 
 
 def test_a_clipped_run_never_sets_the_axes_and_is_marked(traces):
-    fig = plots.fig_upper_tanks(traces, "A", 700.0, 800.0, clip=("attacked",))
+    fig = plots.fig_zero_and_unmeasured(traces, "A", 700.0, 800.0, clip=("attacked",))
     ax = fig.axes[0]  # z1: the attacked run leaves the attack-free and recovered runs' range
     others = np.concatenate([traces[k].z[0, :, 0] for k in ("normal", "recovery_bias_aware")])
     lo, hi = ax.get_ylim()
@@ -276,7 +277,7 @@ def test_plotting_changes_no_global_style(traces):
 def test_one_colour_per_run_kind_everywhere(traces):
     from rzda_compare.style import run_kind_style
 
-    for f in (plots.fig_scenario_outputs, plots.fig_upper_tanks):
+    for f in (plots.fig_scenario_outputs, plots.fig_zero_and_unmeasured):
         fig = f(traces, "A", 700.0, 800.0)
         for ax in fig.axes:
             for line in ax.get_lines():

@@ -72,6 +72,7 @@ import rzda_compare.study as study  # noqa: E402
 from rzda_compare.registry import allow_imports  # noqa: E402
 from rzda_compare.spec import SpecError  # noqa: E402
 from rzda_compare.study import expand_cases, plan_tasks, run_study  # noqa: E402
+from rzda_compare.verdict import verdict  # noqa: E402
 
 
 class Exploding(rc.Detector):
@@ -439,3 +440,15 @@ def test_commissioned_thresholds_are_not_relearned_when_the_operating_point_move
         far[policy] = res.summary.set_index("detector").far
     assert far["commissioned"]["nominal_residual"] == 1.0
     assert far["per_case"]["nominal_residual"] <= 0.2
+
+
+def test_a_detector_that_cannot_run_on_the_plant_is_a_skipped_row_with_the_reason(tmp_path):
+    spec = {"name": "skip", "plant": {"kind": "van_de_vusse"}, "attack": {"kind": "robust_zda"},
+            "detectors": [{"kind": "nominal_residual"},
+                          {"kind": "augmented_observer", "label": "h3", "params": {"measure": ["h3"]}}],
+            "calibration": {"n_runs": 20, "target_far": 0.05}, "sim": {"Ts": 1.0, "n_runs": 2, "save_traces": False}}
+    res = run_study(spec, tmp_path / "o", progress="none")
+    sm = res.summary.set_index("detector")
+    assert sm.loc["nominal_residual", "status"] == "ok"
+    assert sm.loc["h3", "status"] == "skipped" and sm.loc["h3", "error"].startswith("VanDeVusse has no signal h3")
+    assert verdict(res.summary).tolist() == [verdict(res.summary.iloc[:1]).iloc[0], "skipped"]

@@ -147,16 +147,23 @@ def test_parametrize_with_checks_runs_every_check(detector, check):
 
 from rzda_compare.testing import check_components  # noqa: E402
 
+COMPONENT_CASES = [pytest.param(obj, check, id=f"{getattr(check, 'plant', ('plant',))[0]}-{obj!r}-{check.__name__}")
+                   for kind in ("attack", "mitigator", "plant") for obj, check in check_components(kind)]
 
-@pytest.mark.parametrize("kind", ["attack", "mitigator", "plant"])
-def test_every_registered_component_passes_its_suite(kind):
-    failed = []
-    for obj, check in check_components(kind):
-        try:
-            check(obj)
-        except AssertionError as exc:
-            failed.append(f"{obj!r} {check.__name__}: {exc}")
-    assert not failed, "\n".join(failed)
+
+@pytest.mark.parametrize("obj, check", COMPONENT_CASES)
+def test_every_registered_component_passes_its_suite_on_every_shipped_plant(obj, check):
+    check(obj)  # skipped, with the reason, where the component cannot run on the plant (Hyperparameters.skip)
+
+
+def test_a_component_that_cannot_run_on_a_plant_is_skipped_with_the_reason():
+    from rzda_compare.attacks import DisclosureZDA
+
+    pairs = [(o, c) for o, c in check_components("attack") if isinstance(o, DisclosureZDA)
+             and c.plant[0] == "van_de_vusse"]
+    assert pairs
+    with pytest.raises(pytest.skip.Exception, match="van_de_vusse: DisclosureZDA needs the output dynamics F"):
+        pairs[0][1](pairs[0][0])
 
 
 def test_the_attack_suite_catches_an_attack_that_keeps_state_between_runs():

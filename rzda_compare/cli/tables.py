@@ -77,7 +77,8 @@ def _print_detection(name, summary, out=None):
     for _, row in summary.iterrows():
         lead = "".join(f"{str(row[c]):>18}  " for c in swept)
         if row["status"] != "ok":
-            print(f"{lead}{str(row['detector']):<{w_det}} FAILED: {row['error']}", file=out)
+            word = "SKIPPED" if row["status"] == "skipped" else "FAILED"
+            print(f"{lead}{str(row['detector']):<{w_det}} {word}: {row['error']}", file=out)
             continue
         print(f"{lead}{row['detector']:<{w_det}}{_fmt(row['threshold']):>9}"
               + "".join(f"{c:>{w}}" for c, w in zip(next(it), widths, strict=True)) + f"  {row['information']}"

@@ -412,8 +412,8 @@ def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
         return None
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     res = np.empty(np.shape(u_p))
-    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), controller.proportional_gain,
-                    controller.integral_gain, float(Ts), sat.consts, res)
+    kp, ki = controller.pi_form()
+    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), kp, ki, float(Ts), sat.consts, res)
     return res
 
 
@@ -426,10 +426,8 @@ class NominalLoopKernel(_Compiled):
     """
 
     def __init__(self, model, controller, saturate=True):
-        from ..control import PIController
-
         n, m, p = model.n_states, model.n_inputs, model.n_outputs
-        if type(controller) is not PIController or m != p:  # a subclass may change output() or step()
+        if getattr(controller, "pi_form", lambda: None)() is None or m != p:  # Controller.pi_form: a plain PI
             raise TraceError("the compiled nominal loop needs a decentralised PI with as many inputs as outputs")
         self.parts = {"rhs": trace(model.rhs if saturate else model.dynamics, (("x", n), ("u", m)), "rhs"),
                       "out": trace(model.output, (("x", n),), "out"),
@@ -439,7 +437,7 @@ class NominalLoopKernel(_Compiled):
         for name, want in (("rhs", n), ("out", p), ("uff", m), ("sat", m)):
             if name in self.parts and self.parts[name].n_out != want:
                 raise TraceError(f"{name} returns {self.parts[name].n_out} values, not {want}")
-        self.kp, self.ki = controller.proportional_gain, controller.integral_gain
+        self.kp, self.ki = controller.pi_form()
         self.source = _nominal_source(self.parts, n, m, p)
         self.module = _module(self.source)
         self.n, self.m, self.p = n, m, p

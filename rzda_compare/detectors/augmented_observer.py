@@ -70,8 +70,8 @@ class AugmentedObserver(Detector):
     """
 
     parameters = {
-        "measure": Param(["h3", "h4"], "signals measured besides y (four-tank h3, h4; van de Vusse cA)",
-                         type="strings"),
+        "measure": Param(None, "signals measured besides y, by the plant's signal names (unset: every signal that "
+                         "is not an output; four-tank h3, h4, van de Vusse cA)", type="strings", nullable=True),
         "noise_std": Param(0.1, "noise standard deviation of the extra sensors", unit="signal units", low=0),
         "drive": Param("loop", "what drives the nominal model: its own loop closed with the controller on y, or the "
                        "measured plant input with a Kalman correction", choices=("loop", "u_p")),
@@ -82,20 +82,51 @@ class AugmentedObserver(Detector):
         "saturate": Param(True, "loop: apply the model's input saturation to the nominal loop's input"),
     }
 
-    def extra_measurements(self):
-        """``((name, noise_std), ...)``: what the engine measures for this detector besides ``y``."""
-        return tuple((str(name), float(self.noise_std)) for name in self.measure)
+    def extra_measurements(self, model=None):
+        """``((name, noise_std), ...)``: what the engine measures for this detector besides ``y``.
+
+        Unset ``measure`` measures every signal of ``model`` that is not an output (none without a model).
+        """
+        return tuple((str(name), float(self.noise_std)) for name in self._measured(model))
+
+    def skip(self, model):
+        """The plant has no signal besides its outputs to measure, or not the ones named in ``measure``.
+
+        Parameters
+        ----------
+        model : Plant
+            The nominal model.
+
+        Returns
+        -------
+        str or None
+        """
+        names = model.signal_names()
+        want = self._measured(model)
+        if not want:
+            return f"{model.name} has no signal besides its outputs to measure (signals: {', '.join(names)})"
+        bad = [n for n in want if n not in names]
+        return f"{model.name} has no signal {', '.join(bad)} (signals: {', '.join(names)})" if bad else None
+
+    def _measured(self, model):
+        if self.measure is not None:
+            return tuple(self.measure)
+        if model is None:
+            return ()
+        outputs = {o.name for o in model.outputs}
+        return tuple(n for n in model.signal_names() if n not in outputs)
 
     def information(self):
         """Reads ``u_p``, ``y`` and the measured signals; knows the nominal model, and the controller when the
         nominal model is driven by its own loop (``drive = "loop"``), not by the measured ``u_p``."""
         knows = ("controller", "nominal_model") if self.drive == "loop" else ("nominal_model",)
-        return Information(reads=("u_p", "y") + tuple(str(n) for n in self.measure), knows=knows)
+        extra = tuple(str(n) for n in self.measure) if self.measure is not None else ("the unmeasured signals",)
+        return Information(reads=("u_p", "y") + extra, knows=knows)
 
     def _measure(self, s):
         model = self.setup_.model
         sig = model.signals(s)
-        return np.concatenate([model.output(s)] + [np.asarray(sig[n])[..., None] for n in self.measure], axis=-1)
+        return np.concatenate([model.output(s)] + [np.asarray(sig[n])[..., None] for n in self.measure_], axis=-1)
 
     def _reset(self, setup, rng):
         self._flows = {}  # the model's compiled steps, built at their first use
@@ -103,18 +134,22 @@ class AugmentedObserver(Detector):
 
         model = setup.model
         names = model.signal_names()
-        bad = [n for n in self.measure if n not in names]
-        if bad or not self.measure:
+        self.measure_ = self._measured(model)
+        if not self.measure_:
+            raise ValueError(f"AugmentedObserver: {model.name} has no signal besides its outputs to measure (signals: "
+                             f"{', '.join(names)})")
+        bad = [n for n in self.measure_ if n not in names]
+        if bad:
             raise ValueError(f"AugmentedObserver.measure must name signals of {model.name} (known: "
-                             f"{', '.join(names)}; got {list(self.measure)!r})")
-        if tuple(setup.measured) != tuple(self.measure):
-            raise ValueError(f"AugmentedObserver measures {list(self.measure)} besides y: it needs "
-                             f"DetectorSetup.measured = {tuple(self.measure)} and y with those columns after the "
+                             f"{', '.join(names)}; got {list(self.measure_)!r})")
+        if tuple(setup.measured) != tuple(self.measure_):
+            raise ValueError(f"AugmentedObserver measures {list(self.measure_)} besides y: it needs "
+                             f"DetectorSetup.measured = {tuple(self.measure_)} and y with those columns after the "
                              f"outputs (got measured = {tuple(setup.measured)}); the engine and the study runner "
                              "supply them")
         if self.drive not in ("loop", "u_p"):
             raise ValueError(f"AugmentedObserver.drive must be 'loop' or 'u_p' (got {self.drive!r})")
-        self.n_residuals_ = model.n_outputs + len(self.measure)
+        self.n_residuals_ = model.n_outputs + len(self.measure_)
         self._h = setup.Ts / setup.n_sub
         self.s_hat_ = None
         self.c_ = np.zeros((setup.n_runs, setup.n_u))

@@ -42,15 +42,15 @@ class ControllerReplica(Detector):
     def _run(self, u_p, y):
         """A whole record at once: compiled, or with numpy (the PI's integrator is a running sum: ``np.cumsum``
         adds in the loop's order); both give the residuals of :meth:`_update` exactly."""
-        from rzda_compare.control import PIController
-
         ctrl = self.controller_
-        if type(ctrl) is not PIController or ctrl.anti_windup != "none":
+        form = ctrl.pi_form()
+        if form is None:  # not a plain PI: sample by sample through the controller's own step
             return super()._run(u_p, y)
+        kp, ki = form
         Ts, N = self.setup_.Ts, u_p.shape[1]
         r = np.asarray(self.reference_((self.n_samples_ + np.arange(N)) * Ts), float)
         if self.c_ is None:
-            self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - ctrl.proportional_gain * (r[0] - y[:, 0])) / ctrl.integral_gain
+            self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - kp * (r[0] - y[:, 0])) / ki
         if self.setup_.backend == "compiled" and u_p.shape[2] == y.shape[2]:
             from rzda_compare.compiled import replica_run
 
@@ -62,7 +62,7 @@ class ControllerReplica(Detector):
         uff = ctrl.u_ff_sequence(r)
         e = r[None] - y
         c = np.cumsum(np.concatenate([self.c_[:, None], Ts * e], axis=1), axis=1)
-        u = uff[None] + ctrl.proportional_gain * e + ctrl.integral_gain * c[:, :N]
+        u = uff[None] + kp * e + ki * c[:, :N]
         self.c_ = c[:, N]
         if self.saturate:
             u = self.setup_.model.saturate(u)

@@ -82,7 +82,11 @@ class LinearZDAFilter(Detector):
         eps = 1e-5 * np.maximum(np.abs(xd), 1e-3)
         J = np.column_stack([(ctrl.u_ff(xd + e) - ctrl.u_ff(xd - e)) / (2 * e[j])
                              for j, e in enumerate(np.diag(eps))])
-        Kp, Ki = np.diag(ctrl.proportional_gain), np.diag(ctrl.integral_gain)
+        form = ctrl.pi_form()
+        if form is None:
+            raise ValueError(f"linear_zda_filter linearises a decentralised PI loop; {type(ctrl).__name__} is not "
+                             "one (Controller.pi_form)")
+        Kp, Ki = np.diag(form[0]), np.diag(form[1])
         p, n = C.shape
         Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(p)]])
         Bf = np.vstack([B @ (J + Kp), Ts * np.eye(p)])

@@ -9,7 +9,6 @@ import numpy as np
 
 from ..attacks import rk4_autonomous
 from ..compiled import plant_flow, plant_kernels
-from ..control import PIController
 from .records import (
     _RUN_ARRAYS,
 )
@@ -150,8 +149,8 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
     if backend != "compiled" or detector is not None or mitigator is not None or applied is not None:
         return None
     # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
-    if type(controller) is not PIController or controller.anti_windup != "none" or \
-            plant.n_inputs != plant.n_outputs or (attack is not None and not type(attack).__dict__.get("open_loop")):
+    if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or \
+            (attack is not None and not type(attack).__dict__.get("open_loop")):
         return None
     return plant_kernels(plant)
 
@@ -166,7 +165,7 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
         for k in range(N):
             alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
             attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
-    kp, ki = controller.proportional_gain, controller.integral_gain
+    kp, ki = controller.pi_form()
     state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h, n_sub,
                                              keep_uc="u_c" in keep, keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,

@@ -67,7 +67,7 @@ class MeasurementNoise:
             return math.sqrt(self.power / self.ts)
         return float(self.std or 0.0)
 
-    def sample(self, t, seed, run_ids, n_out=2):
+    def sample(self, t, seed, run_ids, n_out):
         """Noise ``(B, N, n_out)`` at sample times ``t`` for runs ``run_ids``."""
         t = np.asarray(t)
         B = len(run_ids)

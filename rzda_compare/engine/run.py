@@ -152,7 +152,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     dmodel = detector_model or controller.model
     extra_req, extra_noise, switches = (), None, {}
     if detector is not None:
-        extra_req = detector.extra_measurements()
+        extra_req = detector.extra_measurements(dmodel)
         detector.reset(DetectorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B,
                                      n_sub=n_sub, x_design=tuple(r0), measured=tuple(n for n, _ in extra_req),
                                      backend=backend),

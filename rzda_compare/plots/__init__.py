@@ -43,7 +43,7 @@ from .scenario import (
     fig_recovery_signal,
     fig_residuals,
     fig_scenario_outputs,
-    fig_upper_tanks,
+    fig_zero_and_unmeasured,
 )
 from .sweeps import (
     fig_axis,
@@ -54,6 +54,6 @@ from .sweeps import (
 
 __all__ = ["PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_table", "table_height",
            "plot_attack_window", "plot_run_kinds", "plot_residual_band", "plot_limits", "mark_event", "page_legend",
-           "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_upper_tanks", "fig_recovery_signal",
+           "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_zero_and_unmeasured", "fig_recovery_signal",
            "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_detector_metrics", "fig_axis",
            "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff"]

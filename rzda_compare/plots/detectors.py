@@ -74,7 +74,7 @@ _TABLE_COLS = (("detector", "detector", 0.14), ("information", "uses", 0.1), ("t
                ("far", "false alarms", 0.1), ("detected_rate", "detected by the deadline", 0.1),
                ("late_rate", "late", 0.1), ("missed_rate", "missed", 0.1),
                ("delay_median", "delay median [s]", 0.09), ("delay_max", "delay max [s]", 0.06),
-               ("auc", "AUC", 0.08), ("auc_early", "AUC, first 60 s", 0.08))
+               ("auc", "AUC", 0.08), ("auc_early", "AUC, early window", 0.08))
 
 
 def fig_detection_table(summary, title, subtitle=""):
@@ -150,7 +150,7 @@ def fig_detector_metrics(summary, title, subtitle=""):
         ax.set_yticks(range(len(dets)), [detector_name(d) for d in dets] if k == 0 else [""] * len(dets))
         ax.set_ylim(len(dets) - 0.5, -0.7)
         label = {"far": "false alarms [%]", "missed_rate": "missed (dot), or late (hollow) [%]",
-                 "delay_median": "detection delay, median [s]", "auc_early": "AUC, first 60 s [-]"}[m]
+                 "delay_median": "detection delay, median [s]", "auc_early": "AUC, early window [-]"}[m]
         ax.set_xlabel(label)
         if m == "far":
             his = [b[1] for _, r in ok.iterrows() if (b := _bounds(r, m))] + list(ok[m].astype(float))
@@ -175,13 +175,14 @@ def fig_detector_metrics(summary, title, subtitle=""):
 def fig_roc(results, title, cases=None, labels=None, subtitle=""):
     """ROC per detector, from the per-run maxima of a results table.
 
-    Without ``cases`` (one case): two panels, the whole attack window and its first 60 s.  With
-    ``cases``: one panel per case (first 60 s of the attack), titled by ``labels[case]``.
+    Without ``cases`` (one case): two panels, the whole attack window and its early window (the first
+    ``evaluation.early`` seconds).  With ``cases``: one panel per case (the early window), titled by
+    ``labels[case]``.
     """
     ok = results[(results["status"] == "ok") & results["kind"].isin(["normal", "attacked"])]
     colors = detector_colors(ok["detector"].unique())
     if cases is None:
-        panels = [(ok, "max_window", "whole attack window"), (ok, "max_early", "first 60 s of the attack")]
+        panels = [(ok, "max_window", "whole attack window"), (ok, "max_early", "early attack window")]
     else:
         panels = [(ok[ok["case"] == c], "max_early", (labels or {}).get(c, f"case {c}")) for c in cases]
     fig, axes = new_page(1, len(panels), title=f"{title}: ROC curves", subtitle=subtitle, wspace=0.25, top=0.84,

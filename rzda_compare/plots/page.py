@@ -23,13 +23,13 @@ METRICS = {
     "far": "false-alarm rate per run [-]",
     "missed_rate": "missed-detection rate [-]",
     "auc": "AUC, attack window [-]",
-    "auc_early": "AUC, first 60 s of the attack [-]",
+    "auc_early": "AUC, early attack window [-]",
     "threshold": "threshold [scaled residual]",
 }
 
 #: verdict -> cell colour of the verdict map
 VERDICT_COLORS = {"certified": "#2f7d45", "consistent": "#8cc29a", "false alarms": "#e0a030", "misses": "#c8453c",
-                  "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e"}
+                  "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e", "skipped": "#e6e6e6"}
 
 
 # --- pages -------------------------------------------------------------------------------------

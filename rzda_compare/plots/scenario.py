@@ -142,8 +142,8 @@ def _zoom(ax, tr, normal, j, band, alarm, onset):
     ins.set_title("zoom: the alarm", fontsize=7, pad=2)
 
 
-def fig_upper_tanks(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle="", upper=None,
-                    upper_label="upper limit"):
+def fig_zero_and_unmeasured(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle="",
+                            upper=None, upper_label="upper limit"):
     """Zero coordinates (top) and the plant's unmeasured signals (bottom), one line per run kind.
 
     ``failure = (event, {kind: time})``: where a run left the plant's operating region (four-tank: a tank

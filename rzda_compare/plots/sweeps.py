@@ -175,7 +175,7 @@ def _delay_cell(r):
     med, top = r.get("delay_median", np.nan), r.get("delay_max", np.nan)
     dl = r.get("deadline", np.nan)
     if r.get("status", "ok") != "ok":
-        return VERDICT_COLORS["failed"], ""
+        return VERDICT_COLORS["skipped" if r.get("status") == "skipped" else "failed"], ""
     if med is None or not np.isfinite(med):
         return DELAY_COLORS["not detected"], "-"
     late = top is not None and np.isfinite(top) and np.isfinite(dl) and top > dl + 1e-9
@@ -247,7 +247,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
                     a.text(j + 0.5, i + 0.5, text, ha="center", va="center", fontsize=fs - 1, color="white")
                     continue
                 a.add_patch(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
-                if r["verdict"] != "failed":
+                if r["verdict"] not in ("failed", "skipped"):
                     unmet = _missed_or_late(r)
                     a.text(j + 0.5, i + 0.5, f"{'-' if not np.isfinite(unmet) else f'{100 * unmet:.0f}'}\n"
                            f"{100 * r['far']:.0f}", ha="center", va="center", fontsize=fs, color="white")

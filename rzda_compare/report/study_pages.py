@@ -131,7 +131,7 @@ def _scenario_pages(st, enums=None):
               (f"No run {_event_words(failure_event)}. " if failure_event else ""))
            + "A recovery that holds keeps its lines on the attack-free ones.")
     pages.append(_Page(f"{name}/zero", f"{name}: zero dynamics and unmeasured states",
-                       lambda: plots.fig_upper_tanks(tr, name, onset, end, names=names, clip=clip,
+                       lambda: plots.fig_zero_and_unmeasured(tr, name, onset, end, names=names, clip=clip,
                                                      upper=_y_limit(spec), upper_label="top of the plant's range",
                                                      failure=(_event_words(failure_event), times)
                                                      if failure_event else None, subtitle=sub), cap))
@@ -206,6 +206,7 @@ def _detector_pages(st):
     unit = _output_unit(spec)
     names = display_names(st["spec"], axes, unit)  # the swept fields, as the raw spec names them
     desc = spec.description
+    early = f"{spec.evaluation.early:g} s"  # the early window: the first evaluation.early seconds of the attack
     if not axes:
         pages.append(_Page(f"{name}/table", f"{name}: detectors compared (table)",
                            lambda: plots.fig_detection_table(sm, name), ""))
@@ -222,8 +223,8 @@ def _detector_pages(st):
             pages.append(_Page(f"{name}/roc", f"{name}: ROC curves",
                                lambda: plots.fig_roc(st["results"], name, subtitle=desc),
                                "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, "
-                               "over the whole attack window (left) and its first 60 s (right). The diagonal is a "
-                               "coin."))
+                               f"over the whole attack window (left) and its first {early} (right). The diagonal is "
+                               "a coin."))
         return pages
     # past two swept fields a mean over the others says little: the verdict map shows every case instead
     for ax in axes if len(axes) <= 2 else []:
@@ -232,8 +233,8 @@ def _detector_pages(st):
     if len(axes) == 2:
         pages.append(_Page(f"{name}/heatmap", f"{name}: early AUC over both swept fields",
                            lambda: plots.fig_heatmap(sm, axes[0], axes[1], name, names=names, subtitle=desc),
-                           "Early AUC (first 60 s of the attack) per detector over both swept fields; 1 separates "
-                           "every attacked run from every attack-free one, 0.5 is a coin."))
+                           f"Early AUC (first {early} of the attack) per detector over both swept fields; 1 "
+                           "separates every attacked run from every attack-free one, 0.5 is a coin."))
     facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
     words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
     v = sm.assign(verdict=verdict(sm))
@@ -266,10 +267,10 @@ def _detector_pages(st):
         labels = plots.verdict_conditions(sm, axes, words)
         pages.append(_Page(f"{name}/roc", f"{name}: ROC where the detectors differ most",
                            lambda: plots.fig_roc(st["results"], name, cases=sep, labels=labels, subtitle=desc),
-                           "ROC over the first 60 s of the attack at the conditions where the detectors' early AUCs "
-                           "differ most (chosen from the table, not by hand). An AUC below 0.5 means the attack-free "
-                           "runs reach higher residual maxima in those 60 s than the attacked ones; the verdict uses "
-                           "the alarm times, not this ranking."))
+                           f"ROC over the first {early} of the attack at the conditions where the detectors' early "
+                           "AUCs differ most (chosen from the table, not by hand). An AUC below 0.5 means the "
+                           f"attack-free runs reach higher residual maxima in those {early} than the attacked ones; "
+                           "the verdict uses the alarm times, not this ranking."))
     return pages
 
 

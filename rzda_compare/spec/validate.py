@@ -310,7 +310,13 @@ def _probe_detectors(spec, true, nominal, controller, ref):
             msg = None
             try:
                 det = build("detector", entry)
-                extra = det.extra_measurements()
+                reason = det.skip(nominal)
+                if reason and path == "detector":  # the in-loop detector switches the recovery: it must run
+                    raise ValueError(f"cannot run on {nominal.name}: {reason}")
+                if reason:  # a compared detector that cannot run here is a skipped row, not a refused spec
+                    _PROBED[key] = None
+                    continue
+                extra = det.extra_measurements(nominal)
                 y0 = np.asarray(design, float)
                 x0, u0 = true.steady_state(y0)
                 record = None

@@ -36,7 +36,7 @@ def _residuals(lp, det, trs, kinds):
     """
     reference = lp.design_reference() if kinds[0] in ("calibration", "baseline") and lp.policy == "commissioned" \
         else None
-    extra = det.extra_measurements()
+    extra = det.extra_measurements(lp.nominal)
     ys = [tr.y if not extra else np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)],
                                                 axis=-1) for tr in trs]
     record = lp.commissioning_record() if getattr(det, "needs_commissioning", False) else None
@@ -73,6 +73,10 @@ def _reduce_detectors(lp, traces):
         label = entry.label
         try:
             det = lp.detector(entry)
+            reason = det.skip(lp.nominal)
+            if reason:  # it cannot run on this plant: a row saying why (Hyperparameters.skip)
+                out[label] = {"skipped": reason}
+                continue
             info = det.information()
             red = {"reads": list(info.reads), "knows": list(info.knows)}
             res = {}
@@ -97,7 +101,7 @@ def _reduce_detectors(lp, traces):
 def run_task(task: Task) -> dict:
     """Simulate one block and reduce it; never raises (a failure is returned with its message).
 
-    Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "emptied", "event",
+    Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "event",
     "run_ids"}``.
     """
     spec = task.case.spec
@@ -123,7 +127,7 @@ def run_task(task: Task) -> dict:
         if task.part == "evaluation":
             t = traces["normal"].t
             out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
-            out["emptied"] = failure_times(lp, traces["attacked"])
+            out["failure"] = failure_times(lp, traces["attacked"])
             if task.block == 0 and spec.sim.save_traces:
                 b = int(np.flatnonzero(run_ids == out.get("example_run", run_ids[0]))[0])
                 out["traces"] = {k: tr.run(b) for k, tr in traces.items()}
@@ -171,6 +175,11 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         base = {**head, "detector": lab, "registry_name": entry.kind,
                 "params": json.dumps(entry.params, sort_keys=True),
                 "calibration_policy": spec.calibration.policy}
+        skips = [r["detectors"][lab]["skipped"] for r in ev_res + cal_res if "skipped" in r["detectors"][lab]]
+        if skips:
+            rows.append({**base, "status": "skipped", "error": skips[0]})
+            summary.append({**base, "status": "skipped", "error": skips[0]})
+            continue
         errs = [r["detectors"][lab]["error"] for r in ev_res + cal_res if "error" in r["detectors"][lab]]
         if errs:
             rows.append({**base, "status": "failed", "error": errs[0]})
@@ -188,13 +197,13 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         h = max(calibrate_threshold(cal_max, target), Evaluation.threshold_floor)
         t_w = ev_res[0]["t_window"]
         run_ids = np.concatenate([r["run_ids"] for r in ev_res])
-        emptied = np.concatenate([r["emptied"] for r in ev_res])
+        failure = np.concatenate([r["failure"] for r in ev_res])
         stat_w = np.concatenate([r["detectors"][lab]["attacked"]["stat_window"] for r in ev_res])
         twin_w = np.concatenate([r["detectors"][lab]["normal"]["stat_window"] for r in ev_res])
         first = first_attributable(stat_w, twin_w, h)
         pre = cat(ev_res, "attacked", "max_pre") > h
         t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
-        deadlines = run_deadlines(onset, req, emptied if event else None, n_runs=first.size)
+        deadlines = run_deadlines(onset, req, failure if event else None, n_runs=first.size)
         outcome, delay = classify_runs(t_alarm, pre, deadlines, onset)
         # the first alarm at or after the onset whatever its cause (a twin's alarm too): what the old scoring counted
         any_first = np.argmax(stat_w > h, axis=1)
@@ -215,14 +224,14 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                                outcome=str(outcome[i]), detection_delay=float(delay[i]), deadline=float(deadlines[i]),
                                twin_alarm_first=bool(coincident[i]))
                     if event:
-                        row[event] = float(emptied[i])
+                        row[event] = float(failure[i])
                 rows.append(row)
         tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
             cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
             deadlines, onset, target)]
         describe = ev_res[0]["detectors"][lab]["describe"]
         summary.append({**base, "status": "ok", "error": "", **_detection_scores(
-            h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, emptied,
+            h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, failure,
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
             _bootstrap_seeds(int(spec.sim.seed), case.index, position)), **describe})
@@ -284,7 +293,7 @@ def _rate(out, name, k, n):
     _with_interval(out, name, *((k / n, binomial_interval(k, n)) if n else (np.nan, (np.nan, np.nan))))
 
 
-def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, emptied, event, window, early,
+def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, failure, event, window, early,
                       seeds):
     """The summary's scores of one detector, each rate and median with a 95 % interval.
 
@@ -313,7 +322,7 @@ def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coinc
                    median_interval(delay, seed=seeds["delay_median"]))
     out["delay_max"] = float(np.max(delay[seen])) if seen.any() else np.nan
     if event:
-        out[f"{event}_median"] = float(np.nanmedian(emptied)) if np.isfinite(emptied).any() else np.nan
+        out[f"{event}_median"] = float(np.nanmedian(failure)) if np.isfinite(failure).any() else np.nan
     for name, (s0, s1) in (("auc", window), ("auc_early", early)):
         paired = s0.size == s1.size and s0.size >= 2
         value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan

@@ -60,6 +60,7 @@ from .component_checks import check_plant_zero_dynamics as check_plant_zero_dyna
 from .detector_checks import (
     CHECKS,
     check_detector,
+    on_plant,
     parametrize_with_checks,
 )
 from .detector_checks import _expect_value_error as _expect_value_error
@@ -78,11 +79,13 @@ from .detector_checks import check_update_before_reset as check_update_before_re
 from .loop import _HORIZON as _HORIZON
 from .loop import _N_BATCH as _N_BATCH
 from .loop import (
-    CONTRACT_PLANT,
     QUIET_BOUND,
     contract_commissioning,
+    contract_plants,
     contract_setup,
     contract_trace,
+    current_plant,
+    using_plant,
 )
 from .loop import _by_update as _by_update
 from .loop import _close as _close
@@ -96,5 +99,6 @@ from .loop import _trace as _trace
 from .loop import contract_loop as contract_loop
 
 __all__ = ["CHECKS", "check_detector", "parametrize_with_checks", "contract_setup", "contract_trace",
-           "contract_commissioning", "QUIET_BOUND", "CONTRACT_PLANT", "ATTACK_CHECKS", "MITIGATOR_CHECKS",
+           "contract_commissioning", "QUIET_BOUND", "contract_plants", "current_plant", "using_plant", "on_plant",
+           "ATTACK_CHECKS", "MITIGATOR_CHECKS",
            "PLANT_CHECKS", "check_attack", "check_mitigator", "check_plant", "check_components"]

@@ -18,6 +18,7 @@ from .loop import (
     _N_BATCH,
     _close,
     _name,
+    _scale,
     contract_loop,
     contract_trace,
 )
@@ -28,15 +29,16 @@ def _attack_loop(attack, n_runs=_N_BATCH, seed=3):
     model, ctrl, y0 = contract_loop()
     a = attack.clone().fill_defaults(model)
     horizon = min(float(a.end), float(a.onset) + 200.0) + 10.0
-    return simulate(model, ctrl, Constant(y0), horizon=horizon, attack=a, noise=MeasurementNoise(std=0.05),
+    return simulate(model, ctrl, Constant(y0), horizon=horizon, attack=a, noise=MeasurementNoise(std=0.05 * _scale(y0)),
                     seed=seed, n_runs=n_runs), a
 
 
 def check_attack_before_reset(a):
     """``signal`` before ``reset`` raises ``NotResetError`` naming the attack."""
     name = _name(a)
+    model = contract_loop()[0]
     try:
-        a.clone().signal(0.0, np.zeros(2), np.zeros((1, 2)))
+        a.clone().signal(0.0, np.zeros(model.n_outputs), np.zeros((1, model.n_outputs)))
     except NotResetError as exc:
         assert name in str(exc), f"{name}: the NotResetError of signal() does not name the attack: {exc}"
     else:
@@ -98,8 +100,9 @@ def _mitigator_setup(n_runs=_N_BATCH):
 def check_mitigator_before_reset(m):
     """``update`` before ``reset`` raises ``NotResetError`` naming the mitigator."""
     name = _name(m)
+    p = contract_loop()[0].n_outputs
     try:
-        m.clone().update(np.zeros((1, 2)))
+        m.clone().update(np.zeros((1, p)))
     except NotResetError as exc:
         assert name in str(exc), f"{name}: the NotResetError of update() does not name the mitigator: {exc}"
     else:
@@ -123,7 +126,9 @@ def check_mitigator_output(m):
     """``update`` returns a finite ``(B, m)`` correction, zero on every run not switched on."""
     name = _name(m)
     out, mit = _feed(m)
-    assert out.shape == (_N_BATCH, 400, 2), f"{name}: update() returned shape {out.shape[::2]}, expected (3, 2)"
+    m_in = contract_loop()[0].n_inputs
+    assert out.shape == (_N_BATCH, 400, m_in), (f"{name}: update() returned shape {out.shape[::2]}, expected "
+                                                f"({_N_BATCH}, {m_in})")
     assert np.all(np.isfinite(out)), f"{name}: non-finite correction"
     if m.switch == "alarm":
         assert np.all(out[:, :200] == 0), f"{name}: nonzero correction before its alarm"
@@ -237,15 +242,32 @@ def check_plant(plant) -> list[dict]:
     return _rows(plant, PLANT_CHECKS, "plant")
 
 
-def check_components(kind):
-    """``(instance, check)`` pairs for every registered component of ``kind`` (``"attack"``, ``"mitigator"``,
-    ``"plant"``, ``"detector"``) with its default parameters (plants: every preset), for ``pytest.mark.parametrize``.
+def check_components(kind, plants=None):
+    """``(instance, check)`` pairs for every registered component of ``kind``, for ``pytest.mark.parametrize``.
+
+    Parameters
+    ----------
+    kind : {"attack", "mitigator", "plant", "detector"}
+        The component group.
+    plants : list of tuple, optional
+        ``(kind, preset)`` contract loops the checks of attacks, mitigators and detectors run on (default
+        every registered plant's, :func:`~rzda_compare.testing.contract_plants`); plants are checked on every
+        preset.
+
+    Returns
+    -------
+    list of tuple
+        Each registered component with its default parameters and each check (run on its plant, skipped with
+        the reason where the component cannot run there).
     """
     from ..registry import available
+    from .detector_checks import on_plant
+    from .loop import contract_plants
 
     checks = {"attack": ATTACK_CHECKS, "mitigator": MITIGATOR_CHECKS, "plant": PLANT_CHECKS, "detector": CHECKS}[kind]
-    objs = []
-    for name in available(kind):
-        cls = resolve(kind, name)
-        objs.extend([cls.from_spec(p) for p in cls.presets] if kind == "plant" else [cls()])
-    return [(o, c) for o in objs for c in checks]
+    if kind == "plant":
+        objs = [cls.from_spec(p) for cls in (resolve("plant", n) for n in available("plant")) for p in cls.presets]
+        return [(o, c) for o in objs for c in checks]
+    objs = [resolve(kind, name)() for name in available(kind)]
+    plants = contract_plants() if plants is None else [tuple(p) for p in plants]
+    return [(o, on_plant(c, p)) for p in plants for o in objs for c in checks]

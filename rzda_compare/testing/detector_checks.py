@@ -105,10 +105,10 @@ def check_bad_input(d):
     bad[1, 0] = np.nan
     _expect_value_error(d, lambda: det.update(u_p[:, 1], bad), 1, "update() with a NaN in y")
     bad = u_p[:, 1].copy()
-    bad[0, 1] = np.inf
+    bad[0, -1] = np.inf
     _expect_value_error(d, lambda: _fresh(d).update(bad, y[:, 1]), 0, "update() with an inf in u_p")
     bad = y.copy()
-    bad[2, 7, 1] = np.nan
+    bad[2, 7, -1] = np.nan
     _expect_value_error(d, lambda: _fresh(d).run(u_p, bad), 7, "run() with a NaN in y")
 
 
@@ -209,13 +209,62 @@ def check_detector(detector) -> list[dict]:
     return rows
 
 
-def parametrize_with_checks(detectors):
-    """A ``pytest.mark.parametrize`` decorator over ``(detector, check)`` for every detector and check.
+def parametrize_with_checks(detectors, plants=None):
+    """A ``pytest.mark.parametrize`` decorator over ``(detector, check)`` for every detector, check and plant.
 
-    The test receives ``detector`` and ``check`` and calls ``check(detector)``.
+    Parameters
+    ----------
+    detectors : list of Detector
+        The detectors to check (unreset).
+    plants : list of tuple, optional
+        ``(kind, preset)`` contract loops to run each check on; default every registered plant's
+        (:func:`~rzda_compare.testing.contract_plants`).
+
+    Returns
+    -------
+    pytest.MarkDecorator
+        The test receives ``detector`` and ``check`` and calls ``check(detector)``; each check runs on its
+        plant, and is skipped with the reason where the detector cannot run there (:meth:`Detector.skip`).
     """
     import pytest
 
-    cases = [(d, c) for d in detectors for c in CHECKS]
-    ids = [f"{d!r}-{c.__name__}" for d, c in cases]
+    from .loop import contract_plants
+
+    plants = contract_plants() if plants is None else [tuple(p) for p in plants]
+    cases = [(d, on_plant(c, p)) for p in plants for d in detectors for c in CHECKS]
+    ids = [f"{p[0]}-{d!r}-{c.__name__}" for p in plants for d in detectors for c in CHECKS]
     return pytest.mark.parametrize("detector, check", cases, ids=ids)
+
+
+def on_plant(check, plant):
+    """``check`` run on the contract loop of ``plant``, skipped where the component cannot run there.
+
+    Parameters
+    ----------
+    check : callable
+        A contract check taking one component.
+    plant : tuple of str
+        ``(kind, preset)``.
+
+    Returns
+    -------
+    callable
+        The check, with the same ``__name__``; it calls ``pytest.skip`` with the component's
+        :meth:`~rzda_compare.base.Hyperparameters.skip` reason, if any.
+    """
+    import functools
+
+    from .loop import contract_loop, using_plant
+
+    @functools.wraps(check)
+    def run(obj):
+        with using_plant(plant):
+            reason = obj.skip(contract_loop()[0]) if hasattr(obj, "skip") else None
+            if reason:
+                import pytest
+
+                pytest.skip(f"{plant[0]}: {reason}")
+            return check(obj)
+
+    run.plant = tuple(plant)
+    return run

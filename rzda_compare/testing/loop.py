@@ -3,6 +3,8 @@ controller, a reference step, measurement noise; its traces and the detector set
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 
 import numpy as np
@@ -12,8 +14,8 @@ from ..engine import MeasurementNoise, simulate
 from ..references import Constant, Steps
 from ..registry import resolve
 
-#: The contract loop runs on this registered plant and preset (exact nominal model, no mismatch).
-CONTRACT_PLANT = ("four_tank", "P+ nominal")
+#: The contract plant the checks run on now (:func:`using_plant`); ``None``: the first of :func:`contract_plants`.
+_PLANT = contextvars.ContextVar("contract_plant", default=None)
 
 #: Loose bound on ``max |residual|`` on the noise-free attack-free nominal trace (in the detector's units).
 QUIET_BOUND = 0.5
@@ -21,9 +23,72 @@ _N_BATCH = 3
 _HORIZON = 150.0
 
 
-def contract_loop(plant=CONTRACT_PLANT):
-    """``(model, controller, design point)`` of the contract loop: a registered plant's preset with its PI."""
-    name, preset = plant
+def contract_plants() -> tuple:
+    """``((plant kind, preset), ...)``: one contract loop per registered plant, in registry order.
+
+    Returns
+    -------
+    tuple
+        For each registered plant, the nominal model of its first preset that declares a controller
+        (``controller_of``) and a set-point (``setpoints``), or that preset; plants without one are left out.
+    """
+    from ..registry import available
+
+    out = []
+    for name in available("plant"):
+        cls = resolve("plant", name)
+        ok = [p for p in cls.presets if p in cls.controller_of and p in cls.setpoints]
+        if ok:  # the nominal model of the first such preset, when it has a controller too (the defender's model)
+            nominal = cls.nominal_of.get(ok[0], ok[0])
+            out.append((name, nominal if nominal in ok else ok[0]))
+    return tuple(out)
+
+
+@contextlib.contextmanager
+def using_plant(plant):
+    """Run the contract checks inside the block on ``plant`` (``(kind, preset)``, see :func:`contract_plants`).
+
+    Parameters
+    ----------
+    plant : tuple of str
+        A registered plant kind and one of its presets.
+
+    Yields
+    ------
+    tuple
+        ``plant``.
+    """
+    token = _PLANT.set(tuple(plant))
+    try:
+        yield tuple(plant)
+    finally:
+        _PLANT.reset(token)
+
+
+def current_plant() -> tuple:
+    """The ``(kind, preset)`` the contract checks run on now (:func:`using_plant`, else the first contract plant).
+
+    Returns
+    -------
+    tuple
+    """
+    return _PLANT.get() or contract_plants()[0]
+
+
+def contract_loop(plant=None):
+    """``(model, controller, design point)`` of the contract loop: a registered plant's preset with its controller.
+
+    Parameters
+    ----------
+    plant : tuple of str, optional
+        ``(kind, preset)``; default :func:`current_plant`.
+
+    Returns
+    -------
+    tuple
+        The exact nominal model, its controller and its declared set-point.
+    """
+    name, preset = plant or current_plant()
     cls = resolve("plant", name)
     model = cls.from_spec(preset)
     table = dict(cls.controller_of[preset])
@@ -48,20 +113,35 @@ def contract_setup(n_runs=_N_BATCH, quiet=False, commissioning=False) -> Detecto
                          commissioning=contract_commissioning(quiet) if commissioning else None)
 
 
-@functools.lru_cache(maxsize=2)
 def _trace(quiet):
-    model, ctrl, y0 = contract_loop()
+    return _trace_of(current_plant(), bool(quiet))
+
+
+@functools.lru_cache(maxsize=8)
+def _trace_of(plant, quiet):
+    model, ctrl, y0 = contract_loop(plant)
     if quiet:  # at rest at the design point, no noise
         return simulate(model, ctrl, Constant(y0), horizon=_HORIZON, n_runs=1)
-    return simulate(model, ctrl, _reference(y0), horizon=_HORIZON, noise=MeasurementNoise(std=0.05), seed=3,
-                    n_runs=_N_BATCH)
+    return simulate(model, ctrl, _reference(y0), horizon=_HORIZON, noise=MeasurementNoise(std=0.05 * _scale(y0)),
+                    seed=3, n_runs=_N_BATCH)
 
 
-@functools.lru_cache(maxsize=2)
+def _scale(y0):
+    """The noise scale of a contract loop: 0.05 of it is 0.05 output units at a 10-unit set-point (the four-tank's
+    0.05 cm at 10 cm), so every plant's loop is as noisy relative to its operating point."""
+    return float(np.max(np.abs(y0))) / 10.0
+
+
 def _commissioning(quiet):
-    model, ctrl, y0 = contract_loop()
+    return _commissioning_of(current_plant(), bool(quiet))
+
+
+@functools.lru_cache(maxsize=8)
+def _commissioning_of(plant, quiet):
+    model, ctrl, y0 = contract_loop(plant)
+    noise = MeasurementNoise(std=0.05 * _scale(y0))
     ref = Constant(y0) if quiet else _reference(y0)
-    tr = simulate(model, ctrl, ref, horizon=_HORIZON, noise=MeasurementNoise(std=0.05), seed=4, n_runs=1)
+    tr = simulate(model, ctrl, ref, horizon=_HORIZON, noise=noise, seed=4, n_runs=1)
     return tr.t, tr.u_p[0], tr.y[0]
 
 
@@ -79,7 +159,7 @@ def contract_commissioning(quiet=False) -> dict:
 def contract_trace(quiet=False, detector=None):
     """``(u_p, y)`` arrays of the contract loop (fresh copies on every call).
 
-    Default: 3 runs ``(3, N, 2)`` with a 10 -> 11 cm reference step at 50 s
+    Default: 3 runs ``(3, N, p)`` with a 10 % reference step at 50 s (10 -> 11 cm on the four-tank)
     and 0.05 cm measurement noise.  ``quiet=True``: one run at rest at the
     design point (10 cm), no noise.  For a ``detector`` that asks for extra
     measurements (:meth:`Detector.extra_measurements`) they are appended to
@@ -88,7 +168,7 @@ def contract_trace(quiet=False, detector=None):
     """
     tr = _trace(bool(quiet))
     y = tr.y.copy()
-    extra = () if detector is None else tuple(detector.extra_measurements())
+    extra = () if detector is None else tuple(detector.extra_measurements(contract_loop()[0]))
     if extra:
         from ..detector import measure_signals
 
@@ -104,7 +184,7 @@ def _name(d):
 
 def _setup_for(d, n_runs=_N_BATCH, quiet=False):
     setup = contract_setup(n_runs, quiet, commissioning=bool(getattr(d, "needs_commissioning", False)))
-    extra = tuple(n for n, _ in d.extra_measurements())
+    extra = tuple(n for n, _ in d.extra_measurements(contract_loop()[0]))
     return setup.replace(measured=extra) if extra else setup
 
 
