@@ -1,10 +1,10 @@
-"""The README's result blocks, generated from study tables.
+"""The result blocks of the README and of ``docs/results.md``, generated from study tables.
 
-Each block of the README between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` is written
+Each block of those pages between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` is written
 by this script from the tables in ``docs/results/`` (copied there from study folders by
 ``--collect``), through the same functions the report's summary calls
 (:mod:`rzda_compare.conclusions`, :func:`rzda_compare.verdict.verdict`).  ``tests/test_readme.py``
-regenerates every block from ``docs/results/`` and fails when the README says something else.
+regenerates every block from ``docs/results/`` and fails when a page says something else.
 
     python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps
     python docs/readme_results.py                                                         # rewrite the blocks
@@ -31,6 +31,8 @@ from rzda_compare.verdict import verdict
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
 README = ROOT / "README.md"
+#: the pages whose result blocks are generated: the README (the verdict) and the results page (everything)
+PAGES = (README, ROOT / "docs" / "results.md")
 #: study folder name -> the tables the README reads from it
 STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scenario",), "paper_d": ("scenario",),
            "detectors_at_design_point": ("summary",), "where_linear_fails": ("summary",),
@@ -276,15 +278,18 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.collect:
         collect(args.collect, args.vdv, args.sweeps)
-    text = README.read_text()
-    new = render(text)
-    if args.check:
+    stale = []
+    for page in PAGES:
+        text = page.read_text()
+        new = render(text)
         if new != text:
-            print("README.md: the results blocks differ from docs/results/; run python docs/readme_results.py",
-                  file=sys.stderr)
-            return 1
-        return 0
-    README.write_text(new)
+            stale.append(page)
+            if not args.check:
+                page.write_text(new)
+    if args.check and stale:
+        print(f"{', '.join(p.name for p in stale)}: the results blocks differ from docs/results/; run python "
+              "docs/readme_results.py", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -12,10 +12,11 @@ the framework imported here knows only their contract, :class:`Plant`.
 """
 
 from . import study, style  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
-from .attacks import Attack, AttackSetup, DisclosureZDA, RobustZDA
+from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
+from .disclosure_attack import DisclosureZDA
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
 from .metrics import (
     AlarmRule,
@@ -30,7 +31,8 @@ from .metrics import (
     max_tracking_error,
     roc_curve,
 )
-from .mitigation import AdaptiveCompensator, Mitigator, MitigatorSetup, NNRecovery
+from .mitigation import Mitigator, MitigatorSetup
+from .mitigators import AdaptiveCompensator, NNRecovery
 from .normal_form import NormalForm, NumericalNormalForm
 from .plant import Plant, PlantError, Signal
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec

@@ -38,14 +38,14 @@ says why), with the same results.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Param, ParamError, PlantError
+from .base import PlantError
 from .normal_form import NumericalNormalForm
+from .plant_plugin import PlantPlugin
 
 __all__ = ["Signal", "Plant", "PlantError"]
 
@@ -73,7 +73,7 @@ class Signal:
         return f"{self.name} [{self.unit}]" if self.unit else self.name
 
 
-class Plant:
+class Plant(PlantPlugin):
     """Base class of plants: ``x' = f(x) + g(x) u``, ``y = h(x)``.
 
     Subclasses set the class attributes :attr:`states`, :attr:`inputs`,
@@ -107,27 +107,6 @@ class Plant:
     #: name of the event in :meth:`events` after which a run has left the plant's operating region
     failure_event: str | None = None
 
-    # --- building from a spec ------------------------------------------------------------------
-    #: the frozen dataclass of the plant's parameters (its constructor's only argument)
-    Params = None
-    #: ``{field: (unit, one-line meaning)}`` of :attr:`Params`, for docs and messages
-    param_docs: dict = {}
-    #: named parameter sets ``{name: Params(...)}``; the first is the default truth
-    presets: dict = {}
-    #: ``{preset: preset of its nominal model}`` (used when a spec names no nominal model)
-    nominal_of: dict = {}
-    #: ``{preset: {"kind": ..., <controller parameters>}}``: a controller that stabilises the preset
-    controller_of: dict = {}
-    #: ``{preset: output set-point}``: its usual operating point (the contract loop runs there)
-    setpoints: dict = {}
-    #: ``{field path: value}``: what a study of this plant takes for a field its spec leaves out, where the
-    #: framework has no default because the value depends on the plant's time and size scales, e.g.
-    #: ``{"sim.horizon": 1200.0, "attack.onset": 700.0, "reference.level": 10.0}``.  Paths name framework
-    #: fields (``sim.horizon``, ``alarm.window``, ``alarm.floor``, ``evaluation.commissioning``,
-    #: ``reference.level`` of a constant reference), the attack's parameters (``attack.<param>``, applied when
-    #: the attack declares the parameter) and the mitigators' (``mitigators.<param>``, applied to every
-    #: mitigator that declares it).  A field neither the spec nor this table gives is required.
-    study_defaults: dict = {}
     #: Optional closed forms of the normal form, for the components that need them (the disclosure attack):
     #: ``F(z, y)`` the output dynamics ``y' = F(z, y) + g_diag u``, ``H(z, y)`` the zero dynamics ``z' = H(z, y)``,
     #: ``g_diag`` the constant diagonal of ``L_g h``.  ``None``: the plant gives none, and such a component is
@@ -135,54 +114,6 @@ class Plant:
     F = None
     H = None
     g_diag = None
-
-    @classmethod
-    def study_default(cls, path, what=None):
-        """:attr:`study_defaults` ``[path]``; a ``ValueError`` naming ``what`` (default ``path``) when not declared."""
-        if path not in cls.study_defaults:
-            raise ValueError(f"{what or path} is required: {cls.__name__} declares no default for it "
-                             f"({cls.__name__}.study_defaults has no {path!r})")
-        return cls.study_defaults[path]
-
-    @classmethod
-    def from_spec(cls, preset=None, **overrides):
-        """The plant of a preset with some parameters changed (``overrides`` are field values)."""
-        if cls.Params is None:
-            if preset is not None or overrides:
-                raise ValueError(f"{cls.__name__} has no parameters to set")
-            return cls()
-        name = preset if preset is not None else next(iter(cls.presets), None)
-        if name is None:
-            base = cls.Params()
-        elif name not in cls.presets:
-            raise ValueError(f"unknown preset {name!r} of {cls.__name__} (presets: {', '.join(cls.presets)})")
-        else:
-            base = cls.presets[name]
-        fields = {f.name for f in dataclasses.fields(cls.Params)}
-        bad = sorted(set(overrides) - fields)
-        if bad:
-            raise ParamError(bad[0], f"unknown parameter of {cls.__name__} (known: {', '.join(sorted(fields))})")
-        return cls(dataclasses.replace(base, **overrides))
-
-    @classmethod
-    def parameter_table(cls) -> dict:
-        """``{field: Param}`` of :attr:`Params` (defaults from the first preset), for docs and spec checks."""
-        if cls.Params is None:
-            return {}
-        base = next(iter(cls.presets.values()), None) or cls.Params()
-        out = {}
-        for f in dataclasses.fields(cls.Params):
-            unit, doc = cls.param_docs.get(f.name, ("", f.name))
-            out[f.name] = Param(getattr(base, f.name), doc, unit=unit)
-        return out
-
-    def interpolate(self, other, factor):
-        """Parameters ``self + factor * (other - self)`` field by field (numbers only): a model-mismatch axis."""
-        a, b = self.params, other.params
-        changes = {f.name: getattr(a, f.name) + factor * (getattr(b, f.name) - getattr(a, f.name))
-                   for f in dataclasses.fields(a) if isinstance(getattr(a, f.name), (int, float))
-                   and not isinstance(getattr(a, f.name), bool) and getattr(a, f.name) != getattr(b, f.name)}
-        return type(self)(dataclasses.replace(a, **changes))
 
     # --- dimensions and names ---------------------------------------------------------------
     @property

@@ -296,7 +296,7 @@ def test_an_unwritable_kernel_cache_falls_back_to_numpy(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv("RZDA_CACHE_DIR", str(blocker / "kernels"))
-    monkeypatch.setattr("rzda_compare.compiled._MODULES", {})
+    monkeypatch.setattr("rzda_compare.compiled.codegen._MODULES", {})
     with pytest.warns(CompiledFallbackWarning, match="kernel cache .* cannot be written"):
         b = rc.simulate(LevelFourTank(ft.TRUE), ft.paper_pi(LevelFourTank(ft.NOMINAL)), rc.Constant(10.0),
                         horizon=30.0, backend="compiled")

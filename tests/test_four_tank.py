@@ -6,7 +6,7 @@ import pytest
 
 from rzda_compare import four_tank as ft
 from rzda_compare.four_tank import FourTankParams
-from rzda_compare.four_tank.plant import FAILURE_CAUSES, overflow_time
+from rzda_compare.four_tank.events import FAILURE_CAUSES, overflow_time
 
 
 @pytest.mark.parametrize("params", [ft.TRUE, ft.NOMINAL], ids=["TRUE", "NOMINAL"])

@@ -7,9 +7,10 @@ import pytest
 
 import rzda_compare as rc
 from rzda_compare import four_tank as ft
-from rzda_compare.attacks import DisclosureZDA
 from rzda_compare.detector import NotResetError
-from rzda_compare.mitigation import AdaptiveCompensator, MitigatorSetup, NNRecovery
+from rzda_compare.disclosure_attack import DisclosureZDA
+from rzda_compare.mitigation import MitigatorSetup
+from rzda_compare.mitigators import AdaptiveCompensator, NNRecovery
 
 ALARM = rc.AlarmRule(window=(400.0, 700.0), floor=0.05)  # the four-tank's in-loop alarm
 

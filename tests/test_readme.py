@@ -26,11 +26,16 @@ def test_the_readme_results_are_the_tables():
     spec = importlib.util.spec_from_file_location("readme_results", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    text = README.read_text()
-    blocks = re.findall(r"<!-- results:(\w+) -->\n(.*?)<!-- /results:\1 -->", text, re.S)
-    assert {name for name, _ in blocks} == set(mod.BLOCKS)  # every block is in the README
-    assert all(body.strip() for _, body in blocks), "a results block is empty: run python docs/readme_results.py"
-    assert mod.render(text) == text, "README.md differs from docs/results/: run python docs/readme_results.py"
+    names = set()
+    for page in mod.PAGES:
+        text = page.read_text()
+        blocks = re.findall(r"<!-- results:(\w+) -->\n(.*?)<!-- /results:\1 -->", text, re.S)
+        names |= {name for name, _ in blocks}
+        assert all(body.strip() for _, body in blocks), f"a results block of {page.name} is empty: run python " \
+            "docs/readme_results.py"
+        assert mod.render(text) == text, f"{page.name} differs from docs/results/: run python docs/readme_results.py"
+    assert names == set(mod.BLOCKS)  # every block is on a page
+    assert "<!-- results:verdict -->" in README.read_text()  # the README states the verdict
 
 
 def test_a_number_reads_the_same_in_the_terminal_and_the_readme():

@@ -42,7 +42,7 @@ def test_every_detector_module_in_the_detectors_folder_is_registered():
     ("detector", "subprocess:run", "detector 'subprocess:run' is a function, not a subclass of "
                                    "rzda_compare.detector.Detector"),
     ("detector", "os:system", "detector 'os:system' is a builtin_function_or_method, not a subclass"),
-    ("detector", "rzda_compare.mitigation:NNRecovery", "is a class NNRecovery, not a subclass of "
+    ("detector", "rzda_compare.mitigators:NNRecovery", "is a class NNRecovery, not a subclass of "
                                                        "rzda_compare.detector.Detector"),
     ("plant", "builtins:dict", "is a class dict, not a subclass of rzda_compare.plant.Plant"),
     ("attack", "nope", "unknown attack 'nope' (registered: disclosure_zda, robust_zda"),

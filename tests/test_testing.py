@@ -157,7 +157,7 @@ def test_every_registered_component_passes_its_suite_on_every_shipped_plant(obj,
 
 
 def test_a_component_that_cannot_run_on_a_plant_is_skipped_with_the_reason():
-    from rzda_compare.attacks import DisclosureZDA
+    from rzda_compare.disclosure_attack import DisclosureZDA
 
     pairs = [(o, c) for o, c in check_components("attack") if isinstance(o, DisclosureZDA)
              and c.plant[0] == "van_de_vusse"]

@@ -6,19 +6,10 @@ subpackage imports it.
 
 from . import paper  # noqa: F401  (the errata notes of reports)
 from .controllers import P_MINUS_KI, P_MINUS_KP, PAPER_KI, PAPER_KP, p_minus_pi, paper_pi
-from .plant import (
-    NOMINAL,
-    P_MINUS,
-    P_MINUS_NOMINAL,
-    TRUE,
-    FourTank,
-    FourTankNormalForm,
-    FourTankParams,
-    emptied_time,
-    four_tank,
-    interpolate_params,
-    levels,
-)
+from .events import emptied_time, levels
+from .normal_form import FourTankNormalForm
+from .params import NOMINAL, P_MINUS, P_MINUS_NOMINAL, TRUE, FourTankParams, interpolate_params
+from .plant import FourTank, four_tank
 
 __all__ = ["FourTank", "FourTankParams", "FourTankNormalForm", "TRUE", "NOMINAL", "P_MINUS", "P_MINUS_NOMINAL",
            "four_tank", "interpolate_params", "emptied_time", "levels", "PAPER_KP", "PAPER_KI", "P_MINUS_KP",

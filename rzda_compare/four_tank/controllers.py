@@ -13,7 +13,8 @@ References
 from __future__ import annotations
 
 from ..control import PIController
-from .plant import NOMINAL, P_MINUS_NOMINAL, FourTank, FourTankParams
+from .params import NOMINAL, P_MINUS_NOMINAL, FourTankParams
+from .plant import FourTank
 
 __all__ = ["PAPER_KP", "PAPER_KI", "P_MINUS_KP", "P_MINUS_KI", "paper_pi", "p_minus_pi"]
 

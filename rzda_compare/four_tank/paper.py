@@ -14,7 +14,8 @@ import numpy as np
 from ..control import closed_loop_poles
 from ..reproduction import Reproduction
 from .controllers import paper_pi
-from .plant import NOMINAL, TRUE, FourTank
+from .params import NOMINAL, TRUE
+from .plant import FourTank
 
 __all__ = ["errata_rows", "ERRATA_KEYS", "REASONS", "FIGURES", "Behnia2025", "BEHNIA2025"]
 

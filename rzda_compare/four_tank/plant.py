@@ -16,112 +16,16 @@ References
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..normal_form import NormalForm
 from ..plant import Plant, PlantError, Signal
+from .events import _emptied, _overflow
+from .normal_form import FourTankNormalForm
+from .params import NOMINAL, P_MINUS, P_MINUS_NOMINAL, TRUE, FourTankParams
 
-__all__ = ["FourTankParams", "FourTank", "FourTankNormalForm", "TRUE", "NOMINAL", "P_MINUS", "P_MINUS_NOMINAL",
-           "four_tank", "interpolate_params", "emptied_time", "overflow_time", "levels", "FAILURE_CAUSES"]
-
-
-@dataclass(frozen=True)
-class FourTankParams:
-    """Physical parameters of the four-tank process (immutable).
-
-    Tank 3 sits above tank 1 and shares its area ``A_L`` and outlet ``a_L``;
-    tank 4 sits above tank 2 (``A_R``, ``a_R``).  Pump 1 sends the fraction
-    ``sigma1`` of its flow ``k1*u1`` to tank 1 and ``1 - sigma1`` to tank 4;
-    pump 2 sends ``sigma2`` to tank 2 and ``1 - sigma2`` to tank 3.
-
-    Parameters
-    ----------
-    A_L, A_R : float
-        Cross-sections of the left (1, 3) and right (2, 4) tanks [cm^2].
-    a_L, a_R : float
-        Outlet cross-sections [cm^2].
-    k1, k2 : float
-        Pump gains [cm^3 / (V s)].
-    sigma1, sigma2 : float
-        Valve split ratios, each in (0, 1).  ``sigma1 + sigma2 < 1`` is the
-        non-minimum-phase setting P+ of [2]_.
-    g : float
-        Gravity [cm/s^2].  The paper prints 9.81; the levels are in cm, so
-        981 is the consistent value (the report's errata; ``four_tank/paper.py``).
-    u_min, u_max : float
-        Pump voltage saturation [V]; pumps only push water, so ``u_min >= 0``.
-    height : float
-        Height of the tanks [cm] (20 cm in [2]_): set-points above it are refused.
-
-    Raises
-    ------
-    ValueError
-        If a parameter is non-physical; the message names it and its value.
-    """
-
-    A_L: float = 28.0
-    A_R: float = 32.0
-    a_L: float = 0.071
-    a_R: float = 0.057
-    k1: float = 3.14
-    k2: float = 3.29
-    sigma1: float = 0.43
-    sigma2: float = 0.34
-    g: float = 981.0
-    u_min: float = 0.0
-    u_max: float = 10.0
-    height: float = 20.0
-
-    def __post_init__(self):
-        for name in ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "g", "height"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"FourTankParams.{name} must be a finite number > 0 (got {value!r})")
-        for name in ("sigma1", "sigma2"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0.0 < value < 1.0):
-                raise ValueError(f"FourTankParams.{name} must lie in (0, 1) (got {value!r})")
-        if not (math.isfinite(self.u_min) and math.isfinite(self.u_max) and self.u_min < self.u_max):
-            raise ValueError(
-                f"FourTankParams.u_min must be < u_max, both finite (got {self.u_min!r}, {self.u_max!r})"
-            )
-        if self.u_min < 0:
-            raise ValueError(f"FourTankParams.u_min must be >= 0 V: a pump cannot run backwards (got {self.u_min!r})")
-
-    def replace(self, **changes) -> FourTankParams:
-        """Return a copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-#: The plant of paper §V (Johansson's P+ setting) with g in cm/s^2.
-TRUE = FourTankParams()
-#: The defender's and attacker's nominal model of paper §V.
-NOMINAL = FourTankParams(A_L=30.0, A_R=34.0, a_L=0.101, a_R=0.057, k1=3.14, k2=3.5)
-#: Johansson's minimum-phase setting P- ([2]_, Table II): gamma = 0.70, 0.60; k = 3.33, 3.35.
-P_MINUS = FourTankParams(k1=3.33, k2=3.35, sigma1=0.70, sigma2=0.60)
-#: A nominal model of P- with the paper's mismatch pattern (areas, outlet a_L, k2 scaled as TRUE -> NOMINAL).
-P_MINUS_NOMINAL = FourTankParams(A_L=30.0, A_R=34.0, a_L=0.101, a_R=0.057, k1=3.33, k2=3.35 * 3.5 / 3.29,
-                                 sigma1=0.70, sigma2=0.60)
-
-_PHYSICAL = ("A_L", "A_R", "a_L", "a_R", "k1", "k2", "sigma1", "sigma2")
-
-
-def interpolate_params(factor: float, start: FourTankParams = TRUE,
-                       end: FourTankParams = NOMINAL) -> FourTankParams:
-    """Parameters ``start + factor * (end - start)`` for the physical fields.
-
-    ``factor = 0`` gives ``start``, ``1`` gives ``end``; values above 1
-    extrapolate.  Used to sweep the model mismatch.
-    """
-    changes = {n: getattr(start, n) + factor * (getattr(end, n) - getattr(start, n)) for n in _PHYSICAL}
-    return start.replace(**changes)
+__all__ = ["FourTank", "four_tank"]
 
 
 def _sqrt0(h):
@@ -451,102 +355,6 @@ class FourTank(Plant):
 
         return ct.nlsys(updfcn, outfcn, name=name, states=["z1", "z2", "x1", "x2"],
                         inputs=["u1", "u2"], outputs=["y1", "y2"])
-
-
-class FourTankNormalForm(NormalForm):
-    """Closed forms of the four-tank's normal form (paper eqs. nonsys, nonsys2).
-
-    ``z' = H(z, x)`` does not depend on the input; ``u*(z, x) = -G^{-1} F(z, x)``;
-    ``d u*/d z`` is diagonal (``F1`` depends on ``z1`` only, ``F2`` on ``z2``).
-    """
-
-    separable = True
-
-    def H(self, z, y):
-        return self.plant.H(z, y)
-
-    def u_star(self, z, y):
-        return -self.plant.F(z, y) / self.plant.g_diag
-
-    def du_star(self, z, z0, y):
-        m = self.plant
-        return -(m.F(z, y) - m.F(z0, y)) / m.g_diag
-
-    def du_star_dz_diag(self, z, y, margin=0.0):
-        """Diagonal of ``d u*/d z``, with the upper levels floored at ``margin`` [cm] (``>= 1e-6``)."""
-        return -self.plant.dF_dz(z, y, h_min=max(margin, 1e-6)) / self.plant.g_diag
-
-    def du_star_dz(self, z, y, margin=0.0):
-        d = self.du_star_dz_diag(z, y, margin)
-        return d[..., :, None] * np.eye(2)
-
-    def z_star(self, y_star):
-        return self.plant.zero_steady_state(y_star)[0]
-
-    def state(self, z, y):
-        z, y = np.broadcast_arrays(np.asarray(z, float), np.asarray(y, float))
-        return np.concatenate([z, y], axis=-1)
-
-    def zero_coordinates(self, x):
-        return np.asarray(x)[..., :2]
-
-    def jacobian(self, z, y):
-        return self.plant.zero_dynamics_jacobian(z, y)
-
-
-def levels(trace):
-    """The four levels ``(B, N, 4)`` (h1..h4) [cm] recorded in a four-tank :class:`~rzda_compare.engine.Trace`."""
-    return np.stack([trace.signals[f"h{i}"] for i in range(1, 5)], axis=-1)
-
-
-def emptied_time(t, levels, tol=1e-3):
-    """First time an upper tank (h3 or h4) is empty (``<= tol`` cm), per run; ``nan`` if never.
-
-    ``levels`` is ``(B, N, 4)`` (h1..h4).  Returns ``(time (B,), tank (B,))``
-    where ``tank`` is 3, 4 or 0 for none.
-    """
-    h = np.asarray(levels)
-    return _emptied(t, h[:, :, 2], h[:, :, 3], tol)
-
-
-def _emptied(t, h3, h4, tol=1e-3):
-    """:func:`emptied_time` from the upper levels ``(B, N)`` alone."""
-    t = np.asarray(t)
-    e3, e4 = np.asarray(h3) <= tol, np.asarray(h4) <= tol
-    anyk = e3 | e4
-    first = np.argmax(anyk, axis=1)
-    has = anyk.any(axis=1)
-    times = np.where(has, t[first], np.nan)
-    tank = np.zeros(anyk.shape[0], dtype=int)
-    for b in np.flatnonzero(has):
-        tank[b] = 3 if e3[b, first[b]] else 4
-    return times, tank
-
-
-def overflow_time(t, levels, height=TRUE.height):
-    """First time a level (h1..h4) is above ``height`` [cm], per run; ``nan`` if never.
-
-    ``levels`` is ``(B, N, 4)`` (h1..h4).  Returns ``(time (B,), tank (B,))``
-    where ``tank`` is 1-4 (the lowest if several overflow at that sample) or 0 for none.
-    """
-    h = np.asarray(levels)
-    return _overflow(t, [h[:, :, i] for i in range(h.shape[2])], height)
-
-
-def _overflow(t, hs, height):
-    """:func:`overflow_time` from the levels ``[(B, N), ...]`` of tanks 1, 2, ..."""
-    t = np.asarray(t)
-    over = np.stack([np.asarray(h) > height for h in hs], axis=-1)  # a nan level is not above
-    anyk = over.any(axis=2)
-    first = np.argmax(anyk, axis=1)
-    has = anyk.any(axis=1)
-    times = np.where(has, t[first], np.nan)
-    tank = np.where(has, np.argmax(over[np.arange(over.shape[0]), first], axis=1) + 1, 0)
-    return times, tank
-
-
-#: ``failure_cause`` of :meth:`FourTank.events` -> what failed first
-FAILURE_CAUSES = {0: "", 1: "emptied", 2: "overflow"}
 
 
 def four_tank(params: FourTankParams = TRUE) -> FourTank:

@@ -5,10 +5,9 @@ subpackage imports it.  The framework's time is seconds; the input ``D`` and
 the rate constants stay in 1/h (see :mod:`rzda_compare.van_de_vusse.plant`).
 """
 
+from .controllers import VDV_KI, VDV_KP, vdv_pi
 from .plant import (
     SECONDS_PER_HOUR,
-    VDV_KI,
-    VDV_KP,
     VDV_NOMINAL,
     VDV_TRUE,
     VanDeVusse,
@@ -17,7 +16,6 @@ from .plant import (
     operating_curve,
     peak,
     van_de_vusse,
-    vdv_pi,
 )
 
 __all__ = ["VanDeVusse", "VanDeVusseParams", "VDV_TRUE", "VDV_NOMINAL", "VDV_KP", "VDV_KI", "SECONDS_PER_HOUR",

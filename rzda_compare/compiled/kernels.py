@@ -1,0 +1,273 @@
+"""The detectors' compiled kernels: the unscented Kalman filter's step, the nominal loop of the nominal-residual
+detector, the controller replica."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .codegen import _Compiled, _each, _emit, _module, _rk4_block, available, fallback_warning
+from .trace import TraceError, trace
+
+_UKF = """
+@njit(cache=True, nogil=True, inline="always")
+def _chol(A, L, n):
+    # lower Cholesky factor of the symmetric positive definite A (False when it is not)
+    for i in range(n):
+        for j in range(i + 1):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            if i == j:
+                if not v > 0.0:
+                    return False
+                L[i, i] = np.sqrt(v)
+            else:
+                L[i, j] = v / L[j, j]
+        for j in range(i + 1, n):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _lower_solve(L, b, out, n):
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= L[i, k] * out[k]
+        out[i] = v / L[i, i]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _upper_solve(L, b, out, n):
+    # solves L^T out = b
+    for i in range(n - 1, -1, -1):
+        v = b[i]
+        for k in range(i + 1, n):
+            v -= L[k, i] * out[k]
+        out[i] = v / L[i, i]
+
+
+@njit(cache=True, nogil=True)
+def ukf_run(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub, c_rhs, c_out, res):
+    # X (B, n), P (B, n, n), SF (B, 2n+1, n): the filters' state, updated in place; started (B,) bool;
+    # residual res (B, N, p).  Returns -1, or the sample at which a covariance is not positive definite.
+    B, N, m = u_p.shape
+    n = N_STATES
+    p = N_OUTPUTS
+    ns = 2 * n + 1
+    SH = np.empty((ns, p))
+    zp = np.empty(p)
+    S = np.empty((p, p))
+    Ls = np.empty((p, p))
+    Pxz = np.empty((n, p))
+    K = np.empty((n, p))
+    col = np.empty(p)
+    tmp = np.empty(p)
+    nu = np.empty(p)
+    Ps = np.empty((n, n))
+    L = np.empty((n, n))
+    pts = np.empty((ns, n))
+    for b in range(B):
+        for k in range(N):
+            if not started[b]:
+                for j in range(p):
+                    res[b, k, j] = 0.0
+                started[b] = True
+            else:
+                for q in range(ns):
+                    OUT_SIGMA
+                for j in range(p):
+                    v = 0.0
+                    for q in range(ns):
+                        v += Wm[q] * SH[q, j]
+                    zp[j] = v
+                for i in range(p):
+                    for j in range(i, p):
+                        v = 0.0
+                        for q in range(ns):
+                            v += Wc[q] * (SH[q, i] - zp[i]) * (SH[q, j] - zp[j])
+                        S[i, j] = v + R[i, j]
+                        S[j, i] = v + R[j, i]
+                for i in range(n):
+                    for j in range(p):
+                        v = 0.0
+                        for q in range(ns):
+                            v += Wc[q] * (SF[b, q, i] - X[b, i]) * (SH[q, j] - zp[j])
+                        Pxz[i, j] = v
+                if not _chol(S, Ls, p):
+                    return k
+                for i in range(n):  # K = Pxz S^-1: S K_i^T = Pxz_i^T
+                    _lower_solve(Ls, Pxz[i], tmp, p)
+                    _upper_solve(Ls, tmp, col, p)
+                    for j in range(p):
+                        K[i, j] = col[j]
+                for j in range(p):
+                    nu[j] = y[b, k, j] - zp[j]
+                for i in range(n):
+                    v = 0.0
+                    for j in range(p):
+                        v += K[i, j] * nu[j]
+                    X[b, i] += v
+                for i in range(n):  # P -= K S K^T, which is K Pxz^T (K = Pxz S^-1)
+                    for j in range(n):
+                        v = 0.0
+                        for a in range(p):
+                            v += K[i, a] * Pxz[j, a]
+                        P[b, i, j] -= v
+                if normalize:
+                    _lower_solve(Ls, nu, tmp, p)
+                    for j in range(p):
+                        res[b, k, j] = tmp[j]
+                else:
+                    for j in range(p):
+                        res[b, k, j] = nu[j]
+            # predict k+1 with u_p[k] from sigma points of the posterior
+            if not _points(X[b], P[b], scale, Ps, L, pts, n):
+                return k
+            UNPACK_U
+            for q in range(ns):
+                PROPAGATE
+            for i in range(n):
+                v = 0.0
+                for q in range(ns):
+                    v += Wm[q] * SF[b, q, i]
+                X[b, i] = v
+            for i in range(n):  # symmetric: each product is formed once
+                for j in range(i, n):
+                    v = 0.0
+                    for q in range(ns):
+                        v += Wc[q] * (SF[b, q, i] - X[b, i]) * (SF[b, q, j] - X[b, j])
+                    P[b, i, j] = v + Q[i, j]
+                    P[b, j, i] = v + Q[j, i]
+            if not _points(X[b], P[b], scale, Ps, L, pts, n):
+                return k
+            for q in range(ns):
+                for i in range(n):
+                    SF[b, q, i] = pts[q, i]
+    return -1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _points(x, P, scale, Ps, L, pts, n):
+    # Merwe sigma points of (x, P), ordered as filterpy's: x, x + columns of L, x - columns of L
+    for i in range(n):
+        for j in range(n):
+            Ps[i, j] = scale * (0.5 * (P[i, j] + P[j, i]))
+    if not _chol(Ps, L, n):
+        return False
+    for i in range(n):
+        pts[0, i] = x[i]
+    for q in range(n):
+        for i in range(n):
+            pts[1 + q, i] = x[i] + L[i, q]
+            pts[1 + n + q, i] = x[i] - L[i, q]
+    return True
+"""
+
+
+def _ukf_source(rhs, out, n, m, p):
+    """The unscented Kalman filter over a whole record, the model's ``rhs`` and ``output`` inlined."""
+    i20, i16 = " " * 20, " " * 16
+    out_sigma = (_each(n, "x_{i} = SF[b, q, {i}]", "") +
+                 _emit(out, {"x": "x_{}"}, "c_out", "SH[q, {}]", "o", ""))
+    propagate = (_each(n, "x_{i} = pts[q, {i}]", "") +
+                 "for _ in range(n_sub):\n" + _rk4_block(rhs, None, n, "u_{}", "    ", "r") +
+                 _each(n, "SF[b, q, {i}] = x_{i}", ""))
+    src = _UKF.replace(i20 + "OUT_SIGMA\n", "".join(i20 + ln + "\n" for ln in out_sigma.splitlines()))
+    src = src.replace(i16 + "PROPAGATE\n", "".join(i16 + ln + "\n" for ln in propagate.splitlines()))
+    src = src.replace(" " * 12 + "UNPACK_U\n", _each(m, "u_{i} = u_p[b, k, {i}]", " " * 12))
+    src = src.replace("N_STATES", str(n)).replace("N_OUTPUTS", str(p))  # known sizes: loops the compiler unrolls
+    return src
+
+
+def _nominal_source(parts, n, m, p):
+    """The paper's detector over a whole record: the nominal model closed with the PI, driven by ``y``."""
+    i8, i12, i16 = " " * 8, " " * 12, " " * 16
+    sat = (_emit(parts["sat"], {"u": "uc_{}"}, "c_sat", "um_{}", "v", i12) if "sat" in parts
+           else _each(m, "um_{i} = uc_{i}", i12))
+    return ("@njit(cache=True, nogil=True)\n"
+            "def nominal_run(X, C, u_p, y, kp, ki, Ts, h, n_sub, c_rhs, c_out, c_uff, c_sat, res, last_u, last_y):\n"
+            '    """X (B, n), C (B, m): the model\'s state and integrator (updated in place);\n'
+            '    res (B, N, m) = u_p - u_mc; last_u, last_y: u_mc and the model output of the last sample."""\n'
+            "    for b in range(X.shape[0]):\n" + _each(n, "x_{i} = X[b, {i}]", i8) +
+            _each(m, "ci_{i} = C[b, {i}]", i8) +
+            "        for k in range(y.shape[1]):\n" +
+            _emit(parts["out"], {"x": "x_{}"}, "c_out", "xm_{}", "o", i12) +
+            _each(p, "yk_{i} = y[b, k, {i}]", i12) +
+            _emit(parts["uff"], {"r": "yk_{}"}, "c_uff", "ff_{}", "f", i12) +
+            _each(m, "uc_{i} = ff_{i} + kp[{i}] * (yk_{i} - xm_{i}) + ki[{i}] * ci_{i}", i12) + sat +
+            _each(m, "res[b, k, {i}] = u_p[b, k, {i}] - um_{i}", i12) +
+            _each(m, "ci_{i} = ci_{i} + Ts * (yk_{i} - xm_{i})", i12) +
+            "            for _ in range(n_sub):\n" + _rk4_block(parts["rhs"], None, n, "um_{}", i16, "r") +
+            _each(n, "X[b, {i}] = x_{i}", i8) + _each(m, "C[b, {i}] = ci_{i}", i8) +
+            _each(m, "last_u[b, {i}] = um_{i}", i8) + _each(p, "last_y[b, {i}] = xm_{i}", i8))
+
+
+def _replica_source(sat, m, saturate):
+    """The oracle's replica of the loop's PI, driven by the true reference, over a whole record."""
+    i8, i12 = " " * 8, " " * 12
+    clip = (_emit(sat, {"u": "uc_{}"}, "c_sat", "us_{}", "v", i12) if saturate else _each(m, "us_{i} = uc_{i}", i12))
+    return ("@njit(cache=True, nogil=True)\n"
+            "def replica_run(C, r, uff, u_p, y, kp, ki, Ts, c_sat, res):\n"
+            '    """res = u_p - sat(u_ff(r) + kp (r - y) + ki c), c += Ts (r - y); C (B, m) updated in place."""\n'
+            "    for b in range(y.shape[0]):\n" + _each(m, "ci_{i} = C[b, {i}]", i8) +
+            "        for k in range(y.shape[1]):\n" +
+            _each(m, "e_{i} = r[k, {i}] - y[b, k, {i}]", i12) +
+            _each(m, "uc_{i} = uff[k, {i}] + kp[{i}] * e_{i} + ki[{i}] * ci_{i}", i12) +
+            _each(m, "ci_{i} = ci_{i} + Ts * e_{i}", i12) + clip +
+            _each(m, "res[b, k, {i}] = u_p[b, k, {i}] - us_{i}", i12) +
+            _each(m, "C[b, {i}] = ci_{i}", i8))
+
+
+def replica_run(model, controller, C, r, u_p, y, Ts, saturate):
+    """The controller replica's residuals ``(B, N, m)`` (``C`` advanced in place), or ``None`` when not compiled."""
+    if not available():
+        return None
+    try:
+        sat = trace(model.saturate, (("u", model.n_inputs),), "sat")
+        mod = _module(_replica_source(sat, model.n_inputs, saturate))
+    except TraceError as exc:
+        fallback_warning(f"the controller replica on {model.name}", str(exc))
+        return None
+    f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    res = np.empty(np.shape(u_p))
+    kp, ki = controller.pi_form()
+    mod.replica_run(C, f64(r), f64(controller.u_ff_sequence(r)), f64(u_p), f64(y), kp, ki, float(Ts), sat.consts, res)
+    return res
+
+
+class NominalLoopKernel(_Compiled):
+    """The paper's detector (:class:`~rzda_compare.detectors.nominal_residual.NominalResidual`) compiled:
+    the model's ``rhs`` (or ``dynamics``), ``output``, ``saturate`` and the PI's feedforward traced.
+
+    Needs a decentralised PI (``u_ff(r) + kp (r - y) + ki c``) with as many inputs as outputs; raises
+    :class:`TraceError` otherwise or when a part cannot be traced.
+    """
+
+    def __init__(self, model, controller, saturate=True):
+        n, m, p = model.n_states, model.n_inputs, model.n_outputs
+        if getattr(controller, "pi_form", lambda: None)() is None or m != p:  # Controller.pi_form: a plain PI
+            raise TraceError("the compiled nominal loop needs a decentralised PI with as many inputs as outputs")
+        self.parts = {"rhs": trace(model.rhs if saturate else model.dynamics, (("x", n), ("u", m)), "rhs"),
+                      "out": trace(model.output, (("x", n),), "out"),
+                      "uff": trace(controller.u_ff, (("r", p),), "uff")}
+        if saturate:
+            self.parts["sat"] = trace(model.saturate, (("u", m),), "sat")
+        for name, want in (("rhs", n), ("out", p), ("uff", m), ("sat", m)):
+            if name in self.parts and self.parts[name].n_out != want:
+                raise TraceError(f"{name} returns {self.parts[name].n_out} values, not {want}")
+        self.kp, self.ki = controller.pi_form()
+        self.source = _nominal_source(self.parts, n, m, p)
+        self.module = _module(self.source)
+        self.n, self.m, self.p = n, m, p
+
+    def run(self, X, C, u_p, y, Ts, h, n_sub):
+        """Residuals ``(B, N, m)``, the last ``u_mc`` and model output; ``X``, ``C`` are advanced in place."""
+        f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        B, N = u_p.shape[:2]
+        res = np.empty((B, N, self.m))
+        last_u, last_y = np.empty((B, self.m)), np.empty((B, self.p))
+        c = {k: self.parts[k].consts if k in self.parts else np.zeros(0) for k in ("rhs", "out", "uff", "sat")}
+        self.module.nominal_run(X, C, f64(u_p), f64(y), self.kp, self.ki, float(Ts), float(h), int(n_sub),
+                                c["rhs"], c["out"], c["uff"], c["sat"], res, last_u, last_y)
+        return res, last_u, last_y
