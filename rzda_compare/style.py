@@ -16,7 +16,7 @@ import re
 
 __all__ = ["RC", "context", "RUN_KIND_STYLE", "MITIGATOR_STYLE", "DETECTOR_COLORS", "EVENT_COLORS",
            "FIELD_NAMES", "run_kind_style", "run_kind_name", "detector_name", "detector_colors", "field_name",
-           "signal_label", "fmt", "fixed"]
+           "signal_label", "fmt", "fixed", "register_run_kinds"]
 
 #: rc parameters of every report page (a light grid, small type for A4 landscape)
 RC = {
@@ -45,15 +45,32 @@ RUN_KIND_STYLE = {
     "normal": {"color": "#555555", "ls": "-", "name": "attack-free"},
     "attacked": {"color": "#c8453c", "ls": "-", "name": "attacked, no recovery"},
 }
-#: colour, line style and display name of each mitigator, by the spec's label (run kind ``recovery_<label>``)
-MITIGATOR_STYLE = {
-    "bias_aware": {"color": "#2a6fb0", "ls": "-", "name": "NN recovery, bias-aware"},
-    "literal": {"color": "#e08a1e", "ls": "--", "name": "NN recovery, literal (as printed)"},
-    "pi_aware": {"color": "#3d9a50", "ls": "-.", "name": "NN recovery, PI-aware"},
-    "adaptive": {"color": "#8e3b8a", "ls": ":", "name": "adaptive compensator"},
-}
-#: mitigator kind -> display name, for labels the table above does not know
-_MITIGATOR_KINDS = {"nn_recovery": "NN recovery", "adaptive_compensator": "adaptive compensator"}
+#: colour, line style and display name of a mitigator by the spec's label (run kind ``recovery_<label>``):
+#: empty in the framework; a plugin registers the labels its studies use (:func:`register_run_kinds`)
+MITIGATOR_STYLE: dict = {}
+
+
+def register_run_kinds(styles):
+    """Give the mitigator labels of a plugin's studies their colour, line style and display name.
+
+    Parameters
+    ----------
+    styles : dict
+        ``{label: {"color", "ls", "name"}}``; a label already registered keeps its first style.
+    """
+    for label, st in styles.items():
+        MITIGATOR_STYLE.setdefault(label, dict(st))
+
+
+def _display_name(group, kind):
+    """A registered component's ``display_name`` (its kind in words when it declares none)."""
+    from .registry import RegistryError, resolve
+
+    try:
+        name = getattr(resolve(group, kind), "display_name", None)
+    except (RegistryError, TypeError, ValueError):
+        name = None
+    return name or str(kind).replace("_", " ")
 _SPARE = ("#17becf", "#bcbd22", "#7f7f7f", "#8c564b", "#e377c2", "#9467bd")
 _SPARE_LS = ("-", "--", "-.", ":")
 
@@ -82,7 +99,7 @@ def run_kind_name(kind, mitigator_kinds=None):
         return run_kind_style(kind)["name"]
     mk = (mitigator_kinds or {}).get(label)
     if mk:
-        return f"{_MITIGATOR_KINDS.get(mk, mk.replace('_', ' '))}, {label.replace('_', ' ')}"
+        return f"{_display_name('mitigator', mk)}, {label.replace('_', ' ')}"
     return run_kind_style(kind)["name"]
 
 
@@ -96,20 +113,20 @@ DETECTOR_COLORS = {
 #: colours of detectors the table above does not know (dark, distinct from the built-ins)
 _SPARE_DETECTORS = ("#17becf", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",
                     "#31a354", "#756bb1")
-_DETECTOR_WORDS = {"nominal_residual": "nominal residual", "linear_zda_filter": "linear ZDA filter",
-                   "luenberger": "Luenberger", "ukf": "UKF", "controller_replica": "controller replica",
-                   "input_drift": "input drift", "data_driven": "data-driven",
-                   "augmented_observer": "augmented observer"}
-
-
 def detector_name(name):
-    """Display name of a detector entry: ``linear_zda_filter/projection`` -> ``linear ZDA filter, projection``."""
+    """Display name of a detector entry: ``linear_zda_filter/projection`` -> ``linear ZDA filter, projection``.
+
+    The longest registered detector kind the label starts with gives its class's ``display_name``.
+    """
+    from .registry import available
+
     text = str(name)
-    base = next((b for b in sorted(_DETECTOR_WORDS, key=len, reverse=True) if text.startswith(b)), None)
+    base = next((b for b in sorted(available("detector"), key=len, reverse=True) if text.startswith(b)), None)
     if base is None:
         return text.replace("_", " ")
     rest = text[len(base):].lstrip("/ ")
-    return f"{_DETECTOR_WORDS[base]}, {rest}" if rest else _DETECTOR_WORDS[base]
+    words = _display_name("detector", base)
+    return f"{words}, {rest}" if rest else words
 
 
 def detector_colors(names):

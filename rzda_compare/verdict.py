@@ -84,8 +84,8 @@ class Requirements:
     run monitored ``T`` seconds (:meth:`from_rate`), the Poisson model of [1]_.
     """
 
-    far_budget: float = 0.01
-    deadline: float = 60.0
+    far_budget: float
+    deadline: float
     failure_margin: float = 0.0
     miss_budget: float = 0.05
 

@@ -269,7 +269,7 @@ def test_a_plant_without_study_defaults_needs_the_plant_scaled_fields(monkeypatc
     with pytest.raises(SpecError, match=r"^sim\.horizon: is required: FourTank declares no default for it"):
         load_study(BASE)
     spec = {**BASE, "sim": {"horizon": 1200.0}, "alarm": {"window": [400.0, 700.0], "floor": 0.05},
-            "evaluation": {"commissioning": [400.0, 700.0]}}
+            "evaluation": {"commissioning": [400.0, 700.0], "early": 60.0}, "requirements": {"deadline": 60.0}}
     with pytest.raises(SpecError, match=r"^attack\.onset: is required"):
         load_study(spec)
     spec["attack"] = {"kind": "robust_zda", "onset": 700.0, "end": 1000.0, "delta0": 0.05}

@@ -17,7 +17,8 @@ class TankAndStore(Plant):
     controller_of = {None: {"kind": "pi", "kp": [-0.1], "ki": [-0.005]}}  # a PI that holds y (DC gain < 0)
     study_defaults = {"sim.horizon": 600.0, "evaluation.commissioning": [100.0, 300.0],
                       "alarm.window": [100.0, 300.0], "alarm.floor": 0.01, "reference.level": 4.0,
-                      "attack.onset": 300.0, "attack.end": 500.0, "attack.delta0": 0.05}
+                      "attack.onset": 300.0, "attack.end": 500.0, "attack.delta0": 0.05,
+                      "evaluation.early": 60.0, "requirements.deadline": 60.0}
 
     def __init__(self):
         self.u_min, self.u_max = np.array([-10.0]), np.array([10.0])

@@ -69,6 +69,9 @@ class AugmentedObserver(Detector):
         ``loop``: apply the model's input saturation to the nominal loop's input.
     """
 
+    #: the name tables and figures show
+    display_name = "augmented observer"
+
     parameters = {
         "measure": Param(None, "signals measured besides y, by the plant's signal names (unset: every signal that "
                          "is not an output; four-tank h3, h4, van de Vusse cA)", type="strings", nullable=True),

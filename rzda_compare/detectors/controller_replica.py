@@ -29,6 +29,9 @@ class ControllerReplica(Detector):
         Saturate the replica's output like the pumps (default True).
     """
 
+    #: the name tables and figures show
+    display_name = "controller replica"
+
     knows = ("controller",)
     oracle = True
 

@@ -86,6 +86,9 @@ class DataDriven(Detector):
     saturation.
     """
 
+    #: the name tables and figures show
+    display_name = "data-driven"
+
     knows = ()
     needs_commissioning = True
 

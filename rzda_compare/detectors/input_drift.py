@@ -55,6 +55,9 @@ class InputDrift(Detector):
     plant input's mean, stealthy in the output or not.
     """
 
+    #: the name tables and figures show
+    display_name = "input drift"
+
     knows = ()
     reads = ("u_p",)
     needs_commissioning = True

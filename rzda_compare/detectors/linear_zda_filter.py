@@ -61,6 +61,9 @@ class LinearZDAFilter(Detector):
         instead of the two-channel residual.
     """
 
+    #: the name tables and figures show
+    display_name = "linear ZDA filter"
+
     parameters = {"project": Param(False, "return the residual's projection on the input zero direction u0")}
 
     def _reset(self, setup, rng):

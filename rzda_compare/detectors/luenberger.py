@@ -54,6 +54,9 @@ class Luenberger(Detector):
     attack drives the plant into.
     """
 
+    #: the name tables and figures show
+    display_name = "Luenberger"
+
     knows = ("nominal_model",)
     parameters = {
         "gain": Param("dlqe", "observer gain: stationary Kalman gain or pole placement", choices=("dlqe", "place")),

@@ -50,6 +50,9 @@ class NominalResidual(Detector):
     commissioning baseline (see :mod:`rzda_compare.metrics`).
     """
 
+    #: the name tables and figures show
+    display_name = "nominal residual"
+
     parameters = {"saturate": Param(True, "apply the model's input saturation to u_mc and to the model's input")}
 
     def _reset(self, setup, rng):

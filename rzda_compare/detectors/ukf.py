@@ -58,6 +58,9 @@ class UKF(Detector):
     follows the attack's zero-dynamics drift instead of flagging it.
     """
 
+    #: the name tables and figures show
+    display_name = "UKF"
+
     knows = ("nominal_model",)
     parameters = {
         "normalize": Param(True, "whiten the innovation by its covariance (dimensionless residual)"),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import style
 from ..control import closed_loop_poles
 from ..reproduction import Reproduction
 from .controllers import paper_pi
@@ -140,3 +141,11 @@ BEHNIA2025 = Behnia2025(
     labels={name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
     detector="nominal_residual",
 )
+
+#: the mitigator labels of the paper's scenario studies, drawn alike on every page
+style.register_run_kinds({
+    "bias_aware": {"color": "#2a6fb0", "ls": "-", "name": "NN recovery, bias-aware"},
+    "literal": {"color": "#e08a1e", "ls": "--", "name": "NN recovery, literal (as printed)"},
+    "pi_aware": {"color": "#3d9a50", "ls": "-.", "name": "NN recovery, PI-aware"},
+    "adaptive": {"color": "#8e3b8a", "ls": ":", "name": "adaptive compensator"},
+})

@@ -379,6 +379,7 @@ FourTank.setpoints = {name: (10.0, 10.0) for name in FourTank.presets}
 #: recovery's 0.05 cm margin on the upper levels.
 FourTank.study_defaults = {
     "sim.horizon": 1200.0, "alarm.window": [400.0, 700.0], "alarm.floor": 0.05,
-    "evaluation.commissioning": [400.0, 700.0], "reference.level": 10.0,
+    "evaluation.commissioning": [400.0, 700.0], "evaluation.early": 60.0, "requirements.deadline": 60.0,
+    "reference.level": 10.0,
     "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.05, "mitigators.h_min": 0.05,
 }

@@ -46,6 +46,9 @@ class AdaptiveCompensator(Mitigator):
     switch : {"always", "alarm", "onset"}
     """
 
+    #: the name tables and figures show
+    display_name = "adaptive compensator"
+
     parameters = {
         "gamma": Param(0.003, "adaptation rate", unit="1/s", low=0, low_open=True),
         "tau_m": Param(50.0, "reference-model time constant", unit="s", low=0, low_open=True),

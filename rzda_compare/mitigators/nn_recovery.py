@@ -68,6 +68,9 @@ class NNRecovery(Mitigator):
         When the recovery starts (``"onset"`` is an oracle switch).
     """
 
+    #: the name tables and figures show
+    display_name = "NN recovery"
+
     parameters = {
         "lam": Param(1.0, "learning rate lambda", unit="1/s", low=0, low_open=True),
         "variant": Param("bias_aware", "error e = u_p - u_mc as printed, minus the alarm's commissioning baseline, "

@@ -6,6 +6,10 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from .. import style
+from ..layout import fig_key_value_pages, key_value_rows
+from ..plots import caption, draw_table, new_page
+from ..reproduction import reproduction_of
 from .common import (
     _name,
     _Page,
@@ -64,7 +68,6 @@ def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
     """
     from matplotlib.backends.backend_pdf import PdfPages
 
-    from .. import style
 
     folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
     if not folders:
@@ -115,7 +118,6 @@ def report_figures(folders, title=None, keys=False, reproduction=None):
     list
         The figures (or ``(key, figure)`` pairs).
     """
-    from .. import style
 
     studies = [load_study_folder(f) for f in ([folders] if isinstance(folders, (str, Path)) else folders)]
     with style.context():
@@ -129,7 +131,6 @@ def report_figures(folders, title=None, keys=False, reproduction=None):
 
 def _spec_pages(name, spec):
     """A spec as key/value tables; a slightly smaller type when that saves a page (no orphan rows)."""
-    from ..layout import fig_key_value_pages, key_value_rows
 
     rows = key_value_rows(spec)
     pages = fig_key_value_pages(f"Appendix: spec of {name}", rows)
@@ -144,8 +145,6 @@ def _spec_pages(name, spec):
 
 def _pages(studies, title, notes, keys=False, reproduction=None):
     """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
-    from ..plots import caption
-    from ..reproduction import reproduction_of
 
     rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
     rows = errata_rows(rep)
@@ -190,7 +189,6 @@ def _pages(studies, title, notes, keys=False, reproduction=None):
         elif p.key.startswith("errata/"):
             fig = next(made)
         elif p.key == "appendix/provenance":
-            from ..plots import draw_table, new_page
 
             fig, axes = new_page(1, 1, title="Appendix: provenance and versions", top=0.88, bottom=0.08)
             draw_table(axes[0, 0], _provenance(studies, notes), [0.25, 0.75], header=["", "value"], fontsize=8)

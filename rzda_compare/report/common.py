@@ -7,6 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..registry import resolve
+from ..spec import build_plants
+from ..style import run_kind_name
+
 
 def errata_rows(reproduction=None):
     """The errata of a reproduction's paper, with evidence (:meth:`~rzda_compare.reproduction.Reproduction.notes`).
@@ -48,7 +52,6 @@ def _attack_window(spec):
 
 def _run_names(spec):
     """``{run kind: display name}`` for a validated spec's mitigators (their labels and kinds)."""
-    from ..style import run_kind_name
 
     kinds = {m.label: m.kind for m in spec.mitigators}
     out = {k: run_kind_name(k) for k in ("normal", "attacked")}
@@ -57,14 +60,12 @@ def _run_names(spec):
 
 
 def _true_plant(spec):
-    from ..spec import build_plants
 
     return build_plants(spec)[0]
 
 
 def _output_unit(spec):
     """The unit of the true plant's outputs when they share one (else ``""``)."""
-    from ..registry import resolve
 
     units = {o.unit for o in resolve("plant", spec.plant.kind).outputs}
     return units.pop() if len(units) == 1 else ""

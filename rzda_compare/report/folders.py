@@ -7,6 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..engine import Trace
+from ..spec import Spec, SpecError, expand_spec, validate_spec
+from ..study.store import FolderLock, StudyError
+
 
 class ReportError(ValueError):
     """A folder that cannot be reported on; the message says what is missing."""
@@ -74,7 +78,6 @@ def load_study_folder(folder) -> dict:
     ReportError
         If the folder, its manifest, a table or a needed column is missing.
     """
-    from ..engine import Trace
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -105,7 +108,6 @@ def _first_case(folder, spec, manifest):
     Read from ``cases/<id>/spec.json``, written when the case finished; a folder without it (an unfinished
     case 0, or a folder from before) has its first case validated again from ``spec.json``.
     """
-    from ..spec import Spec, SpecError, expand_spec, validate_spec
 
     cases = manifest.get("cases") or []
     stored = folder / "cases" / cases[0]["case_id"] / "spec.json" if cases else None
@@ -119,7 +121,6 @@ def _first_case(folder, spec, manifest):
 
 def _incomplete(st):
     """One line per reason the folder's results are not final (unfinished cases, a run still writing)."""
-    from ..study.store import FolderLock, StudyError
 
     folder, cases = st["folder"], st["manifest"].get("cases", [])
     done = sum((folder / "cases" / c["case_id"] / "done").exists() for c in cases)

@@ -5,6 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..conclusions import best_per_set, claim_rows, verdict_sentences
+from ..plots import caption, draw_table, new_page, table_height
+from ..spec import swept_columns
+from ..stats import mean_interval, median_interval
+from ..style import detector_name, fmt
+from ..verdict import HOLDS, verdict
 from .common import (
     _name,
     _run_names,
@@ -17,7 +23,6 @@ from .study_pages import (
 
 # --- front matter ------------------------------------------------------------------------------
 def _mean_ci(x):
-    from ..stats import mean_interval
 
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
@@ -27,7 +32,6 @@ def _mean_ci(x):
 
 
 def _median_ci(x):
-    from ..stats import median_interval
 
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
@@ -40,7 +44,6 @@ def _median_ci(x):
 
 
 def _with_ci(v, lo, hi, n, unit=""):
-    from ..style import fmt
 
     if not np.isfinite(v):
         return "not detected" if unit == " s" else "-"
@@ -116,9 +119,6 @@ _BREAKS = {"false alarms, misses": "both", "false alarms": "false alarms only", 
 def _verdict_rows(st):
     """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
     per calibration policy (one line per detector; the verdict map has the conditions)."""
-    from ..spec import swept_columns
-    from ..style import detector_name
-    from ..verdict import HOLDS, verdict
 
     sm = st["summary"].copy()
     sm["verdict"] = verdict(sm)
@@ -153,7 +153,6 @@ _SUMMARY_CAPTION = ("Every sentence and number on this page is generated from th
 def _fair_studies(studies):
     """The swept detector studies whose verdict the summary states: those sweeping the calibration policy, or
     else the one with the most cases."""
-    from ..spec import swept_columns
 
     swept = [st for st in studies if not st["summary"].empty and "threshold" in st["summary"]
              and swept_columns(st["summary"])]
@@ -187,9 +186,6 @@ def _requirements_sentence(studies):
 def _summary_pages(studies, where, rep, enums, title, header):
     """The summary: the verdict in sentences, the paper's claims scored, the paper's indices, where each detector
     holds; blocks flow onto further pages when they do not fit."""
-    from ..conclusions import best_per_set, claim_rows, verdict_sentences
-    from ..plots import caption, draw_table, new_page, table_height
-    from ..style import detector_name
 
     pages = []
     state = {}
@@ -279,7 +275,6 @@ def _summary_pages(studies, where, rep, enums, title, header):
 
 
 def _contents_page(pages, where, figures):
-    from ..plots import draw_table, new_page
 
     fig, axes = new_page(1, 2, title="Contents, and the paper's figures here", top=0.88, bottom=0.115, wspace=0.06)
     def pages_of(study, key):
@@ -305,7 +300,6 @@ def _contents_page(pages, where, figures):
 
 
 def _errata_pages(rows, enums):
-    from ..plots import draw_table, new_page, table_height
 
     body = [[enums.get(key, f"E{i + 1}"), printed, wrong, done] for i, (printed, wrong, done, key) in enumerate(rows)]
     widths = [0.05, 0.28, 0.33, 0.34]

@@ -5,6 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .. import plots
+from ..metrics import AlarmRule, alarm_index, commissioning_baseline
+from ..plots import draw_table, new_page, verdict_conditions
+from ..spec import swept_columns
+from ..stats import INTERVALS
+from ..study import summarize
+from ..study.scenario import example_run
+from ..style import detector_name, field_name, fmt
+from ..verdict import HOLDS, verdict
 from .common import (
     _attack_window,
     _event_words,
@@ -19,9 +28,6 @@ from .common import (
 
 def _scenario_pages(st, enums=None):
     """The paper's figure types for one scenario study (case 0), a cases page when it sweeps."""
-    from .. import plots
-    from ..metrics import AlarmRule, alarm_index, commissioning_baseline
-    from ..study.scenario import example_run
 
     name, spec, sc = _name(st), st["case0"], st["scenario"]
     onset, end = _attack_window(spec)
@@ -170,9 +176,6 @@ def _ordered(traces, spec):
 
 def _case_labels(st):
     """``{case: label}`` naming every swept value (a scenario's case 0 is a case like the others)."""
-    from ..plots import verdict_conditions
-    from ..spec import swept_columns
-    from ..style import field_name
 
     for t in (st["summary"], st["scenario"]):
         if len(t) and "case" in t:
@@ -194,11 +197,6 @@ def _separating_cases(summary, n=3):
 
 
 def _detector_pages(st):
-    from .. import plots
-    from ..spec import swept_columns
-    from ..stats import INTERVALS
-    from ..style import detector_name, field_name
-    from ..verdict import HOLDS, verdict
 
     name, spec, sm = _name(st), st["case0"], st["summary"]
     pages = []
@@ -282,15 +280,11 @@ _TRADEOFF_CAPTION = ("From the same runs: for each false-alarm target the thresh
 
 def display_names(spec, axes, output_unit=""):
     """``{swept column: display name with unit}``: a disturbance's parameter by its label (``inflow size``)."""
-    from ..style import field_name
 
     return {a: field_name(a, output_unit, spec) for a in axes}
 
 
 def _indices_page(name, sc, claims, names, labels, unit=""):
-    from ..plots import draw_table, new_page
-    from ..study import summarize
-    from ..style import fmt
 
     ok = sc[sc.status == "ok"] if "status" in sc else sc
     fig, axes = new_page(1, 1, title=f"{name}: measured indices", subtitle="per run kind, means over runs")

@@ -12,7 +12,8 @@ from .schema import (
     SpecError,
 )
 
-PLANT_SCALED = ("sim.horizon", "alarm.window", "alarm.floor", "evaluation.commissioning")
+PLANT_SCALED = ("sim.horizon", "alarm.window", "alarm.floor", "evaluation.commissioning", "evaluation.early",
+                "requirements.deadline")
 
 
 def _plant_class(data):

@@ -117,8 +117,8 @@ class EvaluationSection(Section):
     drift: Number = _f(1.0, "CUSUM drift, in units of the residual's commissioning spread", ge=0)
     commissioning: Numbers | None = _f(None, "attack-free window [t0, t1]: each run's residual is centred and "
                                        "scaled on it and monitoring starts at its end; default the plant's", "s")
-    early: Number = _f(60.0, "length of the early attack window of auc_early; at most the attack's duration",
-                       "s", gt=0)
+    early: Number | None = _f(None, "length of the early attack window of auc_early; at most the attack's "
+                              "duration; default the plant's", "s", gt=0)
 
 
 class CalibrationSection(Section):
@@ -140,8 +140,8 @@ class RequirementsSection(Section):
                                    "calibration.target_far", gt=0, lt=1)
     far_per_hour: Number | None = _f(None, "instead of far_budget: a false-alarm rate per hour of attack-free "
                                      "operation", "1/h", gt=0)
-    deadline: Number = _f(60.0, "an attack must be detected within this time of its onset (and before the "
-                          "plant's failure less failure_margin)", "s", gt=0)
+    deadline: Number | None = _f(None, "an attack must be detected within this time of its onset (and before "
+                                 "the plant's failure less failure_margin); default the plant's", "s", gt=0)
     failure_margin: Number = _f(0.0, "how long before the plant's failure event the detection must come", "s",
                                 ge=0)
     miss_budget: Number = _f(0.05, "largest missed-or-late rate a verdict certifies (upper end of its 95 % "
