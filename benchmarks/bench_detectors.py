@@ -47,7 +47,7 @@ def traces(B, horizon=HORIZON):
 
 def inputs_for(det, tr, setup, runs):
     """``(setup, u_p, y)`` for a detector: ``y`` carries the extra signals it measures (their noise included)."""
-    extra = det.extra_measurements()
+    extra = det.extra_measurements(setup.model)
     u, y = tr.u_p[:runs], tr.y[:runs]
     if extra:
         signals = {k: v[:runs] for k, v in tr.signals.items()}
