@@ -214,7 +214,8 @@ def block_scenarios():
                          else "never"])
         if claims:
             rows.append(["", "paper", "", f"{claims['detection_time']:g} s" if "detection_time" in claims else "–",
-                         " / ".join(f"{claims[k]:g}" for k in ("gamma", "gamma_comparison") if k in claims) or "–",
+                         " / ".join(f"{v:g}" for k,
+                                    v in claims.items() if k == "gamma" or k.startswith("gamma_")) or "–",
                          "", ""])
     return _md(["scenario", "run kind", "runs", "detection after onset (median, detected)", "gamma (mean)",
                 "false alarms before onset or without attack", "plant failed (median time)"], rows) if rows else ""

@@ -17,7 +17,8 @@ class PlantPlugin:
 
     #: the frozen dataclass of the plant's parameters (its constructor's only argument)
     Params = None
-    #: ``{field: (unit, one-line meaning)}`` of :attr:`Params`, for docs and messages
+    #: ``{field: Param(...)}`` (or ``(unit, one-line meaning)``) of :attr:`Params`: unit, meaning and range, for docs
+    #: and the spec's checks (:meth:`parameter_table`)
     param_docs: dict = {}
     #: named parameter sets ``{name: Params(...)}``; the first is the default truth
     presets: dict = {}
@@ -67,14 +68,28 @@ class PlantPlugin:
 
     @classmethod
     def parameter_table(cls) -> dict:
-        """``{field: Param}`` of :attr:`Params` (defaults from the first preset), for docs and spec checks."""
+        """``{field: Param}`` of :attr:`Params` (defaults from the first preset), for docs and spec checks.
+
+        :attr:`param_docs` declares each field as every component declares its parameters: a
+        :class:`~rzda_compare.base.Param` (unit, meaning and range; its default is the first preset's
+        value), or a ``(unit, meaning)`` pair for a field without a range.
+
+        Returns
+        -------
+        dict
+        """
         if cls.Params is None:
             return {}
         base = next(iter(cls.presets.values()), None) or cls.Params()
         out = {}
         for f in dataclasses.fields(cls.Params):
-            unit, doc = cls.param_docs.get(f.name, ("", f.name))
-            out[f.name] = Param(getattr(base, f.name), doc, unit=unit)
+            decl = cls.param_docs.get(f.name, ("", f.name))
+            value = getattr(base, f.name)
+            if isinstance(decl, Param):
+                out[f.name] = dataclasses.replace(decl, default=value)
+            else:
+                unit, doc = decl
+                out[f.name] = Param(value, doc, unit=unit)
         return out
 
     def interpolate(self, other, factor):

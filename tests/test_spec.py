@@ -106,7 +106,11 @@ def test_sweep_errors_name_the_field(data, message):
     ({**BASE, "reference": {"kind": "constant", "level": 25.0}}, "reference: h1 = 25 cm at t = 0 s is outside the "
                                                                   "physical range (0, 20] cm of FourTank"),
     ({**BASE, "plant": {"kind": "four_tank", "true": {"preset": "P+", "u_min": -1.0}}},
-     "plant.true: FourTankParams.u_min must be >= 0 V"),
+     "plant.true.u_min: must be >= 0 V (got -1)"),
+    ({**BASE, "plant": {"kind": "four_tank", "nominal": {"preset": "P+ nominal", "sigma1": 1.0}}},
+     "plant.nominal.sigma1: must be > 0, < 1 (got 1)"),
+    ({**BASE, "plant": {"kind": "four_tank", "true": {"preset": "P+", "u_max": -1.0}}},
+     "plant.true: FourTankParams.u_min must be < u_max"),
     ({**BASE, "plant": {"kind": "subprocess:run"}}, "plant.kind: plant 'subprocess:run' is not registered"),
     ({**BASE, "detectors": [{"label": "x"}]}, "detectors[0].kind: is required"),
     ({**BASE, "detectors": [{"kind": "ukf"}, {"kind": "ukf"}]}, "detectors[1].label: duplicate label 'ukf'"),

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..base import Param
 from ..plant import Plant, PlantError, Signal
 from .events import _emptied, _overflow
 from .normal_form import FourTankNormalForm
@@ -64,13 +65,21 @@ class FourTank(Plant):
     failure_event = "failed_time"
     Params = FourTankParams
     param_docs = {
-        "A_L": ("cm^2", "cross-section of tanks 1 and 3"), "A_R": ("cm^2", "cross-section of tanks 2 and 4"),
-        "a_L": ("cm^2", "outlet of tanks 1 and 3"), "a_R": ("cm^2", "outlet of tanks 2 and 4"),
-        "k1": ("cm^3/(V s)", "gain of pump 1"), "k2": ("cm^3/(V s)", "gain of pump 2"),
-        "sigma1": ("", "fraction of pump 1's flow into tank 1, in (0, 1)"),
-        "sigma2": ("", "fraction of pump 2's flow into tank 2, in (0, 1)"),
-        "g": ("cm/s^2", "gravity"), "u_min": ("V", "lowest pump voltage (>= 0)"),
-        "u_max": ("V", "highest pump voltage"), "height": ("cm", "height of the tanks (highest set-point)"),
+        "A_L": Param(None, "cross-section of tanks 1 and 3", type="number", unit="cm^2", low=0, low_open=True),
+        "A_R": Param(None, "cross-section of tanks 2 and 4", type="number", unit="cm^2", low=0, low_open=True),
+        "a_L": Param(None, "outlet of tanks 1 and 3", type="number", unit="cm^2", low=0, low_open=True),
+        "a_R": Param(None, "outlet of tanks 2 and 4", type="number", unit="cm^2", low=0, low_open=True),
+        "k1": Param(None, "gain of pump 1", type="number", unit="cm^3/(V s)", low=0, low_open=True),
+        "k2": Param(None, "gain of pump 2", type="number", unit="cm^3/(V s)", low=0, low_open=True),
+        "sigma1": Param(None, "fraction of pump 1's flow into tank 1", type="number", low=0, high=1, low_open=True,
+                        high_open=True),
+        "sigma2": Param(None, "fraction of pump 2's flow into tank 2", type="number", low=0, high=1, low_open=True,
+                        high_open=True),
+        "g": Param(None, "gravity", type="number", unit="cm/s^2", low=0, low_open=True),
+        "u_min": Param(None, "lowest pump voltage (a pump cannot run backwards)", type="number", unit="V", low=0),
+        "u_max": Param(None, "highest pump voltage (above u_min)", type="number", unit="V"),
+        "height": Param(None, "height of the tanks (highest set-point)", type="number", unit="cm", low=0,
+                        low_open=True),
     }
 
     def __init__(self, params: FourTankParams = TRUE):

@@ -337,12 +337,13 @@ def fig_mitigation(scenario, title, claims=None, *, names=None, case_labels=None
                     ax.plot([lo, min(hi, edge)], [y, y], color=s["color"], lw=1.6)
                 ax.plot([v], [y], marker="o", ms=7, mfc=face, mec=s["color"], mew=1.5, ls="none")
                 ax.text(v + 0.012 * edge, y, f"{v:.3g}", ha="left", va="center", fontsize=7.5)
+        per_label = {k.removeprefix("gamma_"): v for k, v in claims.items() if k.startswith("gamma_")}
         if "gamma" in claims:
             ax.axvline(claims["gamma"], color=style.EVENT_COLORS["paper"], ls=(0, (5, 3)), lw=1.2,
-                       label=f"paper, its recovery: {claims['gamma']:g}")
-        if "gamma_comparison" in claims:
-            ax.axvline(claims["gamma_comparison"], color=style.EVENT_COLORS["paper"], ls=":", lw=1.6,
-                       label=f"paper, comparison method: {claims['gamma_comparison']:g}")
+                       label=f"paper{', the other recoveries' if per_label else ''}: {claims['gamma']:g}")
+        for label, v in per_label.items():  # claims.gamma_<label>: the paper's value for one recovery
+            ax.axvline(v, color=style.EVENT_COLORS["paper"], ls=":", lw=1.6,
+                       label=f"paper, {style.run_kind_name(f'recovery_{label}')}: {v:g}")
         if edge >= 1.0 and 1.0 not in paper:
             ax.axvline(1.0, color="0.5", lw=0.8, label="1 = as bad as no recovery")
         ax.set_xlim(-0.02 * edge, edge)

@@ -99,8 +99,7 @@ def _paper_rows(studies, rep, enums):
             groups += [(None, kind, gk[gk["case"] == per[0][0]])] if same else [(c, kind, g) for c, g in per]
         for case, kind, g in groups:
             label = str(kind).removeprefix("recovery_")
-            mk = next((m.kind for m in st["case0"].mitigators if m.label == label), "")
-            p = claims.get("gamma_comparison" if mk != "nn_recovery" and "gamma_comparison" in claims else "gamma")
+            p = claims.get(f"gamma_{label}", claims.get("gamma"))  # per recovery label, else for every recovery
             v, lo, hi, n = _mean_ci(g["gamma"])
             w = g["gamma_attack_window"].mean()
             what = f"gamma, {names.get(kind, kind)}" + (f" ({labels[case]})" if case is not None else "")

@@ -192,7 +192,8 @@ class Header(Section):
     name: str = _f(None, "study name (in the manifest and the reports); required")
     description: str = _f("", "free text")
     claims: Annotated[dict[str, Any], AfterValidator(_finite_table)] = _f(
-        {}, "numbers a paper reports for this study (detection_time, gamma, ...), shown beside the measured ones")
+        {}, "numbers a paper reports for this study, shown beside the measured ones: detection_time, gamma (every "
+        "recovery), gamma_<label> (the recovery of that label)")
 
 
 #: The framework's fields: section -> field -> FieldInfo (and the top-level ones), read from the models.

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..base import Param
 from ..plant import Plant, PlantError, Signal
 
 __all__ = ["VanDeVusseParams", "VanDeVusse", "VDV_TRUE", "VDV_NOMINAL", "SECONDS_PER_HOUR", "van_de_vusse", "peak",
@@ -225,9 +226,12 @@ class VanDeVusse(Plant):
     zda_sign = ("cA", +1)
     disturbance_inputs = (Signal("cA0", "mol/L", "change of the feed concentration of A"),)
     Params = VanDeVusseParams
-    param_docs = {"k1": ("1/h", "rate constant of A -> B"), "k2": ("1/h", "rate constant of B -> C"),
-                  "k3": ("L/(mol h)", "rate constant of 2 A -> D"), "cA0": ("mol/L", "feed concentration of A"),
-                  "D_max": ("1/h", "highest dilution rate (the lowest is 0)")}
+    param_docs = {"k1": Param(None, "rate constant of A -> B", type="number", unit="1/h", low=0, low_open=True),
+                  "k2": Param(None, "rate constant of B -> C", type="number", unit="1/h", low=0, low_open=True),
+                  "k3": Param(None, "rate constant of 2 A -> D", type="number", unit="L/(mol h)", low=0, low_open=True),
+                  "cA0": Param(None, "feed concentration of A", type="number", unit="mol/L", low=0, low_open=True),
+                  "D_max": Param(None, "highest dilution rate (the lowest is 0)", type="number", unit="1/h", low=0,
+                                 low_open=True)}
 
     def __init__(self, params: VanDeVusseParams = VDV_TRUE):
         if not isinstance(params, VanDeVusseParams):
