@@ -225,6 +225,7 @@ def _json_type_fix(node):
             if ours in node and not isinstance(node[ours], dict):
                 node[theirs] = node.pop(ours)
         node.pop("title", None)
+        node.pop("sweep", None)  # the package's own sweep marker (spec.schema.sweep_rule), not JSON Schema
         return node
     if isinstance(node, list):
         return [_json_type_fix(v) for v in node]

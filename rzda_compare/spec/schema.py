@@ -60,12 +60,43 @@ def _finite_table(v):
     return v
 
 
-def _f(default, description, unit="", **constraints):
-    """A field: its default, one line of meaning, its unit, its range (``gt``, ``ge``, ``lt``, ``le``)."""
+def _f(default, description, unit="", sweep=None, **constraints):
+    """A field: its default, one line of meaning, its unit, its range (``gt``, ``ge``, ``lt``, ``le``).
+
+    ``sweep="by_list"`` marks a field that takes a number or a vector and is swept by a flat list (see
+    :func:`sweep_rule`).
+    """
     if any(k in constraints for k in ("gt", "ge", "lt", "le")):
         constraints.setdefault("allow_inf_nan", False)
-    return Field(default, description=description, json_schema_extra={"unit": unit} if unit else None,
-                 **constraints)
+    extra = {k: v for k, v in (("unit", unit), ("sweep", sweep)) if v}
+    return Field(default, description=description, json_schema_extra=extra or None, **constraints)
+
+
+def sweep_rule(info) -> str:
+    """How a list given for a framework field is read, from its declaration.
+
+    Parameters
+    ----------
+    info : pydantic.fields.FieldInfo
+        The field.
+
+    Returns
+    -------
+    str
+        ``"value"``: the field holds any list, which is never swept (sweep the whole table instead);
+        ``"vector"``: it holds a list of numbers, so a list of lists sweeps it; ``"by_list"``: a number
+        or a vector, marked swept by a flat list; ``"scalar"``: any list sweeps it.
+    """
+    import typing
+
+    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+    if extra.get("sweep") == "by_list":
+        return "by_list"
+    lists = [a for a in typing.get_args(info.annotation) + (info.annotation,)
+             if a is list or typing.get_origin(a) is list]
+    if any(a is list for a in lists):
+        return "value"
+    return "vector" if lists else "scalar"
 
 
 class Section(BaseModel):
@@ -79,7 +110,7 @@ class ReferenceSection(Section):
 
     kind: Literal["constant", "steps", "sine", "ramp"] = _f("constant", "constant, steps, sine or ramp")
     level: Number | Numbers | None = _f(None, "constant: the level, or one per output; default the plant's",
-                                        "output units")
+                                        "output units", sweep="by_list")
     levels: list | None = _f(None, "steps: levels[0] until times[0], then levels[1], ...", "output units")
     times: list | None = _f(None, "steps: the switching times", "s")
     offset: Number | None = _f(None, "sine: offset + amplitude sin(omega t)", "output units")

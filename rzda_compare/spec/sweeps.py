@@ -12,19 +12,25 @@ from .schema import (
     SECTIONS,
     SpecError,
     _accepted,
+    sweep_rule,
 )
 
 # --- sweeps ---------------------------------------------------------------------------------------------
 
-#: Fields whose value is a list of numbers: a list of such lists sweeps them.
-VECTOR_FIELDS = ("design.point", "alarm.window", "evaluation.commissioning")
+def _paths(rule):
+    return tuple(f"{sec}.{name}" for sec, model in SECTIONS.items() for name, info in model.model_fields.items()
+                 if sweep_rule(info) == rule)
+
+
+#: Fields whose value is a list of numbers: a list of such lists sweeps them (from the declarations).
+VECTOR_FIELDS = _paths("vector")
 #: Fields that take a number or a vector and are marked *swept by a list*: a list of numbers sweeps numbers,
 #: a list of lists sweeps vectors.  ``reference.level`` is the one such field: the operating point is the
 #: axis studies sweep most, and a constant reference of several outputs is a list of lists ``[[10, 12]]``.
 #: Every other field that may hold a vector reads a flat list as that vector.
-SCALAR_OR_PAIR = ("reference.level",)
+SCALAR_OR_PAIR = _paths("by_list")
 #: List-valued fields that are never swept (sweep the whole table instead).
-FIXED_LISTS = ("reference.levels", "reference.times", "sweep.zip")
+FIXED_LISTS = _paths("value")
 #: Sections that an array of tables sweeps as a whole.
 SWEEPABLE_SECTIONS = tuple(SECTIONS) + ("plant", "controller", "attack")
 
