@@ -131,6 +131,36 @@ def test_controller_replica_recovers_the_attack_exactly(attacked):
     assert ControllerReplica.oracle and not NominalResidual.oracle
 
 
+def test_the_controller_law_without_the_reference_recovers_the_attack_at_the_commissioned_set_point(attacked):
+    from rzda_compare.detectors.controller_law import ControllerLaw
+
+    tr, setup = attacked
+    record = {"t": tr.t, "u_p": np.full((tr.t.size, 2), 5.0), "y": np.full((tr.t.size, 2), 10.0)}
+    law = ControllerLaw().reset(setup.replace(reference=None, commissioning=record))
+    np.testing.assert_allclose(law.setpoint_, [10.0, 10.0])
+    r = law.run(tr.u_p, tr.y)
+    inside = (tr.u_c + tr.alpha > 0) & (tr.u_c + tr.alpha < 10)  # away from saturation
+    np.testing.assert_allclose(r[inside], tr.alpha[inside], atol=1e-9)  # the reference is the set-point
+    info = law.information()
+    assert not law.oracle and set(info.knows) == {"controller", "commissioning"} and "reference" not in info.knows
+
+
+def test_the_controller_law_reads_a_reference_step_as_an_input_deviation():
+    from rzda_compare.detectors.controller_law import ControllerLaw
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
+    ref = rc.Steps(levels=(10.0, 11.0), times=(300.0,))
+    tr = rc.simulate(nominal, ctrl, ref, horizon=600.0, n_runs=1)
+    setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), n_runs=1, reference=ref)
+    record = {"t": tr.t, "u_p": tr.u_p[0], "y": np.full((tr.t.size, 2), 10.0)}
+    law = ControllerLaw().reset(setup.replace(reference=None, commissioning=record)).run(tr.u_p, tr.y)
+    oracle = ControllerReplica().reset(setup).run(tr.u_p, tr.y)
+    before, after = tr.t < 300.0, tr.t > 310.0
+    assert np.abs(law[0, before]).max() < 1e-9 and np.abs(oracle[0]).max() < 1e-9
+    assert np.abs(law[0, after]).max() > 0.1  # without the reference, the step is an input deviation
+
+
 def test_oracle_needs_the_reference():
     with pytest.raises(ValueError, match="ControllerReplica is an oracle detector: it needs DetectorSetup.reference"):
         ControllerReplica().reset(contract_setup(1).replace(reference=None))
