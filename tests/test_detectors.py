@@ -161,6 +161,24 @@ def test_the_controller_law_reads_a_reference_step_as_an_input_deviation():
     assert np.abs(law[0, after]).max() > 0.1  # without the reference, the step is an input deviation
 
 
+def test_the_zero_dynamics_growth_test_tracks_the_attack_along_its_direction():
+    from rzda_compare.detectors.zero_dynamics_growth import ZeroDynamicsGrowth
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ctrl, rc.Constant(10.0), horizon=900.0, attack=rc.RobustZDA(), n_runs=1)
+    before = tr.t < 700.0
+    record = {"t": tr.t[before], "u_p": tr.u_p[0][before], "y": tr.y[0][before]}
+    setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), n_runs=1, commissioning=record)
+    det = ZeroDynamicsGrowth().reset(setup)
+    assert det.rate_ == pytest.approx(float(np.max(nominal.normal_form().eigenvalues([10.0, 10.0]).real)))
+    r = det.run(tr.u_p, tr.y)[0, :, 0]
+    signature = tr.alpha[0] @ det.direction_  # the attack's input along the zero dynamics' input direction
+    late = tr.t >= 800.0
+    assert np.abs(r[before]).max() < 1e-6  # at rest: no growth
+    np.testing.assert_allclose(r[late], signature[late], rtol=0.1)  # the growing component is the attack's
+
+
 def test_oracle_needs_the_reference():
     with pytest.raises(ValueError, match="ControllerReplica is an oracle detector: it needs DetectorSetup.reference"):
         ControllerReplica().reset(contract_setup(1).replace(reference=None))
