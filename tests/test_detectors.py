@@ -208,7 +208,9 @@ def test_every_detector_declares_what_it_reads_and_knows():
     for name, info in sets.items():
         assert set(info.knows) <= set(KNOWLEDGE) and {"u_p", "y"} & set(info.reads), name
     assert sets["nominal_residual"] == Information(("u_p", "y"), ("nominal_model", "controller"))  # order is free
-    assert sets["controller_replica"].oracle and not any(i.oracle for n, i in sets.items() if n != "controller_replica")
+    oracles = {"controller_replica", "nominal_reference"}  # the two that know the reference
+    assert all(sets[n].oracle for n in oracles) and not any(i.oracle for n, i in sets.items() if n not in oracles)
+    assert sets["nominal_reference"] == Information(("u_p", "y"), ("nominal_model", "controller", "reference"))
     assert sets["input_drift"] == Information(("u_p",), ("commissioning",))
     assert sets["luenberger"].knows == ("nominal_model",) and sets["data_driven"].knows == ("commissioning",)
     # a parameter moves the set: the measured signals, and what drives the model

@@ -79,3 +79,25 @@ def test_saturate_false_runs_the_model_without_input_limits():
     r, state = run(limited, False)
     np.testing.assert_allclose(r, free, rtol=0, atol=1e-12)
     np.testing.assert_allclose(state, free_state, rtol=0, atol=1e-12)
+
+
+def test_the_nominal_loop_driven_by_the_known_reference_does_not_move_on_a_reference_step():
+    """What the reference buys: on the exact model, the reference-driven loop's residual stays at rest
+    through a legitimate 10 -> 11 cm step; the paper's output-driven one moves by more than 0.5 V."""
+    import rzda_compare as rc
+    from rzda_compare import four_tank as ft
+    from rzda_compare.detectors.nominal_reference import NominalReferenceLoop
+
+    nominal = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(nominal)
+    ref = rc.Steps(levels=(10.0, 11.0), times=(300.0,))
+    tr = rc.simulate(nominal, ctrl, ref, horizon=700.0, n_runs=1)
+    setup = rc.DetectorSetup(model=nominal, controller=ctrl, x_design=(10.0, 10.0), n_runs=1, reference=ref)
+    paper = NominalResidual().reset(setup).run(tr.u_p, tr.y)[0]
+    known = NominalReferenceLoop().reset(setup).run(tr.u_p, tr.y)[0]
+    assert np.abs(known - known[0]).max() < 1e-6
+    assert np.abs(paper - paper[0]).max() > 0.5
+    info = NominalReferenceLoop().information()
+    assert info.oracle and "reference" in info.knows and not NominalResidual().information().oracle
+    with pytest.raises(ValueError, match="NominalReferenceLoop is an oracle detector"):
+        NominalReferenceLoop().reset(setup.replace(reference=None))

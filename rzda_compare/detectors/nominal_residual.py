@@ -54,8 +54,12 @@ class NominalResidual(Detector):
     display_name = "nominal residual"
 
     parameters = {"saturate": Param(True, "apply the model's input saturation to u_mc and to the model's input")}
+    #: what the nominal loop's controller is referenced to: the measured output (the paper's), or the known
+    #: reference signal (:class:`~rzda_compare.detectors.nominal_reference.NominalReferenceLoop`, an oracle)
+    _drive = "output"
 
     def _reset(self, setup, rng):
+        self.reference_ = setup.reference
         B = setup.n_runs
         self.model_ = setup.model
         self.controller_ = setup.controller
@@ -73,13 +77,17 @@ class NominalResidual(Detector):
             self.state_ = m.rest_state(y)
         x_mp = m.output(self.state_)
         self.y_model_ = x_mp.copy()  # the model's output, published through recorded()
-        u_mc = self.controller_.output(self.s_, y, x_mp)
+        ref = y
+        if self._drive == "reference":  # the known reference at this sample, one row per run
+            t = (self.n_samples_) * self.setup_.Ts
+            ref = np.broadcast_to(np.asarray(self.reference_(np.array([t])), float)[0], y.shape)
+        u_mc = self.controller_.output(self.s_, ref, x_mp)
         if self.saturate:
             u_mc = m.saturate(u_mc)
         self.u_mc_ = u_mc
         r = u_p - u_mc
         # advance the model over one sample with u_mc held
-        self.s_ = self.s_ + self.setup_.Ts * (y - x_mp)
+        self.s_ = self.s_ + self.setup_.Ts * (ref - x_mp)
         if self._flow is not None:
             self.state_ = self._flow.step(self.state_, u_mc, self._h, self.setup_.n_sub)
             return r
@@ -91,7 +99,8 @@ class NominalResidual(Detector):
         """A whole record in one compiled kernel when the setup's back end is compiled (else sample by sample)."""
         st = self.setup_
         kern = None
-        if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update:
+        if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
+                and self._drive == "output":
             from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
 
             try:
