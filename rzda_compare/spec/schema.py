@@ -18,6 +18,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
+from .fields import _fmt_default
+
 
 class SpecError(ValueError):
     """An invalid study specification; ``str(err)`` is ``"<field.path>: <reason>"``.
@@ -364,17 +366,6 @@ def validate_sections(data, model, prefix=""):
 
 # --- docs: the field table, from the same declarations --------------------------------------------------------
 
-def _default_words(info):
-    v = info.default
-    if v is None:
-        return "unset"
-    if isinstance(v, bool):
-        return f"`{str(v).lower()}`"
-    if isinstance(v, str):
-        return f'`"{v}"`'
-    return f"`{v}`"
-
-
 def sections_markdown() -> str:
     """Markdown table of the framework sections' fields (in ``studies/README.md``), from the models.
 
@@ -391,7 +382,7 @@ def sections_markdown() -> str:
             words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
             cons = ", ".join(f"{words[k]} {v:g}" for k, v in bounds.items())
             unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
-            out.append(f"| `{prefix}{name}` | {unit} | {_default_words(info)} | {cons} | {info.description} |")
+            out.append(f"| `{prefix}{name}` | {unit} | {_fmt_default(info.default)} | {cons} | {info.description} |")
 
     rows(Header.model_fields, "")
     for section, model in SECTIONS.items():
