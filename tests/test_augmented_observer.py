@@ -70,3 +70,23 @@ def test_a_setup_without_the_extra_signals_is_refused_naming_them():
         AugmentedObserver(measure=["h3", "h4"]).reset(setup)
     with pytest.raises(ValueError, match=r"needs DetectorSetup.measured = \('h3', 'h4'\)"):
         AugmentedObserver().reset(setup)  # unset measure: every signal that is not an output
+
+
+def test_driven_by_the_reconstructed_command_it_sees_the_attack_without_the_reference(exact_attack):
+    """What the drive buys: the reconstructed command does not carry the attack, so the measured upper levels
+    leave the model's; the u_p-driven observer sees nothing on the same run."""
+    model, ctrl, tr = exact_attack
+    k = tr.t < 80.0
+    record = {"t": tr.t[k], "u_p": tr.u_p[0, k], "y": tr.y[0, k]}
+    names = ("h3", "h4")
+    setup = DetectorSetup(model=model, controller=ctrl, x_design=(10.0, 10.0), Ts=0.25, n_runs=1, measured=names,
+                          commissioning=record)
+    det = AugmentedObserver(measure=list(names), drive="command")
+    assert det.needs_commissioning and det.information().knows == ("controller", "nominal_model", "commissioning")
+    det.reset(setup)
+    y = np.concatenate([tr.y, measure_signals(tr.signals, [(n, 0.0) for n in names], 0, tr.run_ids)], axis=-1)
+    r = det.run(tr.u_p, y)
+    assert np.abs(r[0, tr.t < 100.0]).max() < 1e-9
+    assert np.abs(r[0, tr.t >= 200.0]).max() > 0.1
+    with pytest.raises(ValueError, match="learns from commissioning data"):
+        AugmentedObserver(measure=list(names), drive="command").reset(setup.replace(commissioning=None))

@@ -5,6 +5,7 @@ import pytest
 
 import rzda_compare as rc
 from rzda_compare import four_tank as ft
+from rzda_compare.detectors.augmented_observer import AugmentedObserver
 from rzda_compare.detectors.controller_replica import ControllerReplica
 from rzda_compare.detectors.linear_zda_filter import LinearZDAFilter
 from rzda_compare.detectors.luenberger import Luenberger
@@ -14,7 +15,8 @@ from rzda_compare.registry import available_detectors, make_detector
 from rzda_compare.testing import contract_setup, parametrize_with_checks
 
 REGISTERED = [make_detector(name) for name in available_detectors()]
-VARIANTS = [Luenberger(gain="place"), LinearZDAFilter(project=True), UKF(normalize=False)]
+VARIANTS = [Luenberger(gain="place"), LinearZDAFilter(project=True), UKF(normalize=False),
+            AugmentedObserver(drive="u_p"), AugmentedObserver(drive="command")]
 
 
 def test_every_builtin_detector_is_registered():
@@ -218,5 +220,7 @@ def test_every_detector_declares_what_it_reads_and_knows():
     up = AugmentedObserver(measure=["h3"], drive="u_p").information()
     assert loop.reads == ("u_p", "y", "h3") and loop.knows == ("controller", "nominal_model")
     assert up.knows == ("nominal_model",) and loop.includes(up) and not up.includes(loop)
+    command = AugmentedObserver(measure=["h3"], drive="command").information()
+    assert command.knows == ("controller", "nominal_model", "commissioning") and command.includes(loop)
     with pytest.raises(ValueError, match="unknown item"):
         Information(knows=("telepathy",))

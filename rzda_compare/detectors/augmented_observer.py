@@ -53,6 +53,15 @@ class AugmentedObserver(Detector):
       consistent with the model; an actuator attack passes through the real
       plant and stays consistent, so it sees the attack only through model
       mismatch, however many states it measures.
+    * ``drive = "command"``: the same corrected observer driven by the
+      controller's command reconstructed from ``y`` (the loop's controller
+      law run on ``r_hat - y``, ``r_hat`` the mean measured output of the
+      commissioning record, its integrator set so that the first command
+      equals the first ``u_p``).  An actuator attack is then an unknown input
+      the model does not receive, and its effect on the measured states shows
+      in the residual (Teixeira et al.'s revealing construction for a defender
+      without the reference); a legitimate change of the reference looks to
+      it like an attack.
 
     Parameters
     ----------
@@ -60,7 +69,7 @@ class AugmentedObserver(Detector):
         Signals measured besides ``y`` (default the four-tank's upper levels).
     noise_std : float
         Standard deviation of the extra sensors' noise (their unit).
-    drive : {"loop", "u_p"}
+    drive : {"loop", "u_p", "command"}
     q_std : float
         Process-noise standard deviation per sample on every state (``u_p`` gain design).
     r_std : float
@@ -77,10 +86,12 @@ class AugmentedObserver(Detector):
                          "is not an output; four-tank h3, h4, van de Vusse cA)", type="strings", nullable=True),
         "noise_std": Param(0.1, "noise standard deviation of the extra sensors", unit="signal units", low=0),
         "drive": Param("loop", "what drives the nominal model: its own loop closed with the controller on y, or the "
-                       "measured plant input with a Kalman correction", choices=("loop", "u_p")),
-        "q_std": Param(0.01, "process-noise standard deviation per sample on every state (gain design)",
+                       "measured plant input (u_p) or the controller's command reconstructed from y around the "
+                       "commissioning set-point (command), both with a Kalman correction",
+                       choices=("loop", "u_p", "command")),
+        "q_std": Param(0.01, "u_p, command: process-noise standard deviation per sample on every state (gain design)",
                        unit="state units", low=0, low_open=True),
-        "r_std": Param(0.1, "assumed noise standard deviation of every measured channel (gain design)",
+        "r_std": Param(0.1, "u_p, command: assumed noise standard deviation of every measured channel (gain design)",
                        unit="output units", low=0, low_open=True),
         "saturate": Param(True, "loop: apply the model's input saturation to the nominal loop's input"),
     }
@@ -119,10 +130,17 @@ class AugmentedObserver(Detector):
         outputs = {o.name for o in model.outputs}
         return tuple(n for n in model.signal_names() if n not in outputs)
 
+    @property
+    def needs_commissioning(self):
+        """The reconstructed command (``drive = "command"``) takes its set-point from the commissioning record."""
+        return self.drive == "command"
+
     def information(self):
-        """Reads ``u_p``, ``y`` and the measured signals; knows the nominal model, and the controller when the
-        nominal model is driven by its own loop (``drive = "loop"``), not by the measured ``u_p``."""
-        knows = ("controller", "nominal_model") if self.drive == "loop" else ("nominal_model",)
+        """Reads ``u_p``, ``y`` and the measured signals; knows the nominal model, the controller unless the
+        model is driven by the measured ``u_p``, and the commissioning record when it drives the model with the
+        reconstructed command."""
+        knows = {"loop": ("controller", "nominal_model"), "u_p": ("nominal_model",),
+                 "command": ("controller", "nominal_model", "commissioning")}.get(self.drive, ())
         extra = tuple(str(n) for n in self.measure) if self.measure is not None else ("the unmeasured signals",)
         return Information(reads=("u_p", "y") + extra, knows=knows)
 
@@ -150,8 +168,8 @@ class AugmentedObserver(Detector):
                              f"DetectorSetup.measured = {tuple(self.measure_)} and y with those columns after the "
                              f"outputs (got measured = {tuple(setup.measured)}); the engine and the study runner "
                              "supply them")
-        if self.drive not in ("loop", "u_p"):
-            raise ValueError(f"AugmentedObserver.drive must be 'loop' or 'u_p' (got {self.drive!r})")
+        if self.drive not in ("loop", "u_p", "command"):
+            raise ValueError(f"AugmentedObserver.drive must be 'loop', 'u_p' or 'command' (got {self.drive!r})")
         self.n_residuals_ = model.n_outputs + len(self.measure_)
         self._h = setup.Ts / setup.n_sub
         self.s_hat_ = None
@@ -159,6 +177,9 @@ class AugmentedObserver(Detector):
         if self.drive == "loop":
             self.observer_poles_ = None
             return
+        if self.drive == "command":  # the set-point the loop held at commissioning; the command's integrator
+            self.setpoint_ = np.asarray(setup.commissioning["y"], float)[:, :model.n_outputs].mean(axis=0)
+            self.c_ = None  # is set at the first sample
         sysd, s_eq, u_eq = model.linearize(setup.x_design, Ts=setup.Ts)
         A = np.asarray(sysd.A)
         n = A.shape[0]
@@ -191,13 +212,23 @@ class AugmentedObserver(Detector):
             f = model.rhs if self.saturate else model.dynamics
             self.s_hat_ = rk4_autonomous(lambda x: f(x, u), self.s_hat_, self._h, self.setup_.n_sub)
             return innov
+        u = u_p if self.drive == "u_p" else self._command(u_p, y[:, :p])
         s = self.s_hat_ + innov @ self.L_.T
         flow = self._flow("input", project=True)
         if flow is not None:
-            self.s_hat_ = flow.step(s, u_p, self._h, self.setup_.n_sub)
+            self.s_hat_ = flow.step(s, u, self._h, self.setup_.n_sub)
             return innov
-        self.s_hat_ = rk4_autonomous(lambda x: model.rhs(x, u_p), s, self._h, self.setup_.n_sub, model.project)
+        self.s_hat_ = rk4_autonomous(lambda x: model.rhs(x, u), s, self._h, self.setup_.n_sub, model.project)
         return innov
+
+    def _command(self, u_p, y):
+        """The controller's command rebuilt from ``y`` around the commissioning set-point (saturated like the
+        actuators); its integrator starts where the first command equals the first ``u_p``."""
+        ctrl, r = self.setup_.controller, self.setpoint_
+        if self.c_ is None:
+            self.c_ = (u_p - ctrl.u_ff(r) - ctrl.proportional_gain * (r - y)) / ctrl.integral_gain
+        u, self.c_ = ctrl.step(self.c_, r, y, self.setup_.Ts)
+        return self.setup_.model.saturate(u)
 
     def _flow(self, key, **kw):
         """The model's compiled step for this run (built at its first use; ``None`` on numpy)."""
