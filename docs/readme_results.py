@@ -23,7 +23,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rzda_compare.conclusions import best_per_set, claim_rows, holds_table, verdict_sentences
+from rzda_compare.conclusions import (
+    best_per_set,
+    change_sentences,
+    claim_rows,
+    holds_table,
+    information_table,
+    study_changes,
+    verdict_sentences,
+)
 from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.style import detector_name, fixed, fmt
 from rzda_compare.verdict import verdict
@@ -94,37 +102,98 @@ def _ci(row, name, scale=1.0, unit="", nd=3):
     return text
 
 
-def block_verdict():
-    """The verdict sentences and the holds table of the fair test, per plant."""
-    parts = []
-    for name, plant in (("where_linear_fails", "four-tank"), ("where_linear_fails_vdv", "van de Vusse reactor")):
+FAIR = (("where_linear_fails", "four-tank"), ("where_linear_fails_vdv", "van de Vusse reactor"))
+POLICIES = (("per_case", "per case"), ("commissioned", "commissioned"))
+
+
+def _fair():
+    """``(name, plant words, summary, raw spec)`` of each fair test in ``docs/results/``."""
+    for name, plant in FAIR:
         sm = _load(name, "summary")
-        if sm is None:
-            continue
+        if sm is not None:
+            yield name, plant, sm, _spec(name)
+
+
+def _set_order(table):
+    """Information sets in reading order: the oracles last, otherwise fewest signals and things known first."""
+    sets = table.drop_duplicates("information")
+
+    def size(inf):
+        reads, knows = (part.split(",") for part in str(inf).split(";"))
+        return len(reads) + len([k for k in knows if k.strip() != "-"])
+
+    key = {r["information"]: (bool(r.get("oracle", False)), size(r["information"]), str(r["information"]))
+           for _, r in sets.iterrows()}
+    return sorted(key, key=key.get)
+
+
+def block_verdict():
+    """Per plant: the verdict sentences, what each piece of information buys, and where a detector holds or
+    fails under a legitimate change compared with the paper's detector."""
+    parts = []
+    for name, plant, sm, spec in _fair():
         n = sm["case"].nunique()
         parts.append(f"**{plant}** (`{name}`, {n} conditions):\n")
         parts += [f"- {s}" for s in verdict_sentences(sm, plant="", reference=BEHNIA2025.detector)]
-        t = holds_table(sm, "calibration.policy")
-        rows = []
-        for det in dict.fromkeys(t["detector"]):
-            line = [detector_name(det)]
-            for pol in ("per_case", "commissioned"):
-                r = t[(t["detector"] == det) & (t["group"] == pol)]
-                if r.empty:
-                    line += ["–", "–"]
-                    continue
-                r = r.iloc[0]
-                line.append(f"{r['holds']} of {r['cases']}" + (f" ({r['certified']} certified)" if r["certified"]
-                                                               else ""))
-                line.append(f"{r['misses']} / {r['false_alarms']} / {r['pre_onset_cases']}")
-            rows.append(line)
+        changes = study_changes(sm, spec)
+        info = information_table(sm, changes)
+        if len(info):
+            order = list(dict.fromkeys(info["change"]))
+            parts.append("")
+            parts.append("What each piece of information buys: per information set (what it reads; what it knows) "
+                         "and legitimate change, the conditions in which the set's best detector holds, "
+                         "calibrated per case / commissioned once (rates with intervals in "
+                         "[docs/results.md](docs/results.md#what-each-piece-of-information-buys)):\n")
+            rows = []
+            for inf in _set_order(info):
+                line = [f"`{inf}`" + (" (oracle)" if info.loc[info["information"] == inf, "oracle"].any() else "")]
+                for change in order:
+                    cell = []
+                    for pol, _ in POLICIES:
+                        r = info[(info["information"] == inf) & (info["change"] == change) & (info["group"] == pol)]
+                        cell.append(r.iloc[0] if len(r) else None)
+                    counts = " / ".join(f"{r['holds']}" if r is not None else "–" for r in cell)
+                    dets = list(dict.fromkeys(detector_name(r["detector"]) for r in cell if r is not None))
+                    line.append(f"{counts} of {cell[0]['cases'] if cell[0] is not None else '–'}: {' / '.join(dets)}")
+                rows.append(line)
+            parts.append(_md(["information set"] + [c if c != "none" else "no change" for c in order], rows))
+        sentences = change_sentences(sm, changes, BEHNIA2025.detector)
+        if sentences:
+            parts.append("")
+            parts.append("Against the paper's detector, change by change (conditions held per case, commissioned):\n")
+            parts += [f"- {s}" for s in sentences]
         parts.append("")
-        parts.append(_md(["detector", "per case: holds in", "per case: misses / false alarms / pre-onset alarms",
-                          "commissioned: holds in", "commissioned: misses / false alarms / pre-onset alarms"], rows))
+    return "\n".join(parts).rstrip()
+
+
+def block_holds():
+    """Per plant: where each detector holds, grouped by information set, and the best detector per set."""
+    parts = []
+    for name, plant, sm, _ in _fair():
+        parts.append(f"**{plant}** (`{name}`, {sm['case'].nunique()} conditions):\n")
+        t = holds_table(sm, "calibration.policy")
+        info = sm.drop_duplicates("detector").set_index("detector")
+        rows = []
+        for inf in _set_order(info.reset_index()):
+            for det in [d for d in dict.fromkeys(t["detector"]) if info.loc[d, "information"] == inf]:
+                line = [f"`{inf}`", detector_name(det)]
+                for pol, _ in POLICIES:
+                    r = t[(t["detector"] == det) & (t["group"] == pol)]
+                    if r.empty:
+                        line += ["–", "–"]
+                        continue
+                    r = r.iloc[0]
+                    line.append(f"{r['holds']} of {r['cases']}" + (f" ({r['certified']} certified)" if r["certified"]
+                                                                   else ""))
+                    line.append(f"{r['misses']} / {r['false_alarms']} / {r['pre_onset_cases']}")
+                rows.append(line)
+        parts.append(_md(["information set", "detector", "per case: holds in",
+                          "per case: misses / false alarms / pre-onset alarms", "commissioned: holds in",
+                          "commissioned: misses / false alarms / pre-onset alarms"], rows))
         parts.append("")
         best = best_per_set(sm)
         if len(best):
-            parts.append("The best detector per information set (what it reads; what it knows):\n")
+            parts.append("The best detector per information set:\n")
             parts.append(_md(["calibration", "information set", "best detector", "holds in",
                               "median delay where it holds"],
                              [[str(r["group"]).replace("_", " "), f"`{r['information']}`", detector_name(r["detector"])
@@ -134,6 +203,30 @@ def block_verdict():
                                else "–"]
                               for _, r in best.iterrows()]))
             parts.append("")
+    return "\n".join(parts).rstrip()
+
+
+def block_information():
+    """Per plant, calibration, information set and legitimate change: the set's best detector and its rates,
+    with intervals, in the worst of the conditions under that change."""
+    parts = []
+    for name, plant, sm, spec in _fair():
+        info = information_table(sm, study_changes(sm, spec))
+        if not len(info):
+            continue
+        parts.append(f"**{plant}** (`{name}`; rates in the best detector's worst condition under the change):\n")
+        rows = []
+        for pol, words in POLICIES:
+            for inf in _set_order(info):
+                for _, r in info[(info["group"] == pol) & (info["information"] == inf)].iterrows():
+                    rows.append([words, f"`{inf}`" + (" (oracle)" if r["oracle"] else ""),
+                                 "no change" if r["change"] == "none" else r["change"], detector_name(r["detector"]),
+                                 f"{r['holds']} of {r['cases']}", _ci(r, "missed_rate", 100, " %"),
+                                 _ci(r, "late_rate", 100, " %"), _ci(r, "far", 100, " %"),
+                                 _ci(r, "delay_median", unit=" s")])
+        parts.append(_md(["calibration", "information set", "change", "best detector", "holds in", "missed",
+                          "late", "false alarms", "median delay"], rows))
+        parts.append("")
     return "\n".join(parts).rstrip()
 
 
@@ -256,7 +349,7 @@ def block_sweeps():
 
 
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
-          "sweeps": block_sweeps, "verdict": block_verdict}
+          "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information}
 
 
 def render(text):

@@ -10,10 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .style import detector_name, fixed, fmt
+from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
-__all__ = ["holds_table", "best_per_set", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
+__all__ = ["holds_table", "best_per_set", "change_labels", "study_changes", "information_table", "change_sentences",
+           "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
@@ -73,6 +74,143 @@ def best_per_set(summary, by="calibration.policy"):
         rows.append({"group": group, "information": inf, "detector": best["detector"], "detectors": len(g),
                      **{k: best[k] for k in ("cases", "holds", "certified", "delay_median", "far_max")}})
     return pd.DataFrame(rows)
+
+
+def change_labels(summary, columns, names=None):
+    """The legitimate change of each row: the swept fields that move together (a ``sweep.zip`` group).
+
+    The first combination of values in the table is the condition without change (``"none"``); any other
+    is named by the fields that differ from it: the reference by its name and value (``"reference step
+    to 11 cm"``), any other field by its name (``names``: column -> words, e.g. ``"inflow"``).
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+    columns : sequence of str
+        The zipped columns (those present in the table are used).
+    names : dict, optional
+
+    Returns
+    -------
+    pandas.Series
+        One label per row, in the table's index.
+    """
+    cols = [c for c in columns if c in summary]
+    if not cols:
+        return pd.Series("none", index=summary.index)
+    names = names or {}
+    key = summary[cols].astype(str).agg(" | ".join, axis=1)
+    first = summary[cols].astype(str).iloc[0]
+
+    def label(row):
+        parts = [(f"{names.get(c, c)} {row[c]}" if c == "reference" else names.get(c, c)) for c in cols
+                 if str(row[c]) != first[c]]
+        return " + ".join(parts) or "none"
+
+    labels = {}
+    for i, k in key.drop_duplicates().items():
+        labels[k] = label(summary.loc[i, cols].astype(str))
+    return key.map(labels)
+
+
+def study_changes(summary, spec):
+    """:func:`change_labels` of a study: its first ``sweep.zip`` group is the legitimate change (``spec`` the
+    raw spec as stored, a mapping); every row is ``"none"`` when the study zips nothing."""
+    groups = (spec.get("sweep") or {}).get("zip") or [[]]
+    cols = [c for c in groups[0] if c in summary]
+    names = {c: field_name(c, "", spec, unit=False).removesuffix(" size") for c in cols}
+    return change_labels(summary, cols, names)
+
+
+def information_table(summary, changes, by="calibration.policy"):
+    """What each piece of information buys: per ``by`` group, information set and legitimate change, the
+    detector of that set that holds in the most conditions, and its rates in the worst of them.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        A detector study's ``summary`` (``information`` and ``oracle`` columns).
+    changes : pandas.Series
+        The legitimate change of each row (:func:`change_labels`).
+    by : str
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``group``, ``information``, ``oracle``, ``change``, ``detector``, ``detectors`` (how many
+        share the set), ``cases``, ``holds``, and from the detector's worst condition under that change
+        (largest missed-or-late rate, then false-alarm rate): ``missed_rate``, ``late_rate``, ``far`` and
+        ``delay_median``, each with ``_lo``/``_hi``.  Empty without the ``information`` column.
+    """
+    if "information" not in summary or not len(summary):
+        return pd.DataFrame()
+    sm = summary.assign(verdict=verdict(summary), change=changes.values)
+    sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
+    groups = list(sm.groupby(by, sort=False)) if by in sm else [("all", sm)]
+    rates = ("missed_rate", "late_rate", "far", "delay_median")
+    rows = []
+    for key, g in groups:
+        for (inf, change), h in g.groupby(["information", "change"], sort=False):
+            score = h.assign(held=h["verdict"].isin(HOLDS), cert=h["verdict"] == "certified").groupby(
+                "detector", sort=False).agg(holds=("held", "sum"), certified=("cert", "sum"),
+                                            delay=("delay_median", "median"), cases=("held", "size"))
+            best = score.sort_values(["holds", "certified", "delay"], ascending=[False, False, True]).index[0]
+            d = h[h["detector"] == best]
+            worst = d.assign(_m=d["missed_or_late"].fillna(1.0), _f=d["far"].fillna(1.0)).sort_values(
+                ["_m", "_f"], ascending=False).iloc[0]
+            row = {"group": key, "information": inf, "oracle": bool(d["oracle"].iloc[0]) if "oracle" in d else False,
+                   "change": change, "detector": best, "detectors": len(score), "cases": int(score.loc[best, "cases"]),
+                   "holds": int(score.loc[best, "holds"])}
+            for r in rates:
+                for suffix in ("", "_lo", "_hi"):
+                    row[r + suffix] = float(worst.get(r + suffix, np.nan))
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _under(change):
+    return "with no change" if change == "none" else f"under {change}"
+
+
+def change_sentences(summary, changes, reference, by="calibration.policy"):
+    """One sentence per detector on the legitimate changes under which it holds in more conditions than the
+    paper's detector (``reference``), and those under which it holds in fewer, per ``by`` group.
+
+    Returns
+    -------
+    list of str
+        Empty when ``reference`` is not in the table; a detector that holds exactly where the reference
+        does gets no sentence.
+    """
+    if reference is None or reference not in set(summary["detector"]):
+        return []
+    sm = summary.assign(held=verdict(summary).isin(HOLDS), change=changes.values)
+    sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
+    words = {"per_case": "per case", "commissioned": "commissioned"}
+    n = sm.groupby([by, "detector", "change"], sort=False)["held"].agg(["sum", "size"]) if by in sm else \
+        sm.assign(_g="all").groupby(["_g", "detector", "change"], sort=False)["held"].agg(["sum", "size"])
+    out = []
+    for det in dict.fromkeys(sm["detector"]):
+        if det == reference:
+            continue
+        better, worse = {}, {}
+        for (group, d, change), (k, size) in n.iterrows():
+            if d != det or (group, reference, change) not in n.index:
+                continue
+            j = int(n.loc[(group, reference, change), "sum"])
+            if k != j:
+                (better if k > j else worse).setdefault(change, []).append(
+                    f"{words.get(str(group), str(group))} {int(k)} of {int(size)} against {j}")
+        if not better and not worse:
+            continue
+        def listed(found):
+            return "; ".join(f"{_under(c)} ({', '.join(v)})" for c, v in found.items())
+
+        bits = ([f"holds where the paper's detector does not {listed(better)}"] if better else []) + (
+            [f"fails where it holds {listed(worse)}"] if worse else [])
+        name = detector_name(det)
+        out.append(f"{name[:1].upper() + name[1:]} " + "; it ".join(bits) + ".")
+    return out
 
 
 def verdict_sentences(summary, plant="", by="calibration.policy", reference=None):

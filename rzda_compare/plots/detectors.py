@@ -242,3 +242,51 @@ def fig_tradeoff(tradeoff, title, cases=None, labels=None, subtitle=""):
         ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2 if len(panels) < 3 else 1,
                   frameon=False)
     return fig
+
+
+def _one_line(row, c):
+    """A score and its interval on one line (table cells of many rows)."""
+    return _cell(row, c).replace("\n", " ")
+
+
+def fig_information_table(info, title, group, subtitle=""):
+    """What each piece of information buys, for one calibration ``group``: per information set and legitimate
+    change, the set's best detector, the conditions where it holds, and its rates in the worst of them.
+
+    Parameters
+    ----------
+    info : pandas.DataFrame
+        :func:`~rzda_compare.conclusions.information_table`.
+    title : str
+    group : str
+        The ``group`` (calibration policy) drawn.
+    """
+    t = info[info["group"] == group]
+    rows, colors = [], {}
+    last = None
+    for i, (_, r) in enumerate(t.iterrows()):
+        first = r["information"] != last
+        last = r["information"]
+        rows.append([(str(r["information"]) + (" (oracle)" if r["oracle"] else "")) if first else "",
+                     "no change" if r["change"] == "none" else str(r["change"]), detector_name(r["detector"]),
+                     f"{r['holds']} of {r['cases']}", _one_line(r, "missed_rate"), _one_line(r, "late_rate"),
+                     _one_line(r, "far"), _one_line(r, "delay_median")])
+        if r["holds"] == r["cases"]:
+            colors[(i, 3)] = "#e3f1e5"
+        elif r["holds"] == 0:
+            colors[(i, 3)] = "#fbeede"
+    header = ["information set (reads; knows)", "legitimate change", "best detector of the set", "holds in",
+              "missed", "late", "false alarms", "median delay [s]"]
+    widths = [0.2, 0.13, 0.14, 0.07, 0.12, 0.12, 0.12, 0.1]
+    fig, axes = new_page(1, 1, title=f"{title}: what each piece of information buys ({group.replace('_', ' ')})",
+                         subtitle=subtitle, bottom=0.1)
+    ax = axes[0, 0]
+    size = 7.5
+    while size > 5.0 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
+        size -= 0.5
+    draw_table(ax, rows, widths, header=header, fontsize=size, colors=colors)
+    caption(fig, "Per information set and legitimate change, the detector of the set that holds in the most conditions "
+                 "(design distance x model mismatch) under that change; its rates are those of its worst condition "
+                 f"there (largest missed-or-late rate, then false-alarm rate). In brackets: {INTERVALS}. Green: it "
+                 "holds in every condition; red: in none.")
+    return fig

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from .. import plots
+from ..conclusions import information_table, study_changes
 from ..metrics import AlarmRule, alarm_index, commissioning_baseline
 from ..plots import draw_table, new_page, verdict_conditions
 from ..spec import swept_columns
@@ -254,6 +255,7 @@ def _detector_pages(st):
                            + (f"; the deadline is {float(dl.iloc[0]):g} s (or the plant's failure, if earlier)"
                               if len(dl) else "") + ". Green: every delay within the deadline; orange: some "
                            "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
+    pages += _information_pages(st)
     sep = _separating_cases(sm)
     if sep and len(st.get("tradeoff", ())):
         labels = plots.verdict_conditions(sm, axes, words)
@@ -270,6 +272,18 @@ def _detector_pages(st):
                            f"attack-free runs reach higher residual maxima in those {early} than the attacked ones; "
                            "the verdict uses the alarm times, not this ranking."))
     return pages
+
+
+def _information_pages(st):
+    """One page per calibration policy: what each piece of information buys (a study with a legitimate change
+    swept by ``sweep.zip`` and detectors of more than one information set)."""
+    sm, name = st["summary"], _name(st)
+    if "information" not in sm or sm["information"].nunique() < 2 or not (st["spec"].get("sweep") or {}).get("zip"):
+        return []
+    info = information_table(sm, study_changes(sm, st["spec"]))
+    return [_Page(f"{name}/information:{group}", f"{name}: what each piece of information buys ({group})",
+                  lambda group=group: plots.fig_information_table(info, name, group, subtitle=st["case0"].description),
+                  "") for group in dict.fromkeys(info["group"])]
 
 
 _TRADEOFF_CAPTION = ("From the same runs: for each false-alarm target the threshold is set on the calibration runs; "

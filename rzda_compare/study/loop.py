@@ -183,9 +183,14 @@ class Loop:
         The first baseline run (:meth:`baseline_run_ids`), simulated as a
         calibration run: at the case's conditions per case, at the design
         conditions under the commissioned policy; never an evaluation run.
+        Only its commissioning window (``evaluation.commissioning``) is
+        given: what the loop did before monitoring starts, not the
+        legitimate changes a case makes after it.
         """
         tr = self.baseline_trace(n_runs=None if self.policy == "commissioned" else 1)
-        return {"t": tr.t, "u_p": tr.u_p[0], "y": tr.y[0]}
+        t0, t1 = self.evaluation.commissioning
+        sel = (tr.t >= t0 - 1e-9) & (tr.t <= t1 + 1e-9)
+        return {"t": tr.t[sel], "u_p": tr.u_p[0, sel], "y": tr.y[0, sel]}
 
     def _alarm_stats(self):
         """The in-loop alarm's fixed ``(mean, std)`` under the commissioned policy (``None`` per case)."""
