@@ -103,7 +103,7 @@ def _ci(row, name, scale=1.0, unit="", nd=3):
 
 
 FAIR = (("where_linear_fails", "four-tank"), ("where_linear_fails_vdv", "van de Vusse reactor"))
-POLICIES = (("per_case", "per case"), ("commissioned", "commissioned"))
+POLICIES = (("per_case", "per case"), ("commissioned", "commissioned"), ("campaign", "campaign"))
 
 
 def _fair():
@@ -142,7 +142,8 @@ def block_verdict():
             parts.append("")
             parts.append("What each piece of information buys: per information set (what it reads; what it knows) "
                          "and legitimate change, the conditions in which the set's best detector holds, "
-                         "calibrated per case / commissioned once (rates with intervals in "
+                         "calibrated per case / commissioned once / commissioned on the campaign (rates with "
+                         "intervals in "
                          "[docs/results.md](docs/results.md#what-each-piece-of-information-buys)):\n")
             rows = []
             for inf in _set_order(info):
@@ -160,7 +161,8 @@ def block_verdict():
         sentences = change_sentences(sm, changes, BEHNIA2025.detector)
         if sentences:
             parts.append("")
-            parts.append("Against the paper's detector, change by change (conditions held per case, commissioned):\n")
+            parts.append("Against the paper's detector, change by change (conditions held under each calibration "
+                         "policy):\n")
             parts += [f"- {s}" for s in sentences]
         parts.append("")
     return "\n".join(parts).rstrip()

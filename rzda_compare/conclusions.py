@@ -186,7 +186,7 @@ def change_sentences(summary, changes, reference, by="calibration.policy"):
         return []
     sm = summary.assign(held=verdict(summary).isin(HOLDS), change=changes.values)
     sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
-    words = {"per_case": "per case", "commissioned": "commissioned"}
+    words = {"per_case": "per case", "commissioned": "commissioned", "campaign": "campaign"}
     n = sm.groupby([by, "detector", "change"], sort=False)["held"].agg(["sum", "size"]) if by in sm else \
         sm.assign(_g="all").groupby(["_g", "detector", "change"], sort=False)["held"].agg(["sum", "size"])
     out = []
@@ -237,6 +237,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
     t = holds_table(summary, by)
     out = []
     words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
+             "campaign": "commissioned on a campaign with legitimate changes",
              "all": ""}
     for key, g in t.groupby("group", sort=False):
         n = int(g["cases"].max())

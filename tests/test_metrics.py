@@ -133,6 +133,19 @@ def test_calibrated_threshold_allows_the_target_fraction_of_runs():
         calibrate_threshold(m, 1.5)
 
 
+def test_maxima_equal_up_to_round_off_are_one_value_and_the_threshold_goes_above_them():
+    """A statistic the noise does not move (e.g. a residual that cancels the noise exactly) gives calibration
+    maxima that differ by round-off only: round-off must not decide which held-out runs alarm."""
+    rng = np.random.default_rng(0)
+    m = 10.31 + 1e-12 * rng.standard_normal(60)
+    h = calibrate_threshold(m, 0.05)
+    held_out = 10.31 + 1e-12 * rng.standard_normal(1000)
+    assert np.sum(held_out > h) == 0 and h - m.max() < 1e-4
+    # distinct maxima keep the quantile: a tie of two at the chosen value moves it above both
+    assert calibrate_threshold(np.arange(1.0, 21.0), 0.05) == 19.0
+    assert calibrate_threshold(np.r_[np.arange(1.0, 20.0), 19.0], 0.05) == pytest.approx(19.0 + 1.9e-5)
+
+
 @pytest.mark.parametrize("stat", ["norm", "rms", "cusum"])
 def test_roc_of_a_blind_and_of_a_perfect_detector(stat):
     rng = np.random.default_rng(1)

@@ -452,3 +452,55 @@ def test_a_detector_that_cannot_run_on_the_plant_is_a_skipped_row_with_the_reaso
     assert sm.loc["nominal_residual", "status"] == "ok"
     assert sm.loc["h3", "status"] == "skipped" and sm.loc["h3", "error"].startswith("VanDeVusse has no signal h3")
     assert verdict(res.summary).tolist() == [verdict(res.summary.iloc[:1]).iloc[0], "skipped"]
+
+
+def _campaign(policy, n=30):
+    spec = _policy_spec(policy, n=n)
+    spec["calibration"]["campaign"] = [
+        {"label": "step", "reference": {"kind": "steps", "levels": [10.0, 11.0], "times": [250.0]}},
+        {"label": "inflow", "disturbances": [{"kind": "process", "params": {"channel": "q4", "size": 0.5,
+                                                                             "start": 250.0}}]}]
+    return spec
+
+
+def test_the_campaign_runs_its_conditions_and_its_thresholds_see_them(tmp_path):
+    from rzda_compare.spec import validate_spec
+    from rzda_compare.study.loop import build_loop
+
+    lp = build_loop(validate_spec(_campaign("campaign")))
+    traces = lp.calibration_traces(np.arange(30, 36))
+    assert sorted(traces) == ["calibration@0", "calibration@1", "calibration@2"]
+    assert [list(tr.run_ids) for tr in traces.values()] == [[30, 33], [31, 34], [32, 35]]  # run i: condition i mod 3
+    quiet, step, inflow = (traces[f"calibration@{j}"] for j in range(3))
+    late = quiet.t > 350.0
+    assert abs(quiet.y[:, late, 0].mean() - 10.0) < 0.1 and step.y[:, late, 0].mean() > 10.8
+    assert inflow.signals["h4"][:, -1].mean() > quiet.signals["h4"][:, -1].mean() + 0.5  # tank 4 fills
+    sm = {p: run_study(_campaign(p), tmp_path / p, progress="none").summary.set_index("detector")
+          for p in ("commissioned", "campaign")}
+    # the same baseline (the quiet design conditions), a threshold that has seen the step and the inflow
+    assert (sm["campaign"].threshold > sm["commissioned"].threshold).all()
+
+
+def test_the_campaign_names_a_case_only_under_its_policy():
+    from rzda_compare.study.cases import expand_cases
+
+    plain, with_campaign = (expand_cases(s)[1] for s in (_policy_spec("per_case", n=30), _campaign("per_case")))
+    assert plain[0].case_id == with_campaign[0].case_id
+    assert expand_cases(_campaign("campaign"))[1][0].case_id != plain[0].case_id
+
+
+@pytest.mark.parametrize("campaign, message", [
+    (None, "calibration.campaign: is required with policy"),
+    ([{"label": "x"}], r"calibration.campaign\[0\]: changes nothing"),
+    ([{"reference": {"kind": "steps", "levels": [10.0]}, "when": 1}], r"calibration.campaign\[0\].when: unknown key"),
+    ([{"disturbances": [{"kind": "process", "params": {"channel": "q9", "size": 0.5, "start": 1.0}}]}],
+     r"calibration.campaign\[0\].disturbances\[0\].params.channel"),
+])
+def test_a_bad_campaign_is_refused_naming_the_field(campaign, message):
+    from rzda_compare.spec import SpecError, validate_spec
+
+    spec = _policy_spec("campaign")
+    if campaign is not None:
+        spec["calibration"]["campaign"] = campaign
+    with pytest.raises(SpecError, match=message):
+        validate_spec(spec)

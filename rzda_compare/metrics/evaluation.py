@@ -166,11 +166,18 @@ def monitored_max(t, stat, t_from, t_to=None):
     return np.asarray(stat)[:, sel].max(axis=1)
 
 
+#: Relative distance below which calibration maxima are one value (:func:`calibrate_threshold`).
+TIE_RTOL = 1e-6
+
+
 def calibrate_threshold(null_maxima, target_far):
     """Smallest threshold whose false-alarm fraction on attack-free runs is at most ``target_far``.
 
     A run raises a false alarm when its maximum exceeds the threshold.  With
-    ``n`` runs, ``floor(target_far * n)`` of them may exceed it.
+    ``n`` runs, ``floor(target_far * n)`` of them may exceed it.  Maxima within
+    ``TIE_RTOL`` (relative) of the chosen one count as equal to it: the
+    threshold is then set just above all of them, so that round-off does not
+    decide which attack-free runs alarm.
 
     Parameters
     ----------
@@ -196,7 +203,13 @@ def calibrate_threshold(null_maxima, target_far):
     if m.size * target_far < 1 - 1e-12:
         raise ValueError(f"calibration.n_runs: {m.size} attack-free runs cannot resolve a false-alarm "
                          f"probability of {target_far:g}; need at least {int(np.ceil(1 / target_far))}")
-    return float(m[int(np.floor(target_far * m.size + 1e-9))])
+    h = float(m[int(np.floor(target_far * m.size + 1e-9))])
+    # maxima equal to it up to round-off (a statistic the noise does not move, e.g. a residual that cancels the
+    # measurement noise exactly) are one value: the threshold goes above all of them, or round-off would decide
+    # which attack-free runs alarm
+    tol = TIE_RTOL * max(1.0, abs(h))
+    tied = m[np.abs(m - h) <= tol]
+    return float(tied.max() + tol) if tied.size > 1 else h
 
 
 def roc_from_maxima(null_maxima, attack_maxima, n_thresholds=400):

@@ -157,9 +157,14 @@ class EvaluationSection(Section):
 class CalibrationSection(Section):
     """``[calibration]``: how thresholds are set."""
 
-    policy: Literal["per_case", "commissioned"] = _f(
+    policy: Literal["per_case", "commissioned", "campaign"] = _f(
         "per_case", "per_case: thresholds on attack-free runs of each case; commissioned: baseline and "
-        "thresholds fixed once at the design conditions and used unchanged")
+        "thresholds fixed once at the design conditions and used unchanged; campaign: as commissioned, the "
+        "thresholds set on a commissioning campaign that also runs the conditions of calibration.campaign")
+    campaign: list[dict] = _f(
+        [], "campaign: the legitimate variation the operator expects, one table per condition {label, reference, "
+        "disturbances} (a [reference] table, a [[disturbances]] array); the calibration runs are spread evenly "
+        "over the quiet design conditions and these")
     baseline_runs: int = _f(20, "commissioned: attack-free runs at the design conditions that fix the baseline",
                             ge=1)
     n_runs: int = _f(200, "attack-free calibration runs; at least 1 / target_far", ge=1)

@@ -20,7 +20,7 @@ from .components import (
     build_plants,
     reference_table,
 )
-from .model import Spec
+from .model import DisturbanceEntry, Spec
 from .schema import (
     _NUM,
     _TOP_KEYS,
@@ -171,6 +171,7 @@ def validate_spec(data: dict) -> dict:
         if sep and head.startswith("reference.") and " " not in head:
             raise SpecError(head, reason) from None
         raise SpecError("reference", msg.removeprefix("reference: ")) from None
+    _check_campaign(spec)
     _check_physics(spec)
     if not spec.detectors and not spec.mitigators:
         raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
@@ -259,10 +260,57 @@ def _check_physics(spec):
     _probe_detectors(spec, true, nominal, controller, ref)
 
 
+def _check_campaign(spec):
+    """``calibration.campaign``: each condition a label, a valid reference table, valid disturbances.
+
+    The entries are replaced by their validated form ``{"label", "reference", "disturbances"}``
+    (``reference`` a table with its defaults or ``None``; ``disturbances`` validated entries).
+    """
+    from ..references import reference_from_spec
+    from .schema import ReferenceSection
+
+    cal = spec.calibration
+    if cal.policy == "campaign" and not cal.campaign:
+        raise SpecError("calibration.campaign", "is required with policy = \"campaign\": the conditions the "
+                        "commissioning campaign runs besides the quiet design conditions")
+    out = []
+    for i, entry in enumerate(cal.campaign):
+        path = f"calibration.campaign[{i}]"
+        unknown = sorted(set(entry) - {"label", "reference", "disturbances"})
+        if unknown:
+            raise SpecError(f"{path}.{unknown[0]}", "unknown key (known: disturbances, label, reference)")
+        label = entry.get("label", f"condition {i + 1}")
+        if not isinstance(label, str) or not label:
+            raise SpecError(f"{path}.label", f"must be a non-empty string (got {label!r})")
+        ref = entry.get("reference")
+        if ref is not None:
+            if not isinstance(ref, dict):
+                raise SpecError(f"{path}.reference", f"must be a table like [reference] (got {ref!r})")
+            ref = {k: v for k, v in validate_sections(ref, ReferenceSection, f"{path}.reference.").model_dump().items()
+                   if v is not None}
+            try:
+                reference_from_spec(ref)
+            except ValueError as exc:
+                raise SpecError(f"{path}.reference", str(exc).removeprefix("reference: ")) from None
+        try:
+            dist = _validate_list("disturbance", entry.get("disturbances", []), f"{path}.disturbances")
+        except (ParamError, RegistryError) as exc:
+            raise SpecError(getattr(exc, "path", path), getattr(exc, "reason", str(exc))) from None
+        if ref is None and not dist:
+            raise SpecError(path, "changes nothing: give a reference, disturbances or both")
+        out.append({"label": label, "reference": ref, "disturbances": dist})
+    labels = [e["label"] for e in out]
+    if len(set(labels)) < len(labels):
+        raise SpecError("calibration.campaign", f"labels must be unique (got {labels})")
+    cal.campaign = out
+
+
 def _check_disturbances(spec, true):
     """Every disturbance can act on the true plant (a channel it has, parameters it knows)."""
-    for i, entry in enumerate(spec.disturbances):
-        path = f"disturbances[{i}].params"
+    entries = [(f"disturbances[{i}].params", e) for i, e in enumerate(spec.disturbances)] + [
+        (f"calibration.campaign[{i}].disturbances[{j}].params", DisturbanceEntry(**e))
+        for i, c in enumerate(spec.calibration.campaign) for j, e in enumerate(c["disturbances"])]
+    for path, entry in entries:
         try:
             build("disturbance", entry).check_plant(true)
         except ParamError as exc:

@@ -179,6 +179,10 @@ def plan_tasks(cases) -> list[Task]:
 
 
 def _identity(spec):
-    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case)."""
+    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case), and without
+    ``calibration.campaign`` unless the case calibrates on it (no other policy reads it)."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend"}
-    return {**spec, "sim": sim}
+    cal = dict(spec.get("calibration", {}))
+    if cal.get("policy") != "campaign":
+        cal.pop("campaign", None)
+    return {**spec, "sim": sim, "calibration": cal}

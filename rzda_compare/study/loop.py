@@ -17,6 +17,7 @@ from ..engine import MeasurementNoise, simulate
 from ..metrics import AlarmRule, Evaluation, alarm_margin, calibrate_threshold
 from ..references import Constant, reference_for, reference_from_spec
 from ..spec import Spec, build, build_controller, build_plants, reference_table
+from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
 
 __all__ = ["Loop", "build_loop"]
@@ -62,11 +63,12 @@ class Loop:
 
         Calibrated on ``calibration.n_runs`` attack-free runs with the in-loop detector (the
         calibration runs: at the case's conditions per case, at the design conditions under the
-        commissioned policy): the smallest ``n_sigma`` at which at most ``far_budget`` of them
-        alarm (:func:`~rzda_compare.metrics.alarm_margin`), the rule every passive detector's
-        threshold follows too.  When the calibration runs are all alike (a noise-free loop) there
-        is no false-alarm rate to budget: :data:`NOISE_FREE_N_SIGMA`.  Computed once per process
-        and calibration setup.
+        commissioned policy, spread over the campaign's conditions under the campaign policy): the
+        smallest ``n_sigma`` at which at most ``far_budget`` of them alarm
+        (:func:`~rzda_compare.metrics.alarm_margin`), the rule every passive detector's threshold
+        follows too.  When the calibration runs are all alike (a noise-free loop) there is no
+        false-alarm rate to budget: :data:`NOISE_FREE_N_SIGMA`.  Computed once per process and
+        calibration setup.
         """
         rule = self.alarm_rule
         if self.spec.alarm.n_sigma != "budget":
@@ -79,9 +81,10 @@ class Loop:
         if key not in _ALARMS:
             n_cal = int(self.spec.calibration.n_runs)
             start = int(self.spec.sim.n_runs)
-            tr = self.simulate(np.arange(start, start + n_cal), part="calibration", detector=self.in_loop_detector(),
-                               record=("residual",))
-            margins = alarm_margin(tr.t, tr.residual, rule, self._alarm_stats())
+            trs = self.calibration_traces(np.arange(start, start + n_cal), detector=self.in_loop_detector(),
+                                          record=("residual",))
+            stats = self._alarm_stats()
+            margins = np.concatenate([alarm_margin(tr.t, tr.residual, rule, stats) for tr in trs.values()])
             top = float(np.max(margins))
             if np.isfinite(top) and np.ptp(margins) <= 1e-9 * max(1.0, top):
                 # a noise-free loop: every calibration run is the same run, there is no false-alarm rate to
@@ -134,8 +137,38 @@ class Loop:
 
     @property
     def policy(self):
-        """The calibration policy, ``"per_case"`` or ``"commissioned"`` (see :meth:`simulate`)."""
+        """The calibration policy, ``"per_case"``, ``"commissioned"`` or ``"campaign"`` (see :meth:`simulate`)."""
         return self.spec.calibration.policy
+
+    @property
+    def fixed(self):
+        """True when the baseline and thresholds are fixed once at the design conditions (``commissioned``, and
+        ``campaign``, whose thresholds also see the campaign's conditions)."""
+        return self.policy in ("commissioned", "campaign")
+
+    def campaign_size(self):
+        """Conditions of the commissioning campaign: the quiet design conditions and ``calibration.campaign``."""
+        return 1 + len(self.spec.calibration.campaign) if self.policy == "campaign" else 1
+
+    def calibration_reference(self, condition=0):
+        """The reference of the calibration runs of campaign ``condition`` under a fixed policy: the design point's
+        (condition 0), or the campaign entry's own when it gives one."""
+        if condition:
+            table = self.spec.calibration.campaign[condition - 1]["reference"]
+            if table is not None:
+                return reference_for(reference_from_spec(table), self.plant.n_outputs)
+        return self.design_reference()
+
+    def calibration_traces(self, run_ids, *, record=None, detector=None):
+        """The attack-free calibration runs ``run_ids``: ``{"calibration": trace}``, or under the campaign policy
+        one trace per campaign condition, ``{"calibration@j": trace}`` (run ``i`` runs condition ``i mod k``)."""
+        k = self.campaign_size()
+        if k == 1:
+            return {"calibration": self.simulate(run_ids, part="calibration", record=record, detector=detector)}
+        run_ids = np.asarray(run_ids)
+        return {f"calibration@{j}": self.simulate(run_ids[run_ids % k == j], part="calibration", condition=j,
+                                                  record=record, detector=detector)
+                for j in range(k) if np.any(run_ids % k == j)}
 
     def design_reference(self):
         """A constant reference at the design point (the commissioned policy's calibration runs)."""
@@ -162,11 +195,13 @@ class Loop:
         is the same whatever the blocks run on.
         """
         drop = ("name", "description", "claims", "attack", "mitigators")
-        if self.policy == "commissioned":  # the design conditions do not depend on the case's reference
+        if self.fixed:  # the design conditions do not depend on the case's reference
             drop += ("reference",)
         spec = {k: v for k, v in self.spec.model_dump().items() if k not in drop}
+        spec["calibration"] = {k: v for k, v in spec["calibration"].items() if k not in ("campaign", "policy")}
+        spec["fixed"] = self.fixed
         spec["disturbances"] = [d.model_dump() for d in self.spec.disturbances
-                                if d.during == "all" and self.policy != "commissioned"]
+                                if d.during == "all" and not self.fixed]
         ids = self.baseline_run_ids()[:n_runs]
         key = json.dumps([spec, self.design_point, self.Ts, self.n_sub, in_loop, ids.tolist()], sort_keys=True,
                          default=str)
@@ -187,14 +222,14 @@ class Loop:
         given: what the loop did before monitoring starts, not the
         legitimate changes a case makes after it.
         """
-        tr = self.baseline_trace(n_runs=None if self.policy == "commissioned" else 1)
+        tr = self.baseline_trace(n_runs=None if self.fixed else 1)
         t0, t1 = self.evaluation.commissioning
         sel = (tr.t >= t0 - 1e-9) & (tr.t <= t1 + 1e-9)
         return {"t": tr.t[sel], "u_p": tr.u_p[0, sel], "y": tr.y[0, sel]}
 
     def _alarm_stats(self):
         """The in-loop alarm's fixed ``(mean, std)`` under the commissioned policy (``None`` per case)."""
-        if self.policy != "commissioned":
+        if not self.fixed:
             return None
         tr = self.baseline_trace(in_loop=True)
         w = self.alarm_rule.window
@@ -210,15 +245,16 @@ class Loop:
         rule = self.alarm
         return stats[0], np.maximum(rule.n_sigma * stats[1], rule.floor)
 
-    def disturbances(self, part="evaluation"):
+    def disturbances(self, part="evaluation", condition=0):
         """Fresh disturbances present in the runs of ``part`` (``"calibration"`` or ``"evaluation"``).
 
         Calibration runs get those with ``during = "all"`` per case, and none
-        under the commissioned policy (the design conditions are the plant
-        before it moved).
+        under a fixed policy (the design conditions are the plant before it
+        moved) but those of campaign ``condition``.
         """
-        if part == "calibration" and self.policy == "commissioned":
-            return []
+        if part == "calibration" and self.fixed:
+            entries = self.spec.calibration.campaign[condition - 1]["disturbances"] if condition else []
+            return [build("disturbance", DisturbanceEntry(**d)) for d in entries]
         return [build("disturbance", d) for d in self.spec.disturbances
                 if part == "evaluation" or d.during == "all"]
 
@@ -227,26 +263,29 @@ class Loop:
         """``sim.backend``: ``"compiled"`` or ``"numpy"``."""
         return self.spec.sim.backend
 
-    def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None, part="evaluation", record=None):
+    def simulate(self, run_ids, *, attack=False, detector=None, mitigator=None, part="evaluation", record=None,
+                 condition=0):
         """One batch of runs of this loop (the noise of run ``i`` is the same whatever else is simulated).
 
         ``part="calibration"`` simulates attack-free calibration runs: per
         case with the disturbances present ``during = "all"`` runs; under the
         ``commissioned`` policy at the design conditions (a constant
-        reference at the design point, no disturbance) instead of the case's.
+        reference at the design point, no disturbance) instead of the case's,
+        and under the ``campaign`` policy at campaign ``condition`` (0: the
+        design conditions; see :meth:`calibration_traces`).
         Under that policy the in-loop alarm that switches a mitigator uses the
         fixed baseline of :meth:`alarm_baseline` instead of each run's own.
         ``record`` names the run arrays to keep (:func:`~rzda_compare.engine.simulate`; default all).
         """
         reference = self.reference
-        if part == "calibration" and self.policy == "commissioned":
-            reference = self.design_reference()
+        if part == "calibration" and self.fixed:
+            reference = self.calibration_reference(condition)
         return simulate(self.plant, self.controller, reference, horizon=self.horizon, Ts=self.Ts,
                         n_sub=self.n_sub, noise=self.noise, seed=self.seed, run_ids=run_ids,
                         detector_model=self.nominal, attack=self.attack() if attack else None,
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
                         alarm_baseline=self.alarm_baseline() if mitigator is not None else None,
-                        disturbances=self.disturbances(part), backend=self.backend, record=record)
+                        disturbances=self.disturbances(part, condition), backend=self.backend, record=record)
 
 
 def _noise(spec):

@@ -32,10 +32,11 @@ def _residuals(lp, det, trs, kinds):
     The traces are stacked along the run axis and split again: every run's
     residual is the same whatever else is in its batch (the detector
     contract).  ``kinds`` name the traces (the calibration runs' reference
-    under the commissioned policy is the design point's).
+    under a fixed policy is the design point's, or campaign condition ``j``'s for ``calibration@j``).
     """
-    reference = lp.design_reference() if kinds[0] in ("calibration", "baseline") and lp.policy == "commissioned" \
-        else None
+    reference = None
+    if lp.fixed and kinds[0].startswith(("calibration", "baseline")):
+        reference = lp.calibration_reference(int(kinds[0].partition("@")[2] or 0))
     extra = det.extra_measurements(lp.nominal)
     ys = [tr.y if not extra else np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)],
                                                 axis=-1) for tr in trs]
@@ -60,14 +61,15 @@ def _reduce_detectors(lp, traces):
     ev = lp.evaluation
     onset, end = lp.onset, lp.end
     early = min(onset + float(lp.spec.evaluation.early), end)
-    commissioned = lp.policy == "commissioned"
+    commissioned = lp.fixed
     # traces of one setup go through a detector together: the attack-free and attacked runs of a block; the
-    # calibration runs and, under the commissioned policy, the baseline runs (both at the design conditions)
+    # calibration runs and, under a fixed policy, the baseline runs (both at the design conditions); each
+    # campaign condition's calibration runs (their own reference)
     groups = {}
     for kind in traces:
-        groups.setdefault(kind in ("calibration",), []).append(kind)
+        groups.setdefault(kind.partition("@")[2] or 0 if kind.startswith("calibration") else "run", []).append(kind)
     if commissioned:
-        groups.setdefault(True, []).insert(0, "baseline")
+        groups.setdefault(0 if "calibration" in traces else "0", []).insert(0, "baseline")
     out = {}
     for entry in lp.detector_entries:
         label = entry.label
@@ -89,13 +91,25 @@ def _reduce_detectors(lp, traces):
             for kind, tr in traces.items():
                 stat = ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline))
                 red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
-                if kind == "calibration":  # finalize reads the statistic itself of the attacked runs and their twins
+                if kind.startswith("calibration"):  # finalize reads the statistic itself of the attacked runs
                     red[kind].pop("stat_window")
+            _merge_campaign(red, traces)
             red["describe"] = det.describe()
             out[label] = red
         except Exception as exc:  # a failing detector is a row, not a crash
             out[label] = {"error": f"{type(exc).__name__}: {exc}"}
     return out
+
+
+def _merge_campaign(red, traces):
+    """The campaign conditions' calibration reductions (``calibration@j``) as one ``calibration``, in run order."""
+    parts = [k for k in traces if k.startswith("calibration@")]
+    if not parts:
+        return
+    order = np.argsort(np.concatenate([np.asarray(traces[k].run_ids) for k in parts]), kind="stable")
+    red["calibration"] = {key: np.concatenate([red[k][key] for k in parts])[order] for key in red[parts[0]]}
+    for k in parts:
+        del red[k]
 
 
 def run_task(task: Task) -> dict:
@@ -113,7 +127,7 @@ def run_task(task: Task) -> dict:
         # the detectors read u_p and y (and the plant's signals, derived from the state); a saved trace everything
         keep = None if (task.part == "evaluation" and task.block == 0 and spec.sim.save_traces) else READ
         if task.part == "calibration":
-            traces = {"calibration": lp.simulate(run_ids, part="calibration", record=READ)}
+            traces = lp.calibration_traces(run_ids, record=READ)
         elif lp.mitigator_labels:
             traces = scenario_traces(lp, run_ids)
             table = score_scenario(lp, traces)
@@ -122,7 +136,7 @@ def run_task(task: Task) -> dict:
         else:
             traces = {"normal": lp.simulate(run_ids, record=keep), "attacked": lp.simulate(run_ids, attack=True,
                                                                                            record=keep)}
-        passive = {k: v for k, v in traces.items() if k in ("calibration", "normal", "attacked")}
+        passive = {k: v for k, v in traces.items() if k in ("normal", "attacked") or k.startswith("calibration")}
         out["detectors"] = _reduce_detectors(lp, passive)
         if task.part == "evaluation":
             t = traces["normal"].t
