@@ -113,8 +113,9 @@ class ReferenceSection(Section):
     kind: Literal["constant", "steps", "sine", "ramp"] = _f("constant", "constant, steps, sine or ramp")
     level: Number | Numbers | None = _f(None, "constant: the level, or one per output; default the plant's",
                                         "output units", sweep="by_list")
-    levels: list | None = _f(None, "steps: levels[0] until times[0], then levels[1], ...", "output units")
-    times: list | None = _f(None, "steps: the switching times", "s")
+    levels: list[Number | Numbers] | None = _f(None, "steps: levels[0] until times[0], then levels[1], ... (a "
+                                               "number, or one per output)", "output units")
+    times: Numbers | None = _f(None, "steps: the switching times", "s")
     offset: Number | None = _f(None, "sine: offset + amplitude sin(omega t)", "output units")
     amplitude: Number | None = _f(None, "sine: the amplitude", "output units")
     omega: Number | None = _f(None, "sine: the angular frequency", "rad/s")
