@@ -166,8 +166,8 @@ class CalibrationSection(Section):
         [], "campaign: the legitimate variation the operator expects, one table per condition {label, reference, "
         "disturbances} (a [reference] table, a [[disturbances]] array); the calibration runs are spread evenly "
         "over the quiet design conditions and these")
-    baseline_runs: int = _f(20, "commissioned, campaign: attack-free runs at the design conditions that fix the baseline",
-                            ge=1)
+    baseline_runs: int = _f(20, "commissioned, campaign: attack-free runs at the design conditions that fix the "
+                            "baseline", ge=1)
     n_runs: int = _f(200, "attack-free calibration runs; at least 1 / target_far", ge=1)
     target_far: Number = _f(0.01, "false-alarm probability per run the thresholds are set to", gt=0, lt=1)
 
