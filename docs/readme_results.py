@@ -34,7 +34,7 @@ from rzda_compare.conclusions import (
 )
 from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.style import detector_name, fixed, fmt
-from rzda_compare.verdict import verdict
+from rzda_compare.verdict import HOLDS, verdict
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
@@ -350,8 +350,47 @@ def block_sweeps():
         if rows else ""
 
 
+#: the detectors of the information-set comparison, scored beside the paper's under every change
+NEW_DETECTORS = ("controller_law", "nominal_reference", "zero_dynamics_growth", "disturbance_observer",
+                 "augmented_observer (u_p)", "augmented_observer (command)", "controller_replica")
+
+
+def block_new_detectors():
+    """Per plant and calibration: each detector of the information-set comparison beside the paper's, under
+    each legitimate change: conditions held, and the rates of its worst condition there, with intervals."""
+    parts = []
+    ref = BEHNIA2025.detector
+    for name, plant, sm, spec in _fair():
+        sm = sm.assign(change=study_changes(sm, spec).values, held=verdict(sm).isin(HOLDS))
+        dets = [ref] + [d for d in NEW_DETECTORS if d in set(sm["detector"])]
+        for pol, words in POLICIES:
+            g = sm[(sm["calibration.policy"] == pol) & sm["detector"].isin(dets)]
+            if g.empty:
+                continue
+            rows = []
+            for change in dict.fromkeys(g["change"]):
+                for det in dets:
+                    d = g[(g["change"] == change) & (g["detector"] == det)]
+                    if d.empty:
+                        continue
+                    w = d.assign(_m=d["missed_or_late"].fillna(1.0), _f=d["far"].fillna(1.0)).sort_values(
+                        ["_m", "_f"], ascending=False).iloc[0]
+                    rows.append(["no change" if change == "none" else change,
+                                 detector_name(det) + (" (the paper's)" if det == ref else ""),
+                                 f"{int(d['held'].sum())} of {len(d)}", _ci(w, "missed_rate", 100, " %"),
+                                 _ci(w, "late_rate", 100, " %"), _ci(w, "far", 100, " %"),
+                                 _ci(w, "delay_median", unit=" s")])
+            parts.append(f"**{plant}**, {words} (`{name}`; rates in the detector's worst condition under the "
+                         "change):\n")
+            parts.append(_md(["change", "detector", "holds in", "missed", "late", "false alarms (held out)",
+                              "median delay"], rows))
+            parts.append("")
+    return "\n".join(parts).rstrip()
+
+
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
-          "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information}
+          "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
+          "new_detectors": block_new_detectors}
 
 
 def render(text):

@@ -62,3 +62,49 @@ def test_the_best_detector_of_each_information_set():
     assert best.loc[("per_case", "u_p, y; controller, model"), "holds"] == 1
     assert best.loc[("commissioned", "u_p, y; model"), "holds"] == 0
     assert best_per_set(sm.drop(columns="information")).empty  # tables without information sets
+
+
+def _changes_summary():
+    """Two detectors of one set and one of another, under no change and a reference step, two conditions each."""
+    rows = []
+    for change_i, (ref, size) in enumerate((("10 cm", 0.0), ("step to 11 cm", 0.0), ("10 cm", 0.5))):
+        for cond in range(2):
+            case = 2 * change_i + cond
+            for det, info, unmet in (("paper", "u_p, y; controller, model", 0.0 if change_i == 0 else 1.0),
+                                     ("other", "u_p, y; controller, model", 1.0),
+                                     ("law", "u_p, y; controller, commissioning", 0.0 if change_i != 1 else 1.0)):
+                rows.append({"case": case, "reference": ref, "disturbances[0].params.size": size, "detector": det,
+                             "information": info, "oracle": False, "status": "ok", "calibration.policy": "per_case",
+                             "far": 0.0, "far_lo": 0.0, "far_hi": 0.05, "far_budget": 0.05, "miss_budget": 0.05,
+                             "missed_or_late": unmet, "missed_or_late_hi": min(1.0, unmet + 0.05),
+                             "missed_rate": 0.0, "late_rate": unmet, "delay_median": 10.0 + cond,
+                             "pre_onset_rate": 0.0})
+    return pd.DataFrame(rows)
+
+
+def test_each_legitimate_change_is_named_by_what_differs_from_the_first_condition():
+    from rzda_compare.conclusions import change_labels
+
+    sm = _changes_summary()
+    labels = change_labels(sm, ["reference", "disturbances[0].params.size"],
+                           {"reference": "reference", "disturbances[0].params.size": "inflow"})
+    assert list(dict.fromkeys(labels)) == ["none", "reference step to 11 cm", "inflow"]
+    assert (change_labels(sm, []) == "none").all()
+
+
+def test_what_each_piece_of_information_buys_is_the_best_of_each_set_per_change():
+    from rzda_compare.conclusions import change_labels, change_sentences, information_table
+
+    sm = _changes_summary()
+    labels = change_labels(sm, ["reference", "disturbances[0].params.size"],
+                           {"reference": "reference", "disturbances[0].params.size": "inflow"})
+    t = information_table(sm, labels).set_index(["information", "change"])
+    paper_set = "u_p, y; controller, model"
+    assert t.loc[(paper_set, "none"), "detector"] == "paper" and t.loc[(paper_set, "none"), "detectors"] == 2
+    assert t.loc[(paper_set, "none"), "holds"] == 2 and t.loc[(paper_set, "inflow"), "holds"] == 0
+    law = t.loc[("u_p, y; controller, commissioning", "inflow")]
+    assert (law["holds"], law["cases"], law["late_rate"]) == (2, 2, 0.0)
+    text = change_sentences(sm, labels, "paper")
+    # a detector that holds exactly where the paper's does (law, under the step: both fail) says nothing there
+    assert text == ["Other fails where it holds with no change (per case 0 of 2 against 2).",
+                    "Law holds where the paper's detector does not under inflow (per case 2 of 2 against 0)."]
