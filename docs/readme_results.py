@@ -29,6 +29,7 @@ from rzda_compare.conclusions import (
     claim_rows,
     holds_table,
     information_table,
+    set_order,
     study_changes,
     verdict_sentences,
 )
@@ -114,19 +115,6 @@ def _fair():
             yield name, plant, sm, _spec(name)
 
 
-def _set_order(table):
-    """Information sets in reading order: the oracles last, otherwise fewest signals and things known first."""
-    sets = table.drop_duplicates("information")
-
-    def size(inf):
-        reads, knows = (part.split(",") for part in str(inf).split(";"))
-        return len(reads) + len([k for k in knows if k.strip() != "-"])
-
-    key = {r["information"]: (bool(r.get("oracle", False)), size(r["information"]), str(r["information"]))
-           for _, r in sets.iterrows()}
-    return sorted(key, key=key.get)
-
-
 def block_verdict():
     """Per plant: the verdict sentences, what each piece of information buys, and where a detector holds or
     fails under a legitimate change compared with the paper's detector."""
@@ -146,7 +134,7 @@ def block_verdict():
                          "intervals in "
                          "[docs/results.md](docs/results.md#what-each-piece-of-information-buys)):\n")
             rows = []
-            for inf in _set_order(info):
+            for inf in set_order(info):
                 line = [f"`{inf}`" + (" (oracle)" if info.loc[info["information"] == inf, "oracle"].any() else "")]
                 for change in order:
                     cell = []
@@ -176,7 +164,7 @@ def block_holds():
         t = holds_table(sm, "calibration.policy")
         info = sm.drop_duplicates("detector").set_index("detector")
         rows = []
-        for inf in _set_order(info.reset_index()):
+        for inf in set_order(info.reset_index()):
             for det in [d for d in dict.fromkeys(t["detector"]) if info.loc[d, "information"] == inf]:
                 line = [f"`{inf}`", detector_name(det)]
                 for pol, _ in POLICIES:
@@ -219,7 +207,7 @@ def block_information():
         parts.append(f"**{plant}** (`{name}`; rates in the best detector's worst condition under the change):\n")
         rows = []
         for pol, words in POLICIES:
-            for inf in _set_order(info):
+            for inf in set_order(info):
                 for _, r in info[(info["group"] == pol) & (info["information"] == inf)].iterrows():
                     rows.append([words, f"`{inf}`" + (" (oracle)" if r["oracle"] else ""),
                                  "no change" if r["change"] == "none" else r["change"], detector_name(r["detector"]),

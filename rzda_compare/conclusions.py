@@ -13,8 +13,8 @@ import pandas as pd
 from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
-__all__ = ["holds_table", "best_per_set", "change_labels", "study_changes", "information_table", "change_sentences",
-           "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
+__all__ = ["holds_table", "best_per_set", "set_order", "change_labels", "study_changes", "information_table",
+           "change_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
@@ -111,6 +111,20 @@ def change_labels(summary, columns, names=None):
     for i, k in key.drop_duplicates().items():
         labels[k] = label(summary.loc[i, cols].astype(str))
     return key.map(labels)
+
+
+def set_order(table):
+    """The information sets of ``table`` (its ``information`` and ``oracle`` columns) in reading order: the
+    oracles last, otherwise the fewest signals read and things known first."""
+    sets = table.drop_duplicates("information")
+
+    def size(inf):
+        reads, _, knows = str(inf).partition(";")
+        return len(reads.split(",")) + len([k for k in knows.split(",") if k.strip() not in ("", "-")])
+
+    key = {r["information"]: (bool(r.get("oracle", False)), size(r["information"]), str(r["information"]))
+           for _, r in sets.iterrows()}
+    return sorted(key, key=key.get)
 
 
 def study_changes(summary, spec):

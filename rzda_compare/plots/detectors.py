@@ -8,6 +8,7 @@ import textwrap
 import numpy as np
 import pandas as pd
 
+from ..conclusions import set_order
 from ..metrics import auc, roc_from_maxima
 from ..stats import INTERVALS
 from ..style import detector_colors, detector_name, fmt
@@ -262,6 +263,9 @@ def fig_information_table(info, title, group, subtitle=""):
         The ``group`` (calibration policy) drawn.
     """
     t = info[info["group"] == group]
+    changes = list(dict.fromkeys(t["change"]))
+    order = {inf: i for i, inf in enumerate(set_order(t))}
+    t = t.assign(_s=t["information"].map(order), _c=t["change"].map(changes.index)).sort_values(["_s", "_c"])
     rows, colors = [], {}
     last = None
     for i, (_, r) in enumerate(t.iterrows()):
@@ -277,7 +281,7 @@ def fig_information_table(info, title, group, subtitle=""):
             colors[(i, 3)] = "#fbeede"
     header = ["information set (reads; knows)", "legitimate change", "best detector of the set", "holds in",
               "missed", "late", "false alarms", "median delay [s]"]
-    widths = [0.2, 0.13, 0.14, 0.07, 0.12, 0.12, 0.12, 0.1]
+    widths = [0.19, 0.12, 0.14, 0.06, 0.15, 0.12, 0.12, 0.1]
     fig, axes = new_page(1, 1, title=f"{title}: what each piece of information buys ({group.replace('_', ' ')})",
                          subtitle=subtitle, bottom=0.1)
     ax = axes[0, 0]
