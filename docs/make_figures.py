@@ -26,6 +26,7 @@ PAGES = {
     "design_point_tradeoff.png": "detectors_at_design_point/tradeoff",
     "where_linear_fails_delays.png": "where_linear_fails/delays",
     "operating_points.png": "operating_points/axis:reference.level",
+    "where_linear_fails_information.png": "where_linear_fails/information:commissioned",
 }
 TITLE = "rzda-compare: reproduction of Behnia et al. (2025)"
 

@@ -130,9 +130,8 @@ def block_verdict():
             parts.append("")
             parts.append("What each piece of information buys: per information set (what it reads; what it knows) "
                          "and legitimate change, the conditions in which the set's best detector holds, "
-                         "calibrated per case / commissioned once / commissioned on the campaign (rates with "
-                         "intervals in "
-                         "[docs/results.md](docs/results.md#what-each-piece-of-information-buys)):\n")
+                         "calibrated per case / commissioned once / commissioned on the campaign (the rates, with "
+                         "intervals, are in docs/results.md, \"What each piece of information buys\"):\n")
             rows = []
             for inf in set_order(info):
                 line = [f"`{inf}`" + (" (oracle)" if info.loc[info["information"] == inf, "oracle"].any() else "")]
@@ -177,9 +176,8 @@ def block_holds():
                                                                    else ""))
                     line.append(f"{r['misses']} / {r['false_alarms']} / {r['pre_onset_cases']}")
                 rows.append(line)
-        parts.append(_md(["information set", "detector", "per case: holds in",
-                          "per case: misses / false alarms / pre-onset alarms", "commissioned: holds in",
-                          "commissioned: misses / false alarms / pre-onset alarms"], rows))
+        parts.append(_md(["information set", "detector"] + [h for _, words in POLICIES for h in (
+            f"{words}: holds in", f"{words}: misses / false alarms / pre-onset alarms")], rows))
         parts.append("")
         best = best_per_set(sm)
         if len(best):

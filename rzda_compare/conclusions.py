@@ -249,24 +249,40 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         The sentences, in reading order.
     """
     t = holds_table(summary, by)
+    oracles = set(summary.loc[summary["oracle"].astype(bool), "detector"]) if "oracle" in summary else set()
     out = []
     words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
              "campaign": "commissioned on a campaign with legitimate changes",
              "all": ""}
+
+    def name(det):
+        return ("the oracle " if det in oracles else "") + detector_name(det)
+
+    def held(row, n):
+        fa = ("no false alarm where it holds" if row["far_max"] == 0 else
+              f"false alarms at most {_pct(row['far_max'])} where it holds")
+        return (f"{name(row['detector'])} holds in {row['holds']} of {n} conditions ({row['certified']} certified), "
+                f"median delay {_s(row['delay_median'])}, {fa}")
+
     for key, g in t.groupby("group", sort=False):
         n = int(g["cases"].max())
         how = words.get(str(key), f"{by} {key}")
         head = f"{plant + ', ' if plant else ''}{how}".strip(", ")
         head = head[:1].upper() + head[1:]
-        best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
+        order = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True])
+        real, oracle = order[~order["detector"].isin(oracles)], order[order["detector"].isin(oracles)]
+        best = real.iloc[0] if len(real) else order.iloc[0]
+        oracle_holds = bool(len(real) and len(oracle) and oracle.iloc[0]["holds"])
         if best["holds"] == 0:
-            out.append(f"{head}: no detector holds in any of the {n} conditions (each misses an attack by the "
-                       "deadline or exceeds the false-alarm budget).")
+            out.append(f"{head}: no detector {'that does not know the reference ' if len(oracle) else ''}holds in "
+                       f"any of the {n} conditions (each misses an attack by the deadline or exceeds the false-alarm "
+                       "budget).")
+        else:
+            out.append(f"{head}: {held(best, n)}.")
+        if oracle_holds:
+            out.append(f"Knowing the reference: {held(oracle.iloc[0], n)}.")
+        if best["holds"] == 0 and not oracle_holds:
             continue
-        fa = ("no false alarm where it holds" if best["far_max"] == 0 else
-              f"false alarms at most {_pct(best['far_max'])} where it holds")
-        out.append(f"{head}: {detector_name(best['detector'])} holds in {best['holds']} of {n} conditions "
-                   f"({best['certified']} certified), median delay {_s(best['delay_median'])}, {fa}.")
         paper = g[g["detector"] == reference] if reference is not None else g.iloc[:0]
         if len(paper):
             p = paper.iloc[0]
@@ -276,7 +292,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
             better = g[g["holds"] > p["holds"]]
             if len(better):
                 out.append("Holds in more conditions than the paper's detector: " + "; ".join(
-                    f"{detector_name(r['detector'])} ({r['holds']} of {n})" for _, r in better.iterrows()) + ".")
+                    f"{name(r['detector'])} ({r['holds']} of {n})" for _, r in better.iterrows()) + ".")
             else:
                 out.append("No detector holds in more conditions than the paper's.")
     return out

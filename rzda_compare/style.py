@@ -126,7 +126,7 @@ def detector_name(name):
         return text.replace("_", " ")
     rest = text[len(base):].lstrip("/ ")
     words = _display_name("detector", base)
-    return f"{words}, {rest}" if rest else words
+    return (f"{words} {rest}" if rest.startswith("(") else f"{words}, {rest}") if rest else words
 
 
 def detector_colors(names):

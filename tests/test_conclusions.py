@@ -108,3 +108,11 @@ def test_what_each_piece_of_information_buys_is_the_best_of_each_set_per_change(
     # a detector that holds exactly where the paper's does (law, under the step: both fail) says nothing there
     assert text == ["Other fails where it holds with no change (per case 0 of 2 against 2).",
                     "Law holds where the paper's detector does not under inflow (per case 2 of 2 against 0)."]
+
+
+def test_the_best_detector_is_named_among_those_without_the_reference_and_the_oracle_beside_it():
+    sm = _summary()
+    sm["oracle"] = sm["detector"] == "input_drift"  # pretend it knows the reference
+    text = verdict_sentences(sm, plant="four tank")
+    assert text[0].startswith("Four tank, calibrated per case: nominal residual holds in 1 of 2 conditions")
+    assert text[1].startswith("Knowing the reference: the oracle input drift holds in 2 of 2 conditions")

@@ -209,8 +209,12 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     axes = [a for a in swept_columns(sm) if a not in facets]
     dets = list(dict.fromkeys(sm["detector"]))
     groups = list(sm.groupby(list(facets), sort=False)) if facets else [((), sm)]
+    if len(facets) > 1:  # rows by the first facet, columns by the last, each in the table's order
+        seen = {f: list(dict.fromkeys(sm[f])) for f in facets}
+        groups.sort(key=lambda kg: tuple(seen[f].index(v) for f, v in zip(facets, kg[0], strict=True)))
     n = len(groups)
-    cols = 2 if n > 1 else 1
+    across = sm[facets[-1]].nunique() if facets else 1  # the last facet's values run across the page
+    cols = across if 2 <= across <= 3 and n % across == 0 else 2 if n > 1 else 1
     rows = int(np.ceil(n / cols))
 
     def first(col):
@@ -226,7 +230,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     if ax is None:
         what = "detection delays" if layer == "delay" else "where each detector holds"
         fig, axs = new_page(rows, cols, title=f"{title}: {what}", subtitle="",
-                            top=0.79, bottom=0.3, hspace=0.9, wspace=0.3, left=0.16)
+                            top=0.79, bottom=0.3, hspace=0.9, wspace=0.3 if cols < 3 else 0.08, left=0.16)
         fig.text(0.5, 0.885, textwrap.fill(subtitle or rule, 190), ha="center", va="top", fontsize=7.5)
         axs = axs.ravel()
     else:
@@ -258,9 +262,12 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)
-        a.set_xticklabels([textwrap.fill(labels[c], 20) for c in cases], rotation=90, fontsize=6)
+        wide = len(cases) > 10  # many narrow columns: longer lines, fewer of them, so neighbours do not overlap
+        a.set_xticklabels([textwrap.fill(labels[c], 32 if wide else 20) for c in cases], rotation=90,
+                          fontsize=4.5 if wide else 6)
         a.set_yticks(np.arange(len(dets)) + 0.5)
-        a.set_yticklabels([detector_name(d) for d in dets], fontsize=7)
+        first_column = ax is not None or list(axs).index(a) % cols == 0
+        a.set_yticklabels([detector_name(d) for d in dets] if first_column else [], fontsize=7)
         a.grid(False)
         for side in ("top", "right", "bottom", "left"):
             a.spines[side].set_visible(False)

@@ -234,7 +234,12 @@ def _detector_pages(st):
                            lambda: plots.fig_heatmap(sm, axes[0], axes[1], name, names=names, subtitle=desc),
                            f"Early AUC (first {early} of the attack) per detector over both swept fields; 1 "
                            "separates every attacked run from every attack-free one, 0.5 is a coin."))
-    facets = [a for a in ("calibration.policy", "plant.mismatch") if a in axes and sm[a].nunique() == 2]
+    # panels: the calibration policy and the mismatch (two or three values each), at most four panels (else the
+    # one with more values alone); the last runs across the page
+    facets = sorted((a for a in ("calibration.policy", "plant.mismatch") if a in axes and 2 <= sm[a].nunique() <= 3),
+                    key=lambda a: (sm[a].nunique(), a == "plant.mismatch"))
+    while len(facets) > 1 and np.prod([sm[a].nunique() for a in facets]) > 4:
+        facets = facets[1:]
     words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
     v = sm.assign(verdict=verdict(sm))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
