@@ -8,6 +8,7 @@ import textwrap
 import numpy as np
 import pandas as pd
 
+from ..conclusions import set_order
 from ..stats import INTERVALS
 from ..style import detector_colors, detector_name, field_name, fmt
 from .detectors import _missed_or_late
@@ -208,6 +209,10 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     sm["verdict"] = verdict(sm)
     axes = [a for a in swept_columns(sm) if a not in facets]
     dets = list(dict.fromkeys(sm["detector"]))
+    if "information" in sm:  # grouped by information set, in the tables' reading order
+        order = {inf: i for i, inf in enumerate(set_order(sm))}
+        first = sm.drop_duplicates("detector").set_index("detector")["information"]
+        dets.sort(key=lambda d: order[first[d]])
     groups = list(sm.groupby(list(facets), sort=False)) if facets else [((), sm)]
     if len(facets) > 1:  # rows by the first facet, columns by the last, each in the table's order
         seen = {f: list(dict.fromkeys(sm[f])) for f in facets}
@@ -230,7 +235,7 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     if ax is None:
         what = "detection delays" if layer == "delay" else "where each detector holds"
         fig, axs = new_page(rows, cols, title=f"{title}: {what}", subtitle="",
-                            top=0.79, bottom=0.3, hspace=0.9, wspace=0.3 if cols < 3 else 0.08, left=0.16)
+                            top=0.79, bottom=0.3, hspace=0.9, wspace=0.3 if cols < 3 else 0.08, left=0.175)
         fig.text(0.5, 0.885, textwrap.fill(subtitle or rule, 190), ha="center", va="top", fontsize=7.5)
         axs = axs.ravel()
     else:
