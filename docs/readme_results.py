@@ -27,6 +27,7 @@ from rzda_compare.conclusions import (
     best_per_set,
     change_sentences,
     claim_rows,
+    detector_sets,
     holds_table,
     information_table,
     set_order,
@@ -161,7 +162,7 @@ def block_holds():
     for name, plant, sm, _ in _fair():
         parts.append(f"**{plant}** (`{name}`, {sm['case'].nunique()} conditions):\n")
         t = holds_table(sm, "calibration.policy")
-        info = sm.drop_duplicates("detector").set_index("detector")
+        info = detector_sets(sm)
         rows = []
         for inf in set_order(info.reset_index()):
             for det in [d for d in dict.fromkeys(t["detector"]) if info.loc[d, "information"] == inf]:

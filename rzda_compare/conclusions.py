@@ -13,8 +13,8 @@ import pandas as pd
 from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
-__all__ = ["holds_table", "best_per_set", "set_order", "change_labels", "study_changes", "information_table",
-           "change_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
+__all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
+           "information_table", "change_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
@@ -57,6 +57,18 @@ def holds_table(summary, by=None):
     return pd.DataFrame(rows)
 
 
+def detector_sets(summary):
+    """Per detector, its information set and whether it is an oracle, from the rows that carry them (a failed
+    row has neither): a DataFrame indexed by detector with columns ``information`` and ``oracle``."""
+    cols = [c for c in ("information", "oracle") if c in summary]
+    if not cols:
+        return pd.DataFrame(columns=["information", "oracle"])
+    rows = summary[summary[cols].notna().all(axis=1)].drop_duplicates("detector").set_index("detector")
+    info = rows["information"] if "information" in rows else pd.Series(np.nan, index=rows.index)
+    oracle = rows["oracle"].eq(True) if "oracle" in rows else pd.Series(False, index=rows.index)
+    return pd.DataFrame({"information": info, "oracle": oracle})
+
+
 def best_per_set(summary, by="calibration.policy"):
     """Per ``by`` group and information set (the summary's ``information`` column: what a detector reads and
     knows), the detector that holds in the most conditions, ties broken by certified cases and then the
@@ -66,8 +78,7 @@ def best_per_set(summary, by="calibration.policy"):
     if "information" not in summary:
         return pd.DataFrame()
     t = holds_table(summary, by)
-    info = summary.drop_duplicates("detector").set_index("detector")["information"]
-    t["information"] = t["detector"].map(info)
+    t["information"] = t["detector"].map(detector_sets(summary)["information"])
     rows = []
     for (group, inf), g in t.groupby(["group", "information"], sort=False):
         best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
@@ -116,14 +127,15 @@ def change_labels(summary, columns, names=None):
 def set_order(table):
     """The information sets of ``table`` (its ``information`` and ``oracle`` columns) in reading order: the
     oracles last, otherwise the fewest signals read and things known first."""
-    sets = table.drop_duplicates("information")
+    sets = table[table["information"].notna()].drop_duplicates("information")
 
     def size(inf):
         reads, _, knows = str(inf).partition(";")
         return len(reads.split(",")) + len([k for k in knows.split(",") if k.strip() not in ("", "-")])
 
-    key = {r["information"]: (bool(r.get("oracle", False)), size(r["information"]), str(r["information"]))
-           for _, r in sets.iterrows()}
+    oracle = sets["oracle"].eq(True) if "oracle" in sets else pd.Series(False, index=sets.index)
+    key = {r["information"]: (bool(oracle[i]), size(r["information"]), str(r["information"]))
+           for i, r in sets.iterrows()}
     return sorted(key, key=key.get)
 
 
@@ -172,7 +184,8 @@ def information_table(summary, changes, by="calibration.policy"):
             d = h[h["detector"] == best]
             worst = d.assign(_m=d["missed_or_late"].fillna(1.0), _f=d["far"].fillna(1.0)).sort_values(
                 ["_m", "_f"], ascending=False).iloc[0]
-            row = {"group": key, "information": inf, "oracle": bool(d["oracle"].iloc[0]) if "oracle" in d else False,
+            oracle = bool(d["oracle"].eq(True).any()) if "oracle" in d else False
+            row = {"group": key, "information": inf, "oracle": oracle,
                    "change": change, "detector": best, "detectors": len(score), "cases": int(score.loc[best, "cases"]),
                    "holds": int(score.loc[best, "holds"])}
             for r in rates:
@@ -193,8 +206,9 @@ def change_sentences(summary, changes, reference, by="calibration.policy"):
     Returns
     -------
     list of str
-        Empty when ``reference`` is not in the table; a detector that holds exactly where the reference
-        does gets no sentence.
+        Empty when ``reference`` is not in the table.  Conditions are counted, not matched: a detector that
+        holds in as many conditions of every change as the reference gets no sentence, even where the
+        conditions differ.
     """
     if reference is None or reference not in set(summary["detector"]):
         return []
@@ -249,7 +263,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         The sentences, in reading order.
     """
     t = holds_table(summary, by)
-    oracles = set(summary.loc[summary["oracle"].astype(bool), "detector"]) if "oracle" in summary else set()
+    oracles = set(detector_sets(summary).query("oracle").index)
     out = []
     words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
              "campaign": "commissioned on a campaign with legitimate changes",

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Constant", "Steps", "Sine", "Ramp", "reference_from_spec", "reference_for"]
+__all__ = ["Constant", "Steps", "Sine", "Ramp", "Shifted", "reference_from_spec", "reference_for"]
 
 
 def _pair(v, name):
@@ -188,6 +188,20 @@ class PerOutput:
 
     def __repr__(self):
         return repr(self.reference)
+
+
+class Shifted:
+    """``base + offset(t)``: a reference given as a change from a set-point (picklable)."""
+
+    def __init__(self, base, offset):
+        self.base = np.asarray(base, float)
+        self.offset = offset
+
+    def __call__(self, t):
+        return self.base + np.asarray(self.offset(t), float)
+
+    def __repr__(self):
+        return f"Shifted({self.base.tolist()}, {self.offset!r})"
 
 
 def reference_for(reference, n_outputs):

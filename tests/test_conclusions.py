@@ -112,7 +112,8 @@ def test_what_each_piece_of_information_buys_is_the_best_of_each_set_per_change(
 
 def test_the_best_detector_is_named_among_those_without_the_reference_and_the_oracle_beside_it():
     sm = _summary()
-    sm["oracle"] = sm["detector"] == "input_drift"  # pretend it knows the reference
+    sm["oracle"] = (sm["detector"] == "input_drift").astype(object)  # pretend it knows the reference
+    sm.loc[sm.index[-1], ["oracle", "status"]] = [np.nan, "failed"]  # a failed row has no oracle flag
     text = verdict_sentences(sm, plant="four tank")
     assert text[0].startswith("Four tank, calibrated per case: nominal residual holds in 1 of 2 conditions")
     assert text[1].startswith("Knowing the reference: the oracle input drift holds in 2 of 2 conditions")

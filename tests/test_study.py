@@ -457,7 +457,7 @@ def test_a_detector_that_cannot_run_on_the_plant_is_a_skipped_row_with_the_reaso
 def _campaign(policy, n=30):
     spec = _policy_spec(policy, n=n)
     spec["calibration"]["campaign"] = [
-        {"label": "step", "reference": {"kind": "steps", "levels": [10.0, 11.0], "times": [250.0]}},
+        {"label": "step", "reference": {"kind": "steps", "levels": [0.0, 1.0], "times": [250.0]}},
         {"label": "inflow", "disturbances": [{"kind": "process", "params": {"channel": "q4", "size": 0.5,
                                                                              "start": 250.0}}]}]
     return spec
@@ -475,10 +475,27 @@ def test_the_campaign_runs_its_conditions_and_its_thresholds_see_them(tmp_path):
     late = quiet.t > 350.0
     assert abs(quiet.y[:, late, 0].mean() - 10.0) < 0.1 and step.y[:, late, 0].mean() > 10.8
     assert inflow.signals["h4"][:, -1].mean() > quiet.signals["h4"][:, -1].mean() + 0.5  # tank 4 fills
-    sm = {p: run_study(_campaign(p), tmp_path / p, progress="none").summary.set_index("detector")
-          for p in ("commissioned", "campaign")}
-    # the same baseline (the quiet design conditions), a threshold that has seen the step and the inflow
-    assert (sm["campaign"].threshold > sm["commissioned"].threshold).all()
+    sm = {}
+    for p in ("commissioned", "campaign"):
+        spec = _campaign(p)
+        spec["calibration"]["campaign"] = spec["calibration"]["campaign"][:1]  # the step alone
+        spec["detectors"] = [{"kind": "nominal_residual"}, {"kind": "nominal_reference"}]
+        sm[p] = run_study(spec, tmp_path / p, progress="none").summary.set_index("detector").threshold
+    # the same baseline (the quiet design conditions), a threshold that has seen the step: 1.34 -> 4.13
+    assert sm["campaign"]["nominal_residual"] > 2 * sm["commissioned"]["nominal_residual"]
+    # the oracle is told each condition's reference: 2.90 (19.8 if it were given the design point's)
+    assert sm["campaign"]["nominal_reference"] < sm["campaign"]["nominal_residual"]
+
+
+def test_a_detector_learns_from_the_commissioning_window_only():
+    from rzda_compare.spec import validate_spec
+    from rzda_compare.study.loop import build_loop
+
+    spec = _policy_spec("per_case", n=30)
+    spec["reference"] = {"kind": "steps", "levels": [10.0, 11.0], "times": [250.0]}  # a change after it
+    record = build_loop(validate_spec(spec)).commissioning_record()
+    assert record["t"][0] == 100.0 and record["t"][-1] == 200.0  # evaluation.commissioning
+    assert np.abs(record["y"] - 10.0).max() < 1.0  # the step at 250 s is not in it
 
 
 def test_the_campaign_names_a_case_only_under_its_policy():

@@ -48,7 +48,7 @@ class AugmentedObserver(Detector):
       a zero-dynamics drift of the measured states shows as a growing residual.
     * ``drive = "u_p"``: a constant-gain observer driven by the measured plant
       input, corrected by ``L (m - h_m(s_hat))`` with the stationary Kalman
-      gain (``control.dlqe``) of the model linearised at the design point with
+      filter gain (``P C' (C P C' + R)^-1``, from ``control.dlqe``) of the model linearised at the design point with
       the augmented measurement map.  It checks that ``(u_p, m)`` is
       consistent with the model; an actuator attack passes through the real
       plant and stays consistent, so it sees the attack only through model
@@ -189,7 +189,8 @@ class AugmentedObserver(Detector):
             d[j] = 1e-6 * max(1.0, abs(s_eq[j]))
             C[:, j] = (self._measure(s_eq + d) - self._measure(s_eq - d)) / (2 * d[j])
         L, _, _ = ct.dlqe(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(C.shape[0]))
-        self.L_ = np.asarray(L)
+        # dlqe gives the predictor's gain A P C' (C P C' + R)^-1; the correction at the sample takes P C' (...)^-1
+        self.L_ = np.linalg.solve(A, np.asarray(L))
         self.observer_poles_ = np.linalg.eigvals(A - A @ self.L_ @ C)
 
     def _update(self, u_p, y):

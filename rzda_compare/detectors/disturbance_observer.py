@@ -49,8 +49,9 @@ class DisturbanceObserver(Detector):
     state is at rest under the first ``u_p``, the loop's integrator where its first input is that ``u_p``):
 
     * the **filter** ``(s_hat, d_hat)``: ``s' = f(s) + g(s) u_p + E d``, ``d' = 0``, integrated with RK4
-      between samples and corrected at each sample by ``L (y - h(s_hat))``, ``L`` the stationary Kalman
-      gain (``control.dlqe``) of the augmented model linearised at the design point, with process noise
+      between samples and corrected at each sample by ``L (y - h(s_hat))``, ``L = P C' (C P C' + R)^-1`` the
+      stationary Kalman filter's gain (from ``control.dlqe``, whose gain is the predictor's, ``A L``) of the
+      augmented model linearised at the design point, with process noise
       ``q_std`` per sample on every state, ``d_std`` on ``d`` and measurement noise ``r_std``;
     * the **loop**: the paper's nominal model closed with the loop's controller referenced to ``y``
       (:class:`~rzda_compare.detectors.nominal_residual.NominalResidual`), with ``E d_hat`` added to its
@@ -107,7 +108,8 @@ class DisturbanceObserver(Detector):
             raise ValueError(f"DisturbanceObserver: no stationary Kalman gain for {model.name} augmented with an "
                              f"unknown input on its outputs at {y_star.tolist()} (its internal dynamics at fixed "
                              f"output must be stable): {exc}") from None
-        self.L_ = np.asarray(L)
+        # dlqe gives the predictor's gain A P C' (C P C' + R)^-1; the correction at the sample takes P C' (...)^-1
+        self.L_ = np.linalg.solve(Ad, np.asarray(L))
         self.observer_poles_ = np.linalg.eigvals(Ad - Ad @ self.L_ @ Ca)
         B = setup.n_runs
         self.s_hat_ = self.state_ = None  # the filter's and the loop's states, set at the first sample

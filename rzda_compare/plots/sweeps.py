@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pandas as pd
 
-from ..conclusions import set_order
+from ..conclusions import detector_sets, set_order
 from ..stats import INTERVALS
 from ..style import detector_colors, detector_name, field_name, fmt
 from .detectors import _missed_or_late
@@ -209,10 +209,10 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
     sm["verdict"] = verdict(sm)
     axes = [a for a in swept_columns(sm) if a not in facets]
     dets = list(dict.fromkeys(sm["detector"]))
-    if "information" in sm:  # grouped by information set, in the tables' reading order
+    if "information" in sm:  # grouped by information set, in the tables' reading order (no set: last)
         order = {inf: i for i, inf in enumerate(set_order(sm))}
-        first = sm.drop_duplicates("detector").set_index("detector")["information"]
-        dets.sort(key=lambda d: order[first[d]])
+        sets = detector_sets(sm)["information"]
+        dets.sort(key=lambda d: order.get(sets.get(d), len(order)))
     groups = list(sm.groupby(list(facets), sort=False)) if facets else [((), sm)]
     if len(facets) > 1:  # rows by the first facet, columns by the last, each in the table's order
         seen = {f: list(dict.fromkeys(sm[f])) for f in facets}

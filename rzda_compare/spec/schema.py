@@ -39,8 +39,9 @@ class SpecError(ValueError):
 
 
 _NUM = (int, float)
-#: How thresholds are set: on attack-free runs of each case, or once at the design conditions.
-CALIBRATION_POLICIES = ("per_case", "commissioned")
+#: How thresholds are set: on attack-free runs of each case, once at the design conditions, or on a
+#: commissioning campaign at the design conditions that also runs declared legitimate changes.
+CALIBRATION_POLICIES = ("per_case", "commissioned", "campaign")
 
 #: A number as TOML gives it: an integer stays an integer (a case's id hashes the values as given).
 Number = int | float
@@ -164,8 +165,9 @@ class CalibrationSection(Section):
         "thresholds set on a commissioning campaign that also runs the conditions of calibration.campaign")
     campaign: list[dict] = _f(
         [], "campaign: the legitimate variation the operator expects, one table per condition {label, reference, "
-        "disturbances} (a [reference] table, a [[disturbances]] array); the calibration runs are spread evenly "
-        "over the quiet design conditions and these")
+        "disturbances}: a [reference] table giving the change from the design point (levels = [0, 1]: a step of "
+        "one unit up) and/or a [[disturbances]] array; the calibration runs are spread evenly over the quiet "
+        "design conditions and these")
     baseline_runs: int = _f(20, "commissioned, campaign: attack-free runs at the design conditions that fix the "
                             "baseline", ge=1)
     n_runs: int = _f(200, "attack-free calibration runs; at least 1 / target_far", ge=1)

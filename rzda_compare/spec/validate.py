@@ -207,20 +207,7 @@ def _check_physics(spec):
     from ..references import reference_for, reference_from_spec
 
     ref = reference_for(reference_from_spec(reference_table(spec)), true.n_outputs)
-    horizon = float(spec.sim.horizon)
-    t = np.linspace(0.0, horizon, 2001)
-    r = np.asarray(ref(t), float)
-    for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
-        if r.shape[1:] != (model.n_outputs,):
-            raise SpecError("reference", f"gives {r.shape[1]} level(s) but {model.name} has {model.n_outputs} "
-                            f"output(s) ({', '.join(o.name for o in model.outputs)})")
-        lo, hi = model.y_min, model.y_max
-        bad = ~((r > lo) & (r <= hi))
-        if bad.any():
-            k, j = np.argwhere(bad)[0]
-            o = model.outputs[j]
-            raise SpecError("reference", f"{o.name} = {r[k, j]:g} {o.unit} at t = {t[k]:g} s is outside the "
-                            f"physical range ({lo[j]:g}, {hi[j]:g}] {o.unit} of {model.name} ({which})")
+    r = _check_reference_range(ref, "reference", spec, true, nominal)
     points = [("reference", r[0])]
     if spec.design.point is not None:
         points.append(("design.point", np.asarray(spec.design.point, float)))
@@ -256,8 +243,58 @@ def _check_physics(spec):
         except PlantError as exc:
             raise SpecError("attack.delta0", f"{exc}; give delta0 as one offset per zero coordinate to run the "
                             "attack anyway (it decays)") from None
+    _check_campaign_references(spec, true, nominal, r[0])
     _check_disturbances(spec, true)
     _probe_detectors(spec, true, nominal, controller, ref)
+
+
+def _check_reference_range(ref, path, spec, true, nominal, what=""):
+    """The reference's values ``(2001, p)`` over the horizon; refused when it gives the wrong number of levels or
+    leaves a plant's physical range."""
+    import numpy as np
+
+    t = np.linspace(0.0, float(spec.sim.horizon), 2001)
+    r = np.asarray(ref(t), float)
+    for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+        if r.shape[1:] != (model.n_outputs,):
+            raise SpecError(path, f"gives {r.shape[1]} level(s) but {model.name} has {model.n_outputs} "
+                            f"output(s) ({', '.join(o.name for o in model.outputs)})")
+        lo, hi = model.y_min, model.y_max
+        bad = ~((r > lo) & (r <= hi))
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            o = model.outputs[j]
+            raise SpecError(path, f"{what}{o.name} = {r[k, j]:g} {o.unit} at t = {t[k]:g} s is outside the "
+                            f"physical range ({lo[j]:g}, {hi[j]:g}] {o.unit} of {model.name} ({which})")
+    return r
+
+
+def _check_campaign_references(spec, true, nominal, r0):
+    """Each campaign reference, a change from the design point, stays in the plants' ranges and every level it
+    holds has a steady state (as the case's own reference)."""
+    import numpy as np
+
+    from ..plant import PlantError
+    from ..references import Shifted, reference_for, reference_from_spec
+
+    design = np.asarray(spec.design.point if spec.design.point is not None else r0, float)
+    for i, entry in enumerate(spec.calibration.campaign):
+        if entry["reference"] is None:
+            continue
+        path = f"calibration.campaign[{i}].reference"
+        n = true.n_outputs
+        offset = reference_for(reference_from_spec(entry["reference"]), n)
+        if np.asarray(offset(np.array([0.0])), float).shape[1:] != (n,):
+            raise SpecError(path, f"gives {np.asarray(offset(np.array([0.0]))).shape[-1]} level(s) but "
+                            f"{true.name} has {n} output(s)")
+        r = _check_reference_range(reference_for(Shifted(design, offset), n), path, spec, true, nominal,
+                                   what="a change from the design point: ")
+        for y in np.unique(r, axis=0):
+            for model, which in ((true, "plant.true"), (nominal, "plant.nominal")):
+                try:
+                    model.check_setpoint(y, field=path)
+                except PlantError as exc:
+                    raise SpecError(path, f"{str(exc).removeprefix(path + ': ')} ({which})") from None
 
 
 def _check_campaign(spec):
@@ -291,6 +328,9 @@ def _check_campaign(spec):
             try:
                 reference_from_spec(ref)
             except ValueError as exc:
+                head, sep, reason = str(exc).partition(": ")
+                if sep and head.startswith("reference.") and " " not in head:
+                    raise SpecError(f"{path}.{head}", reason) from None
                 raise SpecError(f"{path}.reference", str(exc).removeprefix("reference: ")) from None
         try:
             dist = _validate_list("disturbance", entry.get("disturbances", []), f"{path}.disturbances")
@@ -298,6 +338,10 @@ def _check_campaign(spec):
             raise SpecError(getattr(exc, "path", path), getattr(exc, "reason", str(exc))) from None
         if ref is None and not dist:
             raise SpecError(path, "changes nothing: give a reference, disturbances or both")
+        for j, d in enumerate(entry.get("disturbances", [])):
+            if isinstance(d, dict) and "during" in d:
+                raise SpecError(f"{path}.disturbances[{j}].during", "has no meaning in a campaign (its disturbances "
+                                "act on its calibration runs only)")
         out.append({"label": label, "reference": ref, "disturbances": dist})
     labels = [e["label"] for e in out]
     if len(set(labels)) < len(labels):

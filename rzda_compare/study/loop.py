@@ -15,7 +15,7 @@ import numpy as np
 from ..detector import DetectorSetup
 from ..engine import MeasurementNoise, simulate
 from ..metrics import AlarmRule, Evaluation, alarm_margin, calibrate_threshold
-from ..references import Constant, reference_for, reference_from_spec
+from ..references import Constant, Shifted, reference_for, reference_from_spec
 from ..spec import Spec, build, build_controller, build_plants, reference_table
 from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
@@ -152,11 +152,13 @@ class Loop:
 
     def calibration_reference(self, condition=0):
         """The reference of the calibration runs of campaign ``condition`` under a fixed policy: the design point's
-        (condition 0), or the campaign entry's own when it gives one."""
+        (condition 0), or the design point plus the campaign entry's reference, a change from it, when it gives
+        one (``levels = [0, 1]``: a step of one output unit up from the design point)."""
         if condition:
             table = self.spec.calibration.campaign[condition - 1]["reference"]
             if table is not None:
-                return reference_for(reference_from_spec(table), self.plant.n_outputs)
+                n = self.plant.n_outputs
+                return reference_for(Shifted(self.design_point, reference_for(reference_from_spec(table), n)), n)
         return self.design_reference()
 
     def calibration_traces(self, run_ids, *, record=None, detector=None):
