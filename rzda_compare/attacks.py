@@ -27,6 +27,7 @@ import numpy as np
 from .base import Hyperparameters, Param, ParamError
 from .compiled import check_backend
 from .plant import Plant
+from .resources import Resources
 
 __all__ = ["Attack", "AttackSetup", "RobustZDA", "rk4_autonomous"]
 
@@ -90,6 +91,16 @@ class Attack(Hyperparameters):
     #: attack): the engine may then compute it once, ahead of the loop.  Only a class's own declaration
     #: counts (a subclass of an open-loop attack is treated as closed-loop unless it declares it too).
     open_loop = False
+    #: The attacker's resources (:mod:`rzda_compare.resources`): the model it is computed from, the loop
+    #: signals it reads, the channels it writes.  A class whose resources depend on a hyperparameter
+    #: overrides :meth:`resources`.
+    model_knowledge = "nominal"
+    reads = ()
+    writes = ("actuators",)
+
+    def resources(self) -> Resources:
+        """The attack's resources (:class:`~rzda_compare.resources.Resources`), from its declaration."""
+        return Resources(model=self.model_knowledge, reads=tuple(self.reads), writes=tuple(self.writes))
 
     def _check_window(self):
         onset, end = float(self.onset), float(self.end)
@@ -214,6 +225,12 @@ class RobustZDA(Attack):
         "x_star": Param(None, "the attacker's operating point (default: the reference at onset)", type="numbers",
                         unit="output units", nullable=True),
     }
+
+    def resources(self):
+        """The nominal model; reads the reference only to take ``x*`` from it at the onset (``x_star`` unset);
+        writes the actuators."""
+        return Resources(model="nominal", reads=("reference",) if self.x_star is None else (),
+                         writes=("actuators",))
 
     @classmethod
     def _check_params(cls, v, path):

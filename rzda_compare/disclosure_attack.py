@@ -7,6 +7,7 @@ import numpy as np
 
 from .attacks import RobustZDA, rk4_autonomous
 from .base import Param
+from .resources import Resources
 
 
 class DisclosureZDA(RobustZDA):
@@ -74,6 +75,12 @@ class DisclosureZDA(RobustZDA):
         "drive": Param("output", "what drives the zero-dynamics copy: the measured output or x*",
                        choices=("output", "reference")),
     }
+
+    def resources(self):
+        """The nominal model; reads ``y`` and ``u_p`` (its observer and its average of the input), and the
+        reference when ``x*`` is taken from it; writes the actuators."""
+        return Resources(model="nominal", reads=("y", "u_p") + (("reference",) if self.x_star is None else ()),
+                         writes=("actuators",))
 
     def _reset(self, setup, rng):
         super()._reset(setup, rng)

@@ -43,9 +43,13 @@ def test_run_prints_indices_and_writes_table(tmp_path, capsys):
     assert (tmp_path / "o" / "scenario.csv").exists() and list((tmp_path / "o" / "traces").glob("*/attacked.npz"))
 
 
-def test_list_shows_registered_detectors(capsys):
+def test_list_shows_registered_detectors_with_their_information_and_attacks_with_their_resources(capsys):
     assert main(["list"]) == 0
-    assert "nominal_residual" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "nominal_residual" in out and "reads u_p, y; knows controller, nominal model" in out
+    lines = out.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.split()[:1] == ["robust_zda"])
+    assert lines[i + 1].strip() == "model nominal; reads reference; writes actuators"
 
 
 def test_run_detector_study_prints_the_comparison(tmp_path, capsys):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from .commands import _c as _c
 from .commands import _check_setpoint as _check_setpoint
 from .commands import _declared_setpoint as _declared_setpoint
-from .commands import _information_words as _information_words
+from .commands import _declared_words as _declared_words
 from .commands import _positive_int as _positive_int
 from .commands import _quote as _quote
 from .commands import _setpoints as _setpoints

@@ -68,8 +68,8 @@ def cmd_list(args):
         print(f"{kind}s:")
         for name, target in available(kind).items():
             print(f"  {name:<22} {target}")
-            if kind == "detector":
-                print(f"  {'':<22} {_information_words(resolve('detector', name))}")
+            if kind in ("detector", "attack"):
+                print(f"  {'':<22} {_declared_words(kind, resolve(kind, name))}")
     from ..reproduction import available_reproductions
 
     print("reproductions (rzda reproduce --paper NAME):")
@@ -78,12 +78,15 @@ def cmd_list(args):
     return 0
 
 
-def _information_words(cls):
-    """A detector class's information set with its default parameters, in words (``rzda list``)."""
+def _declared_words(kind, cls):
+    """A detector's information set, or an attack's resources, with its default parameters, in words (``rzda
+    list``)."""
+    what = "information set" if kind == "detector" else "resources"
     try:
-        return cls().information().label()
+        obj = cls()
+        return obj.information().label() if kind == "detector" else obj.resources().label()
     except Exception as exc:  # noqa: BLE001 - a plugin that cannot be built with its defaults still lists
-        return f"(information set unknown with the default parameters: {type(exc).__name__}: {exc})"
+        return f"({what} unknown with the default parameters: {type(exc).__name__}: {exc})"
 
 
 def plant_report(name, at=None, preset=None):

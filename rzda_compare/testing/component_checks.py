@@ -9,6 +9,7 @@ from ..detector import NotResetError
 from ..engine import MeasurementNoise, simulate
 from ..references import Constant
 from ..registry import resolve
+from ..resources import Resources
 from .detector_checks import (
     CHECKS,
     check_clone,
@@ -84,9 +85,16 @@ def check_attack_batch_equals_single(a):
         assert ok, f"{name}: run {b} in a batch differs from the same run alone (max {err:.3g})"
 
 
+def check_attack_resources(a):
+    """The attack declares its resources: a model, what it reads, what it writes (``Attack.resources``)."""
+    res = a.resources()
+    assert isinstance(res, Resources), (f"{type(a).__name__}.resources() must return a Resources (got "
+                                        f"{type(res).__name__})")
+
+
 #: The attack checks (the shared parameter checks first).
-ATTACK_CHECKS = (check_init_stores_params, check_clone, check_attack_before_reset, check_attack_window,
-                 check_attack_reuse, check_attack_batch_equals_single)
+ATTACK_CHECKS = (check_init_stores_params, check_clone, check_attack_resources, check_attack_before_reset,
+                 check_attack_window, check_attack_reuse, check_attack_batch_equals_single)
 
 
 def _mitigator_setup(n_runs=_N_BATCH):

@@ -1,0 +1,67 @@
+"""What an attacker knows, reads and writes (its resources): the declaration tables and the report group by.
+
+The field classifies attacks by the adversary's resources (Teixeira, Shames, Sandberg, Johansson, "A
+secure control framework for resource-limited adversaries", Automatica 51, 2015): **model knowledge**
+(which model of the plant the attack is computed from), **disclosure** (the loop signals it reads) and
+**disruption** (the channels it writes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: The attacker's model of the plant: none, the defender's nominal model, or the true plant.
+MODEL_KNOWLEDGE = {
+    "none": "no model of the plant",
+    "nominal": "the nominal model (the defender's; the true plant differs by the study's mismatch)",
+    "true": "the true plant",
+}
+#: Loop signals an attacker may read (disclosure).
+DISCLOSURE = {
+    "y": "the measured output",
+    "u_p": "the plant input (after the attack)",
+    "u_c": "the controller's command (before the attack)",
+    "reference": "the reference signal",
+}
+#: Channels an attacker may write (disruption).
+DISRUPTION = {
+    "actuators": "the plant input (an injection on u_c)",
+    "sensors": "the measured output the controller and the detectors see",
+}
+
+
+@dataclass(frozen=True)
+class Resources:
+    """An attack's resources: the model it is computed from, what it reads and what it writes.
+
+    ``model`` is a key of :data:`MODEL_KNOWLEDGE`; ``reads`` a subset of :data:`DISCLOSURE`;
+    ``writes`` a non-empty subset of :data:`DISRUPTION`.  Two attacks with equal resources are in the
+    same class of adversary.
+    """
+
+    model: str = "nominal"
+    reads: tuple = ()
+    writes: tuple = ("actuators",)
+
+    def __post_init__(self):
+        if self.model not in MODEL_KNOWLEDGE:
+            raise ValueError(f"Resources.model: must be one of {', '.join(MODEL_KNOWLEDGE)} (got {self.model!r})")
+        for name, value, known in (("reads", self.reads, DISCLOSURE), ("writes", self.writes, DISRUPTION)):
+            unknown = sorted(set(value) - set(known))
+            if unknown:
+                raise ValueError(f"Resources.{name}: unknown item(s) {unknown} (known: {', '.join(known)})")
+            order = {k: i for i, k in enumerate(known)}
+            object.__setattr__(self, name, tuple(sorted(set(value), key=order.get)))
+        if not self.writes:
+            raise ValueError("Resources.writes: an attack writes at least one channel (actuators, sensors)")
+
+    def label(self):
+        """``"model nominal; reads y, u_p; writes actuators"``: the resources in words, for tables."""
+        reads = ", ".join(self.reads) or "nothing"
+        return f"model {self.model}; reads {reads}; writes {', '.join(self.writes)}"
+
+    def includes(self, other):
+        """True when these resources hold everything ``other`` holds (a stronger or equal adversary)."""
+        rank = list(MODEL_KNOWLEDGE)
+        return (rank.index(self.model) >= rank.index(other.model) and set(other.reads) <= set(self.reads)
+                and set(other.writes) <= set(self.writes))
