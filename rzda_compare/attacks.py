@@ -157,6 +157,20 @@ class Attack(Hyperparameters):
             self.started_ = True
         return self._alpha(y)
 
+    def sensor_signal(self, t, r, y):
+        """The injection ``(B, p)`` on the measured output at sample time ``t``: the controller and the detectors
+        see ``y + beta``.  Zero outside the window and for an attack that does not write the sensors
+        (:meth:`resources`); called after :meth:`signal` of the same sample, with the same ``y`` (what the
+        sensors measured)."""
+        y = np.asarray(y, float)
+        if "sensors" not in self.resources().writes or not self.active(t):
+            return np.zeros_like(y)
+        return np.asarray(self._beta(t, r, y), float)
+
+    def _beta(self, t, r, y):  # pragma: no cover - abstract for an attack that writes the sensors
+        raise NotImplementedError(f"{type(self).__name__} declares that it writes the sensors: it implements "
+                                  "_beta(t, r, y)")
+
     def advance(self, t, y, u_p):
         """Move the attacker's state over the sample that starts at ``t`` (``u_p`` is the held plant input)."""
         if self.active(t):

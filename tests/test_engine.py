@@ -115,3 +115,50 @@ def test_trace_to_pandas_and_save(tmp_path):
 def test_bad_simulation_arguments(kw, msg):
     with pytest.raises(ValueError, match=msg):
         rc.simulate(ft.four_tank(), ft.paper_pi(), rc.Constant(10.0), **kw)
+
+
+class _SensorBias(rc.Attack):
+    """A constant bias on the measured outputs from the onset (a sensor-channel attack, for the engine's tests)."""
+
+    writes = ("sensors",)
+    parameters = {"onset": rc.Param(10.0, "start", unit="s"), "end": rc.Param(1e9, "end", unit="s"),
+                  "size": rc.Param(0.5, "bias", unit="output units"),
+                  "x_star": rc.Param(None, "unused", nullable=True, type="numbers")}
+
+    def _reset(self, setup, rng):
+        self.m_ = setup.model.n_inputs
+
+    def _start(self, x_star, y):
+        pass
+
+    def _alpha(self, y):
+        return np.zeros((self.setup_.n_runs, self.m_))
+
+    def _advance(self, y, u_p):
+        pass
+
+    def _beta(self, t, r, y):
+        return np.full_like(y, self.size)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_a_sensor_attack_changes_what_the_controller_sees_and_not_the_recorded_true_output(backend):
+    model = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(model)
+    tr = rc.simulate(model, ctrl, rc.Constant(10.0), horizon=3000.0, attack=_SensorBias(onset=100.0, size=0.5),
+                     backend=backend)
+    before, late = tr.t < 100.0, tr.t > 2900.0
+    assert np.all(tr.beta[:, before] == 0.0) and np.all(tr.beta[:, tr.t >= 100.0] == 0.5)
+    # the controller holds what it sees at the reference, so the true output settles 0.5 cm below it
+    assert np.abs(tr.y[0, late] - 10.0).max() < 0.05
+    assert np.abs(tr.x[0, late] - 9.5).max() < 0.05
+    # what the sensors measured is the true output (no noise here): y minus the injection
+    assert np.allclose(tr.y - tr.beta, tr.x, atol=1e-12)
+
+
+def test_the_sensor_injection_is_saved_and_loaded_with_the_trace(tmp_path):
+    model = ft.four_tank(ft.NOMINAL)
+    tr = rc.simulate(model, ft.paper_pi(model), rc.Constant(10.0), horizon=50.0, attack=_SensorBias(onset=10.0))
+    tr.save(tmp_path / "t.npz")
+    back = rc.Trace.load(tmp_path / "t.npz")
+    assert np.array_equal(back.beta, tr.beta) and back.beta[0, -1, 0] == 0.5

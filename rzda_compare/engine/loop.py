@@ -63,7 +63,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     N, B = len(t), state.shape[0]
     n_all = None if n_all is None else np.ascontiguousarray(np.swapaxes(n_all, 0, 1))
     p, m = plant.n_outputs, plant.n_inputs
-    widths = {"y": p, "u_c": m, "alpha": m, "z_r": m, "u_p": m, "state": plant.n_states,
+    widths = {"y": p, "u_c": m, "alpha": m, "beta": p, "z_r": m, "u_p": m, "state": plant.n_states,
               "residual": detector.n_residuals_ if detector is not None else m}
     rec = {k: np.zeros((N, B, w)) for k, w in widths.items() if k in keep or k == "state"}
     if "residual" in rec:
@@ -81,6 +81,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
         put[name][k * row[name]] = value
     extra = {}
     zeros = np.zeros((B, m))
+    sensors = attack is not None and "sensors" in attack.resources().writes
     correction = zeros
     current = plant
     flow = plant_flow(plant) if backend == "compiled" and applied is None else None
@@ -93,13 +94,19 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
         y = plant.output(rec["state"][k])
         if n_all is not None:
             y = y + n_all[k]
+        alpha = zeros if attack is None else attack.signal(tk, rk, y)
+        if sensors:  # what the controller and the detectors see; the attacker read the sensors themselves
+            beta = attack.sensor_signal(tk, rk, y)
+            y_attacker, y = y, y + beta
+            store("beta", k, beta)
+        else:
+            y_attacker = y
         store("y", k, y)
         u_c, c = controller.step(c, rk, y, Ts)
-        alpha = zeros if attack is None else attack.signal(tk, rk, y)
         z_r = correction
         u_p = plant.saturate(u_c + alpha - z_r)
         if attack is not None:
-            attack.advance(tk, y, u_p)  # an attacker with disclosure resources also watches the loop before onset
+            attack.advance(tk, y_attacker, u_p)  # with disclosure resources it also watches the loop before onset
         res = al = None
         if detector is not None:
             if extra_req:
@@ -150,7 +157,8 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
         return None
     # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
     if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or \
-            (attack is not None and not type(attack).__dict__.get("open_loop")):
+            (attack is not None and (not type(attack).__dict__.get("open_loop")
+                                     or "sensors" in attack.resources().writes)):
         return None
     return plant_kernels(plant)
 
@@ -170,6 +178,7 @@ def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all,
                                              keep_uc="u_c" in keep, keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
+           "beta": np.zeros((B, N, plant.n_outputs)) if "beta" in keep else None,
            "z_r": np.zeros((B, N, m)) if "z_r" in keep else None,
            "residual": np.full((B, N, m), np.nan) if "residual" in keep else None,
            "alarm": np.zeros((B, N), dtype=bool) if "alarm" in keep else None}

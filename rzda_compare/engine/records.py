@@ -86,10 +86,10 @@ class MeasurementNoise:
 
 
 #: The run arrays :func:`simulate` can leave out (``record=``); ``extra``: the in-loop detector's recorded signals.
-RECORDABLE = ("y", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "extra")
+RECORDABLE = ("y", "u_c", "alpha", "beta", "z_r", "u_p", "residual", "alarm", "extra")
 
 #: The per-run arrays of a :class:`Trace`, ``(B, N, k)`` (``alarm``: ``(B, N)``).
-_RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm")
+_RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "beta")
 
 
 @dataclass(repr=False)
@@ -103,8 +103,10 @@ class Trace:
     ----------
     t : time [s]
     r : reference, ``(N, p)``
-    y : measured outputs (with noise), ``(B, N, p)``
+    y : measured outputs (with noise) as the controller and the detectors see them, ``(B, N, p)``
     x : true outputs ``h(x)``, ``(B, N, p)``
+    beta : the sensor attack's injection on the measured outputs (``y`` minus what the sensors measured;
+        zero without one), ``(B, N, p)``
     z : zero coordinates of the plant state, ``(B, N, n - p)``
     state : plant state, ``(B, N, n)``
     u_c : controller output, ``(B, N, m)``
@@ -137,6 +139,7 @@ class Trace:
     residual: np.ndarray
     alarm: np.ndarray
     run_ids: np.ndarray
+    beta: np.ndarray = None
     signals: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
