@@ -177,9 +177,13 @@ class Attack(Hyperparameters):
             self._advance(y, u_p)
         elif t < self.onset - 1e-9:
             self._observe(u_p)
+            self._watch(t, y, u_p)
 
     def _observe(self, u_p):
         """Before the onset (default: the open-loop attack needs nothing)."""
+
+    def _watch(self, t, y, u_p):
+        """Before the onset, with the time and the measured output too (default: nothing; a replay records)."""
 
     def _reset(self, setup, rng):  # pragma: no cover - abstract
         raise NotImplementedError

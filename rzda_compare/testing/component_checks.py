@@ -80,9 +80,11 @@ def check_attack_batch_equals_single(a):
     att = a.clone()
     for b in range(_N_BATCH):
         one = simulate(model, ctrl, Constant(y0), horizon=batch.t[-1], attack=att,
-                       noise=MeasurementNoise(std=0.05), seed=3, run_ids=[b])
+                       noise=MeasurementNoise(std=0.05 * _scale(y0)), seed=3, run_ids=[b])
         ok, err = _close(one.alpha[0], batch.alpha[b])
         assert ok, f"{name}: run {b} in a batch differs from the same run alone (max {err:.3g})"
+        ok, err = _close(one.beta[0], batch.beta[b])
+        assert ok, f"{name}: run {b}'s sensor injection in a batch differs from the same run alone (max {err:.3g})"
 
 
 def check_attack_resources(a):
