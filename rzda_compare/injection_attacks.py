@@ -112,12 +112,20 @@ class CovertAttack(BiasInjection):
 
     Parameters
     ----------
-    As :class:`BiasInjection`.
+    model : {"nominal", "true"}
+        The attacker's model: the nominal model (the defender's), or the true plant (full model
+        knowledge; a study then gives the attack the true plant).
+    onset, end, size, shape, ramp_end, observe
+        As :class:`BiasInjection`.
     """
+
+    parameters = {**BiasInjection.parameters,
+                  "model": Param("nominal", "the attacker's model: the nominal model or the true plant",
+                                 choices=("nominal", "true"))}
 
     def resources(self):
         """Its model of the plant; reads ``y`` (the starting state) and ``u_p``; writes actuators and sensors."""
-        return Resources(model="nominal", reads=("y", "u_p"), writes=("actuators", "sensors"))
+        return Resources(model=self.model, reads=("y", "u_p"), writes=("actuators", "sensors"))
 
     def _reset(self, setup, rng):
         super()._reset(setup, rng)

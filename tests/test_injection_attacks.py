@@ -47,3 +47,25 @@ def test_the_naive_injection_is_visible_in_the_output_and_ramps_as_declared():
 def test_the_resources_are_declared():
     assert BiasInjection().resources().writes == ("actuators",) and BiasInjection().resources().model == "none"
     assert CovertAttack().resources().writes == ("actuators", "sensors")
+
+
+def test_a_study_gives_an_attacker_with_full_model_knowledge_the_true_plant(tmp_path):
+    """Under the paper's mismatch the covert attack computed from the true plant hides its injection from every
+    output residual; computed from the nominal model it shows (the model's error)."""
+    from rzda_compare.spec import validate_spec
+    from rzda_compare.study.loop import build_loop
+
+    spec = {"name": "covert", "plant": {"kind": "four_tank"}, "reference": {"level": 10.0},
+            "attack": {"kind": "covert", "onset": 200.0, "end": 400.0, "size": 0.1},
+            "evaluation": {"commissioning": [100.0, 200.0], "early": 60.0}, "alarm": {"window": [100.0, 200.0]},
+            "detectors": [{"kind": "luenberger"}], "calibration": {"n_runs": 20, "target_far": 0.05},
+            "sim": {"n_runs": 1, "horizon": 400.0}}
+    gaps = {}
+    for model in ("nominal", "true"):
+        spec["attack"]["model"] = model
+        lp = build_loop(validate_spec(spec))
+        free, covert = lp.simulate([0]), lp.simulate([0], attack=True)
+        window = covert.t < 400.0 - 1e-9
+        gaps[model] = np.abs(covert.y[:, window] - free.y[:, window]).max()
+    assert gaps["true"] < 1e-9 < 0.01 < gaps["nominal"]
+    assert CovertAttack(model="true").resources().model == "true"

@@ -282,9 +282,12 @@ class Loop:
         reference = self.reference
         if part == "calibration" and self.fixed:
             reference = self.calibration_reference(condition)
+        attacker = self.attack() if attack else None
+        # an attacker with full model knowledge (its resources) is computed from the true plant
+        attack_model = self.plant if attacker is not None and attacker.resources().model == "true" else None
         return simulate(self.plant, self.controller, reference, horizon=self.horizon, Ts=self.Ts,
                         n_sub=self.n_sub, noise=self.noise, seed=self.seed, run_ids=run_ids,
-                        detector_model=self.nominal, attack=self.attack() if attack else None,
+                        detector_model=self.nominal, attack=attacker, attack_model=attack_model,
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
                         alarm_baseline=self.alarm_baseline() if mitigator is not None else None,
                         disturbances=self.disturbances(part, condition), backend=self.backend, record=record)
