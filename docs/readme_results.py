@@ -6,7 +6,8 @@ by this script from the tables in ``docs/results/`` (copied there from study fol
 (:mod:`rzda_compare.conclusions`, :func:`rzda_compare.verdict.verdict`).  ``tests/test_readme.py``
 regenerates every block from ``docs/results/`` and fails when a page says something else.
 
-    python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps
+    python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps \
+        --matrices results/matrices
     python docs/readme_results.py                                                         # rewrite the blocks
     python docs/readme_results.py --check                                                 # exit 1 if stale
 """
@@ -24,6 +25,8 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import (
+    attack_sentences,
+    attack_table,
     best_per_set,
     change_sentences,
     claim_rows,
@@ -46,22 +49,27 @@ PAGES = (README, ROOT / "docs" / "results.md")
 #: study folder name -> the tables the README reads from it
 STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scenario",), "paper_d": ("scenario",),
            "detectors_at_design_point": ("summary",), "where_linear_fails": ("summary",),
-           "where_linear_fails_vdv": ("summary",), "operating_points": ("summary",), "references": ("summary",),
+           "where_linear_fails_vdv": ("summary",), "attack_matrix": ("summary",), "attack_matrix_vdv": ("summary",),
+           "operating_points": ("summary",), "references": ("summary",),
            "noise": ("summary",), "mismatch": ("summary",)}
 
 
-def collect(reproduction, vdv=None, sweeps=None):
+def collect(reproduction, vdv=None, sweeps=None, matrices=None):
     """Copy the tables and specs the README reads into ``docs/results/<study>/``.
 
     ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
     ``sweeps`` a folder holding one sub-folder per shipped sweep run as shipped (the reproduction's
-    sweeps are the moderate versions, not these).
+    sweeps are the moderate versions, not these); ``matrices`` a folder holding ``attack_matrix`` and
+    ``attack_matrix_vdv``.
     """
-    sources = {name: Path(reproduction) / name for name in STUDIES if name not in SWEEPS}
+    outside = SWEEPS + tuple(name for name, _ in MATRICES)
+    sources = {name: Path(reproduction) / name for name in STUDIES if name not in outside}
     if vdv is not None:
         sources["where_linear_fails_vdv"] = Path(vdv)
     if sweeps is not None:
         sources.update({name: Path(sweeps) / name for name in SWEEPS})
+    if matrices is not None:
+        sources.update({name: Path(matrices) / name for name, _ in MATRICES})
     for name, src in sources.items():
         if not src.exists():
             print(f"skipped {name}: {src} does not exist", file=sys.stderr)
@@ -375,9 +383,57 @@ def block_new_detectors():
     return "\n".join(parts).rstrip()
 
 
+MATRICES = (("attack_matrix", "four-tank"), ("attack_matrix_vdv", "van de Vusse reactor"))
+
+
+def block_attacks():
+    """Per plant: one sentence per attack on the detectors that hold against it (the attack matrix)."""
+    parts = []
+    for name, plant in MATRICES:
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        n = sm["case"].nunique() // max(1, sm["attack"].nunique())
+        parts.append(f"**{plant}** (`{name}`: each attack under the {n} legitimate changes of the fair test, "
+                     "calibrated per case):\n")
+        parts += [f"- {x}" for x in attack_sentences(sm)]
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
+def block_attack_matrix():
+    """Per plant: the conditions each detector holds in against each attack, and its median delay there."""
+    parts = []
+    for name, plant in MATRICES:
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        t = attack_table(sm)
+        attacks = list(dict.fromkeys(t["attack"]))
+        sets = detector_sets(sm)
+        rows = []
+        for inf in set_order(sets.reset_index()):
+            for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
+                line = [detector_name(det), f"`{inf}`"]
+                for att in attacks:
+                    r = t[(t["attack"] == att) & (t["detector"] == det)]
+                    if r.empty:
+                        line.append("–")
+                        continue
+                    r = r.iloc[0]
+                    delay = f", {fmt(r['delay_median'], 3)} s" if r["holds"] and np.isfinite(r["delay_median"]) else ""
+                    line.append(f"{r['holds']} of {r['cases']}{delay}")
+                rows.append(line)
+        parts.append(f"**{plant}** (`{name}`; conditions held of the legitimate changes, and the median delay "
+                     "where it holds):\n")
+        parts.append(_md(["detector", "information set"] + attacks, rows))
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
           "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
-          "new_detectors": block_new_detectors}
+          "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix}
 
 
 def render(text):
@@ -396,10 +452,11 @@ def main(argv=None):
     ap.add_argument("--collect", metavar="REPRODUCTION", help="copy the tables from an `rzda reproduce` folder first")
     ap.add_argument("--vdv", help="the van de Vusse fair test's folder (studies/where_linear_fails_vdv.toml)")
     ap.add_argument("--sweeps", help="a folder with one sub-folder per shipped sweep, run as shipped")
+    ap.add_argument("--matrices", help="a folder with attack_matrix and attack_matrix_vdv, run as shipped")
     ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
     args = ap.parse_args(argv)
     if args.collect:
-        collect(args.collect, args.vdv, args.sweeps)
+        collect(args.collect, args.vdv, args.sweeps, args.matrices)
     stale = []
     for page in PAGES:
         text = page.read_text()

@@ -14,7 +14,8 @@ from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
 __all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
-           "information_table", "change_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
+           "information_table", "change_sentences", "attack_table", "attack_sentences",
+           "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
 _NOT_EVENTS = ("detection_time", "recovery_time", "twin_alarm_time")
@@ -238,6 +239,53 @@ def change_sentences(summary, changes, reference, by="calibration.policy"):
             [f"fails where it holds {listed(worse)}"] if worse else [])
         name = detector_name(det)
         out.append(f"{name[:1].upper() + name[1:]} " + "; it ".join(bits) + ".")
+    return out
+
+
+def attack_table(summary, attack="attack"):
+    """Per attack and detector: the conditions (legitimate changes) in which the detector holds against it.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``attack``, ``detector``, ``cases``, ``holds``, ``delay_median`` (the median over the held
+        conditions of their median delays).  Empty without the ``attack`` column.
+    """
+    if attack not in summary:
+        return pd.DataFrame(columns=["attack", "detector", "cases", "holds", "delay_median"])
+    sm = summary[summary["status"] != "skipped"] if "status" in summary else summary
+    sm = sm.assign(held=verdict(sm).isin(HOLDS))
+    rows = []
+    for (att, det), g in sm.groupby([attack, "detector"], sort=False):
+        held = g[g["held"]]
+        rows.append({"attack": att, "detector": det, "cases": len(g), "holds": int(g["held"].sum()),
+                     "delay_median": float(np.median(held["delay_median"])) if len(held) else np.nan})
+    return pd.DataFrame(rows)
+
+
+def attack_sentences(summary, attack="attack"):
+    """One sentence per attack: the detectors that hold against it in every condition, those that hold in
+    none, and how many hold in some.
+
+    Returns
+    -------
+    list of str
+    """
+    t = attack_table(summary, attack)
+    oracles = set(detector_sets(summary).query("oracle").index)
+    out = []
+    for att, g in t.groupby("attack", sort=False):
+        n = int(g["cases"].max())
+        every = [detector_name(d) + (" (oracle)" if d in oracles else "") for d in g.loc[g["holds"] == g["cases"],
+                                                                                            "detector"]]
+        never = [detector_name(d) for d in g.loc[g["holds"] == 0, "detector"]]
+        some = int(((g["holds"] > 0) & (g["holds"] < g["cases"])).sum())
+        parts = [f"held in all {n} conditions by {', '.join(every)}" if every else f"no detector holds in all {n} "
+                 "conditions",
+                 f"in none by {', '.join(never)}" if never else "every detector holds in at least one"]
+        if some:
+            parts.append(f"{some} detector{'s' if some > 1 else ''} in some")
+        out.append(f"{str(att)[:1].upper() + str(att)[1:]}: " + "; ".join(parts) + ".")
     return out
 
 

@@ -117,3 +117,23 @@ def test_the_best_detector_is_named_among_those_without_the_reference_and_the_or
     text = verdict_sentences(sm, plant="four tank")
     assert text[0].startswith("Four tank, calibrated per case: nominal residual holds in 1 of 2 conditions")
     assert text[1].startswith("Knowing the reference: the oracle input drift holds in 2 of 2 conditions")
+
+
+def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_never():
+    from rzda_compare.conclusions import attack_sentences, attack_table
+
+    rows = []
+    for att in ("replay", "covert"):
+        for case in range(2):
+            for det, unmet in (("input_drift", 0.0), ("luenberger", 1.0),
+                               ("ukf", 0.0 if (att, case) == ("covert", 0) else 1.0)):
+                rows.append({"case": case, "attack": att, "detector": det, "status": "ok", "far": 0.0, "far_hi": 0.05,
+                             "far_budget": 0.05, "miss_budget": 0.05, "missed_or_late": unmet,
+                             "missed_or_late_hi": unmet, "delay_median": 5.0, "pre_onset_rate": 0.0,
+                             "information": "u_p; -", "oracle": False})
+    sm = pd.DataFrame(rows)
+    t = attack_table(sm).set_index(["attack", "detector"])
+    assert t.loc[("covert", "ukf"), "holds"] == 1 and t.loc[("replay", "input_drift"), "holds"] == 2
+    assert attack_sentences(sm) == [
+        "Replay: held in all 2 conditions by input drift; in none by Luenberger, UKF.",
+        "Covert: held in all 2 conditions by input drift; in none by Luenberger; 1 detector in some."]
