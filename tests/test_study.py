@@ -521,3 +521,17 @@ def test_a_bad_campaign_is_refused_naming_the_field(campaign, message):
         spec["calibration"]["campaign"] = campaign
     with pytest.raises(SpecError, match=message):
         validate_spec(spec)
+
+
+def test_the_damage_an_attack_does_against_each_detector(small_study):
+    """The margin a detector leaves the defender before the plant fails, and the attack's success (failure
+    before any attributable alarm), each with its interval."""
+    s = small_study.summary.set_index("detector")
+    assert s.loc["ukf", "attack_success_rate"] == 1.0 and np.isnan(s.loc["ukf", "margin_median"])  # it misses
+    for det in ("nominal_residual", "controller_replica", "input_drift"):
+        r = s.loc[det]
+        assert r["attack_success_rate"] == 0.0
+        # every run is caught: the margin is the failure time less the alarm time
+        assert r["margin_median"] == pytest.approx(r["failed_time_median"] - 700.0 - r["delay_median"], abs=2.0)
+        assert r["margin_median_lo"] <= r["margin_median"] <= r["margin_median_hi"]
+    assert s.loc["controller_replica", "margin_median"] == pytest.approx(221.5)

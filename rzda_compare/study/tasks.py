@@ -248,7 +248,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, failure,
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            _bootstrap_seeds(int(spec.sim.seed), case.index, position)), **describe})
+            _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm), **describe})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
 
@@ -294,7 +294,7 @@ def _bootstrap_seeds(seed, case_index, position):
     intervals of a study share their draws.
     """
     return {name: np.random.SeedSequence([seed, _BOOTSTRAP_TAG], spawn_key=(case_index, position, i))
-            for i, name in enumerate(("delay_median", "auc", "auc_early"))}
+            for i, name in enumerate(("delay_median", "auc", "auc_early", "margin_median"))}
 
 
 def _with_interval(out, name, value, interval):
@@ -308,7 +308,7 @@ def _rate(out, name, k, n):
 
 
 def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, failure, event, window, early,
-                      seeds):
+                      seeds, t_alarm=None):
     """The summary's scores of one detector, each rate and median with a 95 % interval.
 
     The attacked runs' outcomes (:data:`rzda_compare.verdict.OUTCOMES`) are counted over all attacked
@@ -337,11 +337,33 @@ def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coinc
     out["delay_max"] = float(np.max(delay[seen])) if seen.any() else np.nan
     if event:
         out[f"{event}_median"] = float(np.nanmedian(failure)) if np.isfinite(failure).any() else np.nan
+        if t_alarm is not None:
+            out.update(_damage(failure, t_alarm, seeds.get("margin_median")))
     for name, (s0, s1) in (("auc", window), ("auc_early", early)):
         paired = s0.size == s1.size and s0.size >= 2
         value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan
         _with_interval(out, name, value, auc_interval(s0, s1, seed=seeds[name], paired=paired))
     out.update({"n_calibration": n_cal, "n_runs": n_runs, "calibration_note": calibration_note(n_cal, target)})
+    return out
+
+
+def _damage(failure, t_alarm, seed):
+    """What the attack achieves against the detector, over the attacked runs whose plant fails (the failure
+    event of the plant, e.g. an emptied tank).
+
+    ``attack_success_rate``: the plant fails before the detector's first attributable alarm (or without
+    one), over all attacked runs.  ``margin_median``: the median of failure time minus alarm time over the
+    runs detected before the failure, the time a defender has to act.  Both with their 95 % intervals;
+    ``nan`` where no run fails.
+    """
+    failure, t_alarm = np.asarray(failure, float), np.asarray(t_alarm, float)
+    fails = np.isfinite(failure)
+    caught = fails & np.isfinite(t_alarm) & (t_alarm <= failure)
+    out = {}
+    _rate(out, "attack_success_rate", int(np.sum(fails & ~caught)), int(failure.size))
+    margin = np.where(caught, failure - t_alarm, np.nan)
+    _with_interval(out, "margin_median", float(np.median(margin[caught])) if caught.any() else np.nan,
+                   median_interval(margin, seed=seed) if caught.any() else (np.nan, np.nan))
     return out
 
 
