@@ -428,7 +428,37 @@ def block_attack_matrix():
                      "where it holds):\n")
         parts.append(_md(["detector", "information set"] + attacks, rows))
         parts.append("")
+        if "attack_success_rate" in sm:
+            parts.append(_damage_table(sm, attacks, sets, plant, name))
+            parts.append("")
     return "\n".join(parts).rstrip()
+
+
+def _damage_table(sm, attacks, sets, plant, name):
+    """Per detector and attack, in the worst legitimate change: the attack's success (the plant fails before the
+    first attributable alarm) with its interval, and the median margin from the alarm to the failure."""
+    rows = []
+    for inf in set_order(sets.reset_index()):
+        for det in [d for d in dict.fromkeys(sm["detector"]) if sets["information"].get(d) == inf]:
+            line = [detector_name(det)]
+            for att in attacks:
+                d = sm[(sm["attack"] == att) & (sm["detector"] == det) & sm["attack_success_rate"].notna()]
+                if d.empty:
+                    line.append("–")
+                    continue
+                w = d.sort_values("attack_success_rate", ascending=False).iloc[0]
+                margin = d["margin_median"].min()
+                if w["attack_success_rate"] == 0 and not np.isfinite(margin):
+                    line.append("no run fails")  # neither caught before a failure nor failed first: none failed
+                    continue
+                line.append(_ci(w, "attack_success_rate", 100, " %")
+                            + (f"; margin ≥ {fmt(margin, 3)} s" if np.isfinite(margin) else ""))
+            rows.append(line)
+    head = (f"The damage on the {plant} (`{name}`): in the worst legitimate change, the share of attacked runs "
+            "whose plant fails before the detector's first attributable alarm (with its interval), and the "
+            "smallest median margin from the alarm to the failure over the changes (\"no run fails\": the attack "
+            "does not make the plant fail before the horizon):\n")
+    return head + "\n" + _md(["detector"] + attacks, rows)
 
 
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
