@@ -193,7 +193,7 @@ def test_disclosure_attack_is_a_spec_kind():
                                                  "detectors": [{"kind": "nominal_residual"}]})
     attack = rc.study.build_loop(case.spec).attack()
     assert isinstance(attack, DisclosureZDA) and attack.tau == 2.0
-    with pytest.raises(rc.SpecError, match=r"attack.kind: unknown attack 'zda' \(registered: disclosure_zda"):
+    with pytest.raises(rc.SpecError, match=r"attack.kind: unknown attack 'zda' \(registered: [a-z_, ]*disclosure_zda"):
         rc.validate_spec({"name": "d", "plant": {"kind": "four_tank"}, "attack": {"kind": "zda"}})
 
 
