@@ -199,10 +199,11 @@ def test_bootstrap_seeds_differ_per_case_detector_and_score_and_from_the_noise_s
     states = [ss.generate_state(4).tobytes() for case in range(3) for pos in range(4)
               for ss in _bootstrap_seeds(0, case, pos).values()]
     noise = [np.random.SeedSequence(0, spawn_key=(i,)).generate_state(4).tobytes() for i in range(1000)]
-    # four scores per detector: delay_median, auc, auc_early, margin_median (the first three's seeds as before)
-    assert len(set(states)) == len(states) == 48 and not set(states) & set(noise)
-    assert _bootstrap_seeds(0, 1, 2)["auc"].generate_state(4).tobytes() == states[(1 * 4 + 2) * 4 + 1]
-    assert _bootstrap_seeds(1, 1, 2)["auc"].generate_state(4).tobytes() != states[(1 * 4 + 2) * 4 + 1]
+    # six scores per detector: delay_median, auc, auc_early, margin_median, excursion_at_alarm, excursion_max
+    # (the earlier scores' seeds as before)
+    assert len(set(states)) == len(states) == 72 and not set(states) & set(noise)
+    assert _bootstrap_seeds(0, 1, 2)["auc"].generate_state(4).tobytes() == states[(1 * 4 + 2) * 6 + 1]
+    assert _bootstrap_seeds(1, 1, 2)["auc"].generate_state(4).tobytes() != states[(1 * 4 + 2) * 6 + 1]
 
 
 def test_a_users_detector_plugs_in_by_module_and_class(tmp_path):

@@ -48,6 +48,22 @@ def _quote(text):
     return shlex.quote(str(text))
 
 
+def cmd_worst_case(args):
+    from ..detector_aware import run_worst_case
+
+    def say(line):
+        print(line, file=sys.stderr, flush=True)
+
+    table = run_worst_case(args.spec, args.out, jobs=args.jobs, detectors=args.detectors,
+                           progress=None if args.quiet else say)
+    if not args.quiet:
+        cols = [c for c in ("case", "detector", "status", "delta0", "gain", "stealthy_rate", "damage_median",
+                            "success_rate") if c in table]
+        print(table[cols].to_string(index=False))
+        print(f"\nwrote {args.out}/worst_case.csv ({len(table)} searches)")
+    return 0
+
+
 def cmd_report(args):
     import contextlib
 

@@ -15,6 +15,7 @@ from .commands import (
     cmd_report,
     cmd_run,
     cmd_schema,
+    cmd_worst_case,
 )
 from .reproduce import (
     cmd_reproduce,
@@ -75,6 +76,14 @@ def build_parser():
                    help="let the spec name components as module:Class (imports and runs that module; off: only "
                         "registered names)")
     r.set_defaults(func=cmd_run)
+    wc = sub.add_parser("worst-case", help="the detector-aware attack against every detector of a study's cases: "
+                        "the most damaging stealthy attack of the scaled robust ZDA family (worst_case.csv)")
+    wc.add_argument("spec", help="path of the TOML spec (its [worst_case] section sets the search)")
+    wc.add_argument("--out", required=True, help="output folder (resumes the searches saved there)")
+    wc.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes")
+    wc.add_argument("--detectors", nargs="+", default=None, metavar="LABEL", help="only these detector labels")
+    wc.add_argument("--quiet", action="store_true", help="no progress and no table")
+    wc.set_defaults(func=cmd_worst_case)
     rp = sub.add_parser("reproduce", help="a registered paper's reproduction: its studies run, one PDF")
     rp.add_argument("--paper", default=None, help="the reproduction (`rzda list`; default: the only one registered)")
     rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")

@@ -28,6 +28,7 @@ from .schema import (
     Section,
     SimSection,
     SweepSection,
+    WorstCaseSection,
 )
 from .sweeps import FIXED_LISTS
 
@@ -106,6 +107,7 @@ class Spec(_Validated):
     alarm: AlarmSection
     sim: SimSection
     sweep: SweepSection
+    worst_case: WorstCaseSection
     plant: PlantSpec
     controller: Component
     attack: AttackSpec

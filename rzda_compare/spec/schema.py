@@ -213,6 +213,27 @@ class SimSection(Section):
     backend: Literal["compiled", "numpy"] = _f("compiled", "compiled (numba) or numpy; not part of a case's id")
 
 
+def _range(v):
+    if v is not None and not (len(v) == 2 and 0 <= v[0] < v[1]):
+        raise ValueError(f"must be [low, high] with 0 <= low < high (got {v!r})")
+    return v
+
+
+class WorstCaseSection(Section):
+    """``[worst_case]``: the search of the detector-aware attack (``rzda worst-case``)."""
+
+    delta0: Annotated[Numbers | None, AfterValidator(_range)] = _f(
+        None, "range of the offset along the unstable zero-dynamics direction, searched on a log scale; default "
+        "1e-6 to 10 times the attack's (or the plant's) delta0", "zero-coordinate units")
+    gain: Annotated[Numbers, AfterValidator(_range)] = _f([0.5, 1.5], "range of the gain on the robust ZDA's input")
+    n_train: int = _f(20, "the attacker's own runs (noise of run ids after every run of the case)", ge=1)
+    margin: Number = _f(0.02, "on its own runs the attack raises the statistic by at most margin times the "
+                        "threshold", gt=0, lt=1)
+    popsize: int = _f(5, "differential evolution: population per searched parameter", ge=2)
+    maxiter: int = _f(5, "differential evolution: generations", ge=1)
+    seed: int = _f(0, "the optimiser's seed", ge=0)
+
+
 class SweepSection(Section):
     """``[sweep]``: groups of swept fields that move together."""
 
@@ -223,7 +244,7 @@ class SweepSection(Section):
 SECTIONS: dict[str, type[Section]] = {
     "reference": ReferenceSection, "design": DesignSection, "noise": NoiseSection,
     "evaluation": EvaluationSection, "calibration": CalibrationSection, "requirements": RequirementsSection,
-    "alarm": AlarmSection, "sim": SimSection, "sweep": SweepSection,
+    "alarm": AlarmSection, "sim": SimSection, "sweep": SweepSection, "worst_case": WorstCaseSection,
 }
 
 

@@ -179,10 +179,11 @@ def plan_tasks(cases) -> list[Task]:
 
 
 def _identity(spec):
-    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case), and without
-    ``calibration.campaign`` unless the case calibrates on it (no other policy reads it)."""
+    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case), without
+    ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
+    ``worst_case`` (the detector-aware attack's search, which the study's tables do not read)."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend"}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)
-    return {**spec, "sim": sim, "calibration": cal}
+    return {**{k: v for k, v in spec.items() if k != "worst_case"}, "sim": sim, "calibration": cal}

@@ -278,11 +278,15 @@ class Loop:
         Under that policy the in-loop alarm that switches a mitigator uses the
         fixed baseline of :meth:`alarm_baseline` instead of each run's own.
         ``record`` names the run arrays to keep (:func:`~rzda_compare.engine.simulate`; default all).
+        ``attack`` is ``True`` for the case's attack, or an :class:`~rzda_compare.attacks.Attack` to run instead
+        (:mod:`rzda_compare.detector_aware`).
         """
+        from ..attacks import Attack
+
         reference = self.reference
         if part == "calibration" and self.fixed:
             reference = self.calibration_reference(condition)
-        attacker = self.attack() if attack else None
+        attacker = attack if isinstance(attack, Attack) else (self.attack() if attack else None)
         # an attacker with full model knowledge (its resources) is computed from the true plant
         attack_model = self.plant if attacker is not None and attacker.resources().model == "true" else None
         return simulate(self.plant, self.controller, reference, horizon=self.horizon, Ts=self.Ts,

@@ -20,7 +20,7 @@ from .cases import Case, Task
 from .loop import build_loop
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
 
-__all__ = ["run_task", "finalize_case", "summarize_detection"]
+__all__ = ["run_task", "finalize_case", "summarize_detection", "detector_statistics"]
 
 #: The run arrays a detection task reads (:func:`_reduce_detectors`); the state is always recorded
 READ = ("y", "u_p")
@@ -56,20 +56,52 @@ def _residuals(lp, det, trs, kinds):
     return out
 
 
+def _groups(lp, traces):
+    """The traces of one setup, which go through a detector together: the attack-free and attacked runs of a
+    block; the calibration runs and, under a fixed policy, the baseline runs (both at the design conditions);
+    each campaign condition's calibration runs (their own reference)."""
+    groups = {}
+    for kind in traces:
+        groups.setdefault(kind.partition("@")[2] or 0 if kind.startswith("calibration") else "run", []).append(kind)
+    if lp.fixed:
+        groups.setdefault(0 if "calibration" in traces else "0", []).insert(0, "baseline")
+    return groups
+
+
+def detector_statistics(lp, det, traces):
+    """One detector's statistic ``(B, N)`` on each trace of ``traces`` (``{kind: Trace}``), judged as a study
+    judges it: centred and scaled per run, or by the fixed baseline under a commissioned or campaign policy
+    (:meth:`~rzda_compare.metrics.Evaluation.standardize`).
+
+    Parameters
+    ----------
+    lp : Loop
+        The case's loop.
+    det : Detector
+        A fresh detector (it is reset here, once per group of traces of one setup).
+    traces : dict
+        ``{kind: Trace}``: ``"normal"``, ``"attacked"`` (any kind that is not a calibration run is judged with
+        the case's reference), ``"calibration"`` or ``"calibration@j"``.
+
+    Returns
+    -------
+    dict
+        ``{kind: numpy.ndarray}``, each ``(B, N)``.
+    """
+    ev = lp.evaluation
+    res = {}
+    for kinds in _groups(lp, traces).values():
+        trs = [lp.baseline_trace() if k == "baseline" else traces[k] for k in kinds]
+        res.update(_residuals(lp, det, trs, kinds))
+    baseline = ev.baseline(lp.baseline_trace().t, res.pop("baseline")) if lp.fixed else None
+    return {kind: ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline)) for kind, tr in traces.items()}
+
+
 def _reduce_detectors(lp, traces):
     """Per detector and trace kind: the per-run reductions of its statistic (or the detector's error)."""
     ev = lp.evaluation
     onset, end = lp.onset, lp.end
     early = min(onset + float(lp.spec.evaluation.early), end)
-    commissioned = lp.fixed
-    # traces of one setup go through a detector together: the attack-free and attacked runs of a block; the
-    # calibration runs and, under a fixed policy, the baseline runs (both at the design conditions); each
-    # campaign condition's calibration runs (their own reference)
-    groups = {}
-    for kind in traces:
-        groups.setdefault(kind.partition("@")[2] or 0 if kind.startswith("calibration") else "run", []).append(kind)
-    if commissioned:
-        groups.setdefault(0 if "calibration" in traces else "0", []).insert(0, "baseline")
     out = {}
     for entry in lp.detector_entries:
         label = entry.label
@@ -81,16 +113,8 @@ def _reduce_detectors(lp, traces):
                 continue
             info = det.information()
             red = {"reads": list(info.reads), "knows": list(info.knows)}
-            res = {}
-            for kinds in groups.values():
-                trs = [lp.baseline_trace() if k == "baseline" else traces[k] for k in kinds]
-                res.update(_residuals(lp, det, trs, kinds))
-            baseline = None
-            if commissioned:
-                baseline = ev.baseline(lp.baseline_trace().t, res.pop("baseline"))
-            for kind, tr in traces.items():
-                stat = ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline))
-                red[kind] = reduce_statistic(tr.t, stat, ev.commissioning[1], onset, end, early)
+            for kind, stat in detector_statistics(lp, det, traces).items():
+                red[kind] = reduce_statistic(traces[kind].t, stat, ev.commissioning[1], onset, end, early)
                 if kind.startswith("calibration"):  # finalize reads the statistic itself of the attacked runs
                     red[kind].pop("stat_window")
             _merge_campaign(red, traces)
@@ -112,11 +136,30 @@ def _merge_campaign(red, traces):
         del red[k]
 
 
+def excursion(attacked, normal, onset, end):
+    """How far the attack has moved the plant's zero dynamics, per run and sample of ``[onset, end)``: the
+    distance ``|z(t) - z_0(t)|`` between the attacked run's zero coordinates and its attack-free twin's (the
+    same run with the same noise; Euclidean, in the zero coordinates' units, :meth:`Plant.zero_coordinates`),
+    ``(B, N_window)``.  The damage a zero-dynamics attack does while the output stays put; what the noise
+    alone moves is not counted.
+
+    Parameters
+    ----------
+    attacked, normal : Trace
+        The attacked runs and their attack-free twins.
+    onset, end : float
+        The attack window [s].
+    """
+    t = np.asarray(attacked.t)
+    win = (t >= onset - 1e-9) & (t < end - 1e-9)
+    return np.linalg.norm(np.asarray(attacked.z, float)[:, win, :] - np.asarray(normal.z, float)[:, win, :], axis=2)
+
+
 def run_task(task: Task) -> dict:
     """Simulate one block and reduce it; never raises (a failure is returned with its message).
 
-    Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "event",
-    "run_ids"}``.
+    Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "excursion",
+    "event", "run_ids"}``.
     """
     spec = task.case.spec
     out = {"key": task.key, "status": "ok", "error": "", "run_ids": list(task.run_ids)}
@@ -142,6 +185,7 @@ def run_task(task: Task) -> dict:
             t = traces["normal"].t
             out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
             out["failure"] = failure_times(lp, traces["attacked"])
+            out["excursion"] = excursion(traces["attacked"], traces["normal"], lp.onset, lp.end)
             if task.block == 0 and spec.sim.save_traces:
                 b = int(np.flatnonzero(run_ids == out.get("example_run", run_ids[0]))[0])
                 out["traces"] = {k: tr.run(b) for k, tr in traces.items()}
@@ -212,6 +256,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         t_w = ev_res[0]["t_window"]
         run_ids = np.concatenate([r["run_ids"] for r in ev_res])
         failure = np.concatenate([r["failure"] for r in ev_res])
+        exc = np.concatenate([r["excursion"] for r in ev_res])
         stat_w = np.concatenate([r["detectors"][lab]["attacked"]["stat_window"] for r in ev_res])
         twin_w = np.concatenate([r["detectors"][lab]["normal"]["stat_window"] for r in ev_res])
         first = first_attributable(stat_w, twin_w, h)
@@ -219,6 +264,9 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
         deadlines = run_deadlines(onset, req, failure if event else None, n_runs=first.size)
         outcome, delay = classify_runs(t_alarm, pre, deadlines, onset)
+        # the zero dynamics' excursion at the first attributable alarm, and the largest over the attack
+        exc_alarm = np.where(first >= 0, exc[np.arange(first.size), np.clip(first, 0, None)], np.nan)
+        exc_max = exc.max(axis=1)
         # the first alarm at or after the onset whatever its cause (a twin's alarm too): what the old scoring counted
         any_first = np.argmax(stat_w > h, axis=1)
         coincident = (stat_w > h).any(axis=1) & ~pre & ((first < 0) | (any_first < first))
@@ -236,7 +284,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                 else:
                     row.update(alarm=bool(first[i] >= 0 and not pre[i]), alarm_before_onset=bool(pre[i]),
                                outcome=str(outcome[i]), detection_delay=float(delay[i]), deadline=float(deadlines[i]),
-                               twin_alarm_first=bool(coincident[i]))
+                               twin_alarm_first=bool(coincident[i]), excursion_at_alarm=float(exc_alarm[i]),
+                               excursion_max=float(exc_max[i]))
                     if event:
                         row[event] = float(failure[i])
                 rows.append(row)
@@ -248,7 +297,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, failure,
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm), **describe})
+            _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm,
+            excursion=(exc_alarm, exc_max)), **describe})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
 
@@ -294,7 +344,8 @@ def _bootstrap_seeds(seed, case_index, position):
     intervals of a study share their draws.
     """
     return {name: np.random.SeedSequence([seed, _BOOTSTRAP_TAG], spawn_key=(case_index, position, i))
-            for i, name in enumerate(("delay_median", "auc", "auc_early", "margin_median"))}
+            for i, name in enumerate(("delay_median", "auc", "auc_early", "margin_median", "excursion_at_alarm",
+                                      "excursion_max"))}
 
 
 def _with_interval(out, name, value, interval):
@@ -308,7 +359,7 @@ def _rate(out, name, k, n):
 
 
 def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, failure, event, window, early,
-                      seeds, t_alarm=None):
+                      seeds, t_alarm=None, excursion=None):
     """The summary's scores of one detector, each rate and median with a 95 % interval.
 
     The attacked runs' outcomes (:data:`rzda_compare.verdict.OUTCOMES`) are counted over all attacked
@@ -318,6 +369,10 @@ def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coinc
     the first attributable alarm), ``auc`` and ``auc_early`` a percentile bootstrap interval, seeded
     by ``seeds``.  The AUCs compare attack-free and attacked runs of different twin pairs only
     (:func:`rzda_compare.stats.rank_auc` with ``paired=True``) and resample the pairs together.
+    ``excursion = (at_alarm, max)``, per attacked run, gives ``excursion_at_alarm_median`` (over the runs
+    with an attributable alarm: how far the zero dynamics had moved when the detector first saw the
+    attack) and ``excursion_max_median`` (over all attacked runs: the largest excursion during the attack),
+    each with its bootstrap interval.
     """
     n_cal, n_runs = int(cal_max.size), int(normal_max.size)
     n_att = int(outcome.size)
@@ -343,6 +398,12 @@ def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coinc
         paired = s0.size == s1.size and s0.size >= 2
         value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan
         _with_interval(out, name, value, auc_interval(s0, s1, seed=seeds[name], paired=paired))
+    if excursion is not None:
+        for name, v in zip(("excursion_at_alarm", "excursion_max"), excursion, strict=True):
+            v = np.asarray(v, float)
+            seen = np.isfinite(v)
+            _with_interval(out, f"{name}_median", float(np.median(v[seen])) if seen.any() else np.nan,
+                           median_interval(v, seed=seeds[name]) if seen.any() else (np.nan, np.nan))
     out.update({"n_calibration": n_cal, "n_runs": n_runs, "calibration_note": calibration_note(n_cal, target)})
     return out
 
