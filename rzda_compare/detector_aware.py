@@ -158,7 +158,7 @@ def worst_case_attack(lp, entry, *, delta0=None, gain=(0.5, 1.5), n_train=20, ma
         The detector's spec entry (one of ``lp.detector_entries``).
     delta0 : (float, float), optional
         Range of the offset along the unstable zero-dynamics direction, searched on a log scale (the plant's
-        sign convention; default ``(1e-6, 10)`` times the plant's default offset).
+        sign convention; default ``(1e-12, 10)`` times the plant's default offset).
     gain : (float, float)
         Range of the gain.
     n_train : int
@@ -195,7 +195,7 @@ def worst_case_attack(lp, entry, *, delta0=None, gain=(0.5, 1.5), n_train=20, ma
         if base is None:
             raise ValueError("worst_case: the case's attack gives delta0 per zero coordinate; give the range of the "
                              "offset (worst_case.delta0)")
-        delta0 = (1e-6 * abs(base), 10.0 * abs(base))
+        delta0 = (1e-12 * abs(base), 10.0 * abs(base))
     lo, hi = (float(v) for v in delta0)
     sign = -1.0 if (base is not None and base < 0) else 1.0
     start = int(lp.spec.sim.n_runs) + int(lp.spec.calibration.n_runs) + int(lp.spec.calibration.baseline_runs)

@@ -224,7 +224,7 @@ class WorstCaseSection(Section):
 
     delta0: Annotated[Numbers | None, AfterValidator(_range)] = _f(
         None, "range of the offset along the unstable zero-dynamics direction, searched on a log scale; default "
-        "1e-6 to 10 times the attack's (or the plant's) delta0", "zero-coordinate units")
+        "1e-12 to 10 times the attack's (or the plant's) delta0", "zero-coordinate units")
     gain: Annotated[Numbers, AfterValidator(_range)] = _f([0.5, 1.5], "range of the gain on the robust ZDA's input")
     n_train: int = _f(20, "the attacker's own runs (noise of run ids after every run of the case)", ge=1)
     margin: Number = _f(0.02, "on its own runs the attack raises the statistic by at most margin times the "
