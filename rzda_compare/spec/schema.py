@@ -344,10 +344,10 @@ def _reason(info, value, kinds):
         words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}[op]
         what = "an integer " if float not in accepted else ""
         return f"must be {what}{words} {b:g} (got {value!r})"
+    if kinds & {"value_error", "assertion_error"}:  # the field's own validator says what is wrong
+        return None
     if isinstance(value, list) and list in accepted:
         return f"must be an array of numbers (got {value!r})"
-    if kinds & {"value_error", "assertion_error"}:
-        return None
     tn = _typename(accepted)
     return f"must be {'an' if tn[0] in 'aeiou' else 'a'} {tn} (got {_show(value)})"
 
