@@ -7,7 +7,7 @@ by this script from the tables in ``docs/results/`` (copied there from study fol
 regenerates every block from ``docs/results/`` and fails when a page says something else.
 
     python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps \
-        --matrices results/matrices
+        --matrices results/matrices --worst results/worst
     python docs/readme_results.py                                                         # rewrite the blocks
     python docs/readme_results.py --check                                                 # exit 1 if stale
 """
@@ -36,6 +36,8 @@ from rzda_compare.conclusions import (
     set_order,
     study_changes,
     verdict_sentences,
+    worst_case_sentences,
+    worst_case_table,
 )
 from rzda_compare.four_tank.paper import BEHNIA2025
 from rzda_compare.style import detector_name, fixed, fmt
@@ -50,19 +52,21 @@ PAGES = (README, ROOT / "docs" / "results.md")
 STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scenario",), "paper_d": ("scenario",),
            "detectors_at_design_point": ("summary",), "where_linear_fails": ("summary",),
            "where_linear_fails_vdv": ("summary",), "attack_matrix": ("summary",), "attack_matrix_vdv": ("summary",),
+           "worst_case": ("summary", "worst_case"), "worst_case_vdv": ("summary", "worst_case"),
            "operating_points": ("summary",), "references": ("summary",),
            "noise": ("summary",), "mismatch": ("summary",)}
 
 
-def collect(reproduction, vdv=None, sweeps=None, matrices=None):
+def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None):
     """Copy the tables and specs the README reads into ``docs/results/<study>/``.
 
     ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
     ``sweeps`` a folder holding one sub-folder per shipped sweep run as shipped (the reproduction's
     sweeps are the moderate versions, not these); ``matrices`` a folder holding ``attack_matrix`` and
-    ``attack_matrix_vdv``.
+    ``attack_matrix_vdv``; ``worst`` a folder holding ``worst_case`` and ``worst_case_vdv``, each the folder
+    of ``rzda run`` and then ``rzda worst-case`` of its spec.
     """
-    outside = SWEEPS + tuple(name for name, _ in MATRICES)
+    outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST)
     sources = {name: Path(reproduction) / name for name in STUDIES if name not in outside}
     if vdv is not None:
         sources["where_linear_fails_vdv"] = Path(vdv)
@@ -70,6 +74,8 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None):
         sources.update({name: Path(sweeps) / name for name in SWEEPS})
     if matrices is not None:
         sources.update({name: Path(matrices) / name for name, _ in MATRICES})
+    if worst is not None:
+        sources.update({name: Path(worst) / name for name, _ in WORST})
     for name, src in sources.items():
         if not src.exists():
             print(f"skipped {name}: {src} does not exist", file=sys.stderr)
@@ -384,6 +390,7 @@ def block_new_detectors():
 
 
 MATRICES = (("attack_matrix", "four-tank"), ("attack_matrix_vdv", "van de Vusse reactor"))
+WORST = (("worst_case", "four-tank"), ("worst_case_vdv", "van de Vusse reactor"))
 
 
 def block_attacks():
@@ -401,8 +408,9 @@ def block_attacks():
     return "\n".join(parts).rstrip()
 
 
-def block_attack_matrix():
-    """Per plant: the conditions each detector holds in against each attack, and its median delay there."""
+def block_attack_matrix(damage=True):
+    """Per plant: the conditions each detector holds in against each attack, and its median delay there (and,
+    with ``damage``, the damage table)."""
     parts = []
     for name, plant in MATRICES:
         sm = _load(name, "summary")
@@ -428,7 +436,7 @@ def block_attack_matrix():
                      "where it holds):\n")
         parts.append(_md(["detector", "information set"] + attacks, rows))
         parts.append("")
-        if "attack_success_rate" in sm:
+        if damage and "attack_success_rate" in sm:
             parts.append(_damage_table(sm, attacks, sets, plant, name))
             parts.append("")
     return "\n".join(parts).rstrip()
@@ -461,9 +469,94 @@ def _damage_table(sm, attacks, sets, plant, name):
     return head + "\n" + _md(["detector"] + attacks, rows)
 
 
+def block_matrix_full():
+    """Per plant and attack: every detector's conditions held, and in its worst condition (the most missed or
+    late runs) the missed-or-late rate, the median delay, the attack's success and the zero dynamics'
+    excursion at the first alarm, each with its interval."""
+    parts = []
+    for name, plant in MATRICES:
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        sm = sm[sm["status"] == "ok"]
+        t = attack_table(sm)
+        sets = detector_sets(sm)
+        event = "attack_success_rate" in sm and sm["attack_success_rate"].notna().any()
+        exc = "excursion_at_alarm_median" in sm
+        parts.append(f"**{plant}** (`{name}`; each detector in its worst legitimate change: the one with the most "
+                     "missed or late runs):\n")
+        for att in dict.fromkeys(t["attack"]):
+            rows = []
+            for inf in set_order(sets.reset_index()):
+                for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
+                    g = sm[(sm["attack"] == att) & (sm["detector"] == det)]
+                    held = t[(t["attack"] == att) & (t["detector"] == det)]
+                    if g.empty or held.empty:
+                        continue
+                    w = g.sort_values(["missed_or_late", "delay_median"], ascending=False, na_position="first").iloc[0]
+                    line = [detector_name(det), f"{int(held.iloc[0]['holds'])} of {int(held.iloc[0]['cases'])}",
+                            _ci(w, "missed_or_late", 100, " %"), _ci(w, "delay_median", unit=" s")]
+                    if event:
+                        line.append(_ci(w, "attack_success_rate", 100, " %"))
+                    if exc:
+                        line.append(_ci(w, "excursion_at_alarm_median"))
+                    rows.append(line)
+            head = ["detector", "holds in", "missed or late", "median delay"] + (["plant fails first"] if event else [])
+            head += ["excursion at the alarm"] if exc else []
+            parts.append(f"*{att}*\n")
+            parts.append(_md(head, rows))
+            parts.append("")
+    return "\n".join(parts).rstrip()
+
+
+def _zero_unit(spec):
+    """The unit of a stored study's plant's zero coordinates when they share one (``" cm"``), or ``""``."""
+    from rzda_compare.registry import resolve
+
+    cls = resolve("plant", spec["plant"]["kind"])
+    idx = cls.output_index or ()
+    units = {st.unit for i, st in enumerate(cls.states) if i not in idx} if cls.output_index is not None else set()
+    return f" {units.pop()}" if len(units) == 1 else ""
+
+
+def block_worst_case():
+    """Per plant: the detector-aware attack's damage under each detector, and which detector limits it most."""
+    parts = []
+    for name, plant in WORST:
+        wc, sm = _load(name, "worst_case"), _load(name, "summary")
+        if wc is None:
+            continue
+        spec = _spec(name)
+        t = worst_case_table(wc, sm, spec)
+        unit = _zero_unit(spec)
+        n = int(wc["case"].nunique())
+        parts.append(f"**{plant}** (`{name}`: {n} legitimate changes, calibrated per case; the damage is how far the "
+                     "attack moves the zero dynamics from their attack-free course while no alarm is attributable "
+                     f"to it, median over the {int(wc['n_runs'].max())} scored runs, in the worst condition):\n")
+        parts += [f"- {x}" for x in worst_case_sentences(t, unit)]
+        parts.append("")
+        event = t["success_rate"].notna().any()
+        rows = []
+        for _, r in t.iterrows():
+            found = (f"{fmt(r['delta0'], 2)}, {fmt(r['gain'], 2)}" if r["found"] else "none stealthy")
+            line = [detector_name(r["detector"]) + (" (oracle)" if r["oracle"] else ""),
+                    f"`{r['information']}`" if isinstance(r["information"], str) else "–",
+                    _ci(r, "damage_median", unit=unit), str(r["condition"]), _ci(r, "stealthy_rate", 100, " %")]
+            if event:
+                line.append(_ci(r, "success_rate", 100, " %"))
+            rows.append(line + [found])
+        head = ["detector", "information set", "damage under stealth", "worst condition", "stealthy runs"]
+        head += ["plant fails unseen"] if event else []
+        parts.append(_md(head + ["delta0, gain"], rows))
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
           "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
-          "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix}
+          "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix,
+          "attack_matrix_held": lambda: block_attack_matrix(damage=False), "matrix_full": block_matrix_full,
+          "worst_case": block_worst_case}
 
 
 def render(text):
@@ -483,10 +576,11 @@ def main(argv=None):
     ap.add_argument("--vdv", help="the van de Vusse fair test's folder (studies/where_linear_fails_vdv.toml)")
     ap.add_argument("--sweeps", help="a folder with one sub-folder per shipped sweep, run as shipped")
     ap.add_argument("--matrices", help="a folder with attack_matrix and attack_matrix_vdv, run as shipped")
+    ap.add_argument("--worst", help="a folder with worst_case and worst_case_vdv (rzda run, then rzda worst-case)")
     ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
     args = ap.parse_args(argv)
     if args.collect:
-        collect(args.collect, args.vdv, args.sweeps, args.matrices)
+        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst)
     stale = []
     for page in PAGES:
         text = page.read_text()

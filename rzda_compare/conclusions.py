@@ -14,7 +14,8 @@ from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
 __all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
-           "information_table", "change_sentences", "attack_table", "attack_sentences",
+           "information_table", "change_sentences", "attack_table", "attack_sentences", "worst_case_table",
+           "worst_case_sentences",
            "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
 #: Columns of a scenario table that end in ``_time`` but are not the plant's failure events.
@@ -286,6 +287,98 @@ def attack_sentences(summary, attack="attack"):
         if some:
             parts.append(f"{some} detector{'s' if some > 1 else ''} in some")
         out.append(f"{str(att)[:1].upper() + str(att)[1:]}: " + "; ".join(parts) + ".")
+    return out
+
+
+def worst_case_table(worst, summary=None, spec=None):
+    """Per detector, the damage of the detector-aware attack in the condition where it does the most
+    (:mod:`rzda_compare.detector_aware`; ``worst`` a ``worst_case.csv`` table).
+
+    ``summary`` (the same study's ``summary``) gives the detectors' information sets and ``spec`` (its raw spec)
+    the names of the conditions.  Columns: ``detector``, ``information``, ``oracle``, ``cases``, ``condition``
+    (the worst one), ``damage_median`` with ``_lo`` and ``_hi``, ``stealthy_rate`` (the share of scored runs with
+    no attributable alarm there) with its interval, ``success_rate`` (the plant fails with no alarm before;
+    ``nan`` on a plant without a failure event) with its interval, ``delta0``, ``gain``, ``found`` (a stealthy
+    member of the family exists), and ``stealthy_everywhere`` (the smallest stealthy rate over the conditions is
+    1).  Rows in :func:`set_order` of their information sets, then by damage.
+    """
+    ok = worst[worst["status"] == "ok"] if "status" in worst else worst
+    if ok.empty:
+        return pd.DataFrame()
+    changes = pd.Series("none", index=ok.index)
+    if summary is not None and spec is not None:
+        firsts = summary.drop_duplicates("case").set_index("case")
+        lab = study_changes(firsts.reset_index(), spec)
+        lab.index = firsts.index
+        changes = ok["case"].map(lab).fillna("none")
+    sets = detector_sets(summary) if summary is not None else pd.DataFrame(columns=["information", "oracle"])
+    rows = []
+    for det, g in ok.groupby("detector", sort=False):
+        w = g.loc[g["damage_median"].idxmax()]
+        row = {"detector": det, "information": sets["information"].get(det, np.nan),
+               "oracle": bool(sets["oracle"].get(det, False)), "cases": len(g), "condition": changes[w.name],
+               "stealthy_everywhere": bool(g["stealthy_rate"].min() >= 1.0), "found": bool(w.get("found", True))}
+        for k in ("damage_median", "stealthy_rate", "success_rate"):
+            for suffix in ("", "_lo", "_hi"):
+                row[k + suffix] = float(w[k + suffix]) if k + suffix in w and pd.notna(w[k + suffix]) else np.nan
+        row.update(delta0=float(w["delta0"]), gain=float(w["gain"]) if pd.notna(w.get("gain")) else np.nan)
+        rows.append(row)
+    t = pd.DataFrame(rows)
+    if t["information"].notna().any():
+        order = {inf: i for i, inf in enumerate(set_order(t))}
+        t["_o"] = t["information"].map(order).fillna(len(order))
+        t = t.sort_values(["_o", "damage_median"], kind="stable").drop(columns="_o")
+    return t.reset_index(drop=True)
+
+
+def worst_case_sentences(table, unit=""):
+    """Sentences on :func:`worst_case_table`: the detector that limits the detector-aware attack's damage most,
+    the one that limits it least, and where the attack makes the plant fail unseen.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        :func:`worst_case_table`.
+    unit : str
+        The zero coordinates' unit (``" cm"``).
+
+    Returns
+    -------
+    list of str
+    """
+    if table is None or table.empty:
+        return []
+    fair = table[~table["oracle"]] if table["oracle"].any() and (~table["oracle"]).any() else table
+    best = fair.loc[fair["damage_median"].idxmin()]
+    worst = fair.loc[fair["damage_median"].idxmax()]
+
+    def dmg(r):
+        return f"{fmt(r['damage_median'], 2)}{unit}"
+
+    out = [f"Against the most damaging stealthy attack of the family, searched for each detector in each condition, "
+           f"{detector_name(best['detector'])} limits the damage most: the zero dynamics move by at most "
+           f"{dmg(best)} from their attack-free course (worst condition: {best['condition']}); "
+           f"{detector_name(worst['detector'])} limits it least ({dmg(worst)}, under {worst['condition']})."]
+    oracles = table[table["oracle"]]
+    if len(oracles) and len(fair) < len(table):
+        o = oracles.loc[oracles["damage_median"].idxmin()]
+        out.append(f"Knowing the reference: {detector_name(o['detector'])} (oracle) limits it to {dmg(o)}.")
+    if "success_rate" in table and table["success_rate"].notna().any():
+        unseen = fair[fair["success_rate"] > 0]
+        if len(unseen):
+            names = ", ".join(f"{detector_name(r['detector'])} ({_pct(r['success_rate'])} of the runs)"
+                              for _, r in unseen.sort_values("success_rate", ascending=False).iterrows())
+            out.append(f"The plant fails with no alarm under {names}.")
+        else:
+            out.append("Under no detector does the plant fail before an alarm.")
+    short = table[~table["stealthy_everywhere"]]
+    if len(short):
+        out.append(f"Scored on the evaluation runs, the attack found stays stealthy in every run under "
+                   f"{len(table) - len(short)} of {len(table)} detectors; under the others a run whose attack-free "
+                   f"statistic comes within the attacker's margin of the threshold alarms (lowest: "
+                   f"{_pct(short['stealthy_rate'].min())} of the runs stealthy).")
+    else:
+        out.append("Scored on the evaluation runs, the attack found stays stealthy in every run under every detector.")
     return out
 
 

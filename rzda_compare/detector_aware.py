@@ -297,7 +297,8 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
 
     Each (case, detector) search (:func:`worst_case_attack`, with the spec's ``[worst_case]`` settings) is saved
     as it finishes (``out/worst_case/<case_id>-<position>.json``), so a killed run resumes where it stopped; the
-    table is written from the saved rows.
+    table is written from the saved rows.  ``out`` may be the folder of the same spec's ``rzda run`` (run that
+    first): its report then shows the searches beside the study.
 
     Parameters
     ----------
@@ -321,6 +322,8 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
     ------
     SpecError
         For an invalid spec or an unknown detector label (nothing is written).
+    StudyError
+        For a folder that holds another spec's study or searches (nothing is written).
     """
     import json
     from pathlib import Path
@@ -340,8 +343,10 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
     if unknown:
         raise SpecError("detectors", f"no detector labelled {unknown} in the study (labels: {labels})")
     out = Path(out)
+    _check_folder(out, raw)
     (out / "worst_case").mkdir(parents=True, exist_ok=True)
-    (out / "spec.json").write_text(json.dumps(raw, indent=1, sort_keys=True, default=str))
+    if not (out / "spec.json").exists():
+        (out / "spec.json").write_text(json.dumps(raw, indent=2, sort_keys=True, default=str))
     todo, rows = [], []
     for case in cases:
         for position, label in enumerate(d.label for d in case.spec.detectors):
@@ -372,6 +377,24 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
                               kind="stable").reset_index(drop=True)
     table.to_csv(out / "worst_case.csv", index=False)
     return table
+
+
+def _check_folder(out, raw):
+    """Refuse a folder that holds another spec's study or searches (before anything is written)."""
+    import json
+
+    from .spec import spec_hash
+    from .study.store import StudyError
+
+    man, spec = out / "manifest.json", out / "spec.json"
+    if man.exists():
+        if json.loads(man.read_text()).get("spec_hash") != spec_hash(raw):
+            raise StudyError(f"--out {out}: holds the results of another spec; choose another folder")
+    elif spec.exists():
+        if json.loads(spec.read_text()) != json.loads(json.dumps(raw, default=str)):
+            raise StudyError(f"--out {out}: holds the searches of another spec; choose another folder")
+    elif out.exists() and any(out.iterdir()):
+        raise StudyError(f"--out {out}: is not empty and holds no study; choose another folder")
 
 
 def _line(row, i):

@@ -137,3 +137,35 @@ def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_neve
     assert attack_sentences(sm) == [
         "Replay: held in all 2 conditions by input drift; in none by Luenberger, UKF.",
         "Covert: held in all 2 conditions by input drift; in none by Luenberger; 1 detector in some."]
+
+
+def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who_limits_the_damage_most():
+    from rzda_compare.conclusions import worst_case_sentences, worst_case_table
+
+    def row(case, det, damage, stealthy=1.0, success=0.0, found=True):
+        return {"case": case, "detector": det, "status": "ok", "damage_median": damage, "damage_median_lo": damage,
+                "damage_median_hi": damage, "stealthy_rate": stealthy, "stealthy_rate_lo": 0.9,
+                "stealthy_rate_hi": 1.0, "success_rate": success, "success_rate_lo": 0.0, "success_rate_hi": 0.1,
+                "delta0": 1e-3 if found else 0.0, "gain": 1.0 if found else np.nan, "found": found}
+
+    wc = pd.DataFrame([row(0, "a", 0.5), row(1, "a", 2.0, stealthy=0.95, success=0.1), row(0, "b", 0.01),
+                       row(1, "b", 0.02), row(0, "c", 0.0, found=False), row(1, "c", 1e-6),
+                       {"case": 0, "detector": "d", "status": "skipped"}])
+    sm = pd.DataFrame([{"case": c, "detector": d, "status": "ok", "x.size": s, "information": inf, "oracle": o}
+                       for c, s in ((0, 0.0), (1, 0.5)) for d, inf, o in
+                       (("a", "u_p; model", False), ("b", "u_p, y; model", False), ("c", "u_p, y; reference", True))])
+    from rzda_compare.conclusions import study_changes
+
+    spec = {"sweep": {"zip": [["x.size"]]}}
+    x = study_changes(sm, spec)[sm["case"] == 1].iloc[0]  # the change case 1 makes
+    assert x != "none"
+    t = worst_case_table(wc, sm, spec).set_index("detector")
+    assert list(t.index) == ["a", "b", "c"]  # sets in reading order, the oracle last; the skipped search left out
+    assert t.loc["a", "damage_median"] == 2.0 and t.loc["a", "condition"] == x  # its worst condition
+    assert t.loc["b", "condition"] == x and t.loc["c", "damage_median"] == 1e-6
+    assert not t.loc["a", "stealthy_everywhere"] and t.loc["b", "stealthy_everywhere"]
+    s = worst_case_sentences(t.reset_index(), " cm")
+    assert "b limits the damage most" in s[0] and f"a limits it least (2 cm, under {x})" in s[0]
+    assert s[1] == "Knowing the reference: c (oracle) limits it to 1e-06 cm."
+    assert s[2] == "The plant fails with no alarm under a (10 % of the runs)."
+    assert "under 2 of 3 detectors" in s[3] and "lowest: 95 %" in s[3]

@@ -14,6 +14,7 @@ from rzda_compare.spec import SpecError
 from rzda_compare.study import run_study
 from rzda_compare.study.cases import expand_cases
 from rzda_compare.study.loop import build_loop
+from rzda_compare.study.store import StudyError
 
 SMALL = {
     "name": "worst_small", "plant": {"kind": "four_tank"}, "reference": {"kind": "constant", "level": 10.0},
@@ -117,6 +118,11 @@ def test_rzda_worst_case_writes_one_row_per_case_and_detector_and_resumes(tmp_pa
     again = []
     run_worst_case(spec, tmp_path / "w", progress=again.append)
     assert again == []
+    # another spec's searches are not mixed in: refused before anything is written
+    other = {**spec, "noise": {"noise_std": 0.2}}
+    with pytest.raises(StudyError, match="holds the searches of another spec"):
+        run_worst_case(other, tmp_path / "w")
+    assert len(list((tmp_path / "w" / "worst_case").glob("*.json"))) == 2
 
 
 def test_no_stealthy_member_is_a_row_saying_so():

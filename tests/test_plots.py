@@ -284,3 +284,64 @@ def test_one_colour_per_run_kind_everywhere(traces):
                 for kind in ("normal", "attacked", "recovery_bias_aware"):
                     if line.get_label() == run_kind_style(kind)["name"]:
                         assert line.get_color() == run_kind_style(kind)["color"]
+
+
+def test_a_sensor_attack_shows_what_the_controller_sees_beside_the_true_output():
+    from rzda_compare import four_tank as ft
+
+    plant, nominal = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
+    kw = dict(horizon=800.0, detector_model=nominal)
+    from rzda_compare.injection_attacks import CovertAttack
+
+    att = CovertAttack(onset=700.0, end=800.0, size=0.1)
+    traces = {"normal": rc.simulate(plant, ft.paper_pi(nominal), rc.Constant(10.0), **kw),
+              "attacked": rc.simulate(plant, ft.paper_pi(nominal), rc.Constant(10.0), attack=att, **kw)}
+    assert np.abs(traces["attacked"].beta).max() > 0.01  # the covert attack writes the sensors
+    fig = plots.fig_scenario_outputs(traces, "covert", 700.0, 800.0)
+    names = _legend_texts(fig)
+    assert "measured, attacked run: what the controller sees (sensor attack)" in names
+    # the output axes are labelled as the true output, the measured one drawn beside it
+    ylabels = [y for _, y in _labels(fig)]
+    assert sum("true output" in y for y in ylabels) == 2, ylabels
+
+
+def _matrix_summary():
+    rows = []
+    for att in ("robust ZDA", "bias step"):
+        for case in range(2):
+            for det, inf, o in (("nominal_residual", "u_p, y; controller, model", False),
+                                ("controller_replica", "u_p, y; controller, reference", True)):
+                rows.append({"case": case + (2 if att == "bias step" else 0), "attack": att, "detector": det,
+                             "status": "ok", "information": inf, "oracle": o, "threshold": 1.4, "far": 0.0,
+                             "far_lo": 0.0, "far_hi": 0.09, "far_budget": 0.05, "missed_or_late": 0.0 if o else 1.0,
+                             "missed_or_late_lo": 0.0, "missed_or_late_hi": 0.09 if o else 1.0,
+                             "pre_onset_rate": 0.0, "miss_budget": 0.05, "delay_median": 0.0 if o else 150.0,
+                             "target_far": 0.05, "n_runs": 40, "n_calibration": 60})
+    return pd.DataFrame(rows)
+
+
+def test_the_attack_matrix_page_has_a_cell_per_detector_and_attack():
+    from rzda_compare.layout import text_outside
+
+    fig = plots.fig_attack_matrix(_matrix_summary(), "matrix")
+    tab = fig.axes[0].tables[0]
+    texts = [c.get_text().get_text() for c in tab.get_celld().values()]
+    assert "2/2, 0 s" in texts and "0/2" in texts and "robust ZDA" in texts
+    assert text_outside(fig) == []
+
+
+def test_the_worst_case_page_draws_every_detector_on_a_log_scale():
+    from rzda_compare.layout import text_outside
+
+    t = pd.DataFrame([{"detector": d, "information": "u_p", "oracle": d == "controller_replica", "cases": 2,
+                       "condition": "none", "damage_median": v, "damage_median_lo": v, "damage_median_hi": v,
+                       "stealthy_rate": 1.0, "stealthy_rate_lo": 0.91, "stealthy_rate_hi": 1.0,
+                       "success_rate": s, "success_rate_lo": 0.0, "success_rate_hi": 0.1, "delta0": 1e-3,
+                       "gain": 1.0, "found": v > 0, "stealthy_everywhere": True}
+                      for d, v, s in (("ukf", 2.8, 0.1), ("nominal_residual", 0.009, 0.0),
+                                      ("controller_replica", 0.0, 0.0))])
+    fig = plots.fig_worst_case(t, "worst", " cm")
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and len(ax.patches) == 3
+    assert [tick.get_text() for tick in ax.get_yticklabels()][-1] == "UKF"
+    assert text_outside(fig) == []

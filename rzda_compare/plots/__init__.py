@@ -16,11 +16,13 @@ from __future__ import annotations
 
 from ..style import detector_colors
 from .detectors import (
+    fig_attack_matrix,
     fig_detection_table,
     fig_detector_metrics,
     fig_information_table,
     fig_roc,
     fig_tradeoff,
+    fig_worst_case,
 )
 from .page import (
     METRICS,
@@ -57,5 +59,6 @@ __all__ = ["PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_tab
            "plot_attack_window", "plot_run_kinds", "plot_residual_band", "plot_limits", "mark_event", "page_legend",
            "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_zero_and_unmeasured", "fig_recovery_signal",
            "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_information_table",
+           "fig_attack_matrix", "fig_worst_case",
            "fig_detector_metrics", "fig_axis",
            "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff"]

@@ -294,3 +294,96 @@ def fig_information_table(info, title, group, subtitle=""):
                  f"there (largest missed-or-late rate, then false-alarm rate). In brackets: {INTERVALS}. Green: it "
                  "holds in every condition; red: in none.")
     return fig
+
+
+def fig_attack_matrix(summary, title, subtitle=""):
+    """The attack x detector matrix of a study that sweeps ``attack``: per detector (rows, grouped by information
+    set) and attack (columns), the conditions it holds in and its median delay where it holds.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        The study's ``summary`` (an ``attack`` column).
+    title, subtitle : str
+    """
+    from ..conclusions import attack_table, detector_sets
+
+    t = attack_table(summary)
+    attacks = list(dict.fromkeys(t["attack"]))
+    sets = detector_sets(summary)
+    rows, colors, last = [], {}, None
+    for inf in set_order(sets.reset_index()):
+        for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
+            line = [str(inf) + (" (oracle)" if sets["oracle"].get(det, False) else "") if inf != last else "",
+                    detector_name(det)]
+            last = inf
+            for j, att in enumerate(attacks):
+                r = t[(t["attack"] == att) & (t["detector"] == det)]
+                if r.empty:
+                    line.append("–")
+                    continue
+                r = r.iloc[0]
+                delay = f", {fmt(r['delay_median'], 2)} s" if r["holds"] and np.isfinite(r["delay_median"]) else ""
+                line.append(f"{r['holds']}/{r['cases']}{delay}")
+                colors[(len(rows), 2 + j)] = ("#e3f1e5" if r["holds"] == r["cases"] else
+                                              "#fbeede" if r["holds"] == 0 else "#fdf8e4")
+            rows.append(line)
+    header = ["information set (reads; knows)", "detector"] + [textwrap.fill(str(a), 14) for a in attacks]
+    w = 0.62 / max(1, len(attacks))
+    widths = [0.23, 0.15] + [w] * len(attacks)
+    fig, axes = new_page(1, 1, title=f"{title}: attack x detector", subtitle=subtitle, bottom=0.1)
+    ax = axes[0, 0]
+    size = 7.0
+    while size > 4.5 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
+        size -= 0.5
+    draw_table(ax, rows, widths, header=header, fontsize=size, colors=colors)
+    caption(fig, "Per detector and attack: the legitimate conditions in which the detector holds (sees the attack by "
+                 "its deadline within the false-alarm budget), and the median of its median delays there. Green: it "
+                 "holds in every condition; red: in none. The damage and every rate with its interval: the study's "
+                 "summary.csv and docs/results.md.")
+    return fig
+
+
+def fig_worst_case(table, title, unit="", subtitle=""):
+    """The detector-aware attack under each detector: the damage it does unseen, in its worst condition.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        :func:`~rzda_compare.conclusions.worst_case_table`.
+    title, unit, subtitle : str
+        ``unit``: the zero coordinates' unit.
+    """
+    t = table.iloc[::-1].reset_index(drop=True)
+    fig, axes = new_page(1, 2, title=f"{title}: the most damaging attack each detector does not see",
+                         subtitle=subtitle, bottom=0.16, left=0.22, wspace=0.1, width_ratios=(1.0, 1.1))
+    ax, tab = axes[0, 0], axes[0, 1]
+    y = np.arange(len(t))
+    v = t["damage_median"].to_numpy(float)
+    floor = max(np.nanmin(v[v > 0]) / 10 if (v > 0).any() else 1e-12, 1e-15)
+    shown = np.where(v > 0, v, floor)
+    lo = np.clip(t["damage_median_lo"].to_numpy(float), floor, None)
+    hi = np.clip(t["damage_median_hi"].to_numpy(float), floor, None)
+    fails = t["success_rate"].fillna(0).to_numpy(float) > 0
+    ax.barh(y, shown, color=np.where(fails, "#c0392b", "#5b8db8"), height=0.6)
+    ax.errorbar(shown, y, xerr=[np.clip(shown - lo, 0, None), np.clip(hi - shown, 0, None)], fmt="none",
+                ecolor="k", lw=0.8, capsize=2)
+    ax.set_xscale("log")
+    ax.set_yticks(y, [detector_name(d) + (" (oracle)" if o else "") for d, o in zip(t["detector"], t["oracle"],
+                                                                                       strict=True)], fontsize=7)
+    ax.set_xlabel(f"damage under stealth{f' [{unit.strip()}]' if unit else ''}: max |z - z_0| (median of the runs)",
+                  fontsize=7)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(axis="x", alpha=0.3)
+    rows = []
+    for _, r in table.iterrows():
+        rows.append([detector_name(r["detector"]), str(r["condition"]), _one_line(r, "stealthy_rate"),
+                     (f"{fmt(r['delta0'], 2)}, {fmt(r['gain'], 2)}" if r["found"] else "none stealthy")])
+    draw_table(tab, rows, [0.34, 0.26, 0.2, 0.2], header=["detector", "worst condition", "stealthy runs",
+                                                          "delta0, gain"], fontsize=6)
+    caption(fig, "For each detector and legitimate condition, the scaled robust ZDA (offset delta0 along the unstable "
+                 "zero-dynamics direction, gain on its input) that moves the zero dynamics furthest from their "
+                 "attack-free course while no alarm is attributable to it, searched by differential evolution on the "
+                 "attacker's own runs and scored on the case's evaluation runs; the condition where it does the most. "
+                 f"Red: the plant fails before any alarm in some runs. In brackets: {INTERVALS}.")
+    return fig

@@ -37,8 +37,13 @@ def fig_scenario_outputs(traces, title, onset, end, *, names=None, clip=(), u_li
                 label="reference")
         att = traces.get("attacked")
         noisy = att is not None and not np.allclose(att.y[0, :, j], att.x[0, :, j])
+        # a sensor attack (beta) changes what the controller and the detectors see: drawn in colour, beside the truth
+        spoofed = att is not None and getattr(att, "beta", None) is not None and bool(np.any(att.beta[0, :, j]))
         if noisy:  # the sensors' noise would hide the runs: draw the true outputs, one measured run behind them
-            ax.plot(att.t, att.y[0, :, j], color="0.75", lw=0.5, zorder=1, label="measured, attacked run")
+            ax.plot(att.t, att.y[0, :, j], color=style.EVENT_COLORS["alpha"] if spoofed else "0.75",
+                    lw=0.7 if spoofed else 0.5, zorder=1,
+                    label="measured, attacked run: what the controller sees (sensor attack)" if spoofed
+                    else "measured, attacked run")
         plot_run_kinds(ax, first.t, {k: (tr.x if noisy else tr.y)[0, :, j] for k, tr in traces.items()},
                        names=names, clip=clip)
         y_mc = att.extra.get("y_model") if att is not None else None

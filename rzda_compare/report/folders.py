@@ -90,6 +90,9 @@ def load_study_folder(folder) -> dict:
     tables = {name: _read_table(folder, name) for name in _TABLES}
     # written since the trade-off pages exist; older folders have none
     tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()
+    # the detector-aware attack's searches (rzda worst-case into the study's folder), when there are any
+    tables["worst_case"] = (_csv(folder / "worst_case.csv") if (folder / "worst_case.csv").exists()
+                            else pd.DataFrame())
     if all(t.empty for t in tables.values()):
         raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
     traces = {}

@@ -22,6 +22,7 @@ from .common import (
     _output_unit,
     _Page,
     _run_names,
+    _true_plant,
     _u_limits,
     _y_limit,
 )
@@ -224,7 +225,7 @@ def _detector_pages(st):
                                "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, "
                                f"over the whole attack window (left) and its first {early} (right). The diagonal is "
                                "a coin."))
-        return pages
+        return pages + _attack_pages(st)
     # past two swept fields a mean over the others says little: the verdict map shows every case instead
     for ax in axes if len(axes) <= 2 else []:
         pages.append(_Page(f"{name}/axis:{ax}", f"{name}: against {names[ax]}",
@@ -261,6 +262,7 @@ def _detector_pages(st):
                               if len(dl) else "") + ". Green: every delay within the deadline; orange: some "
                            "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
     pages += _information_pages(st)
+    pages += _attack_pages(st)
     sep = _separating_cases(sm)
     if sep and len(st.get("tradeoff", ())):
         labels = plots.verdict_conditions(sm, axes, words)
@@ -277,6 +279,32 @@ def _detector_pages(st):
                            f"attack-free runs reach higher residual maxima in those {early} than the attacked ones; "
                            "the verdict uses the alarm times, not this ranking."))
     return pages
+
+
+def _attack_pages(st):
+    """The attack x detector matrix (a study that sweeps ``attack``) and the detector-aware attack's damage under
+    each detector (``worst_case.csv`` in the folder: ``rzda worst-case``)."""
+    sm, name, pages = st["summary"], _name(st), []
+    desc = st["case0"].description
+    if "attack" in sm and sm["attack"].nunique() > 1:
+        pages.append(_Page(f"{name}/attack_matrix", f"{name}: attack x detector",
+                           lambda: plots.fig_attack_matrix(sm, name, subtitle=desc), ""))
+    wc = st.get("worst_case")
+    if wc is not None and len(wc):
+        from ..conclusions import worst_case_table
+
+        unit = _zero_unit(st["case0"])
+        t = worst_case_table(wc, sm, st["spec"])
+        if len(t):
+            pages.append(_Page(f"{name}/worst_case", f"{name}: the detector-aware attack",
+                               lambda: plots.fig_worst_case(t, name, unit, subtitle=desc), ""))
+    return pages
+
+
+def _zero_unit(spec):
+    """The unit of the plant's zero coordinates when they share one (``" cm"``), or ``""``."""
+    units = {s.unit for s in _true_plant(spec).zero_signals()}
+    return f" {units.pop()}" if len(units) == 1 and "" not in units else ""
 
 
 def _information_pages(st):
