@@ -29,7 +29,15 @@ from .compiled import check_backend
 from .plant import Plant
 from .resources import Resources
 
-__all__ = ["Attack", "AttackSetup", "RobustZDA", "rk4_autonomous"]
+__all__ = ["Attack", "AttackSetup", "RobustZDA", "rk4_autonomous", "WINDOW"]
+
+#: The attack window's parameters, shared by every attack (a class spreads them into its ``parameters``).
+WINDOW = {
+    "onset": Param(None, "start of the attack (default: the plant's study_defaults)", unit="s", low=0,
+                   type="number"),
+    "end": Param(None, "end of the attack, exclusive (default: the plant's study_defaults)", unit="s", low=0,
+                 low_open=True, type="number"),
+}
 
 
 def rk4_autonomous(f, y, h, n, project=None):
@@ -102,6 +110,12 @@ class Attack(Hyperparameters):
         """The attack's resources (:class:`~rzda_compare.resources.Resources`), from its declaration."""
         return Resources(model=self.model_knowledge, reads=tuple(self.reads), writes=tuple(self.writes))
 
+    @classmethod
+    def _check_params(cls, v, path):
+        """The window: ``onset < end`` (a subclass that checks more calls this too)."""
+        if "onset" in v and "end" in v and not v["onset"] < v["end"]:
+            raise ParamError(f"{path}.onset", f"must be < {path}.end (got {v['onset']:g} >= {v['end']:g})")
+
     def _check_window(self):
         onset, end = float(self.onset), float(self.end)
         name = type(self).__name__
@@ -152,7 +166,8 @@ class Attack(Hyperparameters):
         if not self.active(t):
             return np.zeros((self.setup_.n_runs, self.setup_.model.n_inputs))
         if not self.started_:
-            xs = np.asarray(r, float) if self.x_star is None else np.asarray(self.x_star, float)
+            given = getattr(self, "x_star", None)  # an attack without an operating point of its own takes r
+            xs = np.asarray(r, float) if given is None else np.asarray(given, float)
             self._start(xs, y)
             self.started_ = True
         return self._alpha(y)
@@ -233,10 +248,7 @@ class RobustZDA(Attack):
 
     open_loop = True
     parameters = {
-        "onset": Param(None, "start of the attack (default: the plant's study_defaults)", unit="s", low=0,
-                       type="number"),
-        "end": Param(None, "end of the attack, exclusive (default: the plant's study_defaults)", unit="s", low=0,
-                     low_open=True, type="number"),
+        **WINDOW,
         "delta0": Param(None, "initial offset of the attacker's zero-dynamics copy: a length along the unstable "
                         "eigenvector (plant's sign convention), or one value per zero coordinate (default: the "
                         "plant's study_defaults)", unit="zero-coordinate units", type="number or numbers"),
@@ -249,11 +261,6 @@ class RobustZDA(Attack):
         writes the actuators."""
         return Resources(model="nominal", reads=("reference",) if self.x_star is None else (),
                          writes=("actuators",))
-
-    @classmethod
-    def _check_params(cls, v, path):
-        if not v["onset"] < v["end"]:
-            raise ParamError(f"{path}.onset", f"must be < {path}.end (got {v['onset']:g} >= {v['end']:g})")
 
     def _reset(self, setup, rng):
         self.nf_ = setup.model.normal_form()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .attacks import Attack, rk4_autonomous
+from .attacks import WINDOW, Attack, rk4_autonomous
 from .base import Param, ParamError
 from .resources import Resources
 
@@ -43,10 +43,7 @@ class BiasInjection(Attack):
 
     open_loop = False
     parameters = {
-        "onset": Param(None, "start of the attack (default: the plant's study_defaults)", unit="s", low=0,
-                       type="number"),
-        "end": Param(None, "end of the attack, exclusive (default: the plant's study_defaults)", unit="s", low=0,
-                     low_open=True, type="number"),
+        **WINDOW,
         "size": Param(0.1, "relative change of the plant input (0.1: 10 % more than before the onset), one number "
                       "or one per input", type="number or numbers"),
         "shape": Param("step", "step, or a ramp from zero at the onset to size at ramp_end", choices=("step", "ramp")),
@@ -54,13 +51,11 @@ class BiasInjection(Attack):
                           nullable=True, type="number"),
         "observe": Param(50.0, "seconds before the onset over which the plant input is averaged", unit="s", low=0,
                          low_open=True),
-        "x_star": Param(None, "unused (the injection needs no operating point)", type="numbers", nullable=True),
     }
 
     @classmethod
     def _check_params(cls, v, path):
-        if not v["onset"] < v["end"]:
-            raise ParamError(f"{path}.onset", f"must be < {path}.end (got {v['onset']:g} >= {v['end']:g})")
+        super()._check_params(v, path)
         if v.get("ramp_end") is not None and not v["ramp_end"] > v["onset"]:
             raise ParamError(f"{path}.ramp_end", f"must be > {path}.onset (got {v['ramp_end']:g})")
 

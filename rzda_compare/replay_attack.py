@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .attacks import Attack
+from .attacks import WINDOW, Attack
 from .base import Param, ParamError
 from .resources import Resources
 
@@ -40,20 +40,15 @@ class ReplayAttack(Attack):
 
     open_loop = False
     parameters = {
-        "onset": Param(None, "start of the attack (default: the plant's study_defaults)", unit="s", low=0,
-                       type="number"),
-        "end": Param(None, "end of the attack, exclusive (default: the plant's study_defaults)", unit="s", low=0,
-                     low_open=True, type="number"),
+        **WINDOW,
         "record": Param(100.0, "length of the recording of y before the onset", unit="s", low=0, low_open=True),
         "bias": Param(0.1, "relative change of the plant input during the attack (0.1: 10 % more than the recorded "
                       "mean), one number or one per input", type="number or numbers"),
-        "x_star": Param(None, "unused (the replay needs no operating point)", type="numbers", nullable=True),
     }
 
     @classmethod
     def _check_params(cls, v, path):
-        if not v["onset"] < v["end"]:
-            raise ParamError(f"{path}.onset", f"must be < {path}.end (got {v['onset']:g} >= {v['end']:g})")
+        super()._check_params(v, path)
         if v["record"] > v["onset"]:
             raise ParamError(f"{path}.record", f"must be <= {path}.onset (got {v['record']:g} > {v['onset']:g}): the "
                              "recording is made before the attack")

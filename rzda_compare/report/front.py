@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..conclusions import best_per_set, claim_rows, verdict_sentences
+from ..conclusions import (
+    attack_sentences,
+    best_per_set,
+    claim_rows,
+    verdict_sentences,
+    worst_case_sentences,
+    worst_case_table,
+)
 from ..plots import caption, draw_table, new_page, table_height
 from ..spec import swept_columns
 from ..stats import mean_interval, median_interval
@@ -18,6 +25,7 @@ from .common import (
 )
 from .study_pages import (
     _case_labels,
+    _zero_unit,
 )
 
 
@@ -232,6 +240,19 @@ def _summary_pages(studies, where, rep, enums, title, header):
     if lines:
         block("The verdict, written from the tables", [[x] for x in lines + ([req] if req else [])], [1.0], None,
               fontsize=7.5)
+    for st in studies:  # the attack matrix: one sentence per attack; the detector-aware attack: who limits it
+        sm = st["summary"]
+        if "attack" in sm and sm["attack"].nunique() > 1:
+            block(f"Who sees each attack ({_plant_words(st)}, {_name(st)}; matrix on page "
+                  f"{where.get(f'{_name(st)}/attack_matrix', '?')})", [[x] for x in attack_sentences(sm)], [1.0],
+                  None, fontsize=7.5)
+        wc = st.get("worst_case")
+        if wc is not None and len(wc):
+            t = worst_case_table(wc, sm, st["spec"])
+            unit = _zero_unit(st["case0"])
+            block(f"The detector-aware attack ({_plant_words(st)}, {_name(st)}; page "
+                  f"{where.get(f'{_name(st)}/worst_case', '?')})", [[x] for x in worst_case_sentences(t, unit)],
+                  [1.0], None, fontsize=7.5)
     claims = []
     for st in studies:
         sc = st["scenario"]
