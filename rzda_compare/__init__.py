@@ -16,8 +16,10 @@ from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
+from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
 from .disclosure_attack import DisclosureZDA
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
+from .injection_attacks import BiasInjection, CovertAttack
 from .metrics import (
     AlarmRule,
     CommissionedAlarm,
@@ -37,6 +39,8 @@ from .normal_form import NormalForm, NumericalNormalForm
 from .plant import Plant, PlantError, Signal
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector
+from .replay_attack import ReplayAttack
+from .resources import Resources
 from .spec import SpecError, load_spec, validate_spec
 from .stats import (
     auc_interval,
@@ -53,7 +57,9 @@ from .study import run_scenario, run_study  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
-    "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "AdaptiveCompensator", "Mitigator", "MitigatorSetup",
+    "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "ReplayAttack", "BiasInjection", "CovertAttack",
+    "ScaledZDA", "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
+    "MitigatorSetup",
     "Controller", "PIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
     "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",

@@ -34,9 +34,16 @@ DISRUPTION = {
 class Resources:
     """An attack's resources: the model it is computed from, what it reads and what it writes.
 
-    ``model`` is a key of :data:`MODEL_KNOWLEDGE`; ``reads`` a subset of :data:`DISCLOSURE`;
-    ``writes`` a non-empty subset of :data:`DISRUPTION`.  Two attacks with equal resources are in the
-    same class of adversary.
+    Two attacks with equal resources are in the same class of adversary.
+
+    Parameters
+    ----------
+    model : str
+        A key of :data:`MODEL_KNOWLEDGE`: ``"none"``, ``"nominal"`` or ``"true"``.
+    reads : tuple of str
+        A subset of :data:`DISCLOSURE` (the loop signals the attack reads).
+    writes : tuple of str
+        A non-empty subset of :data:`DISRUPTION` (the channels it writes).
     """
 
     model: str = "nominal"
