@@ -358,13 +358,13 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
             else:
                 todo.append((case, position, f))
     if jobs > 1 and len(todo) > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(jobs) as pool:
-            for row in pool.map(_one, todo):
-                rows.append(row)
+            for future in as_completed([pool.submit(_one, item) for item in todo]):  # progress as each finishes
+                rows.append(future.result())
                 if progress:
-                    progress(_line(row, len(rows)))
+                    progress(_line(rows[-1], len(rows)))
     else:
         for item in todo:
             row = _one(item)
