@@ -109,7 +109,7 @@ def test_rzda_worst_case_writes_one_row_per_case_and_detector_and_resumes(tmp_pa
         run_worst_case(spec, tmp_path / "refused", detectors=["nope"])
     assert not (tmp_path / "refused").exists()
     lines = []
-    table = run_worst_case(spec, tmp_path / "w", progress=lines.append)
+    table = run_worst_case(spec, tmp_path / "w", jobs=2, progress=lines.append)  # two worker processes
     assert table.detector.tolist() == ["controller_law", "controller_replica"] and (table.status == "ok").all()
     assert len(lines) == 2 and pd.read_csv(tmp_path / "w" / "worst_case.csv").shape[0] == 2
     saved = sorted((tmp_path / "w" / "worst_case").glob("*.json"))
