@@ -483,6 +483,7 @@ def block_matrix_full():
         sets = detector_sets(sm)
         event = "attack_success_rate" in sm and sm["attack_success_rate"].notna().any()
         exc = "excursion_at_alarm_median" in sm
+        unit = _zero_unit(_spec(name))
         parts.append(f"**{plant}** (`{name}`; each detector in its worst legitimate change: the one with the most "
                      "missed or late runs):\n")
         for att in dict.fromkeys(t["attack"]):
@@ -499,7 +500,7 @@ def block_matrix_full():
                     if event:
                         line.append(_ci(w, "attack_success_rate", 100, " %"))
                     if exc:
-                        line.append(_ci(w, "excursion_at_alarm_median"))
+                        line.append(_ci(w, "excursion_at_alarm_median", unit=unit))
                     rows.append(line)
             head = ["detector", "holds in", "missed or late", "median delay"] + (["plant fails first"] if event else [])
             head += ["excursion at the alarm"] if exc else []
