@@ -369,6 +369,9 @@ def fig_worst_case(table, title, unit="", subtitle=""):
     ax.errorbar(shown, y, xerr=[np.clip(shown - lo, 0, None), np.clip(hi - shown, 0, None)], fmt="none",
                 ecolor="k", lw=0.8, capsize=2)
     ax.set_xscale("log")
+    for yi, (x, val) in enumerate(zip(np.maximum(shown, hi), v, strict=True)):  # the value at the end of each bar
+        ax.text(x * 1.6, yi, fmt(val, 2) if val > 0 else "0", va="center", fontsize=6)
+    ax.set_xlim(right=np.nanmax(np.maximum(shown, hi)) * 40)
     ax.set_yticks(y, [detector_name(d) + (" (oracle)" if o else "") for d, o in zip(t["detector"], t["oracle"],
                                                                                        strict=True)], fontsize=7)
     ax.set_xlabel(f"damage under stealth{f' [{unit.strip()}]' if unit else ''}: max |z - z_0| (median of the runs)",
@@ -377,9 +380,11 @@ def fig_worst_case(table, title, unit="", subtitle=""):
     ax.grid(axis="x", alpha=0.3)
     rows = []
     for _, r in table.iterrows():
-        rows.append([detector_name(r["detector"]), str(r["condition"]), _one_line(r, "stealthy_rate"),
+        rate = (f"{_pct(r['stealthy_rate'])} [{_pct(r['stealthy_rate_lo'])}, {_pct(r['stealthy_rate_hi'])}]"
+                if np.isfinite(r.get("stealthy_rate_lo", np.nan)) else _pct(r["stealthy_rate"]))
+        rows.append([detector_name(r["detector"]), str(r["condition"]), rate,
                      (f"{fmt(r['delta0'], 2)}, {fmt(r['gain'], 2)}" if r["found"] else "none stealthy")])
-    draw_table(tab, rows, [0.34, 0.26, 0.2, 0.2], header=["detector", "worst condition", "stealthy runs",
+    draw_table(tab, rows, [0.3, 0.24, 0.27, 0.19], header=["detector", "worst condition", "stealthy runs",
                                                           "delta0, gain"], fontsize=6)
     caption(fig, "For each detector and legitimate condition, the scaled robust ZDA (offset delta0 along the unstable "
                  "zero-dynamics direction, gain on its input) that moves the zero dynamics furthest from their "
