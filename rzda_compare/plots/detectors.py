@@ -333,7 +333,7 @@ def fig_attack_matrix(summary, title, subtitle=""):
     widths = [0.23, 0.15] + [w] * len(attacks)
     fig, axes = new_page(1, 1, title=f"{title}: attack x detector", subtitle=subtitle, bottom=0.1)
     ax = axes[0, 0]
-    size = 7.0
+    size = 8.5
     while size > 4.5 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
         size -= 0.5
     draw_table(ax, rows, widths, header=header, fontsize=size, colors=colors)
