@@ -299,8 +299,8 @@ def worst_case_table(worst, summary=None, spec=None):
     (the worst one), ``damage_median`` with ``_lo`` and ``_hi``, ``stealthy_rate`` (the share of scored runs with
     no attributable alarm there) with its interval, ``success_rate`` (the plant fails with no alarm before;
     ``nan`` on a plant without a failure event) with its interval, ``delta0``, ``gain``, ``found`` (a stealthy
-    member of the family exists), and ``stealthy_everywhere`` (the smallest stealthy rate over the conditions is
-    1).  Rows in :func:`set_order` of their information sets, then by damage.
+    member of the family exists), ``stealthy_min`` (the smallest stealthy rate over the conditions) and
+    ``stealthy_everywhere`` (it is 1).  Rows in :func:`set_order` of their information sets, then by damage.
     """
     ok = worst[worst["status"] == "ok"] if "status" in worst else worst
     if ok.empty:
@@ -317,7 +317,9 @@ def worst_case_table(worst, summary=None, spec=None):
         w = g.loc[g["damage_median"].idxmax()]
         row = {"detector": det, "information": sets["information"].get(det, np.nan),
                "oracle": bool(sets["oracle"].get(det, False)), "cases": len(g), "condition": changes[w.name],
-               "stealthy_everywhere": bool(g["stealthy_rate"].min() >= 1.0), "found": bool(w.get("found", True))}
+               "stealthy_everywhere": bool(g["stealthy_rate"].min() >= 1.0),
+               "stealthy_min": float(g["stealthy_rate"].min()),
+               "found": bool(w.get("found", True))}
         for k in ("damage_median", "stealthy_rate", "success_rate"):
             for suffix in ("", "_lo", "_hi"):
                 row[k + suffix] = float(w[k + suffix]) if k + suffix in w and pd.notna(w[k + suffix]) else np.nan
@@ -362,7 +364,9 @@ def worst_case_sentences(table, unit=""):
     oracles = table[table["oracle"]]
     if len(oracles) and len(fair) < len(table):
         o = oracles.loc[oracles["damage_median"].idxmin()]
-        out.append(f"Knowing the reference: {detector_name(o['detector'])} (oracle) limits it to {dmg(o)}.")
+        out.append(f"Knowing the reference: {detector_name(o['detector'])} (oracle) "
+                   + (f"limits it to {dmg(o)}." if o["found"] or o["damage_median"] > 0
+                      else "leaves no stealthy attack in the family."))
     if "success_rate" in table and table["success_rate"].notna().any():
         unseen = fair[fair["success_rate"] > 0]
         if len(unseen):
@@ -376,7 +380,7 @@ def worst_case_sentences(table, unit=""):
         out.append(f"Scored on the evaluation runs, the attack found stays stealthy in every run under "
                    f"{len(table) - len(short)} of {len(table)} detectors; under the others a run whose attack-free "
                    f"statistic comes within the attacker's margin of the threshold alarms (lowest: "
-                   f"{_pct(short['stealthy_rate'].min())} of the runs stealthy).")
+                   f"{_pct(short['stealthy_min'].min())} of the runs stealthy).")
     else:
         out.append("Scored on the evaluation runs, the attack found stays stealthy in every run under every detector.")
     return out

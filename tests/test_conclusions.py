@@ -148,7 +148,7 @@ def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who
                 "stealthy_rate_hi": 1.0, "success_rate": success, "success_rate_lo": 0.0, "success_rate_hi": 0.1,
                 "delta0": 1e-3 if found else 0.0, "gain": 1.0 if found else np.nan, "found": found}
 
-    wc = pd.DataFrame([row(0, "a", 0.5), row(1, "a", 2.0, stealthy=0.95, success=0.1), row(0, "b", 0.01),
+    wc = pd.DataFrame([row(0, "a", 0.5, stealthy=0.95), row(1, "a", 2.0, success=0.1), row(0, "b", 0.01),
                        row(1, "b", 0.02), row(0, "c", 0.0, found=False), row(1, "c", 1e-6),
                        {"case": 0, "detector": "d", "status": "skipped"}])
     sm = pd.DataFrame([{"case": c, "detector": d, "status": "ok", "x.size": s, "information": inf, "oracle": o}
@@ -168,4 +168,4 @@ def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who
     assert "b limits the damage most" in s[0] and f"a limits it least (2 cm, under {x})" in s[0]
     assert s[1] == "Knowing the reference: c (oracle) limits it to 1e-06 cm."
     assert s[2] == "The plant fails with no alarm under a (10 % of the runs)."
-    assert "under 2 of 3 detectors" in s[3] and "lowest: 95 %" in s[3]
+    assert "under 2 of 3 detectors" in s[3] and "lowest: 95 %" in s[3]  # over the conditions, not the worst one
