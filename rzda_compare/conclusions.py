@@ -378,9 +378,9 @@ def worst_case_sentences(table, unit=""):
     short = table[~table["stealthy_everywhere"]]
     if len(short):
         out.append(f"Scored on the evaluation runs, the attack found stays stealthy in every run under "
-                   f"{len(table) - len(short)} of {len(table)} detectors; under the others a run whose attack-free "
-                   f"statistic comes within the attacker's margin of the threshold alarms (lowest: "
-                   f"{_pct(short['stealthy_min'].min())} of the runs stealthy).")
+                   f"{len(table) - len(short)} of {len(table)} detectors; under the others some runs, whose noise "
+                   f"the attacker did not know, raise an alarm (lowest: {_pct(short['stealthy_min'].min())} of the "
+                   "runs stealthy, in some condition).")
     else:
         out.append("Scored on the evaluation runs, the attack found stays stealthy in every run under every detector.")
     return out
