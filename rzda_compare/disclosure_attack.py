@@ -170,3 +170,78 @@ class DisclosureZDA(RobustZDA):
 
         s = rk4_autonomous(f, np.concatenate([self.delta_, self.p_], axis=1), st.Ts / st.n_sub, st.n_sub)
         self.delta_, self.p_ = s[:, :n], s[:, n:]
+
+
+class FilteredDisclosureZDA(DisclosureZDA):
+    """The filtered disclosure form of the robust ZDA (Park et al., IEEE TAC 2019), at relative degree one.
+
+    In Park et al.'s construction (``Power_system_RZA.slx`` of their simulation, blocks ``zna-dynamics`` and
+    ``pa-dynamics``) the attack itself is the state of a filter, not a zero-dynamics input plus a correction.
+    At relative degree one, per output channel, with ``K = (alpha0 / tau) G_n^{-1}`` (``G_n = L_g h``, constant
+    and diagonal):
+
+        ``z_a' = H_n(z_a, y)``                                  (the nominal zero dynamics, driven by ``y``)
+        ``q'   = -(alpha0 / tau) (q - K y - u_p) + K (F_n(z_a, y) + d_0)``
+        ``alpha = q - K y``
+
+    so that ``alpha' = -(alpha0 / tau) (alpha - u_p + G_n^{-1} (y' - F_n(z_a, y) - d_0))``: a first-order
+    low-pass (time constant ``tau / alpha0``) towards the input that makes the true output follow the nominal
+    model with the attacker's zero state ``z_a`` in place of the plant's.  Its linear case is Park et al.'s
+    ``pa-dynamics`` with ``r = 1`` (``A2 = 0``, ``C2 = 1``, ``Delta = tau``).  ``d_0`` is the discrepancy of the
+    loop at rest, as in :class:`DisclosureZDA` (Park et al. work in deviation coordinates, where it is zero;
+    in the absolute coordinates of a nonlinear plant under mismatch it is not); the filter starts at
+    ``alpha = 0``.  Park et al.'s smooth saturation at ``±20000`` never acts at these input levels and is
+    left out.  ``z_a`` starts at ``z*_n - delta0``: the attack is a feedback on ``z_a - z``, whose unstable
+    part grows from ``-delta0``, so the plant leaves ``z*`` the way the robust ZDA with the same ``delta0``
+    sends it (Park et al. likewise start the copy at ``zna0 = -za0``).
+
+    Parameters
+    ----------
+    tau : float
+        Filter constant [s]; in a loop sampled at ``Ts`` it must stay well above ``Ts`` (Park et al.'s
+        0.001–0.05 s go with their continuous-time simulation).
+    alpha0 : float
+        The filter polynomial's coefficient (``s + alpha0``; Park et al.: 1).
+    onset, end, delta0, x_star, observe_window
+        As :class:`DisclosureZDA` (``drive`` is the measured output).
+    """
+
+    parameters = {**{k: v for k, v in DisclosureZDA.parameters.items() if k != "drive"},
+                  "alpha0": Param(1.0, "coefficient of the filter polynomial s + alpha0", low=0, low_open=True)}
+    drive = "output"
+
+    def _reset(self, setup, rng):
+        super()._reset(setup, rng)
+        if not (np.isfinite(self.alpha0) and self.alpha0 > 0):
+            raise ValueError(f"attack.alpha0 must be > 0 (got {self.alpha0!r})")
+        self.q_ = None
+
+    def _gain(self):
+        return (float(self.alpha0) / float(self.tau)) / self.setup_.model.g_diag
+
+    def _alpha(self, y):
+        if self.q_ is None:  # the onset sample: the filter starts at alpha = 0
+            return np.zeros_like(np.asarray(y, float))
+        return self.q_ - self._gain() * y
+
+    def _advance(self, y, u_p):
+        m, st = self.setup_.model, self.setup_
+        z_n, xs = self.z_n_, self.x_star_
+        y, u_p = np.asarray(y, float), np.asarray(u_p, float)
+        K, a0 = self._gain(), float(self.alpha0) / float(self.tau)
+        if self.d0_ is None:  # the discrepancy at rest, from what the attacker saw before the onset
+            u_bar = u_p if self.u_bar_ is None else self.u_bar_
+            self.d0_ = -m.F(z_n, np.broadcast_to(xs, y.shape)) - m.g_diag * u_bar
+            self.q_ = K * y  # alpha = 0 at the onset
+            # the copy starts on the other side of z*_n (Park et al.: zna0 = -za0): the plant's zero state then
+            # leaves z* the way the robust ZDA with the same delta0 sends it
+            self.delta_ = -self.delta_
+        n = self.delta_.shape[1]
+        d0 = self.d0_
+
+        def f(s):
+            d, q = s[:, :n], s[:, n:]
+            return np.concatenate([m.H(d + z_n, y), -a0 * (q - K * y - u_p) + K * (m.F(d + z_n, y) + d0)], axis=1)
+
+        s = rk4_autonomous(f, np.concatenate([self.delta_, self.q_], axis=1), st.Ts / st.n_sub, st.n_sub)
+        self.delta_, self.q_ = s[:, :n], s[:, n:]

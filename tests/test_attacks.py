@@ -67,3 +67,46 @@ def test_the_disclosure_attack_on_a_plant_without_closed_forms_is_refused_before
     with pytest.raises(rc.SpecError, match=r"^attack.kind: DisclosureZDA needs the output dynamics F .* VanDeVusse"):
         rc.spec.load_study({"name": "d", "plant": {"kind": "van_de_vusse"}, "reference": {"level": 1.117},
                             "attack": {"kind": "disclosure_zda"}})
+
+
+def _filtered_runs(plant_kind, **kw):
+    from rzda_compare.disclosure_attack import FilteredDisclosureZDA
+
+    plant, nominal = ft.four_tank(plant_kind), ft.four_tank(ft.NOMINAL)
+    out = {}
+    for name, a in (("robust", rc.RobustZDA(onset=700.0, end=1000.0, delta0=0.05)),
+                    ("filtered", FilteredDisclosureZDA(onset=700.0, end=1000.0, delta0=0.05, **kw))):
+        out[name] = rc.simulate(plant, ft.paper_pi(nominal), rc.Constant(10.0), horizon=1000.0, attack=a,
+                                detector_model=nominal)
+    return out
+
+
+def test_the_filtered_disclosure_form_on_the_exact_model_is_a_zero_dynamics_attack():
+    runs = _filtered_runs(ft.NOMINAL)
+    f, r = runs["filtered"], runs["robust"]
+    t = f.t
+    assert np.all(f.alpha[0, t == 700.0] == 0.0)  # the filter starts at alpha = 0
+    # it moves the zero state the way the robust ZDA does and empties tank 3 within 10 s of it
+    assert f.z[0, t == 850.0, 0] < f.z[0, t == 699.0, 0] - 1.0 and r.z[0, t == 850.0, 0] < r.z[0, t == 699.0, 0] - 1.0
+    assert abs(float(f.events["failed_time"][0]) - float(r.events["failed_time"][0])) < 10.0
+    win = (t >= 700.0) & (t < 850.0)
+    assert np.abs(f.y[0, win] - 10.0).max() < 0.05  # the output stays within 0.05 cm for 150 s
+
+
+def test_the_filtered_disclosure_form_under_mismatch_hides_better_than_the_open_loop_attack():
+    runs = _filtered_runs(ft.TRUE)
+    t = runs["robust"].t
+    win = (t >= 700.0) & (t < 850.0)
+    dev = {k: float(np.abs(tr.y[0, win] - 10.0).max()) for k, tr in runs.items()}
+    # measured: 0.030 cm against 0.336 cm; its feedback cancels what the nominal model gets wrong
+    assert dev["filtered"] < 0.2 * dev["robust"]
+
+
+def test_the_filtered_disclosure_form_adds_nothing_at_rest_under_mismatch():
+    from rzda_compare.disclosure_attack import FilteredDisclosureZDA
+
+    plant, nominal = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
+    a = FilteredDisclosureZDA(onset=700.0, end=1000.0, delta0=[0.0, 0.0])  # no offset: nothing to drive
+    tr = rc.simulate(plant, ft.paper_pi(nominal), rc.Constant(10.0), horizon=1000.0, attack=a, detector_model=nominal)
+    # the discrepancy of the loop at rest (volts under the paper's mismatch) is not cancelled: the input stays put
+    assert np.abs(tr.alpha[0]).max() < 1e-6
