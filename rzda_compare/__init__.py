@@ -17,7 +17,7 @@ from .base import Param, ParamError
 from .control import Controller, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
-from .disclosure_attack import DisclosureZDA
+from .disclosure_attack import DisclosureZDA, FilteredDisclosureZDA
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
 from .injection_attacks import BiasInjection, CovertAttack
 from .metrics import (
@@ -57,8 +57,8 @@ from .study import run_scenario, run_study  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
-    "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "ReplayAttack", "BiasInjection", "CovertAttack",
-    "ScaledZDA", "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
+    "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "FilteredDisclosureZDA", "ReplayAttack", "BiasInjection",
+    "CovertAttack", "ScaledZDA", "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
     "MitigatorSetup",
     "Controller", "PIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
     "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",
