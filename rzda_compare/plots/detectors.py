@@ -328,13 +328,19 @@ def fig_attack_matrix(summary, title, subtitle=""):
                 colors[(len(rows), 2 + j)] = ("#e3f1e5" if r["holds"] == r["cases"] else
                                               "#fbeede" if r["holds"] == 0 else "#fdf8e4")
             rows.append(line)
-    header = ["information set (reads; knows)", "detector"] + [textwrap.fill(str(a), 14) for a in attacks]
-    w = 0.62 / max(1, len(attacks))
-    widths = [0.23, 0.15] + [w] * len(attacks)
+    header = ["information set (reads; knows)", "detector"] + [str(a) for a in attacks]
+    w = 0.67 / max(1, len(attacks))
+    widths = [0.2, 0.13] + [w] * len(attacks)
     fig, axes = new_page(1, 1, title=f"{title}: attack x detector", subtitle=subtitle, bottom=0.1)
     ax = axes[0, 0]
     size = 8.5
-    while size > 4.5 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
+
+    def too_big(size):  # taller than the page, or a word of an attack's name wider than its column
+        longest = max((len(word) for a in attacks for word in str(a).split()), default=0)
+        return (table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0
+                or longest * 0.6 * size / 72 > w * fig.get_figwidth() * 0.84 - 0.1)
+
+    while size > 4.5 and too_big(size):
         size -= 0.5
     draw_table(ax, rows, widths, header=header, fontsize=size, colors=colors)
     caption(fig, "Per detector and attack: the legitimate conditions in which the detector holds (sees the attack by "
