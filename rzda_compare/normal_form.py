@@ -1,14 +1,20 @@
-"""The paper's normal-form machinery, derived for any control-affine plant of vector relative degree (1, ..., 1).
+"""The paper's normal-form machinery, derived for any control-affine plant of vector relative degree (r1, ..., rm).
 
 For a plant ``x' = f(x) + g(x) u``, ``y = h(x)`` with as many inputs as
-outputs and an invertible decoupling matrix ``L_g h(x) = (dh/dx) g(x)``:
+outputs, output ``i`` has relative degree ``r_i`` when the input first
+appears in its ``r_i``-th derivative: ``L_g L_f^k h_i = 0`` for
+``k < r_i - 1`` and ``L_g L_f^(r_i - 1) h_i != 0`` (Isidori [1]_, §5.1).  With
+the decoupling matrix ``A(x)``, ``A_ij = L_gj L_f^(r_i - 1) h_i``, invertible
+and ``b_i(x) = L_f^(r_i) h_i``:
 
-- the input that holds the output still is
-  ``u*(x) = -(L_g h(x))^{-1} L_f h(x)``;
-- the zero dynamics are the flow of ``f + g u*`` on ``{h(x) = y*}``; in
-  zero coordinates ``z`` (the plant's :meth:`~rzda_compare.plant.Plant.zero_coordinates`,
-  the unmeasured states when the outputs are states) they read
-  ``z' = H(z, y)``;
+- the input that holds the output still is ``u*(x) = -A(x)^{-1} b(x)``;
+  at relative degree one ``A = L_g h`` and ``b = L_f h``;
+- the output and its first derivatives ``xi = (h_i, L_f h_i, ...,
+  L_f^(r_i - 1) h_i)_i`` and ``n - sum(r_i)`` zero coordinates ``z`` (the
+  plant's :meth:`~rzda_compare.plant.Plant.zero_coordinates`; the unmeasured
+  states when every ``r_i = 1`` and the outputs are states) are the normal
+  form's coordinates; the zero dynamics are the flow of ``f + g u*`` on
+  ``{xi = (y*, 0, ..., 0)}``, ``z' = H(z, y*)``;
 - the robust ZDA of Behnia et al. (eq. 2, corrected second term) runs a
   copy ``delta' = H_n(delta + z*_n, y*)`` of the nominal zero dynamics and
   injects ``alpha = u*_n(delta + z*_n, y*) - u*_n(z*_n, y*)``;
@@ -20,6 +26,14 @@ For the four-tank process in the paper's coordinates (``L_g z = 0``,
 ``alpha = -G^{-1}(F_n(delta + z*_n, x*) - F_n(z*_n, x*))``.  A plant may
 supply these closed forms (a subclass of :class:`NormalForm`); the generic
 :class:`NumericalNormalForm` is tested against them.
+
+At relative degree one with state outputs every map is read off ``f`` and
+``g`` exactly.  Above it the Lie derivatives are fourth-order central
+differences of the previous one along ``f`` and ``g`` (relative step 1e-3;
+the first derivative of a state output is exact), so one level of
+differencing, as at relative degree two with state outputs, is accurate to
+about 1e-12 relative (exact up to rounding for a linear plant); each
+further level costs about three digits.
 
 References
 ----------
@@ -34,7 +48,7 @@ import numpy as np
 
 from .base import PlantError
 
-__all__ = ["NormalForm", "NumericalNormalForm"]
+__all__ = ["NormalForm", "NumericalNormalForm", "measured_relative_degree"]
 
 
 class NormalForm:
@@ -59,7 +73,8 @@ class NormalForm:
     def __init__(self, plant):
         self.plant = plant
         self.n_y = plant.n_outputs
-        self.n_z = plant.n_states - plant.n_outputs
+        self.relative_degree = tuple(int(r) for r in (plant.relative_degree or (1,) * plant.n_outputs))
+        self.n_z = plant.n_states - sum(self.relative_degree)
 
     # --- required ------------------------------------------------------------------------------
     def H(self, z, y):  # pragma: no cover - abstract
@@ -71,7 +86,7 @@ class NormalForm:
         raise NotImplementedError
 
     def state(self, z, y):  # pragma: no cover - abstract
-        """The plant state with zero coordinates ``z`` and output ``y``."""
+        """The plant state with zero coordinates ``z``, output ``y`` and output derivatives 0 (``y`` held)."""
         raise NotImplementedError
 
     # --- derived -------------------------------------------------------------------------------
@@ -160,38 +175,61 @@ def _fmt_ev(ev):
 
 
 class NumericalNormalForm(NormalForm):
-    """The normal form of any plant whose outputs are states (``Plant.output_index``), derived numerically.
+    """The normal form of any square control-affine plant, derived numerically, at any vector relative degree.
 
-    ``L_f h = f(x)[out]`` and ``L_g h = g(x)[out, :]`` are read off the
-    plant's ``f`` and ``g``; ``u*`` solves ``L_g h u = -L_f h``; ``H`` is
-    the unmeasured part of ``f + g u*``.  Jacobians are central differences
-    (relative step 1e-6).
+    The relative degree is the plant's :attr:`~rzda_compare.plant.Plant.relative_degree` (default one per
+    output); :meth:`check` measures it at a set-point and refuses a plant that declares another.
+
+    At relative degree one with state outputs (``Plant.output_index``), ``L_f h = f(x)[out]`` and
+    ``L_g h = g(x)[out, :]`` are read off the plant's ``f`` and ``g``; ``u*`` solves
+    ``L_g h u = -L_f h``; ``H`` is the unmeasured part of ``f + g u*``.  Above it, the Lie derivatives
+    ``L_f^k h_i`` and the decoupling matrix are central differences (module docstring), the zero
+    coordinates are the plant's :meth:`~rzda_compare.plant.Plant.zero_coordinates`, and :meth:`state`
+    inverts the coordinate map ``x -> (z, xi)`` by Newton's method.  Jacobians of ``u*`` and ``H`` are
+    central differences (relative step 1e-6).
 
     Parameters
     ----------
     plant : Plant
-        A square plant whose outputs are states.
+        A square plant whose outputs are states, or (above relative degree one) one that gives its zero
+        coordinates.
+    method : {"auto", "lie"}
+        ``"lie"``: the Lie-derivative path also at relative degree one (a check of the closed reading;
+        ``"auto"`` reads ``f`` and ``g`` there).
 
     Raises
     ------
     PlantError
-        If the plant is not square, its outputs are not states, or (from
-        :meth:`check`) an output has relative degree above 1 or the
-        decoupling matrix is singular at a set-point.
+        If the plant is not square or its coordinates are not known, or (from :meth:`check`) an output's
+        relative degree differs from the declared one or the decoupling matrix is singular at a set-point.
     """
 
-    def __init__(self, plant):
+    def __init__(self, plant, method="auto"):
         super().__init__(plant)
+        if method not in ("auto", "lie"):
+            raise ValueError(f"NumericalNormalForm.method must be 'auto' or 'lie' (got {method!r})")
         if plant.n_inputs != plant.n_outputs:
             raise PlantError(f"{plant.name} has {plant.n_inputs} input(s) and {plant.n_outputs} output(s): the "
                              "normal form of a robust ZDA needs a square plant")
-        if plant.output_index is None:
+        r = self.relative_degree
+        if len(r) != plant.n_outputs or any(k < 1 for k in r) or self.n_z < 0:
+            raise PlantError(f"{plant.name}.relative_degree = {r}: give one integer >= 1 per output "
+                             f"({plant.n_outputs}) with sum at most the number of states ({plant.n_states})")
+        self._unit = all(k == 1 for k in r) and method == "auto"
+        if self._unit and plant.output_index is None:
             raise PlantError(f"{plant.name}: the generic normal form needs outputs that are states "
                              "(Plant.output_index); supply a NormalForm subclass instead")
-        self._out = list(plant.output_index)
-        self._keep = [i for i in range(plant.n_states) if i not in plant.output_index]
+        if not all(k == 1 for k in r) and self.n_z > 0 and not plant.has_zero_coordinates():
+            raise PlantError(f"{plant.name} has relative degree {r}: the normal form needs its zero coordinates "
+                             "(set Plant.zero_states or implement Plant.zero_coordinates())")
+        if plant.output_index is not None:
+            self._out = list(plant.output_index)
+            self._keep = [i for i in range(plant.n_states) if i not in plant.output_index]
 
+    # --- relative degree one, state outputs: read off f and g ------------------------------------------------
     def state(self, z, y):
+        if not self._unit:
+            return self.state_of(z, self._held(y))
         z = np.asarray(z, float)
         y = np.asarray(y, float)
         shape = np.broadcast_shapes(z.shape[:-1], y.shape[:-1]) + (self.plant.n_states,)
@@ -201,40 +239,188 @@ class NumericalNormalForm(NormalForm):
         return x
 
     def decoupling(self, x):
-        """``L_g h(x)``, ``(..., p, m)``."""
-        return np.asarray(self.plant.g(x))[..., self._out, :]
+        """The decoupling matrix ``A(x)``, ``A_ij = L_gj L_f^(r_i - 1) h_i``, ``(..., p, m)`` (``L_g h`` at r = 1)."""
+        if self._unit:
+            return np.asarray(self.plant.g(x))[..., self._out, :]
+        x = np.asarray(x, float)
+        g = np.asarray(self.plant.g(x))
+        rows = []
+        for i, r in enumerate(self.relative_degree):
+            if r == 1 and self.plant.output_index is not None:  # L_g h_i of a state output: a row of g
+                rows.append(g[..., self.plant.output_index[i], :])
+            else:
+                rows.append(np.stack([_jvp(lambda v, i=i, k=r - 1: self._lie(v, i, k), x, g[..., :, j])
+                                      for j in range(self.plant.n_inputs)], axis=-1))
+        return np.stack(rows, axis=-2)
+
+    def drift(self, x):
+        """``b(x)``, ``b_i = L_f^(r_i) h_i``, ``(..., p)`` (``L_f h`` at degree one)."""
+        if self._unit:
+            return np.asarray(self.plant.f(x))[..., self._out]
+        x = np.asarray(x, float)
+        return np.stack([self._lie(x, i, k) for i, k in enumerate(self.relative_degree)], axis=-1)
 
     def u_star(self, z, y):
-        x = self.state(z, y)
-        Lgh = self.decoupling(x)
-        Lfh = np.asarray(self.plant.f(x))[..., self._out]
-        return -np.linalg.solve(Lgh, Lfh[..., None])[..., 0]
+        return self.u_star_at(self.state(z, y))
+
+    def u_star_at(self, x):
+        """``u*(x) = -A(x)^{-1} b(x)``: the input that keeps the output's ``r_i``-th derivatives at zero."""
+        return -np.linalg.solve(self.decoupling(x), self.drift(x)[..., None])[..., 0]
 
     def H(self, z, y):
         x = self.state(z, y)
-        u = self.u_star(z, y)
+        u = self.u_star_at(x)
         xdot = self.plant.dynamics(x, u)
-        return xdot[..., self._keep]
+        if self._unit:
+            return xdot[..., self._keep]
+        return _jvp(self.zero_coordinates, x, xdot)
+
+    # --- above relative degree one: Lie derivatives and the coordinate map -----------------------------------
+    def _lie(self, x, i, k):
+        """``L_f^k h_i(x)``, ``(...)``."""
+        if k == 0:
+            return np.asarray(self.plant.h(x))[..., i]
+        if k == 1 and self.plant.output_index is not None:
+            return np.asarray(self.plant.f(x))[..., self.plant.output_index[i]]
+        return _jvp(lambda v: self._lie(v, i, k - 1), x, np.asarray(self.plant.f(x)))
+
+    def xi(self, x):
+        """The outputs and their derivatives up to order ``r_i - 1``, ``(..., sum r_i)``, output by output."""
+        x = np.asarray(x, float)
+        return np.stack([self._lie(x, i, k) for i, r in enumerate(self.relative_degree) for k in range(r)], axis=-1)
+
+    def coordinates(self, x):
+        """The normal form's coordinates ``(z, xi)`` of states ``x``, ``(..., n)`` (``z`` first)."""
+        return np.concatenate([np.asarray(self.zero_coordinates(x), float), self.xi(x)], axis=-1)
+
+    def _held(self, y):
+        """``xi`` of an output held at ``y``: each output at its value, its derivatives 0."""
+        y = np.asarray(y, float)
+        parts = []
+        for i, r in enumerate(self.relative_degree):
+            parts.append(y[..., i:i + 1])
+            parts.append(np.zeros(y.shape[:-1] + (r - 1,)))
+        return np.concatenate(parts, axis=-1)
+
+    def state_of(self, z, xi, *, tol=1e-12, max_iter=30):
+        """The state whose coordinates are ``(z, xi)``: Newton's method on ``x -> (z(x), xi(x))``.
+
+        It starts at the plant's state at rest for the output in ``xi`` (exact in one step for a linear plant).
+
+        Raises
+        ------
+        PlantError
+            If the iteration does not converge (the coordinates are not a chart there).
+        """
+        z = np.asarray(z, float)
+        xi = np.asarray(xi, float)
+        shape = np.broadcast_shapes(z.shape[:-1], xi.shape[:-1])
+        target = np.concatenate([np.broadcast_to(z, shape + z.shape[-1:]), np.broadcast_to(xi, shape + xi.shape[-1:])],
+                                axis=-1)
+        y = target[..., self.n_z + np.cumsum((0,) + self.relative_degree[:-1])]
+        x = np.array(np.broadcast_to(self.plant.rest_state(y), shape + (self.plant.n_states,)), float)
+        n = self.plant.n_states
+        for _ in range(max_iter):
+            res = self.coordinates(x) - target
+            scale = 1.0 + np.abs(target)
+            if np.all(np.abs(res) <= tol * scale):
+                return x
+            J = np.stack([_jvp(self.coordinates, x, np.broadcast_to(np.eye(n)[j], x.shape)) for j in range(n)], axis=-1)
+            x = x - np.linalg.solve(J, res[..., None])[..., 0]
+        raise PlantError(f"{self.plant.name}: the normal-form coordinates (z, xi) could not be inverted near "
+                         f"z = {np.asarray(z).reshape(-1)[:4].tolist()} (Newton's method did not converge)")
 
     def check(self, y_star, *, rtol=1e-9):
         """Refuse a set-point where the paper's assumptions fail, naming what fails.
 
-        Relative degree above 1 for output ``i`` means row ``i`` of
-        ``L_g h`` vanishes; a singular ``L_g h`` means ``u*`` is not defined.
+        The relative degree measured at the steady state (:func:`measured_relative_degree`) must be the
+        declared one; the decoupling matrix must be invertible (else ``u*`` is not defined); above relative
+        degree one the coordinates ``(z, xi)`` must be a chart (their Jacobian invertible).
         """
         y_star = np.asarray(y_star, float)
         x, _ = self.plant.steady_state(y_star)
-        Lgh = self.decoupling(x)
-        g = np.asarray(self.plant.g(x))
-        scale = max(float(np.max(np.abs(g))), 1e-300)
-        for i, row in enumerate(Lgh):
-            if np.max(np.abs(row)) <= rtol * scale:
+        measured = measured_relative_degree(self.plant, x, rtol=rtol)
+        for i, (got, want) in enumerate(zip(measured, self.relative_degree, strict=True)):
+            if got != want:
                 name = self.plant.outputs[i].name
-                raise PlantError(f"{self.plant.name}: output {name} has relative degree above 1 at "
-                                 f"y* = {y_star.tolist()} (the input does not enter its derivative: "
-                                 f"L_g h_{name} = 0)")
-        cond = np.linalg.cond(Lgh)
+                what = "above " + str(len(x)) if got is None else str(got)
+                raise PlantError(f"{self.plant.name}: output {name} has relative degree {what} at "
+                                 f"y* = {y_star.tolist()} (the input first enters its derivative of that order), "
+                                 f"but {self.plant.name}.relative_degree declares {want}"
+                                 + ("" if got is None else f"; set relative_degree = {tuple(measured)}"))
+        A = self.decoupling(x)
+        cond = np.linalg.cond(A)
         if not np.isfinite(cond) or cond > 1 / rtol:
-            raise PlantError(f"{self.plant.name}: the decoupling matrix L_g h is singular at y* = {y_star.tolist()} "
-                             f"(condition number {cond:.3g}); u* = -(L_g h)^-1 L_f h is not defined there")
+            raise PlantError(f"{self.plant.name}: the decoupling matrix is singular at y* = {y_star.tolist()} "
+                             f"(condition number {cond:.3g}); u* = -A^-1 b is not defined there")
+        if not self._unit:
+            n = self.plant.n_states
+            J = np.stack([_jvp(self.coordinates, x, np.eye(n)[j]) for j in range(n)], axis=-1)
+            cj = np.linalg.cond(J)
+            if not np.isfinite(cj) or cj > 1 / rtol:
+                raise PlantError(f"{self.plant.name}: its zero coordinates and the output derivatives are not "
+                                 f"independent at y* = {y_star.tolist()} (condition number {cj:.3g}): choose other "
+                                 "zero coordinates")
         return True
+
+
+def _jvp(fun, x, v, rel=1e-3):
+    """``(d fun / dx)(x) v`` by the fourth-order central difference along ``v`` (batched; 0 where ``v = 0``).
+
+    The step is ``rel * max(1, |x|) / |v|``; truncation error ``O(rel^4)``, rounding ``O(1e-16 / rel)``.
+    """
+    x = np.asarray(x, float)
+    v = np.broadcast_to(np.asarray(v, float), x.shape)
+    vn = np.max(np.abs(v), axis=-1)
+    xn = np.max(np.abs(x), axis=-1)
+    eps = rel * np.maximum(1.0, xn) / np.where(vn > 0, vn, 1.0)
+    d = eps[..., None] * v
+    f = [np.asarray(fun(x + k * d), float) for k in (-2, -1, 1, 2)]
+    diff = (f[0] - 8 * f[1] + 8 * f[2] - f[3]) / 12.0
+    tail = (1,) * (diff.ndim - eps.ndim)
+    return np.where((vn > 0).reshape(vn.shape + tail), diff / eps.reshape(eps.shape + tail), 0.0)
+
+
+def measured_relative_degree(plant, x, *, rtol=1e-9):
+    """The relative degree of each output at state ``x``, measured: the order of the first derivative the input enters.
+
+    Output ``i`` has relative degree ``k`` at ``x`` when ``L_g L_f^(j) h_i(x)`` vanishes (relative to the
+    scale of ``g``) for ``j < k - 1`` and not for ``j = k - 1``.
+
+    Parameters
+    ----------
+    plant : Plant
+    x : array of n floats
+        One state.
+    rtol : float
+        What "vanishes" means, relative to ``max |g(x)|``.
+
+    Returns
+    -------
+    tuple
+        One integer per output, ``None`` where the input enters none of the first ``n`` derivatives.
+    """
+    x = np.asarray(x, float)
+    g = np.asarray(plant.g(x), float)
+    if g.ndim == 1:
+        g = g[:, None]
+    scale = max(float(np.max(np.abs(g))), 1e-300)
+    n = plant.n_states
+    jf = np.stack([_jvp(plant.f, x, np.eye(n)[j]) for j in range(n)], axis=-1)
+    rate = max(float(np.max(np.abs(jf))), 1e-300)  # 1/s: each derivative of the output scales by about this
+    out = []
+    for i in range(plant.n_outputs):
+        def lie(v, k, i=i):
+            if k == 0:
+                return np.asarray(plant.h(v), float)[..., i]
+            return _jvp(lambda w: lie(w, k - 1), v, np.asarray(plant.f(v), float))
+
+        found = None
+        for k in range(plant.n_states):
+            row = np.array([_jvp(lambda v, k=k: lie(v, k), x, g[:, j]) for j in range(plant.n_inputs)])
+            # L_g L_f^k h scales as |g| |df/dx|^k; each level of differencing loses digits (1e-6 beyond the first)
+            if np.max(np.abs(row)) > (rtol if k == 0 else 1e-6) * scale * rate ** k:
+                found = k + 1
+                break
+        out.append(found)
+    return tuple(out)

@@ -19,9 +19,10 @@ uses another unit (hours for the van de Vusse reactor) converts inside
 ``f`` and ``g`` and states the units of its signals.
 
 A plant must be square for the paper's machinery (as many inputs as
-outputs) with vector relative degree (1, ..., 1): the decoupling matrix
-``L_g h(x) = (dh/dx) g(x)`` is invertible near the set-points used.  Plants
-that break this are refused by :meth:`Plant.normal_form` with the reason.
+outputs) with a vector relative degree (:attr:`Plant.relative_degree`,
+one per output unless the plant declares another) and an invertible
+decoupling matrix near the set-points used.  Plants that break this are
+refused by :meth:`Plant.normal_form` with the reason.
 
 Written once, compiled for free: the compiled back end (:mod:`rzda_compare.compiled`)
 traces :meth:`Plant.rhs` (so :meth:`f`, :meth:`g` or a closed-form ``rhs``),
@@ -86,6 +87,13 @@ class Plant(PlantPlugin):
     output_index : tuple of int or None
         When the outputs are states (``y = x[..., output_index]``), their
         indices; then :meth:`h` and its Jacobian need no code.
+    relative_degree : tuple of int or None
+        The vector relative degree ``(r1, ..., rm)``: output ``i``'s ``r_i``-th derivative is the first the
+        input enters (Isidori, §5.1).  ``None``: one per output.  Above one the plant gives its zero
+        coordinates (:attr:`zero_states` or :meth:`zero_coordinates`).
+    zero_states : tuple of int or None
+        Indices of the states that are the zero coordinates ``z`` (``None``: the unmeasured states, at
+        relative degree one).
     zda_sign : (str, int) or None
         Sign convention of a scalar attack offset ``delta0``: a positive
         value moves the named signal in the given direction (``("h3", -1)``:
@@ -100,6 +108,8 @@ class Plant(PlantPlugin):
     inputs: tuple = ()
     outputs: tuple = ()
     output_index: tuple | None = None
+    relative_degree: tuple | None = None
+    zero_states: tuple | None = None
     zda_sign: tuple | None = None
     time_unit = "s"
     #: unmeasured disturbance inputs the plant declares (:mod:`rzda_compare.disturbances`), e.g. inflows
@@ -264,19 +274,34 @@ class Plant(PlantPlugin):
     def zero_coordinates(self, x):
         """Coordinates of the zero dynamics ``z`` of a state, ``(..., n - p)``.
 
-        Default: the unmeasured states when :attr:`output_index` is set; a
-        plant with other outputs must implement it.
+        Default: the states of :attr:`zero_states`, else the unmeasured states when :attr:`output_index` is
+        set and the relative degree is one per output; another plant must implement it.
         """
+        if self.zero_states is not None:
+            return np.asarray(x)[..., list(self.zero_states)]
+        if self.relative_degree is not None and any(int(r) != 1 for r in self.relative_degree):
+            if sum(int(r) for r in self.relative_degree) == self.n_states:  # no zero dynamics
+                return np.asarray(x)[..., :0]
+            raise NotImplementedError(f"{self.name} has relative degree {tuple(self.relative_degree)}: it must set "
+                                      "zero_states or implement zero_coordinates()")
         if self.output_index is None:
             raise NotImplementedError(f"{self.name} has outputs that are not states (no output_index): it must "
                                       "implement zero_coordinates()")
         keep = [i for i in range(self.n_states) if i not in self.output_index]
         return np.asarray(x)[..., keep]
 
+    def has_zero_coordinates(self):
+        """Whether the plant gives its zero coordinates (:attr:`zero_states` or its own :meth:`zero_coordinates`)."""
+        return self.zero_states is not None or type(self).zero_coordinates is not Plant.zero_coordinates
+
     def zero_signals(self):
         """The :class:`Signal` s of the zero coordinates (default: the unmeasured states)."""
-        if self.output_index is None:
-            return tuple(Signal(f"z{j + 1}", "") for j in range(self.n_states - self.n_outputs))
+        if self.zero_states is not None:
+            return tuple(self.states[i] for i in self.zero_states)
+        if self.output_index is None or self.relative_degree is not None and any(int(r) != 1
+                                                                                 for r in self.relative_degree):
+            n_z = self.n_states - sum(int(r) for r in (self.relative_degree or (1,) * self.n_outputs))
+            return tuple(Signal(f"z{j + 1}", "") for j in range(n_z))
         return tuple(s for i, s in enumerate(self.states) if i not in self.output_index)
 
     def normal_form(self):
@@ -332,8 +357,11 @@ class Plant(PlantPlugin):
         ev = nf.eigenvalues(y_star)
         sys, _, _ = self.linearize(y_star)
         zeros = np.asarray(ct.zeros(sys))
+        from .normal_form import measured_relative_degree
+
         return {"y_star": y_star, "x_star": x_eq, "u_star": u_eq, "zero_dynamics_eigenvalues": ev,
-                "invariant_zeros": zeros, "robust_zda": bool(np.max(ev.real) > 0)}
+                "invariant_zeros": zeros, "robust_zda": bool(ev.size and np.max(ev.real) > 0),
+                "relative_degree": nf.relative_degree, "measured_relative_degree": measured_relative_degree(self, x_eq)}
 
     def __repr__(self):
         return f"{self.name}()"

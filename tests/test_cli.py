@@ -398,6 +398,17 @@ def test_plant_without_at_analyses_the_presets_declared_operating_point(capsys):
     assert "at y*: h1 = 8 cm, h2 = 9 cm:" in out and "at y*: h1 = 12 cm, h2 = 12 cm:" in out
 
 
+def test_plant_states_the_relative_degree_and_the_zeros_of_parks_power_system(capsys):
+    assert main(["plant", "hydro_turbine", "--preset", "LU"]) == 0
+    out = capsys.readouterr().out
+    assert "relative degree: f 2; 1 zero-dynamics state(s)" in out
+    assert "zero-dynamics eigenvalues [1/s]: +0.16667" in out  # +1/Th, Th = 6 s
+    assert "invariant zeros of the linearisation (control.zeros) [1/s]: +0.16667" in out
+    assert "robust ZDA: exists" in out
+    assert main(["plant", "four_tank"]) == 0
+    assert "relative degree: h1 1, h2 1; 2 zero-dynamics state(s)" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("at, message", [
     (["10", "10"], "--at 10: four_tank has 2 output(s) (h1, h2); give 2 number(s) separated by commas per set-point"),
     (["30,30"], "--at 30,30: h1 = 30 cm is outside the set-point range (0, 20] cm of four_tank"),

@@ -17,10 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from rzda_compare.four_tank import NOMINAL, P_MINUS, TRUE, FourTank, FourTankNormalForm, FourTankParams
-from rzda_compare.normal_form import NumericalNormalForm
+from rzda_compare.normal_form import NumericalNormalForm, measured_relative_degree
 from rzda_compare.plant import Plant, PlantError, Signal
+from rzda_compare.van_de_vusse import VDV_NOMINAL, VanDeVusse
 
 SETPOINTS = [(2.0, 2.0), (3.0, 5.0), (5.0, 5.0), (10.0, 10.0), (12.0, 8.0), (15.0, 15.0)]
 #: NOMINAL cannot hold (12, 8): its steady voltage u1 would be negative
@@ -269,12 +272,128 @@ class ParallelTanks(Plant):
         return np.array([y[0], y[1], 0.0]), np.zeros(2)
 
 
-def test_relative_degree_two_is_refused_naming_the_output():
+def test_an_undeclared_relative_degree_is_refused_naming_the_output_and_the_measured_degree():
     plant = DoubleIntegrator()
     nf = NumericalNormalForm(plant)
-    with pytest.raises(PlantError, match=r"output pos has relative degree above 1") as info:
+    with pytest.raises(PlantError, match=r"output pos has relative degree 2 .*declares 1; set relative_degree = "
+                                         r"\(2,\)") as info:
         nf.check([1.0])
     assert "DoubleIntegrator" in str(info.value)
+
+
+def test_relative_degree_two_without_zero_coordinates_is_refused():
+    class Declared(DoubleIntegrator):
+        output_index = (0,)
+        relative_degree = (2,)
+
+    assert NumericalNormalForm(Declared()).n_z == 0  # no zero dynamics: nothing to name
+    class WithZero(Plant):
+        states = (Signal("a", ""), Signal("b", ""), Signal("c", ""))
+        inputs = (Signal("u", ""),)
+        outputs = (Signal("a", ""),)
+        output_index = (0,)
+        relative_degree = (2,)
+
+    with pytest.raises(PlantError, match=r"relative degree \(2,\).*zero_states or implement"):
+        NumericalNormalForm(WithZero())
+
+
+# --- the Lie-derivative path: relative degree one is its special case -------------------------------------
+
+@pytest.mark.parametrize("plant, y", [(FourTank(TRUE), (10.0, 10.0)), (FourTank(NOMINAL), (5.0, 5.0)),
+                                      (FourTank(P_MINUS), (10.0, 10.0)), (VanDeVusse(), (1.117,)),
+                                      (VanDeVusse(VDV_NOMINAL), (1.0,))],
+                         ids=["four-tank-P+", "four-tank-nominal", "four-tank-P-", "vdv", "vdv-nominal"])
+def test_the_lie_derivative_path_at_relative_degree_one_gives_the_shipped_numbers(plant, y):
+    shipped, lie = plant.normal_form(), NumericalNormalForm(plant, method="lie")
+    y = np.asarray(y)
+    z_star = shipped.z_star(y)
+    np.testing.assert_allclose(lie.z_star(y), z_star, rtol=TOL, atol=TOL)
+    np.testing.assert_allclose(lie.state(z_star, y), shipped.state(z_star, y), rtol=TOL, atol=TOL)
+    for z in (z_star, 1.05 * z_star, 0.9 * z_star):
+        np.testing.assert_allclose(lie.H(z, y), shipped.H(z, y), rtol=TOL, atol=TOL)
+        np.testing.assert_allclose(lie.u_star(z, y), shipped.u_star(z, y), rtol=TOL, atol=TOL)
+        np.testing.assert_allclose(lie.du_star(z, z_star, y), shipped.du_star(z, z_star, y), rtol=TOL, atol=TOL)
+    np.testing.assert_allclose(np.sort_complex(lie.eigenvalues(y)), np.sort_complex(shipped.eigenvalues(y)),
+                               rtol=1e-7, atol=TOL)
+    assert lie.check(y) and lie.relative_degree == (1,) * plant.n_outputs
+    assert measured_relative_degree(plant, plant.equilibrium(y)) == (1,) * plant.n_outputs
+
+
+class Degree2(Plant):
+    """A nonlinear relative-degree-two plant with input in its zero dynamics (Isidori's ``p(z, xi) u``)::
+
+        x1' = x2,   x2' = -x1 + x3 + (1 + x1^2) u,   x3' = x3 - x3^3 / 3 + x1 + sin(x2) / 2 + u / 5,   y = x1.
+
+    Held at ``y``: ``x2 = 0``, ``u* = (y - z) / (1 + y^2)``, ``z' = z - z^3/3 + y + u*/5`` (``z = x3``).
+    """
+
+    states = (Signal("x1", ""), Signal("x2", ""), Signal("x3", ""))
+    inputs = (Signal("u", ""),)
+    outputs = (Signal("x1", ""),)
+    output_index = (0,)
+    relative_degree = (2,)
+    zero_states = (2,)
+
+    def __init__(self):
+        self.u_min, self.u_max = np.array([-np.inf]), np.array([np.inf])
+        self.y_min, self.y_max = np.array([-3.0]), np.array([3.0])
+
+    def f(self, x):
+        x1, x2, x3 = x[..., 0], x[..., 1], x[..., 2]
+        return np.stack([x2, -x1 + x3, x3 - x3 ** 3 / 3 + x1 + 0.5 * np.sin(x2)], axis=-1)
+
+    def g(self, x):
+        x1 = x[..., 0]
+        return np.stack([np.zeros_like(x1), 1 + x1 ** 2, np.full_like(x1, 0.2)], axis=-1)[..., None]
+
+    @staticmethod
+    def closed_H(z, y):
+        return z - z ** 3 / 3 + y + 0.2 * (y - z) / (1 + y ** 2)
+
+    def steady_state(self, y_star):
+        y = np.asarray(y_star, float)[..., 0]
+        z = np.vectorize(lambda v: brentq(lambda w: self.closed_H(w, v), 0.5, 5.0))(y)
+        return np.stack([y, np.zeros_like(y), z], axis=-1), ((y - z) / (1 + y ** 2))[..., None]
+
+
+@pytest.mark.parametrize("y", [0.0, 0.5, 1.0])
+def test_relative_degree_two_matches_the_closed_form(y):
+    plant = Degree2()
+    nf = plant.normal_form()
+    Y = np.array([y])
+    assert nf.check(Y) and nf.n_z == 1 and measured_relative_degree(plant, plant.equilibrium(Y)) == (2,)
+    for z in (-1.0, 0.3, 1.7):
+        np.testing.assert_allclose(nf.H(np.array([z]), Y), Degree2.closed_H(z, y), rtol=TOL, atol=TOL)
+        np.testing.assert_allclose(nf.u_star(np.array([z]), Y), (y - z) / (1 + y * y), rtol=TOL, atol=TOL)
+        np.testing.assert_allclose(nf.state(np.array([z]), Y), [y, 0.0, z], atol=TOL)
+    zs = plant.equilibrium(Y)[2]
+    np.testing.assert_allclose(nf.eigenvalues(Y), 1 - zs ** 2 - 0.2 / (1 + y * y), rtol=1e-7)
+    batch = np.array([[-1.0], [0.3], [1.7]])  # batched over leading axes like every map
+    np.testing.assert_allclose(nf.H(batch, Y)[:, 0], Degree2.closed_H(batch[:, 0], y), rtol=TOL, atol=TOL)
+
+
+def test_relative_degree_two_zero_dynamics_agree_with_solve_ivp_on_the_plant():
+    """The plant under u*(x) from a state on the zero manifold stays there, and its z follows z' = H(z, y*)."""
+    plant = Degree2()
+    nf = plant.normal_form()
+    Y = np.array([0.5])
+    z0 = plant.equilibrium(Y)[2] - 0.4
+    x0 = nf.state(np.array([z0]), Y)
+
+    def closed_loop(t, x):
+        return plant.dynamics(x, nf.u_star_at(x))
+
+    full = solve_ivp(closed_loop, (0.0, 3.0), x0, rtol=1e-11, atol=1e-12, dense_output=True)
+    zero = solve_ivp(lambda t, z: nf.H(z, Y), (0.0, 3.0), [z0], rtol=1e-11, atol=1e-12, dense_output=True)
+    t = np.linspace(0.0, 3.0, 31)
+    xs = full.sol(t)
+    np.testing.assert_allclose(xs[0], 0.5, atol=1e-7)  # the output held
+    np.testing.assert_allclose(xs[1], 0.0, atol=1e-7)  # and its derivative
+    np.testing.assert_allclose(xs[2], zero.sol(t)[0], rtol=1e-7, atol=1e-8)
+    closed = solve_ivp(lambda t, z: Degree2.closed_H(z, 0.5), (0.0, 3.0), [z0], rtol=1e-11, atol=1e-12,
+                       dense_output=True)
+    np.testing.assert_allclose(zero.sol(t)[0], closed.sol(t)[0], rtol=1e-7, atol=1e-8)
 
 
 def test_non_square_plant_is_refused():

@@ -143,8 +143,12 @@ def plant_report(name, at=None, preset=None):
                 lines.append("  signals: " + ", ".join(f"{k} = {float(sig[k]):.6g}" for k in sig))
         lines.append("  steady input u*: " + ", ".join(f"{s.name} = {v:.6g} {s.unit}"
                                                       for s, v in zip(plant.inputs, d["u_star"], strict=True)))
+        rd, measured = d["relative_degree"], d["measured_relative_degree"]
+        lines.append("  relative degree: " + ", ".join(f"{o.name} {r}" for o, r in zip(plant.outputs, rd, strict=True))
+                     + ("" if tuple(measured) == tuple(rd) else f" (declared; measured at x*: {measured})")
+                     + f"; {len(d['zero_dynamics_eigenvalues'])} zero-dynamics state(s)")
         ev = np.sort_complex(d["zero_dynamics_eigenvalues"])
-        lines.append("  zero-dynamics eigenvalues [1/s]: " + ", ".join(_c(e) for e in ev))
+        lines.append("  zero-dynamics eigenvalues [1/s]: " + (", ".join(_c(e) for e in ev) or "none"))
         zs = np.sort_complex(np.asarray(d["invariant_zeros"]))
         lines.append("  invariant zeros of the linearisation (control.zeros) [1/s]: "
                      + (", ".join(_c(z) for z in zs) or "none"))

@@ -190,9 +190,10 @@ def check_plant_steady_state(p):
     assert np.max(np.abs(xdot)) <= 1e-9 * (1 + np.max(np.abs(x))), f"{name}: x' = {xdot} at the steady state"
     assert np.allclose(p.h(x), y0, atol=1e-12), f"{name}: h(x*) = {p.h(x)} differs from y* = {y0}"
     assert np.allclose(p.project(x), x), f"{name}: project() moves the steady state"
-    big = np.asarray(p.u_max) + 5.0
-    ok, _ = _close(p.rhs(x, big), p.rhs(x, np.asarray(p.u_max, float)))
-    assert ok, f"{name}: rhs() does not saturate the input at u_max"
+    u_max = np.asarray(p.u_max, float)
+    if np.all(np.isfinite(u_max)):  # a plant without actuator limits (u_max = inf) has nothing to saturate
+        ok, _ = _close(p.rhs(x, u_max + 5.0), p.rhs(x, u_max))
+        assert ok, f"{name}: rhs() does not saturate the input at u_max"
 
 
 def check_plant_zero_dynamics(p):
