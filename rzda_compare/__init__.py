@@ -14,7 +14,7 @@ the framework imported here knows only their contract, :class:`Plant`.
 from . import study, style  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
 from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
-from .control import Controller, PIController, closed_loop_poles
+from .control import Controller, LTIController, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
 from .disclosure_attack import DisclosureZDA, FilteredDisclosureZDA
@@ -60,7 +60,7 @@ __all__ = [
     "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "FilteredDisclosureZDA", "ReplayAttack", "BiasInjection",
     "CovertAttack", "ScaledZDA", "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
     "MitigatorSetup",
-    "Controller", "PIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
+    "Controller", "PIController", "LTIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
     "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",

@@ -222,6 +222,8 @@ class NumericalNormalForm(NormalForm):
         if not all(k == 1 for k in r) and self.n_z > 0 and not plant.has_zero_coordinates():
             raise PlantError(f"{plant.name} has relative degree {r}: the normal form needs its zero coordinates "
                              "(set Plant.zero_states or implement Plant.zero_coordinates())")
+        # a linear plant above relative degree one: H and u* are affine in (z, y), their coefficients found once
+        self._affine = {} if getattr(plant, "linear", False) and not self._unit else None
         if plant.output_index is not None:
             self._out = list(plant.output_index)
             self._keep = [i for i in range(plant.n_states) if i not in plant.output_index]
@@ -261,13 +263,33 @@ class NumericalNormalForm(NormalForm):
         return np.stack([self._lie(x, i, k) for i, k in enumerate(self.relative_degree)], axis=-1)
 
     def u_star(self, z, y):
+        if self._affine is not None:
+            return self._affine_map("u", z, y)
         return self.u_star_at(self.state(z, y))
+
+    def _affine_map(self, which, z, y):
+        """``H`` or ``u*`` of a linear plant (:attr:`Plant.linear`) from their coefficients, found once."""
+        if not self._affine:
+            n_z, p = self.n_z, self.n_y
+            Z, Y = np.zeros(n_z), np.zeros(p)
+            for key, fn in (("H", self._H_general), ("u", lambda z, y: self.u_star_at(self.state(z, y)))):
+                c0 = np.asarray(fn(Z, Y), float)
+                cz = np.stack([np.asarray(fn(np.eye(n_z)[j], Y), float) - c0 for j in range(n_z)], axis=-1)
+                cy = np.stack([np.asarray(fn(Z, np.eye(p)[j]), float) - c0 for j in range(p)], axis=-1)
+                self._affine[key] = (c0, cz.reshape(c0.shape + (n_z,)), cy)
+        c0, cz, cy = self._affine[which]
+        return c0 + np.asarray(z, float) @ cz.T + np.asarray(y, float) @ cy.T
 
     def u_star_at(self, x):
         """``u*(x) = -A(x)^{-1} b(x)``: the input that keeps the output's ``r_i``-th derivatives at zero."""
         return -np.linalg.solve(self.decoupling(x), self.drift(x)[..., None])[..., 0]
 
     def H(self, z, y):
+        if self._affine is not None:
+            return self._affine_map("H", z, y)
+        return self._H_general(z, y)
+
+    def _H_general(self, z, y):
         x = self.state(z, y)
         u = self.u_star_at(x)
         xdot = self.plant.dynamics(x, u)
@@ -305,7 +327,9 @@ class NumericalNormalForm(NormalForm):
     def state_of(self, z, xi, *, tol=1e-12, max_iter=30):
         """The state whose coordinates are ``(z, xi)``: Newton's method on ``x -> (z(x), xi(x))``.
 
-        It starts at the plant's state at rest for the output in ``xi`` (exact in one step for a linear plant).
+        It starts at the plant's state at rest for the output in ``xi`` with the chart's Jacobian there (kept
+        per output value: one step is exact for a linear plant), and takes the Jacobian at the iterate after
+        three steps that do not converge.
 
         Raises
         ------
@@ -318,17 +342,39 @@ class NumericalNormalForm(NormalForm):
         target = np.concatenate([np.broadcast_to(z, shape + z.shape[-1:]), np.broadcast_to(xi, shape + xi.shape[-1:])],
                                 axis=-1)
         y = target[..., self.n_z + np.cumsum((0,) + self.relative_degree[:-1])]
-        x = np.array(np.broadcast_to(self.plant.rest_state(y), shape + (self.plant.n_states,)), float)
-        n = self.plant.n_states
-        for _ in range(max_iter):
+        x0, J0 = self._chart_at(y)
+        x = np.array(np.broadcast_to(x0, shape + (self.plant.n_states,)), float)
+        J = J0
+        for it in range(max_iter):
             res = self.coordinates(x) - target
-            scale = 1.0 + np.abs(target)
-            if np.all(np.abs(res) <= tol * scale):
+            if np.all(np.abs(res) <= tol * (1.0 + np.abs(target))):
                 return x
-            J = np.stack([_jvp(self.coordinates, x, np.broadcast_to(np.eye(n)[j], x.shape)) for j in range(n)], axis=-1)
+            if it >= 3:
+                J = self._chart_jacobian(x)
             x = x - np.linalg.solve(J, res[..., None])[..., 0]
         raise PlantError(f"{self.plant.name}: the normal-form coordinates (z, xi) could not be inverted near "
                          f"z = {np.asarray(z).reshape(-1)[:4].tolist()} (Newton's method did not converge)")
+
+    def _chart_jacobian(self, x):
+        n = self.plant.n_states
+        x = np.asarray(x, float)
+        return np.stack([_jvp(self.coordinates, x, np.broadcast_to(np.eye(n)[j], x.shape)) for j in range(n)], axis=-1)
+
+    def _chart_at(self, y):
+        """The state at rest for output ``y`` and the chart's Jacobian there (cached for one output value)."""
+        y = np.asarray(y, float)
+        rows = y.reshape(-1, y.shape[-1])
+        if not np.all(rows == rows[:1]):
+            x0 = self.plant.rest_state(y)
+            return x0, self._chart_jacobian(x0)
+        key = rows[0].tobytes()
+        cache = self.__dict__.setdefault("_charts", {})
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            x0 = np.asarray(self.plant.rest_state(rows[0]), float)
+            cache[key] = (x0, self._chart_jacobian(x0))
+        return cache[key]
 
     def check(self, y_star, *, rtol=1e-9):
         """Refuse a set-point where the paper's assumptions fail, naming what fails.

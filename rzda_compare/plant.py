@@ -91,6 +91,9 @@ class Plant(PlantPlugin):
         The vector relative degree ``(r1, ..., rm)``: output ``i``'s ``r_i``-th derivative is the first the
         input enters (Isidori, §5.1).  ``None``: one per output.  Above one the plant gives its zero
         coordinates (:attr:`zero_states` or :meth:`zero_coordinates`).
+    linear : bool
+        ``f`` is linear and ``g`` constant (an LTI plant): the generic normal form then finds the
+        coefficients of its affine maps once (default False).
     zero_states : tuple of int or None
         Indices of the states that are the zero coordinates ``z`` (``None``: the unmeasured states, at
         relative degree one).
@@ -110,6 +113,7 @@ class Plant(PlantPlugin):
     output_index: tuple | None = None
     relative_degree: tuple | None = None
     zero_states: tuple | None = None
+    linear = False
     zda_sign: tuple | None = None
     time_unit = "s"
     #: unmeasured disturbance inputs the plant declares (:mod:`rzda_compare.disturbances`), e.g. inflows

@@ -97,3 +97,14 @@ def test_zero_dynamics_eigenvalue_is_the_turbine_zero_and_control_zeros(params):
     assert d["robust_zda"] and d["relative_degree"] == (2,)
     v = plant.normal_form().unstable_direction(np.array([0.0]))
     assert v.shape == (1,) and v[0] == 1.0
+
+
+def test_the_affine_maps_of_the_linear_plant_are_the_general_derivation():
+    plant = HydroTurbine(HYDRO_LU)
+    nf = plant.normal_form()
+    general = NumericalNormalForm(plant)
+    general._affine = None  # the general path, evaluated point by point
+    rng = np.random.default_rng(0)
+    z, y = rng.normal(size=(5, 1)), 0.1 * rng.normal(size=(5, 1))
+    np.testing.assert_allclose(nf.H(z, y), general.H(z, y), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(nf.u_star(z, y), general.u_star(z, y), rtol=1e-10, atol=1e-12)

@@ -147,7 +147,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         s0 = np.asarray(x0, float)
         u0 = controller.u_ff(r0)
     state = np.tile(s0, (B, 1))
-    c = np.tile(controller.initial_state(u0, r0), (B, 1))
+    c = np.tile(controller.initial_state_at(u0, r0, float(Ts)), (B, 1))
 
     dmodel = detector_model or controller.model
     extra_req, extra_noise, switches = (), None, {}

@@ -129,6 +129,7 @@ class HydroTurbine(Plant):
     outputs = (Signal("f", "p.u.", "frequency deviation"),)
     output_index = (2,)
     relative_degree = (2,)
+    linear = True
     #: a positive attack offset raises the zero coordinate, which opens the valve (the published figures)
     zda_sign = None
 
@@ -154,10 +155,15 @@ class HydroTurbine(Plant):
         self.u_max = np.array([np.inf])
         self.y_min = np.array([-0.5])
         self.y_max = np.array([0.5])
+        self._abc = self._matrices()
+        self._AT = self._abc[0].T.copy()
 
     @property
     def matrices(self):
-        """``(A, B, C)`` of ``x' = A x + B u``, ``y = C x`` in the states ``(X, P, f)``."""
+        """``(A, B, C)`` of ``x' = A x + B u``, ``y = C x`` in the states ``(X, P, f)`` (copies)."""
+        return tuple(M.copy() for M in self._abc)
+
+    def _matrices(self):
         p = self.params
         a_x = np.array([-1 / p.Tg, 0.0, -1 / (p.R * p.Tg)])
         # P = w - 2 X: P' = (-2 w + 6 X) / Th - 2 X' with w = P + 2 X
@@ -169,11 +175,10 @@ class HydroTurbine(Plant):
         return A, B, C
 
     def f(self, x):
-        A, _, _ = self.matrices
-        return np.asarray(x) @ A.T
+        return np.asarray(x) @ self._AT
 
     def g(self, x):
-        _, B, _ = self.matrices
+        B = self._abc[1]
         return np.broadcast_to(B, np.shape(x)[:-1] + B.shape)
 
     def steady_state(self, y_star):

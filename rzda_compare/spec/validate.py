@@ -446,7 +446,7 @@ def _check_stability(plant, controller, y):
 
     from ..control import PIController, closed_loop_poles
 
-    if not isinstance(controller, PIController):
+    if controller.state_space() is None:  # a nonlinear law: no linearised loop to check
         return
     key = (repr(plant.params) if hasattr(plant, "params") else repr(plant), repr(controller), tuple(np.ravel(y)))
     worst = _STABILITY.get(key)
@@ -454,10 +454,13 @@ def _check_stability(plant, controller, y):
         worst = float(closed_loop_poles(plant, controller, y).real.max())
         _STABILITY[key] = worst
     if worst >= 0:
+        if isinstance(controller, PIController):
+            raise SpecError("controller", f"does not stabilise the linearised loop of {plant.name} at y* = "
+                            f"{np.ravel(y).tolist()}: closed-loop pole at {worst:+.4g} 1/s (gains kp = "
+                            f"{list(controller.kp)}, ki = {list(controller.ki)}); give controller.kp and "
+                            "controller.ki for this plant")
         raise SpecError("controller", f"does not stabilise the linearised loop of {plant.name} at y* = "
-                        f"{np.ravel(y).tolist()}: closed-loop pole at {worst:+.4g} 1/s (gains kp = "
-                        f"{list(controller.kp)}, ki = {list(controller.ki)}); give controller.kp and "
-                        "controller.ki for this plant")
+                        f"{np.ravel(y).tolist()}: closed-loop pole at {worst:+.4g} 1/s ({controller!r})")
 
 
 _STABILITY: dict = {}
