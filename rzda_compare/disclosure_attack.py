@@ -210,10 +210,11 @@ class FilteredDisclosureZDA(DisclosureZDA):
     ``zna-dynamics`` and ``pa-dynamics`` of Park et al.'s ``Power_system_RZA.slx`` (their ``phin1``,
     ``phin2``, ``psin``, ``gn``).  The filters and the copy are linear; they run at the sample period by
     their exact discretisation with ``u_p`` held over the sample, as it is, and ``y`` linear between its
-    samples (the attacker reads both at the samples and steps its filters when the next ``y`` arrives; with
-    ``y`` held instead, ``alpha`` is 50 % wrong at ``tau = 0.005 s``, ``Ts = 0.1 ms``, because it is the
-    small difference of two filtered signals of the size of the input), and start at rest for the inputs at the onset with the copy at ``z*_n``, from where the copy moves
-    to ``z*_n - delta0`` (Park et al.'s zero initial states and ``zna0``).  A model whose zero dynamics depend on the
+    samples: the attacker reads both at the samples and steps its filters when the next ``y`` arrives.  (With
+    ``y`` held instead, ``alpha`` is 50 % wrong at ``tau = 0.005 s``, ``Ts = 0.1 ms``: it is the small
+    difference of two filtered signals of the size of the input.)  The filters start at rest for the inputs
+    at the onset with the copy at ``z*_n``, from where the copy moves to ``z*_n - delta0`` (Park et al.'s zero
+    initial states and ``zna0``).  A model whose zero dynamics depend on the
     output's derivatives, or a nonlinear model without closed forms, is refused with the reason.
 
     Parameters
@@ -330,15 +331,18 @@ class FilteredDisclosureZDA(DisclosureZDA):
                  for j in range(p)] for i in range(p)]
         Nss = ct.ss(ct.tf(nums, [[den] * p for _ in range(p)]))
         An_, Bn_, Cn_, Dn_ = (np.atleast_2d(np.asarray(M, float)) for M in (Nss.A, Nss.B, Nss.C, Nss.D))
-        nq, nN = Aq.shape[0], An_.shape[0]
         eye = np.eye(p)
         AQ, BQ, CQ = np.kron(eye, Aq), np.kron(eye, Bq), np.kron(eye, Cq)
         n1 = AQ.shape[0]
-        d0 = -b0 - A_n @ np.asarray(u_bar, float).reshape(-1, p).mean(axis=0) if u_bar is not None else -b0
-        # state s = (z_a, q1, q2); inputs v = (u_p, y, 1); w1 = u_p + A_n^-1 (Psi z_a + Phi_0 y + d0)
+        # the rest discrepancy d0 = -b(z*_n, x*) - A_n u_bar, one per run (each run's own average of u_p)
+        u_bar = np.zeros((st.n_runs, p)) if u_bar is None else np.broadcast_to(np.asarray(u_bar, float),
+                                                                                (st.n_runs, p))
+        self.d0_ = -b0 - u_bar @ A_n.T
+        nN = An_.shape[0]
+        # state s = (z_a, q1, q2); inputs v = (u_p, y, d0, 1); w1 = u_p + A_n^-1 (Psi z_a + Phi_0 y + d0)
         n = n_z + n1 + nN
         A = np.zeros((n, n))
-        Bv = np.zeros((n, 2 * p + 1))
+        Bv = np.zeros((n, 3 * p + 1))
         A[:n_z, :n_z] = S
         Bv[:n_z, p:2 * p] = G
         Bv[:n_z, -1] = H0 - S @ z_n - G @ xs  # the affine offset of the zero dynamics
@@ -346,35 +350,36 @@ class FilteredDisclosureZDA(DisclosureZDA):
         A[n_z:n_z + n1, n_z:n_z + n1] = AQ
         Bv[n_z:n_z + n1, :p] = BQ
         Bv[n_z:n_z + n1, p:2 * p] = BQ @ A_inv @ Phi[0]
-        Bv[n_z:n_z + n1, -1] = BQ @ A_inv @ (d0 + b0 - Psi @ z_n - Phi[0] @ xs)
+        Bv[n_z:n_z + n1, 2 * p:3 * p] = BQ @ A_inv
+        Bv[n_z:n_z + n1, -1] = BQ @ A_inv @ (b0 - Psi @ z_n - Phi[0] @ xs)
         A[n_z + n1:, n_z + n1:] = An_
         Bv[n_z + n1:, p:2 * p] = Bn_
         C = np.zeros((p, n))
         C[:, n_z:n_z + n1] = CQ
         C[:, n_z + n1:] = -A_inv @ Cn_
-        Dv = np.zeros((p, 2 * p + 1))
-        Dv[:, p:2 * p] = -A_inv @ Dn_
-        # exact discretisation with u_p held over the sample (as it is) and y linear between its samples: the
-        # augmented state (s, u_p, y, y', 1) with (u_p, y')' = 0, y' = slope
+        Dy = -A_inv @ Dn_
+        # exact discretisation with u_p (and d0) held over the sample, as they are, and y linear between its
+        # samples: the augmented state (s, u_p, y, y', d0, 1) with y'' = 0
         Ts = st.Ts
-        k = n + 3 * p + 1
+        k = n + 4 * p + 1
         M = np.zeros((k, k))
         M[:n, :n] = A
         M[:n, n:n + p] = Bv[:, :p]
         M[:n, n + p:n + 2 * p] = Bv[:, p:2 * p]
+        M[:n, n + 3 * p:n + 4 * p] = Bv[:, 2 * p:3 * p]
         M[:n, -1] = Bv[:, -1]
         M[n + p:n + 2 * p, n + 2 * p:n + 3 * p] = np.eye(p)
         E = expm(M * Ts)
         self.lin_ = {"Ad": E[:n, :n], "Bu": E[:n, n:n + p], "By": E[:n, n + p:n + 2 * p],
-                     "Bs": E[:n, n + 2 * p:n + 3 * p] / Ts, "B1": E[:n, -1], "C": C, "D": Dv, "A": A, "B": Bv,
-                     "n_z": n_z, "z_n": z_n}
+                     "Bs": E[:n, n + 2 * p:n + 3 * p] / Ts, "Bd": E[:n, n + 3 * p:n + 4 * p], "B1": E[:n, -1],
+                     "C": C, "Dy": Dy, "A": A, "B": Bv, "n_z": n_z, "z_n": z_n}
         return self.lin_
 
     def _linear_rest(self, u_p, y, z_a):
         """Filter states at rest for inputs ``(u_p, y)`` held, with the copy at ``z_a``."""
         L = self.lin_
         n_z, A, Bv = L["n_z"], L["A"], L["B"]
-        v = np.concatenate([u_p, y, np.ones((u_p.shape[0], 1))], axis=1)
+        v = np.concatenate([u_p, y, self.d0_, np.ones((u_p.shape[0], 1))], axis=1)
         rhs = -(v @ Bv[n_z:].T + z_a @ A[n_z:, :n_z].T)
         sol = np.linalg.solve(A[n_z:, n_z:], rhs.T).T
         return np.concatenate([z_a, sol], axis=1)
@@ -391,11 +396,11 @@ class FilteredDisclosureZDA(DisclosureZDA):
                 u_p, y0 = self.pending_
                 self.pending_ = None
                 self.q_ = (self.q_ @ L["Ad"].T + u_p @ L["Bu"].T + y0 @ L["By"].T + (y - y0) @ L["Bs"].T
-                           + L["B1"])
+                           + self.d0_ @ L["Bd"].T + L["B1"])
                 self.delta_ = self.q_[:, :L["n_z"]] - self.z_n_
             # alpha reads y (and the state); u_p enters the state only, so there is no algebraic loop
-            v = np.concatenate([np.zeros_like(y), y, np.ones((y.shape[0], 1))], axis=1)
-            return self.q_ @ L["C"].T + v @ L["D"].T
+            return self.q_ @ L["C"].T + y @ L["Dy"].T
+        return self.q_ - self._gain() * y
 
     def _advance(self, y, u_p):
         if self._linear():
@@ -427,7 +432,8 @@ class FilteredDisclosureZDA(DisclosureZDA):
             # initial states in deviation coordinates), then the copy moves to z*_n - delta0
             u_bar = u_p if self.u_bar_ is None else self.u_bar_
             self._build_linear(self.x_star_, y, u_bar)
-            rest = self._linear_rest(np.broadcast_to(u_bar, u_p.shape), y, np.broadcast_to(self.z_n_, self.delta_.shape))
+            at_z_n = np.broadcast_to(self.z_n_, self.delta_.shape)
+            rest = self._linear_rest(np.broadcast_to(u_bar, u_p.shape), y, at_z_n)
             rest[:, :self.delta_.shape[1]] = self.z_n_ - self.delta_
             self.q_ = rest
         self.pending_ = (u_p.copy(), y.copy())  # stepped at the next sample, with y linear in between

@@ -145,6 +145,10 @@ class HydroTurbine(Plant):
     presets = {"NU": HYDRO_NU, "SU": HYDRO_SU, "LU": HYDRO_LU}
     nominal_of = {"NU": "NU", "SU": "NU", "LU": "NU"}
     setpoints = {"NU": (0.0,), "SU": (0.0,), "LU": (0.0,)}
+    #: the published scenario: attack at 60 s, horizon 115 s, ``zna0 = -0.001`` (``delta0``), ``tau = 0.001`` s;
+    #: the attacker averages the plant input over 5 s before the onset (the loop has settled by then)
+    study_defaults = {"sim.horizon": 115.0, "attack.onset": 60.0, "attack.delta0": 0.001, "attack.tau": 0.001,
+                      "attack.observe_window": 5.0, "reference.level": 0.0}
 
     def __init__(self, params: HydroTurbineParams = HYDRO_NU):
         if not isinstance(params, HydroTurbineParams):

@@ -1,0 +1,112 @@
+"""Park et al.'s filtered robust ZDA at relative degree two on their hydro-turbine power system: the generic
+construction is their ``zna-dynamics`` and ``pa-dynamics`` blocks, and the sampled loop follows a continuous-time
+simulation of their model (solve_ivp) where they publish it."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rzda_compare.attacks import AttackSetup
+from rzda_compare.control import LTIController
+from rzda_compare.disclosure_attack import FilteredDisclosureZDA
+from rzda_compare.engine import simulate
+from rzda_compare.hydro_turbine import HYDRO_LU, HYDRO_NU, HydroTurbine, bi_form
+from rzda_compare.references import Constant
+from rzda_compare.van_de_vusse import VanDeVusse
+
+NUM, DEN = [1.8124, -18.8558, 0.1523], [0.01, 1.0, 0.0]
+
+
+def _park_blocks(tau, a1=2.0, a0=1.0):
+    """``zna-dynamics`` and ``pa-dynamics`` of ``Power_system_RZA.slx`` with the script's constants: inputs
+    ``(u_p, y)``, output ``a``, states ``(z_a, p1, p2)``."""
+    c = bi_form(HYDRO_NU)
+    alpha = np.array([[a1], [a0]])
+    A2, B2, C2 = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
+    Dinv = np.diag([1 / tau, 1 / tau ** 2])
+    Ap = A2 - Dinv @ alpha @ C2
+    phi = np.array([[c["phin2"]], [c["phin1"]]])
+    Bp = np.hstack([a0 / tau ** 2 * B2, a0 / tau ** 2 / c["gn"] * (phi + Dinv @ alpha)])
+    A = np.zeros((3, 3))
+    B = np.zeros((3, 2))
+    A[0, 0], B[0, 1] = c["Sn"], c["Gn"]
+    A[1:, 0] = Bp[:, 0] * c["psin"] / c["gn"]  # the Sum feeding pa: u_p + (psin / gn) z_a
+    A[1:, 1:] = Ap
+    B[1:, 0], B[1:, 1] = Bp[:, 0], Bp[:, 1]
+    C = np.array([[0.0, 1.0, 0.0]])
+    D = np.array([[0.0, -a0 / c["gn"] / tau ** 2]])
+    return ct.ss(A, B, C, D)
+
+
+@pytest.mark.parametrize("tau", [0.05, 0.005, 0.001])
+def test_the_generic_construction_is_parks_blocks(tau):
+    attack = FilteredDisclosureZDA(onset=60.0, end=115.0, delta0=0.001, tau=tau, alpha=[2.0, 1.0])
+    attack.reset(AttackSetup(model=HydroTurbine(HYDRO_NU), Ts=0.001, n_runs=1))
+    L = attack._build_linear(np.array([0.0]), np.zeros((1, 1)), None)
+    ours = ct.ss(L["A"], L["B"][:, :2], L["C"], np.hstack([np.zeros((1, 1)), L["Dy"]]))
+    w = np.logspace(-2, 4, 30)
+    np.testing.assert_allclose(ours(1j * w), _park_blocks(tau)(1j * w), rtol=1e-8)
+    assert np.all(L["B"][:, -1] == 0) and np.all(attack.d0_ == 0)  # deviation coordinates: no offsets
+
+
+def _continuous(Th, tau, horizon=115.0, onset=60.0):
+    """The published loop in continuous time: plant, controller and attack blocks, solve_ivp (Radau, tight)."""
+    plant = HydroTurbine(HYDRO_NU.replace(Th=Th))
+    A, B, C = plant.matrices
+    K = ct.ss(ct.tf(NUM, DEN))
+    Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(M, float)) for M in (K.A, K.B, K.C, K.D))
+    att = _park_blocks(tau)
+    Aa, Ba, Ca, Da = (np.asarray(M, float) for M in (att.A, att.B, att.C, att.D))
+
+    def f(t, s):
+        x, xc, xa = s[:3], s[3:5], s[5:]
+        y = C @ x
+        u = Cc @ xc + Dc @ (-y)
+        on = t >= onset
+        a = Ca @ xa + Da[:, 1] * y if on else np.zeros(1)
+        u_p = u + a
+        dxa = Aa @ xa + Ba @ np.concatenate([u_p, y]) if on else np.zeros(3)
+        return np.concatenate([A @ x + B @ u_p, Ac @ xc + Bc @ (-y), dxa])
+
+    s0 = np.concatenate([[0.011, 0.0, 0.0], np.zeros(2), [-0.001, 0.0, 0.0]])
+    first = solve_ivp(f, (0.0, onset), s0, method="Radau", rtol=1e-9, atol=1e-12)
+    t = np.arange(onset, horizon, 0.01)
+    late = solve_ivp(f, (onset, horizon), first.y[:, -1], method="Radau", rtol=1e-9, atol=1e-12, t_eval=t,
+                     max_step=0.01)
+    return late.t, late.y[0], late.y[2]
+
+
+def _sampled(params, tau, Ts):
+    nominal = HydroTurbine(HYDRO_NU)
+    attack = FilteredDisclosureZDA(onset=60.0, end=200.0, delta0=0.001, tau=tau, alpha=[2.0, 1.0], observe_window=5.0)
+    tr = simulate(HydroTurbine(params), LTIController(NUM, DEN, model=nominal), Constant(np.array([0.0])),
+                  horizon=115.0, Ts=Ts, attack=attack, attack_model=nominal, x0=np.array([0.011, 0.0, 0.0]))
+    after = tr.t >= 60.0
+    return tr.t[after], tr.signals["X"][0][after], tr.y[0, after, 0]
+
+
+@pytest.mark.slow
+def test_the_sampled_attack_follows_the_continuous_time_loop_under_large_uncertainty():
+    t_c, valve_c, f_c = _continuous(6.0, 0.005)
+    t_s, valve_s, f_s = _sampled(HYDRO_LU, 0.005, 0.001)
+    cross_c, cross_s = t_c[np.argmax(valve_c >= 1)], t_s[np.argmax(valve_s >= 1)]
+    assert 105.0 < cross_c < 112.0  # the published figure: the valve passes 1 near 108 s
+    assert abs(cross_s - cross_c) < 0.1
+    assert np.max(np.abs(f_c)) < 1e-3 and np.max(np.abs(f_s)) < 2 * np.max(np.abs(f_c))  # the output held
+
+
+def test_the_linear_form_is_refused_on_a_nonlinear_model_without_closed_forms():
+    reason = FilteredDisclosureZDA(onset=1.0, end=2.0).skip(VanDeVusse())
+    assert "or a linear model (Plant.linear); VanDeVusse has neither" in reason
+    assert FilteredDisclosureZDA(onset=1.0, end=2.0).skip(HydroTurbine()) is None
+
+
+def test_alpha_must_be_a_hurwitz_polynomial_of_the_relative_degree():
+    setup = AttackSetup(model=HydroTurbine(), Ts=0.001, n_runs=1)
+    with pytest.raises(ValueError, match="not a Hurwitz"):
+        FilteredDisclosureZDA(onset=1.0, end=2.0, alpha=[-1.0, 1.0]).reset(setup)
+    with pytest.raises(ValueError, match="must be 2 finite numbers at relative degree 2"):
+        FilteredDisclosureZDA(onset=1.0, end=2.0, alpha=[1.0]).reset(setup)
