@@ -258,11 +258,19 @@ def test_the_studies_readme_prints_the_plants_study_defaults():
     from pathlib import Path
 
     from rzda_compare.four_tank import FourTank
+    from rzda_compare.hydro_turbine import HydroTurbine
     from rzda_compare.van_de_vusse import VanDeVusse
 
     text = (Path(__file__).resolve().parent.parent / "studies" / "README.md").read_text()
-    for key in FourTank.study_defaults:
-        row = f"| `{key}` | {FourTank.study_defaults[key]} | {VanDeVusse.study_defaults.get(key, 'required')} |"
+    keys = list(FourTank.study_defaults) + [k for k in HydroTurbine.study_defaults if k not in FourTank.study_defaults]
+
+    def cell(cls, key):
+        if key in cls.study_defaults:
+            return str(cls.study_defaults[key])
+        return "the attack's default" if key.startswith("attack.") else "required"
+
+    for key in keys:
+        row = f"| `{key}` | {cell(FourTank, key)} | {cell(VanDeVusse, key)} | {cell(HydroTurbine, key)} |"
         assert row in text, row
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
 from rzda_compare.compiled import model_flow
+from rzda_compare.control import PIController
 from rzda_compare.detector import Detector
 
 __all__ = ["NominalResidual"]
@@ -64,7 +65,10 @@ class NominalResidual(Detector):
         self.model_ = setup.model
         self.controller_ = setup.controller
         self.state_ = None  # (B, n) the model's state; built at the first sample
-        self.s_ = np.zeros((B, setup.n_u))
+        # a PI runs as its integrators (the paper's loop); any other controller through its step(), started at
+        # rest at the first measured output
+        self._pi = isinstance(setup.controller, PIController)
+        self.s_ = np.zeros((B, setup.n_u)) if self._pi else None
         self.u_mc_ = np.zeros((B, setup.n_u))
         self.y_model_ = np.full((B, setup.n_y), np.nan)
         self._h = setup.Ts / setup.n_sub
@@ -81,13 +85,20 @@ class NominalResidual(Detector):
         if self._drive == "reference":  # the known reference at this sample, one row per run
             t = (self.n_samples_) * self.setup_.Ts
             ref = np.broadcast_to(np.asarray(self.reference_(np.array([t])), float)[0], y.shape)
-        u_mc = self.controller_.output(self.s_, ref, x_mp)
+        if self._pi:
+            u_mc = self.controller_.output(self.s_, ref, x_mp)
+            s_next = self.s_ + self.setup_.Ts * (ref - x_mp)
+        else:
+            if self.s_ is None:
+                u_rest = m.steady_input(y, check=False)
+                self.s_ = np.asarray(self.controller_.initial_state_at(u_rest, y, self.setup_.Ts), float)
+            u_mc, s_next = self.controller_.step(self.s_, ref, x_mp, self.setup_.Ts)
         if self.saturate:
             u_mc = m.saturate(u_mc)
         self.u_mc_ = u_mc
         r = u_p - u_mc
         # advance the model over one sample with u_mc held
-        self.s_ = self.s_ + self.setup_.Ts * (ref - x_mp)
+        self.s_ = s_next
         if self._flow is not None:
             self.state_ = self._flow.step(self.state_, u_mc, self._h, self.setup_.n_sub)
             return r
@@ -100,7 +111,7 @@ class NominalResidual(Detector):
         st = self.setup_
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
-                and self._drive == "output":
+                and self._drive == "output" and self._pi:
             from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
 
             try:

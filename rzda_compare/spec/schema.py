@@ -206,6 +206,8 @@ class SimSection(Section):
     Ts: Number = _f(0.25, "sample period of controller, attack and detectors; below horizon", "s", gt=0)
     n_sub: int = _f(1, "RK4 steps per sample", ge=1)
     horizon: Number | None = _f(None, "simulated time; default the plant's", "s", gt=0)
+    x0: Numbers | None = _f(None, "initial state of the true plant, one value per state; default at rest at the "
+                            "reference's first value", "state units")
     n_runs: int = _f(1, "evaluation runs per case, each attack-free and attacked with the same noise", ge=1)
     seed: int = _f(0, "noise seed; run i uses SeedSequence(seed, spawn_key=(i,))", ge=0)
     block_runs: int = _f(100, "runs per task (the unit of parallel work, resuming and memory)", ge=1)

@@ -226,6 +226,13 @@ def _check_physics(spec):
     except (ValueError, TypeError) as exc:
         raise SpecError("controller", str(exc)) from None
     _check_stability(true, controller, r[0])
+    x0 = spec.sim.x0
+    if x0 is not None:
+        if len(x0) != true.n_states:
+            raise SpecError("sim.x0", f"gives {len(x0)} value(s) but {true.name} has {true.n_states} state(s) "
+                            f"({', '.join(s.name for s in true.states)})")
+        if not np.all(np.isfinite(np.asarray(x0, float))):
+            raise SpecError("sim.x0", f"must be finite numbers (got {list(x0)!r})")
     try:
         resolve("attack", spec.attack.kind).check_model(nominal)
     except ValueError as exc:

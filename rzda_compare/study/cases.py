@@ -179,10 +179,11 @@ def plan_tasks(cases) -> list[Task]:
 
 
 def _identity(spec):
-    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case), without
+    """What names a case: its spec without ``sim.backend`` (both back ends compute the same case) and an unset
+    ``sim.x0`` (the default start, as before the field existed), without
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
     ``worst_case`` (the detector-aware attack's search, which the study's tables do not read)."""
-    sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend"}
+    sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend" and not (k == "x0" and v is None)}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)

@@ -51,6 +51,8 @@ class Loop:
     n_sub: int
     horizon: float
     seed: int
+    #: the true plant's initial state (``sim.x0``; ``None``: at rest at the reference's first value)
+    x0: tuple | None = None
 
     @property
     def requirements(self) -> Requirements:
@@ -294,7 +296,8 @@ class Loop:
                         detector_model=self.nominal, attack=attacker, attack_model=attack_model,
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
                         alarm_baseline=self.alarm_baseline() if mitigator is not None else None,
-                        disturbances=self.disturbances(part, condition), backend=self.backend, record=record)
+                        disturbances=self.disturbances(part, condition), backend=self.backend, record=record,
+                        x0=None if self.x0 is None else np.asarray(self.x0, float))
 
 
 def _noise(spec):
@@ -318,4 +321,5 @@ def build_loop(spec, *, Ts=None, n_sub=None) -> Loop:
                 evaluation=Evaluation(statistic=e.statistic, window=float(e.window), drift=float(e.drift),
                                       commissioning=tuple(e.commissioning)),
                 Ts=float(sim.Ts if Ts is None else Ts), n_sub=int(sim.n_sub if n_sub is None else n_sub),
-                horizon=float(sim.horizon), seed=int(sim.seed))
+                horizon=float(sim.horizon), seed=int(sim.seed),
+                x0=None if sim.x0 is None else tuple(float(v) for v in sim.x0))
