@@ -227,6 +227,11 @@ class FilteredDisclosureZDA(DisclosureZDA):
     alpha : sequence of floats, optional
         The coefficients ``alpha_(r-1), ..., alpha_0`` of the filter polynomial at relative degree ``r`` (a
         Hurwitz polynomial); default those of ``(s + 1)^(r - 1) (s + alpha0)`` (Park et al.: ``[2, 1]``).
+    tau_gain : float, optional
+        Linear form only: the filter constant in the output's direct feedthrough ``alpha_0 / (A_n tau^r)``
+        (their block ``Gain``); default ``tau``.  Park et al.'s ``Power_system_RZA_tau.slx`` wires the global
+        ``tau = 1 ms`` there for each of its three filter constants, so its ``tau = 5 ms`` curve is this
+        attack with ``tau_gain = 0.001``; with a consistent gain the attack holds the output much longer.
     onset, end, delta0, x_star, observe_window
         As :class:`DisclosureZDA` (``drive`` is the measured output).
     """
@@ -235,7 +240,10 @@ class FilteredDisclosureZDA(DisclosureZDA):
                   "alpha0": Param(1.0, "coefficient of the filter polynomial s + alpha0", low=0, low_open=True),
                   "alpha": Param(None, "coefficients alpha_(r-1), ..., alpha_0 of the filter polynomial at "
                                  "relative degree r (default: (s + 1)^(r-1) (s + alpha0))", type="numbers",
-                                 nullable=True)}
+                                 nullable=True),
+                  "tau_gain": Param(None, "linear form: the filter constant in the output's feedthrough "
+                                    "alpha_0 / (A_n tau^r) (default tau; Park et al.'s tau-sweep model wires 1 ms "
+                                    "there for every tau)", unit="s", type="number", low=0, low_open=True, nullable=True)}
     drive = "output"
 
     @staticmethod
@@ -331,6 +339,8 @@ class FilteredDisclosureZDA(DisclosureZDA):
                  for j in range(p)] for i in range(p)]
         Nss = ct.ss(ct.tf(nums, [[den] * p for _ in range(p)]))
         An_, Bn_, Cn_, Dn_ = (np.atleast_2d(np.asarray(M, float)) for M in (Nss.A, Nss.B, Nss.C, Nss.D))
+        if self.tau_gain is not None:  # the feedthrough a0 / tau^r with another filter constant (as wired)
+            Dn_ = Dn_ * (tau / float(self.tau_gain)) ** r
         eye = np.eye(p)
         AQ, BQ, CQ = np.kron(eye, Aq), np.kron(eye, Bq), np.kron(eye, Cq)
         n1 = AQ.shape[0]

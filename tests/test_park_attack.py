@@ -110,3 +110,16 @@ def test_alpha_must_be_a_hurwitz_polynomial_of_the_relative_degree():
         FilteredDisclosureZDA(onset=1.0, end=2.0, alpha=[-1.0, 1.0]).reset(setup)
     with pytest.raises(ValueError, match="must be 2 finite numbers at relative degree 2"):
         FilteredDisclosureZDA(onset=1.0, end=2.0, alpha=[1.0]).reset(setup)
+
+
+def test_tau_gain_is_parks_feedthrough_wiring():
+    """With ``tau_gain`` the y feedthrough alone uses another filter constant (Park's tau-sweep model)."""
+    attack = FilteredDisclosureZDA(onset=60.0, end=115.0, delta0=0.001, tau=0.005, alpha=[2.0, 1.0], tau_gain=0.001)
+    attack.reset(AttackSetup(model=HydroTurbine(HYDRO_NU), Ts=0.001, n_runs=1))
+    L = attack._build_linear(np.array([0.0]), np.zeros((1, 1)), None)
+    ours = ct.ss(L["A"], L["B"][:, :2], L["C"], np.hstack([np.zeros((1, 1)), L["Dy"]]))
+    wired = _park_blocks(0.005)
+    c = bi_form(HYDRO_NU)
+    wired = ct.ss(wired.A, wired.B, wired.C, np.array([[0.0, -1.0 / c["gn"] / 0.001 ** 2]]))
+    w = np.logspace(-2, 4, 30)
+    np.testing.assert_allclose(ours(1j * w), wired(1j * w), rtol=1e-8)
