@@ -243,7 +243,8 @@ class FilteredDisclosureZDA(DisclosureZDA):
                                  nullable=True),
                   "tau_gain": Param(None, "linear form: the filter constant in the output's feedthrough "
                                     "alpha_0 / (A_n tau^r) (default tau; Park et al.'s tau-sweep model wires 1 ms "
-                                    "there for every tau)", unit="s", type="number", low=0, low_open=True, nullable=True)}
+                                    "there for every tau)", unit="s", type="number", low=0, low_open=True,
+                                    nullable=True)}
     drive = "output"
 
     @staticmethod
