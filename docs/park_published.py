@@ -106,10 +106,17 @@ def curves(path, limits, names):
     return out
 
 
-def _thin(t, v, n=600):
-    if len(t) <= n:
+def _thin(t, v, n=400):
+    """At most about ``2 n`` points: the first, the last, and the lowest and highest of each of ``n`` bins (a spike
+    survives)."""
+    if len(t) <= 2 * n:
         return t, v
-    keep = np.unique(np.concatenate([np.linspace(0, len(t) - 1, n).astype(int), [len(t) - 1]]))
+    edges = np.linspace(0, len(t), n + 1).astype(int)
+    keep = {0, len(t) - 1}
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b > a:
+            keep.update((a + int(np.argmin(v[a:b])), a + int(np.argmax(v[a:b]))))
+    keep = np.array(sorted(keep))
     return t[keep], v[keep]
 
 

@@ -7,7 +7,7 @@ by this script from the tables in ``docs/results/`` (copied there from study fol
 regenerates every block from ``docs/results/`` and fails when a page says something else.
 
     python docs/readme_results.py --collect reports/reproduction --vdv results/wlf_vdv --sweeps results/sweeps \
-        --matrices results/matrices --worst results/worst
+        --matrices results/matrices --worst results/worst --park results/park
     python docs/readme_results.py                                                         # rewrite the blocks
     python docs/readme_results.py --check                                                 # exit 1 if stale
 """
@@ -54,19 +54,23 @@ STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scen
            "where_linear_fails_vdv": ("summary",), "attack_matrix": ("summary",), "attack_matrix_vdv": ("summary",),
            "worst_case": ("summary", "worst_case"), "worst_case_vdv": ("summary", "worst_case"),
            "operating_points": ("summary",), "references": ("summary",),
-           "noise": ("summary",), "mismatch": ("summary",)}
+           "noise": ("summary",), "mismatch": ("summary",),
+           "park2019": ("summary",), "park2019_tau": ("summary",), "park2019_noisy": ("summary",)}
+#: Park et al.'s reproduction (``--park``): its studies, and the comparison with the published figures
+PARK = ("park2019", "park2019_tau", "park2019_noisy")
 
 
-def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None):
+def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park=None):
     """Copy the tables and specs the README reads into ``docs/results/<study>/``.
 
     ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
     ``sweeps`` a folder holding one sub-folder per shipped sweep run as shipped (the reproduction's
     sweeps are the moderate versions, not these); ``matrices`` a folder holding ``attack_matrix`` and
     ``attack_matrix_vdv``; ``worst`` a folder holding ``worst_case`` and ``worst_case_vdv``, each the folder
-    of ``rzda run`` and then ``rzda worst-case`` of its spec.
+    of ``rzda run`` and then ``rzda worst-case`` of its spec; ``park`` a folder holding Park et al.'s studies
+    (:data:`PARK`), whose comparison with the published figures is computed from their traces here.
     """
-    outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST)
+    outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST) + PARK
     sources = {name: Path(reproduction) / name for name in STUDIES if name not in outside}
     if vdv is not None:
         sources["where_linear_fails_vdv"] = Path(vdv)
@@ -76,6 +80,9 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None):
         sources.update({name: Path(matrices) / name for name, _ in MATRICES})
     if worst is not None:
         sources.update({name: Path(worst) / name for name, _ in WORST})
+    if park is not None:
+        sources.update({name: Path(park) / name for name in PARK})
+        _collect_park(Path(park))
     for name, src in sources.items():
         if not src.exists():
             print(f"skipped {name}: {src} does not exist", file=sys.stderr)
@@ -85,6 +92,18 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None):
         for table in STUDIES[name]:
             shutil.copyfile(src / f"{table}.csv", dst / f"{table}.csv")
         shutil.copyfile(src / "spec.json", dst / "spec.json")
+
+
+def _collect_park(folder):
+    """``docs/results/park2019/comparison.csv``: the published figures' numbers beside the measured ones."""
+    from rzda_compare.hydro_turbine.park import comparison_rows
+    from rzda_compare.report.folders import load_study_folder
+
+    studies = {name: load_study_folder(folder / name) for name in PARK if (folder / name).exists()}
+    dst = RESULTS / "park2019"
+    dst.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(comparison_rows(studies), columns=["what", "case", "published", "measured"]).to_csv(
+        dst / "comparison.csv", index=False)
 
 
 def _load(name, table):
@@ -553,11 +572,38 @@ def block_worst_case():
     return "\n".join(parts).rstrip()
 
 
+def block_park():
+    """Park et al.'s published figures' numbers beside the measured ones, and the detectors on their plant."""
+    cmp = _load("park2019", "comparison")
+    if cmp is None:
+        return ""
+    rows = [[r["what"], r["case"], r["published"], r["measured"]] for _, r in cmp.iterrows()]
+    parts = [_md(["what the figure shows", "plant", "published (read off the PDF)", "measured here"], rows), ""]
+    for name, words in (("park2019", "no noise"), ("park2019_noisy", "noisy frequency, 40 runs")):
+        sm = _load(name, "summary")
+        if sm is None:
+            continue
+        sm = sm.assign(verdict=verdict(sm))
+        keys = [k for k in ("plant.true", "attack") if k in sm]
+        out = []
+        for _, r in sm.iterrows():
+            case = ", ".join(str(r[k]) for k in keys) or "LU, robust zero-dynamics attack"
+            out.append([case, detector_name(r["detector"]), _ci(r, "far", 100, " %"),
+                        _ci(r, "detected_rate", 100, " %"), _ci(r, "delay_median", unit=" s"), r["verdict"]])
+        first = sm.iloc[0]
+        parts.append(f"Detectors on Park et al.'s plant ({words}; deadline {first['deadline']:g} s, false-alarm "
+                     f"budget {fmt(100 * first['far_budget'], 3)} %, {int(first['n_runs'])} run(s) per case):\n")
+        parts.append(_md(["case", "detector", "false alarms", "detected by the deadline", "median delay", "verdict"],
+                         out))
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
 BLOCKS = {"scenarios": block_scenarios, "claims": block_claims, "design_point": block_design_point,
           "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
           "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix,
           "attack_matrix_held": lambda: block_attack_matrix(damage=False), "matrix_full": block_matrix_full,
-          "worst_case": block_worst_case}
+          "worst_case": block_worst_case, "park2019": block_park}
 
 
 def render(text):
@@ -578,10 +624,11 @@ def main(argv=None):
     ap.add_argument("--sweeps", help="a folder with one sub-folder per shipped sweep, run as shipped")
     ap.add_argument("--matrices", help="a folder with attack_matrix and attack_matrix_vdv, run as shipped")
     ap.add_argument("--worst", help="a folder with worst_case and worst_case_vdv (rzda run, then rzda worst-case)")
+    ap.add_argument("--park", help="a folder with park2019, park2019_tau and park2019_noisy (rzda run)")
     ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
     args = ap.parse_args(argv)
     if args.collect:
-        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst)
+        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst, args.park)
     stale = []
     for page in PAGES:
         text = page.read_text()

@@ -48,6 +48,8 @@ class Reproduction:
     detector : str, optional
         The paper's detector (a registered kind): the verdict says where it holds and which detectors
         hold in more conditions.
+    default : bool
+        ``rzda reproduce`` runs it when no ``--paper`` is given and several are registered (at most one is).
     """
 
     name: str
@@ -59,6 +61,7 @@ class Reproduction:
     quick_sweeps: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)
     detector: str | None = None
+    default: bool = False
 
     def notes(self):
         """``[(printed, what goes wrong, implemented[, key])]``: the paper's errata with evidence (default none).
@@ -92,6 +95,22 @@ class Reproduction:
             a study of ``*``: that page of every study.
         """
         return ()
+
+    def pages(self, studies):
+        """The reproduction's own report pages, from the loaded study folders (default none).
+
+        Parameters
+        ----------
+        studies : dict
+            ``{study name: loaded study folder}`` (:func:`rzda_compare.report.folders.load_study_folder`).
+
+        Returns
+        -------
+        list of tuple
+            ``(key, contents, make, caption)``: the page's key (``<study>/<page>``, as :meth:`figures` names
+            it), its line in the contents, a function that returns the figure, and its caption.
+        """
+        return []
 
     def label(self, study):
         """The short name of ``study`` in the report's tables (its name when none is declared).
@@ -147,9 +166,12 @@ def get_reproduction(name=None) -> Reproduction:
     """
     reps = available_reproductions()
     if name is None:
-        if len(reps) != 1:
+        if len(reps) == 1:
+            return next(iter(reps.values()))
+        default = [r for r in reps.values() if r.default]
+        if len(default) != 1:
             raise ValueError(f"--paper: name one of the registered reproductions ({', '.join(reps) or 'none'})")
-        return next(iter(reps.values()))
+        return default[0]
     if name not in reps:
         raise ValueError(f"--paper: unknown reproduction {name!r} (registered: {', '.join(reps) or 'none'})")
     return reps[name]

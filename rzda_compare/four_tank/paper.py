@@ -140,6 +140,7 @@ BEHNIA2025 = Behnia2025(
     quick_sweeps={"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}},
     labels={name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
     detector="nominal_residual",
+    default=True,
 )
 
 #: the mitigator labels of the paper's scenario studies, drawn alike on every page
