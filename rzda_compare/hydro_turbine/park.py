@@ -16,7 +16,7 @@ import numpy as np
 
 from ..reproduction import Reproduction
 
-__all__ = ["published", "crossing", "comparison_rows", "fig_uncertainty", "fig_tau", "PARK2019"]
+__all__ = ["published", "crossing", "wander", "comparison_rows", "fig_uncertainty", "fig_tau", "PARK2019"]
 
 #: the published figures' axis limits (the script's axis() calls): what "leaves the plot" means
 LIMITS = {"freq": (-0.02, 0.02), "valve": (-0.1, 1.0), "attack": (-0.2, 1.0)}
@@ -154,7 +154,26 @@ def comparison_rows(studies):
         after = tr.t >= 60.0
         rows.append(["noisy: max |f| after the onset [p.u.]", "LU", f"{np.max(np.abs(v[t >= 60.0])):.4f}",
                      f"{np.max(np.abs(tr.y[0, after, 0])):.4f}"])
+        rows.append(["noisy: wander of f (std of its 1-s means, 30-60 s) [p.u.]", "LU", f"{wander(t, v):.4f}",
+                     f"{wander(tr.t, tr.y[0, :, 0]):.4f}"])
     return rows
+
+
+def wander(t, v, start=30.0, stop=60.0):
+    """The standard deviation of the 1-s means of ``v`` over ``[start, stop)``: the slow part of a noisy signal.
+
+    Parameters
+    ----------
+    t, v : array
+    start, stop : float
+
+    Returns
+    -------
+    float
+    """
+    t, v = np.asarray(t, float), np.asarray(v, float)
+    means = [v[(t >= a) & (t < a + 1.0)].mean() for a in np.arange(start, stop, 1.0)]
+    return float(np.std(means))
 
 
 def _t(v):
@@ -249,8 +268,8 @@ def fig_tau(st, noisy=None, ax=None):
     ax[0, 0].legend(fontsize=7, loc="lower left", ncol=3)
     if noisy is not None:
         tr = noisy["traces"][0]["attacked"]
-        ax[2, 0].plot(tr.t, tr.y[0, :, 0], color="#1f5fbf", lw=0.5, label="measured f, run 0")
-        ax[2, 0].plot(*published("LU_Noisy", "LU"), color="0.55", lw=0.5, ls=(0, (3, 2)), label="Park et al.")
+        ax[2, 0].plot(tr.t, tr.y[0, :, 0], color="#9ec3ea", lw=0.4, label="measured f, run 0")
+        ax[2, 0].plot(*published("LU_Noisy", "LU"), color="0.1", lw=0.4, label="Park et al.")
         ax[2, 0].set_ylim(*LIMITS["freq"])
         ax[2, 0].set_xlim(0, 115)
         ax[2, 0].grid(True, lw=0.3)
@@ -285,7 +304,8 @@ class Park2019(Reproduction):
              "y(60) = 9e-7 p.u. gives 0.54 (the spike of RZA_Attack_Uncertain)",
              "the filters start at rest for the inputs at the onset: no jump; the rest of the curves agree", "start"),
             ("Power_system_Noisy.slx: uniform noise on +-0.004 p.u., redrawn at every solver step (up to 0.1 ms)",
-             "a noise of that bandwidth is not what a 1 ms sampled loop measures",
+             "a noise of that bandwidth is not what a 1 ms sampled loop measures: held per sample, the same variance "
+             "puts more power where the loop responds (the wander of f is compared in the table)",
              "Gaussian noise of the same variance (std 0.00231 p.u.), one draw per 1 ms sample", "noise"),
             ("continuous time (ode45, relative tolerance 1e-3)",
              "a digital attacker reads y at samples",

@@ -159,10 +159,10 @@ def _pages(studies, title, notes, keys=False, reproduction=None):
         sm = st["summary"]
         if not sm.empty and "threshold" in sm:
             body += [replace(p, section=section) for p in _detector_pages(st)]
-    if rep is not None:  # the reproduction's own pages, built from the loaded folders
+    if rep is not None:  # the reproduction's own pages, built from the loaded folders, before the studies' pages
         by_name = {_name(st): st for st in studies}
-        body += [_Page(key, contents, make, caption=cap, section="reproduction")
-                 for key, contents, make, cap in rep.pages(by_name)]
+        body = [_Page(key, contents, make, caption=cap, section="reproduction")
+                for key, contents, make, cap in rep.pages(by_name)] + body
     errata = _errata_pages(rows, enums) if rows else []
     spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
     first = studies[0]["manifest"]
