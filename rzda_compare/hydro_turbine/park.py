@@ -134,7 +134,8 @@ def comparison_rows(studies):
                 mv = crossing(*valve[preset], -1e9, 1.0, after=60.0)
                 mf = crossing(*freq[preset], -0.02, 0.02, after=60.0)
                 rows.append([f"{label}: valve at 1 p.u. [s]", preset, _t(pv), _t(mv)])
-                rows.append([f"{label}: |f| leaves 0.02 p.u. [s]", preset, _t(pf), _t(mf)])
+                rows.append([f"{label}: frequency leaves +-0.02 p.u. [s]", preset, _t(pf), _t(mf)])
+        rows += _onset_rows(st)
     st = studies.get("park2019_tau")
     if st is not None:  # their axes end at 140 s
         for attack, series, note in (("tau = 1 ms", "tau=0.001", ""), ("tau = 5 ms", "tau=0.005", " (as wired)")):
@@ -146,16 +147,47 @@ def comparison_rows(studies):
             pv = crossing(*published("LU_RZA_Valve_tauVariation", series), -1e9, 1.0, after=60.0)
             pf = crossing(*published("LU_RZA_tauVariation", series), -0.02, 0.02, after=60.0)
             rows.append([f"{attack}: valve at 1 p.u. [s]", "LU", _t(pv) + note, _t(mv)])
-            rows.append([f"{attack}: |f| leaves 0.02 p.u. by 140 s [s]", "LU", _t(pf) + note, _t(mf)])
+            rows.append([f"{attack}: frequency leaves +-0.02 p.u. by 140 s [s]", "LU", _t(pf) + note, _t(mf)])
     st = studies.get("park2019_noisy")
     if st is not None:
         tr = st["traces"][0]["attacked"]
         t, v = published("LU_Noisy", "LU")
         after = tr.t >= 60.0
-        rows.append(["noisy: max |f| after the onset [p.u.]", "LU", f"{np.max(np.abs(v[t >= 60.0])):.4f}",
-                     f"{np.max(np.abs(tr.y[0, after, 0])):.4f}"])
-        rows.append(["noisy: wander of f (std of its 1-s means, 30-60 s) [p.u.]", "LU", f"{wander(t, v):.4f}",
-                     f"{wander(tr.t, tr.y[0, :, 0]):.4f}"])
+        rows.append(["noisy: largest measured frequency deviation after the onset [p.u.]", "LU",
+                     f"{np.max(np.abs(v[t >= 60.0])):.4f}", f"{np.max(np.abs(tr.y[0, after, 0])):.4f}"])
+        rows.append(["noisy: wander of the frequency (std of its 1-s means, 30-60 s) [p.u.]", "LU",
+                     f"{wander(t, v):.4f}", f"{wander(tr.t, tr.y[0, :, 0]):.4f}"])
+        normal = st["traces"][0]["normal"]
+        rows.append(["noisy: std of the plant input after the onset, attacked (attack-free) [p.u.]", "LU",
+                     "not shown", f"{np.std(tr.u_p[0, after, 0]):.3g} ({np.std(normal.u_p[0, after, 0]):.3g})"])
+    return rows
+
+
+def _onset_rows(st):
+    """The robust attack's jump at the onset: published, measured, and what zero filter states would give here.
+
+    Their filters start at zero, so the attack opens with ``-alpha0 y(onset) / (gn tau^2)``; the package's start
+    at rest for the inputs at the onset does not jump.
+    """
+    from . import HYDRO_NU, bi_form
+
+    entry = next((a for a in st["spec"].get("attack", []) if a.get("label") == "robust zero-dynamics attack"), None)
+    if entry is None:
+        return []
+    tau, onset = float(entry["tau"]), float(entry["onset"])
+    a0 = float((entry.get("alpha") or [1.0])[-1])
+    gn = bi_form(HYDRO_NU)["gn"]
+    rows = []
+    for preset in ("NU", "SU", "LU"):
+        tr = st["traces"][_select(st, **{"plant.true": preset, "attack": entry["label"]})]["attacked"]
+        k = int(np.searchsorted(tr.t, onset))
+        t, v = published("RZA_Attack_Uncertain", preset)
+        near = (t >= onset - 0.1) & (t <= onset + 0.5)
+        jump = v[near][np.argmax(np.abs(v[near]))]
+        window = (tr.t >= onset) & (tr.t <= onset + 0.5)
+        mine = tr.alpha[0, window, 0][np.argmax(np.abs(tr.alpha[0, window, 0]))]
+        rows.append([f"robust zero-dynamics attack: jump at the onset [p.u.] (with zero filter states here: "
+                     f"{-a0 * tr.y[0, k, 0] / (gn * tau ** 2):.2g})", preset, f"{jump:.2g}", f"{mine:.2g}"])
     return rows
 
 
