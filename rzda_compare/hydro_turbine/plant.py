@@ -149,7 +149,8 @@ class HydroTurbine(Plant):
     #: the attacker averages the plant input over 5 s before the onset (the loop has settled by then)
     #: a defender must see the attack within 10 s (the valve is 1 p.u. open about 30 s after the onset); the
     #: alarm and the detectors are commissioned on the settled loop, 30-60 s
-    study_defaults = {"sim.horizon": 115.0, "attack.onset": 60.0, "attack.delta0": 0.001, "attack.tau": 0.001,
+    study_defaults = {"sim.horizon": 115.0, "attack.onset": 60.0, "attack.end": 115.0, "attack.delta0": 0.001,
+                      "attack.tau": 0.001,
                       "attack.observe_window": 5.0, "reference.level": 0.0, "alarm.window": [30.0, 60.0],
                       "alarm.floor": 0.001, "evaluation.commissioning": [30.0, 60.0], "evaluation.early": 10.0,
                       "requirements.deadline": 10.0}
