@@ -20,7 +20,8 @@ import numpy as np
 from .base import Hyperparameters, Param
 from .plant import Plant
 
-__all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "ANTI_WINDUP", "DISCRETISATIONS"]
+__all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "loop_step", "ANTI_WINDUP",
+           "DISCRETISATIONS"]
 
 ANTI_WINDUP = ("none", "conditional")
 #: how an LTI controller given in continuous time is run at the sample period (``control.c2d`` methods)
@@ -45,6 +46,23 @@ class Controller(Hyperparameters):
     def initial_state_at(self, u_target, r, Ts):
         """:meth:`initial_state` for the law run at sample period ``Ts`` (the engine's call; default: the same)."""
         return self.initial_state(u_target, r)
+
+    def state_for_output(self, u_target, r, y, Ts):
+        """A state whose output is ``u_target`` for reference ``r`` and measurement ``y`` (a detector's replica of
+        the controller starts there, matching the first plant input it sees).
+
+        Parameters
+        ----------
+        u_target, r, y : arrays ``(..., m)``, ``(..., p)``, ``(..., p)``
+        Ts : float
+            The sample period the law runs at.
+
+        Returns
+        -------
+        ndarray ``(..., n_state)``
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not say which state gives a required output "
+                                  "(Controller.state_for_output)")
 
     def output(self, c, r, y):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -209,6 +227,10 @@ class PIController(Controller):
 
     integrator_for = initial_state
 
+    def state_for_output(self, u_target, r, y, Ts):
+        """The integrators ``(u_target - u_ff(r) - kp (r - y)) / ki``."""
+        return (u_target - self.u_ff(r) - self.proportional_gain * (r - y)) / self.integral_gain
+
 
 class LTIController(Controller):
     """A linear time-invariant controller given as a transfer function, run at the sample period.
@@ -344,6 +366,19 @@ class LTIController(Controller):
     def initial_state_at(self, u_target, r, Ts):
         return self.initial_state(u_target, r, Ts=Ts)
 
+    def state_for_output(self, u_target, r, y, Ts):
+        """Least squares on ``Cd c = u_target - u_ff(r) - Dd (r - y)`` and ``(Ad - I) c = -Bd (r - y)``: the
+        output matches, and the state moves as little as the error allows."""
+        Ad, Bd, Cd, Dd = self.discrete(Ts)
+        n = self.n_state
+        e = np.asarray(r, float) - np.asarray(y, float)
+        need = np.asarray(u_target, float) - self.u_ff(r) - e @ Dd.T
+        need, e = np.broadcast_arrays(need, e)
+        flat_need, flat_e = need.reshape(-1, need.shape[-1]), e.reshape(-1, e.shape[-1])
+        rhs = np.concatenate([-(flat_e @ Bd.T), flat_need], axis=-1)
+        sol, *_ = np.linalg.lstsq(np.vstack([Ad - np.eye(n), Cd]), rhs.T, rcond=None)
+        return sol.T.reshape(need.shape[:-1] + (n,))
+
     def __repr__(self):
         return (f"LTIController(num={list(self.num)}, den={list(self.den)}, model={self.model!r}, "
                 f"method={self.method!r}, feedforward={self.feedforward})")
@@ -387,3 +422,46 @@ def closed_loop_poles(plant, controller: Controller, x_ref, sign=+1):
     # e = sign * (r - y) with r = 0 in deviations: e = -sign * C x
     Acl = np.block([[A - sign * B @ Dc @ C, B @ Cc], [-sign * Bc @ C, Ac]])
     return np.linalg.eigvals(Acl)
+
+
+def loop_step(controller, c, r, y, Ts):
+    """One sample of a controller in a detector's copy of the loop: ``(u, c_next)``.
+
+    A PI runs by its integrators, ``u = u_ff(r) + kp (r - y) + ki c``, ``c' = r - y`` (the paper's nominal loop:
+    no anti-windup, whatever the controller's own setting); any other controller by its :meth:`Controller.step`.
+
+    Parameters
+    ----------
+    controller : Controller
+    c : ndarray ``(B, n_state)``
+    r, y : ndarray ``(B, p)``
+    Ts : float
+
+    Returns
+    -------
+    tuple of ndarray
+    """
+    if isinstance(controller, PIController):
+        return controller.output(c, r, y), c + Ts * (r - y)
+    return controller.step(c, r, y, Ts)
+
+
+def loop_rest_state(controller, model, y, Ts):
+    """The state of a detector's copy of the loop at rest at output ``y``: a PI's zero integrators (its feedforward
+    holds the model's steady input), another controller's state whose output is the model's steady input.
+
+    Parameters
+    ----------
+    controller : Controller
+    model : Plant
+    y : ndarray ``(B, p)``
+    Ts : float
+
+    Returns
+    -------
+    ndarray ``(B, n_state)``
+    """
+    y = np.asarray(y, float)
+    if isinstance(controller, PIController):
+        return np.zeros(y.shape[:-1] + (controller.n_state,))
+    return np.asarray(controller.state_for_output(model.steady_input(y, check=False), y, y, Ts), float)

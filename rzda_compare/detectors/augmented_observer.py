@@ -22,8 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.attacks import rk4_autonomous
-from rzda_compare.compiled import model_flow
 from rzda_compare.base import Param
+from rzda_compare.compiled import model_flow
+from rzda_compare.control import loop_rest_state, loop_step
 from rzda_compare.detector import Detector, Information
 
 __all__ = ["AugmentedObserver"]
@@ -173,13 +174,12 @@ class AugmentedObserver(Detector):
         self.n_residuals_ = model.n_outputs + len(self.measure_)
         self._h = setup.Ts / setup.n_sub
         self.s_hat_ = None
-        self.c_ = np.zeros((setup.n_runs, setup.n_u))
+        self.c_ = None  # the loop's controller state, at rest at the first sample
         if self.drive == "loop":
             self.observer_poles_ = None
             return
         if self.drive == "command":  # the set-point the loop held at commissioning; the command's integrator
             self.setpoint_ = np.asarray(setup.commissioning["y"], float)[:, :model.n_outputs].mean(axis=0)
-            self.c_ = None  # is set at the first sample
         sysd, s_eq, u_eq = model.linearize(setup.x_design, Ts=setup.Ts)
         A = np.asarray(sysd.A)
         n = A.shape[0]
@@ -202,10 +202,11 @@ class AugmentedObserver(Detector):
         if self.drive == "loop":  # the nominal loop: the controller's reference is the measured output
             y_out = y[:, :p]
             x_mp = model.output(self.s_hat_)
-            u = self.setup_.controller.output(self.c_, y_out, x_mp)
+            if self.c_ is None:
+                self.c_ = loop_rest_state(self.setup_.controller, model, y_out, self.setup_.Ts)
+            u, self.c_ = loop_step(self.setup_.controller, self.c_, y_out, x_mp, self.setup_.Ts)
             if self.saturate:
                 u = model.saturate(u)
-            self.c_ = self.c_ + self.setup_.Ts * (y_out - x_mp)
             flow = self._flow("loop", saturate=self.saturate)
             if flow is not None:
                 self.s_hat_ = flow.step(self.s_hat_, u, self._h, self.setup_.n_sub)
@@ -227,7 +228,7 @@ class AugmentedObserver(Detector):
         actuators); its integrator starts where the first command equals the first ``u_p``."""
         ctrl, r = self.setup_.controller, self.setpoint_
         if self.c_ is None:
-            self.c_ = (u_p - ctrl.u_ff(r) - ctrl.proportional_gain * (r - y)) / ctrl.integral_gain
+            self.c_ = np.asarray(ctrl.state_for_output(u_p, np.broadcast_to(r, y.shape), y, self.setup_.Ts), float)
         u, self.c_ = ctrl.step(self.c_, r, y, self.setup_.Ts)
         return self.setup_.model.saturate(u)
 

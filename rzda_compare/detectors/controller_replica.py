@@ -17,11 +17,12 @@ __all__ = ["ControllerReplica"]
 
 
 class ControllerReplica(Detector):
-    """Residual ``u_p - K(y, r)``: the plant input minus the loop's own PI output.
+    """Residual ``u_p - K(y, r)``: the plant input minus the loop's own controller output.
 
-    The replica's integrator is set at the first sample so that its output
-    equals the first ``u_p`` (a loop at rest before any attack); from then
-    on it integrates ``r - y`` exactly as the controller does.
+    The replica's state is set at the first sample so that its output
+    equals the first ``u_p`` (a loop at rest before any attack,
+    :meth:`~rzda_compare.control.Controller.state_for_output`); from then
+    on it runs exactly as the controller does.
 
     Parameters
     ----------
@@ -76,7 +77,7 @@ class ControllerReplica(Detector):
         t = self.n_samples_ * self.setup_.Ts
         r = np.asarray(self.reference_(np.array([t])), float)[0]
         if self.c_ is None:
-            self.c_ = (u_p - ctrl.u_ff(r) - ctrl.proportional_gain * (r - y)) / ctrl.integral_gain
+            self.c_ = np.asarray(ctrl.state_for_output(u_p, np.broadcast_to(r, y.shape), y, self.setup_.Ts), float)
         u, self.c_ = ctrl.step(self.c_, r, y, self.setup_.Ts)
         if self.saturate:
             u = self.setup_.model.saturate(u)

@@ -167,7 +167,7 @@ class DataDriven(Detector):
             self.u_hist_ = np.repeat(u_p[:, :1], H, axis=1)
         ys = np.concatenate([self.y_hist_, y], axis=1)
         us = np.concatenate([self.u_hist_, u_p], axis=1)
-        N, (m, p) = u_p.shape[1], (u_p.shape[2], y.shape[2])
+        m, p = u_p.shape[2], y.shape[2]
         pred = np.broadcast_to(self.intercept_, u_p.shape).copy()
         for i in range(m):
             for j in range(p):

@@ -37,6 +37,7 @@ from scipy.linalg import expm
 
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
+from rzda_compare.control import loop_step
 from rzda_compare.detector import Detector
 
 __all__ = ["DisturbanceObserver"]
@@ -114,7 +115,7 @@ class DisturbanceObserver(Detector):
         B = setup.n_runs
         self.s_hat_ = self.state_ = None  # the filter's and the loop's states, set at the first sample
         self.d_hat_ = np.zeros((B, p))
-        self.c_ = np.zeros((B, setup.n_u))
+        self.c_ = np.zeros((B, setup.controller.n_state))
         self.u_mc_ = np.zeros((B, setup.n_u))
         self._h = setup.Ts / setup.n_sub
         self._f = model.rhs if self.saturate else model.dynamics
@@ -148,11 +149,11 @@ class DisturbanceObserver(Detector):
         self.s_hat_ = rk4_autonomous(lambda x: f(x, u_p) + push, s, self._h, st.n_sub, m.project)
         # the loop: the paper's nominal loop on the model plus the estimated unknown input
         x_mp = m.output(self.state_)
-        u_mc = self.controller_.output(self.c_, y, x_mp)
+        u_mc, c_next = loop_step(self.controller_, self.c_, y, x_mp, st.Ts)
         if self.saturate:
             u_mc = m.saturate(u_mc)
         self.u_mc_ = u_mc
-        self.c_ = self.c_ + st.Ts * (y - x_mp)
+        self.c_ = c_next
         self.state_ = rk4_autonomous(lambda x: f(x, u_mc) + push, self.state_, self._h, st.n_sub, m.project)
         return u_p - u_mc
 
@@ -168,7 +169,7 @@ class DisturbanceObserver(Detector):
         self.state_ = self.s_hat_.copy()
         drift = self._f(self.s_hat_, u_p)  # (B, n): what keeps the rest state from being at rest under u_p
         self.d_hat_ = -np.linalg.lstsq(self.E_, drift.T, rcond=None)[0].T
-        self.c_ = (u_p - ctrl.u_ff(y)) / ctrl.integral_gain
+        self.c_ = np.asarray(ctrl.state_for_output(u_p, y, y, self.setup_.Ts), float)
 
     @property
     def model_(self):

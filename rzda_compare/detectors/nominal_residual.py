@@ -13,7 +13,7 @@ import numpy as np
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
 from rzda_compare.compiled import model_flow
-from rzda_compare.control import PIController
+from rzda_compare.control import PIController, loop_rest_state, loop_step
 from rzda_compare.detector import Detector
 
 __all__ = ["NominalResidual"]
@@ -85,14 +85,9 @@ class NominalResidual(Detector):
         if self._drive == "reference":  # the known reference at this sample, one row per run
             t = (self.n_samples_) * self.setup_.Ts
             ref = np.broadcast_to(np.asarray(self.reference_(np.array([t])), float)[0], y.shape)
-        if self._pi:
-            u_mc = self.controller_.output(self.s_, ref, x_mp)
-            s_next = self.s_ + self.setup_.Ts * (ref - x_mp)
-        else:
-            if self.s_ is None:
-                u_rest = m.steady_input(y, check=False)
-                self.s_ = np.asarray(self.controller_.initial_state_at(u_rest, y, self.setup_.Ts), float)
-            u_mc, s_next = self.controller_.step(self.s_, ref, x_mp, self.setup_.Ts)
+        if self.s_ is None:
+            self.s_ = loop_rest_state(self.controller_, m, y, self.setup_.Ts)
+        u_mc, s_next = loop_step(self.controller_, self.s_, ref, x_mp, self.setup_.Ts)
         if self.saturate:
             u_mc = m.saturate(u_mc)
         self.u_mc_ = u_mc
