@@ -421,3 +421,18 @@ def test_plant_refuses_set_points_it_would_misread(capsys, at, message):
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err.startswith(f"rzda: error: {message}")
     assert len(captured.err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_reproduce_writes_a_report_for_a_paper_whose_studies_run_no_recovery(tmp_path):
+    """Park et al.'s studies have no recovery, so no scenario rows: the reproduction still writes its report."""
+    import dataclasses
+
+    from rzda_compare.cli.reproduce import reproduce
+    from rzda_compare.hydro_turbine.park import PARK2019
+
+    rep = dataclasses.replace(PARK2019, studies=("park2019_noisy",), as_shipped=("park2019_noisy",),
+                              quick={"sim.Ts": 0.01, "sim.n_runs": 2, "calibration.n_runs": 20})
+    assert reproduce(tmp_path / "out", quick=True, progress="none", paper=rep) is False
+    assert (tmp_path / "out" / "report.pdf").stat().st_size > 0
+    assert (tmp_path / "out" / "scenario.csv").exists()

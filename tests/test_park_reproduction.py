@@ -85,11 +85,16 @@ def test_the_study_reproduces_the_published_numbers_and_draws_its_pages(tmp_path
 
     spec = read_spec_file("studies/park2019.toml")
     spec["sim"]["Ts"] = 0.01
+    spec["detectors"] = [{"kind": "nominal_residual"}]  # the pages and numbers read the traces, not the detectors
     run_study(spec, tmp_path / "park2019", jobs=1, progress="none")
     st = load_study_folder(tmp_path / "park2019")
     rows = comparison_rows({"park2019": st})
-    assert len(rows) == 12
-    for what, preset, pub, mine in rows:
+    crossings = [r for r in rows if "jump" not in r[0]]
+    assert len(crossings) == 12 and len(rows) == 15
+    for what, preset, pub, mine in rows:  # the package's start at rest does not jump (theirs does, by ~0.5 on NU)
+        if "jump" in what:
+            assert abs(float(mine)) < 0.01 and (preset != "NU" or float(pub) > 0.4), (what, preset, pub, mine)
+    for what, preset, pub, mine in crossings:
         if pub == "stays inside" or mine == "stays inside":
             assert pub == mine, (what, preset, pub, mine)
         else:

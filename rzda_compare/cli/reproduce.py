@@ -89,7 +89,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
             _print_study(name, res)
     tables = [pd.read_csv(f / "scenario.csv") for f in folders if (f / "scenario.csv").stat().st_size > 1]
     tmp = out / ".scenario.csv.tmp"
-    pd.concat(tables, ignore_index=True).to_csv(tmp, index=False)
+    (pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()).to_csv(tmp, index=False)  # no recoveries
     tmp.replace(out / "scenario.csv")
     build_report(folders, out / "report.pdf", title=rep.title, reproduction=rep)
     return failed
