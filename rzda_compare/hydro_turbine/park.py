@@ -150,14 +150,15 @@ def comparison_rows(studies):
             rows.append([f"{attack}: frequency leaves +-0.02 p.u. by 140 s [s]", "LU", _t(pf) + note, _t(mf)])
     st = studies.get("park2019_noisy")
     if st is not None:
-        tr = st["traces"][0]["attacked"]
+        case = _noisy_case(st)
+        tr = st["traces"][case]["attacked"]
         t, v = published("LU_Noisy", "LU")
         after = tr.t >= 60.0
         rows.append(["noisy: largest measured frequency deviation after the onset [p.u.]", "LU",
                      f"{np.max(np.abs(v[t >= 60.0])):.4f}", f"{np.max(np.abs(tr.y[0, after, 0])):.4f}"])
         rows.append(["noisy: wander of the frequency (std of its 1-s means, 30-60 s) [p.u.]", "LU",
                      f"{wander(t, v):.4f}", f"{wander(tr.t, tr.y[0, :, 0]):.4f}"])
-        normal = st["traces"][0]["normal"]
+        normal = st["traces"][case]["normal"]
         rows.append(["noisy: std of the plant input after the onset, attacked (attack-free) [p.u.]", "LU",
                      "not shown", f"{np.std(tr.u_p[0, after, 0]):.3g} ({np.std(normal.u_p[0, after, 0]):.3g})"])
     return rows
@@ -189,6 +190,11 @@ def _onset_rows(st):
         rows.append([f"robust zero-dynamics attack: jump at the onset [p.u.] (with zero filter states here: "
                      f"{-a0 * tr.y[0, k, 0] / (gn * tau ** 2):.2g})", preset, f"{jump:.2g}", f"{mine:.2g}"])
     return rows
+
+
+def _noisy_case(st):
+    """The case of the noisy study that Park et al. publish: the large-uncertainty plant."""
+    return _select(st, **{"plant.true": "LU"}) if "plant.true" in st["summary"] else 0
 
 
 def wander(t, v, start=30.0, stop=60.0):
@@ -299,7 +305,7 @@ def fig_tau(st, noisy=None, ax=None):
                            fontsize=9, loc="left")
     ax[0, 0].legend(fontsize=7, loc="lower left", ncol=3)
     if noisy is not None:
-        tr = noisy["traces"][0]["attacked"]
+        tr = noisy["traces"][_noisy_case(noisy)]["attacked"]
         ax[2, 0].plot(tr.t, tr.y[0, :, 0], color="#9ec3ea", lw=0.4, label="measured f, run 0")
         ax[2, 0].plot(*published("LU_Noisy", "LU"), color="0.1", lw=0.4, label="Park et al.")
         ax[2, 0].set_ylim(*LIMITS["freq"])
