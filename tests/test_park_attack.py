@@ -123,3 +123,24 @@ def test_tau_gain_is_parks_feedthrough_wiring():
     wired = ct.ss(wired.A, wired.B, wired.C, np.array([[0.0, -1.0 / c["gn"] / 0.001 ** 2]]))
     w = np.logspace(-2, 4, 30)
     np.testing.assert_allclose(ours(1j * w), wired(1j * w), rtol=1e-8)
+
+
+def test_on_the_linear_plant_the_linear_zda_filter_is_the_nominal_residual():
+    """Park et al.'s plant is linear, so the paper's residual and its linearisation must agree under any attack."""
+    from rzda_compare.detectors.linear_zda_filter import LinearZDAFilter
+    from rzda_compare.detectors.nominal_residual import NominalResidual
+
+    nominal = HydroTurbine(HYDRO_NU)
+    ctrl = LTIController(NUM, DEN, model=nominal)
+    attack = FilteredDisclosureZDA(onset=20.0, end=40.0, delta0=0.001, tau=0.005, alpha=[2.0, 1.0], observe_window=5.0)
+    tr = simulate(HydroTurbine(HYDRO_LU), ctrl, Constant(np.array([0.0])), horizon=40.0, Ts=0.01, attack=attack,
+                  attack_model=nominal, n_runs=1)
+    from rzda_compare.detector import DetectorSetup
+
+    setup = DetectorSetup(model=nominal, controller=ctrl, x_design=(0.0,), Ts=0.01, n_runs=1, backend="numpy")
+    res = []
+    for det in (NominalResidual(), LinearZDAFilter()):
+        det.reset(setup)
+        res.append(det.run(tr.u_p, tr.y))
+    assert np.max(np.abs(res[0])) > 1e-3  # the attack is in the residual
+    np.testing.assert_allclose(res[1], res[0], rtol=1e-5, atol=1e-6 * np.max(np.abs(res[0])))

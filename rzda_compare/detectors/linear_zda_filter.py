@@ -35,7 +35,7 @@ def input_zero_direction(A, B, C, D, zero):
 
 
 class LinearZDAFilter(Detector):
-    """Input residual ``u_p - u_hat`` of the nominal model + PI loop, linearised at the design point.
+    """Input residual ``u_p - u_hat`` of the nominal model + controller loop, linearised at the design point.
 
     In deviation variables ``dy = y - x*`` the filter is the discrete LTI
     system (nominal plant linearised with ``control.linearize`` and
@@ -45,7 +45,9 @@ class LinearZDAFilter(Detector):
         ds_m+  = A ds_m + B du_hat
         c+     = c + Ts (dy - C ds_m)
 
-    with ``J = du*/dx`` the linearised feedforward.  ``u_hat = u*_n + du_hat``.
+    with ``J = du*/dx`` the linearised feedforward.  ``u_hat = u*_n + du_hat``.  Any other LTI controller
+    enters by its law at the sample period (``c+ = Ac c + Bc e``, ``u = Cc c + Dc e``, ``e = dy - C ds_m``),
+    the filter starting at rest; the PI is that law with ``Ac = I``, ``Bc = Ts I``, ``Cc = Ki``, ``Dc = Kp``.
     It is what :class:`~detectors.nominal_residual.NominalResidual`
     becomes when the nominal model is replaced by its linearisation.
 
@@ -86,18 +88,29 @@ class LinearZDAFilter(Detector):
         J = np.column_stack([(ctrl.u_ff(xd + e) - ctrl.u_ff(xd - e)) / (2 * e[j])
                              for j, e in enumerate(np.diag(eps))])
         form = ctrl.pi_form()
-        if form is None:
-            raise ValueError(f"linear_zda_filter linearises a decentralised PI loop; {type(ctrl).__name__} is not "
-                             "one (Controller.pi_form)")
-        Kp, Ki = np.diag(form[0]), np.diag(form[1])
         p, n = C.shape
-        Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(p)]])
-        Bf = np.vstack([B @ (J + Kp), Ts * np.eye(p)])
-        Cf = np.hstack([-Kp @ C, Ki])
-        Df = J + Kp
+        if form is not None:
+            Kp, Ki = np.diag(form[0]), np.diag(form[1])
+            Af = np.block([[A - B @ Kp @ C, B @ Ki], [-Ts * C, np.eye(p)]])
+            Bf = np.vstack([B @ (J + Kp), Ts * np.eye(p)])
+            Cf = np.hstack([-Kp @ C, Ki])
+            Df = J + Kp
+            self.u_eq_ = ctrl.u_ff(xd)
+            self.dc_ = np.hstack([np.linalg.solve(np.eye(n) - A, B @ J), np.zeros((n, 0))])  # ds_m at rest per dy
+            self._rest = None
+        elif hasattr(ctrl, "discrete"):  # any LTI law at the sample period: c+ = Ac c + Bc e, u = Cc c + Dc e
+            Ac, Bc, Cc, Dc = ctrl.discrete(Ts)
+            Af = np.block([[A - B @ Dc @ C, B @ Cc], [-Bc @ C, Ac]])
+            Bf = np.vstack([B @ (J + Dc), Bc])
+            Cf = np.hstack([-Dc @ C, Cc])
+            Df = J + Dc
+            self.u_eq_ = model.steady_input(xd)  # held by the law's own states (an integrator) at rest
+            self._rest = np.linalg.solve(np.eye(Af.shape[0]) - Af, Bf)  # the whole filter at rest per unit dy
+        else:
+            raise ValueError(f"linear_zda_filter linearises the loop: {type(ctrl).__name__} is neither a "
+                             "decentralised PI (Controller.pi_form) nor an LTI law at the sample period (discrete)")
         self._mats = (Af, Bf, Cf, Df)
-        self.s_eq_, self.u_eq_, self.x_eq_ = s_eq, ctrl.u_ff(xd), xd
-        self.dc_ = np.linalg.solve(np.eye(n) - A, B @ J)  # ds_m at rest per unit dy
+        self.s_eq_, self.x_eq_ = s_eq, xd
         self.w_ = None
         if self.project:
             self.n_residuals_ = 1
@@ -106,7 +119,7 @@ class LinearZDAFilter(Detector):
         Af, Bf, Cf, Df = self._mats
         dy = y - self.x_eq_
         if self.w_ is None:  # at rest at the first measurement
-            self.w_ = np.concatenate([dy @ self.dc_.T, np.zeros_like(dy)], axis=1)
+            self.w_ = self._at_rest(dy)
         du = self.w_ @ Cf.T + dy @ Df.T
         self.w_ = self.w_ @ Af.T + dy @ Bf.T
         r = u_p - (self.u_eq_ + du)
@@ -122,12 +135,18 @@ class LinearZDAFilter(Detector):
 
             Af, Bf, Cf, Df = self._mats
             dy0 = y[:, 0] - self.x_eq_
-            w0 = self.w_ if self.w_ is not None else np.concatenate([dy0 @ self.dc_.T, np.zeros_like(dy0)], axis=1)
+            w0 = self.w_ if self.w_ is not None else self._at_rest(dy0)
             out = lti_run(Af, Bf, Cf, Df, w0, [(y, self.x_eq_)], base=u_p, c0=self.u_eq_)  # u_p - (u* + du)
         if out is None:
             return super()._run(u_p, y)
         r, self.w_ = out
         return r @ self.zero_direction_[:, None] if self.project else r
+
+    def _at_rest(self, dy):
+        """The filter's state at rest for the output deviation ``dy`` ``(B, p)``."""
+        if self._rest is not None:
+            return dy @ self._rest.T
+        return np.concatenate([dy @ self.dc_[:, :].T, np.zeros_like(dy)], axis=1)
 
     def filter_system(self):
         """The filter ``dy -> du_hat`` as a python-control discrete ``StateSpace`` (after ``reset``)."""
