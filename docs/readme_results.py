@@ -579,22 +579,32 @@ def block_park():
         return ""
     rows = [[r["what"], r["case"], r["published"], r["measured"]] for _, r in cmp.iterrows()]
     parts = [_md(["what the figure shows", "plant", "published (read off the PDF)", "measured here"], rows), ""]
-    for name, words in (("park2019", "no noise"), ("park2019_noisy", "noisy frequency, 40 runs")):
+    for name, words in (("park2019", "no noise, one run per case"),
+                        ("park2019_noisy", "the robust attack, noisy frequency, 40 runs per case")):
         sm = _load(name, "summary")
         if sm is None:
             continue
         sm = sm.assign(verdict=verdict(sm))
         keys = [k for k in ("plant.true", "attack") if k in sm]
+        short = {"zero-dynamics attack": "ZDA", "robust zero-dynamics attack": "RZDA"}
+        cases = list(dict.fromkeys(tuple(r[k] for k in keys) for _, r in sm.iterrows()))
+        dets = list(dict.fromkeys(sm["detector"]))
         out = []
-        for _, r in sm.iterrows():
-            case = ", ".join(str(r[k]) for k in keys) or "LU, robust zero-dynamics attack"
-            out.append([case, detector_name(r["detector"]), _ci(r, "far", 100, " %"),
-                        _ci(r, "detected_rate", 100, " %"), _ci(r, "delay_median", unit=" s"), r["verdict"]])
+        for d in dets:
+            row = [detector_name(d)]
+            for case in cases:
+                match = np.logical_and.reduce([sm[k] == v for k, v in zip(keys, case, strict=True)])
+                r = sm[(sm["detector"] == d) & match].iloc[0]
+                cell = f"{r['verdict']}, {fixed(r['delay_median'], 1)} s" if np.isfinite(r["delay_median"]) else \
+                    f"{r['verdict']}"
+                if int(r["n_runs"]) > 1:
+                    cell += f"; detected {_ci(r, 'detected_rate', 100, ' %')}, false alarms {_ci(r, 'far', 100, ' %')}"
+                row.append(cell)
+            out.append(row)
         first = sm.iloc[0]
-        parts.append(f"Detectors on Park et al.'s plant ({words}; deadline {first['deadline']:g} s, false-alarm "
-                     f"budget {fmt(100 * first['far_budget'], 3)} %, {int(first['n_runs'])} run(s) per case):\n")
-        parts.append(_md(["case", "detector", "false alarms", "detected by the deadline", "median delay", "verdict"],
-                         out))
+        parts.append(f"Every detector on Park et al.'s plant ({words}; deadline {first['deadline']:g} s, false-alarm "
+                     f"budget {fmt(100 * first['far_budget'], 3)} %; verdict and median delay):\n")
+        parts.append(_md(["detector"] + [" ".join(short.get(str(v), str(v)) for v in c) for c in cases], out))
         parts.append("")
     return "\n".join(parts).rstrip()
 
