@@ -9,10 +9,13 @@ from rzda_compare.reproduction import Reproduction, available_reproductions, get
 
 def test_the_paper_is_a_registered_reproduction_of_shipped_studies():
     from rzda_compare.cli import _studies_dir
+    from rzda_compare.hydro_turbine.park import PARK2019
 
-    assert available_reproductions() == {"behnia2025": BEHNIA2025}
+    assert available_reproductions() == {"behnia2025": BEHNIA2025, "park2019": PARK2019}
+    # several are registered: the default one (the package's own paper) runs without --paper
     assert get_reproduction() is BEHNIA2025 and get_reproduction("behnia2025") is BEHNIA2025
-    for name in BEHNIA2025.studies:
+    assert BEHNIA2025.default and not PARK2019.default
+    for name in BEHNIA2025.studies + PARK2019.studies:
         assert (_studies_dir() / f"{name}.toml").exists(), name
     assert set(BEHNIA2025.as_shipped) <= set(BEHNIA2025.studies) and set(BEHNIA2025.quick_sweeps) <= set(
         BEHNIA2025.studies)
@@ -37,7 +40,7 @@ def test_an_unknown_paper_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "r"
     assert main(["reproduce", "--paper", "nope", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["rzda: error: --paper: unknown reproduction 'nope' (registered: behnia2025)"]
+    assert err == ["rzda: error: --paper: unknown reproduction 'nope' (registered: behnia2025, park2019)"]
     assert not out.exists()
     with pytest.raises(ValueError, match="unknown reproduction"):
         get_reproduction("nope")
