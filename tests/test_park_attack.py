@@ -144,3 +144,42 @@ def test_on_the_linear_plant_the_linear_zda_filter_is_the_nominal_residual():
         res.append(det.run(tr.u_p, tr.y))
     assert np.max(np.abs(res[0])) > 1e-3  # the attack is in the residual
     np.testing.assert_allclose(res[1], res[0], rtol=1e-5, atol=1e-6 * np.max(np.abs(res[0])))
+
+
+def test_the_nn_recovery_is_refused_where_its_residual_is_not_the_attack(monkeypatch):
+    """On Park et al.'s loop the nominal residual is not the attack: the NN recovery, if let run, diverges."""
+    from rzda_compare import AlarmRule
+    from rzda_compare.attacks import RobustZDA
+    from rzda_compare.detectors.nominal_residual import NominalResidual
+    from rzda_compare.mitigation import MitigatorSetup
+    from rzda_compare.mitigators import NNRecovery
+
+    nominal = HydroTurbine(HYDRO_NU)
+    ctrl = LTIController(NUM, DEN, model=nominal)
+    with pytest.raises(ValueError, match="NNRecovery learns the attack from the nominal residual.*LTIController"):
+        NNRecovery(h_min=0.0).reset(MitigatorSetup(model=nominal, controller=ctrl, Ts=0.01, n_runs=1))
+
+    def run(mitigator):
+        kw = {} if mitigator is None else {"mitigator": mitigator, "detector": NominalResidual(),
+                                            "alarm": AlarmRule(window=(30.0, 60.0), n_sigma=0.0, floor=0.01)}
+        tr = simulate(HydroTurbine(HYDRO_NU), ctrl, Constant(np.array([0.0])), horizon=100.0, Ts=0.01,
+                      attack=RobustZDA(onset=60.0, end=100.0, delta0=0.001), attack_model=nominal,
+                      detector_model=nominal, x0=np.array([0.011, 0.0, 0.0]), **kw)
+        return tr
+
+    plain = run(None)
+    monkeypatch.setattr("rzda_compare.mitigators.nn_recovery.NNRecovery._reset",
+                        lambda self, setup, rng, _orig=NNRecovery._reset: _bypass(self, setup, rng, _orig))
+    recovered = run(NNRecovery(h_min=0.0, lam=0.01))
+    assert abs(recovered.z[0, -1, 0]) > abs(plain.z[0, -1, 0])  # the recovery makes the attack worse
+
+
+def _bypass(self, setup, rng, orig):
+    """Run the NN recovery's reset as if the controller were a PI (to measure what the refusal prevents)."""
+    import dataclasses
+
+    from rzda_compare.control import PIController
+
+    fake = PIController([1.0], [1.0], setup.model)
+    orig(self, dataclasses.replace(setup, controller=fake), rng)
+    self.setup_ = setup

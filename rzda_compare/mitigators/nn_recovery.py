@@ -98,6 +98,13 @@ class NNRecovery(Mitigator):
             raise ValueError(f"mitigation.lam must be > 0 (got {self.lam!r})")
         if self.norm not in ("channel", "frobenius"):
             raise ValueError(f"mitigation.norm must be 'channel' or 'frobenius' (got {self.norm!r})")
+        from rzda_compare.control import PIController
+
+        if not isinstance(setup.controller, PIController):
+            raise ValueError(f"NNRecovery learns the attack from the nominal residual u_p - u_mc, which tends to the "
+                             f"attack in the paper's PI loop; with {type(setup.controller).__name__} it need not (on "
+                             "Park et al.'s hydro turbine the residual takes the opposite sign and the recovery "
+                             "diverges), so it is refused")
         self.model_ = setup.model
         self.nf_ = setup.model.normal_form()
         self.Ts_ = setup.Ts
