@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import (
+    attack_matrix_rows,
     attack_sentences,
     attack_table,
     best_per_set,
@@ -435,22 +436,18 @@ def block_attack_matrix(damage=True):
         sm = _load(name, "summary")
         if sm is None:
             continue
-        t = attack_table(sm)
-        attacks = list(dict.fromkeys(t["attack"]))
+        attacks, matrix = attack_matrix_rows(sm)
         sets = detector_sets(sm)
         rows = []
-        for inf in set_order(sets.reset_index()):
-            for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
-                line = [detector_name(det), f"`{inf}`"]
-                for att in attacks:
-                    r = t[(t["attack"] == att) & (t["detector"] == det)]
-                    if r.empty:
-                        line.append("–")
-                        continue
-                    r = r.iloc[0]
-                    delay = f", {fmt(r['delay_median'], 3)} s" if r["holds"] and np.isfinite(r["delay_median"]) else ""
-                    line.append(f"{r['holds']} of {r['cases']}{delay}")
-                rows.append(line)
+        for row in matrix:
+            line = [detector_name(row["detector"]), f"`{row['information']}`"]
+            for cell in row["cells"]:
+                if cell is None:
+                    line.append("–")
+                    continue
+                held, cases, delay = cell
+                line.append(f"{held} of {cases}" + (f", {fmt(delay, 3)} s" if held and np.isfinite(delay) else ""))
+            rows.append(line)
         parts.append(f"**{plant}** (`{name}`; conditions held of the legitimate changes, and the median delay "
                      "where it holds):\n")
         parts.append(_md(["detector", "information set"] + attacks, rows))

@@ -14,7 +14,8 @@ from .style import detector_name, field_name, fixed, fmt
 from .verdict import HOLDS, verdict
 
 __all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
-           "information_table", "change_sentences", "attack_table", "attack_sentences", "worst_case_table",
+           "information_table", "change_sentences", "attack_table", "attack_matrix_rows", "attack_sentences",
+           "worst_case_table",
            "worst_case_sentences",
            "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE"]
 
@@ -262,6 +263,36 @@ def attack_table(summary, attack="attack"):
         rows.append({"attack": att, "detector": det, "cases": len(g), "holds": int(g["held"].sum()),
                      "delay_median": float(np.median(held["delay_median"])) if len(held) else np.nan})
     return pd.DataFrame(rows)
+
+
+def attack_matrix_rows(summary, attack="attack"):
+    """The attack x detector matrix's rows, in information-set order: what the report's page and the README draw.
+
+    Returns
+    -------
+    tuple
+        ``(attacks, rows)``: the attacks in the study's order, and per detector ``{"information", "detector",
+        "oracle", "cells"}`` with one cell per attack, ``None`` where the detector did not run against it,
+        else ``(holds, cases, delay)``, ``delay`` the median delay where it holds (``nan`` where it holds in none).
+    """
+    t = attack_table(summary, attack)
+    attacks = list(dict.fromkeys(t["attack"]))
+    sets = detector_sets(summary)
+    rows = []
+    for inf in set_order(sets.reset_index()):
+        for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
+            cells = []
+            for att in attacks:
+                r = t[(t["attack"] == att) & (t["detector"] == det)]
+                if r.empty:
+                    cells.append(None)
+                    continue
+                r = r.iloc[0]
+                held = int(r["holds"])
+                cells.append((held, int(r["cases"]), float(r["delay_median"]) if held else float("nan")))
+            rows.append({"information": inf, "detector": det, "oracle": bool(sets["oracle"].get(det, False)),
+                         "cells": cells})
+    return attacks, rows
 
 
 def attack_sentences(summary, attack="attack"):

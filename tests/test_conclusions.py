@@ -137,6 +137,17 @@ def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_neve
     assert attack_sentences(sm) == [
         "Replay: held in all 2 conditions by input drift; in none by Luenberger, UKF.",
         "Covert: held in all 2 conditions by input drift; in none by Luenberger; 1 detector in some."]
+    # the matrix's rows (what the report's page and the README draw): one per detector, a cell per attack
+    from rzda_compare.conclusions import attack_matrix_rows
+
+    attacks, matrix = attack_matrix_rows(sm.drop(index=sm.index[(sm["attack"] == "covert")
+                                                               & (sm["detector"] == "luenberger")]))
+    assert attacks == ["replay", "covert"]
+    cells = {r["detector"]: r["cells"] for r in matrix}
+    assert [r["detector"] for r in matrix] == ["input_drift", "luenberger", "ukf"]
+    assert cells["input_drift"] == [(2, 2, 5.0), (2, 2, 5.0)]
+    assert cells["luenberger"][1] is None and cells["luenberger"][0][:2] == (0, 2)
+    assert np.isnan(cells["luenberger"][0][2]) and cells["ukf"][1] == (1, 2, 5.0)
 
 
 def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who_limits_the_damage_most():

@@ -306,28 +306,23 @@ def fig_attack_matrix(summary, title, subtitle=""):
         The study's ``summary`` (an ``attack`` column).
     title, subtitle : str
     """
-    from ..conclusions import attack_table, detector_sets
+    from ..conclusions import attack_matrix_rows
 
-    t = attack_table(summary)
-    attacks = list(dict.fromkeys(t["attack"]))
-    sets = detector_sets(summary)
+    attacks, matrix = attack_matrix_rows(summary)
     rows, colors, last = [], {}, None
-    for inf in set_order(sets.reset_index()):
-        for det in [d for d in dict.fromkeys(t["detector"]) if sets["information"].get(d) == inf]:
-            line = [str(inf) + (" (oracle)" if sets["oracle"].get(det, False) else "") if inf != last else "",
-                    detector_name(det)]
-            last = inf
-            for j, att in enumerate(attacks):
-                r = t[(t["attack"] == att) & (t["detector"] == det)]
-                if r.empty:
-                    line.append("–")
-                    continue
-                r = r.iloc[0]
-                delay = f", {fmt(r['delay_median'], 2)} s" if r["holds"] and np.isfinite(r["delay_median"]) else ""
-                line.append(f"{r['holds']}/{r['cases']}{delay}")
-                colors[(len(rows), 2 + j)] = ("#e3f1e5" if r["holds"] == r["cases"] else
-                                              "#fbeede" if r["holds"] == 0 else "#fdf8e4")
-            rows.append(line)
+    for row in matrix:
+        inf = row["information"]
+        label = str(inf) + (" (oracle)" if row["oracle"] else "") if inf != last else ""
+        line = [label, detector_name(row["detector"])]
+        last = inf
+        for j, cell in enumerate(row["cells"]):
+            if cell is None:
+                line.append("–")
+                continue
+            held, cases, delay = cell
+            line.append(f"{held}/{cases}" + (f", {fmt(delay, 2)} s" if held and np.isfinite(delay) else ""))
+            colors[(len(rows), 2 + j)] = "#e3f1e5" if held == cases else "#fbeede" if held == 0 else "#fdf8e4"
+        rows.append(line)
     header = ["information set (reads; knows)", "detector"] + [str(a) for a in attacks]
     w = 0.67 / max(1, len(attacks))
     widths = [0.2, 0.13] + [w] * len(attacks)
