@@ -210,12 +210,12 @@ class FilteredDisclosureZDA(DisclosureZDA):
     ``zna-dynamics`` and ``pa-dynamics`` of Park et al.'s ``Power_system_RZA.slx`` (their ``phin1``,
     ``phin2``, ``psin``, ``gn``).  The filters and the copy are linear; they run at the sample period by
     their exact discretisation with ``u_p`` held over the sample, as it is, and ``y`` linear between its
-    samples: the attacker reads both at the samples and steps its filters when the next ``y`` arrives.  (With
-    ``y`` held instead, ``alpha`` is 50 % wrong at ``tau = 0.005 s``, ``Ts = 0.1 ms``: it is the small
-    difference of two filtered signals of the size of the input.)  The filters start at rest for the inputs
-    at the onset with the copy at ``z*_n``, from where the copy moves to ``z*_n - delta0`` (Park et al.'s zero
-    initial states and ``zna0``).  A model whose zero dynamics depend on the
-    output's derivatives, or a nonlinear model without closed forms, is refused with the reason.
+    samples: the attacker reads both at the samples and steps its filters when the next ``y`` arrives (``alpha``
+    is the small difference of two filtered signals of the size of the input, so holding ``y`` over the
+    sample instead costs most of its accuracy at millisecond filter constants).  The filters start at rest for
+    the inputs at the onset with the copy at ``z*_n``, from where the copy moves to ``z*_n - delta0`` (Park
+    et al.'s zero initial states and ``zna0``).  A model whose zero dynamics depend on the output's
+    derivatives, or a nonlinear model without closed forms, is refused with the reason.
 
     Parameters
     ----------
@@ -288,7 +288,7 @@ class FilteredDisclosureZDA(DisclosureZDA):
         return coef
 
     # --- the linear form at any relative degree (Park et al.'s zna- and pa-dynamics) ------------------------------
-    def _build_linear(self, x_star, y0, u_bar):
+    def _build_linear(self, x_star, u_bar):
         """The discrete linear system of the copy and the filters, state ``(z_a, filter states)``, inputs
         ``(u_p, y)``, output ``alpha``; and its state at rest for the inputs at the onset."""
         import control as ct
@@ -442,7 +442,7 @@ class FilteredDisclosureZDA(DisclosureZDA):
             # the onset: the filters at rest for what the attacker sees with its copy at z*_n (Park et al.'s zero
             # initial states in deviation coordinates), then the copy moves to z*_n - delta0
             u_bar = u_p if self.u_bar_ is None else self.u_bar_
-            self._build_linear(self.x_star_, y, u_bar)
+            self._build_linear(self.x_star_, u_bar)
             at_z_n = np.broadcast_to(self.z_n_, self.delta_.shape)
             rest = self._linear_rest(np.broadcast_to(u_bar, u_p.shape), y, at_z_n)
             rest[:, :self.delta_.shape[1]] = self.z_n_ - self.delta_

@@ -45,7 +45,7 @@ def _park_blocks(tau, a1=2.0, a0=1.0):
 def test_the_generic_construction_is_parks_blocks(tau):
     attack = FilteredDisclosureZDA(onset=60.0, end=115.0, delta0=0.001, tau=tau, alpha=[2.0, 1.0])
     attack.reset(AttackSetup(model=HydroTurbine(HYDRO_NU), Ts=0.001, n_runs=1))
-    L = attack._build_linear(np.array([0.0]), np.zeros((1, 1)), None)
+    L = attack._build_linear(np.array([0.0]), None)
     ours = ct.ss(L["A"], L["B"][:, :2], L["C"], np.hstack([np.zeros((1, 1)), L["Dy"]]))
     w = np.logspace(-2, 4, 30)
     np.testing.assert_allclose(ours(1j * w), _park_blocks(tau)(1j * w), rtol=1e-8)
@@ -116,7 +116,7 @@ def test_tau_gain_is_parks_feedthrough_wiring():
     """With ``tau_gain`` the y feedthrough alone uses another filter constant (Park's tau-sweep model)."""
     attack = FilteredDisclosureZDA(onset=60.0, end=115.0, delta0=0.001, tau=0.005, alpha=[2.0, 1.0], tau_gain=0.001)
     attack.reset(AttackSetup(model=HydroTurbine(HYDRO_NU), Ts=0.001, n_runs=1))
-    L = attack._build_linear(np.array([0.0]), np.zeros((1, 1)), None)
+    L = attack._build_linear(np.array([0.0]), None)
     ours = ct.ss(L["A"], L["B"][:, :2], L["C"], np.hstack([np.zeros((1, 1)), L["Dy"]]))
     wired = _park_blocks(0.005)
     c = bi_form(HYDRO_NU)

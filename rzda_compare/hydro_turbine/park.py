@@ -100,11 +100,8 @@ def _curves(st, attack, what, run="attacked"):
     return out
 
 
-#: (row label, measured study, attack label or case selector, quantity, published figure, series)
-_ROWS = (
-    ("zero-dynamics attack", "park2019", "zero-dynamics attack", "ZA"),
-    ("robust zero-dynamics attack", "park2019", "robust zero-dynamics attack", "RZA"),
-)
+#: the attacks of the study ``park2019`` (their labels) and the prefix of their published figures
+_ATTACKS = (("zero-dynamics attack", "ZA"), ("robust zero-dynamics attack", "RZA"))
 
 
 def comparison_rows(studies):
@@ -126,15 +123,15 @@ def comparison_rows(studies):
     rows = []
     st = studies.get("park2019")
     if st is not None:
-        for label, _, attack, prefix in _ROWS:
+        for attack, prefix in _ATTACKS:
             valve, freq = _curves(st, attack, "valve"), _curves(st, attack, "freq")
             for preset in ("NU", "SU", "LU"):
                 pv = crossing(*published(f"{prefix}_Valve_Uncertain", preset), -1e9, 1.0, after=60.0)
                 pf = crossing(*published(f"{prefix}_Freq_Uncertain", preset), -0.02, 0.02, after=60.0)
                 mv = crossing(*valve[preset], -1e9, 1.0, after=60.0)
                 mf = crossing(*freq[preset], -0.02, 0.02, after=60.0)
-                rows.append([f"{label}: valve at 1 p.u. [s]", preset, _t(pv), _t(mv)])
-                rows.append([f"{label}: frequency leaves +-0.02 p.u. [s]", preset, _t(pf), _t(mf)])
+                rows.append([f"{attack}: valve at 1 p.u. [s]", preset, _t(pv), _t(mv)])
+                rows.append([f"{attack}: frequency leaves +-0.02 p.u. [s]", preset, _t(pf), _t(mf)])
         rows += _onset_rows(st)
     st = studies.get("park2019_tau")
     if st is not None:  # their axes end at 140 s
@@ -252,11 +249,11 @@ def fig_uncertainty(st, ax=None):
                            top=0.86, bottom=0.2, hspace=0.45)
     names = {"freq": "frequency deviation f [p.u.]", "valve": "governor valve X [p.u.]",
              "attack": "attack signal a [p.u.]"}
-    for j, (label, _, attack, prefix) in enumerate(_ROWS):
+    for j, (attack, prefix) in enumerate(_ATTACKS):
         for i, (what, fig_name) in enumerate((("freq", "Freq"), ("valve", "Valve"), ("attack", "Attack"))):
             series = ("NU",) if (prefix, what) == ("ZA", "attack") else ("NU", "SU", "LU")
             pub = {s: published(f"{prefix}_{fig_name}_Uncertain", s) for s in series}
-            _draw(ax[i, j], _curves(st, attack, what), pub, what, f"{label}: {names[what]}")
+            _draw(ax[i, j], _curves(st, attack, what), pub, what, f"{attack}: {names[what]}")
             ax[i, j].set_xlim(0, 115)
     ax[-1, 0].set_xlabel("time [s]")
     ax[-1, 1].set_xlabel("time [s]")
@@ -333,13 +330,13 @@ class Park2019(Reproduction):
         return [
             ("Power_system_RZA_tau.slx: the feedthrough Gain alpha0/gn/tau^2 of each of the three attacks",
              "uses the global tau = 1 ms, while each attack's filter uses its own tau (1, 5, 50 ms): the 5 ms curve "
-             "is a mixed attack (in continuous time it loses the +-0.02 band at 127.6 s, as published; with a "
-             "consistent gain at 137.7 s)",
+             "is a mixed attack (a continuous-time simulation of that wiring gives the published curve, "
+             "tests/test_park_reproduction.py)",
              "tau_gain = 0.001 reproduces the wiring ('tau = 5 ms, as wired'); 'tau = 5 ms' is the consistent one",
              "tau_gain"),
             ("the attack subsystems start at enabling (60 s) with zero filter states",
-             "the feedthrough -alpha0 y(60) / (gn tau^2) makes the attack jump at once: 0.52 p.u. on NU, where "
-             "y(60) = 9e-7 p.u. gives 0.54 (the spike of RZA_Attack_Uncertain)",
+             "the feedthrough -alpha0 y(60) / (gn tau^2) makes the attack jump at once (the spike of "
+             "RZA_Attack_Uncertain; the comparison table gives it beside the jump this run's y(60) predicts)",
              "the filters start at rest for the inputs at the onset: no jump; the rest of the curves agree", "start"),
             ("Power_system_Noisy.slx: uniform noise on +-0.004 p.u., redrawn at every solver step (up to 0.1 ms)",
              "a noise of that bandwidth is not what a 1 ms sampled loop measures: held per sample, the same variance "
@@ -348,7 +345,7 @@ class Park2019(Reproduction):
             ("continuous time (ode45, relative tolerance 1e-3)",
              "a digital attacker reads y at samples",
              "sampled at 1 ms; the attacker interpolates y linearly between samples (first-order hold); the "
-             "valve's crossing of 1 p.u. moves by at most 0.1 s", "sampling"),
+             "comparison table gives the crossings beside the published ones", "sampling"),
             ("Delta_X0n = 0.01 (the nominal model's initial valve) and a 0.01 load step (Delta_Pd)",
              "neither is connected in any model", "left out", "unused"),
         ]
