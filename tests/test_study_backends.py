@@ -41,6 +41,60 @@ def test_a_dask_local_cluster_gives_the_serial_tables(serial, tmp_path):
     _same(serial, _tables(tmp_path / "dask"))
 
 
+@pytest.fixture(scope="module")
+def every_detector():
+    """The smoke study with every registered detector (each with its defaults), one noise level."""
+    from rzda_compare.registry import available_detectors
+    from rzda_compare.spec import read_spec_file
+
+    spec = read_spec_file(SMOKE)
+    spec["name"] = "every_detector"
+    spec["noise"]["noise_std"] = 0.1
+    spec["detectors"] = [{"kind": name} for name in available_detectors()]
+    spec["sim"].update(n_runs=4, block_runs=2)
+    return spec
+
+
+@pytest.mark.slow
+def test_every_registered_detector_gives_the_same_bytes_serially_on_joblib_workers_and_on_dask(every_detector,
+                                                                                              tmp_path):
+    """BLAS runs on one thread in every process (run_task), so a least-squares fit (data_driven) or a product
+    rounds alike in the main process and in the workers."""
+    distributed = pytest.importorskip("distributed")
+    run_study(every_detector, tmp_path / "serial", jobs=1, progress="none")
+    run_study(every_detector, tmp_path / "j2", jobs=2, progress="none")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        run_study(every_detector, tmp_path / "dask", dask_workers=cluster, progress="none")
+    serial = {n: (tmp_path / "serial" / f"{n}.csv").read_bytes() for n in ("results", "summary")}
+    assert len(pd.read_csv(tmp_path / "serial" / "summary.csv")["detector"].unique()) == len(
+        every_detector["detectors"])
+    for other in ("j2", "dask"):
+        for name, data in serial.items():
+            assert (tmp_path / other / f"{name}.csv").read_bytes() == data, (other, name)
+
+
+def test_a_block_runs_with_blas_on_one_thread_and_the_callers_threads_come_back(monkeypatch, tmp_path):
+    """The cause of tables differing between ``--jobs 1`` and workers: a multi-threaded BLAS rounds by thread
+    count. Every block runs on one BLAS thread, wherever it runs, and the caller's setting is restored."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from rzda_compare.study import tasks
+
+    seen = []
+    original = tasks._run_task
+
+    def spy(task):
+        seen.append({d["internal_api"]: d["num_threads"] for d in threadpoolctl.threadpool_info()})
+        return original(task)
+
+    monkeypatch.setattr(tasks, "_run_task", spy)
+    with threadpoolctl.threadpool_limits(limits=2):
+        before = [d["num_threads"] for d in threadpoolctl.threadpool_info()]
+        run_study(SMOKE, tmp_path / "s", jobs=1, progress="none")
+        assert [d["num_threads"] for d in threadpoolctl.threadpool_info()] == before
+    assert seen and all(set(s.values()) == {1} for s in seen)
+
+
 def test_plain_progress_lines_name_the_study_cases_failures_and_eta():
     _, cases = expand_cases(SMOKE)
     tasks = plan_tasks(cases)

@@ -22,7 +22,7 @@ from .store import (
     write_case,
     write_task,
 )
-from .tasks import finalize_case
+from .tasks import finalize_case, one_blas_thread
 
 __all__ = ["StudyResult", "run_study"]
 
@@ -183,13 +183,15 @@ def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed,
                 bar.case_done(c, failed)
 
     try:
-        finish_ready()  # cases whose tasks all finished before an interruption
-        for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
-            task = next(t for t in todo if t.key == res["key"])
-            write_task(out, task, res)
-            results[res["key"]] = res
-            bar.task_done(task)
-            finish_ready()
+        # the tasks that run here (--jobs 1, the threads of an in-process cluster) and the statistics
+        with one_blas_thread():
+            finish_ready()  # cases whose tasks all finished before an interruption
+            for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
+                task = next(t for t in todo if t.key == res["key"])
+                write_task(out, task, res)
+                results[res["key"]] = res
+                bar.task_done(task)
+                finish_ready()
         bar.close()
         tables = combine(out, cases)
         n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: earlier runs' cases count too

@@ -161,6 +161,24 @@ def run_task(task: Task) -> dict:
     Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "excursion",
     "event", "run_ids"}``.
     """
+    with one_blas_thread():
+        return _run_task(task)
+
+
+def one_blas_thread():
+    """BLAS and OpenMP on one thread while a block runs (a context manager).
+
+    A multi-threaded BLAS splits a product or a least-squares solve by thread count, which changes its
+    rounding: the main process (all cores) and the workers (one thread each, as joblib and Dask start
+    them) would give tables that differ in the last digits.  With one thread everywhere, ``--jobs 1``,
+    ``--jobs N`` and Dask give the same bytes.
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
+def _run_task(task):
     spec = task.case.spec
     out = {"key": task.key, "status": "ok", "error": "", "run_ids": list(task.run_ids)}
     try:
