@@ -84,6 +84,29 @@ def time_engine(B, horizon=HORIZON, repeat=1, backend="compiled"):
                                    n_runs=B, backend=backend, record=("y", "u_p")), repeat)
 
 
+def time_layouts(B, horizon, repeat):
+    """The engine's whole-loop kernel alone (no Python around it), batch innermost and run by run, per run-step."""
+    from rzda_compare.compiled import plant_kernels
+
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    kern = plant_kernels(plant)
+    N = int(round(horizon / TS)) + 1
+    r = np.full((N, 2), 10.0)
+    t = np.arange(N) * TS
+    attack.reset(rc.AttackSetup(model=ctrl.model, Ts=TS))
+    alpha = attack.open_loop_signal(t, r)
+    x0, u0 = plant.steady_state(r[0])
+    S0, C0 = np.tile(x0, (B, 1)), np.tile(ctrl.initial_state_at(u0, r[0], TS), (B, 1))
+    kp, ki = ctrl.pi_form()
+    args = (S0, C0, r, ctrl.u_ff_sequence(r), alpha, None, kp, ki, TS, TS, 1)
+    out = {}
+    for name, fn in (("batch", kern.closed_loop_batch), ("run", kern.closed_loop)):
+        out[name] = cpu(lambda fn=fn: fn(*args, keep_uc=False), max(repeat, 3)) / (B * N)
+    a, b = kern.closed_loop_batch(*args, keep_uc=False), kern.closed_loop(*args, keep_uc=False)
+    out["equal"] = all(np.array_equal(x, y) for x, y in zip(a, b, strict=True) if x is not None)
+    return out
+
+
 def compiled_reference():
     """The compiled single-run loop: the same sampled-data model written by hand for numba, one run per call.
 
@@ -156,6 +179,101 @@ def compiled_reference():
         return loop(c, N, TS, np.empty((N, 4)), np.empty((N, 2)), np.empty((N, 2)))
 
     run(10.0)  # compile (or load the cached machine code)
+    return run
+
+
+def compiled_batch_reference():
+    """The compiled loop with the batch innermost: the model of :func:`compiled_reference` written by hand for
+    numba, every run of a sample in turn (the runs are independent, so the processor overlaps them).
+
+    The attack is open loop, the same for every run: it is computed once per sample.  The state, ``y`` and
+    ``u_p`` are recorded time-major ``(N, B, k)`` (each sample writes one contiguous block), into arrays made
+    by the call, as the engine's are.  Returns ``run(horizon, B)`` (the last sample's state of every run).
+    """
+    import math
+
+    from numba import njit
+
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    P, M = plant, ctrl.model
+    r = np.array([10.0, 10.0])
+    nf = M.normal_form()
+    zn = nf.z_star(r)
+    c = np.array([P.T1, P.T2, P._cL, P._cR, P._c12, P._c21, *P.g_diag, M.T1, M.T2, M._cL, M._cR, M._c12, M._c21,
+                  *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki, *ctrl.u_ff(r), *s0[:6]])
+
+    @njit(cache=True)
+    def loop(c, N, h, B, rs, ry, rup):
+        T1, T2, cL, cR, c12, c21, g1, g2 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+        mT1, mT2, mcL, mcR, mc12, mc21, mg1, mg2 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
+        zn1, zn2, d1, d2, kp1, kp2, ki1, ki2, uf1, uf2 = c[16], c[17], c[18], c[19], c[20], c[21], c[22], c[23], \
+            c[24], c[25]
+        sq = math.sqrt
+        X = np.empty((6, B))  # the run axis last: the runs' loops read and write contiguous memory
+        U = np.empty((2, B))
+        for i in range(6):
+            for b in range(B):
+                X[i, b] = c[26 + i]
+        f01, f02 = sq(max(zn1 + mT2 * 10.0, 0.0)), sq(max(zn2 + mT1 * 10.0, 0.0))
+        s10 = sq(10.0)
+        a = np.empty((4, 2))
+        for k in range(N):
+            t = k * h
+            al1, al2 = 0.0, 0.0
+            if 700.0 <= t < 1000.0:  # the open-loop attack, once per sample
+                al1 = -mcL * (sq(max(d1 + zn1 + mT2 * 10.0, 0.0)) - f01) / mg1
+                al2 = -mcR * (sq(max(d2 + zn2 + mT1 * 10.0, 0.0)) - f02) / mg2
+                w1, w2 = d1, d2
+                for j in range(4):
+                    sh3, sh4 = sq(max(w1 + zn1 + mT2 * 10.0, 0.0)), sq(max(w2 + zn2 + mT1 * 10.0, 0.0))
+                    a[j, 0], a[j, 1] = -mcL * sh3 + mc12 * (s10 - sh4), -mcR * sh4 + mc21 * (s10 - sh3)
+                    step = h if j == 2 else h / 2
+                    w1, w2 = d1 + step * a[j, 0], d2 + step * a[j, 1]
+                d1 += h / 6 * (a[0, 0] + 2 * a[1, 0] + 2 * a[2, 0] + a[3, 0])
+                d2 += h / 6 * (a[0, 1] + 2 * a[1, 1] + 2 * a[2, 1] + a[3, 1])
+            for b in range(B):  # measure, control, record (each phase its own loop over the runs)
+                z1, z2, x1, x2, ci1, ci2 = X[0, b], X[1, b], X[2, b], X[3, b], X[4, b], X[5, b]
+                rs[k, b, 0], rs[k, b, 1], rs[k, b, 2], rs[k, b, 3] = z1, z2, x1, x2
+                ry[k, b, 0], ry[k, b, 1] = x1, x2
+                e1, e2 = 10.0 - x1, 10.0 - x2
+                u1 = min(max(uf1 + kp1 * e1 + ki1 * ci1 + al1, 0.0), 10.0)
+                u2 = min(max(uf2 + kp2 * e2 + ki2 * ci2 + al2, 0.0), 10.0)
+                X[4, b], X[5, b] = ci1 + h * e1, ci2 + h * e2
+                rup[k, b, 0], rup[k, b, 1] = u1, u2
+                U[0, b], U[1, b] = u1, u2
+            for b in range(B):  # one RK4 step of every run, the stages written out
+                z1, z2, x1, x2, u1, u2 = X[0, b], X[1, b], X[2, b], X[3, b], U[0, b], U[1, b]
+                sh1, sh2, sh3, sh4 = sq(max(x1, 0.0)), sq(max(x2, 0.0)), sq(max(z1 + T2 * x2, 0.0)), \
+                    sq(max(z2 + T1 * x1, 0.0))
+                k11, k12 = -cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3)
+                k13, k14 = cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2
+                w1, w2, w3, w4 = z1 + h / 2 * k11, z2 + h / 2 * k12, x1 + h / 2 * k13, x2 + h / 2 * k14
+                sh1, sh2, sh3, sh4 = sq(max(w3, 0.0)), sq(max(w4, 0.0)), sq(max(w1 + T2 * w4, 0.0)), \
+                    sq(max(w2 + T1 * w3, 0.0))
+                k21, k22 = -cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3)
+                k23, k24 = cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2
+                w1, w2, w3, w4 = z1 + h / 2 * k21, z2 + h / 2 * k22, x1 + h / 2 * k23, x2 + h / 2 * k24
+                sh1, sh2, sh3, sh4 = sq(max(w3, 0.0)), sq(max(w4, 0.0)), sq(max(w1 + T2 * w4, 0.0)), \
+                    sq(max(w2 + T1 * w3, 0.0))
+                k31, k32 = -cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3)
+                k33, k34 = cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2
+                w1, w2, w3, w4 = z1 + h * k31, z2 + h * k32, x1 + h * k33, x2 + h * k34
+                sh1, sh2, sh3, sh4 = sq(max(w3, 0.0)), sq(max(w4, 0.0)), sq(max(w1 + T2 * w4, 0.0)), \
+                    sq(max(w2 + T1 * w3, 0.0))
+                k41, k42 = -cL * sh3 + c12 * (sh2 - sh4), -cR * sh4 + c21 * (sh1 - sh3)
+                k43, k44 = cL * (sh3 - sh1) + g1 * u1, cR * (sh4 - sh2) + g2 * u2
+                z1 += h / 6 * (k11 + 2 * k21 + 2 * k31 + k41)
+                z2 += h / 6 * (k12 + 2 * k22 + 2 * k32 + k42)
+                x1 = max(x1 + h / 6 * (k13 + 2 * k23 + 2 * k33 + k43), 0.0)
+                x2 = max(x2 + h / 6 * (k14 + 2 * k24 + 2 * k34 + k44), 0.0)
+                X[0, b], X[1, b], X[2, b], X[3, b] = max(z1, -T2 * x2), max(z2, -T1 * x1), x1, x2
+        return rs[N - 1]
+
+    def run(horizon, B):
+        N = int(round(horizon / TS)) + 1
+        return loop(c, N, TS, B, np.empty((N, B, 4)), np.empty((N, B, 2)), np.empty((N, B, 2)))
+
+    run(10.0, 2)  # compile (or load the cached machine code)
     return run
 
 
@@ -357,20 +475,34 @@ def main():
     print(f"  for context, the loop as one continuous ODE: input_output_response {cont_io:.3f} s, solve_ivp "
           f"{cont_ivp:.3f} s per run")
     fastest = min((k for k in peers if not k.startswith("compiled")), key=peers.get)
-    print(f"\n{'runs':>6}{'backend':>10}{'engine [s]':>12}{'per run [ms]':>14}{'per run-step [ns]':>19}"
-          f"{'vs compiled loop':>18}   {fastest} / engine")
+    batch_ref = compiled_batch_reference()
+    print(f"\n{'runs':>6}{'what':>22}{'CPU [s]':>10}{'per run [ms]':>14}{'per run-step [ns]':>19}"
+          f"{'vs batch loop':>15}   {fastest} / engine")
     last = {}
     for B in a.batches:
+        tb = cpu(lambda B=B: batch_ref(horizon, B), max(a.repeat, 3))
+        last["batch"] = tb / (B * N)
+        print(f"{B:>6}{'hand-written batch':>22}{tb:>10.3f}{tb / B * 1e3:>14.2f}{tb / (B * N) * 1e9:>19.0f}"
+              f"{1.0:>14.2f}x")
         for backend in ("compiled", "numpy"):
             te = time_engine(B, horizon, a.repeat, backend)
             step = te / (B * N)
             last[backend] = step
-            print(f"{B:>6}{backend:>10}{te:>12.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
-                  f"{step / (t_ref / N):>17.2f}x{peers[fastest] * B / te:>9.1f}x")
-    print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / (t_ref / N):.2f}x the "
-          f"compiled single-run loop per run-step, and is {peers[fastest] / (last['compiled'] * N):.0f}x faster than "
-          f"the fastest peer without a compiler ({fastest}); the numpy back end is "
-          f"{last['numpy'] / last['compiled']:.1f}x slower than the compiled one")
+            print(f"{B:>6}{'engine, ' + backend:>22}{te:>10.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
+                  f"{te / tb:>14.2f}x{peers[fastest] * B / te:>9.1f}x")
+        if B == 1:
+            one = te_one = time_engine(1, horizon, max(a.repeat, 3), "compiled")
+    t_layout = time_layouts(a.batches[-1], horizon, a.repeat)
+    print(f"\nthe engine's loop kernel alone at {a.batches[-1]} runs, per run-step: batch innermost (the engine's) "
+          f"{t_layout['batch'] * 1e9:.0f} ns, run by run {t_layout['run'] * 1e9:.0f} ns "
+          f"({t_layout['run'] / t_layout['batch']:.1f}x); the same numbers bit for bit: {t_layout['equal']}")
+    print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / last['batch']:.2f}x the "
+          f"hand-written batch-innermost loop (numba) per run-step, and is "
+          f"{peers[fastest] / (last['compiled'] * N):.0f}x faster than the fastest peer without a compiler "
+          f"({fastest}); the numpy back end is {last['numpy'] / last['compiled']:.1f}x slower than the compiled one")
+    if 1 in a.batches:
+        print(f"headline for one run: simulate costs {te_one * 1e3:.2f} ms, the hand-written single-run loop "
+              f"{t_ref * 1e3:.2f} ms: {(te_one - t_ref) * 1e3:.2f} ms more ({one / t_ref:.0f}x)")
     B = a.batches[-1]
     print(f"\nscaling with the horizon at {B} runs (compiled): per run-step [ns]")
     for hz in a.horizons:

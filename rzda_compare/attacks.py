@@ -20,6 +20,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -194,6 +195,23 @@ class Attack(Hyperparameters):
             self._observe(u_p)
             self._watch(t, y, u_p)
 
+    def open_loop_signal(self, t, r):
+        """An open-loop attack's signal ``(N, m)`` at the samples ``t`` (reference ``r`` ``(N, p)``), the same for
+        every run; computed for one run from a fresh reset, after which the attack is left reset for one run.
+
+        The engine calls it ahead of a loop whose every block is compiled.  The default runs :meth:`signal` and
+        :meth:`advance` sample by sample, as the loop would; a class may compute its window at once
+        (:class:`RobustZDA` does, compiled).
+        """
+        if not type(self).__dict__.get("open_loop"):
+            raise TypeError(f"{type(self).__name__} is not an open-loop attack: its signal depends on the loop")
+        self.reset(dataclasses.replace(self.setup_, n_runs=1), seed=None)
+        alpha = np.zeros((len(t), self.setup_.model.n_inputs))
+        for k in range(len(t)):
+            alpha[k] = self.signal(t[k], r[k], r[k][None])[0]
+            self.advance(t[k], r[k][None], np.zeros((1, alpha.shape[1])))
+        return alpha
+
     def _observe(self, u_p):
         """Before the onset (default: the open-loop attack needs nothing)."""
 
@@ -292,6 +310,37 @@ class RobustZDA(Attack):
 
     def _alpha(self, y):
         return self.nf_.du_star(self.delta_ + self.z_n_, self.z_n_, self.x_star_)
+
+    def open_loop_signal(self, t, r):
+        """:meth:`Attack.open_loop_signal`; on the compiled back end the window is one compiled call (the zero
+        dynamics and ``du*`` traced, the same operations as :meth:`signal` and :meth:`advance`)."""
+        own = all(getattr(type(self), n) is getattr(RobustZDA, n) for n in ("_start", "_alpha", "_advance", "signal",
+                                                                           "advance", "active"))
+        if not own or self.setup_.backend != "compiled":
+            return super().open_loop_signal(t, r)
+        self.reset(dataclasses.replace(self.setup_, n_runs=1), seed=None)
+        on = np.flatnonzero([self.active(tk) for tk in t])
+        alpha = np.zeros((len(t), self.setup_.model.n_inputs))
+        if on.size == 0:
+            return alpha
+        k0 = int(on[0])
+        alpha[k0] = self.signal(t[k0], r[k0], r[k0][None])[0]  # the first active sample starts the attack
+        nf, z_n, xs, st = self.nf_, self.z_n_, self.x_star_, self.setup_
+        from .compiled import _code, cached, output_flow
+
+        # traced once per attacker's model, operating point and normal-form code
+        seq = cached(st.model, ("robust_zda", tuple(z_n), tuple(xs), type(nf)) + _code(nf, "H", "du_star"),
+                     lambda: output_flow(lambda d: nf.H(d + z_n, xs), lambda d: nf.du_star(d + z_n, z_n, xs), nf.n_z,
+                                         what=f"the robust ZDA on {st.model.name} ({type(nf).__name__}.H, du_star)"))
+        if seq is None:
+            self.advance(t[k0], r[k0][None], np.zeros((1, alpha.shape[1])))
+            for k in on[1:]:
+                alpha[k] = self.signal(t[k], r[k], r[k][None])[0]
+                self.advance(t[k], r[k][None], np.zeros((1, alpha.shape[1])))
+            return alpha
+        alpha[on], last = seq.run(self.delta_[0], on.size, st.Ts / st.n_sub, st.n_sub)
+        self.delta_ = last[None].copy()
+        return alpha
 
     def _advance(self, y, u_p):
         """Integrate the attacker's copy of the nominal zero dynamics over one sample."""

@@ -205,10 +205,13 @@ class PIController(Controller):
 
     def u_ff_sequence(self, r):
         """``u_ff`` of every row of ``r`` ``(N, p)``, each row computed as :meth:`step` computes it (once per
-        distinct row: a reference is mostly held)."""
+        stretch where the row is held: a reference is mostly held)."""
         r = np.asarray(r, dtype=float)
-        rows, index = np.unique(r, axis=0, return_inverse=True)
-        return np.stack([self.u_ff(np.array(row)) for row in rows])[np.ravel(index)]
+        if len(r) == 0:
+            return np.zeros((0, self.model.n_inputs))
+        start = np.flatnonzero(np.concatenate([[True], np.any(r[1:] != r[:-1], axis=1)]))  # where r changes
+        held = np.stack([self.u_ff(np.array(r[k])) for k in start])
+        return np.repeat(held, np.diff(np.append(start, len(r))), axis=0)
 
     def step(self, c, r, y, Ts):
         """``(u_c, c_next)``: the output now and the integrator after one sample of ``Ts``."""

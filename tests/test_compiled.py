@@ -323,3 +323,100 @@ def test_a_trace_error_names_the_method_that_holds_the_numpy_call():
     with pytest.raises(TraceError, match=r"AttributeError: .*no_such_attribute.* \(in .*Branchy\.g, "
                                          r"tests/test_compiled\.py:\d+\)"):
         trace(Branchy().g, (("x", 2),), "f")
+
+
+def test_the_batch_innermost_loop_kernel_equals_the_run_by_run_one_bit_for_bit():
+    kern = PlantKernels(PLANT)
+    N, B = 801, 5
+    r = np.repeat([[10.0, 10.0], [9.0, 10.5]], [400, 401], axis=0)
+    alpha = np.zeros((N, 2))
+    alpha[500:700] = np.linspace(0.0, 0.3, 200)[:, None]
+    x0, u0 = PLANT.steady_state(r[0])
+    s0, c0 = np.tile(x0, (B, 1)), np.tile(CTRL.initial_state_at(u0, r[0], 0.25), (B, 1))
+    noise = RNG.normal(0.0, 0.1, (B, N, 2))
+    kp, ki = CTRL.pi_form()
+    for keep in (True, False):
+        args = (s0, c0, r, CTRL.u_ff_sequence(r), alpha)
+        a = kern.closed_loop(*args, noise, kp, ki, 0.25, 0.125, 2, keep_uc=keep, keep_up=True)
+        b = kern.closed_loop_batch(*args, np.ascontiguousarray(noise.swapaxes(0, 1)), kp, ki, 0.25, 0.125, 2,
+                                   keep_uc=keep, keep_up=True)
+        for x, y in zip(a, b, strict=True):
+            assert (x is None) == (y is None) and (x is None or np.array_equal(x, y))
+
+
+def test_the_batch_innermost_ukf_equals_the_run_by_run_one_bit_for_bit():
+    tr = _trace(0.1)
+    det = make_detector("ukf")
+    det.reset(DetectorSetup(model=NOMINAL, controller=CTRL, n_runs=3))
+    batch = det.run(tr.u_p, tr.y)  # every run started alike: the batch-innermost kernel
+    kern, n = PlantKernels(NOMINAL), NOMINAL.n_states
+    x = np.ascontiguousarray(det._init_state(tr.y[:, 0]))
+    P, sf = np.tile(det.p0_std ** 2 * np.eye(n), (3, 1, 1)), np.zeros((3, 2 * n + 1, n))
+    res = np.empty(batch.shape)
+    pts = det.points_
+    k = kern.module.ukf_run(x, P, sf, np.zeros(3, bool), np.ascontiguousarray(tr.u_p), np.ascontiguousarray(tr.y),
+                            pts.Wm, pts.Wc, det.Q_, det.R_, det.alpha ** 2 * (n + det.kappa), True, 0.25, 1,
+                            kern.parts["rhs"].consts, kern.parts["out"].consts, res)
+    assert k == -1
+    np.testing.assert_array_equal(batch, res)
+    np.testing.assert_array_equal(det.x_, x)
+
+
+@pytest.mark.parametrize("model", [NOMINAL, VanDeVusse()], ids=lambda p: p.name)
+def test_the_robust_zdas_open_loop_signal_is_compiled_and_equals_its_sample_loop_bit_for_bit(model):
+    t = np.arange(4801) * 0.25
+    r = np.full((4801, model.n_outputs), type(model).study_defaults.get("reference.level", 10.0))
+    out = {}
+    for backend in ("numpy", "compiled"):
+        attack = rc.RobustZDA().fill_defaults(model)
+        attack.reset(rc.AttackSetup(model=model, Ts=0.25, backend=backend))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", CompiledFallbackWarning)
+            out[backend] = attack.open_loop_signal(t, r)
+        out[backend + " state"] = attack.delta_
+    assert np.abs(out["compiled"]).max() > 0
+    np.testing.assert_array_equal(out["compiled"], out["numpy"])
+    np.testing.assert_array_equal(out["compiled state"], out["numpy state"])
+
+
+def test_a_plant_is_traced_once_per_class_and_values_in_a_process():
+    from rzda_compare.compiled import plant_kernels
+
+    a, b = plant_kernels(PLANT), plant_kernels(ft.four_tank(ft.TRUE))  # another instance, the same values
+    assert a is b
+    assert plant_kernels(ft.four_tank(ft.NOMINAL)) is not a  # other values: traced (the machine code is shared)
+    assert plant_kernels(ft.four_tank(ft.NOMINAL)).module is a.module
+
+
+def test_np_linalg_solve_of_one_equation_is_a_division_and_a_larger_system_is_refused():
+    def f(x):
+        return np.linalg.solve(x[:1, None][None] * 2.0, x[None, 1:])[0, 0]
+
+    t = trace(f, (("x", 2),))
+    x = np.array([3.0, 7.5])
+    np.testing.assert_array_equal(_eval(t, x), f(x))
+    with pytest.raises(TraceError, match=r"np.linalg.solve of a 2 x 2 system"):
+        trace(lambda x: np.linalg.solve(np.stack([x, x[::-1]]), x), (("x", 2),))
+
+
+def test_numpys_own_masks_in_a_trace_stay_numpy():
+    # np.broadcast_shapes makes an empty bool array: only float arrays are state arrays
+    t = trace(lambda x: x * np.broadcast_shapes(x.shape, (1,))[0], (("x", 3),))
+    np.testing.assert_array_equal(_eval(t, np.arange(3.0)), np.arange(3.0) * 3)
+
+
+def test_the_reactors_nominal_residual_and_attack_are_compiled():
+    plant = VanDeVusse()
+    from rzda_compare.van_de_vusse.controllers import VDV_KI, VDV_KP
+
+    ctrl = rc.PIController(list(VDV_KP), list(VDV_KI), plant)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CompiledFallbackWarning)
+        tr = rc.simulate(plant, ctrl, rc.Constant(1.117), attack=rc.RobustZDA(), horizon=1000.0, n_runs=2,
+                         noise=rc.MeasurementNoise(std=0.001))
+        out = {}
+        for backend in ("numpy", "compiled"):
+            d = make_detector("nominal_residual")
+            d.reset(DetectorSetup(model=plant, controller=ctrl, n_runs=2, backend=backend))
+            out[backend] = d.run(tr.u_p, tr.y)
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-11)

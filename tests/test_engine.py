@@ -162,3 +162,29 @@ def test_the_sensor_injection_is_saved_and_loaded_with_the_trace(tmp_path):
     tr.save(tmp_path / "t.npz")
     back = rc.Trace.load(tmp_path / "t.npz")
     assert np.array_equal(back.beta, tr.beta) and back.beta[0, -1, 0] == 0.5
+
+
+def test_noise_drawn_time_major_is_the_same_values():
+    noise = rc.MeasurementNoise(power=0.01, ts=0.1)
+    t = np.arange(401) * 0.25
+    a = noise.sample(t, 5, [0, 3, 7], 2)
+    np.testing.assert_array_equal(noise.sample(t, 5, [0, 3, 7], 2, time_major=True), a.swapaxes(0, 1))
+
+
+def test_signals_and_events_are_computed_when_read_and_pickle_as_dicts():
+    import pickle
+
+    tr = rc.simulate(ft.four_tank(ft.TRUE), ft.paper_pi(ft.four_tank(ft.NOMINAL)), rc.Constant(10.0), horizon=50.0,
+                     n_runs=2)
+    assert tr.signals._value is None and tr.events._value is None  # nothing computed yet
+    np.testing.assert_array_equal(tr.signals["h3"], tr.state[..., 0] + tr.state[..., 3] * ft.four_tank(ft.TRUE).T2)
+    assert set(tr.events) >= {"emptied_time"} and len(tr.signals) == 4
+    back = pickle.loads(pickle.dumps(tr))
+    assert type(back.signals) is dict and back.signals.keys() == tr.signals.keys()
+
+
+def test_the_feedforward_of_a_reference_is_computed_once_per_held_stretch_and_equals_every_row():
+    ctrl = ft.paper_pi(ft.four_tank(ft.NOMINAL))
+    r = np.repeat([[10.0, 10.0], [8.0, 9.0], [10.0, 10.0], [5.0, 5.0]], [3, 1, 4, 2], axis=0)
+    np.testing.assert_array_equal(ctrl.u_ff_sequence(r), np.stack([ctrl.u_ff(row) for row in r]))
+    assert ctrl.u_ff_sequence(np.zeros((0, 2))).shape == (0, 2)

@@ -21,24 +21,87 @@ to it with a warning naming the reason.
 
 from __future__ import annotations
 
+import dataclasses
+import threading
+from collections import OrderedDict
+
 import numpy as np
 
 from .codegen import BACKENDS as BACKENDS
 from .codegen import DEFAULT_BACKEND as DEFAULT_BACKEND
 from .codegen import CompiledFallbackWarning as CompiledFallbackWarning
-from .codegen import _Compiled, _each, _emit, _module, _rk4_block, _rk4_source
+from .codegen import _Compiled, _consts, _each, _emit, _module, _rk4_block, _rk4_source
 from .codegen import available as available
 from .codegen import cache_dir as cache_dir
 from .codegen import check_backend as check_backend
 from .codegen import fallback_warning as fallback_warning
 from .kernels import NominalLoopKernel as NominalLoopKernel
-from .kernels import _ukf_source
+from .kernels import _ukf_batch_source, _ukf_source
 from .kernels import replica_run as replica_run
 from .trace import TraceError, trace
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "check_backend", "available", "cache_dir", "Flow", "flow", "TraceError",
            "CompiledFallbackWarning", "plant_flow", "model_flow", "PlantKernels", "plant_kernels",
-           "NominalLoopKernel", "fallback_warning", "replica_run"]
+           "NominalLoopKernel", "fallback_warning", "replica_run", "OutputFlow", "output_flow", "cached"]
+
+
+def cached(owner, key, build):
+    """``build()`` once per ``key``, class and state of ``owner`` (a plant, a controller) in this process.
+
+    Tracing and code generation cost milliseconds; a single run must not pay them at every call.  What is
+    traced from an object depends on its code (``key`` names the functions, :func:`_code`) and on its
+    attributes' values (:func:`_state`): an object whose parameters or methods are changed is traced again;
+    another object of the same class and values reuses the first one's kernels.  ``None`` (cannot be
+    compiled) is kept too: its warning was given once.  The last :data:`_KEEP` entries are kept.
+    """
+    held = []
+    k = (key, type(owner), _state(owner, held))
+    with _CACHE_LOCK:
+        hit = _CACHE.get(k)
+        if hit is not None:
+            _CACHE.move_to_end(k)
+            return hit[0]
+    value = build()
+    with _CACHE_LOCK:
+        _CACHE[k] = (value, held)  # held: the objects known by identity stay alive, so no id is reused
+        while len(_CACHE) > _KEEP:
+            _CACHE.popitem(last=False)
+    return value
+
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+#: how many traced objects :func:`cached` keeps
+_KEEP = 256
+#: attributes that are caches, not parameters: they are left out of an owner's state
+_CACHES = frozenset({"_normal_form", "_held"})
+
+
+def _fingerprint(v, held):
+    """A comparable value standing for ``v``: numbers and strings themselves, arrays by their bytes,
+    containers and dataclasses element by element, any other object by its identity (kept in ``held``)."""
+    if v is None or isinstance(v, (bool, int, float, complex, str, bytes)):
+        return v
+    if isinstance(v, np.ndarray):
+        return ("array", v.shape, v.dtype.str, v.tobytes())
+    if isinstance(v, (tuple, list)):
+        return (type(v).__name__,) + tuple(_fingerprint(a, held) for a in v)
+    if isinstance(v, dict):
+        return ("dict",) + tuple((k, _fingerprint(a, held)) for k, a in v.items())
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return (type(v),) + tuple(_fingerprint(getattr(v, f.name), held) for f in dataclasses.fields(v))
+    held.append(v)
+    return ("id", id(v))
+
+
+def _state(owner, held):
+    """The values of ``owner``'s attributes (:func:`_fingerprint`), caches left out."""
+    return tuple((k, _fingerprint(v, held)) for k, v in vars(owner).items() if k not in _CACHES)
+
+
+def _code(owner, *names):
+    """The functions behind ``owner``'s methods ``names`` (what a trace of them depends on, besides values)."""
+    return tuple(getattr(getattr(owner, n), "__func__", getattr(owner, n)) for n in names)
 
 
 def _loop_source(parts, n, m, p):
@@ -51,30 +114,76 @@ def _loop_source(parts, n, m, p):
             '    state, output, controller output and plant input; a record of one sample is scratch, not kept)."""\n'
             "    noisy = noise.shape[1] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
-            "    kup = 1 if rup.shape[1] > 1 else 0\n"
+            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) +
+            _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
             "    for b in range(s0.shape[0]):\n" + _each(n, "x_{i} = s0[b, {i}]", i8) +
             _each(m, "ci_{i} = c0[b, {i}]", i8) +
             "        for k in range(r.shape[0]):\n" + _each(n, "rs[b, k, {i}] = x_{i}", i12) +
-            _emit(parts["out"], {"x": "x_{}"}, "c_out", "y_{}", "o", i12) +
+            _emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "y_{}", "o", i12) +
             "            if noisy:\n" + _each(p, "y_{i} = y_{i} + noise[b, k, {i}]", i16) +
             _each(p, "ry[b, k, {i}] = y_{i}", i12) +
             _each(m, "e_{i} = r[k, {i}] - y_{i}", i12) +
-            _each(m, "uc_{i} = uff[k, {i}] + kp[{i}] * e_{i} + ki[{i}] * ci_{i}", i12) +
+            _each(m, "uc_{i} = uff[k, {i}] + kp_{i} * e_{i} + ki_{i} * ci_{i}", i12) +
             _each(m, "ci_{i} = ci_{i} + Ts * e_{i}", i12) +
             _each(m, "ua_{i} = uc_{i} + alpha[k, {i}]", i12) +
             _each(m, "ruc[b, k * kuc, {i}] = uc_{i}", i12) +
-            _emit(parts["sat"], {"u": "ua_{}"}, "c_sat", "up_{}", "v", i12) +
+            _emit(parts["sat"], {"u": "ua_{}"}, "c_sat_{}", "up_{}", "v", i12) +
             _each(m, "rup[b, k * kup, {i}] = up_{i}", i12) +
-            "            for _ in range(n_sub):\n" + _rk4_block(parts["rhs"], parts["proj"], n, "up_{}", i16, "r"))
+            "            for _ in range(n_sub):\n" +
+            _rk4_block(parts["rhs"], parts["proj"], n, "up_{}", i16, "r", local=True))
+
+
+def _loop_source_batch(parts, n, m, p):
+    """The whole-loop kernel with the batch innermost: sample by sample, each phase of a sample (measure and
+    control; every RK4 sub-step) over every run in turn, the runs' loop innermost so that the compiler
+    vectorises it; the same operations, in the same order, for every run.  Run-major records ``(B, N, k)``,
+    as :meth:`PlantKernels.closed_loop`'s (the detectors' kernels read them without a copy)."""
+    i8, i12, i16 = " " * 8, " " * 12, " " * 16
+
+    def measure(noisy):
+        return ("        for b in range(B):\n" + _each(n, "x_{i} = X[{i}, b]", i12) +
+                _each(n, "rs[b, k, {i}] = x_{i}", i12) +
+                _emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "y_{}", "o", i12) +
+                (_each(p, "y_{i} = y_{i} + noise[k, b, {i}]", i12) if noisy else "") +
+                _each(p, "ry[b, k, {i}] = y_{i}", i12) +
+                _each(m, "e_{i} = r_{i} - y_{i}", i12) + _each(m, "ci_{i} = C[{i}, b]", i12) +
+                _each(m, "uc_{i} = f_{i} + kp_{i} * e_{i} + ki_{i} * ci_{i}", i12) +
+                _each(m, "C[{i}, b] = ci_{i} + Ts * e_{i}", i12) +
+                _each(m, "ua_{i} = uc_{i} + a_{i}", i12) +
+                _each(m, "ruc[b, k * kuc, {i}] = uc_{i}", i12) +
+                _emit(parts["sat"], {"u": "ua_{}"}, "c_sat_{}", "up_{}", "v", i12) +
+                _each(m, "rup[b, k * kup, {i}] = up_{i}", i12) + _each(m, "U[{i}, b] = up_{i}", i12))
+
+    return ("@njit(cache=True, nogil=True)\n"
+            "def closed_loop_batch(X, C, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
+            "                      rs, ry, ruc, rup):\n"
+            '    """closed_loop, the batch innermost: X (n, B), C (m, B) the state and the integrator (advanced in\n'
+            '    place); noise (N, B, p); records (B, N, k) (a record of one sample is scratch, not kept)."""\n'
+            "    B = X.shape[1]\n"
+            "    U = np.empty((C.shape[0], B))\n"
+            "    noisy = noise.shape[0] > 0\n"
+            "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
+            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) +
+            _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
+            "    for k in range(r.shape[0]):\n" + _each(m, "r_{i} = r[k, {i}]", i8) +
+            _each(m, "f_{i} = uff[k, {i}]", i8) + _each(m, "a_{i} = alpha[k, {i}]", i8) +
+            "        if noisy:\n" + "".join("    " + ln + "\n" for ln in measure(True).splitlines()) +
+            "        else:\n" + "".join("    " + ln + "\n" for ln in measure(False).splitlines()) +
+            "        for _ in range(n_sub):\n"
+            "            for b in range(B):\n" + _each(n, "x_{i} = X[{i}, b]", i16) +
+            _each(m, "up_{i} = U[{i}, b]", i16) +
+            _rk4_block(parts["rhs"], parts["proj"], n, "up_{}", i16, "r", local=True) +
+            _each(n, "X[{i}, b] = x_{i}", i16))
 
 
 class PlantKernels(_Compiled):
-    """A plant's ``rhs``, ``project``, ``output`` and ``saturate`` compiled, with the whole-loop kernel.
+    """A plant's ``rhs``, ``project``, ``output`` and ``saturate`` compiled, with the whole-loop kernels.
 
-    :meth:`closed_loop` simulates the loop of a decentralised PI (``p == m``)
-    with a precomputed feedforward and attack signal, every run and sample in
-    compiled code, in the order of the numpy engine's operations.  Raises
-    :class:`TraceError` when one of the four cannot be traced.
+    :meth:`closed_loop_batch` (the engine's) and :meth:`closed_loop` simulate the loop of a decentralised PI
+    (``p == m``) with a precomputed feedforward and attack signal, every run and sample in compiled code, in
+    the order of the numpy engine's operations: the first with the batch innermost (sample by sample, the
+    runs of a sample in turn), the second run by run (``benchmarks/bench_engine.py`` measures both).
+    Raises :class:`TraceError` when one of the four cannot be traced.
     """
 
     def __init__(self, plant):
@@ -86,8 +195,9 @@ class PlantKernels(_Compiled):
         for name, want in (("rhs", n), ("proj", n), ("out", p), ("sat", m)):
             if self.parts[name].n_out != want:
                 raise TraceError(f"{plant.name}.{name} returns {self.parts[name].n_out} values, not {want}")
-        self.source = _loop_source(self.parts, n, m, p) + "\n\n" + _ukf_source(self.parts["rhs"], self.parts["out"],
-                                                                               n, m, p)
+        rhs, out = self.parts["rhs"], self.parts["out"]
+        self.source = "\n\n".join([_loop_source(self.parts, n, m, p), _loop_source_batch(self.parts, n, m, p),
+                                    _ukf_source(rhs, out, n, m, p), _ukf_batch_source(rhs, out, n, m, p)])
         self.module = _module(self.source)
         self.n, self.m, self.p = n, m, p
 
@@ -106,6 +216,22 @@ class PlantKernels(_Compiled):
                                 rs, ry, ruc, rup)
         return rs, ry, (ruc if keep_uc else None), (rup if keep_up else None)
 
+    def closed_loop_batch(self, s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, *, keep_uc=True, keep_up=True):
+        """:meth:`closed_loop` with the batch innermost (``noise`` time-major ``(N, B, p)``): the same numbers and
+        records."""
+        B, N = s0.shape[0], r.shape[0]
+        f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        rs = np.empty((B, N, self.n))
+        ry = np.empty((B, N, self.p))
+        ruc = np.empty((B, N if keep_uc else 1, self.m))
+        rup = np.empty((B, N if keep_up else 1, self.m))
+        noise = np.zeros((0, B, self.p)) if noise is None else f64(noise)
+        c = {k: t.consts for k, t in self.parts.items()}
+        X, C = f64(np.transpose(s0)), f64(np.transpose(c0))  # the run axis last
+        self.module.closed_loop_batch(X, C, f64(r), f64(uff), f64(alpha), noise, f64(kp), f64(ki), float(Ts),
+                                      float(h), int(n_sub), c["rhs"], c["proj"], c["out"], c["sat"], rs, ry, ruc, rup)
+        return rs, ry, (ruc if keep_uc else None), (rup if keep_up else None)
+
     def ukf(self, x, P, sigmas, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub):
         """The UKF's innovations ``(B, N, p)`` over a record (``x``, ``P``, ``sigmas``, ``started``: updated in place).
 
@@ -113,6 +239,17 @@ class PlantKernels(_Compiled):
         """
         f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         B, N = u_p.shape[:2]
+        if started.all() or not started.any():  # the batch innermost: every run's operations, in the same order
+            soa = lambda a: f64(np.moveaxis(a, 0, -1))  # noqa: E731  the run axis last
+            X, Pb, SF, res = soa(x), soa(P), soa(sigmas), np.empty((N, self.p, B))
+            k = self.module.ukf_batch(X, Pb, SF, bool(started.all()), soa(u_p), soa(y), f64(Wm), f64(Wc), f64(Q),
+                                      f64(R), float(scale), bool(normalize), float(h), int(n_sub),
+                                      self.parts["rhs"].consts, self.parts["out"].consts, res)
+            if k >= 0:
+                raise np.linalg.LinAlgError(f"a covariance of the filter is not positive definite at sample {k}")
+            x[...], P[...], sigmas[...] = np.moveaxis(X, -1, 0), np.moveaxis(Pb, -1, 0), np.moveaxis(SF, -1, 0)
+            started[...] = True
+            return np.ascontiguousarray(np.moveaxis(res, -1, 0))
         res = np.empty((B, N, self.p))
         k = self.module.ukf_run(x, P, sigmas, started, f64(u_p), f64(y), f64(Wm), f64(Wc), f64(Q), f64(R),
                                 float(scale), bool(normalize), float(h), int(n_sub), self.parts["rhs"].consts,
@@ -125,17 +262,20 @@ class PlantKernels(_Compiled):
 def plant_kernels(plant):
     """:class:`PlantKernels` of a plant, or ``None`` (with one warning per reason) when it cannot be compiled.
 
-    Traced on every call, so a plant changed since is never run with stale constants; the compiled
-    module itself is loaded once per process (it is named by its source).
+    Traced once per plant instance (:func:`cached`); the compiled module is loaded once per process
+    (it is named by its source).
     """
-    if not available():
-        fallback_warning(plant.name, "numba is not installed")
-        return None
-    try:
-        return PlantKernels(plant)
-    except TraceError as exc:
-        fallback_warning(plant.name, str(exc))
-        return None
+    def build():
+        if not available():
+            fallback_warning(plant.name, "numba is not installed")
+            return None
+        try:
+            return PlantKernels(plant)
+        except TraceError as exc:
+            fallback_warning(f"{plant.name} ({type(plant).__name__}.rhs, project, output, saturate)", str(exc))
+            return None
+
+    return cached(plant, ("kernels",) + _code(plant, "rhs", "project", "output", "saturate"), build)
 
 
 class Flow(_Compiled):
@@ -185,10 +325,13 @@ def flow(f, n, m, project=None, *, what="a model"):
 
 def plant_flow(plant, *, saturate=True, project=True):
     """The compiled flow of a plant's ``rhs`` (``saturate=False``: ``dynamics``), projected after every step
-    when ``project`` (``None`` when it cannot be compiled).  Traced on every call (see :func:`plant_kernels`):
-    callers keep it for a run."""
-    f = plant.rhs if saturate else plant.dynamics
-    return flow(f, plant.n_states, plant.n_inputs, plant.project if project else None, what=plant.name)
+    when ``project`` (``None`` when it cannot be compiled).  Traced once per plant instance (:func:`cached`)."""
+    name = "rhs" if saturate else "dynamics"
+    names = (name, "project") if project else (name,)
+    return cached(plant, ("flow",) + names + _code(plant, *names),
+                  lambda: flow(getattr(plant, name), plant.n_states, plant.n_inputs,
+                               plant.project if project else None,
+                               what=f"{plant.name} ({type(plant).__name__}.{', '.join(names)})"))
 
 
 def model_flow(setup, *, saturate=True, project=False):
@@ -196,3 +339,47 @@ def model_flow(setup, *, saturate=True, project=False):
     if getattr(setup, "backend", DEFAULT_BACKEND) != "compiled":
         return None
     return plant_flow(setup.model, saturate=saturate, project=project)
+
+
+class OutputFlow(_Compiled):
+    """An autonomous flow ``d' = f(d)`` sampled with an output ``g(d)``: ``out_k = g(d_k)``, then ``d_{k+1}`` after
+    ``n_sub`` RK4 steps of ``h`` (an open-loop attack's signal over its window, for one run).
+
+    ``f(d) -> (n,)`` and ``g(d) -> (q,)`` are traced on one state ``d`` of ``n``; raises :class:`TraceError`.
+    """
+
+    def __init__(self, f, g, n):
+        tf, tg = trace(f, (("x", n),), "f"), trace(g, (("x", n),), "g")
+        if tf.n_out != n:
+            raise TraceError(f"the vector field returns {tf.n_out} values for a state of {n}")
+        i4, i8, i12 = " " * 4, " " * 8, " " * 12
+        self.source = ("@njit(cache=True, nogil=True)\n"
+                       "def sequence(d0, c_rhs, c_g, h, n_sub, out, last):\n"
+                       '    """out[k] = g(d_k) for every sample k, d_{k+1} = n_sub RK4 steps of d_k; last = d_N."""\n' +
+                       _each(n, "x_{i} = d0[{i}]", i4) + "    for k in range(out.shape[0]):\n" +
+                       _emit(tg, {"x": "x_{}"}, "c_g", "out[k, {}]", "g", i8) +
+                       "        for _ in range(n_sub):\n" + _rk4_block(tf, None, n, "", i12, "r") +
+                       _each(n, "last[{i}] = x_{i}", i4))
+        self.n, self.q = n, tg.n_out
+        self.c, self.cg = tf.consts, tg.consts
+        self.module = _module(self.source)
+
+    def run(self, d0, n_samples, h, n_sub):
+        """``(out (n_samples, q), d after the last sample (n,))`` from ``d0`` ``(n,)``."""
+        out, last = np.empty((int(n_samples), self.q)), np.empty(self.n)
+        self.module.sequence(np.ascontiguousarray(d0, dtype=float), self.c, self.cg, float(h), int(n_sub), out, last)
+        return out, last
+
+
+def output_flow(f, g, n, *, what=None):
+    """An :class:`OutputFlow`, or ``None`` when numba is missing or ``f`` or ``g`` cannot be traced (with one
+    :class:`CompiledFallbackWarning` naming ``what``, unless it is ``None``)."""
+    reason = "numba is not installed"
+    if available():
+        try:
+            return OutputFlow(f, g, n)
+        except TraceError as exc:
+            reason = str(exc)
+    if what is not None:
+        fallback_warning(what, reason)
+    return None

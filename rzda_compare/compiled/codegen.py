@@ -112,24 +112,34 @@ def _emit(traced, inputs, consts, out, prefix, indent):
     return "".join(f"{indent}{ln}\n" for ln in traced.lines(inputs, consts, out, prefix))
 
 
+def _consts(parts, indent):
+    """Every constant of the traced ``parts`` (``{name: Traced}``) read once into a local scalar ``c_<name>_<k>``.
+
+    A kernel's constants are then registers: read from their vectors inside the loops, the compiler would
+    read them again after every store to a record (it cannot know the arrays apart).
+    """
+    return "".join(f"{indent}c_{name}_{k} = c_{name}[{k}]\n" for name, t in parts.items() for k in range(len(t.consts)))
+
+
 def _each(k, fmt, indent):
     """``fmt`` for ``i = 0 .. k-1``, one line each (the kernels are unrolled: sizes are known when generated)."""
     return "".join(f"{indent}{fmt.format(i=i)}\n" for i in range(k))
 
 
-def _rk4_block(rhs, proj, n, u, indent, tag):
+def _rk4_block(rhs, proj, n, u, indent, tag, local=False):
     """One classical RK4 step of ``h`` of the scalars ``x_0..`` (``u`` held), then the projection.
 
     The operations are the numpy engine's, in its order: ``y + 0.5 * h * k1``, ...,
-    ``y + (h / 6) * (k1 + 2 k2 + 2 k3 + k4)``; every value is a local scalar.
+    ``y + (h / 6) * (k1 + 2 k2 + 2 k3 + k4)``; every value is a local scalar (``local``: the constants too,
+    read by :func:`_consts`).
     """
-    code = _emit(rhs, {"x": "x_{}", "u": u}, "c_rhs", "k1_{}", f"{tag}a", indent)
+    code = _emit(rhs, {"x": "x_{}", "u": u}, "c_rhs_{}" if local else "c_rhs", "k1_{}", f"{tag}a", indent)
     for src, dst, coef in (("k1", "k2", "0.5 * h"), ("k2", "k3", "0.5 * h"), ("k3", "k4", "h")):
         code += _each(n, f"s_{{i}} = x_{{i}} + {coef} * {src}_{{i}}", indent)
-        code += _emit(rhs, {"x": "s_{}", "u": u}, "c_rhs", dst + "_{}", f"{tag}{dst}", indent)
+        code += _emit(rhs, {"x": "s_{}", "u": u}, "c_rhs_{}" if local else "c_rhs", dst + "_{}", f"{tag}{dst}", indent)
     code += _each(n, "x_{i} = x_{i} + (h / 6.0) * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})", indent)
     if proj is not None:
-        code += _emit(proj, {"x": "x_{}"}, "c_proj", "q_{}", f"{tag}p", indent)
+        code += _emit(proj, {"x": "x_{}"}, "c_proj_{}" if local else "c_proj", "q_{}", f"{tag}p", indent)
         code += _each(n, "x_{i} = q_{i}", indent)
     return code
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .codegen import _Compiled, _each, _emit, _module, _rk4_block, available, fallback_warning
+from .codegen import _Compiled, _consts, _each, _emit, _module, _rk4_block, available, fallback_warning
 from .trace import TraceError, trace
 
 _UKF = """
@@ -67,6 +67,7 @@ def ukf_run(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub,
     Ps = np.empty((n, n))
     L = np.empty((n, n))
     pts = np.empty((ns, n))
+CONSTS
     for b in range(B):
         for k in range(N):
             if not started[b]:
@@ -169,38 +170,263 @@ def _ukf_source(rhs, out, n, m, p):
     """The unscented Kalman filter over a whole record, the model's ``rhs`` and ``output`` inlined."""
     i20, i16 = " " * 20, " " * 16
     out_sigma = (_each(n, "x_{i} = SF[b, q, {i}]", "") +
-                 _emit(out, {"x": "x_{}"}, "c_out", "SH[q, {}]", "o", ""))
+                 _emit(out, {"x": "x_{}"}, "c_out_{}", "SH[q, {}]", "o", ""))
     propagate = (_each(n, "x_{i} = pts[q, {i}]", "") +
-                 "for _ in range(n_sub):\n" + _rk4_block(rhs, None, n, "u_{}", "    ", "r") +
+                 "for _ in range(n_sub):\n" + _rk4_block(rhs, None, n, "u_{}", "    ", "r", local=True) +
                  _each(n, "SF[b, q, {i}] = x_{i}", ""))
     src = _UKF.replace(i20 + "OUT_SIGMA\n", "".join(i20 + ln + "\n" for ln in out_sigma.splitlines()))
     src = src.replace(i16 + "PROPAGATE\n", "".join(i16 + ln + "\n" for ln in propagate.splitlines()))
     src = src.replace(" " * 12 + "UNPACK_U\n", _each(m, "u_{i} = u_p[b, k, {i}]", " " * 12))
+    src = src.replace("CONSTS\n", _consts({"rhs": rhs, "out": out}, " " * 4))
     src = src.replace("N_STATES", str(n)).replace("N_OUTPUTS", str(p))  # known sizes: loops the compiler unrolls
     return src
 
 
+_UKF_BATCH = """
+@njit(cache=True, nogil=True, error_model="numpy")
+def _chol_b(A, L, n, acc, bad):
+    # lower Cholesky factors of every run's A[:, :, b] (the same operations as _chol, run by run); bad[b] > 0
+    # where one is not positive definite (its factor is then NaN)
+    B = acc.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            for b in range(B):
+                acc[b] = A[i, j, b]
+            for k in range(j):
+                for b in range(B):
+                    acc[b] -= L[i, k, b] * L[j, k, b]
+            if i == j:
+                for b in range(B):
+                    v = acc[b]
+                    bad[b] += 0.0 if v > 0.0 else 1.0
+                    L[i, i, b] = np.sqrt(v)
+            else:
+                for b in range(B):
+                    L[i, j, b] = acc[b] / L[j, j, b]
+        for j in range(i + 1, n):
+            for b in range(B):
+                L[i, j, b] = 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lower_solve_b(L, rhs, out, n, acc):
+    B = acc.shape[0]
+    for i in range(n):
+        for b in range(B):
+            acc[b] = rhs[i, b]
+        for k in range(i):
+            for b in range(B):
+                acc[b] -= L[i, k, b] * out[k, b]
+        for b in range(B):
+            out[i, b] = acc[b] / L[i, i, b]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _upper_solve_b(L, rhs, out, n, acc):
+    # solves L^T out = rhs
+    B = acc.shape[0]
+    for i in range(n - 1, -1, -1):
+        for b in range(B):
+            acc[b] = rhs[i, b]
+        for k in range(i + 1, n):
+            for b in range(B):
+                acc[b] -= L[k, i, b] * out[k, b]
+        for b in range(B):
+            out[i, b] = acc[b] / L[i, i, b]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _points_b(X, P, scale, Ps, L, pts, n, acc, bad):
+    # Merwe sigma points of every run's (x, P), ordered as filterpy's: x, x + columns of L, x - columns of L
+    B = acc.shape[0]
+    for i in range(n):
+        for j in range(n):
+            for b in range(B):
+                Ps[i, j, b] = scale * (0.5 * (P[i, j, b] + P[j, i, b]))
+    _chol_b(Ps, L, n, acc, bad)
+    for i in range(n):
+        for b in range(B):
+            pts[0, i, b] = X[i, b]
+    for q in range(n):
+        for i in range(n):
+            for b in range(B):
+                pts[1 + q, i, b] = X[i, b] + L[i, q, b]
+                pts[1 + n + q, i, b] = X[i, b] - L[i, q, b]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def ukf_batch(X, P, SF, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub, c_rhs, c_out, res):
+    # ukf_run with the batch innermost: every operation of one sample runs over the runs in turn (the same
+    # operations, in the same order, for every run).  X (n, B), P (n, n, B), SF (2n+1, n, B): the filters'
+    # state, updated in place; started: every run has had its first sample; u_p (N, m, B), y (N, p, B);
+    # res (N, p, B).  Returns -1, or the first sample at which a covariance is not positive definite.
+    n = N_STATES
+    p = N_OUTPUTS
+    ns = 2 * n + 1
+    B = X.shape[1]
+    N = u_p.shape[0]
+    SH = np.empty((ns, p, B))
+    zp = np.empty((p, B))
+    S = np.empty((p, p, B))
+    Ls = np.empty((p, p, B))
+    Pxz = np.empty((n, p, B))
+    K = np.empty((n, p, B))
+    col = np.empty((p, B))
+    tmp = np.empty((p, B))
+    nu = np.empty((p, B))
+    Ps = np.empty((n, n, B))
+    L = np.empty((n, n, B))
+    pts = np.empty((ns, n, B))
+    acc = np.empty(B)
+    bad = np.zeros(B)
+    row = np.empty((p, B))
+CONSTS
+    for k in range(N):
+        if not started:
+            for j in range(p):
+                for b in range(B):
+                    res[k, j, b] = 0.0
+            started = True
+        else:
+            for q in range(ns):
+                for b in range(B):
+OUT_SIGMA
+            for j in range(p):
+                for b in range(B):
+                    v = 0.0
+                    for q in range(ns):
+                        v += Wm[q] * SH[q, j, b]
+                    zp[j, b] = v
+            for i in range(p):
+                for j in range(i, p):
+                    for b in range(B):
+                        v = 0.0
+                        for q in range(ns):
+                            v += Wc[q] * (SH[q, i, b] - zp[i, b]) * (SH[q, j, b] - zp[j, b])
+                        S[i, j, b] = v + R[i, j]
+                        S[j, i, b] = v + R[j, i]
+            for i in range(n):
+                for j in range(p):
+                    for b in range(B):
+                        v = 0.0
+                        for q in range(ns):
+                            v += Wc[q] * (SF[q, i, b] - X[i, b]) * (SH[q, j, b] - zp[j, b])
+                        Pxz[i, j, b] = v
+            _chol_b(S, Ls, p, acc, bad)
+            if bad.sum() > 0.0:
+                return k
+            for i in range(n):  # K = Pxz S^-1: S K_i^T = Pxz_i^T
+                for j in range(p):
+                    for b in range(B):
+                        row[j, b] = Pxz[i, j, b]
+                _lower_solve_b(Ls, row, tmp, p, acc)
+                _upper_solve_b(Ls, tmp, col, p, acc)
+                for j in range(p):
+                    for b in range(B):
+                        K[i, j, b] = col[j, b]
+            for j in range(p):
+                for b in range(B):
+                    nu[j, b] = y[k, j, b] - zp[j, b]
+            for i in range(n):
+                for b in range(B):
+                    v = 0.0
+                    for j in range(p):
+                        v += K[i, j, b] * nu[j, b]
+                    X[i, b] += v
+            for i in range(n):  # P -= K S K^T, which is K Pxz^T (K = Pxz S^-1)
+                for j in range(n):
+                    for b in range(B):
+                        v = 0.0
+                        for a in range(p):
+                            v += K[i, a, b] * Pxz[j, a, b]
+                        P[i, j, b] -= v
+            if normalize:
+                _lower_solve_b(Ls, nu, tmp, p, acc)
+                for j in range(p):
+                    for b in range(B):
+                        res[k, j, b] = tmp[j, b]
+            else:
+                for j in range(p):
+                    for b in range(B):
+                        res[k, j, b] = nu[j, b]
+        # predict k+1 with u_p[k] from sigma points of the posterior
+        _points_b(X, P, scale, Ps, L, pts, n, acc, bad)
+        if bad.sum() > 0.0:
+            return k
+        for q in range(ns):  # each sub-step over every run in turn (the runs' loop innermost, as the compiler wants)
+            for i in range(n):
+                for b in range(B):
+                    SF[q, i, b] = pts[q, i, b]
+            for _ in range(n_sub):
+                for b in range(B):
+PROPAGATE
+        for i in range(n):
+            for b in range(B):
+                v = 0.0
+                for q in range(ns):
+                    v += Wm[q] * SF[q, i, b]
+                X[i, b] = v
+        for i in range(n):  # symmetric: each product is formed once
+            for j in range(i, n):
+                for b in range(B):
+                    v = 0.0
+                    for q in range(ns):
+                        v += Wc[q] * (SF[q, i, b] - X[i, b]) * (SF[q, j, b] - X[j, b])
+                    P[i, j, b] = v + Q[i, j]
+                    P[j, i, b] = v + Q[j, i]
+        _points_b(X, P, scale, Ps, L, pts, n, acc, bad)
+        if bad.sum() > 0.0:
+            return k
+        for q in range(ns):
+            for i in range(n):
+                for b in range(B):
+                    SF[q, i, b] = pts[q, i, b]
+    return -1
+"""
+
+
+def _ukf_batch_source(rhs, out, n, m, p):
+    """The batch-innermost unscented Kalman filter over a whole record, the model's ``rhs`` and ``output`` inlined."""
+    i20 = " " * 20
+    out_sigma = (_each(n, "x_{i} = SF[q, {i}, b]", "") +
+                 _emit(out, {"x": "x_{}"}, "c_out_{}", "SH[q, {}, b]", "o", ""))
+    propagate = (_each(n, "x_{i} = SF[q, {i}, b]", "") + _each(m, "u_{i} = u_p[k, {i}, b]", "") +
+                 _rk4_block(rhs, None, n, "u_{}", "", "r", local=True) + _each(n, "SF[q, {i}, b] = x_{i}", ""))
+    src = _UKF_BATCH.replace("OUT_SIGMA\n", "".join(i20 + ln + "\n" for ln in out_sigma.splitlines()))
+    src = src.replace("PROPAGATE\n", "".join(i20 + ln + "\n" for ln in propagate.splitlines()))
+    src = src.replace("CONSTS\n", _consts({"rhs": rhs, "out": out}, " " * 4))
+    return src.replace("N_STATES", str(n)).replace("N_OUTPUTS", str(p))
+
+
 def _nominal_source(parts, n, m, p):
-    """The paper's detector over a whole record: the nominal model closed with the PI, driven by ``y``."""
-    i8, i12, i16 = " " * 8, " " * 12, " " * 16
-    sat = (_emit(parts["sat"], {"u": "uc_{}"}, "c_sat", "um_{}", "v", i12) if "sat" in parts
+    """The paper's detector over a whole record: the nominal model closed with the PI, driven by ``y``.
+
+    The batch innermost (each phase of a sample over every run in turn, as the engine's loop): the same
+    operations, in the same order, for every run.
+    """
+    i12, i16 = " " * 12, " " * 16
+    sat = (_emit(parts["sat"], {"u": "uc_{}"}, "c_sat_{}", "um_{}", "v", i12) if "sat" in parts
            else _each(m, "um_{i} = uc_{i}", i12))
     return ("@njit(cache=True, nogil=True)\n"
-            "def nominal_run(X, C, u_p, y, kp, ki, Ts, h, n_sub, c_rhs, c_out, c_uff, c_sat, res, last_u, last_y):\n"
-            '    """X (B, n), C (B, m): the model\'s state and integrator (updated in place);\n'
-            '    res (B, N, m) = u_p - u_mc; last_u, last_y: u_mc and the model output of the last sample."""\n'
-            "    for b in range(X.shape[0]):\n" + _each(n, "x_{i} = X[b, {i}]", i8) +
-            _each(m, "ci_{i} = C[b, {i}]", i8) +
-            "        for k in range(y.shape[1]):\n" +
-            _emit(parts["out"], {"x": "x_{}"}, "c_out", "xm_{}", "o", i12) +
-            _each(p, "yk_{i} = y[b, k, {i}]", i12) +
-            _emit(parts["uff"], {"r": "yk_{}"}, "c_uff", "ff_{}", "f", i12) +
-            _each(m, "uc_{i} = ff_{i} + kp[{i}] * (yk_{i} - xm_{i}) + ki[{i}] * ci_{i}", i12) + sat +
+            "def nominal_run(X, C, u_p, y, kp, ki, Ts, h, n_sub, c_rhs, c_out, c_uff, c_sat, res, UM, XM):\n"
+            '    """X (n, B), C (m, B): the model\'s state and integrator (updated in place); res (B, N, m) =\n'
+            '    u_p - u_mc; UM (m, B), XM (p, B): u_mc and the model output of the last sample."""\n'
+            "    B = X.shape[1]\n"
+            + _consts(parts, " " * 4) + _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
+            "    for k in range(y.shape[1]):\n"
+            "        for b in range(B):\n" + _each(n, "x_{i} = X[{i}, b]", i12) +
+            _emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "xm_{}", "o", i12) +
+            _each(p, "yk_{i} = y[b, k, {i}]", i12) + _each(m, "ci_{i} = C[{i}, b]", i12) +
+            _emit(parts["uff"], {"r": "yk_{}"}, "c_uff_{}", "ff_{}", "f", i12) +
+            _each(m, "uc_{i} = ff_{i} + kp_{i} * (yk_{i} - xm_{i}) + ki_{i} * ci_{i}", i12) + sat +
             _each(m, "res[b, k, {i}] = u_p[b, k, {i}] - um_{i}", i12) +
-            _each(m, "ci_{i} = ci_{i} + Ts * (yk_{i} - xm_{i})", i12) +
-            "            for _ in range(n_sub):\n" + _rk4_block(parts["rhs"], None, n, "um_{}", i16, "r") +
-            _each(n, "X[b, {i}] = x_{i}", i8) + _each(m, "C[b, {i}] = ci_{i}", i8) +
-            _each(m, "last_u[b, {i}] = um_{i}", i8) + _each(p, "last_y[b, {i}] = xm_{i}", i8))
+            _each(m, "C[{i}, b] = ci_{i} + Ts * (yk_{i} - xm_{i})", i12) +
+            _each(m, "UM[{i}, b] = um_{i}", i12) + _each(p, "XM[{i}, b] = xm_{i}", i12) +
+            "        for _ in range(n_sub):\n"
+            "            for b in range(B):\n" + _each(n, "x_{i} = X[{i}, b]", i16) +
+            _each(m, "um_{i} = UM[{i}, b]", i16) +
+            _rk4_block(parts["rhs"], None, n, "um_{}", i16, "r", local=True) +
+            _each(n, "X[{i}, b] = x_{i}", i16))
 
 
 def _replica_source(sat, m, saturate):
@@ -266,8 +492,10 @@ class NominalLoopKernel(_Compiled):
         f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         B, N = u_p.shape[:2]
         res = np.empty((B, N, self.m))
-        last_u, last_y = np.empty((B, self.m)), np.empty((B, self.p))
+        UM, XM = np.zeros((self.m, B)), np.zeros((self.p, B))
+        Xb, Cb = f64(X.T), f64(C.T)  # the run axis last
         c = {k: self.parts[k].consts if k in self.parts else np.zeros(0) for k in ("rhs", "out", "uff", "sat")}
-        self.module.nominal_run(X, C, f64(u_p), f64(y), self.kp, self.ki, float(Ts), float(h), int(n_sub),
-                                c["rhs"], c["out"], c["uff"], c["sat"], res, last_u, last_y)
-        return res, last_u, last_y
+        self.module.nominal_run(Xb, Cb, f64(u_p), f64(y), self.kp, self.ki, float(Ts), float(h), int(n_sub),
+                                c["rhs"], c["out"], c["uff"], c["sat"], res, UM, XM)
+        X[...], C[...] = Xb.T, Cb.T
+        return res, UM.T.copy(), XM.T.copy()

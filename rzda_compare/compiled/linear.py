@@ -18,14 +18,16 @@ def _sum(terms):
 
 
 def _source(n, widths, r, base):
+    """The filter with the batch innermost (every run of a sample in turn; the state ``W`` ``(n, B)``, the run
+    axis last): the same operations, in the same order, for every run."""
     i8, i12 = " " * 8, " " * 12
     ins = ", ".join(f"v{a}, o{a}" for a in range(len(widths)))
     lines = ["@njit(cache=True, nogil=True)",
-             f"def lti(A, Bm, C, D, w, {ins}, base, c0, out):",
+             f"def lti(A, Bm, C, D, W, {ins}, base, c0, out):",
              '    """y_k = C w_k + D v_k (or base_k - (c0 + y_k)), w_{k+1} = A w_k + B v_k, v_k = inputs - offsets."""',
-             f"    for b in range({'v0.shape[0]' if widths else 'w.shape[0]'}):"]
-    lines += [f"{i8}w_{i} = w[b, {i}]" for i in range(n)]
-    lines += [f"{i8}for k in range(out.shape[1]):"]
+             "    for k in range(out.shape[1]):",
+             f"{i8}for b in range(W.shape[1]):"]
+    lines += [f"{i12}w_{i} = W[{i}, b]" for i in range(n)]
     q = 0
     for a, width in enumerate(widths):
         lines += [f"{i12}v_{q + j} = v{a}[b, k, {j}] - o{a}[{j}]" for j in range(width)]
@@ -35,10 +37,8 @@ def _source(n, widths, r, base):
         y = f"({cw}) + ({dv})"
         lines.append(f"{i12}out[b, k, {i}] = " + (f"base[b, k, {i}] - (c0[{i}] + ({y}))" if base else y))
     for i in range(n):
-        lines.append(f"{i12}n_{i} = ({_sum([f'A[{i}, {j}] * w_{j}' for j in range(n)])}) + "
+        lines.append(f"{i12}W[{i}, b] = ({_sum([f'A[{i}, {j}] * w_{j}' for j in range(n)])}) + "
                      f"({_sum([f'Bm[{i}, {j}] * v_{j}' for j in range(q)])})")
-    lines += [f"{i12}w_{i} = n_{i}" for i in range(n)]
-    lines += [f"{i8}w[b, {i}] = w_{i}" for i in range(n)]
     return "\n".join(lines) + "\n"
 
 
@@ -59,7 +59,7 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     A, B, C, D = (f64(m) for m in (A, B, C, D))
     n, r = A.shape[0], C.shape[0]
-    w = np.array(w0, dtype=float, order="C")
+    w = np.ascontiguousarray(np.transpose(np.asarray(w0, dtype=float)))  # (n, runs): the run axis last
     args = []
     for v, off in inputs:
         args += [f64(v), f64(np.broadcast_to(off, np.shape(v)[-1:]))]
@@ -73,4 +73,4 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
         fallback_warning("a linear filter", str(exc))
         return None
     mod.lti(A, B, C, D, w, *args, base_arr, c0_arr, out)
-    return out, w
+    return out, np.ascontiguousarray(w.T)

@@ -394,7 +394,16 @@ class TArray(np.lib.mixins.NDArrayOperatorsMixin):
         if name == "where" and len(args) == 3:
             c, a, b = (_obj(v) for v in args)
             return _wrap(np.frompyfunc(_select, 3, 1)(c, a, b))
-        raise TraceError(f"np.{name} is not supported in compiled code")
+        if name == "solve" and func is np.linalg.solve:
+            A, b = (_obj(v) for v in args)
+            if A.shape[-2:] != (1, 1):  # LAPACK's pivoting is a branch on values; one equation is a division
+                raise TraceError(f"np.linalg.solve of a {A.shape[-2]} x {A.shape[-1]} system is not supported in "
+                                 "compiled code (one equation is)")
+            vector = b.ndim == 1 if np.lib.NumpyVersion(np.__version__) >= "2.0.0" else b.ndim == A.ndim - 1
+            a = A[..., 0, :] if vector else A[..., :1, :]  # b a vector (1,) or columns (..., 1, k), as numpy reads it
+            return _wrap(np.frompyfunc(lambda u, v: _apply("true_divide", (u, v)), 2, 1)(b, a))
+        where = "np.linalg." if "linalg" in func.__module__ else "np."
+        raise TraceError(f"{where}{name} is not supported in compiled code")
 
 
 def _select(c, a, b):

@@ -56,6 +56,10 @@ def _creator(original, fill):
     def make(*args, **kw):
         if not _TRACING.active:  # another thread: numpy exactly as called
             return original(*args, **kw)
+        pos = 1 if fill is not None else 2  # zeros/ones/empty(shape, dtype), full(shape, fill_value, dtype)
+        dtype = kw.get("dtype", args[pos] if len(args) > pos else None)
+        if dtype is not None and np.dtype(dtype) != np.dtype(float):  # not a state array (numpy's own bool masks)
+            return original(*args, **kw)
         shape = args[0] if args else kw["shape"]
         value = fill if fill is not None else (args[1] if len(args) > 1 else kw.get("fill_value"))
         out = _empty(shape, dtype=object)
@@ -165,7 +169,7 @@ class Traced:
                 return names[v]
             if kind == "lit":
                 return v
-            return f"{consts}[{v}]"
+            return consts.format(v) if "{}" in consts else f"{consts}[{v}]"
 
         lines = []
         for nid, tpl, args in self._ops:

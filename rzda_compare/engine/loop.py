@@ -3,8 +3,6 @@ compiled kernel when every component allows it, with disturbances on the true pl
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ..attacks import rk4_autonomous
@@ -59,9 +57,9 @@ def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):
 
 def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c, n_all, keep, Ts,
                  h, n_sub, backend, extra_req, extra_noise, switches):
-    """The engine's loop, sample by sample, every block called on the whole batch; time-major records."""
+    """The engine's loop, sample by sample, every block called on the whole batch (``n_all``: time-major noise
+    ``(N, B, p)``); time-major records."""
     N, B = len(t), state.shape[0]
-    n_all = None if n_all is None else np.ascontiguousarray(np.swapaxes(n_all, 0, 1))
     p, m = plant.n_outputs, plant.n_inputs
     widths = {"y": p, "u_c": m, "alpha": m, "beta": p, "z_r": m, "u_p": m, "state": plant.n_states,
               "residual": detector.n_residuals_ if detector is not None else m}
@@ -164,18 +162,15 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
 
 
 def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
-    """The loop of :func:`_whole_loop_kernels` in one compiled call; run-major records."""
+    """The loop of :func:`_whole_loop_kernels` in one compiled call (``n_all``: time-major noise ``(N, B, p)``);
+    run-major records."""
     N, B = len(t), c0.shape[0]
     uff = controller.u_ff_sequence(r_all)
-    alpha = np.zeros((N, m))
-    if attack is not None:  # open loop: the same signal for every run, whatever the loop does
-        attack.reset(dataclasses.replace(attack.setup_, n_runs=1), seed=None)
-        for k in range(N):
-            alpha[k] = attack.signal(t[k], r_all[k], r_all[k][None])[0]
-            attack.advance(t[k], r_all[k][None], np.zeros((1, m)))
+    # open loop: the same signal for every run, whatever the loop does
+    alpha = np.zeros((N, m)) if attack is None else np.ascontiguousarray(attack.open_loop_signal(t, r_all), float)
     kp, ki = controller.pi_form()
-    state, y, u_c, u_p = kernels.closed_loop(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h, n_sub,
-                                             keep_uc="u_c" in keep, keep_up="u_p" in keep)
+    state, y, u_c, u_p = kernels.closed_loop_batch(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h,
+                                                   n_sub, keep_uc="u_c" in keep, keep_up="u_p" in keep)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
            "beta": np.zeros((B, N, plant.n_outputs)) if "beta" in keep else None,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,11 +68,12 @@ class MeasurementNoise:
             return math.sqrt(self.power / self.ts)
         return float(self.std or 0.0)
 
-    def sample(self, t, seed, run_ids, n_out):
-        """Noise ``(B, N, n_out)`` at sample times ``t`` for runs ``run_ids``."""
+    def sample(self, t, seed, run_ids, n_out, *, time_major=False):
+        """Noise ``(B, N, n_out)`` at sample times ``t`` for runs ``run_ids`` (``time_major``: ``(N, B, n_out)``,
+        the same values)."""
         t = np.asarray(t)
         B = len(run_ids)
-        out = np.zeros((B, len(t), n_out))
+        out = np.zeros((len(t), B, n_out) if time_major else (B, len(t), n_out))
         if self.sigma == 0:
             return out
         if self.ts is None:
@@ -81,8 +83,40 @@ class MeasurementNoise:
         n = int(idx.max()) + 1
         for b, i in enumerate(run_ids):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(i),)))
-            out[b] = self.sigma * rng.standard_normal((n, n_out))[idx]
+            (out[:, b] if time_major else out[b])[...] = self.sigma * rng.standard_normal((n, n_out))[idx]
         return out
+
+
+class Derived(Mapping):
+    """A read-only mapping computed at its first read: ``fn(*args)`` (a plant's signals or events of a trace).
+
+    A trace's derived signals and events cost as much as a pass over its state; a study that reads
+    neither (most detection blocks) does not pay for them.  Pickles as the plain dict it computes.
+    """
+
+    def __init__(self, fn, *args):
+        self._fn, self._args, self._value = fn, args, None
+
+    def _get(self):
+        if self._value is None:
+            self._value = dict(self._fn(*(a._get() if isinstance(a, Derived) else a for a in self._args)))
+            self._fn = self._args = None
+        return self._value
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
+
+    def __reduce__(self):
+        return dict, (self._get(),)
+
+    def __repr__(self):
+        return repr(self._get())
 
 
 #: The run arrays :func:`simulate` can leave out (``record=``); ``extra``: the in-loop detector's recorded signals.
@@ -115,9 +149,11 @@ class Trace:
     u_p : plant input, after saturation
     residual : the in-loop detector's residual (``nan`` without one)
     alarm : in-loop alarm state ``(B, N)``
-    signals : ``{name: (B, N)}``, the plant's named signals (four-tank: ``h1`` .. ``h4``)
+    signals : ``{name: (B, N)}``, the plant's named signals (four-tank: ``h1`` .. ``h4``), computed at the first
+        read (a read-only mapping)
     extra : ``{name: (B, N, k)}``, what the in-loop detector published (:meth:`Detector.recorded`)
-    events : ``{name: (B,)}``, the plant's events (four-tank: ``emptied_time``, ``emptied_tank``)
+    events : ``{name: (B,)}``, the plant's events (four-tank: ``emptied_time``, ``emptied_tank``), computed at
+        the first read
     names : ``{"states", "inputs", "outputs", "signals"}`` -> names
     units : ``{name: unit}`` for every named component
     run_ids : the runs' ids, ``(B,)`` (each run's noise is seeded by its id)

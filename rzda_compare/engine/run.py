@@ -23,6 +23,7 @@ from .records import (
     DEFAULT_N_SUB,
     DEFAULT_TS,
     RECORDABLE,
+    Derived,
     MeasurementNoise,
     Trace,
 )
@@ -137,7 +138,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         raise ValueError(f"reference: {o.name} must lie in ({lo[j]:g}, {hi[j]:g}] {o.unit} for {plant.name} "
                          f"(got {r_all[k, j]:g} at t = {t[k]:g} s)")
     noise = noise or MeasurementNoise()
-    n_all = noise.sample(t, seed, run_ids, p) if noise.sigma > 0 else None  # (B, N, p)
+    n_all = noise.sample(t, seed, run_ids, p, time_major=True) if noise.sigma > 0 else None  # (N, B, p)
 
     # initial state: loop at rest at r(0)
     r0 = r_all[0]
@@ -194,7 +195,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                   n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,
                                   switches)
     st = rec["state"]
-    signals = plant.signals(st)
+    signals = Derived(plant.signals, st)  # computed when read: a detection study reads neither these nor the events
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),
             "attack": repr(attack), "mitigator": repr(mitigator), "detector": repr(detector)}
     if mitigator is not None:
@@ -203,10 +204,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         info["baseline_mean"] = cal.mean.copy()
         info["baseline_thr"] = cal.thr.copy()
     names = {"states": [s.name for s in plant.states], "inputs": [s.name for s in plant.inputs],
-             "outputs": [s.name for s in plant.outputs], "signals": list(signals),
+             "outputs": [s.name for s in plant.outputs], "signals": [s.name for s in plant.signal_list()],
              "zero": [s.name for s in plant.zero_signals()]}
     units = {s.name: s.unit for s in plant.states + plant.inputs + plant.outputs + tuple(plant.signal_list())
              + tuple(plant.zero_signals())}
     return Trace(t=t, r=r_all, x=plant.output(st), z=plant.zero_coordinates(st), run_ids=run_ids,
-                 signals=signals, extra=extra, events=plant.events(t, signals), names=names, units=units,
+                 signals=signals, extra=extra, events=Derived(plant.events, t, signals), names=names, units=units,
                  info=info, **rec)

@@ -125,22 +125,25 @@ class FourTank(Plant):
     # --- the normal form ------------------------------------------------------
     def H(self, z, x):
         """Zero dynamics ``H(z, x)`` (paper eq. nonsys2), shapes ``(..., 2)``."""
+        return self._H(*self._roots(z, x))
+
+    def _roots(self, z, x):
+        """``sqrt`` of the four levels (``h1``..``h4``, floored at 0) of ``(z, x)``: what the outflows need."""
         z = np.asarray(z, dtype=float)
         x = np.asarray(x, dtype=float)
-        sh1, sh2 = _sqrt0(x[..., 0]), _sqrt0(x[..., 1])
-        sh3 = _sqrt0(z[..., 0] + self.T2 * x[..., 1])
-        sh4 = _sqrt0(z[..., 1] + self.T1 * x[..., 0])
+        return (_sqrt0(x[..., 0]), _sqrt0(x[..., 1]), _sqrt0(z[..., 0] + self.T2 * x[..., 1]),
+                _sqrt0(z[..., 1] + self.T1 * x[..., 0]))
+
+    def _H(self, sh1, sh2, sh3, sh4):
         return np.stack([-self._cL * sh3 + self._c12 * (sh2 - sh4),
                          -self._cR * sh4 + self._c21 * (sh1 - sh3)], axis=-1)
 
+    def _F(self, sh1, sh2, sh3, sh4):
+        return np.stack([self._cL * (sh3 - sh1), self._cR * (sh4 - sh2)], axis=-1)
+
     def F(self, z, x):
         """Drift of the measured levels ``F(z, x)`` (paper eq. nonsys22)."""
-        z = np.asarray(z, dtype=float)
-        x = np.asarray(x, dtype=float)
-        sh1, sh2 = _sqrt0(x[..., 0]), _sqrt0(x[..., 1])
-        sh3 = _sqrt0(z[..., 0] + self.T2 * x[..., 1])
-        sh4 = _sqrt0(z[..., 1] + self.T1 * x[..., 0])
-        return np.stack([self._cL * (sh3 - sh1), self._cR * (sh4 - sh2)], axis=-1)
+        return self._F(*self._roots(z, x))
 
     def saturate(self, u):
         """Pump voltage saturation ``[u_min, u_max]``."""
@@ -155,10 +158,9 @@ class FourTank(Plant):
         return self.dynamics(state, np.clip(u, self.params.u_min, self.params.u_max))
 
     def dynamics(self, state, u):
-        """The same right-hand side without saturating ``u``."""
-        z = state[..., :2]
-        x = state[..., 2:]
-        return np.concatenate([self.H(z, x), self.F(z, x) + self.g_diag * u], axis=-1)
+        """The same right-hand side without saturating ``u`` (the four roots computed once for ``H`` and ``F``)."""
+        roots = self._roots(state[..., :2], state[..., 2:])
+        return np.concatenate([self._H(*roots), self._F(*roots) + self.g_diag * u], axis=-1)
 
     def state_from(self, other, state):
         """A state of ``other`` (a four-tank with other parameters) in this plant's ``(z, x)`` coordinates."""
@@ -174,8 +176,8 @@ class FourTank(Plant):
     def f(self, state):
         """Drift ``(H(z, x), F(z, x))``."""
         state = np.asarray(state, float)
-        z, x = state[..., :2], state[..., 2:]
-        return np.concatenate([self.H(z, x), self.F(z, x)], axis=-1)
+        roots = self._roots(state[..., :2], state[..., 2:])
+        return np.concatenate([self._H(*roots), self._F(*roots)], axis=-1)
 
     def g(self, state):
         """Input matrix: the pumps enter the lower levels only (``G``), not ``z``."""

@@ -68,15 +68,29 @@ def _char_in(fontsize):
 class _Measure:
     """Text widths and line heights [in] measured with the figure's renderer, for wrapping table cells."""
 
+    #: widths already measured, by text and everything the measure depends on (a report measures the same
+    #: cells many times while it fits its tables)
+    _widths: dict = {}
+
     def __init__(self, fig, fontsize, weight="normal"):
+        import matplotlib as mpl
         from matplotlib.font_manager import FontProperties
 
         self.fig, self.r = fig, fig.canvas.get_renderer()
         self.prop = FontProperties(size=fontsize, weight=weight)
         self._h = {}
+        rc = mpl.rcParams
+        self._key = (float(fontsize), weight, float(fig.dpi), rc["text.hinting"], rc["text.hinting_factor"],
+                     tuple(rc["font.family"]), tuple(rc["font.sans-serif"]), rc["font.size"])
 
     def width(self, s):  # call inside _unhinted(): as wide as the PDF draws it (style.RC)
-        return self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
+        key = (s,) + self._key
+        w = self._widths.get(key)
+        if w is None:
+            if len(self._widths) > 200_000:
+                self._widths.clear()
+            w = self._widths[key] = self.r.get_text_width_height_descent(s, self.prop, ismath=False)[0] / self.fig.dpi
+        return w
 
     def height(self, n):
         if n not in self._h:

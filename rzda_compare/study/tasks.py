@@ -44,7 +44,7 @@ def _residuals(lp, det, trs, kinds):
     sizes = [tr.n_runs for tr in trs]
     det.reset(lp.detector_setup(sum(sizes), reference=reference, measured=tuple(n for n, _ in extra),
                                 commissioning=record), seed=lp.seed)
-    r_all = det.run(np.concatenate([tr.u_p for tr in trs]), np.concatenate(ys))
+    r_all = det.run(_stacked([tr.u_p for tr in trs]), _stacked(ys))
     out = {}
     for kind, tr, r in zip(kinds, trs, np.split(r_all, np.cumsum(sizes)[:-1]), strict=True):
         bad = np.zeros(0, dtype=bool) if np.isfinite(r).all() else ~np.isfinite(r).all(axis=(0, 2))
@@ -54,6 +54,13 @@ def _residuals(lp, det, trs, kinds):
                                      "on")
         out[kind] = r
     return out
+
+
+def _stacked(arrays):
+    """``arrays`` ``(B_i, N, k)`` stacked along the runs, C-contiguous (a trace's arrays are views of time-major
+    records; a detector's kernel reads run-major memory), in one copy."""
+    out = np.empty((sum(a.shape[0] for a in arrays),) + arrays[0].shape[1:])
+    return np.concatenate(arrays, out=out)
 
 
 def _groups(lp, traces):

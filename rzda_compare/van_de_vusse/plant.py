@@ -326,6 +326,19 @@ class VanDeVusse(Plant):
                              f"(the largest cB within them is {self._cB_top:.6g} mol/L)")
         return np.stack([cA, cB], axis=-1), D[..., None]
 
+    def steady_input(self, y_star, *, check=True):
+        """The steady dilution rate ``D*`` holding ``cB = y_star`` (the PI's feedforward).
+
+        With ``check=False`` (a noisy measurement) ``cB`` is clipped into ``(0, y_max]`` and nothing is
+        checked: the same numbers as :meth:`steady_state` of the clipped value, in plain numpy operations,
+        so that the compiled back end can trace it.
+        """
+        if check:
+            return self.steady_state(y_star)[1]
+        lo, hi = self.y_min, self.y_max
+        cB = np.clip(np.asarray(y_star, float), lo + 1e-9 * (1 + abs(lo)), hi)[..., 0]
+        return _d_of_ca(self.params, left_branch_ca(self.params, np.minimum(cB, self.cB_peak)))[..., None]
+
     def steady_gain(self, y_star):
         """Steady-state gain ``d cB / d D`` [mol/L per 1/h] at the steady state of ``y_star`` (left branch: > 0).
 
