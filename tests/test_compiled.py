@@ -162,14 +162,17 @@ def _trace(noise):
     ("nominal_residual", {}, 0.1, 1e-11), ("nominal_residual", {"saturate": False}, 0.1, 1e-11),
     ("linear_zda_filter", {}, 0.1, 1e-9), ("linear_zda_filter", {"project": True}, 0.1, 1e-9),
     ("luenberger", {}, 0.1, 1e-9), ("controller_replica", {}, 0.1, 0.0),
-    ("ukf", {}, 0.0, 1e-8), ("ukf", {"normalize": False}, 0.0, 1e-8)])
+    ("ukf", {}, 0.0, 1e-8), ("ukf", {"normalize": False}, 0.0, 1e-8),
+    ("disturbance_observer", {}, 0.1, 1e-9), ("disturbance_observer", {"saturate": False}, 0.1, 1e-9),
+    ("nominal_reference", {}, 0.1, 1e-11), ("input_drift", {}, 0.1, 0.0)])
 def test_compiled_detectors_agree_with_their_numpy_path_also_when_continued(name, kw, noise, tol):
     tr = _trace(noise)
     out = {}
     for backend in ("numpy", "compiled"):
         d = make_detector(name, **kw)
         d.reset(DetectorSetup(model=NOMINAL, controller=CTRL, n_runs=3, backend=backend,
-                              reference=rc.Constant(10.0)))
+                              reference=rc.Constant(10.0),
+                              commissioning={"t": tr.t[:800], "u_p": tr.u_p[0, :800], "y": tr.y[0, :800]}))
         half = 1000
         out[backend] = np.concatenate([d.run(tr.u_p[:, :half], tr.y[:, :half]),
                                        d.run(tr.u_p[:, half:], tr.y[:, half:])], axis=1)
@@ -420,3 +423,22 @@ def test_the_reactors_nominal_residual_and_attack_are_compiled():
             d.reset(DetectorSetup(model=plant, controller=ctrl, n_runs=2, backend=backend))
             out[backend] = d.run(tr.u_p, tr.y)
     np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("drive", ["loop", "u_p", "command"])
+def test_the_compiled_augmented_observer_agrees_with_its_numpy_path_also_when_continued(drive):
+    from rzda_compare.detector import measure_signals
+
+    tr = rc.simulate(PLANT, CTRL, rc.Constant(10.0), attack=rc.RobustZDA(onset=300.0, end=500.0), horizon=600.0,
+                     n_runs=3, noise=rc.MeasurementNoise(std=0.1))
+    extra = (("h3", 0.1), ("h4", 0.1))
+    y = np.concatenate([tr.y, measure_signals(tr.signals, extra, 0, tr.run_ids)], axis=-1)
+    record = {"t": tr.t[:1000], "u_p": tr.u_p[0, :1000], "y": tr.y[0, :1000]}
+    out = {}
+    for backend in ("numpy", "compiled"):
+        d = make_detector("augmented_observer", measure=["h3", "h4"], drive=drive)
+        d.reset(DetectorSetup(model=NOMINAL, controller=CTRL, n_runs=3, backend=backend, measured=("h3", "h4"),
+                              commissioning=record))
+        out[backend] = np.concatenate([d.run(tr.u_p[:, :1000], y[:, :1000]), d.run(tr.u_p[:, 1000:], y[:, 1000:])],
+                                      axis=1)
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-9)

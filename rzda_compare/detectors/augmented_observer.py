@@ -223,6 +223,44 @@ class AugmentedObserver(Detector):
         self.s_hat_ = rk4_autonomous(lambda x: model.rhs(x, u), s, self._h, self.setup_.n_sub, model.project)
         return innov
 
+    def _run(self, u_p, y):
+        """A whole record in one compiled kernel when the setup's back end is compiled (a PI for the loop and the
+        command); else sample by sample (:meth:`_update`)."""
+        st = self.setup_
+        model, ctrl, p = st.model, st.controller, st.model.n_outputs
+        kern = None
+        own = all(getattr(type(self), k) is getattr(AugmentedObserver, k) for k in ("_update", "_measure", "_command"))
+        pi = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.pi_form() is not None
+        if st.backend == "compiled" and own and (self.drive == "u_p" or pi):
+            from rzda_compare.compiled import TraceError, fallback_warning
+            from rzda_compare.compiled.kernels import AugmentedKernel
+
+            try:
+                kern = AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate)
+            except TraceError as exc:
+                fallback_warning(f"AugmentedObserver on {model.name}", str(exc))
+        if kern is None:
+            return super()._run(u_p, y)
+        if self.s_hat_ is None:
+            self.s_hat_ = model.rest_state(y[:, 0, :p])
+        m = model.n_inputs
+        r0, ff0 = np.zeros(m), np.zeros(m)
+        if self.drive == "loop" and self.c_ is None:
+            self.c_ = loop_rest_state(ctrl, model, y[:, 0, :p], st.Ts)
+        elif self.drive == "command":
+            if self.c_ is None:
+                r = np.broadcast_to(self.setpoint_, y[:, 0, :p].shape)
+                self.c_ = np.asarray(ctrl.state_for_output(u_p[:, 0], r, y[:, 0, :p], st.Ts), float)
+            r0, ff0 = np.asarray(self.setpoint_, float), ctrl.u_ff(np.array(self.setpoint_, dtype=float))
+        s_hat = np.array(self.s_hat_, dtype=float)
+        c = np.zeros((u_p.shape[0], m)) if self.c_ is None else np.array(self.c_, dtype=float)
+        L = getattr(self, "L_", np.zeros((model.n_states, y.shape[2])))
+        res = kern.run(s_hat, c, u_p, y, L, r0, ff0, st.Ts, self._h, st.n_sub)
+        self.s_hat_ = s_hat
+        if self.drive != "u_p":
+            self.c_ = c
+        return res
+
     def _command(self, u_p, y):
         """The controller's command rebuilt from ``y`` around the commissioning set-point (saturated like the
         actuators); its integrator starts where the first command equals the first ``u_p``."""

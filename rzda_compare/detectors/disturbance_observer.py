@@ -157,6 +157,29 @@ class DisturbanceObserver(Detector):
         self.state_ = rk4_autonomous(lambda x: f(x, u_mc) + push, self.state_, self._h, st.n_sub, m.project)
         return u_p - u_mc
 
+    def _run(self, u_p, y):
+        """A whole record in one compiled kernel when the setup's back end is compiled and the loop's controller
+        a PI (else sample by sample, :meth:`_update`)."""
+        st = self.setup_
+        kern = None
+        if st.backend == "compiled" and st.n_y == st.model.n_outputs and \
+                type(self)._update is DisturbanceObserver._update and st.controller.pi_form() is not None:
+            from rzda_compare.compiled import TraceError, fallback_warning
+            from rzda_compare.compiled.kernels import ObserverKernel
+
+            try:
+                kern = ObserverKernel(st.model, st.controller, self.saturate)
+            except TraceError as exc:
+                fallback_warning(f"DisturbanceObserver on {st.model.name}", str(exc))
+        if kern is None:
+            return super()._run(u_p, y)
+        if self.s_hat_ is None:
+            self._start(u_p[:, 0], y[:, 0])
+        arrays = [np.array(a, dtype=float) for a in (self.s_hat_, self.d_hat_, self.state_, self.c_)]
+        res, self.u_mc_ = kern.run(*arrays, u_p, y, self.L_, self.E_, st.Ts, self._h, st.n_sub)
+        self.s_hat_, self.d_hat_, self.state_, self.c_ = arrays
+        return res
+
     def _start(self, u_p, y):
         """Both models at rest at the first measurement; the unknown input that makes the first ``u_p`` hold the
         rest state (least squares on ``E``); the loop's integrator where its first input is that ``u_p``.

@@ -106,7 +106,7 @@ class NominalResidual(Detector):
         st = self.setup_
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
-                and self._drive == "output" and self._pi:
+                and self._pi and (self._drive == "output" or self.reference_ is not None):
             from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
 
             try:
@@ -119,7 +119,11 @@ class NominalResidual(Detector):
             self.state_ = np.ascontiguousarray(self.model_.rest_state(y[:, 0]), dtype=float)
         X = np.ascontiguousarray(self.state_, dtype=float)
         C = np.ascontiguousarray(self.s_, dtype=float)
-        res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, y, st.Ts, self._h, st.n_sub)
+        ref = y
+        if self._drive == "reference":  # the known reference at these samples, as _update reads it
+            t = (self.n_samples_ + np.arange(y.shape[1])) * st.Ts
+            ref = np.stack([np.asarray(self.reference_(np.array([tk])), float)[0] for tk in t])[None]
+        res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, ref, st.Ts, self._h, st.n_sub)
         self.state_, self.s_ = X, C
         return res
 
