@@ -52,7 +52,8 @@ def cached(owner, key, build):
     traced from an object depends on its code (``key`` names the functions, :func:`_code`) and on its
     attributes' values (:func:`_state`): an object whose parameters or methods are changed is traced again;
     another object of the same class and values reuses the first one's kernels.  ``None`` (cannot be
-    compiled) is kept too: its warning was given once.  The last :data:`_KEEP` entries are kept.
+    compiled, its warning given once) is not kept: the reason may pass (a kernel cache that could not be
+    written).  The last :data:`_KEEP` entries are kept.
     """
     held = []
     k = (key, type(owner), _state(owner, held))
@@ -62,6 +63,8 @@ def cached(owner, key, build):
             _CACHE.move_to_end(k)
             return hit[0]
     value = build()
+    if value is None:
+        return None
     with _CACHE_LOCK:
         _CACHE[k] = (value, held)  # held: the objects known by identity stay alive, so no id is reused
         while len(_CACHE) > _KEEP:
