@@ -120,9 +120,9 @@ class NominalResidual(Detector):
         X = np.ascontiguousarray(self.state_, dtype=float)
         C = np.ascontiguousarray(self.s_, dtype=float)
         ref = y
-        if self._drive == "reference":  # the known reference at these samples, as _update reads it
+        if self._drive == "reference":  # the known reference at these samples (elementwise in t, as _update reads it)
             t = (self.n_samples_ + np.arange(y.shape[1])) * st.Ts
-            ref = np.stack([np.asarray(self.reference_(np.array([tk])), float)[0] for tk in t])[None]
+            ref = np.ascontiguousarray(np.broadcast_to(np.asarray(self.reference_(t), float), y.shape[1:])[None])
         res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, ref, st.Ts, self._h, st.n_sub)
         self.state_, self.s_ = X, C
         return res

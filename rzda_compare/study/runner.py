@@ -132,6 +132,10 @@ def _case_failed(out, case):
         return True
 
 
+#: seconds between two writes of a running study's top-level tables (results.csv, summary.csv, ...)
+COMBINE_EVERY = 10.0
+
+
 def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0):
     from .backends import Progress, execute
 
@@ -163,6 +167,8 @@ def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed,
     bar = Progress(total=len(tasks), done=len(tasks) - len(todo), mode=progress, name=raw.get("name", ""),
                    n_cases=len(cases), cases_done=len(done_cases), jobs=jobs)
 
+    combined = [time.perf_counter()]  # when the top-level tables were last written
+
     def finish_ready():
         for c in cases:
             if c.case_id in done_cases:
@@ -179,7 +185,12 @@ def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed,
                 drop_tasks(out, c)
                 for k in keys:
                     results.pop(k)
-                combine(out, cases)
+                # the top-level tables follow the finished cases at most every COMBINE_EVERY seconds (writing them
+                # reads every case: after each case, a study of many cases would spend its time there); they are
+                # written at the end and at an interruption
+                if time.perf_counter() - combined[0] >= COMBINE_EVERY:
+                    combine(out, cases)
+                    combined[0] = time.perf_counter()
                 bar.case_done(c, failed)
 
     try:
@@ -197,6 +208,7 @@ def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed,
         n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: earlier runs' cases count too
     except KeyboardInterrupt:
         bar.close()
+        combine(out, cases)
         saved = sum(1 for t in tasks if t.case.case_id not in done_cases and task_path(out, t).exists())
         raise StudyInterrupted(out, len(done_cases), len(cases), saved) from None
     return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
