@@ -9,7 +9,11 @@ sample) simulated by:
   and the state);
 * a compiled single-run loop: the same model written by hand for numba (plant, PI, attack,
   projection, recording the state, ``y`` and ``u_p``), one run at a time: the reference for
-  the cost of a run-step;
+  one run;
+* the same loop with the batch innermost (each phase of a sample a loop over the runs, which
+  the compiler vectorises), recording run-major ``(B, N, k)`` as the engine does, and time-major
+  ``(N, B, k)``: the reference for the cost of a run-step in a batch;
+* the engine's own whole-loop kernel alone in both layouts (batch innermost and run by run);
 * a plain per-run Python loop of the same sampled-data model (controller, attack, one RK4
   step of the plant per sample), written with scalar ``math`` (the fastest peer without a
   compiler) and with the plant's numpy ``rhs`` (what a researcher writes first);
@@ -22,9 +26,9 @@ sample) simulated by:
 
 The per-run peers cost the same for every run: they are timed on one run (on
 ``--peer-horizon`` seconds, scaled to the horizon for the per-sample tools) and
-scaled to the batch, as stated in the output.  The headline is the engine's
-cost per run at the largest batch against the fastest peer, and its cost per
-run-step against the compiled single-run loop.
+scaled to the batch, as stated in the output.  The headlines are the engine's
+cost per run-step at the largest batch against the hand-written batch loop and
+the fastest peer, and one run's ``simulate`` against the single-run loop.
 Usage: ``python benchmarks/bench_engine.py [--batches 1 100 1000] [--quick]``.
 """
 
@@ -182,13 +186,16 @@ def compiled_reference():
     return run
 
 
-def compiled_batch_reference():
+def compiled_batch_reference(layout="time"):
     """The compiled loop with the batch innermost: the model of :func:`compiled_reference` written by hand for
-    numba, every run of a sample in turn (the runs are independent, so the processor overlaps them).
+    numba, each phase of a sample (measure, control and record; one RK4 step) a loop over every run with the
+    state's run axis last, which the compiler vectorises.
 
     The attack is open loop, the same for every run: it is computed once per sample.  The state, ``y`` and
-    ``u_p`` are recorded time-major ``(N, B, k)`` (each sample writes one contiguous block), into arrays made
-    by the call, as the engine's are.  Returns ``run(horizon, B)`` (the last sample's state of every run).
+    ``u_p`` are recorded into arrays made by the call, as the engine's are: time-major ``(N, B, k)``
+    (``layout="time"``: each sample writes one contiguous block, the loop's natural layout) or run-major
+    ``(B, N, k)`` (``"run"``: the engine's, what a trace holds and the detectors read).  Returns
+    ``run(horizon, B)`` (the last sample's state of every run).
     """
     import math
 
@@ -269,10 +276,17 @@ def compiled_batch_reference():
                 X[0, b], X[1, b], X[2, b], X[3, b] = max(z1, -T2 * x2), max(z2, -T1 * x1), x1, x2
         return rs[N - 1]
 
-    def run(horizon, B):
+    def run_time_major(horizon, B):
         N = int(round(horizon / TS)) + 1
         return loop(c, N, TS, B, np.empty((N, B, 4)), np.empty((N, B, 2)), np.empty((N, B, 2)))
 
+    def run_run_major(horizon, B):  # the same loop writing (B, N, k) arrays through (N, B, k) views
+        N = int(round(horizon / TS)) + 1
+        rs, ry, rup = np.empty((B, N, 4)), np.empty((B, N, 2)), np.empty((B, N, 2))
+        loop(c, N, TS, B, rs.swapaxes(0, 1), ry.swapaxes(0, 1), rup.swapaxes(0, 1))
+        return rs[:, -1]
+
+    run = run_time_major if layout == "time" else run_run_major
     run(10.0, 2)  # compile (or load the cached machine code)
     return run
 
@@ -475,20 +489,23 @@ def main():
     print(f"  for context, the loop as one continuous ODE: input_output_response {cont_io:.3f} s, solve_ivp "
           f"{cont_ivp:.3f} s per run")
     fastest = min((k for k in peers if not k.startswith("compiled")), key=peers.get)
-    batch_ref = compiled_batch_reference()
-    print(f"\n{'runs':>6}{'what':>22}{'CPU [s]':>10}{'per run [ms]':>14}{'per run-step [ns]':>19}"
+    refs = {"run": compiled_batch_reference("run"), "time": compiled_batch_reference("time")}
+    print(f"\n{'runs':>6}{'what':>32}{'CPU [s]':>10}{'per run [ms]':>14}{'per run-step [ns]':>19}"
           f"{'vs batch loop':>15}   {fastest} / engine")
     last = {}
     for B in a.batches:
-        tb = cpu(lambda B=B: batch_ref(horizon, B), max(a.repeat, 3))
-        last["batch"] = tb / (B * N)
-        print(f"{B:>6}{'hand-written batch':>22}{tb:>10.3f}{tb / B * 1e3:>14.2f}{tb / (B * N) * 1e9:>19.0f}"
-              f"{1.0:>14.2f}x")
+        for lay, label in (("run", "hand-written batch, (B, N, k)"), ("time", "hand-written batch, (N, B, k)")):
+            t_lay = cpu(lambda B=B, lay=lay: refs[lay](horizon, B), max(a.repeat, 3))
+            last["batch " + lay] = t_lay / (B * N)
+            if lay == "run":
+                tb = t_lay
+            print(f"{B:>6}{label:>32}{t_lay:>10.3f}{t_lay / B * 1e3:>14.2f}{t_lay / (B * N) * 1e9:>19.0f}"
+                  f"{t_lay / tb:>14.2f}x")
         for backend in ("compiled", "numpy"):
             te = time_engine(B, horizon, a.repeat, backend)
             step = te / (B * N)
             last[backend] = step
-            print(f"{B:>6}{'engine, ' + backend:>22}{te:>10.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
+            print(f"{B:>6}{'engine, ' + backend:>32}{te:>10.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
                   f"{te / tb:>14.2f}x{peers[fastest] * B / te:>9.1f}x")
         if B == 1:
             one = te_one = time_engine(1, horizon, max(a.repeat, 3), "compiled")
@@ -496,8 +513,10 @@ def main():
     print(f"\nthe engine's loop kernel alone at {a.batches[-1]} runs, per run-step: batch innermost (the engine's) "
           f"{t_layout['batch'] * 1e9:.0f} ns, run by run {t_layout['run'] * 1e9:.0f} ns "
           f"({t_layout['run'] / t_layout['batch']:.1f}x); the same numbers bit for bit: {t_layout['equal']}")
-    print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / last['batch']:.2f}x the "
-          f"hand-written batch-innermost loop (numba) per run-step, and is "
+    print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / last['batch run']:.2f}x "
+          f"the hand-written batch-innermost loop (numba) that records the same (B, N, k) arrays per run-step "
+          f"({last['compiled'] / last['batch time']:.2f}x the one recording time-major (N, B, k), its natural layout), "
+          f"and is "
           f"{peers[fastest] / (last['compiled'] * N):.0f}x faster than the fastest peer without a compiler "
           f"({fastest}); the numpy back end is {last['numpy'] / last['compiled']:.1f}x slower than the compiled one")
     if 1 in a.batches:
