@@ -432,7 +432,7 @@ def test_reproduce_writes_a_report_for_a_paper_whose_studies_run_no_recovery(tmp
     from rzda_compare.hydro_turbine.park import PARK2019
 
     rep = dataclasses.replace(PARK2019, studies=("park2019_noisy",), as_shipped=("park2019_noisy",),
-                              quick={"sim.Ts": 0.01, "sim.n_runs": 2, "calibration.n_runs": 20})
+                              quick={"sim.Ts": 0.05, "sim.n_runs": 2, "calibration.n_runs": 20})
     assert reproduce(tmp_path / "out", quick=True, progress="none", paper=rep) is False
     assert (tmp_path / "out" / "report.pdf").stat().st_size > 0
     assert (tmp_path / "out" / "scenario.csv").exists()
