@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import rzda_compare as rc
 from rzda_compare.detectors.input_drift import InputDrift
 from rzda_compare.testing import contract_setup
 
@@ -76,3 +77,25 @@ def test_the_baseline_is_the_commissioning_mean_not_the_run_start():
     np.testing.assert_allclose(r, 0.4, atol=1e-12)
     with pytest.raises(ValueError, match="learns from commissioning data"):
         InputDrift().reset(contract_setup(1))
+
+
+@pytest.mark.parametrize("plant", ["four_tank", "van_de_vusse"])
+def test_the_window_sums_are_numpys_sum_over_the_window_view(plant):
+    """The moving average's numbers are those of numpy's sum over the sliding window (its order of addition
+    depends on the layout: sequential with several inputs, the four-tank's two pumps; pairwise with one, the
+    reactor's feed)."""
+    from rzda_compare.detector import DetectorSetup
+    from rzda_compare.registry import resolve
+
+    model = resolve("plant", plant)()
+    m = model.n_inputs
+    u = np.random.default_rng(m).normal(5.0, 1.0, (3, 600, m))
+    y = np.ones((3, 600, model.n_outputs))
+    ctrl = rc.PIController([1.0] * m, [0.1] * m, model)
+    det = InputDrift(window=20.0)
+    det.reset(DetectorSetup(model=model, controller=ctrl, n_runs=3,
+                            commissioning={"t": np.arange(100) * 0.25, "u_p": u[0, :100], "y": y[0, :100]}))
+    w = det.n_window_
+    seq = np.concatenate([np.zeros((3, w - 1, m)), u], axis=1)
+    want = np.lib.stride_tricks.sliding_window_view(seq, w, axis=1).sum(axis=-1)
+    np.testing.assert_array_equal(det.run(u, y), want / np.minimum(np.arange(1, 601), w)[None, :, None] - det.u_ref_)
