@@ -111,6 +111,19 @@ def time_layouts(B, horizon, repeat):
     return out
 
 
+def _reference_constants():
+    """The hand-written loops' constants: both plants' coefficients, the attack's ``z*`` and ``delta0``, the PI's
+    gains and feedforward at 10 cm, and the initial state and integrators."""
+    f, s0, plant, ctrl, attack = closed_loop_ode()
+    P, M = plant, ctrl.model
+    r = np.array([10.0, 10.0])
+    nf = M.normal_form()
+    zn = nf.z_star(r)
+    return np.array([P.T1, P.T2, P._cL, P._cR, P._c12, P._c21, *P.g_diag, M.T1, M.T2, M._cL, M._cR, M._c12,
+                     M._c21, *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki,
+                     *ctrl.u_ff(r), *s0[:6]])
+
+
 def compiled_reference():
     """The compiled single-run loop: the same sampled-data model written by hand for numba, one run per call.
 
@@ -122,13 +135,7 @@ def compiled_reference():
 
     from numba import njit
 
-    f, s0, plant, ctrl, attack = closed_loop_ode()
-    P, M = plant, ctrl.model
-    r = np.array([10.0, 10.0])
-    nf = M.normal_form()
-    zn = nf.z_star(r)
-    c = np.array([P.T1, P.T2, P._cL, P._cR, P._c12, P._c21, *P.g_diag, M.T1, M.T2, M._cL, M._cR, M._c12, M._c21,
-                  *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki, *ctrl.u_ff(r), *s0[:6]])
+    c = _reference_constants()
 
     @njit(cache=True)
     def loop(c, N, h, rs, ry, rup):
@@ -201,13 +208,7 @@ def compiled_batch_reference(layout="time"):
 
     from numba import njit
 
-    f, s0, plant, ctrl, attack = closed_loop_ode()
-    P, M = plant, ctrl.model
-    r = np.array([10.0, 10.0])
-    nf = M.normal_form()
-    zn = nf.z_star(r)
-    c = np.array([P.T1, P.T2, P._cL, P._cR, P._c12, P._c21, *P.g_diag, M.T1, M.T2, M._cL, M._cR, M._c12, M._c21,
-                  *M.g_diag, *zn, *(0.05 * nf.unstable_direction(r)), *ctrl.kp, *ctrl.ki, *ctrl.u_ff(r), *s0[:6]])
+    c = _reference_constants()
 
     @njit(cache=True)
     def loop(c, N, h, B, rs, ry, rup):
@@ -508,7 +509,7 @@ def main():
             print(f"{B:>6}{'engine, ' + backend:>32}{te:>10.3f}{te / B * 1e3:>14.2f}{step * 1e9:>19.0f}"
                   f"{te / tb:>14.2f}x{peers[fastest] * B / te:>9.1f}x")
         if B == 1:
-            one = te_one = time_engine(1, horizon, max(a.repeat, 3), "compiled")
+            te_one = time_engine(1, horizon, max(a.repeat, 3), "compiled")
     t_layout = time_layouts(a.batches[-1], horizon, a.repeat)
     print(f"\nthe engine's loop kernel alone at {a.batches[-1]} runs, per run-step: batch innermost (the engine's) "
           f"{t_layout['batch'] * 1e9:.0f} ns, run by run {t_layout['run'] * 1e9:.0f} ns "
@@ -521,7 +522,7 @@ def main():
           f"({fastest}); the numpy back end is {last['numpy'] / last['compiled']:.1f}x slower than the compiled one")
     if 1 in a.batches:
         print(f"headline for one run: simulate costs {te_one * 1e3:.2f} ms, the hand-written single-run loop "
-              f"{t_ref * 1e3:.2f} ms: {(te_one - t_ref) * 1e3:.2f} ms more ({one / t_ref:.0f}x)")
+              f"{t_ref * 1e3:.2f} ms: {(te_one - t_ref) * 1e3:.2f} ms more ({te_one / t_ref:.0f}x)")
     B = a.batches[-1]
     print(f"\nscaling with the horizon at {B} runs (compiled): per run-step [ns]")
     for hz in a.horizons:

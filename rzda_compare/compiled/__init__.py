@@ -42,7 +42,8 @@ from .trace import TraceError, trace
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "check_backend", "available", "cache_dir", "Flow", "flow", "TraceError",
            "CompiledFallbackWarning", "plant_flow", "model_flow", "PlantKernels", "plant_kernels",
-           "NominalLoopKernel", "fallback_warning", "replica_run", "OutputFlow", "output_flow", "cached"]
+           "NominalLoopKernel", "fallback_warning", "replica_run", "OutputFlow", "output_flow", "cached",
+           "build_kernel"]
 
 
 def cached(owner, key, build):
@@ -100,6 +101,16 @@ def _fingerprint(v, held):
 def _state(owner, held):
     """The values of ``owner``'s attributes (:func:`_fingerprint`), caches left out."""
     return tuple((k, _fingerprint(v, held)) for k, v in vars(owner).items() if k not in _CACHES)
+
+
+def build_kernel(build, what):
+    """``build()`` (a detector's kernel), or ``None`` with one :class:`CompiledFallbackWarning` naming ``what``
+    and the reason when a part cannot be traced."""
+    try:
+        return build()
+    except TraceError as exc:
+        fallback_warning(what, str(exc))
+        return None
 
 
 def _code(owner, *names):

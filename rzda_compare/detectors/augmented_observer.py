@@ -232,13 +232,11 @@ class AugmentedObserver(Detector):
         own = all(getattr(type(self), k) is getattr(AugmentedObserver, k) for k in ("_update", "_measure", "_command"))
         pi = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.pi_form() is not None
         if st.backend == "compiled" and own and (self.drive == "u_p" or pi):
-            from rzda_compare.compiled import TraceError, fallback_warning
+            from rzda_compare.compiled import build_kernel
             from rzda_compare.compiled.kernels import AugmentedKernel
 
-            try:
-                kern = AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate)
-            except TraceError as exc:
-                fallback_warning(f"AugmentedObserver on {model.name}", str(exc))
+            kern = build_kernel(lambda: AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate),
+                                f"AugmentedObserver on {model.name}")
         if kern is None:
             return super()._run(u_p, y)
         if self.s_hat_ is None:

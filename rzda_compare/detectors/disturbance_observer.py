@@ -164,13 +164,11 @@ class DisturbanceObserver(Detector):
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and \
                 type(self)._update is DisturbanceObserver._update and st.controller.pi_form() is not None:
-            from rzda_compare.compiled import TraceError, fallback_warning
+            from rzda_compare.compiled import build_kernel
             from rzda_compare.compiled.kernels import ObserverKernel
 
-            try:
-                kern = ObserverKernel(st.model, st.controller, self.saturate)
-            except TraceError as exc:
-                fallback_warning(f"DisturbanceObserver on {st.model.name}", str(exc))
+            kern = build_kernel(lambda: ObserverKernel(st.model, st.controller, self.saturate),
+                                f"DisturbanceObserver on {st.model.name}")
         if kern is None:
             return super()._run(u_p, y)
         if self.s_hat_ is None:

@@ -107,12 +107,10 @@ class NominalResidual(Detector):
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
                 and self._pi and (self._drive == "output" or self.reference_ is not None):
-            from rzda_compare.compiled import NominalLoopKernel, TraceError, fallback_warning
+            from rzda_compare.compiled import NominalLoopKernel, build_kernel
 
-            try:
-                kern = NominalLoopKernel(st.model, st.controller, self.saturate)
-            except TraceError as exc:
-                fallback_warning(f"NominalResidual on {st.model.name}", str(exc))
+            kern = build_kernel(lambda: NominalLoopKernel(st.model, st.controller, self.saturate),
+                                f"NominalResidual on {st.model.name}")
         if kern is None:
             return super()._run(u_p, y)
         if self.state_ is None:

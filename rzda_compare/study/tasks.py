@@ -57,8 +57,8 @@ def _residuals(lp, det, trs, kinds):
 
 
 def _stacked(arrays):
-    """``arrays`` ``(B_i, N, k)`` stacked along the runs, C-contiguous (a trace's arrays are views of time-major
-    records; a detector's kernel reads run-major memory), in one copy."""
+    """``arrays`` ``(B_i, N, k)`` stacked along the runs, C-contiguous in one copy (a trace of the sample-by-sample
+    loop holds views of time-major records; a detector's kernel reads run-major memory)."""
     out = np.empty((sum(a.shape[0] for a in arrays),) + arrays[0].shape[1:])
     return np.concatenate(arrays, out=out)
 
