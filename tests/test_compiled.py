@@ -30,6 +30,7 @@ from rzda_compare.compiled import (
 )
 from rzda_compare.compiled.trace import trace
 from rzda_compare.detector import DetectorSetup
+from rzda_compare.disturbances import ActuatorDrift, ProcessDisturbance
 from rzda_compare.registry import make_detector
 from rzda_compare.van_de_vusse import VanDeVusse
 
@@ -246,7 +247,7 @@ def test_numpy_called_from_another_thread_during_a_trace_is_numpy():
 
 
 def test_the_disturbed_plant_step_is_compiled_and_equals_numpy_bit_for_bit():
-    from rzda_compare.disturbances import ActuatorDrift, ParameterChange, ProcessDisturbance
+    from rzda_compare.disturbances import ParameterChange
 
     dist = [ProcessDisturbance(channel="q3", size=2.0, start=150.0, stop=400.0),
             ActuatorDrift(shape="step", size=0.05, start=100.0, stop=None),
@@ -256,6 +257,26 @@ def test_the_disturbed_plant_step_is_compiled_and_equals_numpy_bit_for_bit():
                         disturbances=dist) for be in ("numpy", "compiled"))
     np.testing.assert_array_equal(b.state, a.state)
     np.testing.assert_array_equal(b.u_p, a.u_p)
+
+
+@pytest.mark.parametrize("dist", [
+    [ProcessDisturbance(channel="q4", size=0.5, start=150.0)],  # a declared disturbance input
+    [ProcessDisturbance(channel="h1", size=0.01, start=150.0, stop=300.0)],  # a state's derivative
+    [ActuatorDrift(shape="ramp", input="u2", size=-0.05, start=100.0, stop=400.0),  # gains and both channels
+     ProcessDisturbance(channel="q3", size=2.0, start=150.0), ProcessDisturbance(channel="h2", size=0.01, start=50.0)],
+], ids=["input", "state", "gain+both"])
+def test_the_disturbed_loop_is_one_compiled_kernel_and_equals_numpy_bit_for_bit(dist, monkeypatch):
+    kw = dict(horizon=500.0, n_runs=3, seed=2, noise=rc.MeasurementNoise(std=0.05),
+              attack=rc.RobustZDA(onset=300.0, end=450.0), disturbances=dist)
+    a = rc.simulate(PLANT, CTRL, rc.Constant(10.0), backend="numpy", **kw)
+
+    def no_sample_loop(*args, **kwargs):
+        raise AssertionError("the disturbed loop ran sample by sample")
+
+    monkeypatch.setattr("rzda_compare.engine.run._sample_loop", no_sample_loop)
+    b = rc.simulate(PLANT, CTRL, rc.Constant(10.0), backend="compiled", **kw)
+    for name in ("state", "y", "u_c", "u_p", "alpha"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
 
 
 def test_array_copies_and_reductions_over_everything_are_traced_as_numpy():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..attacks import rk4_autonomous
-from ..compiled import plant_flow, plant_kernels
+from ..compiled import disturbed_loop, plant_flow, plant_kernels
 from .records import (
     _RUN_ARRAYS,
 )
@@ -151,26 +151,43 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
     no in-loop detector, mitigator or disturbance, and no attack or an
     open-loop one (:attr:`Attack.open_loop`, set by the attack's own class: its signal is known in advance).
     """
-    if backend != "compiled" or detector is not None or mitigator is not None or applied is not None:
+    if backend != "compiled" or detector is not None or mitigator is not None or (applied is not None and
+                                                                                  applied.plants):
         return None
     # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
     if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or \
             (attack is not None and (not type(attack).__dict__.get("open_loop")
                                      or "sensors" in attack.resources().writes)):
         return None
-    return plant_kernels(plant)
+    kernels = plant_kernels(plant)
+    if kernels is None or applied is None:
+        return kernels
+    m = plant.n_inputs
+    nw = 0 if applied.w is None else applied.w.shape[-1]
+    nd = 0 if applied.dx is None else applied.dx.shape[-1]
+
+    def rate(s, v):
+        return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
+
+    return disturbed_loop(plant, rate, nw + nd, applied.gain is not None, key=(nw, nd, _disturbed_rate))
 
 
-def _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
-    """The loop of :func:`_whole_loop_kernels` in one compiled call (``n_all``: time-major noise ``(N, B, p)``);
-    run-major records."""
+def _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
+    """The loop of :func:`_whole_loop_kernels` in one compiled call (``n_all``: time-major noise ``(N, B, p)``;
+    ``applied``: disturbances without parameter changes, or ``None``); run-major records."""
     N, B = len(t), c0.shape[0]
+    extra = {}
+    if applied is not None:  # the gains and the further inputs time-major, (N, B, k)
+        tm = lambda a: np.swapaxes(np.broadcast_to(a, (B,) + a.shape[-2:]), 0, 1)  # noqa: E731
+        parts = [tm(a) for a in (applied.w, applied.dx) if a is not None]
+        extra = {"gain": None if applied.gain is None else tm(applied.gain),
+                 "inputs": np.concatenate(parts, axis=-1) if parts else None}
     uff = controller.u_ff_sequence(r_all)
     # open loop: the same signal for every run, whatever the loop does
     alpha = np.zeros((N, m)) if attack is None else np.ascontiguousarray(attack.open_loop_signal(t, r_all), float)
     kp, ki = controller.pi_form()
     state, y, u_c, u_p = kernels.closed_loop_batch(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h,
-                                                   n_sub, keep_uc="u_c" in keep, keep_up="u_p" in keep)
+                                                   n_sub, keep_uc="u_c" in keep, keep_up="u_p" in keep, **extra)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
            "beta": np.zeros((B, N, plant.n_outputs)) if "beta" in keep else None,

@@ -246,8 +246,9 @@ class Trace:
             cols["alarm"] = self.alarm.ravel()
         return pd.DataFrame(cols)
 
-    def save(self, path):
-        """Write the arrays (and names, units, info as JSON) to a compressed ``.npz`` file (no pickle)."""
+    def save(self, path, *, compress=True):
+        """Write the arrays (and names, units, info as JSON) to an ``.npz`` file, compressed unless ``compress``
+        is false (no pickle)."""
         import json
 
         arrays = {k: getattr(self, k) for k in ("t", "r", "run_ids") + _RUN_ARRAYS if getattr(self, k) is not None}
@@ -256,7 +257,7 @@ class Trace:
         arrays.update({f"event__{k}": np.asarray(v) for k, v in self.events.items()})
         meta = {"names": self.names, "units": self.units, "info": _jsonable(self.info)}
         arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
-        np.savez_compressed(path, **arrays)
+        (np.savez_compressed if compress else np.savez)(path, **arrays)
 
     @classmethod
     def load(cls, path):

@@ -188,8 +188,8 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     h = Ts / n_sub
     kernels = _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend)
     if kernels is not None:
-        rec, extra = _whole_loop(kernels, plant, controller, attack, r_all, t, s0, u0, c, n_all, keep, Ts, h, n_sub,
-                                 m)
+        rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all, keep, Ts, h,
+                                 n_sub, m)
     else:
         rec, extra = _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c,
                                   n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,

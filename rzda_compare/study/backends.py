@@ -18,25 +18,28 @@ __all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers"]
 def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
     """Run ``rzda_compare.study.run_task`` on every task; yield the results as they finish.
 
-    ``scheduler`` (a Dask scheduler address) or ``dask_workers`` (a local
-    Dask cluster of that many processes) select Dask; otherwise ``jobs > 1``
-    selects joblib's process pool, and ``jobs == 1`` runs in this process.
+    The tasks go out in groups that share their simulations (:func:`~rzda_compare.study.tasks.group_tasks`),
+    each group to one worker; a group's results come together.  ``scheduler`` (a Dask scheduler address) or
+    ``dask_workers`` (a local Dask cluster of that many processes) select Dask; otherwise ``jobs > 1`` selects
+    joblib's process pool, and ``jobs == 1`` runs in this process.
     """
-    from .tasks import run_task
+    from .tasks import group_tasks, run_tasks
 
-    tasks = list(tasks)
-    if not tasks:
+    groups = group_tasks(tasks)
+    if not groups:
         return
     if scheduler is not None or dask_workers is not None:
-        yield from _dask(tasks, run_task, scheduler, dask_workers)
+        for res in _dask(groups, run_tasks, scheduler, dask_workers):
+            yield from res
     elif jobs > 1:
         from joblib import Parallel, delayed
 
         par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
-        yield from par(delayed(run_task)(t) for t in tasks)
+        for res in par(delayed(run_tasks)(g) for g in groups):
+            yield from res
     else:
-        for t in tasks:
-            yield run_task(t)
+        for g in groups:
+            yield from run_tasks(g)
 
 
 def shutdown_workers():

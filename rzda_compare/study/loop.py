@@ -8,6 +8,8 @@ runner, the scenario scoring and the detector reductions receive a
 from __future__ import annotations
 
 import json
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,15 +22,88 @@ from ..spec import Spec, build, build_controller, build_plants, reference_table
 from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
 
-__all__ = ["Loop", "build_loop"]
+__all__ = ["Loop", "build_loop", "simulation_spec", "shared_work", "shared", "trace_key"]
 
 #: Per process: the commissioned policy's baseline runs, by the spec of their design conditions.
 _BASELINES: dict = {}
 #: Per process: the in-loop alarm's calibrated ``n_sigma``, by the spec of its calibration runs.
 _ALARMS: dict = {}
+#: The work that the tasks of one group share (:func:`shared_work`), per thread: ``None`` outside a group.
+_SHARED = threading.local()
+#: The key of what each trace a :class:`Loop` simulated (:meth:`Loop.simulation_key`), while it lives:
+#: ``{id(trace): (weak reference, key)}`` (a trace is not hashable).
+_KEYS: dict = {}
+#: Spec sections that no simulation of a detection task reads (the calibration's, part by part, in
+#: :func:`simulation_spec`)
+_NOT_SIMULATED = ("name", "description", "claims", "evaluation", "calibration", "requirements", "sweep", "worst_case",
+                  "detectors")
 #: The in-loop alarm's ``n_sigma`` under ``"budget"`` when the calibration runs are all alike (no noise): the
 #: paper's 5 standard deviations, or just above the attack-free runs' own peak deviation if that is larger.
 NOISE_FREE_N_SIGMA = 5.0
+
+
+def simulation_spec(spec, part, condition=0):
+    """What the runs of a case's ``part`` are simulated from: its spec without the sections no simulation reads
+    (detectors, evaluation, requirements...) and, for the calibration runs, what the policy makes of them: under
+    a fixed policy (commissioned, campaign) the design conditions, not the case's reference and disturbances,
+    and campaign ``condition`` (0: the quiet design conditions).  Two cases with equal values simulate the same
+    runs (the cases of a sweep over calibration policies, or over the variations a fixed policy does not see).
+
+    Returns
+    -------
+    dict
+    """
+    d = {k: v for k, v in spec.model_dump().items() if k not in _NOT_SIMULATED}
+    if part == "calibration":
+        cal = spec.calibration
+        fixed = cal.policy in ("commissioned", "campaign")
+        d["calibration"] = {"fixed": fixed, "condition": cal.model_dump()["campaign"][condition - 1]
+                            if fixed and condition else None}
+        if fixed:
+            d.pop("reference")
+            d.pop("disturbances")
+    return d
+
+
+class shared_work:
+    """A context in which the tasks run in this thread share what they compute alike: simulated traces and
+    detectors' residuals, by the key of what they were computed from (:meth:`Loop.simulation_key`).  Outside one
+    nothing is shared; inside, the values are read-only.  The numbers are those of each task alone."""
+
+    def __enter__(self):
+        _SHARED.work = {}
+        return _SHARED.work
+
+    def __exit__(self, *exc):
+        _SHARED.work = None
+        return False
+
+
+def shared():
+    """The shared work of the current group (a dict), or ``None`` outside :class:`shared_work`."""
+    return getattr(_SHARED, "work", None)
+
+
+def trace_key(trace):
+    """The key of what ``trace`` was simulated from (:meth:`Loop.simulation_key`), or ``None``."""
+    ref, key = _KEYS.get(id(trace), (None, None))
+    return key if ref is not None and ref() is trace else None
+
+
+def _set_key(trace, key):
+    i = id(trace)
+    def forget(ref, i=i):
+        if _KEYS.get(i, (None,))[0] is ref:
+            del _KEYS[i]
+
+    _KEYS[i] = (weakref.ref(trace, forget), key)
+
+
+def _read_only(trace):
+    for v in vars(trace).values():
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+    return trace
 
 
 @dataclass
@@ -283,6 +358,36 @@ class Loop:
         ``attack`` is ``True`` for the case's attack, or an :class:`~rzda_compare.attacks.Attack` to run instead
         (:mod:`rzda_compare.detector_aware`).
         """
+
+        key = self.simulation_key(run_ids, attack=attack, part=part, condition=condition, record=record,
+                                  detector=detector, mitigator=mitigator)
+        work = shared() if key is not None else None
+        if work is not None and ("trace", key) in work:
+            return work[("trace", key)]
+        tr = self._simulate(run_ids, attack=attack, detector=detector, mitigator=mitigator, part=part, record=record,
+                            condition=condition)
+        if key is not None:
+            _set_key(tr, key)
+            if work is not None:
+                work[("trace", key)] = _read_only(tr)
+        return tr
+
+    def simulation_key(self, run_ids, *, attack=False, part="evaluation", condition=0, record=None, detector=None,
+                       mitigator=None):
+        """A string naming what :meth:`simulate` computes for these arguments, or ``None`` when it is not named
+        (an in-loop detector or mitigator, an attack object): :func:`simulation_spec` of the part, the attack
+        when there is one, the campaign condition, the run ids and the recorded arrays."""
+        from ..attacks import Attack
+
+        if detector is not None or mitigator is not None or isinstance(attack, Attack):
+            return None
+        d = simulation_spec(self.spec, part, condition)
+        if not attack:
+            d.pop("attack")
+        return json.dumps([d, part, bool(attack), self.Ts, self.n_sub, [int(i) for i in np.asarray(run_ids).ravel()],
+                           None if record is None else sorted(record)], sort_keys=True, default=str)
+
+    def _simulate(self, run_ids, *, attack, detector, mitigator, part, record, condition):
         from ..attacks import Attack
 
         reference = self.reference

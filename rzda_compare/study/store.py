@@ -318,7 +318,7 @@ def _encode(obj, arrays):
         return [_encode(v, arrays) for v in obj]
     if isinstance(obj, Trace):
         buf = io.BytesIO()
-        obj.save(buf)
+        obj.save(buf, compress=False)  # a task file lives until its case is written
         key = f"a{len(arrays)}"
         arrays[key] = np.frombuffer(buf.getvalue(), dtype=np.uint8)
         return {"__trace__": key}

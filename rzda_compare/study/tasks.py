@@ -17,17 +17,19 @@ from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
 from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case, Task
-from .loop import build_loop
+from .loop import build_loop, shared, shared_work, simulation_spec, trace_key
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
 
-__all__ = ["run_task", "finalize_case", "summarize_detection", "detector_statistics"]
+__all__ = ["run_task", "run_tasks", "group_tasks", "finalize_case", "summarize_detection", "detector_statistics"]
 
 #: The run arrays a detection task reads (:func:`_reduce_detectors`); the state is always recorded
 READ = ("y", "u_p")
 
 
 def _residuals(lp, det, trs, kinds):
-    """A detector's residuals on traces of one setup, in one batch (the fixed per-sample cost paid once).
+    """A detector's residuals on traces of one setup, in one batch (the fixed per-sample cost paid once), and
+    ``None``; or, when they were computed by another task of the group (:func:`run_tasks`), that task's residuals
+    and the detector's :meth:`~rzda_compare.detector.Detector.describe` after them.
 
     The traces are stacked along the run axis and split again: every run's
     residual is the same whatever else is in its batch (the detector
@@ -35,8 +37,19 @@ def _residuals(lp, det, trs, kinds):
     under a fixed policy is the design point's, or campaign condition ``j``'s for ``calibration@j``).
     """
     reference = None
+    condition = None  # the calibration runs' reference under a fixed policy: campaign condition j's
     if lp.fixed and kinds[0].startswith(("calibration", "baseline")):
-        reference = lp.calibration_reference(int(kinds[0].partition("@")[2] or 0))
+        condition = int(kinds[0].partition("@")[2] or 0)
+        reference = lp.calibration_reference(condition)
+    work, key = shared(), None
+    if work is not None and all(trace_key(tr) is not None for tr in trs) and _entry(det) is not None:
+        # what the residuals are computed from: the detector, the traces, the reference and the commissioning
+        # record it is given (the design conditions' under a fixed policy, the case's otherwise)
+        key = ("residuals", json.dumps([lp.Ts, lp.n_sub, _entry(det), [trace_key(tr) for tr in trs], condition,
+                                        lp.fixed if getattr(det, "needs_commissioning", False) else None,
+                                        [tr.n_runs for tr in trs]], sort_keys=True, default=str))
+        if key in work:
+            return work[key]
     extra = det.extra_measurements(lp.nominal)
     ys = [tr.y if not extra else np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)],
                                                 axis=-1) for tr in trs]
@@ -53,7 +66,37 @@ def _residuals(lp, det, trs, kinds):
             raise FloatingPointError(f"the residual is not finite from sample {k} (t = {tr.t[k]:g} s, {kind} runs) "
                                      "on")
         out[kind] = r
-    return out
+    if key is not None:
+        for r in out.values():
+            r.setflags(write=False)
+        work[key] = (out, det.describe())
+    return out, None
+
+
+def _entry(det):
+    """What names a detector in a key of shared work: its class and its parameters' values, or ``None`` when a
+    value is not plain data (numbers, strings, arrays and containers of them): such a detector shares nothing."""
+    def plain(v):
+        if isinstance(v, np.ndarray):
+            return v.tolist() if v.dtype.kind in "biuf" else None
+        if v is None or isinstance(v, (bool, int, float, str)):
+            return v
+        if isinstance(v, (list, tuple)):
+            items = [plain(a) for a in v]
+            return None if any(a is None and b is not None for a, b in zip(items, v, strict=True)) else items
+        if isinstance(v, dict):
+            items = {str(k): plain(a) for k, a in v.items()}
+            return None if any(items[str(k)] is None and a is not None for k, a in v.items()) else items
+        return None
+
+    try:
+        params = det.get_params()
+    except AttributeError:
+        return None
+    values = {k: plain(v) for k, v in params.items()}
+    if any(values[k] is None and params[k] is not None for k in params):
+        return None
+    return [type(det).__module__, type(det).__qualname__, values]
 
 
 def _stacked(arrays):
@@ -95,13 +138,21 @@ def detector_statistics(lp, det, traces):
     dict
         ``{kind: numpy.ndarray}``, each ``(B, N)``.
     """
+    return _statistics(lp, det, traces)[0]
+
+
+def _statistics(lp, det, traces):
+    """:func:`detector_statistics` and the detector's ``describe()`` as its last group of traces left it."""
     ev = lp.evaluation
     res = {}
+    describe = None
     for kinds in _groups(lp, traces).values():
         trs = [lp.baseline_trace() if k == "baseline" else traces[k] for k in kinds]
-        res.update(_residuals(lp, det, trs, kinds))
-    baseline = ev.baseline(lp.baseline_trace().t, res.pop("baseline")) if lp.fixed else None
-    return {kind: ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline)) for kind, tr in traces.items()}
+        out, describe = _residuals(lp, det, trs, kinds)
+        res.update(out)
+    baseline = ev.baseline(lp.baseline_trace().t, res["baseline"]) if lp.fixed else None
+    stats = {kind: ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline)) for kind, tr in traces.items()}
+    return stats, (det.describe() if describe is None else describe)
 
 
 def _reduce_detectors(lp, traces):
@@ -120,12 +171,13 @@ def _reduce_detectors(lp, traces):
                 continue
             info = det.information()
             red = {"reads": list(info.reads), "knows": list(info.knows)}
-            for kind, stat in detector_statistics(lp, det, traces).items():
+            stats, describe = _statistics(lp, det, traces)
+            for kind, stat in stats.items():
                 red[kind] = reduce_statistic(traces[kind].t, stat, ev.commissioning[1], onset, end, early)
                 if kind.startswith("calibration"):  # finalize reads the statistic itself of the attacked runs
                     red[kind].pop("stat_window")
             _merge_campaign(red, traces)
-            red["describe"] = det.describe()
+            red["describe"] = describe
             out[label] = red
         except Exception as exc:  # a failing detector is a row, not a crash
             out[label] = {"error": f"{type(exc).__name__}: {exc}"}
@@ -160,6 +212,27 @@ def excursion(attacked, normal, onset, end):
     t = np.asarray(attacked.t)
     win = (t >= onset - 1e-9) & (t < end - 1e-9)
     return np.linalg.norm(np.asarray(attacked.z, float)[:, win, :] - np.asarray(normal.z, float)[:, win, :], axis=2)
+
+
+def run_tasks(tasks) -> list[dict]:
+    """:func:`run_task` on each of ``tasks`` (a group of :func:`group_tasks`), in order; what they compute alike,
+    they compute once (:class:`~rzda_compare.study.loop.shared_work`): the same results as one at a time."""
+    tasks = list(tasks)
+    if len(tasks) == 1:
+        return [run_task(tasks[0])]
+    with one_blas_thread(), shared_work():
+        return [_run_task(t) for t in tasks]
+
+
+def group_tasks(tasks):
+    """``tasks`` in groups that share simulations (:func:`run_tasks`): the tasks of one part and one block of runs
+    whose cases simulate alike (:func:`~rzda_compare.study.loop.simulation_spec`), such as the cases of a sweep
+    over calibration policies.  Order is kept within a group; groups come in the order of their first task."""
+    groups = {}
+    for t in tasks:
+        key = json.dumps([simulation_spec(t.case.spec, t.part), t.part, list(t.run_ids)], sort_keys=True, default=str)
+        groups.setdefault(key, []).append(t)
+    return list(groups.values())
 
 
 def run_task(task: Task) -> dict:
