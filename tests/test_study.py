@@ -537,3 +537,93 @@ def test_the_damage_an_attack_does_against_each_detector(small_study):
         assert r["margin_median"] == pytest.approx(r["failed_time_median"] - 700.0 - r["delay_median"], abs=2.0)
         assert r["margin_median_lo"] <= r["margin_median"] <= r["margin_median_hi"]
     assert s.loc["controller_replica", "margin_median"] == pytest.approx(221.5)
+
+
+# --- shared work -------------------------------------------------------------------------------------------
+
+def _sibling_cases():
+    """A sweep over the three policies and two variations a fixed policy does not see (the design's reference,
+    an inflow), with detectors that learn from data and measure extra signals."""
+    spec = _campaign("per_case", n=6)
+    spec.update(reference=[{"label": "10", "level": 10.0}, {"label": "10 inflow", "level": 10.0}],
+                disturbances=[{"kind": "process", "params": {"channel": "q4", "size": [0.0, 0.5], "start": 250.0}}],
+                sweep={"zip": [["reference", "disturbances[0].params.size"]]})
+    spec["calibration"].update(policy=["per_case", "commissioned", "campaign"], target_far=0.2)
+    spec["detectors"] += [{"kind": "data_driven", "params": {"lags": 10}}, {"kind": "augmented_observer", "params": {"measure": ["h3"]}},
+                          {"kind": "ukf"}]
+    spec["sim"].update(n_runs=4, block_runs=3, Ts=1.0)
+    return expand_cases(spec)[1]
+
+
+def test_tasks_that_simulate_alike_are_grouped_and_give_the_results_of_each_alone(monkeypatch):
+    import rzda_compare.study.loop as loop_module
+    from rzda_compare.study.tasks import group_tasks, run_tasks
+
+    calls = {"simulate": 0, "detector": 0}
+
+    def counted(name, fn):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return fn(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(loop_module, "simulate", counted("simulate", loop_module.simulate))
+    monkeypatch.setattr(rc.Detector, "run", counted("detector", rc.Detector.run))
+
+    cases = _sibling_cases()
+    tasks = plan_tasks(cases)
+    groups = group_tasks(tasks)
+    by_key = {t.key: t for t in tasks}
+    assert sorted(t.key for g in groups for t in g) == sorted(by_key)
+    policy = {c.case_id: c.spec.calibration.policy for c in cases}
+    # each evaluation block: its three policies in one group; the fixed policies' calibration blocks: both
+    # variations in one group (a per-case calibration runs the case's own conditions: alone)
+    sizes = sorted((g[0].part, len(g), tuple(sorted({policy[t.case.case_id] for t in g}))) for g in groups)
+    assert sizes == sorted([("evaluation", 3, ("campaign", "commissioned", "per_case"))] * 4 +
+                           [("calibration", 1, ("per_case",))] * 4 +
+                           [("calibration", 4, ("campaign", "commissioned"))] * 2)
+    alone = {t.key: study.run_task(t) for t in tasks}
+    counts_alone, calls["simulate"], calls["detector"] = dict(calls), 0, 0
+    together = {r["key"]: r for g in groups for r in run_tasks(g)}
+    # what is shared is computed once: a third of the evaluation runs, both fixed policies' calibration runs once
+    assert calls["simulate"] < 0.6 * counts_alone["simulate"] and calls["detector"] < 0.6 * counts_alone["detector"]
+    assert set(together) == set(alone)
+    for key, res in alone.items():
+        assert res["status"] == "ok", res["error"]
+        for lab, red in res["detectors"].items():
+            assert "error" not in red, (key, lab, red)
+        _assert_same(together[key], res, key)
+
+
+def _assert_same(a, b, where):
+    if isinstance(b, dict):
+        assert set(a) == set(b), where
+        for k in b:
+            _assert_same(a[k], b[k], f"{where}/{k}")
+    elif isinstance(b, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(b, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    elif isinstance(b, rc.Trace):
+        for name in ("y", "u_p", "state"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{where}.{name}")
+    else:
+        assert a == b or (a != a and b != b), where
+
+
+def test_work_is_shared_inside_a_group_only_and_read_only_there():
+    from rzda_compare.study.loop import build_loop, shared_work, trace_key
+
+    case = _sibling_cases()[0]
+    lp = build_loop(case.spec)
+    with shared_work() as work:
+        a = lp.simulate([0, 1])
+        assert lp.simulate([0, 1]) is a and not a.y.flags.writeable
+        assert lp.simulate([0, 1], attack=True) is not a and lp.simulate([0, 2]) is not a
+        assert trace_key(a) is not None and any(k[0] == "trace" for k in work)
+    b = lp.simulate([0, 1])
+    assert b is not a and b.y.flags.writeable
+    np.testing.assert_array_equal(b.y, a.y)
+    assert trace_key(b) == trace_key(a)
