@@ -220,8 +220,26 @@ def run_tasks(tasks) -> list[dict]:
     tasks = list(tasks)
     if len(tasks) == 1:
         return [run_task(tasks[0])]
-    with one_blas_thread(), shared_work():
-        return [_run_task(t) for t in tasks]
+    try:
+        with one_blas_thread(), shared_work():
+            return [_run_task(t) for t in tasks]
+    finally:
+        _release_memory()
+
+
+def _release_memory():
+    """Give the memory a group's shared work held back to the system (glibc keeps freed blocks in its heap: a
+    worker would look as if it leaked, and joblib restarts a worker that grows by 300 MB).  Elsewhere: nothing."""
+    import ctypes
+    import gc
+    import sys
+
+    gc.collect()
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
+        except (OSError, AttributeError):  # not glibc (musl)
+            pass
 
 
 def group_tasks(tasks):
