@@ -549,8 +549,8 @@ def _sibling_cases():
                 disturbances=[{"kind": "process", "params": {"channel": "q4", "size": [0.0, 0.5], "start": 250.0}}],
                 sweep={"zip": [["reference", "disturbances[0].params.size"]]})
     spec["calibration"].update(policy=["per_case", "commissioned", "campaign"], target_far=0.2)
-    spec["detectors"] += [{"kind": "data_driven", "params": {"lags": 10}}, {"kind": "augmented_observer", "params": {"measure": ["h3"]}},
-                          {"kind": "ukf"}]
+    spec["detectors"] += [{"kind": "data_driven", "params": {"lags": 10}},
+                          {"kind": "augmented_observer", "params": {"measure": ["h3"]}}, {"kind": "ukf"}]
     spec["sim"].update(n_runs=4, block_runs=3, Ts=1.0)
     return expand_cases(spec)[1]
 
@@ -627,3 +627,32 @@ def test_work_is_shared_inside_a_group_only_and_read_only_there():
     assert b is not a and b.y.flags.writeable
     np.testing.assert_array_equal(b.y, a.y)
     assert trace_key(b) == trace_key(a)
+
+
+def test_studies_run_side_by_side_write_the_bytes_each_writes_alone(tmp_path):
+    from rzda_compare.spec import read_spec_file
+
+    other = read_spec_file(SMOKE)
+    other.update(name="smoke_b", noise={"noise_std": 0.2})
+    for name, spec in (("a", SMOKE), ("b", other)):
+        run_study(spec, tmp_path / "alone" / name, progress="none")
+    res = study.run_studies([(SMOKE, tmp_path / "together" / "a"), (other, tmp_path / "together" / "b")],
+                            progress="none")
+    assert [r.n_cases for r in res] == [2, 1] and not any(r.failed for r in res)
+    for name in ("a", "b"):
+        for table in ("results", "summary", "tradeoff", "scenario"):
+            assert (tmp_path / "together" / name / f"{table}.csv").read_bytes() == \
+                (tmp_path / "alone" / name / f"{table}.csv").read_bytes(), (name, table)
+    # finished: run again, nothing is computed
+    assert [r.n_computed for r in study.run_studies([(SMOKE, tmp_path / "together" / "a")], progress="none")] == [0]
+
+
+def test_studies_side_by_side_check_every_spec_before_writing_anything(tmp_path):
+    bad = {"name": "bad", "plant": {"kind": "four_tank"}, "attack": {"kind": "robust_zda"},
+           "sim": {"n_runs": 0}}
+    with pytest.raises(SpecError, match="sim.n_runs"):
+        study.run_studies([(SMOKE, tmp_path / "a"), (bad, tmp_path / "b")], progress="none")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    with pytest.raises(study.StudyError, match="share an output folder"):
+        study.run_studies([(SMOKE, tmp_path / "c"), (SMOKE, tmp_path / "c")], progress="none")
+    assert not (tmp_path / "c").exists()

@@ -63,7 +63,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
     from ..report import build_report
     from ..reproduction import Reproduction, get_reproduction
     from ..spec import read_spec_file
-    from ..study import expand_cases, run_study
+    from ..study import expand_cases, run_studies
 
     rep = paper if isinstance(paper, Reproduction) else get_reproduction(paper)
     raws = []
@@ -79,13 +79,12 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
     from ..study.store import check_out
 
     check_out(out)
-    failed = False
-    folders = []
-    for name, raw in raws:
-        res = run_study(raw, out / name, jobs=jobs, progress=progress)
-        failed |= res.failed
-        folders.append(out / name)
-        if progress != "none":
+    folders = [out / name for name, _ in raws]
+    # the studies side by side: their tasks through one pool of workers
+    results = run_studies([(raw, f) for (_, raw), f in zip(raws, folders, strict=True)], jobs=jobs, progress=progress)
+    failed = any(res.failed for res in results)
+    if progress != "none":
+        for (name, _), res in zip(raws, results, strict=True):
             _print_study(name, res)
     tables = [pd.read_csv(f / "scenario.csv") for f in folders if (f / "scenario.csv").stat().st_size > 1]
     tmp = out / ".scenario.csv.tmp"

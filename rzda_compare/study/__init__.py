@@ -12,12 +12,12 @@ runner in :mod:`.runner`.
 
 from .cases import Case, Task, expand_cases, plan_tasks
 from .loop import Loop, build_loop
-from .runner import StudyResult, run_study
+from .runner import StudyResult, run_studies, run_study
 from .scenario import RECOVERY_BAND, ScenarioResult, load_traces, recovery_time, run_scenario, score_scenario, summarize
 from .store import StudyError, StudyInterrupted
 from .tasks import finalize_case, run_task, summarize_detection
 
 __all__ = ["Case", "Task", "StudyError", "StudyInterrupted", "expand_cases", "plan_tasks", "run_task",
-           "finalize_case", "run_study", "StudyResult", "ScenarioResult", "run_scenario", "score_scenario", "summarize",
-           "load_traces",
-           "summarize_detection", "Loop", "build_loop", "recovery_time", "RECOVERY_BAND"]
+           "finalize_case", "run_study", "run_studies", "StudyResult", "ScenarioResult", "run_scenario",
+           "score_scenario", "summarize", "load_traces", "summarize_detection", "Loop", "build_loop", "recovery_time",
+           "RECOVERY_BAND"]

@@ -114,10 +114,12 @@ class Progress:
         Worker processes (stated in the first line).
     every : float
         Lines mode: seconds between two task lines (a finished case always prints one).
+    position : int, optional
+        Bar mode: the bar's line when several studies run at once (:func:`~rzda_compare.study.run_studies`).
     """
 
     def __init__(self, total, done=0, mode="auto", name="", stream=None, *, n_cases=None, cases_done=0, jobs=1,
-                 every=10.0):
+                 every=10.0, position=None):
         self.stream = sys.stderr if stream is None else stream
         if mode == "auto":
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "lines"
@@ -135,7 +137,7 @@ class Progress:
             from tqdm import tqdm
 
             self._bar = tqdm(total=total, initial=done, desc=self.name, unit="task", file=self.stream,
-                             dynamic_ncols=True)
+                             dynamic_ncols=True, position=position)
             self._bar.set_postfix_str(self._postfix())
         elif mode == "lines":
             resumed = f", {done} already done" if done else ""

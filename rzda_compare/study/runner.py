@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .backends import Progress
 from .cases import check_resources, expand_cases, plan_tasks
 from .store import (
     FolderLock,
@@ -24,7 +25,7 @@ from .store import (
 )
 from .tasks import finalize_case, one_blas_thread
 
-__all__ = ["StudyResult", "run_study"]
+__all__ = ["StudyResult", "run_study", "run_studies"]
 
 
 @dataclass
@@ -114,6 +115,51 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
         return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0)
 
 
+def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress="auto", retry_failed=False,
+                force=False, allow_imports=False) -> list[StudyResult]:
+    """Run several studies at once, their tasks through one pool of workers: :func:`run_study` for each
+    ``(spec, out)`` of ``studies``, with the same tables and folders, but no worker waits for a study's last
+    task while another study has work (a reproduction's small studies run side by side).
+
+    Every spec and folder is checked before anything runs; the folders are locked together.  Arguments
+    as for :func:`run_study`; returns the :class:`StudyResult` of each study, in order (``wall_time``: the time
+    until all studies were done).
+    """
+    import contextlib
+
+    t0 = time.perf_counter()
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
+    given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
+                                  ("--scheduler", scheduler is not None)) if v]
+    if len(given) > 1:
+        raise StudyError(f"{' and '.join(given)}: give one way to run the tasks, not {len(given)}")
+    planned = []
+    for spec, out in studies:
+        out = Path(out)
+        with _imports(allow_imports):
+            raw, cases = expand_cases(spec)
+        if jobs > 1:
+            check_resources(cases, jobs=jobs)
+        check_out(out)
+        planned.append((raw, cases, out))
+    outs = [o.resolve() for *_, o in planned]
+    if len(set(outs)) < len(outs):
+        raise StudyError("run_studies: two studies cannot share an output folder")
+    if scheduler is not None:
+        from .backends import check_scheduler
+
+        check_scheduler(scheduler)
+    with contextlib.ExitStack() as stack:
+        runs = []
+        for i, (raw, cases, out) in enumerate(planned):
+            out.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(FolderLock(out))
+            prepare_out(out, raw, cases, force=force)
+            runs.append(_StudyRun(out, raw, cases, jobs, progress, retry_failed, t0, position=i))
+        return _execute(runs, jobs, scheduler, dask_workers)
+
+
 def _imports(allowed):
     import contextlib
 
@@ -137,80 +183,114 @@ COMBINE_EVERY = 10.0
 
 
 def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0):
-    from .backends import Progress, execute
+    run = _StudyRun(out, raw, cases, jobs, progress, retry_failed, t0)
+    return _execute([run], jobs, scheduler, dask_workers)[0]
 
-    tasks = plan_tasks(cases)
-    by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
-    done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
-    kept_failed = 0
-    for c in cases:
-        if c.case_id in done_cases and _case_failed(out, c):
-            if retry_failed:
-                done_cases.discard(c.case_id)
-                (out / "cases" / c.case_id / "done").unlink()
-                drop_tasks(out, c)
-            else:
-                kept_failed += 1
-    for c in cases:  # task files of finished cases are not read again
-        if c.case_id in done_cases:
-            drop_tasks(out, c)
-    results = {}
+
+def _execute(runs, jobs, scheduler, dask_workers):
+    """Every study's remaining tasks through one pool (results go to their study as they finish)."""
+    from .backends import execute
+
+    owner = {}
     todo = []
-    for t in tasks:
-        if t.case.case_id in done_cases:
-            continue
-        res = read_task(out, t)
-        if res is not None:
-            results[t.key] = res
-        else:
+    for run in runs:
+        for t in run.todo:
+            owner[t.key] = (run, t)
             todo.append(t)
-    bar = Progress(total=len(tasks), done=len(tasks) - len(todo), mode=progress, name=raw.get("name", ""),
-                   n_cases=len(cases), cases_done=len(done_cases), jobs=jobs)
+    try:
+        # the tasks that run here (--jobs 1, the threads of an in-process cluster) and the statistics
+        with one_blas_thread():
+            for run in runs:
+                run.finish_ready()  # cases whose tasks all finished before an interruption
+            for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
+                run, task = owner[res["key"]]
+                run.accept(task, res)
+            return [run.result() for run in runs]
+    except KeyboardInterrupt:
+        for run in runs:
+            run.bar.close()
+            combine(run.out, run.cases)
+        run = next((r for r in runs if len(r.done_cases) < len(r.cases)), runs[-1])
+        raise StudyInterrupted(run.out, len(run.done_cases), len(run.cases), run.saved()) from None
 
-    combined = [time.perf_counter()]  # when the top-level tables were last written
 
-    def finish_ready():
+class _StudyRun:
+    """One study's state while its tasks run: what is done, what is left, its progress; a case's tables are
+    written when its last task is in."""
+
+    def __init__(self, out, raw, cases, jobs, progress, retry_failed, t0, position=None):
+        self.out, self.raw, self.cases, self.t0 = out, raw, cases, t0
+        tasks = plan_tasks(cases)
+        self.tasks = tasks
+        self.by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
+        done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
+        self.kept_failed = 0
         for c in cases:
+            if c.case_id in done_cases and _case_failed(out, c):
+                if retry_failed:
+                    done_cases.discard(c.case_id)
+                    (out / "cases" / c.case_id / "done").unlink()
+                    drop_tasks(out, c)
+                else:
+                    self.kept_failed += 1
+        for c in cases:  # task files of finished cases are not read again
             if c.case_id in done_cases:
+                drop_tasks(out, c)
+        self.done_cases = done_cases
+        self.results = {}
+        self.todo = []
+        for t in tasks:
+            if t.case.case_id in done_cases:
                 continue
-            keys = [t.key for t in by_case[c.case_id]]
-            if all(k in results for k in keys):
-                res = [results[k] for k in keys]
+            res = read_task(out, t)
+            if res is not None:
+                self.results[t.key] = res
+            else:
+                self.todo.append(t)
+        self.bar = Progress(total=len(tasks), done=len(tasks) - len(self.todo), mode=progress,
+                            name=raw.get("name", ""), n_cases=len(cases), cases_done=len(done_cases), jobs=jobs,
+                            position=position)
+        self.combined = time.perf_counter()  # when the top-level tables were last written
+
+    def accept(self, task, res):
+        write_task(self.out, task, res)
+        self.results[res["key"]] = res
+        self.bar.task_done(task)
+        self.finish_ready()
+
+    def finish_ready(self):
+        out = self.out
+        for c in self.cases:
+            if c.case_id in self.done_cases:
+                continue
+            keys = [t.key for t in self.by_case[c.case_id]]
+            if all(k in self.results for k in keys):
+                res = [self.results[k] for k in keys]
                 tables = finalize_case(c, res)
                 failed = any(r["status"] != "ok" for r in res) or (
                     not tables["summary"].empty and (tables["summary"]["status"] != "ok").any())
                 traces = next((r.get("traces") for r in res if r.get("traces")), None)
                 write_case(out, c, tables, traces)
-                done_cases.add(c.case_id)
+                self.done_cases.add(c.case_id)
                 drop_tasks(out, c)
                 for k in keys:
-                    results.pop(k)
+                    self.results.pop(k)
                 # the top-level tables follow the finished cases at most every COMBINE_EVERY seconds (writing them
                 # reads every case: after each case, a study of many cases would spend its time there); they are
                 # written at the end and at an interruption
-                if time.perf_counter() - combined[0] >= COMBINE_EVERY:
-                    combine(out, cases)
-                    combined[0] = time.perf_counter()
-                bar.case_done(c, failed)
+                if time.perf_counter() - self.combined >= COMBINE_EVERY:
+                    combine(out, self.cases)
+                    self.combined = time.perf_counter()
+                self.bar.case_done(c, failed)
 
-    try:
-        # the tasks that run here (--jobs 1, the threads of an in-process cluster) and the statistics
-        with one_blas_thread():
-            finish_ready()  # cases whose tasks all finished before an interruption
-            for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
-                task = next(t for t in todo if t.key == res["key"])
-                write_task(out, task, res)
-                results[res["key"]] = res
-                bar.task_done(task)
-                finish_ready()
-        bar.close()
-        tables = combine(out, cases)
-        n_failed = sum(_case_failed(out, c) for c in cases)  # from the case files: earlier runs' cases count too
-    except KeyboardInterrupt:
-        bar.close()
-        combine(out, cases)
-        saved = sum(1 for t in tasks if t.case.case_id not in done_cases and task_path(out, t).exists())
-        raise StudyInterrupted(out, len(done_cases), len(cases), saved) from None
-    return StudyResult(out=out, results=tables["results"], summary=tables["summary"], scenario=tables["scenario"],
-                       n_cases=len(cases), n_failed=n_failed, n_computed=len(todo),
-                       wall_time=time.perf_counter() - t0, spec=raw, n_failed_kept=kept_failed)
+    def saved(self):
+        return sum(1 for t in self.tasks if t.case.case_id not in self.done_cases and task_path(self.out, t).exists())
+
+    def result(self):
+        self.bar.close()
+        tables = combine(self.out, self.cases)
+        n_failed = sum(_case_failed(self.out, c) for c in self.cases)  # from the case files: earlier runs' count too
+        return StudyResult(out=self.out, results=tables["results"], summary=tables["summary"],
+                           scenario=tables["scenario"], n_cases=len(self.cases), n_failed=n_failed,
+                           n_computed=len(self.todo), wall_time=time.perf_counter() - self.t0, spec=self.raw,
+                           n_failed_kept=self.kept_failed)
