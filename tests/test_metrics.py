@@ -103,6 +103,18 @@ def test_norm_and_rms_statistics():
     np.testing.assert_allclose(rms[0, 55:], np.sqrt(2.0))
 
 
+@pytest.mark.parametrize("n, window", [(40, 5.0), (40, 40.0), (12, 30.0), (3, 2.0), (2, 9.0)])
+def test_the_moving_rms_is_the_root_mean_square_over_the_last_window(n, window):
+    t = np.arange(n) * 1.0
+    r = np.random.default_rng(n).normal(size=(3, n, 2))
+    ev = Evaluation(statistic="rms", window=window, commissioning=(0.0, 1.0))
+    norm2 = np.mean(r ** 2, axis=2)
+    w = int(window)
+    want = np.array([[np.sqrt(norm2[b, max(0, k - w + 1):k + 1].mean()) for k in range(n)] for b in range(3)])
+    want[:, t < 1.0] = 0.0  # not monitored before the end of commissioning
+    np.testing.assert_allclose(ev.statistic_of(t, r), want, rtol=1e-12, atol=1e-15)
+
+
 def test_cusum_accumulates_and_rearms_after_each_alarm():
     z = np.zeros((1, T.size, 1))
     z[0, 50:, 0] = 3.0  # norm 3, drift 1 -> +2 per sample

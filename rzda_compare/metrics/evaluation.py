@@ -90,12 +90,15 @@ class Evaluation:
         r = np.asarray(r, float)
         if baseline is not None:
             mean, std = (np.asarray(b, float) for b in baseline)
-            return (r - mean) / np.maximum(std, self.scale_floor)
-        sel = self._window_mask(t)
-        seg = r[:, sel, :]
-        mean = seg.mean(axis=1, keepdims=True)
-        std = np.maximum(seg.std(axis=1, keepdims=True), self.scale_floor)
-        return (r - mean) / std
+            std = np.maximum(std, self.scale_floor)
+        else:
+            sel = self._window_mask(t)
+            seg = r[:, sel, :]
+            mean = seg.mean(axis=1, keepdims=True)
+            std = np.maximum(seg.std(axis=1, keepdims=True), self.scale_floor)
+        out = np.subtract(r, mean)  # (r - mean) / std, in one array
+        out /= std
+        return out
 
     def baseline(self, t, r):
         """A fixed baseline ``(mean, std)``, each ``(n_r,)``: the commissioning window of all runs ``r`` pooled."""
@@ -113,18 +116,24 @@ class Evaluation:
         t = np.asarray(t)
         norm = np.sqrt(np.mean(np.asarray(r_std) ** 2, axis=2))
         live = t >= self.commissioning[1] - 1e-9
-        z = np.where(live[None, :], norm, 0.0)
-        if self.statistic == "norm":
-            return z
         if self.statistic == "rms":
             # causal moving RMS over the last `window` seconds; the window may reach back into the
             # (attack-free, centred) commissioning samples, so it is full from the first monitored sample
             dt = float(np.median(np.diff(t)))
+            N = norm.shape[1]
             w = max(1, int(round(self.window / dt)))
             c = np.cumsum(np.pad(norm ** 2, ((0, 0), (1, 0))), axis=1)
-            k = np.arange(1, norm.shape[1] + 1)
-            lo = np.maximum(k - w, 0)
-            return np.where(live[None, :], np.sqrt((c[:, k] - c[:, lo]) / (k - lo)), 0.0)
+            # sample k (1-based) sums c[k] - c[max(k - w, 0)] over k - max(k - w, 0) samples (slices, in place)
+            out = c[:, 1:] - np.concatenate([np.repeat(c[:, :1], min(w, N), axis=1), c[:, 1:max(N - w + 1, 1)]],
+                                            axis=1)
+            k = np.arange(1, N + 1)
+            out /= k - np.maximum(k - w, 0)
+            np.sqrt(out, out=out)
+            out[:, ~live] = 0.0
+            return out
+        z = np.where(live[None, :], norm, 0.0)
+        if self.statistic == "norm":
+            return z
         g = np.zeros_like(z)
         acc = np.zeros(z.shape[0])
         for k in range(z.shape[1]):

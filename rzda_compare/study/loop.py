@@ -287,7 +287,10 @@ class Loop:
         if key not in _BASELINES:
             if len(_BASELINES) > 8:
                 _BASELINES.clear()
-            _BASELINES[key] = self.simulate(ids, part="calibration",
+            # what the baseline is read for: the detectors' inputs (the plant's signals derive from the state,
+            # always kept) and the in-loop residual
+            _BASELINES[key] = self.simulate(ids, part="calibration", record=("y", "u_p") + (("residual",) if in_loop
+                                                                                           else ()),
                                             detector=self.in_loop_detector() if in_loop else None)
         return _BASELINES[key]
 

@@ -275,11 +275,11 @@ class _StudyRun:
                 drop_tasks(out, c)
                 for k in keys:
                     self.results.pop(k)
-                # the top-level tables follow the finished cases at most every COMBINE_EVERY seconds (writing them
-                # reads every case: after each case, a study of many cases would spend its time there); they are
-                # written at the end and at an interruption
+                # the top-level summary and scenario tables follow the finished cases at most every COMBINE_EVERY
+                # seconds (writing them reads every case: after each case, a study of many cases would spend its
+                # time there); every table is written at the end and at an interruption
                 if time.perf_counter() - self.combined >= COMBINE_EVERY:
-                    combine(out, self.cases)
+                    combine(out, self.cases, partial=True)
                     self.combined = time.perf_counter()
                 self.bar.case_done(c, failed)
 

@@ -284,9 +284,16 @@ def write_case(out, case, tables, traces):
     _atomic_bytes(folder / "done", b"")
 
 
-def combine(out, cases):
-    """Concatenate the finished cases' tables in case order into the top-level tables."""
-    frames = {"results": [], "summary": [], "scenario": [], "tradeoff": []}
+#: The top-level tables, and those a running study keeps up to date (:func:`combine` with ``partial``): the per-run
+#: tables are written when the study ends or is interrupted
+TABLES = ("results", "summary", "scenario", "tradeoff")
+PARTIAL_TABLES = ("summary", "scenario")
+
+
+def combine(out, cases, *, partial=False):
+    """Concatenate the finished cases' tables in case order into the top-level tables (``partial``: only the
+    small ones, :data:`PARTIAL_TABLES`, while a study runs); returns ``{name: DataFrame}``."""
+    frames = {name: [] for name in (PARTIAL_TABLES if partial else TABLES)}
     for c in cases:
         folder = out / "cases" / c.case_id
         if not (folder / "done").exists():

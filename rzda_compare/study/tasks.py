@@ -231,10 +231,8 @@ def _release_memory():
     """Give the memory a group's shared work held back to the system (glibc keeps freed blocks in its heap: a
     worker would look as if it leaked, and joblib restarts a worker that grows by 300 MB).  Elsewhere: nothing."""
     import ctypes
-    import gc
     import sys
 
-    gc.collect()
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL("libc.so.6").malloc_trim(0)
