@@ -66,6 +66,20 @@ def test_a_scenario_report_gives_the_same_bytes_every_time(paper_a, smoke, tmp_p
     assert build_report([paper_a, smoke], tmp_path / "b.pdf").read_bytes() == a
 
 
+def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_path):
+    from pypdf import PdfReader
+
+    one = PdfReader(build_report([paper_a, smoke], tmp_path / "one.pdf"))
+    two_path = build_report([paper_a, smoke], tmp_path / "two.pdf", jobs=2)
+    two = PdfReader(two_path)
+    assert len(two.pages) == len(one.pages) > 10
+    for i, (a, b) in enumerate(zip(one.pages, two.pages, strict=True)):
+        assert a.extract_text() == b.extract_text(), f"page {i + 1}"
+        assert a.mediabox == b.mediabox
+    assert build_report([paper_a, smoke], tmp_path / "again.pdf", jobs=2).read_bytes() == two_path.read_bytes()
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no part left behind
+
+
 def test_a_paper_scenario_gets_its_figures(paper_a, smoke, tmp_path):
     pdf = build_report([paper_a, smoke], tmp_path / "both.pdf")
     titles = _titles(report_figures([paper_a, smoke]))

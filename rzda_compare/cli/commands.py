@@ -71,7 +71,7 @@ def cmd_report(args):
     from ..report import build_report
 
     with allow_imports() if args.allow_imports else contextlib.nullcontext():
-        pdf = build_report(args.dirs, args.pdf)
+        pdf = build_report(args.dirs, args.pdf, jobs=args.jobs)
     if not args.quiet:
         print(f"wrote {pdf}")
     return 0

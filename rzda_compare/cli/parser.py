@@ -95,6 +95,8 @@ def build_parser():
     rep = sub.add_parser("report", help="write a PDF report from stored study folders (no simulation)")
     rep.add_argument("dirs", nargs="+", help="study output folder(s)")
     rep.add_argument("--pdf", default=None, help="output file (default: <first folder>/report.pdf)")
+    rep.add_argument("--jobs", type=_positive_int, default=1,
+                     help="processes that draw the pages (the same pages whatever the number)")
     rep.add_argument("--quiet", action="store_true", help="print nothing on success")
     rep.add_argument("--allow-imports", action="store_true",
                      help="let the stored specs name plants as module:Class (imports that module)")

@@ -90,7 +90,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
     tmp = out / ".scenario.csv.tmp"
     (pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()).to_csv(tmp, index=False)  # no recoveries
     tmp.replace(out / "scenario.csv")
-    build_report(folders, out / "report.pdf", title=rep.title, reproduction=rep)
+    build_report(folders, out / "report.pdf", title=rep.title, reproduction=rep, jobs=jobs)
     return failed
 
 

@@ -40,7 +40,7 @@ def _provenance(studies, notes):
     return rows
 
 
-def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
+def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Path:
     """Write one PDF for one or more study folders; returns its path.
 
     Parameters
@@ -55,6 +55,9 @@ def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
         The paper the studies reproduce: its errata, reasons and figures are added (default: the
         registered reproduction one of the studies belongs to, if any;
         :func:`~rzda_compare.reproduction.reproduction_of`).
+    jobs : int
+        Processes that draw the pages (the study pages are shared out; this one draws the front and back
+        matter too), their parts merged into one PDF with pypdf.  The pages are the same whatever ``jobs``.
 
     Returns
     -------
@@ -66,9 +69,6 @@ def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
     ReportError
         Nothing written: a folder has no results or a table lacks columns.
     """
-    from matplotlib.backends.backend_pdf import PdfPages
-
-
     folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
     if not folders:
         raise ReportError("no study folder given")
@@ -89,13 +89,88 @@ def build_report(folders, pdf=None, title=None, reproduction=None) -> Path:
     for n in notes:
         print(f"rzda: warning: {n}", file=sys.stderr)
     tmp = pdf.with_name(f".{pdf.name}.tmp")
-    with style.context(), PdfPages(tmp, metadata={"Creator": "rzda-compare", "CreationDate": None}) as out:
-        for fig, footer in _pages(studies, title, notes, reproduction=reproduction):
+    if jobs > 1:
+        _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs)
+    else:
+        _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
+    tmp.replace(pdf)
+    return pdf
+
+
+#: The report's metadata (no date: the same folders give the same bytes)
+_METADATA = {"Creator": "rzda-compare", "CreationDate": None}
+#: Sections drawn by the process that merges (the front matter cites page numbers, the appendix is short)
+_OWN = ("summary", "contents", "errata", "appendix")
+
+
+def _write_pages(pages, path):
+    """Draw ``(figure, footer)`` pages into the PDF ``path``."""
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    with style.context(), PdfPages(path, metadata=_METADATA) as out:
+        for fig, footer in pages:
             fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
             fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
             out.savefig(fig)
-    tmp.replace(pdf)
-    return pdf
+            plt.close(fig)
+
+
+def _share(jobs, k, counts):
+    """Process ``k``'s pages of ``jobs``: the study pages in turn; process 0 also draws the front and back matter
+    (the workers start when it has planned the pages, which costs about as much)."""
+    first = counts["summary"] + 1 + counts["errata"]  # the first study page
+
+    def select(i, page):
+        return k == 0 if page.section in _OWN else (i - first) % jobs == k
+    return select
+
+
+def _render_part(folders, path, title, notes, reproduction, counts, jobs, k):
+    """Worker ``k`` of :func:`_build_parallel`: its share of the study pages, into ``path``."""
+    studies = [load_study_folder(f) for f in folders]
+    _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=_share(jobs, k, counts),
+                        counts=counts), path)
+    return path
+
+
+def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
+    """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order."""
+    from joblib import Parallel, delayed
+    from pypdf import PdfReader, PdfWriter
+
+    parts = [tmp.with_name(f"{tmp.name}.{k}.pdf") for k in range(jobs)]
+    futures, owners, mine = [], [], []
+
+    def planned(counts, plan):  # the workers start as soon as the page counts are known
+        # joblib's pool: in a reproduction, the studies' workers, already started
+        futures.append(Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
+            delayed(_render_part)(folders, parts[k], title, notes, reproduction, counts, jobs, k)
+            for k in range(1, jobs)))
+        shares = [_share(jobs, k, counts) for k in range(jobs)]
+        owners.extend(next(k for k in range(jobs) if shares[k](i, p)) for i, p in enumerate(plan))
+        mine.append(shares[0])
+
+    def select(i, page):
+        return mine[0](i, page)
+
+    try:
+        _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=select, planned=planned),
+                     parts[0])
+        for f in futures:
+            list(f)  # the workers' parts are written
+        readers = [PdfReader(p) for p in parts]
+        writer = PdfWriter()
+        taken = [0] * jobs
+        for k in owners:
+            writer.add_page(readers[k].pages[taken[k]])
+            taken[k] += 1
+        writer.add_metadata({"/Creator": _METADATA["Creator"]})
+        with open(tmp, "wb") as fh:
+            writer.write(fh)
+    finally:
+        for p in parts:
+            p.unlink(missing_ok=True)
 
 
 def report_figures(folders, title=None, keys=False, reproduction=None):
@@ -143,8 +218,13 @@ def _spec_pages(name, spec):
     return pages
 
 
-def _pages(studies, title, notes, keys=False, reproduction=None):
-    """Plan every page, number them, then make each (front matter first: it cites later page numbers)."""
+def _pages(studies, title, notes, keys=False, reproduction=None, select=None, counts=None, planned=None):
+    """Plan every page, number them, then make each (front matter first: it cites later page numbers).
+
+    ``select(i, page)`` (0-based page index) chooses the pages made (default all); ``counts`` gives the front
+    and back matter's page counts (``planned`` receives them, once the plan is made) so that a process that
+    makes only body pages does not make those to count them (:func:`_render_part`).
+    """
 
     rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
     rows = errata_rows(rep)
@@ -163,30 +243,40 @@ def _pages(studies, title, notes, keys=False, reproduction=None):
         by_name = {_name(st): st for st in studies}
         body = [_Page(key, contents, make, caption=cap, section="reproduction")
                 for key, contents, make, cap in rep.pages(by_name)] + body
-    errata = _errata_pages(rows, enums) if rows else []
-    spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
     first = studies[0]["manifest"]
     header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
               f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
-    n_summary = len(_summary_pages(studies, {}, rep, enums, title, header))  # its page numbers come later
+    if counts is None:
+        errata = _errata_pages(rows, enums) if rows else []
+        spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
+        counts = {"summary": len(_summary_pages(studies, {}, rep, enums, title, header)),  # numbered later
+                  "errata": len(errata), "spec": {name: len(figs) for name, figs in spec_pages.items()}}
+    else:
+        errata, spec_pages = [], {}
     front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
-             for i in range(n_summary)]
+             for i in range(counts["summary"])]
     front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
-    front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(len(errata))]
+    front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(counts["errata"])]
     back = [_Page("appendix/provenance", "appendix: provenance and versions", None, section="appendix")]
-    for name, figs in spec_pages.items():
+    for name, k in counts["spec"].items():
         back += [_Page(f"appendix/spec/{name}/{i}", f"appendix: spec of {name}", None, section="appendix")
-                 for i in range(len(figs))]
+                 for i in range(k)]
     plan = front + body + back
+    if planned is not None:
+        planned(counts, plan)
     where = {}
     for i, p in enumerate(plan):
         where.setdefault(p.key, i + 1)
     n = len(plan)
     made = iter(errata)
-    summary = iter(_summary_pages(studies, where, rep, enums, title, header))
+    summary = None  # made when its first page is
     specs = iter(f for figs in spec_pages.values() for f in figs)
     for i, p in enumerate(plan):
+        if select is not None and not select(i, p):
+            continue
         if p.section == "summary":
+            if summary is None:
+                summary = iter(_summary_pages(studies, where, rep, enums, title, header))
             fig = next(summary)
         elif p.key == "contents":
             fig = _contents_page(plan, where, figures)
