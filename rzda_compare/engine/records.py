@@ -126,6 +126,20 @@ RECORDABLE = ("y", "u_c", "alpha", "beta", "z_r", "u_p", "residual", "alarm", "e
 _RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "beta")
 
 
+def _savez(path, arrays, compress):
+    """``arrays`` into the ``.npz`` file (or file object) ``path``, as :func:`numpy.savez_compressed` writes it but at
+    zlib's fastest level (floats of noisy runs compress little more at the default level, for several times the
+    time); stored uncompressed unless ``compress``."""
+    import zipfile
+
+    mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, mode="w", compression=mode, compresslevel=1 if compress else None,
+                         allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(name + ".npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+
+
 @dataclass(repr=False)
 class Trace:
     """Sampled signals of ``B`` runs on ``N`` samples (arrays ``(B, N, k)``, time ``(N,)``).
@@ -257,7 +271,7 @@ class Trace:
         arrays.update({f"event__{k}": np.asarray(v) for k, v in self.events.items()})
         meta = {"names": self.names, "units": self.units, "info": _jsonable(self.info)}
         arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
-        (np.savez_compressed if compress else np.savez)(path, **arrays)
+        _savez(path, arrays, compress)
 
     @classmethod
     def load(cls, path):
