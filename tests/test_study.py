@@ -613,18 +613,23 @@ def _assert_same(a, b, where):
         assert a == b or (a != a and b != b), where
 
 
-def test_work_is_shared_inside_a_group_only_and_read_only_there():
+def test_work_is_shared_inside_a_group_only_and_residuals_are_read_only_there():
     from rzda_compare.study.loop import build_loop, shared_work, trace_key
+    from rzda_compare.study.tasks import _residuals
 
     case = _sibling_cases()[0]
     lp = build_loop(case.spec)
     with shared_work() as work:
         a = lp.simulate([0, 1])
-        assert lp.simulate([0, 1]) is a and not a.y.flags.writeable
+        assert lp.simulate([0, 1]) is a
         assert lp.simulate([0, 1], attack=True) is not a and lp.simulate([0, 2]) is not a
         assert trace_key(a) is not None and any(k[0] == "trace" for k in work)
+        det = lp.detector(lp.detector_entries[0])
+        first, _ = _residuals(lp, det, [a], ["normal"])
+        again, describe = _residuals(lp, lp.detector(lp.detector_entries[0]), [a], ["normal"])
+        assert again is first and not first["normal"].flags.writeable and describe == det.describe()
     b = lp.simulate([0, 1])
-    assert b is not a and b.y.flags.writeable
+    assert b is not a
     np.testing.assert_array_equal(b.y, a.y)
     assert trace_key(b) == trace_key(a)
 

@@ -316,7 +316,8 @@ class DisturbedLoop(PlantKernels):
         raise NotImplementedError("a DisturbedLoop has the batch-innermost kernel only (closed_loop_batch)")
 
     def _extra(self, gain, inputs, N, B):
-        f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        # C-contiguous and writable: a read-only view (a broadcast) would compile a second specialisation
+        f64 = lambda a: np.require(a, dtype=float, requirements=["C", "W"])  # noqa: E731
         if (gain is None) == self.gain or (inputs is None) != (self.q == 0):
             raise ValueError(f"this loop takes {'gains' if self.gain else 'no gains'} and {self.q} further inputs")
         G = np.zeros((0, 0, 0)) if gain is None else f64(np.broadcast_to(gain, (N, B, self.m)))

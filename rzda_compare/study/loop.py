@@ -68,7 +68,9 @@ def simulation_spec(spec, part, condition=0):
 class shared_work:
     """A context in which the tasks run in this thread share what they compute alike: simulated traces and
     detectors' residuals, by the key of what they were computed from (:meth:`Loop.simulation_key`).  Outside one
-    nothing is shared; inside, the values are read-only.  The numbers are those of each task alone."""
+    nothing is shared; inside, the residuals are read-only (the traces are read by the detectors' kernels, which
+    a read-only array would compile again; no detector writes to its inputs, a contract check).  The numbers are
+    those of each task alone."""
 
     def __enter__(self):
         _SHARED.work = {}
@@ -97,13 +99,6 @@ def _set_key(trace, key):
             del _KEYS[i]
 
     _KEYS[i] = (weakref.ref(trace, forget), key)
-
-
-def _read_only(trace):
-    for v in vars(trace).values():
-        if isinstance(v, np.ndarray):
-            v.setflags(write=False)
-    return trace
 
 
 @dataclass
@@ -372,7 +367,7 @@ class Loop:
         if key is not None:
             _set_key(tr, key)
             if work is not None:
-                work[("trace", key)] = _read_only(tr)
+                work[("trace", key)] = tr  # the detectors' contract: they do not write to their inputs
         return tr
 
     def simulation_key(self, run_ids, *, attack=False, part="evaluation", condition=0, record=None, detector=None,

@@ -218,9 +218,9 @@ def run_tasks(tasks) -> list[dict]:
     """:func:`run_task` on each of ``tasks`` (a group of :func:`group_tasks`), in order; what they compute alike,
     they compute once (:class:`~rzda_compare.study.loop.shared_work`): the same results as one at a time."""
     tasks = list(tasks)
-    if len(tasks) == 1:
-        return [run_task(tasks[0])]
     try:
+        if len(tasks) == 1:
+            return [run_task(tasks[0])]
         with one_blas_thread(), shared_work():
             return [_run_task(t) for t in tasks]
     finally:
