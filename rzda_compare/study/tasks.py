@@ -218,6 +218,7 @@ def run_tasks(tasks) -> list[dict]:
     """:func:`run_task` on each of ``tasks`` (a group of :func:`group_tasks`), in order; what they compute alike,
     they compute once (:class:`~rzda_compare.study.loop.shared_work`): the same results as one at a time."""
     tasks = list(tasks)
+    _keep_kernels()
     try:
         if len(tasks) == 1:
             return [run_task(tasks[0])]
@@ -225,6 +226,24 @@ def run_tasks(tasks) -> list[dict]:
             return [_run_task(t) for t in tasks]
     finally:
         _release_memory()
+
+
+#: How much a joblib worker may grow after its first task before joblib restarts it (see :func:`_keep_kernels`)
+WORKER_GROWTH = int(2e9)
+
+
+def _keep_kernels():
+    """Let a joblib worker keep what it has loaded.  A worker holds the compiled kernels and traces of every plant
+    and detector it has run (per process, by design: loading them again costs seconds).  joblib's process pool
+    takes a worker that grew by 300 MB after its first task for a leak and replaces it, kernels lost; a
+    reproduction's workers grow by that much as they meet its studies.  Here the bound is
+    :data:`WORKER_GROWTH` (the runner's resource check bounds a task's memory).  Outside a joblib worker, or
+    with another joblib, nothing changes."""
+    import sys
+
+    pool = sys.modules.get("joblib.externals.loky.process_executor")
+    if pool is not None and isinstance(getattr(pool, "_MAX_MEMORY_LEAK_SIZE", None), int):
+        pool._MAX_MEMORY_LEAK_SIZE = max(pool._MAX_MEMORY_LEAK_SIZE, WORKER_GROWTH)
 
 
 def _release_memory():
