@@ -30,8 +30,10 @@ def test_contract(detector, check):
 
 
 @pytest.mark.slow
-@parametrize_with_checks([UKF(backend="filterpy")])
+@parametrize_with_checks([UKF(backend="filterpy")], plants=[("four_tank", "P+ nominal")])
 def test_contract_filterpy_backend(detector, check):
+    # the reference implementation (one filterpy filter per run): its contract on one plant (its code does not
+    # depend on the plant), its numbers against the compiled filter's in test_ukf_batched_equals_filterpy
     check(detector)
 
 
