@@ -121,9 +121,26 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     ``(spec, out)`` of ``studies``, with the same tables and folders, but no worker waits for a study's last
     task while another study has work (a reproduction's small studies run side by side).
 
-    Every spec and folder is checked before anything runs; the folders are locked together.  Arguments
-    as for :func:`run_study`; returns the :class:`StudyResult` of each study, in order (``wall_time``: the time
-    until all studies were done).
+    Every spec and folder is checked before anything runs; the folders are locked together.
+
+    Parameters
+    ----------
+    studies : list of tuple
+        ``(spec, out)`` per study: a TOML path or raw dictionary, and its own output folder.
+    jobs, scheduler, dask_workers, progress, retry_failed, force, allow_imports
+        As for :func:`run_study`, for every study.
+
+    Returns
+    -------
+    list of StudyResult
+        One per study, in order (``wall_time``: the time until all studies were done).
+
+    Raises
+    ------
+    SpecError, StudyError
+        For an invalid spec or a folder that cannot be used (nothing is written for any study).
+    StudyInterrupted
+        On Ctrl-C: every finished task is saved; the same call resumes.
     """
     import contextlib
 
