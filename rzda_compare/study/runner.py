@@ -121,7 +121,7 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     ``(spec, out)`` of ``studies``, with the same tables and folders, but no worker waits for a study's last
     task while another study has work (a reproduction's small studies run side by side).
 
-    Every spec and folder is checked before anything runs; the folders are locked together.
+    Every spec is checked before anything runs; the folders are locked together.
 
     Parameters
     ----------
@@ -137,8 +137,10 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
 
     Raises
     ------
-    SpecError, StudyError
-        For an invalid spec or a folder that cannot be used (nothing is written for any study).
+    SpecError
+        For an invalid spec of any study (nothing is written).
+    StudyError
+        For a folder that cannot be used (the folders before it in ``studies`` may have been prepared).
     StudyInterrupted
         On Ctrl-C: every finished task is saved; the same call resumes.
     """
