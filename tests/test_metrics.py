@@ -115,6 +115,23 @@ def test_the_moving_rms_is_the_root_mean_square_over_the_last_window(n, window):
     np.testing.assert_allclose(ev.statistic_of(t, r), want, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.parametrize("stat", ["norm", "rms", "cusum"])
+@pytest.mark.parametrize("channels", [1, 2, 3, 9])
+@pytest.mark.parametrize("fixed", [False, True])
+def test_the_compiled_statistic_is_numpys_bit_for_bit(stat, channels, fixed):
+    """One pass over the residual (a study judges every one this way) gives standardize + statistic_of's bytes:
+    windows of fewer and more than 128 samples (numpy's pairwise blocks), a constant channel (the floor)."""
+    rng = np.random.default_rng(channels)
+    for n, ts, window in ((41, 1.0, (0.0, 5.0)), (1201, 0.25, (100.0, 200.0)), (4001, 0.25, (300.0, 500.0))):
+        t = np.arange(n) * ts
+        ev = Evaluation(statistic=stat, window=10.0, commissioning=window)
+        r = rng.normal(size=(3, n, channels)) * rng.uniform(0.01, 5.0, channels) + rng.normal(size=channels)
+        r[1, :, 0] = 0.3
+        base = ev.baseline(t, r) if fixed else None
+        want = ev.statistic_of(t, ev.standardize(t, r, base))
+        assert np.array_equal(ev.standardized_statistic(t, r, base), want), (n, ts)
+
+
 def test_cusum_accumulates_and_rearms_after_each_alarm():
     z = np.zeros((1, T.size, 1))
     z[0, 50:, 0] = 3.0  # norm 3, drift 1 -> +2 per sample

@@ -100,6 +100,28 @@ class Evaluation:
         out /= std
         return out
 
+    def standardized_statistic(self, t, r, baseline=None):
+        """``statistic_of(t, standardize(t, r, baseline))`` in one compiled pass, bit for bit (numpy without numba).
+
+        A study judges every residual this way; the two steps allocate four arrays of the residual's size.
+        """
+        t = np.asarray(t)
+        r = np.asarray(r, float)
+        sel = self._window_mask(t)
+        idx = np.flatnonzero(sel)
+        live = np.flatnonzero(t >= self.commissioning[1] - 1e-9)
+        contiguous = idx[-1] - idx[0] + 1 == idx.size
+        if r.ndim == 3 and r.shape[1] == t.size and t.size > 1 and contiguous and r.shape[2] > 0:
+            from ..compiled.statistics import standardized_statistic
+
+            dt = float(np.median(np.diff(t)))
+            w = max(1, int(round(self.window / dt)))
+            out = standardized_statistic(r, idx[0], idx[-1] + 1, live[0] if live.size else t.size, w,
+                                         self.scale_floor, baseline, self.statistic, self.drift)
+            if out is not None:
+                return out
+        return self.statistic_of(t, self.standardize(t, r, baseline))
+
     def baseline(self, t, r):
         """A fixed baseline ``(mean, std)``, each ``(n_r,)``: the commissioning window of all runs ``r`` pooled."""
         sel = self._window_mask(t)
@@ -268,8 +290,8 @@ def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=40
         As :func:`roc_from_maxima`: thresholds decreasing, with the false-alarm and detection
         probabilities at each.
     """
-    s0 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_null)), t_from, t_to)
-    s1 = monitored_max(t, ev.statistic_of(t, ev.standardize(t, r_attack)), t_from, t_to)
+    s0 = monitored_max(t, ev.standardized_statistic(t, r_null), t_from, t_to)
+    s1 = monitored_max(t, ev.standardized_statistic(t, r_attack), t_from, t_to)
     return roc_from_maxima(s0, s1, n_thresholds)
 
 

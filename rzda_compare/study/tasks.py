@@ -151,7 +151,7 @@ def _statistics(lp, det, traces):
         out, describe = _residuals(lp, det, trs, kinds)
         res.update(out)
     baseline = ev.baseline(lp.baseline_trace().t, res["baseline"]) if lp.fixed else None
-    stats = {kind: ev.statistic_of(tr.t, ev.standardize(tr.t, res[kind], baseline)) for kind, tr in traces.items()}
+    stats = {kind: ev.standardized_statistic(tr.t, res[kind], baseline) for kind, tr in traces.items()}
     return stats, (det.describe() if describe is None else describe)
 
 
