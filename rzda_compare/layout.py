@@ -51,7 +51,7 @@ def _extent(text, renderer):
 
 
 def text_outside(fig, tol=1.0) -> list[str]:
-    """Draw *fig* and list every drawn text that sticks out of the figure or of its table cell.
+    """Lay *fig* out and list every drawn text that sticks out of the figure or of its table cell.
 
     Parameters
     ----------
@@ -81,7 +81,7 @@ def text_outside(fig, tol=1.0) -> list[str]:
 
 
 def _text_outside(fig, tol):
-    fig.canvas.draw()
+    fig.draw_without_rendering()  # the layout and every extent, without rasterising (half the time of a draw)
     renderer, texts, tables, problems = fig.canvas.get_renderer(), [], [], []
 
     def check(label, inner, outer, where):
