@@ -63,7 +63,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
     from ..report import build_report
     from ..reproduction import Reproduction, get_reproduction
     from ..spec import read_spec_file
-    from ..study import expand_cases, run_studies
+    from ..study import run_studies
 
     rep = paper if isinstance(paper, Reproduction) else get_reproduction(paper)
     raws = []
@@ -73,8 +73,7 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
             raw = _override(raw, rep.moderate)
         if quick:
             raw = _override(_override(raw, rep.quick), rep.quick_sweeps.get(name, {}))
-        expand_cases(raw)  # validate every study before running any
-        raws.append((name, raw))
+        raws.append((name, raw))  # run_studies validates every study before it runs any
     out = Path(out)
     from ..study.store import check_out
 
