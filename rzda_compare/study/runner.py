@@ -92,27 +92,8 @@ def run_study(spec, out, *, jobs=1, scheduler=None, dask_workers=None, progress=
     StudyInterrupted
         On Ctrl-C: every finished task is saved; the same call resumes.
     """
-    t0 = time.perf_counter()
-    out = Path(out)
-    with _imports(allow_imports):
-        raw, cases = expand_cases(spec)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
-    given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
-                                  ("--scheduler", scheduler is not None)) if v]
-    if len(given) > 1:
-        raise StudyError(f"{' and '.join(given)}: give one way to run the tasks, not {len(given)}")
-    if scheduler is not None:
-        from .backends import check_scheduler
-
-        check_scheduler(scheduler)  # before anything is written
-    if jobs > 1:  # expand_cases checked one task at a time
-        check_resources(cases, jobs=jobs)
-    check_out(out)
-    out.mkdir(parents=True, exist_ok=True)
-    with FolderLock(out):
-        prepare_out(out, raw, cases, force=force)
-        return _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0)
+    return run_studies([(spec, out)], jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, progress=progress,
+                       retry_failed=retry_failed, force=force, allow_imports=allow_imports)[0]
 
 
 def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress="auto", retry_failed=False,
@@ -147,35 +128,35 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     import contextlib
 
     t0 = time.perf_counter()
+    expanded = []
+    for spec, out in studies:
+        with _imports(allow_imports):
+            expanded.append((*expand_cases(spec), Path(out)))
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
     given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
                                   ("--scheduler", scheduler is not None)) if v]
     if len(given) > 1:
         raise StudyError(f"{' and '.join(given)}: give one way to run the tasks, not {len(given)}")
-    planned = []
-    for spec, out in studies:
-        out = Path(out)
-        with _imports(allow_imports):
-            raw, cases = expand_cases(spec)
-        if jobs > 1:
-            check_resources(cases, jobs=jobs)
-        check_out(out)
-        planned.append((raw, cases, out))
-    outs = [o.resolve() for *_, o in planned]
-    if len(set(outs)) < len(outs):
-        raise StudyError("run_studies: two studies cannot share an output folder")
     if scheduler is not None:
         from .backends import check_scheduler
 
-        check_scheduler(scheduler)
+        check_scheduler(scheduler)  # before anything is written
+    for _, cases, out in expanded:
+        if jobs > 1:  # expand_cases checked one task at a time
+            check_resources(cases, jobs=jobs)
+        check_out(out)
+    outs = [o.resolve() for *_, o in expanded]
+    if len(set(outs)) < len(outs):
+        raise StudyError("run_studies: two studies cannot share an output folder")
     with contextlib.ExitStack() as stack:
         runs = []
-        for i, (raw, cases, out) in enumerate(planned):
+        for i, (raw, cases, out) in enumerate(expanded):
             out.mkdir(parents=True, exist_ok=True)
             stack.enter_context(FolderLock(out))
             prepare_out(out, raw, cases, force=force)
-            runs.append(_StudyRun(out, raw, cases, jobs, progress, retry_failed, t0, position=i))
+            runs.append(_StudyRun(out, raw, cases, jobs, progress, retry_failed, t0,
+                                  position=i if len(expanded) > 1 else None))
         return _execute(runs, jobs, scheduler, dask_workers)
 
 
@@ -199,11 +180,6 @@ def _case_failed(out, case):
 
 #: seconds between two writes of a running study's top-level tables (results.csv, summary.csv, ...)
 COMBINE_EVERY = 10.0
-
-
-def _run(out, raw, cases, jobs, scheduler, dask_workers, progress, retry_failed, t0):
-    run = _StudyRun(out, raw, cases, jobs, progress, retry_failed, t0)
-    return _execute([run], jobs, scheduler, dask_workers)[0]
 
 
 def _execute(runs, jobs, scheduler, dask_workers):

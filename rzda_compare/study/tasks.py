@@ -42,12 +42,15 @@ def _residuals(lp, det, trs, kinds):
         condition = int(kinds[0].partition("@")[2] or 0)
         reference = lp.calibration_reference(condition)
     work, key = shared(), None
-    if work is not None and all(trace_key(tr) is not None for tr in trs) and _entry(det) is not None:
-        # what the residuals are computed from: the detector, the traces, the reference and the commissioning
-        # record it is given (the design conditions' under a fixed policy, the case's otherwise)
-        key = ("residuals", json.dumps([lp.Ts, lp.n_sub, _entry(det), [trace_key(tr) for tr in trs], condition,
-                                        lp.fixed if getattr(det, "needs_commissioning", False) else None,
-                                        [tr.n_runs for tr in trs]], sort_keys=True, default=str))
+    if work is not None and all(trace_key(tr) is not None for tr in trs):
+        from ..compiled import _fingerprint
+
+        # what the residuals are computed from: the detector (its class and parameters' values; an object
+        # among them by its identity, so a detector built again shares nothing), the traces, the reference and
+        # the commissioning record it is given (the design conditions' under a fixed policy, the case's otherwise)
+        key = ("residuals", lp.Ts, lp.n_sub, type(det), _fingerprint(det.get_params(), work.setdefault("held", [])),
+               tuple(trace_key(tr) for tr in trs), condition,
+               lp.fixed if getattr(det, "needs_commissioning", False) else None, tuple(tr.n_runs for tr in trs))
         if key in work:
             return work[key]
     extra = det.extra_measurements(lp.nominal)
@@ -71,32 +74,6 @@ def _residuals(lp, det, trs, kinds):
             r.setflags(write=False)
         work[key] = (out, det.describe())
     return out, None
-
-
-def _entry(det):
-    """What names a detector in a key of shared work: its class and its parameters' values, or ``None`` when a
-    value is not plain data (numbers, strings, arrays and containers of them): such a detector shares nothing."""
-    def plain(v):
-        if isinstance(v, np.ndarray):
-            return v.tolist() if v.dtype.kind in "biuf" else None
-        if v is None or isinstance(v, (bool, int, float, str)):
-            return v
-        if isinstance(v, (list, tuple)):
-            items = [plain(a) for a in v]
-            return None if any(a is None and b is not None for a, b in zip(items, v, strict=True)) else items
-        if isinstance(v, dict):
-            items = {str(k): plain(a) for k, a in v.items()}
-            return None if any(items[str(k)] is None and a is not None for k, a in v.items()) else items
-        return None
-
-    try:
-        params = det.get_params()
-    except AttributeError:
-        return None
-    values = {k: plain(v) for k, v in params.items()}
-    if any(values[k] is None and params[k] is not None for k in params):
-        return None
-    return [type(det).__module__, type(det).__qualname__, values]
 
 
 def _stacked(arrays):
