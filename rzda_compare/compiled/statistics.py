@@ -120,6 +120,7 @@ def statistic(r, i0, i1, live, w, floor, mean_in, std_in, kind, drift, out):
     std = np.empty(k)
     norm = np.empty(N)
     sq = np.empty(k)
+    hist = np.empty(N + 1)
     for b in range(B):
         if mean_in.shape[0] == 0:
             for j in range(k):
@@ -144,10 +145,10 @@ def statistic(r, i0, i1, live, w, floor, mean_in, std_in, kind, drift, out):
             for j in range(k):
                 z = (r[b, i, j] - mean[j]) / std[j]
                 sq[j] = z * z
-            norm[i] = np.sqrt(_reduce_inner(sq, 0, k) / k)
+            # up to 128 channels the block itself: a call of the pairwise sum costs three times the sum
+            norm[i] = np.sqrt((_block(sq, 0, k) if k <= 128 else _reduce_inner(sq, 0, k)) / k)
         if kind == 1:
             c = 0.0
-            hist = np.empty(N + 1)
             hist[0] = 0.0
             for i in range(N):
                 c += norm[i] * norm[i]
