@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lti_run"]
+__all__ = ["lti_run", "fir_run"]
 
 
 def _sum(terms):
@@ -74,3 +74,34 @@ def lti_run(A, B, C, D, w0, inputs, *, base=None, c0=None):
         return None
     mod.lti(A, B, C, D, w, *args, base_arr, c0_arr, out)
     return out, np.ascontiguousarray(w.T)
+
+
+_FIR = '''
+@njit(cache=True, nogil=True)
+def fir(seq, w, out):
+    """out[b, i] = sum_j seq[b, i + j] w[j], added from 0.0 in the order of j (numpy's matmul of a sliding
+    window view, which is not a BLAS operand, adds so); the samples innermost, so the sums of neighbouring
+    samples run side by side in vector registers."""
+    B, N = out.shape
+    for b in range(B):
+        for i in range(N):
+            out[b, i] = 0.0
+        for j in range(w.shape[0]):
+            wj = w[j]
+            for i in range(N):
+                out[b, i] += seq[b, i + j] * wj
+'''
+
+
+def fir_run(seq, weights):
+    """``sliding_window_view(seq, len(weights), axis=1) @ weights`` bit for bit: ``(B, L - n + 1)`` for ``seq``
+    ``(B, L)``; compiled with numba (cached on disk), ``None`` without it."""
+    from . import _module, available
+
+    if not available():
+        return None
+    seq = np.ascontiguousarray(seq, dtype=float)
+    w = np.ascontiguousarray(weights, dtype=float)
+    out = np.empty((seq.shape[0], seq.shape[1] - w.shape[0] + 1))
+    _module(_FIR).fir(seq, w, out)
+    return out
