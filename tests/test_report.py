@@ -81,6 +81,18 @@ def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_p
         build_report(smoke, tmp_path / "b.pdf", jobs=2).read_bytes()  # the same bytes every time
 
 
+def test_a_report_that_fails_before_its_plan_stops_its_workers_and_leaves_nothing(smoke, tmp_path, monkeypatch):
+    import rzda_compare.report.build as build
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the summary cannot be drawn")
+
+    monkeypatch.setattr(build, "_summary_pages", broken)  # in this process only: the worker makes its pages
+    with pytest.raises(RuntimeError, match="summary cannot be drawn"):
+        build_report(smoke, tmp_path / "r.pdf", jobs=2)
+    assert not list(tmp_path.iterdir())  # no report, no part, no page counts
+
+
 def test_a_paper_scenario_gets_its_figures(paper_a, smoke, tmp_path):
     pdf = build_report([paper_a, smoke], tmp_path / "both.pdf")
     titles = _titles(report_figures([paper_a, smoke]))

@@ -116,40 +116,88 @@ def _write_pages(pages, path):
             plt.close(fig)
 
 
+#: Process 0's weight in the turns of the study pages, against 2 for each worker: it also plans the pages and draws
+#: the front and back matter, about as much work as a third of the study pages of a reproduction
+_OWN_WEIGHT = 1
+
+
+def _turns(jobs):
+    """Who draws the ``j``-th study page: ``turns[j % len(turns)]`` (process 0 :data:`_OWN_WEIGHT` turns, every
+    worker two)."""
+    return [0] * _OWN_WEIGHT + [w for w in range(1, jobs) for _ in range(2)]
+
+
 def _share(jobs, k, counts):
-    """Process ``k``'s pages of ``jobs``: the study pages in turn; process 0 also draws the front and back matter
-    (the workers start when it has planned the pages, which costs about as much)."""
+    """Process ``k``'s pages of ``jobs`` (page index ``i`` from 0): its turns of the study pages
+    (:func:`_turns`); process 0 also draws the front and back matter."""
     first = counts["summary"] + 1 + counts["errata"]  # the first study page
+    turns = _turns(jobs)
 
     def select(i, page):
-        return k == 0 if page.section in _OWN else (i - first) % jobs == k
+        return k == 0 if page.section in _OWN else turns[(i - first) % len(turns)] == k
     return select
 
 
-def _render_part(folders, path, title, notes, reproduction, counts, jobs, k):
-    """Worker ``k`` of :func:`_build_parallel`: its share of the study pages, into ``path``."""
+def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.0):
+    """Worker ``k`` of :func:`_build_parallel`: its turns of the study pages, into ``path``.
+
+    The study pages need no page number to be made, only their footers do: the worker makes its figures while
+    process 0 plans, then reads the page counts from ``counts_file`` (written by process 0 when it has planned;
+    given up after ``timeout`` seconds) and writes them with their footers.
+    """
+    import matplotlib.pyplot as plt
+
     studies = [load_study_folder(f) for f in folders]
-    _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=_share(jobs, k, counts),
-                        counts=counts), path)
+    rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
+    turns = _turns(jobs)
+    with style.context():
+        made = [(j, page, _made(page)) for j, page in enumerate(_body(studies, rep)) if turns[j % len(turns)] == k]
+        counts = _wait_for(counts_file, timeout)
+    if counts.get("cancel"):  # process 0 failed before it planned the pages
+        for *_, fig in made:
+            plt.close(fig)
+        return None
+    first, n = counts["first"], counts["pages"]
+    _write_pages(((fig, _footer(page.section, first + j, n)) for j, page, fig in made), path)
     return path
+
+
+def _wait_for(counts_file, timeout):
+    """The page counts process 0 writes to ``counts_file`` (polled), or :class:`ReportError` after ``timeout`` s."""
+    import json
+    import time
+
+    waited = time.monotonic()
+    while not counts_file.exists():
+        if time.monotonic() - waited > timeout:
+            raise ReportError(f"no page counts from the main process after {timeout:g} s")
+        time.sleep(0.01)
+    return json.loads(counts_file.read_text())
 
 
 def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
     """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order."""
+    import json
+
     from joblib import Parallel, delayed
     from pypdf import PdfReader, PdfWriter
 
     parts = [tmp.with_name(f"{tmp.name}.{k}.pdf") for k in range(jobs)]
-    futures, owners, mine = [], [], []
+    counts_file = tmp.with_name(f"{tmp.name}.counts.json")
+    counts_file.unlink(missing_ok=True)
+    owners, mine = [], []
+    # joblib's pool (in a reproduction, the studies' workers, already started): the workers start at once
+    futures = Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
+        delayed(_render_part)(folders, parts[k], reproduction, jobs, k, counts_file) for k in range(1, jobs))
 
-    def planned(counts, plan):  # the workers start as soon as the page counts are known
-        # joblib's pool: in a reproduction, the studies' workers, already started
-        futures.append(Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
-            delayed(_render_part)(folders, parts[k], title, notes, reproduction, counts, jobs, k)
-            for k in range(1, jobs)))
+    def planned(counts, plan):  # the workers read the page counts as soon as they are known
         shares = [_share(jobs, k, counts) for k in range(jobs)]
         owners.extend(next(k for k in range(jobs) if shares[k](i, p)) for i, p in enumerate(plan))
         mine.append(shares[0])
+        first = counts["summary"] + 1 + counts["errata"]
+        part = counts_file.with_name(counts_file.name + ".part")
+        part.write_text(json.dumps({"first": first, "pages": len(plan)}))
+        part.replace(counts_file)
 
     def select(i, page):
         return mine[0](i, page)
@@ -157,8 +205,7 @@ def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
     try:
         _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=select, planned=planned),
                      parts[0])
-        for f in futures:
-            list(f)  # the workers' parts are written
+        list(futures)  # the workers' parts are written
         readers = [PdfReader(p) for p in parts]
         writer = PdfWriter()
         taken = [0] * jobs
@@ -169,7 +216,13 @@ def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
         with open(tmp, "wb") as fh:
             writer.write(fh)
     finally:
-        for p in parts:
+        if not mine:  # failed before the plan: the workers must not wait for counts that never come
+            counts_file.write_text(json.dumps({"cancel": True}))
+        try:
+            list(futures)  # no worker still writes its part
+        except Exception:  # noqa: BLE001 - the error that matters is the one already raised
+            pass
+        for p in parts + [counts_file]:
             p.unlink(missing_ok=True)
 
 
@@ -218,41 +271,26 @@ def _spec_pages(name, spec):
     return pages
 
 
-def _pages(studies, title, notes, keys=False, reproduction=None, select=None, counts=None, planned=None):
+def _pages(studies, title, notes, keys=False, reproduction=None, select=None, planned=None):
     """Plan every page, number them, then make each (front matter first: it cites later page numbers).
 
-    ``select(i, page)`` (0-based page index) chooses the pages made (default all); ``counts`` gives the front
-    and back matter's page counts (``planned`` receives them, once the plan is made) so that a process that
-    makes only body pages does not make those to count them (:func:`_render_part`).
+    ``select(i, page)`` (0-based page index) chooses the pages made (default all); ``planned(counts, plan)``
+    receives the front and back matter's page counts and the plan as soon as they are known (the workers of
+    :func:`_build_parallel` number their pages with them).
     """
 
     rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
     rows = errata_rows(rep)
-    enums = {key: f"E{i + 1}" for i, (*_, key) in enumerate(rows) if key}
+    enums = _enums(rows)
     figures = list(rep.figures()) if rep is not None else []
-    body = []
-    for st in studies:
-        section = _name(st)
-        sc = st["scenario"]
-        if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
-            body += [replace(p, section=section) for p in _scenario_pages(st, enums)]
-        sm = st["summary"]
-        if not sm.empty and "threshold" in sm:
-            body += [replace(p, section=section) for p in _detector_pages(st)]
-    if rep is not None:  # the reproduction's own pages, built from the loaded folders, before the studies' pages
-        by_name = {_name(st): st for st in studies}
-        body = [_Page(key, contents, make, caption=cap, section="reproduction")
-                for key, contents, make, cap in rep.pages(by_name)] + body
+    body = _body(studies, rep, enums)
     first = studies[0]["manifest"]
     header = (f"studies: {', '.join(_name(s) for s in studies)}; run on {first.get('created', '?')}, "
               f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
-    if counts is None:
-        errata = _errata_pages(rows, enums) if rows else []
-        spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
-        counts = {"summary": len(_summary_pages(studies, {}, rep, enums, title, header)),  # numbered later
-                  "errata": len(errata), "spec": {name: len(figs) for name, figs in spec_pages.items()}}
-    else:
-        errata, spec_pages = [], {}
+    errata = _errata_pages(rows, enums) if rows else []
+    spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
+    counts = {"summary": len(_summary_pages(studies, {}, rep, enums, title, header)),  # numbered later
+              "errata": len(errata), "spec": {name: len(figs) for name, figs in spec_pages.items()}}
     front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
              for i in range(counts["summary"])]
     front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
@@ -289,8 +327,43 @@ def _pages(studies, title, notes, keys=False, reproduction=None, select=None, co
         elif p.key.startswith("appendix/spec/"):
             fig = next(specs)
         else:
-            fig = p.make()
-            if p.caption:
-                caption(fig, p.caption)
-        footer = (f"rzda-compare report  ·  {p.section}", f"page {i + 1} of {n}")
+            fig = _made(p)
+        footer = _footer(p.section, i, n)
         yield (p.key, fig, footer) if keys else (fig, footer)
+
+
+def _enums(rows):
+    """The errata's numbers by key (``E1``, ``E2``, ...), as the study pages cite them."""
+    return {key: f"E{i + 1}" for i, (*_, key) in enumerate(rows) if key}
+
+
+def _body(studies, rep, enums=None):
+    """The planned study pages: the reproduction's own (built from the loaded folders), then each study's."""
+    enums = _enums(errata_rows(rep)) if enums is None else enums
+    body = []
+    for st in studies:
+        section = _name(st)
+        sc = st["scenario"]
+        if not sc.empty and "kind" in sc and 0 in st["traces"] and "attacked" in st["traces"][0]:
+            body += [replace(p, section=section) for p in _scenario_pages(st, enums)]
+        sm = st["summary"]
+        if not sm.empty and "threshold" in sm:
+            body += [replace(p, section=section) for p in _detector_pages(st)]
+    if rep is not None:
+        by_name = {_name(st): st for st in studies}
+        body = [_Page(key, contents, make, caption=cap, section="reproduction")
+                for key, contents, make, cap in rep.pages(by_name)] + body
+    return body
+
+
+def _made(page):
+    """A planned study page's figure, with its caption."""
+    fig = page.make()
+    if page.caption:
+        caption(fig, page.caption)
+    return fig
+
+
+def _footer(section, i, n):
+    """The footer of page index ``i`` (from 0) of ``n``: its section and number."""
+    return f"rzda-compare report  ·  {section}", f"page {i + 1} of {n}"
