@@ -44,12 +44,18 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
 
 def shutdown_workers():
     """Stop joblib's reusable worker processes (kept between studies; ``rzda`` stops them before it exits,
-    so a late Ctrl-C does not meet loky's exit handler)."""
+    so a late Ctrl-C does not meet loky's exit handler).  They are killed, not asked to exit: by then they are
+    idle (or the command failed and their work is lost anyway), and every file is written by this process or
+    atomically; an exiting worker takes over a second to free what it holds."""
     try:
-        from joblib.externals.loky import get_reusable_executor
+        from joblib.externals.loky import reusable_executor
     except ImportError:  # pragma: no cover
         return
-    get_reusable_executor().shutdown(wait=True)
+    # the pool joblib made, if any: get_reusable_executor() with other arguments than joblib's would first stop
+    # it, then start a new pool of workers only to stop it again (1-2 s at the end of every command)
+    executor = getattr(reusable_executor, "_executor", None)
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
 
 
 def check_scheduler(address):
