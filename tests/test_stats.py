@@ -114,6 +114,18 @@ def test_median_interval_covers_the_true_median_about_as_often_as_it_says():
     assert 0.88 <= np.mean(hits) <= 0.99  # measured 0.93
 
 
+@pytest.mark.parametrize("n", [2, 3, 7, 40, 41])
+@pytest.mark.parametrize("ties", [False, True])
+def test_the_compiled_median_interval_is_the_bootstrap_of_numpys_median_bit_for_bit(n, ties):
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=n) * 10
+    x = np.round(x) if ties else x
+    x[0] = np.nan  # dropped, as a missed attack's delay
+    finite = x[np.isfinite(x)]
+    want = bootstrap_interval(lambda r: np.median(r, axis=1), finite, seed=5)
+    assert np.array(median_interval(x, seed=5)).tobytes() == np.array(want).tobytes()
+
+
 def test_auc_interval_covers_the_true_auc_stratified_and_paired():
     rng = np.random.default_rng(7)
     true = st.norm.cdf(1.0 / np.sqrt(2))  # P(N(1, 1) > N(0, 1))

@@ -28,7 +28,6 @@ References
 
 from __future__ import annotations
 
-from .bootstrap import _CODED_AUC as _CODED_AUC
 from .bootstrap import _coded_auc as _coded_auc
 from .bootstrap import _coded_auc_loop as _coded_auc_loop
 from .bootstrap import _compiled_coded_auc as _compiled_coded_auc

@@ -141,7 +141,43 @@ def median_interval(values, *, n_boot=2000, level=0.95, seed=0):
     """
     x = np.asarray(values, float).ravel()
     x = x[np.isfinite(x)]
-    return bootstrap_interval(lambda r: np.median(r, axis=1), x, n_boot=n_boot, level=level, seed=seed)
+    kernel = _compiled(_coded_median_loop)
+    if kernel is None:
+        return bootstrap_interval(lambda r: np.median(r, axis=1), x, n_boot=n_boot, level=level, seed=seed)
+    # resample each value's position among the distinct values (the same draws as resampling the values); a
+    # resample's median is then its middle order statistics, counted: numpy's median of the values, exactly
+    u, codes = np.unique(x, return_inverse=True)
+
+    def stat(r):
+        out = np.empty(r.shape[0])
+        kernel(np.ascontiguousarray(r, dtype=np.intp), u, out)
+        return out
+
+    return bootstrap_interval(stat, codes, n_boot=n_boot, level=level, seed=seed)
+
+
+def _coded_median_loop(r, u, out):  # pragma: no cover - compiled
+    """Per row of codes ``r`` (positions among the sorted distinct values ``u``): numpy's median of ``u[r]``, the
+    middle value, or the mean (a + b) / 2 of the two middle ones."""
+    m = u.shape[0]
+    n = r.shape[1]
+    counts = np.zeros(m, np.int64)
+    k_lo, k_hi = (n - 1) // 2, n // 2
+    for b in range(r.shape[0]):
+        counts[:] = 0
+        for j in range(n):
+            counts[r[b, j]] += 1
+        acc = 0
+        lo = -1
+        hi = -1
+        for c in range(m):
+            acc += counts[c]
+            if lo < 0 and acc > k_lo:
+                lo = c
+            if acc > k_hi:
+                hi = c
+                break
+        out[b] = u[lo] if n % 2 == 1 else (u[lo] + u[hi]) / 2
 
 
 def mean_interval(values, *, n_boot=2000, level=0.95, seed=0):
@@ -306,8 +342,6 @@ def _coded_auc(m):
     return stat
 
 
-_CODED_AUC = []
-
 
 def _coded_auc_loop(r0, r1, m, out):  # pragma: no cover - compiled
     counts = np.zeros(m)
@@ -329,11 +363,19 @@ def _coded_auc_loop(r0, r1, m, out):  # pragma: no cover - compiled
 
 def _compiled_coded_auc():
     """:func:`_coded_auc_loop` compiled (numba, cached on disk), or ``None`` without numba."""
-    if not _CODED_AUC:
+    return _compiled(_coded_auc_loop)
+
+
+_KERNELS = {}
+
+
+def _compiled(loop):
+    """``loop`` compiled (numba, cached on disk; once per process), or ``None`` without numba."""
+    if loop not in _KERNELS:
         try:
             from numba import njit
         except ImportError:
-            _CODED_AUC.append(None)
+            _KERNELS[loop] = None
         else:
-            _CODED_AUC.append(njit(cache=True, nogil=True)(_coded_auc_loop))
-    return _CODED_AUC[0]
+            _KERNELS[loop] = njit(cache=True, nogil=True)(loop)
+    return _KERNELS[loop]

@@ -73,11 +73,13 @@ class shared_work:
     those of each task alone."""
 
     def __enter__(self):
-        _SHARED.work = {}
+        self._outer = shared()  # inside another: its work is this one's
+        if self._outer is None:
+            _SHARED.work = {}
         return _SHARED.work
 
     def __exit__(self, *exc):
-        _SHARED.work = None
+        _SHARED.work = self._outer
         return False
 
 

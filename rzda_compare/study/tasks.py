@@ -54,8 +54,7 @@ def _residuals(lp, det, trs, kinds):
         if key in work:
             return work[key]
     extra = det.extra_measurements(lp.nominal)
-    ys = [tr.y if not extra else np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)],
-                                                axis=-1) for tr in trs]
+    ys = [_measured(lp, tr, extra, work) for tr in trs]
     record = lp.commissioning_record() if getattr(det, "needs_commissioning", False) else None
     sizes = [tr.n_runs for tr in trs]
     det.reset(lp.detector_setup(sum(sizes), reference=reference, measured=tuple(n for n, _ in extra),
@@ -74,6 +73,21 @@ def _residuals(lp, det, trs, kinds):
             r.setflags(write=False)
         work[key] = (out, det.describe())
     return out, None
+
+
+def _measured(lp, tr, extra, work):
+    """What a detector measures of trace ``tr``: its outputs and the ``extra`` signals with their noise
+    (:func:`~rzda_compare.detector.measure_signals`); computed once per group for detectors that ask alike."""
+    if not extra:
+        return tr.y
+    key = ("measured", trace_key(tr), tuple(extra), lp.seed) if work is not None else None
+    if key is not None and key[1] is not None and key in work:
+        return work[key]
+    y = np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)], axis=-1)
+    if key is not None and key[1] is not None:
+        y.setflags(write=False)  # a detector reads a stacked copy
+        work[key] = y
+    return y
 
 
 def _stacked(arrays):
@@ -253,7 +267,7 @@ def run_task(task: Task) -> dict:
     Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "excursion",
     "event", "run_ids"}``.
     """
-    with one_blas_thread():
+    with one_blas_thread(), shared_work():  # within the task: detectors that measure alike
         return _run_task(task)
 
 
