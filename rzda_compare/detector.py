@@ -315,8 +315,8 @@ class Detector(Hyperparameters):
         if u_p.shape != (B, m) or y.shape != (B, p):
             raise ValueError(f"{name}.update() at sample {k}: expected u_p of shape ({B}, {m}) and y of shape "
                              f"({B}, {p}), got {u_p.shape} and {y.shape}")
-        if not (np.all(np.isfinite(u_p)) and np.all(np.isfinite(y))):
-            which = "u_p" if not np.all(np.isfinite(u_p)) else "y"
+        if not (np.isfinite(u_p).all() and np.isfinite(y).all()):
+            which = "u_p" if not np.isfinite(u_p).all() else "y"
             raise ValueError(f"{name}.update() at sample {k}: non-finite value in {which}")
         r = np.asarray(self._update(u_p, y))
         if r.shape != (B, self.n_residuals_):

@@ -168,7 +168,8 @@ def _page(size):
     return fig
 
 
-def fig_key_value_pages(title: str, rows, *, page=(11.69, 8.27), rows_per_page=None, fontsize=8) -> list[Figure]:
+def fig_key_value_pages(title: str, rows, *, page=(11.69, 8.27), rows_per_page=None, fontsize=8,
+                        count=False) -> list[Figure]:
     """Typeset ``(section, field, value)`` rows as a table continued over as many pages as needed.
 
     Parameters
@@ -183,10 +184,12 @@ def fig_key_value_pages(title: str, rows, *, page=(11.69, 8.27), rows_per_page=N
         Upper bound on data rows per page; by default as many as fit.
     fontsize : float
         Table font size in points (the title is 4 pt larger).
+    count : bool
+        Return only the number of pages (measured and paginated as for the pages, none drawn).
 
     Returns
     -------
-    list of matplotlib.figure.Figure
+    list of matplotlib.figure.Figure, or int with ``count``
         Pages with an Agg canvas.  Text is wrapped (measured with the Agg renderer) and rows grow
         to fit it; a cell too tall for a whole page is cut with a "[... truncated ...]" line.
     """
@@ -241,6 +244,8 @@ def fig_key_value_pages(title: str, rows, *, page=(11.69, 8.27), rows_per_page=N
         cur.append((i, show, row_h(i, show)))
         used += cur[-1][2]
     pages.append(cur)
+    if count:
+        return len(pages)
 
     figs = []
     for k, content in enumerate(pages):

@@ -148,7 +148,7 @@ class Mitigator(Hyperparameters):
         y = np.asarray(y, dtype=float)
         if y.shape != (B, p):
             raise ValueError(f"{name}.update() at sample {k}: expected y of shape ({B}, {p}), got {y.shape}")
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             raise ValueError(f"{name}.update() at sample {k}: non-finite value in y")
         residual = np.zeros((B, m)) if residual is None else np.asarray(residual, dtype=float)
         t = k * self.setup_.Ts

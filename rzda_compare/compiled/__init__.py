@@ -385,7 +385,11 @@ class Flow(_Compiled):
         """``state`` ``(B, n)`` after ``n_sub`` RK4 steps of ``h`` with ``u`` ``(B, m)`` (or ``None``) held."""
         state = np.ascontiguousarray(state, dtype=float)
         B = state.shape[0]
-        u = np.zeros((B, 0)) if u is None else np.ascontiguousarray(np.broadcast_to(u, (B, self.m)), dtype=float)
+        if u is None:
+            u = np.zeros((B, 0))
+        # a sample-by-sample loop's input is mostly (B, m) already, and broadcasting it costs more than the step
+        elif not (isinstance(u, np.ndarray) and u.shape == (B, self.m) and u.dtype == float and u.flags.c_contiguous):
+            u = np.ascontiguousarray(np.broadcast_to(u, (B, self.m)), dtype=float)
         out = np.empty_like(state)
         self.module.rk4(state, u, self.c, self.cp, float(h), int(n_sub), out)
         return out

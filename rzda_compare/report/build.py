@@ -23,6 +23,7 @@ from .folders import (
 from .front import (
     _contents_page,
     _errata_pages,
+    _renumber,
     _summary_pages,
 )
 from .study_pages import (
@@ -261,13 +262,13 @@ def _spec_pages(name, spec):
     """A spec as key/value tables; a slightly smaller type when that saves a page (no orphan rows)."""
 
     rows = key_value_rows(spec)
-    pages = fig_key_value_pages(f"Appendix: spec of {name}", rows)
+    title = f"Appendix: spec of {name}"
+    pages = fig_key_value_pages(title, rows)
     for size in (7.5, 7.0):
         if len(pages) == 1:
             break
-        smaller = fig_key_value_pages(f"Appendix: spec of {name}", rows, fontsize=size)
-        if len(smaller) < len(pages):
-            return smaller
+        if fig_key_value_pages(title, rows, fontsize=size, count=True) < len(pages):  # counted, then drawn
+            return fig_key_value_pages(title, rows, fontsize=size)
     return pages
 
 
@@ -289,7 +290,9 @@ def _pages(studies, title, notes, keys=False, reproduction=None, select=None, pl
               f"revision {str(first.get('git_revision'))[:12]}" + ("; INCOMPLETE, see the appendix" if notes else ""))
     errata = _errata_pages(rows, enums) if rows else []
     spec_pages = {_name(st): _spec_pages(_name(st), st["spec"]) for st in studies}
-    counts = {"summary": len(_summary_pages(studies, {}, rep, enums, title, header)),  # numbered later
+    renumber = []  # the summary is made now, to count its pages; its headings get their page numbers below
+    summary = _summary_pages(studies, {}, rep, enums, title, header, renumber=renumber)
+    counts = {"summary": len(summary),
               "errata": len(errata), "spec": {name: len(figs) for name, figs in spec_pages.items()}}
     front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
              for i in range(counts["summary"])]
@@ -306,15 +309,14 @@ def _pages(studies, title, notes, keys=False, reproduction=None, select=None, pl
     for i, p in enumerate(plan):
         where.setdefault(p.key, i + 1)
     n = len(plan)
+    _renumber(renumber, where)
     made = iter(errata)
-    summary = None  # made when its first page is
+    summary = iter(summary)
     specs = iter(f for figs in spec_pages.values() for f in figs)
     for i, p in enumerate(plan):
         if select is not None and not select(i, p):
             continue
         if p.section == "summary":
-            if summary is None:
-                summary = iter(_summary_pages(studies, where, rep, enums, title, header))
             fig = next(summary)
         elif p.key == "contents":
             fig = _contents_page(plan, where, figures)

@@ -190,9 +190,14 @@ def _requirements_sentence(studies):
         dict.fromkeys(seen)) + ".")
 
 
-def _summary_pages(studies, where, rep, enums, title, header):
+def _summary_pages(studies, where, rep, enums, title, header, renumber=None):
     """The summary: the verdict in sentences, the paper's claims scored, the paper's indices, where each detector
-    holds; blocks flow onto further pages when they do not fit."""
+    holds; blocks flow onto further pages when they do not fit.
+
+    ``where`` gives the page numbers the headings cite.  A heading is one line, so the pages' layout does not
+    depend on them: with ``renumber`` (a list), the pages can be made before the numbers are known and the
+    citing headings set again with :func:`_renumber` (the pages are then the ones made with the numbers).
+    """
 
     pages = []
     state = {}
@@ -222,8 +227,11 @@ def _summary_pages(studies, where, rep, enums, title, header):
                     continue
             part = rows[start:start + n]
             sub = {(i - start, j): c for (i, j), c in colors.items() if start <= i < start + n}
-            state["ax"].text(0, state["y"], heading + (" (continued)" if start else ""),
-                             transform=state["ax"].transAxes, fontsize=9, weight="bold", va="top")
+            suffix = " (continued)" if start else ""
+            text = state["ax"].text(0, state["y"], (heading(where) if callable(heading) else heading) + suffix,
+                                    transform=state["ax"].transAxes, fontsize=9, weight="bold", va="top")
+            if callable(heading) and renumber is not None:
+                renumber.append((text, heading, suffix))
             state["y"] = draw_table(state["ax"], part, widths, header=head, top=state["y"] - 0.035,
                                     fontsize=fontsize, colors=sub) - 0.03
             start += n
@@ -243,15 +251,15 @@ def _summary_pages(studies, where, rep, enums, title, header):
     for st in studies:  # the attack matrix: one sentence per attack; the detector-aware attack: who limits it
         sm = st["summary"]
         if "attack" in sm and sm["attack"].nunique() > 1:
-            block(f"Who sees each attack ({_plant_words(st)}, {_name(st)}; matrix on page "
-                  f"{where.get(f'{_name(st)}/attack_matrix', '?')})", [[x] for x in attack_sentences(sm)], [1.0],
+            block(lambda at, st=st: f"Who sees each attack ({_plant_words(st)}, {_name(st)}; matrix on page "
+                  f"{at.get(f'{_name(st)}/attack_matrix', '?')})", [[x] for x in attack_sentences(sm)], [1.0],
                   None, fontsize=7.5)
         wc = st.get("worst_case")
         if wc is not None and len(wc):
             t = worst_case_table(wc, sm, st["spec"])
             unit = _zero_unit(st["case0"])
-            block(f"The detector-aware attack ({_plant_words(st)}, {_name(st)}; page "
-                  f"{where.get(f'{_name(st)}/worst_case', '?')})", [[x] for x in worst_case_sentences(t, unit)],
+            block(lambda at, st=st: f"The detector-aware attack ({_plant_words(st)}, {_name(st)}; page "
+                  f"{at.get(f'{_name(st)}/worst_case', '?')})", [[x] for x in worst_case_sentences(t, unit)],
                   [1.0], None, fontsize=7.5)
     claims = []
     for st in studies:
@@ -287,11 +295,17 @@ def _summary_pages(studies, where, rep, enums, title, header):
         head, vrows = _verdict_rows(st)
         k = (len(head) - 1) // 2
         w = [0.2] + [0.1, 0.3] * k if k == 2 else [0.2] + [0.8 / (len(head) - 1)] * (len(head) - 1)
-        block(f"Where each detector holds ({_name(st)}, {st['summary']['case'].nunique()} cases; map on page "
-              f"{where.get(f'{_name(st)}/verdict', '?')})", vrows, w, head)
+        block(lambda at, st=st: f"Where each detector holds ({_name(st)}, {st['summary']['case'].nunique()} "
+              f"cases; map on page {at.get(f'{_name(st)}/verdict', '?')})", vrows, w, head)
     for fig in pages:
         caption(fig, _SUMMARY_CAPTION)
     return pages
+
+
+def _renumber(renumber, where):
+    """Set the headings :func:`_summary_pages` recorded in ``renumber`` with the page numbers ``where``."""
+    for text, heading, suffix in renumber:
+        text.set_text(heading(where) + suffix)
 
 
 def _contents_page(pages, where, figures):
