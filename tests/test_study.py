@@ -628,10 +628,28 @@ def test_work_is_shared_inside_a_group_only_and_residuals_are_read_only_there():
         first, _ = _residuals(lp, det, [a], ["normal"])
         again, describe = _residuals(lp, lp.detector(lp.detector_entries[0]), [a], ["normal"])
         assert again is first and not first["normal"].flags.writeable and describe == det.describe()
+        with shared_work() as inner:  # a task's own context inside its group's: the group's work
+            assert inner is work and lp.simulate([0, 1]) is a
+        assert lp.simulate([0, 1]) is a
     b = lp.simulate([0, 1])
     assert b is not a
     np.testing.assert_array_equal(b.y, a.y)
     assert trace_key(b) == trace_key(a)
+
+
+def test_detectors_that_measure_alike_share_one_measurement_and_keep_their_numbers():
+    from rzda_compare.study.loop import build_loop, shared_work
+    from rzda_compare.study.tasks import _measured
+
+    lp = build_loop(_sibling_cases()[0].spec)
+    extra = (("h3", 0.1), ("h4", 0.1))
+    alone = _measured(lp, lp.simulate([0, 1]), extra, None)
+    with shared_work() as work:
+        tr = lp.simulate([0, 1])
+        first = _measured(lp, tr, extra, work)
+        assert _measured(lp, tr, extra, work) is first and not first.flags.writeable
+        assert _measured(lp, tr, (("h3", 0.2),), work) is not first
+    np.testing.assert_array_equal(first, alone)
 
 
 def test_studies_run_side_by_side_write_the_bytes_each_writes_alone(tmp_path):
