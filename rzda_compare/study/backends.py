@@ -44,9 +44,8 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
 
 def shutdown_workers():
     """Stop joblib's reusable worker processes (kept between studies; ``rzda`` stops them before it exits,
-    so a late Ctrl-C does not meet loky's exit handler).  They are killed, not asked to exit: by then they are
-    idle (or the command failed and their work is lost anyway), and every file is written by this process or
-    atomically; an exiting worker takes over a second to free what it holds."""
+    so a late Ctrl-C does not meet loky's exit handler).  They exit on their own: a killed worker could leave
+    a resource registered with loky's resource tracker, which then warns when the command ends."""
     try:
         from joblib.externals.loky import reusable_executor
     except ImportError:  # pragma: no cover
@@ -55,7 +54,7 @@ def shutdown_workers():
     # it, then start a new pool of workers only to stop it again (1-2 s at the end of every command)
     executor = getattr(reusable_executor, "_executor", None)
     if executor is not None:
-        executor.shutdown(wait=True, kill_workers=True)
+        executor.shutdown(wait=True)
 
 
 def check_scheduler(address):
