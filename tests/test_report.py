@@ -163,6 +163,11 @@ def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys):
     assert "results.csv: is missing column(s) ['max_early']" in capsys.readouterr().err
     with pytest.raises(ReportError):
         build_report(bad)
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(ReportError, match="max_early"):  # the workers had started: they write nothing either
+        build_report(bad, out / "r.pdf", jobs=2)
+    assert not list(out.iterdir())
 
 
 def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_path):

@@ -85,17 +85,24 @@ def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Pa
         raise ReportError(f"--pdf {pdf}: must end in .pdf (a report never overwrites another kind of file)")
     if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
         raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
-    studies = [load_study_folder(f) for f in folders]  # all checked before anything is written
-    notes = [n for st in studies for n in _incomplete(st)]
-    for n in notes:
-        print(f"rzda: warning: {n}", file=sys.stderr)
     tmp = pdf.with_name(f".{pdf.name}.tmp")
     if jobs > 1:
-        _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs)
+        _build_parallel(folders, tmp, title, reproduction, jobs)
     else:
+        studies, notes = _load(folders)
         _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
     tmp.replace(pdf)
     return pdf
+
+
+def _load(folders):
+    """The study folders, loaded and checked (:class:`ReportError` before anything is written), and the notes on
+    what is incomplete (each printed as a warning)."""
+    studies = [load_study_folder(f) for f in folders]
+    notes = [n for st in studies for n in _incomplete(st)]
+    for n in notes:
+        print(f"rzda: warning: {n}", file=sys.stderr)
+    return studies, notes
 
 
 #: The report's metadata (no date: the same folders give the same bytes)
@@ -176,8 +183,10 @@ def _wait_for(counts_file, timeout):
     return json.loads(counts_file.read_text())
 
 
-def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
-    """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order."""
+def _build_parallel(folders, tmp, title, reproduction, jobs):
+    """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order.  The workers
+    start first, and load the folders while this process loads and checks them; they write nothing before
+    this process has planned the pages (:func:`_render_part`)."""
     import json
 
     from joblib import Parallel, delayed
@@ -204,6 +213,7 @@ def _build_parallel(folders, studies, tmp, title, notes, reproduction, jobs):
         return mine[0](i, page)
 
     try:
+        studies, notes = _load(folders)
         _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=select, planned=planned),
                      parts[0])
         list(futures)  # the workers' parts are written
