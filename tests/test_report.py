@@ -81,6 +81,15 @@ def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_p
         build_report(smoke, tmp_path / "b.pdf", jobs=2).read_bytes()  # the same bytes every time
 
 
+def test_more_processes_than_study_pages_to_share_give_the_same_pages(smoke, tmp_path):
+    from pypdf import PdfReader
+
+    one = PdfReader(build_report(smoke, tmp_path / "one.pdf"))
+    many = PdfReader(build_report(smoke, tmp_path / "many.pdf", jobs=4))  # the last worker has no turn
+    assert [p.extract_text() for p in many.pages] == [p.extract_text() for p in one.pages]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["many.pdf", "one.pdf"]
+
+
 def test_a_report_that_fails_before_its_plan_stops_its_workers_and_leaves_nothing(smoke, tmp_path, monkeypatch):
     import rzda_compare.report.build as build
 

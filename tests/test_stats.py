@@ -121,6 +121,7 @@ def test_the_compiled_median_interval_is_the_bootstrap_of_numpys_median_bit_for_
     x = rng.normal(size=n) * 10
     x = np.round(x) if ties else x
     x[0] = np.nan  # dropped, as a missed attack's delay
+    x[1:3] = -0.0  # numpy's median of zeros is +0.0
     finite = x[np.isfinite(x)]
     want = bootstrap_interval(lambda r: np.median(r, axis=1), finite, seed=5)
     assert np.array(median_interval(x, seed=5)).tobytes() == np.array(want).tobytes()

@@ -107,8 +107,6 @@ def _load(folders):
 
 #: The report's metadata (no date: the same folders give the same bytes)
 _METADATA = {"Creator": "rzda-compare", "CreationDate": None}
-#: Sections drawn by the process that merges (the front matter cites page numbers, the appendix is short)
-_OWN = ("summary", "contents", "errata", "appendix")
 
 
 def _write_pages(pages, path):
@@ -142,8 +140,14 @@ def _share(jobs, k, counts):
     turns = _turns(jobs)
 
     def select(i, page):
-        return k == 0 if page.section in _OWN else turns[(i - first) % len(turns)] == k
+        return k == 0 if _own(page) else turns[(i - first) % len(turns)] == k
     return select
+
+
+def _own(page):
+    """Whether process 0 draws ``page`` whatever its turn: the front and back matter, which it makes itself (a study
+    page is made by its ``make``; its section is its study's name, which could be any)."""
+    return page.make is None
 
 
 def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.0):
@@ -151,51 +155,78 @@ def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.
 
     The study pages need no page number to be made, only their footers do: the worker makes its figures while
     process 0 plans, then reads the page counts from ``counts_file`` (written by process 0 when it has planned;
-    given up after ``timeout`` seconds) and writes them with their footers.
+    given up after ``timeout`` seconds) and writes them with their footers.  A cancel in that file (process 0
+    failed) stops it between pages, with nothing written.
     """
     import matplotlib.pyplot as plt
 
     studies = [load_study_folder(f) for f in folders]
     rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
     turns = _turns(jobs)
-    with style.context():
-        made = [(j, page, _made(page)) for j, page in enumerate(_body(studies, rep)) if turns[j % len(turns)] == k]
-        counts = _wait_for(counts_file, timeout)
-    if counts.get("cancel"):  # process 0 failed before it planned the pages
+    made = []
+    try:
+        with style.context():
+            for j, page in enumerate(_body(studies, rep)):
+                if turns[j % len(turns)] == k:
+                    if _read_counts(counts_file).get("cancel"):
+                        return None
+                    made.append((j, page, _made(page)))
+            counts = _wait_for(counts_file, timeout)
+        if counts.get("cancel"):
+            return None
+        first, n = counts["first"], counts["pages"]
+        _write_pages(((fig, _footer(page.section, first + j, n)) for j, page, fig in made), path)
+        made = []
+    finally:
         for *_, fig in made:
             plt.close(fig)
-        return None
-    first, n = counts["first"], counts["pages"]
-    _write_pages(((fig, _footer(page.section, first + j, n)) for j, page, fig in made), path)
     return path
+
+
+def _read_counts(counts_file):
+    """What process 0 wrote to ``counts_file`` (``{}`` while nothing is there; it writes atomically)."""
+    import json
+
+    try:
+        return json.loads(counts_file.read_text())
+    except FileNotFoundError:
+        return {}
 
 
 def _wait_for(counts_file, timeout):
     """The page counts process 0 writes to ``counts_file`` (polled), or :class:`ReportError` after ``timeout`` s."""
-    import json
     import time
 
     waited = time.monotonic()
-    while not counts_file.exists():
+    while not (counts := _read_counts(counts_file)):
         if time.monotonic() - waited > timeout:
             raise ReportError(f"no page counts from the main process after {timeout:g} s")
         time.sleep(0.01)
-    return json.loads(counts_file.read_text())
+    return counts
+
+
+def _write_counts(counts_file, counts):
+    import json
+
+    part = counts_file.with_name(counts_file.name + ".part")
+    part.write_text(json.dumps(counts))
+    part.replace(counts_file)
 
 
 def _build_parallel(folders, tmp, title, reproduction, jobs):
     """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order.  The workers
     start first, and load the folders while this process loads and checks them; they write nothing before
     this process has planned the pages (:func:`_render_part`)."""
-    import json
+    import os
+    import uuid
 
     from joblib import Parallel, delayed
     from pypdf import PdfReader, PdfWriter
 
-    parts = [tmp.with_name(f"{tmp.name}.{k}.pdf") for k in range(jobs)]
-    counts_file = tmp.with_name(f"{tmp.name}.counts.json")
-    counts_file.unlink(missing_ok=True)
-    owners, mine = [], []
+    run = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"  # this build's own files, whatever else writes this PDF
+    parts = [tmp.with_name(f"{tmp.name}.{run}.{k}.pdf") for k in range(jobs)]
+    counts_file = tmp.with_name(f"{tmp.name}.{run}.counts.json")
+    owners, mine, told = [], [], []
     # joblib's pool (in a reproduction, the studies' workers, already started): the workers start at once
     futures = Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
         delayed(_render_part)(folders, parts[k], reproduction, jobs, k, counts_file) for k in range(1, jobs))
@@ -204,36 +235,36 @@ def _build_parallel(folders, tmp, title, reproduction, jobs):
         shares = [_share(jobs, k, counts) for k in range(jobs)]
         owners.extend(next(k for k in range(jobs) if shares[k](i, p)) for i, p in enumerate(plan))
         mine.append(shares[0])
-        first = counts["summary"] + 1 + counts["errata"]
-        part = counts_file.with_name(counts_file.name + ".part")
-        part.write_text(json.dumps({"first": first, "pages": len(plan)}))
-        part.replace(counts_file)
+        _write_counts(counts_file, {"first": counts["summary"] + 1 + counts["errata"], "pages": len(plan)})
+        told.append(True)
 
     def select(i, page):
         return mine[0](i, page)
 
     try:
-        studies, notes = _load(folders)
-        _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=select, planned=planned),
-                     parts[0])
-        list(futures)  # the workers' parts are written
-        readers = [PdfReader(p) for p in parts]
-        writer = PdfWriter()
-        taken = [0] * jobs
-        for k in owners:
-            writer.add_page(readers[k].pages[taken[k]])
-            taken[k] += 1
-        writer.add_metadata({"/Creator": _METADATA["Creator"]})
-        with open(tmp, "wb") as fh:
-            writer.write(fh)
-    finally:
-        if not mine:  # failed before the plan: the workers must not wait for counts that never come
-            counts_file.write_text(json.dumps({"cancel": True}))
         try:
-            list(futures)  # no worker still writes its part
-        except Exception:  # noqa: BLE001 - the error that matters is the one already raised
-            pass
-        for p in parts + [counts_file]:
+            studies, notes = _load(folders)
+            _write_pages(_pages(studies, title, notes, reproduction=reproduction, select=select, planned=planned),
+                         parts[0])
+            list(futures)  # the workers' parts are written
+            readers = {k: PdfReader(parts[k]) for k in set(owners)}  # a process without pages wrote none
+            writer = PdfWriter()
+            taken = [0] * jobs
+            for k in owners:
+                writer.add_page(readers[k].pages[taken[k]])
+                taken[k] += 1
+            writer.add_metadata({"/Creator": _METADATA["Creator"]})
+            with open(tmp, "wb") as fh:
+                writer.write(fh)
+        finally:
+            if not told:  # failed before the workers were told the counts: they must not wait for them
+                _write_counts(counts_file, {"cancel": True})
+            try:
+                list(futures)  # no worker still writes its part
+            except BaseException:  # noqa: BLE001 - the error that matters is the one already raised
+                pass
+    finally:
+        for p in parts + [counts_file, counts_file.with_name(counts_file.name + ".part")]:
             p.unlink(missing_ok=True)
 
 

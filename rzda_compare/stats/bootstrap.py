@@ -158,7 +158,7 @@ def median_interval(values, *, n_boot=2000, level=0.95, seed=0):
 
 def _coded_median_loop(r, u, out):  # pragma: no cover - compiled
     """Per row of codes ``r`` (positions among the sorted distinct values ``u``): numpy's median of ``u[r]``, the
-    middle value, or the mean (a + b) / 2 of the two middle ones."""
+    middle value, or the mean ((0 + a) + b) / 2 of the two middle ones."""
     m = u.shape[0]
     n = r.shape[1]
     counts = np.zeros(m, np.int64)
@@ -177,7 +177,8 @@ def _coded_median_loop(r, u, out):  # pragma: no cover - compiled
             if acc > k_hi:
                 hi = c
                 break
-        out[b] = u[lo] if n % 2 == 1 else (u[lo] + u[hi]) / 2
+        # numpy's median is the mean of the middle values, a sum from 0.0 (so a zero median is +0.0)
+        out[b] = 0.0 + u[lo] if n % 2 == 1 else ((0.0 + u[lo]) + u[hi]) / 2
 
 
 def mean_interval(values, *, n_boot=2000, level=0.95, seed=0):

@@ -80,7 +80,8 @@ def _measured(lp, tr, extra, work):
     (:func:`~rzda_compare.detector.measure_signals`); computed once per group for detectors that ask alike."""
     if not extra:
         return tr.y
-    key = ("measured", trace_key(tr), tuple(extra), lp.seed) if work is not None else None
+    key = ("measured", trace_key(tr), tuple((str(n), float(s)) for n, s in extra), lp.seed) if work is not None \
+        else None
     if key is not None and key[1] is not None and key in work:
         return work[key]
     y = np.concatenate([tr.y, measure_signals(tr.signals, extra, lp.seed, tr.run_ids)], axis=-1)
