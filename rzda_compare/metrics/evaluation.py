@@ -192,9 +192,13 @@ def monitored_max(t, stat, t_from, t_to=None):
     sel = t >= t_from - 1e-9
     if t_to is not None:
         sel &= t < t_to - 1e-9
-    if not np.any(sel):
+    idx = np.flatnonzero(sel)
+    if not idx.size:
         raise ValueError(f"no sample in [{t_from:g}, {t_to}) to monitor")
-    return np.asarray(stat)[:, sel].max(axis=1)
+    stat = np.asarray(stat)
+    if idx[-1] - idx[0] + 1 == idx.size:  # increasing times: one stretch, read in place (the same maxima)
+        return stat[:, idx[0]:idx[-1] + 1].max(axis=1)
+    return stat[:, sel].max(axis=1)
 
 
 #: Relative distance below which calibration maxima are one value (:func:`calibrate_threshold`).
