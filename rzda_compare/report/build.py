@@ -109,6 +109,12 @@ def _load(folders):
 _METADATA = {"Creator": "rzda-compare", "CreationDate": None}
 
 
+def _add_footer(fig, footer):
+    """A page's footer ``(left, right)`` (:func:`_footer`), in the bottom margin."""
+    fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
+    fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+
+
 def _write_pages(pages, path):
     """Draw ``(figure, footer)`` pages into the PDF ``path``."""
     import matplotlib.pyplot as plt
@@ -116,8 +122,7 @@ def _write_pages(pages, path):
 
     with style.context(), PdfPages(path, metadata=_METADATA) as out:
         for fig, footer in pages:
-            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
-            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+            _add_footer(fig, footer)
             out.savefig(fig)
             plt.close(fig)
 
@@ -293,8 +298,7 @@ def report_figures(folders, title=None, keys=False, reproduction=None):
     with style.context():
         out = []
         for key, fig, footer in _pages(studies, title, [], keys=True, reproduction=reproduction):
-            fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
-            fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
+            _add_footer(fig, footer)
             out.append((key, fig) if keys else fig)
         return out
 
