@@ -124,6 +124,10 @@ def main(argv=None):
     from ..study import StudyError
 
     args = build_parser().parse_args(argv)
+    if argv is None:  # the command, not a call from a program: its exit need not sweep what it made
+        from ..study.backends import quick_exit
+
+        quick_exit()
     try:
         try:
             return args.func(args)

@@ -121,6 +121,12 @@ def statistic(r, i0, i1, live, w, floor, mean_in, std_in, kind, drift, out):
     norm = np.empty(N)
     sq = np.empty(k)
     hist = np.empty(N + 1)
+    acc = np.empty(N)
+    inv = 1.0 / k
+    pow2 = (k & (k - 1)) == 0
+    L = live if live < N else N
+    e = w - 1 if w - 1 < N else N
+    fw = float(w)
     for b in range(B):
         if mean_in.shape[0] == 0:
             for j in range(k):
@@ -141,33 +147,56 @@ def statistic(r, i0, i1, live, w, floor, mean_in, std_in, kind, drift, out):
                 mean[j] = mean_in[j]
                 sd = std_in[j]
                 std[j] = sd if (sd >= floor or sd != sd) else floor
-        for i in range(N):
-            for j in range(k):
-                z = (r[b, i, j] - mean[j]) / std[j]
-                sq[j] = z * z
-            # up to 128 channels the block itself: a call of the pairwise sum costs three times the sum
-            norm[i] = np.sqrt((_block(sq, 0, k) if k <= 128 else _reduce_inner(sq, 0, k)) / k)
+        if k < 8:  # the channels one after another over all samples (numpy adds fewer than 8 one by one)
+            m0 = mean[0]
+            s0 = std[0]
+            for i in range(N):
+                z = (r[b, i, 0] - m0) / s0
+                acc[i] = z * z
+            for j in range(1, k):
+                mj = mean[j]
+                sj = std[j]
+                for i in range(N):
+                    z = (r[b, i, j] - mj) / sj
+                    acc[i] += z * z
+            if pow2:  # x * (1 / k) is x / k rounded alike when 1 / k is exact
+                for i in range(N):
+                    norm[i] = np.sqrt(acc[i] * inv)
+            else:
+                for i in range(N):
+                    norm[i] = np.sqrt(acc[i] / k)
+        else:
+            for i in range(N):
+                for j in range(k):
+                    z = (r[b, i, j] - mean[j]) / std[j]
+                    sq[j] = z * z
+                # up to 128 channels the block itself: a call of the pairwise sum costs three times the sum
+                norm[i] = np.sqrt((_block(sq, 0, k) if k <= 128 else _reduce_inner(sq, 0, k)) / k)
         if kind == 1:
             c = 0.0
             hist[0] = 0.0
             for i in range(N):
                 c += norm[i] * norm[i]
                 hist[i + 1] = c
-            for i in range(N):
-                lo = i + 1 - w
-                if lo < 0:
-                    lo = 0
-                out[b, i] = np.sqrt((hist[i + 1] - hist[lo]) / (i + 1 - lo)) if i >= live else 0.0
+            # not monitored, the window filling up, the full window: three loops without a branch
+            for i in range(L):
+                out[b, i] = 0.0
+            for i in range(L, e):
+                out[b, i] = np.sqrt(hist[i + 1] / (i + 1))
+            for i in range(max(L, e), N):
+                out[b, i] = np.sqrt((hist[i + 1] - hist[i + 1 - w]) / fw)
         elif kind == 0:
-            for i in range(N):
-                out[b, i] = norm[i] if i >= live else 0.0
+            for i in range(L):
+                out[b, i] = 0.0
+            for i in range(L, N):
+                out[b, i] = norm[i]
         else:
-            acc = 0.0
+            a = 0.0
             for i in range(N):
                 if i >= live:
-                    v = acc + norm[i] - drift
-                    acc = v if (v > 0.0 or v != v) else 0.0
-                out[b, i] = acc
+                    v = a + norm[i] - drift
+                    a = v if (v > 0.0 or v != v) else 0.0
+                out[b, i] = a
 '''
 
 _KINDS = {"norm": 0, "rms": 1, "cusum": 2}

@@ -165,6 +165,9 @@ def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.
     """
     import matplotlib.pyplot as plt
 
+    from ..study.backends import quick_exit
+
+    quick_exit()  # a worker's exit
     studies = [load_study_folder(f) for f in folders]
     rep = reproduction if reproduction is not None else reproduction_of(_name(st) for st in studies)
     turns = _turns(jobs)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import stats as _st
 
@@ -70,6 +72,18 @@ def binomial_interval(k, n, level=0.95, method="clopper_pearson"):
     >>> lo.shape
     (2,)
     """
+    if isinstance(k, (int, np.integer)) and isinstance(n, (int, np.integer)) and isinstance(level, float):
+        return _scalar_interval(int(k), int(n), level, method)  # a study asks for the same few counts again
+    return _interval(k, n, level, method)
+
+
+@functools.lru_cache(maxsize=4096)
+def _scalar_interval(k, n, level, method):
+    """:func:`binomial_interval` of whole counts, remembered (an error is raised again, not remembered)."""
+    return _interval(k, n, level, method)
+
+
+def _interval(k, n, level, method):
     if method not in BINOMIAL_METHODS:
         raise ValueError(f"method must be one of {list(BINOMIAL_METHODS)} (got {method!r})")
     _check_level(level)

@@ -16,6 +16,7 @@ from ..detector import Information, measure_signals
 from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
 from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
+from .backends import quick_exit
 from .cases import Case, Task
 from .loop import build_loop, shared, shared_work, simulation_spec, trace_key
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
@@ -211,6 +212,7 @@ def run_tasks(tasks) -> list[dict]:
     they compute once (:class:`~rzda_compare.study.loop.shared_work`): the same results as one at a time."""
     tasks = list(tasks)
     _keep_kernels()
+    quick_exit()  # a worker's exit
     try:
         if len(tasks) == 1:
             return [run_task(tasks[0])]
