@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import pandas as pd
@@ -99,7 +101,7 @@ def load_study_folder(folder) -> dict:
     for case in manifest.get("cases", []):
         tdir = folder / "traces" / case["case_id"]
         if tdir.is_dir():
-            traces[case["case"]] = {p.stem: _trace(Trace, p) for p in sorted(tdir.glob("*.npz"))}
+            traces[case["case"]] = _Traces(sorted(tdir.glob("*.npz")))
     return {"folder": folder, "manifest": manifest, "spec": spec, "case0": _first_case(folder, spec, manifest),
             "traces": traces,
             **tables}
@@ -152,6 +154,36 @@ def _json(p):
                                                   and isinstance(c.get("case"), int) for c in cases):
             raise ReportError(f"{p}: 'cases' is not a list of {{case, case_id}} entries; the manifest is damaged")
     return data
+
+
+class _Traces(Mapping):
+    """A case's traces by kind (``{kind: Trace}``), each read when a page first asks for it: a report draws the
+    traces of few of a sweep's cases.  Every file's directory is read here, so a truncated or foreign file is a
+    :class:`ReportError` before any page is made."""
+
+    def __init__(self, paths):
+        self._paths = {p.stem: p for p in paths}
+        self._read = {}
+        for p in paths:
+            try:
+                with zipfile.ZipFile(p) as zf:
+                    zf.namelist()
+            except Exception as exc:  # noqa: BLE001 - zipfile, OSError
+                raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
+
+    def __getitem__(self, kind):
+        if kind not in self._read:
+            self._read[kind] = _trace(Trace, self._paths[kind])
+        return self._read[kind]
+
+    def __contains__(self, kind):  # without reading the trace
+        return kind in self._paths
+
+    def __iter__(self):
+        return iter(self._paths)
+
+    def __len__(self):
+        return len(self._paths)
 
 
 def _trace(Trace, p):
