@@ -125,7 +125,7 @@ def main(argv=None):
 
     args = build_parser().parse_args(argv)
     if argv is None:  # the command, not a call from a program: its exit need not sweep what it made
-        from ..study.backends import quick_exit
+        from ..study.process import quick_exit
 
         quick_exit()
     try:

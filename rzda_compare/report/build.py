@@ -165,7 +165,7 @@ def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.
     """
     import matplotlib.pyplot as plt
 
-    from ..study.backends import quick_exit
+    from ..study.process import quick_exit
 
     quick_exit()  # a worker's exit
     studies = [load_study_folder(f) for f in folders]

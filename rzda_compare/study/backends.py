@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers", "quick_exit"]
+__all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers"]
 
 
 def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
@@ -55,22 +55,6 @@ def shutdown_workers():
     executor = getattr(reusable_executor, "_executor", None)
     if executor is not None:
         executor.shutdown(wait=True)
-
-
-_QUICK_EXIT = []
-
-
-def quick_exit():
-    """Let this process exit without the garbage collector's last passes over what it holds: the compiled kernels,
-    traces and figures of a worker take it a second or more to sweep at exit, which the command that stops its
-    workers waits for.  At exit the objects are frozen (:func:`gc.freeze`); the operating system reclaims them.
-    Registered once per process; files are closed where they are written, so nothing waits for that sweep."""
-    if not _QUICK_EXIT:
-        import atexit
-        import gc
-
-        atexit.register(gc.freeze)
-        _QUICK_EXIT.append(True)
 
 
 def check_scheduler(address):

@@ -16,9 +16,9 @@ from ..detector import Information, measure_signals
 from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
 from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
-from .backends import quick_exit
 from .cases import Case, Task
 from .loop import build_loop, shared, shared_work, simulation_spec, trace_key
+from .process import quick_exit
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
 
 __all__ = ["run_task", "run_tasks", "group_tasks", "finalize_case", "summarize_detection", "detector_statistics"]
