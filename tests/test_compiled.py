@@ -129,12 +129,15 @@ def test_the_whole_loop_kernel_reproduces_the_numpy_engine_bit_for_bit():
     np.testing.assert_array_equal(b.events["emptied_time"], a.events["emptied_time"])
 
 
-def test_the_sample_loop_with_an_in_loop_detector_and_mitigator_agrees_with_numpy():
+def test_the_sample_loop_with_an_in_loop_detector_and_mitigator_is_numpys_bit_for_bit():
+    """The in-loop detector runs one sample of its compiled loop per sample: the paper's scenarios give the same
+    bytes on both back ends (the feedforward's 2 x 2 product is written out, not handed to BLAS)."""
     kw = dict(detector=make_detector("nominal_residual"), alarm=rc.AlarmRule(window=(100.0, 300.0), floor=0.05),
               mitigator=rc.NNRecovery())
     a, b = _sim("numpy", **kw), _sim("compiled", **kw)
-    np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.residual, a.residual, rtol=0, atol=1e-9)
+    for name in ("state", "y", "u_p", "z_r", "residual", "alarm"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    np.testing.assert_array_equal(b.extra["u_mc"], a.extra["u_mc"])
 
 
 def test_record_keeps_only_what_is_asked_and_refuses_unknown_names():

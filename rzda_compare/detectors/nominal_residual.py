@@ -74,8 +74,12 @@ class NominalResidual(Detector):
         self._h = setup.Ts / setup.n_sub
         self._f = setup.model.rhs if self.saturate else setup.model.dynamics
         self._flow = model_flow(setup, saturate=self.saturate)
+        self._kern = {}  # the compiled loop, looked up at the first sample (_kernel)
 
     def _update(self, u_p, y):
+        kern = self._kernel()
+        if kern is not None:  # one sample of the compiled loop: the same bytes as below (the tests compare them)
+            return self._run_kernel(kern, u_p[:, None], y[:, None])[:, 0]
         m = self.model_
         if self.state_ is None:
             self.state_ = m.rest_state(y)
@@ -101,8 +105,11 @@ class NominalResidual(Detector):
         self.state_ = rk4_autonomous(lambda s: f(s, u_mc), self.state_, self._h, self.setup_.n_sub)
         return r
 
-    def _run(self, u_p, y):
-        """A whole record in one compiled kernel when the setup's back end is compiled (else sample by sample)."""
+    def _kernel(self):
+        """The compiled loop when the setup's back end is compiled and this loop has one (a PI, as many outputs
+        measured as the model has, this class's own update), else ``None``; looked up once per reset."""
+        if "kernel" in self._kern:
+            return self._kern["kernel"]
         st = self.setup_
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
@@ -111,8 +118,18 @@ class NominalResidual(Detector):
 
             kern = build_kernel(lambda: NominalLoopKernel(st.model, st.controller, self.saturate),
                                 f"NominalResidual on {st.model.name}")
+        self._kern["kernel"] = kern
+        return kern
+
+    def _run(self, u_p, y):
+        """A whole record in one compiled kernel when the setup's back end is compiled (else sample by sample)."""
+        kern = self._kernel()
         if kern is None:
             return super()._run(u_p, y)
+        return self._run_kernel(kern, u_p, y)
+
+    def _run_kernel(self, kern, u_p, y):
+        st = self.setup_
         if self.state_ is None:
             self.state_ = np.ascontiguousarray(self.model_.rest_state(y[:, 0]), dtype=float)
         X = np.ascontiguousarray(self.state_, dtype=float)

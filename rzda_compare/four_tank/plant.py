@@ -278,7 +278,11 @@ class FourTank(Plant):
             raise PlantError(f"reference level must be > 0 cm (got {bad!r})")
         p = self.params
         out = np.sqrt(2 * p.g) * np.stack([p.a_L * _sqrt0(r[..., 0]), p.a_R * _sqrt0(r[..., 1])], axis=-1)
-        return out @ self._Minv.T
+        # u*_j = sum_i Minv[j, i] out_i written out: numpy hands a (..., 2) @ (2, 2) product to BLAS, whose
+        # rounding depends on the machine and its threads; written out it is the compiled kernels' sum, bit for bit
+        mi = self._Minv
+        return np.stack([out[..., 0] * mi[0, 0] + out[..., 1] * mi[0, 1],
+                         out[..., 0] * mi[1, 0] + out[..., 1] * mi[1, 1]], axis=-1)
 
     def steady_state(self, x_ref):
         """Steady state for lower levels ``x_ref``: returns ``(x*, u*)`` (the full state ``(z*, x_ref)``).
