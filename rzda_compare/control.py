@@ -198,7 +198,7 @@ class PIController(Controller):
     def _u_ff_held(self, r):
         """``u_ff(r)``, computed again only when ``r`` changes (a reference is mostly held)."""
         last = getattr(self, "_held", None)
-        if last is None or last[0].shape != np.shape(r) or not np.array_equal(last[0], r):
+        if last is None or last[0].shape != np.shape(r) or not (last[0] == r).all():  # array_equal, without its checks
             r = np.array(r, dtype=float)
             last = self._held = (r, self.u_ff(r))
         return last[1]

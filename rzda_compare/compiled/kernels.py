@@ -495,14 +495,17 @@ class NominalLoopKernel(_Compiled):
         ``y`` ``(B, N, p)`` is what the nominal loop is referenced to: the measured output (the paper's), or a
         known reference ``(1, N, p)`` shared by every run.
         """
-        f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        f64 = np.ascontiguousarray
         B, N = u_p.shape[:2]
         res = np.empty((B, N, self.m))
         UM, XM = np.zeros((self.m, B)), np.zeros((self.p, B))
-        Xb, Cb = f64(X.T), f64(C.T)  # the run axis last
-        c = {k: self.parts[k].consts if k in self.parts else np.zeros(0) for k in ("rhs", "out", "uff", "sat")}
-        self.module.nominal_run(Xb, Cb, f64(u_p), f64(y), self.kp, self.ki, float(Ts), float(h), int(n_sub),
-                                c["rhs"], c["out"], c["uff"], c["sat"], res, UM, XM)
+        Xb, Cb = f64(X.T, dtype=float), f64(C.T, dtype=float)  # the run axis last (one run: views)
+        consts = self.__dict__.get("_consts")
+        if consts is None:  # read once: an in-loop detector calls this every sample
+            consts = self._consts = tuple(self.parts[k].consts if k in self.parts else np.zeros(0)
+                                          for k in ("rhs", "out", "uff", "sat"))
+        self.module.nominal_run(Xb, Cb, f64(u_p, dtype=float), f64(y, dtype=float), self.kp, self.ki, float(Ts),
+                                float(h), int(n_sub), *consts, res, UM, XM)
         X[...], C[...] = Xb.T, Cb.T
         return res, UM.T.copy(), XM.T.copy()
 

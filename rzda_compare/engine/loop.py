@@ -84,6 +84,11 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     current = plant
     flow = plant_flow(plant) if backend == "compiled" and applied is None else None
     dflows = {} if backend == "compiled" else None  # the disturbed plants' compiled steps
+    # an open-loop attack (its own class's declaration) on the compiled back end: its whole signal in one
+    # compiled call, the same numbers as signal() and advance() sample by sample
+    ahead = None
+    if backend == "compiled" and attack is not None and type(attack).__dict__.get("open_loop") and not sensors:
+        ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
 
     for k in range(N):
         tk = t[k]
@@ -92,7 +97,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
         y = plant.output(rec["state"][k])
         if n_all is not None:
             y = y + n_all[k]
-        alpha = zeros if attack is None else attack.signal(tk, rk, y)
+        alpha = zeros if attack is None else (attack.signal(tk, rk, y) if ahead is None else ahead[k])
         if sensors:  # what the controller and the detectors see; the attacker read the sensors themselves
             beta = attack.sensor_signal(tk, rk, y)
             y_attacker, y = y, y + beta
@@ -103,7 +108,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
         u_c, c = controller.step(c, rk, y, Ts)
         z_r = correction
         u_p = plant.saturate(u_c + alpha - z_r)
-        if attack is not None:
+        if attack is not None and ahead is None:
             attack.advance(tk, y_attacker, u_p)  # with disclosure resources it also watches the loop before onset
         res = al = None
         if detector is not None:
