@@ -294,6 +294,7 @@ def combine(out, cases, *, partial=False):
     """Concatenate the finished cases' tables in case order into the top-level tables (``partial``: only the
     small ones, :data:`PARTIAL_TABLES`, while a study runs); returns ``{name: DataFrame}``."""
     frames = {name: [] for name in (PARTIAL_TABLES if partial else TABLES)}
+    texts = {name: [] for name in frames}
     for c in cases:
         folder = out / "cases" / c.case_id
         if not (folder / "done").exists():
@@ -301,16 +302,29 @@ def combine(out, cases, *, partial=False):
         for name in frames:
             p = folder / f"{name}.csv"
             if p.exists() and p.stat().st_size > 1:
+                text = p.read_text(encoding="utf-8")
                 try:
-                    frames[name].append(pd.read_csv(p))
+                    frames[name].append(pd.read_csv(io.StringIO(text)))
                 except pd.errors.EmptyDataError:
-                    pass
+                    continue
+                texts[name].append(text)
     tables = {}
     for name, fs in frames.items():
         table = pd.concat(fs, ignore_index=True) if fs else pd.DataFrame()
-        _atomic_csv(table, out / f"{name}.csv")
+        _atomic_bytes(out / f"{name}.csv", _stacked_csv(table, fs, texts[name]))
         tables[name] = table
     return tables
+
+
+def _stacked_csv(table, parts, texts):
+    """The CSV text of ``table``, the concatenation of ``parts`` read from ``texts``: those texts one after
+    another under one header when every part has the same columns of the same types (the text pandas would
+    write, row for row, without formatting a per-run table of a sweep again), else pandas' own."""
+    heads = {t.partition("\n")[0] for t in texts}
+    if len(heads) == 1 and all(t.endswith("\n") for t in texts) and \
+            all(f.dtypes.equals(parts[0].dtypes) for f in parts[1:]):
+        return (texts[0] + "".join(t.partition("\n")[2] for t in texts[1:])).encode()
+    return table.to_csv(index=False).encode()
 
 
 def _encode(obj, arrays):
