@@ -197,10 +197,13 @@ def _execute(runs, jobs, scheduler, dask_workers):
         with one_blas_thread():
             for run in runs:
                 run.finish_ready()  # cases whose tasks all finished before an interruption
+            results = {}  # a study's tables are combined as soon as its last case is written, while others run
             for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
                 run, task = owner[res["key"]]
                 run.accept(task, res)
-            return [run.result() for run in runs]
+                if len(run.done_cases) == len(run.cases) and id(run) not in results:
+                    results[id(run)] = run.result()
+            return [results[id(run)] if id(run) in results else run.result() for run in runs]
     except KeyboardInterrupt:
         for run in runs:
             run.bar.close()
