@@ -20,8 +20,8 @@ import numpy as np
 from .base import Hyperparameters, Param
 from .plant import Plant
 
-__all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "loop_step", "ANTI_WINDUP",
-           "DISCRETISATIONS"]
+__all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "loop_step", "kalman_gain",
+           "ANTI_WINDUP", "DISCRETISATIONS"]
 
 ANTI_WINDUP = ("none", "conditional")
 #: how an LTI controller given in continuous time is run at the sample period (``control.c2d`` methods)
@@ -468,3 +468,33 @@ def loop_rest_state(controller, model, y, Ts):
     if isinstance(controller, PIController):
         return np.zeros(y.shape[:-1] + (controller.n_state,))
     return np.asarray(controller.state_for_output(model.steady_input(y, check=False), y, y, Ts), float)
+
+
+#: :func:`kalman_gain`'s gains by their matrices (the last 256)
+_GAINS: dict = {}
+
+
+def kalman_gain(A, G, C, Q, R):
+    """The stationary Kalman predictor's gain ``L`` of ``control.dlqe(A, G, C, Q, R)``, solved once per process for
+    equal matrices: a study resets the same observer at the same design point in every case and block.
+
+    Parameters
+    ----------
+    A, G, C, Q, R : array_like
+        As :func:`control.dlqe`.
+
+    Returns
+    -------
+    ndarray
+        A copy of the gain (the caller may change it).
+    """
+    mats = [np.asarray(a, float) for a in (A, G, C, Q, R)]
+    key = tuple((a.shape, a.tobytes()) for a in mats)
+    L = _GAINS.get(key)
+    if L is None:
+        import control as ct
+
+        if len(_GAINS) >= 256:
+            _GAINS.clear()
+        L = _GAINS[key] = np.asarray(ct.dlqe(*mats)[0], float)
+    return L.copy()

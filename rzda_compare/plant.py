@@ -341,11 +341,24 @@ class Plant(PlantPlugin):
     def linearize(self, y_star, Ts=None):
         """The plant linearised at the steady state of ``y_star`` (python-control), zero-order hold at ``Ts``.
 
-        Returns ``(sys, x_eq, u_eq)``.
+        Returns ``(sys, x_eq, u_eq)``.  Computed once per process for a plant of the same class and parameters
+        at the same point (a study's detectors linearise the same model at its design point in every case and
+        block); each call gets its own copies.
         """
+        import copy
+
+        from .compiled import _code, cached
+
+        y = np.asarray(y_star, float)
+        key = ("linearize", y.shape, y.tobytes(), None if Ts is None else float(Ts)) + \
+            _code(self, "rhs", "output", "steady_state", "nlsys")
+        sys, x_eq, u_eq = cached(self, key, lambda: self._linearize(y, Ts))
+        return copy.deepcopy(sys), np.array(x_eq, float), np.array(u_eq, float)
+
+    def _linearize(self, y_star, Ts):
         import control as ct
 
-        x_eq, u_eq = self.steady_state(np.asarray(y_star, float))
+        x_eq, u_eq = self.steady_state(y_star)
         sys = ct.linearize(self.nlsys(), x_eq, u_eq)
         if Ts is not None:
             sys = ct.c2d(sys, Ts, method="zoh")

@@ -110,3 +110,19 @@ def test_a_spec_with_an_unstable_lti_loop_is_refused_naming_the_controller():
     with pytest.raises(SpecError, match=r"controller.*does not stabilise the linearised loop of HydroTurbine.*"
                                         r"LTIController\(num=\[-5.0\]"):
         _check_stability(HydroTurbine(), bad, np.array([0.0]))
+
+
+def test_kalman_gain_is_dlqes_gain_solved_once_and_handed_out_as_a_copy():
+    import control as ct
+
+    from rzda_compare.control import _GAINS, kalman_gain
+
+    rng = np.random.default_rng(4)
+    A = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+    C = rng.normal(size=(2, 3))
+    args = (A, np.eye(3), C, 0.01 * np.eye(3), 0.1 * np.eye(2))
+    L = kalman_gain(*args)
+    assert np.array_equal(L, ct.dlqe(*args)[0])
+    held = len(_GAINS)
+    L[:] = 0.0  # the caller's copy
+    assert np.array_equal(kalman_gain(*args), ct.dlqe(*args)[0]) and len(_GAINS) == held

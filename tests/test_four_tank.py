@@ -220,3 +220,15 @@ def test_upper_tanks_page_draws_the_height_where_a_level_exceeds_it():
     # a height no level exceeds is not drawn
     assert "tank height" not in legend(plots.fig_zero_and_unmeasured(traces, "inflow", 700.0, 800.0, upper=100.0,
                                                              upper_label="tank height"))
+
+
+def test_a_linearisation_is_computed_once_per_parameters_and_point_and_handed_out_as_copies():
+    """Plant.linearize is cached per class, parameter values and point; every call gets its own system."""
+    a = ft.four_tank(ft.NOMINAL).linearize([9.0, 11.0], Ts=0.5)
+    b = ft.four_tank(ft.NOMINAL).linearize([9.0, 11.0], Ts=0.5)  # another plant with the same parameters
+    assert a[0] is not b[0] and np.array_equal(a[0].A, b[0].A) and np.array_equal(a[1], b[1])
+    a[0].A[:] = 0.0
+    a[1][:] = 0.0
+    c = ft.four_tank(ft.NOMINAL).linearize([9.0, 11.0], Ts=0.5)
+    assert np.array_equal(c[0].A, b[0].A) and np.array_equal(c[1], b[1])
+    assert not np.array_equal(ft.four_tank(ft.TRUE).linearize([9.0, 11.0], Ts=0.5)[0].A, b[0].A)

@@ -24,7 +24,7 @@ import numpy as np
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
 from rzda_compare.compiled import model_flow
-from rzda_compare.control import loop_rest_state, loop_step
+from rzda_compare.control import kalman_gain, loop_rest_state, loop_step
 from rzda_compare.detector import Detector, Information
 
 __all__ = ["AugmentedObserver"]
@@ -152,8 +152,6 @@ class AugmentedObserver(Detector):
 
     def _reset(self, setup, rng):
         self._flows = {}  # the model's compiled steps, built at their first use
-        import control as ct
-
         model = setup.model
         names = model.signal_names()
         self.measure_ = self._measured(model)
@@ -188,7 +186,7 @@ class AugmentedObserver(Detector):
             d = np.zeros(n)
             d[j] = 1e-6 * max(1.0, abs(s_eq[j]))
             C[:, j] = (self._measure(s_eq + d) - self._measure(s_eq - d)) / (2 * d[j])
-        L, _, _ = ct.dlqe(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(C.shape[0]))
+        L = kalman_gain(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(C.shape[0]))
         # dlqe gives the predictor's gain A P C' (C P C' + R)^-1; the correction at the sample takes P C' (...)^-1
         self.L_ = np.linalg.solve(A, np.asarray(L))
         self.observer_poles_ = np.linalg.eigvals(A - A @ self.L_ @ C)

@@ -37,7 +37,7 @@ from scipy.linalg import expm
 
 from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.base import Param
-from rzda_compare.control import loop_step
+from rzda_compare.control import kalman_gain, loop_step
 from rzda_compare.detector import Detector
 
 __all__ = ["DisturbanceObserver"]
@@ -104,7 +104,7 @@ class DisturbanceObserver(Detector):
         Ca = np.hstack([C, np.zeros((p, p))])
         Q = np.diag([self.q_std ** 2] * n + [self.d_std ** 2] * p)
         try:
-            L, _, _ = ct.dlqe(Ad, np.eye(n + p), Ca, Q, self.r_std ** 2 * np.eye(p))
+            L = kalman_gain(Ad, np.eye(n + p), Ca, Q, self.r_std ** 2 * np.eye(p))
         except (ValueError, np.linalg.LinAlgError, ct.ControlArgument) as exc:
             raise ValueError(f"DisturbanceObserver: no stationary Kalman gain for {model.name} augmented with an "
                              f"unknown input on its outputs at {y_star.tolist()} (its internal dynamics at fixed "

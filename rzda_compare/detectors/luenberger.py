@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.base import Param
+from rzda_compare.control import kalman_gain
 from rzda_compare.detector import Detector
 
 __all__ = ["Luenberger"]
@@ -79,7 +80,7 @@ class Luenberger(Detector):
             if not (self.q_std > 0 and self.r_std > 0):
                 raise ValueError(f"Luenberger.q_std and r_std must be > 0 (got {self.q_std!r}, {self.r_std!r})")
             n, p = A.shape[0], C.shape[0]
-            L, _, _ = ct.dlqe(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(p))
+            L = kalman_gain(A, np.eye(n), C, self.q_std ** 2 * np.eye(n), self.r_std ** 2 * np.eye(p))
         else:
             poles = self.poles
             n = A.shape[0]

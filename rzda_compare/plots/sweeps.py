@@ -244,26 +244,29 @@ def fig_verdict(summary, title, facets=(), names=None, ax=None, subtitle="", lay
         labels = verdict_conditions(g, axes, names, every=len(axes) == 1)
         cases = list(labels)
         fs = 6.5 if len(cases) <= 8 else 6 if len(cases) <= 12 else 5.5
+        where = {}  # each (case, detector)'s first row, found once (not by a filter per cell)
+        for pos, cd in enumerate(zip(g["case"], g["detector"], strict=True)):
+            where.setdefault(cd, pos)
+        # the cells go in as artists: the limits are set below, so no cell need update the data limits
         for j, case in enumerate(cases):
             for i, det in enumerate(dets):
-                row = g[(g["case"] == case) & (g["detector"] == det)]
-                if row.empty:
+                if (case, det) not in where:
                     continue
-                r = row.iloc[0]
+                r = g.iloc[where[case, det]]
                 if layer == "delay":
                     colour, text = _delay_cell(r)
-                    a.add_patch(Rectangle((j, i), 1, 1, color=colour, ec="white", lw=1))
+                    a.add_artist(Rectangle((j, i), 1, 1, color=colour, ec="white", lw=1))
                     a.text(j + 0.5, i + 0.5, text, ha="center", va="center", fontsize=fs - 1, color="white")
                     continue
-                a.add_patch(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
+                a.add_artist(Rectangle((j, i), 1, 1, color=VERDICT_COLORS[r["verdict"]], ec="white", lw=1))
                 if r["verdict"] not in ("failed", "skipped"):
                     unmet = _missed_or_late(r)
                     a.text(j + 0.5, i + 0.5, f"{'-' if not np.isfinite(unmet) else f'{100 * unmet:.0f}'}\n"
                            f"{100 * r['far']:.0f}", ha="center", va="center", fontsize=fs, color="white")
                     pre = r.get("pre_onset_rate", 0.0)
                     if pre is not None and np.isfinite(pre) and pre > 0:
-                        a.add_patch(Polygon([(j + 0.62, i), (j + 1, i), (j + 1, i + 0.38)], closed=True, color="black",
-                                            lw=0))
+                        a.add_artist(Polygon([(j + 0.62, i), (j + 1, i), (j + 1, i + 0.38)], closed=True,
+                                             color="black", lw=0))
         a.set_xlim(0, len(cases))
         a.set_ylim(len(dets), 0)
         a.set_xticks(np.arange(len(cases)) + 0.5)
