@@ -168,7 +168,8 @@ def _trace(noise):
     ("luenberger", {}, 0.1, 1e-9), ("controller_replica", {}, 0.1, 0.0),
     ("ukf", {}, 0.0, 1e-8), ("ukf", {"normalize": False}, 0.0, 1e-8),
     ("disturbance_observer", {}, 0.1, 1e-9), ("disturbance_observer", {"saturate": False}, 0.1, 1e-9),
-    ("nominal_reference", {}, 0.1, 1e-11), ("input_drift", {}, 0.1, 0.0), ("zero_dynamics_growth", {}, 0.1, 0.0)])
+    ("nominal_reference", {}, 0.1, 1e-11), ("input_drift", {}, 0.1, 0.0), ("zero_dynamics_growth", {}, 0.1, 0.0),
+    ("data_driven", {}, 0.1, 0.0), ("data_driven", {"input_lags": 0}, 0.1, 0.0)])
 def test_compiled_detectors_agree_with_their_numpy_path_also_when_continued(name, kw, noise, tol):
     tr = _trace(noise)
     out = {}

@@ -177,3 +177,19 @@ def test_setup_checks_the_commissioning_record(record, message):
 def test_setup_commissioning_must_be_a_mapping_of_the_three_arrays():
     with pytest.raises(TypeError, match="DetectorSetup.commissioning must be a mapping with arrays 't'"):
         contract_setup(1).replace(commissioning={"u_p": np.zeros((3, 2)), "y": np.zeros((3, 2))})
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_the_predictors_filter_is_scipys_fir_to_round_off(backend):
+    """The lagged sums are scipy.signal.lfilter's FIR (to round-off: lfilter's order is BLAS's, this one's fixed)."""
+    from types import SimpleNamespace
+
+    from scipy.signal import lfilter
+
+    from rzda_compare.detectors.data_driven import DataDriven
+
+    rng = np.random.default_rng(2)
+    x, b, H = rng.normal(size=(3, 500)), rng.normal(size=4), 5
+    d = DataDriven()
+    d.setup_ = SimpleNamespace(backend=backend)
+    np.testing.assert_allclose(d._fir(x, b, H), lfilter(b, [1.0], x, axis=1)[:, H:], rtol=1e-12, atol=1e-12)

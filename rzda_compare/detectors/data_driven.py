@@ -159,8 +159,6 @@ class DataDriven(Detector):
         return np.concatenate(cols, axis=2)
 
     def _run(self, u_p, y):
-        from scipy.signal import lfilter
-
         H = self.n_history_
         if self.y_hist_ is None:
             self.y_hist_ = np.repeat(y[:, :1], H, axis=1)
@@ -171,14 +169,27 @@ class DataDriven(Detector):
         pred = np.broadcast_to(self.intercept_, u_p.shape).copy()
         for i in range(m):
             for j in range(p):
-                pred[:, :, i] += lfilter(self.coef_y_[:, j, i], [1.0], ys[:, :, j], axis=1)[:, H:]
+                pred[:, :, i] += self._fir(ys[:, :, j], self.coef_y_[:, j, i], H)
             for j in range(m):
                 if self.coef_u_.shape[0]:
-                    b = np.concatenate([[0.0], self.coef_u_[:, j, i]])
-                    pred[:, :, i] += lfilter(b, [1.0], us[:, :, j], axis=1)[:, H:]
+                    pred[:, :, i] += self._fir(us[:, :, j], np.concatenate([[0.0], self.coef_u_[:, j, i]]), H)
         self.y_hist_ = ys[:, ys.shape[1] - H:]
         self.u_hist_ = us[:, us.shape[1] - H:]
         return u_p - pred
+
+    def _fir(self, x, b, H):
+        """``sum_l b[l] x[k - l]`` for the samples after the ``H`` of history, added from ``l = len(b) - 1`` down
+        to 0: the same numbers on both back ends (compiled, or numpy's product of a sliding window view, which is
+        not handed to BLAS; ``scipy.signal.lfilter`` is, through ``np.convolve``, whose rounding then depends on
+        the machine)."""
+        w = np.ascontiguousarray(b[::-1], dtype=float)
+        if self.setup_.backend == "compiled" and x.shape[1] > 1:
+            from rzda_compare.compiled.linear import fir_run
+
+            out = fir_run(x, w)
+            if out is not None:
+                return out[:, H - w.size + 1:]
+        return (np.lib.stride_tricks.sliding_window_view(x, w.size, axis=1) @ w)[:, H - w.size + 1:]
 
     def _update(self, u_p, y):
         return self._run(u_p[:, None], y[:, None])[:, 0]
