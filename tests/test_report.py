@@ -266,6 +266,27 @@ def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, 
     assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1
 
 
+def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a, tmp_path, capsys):
+    """A trace is read when a page draws it: a damaged entry (its directory intact) is a one-line error then,
+    and no part of the report is left."""
+    import shutil
+    import zipfile
+
+    bad = tmp_path / "bad"
+    shutil.copytree(paper_a, bad)
+    trace = bad / "traces" / sorted(p.name for p in (bad / "traces").iterdir())[0] / "attacked.npz"
+    with zipfile.ZipFile(trace) as zf:
+        info = zf.getinfo("y.npy")
+    data = bytearray(trace.read_bytes())
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra)  # the entry's data, after its header
+    data[start + info.compress_size // 2] ^= 0xFF
+    trace.write_bytes(bytes(data))
+    assert main(["report", str(bad), "--pdf", str(tmp_path / "r.pdf")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad"]
+
+
 def test_report_pdf_pointing_at_a_folder_exits_2(smoke, tmp_path, capsys):
     assert main(["report", str(smoke), "--pdf", str(tmp_path)]) == 2
     assert f"--pdf {tmp_path}: is a folder" in capsys.readouterr().err

@@ -231,6 +231,10 @@ def test_the_smoke_study_writes_tables_and_a_manifest(tmp_path):
     assert man["cases"][0]["evaluation_runs"] == [0, 4] and man["cases"][0]["calibration_runs"] == [4, 24]
     s = _read(tmp_path / "o")["summary"]
     assert "noise.noise_std" in s.columns and sorted(s["noise.noise_std"].unique()) == [0.05, 0.1]
+    for name in ("results", "summary", "tradeoff"):  # the top-level tables: pandas' bytes of the stacked cases
+        parts = [pd.read_csv(tmp_path / "o" / "cases" / c["case_id"] / f"{name}.csv") for c in man["cases"]]
+        want = pd.concat(parts, ignore_index=True).to_csv(index=False).encode()
+        assert (tmp_path / "o" / f"{name}.csv").read_bytes() == want, name
 
 
 def _interrupt_after(monkeypatch, n):

@@ -86,11 +86,15 @@ def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Pa
     if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
         raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
     tmp = pdf.with_name(f".{pdf.name}.tmp")
-    if jobs > 1:
-        _build_parallel(folders, tmp, title, reproduction, jobs)
-    else:
-        studies, notes = _load(folders)
-        _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
+    try:
+        if jobs > 1:
+            _build_parallel(folders, tmp, title, reproduction, jobs)
+        else:
+            studies, notes = _load(folders)
+            _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
+    except BaseException:  # a page that cannot be made (a trace damaged inside, read when drawn): no part left
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(pdf)
     return pdf
 

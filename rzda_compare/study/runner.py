@@ -114,7 +114,7 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     Returns
     -------
     list of StudyResult
-        One per study, in order (``wall_time``: the time until all studies were done).
+        One per study, in order (``wall_time``: the time until that study's tables were written).
 
     Raises
     ------

@@ -302,7 +302,8 @@ def combine(out, cases, *, partial=False):
         for name in frames:
             p = folder / f"{name}.csv"
             if p.exists() and p.stat().st_size > 1:
-                text = p.read_text(encoding="utf-8")
+                with open(p, encoding="utf-8", newline="") as fh:  # the text as written, line ends included
+                    text = fh.read()
                 try:
                     frames[name].append(pd.read_csv(io.StringIO(text)))
                 except pd.errors.EmptyDataError:
@@ -318,10 +319,14 @@ def combine(out, cases, *, partial=False):
 
 def _stacked_csv(table, parts, texts):
     """The CSV text of ``table``, the concatenation of ``parts`` read from ``texts``: those texts one after
-    another under one header when every part has the same columns of the same types (the text pandas would
-    write, row for row, without formatting a per-run table of a sweep again), else pandas' own."""
+    another under one header when every part has the same columns of the same types and each line ends in a
+    newline alone (the text pandas writes, row for row, without formatting a per-run table of a sweep again),
+    else pandas' own.  Either file reads as ``table``.  The stacked one keeps the case files' own text where
+    pandas, writing what it read, would differ: a field it reads as missing (``NA``, ``None``) it writes
+    empty, the integers of a column with gaps as floats; a study's tables have neither (the tests compare the
+    bytes)."""
     heads = {t.partition("\n")[0] for t in texts}
-    if len(heads) == 1 and all(t.endswith("\n") for t in texts) and \
+    if len(heads) == 1 and all(t.endswith("\n") and "\r" not in t for t in texts) and \
             all(f.dtypes.equals(parts[0].dtypes) for f in parts[1:]):
         return (texts[0] + "".join(t.partition("\n")[2] for t in texts[1:])).encode()
     return table.to_csv(index=False).encode()
