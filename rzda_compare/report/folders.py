@@ -159,7 +159,8 @@ def _json(p):
 class _Traces(Mapping):
     """A case's traces by kind (``{kind: Trace}``), each read when a page first asks for it: a report draws the
     traces of few of a sweep's cases.  Every file's directory is read here, so a truncated or foreign file is a
-    :class:`ReportError` before any page is made."""
+    :class:`ReportError` before any page is made; an entry damaged inside is one when its page is drawn (the
+    report then leaves nothing behind)."""
 
     def __init__(self, paths):
         self._paths = {p.stem: p for p in paths}
