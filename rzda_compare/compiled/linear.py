@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lti_run", "fir_run"]
+__all__ = ["lti_run", "fir_run", "window_products"]
 
 
 def _sum(terms):
@@ -105,3 +105,15 @@ def fir_run(seq, weights):
     out = np.empty((seq.shape[0], seq.shape[1] - w.shape[0] + 1))
     _module(_FIR).fir(seq, w, out)
     return out
+
+
+def window_products(seq, weights, backend):
+    """``sliding_window_view(seq, len(weights), axis=1) @ weights`` ``(B, L - n + 1)``: on the compiled back end
+    :func:`fir_run` when there is more than one window (the same bytes: numpy adds the products of a window view,
+    which is not a BLAS operand, in the order of the weights), numpy's product otherwise or without numba."""
+    w = np.ascontiguousarray(weights, dtype=float)
+    if backend == "compiled" and seq.shape[1] - w.size + 1 > 1:
+        out = fir_run(seq, w)
+        if out is not None:
+            return out
+    return np.lib.stride_tricks.sliding_window_view(seq, w.size, axis=1) @ w

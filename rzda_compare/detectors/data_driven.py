@@ -182,14 +182,9 @@ class DataDriven(Detector):
         to 0: the same numbers on both back ends (compiled, or numpy's product of a sliding window view, which is
         not handed to BLAS; ``scipy.signal.lfilter`` is, through ``np.convolve``, whose rounding then depends on
         the machine)."""
-        w = np.ascontiguousarray(b[::-1], dtype=float)
-        if self.setup_.backend == "compiled" and x.shape[1] > 1:
-            from rzda_compare.compiled.linear import fir_run
+        from rzda_compare.compiled.linear import window_products
 
-            out = fir_run(x, w)
-            if out is not None:
-                return out[:, H - w.size + 1:]
-        return (np.lib.stride_tricks.sliding_window_view(x, w.size, axis=1) @ w)[:, H - w.size + 1:]
+        return window_products(x, b[::-1], self.setup_.backend)[:, H - b.size + 1:]
 
     def _update(self, u_p, y):
         return self._run(u_p[:, None], y[:, None])[:, 0]

@@ -88,14 +88,9 @@ class ZeroDynamicsGrowth(Detector):
             self.history_ = np.repeat(s[:, :1], self.n_window_ - 1, axis=1)
         seq = np.concatenate([self.history_, s], axis=1)
         self.history_ = seq[:, seq.shape[1] - (self.n_window_ - 1):]
-        if self.setup_.backend == "compiled" and s.shape[1] > 1:  # the same sums, compiled (4x on 324 samples)
-            from rzda_compare.compiled.linear import fir_run
+        from rzda_compare.compiled.linear import window_products
 
-            out = fir_run(seq, self.weights_)
-            if out is not None:
-                return out[..., None]
-        windows = np.lib.stride_tricks.sliding_window_view(seq, self.n_window_, axis=1)
-        return (windows @ self.weights_)[..., None]
+        return window_products(seq, self.weights_, self.setup_.backend)[..., None]  # compiled: 4x on 324 samples
 
     def _update(self, u_p, y):
         return self._run(u_p[:, None], y[:, None])[:, 0]

@@ -55,6 +55,13 @@ def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):
     return rk4_autonomous(lambda s: _disturbed_rate(plant, s, u, w, dx), state, h, n_sub, plant.project)
 
 
+def _open_loop(attack):
+    """Whether ``attack``'s signal is known before the run: ``open_loop`` declared by its own class (a subclass may
+    read ``y`` in its signal) and no write to the sensors."""
+    return attack is not None and bool(type(attack).__dict__.get("open_loop")) and \
+        "sensors" not in attack.resources().writes
+
+
 def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c, n_all, keep, Ts,
                  h, n_sub, backend, extra_req, extra_noise, switches):
     """The engine's loop, sample by sample, every block called on the whole batch (``n_all``: time-major noise
@@ -87,7 +94,7 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     # an open-loop attack (its own class's declaration) on the compiled back end: its whole signal in one
     # compiled call, the same numbers as signal() and advance() sample by sample
     ahead = None
-    if backend == "compiled" and attack is not None and type(attack).__dict__.get("open_loop") and not sensors:
+    if backend == "compiled" and _open_loop(attack):
         ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
 
     for k in range(N):
@@ -159,10 +166,8 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
     if backend != "compiled" or detector is not None or mitigator is not None or (applied is not None and
                                                                                   applied.plants):
         return None
-    # open_loop must be the attack's own class's declaration: a subclass may read y in its signal
-    if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or \
-            (attack is not None and (not type(attack).__dict__.get("open_loop")
-                                     or "sensors" in attack.resources().writes)):
+    if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or (attack is not None and
+                                                                            not _open_loop(attack)):
         return None
     kernels = plant_kernels(plant)
     if kernels is None or applied is None:

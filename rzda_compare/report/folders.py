@@ -170,7 +170,7 @@ class _Traces(Mapping):
                 with zipfile.ZipFile(p) as zf:
                     zf.namelist()
             except Exception as exc:  # noqa: BLE001 - zipfile, OSError
-                raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
+                raise _unreadable(p, exc) from None
 
     def __getitem__(self, kind):
         if kind not in self._read:
@@ -191,4 +191,8 @@ def _trace(Trace, p):
     try:
         return Trace.load(p)
     except Exception as exc:  # noqa: BLE001 - a damaged npz raises zipfile, OSError, ValueError or KeyError
-        raise ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})") from None
+        raise _unreadable(p, exc) from None
+
+
+def _unreadable(p, exc):
+    return ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})")
