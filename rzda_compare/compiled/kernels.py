@@ -291,27 +291,33 @@ CONSTS
             for q in range(ns):
                 for b in range(B):
 OUT_SIGMA
-            for j in range(p):
+            for j in range(p):  # each sum over the sigma points in order, the runs innermost (vectorised)
                 for b in range(B):
-                    v = 0.0
-                    for q in range(ns):
-                        v += Wm[q] * SH[q, j, b]
-                    zp[j, b] = v
+                    acc[b] = 0.0
+                for q in range(ns):
+                    for b in range(B):
+                        acc[b] += Wm[q] * SH[q, j, b]
+                for b in range(B):
+                    zp[j, b] = acc[b]
             for i in range(p):
                 for j in range(i, p):
                     for b in range(B):
-                        v = 0.0
-                        for q in range(ns):
-                            v += Wc[q] * (SH[q, i, b] - zp[i, b]) * (SH[q, j, b] - zp[j, b])
-                        S[i, j, b] = v + R[i, j]
-                        S[j, i, b] = v + R[j, i]
+                        acc[b] = 0.0
+                    for q in range(ns):
+                        for b in range(B):
+                            acc[b] += Wc[q] * (SH[q, i, b] - zp[i, b]) * (SH[q, j, b] - zp[j, b])
+                    for b in range(B):
+                        S[i, j, b] = acc[b] + R[i, j]
+                        S[j, i, b] = acc[b] + R[j, i]
             for i in range(n):
                 for j in range(p):
                     for b in range(B):
-                        v = 0.0
-                        for q in range(ns):
-                            v += Wc[q] * (SF[q, i, b] - X[i, b]) * (SH[q, j, b] - zp[j, b])
-                        Pxz[i, j, b] = v
+                        acc[b] = 0.0
+                    for q in range(ns):
+                        for b in range(B):
+                            acc[b] += Wc[q] * (SF[q, i, b] - X[i, b]) * (SH[q, j, b] - zp[j, b])
+                    for b in range(B):
+                        Pxz[i, j, b] = acc[b]
             _chol_b(S, Ls, p, acc, bad)
             if bad.sum() > 0.0:
                 return k
@@ -362,18 +368,22 @@ OUT_SIGMA
 PROPAGATE
         for i in range(n):
             for b in range(B):
-                v = 0.0
-                for q in range(ns):
-                    v += Wm[q] * SF[q, i, b]
-                X[i, b] = v
+                acc[b] = 0.0
+            for q in range(ns):
+                for b in range(B):
+                    acc[b] += Wm[q] * SF[q, i, b]
+            for b in range(B):
+                X[i, b] = acc[b]
         for i in range(n):  # symmetric: each product is formed once
             for j in range(i, n):
                 for b in range(B):
-                    v = 0.0
-                    for q in range(ns):
-                        v += Wc[q] * (SF[q, i, b] - X[i, b]) * (SF[q, j, b] - X[j, b])
-                    P[i, j, b] = v + Q[i, j]
-                    P[j, i, b] = v + Q[j, i]
+                    acc[b] = 0.0
+                for q in range(ns):
+                    for b in range(B):
+                        acc[b] += Wc[q] * (SF[q, i, b] - X[i, b]) * (SF[q, j, b] - X[j, b])
+                for b in range(B):
+                    P[i, j, b] = acc[b] + Q[i, j]
+                    P[j, i, b] = acc[b] + Q[j, i]
         _points_b(X, P, scale, Ps, L, pts, n, acc, bad)
         if bad.sum() > 0.0:
             return k
