@@ -200,8 +200,13 @@ def fig_key_value_pages(title: str, rows, *, page=(11.69, 8.27), rows_per_page=N
     prop, bold = FontProperties(size=fontsize), FontProperties(size=fontsize, weight="bold")
     title_prop, heights = FontProperties(size=fontsize + 4, weight="bold"), {}
 
-    def width(s, p=prop):  # inches
-        return renderer.get_text_width_height_descent(s, p, ismath=False)[0] / dpi
+    measured = {}
+
+    def width(s, p=prop):  # inches; each text measured once (a spec repeats its section and field names)
+        key = (s, p is bold, p is title_prop)
+        if key not in measured:
+            measured[key] = renderer.get_text_width_height_descent(s, p, ismath=False)[0] / dpi
+        return measured[key]
 
     def wrap(s, avail, p=prop):  # lines of s, each at most avail inches wide
         lines = []

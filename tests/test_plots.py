@@ -345,3 +345,43 @@ def test_the_worst_case_page_draws_every_detector_on_a_log_scale():
     assert ax.get_xscale() == "log" and len(ax.patches) == 3
     assert [tick.get_text() for tick in ax.get_yticklabels()][-1] == "UKF"
     assert text_outside(fig) == []
+
+
+def test_table_cells_wrap_as_measuring_every_candidate_line_would():
+    """The wrap sums word widths and measures a line whole only near the cell's width: the same lines as measuring
+    each candidate line (the reference below), for long words, double spaces and several paragraphs."""
+    import matplotlib as mpl
+
+    from rzda_compare import style
+    from rzda_compare.plots.page import _Measure, new_page
+
+    def reference(m, text, avail):
+        lines = []
+        for para in text.split("\n"):
+            cur = ""
+            for word in para.split(" "):
+                cand = f"{cur} {word}" if cur else word
+                if m.r.get_text_width_height_descent(cand, m.prop, ismath=False)[0] / m.fig.dpi <= avail:
+                    cur = cand
+                    continue
+                if cur:
+                    lines.append(cur)
+                while m.width(word) > avail and len(word) > 1:
+                    k = max(1, int(len(word) * avail / m.width(word)))
+                    lines.append(word[:k])
+                    word = word[k:]
+                cur = word
+            lines.append(cur)
+        return "\n".join(lines)
+
+    texts = ["nominal_residual (u_p, y; controller, model) holds within 60 s at a 5 % false-alarm budget",
+             "augmented_observer  (command): misses 12 of 40 runs;\nits delay 95 % interval [31, 57] s",
+             "a_single_very_long_identifier_without_any_space_that_cannot_fit_in_one_line x", "", "\n\n",
+             "WWWW iiii WWWW iiii MMMM llll " * 4]
+    with style.context(), mpl.rc_context({"text.hinting": "no_hinting"}):
+        fig, _ = new_page(title="t", axes=False)
+        for weight in ("normal", "bold"):
+            m = _Measure(fig, 8, weight)
+            for text in texts:
+                for avail in np.linspace(0.05, 4.0, 41):
+                    assert m.wrap(text, avail) == reference(m, text, avail), (text, avail, weight)

@@ -71,6 +71,11 @@ class _Measure:
     #: widths already measured, by text and everything the measure depends on (a report measures the same
     #: cells many times while it fits its tables)
     _widths: dict = {}
+    #: cells already wrapped, by text, width and the measure's key
+    _wrapped: dict = {}
+    #: how far [em] a sum of word widths may be from the width of the line they make before the line is measured
+    #: whole (the report's font adds exactly; a font kerning across spaces by less than this wraps the same)
+    JOIN_TOLERANCE = 0.25
 
     def __init__(self, fig, fontsize, weight="normal"):
         import matplotlib as mpl
@@ -100,13 +105,35 @@ class _Measure:
         return self._h[n]
 
     def wrap(self, text, avail):
+        """``text`` with its words wrapped into lines at most ``avail`` [in] wide (a word wider than that is cut);
+        remembered by text, width and everything the measure depends on (a report wraps the same cells many times
+        while it fits its tables)."""
+        key = (str(text), float(avail)) + self._key
+        out = self._wrapped.get(key)
+        if out is None:
+            if len(self._wrapped) > 50_000:
+                self._wrapped.clear()
+            out = self._wrapped[key] = self._wrap(str(text), float(avail))
+        return out
+
+    def _wrap(self, text, avail):
+        # A line's width is the sum of its words' and spaces' (the font's advances: no kerning across a space);
+        # where that sum is within JOIN_TOLERANCE per word of ``avail`` the line is measured whole, so every
+        # decision is the one measuring each candidate line would take, with a word measured once
+        tol = self.JOIN_TOLERANCE * self.prop.get_size_in_points() / 72
+        space = self.width(" ")
         lines = []
-        for para in str(text).split("\n"):
-            cur = ""
+        for para in text.split("\n"):
+            cur, cur_w, joins = "", 0.0, 0
             for word in para.split(" "):
-                cand = f"{cur} {word}" if cur else word
-                if self.width(cand) <= avail:
-                    cur = cand
+                if cur:
+                    cand, w, joins_c = f"{cur} {word}", cur_w + space + self.width(word), joins + 1
+                    if abs(w - avail) <= tol * joins_c:  # too close to call from the sum
+                        w, joins_c = self.width(cand), 0
+                else:
+                    cand, w, joins_c = word, self.width(word), 0
+                if w <= avail:
+                    cur, cur_w, joins = cand, w, joins_c
                     continue
                 if cur:
                     lines.append(cur)
@@ -114,7 +141,7 @@ class _Measure:
                     k = max(1, int(len(word) * avail / self.width(word)))
                     lines.append(word[:k])
                     word = word[k:]
-                cur = word
+                cur, cur_w, joins = word, self.width(word), 0
             lines.append(cur)
         return "\n".join(lines)
 
