@@ -140,6 +140,34 @@ def test_the_sample_loop_with_an_in_loop_detector_and_mitigator_is_numpys_bit_fo
     np.testing.assert_array_equal(b.extra["u_mc"], a.extra["u_mc"])
 
 
+@pytest.mark.parametrize("name,kw", [("nominal_residual", {}),
+                                     ("augmented_observer", {"measure": ["h3", "h4"], "noise_std": 0.1})])
+def test_an_in_loop_detector_that_switches_nothing_runs_after_the_whole_loop_with_the_sample_loops_numbers(name, kw):
+    """Without a mitigator the loop runs as one compiled kernel and the in-loop detector after it, sample by
+    sample: numpy's sample loop bit for bit (residuals, the published u_mc and y_model, extra measurements), and
+    only the asked arrays kept."""
+    import rzda_compare.engine.loop as loop
+
+    a = _sim("numpy", detector=make_detector(name, **kw))
+    calls = []
+    orig = loop._passive_detector
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(loop, "_passive_detector", lambda *args: calls.append(1) or orig(*args))
+        import rzda_compare.engine.run as run
+
+        mp.setattr(run, "_passive_detector", loop._passive_detector)
+        b = _sim("compiled", detector=make_detector(name, **kw))
+        c = _sim("compiled", detector=make_detector(name, **kw), record=("residual",))
+    assert len(calls) == 2  # the passive path ran (not the sample loop)
+    for f in ("state", "y", "u_p", "u_c", "alpha", "residual", "alarm"):
+        np.testing.assert_array_equal(getattr(b, f), getattr(a, f), err_msg=f)
+    assert set(b.extra) == set(a.extra)
+    for k in a.extra:
+        np.testing.assert_array_equal(b.extra[k], a.extra[k], err_msg=k)
+    np.testing.assert_array_equal(c.residual, a.residual)
+    assert c.y is None and c.u_p is None and c.extra == {}
+
+
 def test_record_keeps_only_what_is_asked_and_refuses_unknown_names():
     tr = _sim("compiled", record=("y", "u_p"))
     assert tr.u_c is None and tr.alpha is None and tr.residual is None and tr.alarm is None

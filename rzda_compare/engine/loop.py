@@ -156,6 +156,32 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 
 
+def _passive_detector(plant, detector, rec, extra_req, extra_noise, keep):
+    """An in-loop detector that switches nothing (no mitigator, no alarm), after the loop ran whole: its
+    :meth:`~rzda_compare.detector.Detector.update` on every sample in turn, with what the sample loop gives it
+    (the recorded ``u_p`` and measured ``y``, copies; the extra signals of the recorded state with their noise),
+    and what it publishes (:meth:`~rzda_compare.detector.Detector.recorded`): the same calls on the same numbers,
+    so the residuals and extras of :func:`_sample_loop`.  ``rec`` holds run-major ``u_p``, ``y`` and ``state``."""
+    u_p, y, state = rec["u_p"], rec["y"], rec["state"]
+    B, N = u_p.shape[:2]
+    res = np.full((N, B, detector.n_residuals_), np.nan)
+    extra = {}
+    for k in range(N):
+        yk = np.array(y[:, k])
+        if extra_req:
+            sig = plant.signals(np.ascontiguousarray(state[:, k]))
+            yk = np.concatenate([yk, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]], axis=-1)
+        res[k] = detector.update(np.array(u_p[:, k]), yk)
+        for name, v in detector.recorded().items():
+            v = np.asarray(v, float).reshape(B, -1)
+            if "extra" not in keep:
+                continue
+            if name not in extra:
+                extra[name] = np.full((N, B, v.shape[1]), np.nan)
+            extra[name][k] = v
+    return np.swapaxes(res, 0, 1), {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
+
+
 def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend):
     """The plant's compiled kernels when the whole loop can run compiled, else ``None``.
 

@@ -15,6 +15,7 @@ from ..mitigation import Mitigator, MitigatorSetup
 from ..plant import Plant
 from ..references import reference_for
 from .loop import (
+    _passive_detector,
     _sample_loop,
     _whole_loop,
     _whole_loop_kernels,
@@ -186,10 +187,17 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
 
     # recorded time-major, (N, B, k): each sample writes one contiguous block (the trace holds (B, N, k) views)
     h = Ts / n_sub
-    kernels = _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend)
+    # an in-loop detector that switches nothing leaves the loop as it is: the loop runs whole, then the detector
+    passive = detector is not None and mitigator is None and cal is None
+    kernels = _whole_loop_kernels(plant, controller, attack, None if passive else detector, mitigator, applied,
+                                  backend)
     if kernels is not None:
-        rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all, keep, Ts, h,
-                                 n_sub, m)
+        rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all,
+                                 keep | {"y", "u_p"} if passive else keep, Ts, h, n_sub, m)
+        if passive:
+            res, extra = _passive_detector(plant, detector, rec, extra_req, extra_noise, keep)
+            rec["residual"] = res if "residual" in keep else None
+            rec.update({k: None for k in ("y", "u_p") if k not in keep})
     else:
         rec, extra = _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c,
                                   n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,
