@@ -289,6 +289,13 @@ class Detector(Hyperparameters):
         self.n_samples_ = k0 + u_p.shape[1]
         return out
 
+    def _run_published(self, u_p, y):
+        """For the engine, an in-loop detector that switches nothing: ``(residuals (B, N, n_r), {name: (B, N, k)})``
+        of what :meth:`recorded` publishes after each sample, exactly as ``N`` calls of :meth:`update` (each followed
+        by :meth:`recorded`) would give them, bit for bit; or ``None`` (the default), and the engine calls
+        :meth:`update` sample by sample.  Inputs are finite and of the setup's shapes."""
+        return None
+
     def _run(self, u_p, y):
         """Default ``run``: ``_update`` sample by sample (inputs already checked)."""
         N = u_p.shape[1]

@@ -128,7 +128,22 @@ class NominalResidual(Detector):
             return super()._run(u_p, y)
         return self._run_kernel(kern, u_p, y)
 
-    def _run_kernel(self, kern, u_p, y):
+    def _run_published(self, u_p, y):
+        """The compiled loop over a whole record with ``u_mc`` and ``y_model`` of every sample (what
+        :meth:`recorded` publishes after each :meth:`update`): the same kernel as one sample at a time, so the
+        same bytes; ``None`` without the compiled loop."""
+        kern = self._kernel()
+        if kern is None or type(self).recorded is not NominalResidual.recorded:  # a subclass publishing its own
+            return None
+        self._check_reset("run")
+        k0 = self.n_samples_
+        res = self._run_kernel(kern, np.asarray(u_p, float), np.asarray(y, float), record=True)
+        self.n_samples_ = k0 + u_p.shape[1]
+        u_mc, y_model = self.u_mc_, self.y_model_
+        self.u_mc_, self.y_model_ = u_mc[:, -1].copy(), y_model[:, -1].copy()  # as after the last update
+        return res, {"u_mc": u_mc, "y_model": y_model}
+
+    def _run_kernel(self, kern, u_p, y, record=False):
         st = self.setup_
         if self.state_ is None:
             self.state_ = np.ascontiguousarray(self.model_.rest_state(y[:, 0]), dtype=float)
@@ -138,7 +153,7 @@ class NominalResidual(Detector):
         if self._drive == "reference":  # the known reference at these samples (elementwise in t, as _update reads it)
             t = (self.n_samples_ + np.arange(y.shape[1])) * st.Ts
             ref = np.ascontiguousarray(np.broadcast_to(np.asarray(self.reference_(t), float), y.shape[1:])[None])
-        res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, ref, st.Ts, self._h, st.n_sub)
+        res, self.u_mc_, self.y_model_ = kern.run(X, C, u_p, ref, st.Ts, self._h, st.n_sub, record=record)
         self.state_, self.s_ = X, C
         return res
 

@@ -164,6 +164,10 @@ def _passive_detector(plant, detector, rec, extra_req, extra_noise, keep):
     so the residuals and extras of :func:`_sample_loop`.  ``rec`` holds run-major ``u_p``, ``y`` and ``state``."""
     u_p, y, state = rec["u_p"], rec["y"], rec["state"]
     B, N = u_p.shape[:2]
+    if not extra_req and np.isfinite(u_p).all() and np.isfinite(y).all():  # (else update says at which sample)
+        whole = detector._run_published(np.array(u_p), np.array(y))  # the detector's own whole-record path
+        if whole is not None:
+            return whole[0], (whole[1] if "extra" in keep else {})
     res = np.full((N, B, detector.n_residuals_), np.nan)
     extra = {}
     for k in range(N):
