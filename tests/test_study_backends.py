@@ -33,28 +33,6 @@ def test_joblib_workers_give_the_serial_tables(serial, tmp_path):
     _same(serial, _tables(tmp_path / "j2"))
 
 
-def test_workers_started_early_import_the_task_code_and_run_the_study_as_one_pool(serial, tmp_path):
-    """start_workers (a reproduction calls it before it reads its specs) leaves a pool that the study's tasks then
-    use: the serial tables; it starts nothing with one job or a pool already running."""
-    from joblib.externals.loky import reusable_executor
-
-    from rzda_compare.study import backends
-
-    backends.shutdown_workers()
-    backends.start_workers(1)
-    assert not backends._WARMING
-    backends.start_workers(2)
-    assert len(backends._WARMING) == 1
-    pool = reusable_executor._executor
-    backends.start_workers(2)  # under way: nothing more
-    assert len(backends._WARMING) == 1
-    run_study(SMOKE, tmp_path / "early", jobs=2, progress="none")
-    assert not backends._WARMING and reusable_executor._executor is pool
-    _same(serial, _tables(tmp_path / "early"))
-    backends.start_workers(2)  # the pool runs: nothing to start
-    assert not backends._WARMING
-
-
 def test_a_dask_local_cluster_gives_the_serial_tables(serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,

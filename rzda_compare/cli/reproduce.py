@@ -60,9 +60,6 @@ def reproduce(out, *, jobs=1, quick=False, progress="auto", paper=None, names=No
     bool
         Whether any case failed.
     """
-    from ..study.backends import start_workers
-
-    start_workers(jobs)  # the workers import while the specs are read and checked
     from ..report import build_report
     from ..reproduction import Reproduction, get_reproduction
     from ..spec import read_spec_file

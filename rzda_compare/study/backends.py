@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers", "start_workers"]
+__all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers"]
 
 
 def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
@@ -34,60 +34,12 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
     elif jobs > 1:
         from joblib import Parallel, delayed
 
-        _warmed()
         par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
         for res in par(delayed(run_tasks)(g) for g in groups):
             yield from res
     else:
         for g in groups:
             yield from run_tasks(g)
-
-
-#: The warm-up calls of :func:`start_workers` not yet waited for (joblib's generators of their results)
-_WARMING = []
-
-
-def start_workers(jobs):
-    """Start joblib's ``jobs`` worker processes now, each importing what a task needs (the package, python-control,
-    numba), so that they are ready when the first task comes: this process meanwhile reads and checks the specs
-    (a reproduction's workers would otherwise import for 3-4 s after the checks, with one core idle before).
-
-    For specs known to be valid (a reproduction's own): a refused spec would wait for the workers' imports before
-    the command exits (:func:`shutdown_workers`).  Writes nothing.  Nothing happens with ``jobs <= 1``, when
-    joblib's pool already runs or a warm-up is under way.
-    """
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs <= 1 or _WARMING:
-        return
-    try:
-        from joblib import Parallel, delayed
-        from joblib.externals.loky import reusable_executor
-    except ImportError:  # pragma: no cover
-        return
-    pool = getattr(reusable_executor, "_executor", None)
-    flags = getattr(pool, "_flags", None)
-    if pool is not None and not (getattr(flags, "shutdown", False) or getattr(flags, "broken", None)):
-        return
-    _WARMING.append(Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")(
-        delayed(_import_task_code)() for _ in range(jobs)))
-
-
-def _import_task_code():
-    import importlib
-
-    for name in ("rzda_compare.study.tasks", "control", "numba"):
-        try:
-            importlib.import_module(name)
-        except ImportError:  # numba is optional; a missing dependency is reported by the task that needs it
-            pass
-
-
-def _warmed():
-    """Wait for the warm-up of :func:`start_workers` (joblib runs one call of a pool at a time)."""
-    while _WARMING:
-        try:
-            list(_WARMING.pop())
-        except Exception:  # noqa: BLE001 - a worker that failed to import: the tasks will say why
-            pass
 
 
 def shutdown_workers():
@@ -100,7 +52,6 @@ def shutdown_workers():
         return
     # the pool joblib made, if any: get_reusable_executor() with other arguments than joblib's would first stop
     # it, then start a new pool of workers only to stop it again (1-2 s at the end of every command)
-    _warmed()
     executor = getattr(reusable_executor, "_executor", None)
     if executor is not None:
         executor.shutdown(wait=True)
