@@ -385,3 +385,53 @@ def test_table_cells_wrap_as_measuring_every_candidate_line_would():
             for text in texts:
                 for avail in np.linspace(0.05, 4.0, 41):
                     assert m.wrap(text, avail) == reference(m, text, avail), (text, avail, weight)
+
+
+def test_the_wrap_measures_a_line_whole_where_a_font_kerns_across_spaces():
+    """A font whose widths do not add across a space (kerning with the space, up to 0.2 em a pair, under the
+    quarter em per join the wrap allows): every break is still the one measuring every candidate line gives."""
+    import random
+    import zlib
+
+    from rzda_compare.plots.page import _Measure
+
+    class Kerning(_Measure):
+        def __init__(self):  # no figure: a synthetic font of 8 pt
+            from matplotlib.font_manager import FontProperties
+
+            self.prop, self._h, self._key = FontProperties(size=8), {}, ("kerning", random.random())
+            self.em = 8 / 72
+
+        def width(self, s):
+            w = sum((zlib.crc32(c.encode()) % 97 + 20) / 100 * self.em for c in s)
+            for a, b in zip(s, s[1:], strict=False):  # each pair with a space kerns by up to 0.1 em
+                if " " in (a, b):
+                    w += (zlib.crc32((a + b).encode()) % 1001 / 500 - 1) * 0.1 * self.em
+            return w
+
+    def reference(m, text, avail):
+        lines = []
+        for para in text.split("\n"):
+            cur = ""
+            for word in para.split(" "):
+                cand = f"{cur} {word}" if cur else word
+                if m.width(cand) <= avail:
+                    cur = cand
+                    continue
+                if cur:
+                    lines.append(cur)
+                while m.width(word) > avail and len(word) > 1:
+                    k = max(1, int(len(word) * avail / m.width(word)))
+                    lines.append(word[:k])
+                    word = word[k:]
+                cur = word
+            lines.append(cur)
+        return "\n".join(lines)
+
+    rng = random.Random(1)
+    for _ in range(1500):
+        m = Kerning()
+        text = "".join(rng.choice("abcdefgWiMl.    " + ("\n" if rng.random() < 0.05 else ""))
+                       for _ in range(rng.randint(0, 60)))
+        for avail in [rng.uniform(-0.1, 3.0) for _ in range(4)] + [0.0]:
+            assert m._wrap(text, avail) == reference(m, text, avail), (text, avail)

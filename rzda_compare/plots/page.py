@@ -86,7 +86,9 @@ class _Measure:
         self._h = {}
         rc = mpl.rcParams
         self._key = (float(fontsize), weight, float(fig.dpi), rc["text.hinting"], rc["text.hinting_factor"],
-                     tuple(rc["font.family"]), tuple(rc["font.sans-serif"]), rc["font.size"])
+                     rc["text.kerning_factor"], str(rc["text.language"]), tuple(rc["font.family"]),
+                     tuple(rc["font.sans-serif"]), tuple(rc["font.serif"]), tuple(rc["font.monospace"]),
+                     rc["font.size"], rc["font.style"], rc["font.variant"], rc["font.stretch"])
 
     def width(self, s):  # call inside _unhinted(): as wide as the PDF draws it (style.RC)
         key = (s,) + self._key
@@ -108,7 +110,7 @@ class _Measure:
         """``text`` with its words wrapped into lines at most ``avail`` [in] wide (a word wider than that is cut);
         remembered by text, width and everything the measure depends on (a report wraps the same cells many times
         while it fits its tables)."""
-        key = (str(text), float(avail)) + self._key
+        key = (str(text), float(avail), self.JOIN_TOLERANCE) + self._key
         out = self._wrapped.get(key)
         if out is None:
             if len(self._wrapped) > 50_000:
