@@ -347,6 +347,27 @@ def test_the_worst_case_page_draws_every_detector_on_a_log_scale():
     assert text_outside(fig) == []
 
 
+def _wrap_measuring_every_line(width, text, avail):
+    """The reference wrap: every candidate line measured with ``width`` (a word wider than ``avail`` is cut)."""
+    lines = []
+    for para in text.split("\n"):
+        cur = ""
+        for word in para.split(" "):
+            cand = f"{cur} {word}" if cur else word
+            if width(cand) <= avail:
+                cur = cand
+                continue
+            if cur:
+                lines.append(cur)
+            while width(word) > avail and len(word) > 1:
+                k = max(1, int(len(word) * avail / width(word)))
+                lines.append(word[:k])
+                word = word[k:]
+            cur = word
+        lines.append(cur)
+    return "\n".join(lines)
+
+
 def test_table_cells_wrap_as_measuring_every_candidate_line_would():
     """The wrap sums word widths and measures a line whole only near the cell's width: the same lines as measuring
     each candidate line (the reference below), for long words, double spaces and several paragraphs."""
@@ -354,25 +375,6 @@ def test_table_cells_wrap_as_measuring_every_candidate_line_would():
 
     from rzda_compare import style
     from rzda_compare.plots.page import _Measure, new_page
-
-    def reference(m, text, avail):
-        lines = []
-        for para in text.split("\n"):
-            cur = ""
-            for word in para.split(" "):
-                cand = f"{cur} {word}" if cur else word
-                if m.r.get_text_width_height_descent(cand, m.prop, ismath=False)[0] / m.fig.dpi <= avail:
-                    cur = cand
-                    continue
-                if cur:
-                    lines.append(cur)
-                while m.width(word) > avail and len(word) > 1:
-                    k = max(1, int(len(word) * avail / m.width(word)))
-                    lines.append(word[:k])
-                    word = word[k:]
-                cur = word
-            lines.append(cur)
-        return "\n".join(lines)
 
     texts = ["nominal_residual (u_p, y; controller, model) holds within 60 s at a 5 % false-alarm budget",
              "augmented_observer  (command): misses 12 of 40 runs;\nits delay 95 % interval [31, 57] s",
@@ -382,9 +384,14 @@ def test_table_cells_wrap_as_measuring_every_candidate_line_would():
         fig, _ = new_page(title="t", axes=False)
         for weight in ("normal", "bold"):
             m = _Measure(fig, 8, weight)
+
+            def measured(s, m=m):  # every candidate line through the renderer, nothing remembered
+                return m.r.get_text_width_height_descent(s, m.prop, ismath=False)[0] / m.fig.dpi
+
             for text in texts:
                 for avail in np.linspace(0.05, 4.0, 41):
-                    assert m.wrap(text, avail) == reference(m, text, avail), (text, avail, weight)
+                    want = _wrap_measuring_every_line(measured, text, avail)
+                    assert m.wrap(text, avail) == want, (text, avail, weight)
 
 
 def test_the_wrap_measures_a_line_whole_where_a_font_kerns_across_spaces():
@@ -409,29 +416,10 @@ def test_the_wrap_measures_a_line_whole_where_a_font_kerns_across_spaces():
                     w += (zlib.crc32((a + b).encode()) % 1001 / 500 - 1) * 0.1 * self.em
             return w
 
-    def reference(m, text, avail):
-        lines = []
-        for para in text.split("\n"):
-            cur = ""
-            for word in para.split(" "):
-                cand = f"{cur} {word}" if cur else word
-                if m.width(cand) <= avail:
-                    cur = cand
-                    continue
-                if cur:
-                    lines.append(cur)
-                while m.width(word) > avail and len(word) > 1:
-                    k = max(1, int(len(word) * avail / m.width(word)))
-                    lines.append(word[:k])
-                    word = word[k:]
-                cur = word
-            lines.append(cur)
-        return "\n".join(lines)
-
     rng = random.Random(1)
     for _ in range(1500):
         m = Kerning()
         text = "".join(rng.choice("abcdefgWiMl.    " + ("\n" if rng.random() < 0.05 else ""))
                        for _ in range(rng.randint(0, 60)))
         for avail in [rng.uniform(-0.1, 3.0) for _ in range(4)] + [0.0]:
-            assert m._wrap(text, avail) == reference(m, text, avail), (text, avail)
+            assert m._wrap(text, avail) == _wrap_measuring_every_line(m.width, text, avail), (text, avail)

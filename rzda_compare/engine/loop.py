@@ -119,21 +119,9 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
             attack.advance(tk, y_attacker, u_p)  # with disclosure resources it also watches the loop before onset
         res = al = None
         if detector is not None:
-            if extra_req:
-                sig = plant.signals(rec["state"][k])
-                y_det = np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]],
-                                       axis=-1)
-                res = detector.update(u_p, y_det)
-            else:
-                res = detector.update(u_p, y)
+            res = detector.update(u_p, _measured(plant, y, rec["state"][k], extra_req, extra_noise, k))
             store("residual", k, res)
-            for name, v in detector.recorded().items():
-                v = np.asarray(v, float).reshape(B, -1)
-                if "extra" not in keep:
-                    continue
-                if name not in extra:
-                    extra[name] = np.full((N, B, v.shape[1]), np.nan)
-                extra[name][k] = v
+            _publish(detector, extra, k, N, B, keep)
             if cal is not None:
                 al = cal.update(tk, res)
                 store("alarm", k, al)
@@ -156,6 +144,27 @@ def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r
     return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 
 
+def _measured(plant, y, state, extra_req, extra_noise, k):
+    """What the in-loop detector measures at sample ``k``: ``y`` ``(B, p)``, then the signals it asks for of the
+    plant's ``state`` ``(B, n)`` with their noise (:meth:`~rzda_compare.detector.Detector.extra_measurements`)."""
+    if not extra_req:
+        return y
+    sig = plant.signals(state)
+    return np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]], axis=-1)
+
+
+def _publish(detector, extra, k, N, B, keep):
+    """Record at sample ``k`` what the detector publishes (:meth:`~rzda_compare.detector.Detector.recorded`) into
+    ``extra`` ``{name: (N, B, k)}`` (``nan`` before a name's first sample), when ``"extra"`` is kept."""
+    for name, v in detector.recorded().items():
+        v = np.asarray(v, float).reshape(B, -1)
+        if "extra" not in keep:
+            continue
+        if name not in extra:
+            extra[name] = np.full((N, B, v.shape[1]), np.nan)
+        extra[name][k] = v
+
+
 def _passive_detector(plant, detector, rec, extra_req, extra_noise, keep):
     """An in-loop detector that switches nothing (no mitigator, no alarm), after the loop ran whole: its
     :meth:`~rzda_compare.detector.Detector.update` on every sample in turn, with what the sample loop gives it
@@ -171,18 +180,9 @@ def _passive_detector(plant, detector, rec, extra_req, extra_noise, keep):
     res = np.full((N, B, detector.n_residuals_), np.nan)
     extra = {}
     for k in range(N):
-        yk = np.array(y[:, k])
-        if extra_req:
-            sig = plant.signals(np.ascontiguousarray(state[:, k]))
-            yk = np.concatenate([yk, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]], axis=-1)
+        yk = _measured(plant, np.array(y[:, k]), np.ascontiguousarray(state[:, k]), extra_req, extra_noise, k)
         res[k] = detector.update(np.array(u_p[:, k]), yk)
-        for name, v in detector.recorded().items():
-            v = np.asarray(v, float).reshape(B, -1)
-            if "extra" not in keep:
-                continue
-            if name not in extra:
-                extra[name] = np.full((N, B, v.shape[1]), np.nan)
-            extra[name][k] = v
+        _publish(detector, extra, k, N, B, keep)
     return np.swapaxes(res, 0, 1), {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 
 
