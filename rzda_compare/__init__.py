@@ -14,6 +14,7 @@ the framework imported here knows only their contract, :class:`Plant`.
 from . import study, style  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
 from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
+from .components import ActuatorLag, ClosedLoop, LoopComponent, LoopContext, LoopError, Readback
 from .control import Controller, LTIController, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
@@ -63,6 +64,7 @@ __all__ = [
     "Controller", "PIController", "LTIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
     "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",
     "DEFAULT_N_SUB", "DEFAULT_TS", "MeasurementNoise", "Trace", "simulate",
+    "ClosedLoop", "LoopComponent", "LoopContext", "LoopError", "Readback", "ActuatorLag",
     "AlarmRule", "CommissionedAlarm", "alarm_index", "attack_success_rate", "detection_time",
     "false_alarm", "max_tracking_error", "Evaluation", "auc", "calibrate_threshold", "roc_curve",
     "NNRecovery",

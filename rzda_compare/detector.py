@@ -45,9 +45,10 @@ class DetectorSetup:
     n_sub : int
         RK4 sub-steps per sample for model-based detectors.
     reference : callable, optional
-        ``reference(t) -> (N, p)``, the loop's reference.  Oracle
-        information: only detectors with ``oracle = True`` may use it, and
-        every output that shows them says so.
+        ``reference(t) -> (N, p)``, the loop's reference.  Only a detector
+        that knows it (``"reference"`` in its :meth:`Detector.information`,
+        an oracle's) receives it: :meth:`Detector.reset` hands every other
+        detector this setup with ``reference=None``.
     measured : tuple of str
         Signals measured for this detector besides the plant outputs (what
         its :meth:`Detector.extra_measurements` asked for); ``y`` then has
@@ -176,7 +177,7 @@ class Detector(Hyperparameters):
     needs_commissioning : bool
         True when the detector learns from an attack-free record of the loop
         (``DetectorSetup.commissioning``); :meth:`reset` refuses a setup
-        without one.
+        without one, and gives the record to no other detector.
     reads : tuple of str
         The run signals the residual depends on, for the tables (default
         ``("u_p", "y")``; a detector of the plant input alone declares
@@ -214,6 +215,7 @@ class Detector(Hyperparameters):
         if self.needs_commissioning and setup.commissioning is None:
             raise ValueError(f"{type(self).__name__} learns from commissioning data: it needs "
                              "DetectorSetup.commissioning, an attack-free record {'t', 'u_p', 'y'} of the loop")
+        setup = _declared(setup, self.information())
         self.setup_ = setup
         self.n_samples_ = 0
         self.n_residuals_ = int(setup.n_u if self.n_residuals is None else self.n_residuals)
@@ -337,6 +339,18 @@ class Detector(Hyperparameters):
 
     def _update(self, u_p, y):  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def _declared(setup, info):
+    """``setup`` with what the detector does not declare it knows taken out: the reference unless it knows
+    ``"reference"``, the commissioning record unless it knows ``"commissioning"`` (information enforced, not
+    only declared: a detector cannot read what its :meth:`Detector.information` does not list)."""
+    drop = {}
+    if setup.reference is not None and "reference" not in info.knows:
+        drop["reference"] = None
+    if setup.commissioning is not None and "commissioning" not in info.knows:
+        drop["commissioning"] = None
+    return setup.replace(**drop) if drop else setup
 
 
 def measure_signals(signals, requests, seed, run_ids):

@@ -9,6 +9,7 @@ attack                  ``rzda_compare.attacks``            :class:`rzda_compare
 detector                ``rzda_compare.detectors``          :class:`rzda_compare.detector.Detector`
 mitigator               ``rzda_compare.mitigators``         :class:`rzda_compare.mitigation.Mitigator`
 disturbance             ``rzda_compare.disturbances``       :class:`rzda_compare.disturbances.Disturbance`
+component               ``rzda_compare.components``         :class:`rzda_compare.components.LoopComponent`
 ======================  ==================================  =====================================
 
 A spec names a component by its registry name: an entry point of an installed
@@ -51,6 +52,7 @@ GROUPS = {
     "detector": "rzda_compare.detectors",
     "mitigator": "rzda_compare.mitigators",
     "disturbance": "rzda_compare.disturbances",
+    "component": "rzda_compare.components",
 }
 GROUP = GROUPS["detector"]
 
@@ -78,6 +80,9 @@ def _base(kind):
     if kind == "disturbance":
         from .disturbances import Disturbance
         return Disturbance
+    if kind == "component":
+        from .components import LoopComponent
+        return LoopComponent
     raise KeyError(kind)
 
 

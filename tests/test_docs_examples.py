@@ -17,7 +17,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 def examples(monkeypatch):
     monkeypatch.syspath_prepend(str(EXAMPLES))
     yield
-    for name in ("my_plant", "my_detector"):
+    for name in ("my_plant", "my_detector", "my_actuator"):
         sys.modules.pop(name, None)
 
 
@@ -43,3 +43,38 @@ def test_the_example_spec_leaves_every_framework_section_out_and_runs(examples, 
     assert main(["run", "my_plant.toml", "--out", str(tmp_path / "o"), "--quiet", "--allow-imports"]) == 0
     sm = pd.read_csv(tmp_path / "o" / "summary.csv").set_index("detector")
     assert (sm["status"] == "ok").all() and sm.loc["nominal_residual", "missed_rate"] == 0.0
+
+
+def test_the_example_component_runs_beside_the_default_loop_and_changes_what_detectors_read(examples, tmp_path,
+                                                                                            monkeypatch):
+    monkeypatch.chdir(EXAMPLES)
+    assert main(["run", "my_actuator.toml", "--out", str(tmp_path / "o"), "--quiet", "--allow-imports"]) == 0
+    sm = pd.read_csv(tmp_path / "o" / "summary.csv")
+    assert (sm["status"] == "ok").all()
+    loops = sorted(sm["components"].unique())
+    assert loops[0] == "[]" and "my_actuator:SlowPump" in loops[1]  # the default loop and the slow pump
+    # the slow pump delays what the model-free input detector sees of the attack
+    delay = sm.set_index(["components", "detector"])["delay_median"]
+    assert delay[(loops[1], "input_drift")] > delay[(loops[0], "input_drift")]
+
+
+def test_the_example_component_is_the_lag_and_noise_it_says(examples):
+    import numpy as np
+    from my_actuator import SlowPump
+
+    from rzda_compare import MeasurementNoise, Steps, simulate
+    from rzda_compare.testing.loop import contract_loop
+
+    model, ctrl, y0 = contract_loop()
+    ref = Steps(levels=(y0, 1.1 * y0), times=(50.0,))
+    tr = simulate(model, ctrl, ref, horizon=100.0, seed=1, n_runs=2, components=[SlowPump(tau=5.0, readback_std=0.0)])
+    a = np.exp(-0.25 / 5.0)
+    cmd = model.saturate(tr.u_c)
+    w = cmd[:, 0]
+    for k in range(1, cmd.shape[1]):
+        w = a * w + (1 - a) * cmd[:, k]
+        np.testing.assert_allclose(tr.u_p[:, k], w, rtol=0, atol=1e-12)
+    noisy = simulate(model, ctrl, ref, horizon=100.0, seed=1, n_runs=2, noise=MeasurementNoise(std=0.0),
+                     components=[SlowPump(tau=5.0, readback_std=0.01)])
+    np.testing.assert_array_equal(noisy.u_p, tr.u_p)
+    assert 0.008 < np.std(noisy.u_m - noisy.u_p) < 0.012

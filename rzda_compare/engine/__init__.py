@@ -17,13 +17,6 @@ runs of a case.  Run ``i`` draws its noise from
 
 from __future__ import annotations
 
-from .loop import _disturbed_flow as _disturbed_flow
-from .loop import _disturbed_rate as _disturbed_rate
-from .loop import _disturbed_step as _disturbed_step
-from .loop import _sample_loop as _sample_loop
-from .loop import _whole_loop as _whole_loop
-from .loop import _whole_loop_kernels as _whole_loop_kernels
-from .records import _RUN_ARRAYS as _RUN_ARRAYS
 from .records import (
     DEFAULT_N_SUB,
     DEFAULT_TS,
@@ -31,7 +24,6 @@ from .records import (
     Trace,
 )
 from .records import RECORDABLE as RECORDABLE
-from .records import _jsonable as _jsonable
 from .run import (
     simulate,
 )

@@ -5,54 +5,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..attacks import rk4_autonomous
-from ..compiled import disturbed_loop, plant_flow, plant_kernels
+from ..compiled import disturbed_loop, plant_kernels
+from ..components import ClosedLoop, Readback
+from ..components.standard import (
+    AlarmBlock,
+    AttackBlock,
+    ControllerBlock,
+    DetectorBlock,
+    ExtraSensor,
+    OutputSensor,
+    PlantBlock,
+    RecoveryBlock,
+    Saturation,
+    _disturbed_rate,
+    _publish,
+)
 from .records import (
     _RUN_ARRAYS,
 )
-
-
-def _disturbed_rate(plant, s, u, w, dx):
-    """``x'`` of the true plant under disturbances: ``rhs(s, u)`` plus the declared inputs' and the channels'
-    parts (``w``, ``dx`` may be ``None``); one definition for the numpy and the compiled step."""
-    d = plant.rhs(s, u)
-    if w is not None:
-        d = d + plant.disturbance_rhs(s, plant.saturate(u), w)
-    if dx is not None:
-        d = d + dx
-    return d
-
-
-def _disturbed_flow(plant, applied):
-    """The compiled step of :func:`_disturbed_rate` (its inputs ``(u, w, dx)`` concatenated), or ``None``."""
-    from ..compiled import flow
-
-    m = plant.n_inputs
-    nw = 0 if applied.w is None else applied.w.shape[-1]
-    nd = 0 if applied.dx is None else applied.dx.shape[-1]
-
-    def rate(s, v):
-        return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
-
-    return flow(rate, plant.n_states, m + nw + nd, plant.project, what=None)
-
-
-def _disturbed_step(plant, state, u_p, applied, k, h, n_sub, flows=None):
-    """One sample of the true plant under disturbances (inputs, gains and channels held over the sample).
-
-    ``flows`` (a dict) caches the compiled step per plant; ``None``: the numpy path.
-    """
-    u = u_p if applied.gain is None else u_p * applied.gain[:, k]
-    w = None if applied.w is None else applied.w[:, k]
-    dx = None if applied.dx is None else applied.dx[:, k]
-    if flows is not None:
-        if id(plant) not in flows:
-            flows[id(plant)] = _disturbed_flow(plant, applied)
-        flow = flows[id(plant)]
-        if flow is not None:
-            v = np.concatenate([u] + [a for a in (w, dx) if a is not None], axis=1)
-            return flow.step(state, v, h, n_sub)
-    return rk4_autonomous(lambda s: _disturbed_rate(plant, s, u, w, dx), state, h, n_sub, plant.project)
 
 
 def _open_loop(attack):
@@ -62,86 +32,49 @@ def _open_loop(attack):
         "sensors" not in attack.resources().writes
 
 
-def _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c, n_all, keep, Ts,
-                 h, n_sub, backend, extra_req, extra_noise, switches):
-    """The engine's loop, sample by sample, every block called on the whole batch (``n_all``: time-major noise
-    ``(N, B, p)``); time-major records."""
-    N, B = len(t), state.shape[0]
-    p, m = plant.n_outputs, plant.n_inputs
-    widths = {"y": p, "u_c": m, "alpha": m, "beta": p, "z_r": m, "u_p": m, "state": plant.n_states,
-              "residual": detector.n_residuals_ if detector is not None else m}
-    rec = {k: np.zeros((N, B, w)) for k, w in widths.items() if k in keep or k == "state"}
-    if "residual" in rec:
-        rec["residual"][:] = np.nan
-    if "alarm" in keep:
-        rec["alarm"] = np.zeros((N, B), dtype=bool)
-    # what is not kept is written to a scratch row (one sample), so the loop below has one form
-    scratch = {k: np.zeros((1, B, w)) for k, w in widths.items() if k not in rec}
-    if "alarm" not in rec:
-        scratch["alarm"] = np.zeros((1, B), dtype=bool)
-    put = {k: (rec[k] if k in rec else scratch[k]) for k in list(widths) + ["alarm"]}
-    row = {k: (1 if k in rec else 0) for k in put}
+def default_components(plant, controller, *, state, c0, Ts, noise=None, attack=None, ahead=None, detector=None,
+                       extra=None, alarm=None, mitigator=None, applied=None, switches=None, components=(),
+                       publish=True):
+    """The loop of :func:`~rzda_compare.engine.simulate` as components, in output order: plant, output sensors,
+    attack, controller, recovery, saturation, the plant input's readback, extra sensors, detector, alarm; then
+    ``components`` inserted (:meth:`~rzda_compare.components.ClosedLoop.inserted`: a readback of the spec's
+    replaces the exact one, an actuator's dynamics wraps ``u_p``).
 
-    def store(name, k, value):
-        put[name][k * row[name]] = value
-    extra = {}
-    zeros = np.zeros((B, m))
-    sensors = attack is not None and "sensors" in attack.resources().writes
-    correction = zeros
-    current = plant
-    flow = plant_flow(plant) if backend == "compiled" and applied is None else None
-    dflows = {} if backend == "compiled" else None  # the disturbed plants' compiled steps
-    # an open-loop attack (its own class's declaration) on the compiled back end: its whole signal in one
-    # compiled call, the same numbers as signal() and advance() sample by sample
-    ahead = None
-    if backend == "compiled" and _open_loop(attack):
-        ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
+    ``extra``: ``(requests, noise (N, B, q))`` of the detector's extra sensors, or ``None``."""
+    parts = [PlantBlock(plant, state, applied=applied, switches=switches), OutputSensor(noise)]
+    if attack is not None:
+        parts.append(AttackBlock(attack, ahead))
+    parts.append(ControllerBlock(controller, c0, Ts))
+    if mitigator is not None:
+        parts.append(RecoveryBlock(mitigator, detector=detector is not None, alarm=alarm))
+    parts += [Saturation(plant), Readback()]
+    if detector is not None:
+        if extra is not None:
+            parts.append(ExtraSensor(plant, *extra))
+        parts.append(DetectorBlock(detector, extra=extra is not None, publish=publish))
+        if alarm is not None:
+            parts.append(AlarmBlock(alarm))
+    loop = ClosedLoop(parts)
+    for c in components:
+        loop = loop.inserted(c)
+    return loop
 
-    for k in range(N):
-        tk = t[k]
-        rk = r_all[k]
-        rec["state"][k] = state if applied is None or current is plant else plant.state_from(current, state)
-        y = plant.output(rec["state"][k])
-        if n_all is not None:
-            y = y + n_all[k]
-        alpha = zeros if attack is None else (attack.signal(tk, rk, y) if ahead is None else ahead[k])
-        if sensors:  # what the controller and the detectors see; the attacker read the sensors themselves
-            beta = attack.sensor_signal(tk, rk, y)
-            y_attacker, y = y, y + beta
-            store("beta", k, beta)
-        else:
-            y_attacker = y
-        store("y", k, y)
-        u_c, c = controller.step(c, rk, y, Ts)
-        z_r = correction
-        u_p = plant.saturate(u_c + alpha - z_r)
-        if attack is not None and ahead is None:
-            attack.advance(tk, y_attacker, u_p)  # with disclosure resources it also watches the loop before onset
-        res = al = None
-        if detector is not None:
-            res = detector.update(u_p, _measured(plant, y, rec["state"][k], extra_req, extra_noise, k))
-            store("residual", k, res)
-            _publish(detector, extra, k, N, B, keep)
-            if cal is not None:
-                al = cal.update(tk, res)
-                store("alarm", k, al)
-        if mitigator is not None:
-            correction = mitigator.update(y, res, al, None if cal is None else cal.mean, u_c=u_c)
-        store("u_c", k, u_c)
-        store("alpha", k, alpha)
-        store("z_r", k, z_r)
-        store("u_p", k, u_p)
-        if flow is not None:
-            state = flow.step(state, u_p, h, n_sub)
-        elif applied is None:
-            state = rk4_autonomous(lambda s, u=u_p: plant.rhs(s, u), state, h, n_sub, plant.project)
-        else:
-            if k in switches:  # the true plant's parameters change from this sample on
-                state = switches[k].state_from(current, state)
-                current = switches[k]
-            state = _disturbed_step(current, state, u_p, applied, k, h, n_sub, dflows)
-    rec = {k: (np.swapaxes(rec[k], 0, 1) if k in rec else None) for k in _RUN_ARRAYS if k not in ("x", "z")}
-    return rec, {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
+
+def _sample_loop(loop, ctx, r_all, keep):
+    """Run the component list ``loop`` sample by sample (:meth:`~rzda_compare.components.ClosedLoop.run`);
+    run-major records of :data:`~rzda_compare.engine.records.RECORDABLE` (what the loop does not write: zeros,
+    the residual ``nan``) and the detector's published signals."""
+    p, m = ctx.plant.n_outputs, ctx.plant.n_inputs
+    missing = {"alpha": (m, 0.0), "beta": (p, 0.0), "z_r": (m, 0.0), "residual": (m, np.nan)}
+    names = {"state"} | (set(keep) & set(_RUN_ARRAYS))
+    readback = loop.writer("u_m")
+    if readback is None or readback.identity():
+        names.discard("u_m")  # the measured input is the applied one: not recorded twice
+    rec = loop.run(ctx, r_all, [n for n in _RUN_ARRAYS if n in names], missing=missing)
+    detector = next(iter(loop.find("detector")), None)
+    out = {k: (np.swapaxes(rec[k], 0, 1) if k in rec else None) for k in _RUN_ARRAYS if k not in ("x", "z")}
+    extra = {} if detector is None else {k: np.swapaxes(v, 0, 1) for k, v in detector.extra.items()}
+    return out, extra
 
 
 def _measured(plant, y, state, extra_req, extra_noise, k):
@@ -153,25 +86,15 @@ def _measured(plant, y, state, extra_req, extra_noise, k):
     return np.concatenate([y, np.stack([sig[n] for n, _ in extra_req], axis=-1) + extra_noise[k]], axis=-1)
 
 
-def _publish(detector, extra, k, N, B, keep):
-    """Record at sample ``k`` what the detector publishes (:meth:`~rzda_compare.detector.Detector.recorded`) into
-    ``extra`` ``{name: (N, B, k)}`` (``nan`` before a name's first sample), when ``"extra"`` is kept."""
-    for name, v in detector.recorded().items():
-        v = np.asarray(v, float).reshape(B, -1)
-        if "extra" not in keep:
-            continue
-        if name not in extra:
-            extra[name] = np.full((N, B, v.shape[1]), np.nan)
-        extra[name][k] = v
-
-
-def _passive_detector(plant, detector, rec, extra_req, extra_noise, keep):
+def _passive_detector(plant, detector, u_m, rec, extra_req, extra_noise, keep):
     """An in-loop detector that switches nothing (no mitigator, no alarm), after the loop ran whole: its
     :meth:`~rzda_compare.detector.Detector.update` on every sample in turn, with what the sample loop gives it
-    (the recorded ``u_p`` and measured ``y``, copies; the extra signals of the recorded state with their noise),
+    (the measured input ``u_m`` and the measured ``y``, copies; the extra signals of the recorded state with their
+    noise),
     and what it publishes (:meth:`~rzda_compare.detector.Detector.recorded`): the same calls on the same numbers,
-    so the residuals and extras of :func:`_sample_loop`.  ``rec`` holds run-major ``u_p``, ``y`` and ``state``."""
-    u_p, y, state = rec["u_p"], rec["y"], rec["state"]
+    so the residuals and extras of :func:`_sample_loop`.  ``u_m`` and ``rec``'s ``y`` and ``state`` are
+    run-major."""
+    u_p, y, state = u_m, rec["y"], rec["state"]
     B, N = u_p.shape[:2]
     if not extra_req and np.isfinite(u_p).all() and np.isfinite(y).all():  # (else update says at which sample)
         whole = detector._run_published(np.array(u_p), np.array(y))  # the detector's own whole-record path

@@ -120,10 +120,10 @@ class Derived(Mapping):
 
 
 #: The run arrays :func:`simulate` can leave out (``record=``); ``extra``: the in-loop detector's recorded signals.
-RECORDABLE = ("y", "u_c", "alpha", "beta", "z_r", "u_p", "residual", "alarm", "extra")
+RECORDABLE = ("y", "u_c", "alpha", "beta", "z_r", "u_p", "u_m", "residual", "alarm", "extra")
 
 #: The per-run arrays of a :class:`Trace`, ``(B, N, k)`` (``alarm``: ``(B, N)``).
-_RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "beta")
+_RUN_ARRAYS = ("y", "x", "z", "state", "u_c", "alpha", "z_r", "u_p", "residual", "alarm", "beta", "u_m")
 
 
 def _savez(path, arrays, compress):
@@ -160,7 +160,9 @@ class Trace:
     u_c : controller output, ``(B, N, m)``
     alpha : attack signal
     z_r : recovery signal (the mitigator's correction)
-    u_p : plant input, after saturation
+    u_p : plant input as applied, after saturation (and the actuator's dynamics when the loop has them)
+    u_m : the plant input as measured (:class:`~rzda_compare.components.Readback`), what detectors read;
+        ``None`` when the readback is exact (then it is ``u_p``, see :attr:`measured_input`)
     residual : the in-loop detector's residual (``nan`` without one)
     alarm : in-loop alarm state ``(B, N)``
     signals : ``{name: (B, N)}``, the plant's named signals (four-tank: ``h1`` .. ``h4``), computed at the first
@@ -190,6 +192,7 @@ class Trace:
     alarm: np.ndarray
     run_ids: np.ndarray
     beta: np.ndarray = None
+    u_m: np.ndarray = None
     signals: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
@@ -200,6 +203,11 @@ class Trace:
     @property
     def n_runs(self):
         return self.state.shape[0]
+
+    @property
+    def measured_input(self):
+        """The plant input as the detectors read it: :attr:`u_m`, or :attr:`u_p` when the readback is exact."""
+        return self.u_p if self.u_m is None else self.u_m
 
     def __repr__(self):
         B, N = self.state.shape[:2]

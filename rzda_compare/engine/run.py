@@ -8,6 +8,7 @@ import numpy as np
 
 from ..attacks import Attack, AttackSetup
 from ..compiled import DEFAULT_BACKEND, check_backend
+from ..components import LoopComponent, LoopContext
 from ..control import Controller
 from ..detector import Detector, DetectorSetup
 from ..metrics import AlarmRule, CommissionedAlarm
@@ -15,10 +16,12 @@ from ..mitigation import Mitigator, MitigatorSetup
 from ..plant import Plant
 from ..references import reference_for
 from .loop import (
+    _open_loop,
     _passive_detector,
     _sample_loop,
     _whole_loop,
     _whole_loop_kernels,
+    default_components,
 )
 from .records import (
     DEFAULT_N_SUB,
@@ -36,7 +39,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
              mitigator: Mitigator | None = None, noise: MeasurementNoise | None = None,
              seed=0, n_runs=1, run_ids=None, x0=None, detector_model: Plant | None = None,
              attack_model: Plant | None = None, disturbances=(), alarm_baseline=None, backend=DEFAULT_BACKEND,
-             record=None):
+             record=None, components=()):
     """Simulate ``n_runs`` runs of the sampled-data loop; returns a :class:`Trace`.
 
     Parameters
@@ -94,6 +97,11 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         The plant state is always kept (the true outputs, zero coordinates,
         signals and events derive from it); an array not kept is ``None``
         in the trace.  A study records what its reductions read.
+    components : sequence of LoopComponent
+        Further parts of the loop (:mod:`rzda_compare.components`), inserted into the default one
+        (:func:`~rzda_compare.engine.loop.default_components`): a
+        :class:`~rzda_compare.components.Readback` replaces the exact readback of the plant input, an
+        :class:`~rzda_compare.components.ActuatorLag` wraps the applied input.
     backend : {"compiled", "numpy"}
         ``"compiled"`` (default) integrates the plant, the attacker's and the
         detectors' models with kernels compiled from their numpy code
@@ -185,23 +193,43 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
             applied = None
 
-    # recorded time-major, (N, B, k): each sample writes one contiguous block (the trace holds (B, N, k) views)
+    components = tuple(components)
+    for comp in components:
+        if not isinstance(comp, LoopComponent):
+            raise TypeError(f"components: {type(comp).__name__} is not a LoopComponent")
+    ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend)
+    # parts that only measure the applied input (a readback) leave the loop as it is: it may run whole
+    after = all((comp.wraps and comp.identity()) or (set(comp.writes) == {"u_m"} and not comp.wraps)
+                for comp in components)
     h = Ts / n_sub
     # an in-loop detector that switches nothing leaves the loop as it is: the loop runs whole, then the detector
     passive = detector is not None and mitigator is None and cal is None
-    kernels = _whole_loop_kernels(plant, controller, attack, None if passive else detector, mitigator, applied,
-                                  backend)
+    kernels = None if not after else _whole_loop_kernels(plant, controller, attack, None if passive else detector,
+                                                         mitigator, applied, backend)
     if kernels is not None:
+        readback = next((comp for comp in components if "u_m" in comp.writes), None)
+        measured = readback is not None and not readback.identity()
+        need = ({"y", "u_p"} if passive else set()) | ({"u_p"} if measured else set())
         rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all,
-                                 keep | {"y", "u_p"} if passive else keep, Ts, h, n_sub, m)
+                                 keep | need, Ts, h, n_sub, m)
+        if measured:
+            readback.start(ctx)
+            rec["u_m"] = readback.whole({"u_p": rec["u_p"]})["u_m"]
         if passive:
-            res, extra = _passive_detector(plant, detector, rec, extra_req, extra_noise, keep)
+            res, extra = _passive_detector(plant, detector, rec["u_m"] if measured else rec["u_p"], rec, extra_req,
+                                           extra_noise, keep)
             rec["residual"] = res if "residual" in keep else None
-            rec.update({k: None for k in ("y", "u_p") if k not in keep})
+        rec.update({k: None for k in ("y", "u_p", "u_m") if k not in keep and k in rec})
     else:
-        rec, extra = _sample_loop(plant, controller, attack, detector, mitigator, cal, applied, r_all, t, state, c,
-                                  n_all, keep, Ts, h, n_sub, backend, extra_req, extra_noise,
-                                  switches)
+        ahead = None
+        if backend == "compiled" and _open_loop(attack):  # its whole signal in one compiled call
+            ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
+        loop = default_components(plant, controller, state=state, c0=c, Ts=float(Ts), noise=n_all, attack=attack,
+                                  ahead=ahead, detector=detector,
+                                  extra=(extra_req, extra_noise) if extra_req else None, alarm=cal,
+                                  mitigator=mitigator, applied=applied, switches=switches, components=components,
+                                  publish="extra" in keep)
+        rec, extra = _sample_loop(loop, ctx, r_all, keep)
     st = rec["state"]
     signals = Derived(plant.signals, st)  # computed when read: a detection study reads neither these nor the events
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),

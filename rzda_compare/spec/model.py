@@ -115,6 +115,7 @@ class Spec(_Validated):
     detectors: list[Entry] = []
     mitigators: list[Entry] = []
     disturbances: list[DisturbanceEntry] = []
+    components: list[Entry] = []
 
     @classmethod
     def from_validated(cls, data: dict) -> Spec:
@@ -266,6 +267,7 @@ def json_schema() -> dict:
     comps["detectors"] = {"type": "array", "items": _component_schema("detector", listed=True)}
     comps["mitigators"] = {"type": "array", "items": _component_schema("mitigator", listed=True)}
     comps["disturbances"] = {"type": "array", "items": _component_schema("disturbance", listed=True)}
+    comps["components"] = {"type": "array", "items": _component_schema("component", listed=True)}
     props.update(comps)
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "rzda-compare study spec",
             "type": "object", "additionalProperties": False, "required": ["name", "plant", "attack"],

@@ -134,7 +134,12 @@ def _find_sweeps(data):
             found.append((path, val, [_label(x) for x in val]))
     if isinstance(data.get("detector"), dict):
         found.extend(_component_sweeps("detector", data["detector"], "detector", False, None))
-    for group, key in (("detector", "detectors"), ("mitigator", "mitigators"), ("disturbance", "disturbances")):
+    loops = data.get("components")
+    if isinstance(loops, list) and loops and all(isinstance(x, list) for x in loops):
+        # an array of arrays sweeps the loop's components as a whole (an empty one: the default loop)
+        found.append(("components", loops, [_label(x) for x in loops]))
+    for group, key in (("detector", "detectors"), ("mitigator", "mitigators"), ("disturbance", "disturbances"),
+                       ("component", "components")):
         entries = data.get(key)
         if isinstance(entries, list):
             for i, d in enumerate(entries):

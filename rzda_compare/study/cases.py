@@ -182,9 +182,11 @@ def _identity(spec):
     """What names a case: its spec without ``sim.backend`` (both back ends compute the same case) and an unset
     ``sim.x0`` (the default start, as before the field existed), without
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
-    ``worst_case`` (the detector-aware attack's search, which the study's tables do not read)."""
+    ``worst_case`` (the detector-aware attack's search, which the study's tables do not read), and without an
+    empty ``components`` (the default loop, as before the section existed)."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend" and not (k == "x0" and v is None)}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)
-    return {**{k: v for k, v in spec.items() if k != "worst_case"}, "sim": sim, "calibration": cal}
+    drop = {"worst_case"} | ({"components"} if not spec.get("components") else set())  # none: the default loop
+    return {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}

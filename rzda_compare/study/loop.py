@@ -204,6 +204,11 @@ class Loop:
     def detector(self, entry):
         return build("detector", entry)
 
+    def components(self):
+        """The loop components of ``[[components]]``, built fresh (a readback, an actuator's dynamics...), in every
+        run of the case alike: attacked, attack-free and calibration runs."""
+        return tuple(build("component", entry) for entry in self.spec.components)
+
     @property
     def design_point(self):
         """The design operating point: ``design.point``, or the reference at ``t = 0``."""
@@ -286,8 +291,8 @@ class Loop:
                 _BASELINES.clear()
             # what the baseline is read for: the detectors' inputs (the plant's signals derive from the state,
             # always kept) and the in-loop residual
-            _BASELINES[key] = self.simulate(ids, part="calibration", record=("y", "u_p") + (("residual",) if in_loop
-                                                                                           else ()),
+            _BASELINES[key] = self.simulate(ids, part="calibration",
+                                            record=("y", "u_p", "u_m") + (("residual",) if in_loop else ()),
                                             detector=self.in_loop_detector() if in_loop else None)
         return _BASELINES[key]
 
@@ -304,7 +309,7 @@ class Loop:
         tr = self.baseline_trace(n_runs=None if self.fixed else 1)
         t0, t1 = self.evaluation.commissioning
         sel = (tr.t >= t0 - 1e-9) & (tr.t <= t1 + 1e-9)
-        return {"t": tr.t[sel], "u_p": tr.u_p[0, sel], "y": tr.y[0, sel]}
+        return {"t": tr.t[sel], "u_p": tr.measured_input[0, sel], "y": tr.y[0, sel]}
 
     def _alarm_stats(self):
         """The in-loop alarm's fixed ``(mean, std)`` under the commissioned policy (``None`` per case)."""
@@ -402,6 +407,7 @@ class Loop:
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
                         alarm_baseline=self.alarm_baseline() if mitigator is not None else None,
                         disturbances=self.disturbances(part, condition), backend=self.backend, record=record,
+                        components=self.components(),
                         x0=None if self.x0 is None else np.asarray(self.x0, float))
 
 

@@ -24,7 +24,7 @@ from .scenario import example_run, failure_times, scenario_traces, score_scenari
 __all__ = ["run_task", "run_tasks", "group_tasks", "finalize_case", "summarize_detection", "detector_statistics"]
 
 #: The run arrays a detection task reads (:func:`_reduce_detectors`); the state is always recorded
-READ = ("y", "u_p")
+READ = ("y", "u_p", "u_m")
 
 
 def _residuals(lp, det, trs, kinds):
@@ -60,7 +60,7 @@ def _residuals(lp, det, trs, kinds):
     sizes = [tr.n_runs for tr in trs]
     det.reset(lp.detector_setup(sum(sizes), reference=reference, measured=tuple(n for n, _ in extra),
                                 commissioning=record), seed=lp.seed)
-    r_all = det.run(_stacked([tr.u_p for tr in trs]), _stacked(ys))
+    r_all = det.run(_stacked([tr.measured_input for tr in trs]), _stacked(ys))
     out = {}
     for kind, tr, r in zip(kinds, trs, np.split(r_all, np.cumsum(sizes)[:-1]), strict=True):
         bad = np.zeros(0, dtype=bool) if np.isfinite(r).all() else ~np.isfinite(r).all(axis=(0, 2))

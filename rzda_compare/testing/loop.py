@@ -142,7 +142,7 @@ def _commissioning_of(plant, quiet):
     noise = MeasurementNoise(std=0.05 * _scale(y0))
     ref = Constant(y0) if quiet else _reference(y0)
     tr = simulate(model, ctrl, ref, horizon=_HORIZON, noise=noise, seed=4, n_runs=1)
-    return tr.t, tr.u_p[0], tr.y[0]
+    return tr.t, tr.measured_input[0], tr.y[0]
 
 
 def contract_commissioning(quiet=False) -> dict:
@@ -175,7 +175,7 @@ def contract_trace(quiet=False, detector=None):
         if quiet:
             extra = tuple((n, 0.0) for n, _ in extra)
         y = np.concatenate([y, measure_signals(tr.signals, extra, 3, tr.run_ids)], axis=-1)
-    return tr.u_p.copy(), y
+    return tr.measured_input.copy(), y
 
 
 def _name(d):
