@@ -21,7 +21,6 @@ from rzda_compare.attacks import rk4_autonomous
 from rzda_compare.compiled import (
     CompiledFallbackWarning,
     Flow,
-    NominalLoopKernel,
     PlantKernels,
     TraceError,
     cache_dir,
@@ -214,6 +213,8 @@ def test_compiled_detectors_agree_with_their_numpy_path_also_when_continued(name
 
 def test_the_nominal_loop_kernel_needs_a_pi():
     with pytest.raises(TraceError, match="decentralised PI"):
+        from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
+
         NominalLoopKernel(NOMINAL, object())
 
 
@@ -405,7 +406,9 @@ def test_the_batch_innermost_ukf_equals_the_run_by_run_one_bit_for_bit():
     det = make_detector("ukf")
     det.reset(DetectorSetup(model=NOMINAL, controller=CTRL, n_runs=3))
     batch = det.run(tr.u_p, tr.y)  # every run started alike: the batch-innermost kernel
-    kern, n = PlantKernels(NOMINAL), NOMINAL.n_states
+    from rzda_compare.detectors.ukf_kernel import UKFKernel
+
+    kern, n = UKFKernel(NOMINAL), NOMINAL.n_states
     x = np.ascontiguousarray(det._init_state(tr.y[:, 0]))
     P, sf = np.tile(det.p0_std ** 2 * np.eye(n), (3, 1, 1)), np.zeros((3, 2 * n + 1, n))
     res = np.empty(batch.shape)

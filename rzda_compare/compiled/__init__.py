@@ -1,11 +1,12 @@
-"""The compiled back end: a plant's numpy code traced once and compiled with numba.
+"""The compiled back end: a model's numpy code traced once and compiled with numba.
 
-Nothing here is written per plant.  :func:`flow` traces a vector field
-``f(x, u)`` (a plant's :meth:`~rzda_compare.plant.Plant.rhs`, an
-attacker's zero dynamics...) and the projection on the physical set into
-straight-line scalar code (:mod:`rzda_compare.compiled.trace`), appends a
-generic kernel (RK4 over a batch of runs; the unscented Kalman filter's
-step) and compiles the module with numba.
+Nothing here is written per plant or per component.  :func:`flow` traces a vector field
+``f(x, u)`` (a plant's :meth:`~rzda_compare.plant.Plant.rhs`, a component's model...) and the
+projection on the physical set into straight-line scalar code (:mod:`rzda_compare.compiled.trace`),
+appends a generic kernel (RK4 over a batch of runs; the whole loop of a PI and a known input) and
+compiles the module with numba.  A component's own kernel lives beside its numpy code and uses the
+same tools (:mod:`rzda_compare.compiled.codegen`: :func:`~rzda_compare.compiled.cached`,
+:func:`~rzda_compare.compiled.build_kernel`).
 
 Caching: the generated module is a file named by the hash of its source
 in :func:`cache_dir`, compiled with ``cache=True``, so every process (a
@@ -35,14 +36,11 @@ from .codegen import available as available
 from .codegen import cache_dir as cache_dir
 from .codegen import check_backend as check_backend
 from .codegen import fallback_warning as fallback_warning
-from .kernels import NominalLoopKernel as NominalLoopKernel
-from .kernels import _ukf_batch_source, _ukf_source
-from .kernels import replica_run as replica_run
 from .trace import TraceError, trace
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "check_backend", "available", "cache_dir", "Flow", "flow", "TraceError",
            "CompiledFallbackWarning", "plant_flow", "model_flow", "PlantKernels", "plant_kernels",
-           "NominalLoopKernel", "DisturbedLoop", "disturbed_loop", "fallback_warning", "replica_run", "OutputFlow",
+           "DisturbedLoop", "disturbed_loop", "fallback_warning", "OutputFlow",
            "output_flow", "cached",
            "build_kernel"]
 
@@ -105,7 +103,7 @@ def _state(owner, held):
 
 
 def build_kernel(build, what):
-    """``build()`` (a detector's kernel), or ``None`` with one :class:`CompiledFallbackWarning` naming ``what``
+    """``build()`` (a component's kernel), or ``None`` with one :class:`CompiledFallbackWarning` naming ``what``
     and the reason when a part cannot be traced."""
     try:
         return build()
@@ -120,12 +118,12 @@ def _code(owner, *names):
 
 
 def _loop_source(parts, n, m, p):
-    """The whole-loop kernel (PI + open-loop attack + plant) with the plant's traced functions inlined."""
+    """The whole-loop kernel (PI + a known additive input + plant) with the plant's traced functions inlined."""
     i8, i12, i16 = " " * 8, " " * 12, " " * 16
     return ("@njit(cache=True, nogil=True)\n"
             "def closed_loop(s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
             "                rs, ry, ruc, rup):\n"
-            '    """Every run over every sample: measure, PI, attack, saturate, RK4 (rs, ry, ruc, rup: the recorded\n'
+            '    """Every run over every sample: measure, PI, add alpha, saturate, RK4 (rs, ry, ruc, rup: the recorded\n'
             '    state, output, controller output and plant input; a record of one sample is scratch, not kept)."""\n'
             "    noisy = noise.shape[1] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
@@ -152,7 +150,7 @@ def _loop_source_batch(parts, n, m, p, q=0, gain=False):
     """The whole-loop kernel with the batch innermost: sample by sample, each phase of a sample (measure and
     control; every RK4 sub-step) over every run in turn, the runs' loop innermost so that the compiler
     vectorises it; the same operations, in the same order, for every run.  Run-major records ``(B, N, k)``,
-    as :meth:`PlantKernels.closed_loop`'s (the detectors' kernels read them without a copy).
+    as :meth:`PlantKernels.closed_loop`'s (a component's kernel reads them without a copy).
 
     Disturbed (:class:`DisturbedLoop`): ``parts["rhs"]`` takes ``m + q`` inputs, the plant input (times the
     gains ``G[k, b]`` when ``gain``) and ``q`` further ones held over the sample, ``E[k, b]``."""
@@ -201,7 +199,7 @@ class PlantKernels(_Compiled):
     """A plant's ``rhs``, ``project``, ``output`` and ``saturate`` compiled, with the whole-loop kernels.
 
     :meth:`closed_loop_batch` (the engine's) and :meth:`closed_loop` simulate the loop of a decentralised PI
-    (``p == m``) with a precomputed feedforward and attack signal, every run and sample in compiled code, in
+    (``p == m``) with a precomputed feedforward and additive input ``alpha``, every run and sample in compiled code, in
     the order of the numpy engine's operations: the first with the batch innermost (sample by sample, the
     runs of a sample in turn), the second run by run (``benchmarks/bench_engine.py`` measures both).
     Raises :class:`TraceError` when one of the four cannot be traced.
@@ -216,9 +214,7 @@ class PlantKernels(_Compiled):
         for name, want in (("rhs", n), ("proj", n), ("out", p), ("sat", m)):
             if self.parts[name].n_out != want:
                 raise TraceError(f"{plant.name}.{name} returns {self.parts[name].n_out} values, not {want}")
-        rhs, out = self.parts["rhs"], self.parts["out"]
-        self.source = "\n\n".join([_loop_source(self.parts, n, m, p), _loop_source_batch(self.parts, n, m, p),
-                                    _ukf_source(rhs, out, n, m, p), _ukf_batch_source(rhs, out, n, m, p)])
+        self.source = "\n\n".join([_loop_source(self.parts, n, m, p), _loop_source_batch(self.parts, n, m, p)])
         self.module = _module(self.source)
         self.n, self.m, self.p = n, m, p
 
@@ -261,32 +257,6 @@ class PlantKernels(_Compiled):
             raise ValueError("gains and further inputs need a DisturbedLoop")
         return ()
 
-    def ukf(self, x, P, sigmas, started, u_p, y, Wm, Wc, Q, R, scale, normalize, h, n_sub):
-        """The UKF's innovations ``(B, N, p)`` over a record (``x``, ``P``, ``sigmas``, ``started``: updated in place).
-
-        Raises ``numpy.linalg.LinAlgError`` naming the sample where a covariance is not positive definite.
-        """
-        f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
-        B, N = u_p.shape[:2]
-        if started.all() or not started.any():  # the batch innermost: every run's operations, in the same order
-            soa = lambda a: f64(np.moveaxis(a, 0, -1))  # noqa: E731  the run axis last
-            X, Pb, SF, res = soa(x), soa(P), soa(sigmas), np.empty((N, self.p, B))
-            k = self.module.ukf_batch(X, Pb, SF, bool(started.all()), soa(u_p), soa(y), f64(Wm), f64(Wc), f64(Q),
-                                      f64(R), float(scale), bool(normalize), float(h), int(n_sub),
-                                      self.parts["rhs"].consts, self.parts["out"].consts, res)
-            if k >= 0:
-                raise np.linalg.LinAlgError(f"a covariance of the filter is not positive definite at sample {k}")
-            x[...], P[...], sigmas[...] = np.moveaxis(X, -1, 0), np.moveaxis(Pb, -1, 0), np.moveaxis(SF, -1, 0)
-            started[...] = True
-            return np.ascontiguousarray(np.moveaxis(res, -1, 0))
-        res = np.empty((B, N, self.p))
-        k = self.module.ukf_run(x, P, sigmas, started, f64(u_p), f64(y), f64(Wm), f64(Wc), f64(Q), f64(R),
-                                float(scale), bool(normalize), float(h), int(n_sub), self.parts["rhs"].consts,
-                                self.parts["out"].consts, res)
-        if k >= 0:
-            raise np.linalg.LinAlgError(f"a covariance of the filter is not positive definite at sample {k}")
-        return res
-
 
 class DisturbedLoop(PlantKernels):
     """:meth:`PlantKernels.closed_loop_batch` of a plant under disturbances: the input gains ``(N, B, m)`` and
@@ -310,9 +280,6 @@ class DisturbedLoop(PlantKernels):
         self.n, self.m, self.p, self.q, self.gain = n, m, p, q, gain
 
     def closed_loop(self, *args, **kwargs):
-        raise NotImplementedError("a DisturbedLoop has the batch-innermost kernel only (closed_loop_batch)")
-
-    def ukf(self, *args, **kwargs):
         raise NotImplementedError("a DisturbedLoop has the batch-innermost kernel only (closed_loop_batch)")
 
     def _extra(self, gain, inputs, N, B):
@@ -431,7 +398,7 @@ def model_flow(setup, *, saturate=True, project=False):
 
 class OutputFlow(_Compiled):
     """An autonomous flow ``d' = f(d)`` sampled with an output ``g(d)``: ``out_k = g(d_k)``, then ``d_{k+1}`` after
-    ``n_sub`` RK4 steps of ``h`` (an open-loop attack's signal over its window, for one run).
+    ``n_sub`` RK4 steps of ``h`` (a signal known before the run, for one run).
 
     ``f(d) -> (n,)`` and ``g(d) -> (q,)`` are traced on one state ``d`` of ``n``; raises :class:`TraceError`.
     """

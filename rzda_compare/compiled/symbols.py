@@ -30,7 +30,7 @@ class TraceError(TypeError):
 
     Raised while tracing, the message names the innermost function outside the tracer and numpy that
     made the call which cannot be compiled, e.g. ``np.all is not supported in compiled code (in
-    VanDeVusse.steady_state, van_de_vusse/plant.py:212)``, so a plant's author knows which method to change.
+    MyPlant.steady_state, my_plant.py:212)``, so a plant's author knows which method to change.
     """
 
     def __init__(self, message):

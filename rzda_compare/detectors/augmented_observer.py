@@ -231,7 +231,7 @@ class AugmentedObserver(Detector):
         pi = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.pi_form() is not None
         if st.backend == "compiled" and own and (self.drive == "u_p" or pi):
             from rzda_compare.compiled import build_kernel
-            from rzda_compare.compiled.kernels import AugmentedKernel
+            from rzda_compare.detectors.augmented_observer_kernel import AugmentedKernel
 
             kern = build_kernel(lambda: AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate),
                                 f"AugmentedObserver on {model.name}")

@@ -56,7 +56,7 @@ class ControllerReplica(Detector):
         if self.c_ is None:
             self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - kp * (r[0] - y[:, 0])) / ki
         if self.setup_.backend == "compiled" and u_p.shape[2] == y.shape[2]:
-            from rzda_compare.compiled import replica_run
+            from rzda_compare.detectors.controller_replica_kernel import replica_run
 
             c = np.array(self.c_, dtype=float, order="C")
             res = replica_run(self.setup_.model, ctrl, c, r, u_p, y, Ts, self.saturate)

@@ -165,7 +165,7 @@ class DisturbanceObserver(Detector):
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and \
                 type(self)._update is DisturbanceObserver._update and st.controller.pi_form() is not None:
             from rzda_compare.compiled import build_kernel
-            from rzda_compare.compiled.kernels import ObserverKernel
+            from rzda_compare.detectors.disturbance_observer_kernel import ObserverKernel
 
             kern = build_kernel(lambda: ObserverKernel(st.model, st.controller, self.saturate),
                                 f"DisturbanceObserver on {st.model.name}")

@@ -114,7 +114,8 @@ class NominalResidual(Detector):
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
                 and self._pi and (self._drive == "output" or self.reference_ is not None):
-            from rzda_compare.compiled import NominalLoopKernel, build_kernel
+            from rzda_compare.compiled import build_kernel
+            from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
 
             kern = build_kernel(lambda: NominalLoopKernel(st.model, st.controller, self.saturate),
                                 f"NominalResidual on {st.model.name}")

@@ -114,9 +114,9 @@ class UKF(Detector):
         own = all(getattr(type(self), name) is getattr(UKF, name) for name in
                   ("_update", "_fx", "_init_state", "_sigma_points", "_whiten"))  # a subclass's changes are kept
         if own and self.backend == "batched" and st.backend == "compiled" and st.n_y == st.model.n_outputs:
-            from rzda_compare.compiled import plant_kernels
+            from rzda_compare.detectors.ukf_kernel import ukf_kernel
 
-            kern = plant_kernels(st.model)
+            kern = ukf_kernel(st.model)
         if kern is None:
             return super()._run(u_p, y)
         B, n = u_p.shape[0], st.model.n_states
@@ -127,7 +127,7 @@ class UKF(Detector):
             self.sigmas_f_ = np.zeros((B, 2 * n + 1, n))
         x, P, sf = (np.ascontiguousarray(a, dtype=float) for a in (self.x_, self.P_, self.sigmas_f_))
         pts = self.points_
-        res = kern.ukf(x, P, sf, started, u_p, y, pts.Wm, pts.Wc, self.Q_, self.R_,
+        res = kern.run(x, P, sf, started, u_p, y, pts.Wm, pts.Wc, self.Q_, self.R_,
                        self.alpha ** 2 * (n + self.kappa), self.normalize, st.Ts / st.n_sub, st.n_sub)
         self.x_, self.P_, self.sigmas_f_ = x, P, sf
         return res
