@@ -10,6 +10,7 @@ detector                ``rzda_compare.detectors``          :class:`rzda_compare
 mitigator               ``rzda_compare.mitigators``         :class:`rzda_compare.mitigation.Mitigator`
 disturbance             ``rzda_compare.disturbances``       :class:`rzda_compare.disturbances.Disturbance`
 component               ``rzda_compare.components``         :class:`rzda_compare.components.LoopComponent`
+metric                  ``rzda_compare.metrics``            :class:`rzda_compare.metrics.Metric`
 ======================  ==================================  =====================================
 
 A spec names a component by its registry name: an entry point of an installed
@@ -53,6 +54,7 @@ GROUPS = {
     "mitigator": "rzda_compare.mitigators",
     "disturbance": "rzda_compare.disturbances",
     "component": "rzda_compare.components",
+    "metric": "rzda_compare.metrics",
 }
 GROUP = GROUPS["detector"]
 
@@ -83,6 +85,9 @@ def _base(kind):
     if kind == "component":
         from .components import LoopComponent
         return LoopComponent
+    if kind == "metric":
+        from .metrics.plugins import Metric
+        return Metric
     raise KeyError(kind)
 
 

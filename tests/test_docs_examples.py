@@ -51,8 +51,8 @@ def test_the_example_component_runs_beside_the_default_loop_and_changes_what_det
     assert main(["run", "my_actuator.toml", "--out", str(tmp_path / "o"), "--quiet", "--allow-imports"]) == 0
     sm = pd.read_csv(tmp_path / "o" / "summary.csv")
     assert (sm["status"] == "ok").all()
-    loops = sorted(sm["components"].unique())
-    assert loops[0] == "[]" and "my_actuator:SlowPump" in loops[1]  # the default loop and the slow pump
+    loops = list(dict.fromkeys(sm["components"]))
+    assert loops == ["default loop", "my_actuator:SlowPump(readback_std=0.01, tau=10.0)"]
     # the slow pump delays what the model-free input detector sees of the attack
     delay = sm.set_index(["components", "detector"])["delay_median"]
     assert delay[(loops[1], "input_drift")] > delay[(loops[0], "input_drift")]

@@ -218,3 +218,92 @@ def test_gamma_is_nan_with_a_reason_when_the_attack_moved_nothing():
     assert np.isnan(g[0]) and g[1] == pytest.approx(0.2)
     note = rc.metrics.gamma_note(np.stack([z[0], moved[1]]), z)
     assert note[0].startswith("undefined: the attack did not move the zero dynamics") and note[1] == ""
+
+
+# --- metrics as plugins (rzda_compare.metrics.plugins) ---------------------------------------------------
+
+def _group():
+    from rzda_compare.testing.loop import contract_loop
+
+    model, ctrl, y0 = contract_loop()
+    kw = dict(horizon=120.0, noise=rc.MeasurementNoise(std=0.05), seed=2, n_runs=3)
+    normal = rc.simulate(model, ctrl, rc.Constant(y0), **kw)
+    attacked = rc.simulate(model, ctrl, rc.Constant(y0), attack=rc.RobustZDA(onset=40.0, end=100.0), **kw)
+    return rc.metrics.RunGroup.from_traces(attacked, normal, 40.0, 100.0), attacked, normal
+
+
+def test_a_run_group_holds_both_kinds_of_runs_and_the_attack_window():
+    group, attacked, normal = _group()
+    assert group.window.sum() == 240 and group.t[group.window][0] == 40.0
+    np.testing.assert_array_equal(group.attacked["u_p"], attacked.u_p)
+    np.testing.assert_array_equal(group.normal["h3"], normal.signals["h3"])
+    assert group.attacked["u_m"] is attacked.u_p  # the exact readback
+    assert {"y", "x", "z", "state", "u_p", "u_m", "h1"} <= set(group.attacked)
+
+
+def test_a_failing_or_misshapen_metric_is_a_message_not_a_crash():
+    from rzda_compare.metrics import Metric, evaluate_metrics
+
+    class Good(Metric):
+        def evaluate(self, group):
+            return group.attacked["z"][:, group.window].max(axis=(1, 2))
+
+    class Shape(Metric):
+        def evaluate(self, group):
+            return np.zeros(2)
+
+    class Boom(Metric):
+        def evaluate(self, group):
+            raise KeyError("h9")
+
+    group, attacked, _ = _group()
+    out = evaluate_metrics([("good", Good()), ("shape", Shape()), ("boom", Boom())], group)
+    np.testing.assert_array_equal(out["good"], attacked.z[:, 160:400].max(axis=(1, 2)))
+    assert out["shape"] == "Shape: ValueError: evaluate() returned shape (2,); the contract is one value per " \
+                           "attacked run, (3,)"
+    assert out["boom"] == "Boom: KeyError: 'h9'"
+
+
+def test_a_study_metric_is_in_results_summary_and_report(tmp_path, monkeypatch):
+    import json
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from rzda_compare.engine import Trace
+    from rzda_compare.report import report_figures
+    from rzda_compare.spec import read_spec_file
+    from rzda_compare.stats import median_interval
+
+    root = Path(__file__).resolve().parent.parent
+    monkeypatch.syspath_prepend(str(root / "docs" / "examples"))
+    from my_metric import InputDeviation
+
+    spec = read_spec_file(root / "studies" / "smoke.toml")
+    spec.update(name="metric", noise={"noise_std": 0.05}, metrics=[{"kind": "my_metric:InputDeviation",
+                                                                      "label": "dev"}])
+    spec["sim"].update(n_runs=6, save_traces=True)
+    res = rc.run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
+    sm, rs = res.summary, pd.read_csv(tmp_path / "o" / "results.csv")
+    att = rs[(rs["kind"] == "attacked") & (rs["detector"] == "nominal_residual")]
+    assert len(att) == 6 and att["dev"].notna().all()
+    # the saved run (the example) computed again from its traces
+    attack = json.loads((next((tmp_path / "o" / "cases").iterdir()) / "spec.json").read_text())["attack"]
+    folder = next((tmp_path / "o" / "traces").iterdir())
+    a, n = Trace.load(folder / "attacked.npz"), Trace.load(folder / "normal.npz")
+    expect = InputDeviation().evaluate(rc.metrics.RunGroup.from_traces(a, n, attack["onset"], attack["end"]))
+    assert att.set_index("run").loc[int(a.run_ids[0]), "dev"] == pytest.approx(float(expect[0]), rel=1e-12)
+    row = sm[sm["detector"] == "nominal_residual"].iloc[0]
+    assert row["dev"] == pytest.approx(float(np.median(att["dev"])), rel=1e-12)
+    assert (row["dev_lo"], row["dev_hi"]) == pytest.approx(median_interval(
+        att.sort_values("run")["dev"].to_numpy(), seed=np.random.SeedSequence([0, 0x6D657472], spawn_key=(0, 0))))
+    assert row["dev_unit"] == "V" and row["dev_meaning"].startswith("RMS over the attack window")
+    assert (sm.groupby("case")["dev"].nunique() == 1).all()  # the same on every detector's row of a case
+    sys.modules.pop("my_metric", None)
+    figures = report_figures([tmp_path / "o"])  # read from the tables: the metric's class is not imported
+    page = [f for f in figures if any("the study's metrics" in t.get_text() for t in f.texts)]
+    assert len(page) == 1 and "my_metric" not in sys.modules
+    cells = [t.get_text() for ax in page[0].axes for tab in ax.tables for t in tab.get_celld().values()
+             for t in [t.get_text()]]
+    assert any(c.startswith(f"{rc.style.fmt(row['dev'])} V") for c in cells)

@@ -123,8 +123,8 @@ def _loop_source(parts, n, m, p):
     return ("@njit(cache=True, nogil=True)\n"
             "def closed_loop(s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
             "                rs, ry, ruc, rup):\n"
-            '    """Every run over every sample: measure, PI, add alpha, saturate, RK4 (rs, ry, ruc, rup: the recorded\n'
-            '    state, output, controller output and plant input; a record of one sample is scratch, not kept)."""\n'
+            '    """Every run over every sample: measure, PI, add alpha, saturate, RK4 (rs, ry, ruc, rup: the\n'
+            '    recorded state, output, controller output and plant input; a record of one sample is scratch)."""\n'
             "    noisy = noise.shape[1] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
             "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) +

@@ -44,8 +44,10 @@ from .indices import (
     gamma_note,
     max_tracking_error,
 )
+from .plugins import Metric, RunGroup, RunRecord, evaluate_metrics
 
 __all__ = ["AlarmRule", "CommissionedAlarm", "commissioning_baseline", "alarm_exceedance", "alarm_index",
            "alarm_margin", "detection_time", "attack_success_rate", "max_tracking_error", "false_alarm",
            "gamma_note", "GAMMA_MIN_EFFECT", "Evaluation", "STATISTICS", "monitored_max", "calibrate_threshold",
-           "roc_from_maxima", "roc_curve", "reduce_statistic", "auc"]
+           "roc_from_maxima", "roc_curve", "reduce_statistic", "auc", "Metric", "RunGroup", "RunRecord",
+           "evaluate_metrics"]

@@ -24,6 +24,7 @@ from .detectors import (
     fig_tradeoff,
     fig_worst_case,
 )
+from .metrics import fig_metric_table
 from .page import (
     METRICS,
     PAGE,
@@ -55,7 +56,7 @@ from .sweeps import (
     verdict_conditions,
 )
 
-__all__ = ["PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_table", "table_height",
+__all__ = ["fig_metric_table", "PAGE", "METRICS", "VERDICT_COLORS", "new_page", "caption", "draw_table", "table_height",
            "plot_attack_window", "plot_run_kinds", "plot_residual_band", "plot_limits", "mark_event", "page_legend",
            "fig_text", "fig_scenario_outputs", "fig_residuals", "fig_zero_and_unmeasured", "fig_recovery_signal",
            "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_information_table",

@@ -225,7 +225,7 @@ def _detector_pages(st):
                                "ROC from the per-run maxima of the residual: attack-free runs against attacked runs, "
                                f"over the whole attack window (left) and its first {early} (right). The diagonal is "
                                "a coin."))
-        return pages + _attack_pages(st)
+        return pages + _attack_pages(st) + _metric_pages(st)
     # past two swept fields a mean over the others says little: the verdict map shows every case instead
     for ax in axes if len(axes) <= 2 else []:
         pages.append(_Page(f"{name}/axis:{ax}", f"{name}: against {names[ax]}",
@@ -263,6 +263,7 @@ def _detector_pages(st):
                            "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
     pages += _information_pages(st)
     pages += _attack_pages(st)
+    pages += _metric_pages(st)
     sep = _separating_cases(sm)
     if sep and len(st.get("tradeoff", ())):
         labels = plots.verdict_conditions(sm, axes, words)
@@ -299,6 +300,25 @@ def _attack_pages(st):
             pages.append(_Page(f"{name}/worst_case", f"{name}: the detector-aware attack",
                                lambda: plots.fig_worst_case(t, name, unit, subtitle=desc), ""))
     return pages
+
+
+def _metric_pages(st):
+    """The study's own metrics (``[[metrics]]``), one row per case, when it declares any."""
+    sm, name, case0 = st["summary"], _name(st), st["case0"]
+    metrics = [(m.label, m.kind, _first(sm, f"{m.label}_meaning", m.kind)) for m in getattr(case0, "metrics", [])
+               if m.label in sm]
+    if not metrics:
+        return []
+    return [_Page(f"{name}/study_metrics", f"{name}: the study's metrics",
+                  lambda: plots.fig_metric_table(sm, metrics, _case_labels(st), name, subtitle=case0.description), "")]
+
+
+def _first(table, column, default):
+    """The first non-empty value of ``column`` in ``table``, or ``default``."""
+    if column not in table:
+        return default
+    v = table[column].dropna()
+    return str(v.iloc[0]) if len(v) else default
 
 
 def _zero_unit(spec):

@@ -23,7 +23,7 @@ def fields_markdown() -> str:
     where = {"plant": "`[plant]` `true` / `nominal` tables (beside `preset`)", "controller": "`[controller]`",
              "attack": "`[attack]`", "detector": "`params` of `[detector]` and `[[detectors]]`",
              "mitigator": "`params` of `[[mitigators]]`", "disturbance": "`params` of `[[disturbances]]`",
-             "component": "`params` of `[[components]]`"}
+             "component": "`params` of `[[components]]`", "metric": "`params` of `[[metrics]]`"}
     out = []
     for group in GROUPS:
         for name in available(group):

@@ -116,6 +116,7 @@ class Spec(_Validated):
     mitigators: list[Entry] = []
     disturbances: list[DisturbanceEntry] = []
     components: list[Entry] = []
+    metrics: list[Entry] = []
 
     @classmethod
     def from_validated(cls, data: dict) -> Spec:
@@ -268,6 +269,7 @@ def json_schema() -> dict:
     comps["mitigators"] = {"type": "array", "items": _component_schema("mitigator", listed=True)}
     comps["disturbances"] = {"type": "array", "items": _component_schema("disturbance", listed=True)}
     comps["components"] = {"type": "array", "items": _component_schema("component", listed=True)}
+    comps["metrics"] = {"type": "array", "items": _component_schema("metric", listed=True)}
     props.update(comps)
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "rzda-compare study spec",
             "type": "object", "additionalProperties": False, "required": ["name", "plant", "attack"],

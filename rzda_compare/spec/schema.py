@@ -264,7 +264,7 @@ class Header(Section):
 SCHEMA = {**{k: v for k, v in Header.model_fields.items()}, **{s: dict(m.model_fields) for s, m in SECTIONS.items()}}
 #: The component sections (validated from each component class's declared parameters).
 COMPONENT_SECTIONS = ("plant", "controller", "attack", "detector", "detectors", "mitigators", "disturbances",
-                      "components")
+                      "components", "metrics")
 #: Component kinds used when a section leaves ``kind`` out: only the controller has one (a PI loop is the
 #: framework's loop); the plant, the attack and the in-loop detector are always named.
 COMPONENT_DEFAULTS = {"controller": {"kind": "pi"}}

@@ -37,14 +37,28 @@ SWEEPABLE_SECTIONS = tuple(SECTIONS) + ("plant", "controller", "attack")
 
 def swept_columns(table) -> list:
     """The columns of a study table that hold swept fields (``noise.noise_std``, or a whole section such as
-    ``reference`` when an array of tables sweeps it), in table order."""
-    return [c for c in table.columns if "." in c or c in SWEEPABLE_SECTIONS]
+    ``reference`` when an array of tables sweeps it, or the loop's ``components``), in table order."""
+    return [c for c in table.columns if "." in c or c in SWEEPABLE_SECTIONS or c == "components"]
 
 
 def _label(v):
     if isinstance(v, (dict, list)):
         return json.dumps(v, sort_keys=True, separators=(",", ":"))
     return v
+
+
+def _loop_label(components):
+    """A loop's label in the tables: ``"default loop"``, or each component as ``kind(param=value, ...)``."""
+    if not components:
+        return "default loop"
+    parts = []
+    for c in components:
+        if not isinstance(c, dict):
+            return _label(components)
+        params = c.get("params") or {}
+        args = ", ".join(f"{k}={_label(v)}" for k, v in sorted(params.items())) if isinstance(params, dict) else ""
+        parts.append(c.get("label") or f"{c.get('kind')}({args})")
+    return "; ".join(parts)
 
 
 def _param_sweep(param, val):
@@ -137,7 +151,7 @@ def _find_sweeps(data):
     loops = data.get("components")
     if isinstance(loops, list) and loops and all(isinstance(x, list) for x in loops):
         # an array of arrays sweeps the loop's components as a whole (an empty one: the default loop)
-        found.append(("components", loops, [_label(x) for x in loops]))
+        found.append(("components", loops, [_loop_label(x) for x in loops]))
     for group, key in (("detector", "detectors"), ("mitigator", "mitigators"), ("disturbance", "disturbances"),
                        ("component", "components")):
         entries = data.get(key)

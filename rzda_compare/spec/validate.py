@@ -96,6 +96,7 @@ def validate_spec(data: dict) -> dict:
         spec["mitigators"] = _validate_list("mitigator", data.get("mitigators", []), "mitigators")
         spec["disturbances"] = _validate_list("disturbance", data.get("disturbances", []), "disturbances")
         spec["components"] = _validate_list("component", data.get("components", []), "components")
+        spec["metrics"] = _validate_list("metric", data.get("metrics", []), "metrics")
     except (ParamError, RegistryError) as exc:
         raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
     spec = Spec.from_validated(spec)

@@ -183,10 +183,10 @@ def _identity(spec):
     ``sim.x0`` (the default start, as before the field existed), without
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
     ``worst_case`` (the detector-aware attack's search, which the study's tables do not read), and without an
-    empty ``components`` (the default loop, as before the section existed)."""
+    empty ``components`` or ``metrics`` (the default loop and scores, as before the sections existed)."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend" and not (k == "x0" and v is None)}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)
-    drop = {"worst_case"} | ({"components"} if not spec.get("components") else set())  # none: the default loop
+    drop = {"worst_case"} | {k for k in ("components", "metrics") if not spec.get(k)}  # none: as before they existed
     return {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}

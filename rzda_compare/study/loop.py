@@ -204,6 +204,10 @@ class Loop:
     def detector(self, entry):
         return build("detector", entry)
 
+    def metrics(self):
+        """``[(label, Metric)]`` of ``[[metrics]]``, built fresh."""
+        return [(entry.label, build("metric", entry)) for entry in self.spec.metrics]
+
     def components(self):
         """The loop components of ``[[components]]``, built fresh (a readback, an actuator's dynamics...), in every
         run of the case alike: attacked, attack-free and calibration runs."""

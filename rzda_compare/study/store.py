@@ -270,8 +270,8 @@ def write_case(out, case, tables, traces):
     """A finished case: its tables, its traces, the validated spec it ran (``spec.json``), then ``done``."""
     folder = out / "cases" / case.case_id
     folder.mkdir(parents=True, exist_ok=True)
-    # the default loop (no [[components]]) is written as before the section existed
-    dump = case.spec.model_dump(exclude=set() if case.spec.components else {"components"})
+    # the default loop and scores (no [[components]], no [[metrics]]) are written as before the sections existed
+    dump = case.spec.model_dump(exclude={k for k in ("components", "metrics") if not getattr(case.spec, k)})
     _atomic_bytes(folder / "spec.json", json.dumps(dump, indent=2, sort_keys=True, default=str).encode())
     for name, table in tables.items():
         _atomic_csv(table, folder / f"{name}.csv")

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..detector import Information, measure_signals
-from ..metrics import Evaluation, calibrate_threshold, reduce_statistic
+from ..metrics import Evaluation, RunGroup, calibrate_threshold, evaluate_metrics, reduce_statistic
 from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case, Task
@@ -295,7 +295,9 @@ def _run_task(task):
         run_ids = np.asarray(task.run_ids)
         out["event"] = getattr(lp.plant, "failure_event", None)
         # the detectors read u_p and y (and the plant's signals, derived from the state); a saved trace everything
-        keep = None if (task.part == "evaluation" and task.block == 0 and spec.sim.save_traces) else READ
+        metrics = lp.metrics() if task.part == "evaluation" else []
+        keep = None if (task.part == "evaluation" and task.block == 0 and spec.sim.save_traces) else tuple(
+            dict.fromkeys(READ + tuple(n for _, m in metrics for n in m.reads)))
         if task.part == "calibration":
             traces = lp.calibration_traces(run_ids, record=READ)
         elif lp.mitigator_labels:
@@ -313,6 +315,9 @@ def _run_task(task):
             out["t_window"] = t[(t >= lp.onset - 1e-9) & (t < lp.end - 1e-9)]
             out["failure"] = failure_times(lp, traces["attacked"])
             out["excursion"] = excursion(traces["attacked"], traces["normal"], lp.onset, lp.end)
+            if metrics:
+                out["metrics"] = evaluate_metrics(metrics, RunGroup.from_traces(traces["attacked"], traces["normal"],
+                                                                                lp.onset, lp.end))
             if task.block == 0 and spec.sim.save_traces:
                 b = int(np.flatnonzero(run_ids == out.get("example_run", run_ids[0]))[0])
                 out["traces"] = {k: tr.run(b) for k, tr in traces.items()}
@@ -355,6 +360,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     req = Requirements.from_spec(spec)
     onset = float(spec.attack.onset)
     rows, summary, tradeoff = [], [], []
+    per_run, metric_cols = _metric_values(case, ev_res)
     for position, lab in enumerate(labels):
         entry = entries[lab]
         base = {**head, "detector": lab, "registry_name": entry.kind,
@@ -415,6 +421,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                                excursion_max=float(exc_max[i]))
                     if event:
                         row[event] = float(failure[i])
+                    row.update({label: float(v[i]) for label, v in per_run.items()})
                 rows.append(row)
         tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
             cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
@@ -425,9 +432,40 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
             _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm,
-            excursion=(exc_alarm, exc_max)), **describe})
+            excursion=(exc_alarm, exc_max)), **describe, **metric_cols})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
+
+
+#: First entropy word after ``sim.seed`` of the metrics' bootstrap seeds (ASCII "metr").
+_METRIC_TAG = 0x6D657472
+
+
+def _metric_values(case, ev_res):
+    """``[[metrics]]`` of a case from its evaluation blocks: ``({label: (n_runs,) values in run order},
+    {summary column: value})``, the summary holding each metric's median over the attacked runs with its
+    bootstrap interval (``<label>``, ``<label>_lo``, ``<label>_hi``; seeded by ``sim.seed``, the case and the
+    metric's position, so every detector's row of the case shows the same numbers), its unit and meaning
+    (``<label>_unit``, ``<label>_meaning``: the report reads them without importing the metric), or, for a
+    metric that failed, ``<label>_error``."""
+    from ..spec import build
+
+    per_run, cols = {}, {}
+    for j, entry in enumerate(case.spec.metrics):
+        metric = build("metric", entry)
+        cols[f"{entry.label}_unit"], cols[f"{entry.label}_meaning"] = str(metric.unit), metric.describe()
+        got = [r.get("metrics", {}).get(entry.label) for r in ev_res]
+        bad = next((g for g in got if isinstance(g, str)), None)
+        if bad is not None or any(g is None for g in got):
+            cols[entry.label], cols[f"{entry.label}_error"] = np.nan, bad or "not computed"
+            continue
+        v = np.concatenate(got)
+        per_run[entry.label] = v
+        seed = np.random.SeedSequence([int(case.spec.sim.seed), _METRIC_TAG], spawn_key=(case.index, j))
+        finite = v[np.isfinite(v)]
+        _with_interval(cols, entry.label, float(np.median(finite)) if finite.size else np.nan,
+                       median_interval(v, seed=seed))
+    return per_run, cols
 
 
 #: The false-alarm targets of the trade-off table (those the calibration runs can resolve are kept).
