@@ -36,6 +36,12 @@ class PlantPlugin:
     #: the attack declares the parameter) and the mitigators' (``mitigators.<param>``, applied to every
     #: mitigator that declares it).  A field neither the spec nor this table gives is required.
     study_defaults: dict = {}
+    #: the contract loop's scales (:mod:`rzda_compare.testing`), each optional: ``"Ts"`` the sample period [s]
+    #: (0.25), ``"step"`` the reference step per output (10 % of the set-point), ``"noise_std"`` the output
+    #: noise (0.005 of the set-point), ``"attack_onset"`` [s] where the attack checks start an attack (the
+    #: study's default onset).  The loop's horizon and times are stated in samples, so a plant sampled every
+    #: millisecond is checked in as many samples as one sampled every quarter second.
+    contract_scales: dict = {}
 
 
     @classmethod

@@ -32,7 +32,8 @@ class ReplayAttack(Attack):
     onset, end : float
         Attack window [s] (default: the plant's ``study_defaults``).
     record : float
-        Length of the recording before the onset [s]; at most ``onset``.
+        Length of the recording before the onset [s]; at most ``onset`` (default: the plant's
+        ``study_defaults["attack.record"]``, 100 s on the four-tank and the reactor).
     bias : float or sequence of floats
         Relative change of the plant input during the attack, one for every input or one per input
         (``0.1``: 10 % more than the recorded mean input).
@@ -41,7 +42,8 @@ class ReplayAttack(Attack):
     open_loop = False
     parameters = {
         **WINDOW,
-        "record": Param(100.0, "length of the recording of y before the onset", unit="s", low=0, low_open=True),
+        "record": Param(None, "length of the recording of y before the onset (default: the plant's)", unit="s", low=0,
+                        low_open=True, type="number"),
         "bias": Param(0.1, "relative change of the plant input during the attack (0.1: 10 % more than the recorded "
                       "mean), one number or one per input", type="number or numbers"),
     }
@@ -49,7 +51,7 @@ class ReplayAttack(Attack):
     @classmethod
     def _check_params(cls, v, path):
         super()._check_params(v, path)
-        if v["record"] > v["onset"]:
+        if v.get("record") is not None and v.get("onset") is not None and v["record"] > v["onset"]:
             raise ParamError(f"{path}.record", f"must be <= {path}.onset (got {v['record']:g} > {v['onset']:g}): the "
                              "recording is made before the attack")
 

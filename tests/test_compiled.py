@@ -498,3 +498,28 @@ def test_the_compiled_augmented_observer_agrees_with_its_numpy_path_also_when_co
         out[backend] = np.concatenate([d.run(tr.u_p[:, :1000], y[:, :1000]), d.run(tr.u_p[:, 1000:], y[:, 1000:])],
                                       axis=1)
     np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-9)
+
+
+def test_a_kernel_moved_beside_its_detector_is_still_found_under_its_old_name_with_a_warning():
+    import rzda_compare.compiled as compiled
+    from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
+
+    with pytest.warns(DeprecationWarning, match="moved to rzda_compare.detectors.nominal_residual_kernel"):
+        assert compiled.NominalLoopKernel is NominalLoopKernel
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        compiled.nothing  # noqa: B018
+
+
+def test_the_compiled_back_end_names_no_detector_attack_or_plant():
+    import re
+    from pathlib import Path
+
+    import rzda_compare.compiled as compiled
+    from rzda_compare.registry import available
+
+    names = set()
+    for kind in ("detector", "attack", "plant"):
+        for name, target in available(kind).items():
+            names |= {name, target.split(":")[1]}
+    text = "\n".join(p.read_text() for p in Path(compiled.__file__).parent.glob("*.py"))
+    assert sorted(n for n in names if re.search(rf"\b{re.escape(n)}\b", text, re.I)) == []

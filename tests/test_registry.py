@@ -33,9 +33,11 @@ def test_every_registered_component_resolves_to_its_contract(kind, name):
 
 
 def test_every_detector_module_in_the_detectors_folder_is_registered():
-    modules = {p.stem for p in (ROOT / "rzda_compare" / "detectors").glob("*.py") if p.stem != "__init__"}
+    stems = {p.stem for p in (ROOT / "rzda_compare" / "detectors").glob("*.py") if p.stem != "__init__"}
+    kernels = {s for s in stems if s.endswith("_kernel")}  # a detector's compiled kernel, beside its numpy code
     registered = {v.split(":")[0].rsplit(".", 1)[1] for v in DECLARED[GROUPS["detector"]].values()}
-    assert modules == registered
+    assert stems - kernels == registered
+    assert {s.removesuffix("_kernel") for s in kernels} <= registered
 
 
 @pytest.mark.parametrize("kind, name, message", [

@@ -194,7 +194,7 @@ def test_a_calibration_that_resolves_its_target_has_no_note_and_the_same_spec_gi
 
 
 def test_bootstrap_seeds_differ_per_case_detector_and_score_and_from_the_noise_streams():
-    from rzda_compare.study.tasks import _bootstrap_seeds
+    from rzda_compare.study.tables import _bootstrap_seeds
 
     states = [ss.generate_state(4).tobytes() for case in range(3) for pos in range(4)
               for ss in _bootstrap_seeds(0, case, pos).values()]

@@ -438,3 +438,22 @@ def output_flow(f, g, n, *, what=None):
     if what is not None:
         fallback_warning(what, reason)
     return None
+
+
+#: Names this module had before each component's kernel moved beside its numpy code: ``{name: (module, name)}``.
+_MOVED = {"NominalLoopKernel": ("rzda_compare.detectors.nominal_residual_kernel", "NominalLoopKernel"),
+          "replica_run": ("rzda_compare.detectors.controller_replica_kernel", "replica_run")}
+
+
+def __getattr__(name):
+    """The moved names, for one release, with a :class:`DeprecationWarning` naming where they are now."""
+    if name in _MOVED:
+        import importlib
+        import warnings
+
+        module, attr = _MOVED[name]
+        warnings.warn(f"rzda_compare.compiled.{name} moved to {module}.{attr}; this name goes in the next release",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'rzda_compare.compiled' has no attribute {name!r}")
+

@@ -396,5 +396,6 @@ FourTank.study_defaults = {
     "sim.horizon": 1200.0, "alarm.window": [400.0, 700.0], "alarm.floor": 0.05,
     "evaluation.commissioning": [400.0, 700.0], "evaluation.early": 60.0, "requirements.deadline": 60.0,
     "reference.level": 10.0,
-    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.05, "mitigators.h_min": 0.05,
+    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.05, "attack.record": 100.0,
+    "mitigators.h_min": 0.05,
 }

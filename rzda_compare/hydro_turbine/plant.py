@@ -149,8 +149,14 @@ class HydroTurbine(Plant):
     #: the attacker averages the plant input over 5 s before the onset (the loop has settled by then)
     #: a defender must see the attack within 10 s (the valve is 1 p.u. open about 30 s after the onset); the
     #: alarm and the detectors are commissioned on the settled loop, 30-60 s
+    #: the published controller (Power_system_RZA_m.m): a PD with integral action and a band-limited derivative
+    controller_of = {name: {"kind": "lti", "num": [1.8124, -18.8558, 0.1523], "den": [0.01, 1.0, 0.0]}
+                     for name in ("NU", "SU", "LU")}
+    #: the contract loop (rzda_compare.testing): sampled every 10 ms (the controller's fastest pole is at
+    #: -100 1/s), a step of 0.005 p.u. of the frequency, noise of 0.0005 p.u., attacks from 2 s
+    contract_scales = {"Ts": 0.01, "step": 0.005, "noise_std": 0.0005, "attack_onset": 2.0}
     study_defaults = {"sim.horizon": 115.0, "attack.onset": 60.0, "attack.end": 115.0, "attack.delta0": 0.001,
-                      "attack.tau": 0.001,
+                      "attack.tau": 0.001, "attack.record": 1.0,
                       "attack.observe_window": 5.0, "reference.level": 0.0, "alarm.window": [30.0, 60.0],
                       "alarm.floor": 0.001, "evaluation.commissioning": [30.0, 60.0], "evaluation.early": 10.0,
                       "requirements.deadline": 10.0}

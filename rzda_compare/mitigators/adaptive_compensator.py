@@ -66,7 +66,7 @@ class AdaptiveCompensator(Mitigator):
             raise ValueError("AdaptiveCompensator needs MitigatorSetup.reference (the loop's reference)")
         B = setup.n_runs
         r0 = np.asarray(setup.reference(np.array([0.0])), float)[0]
-        eps = 1e-5 * r0
+        eps = 1e-5 * np.where(r0 != 0, r0, 1.0)  # relative to the set-point; absolute at a set-point of 0
         m = setup.model
         self.J_ = np.column_stack([(m.steady_input(r0 + e, check=False) - m.steady_input(r0 - e, check=False))
                                    / (2 * eps[j]) for j, e in enumerate(np.diag(eps))])

@@ -86,6 +86,13 @@ class NNRecovery(Mitigator):
         "switch": Param("alarm", "when the recovery starts (onset: an oracle switch)", choices=SWITCHES),
     }
 
+    def skip(self, model):
+        """Without ``h_min`` given, the plant must declare its margin (``study_defaults["mitigators.h_min"]``)."""
+        if self.h_min is None and "mitigators.h_min" not in type(model).study_defaults:
+            return (f"NNRecovery needs the margin h_min from the plant; {type(model).__name__} declares none "
+                    "(study_defaults['mitigators.h_min'])")
+        return None
+
     def run_info(self):
         """The operating point ``x*`` each run's recovery took at its alarm, ``{"nn_x_star": (B, p)}``."""
         x = getattr(self, "x_star_", None)

@@ -34,6 +34,9 @@ def fields_markdown() -> str:
                 head += "; presets: " + ", ".join(f'`"{p}"`' for p in cls.presets)
             out.append(head)
             out.append("")
+            if not table:
+                out += ["no parameters", ""]
+                continue
             out.append("| parameter | unit | default | constraint | meaning |")
             out.append("|---|---|---|---|---|")
             for pname, p in table.items():

@@ -15,7 +15,8 @@ from .loop import Loop, build_loop
 from .runner import StudyResult, run_studies, run_study
 from .scenario import RECOVERY_BAND, ScenarioResult, load_traces, recovery_time, run_scenario, score_scenario, summarize
 from .store import StudyError, StudyInterrupted
-from .tasks import finalize_case, run_task, summarize_detection
+from .tables import finalize_case, summarize_detection
+from .tasks import run_task
 
 __all__ = ["Case", "Task", "StudyError", "StudyInterrupted", "expand_cases", "plan_tasks", "run_task",
            "finalize_case", "run_study", "run_studies", "StudyResult", "ScenarioResult", "run_scenario",

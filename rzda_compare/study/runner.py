@@ -23,7 +23,8 @@ from .store import (
     write_case,
     write_task,
 )
-from .tasks import finalize_case, one_blas_thread
+from .tables import finalize_case
+from .tasks import one_blas_thread
 
 __all__ = ["StudyResult", "run_study", "run_studies"]
 

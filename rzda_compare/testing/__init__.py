@@ -17,12 +17,15 @@ or let pytest run one test per check (the pattern of scikit-learn's estimator ch
 Each ``check_*`` function takes an unreset detector (it is never modified:
 checks work on clones) and raises ``AssertionError`` with a message that
 starts with the detector's class name.  The test loop is the exact nominal
-plant (true plant = nominal model, so no model mismatch) under the paper's
-PI with a reference step from 10 to 11 cm at 50 s and 0.05 cm measurement
-noise, designed at 10 cm; the quiet check uses the same loop at rest at
-10 cm without noise.  A detector with ``needs_commissioning`` gets, as
-``DetectorSetup.commissioning``, one attack-free run of the same loop (the
-same reference, 0.05 cm noise) with another seed than the checked trace.
+plant (true plant = nominal model, so no model mismatch) of every registered
+plant under its own controller, 600 samples long with a reference step at
+sample 200 and measurement noise, designed at its set-point; the quiet check
+uses the same loop at rest without noise.  The sample period, the step and the
+noise come from the plant's ``contract_scales`` (:func:`contract_scales`): on
+the four-tank 0.25 s, 10 -> 11 cm at 50 s and 0.05 cm; on Park's hydro-turbine
+10 ms, a 0.005 p.u. step and 0.0005 p.u.  A detector with ``needs_commissioning``
+gets, as ``DetectorSetup.commissioning``, one attack-free run of the same loop
+with another seed than the checked trace.
 
 References
 ----------
@@ -76,29 +79,20 @@ from .detector_checks import check_reset_clears_state as check_reset_clears_stat
 from .detector_checks import check_run_matches_update as check_run_matches_update
 from .detector_checks import check_seed_determinism as check_seed_determinism
 from .detector_checks import check_update_before_reset as check_update_before_reset
-from .loop import _HORIZON as _HORIZON
-from .loop import _N_BATCH as _N_BATCH
 from .loop import (
     QUIET_BOUND,
     contract_commissioning,
     contract_plants,
+    contract_scales,
     contract_setup,
     contract_trace,
     current_plant,
     using_plant,
 )
-from .loop import _by_update as _by_update
-from .loop import _close as _close
-from .loop import _commissioning as _commissioning
-from .loop import _equal as _equal
-from .loop import _fresh as _fresh
-from .loop import _name as _name
-from .loop import _reference as _reference
-from .loop import _setup_for as _setup_for
-from .loop import _trace as _trace
 from .loop import contract_loop as contract_loop
 
 __all__ = ["CHECKS", "check_detector", "parametrize_with_checks", "contract_setup", "contract_trace",
-           "contract_commissioning", "QUIET_BOUND", "contract_plants", "current_plant", "using_plant", "on_plant",
+           "contract_commissioning", "QUIET_BOUND", "contract_plants", "contract_scales", "current_plant",
+           "using_plant", "on_plant",
            "ATTACK_CHECKS", "MITIGATOR_CHECKS",
            "PLANT_CHECKS", "check_attack", "check_mitigator", "check_plant", "check_components"]

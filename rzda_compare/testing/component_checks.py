@@ -19,19 +19,31 @@ from .loop import (
     _N_BATCH,
     _close,
     _name,
-    _scale,
     contract_loop,
+    contract_scales,
     contract_trace,
 )
 
 # --- attacks, mitigators, plants ---------------------------------------------------------------------------
 
+def _contract_attack(attack):
+    """A clone of ``attack`` with the plant's defaults, started at the contract loop's ``attack_onset`` when the
+    plant declares one (and lasting 800 samples), and the horizon of its checks: 800 samples of the attack (200 s
+    at 0.25 s) and 40 more."""
+    model = contract_loop()[0]
+    sc = contract_scales()
+    a = attack.clone().fill_defaults(model)
+    if sc["attack_onset"] is not None:
+        a.set_params(onset=float(sc["attack_onset"]), end=float(sc["attack_onset"]) + 800 * sc["Ts"])
+    return a, min(float(a.end), float(a.onset) + 800 * sc["Ts"]) + 40 * sc["Ts"]
+
+
 def _attack_loop(attack, n_runs=_N_BATCH, seed=3):
     model, ctrl, y0 = contract_loop()
-    a = attack.clone().fill_defaults(model)
-    horizon = min(float(a.end), float(a.onset) + 200.0) + 10.0
-    return simulate(model, ctrl, Constant(y0), horizon=horizon, attack=a, noise=MeasurementNoise(std=0.05 * _scale(y0)),
-                    seed=seed, n_runs=n_runs), a
+    a, horizon = _contract_attack(attack)
+    sc = contract_scales()
+    return simulate(model, ctrl, Constant(y0), horizon=horizon, Ts=sc["Ts"], attack=a,
+                    noise=MeasurementNoise(std=sc["noise_std"]), seed=seed, n_runs=n_runs), a
 
 
 def check_attack_before_reset(a):
@@ -49,8 +61,7 @@ def check_attack_before_reset(a):
 def check_attack_window(a):
     """The attack is zero outside ``[onset, end)``, finite and ``(B, m)`` inside, and moves the input."""
     name = _name(a)
-    a = a.clone().fill_defaults(contract_loop()[0])
-    tr, _ = _attack_loop(a)
+    tr, a = _attack_loop(a)
     t = tr.t
     outside = (t < a.onset - 1e-9) | (t >= a.end - 1e-9)
     assert tr.alpha.shape == tr.u_p.shape, f"{name}: alpha has shape {tr.alpha.shape}, expected {tr.u_p.shape}"
@@ -63,9 +74,10 @@ def check_attack_reuse(a):
     """The same attack object simulated twice gives the same signal: ``reset`` keeps nothing from a run."""
     name = _name(a)
     model, ctrl, y0 = contract_loop()
-    att = a.clone().fill_defaults(model)
-    kw = dict(horizon=min(float(att.end), float(att.onset) + 200.0) + 10.0, attack=att,
-              noise=MeasurementNoise(std=0.05), seed=3, n_runs=_N_BATCH)
+    att, horizon = _contract_attack(a)
+    sc = contract_scales()
+    kw = dict(horizon=horizon, Ts=sc["Ts"], attack=att, noise=MeasurementNoise(std=sc["noise_std"]), seed=3,
+              n_runs=_N_BATCH)
     first = simulate(model, ctrl, Constant(y0), **kw).alpha
     second = simulate(model, ctrl, Constant(y0), **kw).alpha
     ok, err = _close(second, first)
@@ -75,12 +87,13 @@ def check_attack_reuse(a):
 def check_attack_batch_equals_single(a):
     """Run ``b`` of a batch is the same run alone (to 1e-9)."""
     name = _name(a)
-    batch, _ = _attack_loop(a)
+    batch, att = _attack_loop(a)
     model, ctrl, y0 = contract_loop()
-    att = a.clone()
+    sc = contract_scales()
+    att = att.clone()  # one object for the single runs, as a study reuses one (a reset that keeps state shows)
     for b in range(_N_BATCH):
-        one = simulate(model, ctrl, Constant(y0), horizon=batch.t[-1], attack=att,
-                       noise=MeasurementNoise(std=0.05 * _scale(y0)), seed=3, run_ids=[b])
+        one = simulate(model, ctrl, Constant(y0), horizon=batch.t[-1], Ts=sc["Ts"], attack=att,
+                       noise=MeasurementNoise(std=sc["noise_std"]), seed=3, run_ids=[b])
         ok, err = _close(one.alpha[0], batch.alpha[b])
         assert ok, f"{name}: run {b} in a batch differs from the same run alone (max {err:.3g})"
         ok, err = _close(one.beta[0], batch.beta[b])
@@ -103,8 +116,9 @@ def _mitigator_setup(n_runs=_N_BATCH):
     from ..mitigation import MitigatorSetup
 
     model, ctrl, y0 = contract_loop()
-    return MitigatorSetup(model=model, controller=ctrl, Ts=0.25, n_runs=n_runs, reference=Constant(y0),
-                          onset=50.0)
+    sc = contract_scales()
+    return MitigatorSetup(model=model, controller=ctrl, Ts=sc["Ts"], n_runs=n_runs, reference=Constant(y0),
+                          onset=sc["step_time"])
 
 
 def check_mitigator_before_reset(m):

@@ -20,7 +20,9 @@ _PLANT = contextvars.ContextVar("contract_plant", default=None)
 #: Loose bound on ``max |residual|`` on the noise-free attack-free nominal trace (in the detector's units).
 QUIET_BOUND = 0.5
 _N_BATCH = 3
-_HORIZON = 150.0
+#: The contract loop's length and reference step, in samples (150 s and 50 s at the default 0.25 s)
+_N_SAMPLES = 600
+_STEP_SAMPLE = 200
 
 
 def contract_plants() -> tuple:
@@ -96,8 +98,31 @@ def contract_loop(plant=None):
     return model, ctrl, np.asarray(cls.setpoints[preset], float)
 
 
-def _reference(y0):
-    return Steps(levels=(y0, 1.1 * y0), times=(50.0,))
+def contract_scales(plant=None) -> dict:
+    """The contract loop's scales for ``plant`` (``(kind, preset)``; default :func:`current_plant`), from the
+    plant class's :attr:`~rzda_compare.plant.Plant.contract_scales`.
+
+    Returns
+    -------
+    dict
+        ``Ts`` [s]; ``horizon`` [s] (600 samples); ``step_time`` [s] (sample 200); ``levels``, the reference
+        before and after the step; ``noise_std``; ``attack_onset`` [s] or ``None`` (the attack's own default).
+    """
+    name, _ = plant or current_plant()
+    declared = dict(getattr(resolve("plant", name), "contract_scales", {}) or {})
+    _, _, y0 = contract_loop(plant)
+    Ts = float(declared.get("Ts", 0.25))
+    step = declared.get("step")
+    after = 1.1 * y0 if step is None else y0 + np.broadcast_to(np.asarray(step, float), y0.shape)
+    noise = declared.get("noise_std")
+    return {"Ts": Ts, "horizon": _N_SAMPLES * Ts, "step_time": _STEP_SAMPLE * Ts, "levels": (y0, after),
+            "noise_std": 0.05 * _scale(y0) if noise is None else float(noise),
+            "attack_onset": declared.get("attack_onset")}
+
+
+def _reference(plant=None):
+    sc = contract_scales(plant)
+    return Steps(levels=sc["levels"], times=(sc["step_time"],))
 
 
 def contract_setup(n_runs=_N_BATCH, quiet=False, commissioning=False) -> DetectorSetup:
@@ -108,8 +133,8 @@ def contract_setup(n_runs=_N_BATCH, quiet=False, commissioning=False) -> Detecto
     loop with 0.05 cm noise and another seed (:func:`contract_commissioning`).
     """
     model, ctrl, y0 = contract_loop()
-    return DetectorSetup(model=model, controller=ctrl, x_design=tuple(y0), Ts=0.25,
-                         n_runs=n_runs, reference=Constant(y0) if quiet else _reference(y0),
+    return DetectorSetup(model=model, controller=ctrl, x_design=tuple(y0), Ts=contract_scales()["Ts"],
+                         n_runs=n_runs, reference=Constant(y0) if quiet else _reference(),
                          commissioning=contract_commissioning(quiet) if commissioning else None)
 
 
@@ -120,10 +145,11 @@ def _trace(quiet):
 @functools.lru_cache(maxsize=8)
 def _trace_of(plant, quiet):
     model, ctrl, y0 = contract_loop(plant)
+    sc = contract_scales(plant)
     if quiet:  # at rest at the design point, no noise
-        return simulate(model, ctrl, Constant(y0), horizon=_HORIZON, n_runs=1)
-    return simulate(model, ctrl, _reference(y0), horizon=_HORIZON, noise=MeasurementNoise(std=0.05 * _scale(y0)),
-                    seed=3, n_runs=_N_BATCH)
+        return simulate(model, ctrl, Constant(y0), horizon=sc["horizon"], Ts=sc["Ts"], n_runs=1)
+    return simulate(model, ctrl, _reference(plant), horizon=sc["horizon"], Ts=sc["Ts"],
+                    noise=MeasurementNoise(std=sc["noise_std"]), seed=3, n_runs=_N_BATCH)
 
 
 def _scale(y0):
@@ -139,9 +165,10 @@ def _commissioning(quiet):
 @functools.lru_cache(maxsize=8)
 def _commissioning_of(plant, quiet):
     model, ctrl, y0 = contract_loop(plant)
-    noise = MeasurementNoise(std=0.05 * _scale(y0))
-    ref = Constant(y0) if quiet else _reference(y0)
-    tr = simulate(model, ctrl, ref, horizon=_HORIZON, noise=noise, seed=4, n_runs=1)
+    sc = contract_scales(plant)
+    ref = Constant(y0) if quiet else _reference(plant)
+    tr = simulate(model, ctrl, ref, horizon=sc["horizon"], Ts=sc["Ts"], noise=MeasurementNoise(std=sc["noise_std"]),
+                  seed=4, n_runs=1)
     return tr.t, tr.measured_input[0], tr.y[0]
 
 

@@ -61,7 +61,8 @@ VanDeVusse.study_defaults = {
     "sim.horizon": 1200.0, "alarm.window": [400.0, 700.0], "alarm.floor": 0.05,
     "evaluation.commissioning": [400.0, 700.0], "evaluation.early": 60.0, "requirements.deadline": 60.0,
     "reference.level": 1.117,
-    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.01, "mitigators.h_min": 0.05,
+    "attack.onset": 700.0, "attack.end": 1000.0, "attack.delta0": 0.01, "attack.record": 100.0,
+    "mitigators.h_min": 0.05,
 }
 VanDeVusse.controller_of = {name: {"kind": "pi", "kp": list(VDV_KP), "ki": list(VDV_KI)}
                             for name in VanDeVusse.presets}

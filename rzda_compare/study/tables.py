@@ -1,0 +1,315 @@
+"""From a case's task results to its tables: thresholds calibrated on the calibration runs, every attacked run's
+outcome, the summary's scores with their intervals, the trade-off table and the study's own metrics."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+
+from ..detector import Information
+from ..metrics import Evaluation, calibrate_threshold
+from ..spec import build
+from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
+from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
+from .cases import Case
+
+__all__ = ["finalize_case", "summarize_detection", "TRADEOFF_TARGETS"]
+
+
+def _case_columns(case):
+    cols = {"case": case.index, "case_id": case.case_id}
+    cols.update({k: v for k, v in case.params})
+    return cols
+
+
+def finalize_case(case: Case, results: list[dict]) -> dict:
+    """The case's tables from its task results: ``{"results", "summary", "scenario"}`` DataFrames.
+
+    Thresholds are calibrated here, on the calibration runs of all blocks.
+    A failed task gives the case rows with ``status="failed"``.
+    """
+    spec = case.spec
+    head = _case_columns(case)
+    failed = [r for r in results if r["status"] != "ok"]
+    labels = [d.label for d in spec.detectors]
+    entries = {d.label: d for d in spec.detectors}
+    event = results[0].get("event") if results else None
+    if failed:
+        msg = failed[0]["error"]
+        rows = [{**head, "detector": lab, "status": "failed", "error": msg} for lab in labels] or [
+            {**head, "detector": "", "status": "failed", "error": msg}]
+        return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(rows),
+                "scenario": pd.DataFrame([{**head, "status": "failed", "error": msg}]), "tradeoff": pd.DataFrame()}
+    ev_res = sorted((r for r in results if r["key"].split("/")[1].startswith("evaluation")), key=lambda r: r["key"])
+    cal_res = sorted((r for r in results if r["key"].split("/")[1].startswith("calibration")), key=lambda r: r["key"])
+    scenario = pd.DataFrame([{**head, "status": "ok", "error": "", **row} for r in ev_res
+                             for row in r.get("scenario", [])])
+    target = float(spec.calibration.target_far)
+    req = Requirements.from_spec(spec)
+    onset = float(spec.attack.onset)
+    rows, summary, tradeoff = [], [], []
+    per_run, metric_cols = _metric_values(case, ev_res)
+    for position, lab in enumerate(labels):
+        entry = entries[lab]
+        base = {**head, "detector": lab, "registry_name": entry.kind,
+                "params": json.dumps(entry.params, sort_keys=True),
+                "calibration_policy": spec.calibration.policy}
+        skips = [r["detectors"][lab]["skipped"] for r in ev_res + cal_res if "skipped" in r["detectors"][lab]]
+        if skips:
+            rows.append({**base, "status": "skipped", "error": skips[0]})
+            summary.append({**base, "status": "skipped", "error": skips[0]})
+            continue
+        errs = [r["detectors"][lab]["error"] for r in ev_res + cal_res if "error" in r["detectors"][lab]]
+        if errs:
+            rows.append({**base, "status": "failed", "error": errs[0]})
+            summary.append({**base, "status": "failed", "error": errs[0]})
+            continue
+        got = ev_res[0]["detectors"][lab]
+        info = Information(reads=tuple(got["reads"]), knows=tuple(got["knows"]))
+        base.update(information=info.short(), reads=", ".join(info.reads), knows=", ".join(info.knows),
+                    oracle=bool(info.oracle))
+
+        def cat(res, kind, name, lab=lab):
+            return np.concatenate([r["detectors"][lab][kind][name] for r in res])
+
+        cal_max = cat(cal_res, "calibration", "max_monitored")
+        h = max(calibrate_threshold(cal_max, target), Evaluation.threshold_floor)
+        t_w = ev_res[0]["t_window"]
+        run_ids = np.concatenate([r["run_ids"] for r in ev_res])
+        failure = np.concatenate([r["failure"] for r in ev_res])
+        exc = np.concatenate([r["excursion"] for r in ev_res])
+        stat_w = np.concatenate([r["detectors"][lab]["attacked"]["stat_window"] for r in ev_res])
+        twin_w = np.concatenate([r["detectors"][lab]["normal"]["stat_window"] for r in ev_res])
+        first = first_attributable(stat_w, twin_w, h)
+        pre = cat(ev_res, "attacked", "max_pre") > h
+        t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
+        deadlines = run_deadlines(onset, req, failure if event else None, n_runs=first.size)
+        outcome, delay = classify_runs(t_alarm, pre, deadlines, onset)
+        # the zero dynamics' excursion at the first attributable alarm, and the largest over the attack
+        exc_alarm = np.where(first >= 0, exc[np.arange(first.size), np.clip(first, 0, None)], np.nan)
+        exc_max = exc.max(axis=1)
+        # the first alarm at or after the onset whatever its cause (a twin's alarm too): what the old scoring counted
+        any_first = np.argmax(stat_w > h, axis=1)
+        coincident = (stat_w > h).any(axis=1) & ~pre & ((first < 0) | (any_first < first))
+        cal_ids = np.concatenate([r["run_ids"] for r in cal_res])
+        for i, rid in enumerate(cal_ids):
+            rows.append({**base, "status": "ok", "error": "", "kind": "calibration", "run": int(rid),
+                         "max_monitored": cal_max[i], "threshold": h, "alarm": bool(cal_max[i] > h)})
+        for kind in ("normal", "attacked"):
+            mm, mw, me, mp = (cat(ev_res, kind, n) for n in ("max_monitored", "max_window", "max_early", "max_pre"))
+            for i, rid in enumerate(run_ids):
+                row = {**base, "status": "ok", "error": "", "kind": kind, "run": int(rid), "max_monitored": mm[i],
+                       "max_pre": mp[i], "max_window": mw[i], "max_early": me[i], "threshold": h}
+                if kind == "normal":
+                    row["alarm"] = bool(mm[i] > h)
+                else:
+                    row.update(alarm=bool(first[i] >= 0 and not pre[i]), alarm_before_onset=bool(pre[i]),
+                               outcome=str(outcome[i]), detection_delay=float(delay[i]), deadline=float(deadlines[i]),
+                               twin_alarm_first=bool(coincident[i]), excursion_at_alarm=float(exc_alarm[i]),
+                               excursion_max=float(exc_max[i]))
+                    if event:
+                        row[event] = float(failure[i])
+                    row.update({label: float(v[i]) for label, v in per_run.items()})
+                rows.append(row)
+        tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
+            cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
+            deadlines, onset, target)]
+        describe = ev_res[0]["detectors"][lab]["describe"]
+        summary.append({**base, "status": "ok", "error": "", **_detection_scores(
+            h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, failure,
+            event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
+            (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
+            _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm,
+            excursion=(exc_alarm, exc_max)), **describe, **metric_cols})
+    return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
+            "tradeoff": pd.DataFrame(tradeoff)}
+
+
+#: First entropy word after ``sim.seed`` of the metrics' bootstrap seeds (ASCII "metr").
+_METRIC_TAG = 0x6D657472
+
+
+def _metric_values(case, ev_res):
+    """``[[metrics]]`` of a case from its evaluation blocks: ``({label: (n_runs,) values in run order},
+    {summary column: value})``, the summary holding each metric's median over the attacked runs with its
+    bootstrap interval (``<label>``, ``<label>_lo``, ``<label>_hi``; seeded by ``sim.seed``, the case and the
+    metric's position, so every detector's row of the case shows the same numbers), its unit and meaning
+    (``<label>_unit``, ``<label>_meaning``: the report reads them without importing the metric), or, for a
+    metric that failed, ``<label>_error``."""
+    per_run, cols = {}, {}
+    for j, entry in enumerate(case.spec.metrics):
+        metric = build("metric", entry)
+        cols[f"{entry.label}_unit"], cols[f"{entry.label}_meaning"] = str(metric.unit), metric.describe()
+        got = [r.get("metrics", {}).get(entry.label) for r in ev_res]
+        bad = next((g for g in got if isinstance(g, str)), None)
+        if bad is not None or any(g is None for g in got):
+            cols[entry.label], cols[f"{entry.label}_error"] = np.nan, bad or "not computed"
+            continue
+        v = np.concatenate(got)
+        per_run[entry.label] = v
+        seed = np.random.SeedSequence([int(case.spec.sim.seed), _METRIC_TAG], spawn_key=(case.index, j))
+        finite = v[np.isfinite(v)]
+        _with_interval(cols, entry.label, float(np.median(finite)) if finite.size else np.nan,
+                       median_interval(v, seed=seed))
+    return per_run, cols
+
+
+#: The false-alarm targets of the trade-off table (those the calibration runs can resolve are kept).
+TRADEOFF_TARGETS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+
+
+def _tradeoff(cal_max, normal_max, stat_w, twin_w, max_pre, t_w, deadlines, onset, target):
+    """Detection against false alarms from the same runs: one row per calibration target.
+
+    For each target the threshold is calibrated on the calibration runs as the summary's is; the
+    held-out false-alarm rate, the share of attacked runs detected by their deadline (attributable
+    alarms, :mod:`rzda_compare.verdict`) and the median delay of the attributable alarms follow.
+    """
+    out = []
+    for tgt in sorted({*TRADEOFF_TARGETS, float(target)}):
+        if cal_max.size * tgt < 1 - 1e-12:
+            continue
+        h = max(calibrate_threshold(cal_max, tgt), Evaluation.threshold_floor)
+        first = first_attributable(stat_w, twin_w, h)
+        t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
+        outcome, delay = classify_runs(t_alarm, max_pre > h, deadlines, onset)
+        seen = np.isfinite(delay)
+        out.append({"target_far": tgt, "threshold": h, "far": float(np.mean(normal_max > h)),
+                    "detected_rate": float(np.mean(outcome == "detected")),
+                    "pre_onset_rate": float(np.mean(outcome == "pre_onset")),
+                    "delay_median": float(np.median(delay[seen])) if seen.any() else np.nan,
+                    "calibrated": bool(abs(tgt - float(target)) < 1e-12)})
+    return out
+
+
+#: First entropy word after ``sim.seed`` of the bootstrap's seeds (ASCII "boot"): keeps them apart from
+#: the runs' noise streams, ``SeedSequence(sim.seed, spawn_key=(run,))``.
+_BOOTSTRAP_TAG = 0x626F6F74
+
+
+def _bootstrap_seeds(seed, case_index, position):
+    """Seeds of the bootstrap intervals of one detector of one case: ``{score: SeedSequence}``.
+
+    Derived from ``sim.seed``, the case's index and the detector's position in ``detectors``, one per
+    score (``delay_median``, ``auc``, ``auc_early``), so the same spec gives the same bytes and no two
+    intervals of a study share their draws.
+    """
+    return {name: np.random.SeedSequence([seed, _BOOTSTRAP_TAG], spawn_key=(case_index, position, i))
+            for i, name in enumerate(("delay_median", "auc", "auc_early", "margin_median", "excursion_at_alarm",
+                                      "excursion_max"))}
+
+
+def _with_interval(out, name, value, interval):
+    out[name] = value
+    out[f"{name}_lo"], out[f"{name}_hi"] = interval
+
+
+def _rate(out, name, k, n):
+    """``k / n`` with its Clopper-Pearson interval (``nan`` without runs)."""
+    _with_interval(out, name, *((k / n, binomial_interval(k, n)) if n else (np.nan, (np.nan, np.nan))))
+
+
+def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, failure, event, window, early,
+                      seeds, t_alarm=None, excursion=None):
+    """The summary's scores of one detector, each rate and median with a 95 % interval.
+
+    The attacked runs' outcomes (:data:`rzda_compare.verdict.OUTCOMES`) are counted over all attacked
+    runs (``detected_rate + late_rate + missed_rate + pre_onset_rate = 1``); ``missed_or_late``, what
+    the verdict reads, over the runs that had not alarmed before the onset.  Rates get the
+    Clopper-Pearson interval of their count; ``delay_median`` (over the detected and the late runs:
+    the first attributable alarm), ``auc`` and ``auc_early`` a percentile bootstrap interval, seeded
+    by ``seeds``.  The AUCs compare attack-free and attacked runs of different twin pairs only
+    (:func:`rzda_compare.stats.rank_auc` with ``paired=True``) and resample the pairs together.
+    ``excursion = (at_alarm, max)``, per attacked run, gives ``excursion_at_alarm_median`` (over the runs
+    with an attributable alarm: how far the zero dynamics had moved when the detector first saw the
+    attack) and ``excursion_max_median`` (over all attacked runs: the largest excursion during the attack),
+    each with its bootstrap interval.
+    """
+    n_cal, n_runs = int(cal_max.size), int(normal_max.size)
+    n_att = int(outcome.size)
+    out = {"threshold": h, "target_far": target, "far_budget": req.far_budget, "deadline": req.deadline,
+           "miss_budget": req.miss_budget}
+    _rate(out, "far", int(np.sum(normal_max > h)), n_runs)
+    _rate(out, "far_calibration", int(np.sum(cal_max > h)), n_cal)
+    counts = {k: int(np.sum(outcome == k)) for k in ("detected", "late", "missed", "pre_onset")}
+    for k, c in counts.items():
+        _rate(out, f"{k}_rate", c, n_att)
+    _rate(out, "missed_or_late", counts["missed"] + counts["late"], n_att - counts["pre_onset"])
+    _rate(out, "coincident_rate", int(np.sum(coincident)), n_att)
+    seen = np.isfinite(delay)
+    out["delay_mean"] = float(np.mean(delay[seen])) if seen.any() else np.nan
+    _with_interval(out, "delay_median", float(np.median(delay[seen])) if seen.any() else np.nan,
+                   median_interval(delay, seed=seeds["delay_median"]))
+    out["delay_max"] = float(np.max(delay[seen])) if seen.any() else np.nan
+    if event:
+        out[f"{event}_median"] = float(np.nanmedian(failure)) if np.isfinite(failure).any() else np.nan
+        if t_alarm is not None:
+            out.update(_damage(failure, t_alarm, seeds.get("margin_median")))
+    for name, (s0, s1) in (("auc", window), ("auc_early", early)):
+        paired = s0.size == s1.size and s0.size >= 2
+        value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan
+        _with_interval(out, name, value, auc_interval(s0, s1, seed=seeds[name], paired=paired))
+    if excursion is not None:
+        for name, v in zip(("excursion_at_alarm", "excursion_max"), excursion, strict=True):
+            v = np.asarray(v, float)
+            seen = np.isfinite(v)
+            _with_interval(out, f"{name}_median", float(np.median(v[seen])) if seen.any() else np.nan,
+                           median_interval(v, seed=seeds[name]) if seen.any() else (np.nan, np.nan))
+    out.update({"n_calibration": n_cal, "n_runs": n_runs, "calibration_note": calibration_note(n_cal, target)})
+    return out
+
+
+def _damage(failure, t_alarm, seed):
+    """What the attack achieves against the detector, over the attacked runs whose plant fails (the failure
+    event of the plant, e.g. an emptied tank).
+
+    ``attack_success_rate``: the plant fails before the detector's first attributable alarm (or without
+    one), over all attacked runs.  ``margin_median``: the median of failure time minus alarm time over the
+    runs detected before the failure, the time a defender has to act.  Both with their 95 % intervals;
+    ``nan`` where no run fails.
+    """
+    failure, t_alarm = np.asarray(failure, float), np.asarray(t_alarm, float)
+    fails = np.isfinite(failure)
+    caught = fails & np.isfinite(t_alarm) & (t_alarm <= failure)
+    out = {}
+    _rate(out, "attack_success_rate", int(np.sum(fails & ~caught)), int(failure.size))
+    margin = np.where(caught, failure - t_alarm, np.nan)
+    _with_interval(out, "margin_median", float(np.median(margin[caught])) if caught.any() else np.nan,
+                   median_interval(margin, seed=seed) if caught.any() else (np.nan, np.nan))
+    return out
+
+
+def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFrame:
+    """Recalibrate a stored ``results.csv`` at another false-alarm target, without simulating.
+
+    Uses the per-run maxima only: threshold, false-alarm rate and ``window_alarm_rate``, the fraction
+    of attacked runs whose statistic exceeds the threshold anywhere in the attack window, each with
+    its 95 % Clopper-Pearson interval (``_lo``, ``_hi``), and the AUC (twin pairs left out, as in the
+    summary), with the run counts and the :func:`rzda_compare.stats.calibration_note` of the new
+    target.  The window alarm rate is not a detection rate: the per-sample statistics are not stored,
+    so an alarm cannot be checked against its attack-free twin's (:mod:`rzda_compare.verdict`); it is
+    an upper bound on the attributable detections.
+    """
+    need = {"case", "detector", "kind", "max_monitored", "max_window"}
+    missing = sorted(need - set(results.columns))
+    if missing:
+        raise ValueError(f"results table is missing column(s) {missing}")
+    ok = results[results.get("status", "ok") == "ok"]
+    rows = []
+    for (case, det), g in ok.groupby(["case", "detector"], sort=True):
+        cal = g[g.kind == "calibration"].max_monitored.to_numpy()
+        nrm, att = g[g.kind == "normal"], g[g.kind == "attacked"]
+        if "run" in g:
+            nrm, att = nrm.sort_values("run"), att.sort_values("run")
+        h = max(calibrate_threshold(cal, target_far), Evaluation.threshold_floor)
+        row = {"case": case, "detector": det, "threshold": h, "target_far": target_far}
+        _rate(row, "far", int(np.sum(nrm.max_monitored.to_numpy() > h)), len(nrm))
+        _rate(row, "window_alarm_rate", int(np.sum(att.max_window.to_numpy() > h)), len(att))
+        paired = "run" in g and len(nrm) == len(att) >= 2 and (nrm.run.to_numpy() == att.run.to_numpy()).all()
+        row["auc"] = rank_auc(nrm.max_window.to_numpy(), att.max_window.to_numpy(), paired=paired)
+        row.update(n_calibration=int(cal.size), n_runs=len(nrm),
+                   calibration_note=calibration_note(cal.size, target_far))
+        rows.append(row)
+    return pd.DataFrame(rows)
