@@ -152,32 +152,39 @@ class ClosedLoop:
             elif name in missing:
                 width, fill = missing[name]
                 rec[name] = np.full((N, B, width), fill)
-        written = [n for n in rec if n in widths]
+        recs = [(rec[n], n) for n in rec if n in widths]
         after = {}  # position -> the composed signals complete after that component's output
-        for target, (last, terms) in composed.items():
-            after.setdefault(last, []).append((target, terms))
-        plan = [(c, tuple(c.reads) + tuple(c.wraps), tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps) +
-                                                                         tuple(c.observes) + tuple(c.writes))),
-                 type(c).update is not LoopComponent.update, after.get(i, ()), max(int(c.rate), 1))
-                for i, c in enumerate(self.components)]
-        held = [None] * len(plan)
+        for target, (last, terms) in composed.items():  # one term of sign +1: the term itself (by its name)
+            after.setdefault(last, []).append((target, terms[0][0] if terms == ((terms[0][0], 1),) else tuple(terms)))
+        # a trusted component (the framework's own blocks, which hand the object they wrap exactly what it
+        # declares) reads the sample's mapping itself; any other gets a mapping of what it declares only
+        outs, ups = [], []
+        for i, c in enumerate(self.components):
+            rate = max(int(c.rate), 1)
+            reads = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps)))
+            outs.append((c.output, reads, tuple(after.get(i, ())), rate, i))
+            if c.has_update():
+                seen = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps) +
+                                                                  tuple(c.observes) + tuple(c.writes)))
+                ups.append((c.update, seen, rate))
+        held = [None] * len(outs)
         for k in range(N):
             s = {"t": t[k], "r": r_all[k]}
-            for j, (c, reads, _, _, done, rate) in enumerate(plan):
-                if rate == 1 or k % rate == 0 or held[j] is None:
-                    out = c.output(k, {n: s[n] for n in reads})
-                    if rate > 1:
-                        held[j] = out
+            for output, reads, done, rate, i in outs:
+                if rate == 1:
+                    out = output(k, s if reads is None else {n: s[n] for n in reads})
+                elif k % rate == 0 or held[i] is None:  # another rate: its outputs held between its samples
+                    out = held[i] = output(k, s if reads is None else {n: s[n] for n in reads})
                 else:
-                    out = held[j]
+                    out = held[i]
                 s.update(out)
                 for target, terms in done:
-                    s[target] = _compose(s, terms)
-            for name in written:
-                rec[name][k] = s[name]
-            for c, _, seen, updates, _, rate in plan:
-                if updates and (rate == 1 or k % rate == 0):
-                    c.update(k, {n: s[n] for n in seen if n in s})
+                    s[target] = s[terms] if terms.__class__ is str else _compose(s, terms)
+            for arr, name in recs:
+                arr[k] = s[name]
+            for update, seen, rate in ups:
+                if rate == 1 or k % rate == 0:
+                    update(k, s if seen is None else {n: s[n] for n in seen if n in s})
         return rec
 
 

@@ -127,6 +127,10 @@ class LoopComponent:
         It runs every ``rate`` samples of the loop (its outputs held in between; 1: every sample).
     secrets : tuple of str
         Names of the random streams it keeps secret (a defence's watermark); drawn from a stream of its own.
+    trusted : bool
+        The framework's own blocks set it: they receive the sample's whole mapping and hand the object they
+        wrap (a detector, an attack, the plant) exactly what it declares.  Any other component receives a
+        mapping of the signals it declares only.
     """
 
     role = "component"
@@ -137,6 +141,7 @@ class LoopComponent:
     wraps: tuple = ()
     rate = 1
     secrets: tuple = ()
+    trusted = False
 
     @property
     def label(self):
@@ -163,6 +168,10 @@ class LoopComponent:
 
     def update(self, k: int, s: dict) -> None:
         """Advance its state over sample ``k`` (default: it has none)."""
+
+    def has_update(self) -> bool:
+        """Whether :meth:`update` does anything (default: the class overrides it); the scheduler skips it if not."""
+        return type(self).update is not LoopComponent.update
 
     def whole(self, s: dict):
         """Its outputs over the whole record at once, ``{name: (B, N, width)}``, from the records ``s`` of what it

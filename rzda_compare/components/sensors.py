@@ -49,6 +49,7 @@ class Readback(Hyperparameters, LoopComponent):
     """
 
     role = "sensor"
+    trusted = True
     reads = ("u_p",)
     writes = ("u_m",)
     parameters = {
@@ -110,6 +111,7 @@ class ActuatorLag(Hyperparameters, LoopComponent):
     """
 
     role = "actuator"
+    trusted = True
     wraps = ("u_p",)
     parameters = {"tau": Param(0.0, "time constant of the actuator's first-order response (0: none)", "s", low=0.0)}
 

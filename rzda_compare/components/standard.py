@@ -20,6 +20,7 @@ class PlantBlock(LoopComponent):
     update integrates it over the sample with ``u_p`` held (RK4, ``n_sub`` steps), under the disturbances
     ``applied`` (:func:`~rzda_compare.disturbances.combine_effects`; ``None``: none)."""
 
+    trusted = True
     role = "plant"
     writes = ("state", "y_true")
     observes = ("u_p",)
@@ -60,6 +61,7 @@ class PlantBlock(LoopComponent):
 class OutputSensor(LoopComponent):
     """The output sensors: ``y_m = y_true + n_k`` (``noise``: time-major ``(N, B, p)``, or ``None``: exact)."""
 
+    trusted = True
     role = "sensor"
     reads = ("y_true",)
     writes = ("y_m",)
@@ -80,6 +82,7 @@ class ExtraSensor(LoopComponent):
     """The extra sensors a detector asks for (:meth:`~rzda_compare.detector.Detector.extra_measurements`): the
     named signals of the true plant's ``state`` with their noise (``noise``: time-major ``(N, B, q)``)."""
 
+    trusted = True
     role = "sensor"
     reads = ("state",)
     writes = ("y_x",)
@@ -103,6 +106,7 @@ class AttackBlock(LoopComponent):
     ``ahead``: the whole signal ``(N, B, m)`` of an open-loop attack computed before the run (its state is then
     not advanced sample by sample)."""
 
+    trusted = True
     role = "attack"
     reads = ("t", "r", "y_m")
     observes = ("u_p",)
@@ -124,15 +128,18 @@ class AttackBlock(LoopComponent):
             out["beta"] = a.sensor_signal(t, r, y)
         return out
 
-    def update(self, k, s):
-        if self.ahead is None:  # with disclosure resources it also watches the loop before onset
-            self.attack.advance(s["t"], s["y_m"], s["u_p"])
+    def has_update(self):
+        return self.ahead is None  # an open-loop signal computed ahead has no state to move
+
+    def update(self, k, s):  # with disclosure resources it also watches the loop before onset
+        self.attack.advance(s["t"], s["y_m"], s["u_p"])
 
 
 class ControllerBlock(LoopComponent):
     """The loop's controller: reads the reference and ``y``, writes ``u_c`` (a term of ``u_cmd``); ``c0`` is its
     initial state ``(B, n_c)``."""
 
+    trusted = True
     role = "controller"
     reads = ("r", "y")
     writes = ("u_c",)
@@ -156,6 +163,7 @@ class ControllerBlock(LoopComponent):
 class Saturation(LoopComponent):
     """The actuators' limits: ``u_p = sat(u_cmd)`` (:meth:`~rzda_compare.plant.Plant.saturate`)."""
 
+    trusted = True
     role = "actuator"
     reads = ("u_cmd",)
     writes = ("u_p",)
@@ -173,6 +181,7 @@ class DetectorBlock(LoopComponent):
     (:meth:`~rzda_compare.detector.Detector.recorded`) is recorded in :attr:`extra` ``{name: (N, B, k)}`` when
     ``publish``."""
 
+    trusted = True
     role = "detector"
     writes = ("residual",)
 
@@ -202,6 +211,7 @@ class AlarmBlock(LoopComponent):
     """The in-loop alarm: reads the time and the residual, writes the latched ``alarm`` ``(B,)``
     (:class:`~rzda_compare.metrics.CommissionedAlarm`, given started)."""
 
+    trusted = True
     role = "alarm"
     reads = ("t", "residual")
     writes = ("alarm",)
@@ -222,6 +232,7 @@ class RecoveryBlock(LoopComponent):
     loop has them, the residual, the alarm and the alarm's baseline (``alarm``: the loop's
     :class:`~rzda_compare.metrics.CommissionedAlarm`)."""
 
+    trusted = True
     role = "recovery"
     writes = ("z_r",)
     contributes = (("u_cmd", "z_r", -1),)
