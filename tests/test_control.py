@@ -115,7 +115,7 @@ def test_a_spec_with_an_unstable_lti_loop_is_refused_naming_the_controller():
 def test_kalman_gain_is_dlqes_gain_solved_once_and_handed_out_as_a_copy():
     import control as ct
 
-    from rzda_compare.control import _GAINS, kalman_gain
+    from rzda_compare.control.base import _GAINS, kalman_gain
 
     rng = np.random.default_rng(4)
     A = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
