@@ -27,7 +27,8 @@ __all__ = ["Hyperparameters", "Param", "ParamError", "PlantError"]
 
 
 class ParamError(ValueError):
-    """An invalid parameter value; ``str(err)`` is ``"<field>: <reason>"``.
+    """An invalid parameter value or spec field (also :class:`rzda_compare.SpecError`, the same class);
+    ``str(err)`` is ``"<field>: <reason>"``.
 
     Parameters
     ----------

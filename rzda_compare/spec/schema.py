@@ -18,24 +18,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
+from ..base import ParamError
 from .fields import _fmt_default
 
-
-class SpecError(ValueError):
-    """An invalid study specification; ``str(err)`` is ``"<field.path>: <reason>"``.
-
-    Parameters
-    ----------
-    path : str
-        The field's path, e.g. ``attack.onset``.
-    reason : str
-        What is wrong with it.
-    """
-
-    def __init__(self, path, reason):
-        self.path = path
-        self.reason = reason
-        super().__init__(f"{path}: {reason}")
+#: An invalid study specification: the one error class of a spec's fields and a component's parameters
+#: (:class:`~rzda_compare.base.ParamError`; ``str(err)`` is ``"<field.path>: <reason>"``).
+SpecError = ParamError
 
 
 _NUM = (int, float)
