@@ -326,7 +326,8 @@ class RobustZDA(Attack):
         k0 = int(on[0])
         alpha[k0] = self.signal(t[k0], r[k0], r[k0][None])[0]  # the first active sample starts the attack
         nf, z_n, xs, st = self.nf_, self.z_n_, self.x_star_, self.setup_
-        from .compiled import _code, cached, output_flow
+        from .compiled import cached, output_flow
+        from .compiled.cache import _code
 
         # traced once per attacker's model, operating point and normal-form code
         seq = cached(st.model, ("robust_zda", tuple(z_n), tuple(xs), type(nf)) + _code(nf, "H", "du_star"),

@@ -347,7 +347,8 @@ class Plant(PlantPlugin):
         """
         import copy
 
-        from .compiled import _code, cached
+        from .compiled import cached
+        from .compiled.cache import _code
 
         y = np.asarray(y_star, float)
         key = ("linearize", y.shape, y.tobytes(), None if Ts is None else float(Ts)) + \

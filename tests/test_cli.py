@@ -92,7 +92,7 @@ def test_a_summary_without_intervals_prints_the_values_alone():
 
     import pandas as pd
 
-    from rzda_compare.cli import _print_detection
+    from rzda_compare.cli.tables import _print_detection
 
     row = {"case": 0, "detector": "nominal_residual", "status": "ok", "error": "", "threshold": 1.44,
            "target_far": 0.01, "far": 0.01, "missed_rate": 0.0, "delay_median": 35.38, "auc": 1.0,

@@ -103,8 +103,8 @@ def test_lti_controller_refuses_bad_laws(kwargs, message):
 
 
 def test_a_spec_with_an_unstable_lti_loop_is_refused_naming_the_controller():
+    from rzda_compare.spec.probes import _check_stability
     from rzda_compare.spec.schema import SpecError
-    from rzda_compare.spec.validate import _check_stability
 
     bad = LTIController([-5.0], [1.0, 0.0], model=HydroTurbine())  # an integrator of the wrong sign
     with pytest.raises(SpecError, match=r"controller.*does not stabilise the linearised loop of HydroTurbine.*"

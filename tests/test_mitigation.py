@@ -158,7 +158,7 @@ def test_after_the_attack_the_nn_cancels_the_pi_integral_action_and_both_drift()
 
 
 def test_scenario_d_the_adaptive_baseline_does_not_stop_the_attack():
-    from rzda_compare.cli import _studies_dir
+    from rzda_compare.cli.reproduce import _studies_dir
     from rzda_compare.study import expand_cases, run_scenario
 
     raw = rc.spec.read_spec_file(_studies_dir() / "paper_d.toml")

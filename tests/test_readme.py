@@ -45,7 +45,7 @@ def test_a_number_reads_the_same_in_the_terminal_and_the_readme():
 
     import pandas as pd
 
-    from rzda_compare.cli import _print_detection
+    from rzda_compare.cli.tables import _print_detection
 
     path = README.parent / "docs" / "readme_results.py"
     spec = importlib.util.spec_from_file_location("readme_results", path)

@@ -196,7 +196,7 @@ def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_p
 
 
 def test_a_report_averages_no_bounds_into_error_bars(tmp_path):
-    from rzda_compare.report import _detector_pages
+    from rzda_compare.report.study_pages import _detector_pages
 
     rows = [{"case": i, "detector": d, "status": "ok", "x.a": a, "x.b": b, "threshold": 1.0, "target_far": 0.01,
              "far": 0.0, "far_lo": 0.0, "far_hi": 0.04, "missed_rate": 0.0, "missed_rate_lo": 0.0,

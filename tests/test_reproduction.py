@@ -8,7 +8,7 @@ from rzda_compare.reproduction import Reproduction, available_reproductions, get
 
 
 def test_the_paper_is_a_registered_reproduction_of_shipped_studies():
-    from rzda_compare.cli import _studies_dir
+    from rzda_compare.cli.reproduce import _studies_dir
     from rzda_compare.hydro_turbine.park import PARK2019
 
     assert available_reproductions() == {"behnia2025": BEHNIA2025, "park2019": PARK2019}

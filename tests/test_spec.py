@@ -181,7 +181,8 @@ class NoParams(ParamsNoPresets):
 
 
 def _plant(kind, **table):
-    from rzda_compare.spec import PlantSpec, _validate_plant
+    from rzda_compare.spec import PlantSpec
+    from rzda_compare.spec.components import _validate_plant
 
     with allow_imports():
         return PlantSpec.model_validate(_validate_plant({"kind": f"test_spec:{kind}", **table}))

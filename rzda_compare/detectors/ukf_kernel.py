@@ -464,7 +464,8 @@ class UKFKernel(_Compiled):
 def ukf_kernel(model):
     """The :class:`UKFKernel` of ``model``, traced once per model (:func:`~rzda_compare.compiled.cached`), or
     ``None`` (with one warning) when it cannot be compiled."""
-    from rzda_compare.compiled import _code, build_kernel, cached
+    from rzda_compare.compiled import build_kernel, cached
+    from rzda_compare.compiled.cache import _code
 
     def build():
         if not available():

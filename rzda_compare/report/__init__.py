@@ -24,7 +24,6 @@ from .folders import (
     ReportError,
     load_study_folder,
 )
-from .study_pages import _detector_pages as _detector_pages
 from .study_pages import display_names
 
 __all__ = ["ReportError", "build_report", "report_figures", "errata_rows", "load_study_folder", "display_names"]

@@ -28,9 +28,6 @@ References
 
 from __future__ import annotations
 
-from .bootstrap import _coded_auc as _coded_auc
-from .bootstrap import _coded_auc_loop as _coded_auc_loop
-from .bootstrap import _compiled_coded_auc as _compiled_coded_auc
 from .bootstrap import (
     auc_interval,
     bootstrap_interval,
@@ -38,7 +35,6 @@ from .bootstrap import (
     median_interval,
     rank_auc,
 )
-from .rates import _BLOCK as _BLOCK
 from .rates import (
     BINOMIAL_METHODS,
     INTERVALS,
@@ -47,7 +43,6 @@ from .rates import (
     certifiable_far,
     runs_to_certify,
 )
-from .rates import _check_level as _check_level
 
 __all__ = ["BINOMIAL_METHODS", "INTERVALS", "binomial_interval", "bootstrap_interval", "median_interval",
            "mean_interval", "rank_auc", "auc_interval", "certifiable_far", "runs_to_certify", "calibration_note"]

@@ -41,7 +41,7 @@ def _residuals(lp, det, trs, kinds):
         reference = lp.calibration_reference(condition)
     work, key = shared(), None
     if work is not None and all(trace_key(tr) is not None for tr in trs):
-        from ..compiled import _fingerprint
+        from ..compiled.cache import _fingerprint
 
         # what the residuals are computed from: the detector (its class and parameters' values; an object
         # among them by its identity, so a detector built again shares nothing), the traces, the reference and

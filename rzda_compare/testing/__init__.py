@@ -44,11 +44,6 @@ from .component_checks import (
     check_mitigator,
     check_plant,
 )
-from .component_checks import _attack_loop as _attack_loop
-from .component_checks import _feed as _feed
-from .component_checks import _mitigator_setup as _mitigator_setup
-from .component_checks import _preset_of as _preset_of
-from .component_checks import _rows as _rows
 from .component_checks import check_attack_batch_equals_single as check_attack_batch_equals_single
 from .component_checks import check_attack_before_reset as check_attack_before_reset
 from .component_checks import check_attack_reuse as check_attack_reuse
@@ -66,7 +61,6 @@ from .detector_checks import (
     on_plant,
     parametrize_with_checks,
 )
-from .detector_checks import _expect_value_error as _expect_value_error
 from .detector_checks import check_bad_input as check_bad_input
 from .detector_checks import check_batch_equals_single as check_batch_equals_single
 from .detector_checks import check_clone as check_clone
