@@ -34,7 +34,8 @@ class DetectorSetup:
     model : Plant
         The defender's nominal plant model.
     controller : Controller
-        The loop's controller (its gains and feedforward model).
+        The loop's controller law (its gains and feedforward model): a fresh instance with the same
+        parameters, so that nothing the loop's own object holds from its runs reaches the detector.
     x_design : tuple of floats, optional
         Design operating point: one output set-point per output.  Default: the
         plant's ``study_defaults["reference.level"]`` on every output.
@@ -82,6 +83,9 @@ class DetectorSetup:
         if not isinstance(self.controller, Controller):
             raise TypeError(f"DetectorSetup.controller must be a Controller (got "
                             f"{type(self.controller).__name__})")
+        # the controller's law, not the loop's object: what the loop's controller holds from its runs (the last
+        # reference it was given) does not reach a detector
+        object.__setattr__(self, "controller", type(self.controller)(**self.controller.get_params()))
         p = self.model.n_outputs
         if self.x_design is None:  # the plant's usual operating level
             level = type(self.model).study_default("reference.level", "DetectorSetup.x_design")

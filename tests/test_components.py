@@ -14,9 +14,10 @@ from rzda_compare.testing.loop import contract_loop
 
 
 class _Writes(LoopComponent):
-    def __init__(self, writes=(), reads=(), contributes=(), wraps=(), observes=()):
+    def __init__(self, writes=(), reads=(), contributes=(), wraps=(), observes=(), rate=1):
         self.writes, self.reads, self.contributes, self.wraps, self.observes = writes, reads, contributes, wraps, \
             observes
+        self.rate = rate
 
     def output(self, k, s):
         return {n: np.full((1, 2), float(k)) for n in self.writes + self.wraps}
@@ -29,9 +30,13 @@ def _ctx():
 
 @pytest.mark.parametrize("parts, message", [
     ([_Writes(reads=("u_c",)), _Writes(writes=("u_c",))], "reads 'u_c' before _Writes writes it"),
+    ([_Writes(writes=("u_c",)), _Writes(reads=("u_c",)), _Writes(wraps=("u_c",))], "reads 'u_c' before _Writes "
+                                                                                    "rewrites it"),
     ([_Writes(writes=("u_c",)), _Writes(writes=("u_c",))], "'u_c' is written by _Writes and by _Writes"),
     ([_Writes(reads=("y_m",))], "reads 'y_m', which no component of the loop writes"),
-    ([_Writes(wraps=("u_p",))], "wraps 'u_p' before any component writes it"),
+    ([_Writes(wraps=("u_p",))], "wraps 'u_p', which no component of the loop writes"),
+    ([_Writes(wraps=("u_p",)), _Writes(writes=("u_p",))], "wraps 'u_p' before _Writes writes it"),
+    ([_Writes(writes=("u_c",), rate=0)], "rate must be an integer >= 1"),
     ([_Writes(writes=("u_c",), contributes=(("u_cmd", "u_c", 1),)), _Writes(reads=("u_cmd",)),
       _Writes(writes=("alpha",), contributes=(("u_cmd", "alpha", 1),))], "reads 'u_cmd' before its last term"),
     ([_Writes(writes=("u_c",), contributes=(("u_cmd", "alpha", 1),))], "contributes 'alpha' to 'u_cmd' but does"),
@@ -69,25 +74,46 @@ def test_a_composed_signal_is_the_signed_sum_of_its_terms_in_loop_order_and_one_
     assert y_seen is y
 
 
-def test_a_component_receives_only_the_signals_it_declares():
-    class Snoop(LoopComponent):
-        reads = ("u_c",)
-
-        def output(self, k, s):
-            return {"seen": sorted(s)}
-
-        def signals(self, ctx):
-            return {}
-
+def test_a_component_receives_only_the_signals_it_declares_in_both_phases():
     got = {}
 
-    class Record(Snoop):
+    class Record(LoopComponent):
+        reads, observes = ("u_c",), ("u_p",)
+
         def output(self, k, s):
-            got[k] = sorted(s)
+            got["output"] = sorted(s)
             return {}
 
-    ClosedLoop([_Writes(writes=("u_c", "alpha")), Record()]).run(_ctx(), np.zeros((3, 2)), ())
-    assert got[0] == ["u_c"]  # not alpha, the time or the reference
+        def update(self, k, s):
+            got["update"] = sorted(s)
+
+    ClosedLoop([_Writes(writes=("u_c", "alpha")), Record(), _Writes(writes=("u_p",))]).run(
+        _ctx(), np.zeros((3, 2)), ())
+    assert got == {"output": ["u_c"], "update": ["u_c", "u_p"]}  # not alpha, the time or the reference
+
+
+@pytest.mark.parametrize("out, message", [
+    ({"u_c": np.zeros((1, 2)), "u_p": np.zeros((1, 2))}, r"returned \['u_c', 'u_p'\]; it declares \['u_c'\]"),
+    ({}, r"returned \[\]; it declares \['u_c'\]"),
+    ({"u_c": np.zeros((1, 1))}, r"'u_c' has shape \(1, 1\), expected \(1, 2\)"),
+])
+def test_what_a_component_returns_is_checked_against_what_it_declares(out, message):
+    class Bad(LoopComponent):
+        writes = ("u_c",)
+
+        def output(self, k, s):
+            return out
+
+    with pytest.raises(LoopError, match="Bad.output\\(\\) at sample 0: " if "shape" in message else "Bad.output"):
+        ClosedLoop([Bad()]).run(_ctx(), np.zeros((3, 2)), ())
+    with pytest.raises(LoopError, match=message):
+        ClosedLoop([Bad()]).run(_ctx(), np.zeros((3, 2)), ())
+
+
+def test_a_wrapped_term_is_what_its_composed_signal_is_made_of(loop_parts):
+    model, ctrl, ref = loop_parts
+    tr = simulate(model, ctrl, ref, horizon=20.0, n_runs=1, components=[_Gain("y_m", 2.0)])
+    np.testing.assert_array_equal(tr.y, 2.0 * tr.x)  # no sensor attack: y is y_m alone, after its wrapper
 
 
 def test_a_wrapper_goes_after_the_writer_and_a_second_readback_replaces_the_first():
@@ -171,15 +197,18 @@ def test_the_actuator_lag_filters_the_saturated_command(loop_parts, backend):
 
 
 class _Curious(Detector):
-    """Declares it knows the controller only and tries to read the reference."""
+    """Declares it knows the controller only and tries to read the reference, also where the loop's controller
+    object keeps the last one it was given."""
 
     knows = ("controller",)
     seen = []
+    held = []
 
     def _reset(self, setup, rng):
         type(self).seen.append(setup.reference)
 
     def _update(self, u_p, y):
+        type(self).held.append(getattr(self.setup_.controller, "_held", None))
         return np.zeros((u_p.shape[0], self.n_residuals_))
 
 
@@ -221,3 +250,109 @@ def test_a_curious_detector_in_a_study_sees_no_reference(tmp_path, monkeypatch):
     res = run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
     assert (res.summary["status"] == "ok").all()
     assert _Curious.seen and all(r is None for r in _Curious.seen)
+    assert _Curious.held and all(h is None for h in _Curious.held)
+
+
+class _Gain(LoopComponent):
+    """Multiplies one signal by a gain, in place (one half of a multiplicative watermark)."""
+
+    def __init__(self, signal, gain):
+        self.wraps, self.gain, self.reads = (signal,), gain, ()
+
+    def output(self, k, s):
+        return {self.wraps[0]: s[self.wraps[0]] * self.gain}
+
+
+def _sensor_bias():
+    from rzda_compare.attacks import WINDOW, Attack
+
+    class SensorBias(Attack):
+        """Adds 0.3 to every measured output on the window."""
+
+        parameters = dict(WINDOW)
+        writes = ("sensors",)
+
+        def _reset(self, setup, rng):
+            pass
+
+        def _start(self, x_star, y):
+            pass
+
+        def _alpha(self, y):
+            return np.zeros((y.shape[0], self.setup_.model.n_inputs))
+
+        def _advance(self, y, u_p):
+            pass
+
+        def _beta(self, t, r, y):
+            return np.full_like(y, 0.3)
+
+    return SensorBias(onset=40.0, end=80.0)
+
+
+def test_a_defence_in_two_parts_around_the_attack_wraps_the_sensor_and_the_composed_signal(loop_parts):
+    from rzda_compare.engine.loop import default_components
+
+    model, ctrl, ref = loop_parts
+    parts = [_Gain("y_m", 2.0), _Gain("y", 0.5)]  # a gain on what the sensors send, undone after the network
+    labels = [c.label for c in default_components(model, ctrl, state=np.zeros((1, 4)), c0=np.zeros((1, 2)), Ts=0.25,
+                                                  attack=_sensor_bias(), components=parts)]
+    assert labels.index("_Gain") == labels.index("OutputSensor") + 1  # before the attack reads y_m
+    assert labels[labels.index("attack SensorBias") + 1] == "_Gain"  # y wrapped after the attack's term
+    kw = dict(horizon=100.0, noise=MeasurementNoise(std=0.05), seed=3, n_runs=2)
+    tr = simulate(model, ctrl, ref, attack=_sensor_bias(), components=parts, **kw)
+    n = MeasurementNoise(std=0.05).sample(tr.t, 3, [0, 1], 2)
+    # the controller sees (2 (h(x) + n) + beta) / 2: the watermark undone, the attacker's part halved
+    np.testing.assert_allclose(tr.y, 0.5 * (2.0 * (tr.x + n) + tr.beta), rtol=0, atol=1e-12)
+    assert np.abs(tr.beta).max() == pytest.approx(0.3)
+
+
+def test_a_wrapper_of_a_composed_signal_before_its_last_term_is_refused():
+    loop = ClosedLoop([_Writes(writes=("u_c",), contributes=(("u_cmd", "u_c", 1),)), _Gain("u_cmd", 2.0),
+                       _Writes(writes=("alpha",), contributes=(("u_cmd", "alpha", 1),))])
+    with pytest.raises(LoopError, match="wraps 'u_cmd' before its term 'alpha' is ready"):
+        loop.check(_ctx())
+
+
+def test_a_component_at_a_slower_rate_holds_its_outputs_between_its_samples():
+    class Count(LoopComponent):
+        writes, rate = ("alpha",), 4
+
+        def start(self, ctx):
+            self.n_ = 0
+
+        def output(self, k, s):
+            self.n_ += 1
+            return {"alpha": np.full((1, 2), float(k))}
+
+    class Take(LoopComponent):
+        reads = ("alpha",)
+
+        def output(self, k, s):
+            seen.append(float(s["alpha"][0, 0]))
+            return {}
+
+    seen = []
+    ctx = LoopContext(plant=_ctx().plant, t=np.arange(10.0), Ts=1.0, n_sub=1, seed=0, run_ids=np.arange(1))
+    counter = Count()
+    ClosedLoop([counter, Take()]).run(ctx, np.zeros((10, 2)), ())
+    assert seen == [0, 0, 0, 0, 4, 4, 4, 4, 8, 8] and counter.n_ == 3
+
+
+def test_the_last_readback_given_is_the_loops_on_both_back_ends(loop_parts):
+    parts = [Readback(noise_std=0.1), Readback()]
+    det = resolve("detector", "nominal_residual")
+    whole = _run(loop_parts, "compiled", detector=det(), components=parts)
+    sample = _run(loop_parts, "numpy", detector=det(), components=[Readback(noise_std=0.1), Readback()])
+    assert whole.u_m is None and sample.u_m is None  # the exact one, given last, replaced the noisy one
+
+
+def test_a_readback_of_ones_own_runs_in_the_sample_loop_on_the_compiled_back_end(loop_parts):
+    class Offset(LoopComponent):
+        reads, writes = ("u_p",), ("u_m",)
+
+        def output(self, k, s):
+            return {"u_m": s["u_p"] + 0.5}
+
+    tr = _run(loop_parts, "compiled", detector=resolve("detector", "nominal_residual")(), components=[Offset()])
+    np.testing.assert_array_equal(tr.u_m, tr.u_p + 0.5)

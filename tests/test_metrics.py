@@ -287,23 +287,57 @@ def test_a_study_metric_is_in_results_summary_and_report(tmp_path, monkeypatch):
     res = rc.run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
     sm, rs = res.summary, pd.read_csv(tmp_path / "o" / "results.csv")
     att = rs[(rs["kind"] == "attacked") & (rs["detector"] == "nominal_residual")]
-    assert len(att) == 6 and att["dev"].notna().all()
+    assert len(att) == 6 and att["metric_dev"].notna().all()
     # the saved run (the example) computed again from its traces
     attack = json.loads((next((tmp_path / "o" / "cases").iterdir()) / "spec.json").read_text())["attack"]
     folder = next((tmp_path / "o" / "traces").iterdir())
     a, n = Trace.load(folder / "attacked.npz"), Trace.load(folder / "normal.npz")
     expect = InputDeviation().evaluate(rc.metrics.RunGroup.from_traces(a, n, attack["onset"], attack["end"]))
-    assert att.set_index("run").loc[int(a.run_ids[0]), "dev"] == pytest.approx(float(expect[0]), rel=1e-12)
+    assert att.set_index("run").loc[int(a.run_ids[0]), "metric_dev"] == pytest.approx(float(expect[0]), rel=1e-12)
     row = sm[sm["detector"] == "nominal_residual"].iloc[0]
-    assert row["dev"] == pytest.approx(float(np.median(att["dev"])), rel=1e-12)
-    assert (row["dev_lo"], row["dev_hi"]) == pytest.approx(median_interval(
-        att.sort_values("run")["dev"].to_numpy(), seed=np.random.SeedSequence([0, 0x6D657472], spawn_key=(0, 0))))
-    assert row["dev_unit"] == "V" and row["dev_meaning"].startswith("RMS over the attack window")
-    assert (sm.groupby("case")["dev"].nunique() == 1).all()  # the same on every detector's row of a case
+    assert row["metric_dev"] == pytest.approx(float(np.median(att["metric_dev"])), rel=1e-12)
+    seed = np.random.SeedSequence([0, 0x6D657472], spawn_key=(0, 0))
+    assert (row["metric_dev_lo"], row["metric_dev_hi"]) == pytest.approx(median_interval(
+        att.sort_values("run")["metric_dev"].to_numpy(), seed=seed))
+    assert row["metric_dev_unit"] == "V" and row["metric_dev_meaning"].startswith("RMS over the attack window")
+    assert (sm.groupby("case")["metric_dev"].nunique() == 1).all()  # the same on every detector's row of a case
     sys.modules.pop("my_metric", None)
     figures = report_figures([tmp_path / "o"])  # read from the tables: the metric's class is not imported
     page = [f for f in figures if any("the study's metrics" in t.get_text() for t in f.texts)]
     assert len(page) == 1 and "my_metric" not in sys.modules
     cells = [t.get_text() for ax in page[0].axes for tab in ax.tables for t in tab.get_celld().values()
              for t in [t.get_text()]]
-    assert any(c.startswith(f"{rc.style.fmt(row['dev'])} V") for c in cells)
+    assert any(c.startswith(f"{rc.style.fmt(row['metric_dev'])} V") for c in cells)
+
+
+def test_a_metric_that_reads_a_signal_is_given_it_recorded_and_a_derived_one_is_not_asked_for(tmp_path):
+    from pathlib import Path
+
+    from rzda_compare.metrics import Metric
+    from rzda_compare.spec import read_spec_file
+
+    class ControllerEffort(Metric):
+        """RMS of the controller output over the attack window."""
+
+        reads = ("u_c", "z", "h3")  # u_c is recorded for it; z and h3 derive from the state
+
+        def evaluate(self, group):
+            return np.sqrt(np.mean(group.attacked["u_c"][:, group.window] ** 2, axis=(1, 2)))
+
+    import sys
+    import types
+
+    mod = types.ModuleType("effort_metric")
+    mod.ControllerEffort = ControllerEffort
+    sys.modules["effort_metric"] = mod
+    try:
+        spec = read_spec_file(Path(__file__).resolve().parent.parent / "studies" / "smoke.toml")
+        spec.update(name="effort", noise={"noise_std": 0.05},
+                    metrics=[{"kind": "effort_metric:ControllerEffort", "label": "effort"}])
+        spec["sim"].update(n_runs=4)  # save_traces off: block 0 records only what is read
+        res = rc.run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
+    finally:
+        sys.modules.pop("effort_metric", None)
+    sm = res.summary
+    assert (sm["status"] == "ok").all() and sm["metric_effort"].between(0.5, 10).all()
+    assert "metric_effort_error" not in sm

@@ -35,11 +35,10 @@ class ClosedLoop:
     """
 
     def __init__(self, components):
-        comps = [c for c in components if not (c.wraps and not c.writes and c.identity())]
-        for c in comps:
+        for c in components:
             if not isinstance(c, LoopComponent):
                 raise TypeError(f"a loop component must be a LoopComponent (got {type(c).__name__})")
-        self.components = tuple(comps)
+        self.components = tuple(c for c in components if not (c.wraps and not c.writes and c.identity()))
 
     def __repr__(self):
         return "ClosedLoop(" + " -> ".join(c.label for c in self.components) + ")"
@@ -60,7 +59,8 @@ class ClosedLoop:
 
     def inserted(self, component):
         """A loop with ``component`` added: a component that writes a signal another one writes replaces that
-        one; a wrapper goes after the last writer or wrapper of the signal it wraps; otherwise at the end."""
+        one; a wrapper goes after the last writer, wrapper or term of the signal it wraps (a composed signal is
+        wrapped once its every term is in); otherwise at the end."""
         comps = list(self.components)
         for name in component.writes:
             old = self.writer(name)
@@ -68,7 +68,8 @@ class ClosedLoop:
                 comps[comps.index(old)] = component
                 return ClosedLoop(comps)
         for name in component.wraps:
-            last = max((i for i, c in enumerate(comps) if name in c.writes or name in c.wraps), default=None)
+            last = max((i for i, c in enumerate(comps) if name in c.writes or name in c.wraps
+                        or any(target == name for target, _, _ in c.contributes)), default=None)
             if last is None:
                 raise LoopError(f"{component.label} wraps {name!r}, which no component of the loop writes")
             comps.insert(last + 1, component)
@@ -77,54 +78,87 @@ class ClosedLoop:
 
     def check(self, ctx: LoopContext):
         """Check the wiring for the context's plant; returns ``(widths, composed)``: ``{signal: width}`` and
-        ``{composed signal: (position of its last term's writer, ((term, sign), ...))}``."""
-        widths, writer, composed = {}, {}, {}
+        ``{composed signal: (position after which it is formed, ((term, sign), ...))}``.
+
+        A signal is ready once its writer and every wrapper of it have run (a composed signal: once each of its
+        terms is ready); a component reads it only then, and a wrapper of it runs after its writer."""
+        widths, writer, wrappers, terms = {}, {}, {}, {}
         for i, c in enumerate(self.components):
-            for name, w in c.signals(ctx).items():
+            rate = c.rate
+            if not (isinstance(rate, (int, np.integer)) and rate >= 1):
+                raise LoopError(f"{c.label}: rate must be an integer >= 1 (samples of the loop; got {rate!r})")
+            declared = c.signals(ctx)
+            for name in c.wraps:
+                wrappers.setdefault(name, []).append(i)
+            for name, w in declared.items():
                 if name in c.wraps:
-                    if name not in writer:
-                        raise LoopError(f"{c.label} wraps {name!r} before any component writes it")
-                    if widths[name] != w:
-                        raise LoopError(f"{c.label} wraps {name!r} of width {widths[name]} as width {w}")
                     continue
                 if name in writer:
-                    raise LoopError(f"{name!r} is written by {writer[name].label} and by {c.label}: a signal has "
-                                    "one writer (several parts of one signal are declared as contributions)")
-                writer[name], widths[name] = c, int(w)
+                    raise LoopError(f"{name!r} is written by {self.components[writer[name]].label} and by "
+                                    f"{c.label}: a signal has one writer (several parts of one signal are declared "
+                                    "as contributions)")
+                writer[name], widths[name] = i, int(w)
             for target, term, sign in c.contributes:
                 if term not in c.writes:
                     raise LoopError(f"{c.label} contributes {term!r} to {target!r} but does not write it")
                 if sign not in (1, -1):
                     raise LoopError(f"{c.label}: the sign of its term of {target!r} must be +1 or -1 (got {sign!r})")
-                last, terms = composed.get(target, (i, ()))
-                composed[target] = (i, terms + ((term, sign),))
-        for target, (_, terms) in composed.items():
+                terms.setdefault(target, []).append((term, sign))
+        ready = {name: max([pos] + wrappers.get(name, [])) for name, pos in writer.items()}
+        composed = {}
+        for target, parts in terms.items():
             if target in writer:
-                raise LoopError(f"{target!r} is composed of {', '.join(t for t, _ in terms)} and also written by "
-                                f"{writer[target].label}")
-            ws = {widths[t] for t, _ in terms}
+                raise LoopError(f"{target!r} is composed of {', '.join(t for t, _ in parts)} and also written by "
+                                f"{self.components[writer[target]].label}")
+            ws = {widths[t] for t, _ in parts}
             if len(ws) != 1:
-                raise LoopError(f"the terms of {target!r} ({', '.join(t for t, _ in terms)}) differ in width")
+                raise LoopError(f"the terms of {target!r} ({', '.join(t for t, _ in parts)}) differ in width")
             widths[target] = ws.pop()
+            formed = max(ready[t] for t, _ in parts)
+            composed[target] = (formed, tuple(parts))
+            ready[target] = max([formed] + wrappers.get(target, []))
+            early = [w for w in wrappers.get(target, []) if w <= formed]
+            if early:
+                last = max(parts, key=lambda p: ready[p[0]])[0]
+                raise LoopError(f"{self.components[early[0]].label} wraps {target!r} before its term {last!r} is "
+                                f"ready ({self.components[ready[last]].label}): a composed signal is wrapped after "
+                                "its last term")
+        for name, at in wrappers.items():
+            formed = writer.get(name, composed.get(name, (None,))[0])
+            if formed is None:
+                raise LoopError(f"{self.components[at[0]].label} wraps {name!r}, which no component of the loop "
+                                "writes")
+            if at[0] <= formed:
+                raise LoopError(f"{self.components[at[0]].label} wraps {name!r} before "
+                                f"{self.components[formed].label} writes it")
+            for i in at:
+                w = self.components[i].signals(ctx).get(name, widths[name])
+                if int(w) != widths[name]:
+                    raise LoopError(f"{self.components[i].label} wraps {name!r} of width {widths[name]} as width {w}")
         for i, c in enumerate(self.components):
-            for name in tuple(c.reads) + tuple(c.wraps):
+            for name in c.reads:
                 if name in EXOGENOUS:
                     continue
-                if name in composed:
-                    if composed[name][0] >= i:
-                        raise LoopError(f"{c.label} reads {name!r} before its last term is written "
-                                        f"({self.components[composed[name][0]].label})")
-                    continue
-                if name not in writer:
+                if name not in ready:
                     raise LoopError(f"{c.label} reads {name!r}, which no component of the loop writes "
-                                    f"(written: {', '.join(sorted(writer))})")
-                if self.components.index(writer[name]) >= i:
-                    raise LoopError(f"{c.label} reads {name!r} before {writer[name].label} writes it: move "
-                                    f"{c.label} after it")
+                                    f"(written: {', '.join(sorted(ready))})")
+                if ready[name] >= i:
+                    raise LoopError(self._too_early(c, i, name, writer, wrappers, composed))
             for name in c.observes:
-                if name not in writer and name not in composed and name not in EXOGENOUS:
+                if name not in ready and name not in EXOGENOUS:
                     raise LoopError(f"{c.label} observes {name!r}, which no component of the loop writes")
         return widths, composed
+
+    def _too_early(self, c, i, name, writer, wrappers, composed):
+        """The message of component ``c`` (position ``i``) reading ``name`` before it is ready."""
+        if name in composed and composed[name][0] >= i:
+            return (f"{c.label} reads {name!r} before its last term is written "
+                    f"({self.components[composed[name][0]].label})")
+        if name in writer and writer[name] >= i:
+            return f"{c.label} reads {name!r} before {self.components[writer[name]].label} writes it: move it after"
+        w = min(p for p in wrappers.get(name, []) if p >= i)
+        return (f"{c.label} reads {name!r} before {self.components[w].label} rewrites it: a signal is read once "
+                "its wrappers have run")
 
     def start(self, ctx: LoopContext):
         """Check the wiring and start every component; returns :meth:`check`'s result."""
@@ -160,9 +194,11 @@ class ClosedLoop:
         # declares) reads the sample's mapping itself; any other gets a mapping of what it declares only
         outs, ups = [], []
         for i, c in enumerate(self.components):
-            rate = max(int(c.rate), 1)
+            rate = int(c.rate)
             reads = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps)))
-            outs.append((c.output, reads, tuple(after.get(i, ())), rate, i))
+            output = c.output if c.trusted else _checked(c, {n: widths[n] for n in tuple(c.writes) + tuple(c.wraps)},
+                                                         B)
+            outs.append((output, reads, tuple(after.get(i, ())), rate, i))
             if c.has_update():
                 seen = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps) +
                                                                   tuple(c.observes) + tuple(c.writes)))
@@ -186,6 +222,23 @@ class ClosedLoop:
                 if rate == 1 or k % rate == 0:
                     update(k, s if seen is None else {n: s[n] for n in seen if n in s})
         return rec
+
+
+def _checked(c, want, B):
+    """``c.output`` checking what it returns: exactly the signals it declares, each ``(B, width)``."""
+    def output(k, s):
+        out = c.output(k, s)
+        if not isinstance(out, dict) or set(out) != set(want):
+            got = sorted(out) if isinstance(out, dict) else type(out).__name__
+            raise LoopError(f"{c.label}.output() at sample {k} returned {got}; it declares "
+                            f"{sorted(want)} (writes and wraps)")
+        for name, v in out.items():
+            if np.shape(v) != (B, want[name]):
+                raise LoopError(f"{c.label}.output() at sample {k}: {name!r} has shape {np.shape(v)}, expected "
+                                f"({B}, {want[name]})")
+        return out
+
+    return output
 
 
 def _compose(s, terms):

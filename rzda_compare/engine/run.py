@@ -8,7 +8,7 @@ import numpy as np
 
 from ..attacks import Attack, AttackSetup
 from ..compiled import DEFAULT_BACKEND, check_backend
-from ..components import LoopComponent, LoopContext
+from ..components import LoopComponent, LoopContext, Readback
 from ..control import Controller
 from ..detector import Detector, DetectorSetup
 from ..metrics import AlarmRule, CommissionedAlarm
@@ -198,8 +198,9 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         if not isinstance(comp, LoopComponent):
             raise TypeError(f"components: {type(comp).__name__} is not a LoopComponent")
     ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend)
-    # parts that only measure the applied input (a readback) leave the loop as it is: it may run whole
-    after = all((comp.wraps and comp.identity()) or (set(comp.writes) == {"u_m"} and not comp.wraps)
+    # the package's readback only measures the applied input (and a wrapper that changes nothing leaves the loop):
+    # the loop may run whole, the readback after it; any other component runs in the sample loop
+    after = all(isinstance(comp, Readback) or (comp.wraps and not comp.writes and comp.identity())
                 for comp in components)
     h = Ts / n_sub
     # an in-loop detector that switches nothing leaves the loop as it is: the loop runs whole, then the detector
@@ -207,7 +208,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     kernels = None if not after else _whole_loop_kernels(plant, controller, attack, None if passive else detector,
                                                          mitigator, applied, backend)
     if kernels is not None:
-        readback = next((comp for comp in components if "u_m" in comp.writes), None)
+        readback = next((comp for comp in reversed(components) if isinstance(comp, Readback)), None)  # the last one
         measured = readback is not None and not readback.identity()
         need = ({"y", "u_p"} if passive else set()) | ({"u_p"} if measured else set())
         rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all,

@@ -9,6 +9,7 @@ from .page import caption, draw_table, new_page, table_height
 
 
 def _cell(row, label):
+    label = f"metric_{label}"  # its columns (rzda_compare.study.tables.metric_column)
     v = row.get(label, np.nan)
     if f"{label}_error" in row and isinstance(row[f"{label}_error"], str) and row[f"{label}_error"]:
         return "failed"

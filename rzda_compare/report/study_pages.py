@@ -305,8 +305,8 @@ def _attack_pages(st):
 def _metric_pages(st):
     """The study's own metrics (``[[metrics]]``), one row per case, when it declares any."""
     sm, name, case0 = st["summary"], _name(st), st["case0"]
-    metrics = [(m.label, m.kind, _first(sm, f"{m.label}_meaning", m.kind)) for m in getattr(case0, "metrics", [])
-               if m.label in sm]
+    metrics = [(m.label, m.kind, _first(sm, f"metric_{m.label}_meaning", m.kind)) for m in
+               getattr(case0, "metrics", []) if f"metric_{m.label}" in sm]
     if not metrics:
         return []
     return [_Page(f"{name}/study_metrics", f"{name}: the study's metrics",

@@ -83,6 +83,9 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
         cls = resolve(group, kind, spec=True)
     except RegistryError as exc:
         raise SpecError(f"{path}.kind", str(exc)) from None
+    if not hasattr(cls, "validate_params"):  # a loop component or metric of one's own declares its parameters too
+        raise SpecError(f"{path}.kind", f"{kind} must also derive from rzda_compare.base.Hyperparameters (its "
+                        "declared parameters), as the examples of the docs do")
     if flat:
         params = {k: v for k, v in table.items() if k not in ("kind", "label")}
         prefix = path

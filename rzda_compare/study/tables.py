@@ -15,7 +15,7 @@ from ..stats import auc_interval, binomial_interval, calibration_note, median_in
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case
 
-__all__ = ["finalize_case", "summarize_detection", "TRADEOFF_TARGETS"]
+__all__ = ["finalize_case", "summarize_detection", "metric_column", "TRADEOFF_TARGETS"]
 
 
 def _case_columns(case):
@@ -131,28 +131,34 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
 _METRIC_TAG = 0x6D657472
 
 
+def metric_column(label):
+    """The column of the metric labelled ``label`` in ``results.csv`` and ``summary.csv``: ``metric_<label>``
+    (a prefix of its own, so that no label can take a score's column)."""
+    return f"metric_{label}"
+
+
 def _metric_values(case, ev_res):
-    """``[[metrics]]`` of a case from its evaluation blocks: ``({label: (n_runs,) values in run order},
+    """``[[metrics]]`` of a case from its evaluation blocks: ``({column: (n_runs,) values in run order},
     {summary column: value})``, the summary holding each metric's median over the attacked runs with its
-    bootstrap interval (``<label>``, ``<label>_lo``, ``<label>_hi``; seeded by ``sim.seed``, the case and the
+    bootstrap interval (``metric_<label>``, ``..._lo``, ``..._hi``; seeded by ``sim.seed``, the case and the
     metric's position, so every detector's row of the case shows the same numbers), its unit and meaning
-    (``<label>_unit``, ``<label>_meaning``: the report reads them without importing the metric), or, for a
-    metric that failed, ``<label>_error``."""
+    (``..._unit``, ``..._meaning``: the report reads them without importing the metric), or, for a metric that
+    failed, ``..._error``."""
     per_run, cols = {}, {}
     for j, entry in enumerate(case.spec.metrics):
+        col = metric_column(entry.label)
         metric = build("metric", entry)
-        cols[f"{entry.label}_unit"], cols[f"{entry.label}_meaning"] = str(metric.unit), metric.describe()
+        cols[f"{col}_unit"], cols[f"{col}_meaning"] = str(metric.unit), metric.describe()
         got = [r.get("metrics", {}).get(entry.label) for r in ev_res]
         bad = next((g for g in got if isinstance(g, str)), None)
         if bad is not None or any(g is None for g in got):
-            cols[entry.label], cols[f"{entry.label}_error"] = np.nan, bad or "not computed"
+            cols[col], cols[f"{col}_error"] = np.nan, bad or "not computed"
             continue
         v = np.concatenate(got)
-        per_run[entry.label] = v
+        per_run[col] = v
         seed = np.random.SeedSequence([int(case.spec.sim.seed), _METRIC_TAG], spawn_key=(case.index, j))
         finite = v[np.isfinite(v)]
-        _with_interval(cols, entry.label, float(np.median(finite)) if finite.size else np.nan,
-                       median_interval(v, seed=seed))
+        _with_interval(cols, col, float(np.median(finite)) if finite.size else np.nan, median_interval(v, seed=seed))
     return per_run, cols
 
 

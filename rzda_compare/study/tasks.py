@@ -12,6 +12,7 @@ import json
 import numpy as np
 
 from ..detector import measure_signals
+from ..engine.records import RECORDABLE
 from ..metrics import RunGroup, evaluate_metrics, reduce_statistic
 from .cases import Task
 from .loop import build_loop, shared, shared_work, simulation_spec, trace_key
@@ -294,7 +295,7 @@ def _run_task(task):
         # the detectors read u_p and y (and the plant's signals, derived from the state); a saved trace everything
         metrics = lp.metrics() if task.part == "evaluation" else []
         keep = None if (task.part == "evaluation" and task.block == 0 and spec.sim.save_traces) else tuple(
-            dict.fromkeys(READ + tuple(n for _, m in metrics for n in m.reads)))
+            dict.fromkeys(READ + tuple(n for _, m in metrics for n in m.reads if n in RECORDABLE)))
         if task.part == "calibration":
             traces = lp.calibration_traces(run_ids, record=READ)
         elif lp.mitigator_labels:
