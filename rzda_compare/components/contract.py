@@ -126,7 +126,9 @@ class LoopComponent:
     rate : int
         It runs every ``rate`` samples of the loop (its outputs held in between; 1: every sample).
     secrets : tuple of str
-        Names of the random streams it keeps secret (a defence's watermark); drawn from a stream of its own.
+        Names of what it keeps secret (a defence's watermark), for the tables; a secret is drawn from a random
+        stream of the component's own (:meth:`LoopContext.stream`), so that no other stream moves.  The
+        framework does not hand it to any other component.
     trusted : bool
         The framework's own blocks set it: they receive the sample's whole mapping and hand the object they
         wrap (a detector, an attack, the plant) exactly what it declares.  Any other component receives a
