@@ -198,7 +198,8 @@ class ClosedLoop:
             reads = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps)))
             output = c.output if c.trusted else _checked(c, {n: widths[n] for n in tuple(c.writes) + tuple(c.wraps)},
                                                          B)
-            outs.append((output, reads, tuple(after.get(i, ())), rate, i))
+            write = getattr(c, "write", None) if c.trusted and rate == 1 else None  # a block writes into the sample
+            outs.append((output, write, reads, tuple(after.get(i, ())), rate, i))
             if c.has_update():
                 seen = None if c.trusted else tuple(dict.fromkeys(tuple(c.reads) + tuple(c.wraps) +
                                                                   tuple(c.observes) + tuple(c.writes)))
@@ -206,7 +207,12 @@ class ClosedLoop:
         held = [None] * len(outs)
         for k in range(N):
             s = {"t": t[k], "r": r_all[k]}
-            for output, reads, done, rate, i in outs:
+            for output, write, reads, done, rate, i in outs:
+                if write is not None:
+                    write(k, s)
+                    for target, terms in done:
+                        s[target] = s[terms] if terms.__class__ is str else _compose(s, terms)
+                    continue
                 if rate == 1:
                     out = output(k, s if reads is None else {n: s[n] for n in reads})
                 elif k % rate == 0 or held[i] is None:  # another rate: its outputs held between its samples

@@ -15,12 +15,26 @@ __all__ = ["PlantBlock", "OutputSensor", "ExtraSensor", "AttackBlock", "Controll
            "DetectorBlock", "AlarmBlock", "RecoveryBlock"]
 
 
-class PlantBlock(LoopComponent):
+class _Block(LoopComponent):
+    """A framework block: it writes its signals into the sample's mapping itself (:meth:`write`, the scheduler's
+    fast path); :meth:`output`, the contract's form, returns them."""
+
+    trusted = True
+
+    def write(self, k, s):  # pragma: no cover - each block writes its own
+        raise NotImplementedError
+
+    def output(self, k, s):
+        d = dict(s)
+        self.write(k, d)
+        return {n: d[n] for n in self.writes}
+
+
+class PlantBlock(_Block):
     """The true plant: writes its ``state`` at the sample (in the plant's coordinates) and ``y_true``; its
     update integrates it over the sample with ``u_p`` held (RK4, ``n_sub`` steps), under the disturbances
     ``applied`` (:func:`~rzda_compare.disturbances.combine_effects`; ``None``: none)."""
 
-    trusted = True
     role = "plant"
     writes = ("state", "y_true")
     observes = ("u_p",)
@@ -40,10 +54,11 @@ class PlantBlock(LoopComponent):
         self.flow_ = plant_flow(self.plant) if ctx.backend == "compiled" and self.applied is None else None
         self.dflows_ = {} if ctx.backend == "compiled" else None  # the disturbed plants' compiled steps
 
-    def output(self, k, s):
+    def write(self, k, s):
         plant, current = self.plant, self.current_
         st = self.state_ if self.applied is None or current is plant else plant.state_from(current, self.state_)
-        return {"state": st, "y_true": plant.output(st)}
+        s["state"] = st
+        s["y_true"] = plant.output(st)
 
     def update(self, k, s):
         u_p, plant, h, n_sub = s["u_p"], self.plant, self.h_, self.n_sub_
@@ -58,10 +73,9 @@ class PlantBlock(LoopComponent):
             self.state_ = _disturbed_step(self.current_, self.state_, u_p, self.applied, k, h, n_sub, self.dflows_)
 
 
-class OutputSensor(LoopComponent):
+class OutputSensor(_Block):
     """The output sensors: ``y_m = y_true + n_k`` (``noise``: time-major ``(N, B, p)``, or ``None``: exact)."""
 
-    trusted = True
     role = "sensor"
     reads = ("y_true",)
     writes = ("y_m",)
@@ -70,19 +84,18 @@ class OutputSensor(LoopComponent):
     def __init__(self, noise=None):
         self.noise = noise
 
-    def output(self, k, s):
+    def write(self, k, s):
         y = s["y_true"]
-        return {"y_m": y if self.noise is None else y + self.noise[k]}
+        s["y_m"] = y if self.noise is None else y + self.noise[k]
 
     def whole(self, s):
         return None
 
 
-class ExtraSensor(LoopComponent):
+class ExtraSensor(_Block):
     """The extra sensors a detector asks for (:meth:`~rzda_compare.detector.Detector.extra_measurements`): the
     named signals of the true plant's ``state`` with their noise (``noise``: time-major ``(N, B, q)``)."""
 
-    trusted = True
     role = "sensor"
     reads = ("state",)
     writes = ("y_x",)
@@ -93,12 +106,12 @@ class ExtraSensor(LoopComponent):
     def signals(self, ctx):
         return {"y_x": len(self.requests)}
 
-    def output(self, k, s):
+    def write(self, k, s):
         sig = self.plant.signals(s["state"])
-        return {"y_x": np.stack([sig[n] for n, _ in self.requests], axis=-1) + self.noise[k]}
+        s["y_x"] = np.stack([sig[n] for n, _ in self.requests], axis=-1) + self.noise[k]
 
 
-class AttackBlock(LoopComponent):
+class AttackBlock(_Block):
     """An attack: reads the time, the reference and what the sensors measured; writes ``alpha`` (a term of
     ``u_cmd``) and, when it writes the sensors (its :meth:`~rzda_compare.attacks.Attack.resources`), ``beta``
     (a term of ``y``).  Its update moves the attacker's state, watching ``y_m`` and the applied ``u_p``.
@@ -106,7 +119,6 @@ class AttackBlock(LoopComponent):
     ``ahead``: the whole signal ``(N, B, m)`` of an open-loop attack computed before the run (its state is then
     not advanced sample by sample)."""
 
-    trusted = True
     role = "attack"
     reads = ("t", "r", "y_m")
     observes = ("u_p",)
@@ -121,12 +133,11 @@ class AttackBlock(LoopComponent):
     def label(self):
         return f"attack {type(self.attack).__name__}"
 
-    def output(self, k, s):
+    def write(self, k, s):
         a, t, r, y = self.attack, s["t"], s["r"], s["y_m"]
-        out = {"alpha": a.signal(t, r, y) if self.ahead is None else self.ahead[k]}
+        s["alpha"] = a.signal(t, r, y) if self.ahead is None else self.ahead[k]
         if self.sensors:  # what the controller and the detectors see; the attacker read the sensors themselves
-            out["beta"] = a.sensor_signal(t, r, y)
-        return out
+            s["beta"] = a.sensor_signal(t, r, y)
 
     def has_update(self):
         return self.ahead is None  # an open-loop signal computed ahead has no state to move
@@ -135,11 +146,10 @@ class AttackBlock(LoopComponent):
         self.attack.advance(s["t"], s["y_m"], s["u_p"])
 
 
-class ControllerBlock(LoopComponent):
+class ControllerBlock(_Block):
     """The loop's controller: reads the reference and ``y``, writes ``u_c`` (a term of ``u_cmd``); ``c0`` is its
     initial state ``(B, n_c)``."""
 
-    trusted = True
     role = "controller"
     reads = ("r", "y")
     writes = ("u_c",)
@@ -155,15 +165,13 @@ class ControllerBlock(LoopComponent):
     def start(self, ctx):
         self.c_ = self.c0
 
-    def output(self, k, s):
-        u_c, self.c_ = self.controller.step(self.c_, s["r"], s["y"], self.Ts)
-        return {"u_c": u_c}
+    def write(self, k, s):
+        s["u_c"], self.c_ = self.controller.step(self.c_, s["r"], s["y"], self.Ts)
 
 
-class Saturation(LoopComponent):
+class Saturation(_Block):
     """The actuators' limits: ``u_p = sat(u_cmd)`` (:meth:`~rzda_compare.plant.Plant.saturate`)."""
 
-    trusted = True
     role = "actuator"
     reads = ("u_cmd",)
     writes = ("u_p",)
@@ -171,17 +179,16 @@ class Saturation(LoopComponent):
     def __init__(self, plant):
         self.plant = plant
 
-    def output(self, k, s):
-        return {"u_p": self.plant.saturate(s["u_cmd"])}
+    def write(self, k, s):
+        s["u_p"] = self.plant.saturate(s["u_cmd"])
 
 
-class DetectorBlock(LoopComponent):
+class DetectorBlock(_Block):
     """The in-loop detector: reads the measured input ``u_m`` and ``y`` (and ``y_x``, the extra signals it asked
     for), never the applied input or the plant; writes its ``residual``.  What it publishes
     (:meth:`~rzda_compare.detector.Detector.recorded`) is recorded in :attr:`extra` ``{name: (N, B, k)}`` when
     ``publish``."""
 
-    trusted = True
     role = "detector"
     writes = ("residual",)
 
@@ -200,18 +207,16 @@ class DetectorBlock(LoopComponent):
     def start(self, ctx):
         self.extra, self.N_, self.B_ = {}, ctx.n_samples, ctx.n_runs
 
-    def output(self, k, s):
+    def write(self, k, s):
         y = s["y"] if "y_x" not in s else np.concatenate([s["y"], s["y_x"]], axis=-1)
-        res = self.detector.update(s["u_m"], y)
+        s["residual"] = self.detector.update(s["u_m"], y)
         _publish(self.detector, self.extra, k, self.N_, self.B_, ("extra",) if self.publish else ())
-        return {"residual": res}
 
 
-class AlarmBlock(LoopComponent):
+class AlarmBlock(_Block):
     """The in-loop alarm: reads the time and the residual, writes the latched ``alarm`` ``(B,)``
     (:class:`~rzda_compare.metrics.CommissionedAlarm`, given started)."""
 
-    trusted = True
     role = "alarm"
     reads = ("t", "residual")
     writes = ("alarm",)
@@ -222,17 +227,16 @@ class AlarmBlock(LoopComponent):
     def signals(self, ctx):
         return {"alarm": 1}
 
-    def output(self, k, s):
-        return {"alarm": self.alarm.update(s["t"], s["residual"])}
+    def write(self, k, s):
+        s["alarm"] = self.alarm.update(s["t"], s["residual"])
 
 
-class RecoveryBlock(LoopComponent):
+class RecoveryBlock(_Block):
     """A recovery (:class:`~rzda_compare.mitigation.Mitigator`): writes its correction ``z_r`` from the previous
     sample (a term of ``u_cmd`` with sign -1); its update computes the next one from ``y``, ``u_c`` and, when the
     loop has them, the residual, the alarm and the alarm's baseline (``alarm``: the loop's
     :class:`~rzda_compare.metrics.CommissionedAlarm`)."""
 
-    trusted = True
     role = "recovery"
     writes = ("z_r",)
     contributes = (("u_cmd", "z_r", -1),)
@@ -249,8 +253,8 @@ class RecoveryBlock(LoopComponent):
     def start(self, ctx):
         self.correction_ = np.zeros((ctx.n_runs, ctx.plant.n_inputs))
 
-    def output(self, k, s):
-        return {"z_r": self.correction_}
+    def write(self, k, s):
+        s["z_r"] = self.correction_
 
     def update(self, k, s):
         self.correction_ = self.mitigator.update(s["y"], s.get("residual"), s.get("alarm"),
