@@ -63,3 +63,19 @@ def test_combine_writes_the_bytes_pandas_writes_for_the_stacked_case_tables(tmp_
         want = pd.concat([pd.read_csv(out / "cases" / f"c{i}" / "results.csv") for i in range(2)], ignore_index=True)
         assert (out / "results.csv").read_bytes() == want.to_csv(index=False).encode(), label
         pd.testing.assert_frame_equal(tables["results"], want)
+
+
+def test_the_manifest_states_the_results_format(tmp_path):
+    import json
+    from pathlib import Path
+
+    from rzda_compare.spec import read_spec_file
+    from rzda_compare.study import run_study
+    from rzda_compare.study.store import RESULTS_FORMAT
+
+    spec = read_spec_file(Path(__file__).resolve().parent.parent / "studies" / "smoke.toml")
+    spec.update(noise={"noise_std": 0.05}, detectors=[{"kind": "input_drift"}])
+    spec["sim"].update(n_runs=2)
+    spec["calibration"].update(n_runs=20)
+    run_study(spec, tmp_path / "o", progress="none")
+    assert json.loads((tmp_path / "o" / "manifest.json").read_text())["results_format"] == RESULTS_FORMAT == 2

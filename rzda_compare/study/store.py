@@ -35,8 +35,8 @@ import pandas as pd
 from ..spec import spec_hash
 from .cases import Case
 
-__all__ = ["StudyError", "StudyInterrupted", "FolderLock", "check_out", "code_version", "prepare_out", "task_path",
-           "write_task", "read_task", "drop_tasks", "write_case", "combine"]
+__all__ = ["RESULTS_FORMAT", "StudyError", "StudyInterrupted", "FolderLock", "check_out", "code_version", "prepare_out",
+           "task_path", "write_task", "read_task", "drop_tasks", "write_case", "combine"]
 
 
 class StudyError(ValueError):
@@ -131,6 +131,7 @@ def _component_sources(cases):
         named += [("detector", d.kind) for d in s.detectors]
         named += [("mitigator", m.kind) for m in s.mitigators]
         named += [("disturbance", d.kind) for d in s.disturbances]
+        named += [("component", c.kind) for c in s.components] + [("metric", m.kind) for m in s.metrics]
         for group, kind in named:
             mod = sys.modules.get(resolve(group, kind).__module__)
             f = getattr(mod, "__file__", None)
@@ -138,6 +139,12 @@ def _component_sources(cases):
                 continue
             out[mod.__name__] = hashlib.sha256(Path(f).read_bytes()).hexdigest()[:16]
     return dict(sorted(out.items()))
+
+
+#: The version of a study folder's layout and columns, in its manifest (``results_format``): 2 adds the loop's
+#: components (``[[components]]``; traces with ``u_m`` where the readback is not exact) and the study's metrics
+#: (``metric_<label>`` columns); a folder without it is of format 1.
+RESULTS_FORMAT = 2
 
 
 def code_version(cases=None):
@@ -241,7 +248,8 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
     if out.exists() and any(not _hidden(p) for p in out.iterdir()):
         raise StudyError(f"--out {out}: is not empty and holds no study manifest; choose another folder")
     out.mkdir(parents=True, exist_ok=True)
-    info = {"spec_name": raw.get("name"), "spec_hash": h, "code": code, "versions": _versions(),
+    info = {"results_format": RESULTS_FORMAT, "spec_name": raw.get("name"), "spec_hash": h, "code": code,
+            "versions": _versions(),
             "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "cases": [{"case": c.index, "case_id": c.case_id, "params": dict(c.params),
                        "seed": int(c.spec.sim.seed), "evaluation_runs": [0, c.n_eval],
