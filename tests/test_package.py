@@ -113,3 +113,13 @@ def test_every_exported_callable_documents_its_parameters_and_returns():
                 missing.append(f"{name}: no Returns")
         missing += [f"{name}({p}): not under Parameters" for p in params if p not in given]
     assert missing == []
+
+
+def test_every_package_folder_is_installed():
+    import tomllib
+
+    root = Path(__file__).resolve().parent.parent
+    declared = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = {".".join(p.parent.relative_to(root).parts) for p in (root / "rzda_compare").rglob("__init__.py")
+               if "__pycache__" not in p.parts}
+    assert folders - declared == set()  # a folder left out is missing from `pip install .`
