@@ -88,9 +88,6 @@ class OutputSensor(_Block):
         y = s["y_true"]
         s["y_m"] = y if self.noise is None else y + self.noise[k]
 
-    def whole(self, s):
-        return None
-
 
 class ExtraSensor(_Block):
     """The extra sensors a detector asks for (:meth:`~rzda_compare.detector.Detector.extra_measurements`): the

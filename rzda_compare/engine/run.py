@@ -127,6 +127,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                                                                      alarm is None):
         raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
     check_backend(backend)
+    components = tuple(components)
+    for comp in components:  # before any part is reset
+        if not isinstance(comp, LoopComponent):
+            raise TypeError(f"components: {type(comp).__name__} is not a LoopComponent")
     keep = set(RECORDABLE if record is None else record) - {"state"}  # the state is always kept
     if not keep <= set(RECORDABLE):
         raise ValueError(f"record: unknown array(s) {sorted(keep - set(RECORDABLE))} (known: {', '.join(RECORDABLE)})")
@@ -193,10 +197,6 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
             applied = None
 
-    components = tuple(components)
-    for comp in components:
-        if not isinstance(comp, LoopComponent):
-            raise TypeError(f"components: {type(comp).__name__} is not a LoopComponent")
     ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend)
     # the package's readback only measures the applied input (and a wrapper that changes nothing leaves the loop):
     # the loop may run whole, the readback after it; any other component runs in the sample loop
