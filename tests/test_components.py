@@ -356,3 +356,15 @@ def test_a_readback_of_ones_own_runs_in_the_sample_loop_on_the_compiled_back_end
 
     tr = _run(loop_parts, "compiled", detector=resolve("detector", "nominal_residual")(), components=[Offset()])
     np.testing.assert_array_equal(tr.u_m, tr.u_p + 0.5)
+
+
+def test_a_component_that_replaces_a_term_writer_must_contribute_the_term_too():
+    from rzda_compare.engine.loop import default_components
+
+    model, ctrl, _ = contract_loop()
+    loop = default_components(model, ctrl, state=np.zeros((1, 4)), c0=np.zeros((1, 2)), Ts=0.25)
+    with pytest.raises(LoopError, match="replaces controller PIController as the writer of 'u_c' but does not "
+                                        "contribute 'u_c' to 'u_cmd'"):
+        loop.inserted(_Writes(writes=("u_c",), reads=("y",)))
+    mine = loop.inserted(_Writes(writes=("u_c",), reads=("y",), contributes=(("u_cmd", "u_c", 1),)))
+    assert [c.label for c in mine].count("_Writes") == 1

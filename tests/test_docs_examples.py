@@ -45,15 +45,14 @@ def test_the_example_spec_leaves_every_framework_section_out_and_runs(examples, 
     assert (sm["status"] == "ok").all() and sm.loc["nominal_residual", "missed_rate"] == 0.0
 
 
-def test_the_example_component_runs_beside_the_default_loop_and_changes_what_detectors_read(examples, tmp_path,
-                                                                                            monkeypatch):
+def test_the_example_component_runs_in_a_study_beside_the_default_loop(examples, tmp_path, monkeypatch):
     monkeypatch.chdir(EXAMPLES)
     assert main(["run", "my_actuator.toml", "--out", str(tmp_path / "o"), "--quiet", "--allow-imports"]) == 0
     sm = pd.read_csv(tmp_path / "o" / "summary.csv")
     assert (sm["status"] == "ok").all()
     loops = list(dict.fromkeys(sm["components"]))
     assert loops == ["default loop", "my_actuator:SlowPump(readback_std=0.01, tau=10.0)"]
-    # the slow pump delays what the model-free input detector sees of the attack
+    # with the slow pump (its lag and its noisy readback together) the model-free input detector sees the attack later
     delay = sm.set_index(["components", "detector"])["delay_median"]
     assert delay[(loops[1], "input_drift")] > delay[(loops[0], "input_drift")]
 

@@ -65,6 +65,13 @@ class ClosedLoop:
         for name in component.writes:
             old = self.writer(name)
             if old is not None:
+                lost = [(target, term) for target, term, _ in old.contributes
+                        if (target, term) not in {(t, n) for t, n, _ in component.contributes}]
+                if lost:
+                    target, term = lost[0]
+                    raise LoopError(f"{component.label} replaces {old.label} as the writer of {name!r} but does not "
+                                    f"contribute {term!r} to {target!r} as it did (declare contributes = "
+                                    f"(({target!r}, {term!r}, +1 or -1),))")
                 comps[comps.index(old)] = component
                 return ClosedLoop(comps)
         for name in component.wraps:
