@@ -101,8 +101,7 @@ def time_layouts(B, horizon, repeat):
     alpha = attack.open_loop_signal(t, r)
     x0, u0 = plant.steady_state(r[0])
     S0, C0 = np.tile(x0, (B, 1)), np.tile(ctrl.initial_state_at(u0, r[0], TS), (B, 1))
-    kp, ki = ctrl.pi_form()
-    args = (S0, C0, r, ctrl.u_ff_sequence(r), alpha, None, kp, ki, TS, TS, 1)
+    args = (S0, C0, r, ctrl.u_ff_sequence(r), alpha, None, ctrl.law_kernel(TS), TS, TS, 1)
     out = {}
     for name, fn in (("batch", kern.closed_loop_batch), ("run", kern.closed_loop)):
         out[name] = cpu(lambda fn=fn: fn(*args, keep_uc=False), max(repeat, 3)) / (B * N)

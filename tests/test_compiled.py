@@ -102,9 +102,10 @@ def test_the_compiled_rk4_step_equals_rk4_autonomous(plant):
 
 def test_a_kernel_is_written_once_to_the_cache_and_loaded_once_per_process():
     a, b = PlantKernels(PLANT), PlantKernels(NOMINAL)
-    assert a.module is b.module
+    law = CTRL.law_kernel(0.25)
+    assert a.module_for(law) is b.module_for(law)
     files = list(cache_dir().glob("rzda_kernel_*.py"))
-    assert any(f.read_text().endswith(a.source) for f in files)
+    assert any(f.read_text().endswith(a.source_for(law)) for f in files)
 
 
 def test_compiled_objects_pickle_without_their_module():
@@ -211,11 +212,14 @@ def test_compiled_detectors_agree_with_their_numpy_path_also_when_continued(name
     np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=tol)
 
 
-def test_the_nominal_loop_kernel_needs_a_pi():
-    with pytest.raises(TraceError, match="decentralised PI"):
-        from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
+def test_the_nominal_loop_kernel_needs_a_controller_with_a_law_kernel():
+    from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
 
-        NominalLoopKernel(NOMINAL, object())
+    windup = rc.PIController(kp=CTRL.kp, ki=CTRL.ki, model=NOMINAL, anti_windup="conditional")
+    assert windup.law_kernel(0.25) is None
+    for ctrl in (windup, object()):
+        with pytest.raises(TraceError, match="law kernel"):
+            NominalLoopKernel(NOMINAL, ctrl, Ts=0.25)
 
 
 class _Branchy(LevelFourTank):
@@ -391,11 +395,11 @@ def test_the_batch_innermost_loop_kernel_equals_the_run_by_run_one_bit_for_bit()
     x0, u0 = PLANT.steady_state(r[0])
     s0, c0 = np.tile(x0, (B, 1)), np.tile(CTRL.initial_state_at(u0, r[0], 0.25), (B, 1))
     noise = RNG.normal(0.0, 0.1, (B, N, 2))
-    kp, ki = CTRL.pi_form()
+    law = CTRL.law_kernel(0.25)
     for keep in (True, False):
         args = (s0, c0, r, CTRL.u_ff_sequence(r), alpha)
-        a = kern.closed_loop(*args, noise, kp, ki, 0.25, 0.125, 2, keep_uc=keep, keep_up=True)
-        b = kern.closed_loop_batch(*args, np.ascontiguousarray(noise.swapaxes(0, 1)), kp, ki, 0.25, 0.125, 2,
+        a = kern.closed_loop(*args, noise, law, 0.25, 0.125, 2, keep_uc=keep, keep_up=True)
+        b = kern.closed_loop_batch(*args, np.ascontiguousarray(noise.swapaxes(0, 1)), law, 0.25, 0.125, 2,
                                    keep_uc=keep, keep_up=True)
         for x, y in zip(a, b, strict=True):
             assert (x is None) == (y is None) and (x is None or np.array_equal(x, y))
@@ -444,7 +448,8 @@ def test_a_plant_is_traced_once_per_class_and_values_in_a_process():
     a, b = plant_kernels(PLANT), plant_kernels(ft.four_tank(ft.TRUE))  # another instance, the same values
     assert a is b
     assert plant_kernels(ft.four_tank(ft.NOMINAL)) is not a  # other values: traced (the machine code is shared)
-    assert plant_kernels(ft.four_tank(ft.NOMINAL)).module is a.module
+    law = CTRL.law_kernel(0.25)
+    assert plant_kernels(ft.four_tank(ft.NOMINAL)).module_for(law) is a.module_for(law)
 
 
 def test_np_linalg_solve_of_one_equation_is_a_division_and_a_larger_system_is_refused():
@@ -523,3 +528,54 @@ def test_the_compiled_back_end_names_no_detector_attack_or_plant():
             names |= {name, target.split(":")[1]}
     text = "\n".join(p.read_text() for p in Path(compiled.__file__).parent.glob("*.py"))
     assert sorted(n for n in names if re.search(rf"\b{re.escape(n)}\b", text, re.I)) == []
+
+
+def _park_trace():
+    from rzda_compare.hydro_turbine import HYDRO_SU, HydroTurbine
+
+    plant, model = HydroTurbine(HYDRO_SU), HydroTurbine()
+    ctrl = rc.LTIController([1.8124, -18.8558, 0.1523], [0.01, 1.0, 0.0], model=model)
+    ref = rc.Steps([0.0, 0.005], [5.0])
+    return plant, model, ctrl, ref
+
+
+def test_an_lti_controllers_whole_loop_is_compiled_and_agrees_with_numpy(monkeypatch):
+    plant, _, ctrl, ref = _park_trace()
+    kw = dict(horizon=20.0, Ts=0.01, n_runs=3, noise=rc.MeasurementNoise(std=0.0005), x0=[0.011, 0.0, 0.0])
+    a = rc.simulate(plant, ctrl, ref, backend="numpy", **kw)
+
+    def sample_loop(*args, **kwargs):
+        raise AssertionError("the compiled back end ran the loop sample by sample")
+
+    monkeypatch.setattr("rzda_compare.components.closed_loop.ClosedLoop.run", sample_loop)
+    b = rc.simulate(plant, ctrl, ref, backend="compiled", **kw)
+    assert np.abs(a.u_p).max() > 0.01
+    for name in ("state", "y", "u_c", "u_p"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("name,kw", [
+    ("nominal_residual", {}), ("nominal_reference", {}), ("disturbance_observer", {}), ("controller_replica", {}),
+    ("augmented_observer", {"measure": ["P"], "noise_std": 0.001}),
+    ("augmented_observer", {"measure": ["P"], "noise_std": 0.001, "drive": "command"})])
+def test_an_lti_controllers_law_is_compiled_into_the_detectors_and_agrees_with_numpy(name, kw, monkeypatch):
+    from rzda_compare.detector import Detector, measure_signals
+
+    plant, model, ctrl, ref = _park_trace()
+    tr = rc.simulate(plant, ctrl, ref, horizon=20.0, Ts=0.01, n_runs=2, noise=rc.MeasurementNoise(std=0.0005),
+                     x0=[0.011, 0.0, 0.0], attack=rc.RobustZDA(onset=10.0, end=20.0, delta0=0.001))
+    y = tr.y
+    if name == "augmented_observer":
+        y = np.concatenate([tr.y, measure_signals(tr.signals, (("P", 0.001),), 0, tr.run_ids)], axis=-1)
+    record = {"t": tr.t[:400], "u_p": tr.u_p[0, :400], "y": tr.y[0, :400]}
+    out = {}
+    for backend in ("numpy", "compiled"):
+        if backend == "compiled":  # no sample-by-sample fallback on the compiled back end
+            monkeypatch.setattr(Detector, "_run", lambda self, u, y: pytest.fail("ran sample by sample"))
+        d = make_detector(name, **kw)
+        d.reset(DetectorSetup(model=model, controller=ctrl, n_runs=2, Ts=0.01, backend=backend, reference=ref,
+                              measured=("P",) if name == "augmented_observer" else (), commissioning=record))
+        out[backend] = np.concatenate([d.run(tr.u_p[:, :900], y[:, :900]), d.run(tr.u_p[:, 900:], y[:, 900:])],
+                                      axis=1)
+    assert np.isfinite(out["numpy"]).all() and np.abs(out["numpy"]).max() > 0
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-11)

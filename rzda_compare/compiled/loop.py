@@ -12,27 +12,26 @@ from .trace import TraceError, trace
 __all__ = ["PlantKernels", "plant_kernels", "DisturbedLoop", "disturbed_loop"]
 
 
-def _loop_source(parts, n, m, p):
-    """The whole-loop kernel (PI + a known additive input + plant) with the plant's traced functions inlined."""
+def _loop_source(parts, law, n, m, p):
+    """The whole-loop kernel (the controller's law + a known additive input + plant) with the plant's traced
+    functions and the law's lines (:class:`~rzda_compare.control.kernel.LawKernel`) inlined."""
     i8, i12, i16 = " " * 8, " " * 12, " " * 16
     return ("@njit(cache=True, nogil=True)\n"
-            "def closed_loop(s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
+            "def closed_loop(s0, c0, r, uff, alpha, noise, law, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
             "                rs, ry, ruc, rup):\n"
             '    """Every run over every sample: measure, PI, add alpha, saturate, RK4 (rs, ry, ruc, rup: the\n'
             '    recorded state, output, controller output and plant input; a record of one sample is scratch)."""\n'
             "    noisy = noise.shape[1] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
-            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) +
-            _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
+            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) + law.load("law", " " * 4) +
             "    for b in range(s0.shape[0]):\n" + _each(n, "x_{i} = s0[b, {i}]", i8) +
-            _each(m, "ci_{i} = c0[b, {i}]", i8) +
+            _each(law.n_state, "ci_{i} = c0[b, {i}]", i8) +
             "        for k in range(r.shape[0]):\n" + _each(n, "rs[b, k, {i}] = x_{i}", i12) +
             _emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "y_{}", "o", i12) +
             "            if noisy:\n" + _each(p, "y_{i} = y_{i} + noise[b, k, {i}]", i16) +
             _each(p, "ry[b, k, {i}] = y_{i}", i12) +
             _each(m, "e_{i} = r[k, {i}] - y_{i}", i12) +
-            _each(m, "uc_{i} = uff[k, {i}] + kp_{i} * e_{i} + ki_{i} * ci_{i}", i12) +
-            _each(m, "ci_{i} = ci_{i} + Ts * e_{i}", i12) +
+            law.output("uc_{}", "uff[k, {}]", "e_{}", "ci_{}", i12) + law.update("ci_{}", "e_{}", "ci_{}", i12) +
             _each(m, "ua_{i} = uc_{i} + alpha[k, {i}]", i12) +
             _each(m, "ruc[b, k * kuc, {i}] = uc_{i}", i12) +
             _emit(parts["sat"], {"u": "ua_{}"}, "c_sat_{}", "up_{}", "v", i12) +
@@ -41,7 +40,7 @@ def _loop_source(parts, n, m, p):
             _rk4_block(parts["rhs"], parts["proj"], n, "up_{}", i16, "r", local=True))
 
 
-def _loop_source_batch(parts, n, m, p, q=0, gain=False):
+def _loop_source_batch(parts, law, n, m, p, q=0, gain=False):
     """The whole-loop kernel with the batch innermost: sample by sample, each phase of a sample (measure and
     control; every RK4 sub-step) over every run in turn, the runs' loop innermost so that the compiler
     vectorises it; the same operations, in the same order, for every run.  Run-major records ``(B, N, k)``,
@@ -59,9 +58,8 @@ def _loop_source_batch(parts, n, m, p, q=0, gain=False):
                 _emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "y_{}", "o", i12) +
                 (_each(p, "y_{i} = y_{i} + noise[k, b, {i}]", i12) if noisy else "") +
                 _each(p, "ry[b, k, {i}] = y_{i}", i12) +
-                _each(m, "e_{i} = r_{i} - y_{i}", i12) + _each(m, "ci_{i} = C[{i}, b]", i12) +
-                _each(m, "uc_{i} = f_{i} + kp_{i} * e_{i} + ki_{i} * ci_{i}", i12) +
-                _each(m, "C[{i}, b] = ci_{i} + Ts * e_{i}", i12) +
+                _each(m, "e_{i} = r_{i} - y_{i}", i12) + _each(law.n_state, "ci_{i} = C[{i}, b]", i12) +
+                law.output("uc_{}", "f_{}", "e_{}", "ci_{}", i12) + law.update("C[{}, b]", "e_{}", "ci_{}", i12) +
                 _each(m, "ua_{i} = uc_{i} + a_{i}", i12) +
                 _each(m, "ruc[b, k * kuc, {i}] = uc_{i}", i12) +
                 _emit(parts["sat"], {"u": "ua_{}"}, "c_sat_{}", "up_{}", "v", i12) +
@@ -69,7 +67,7 @@ def _loop_source_batch(parts, n, m, p, q=0, gain=False):
                 "".join(f"{i12}U[{m + j}, b] = E[k, b, {j}]\n" for j in range(q)))
 
     return ("@njit(cache=True, nogil=True)\n"
-            "def closed_loop_batch(X, C, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
+            "def closed_loop_batch(X, C, r, uff, alpha, noise, law, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
             "                      rs, ry, ruc, rup" + (", G, E" if disturbed else "") + "):\n"
             '    """closed_loop, the batch innermost: X (n, B), C (m, B) the state and the integrator (advanced in\n'
             '    place); noise (N, B, p); records (B, N, k) (a record of one sample is scratch, not kept)."""\n'
@@ -77,8 +75,7 @@ def _loop_source_batch(parts, n, m, p, q=0, gain=False):
             f"    U = np.empty(({m + q}, B))\n"
             "    noisy = noise.shape[0] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
-            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) +
-            _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
+            "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) + law.load("law", " " * 4) +
             "    for k in range(r.shape[0]):\n" + _each(m, "r_{i} = r[k, {i}]", i8) +
             _each(m, "f_{i} = uff[k, {i}]", i8) + _each(m, "a_{i} = alpha[k, {i}]", i8) +
             "        if noisy:\n" + "".join("    " + ln + "\n" for ln in measure(True).splitlines()) +
@@ -88,6 +85,26 @@ def _loop_source_batch(parts, n, m, p, q=0, gain=False):
             _each(m + q, "up_{i} = U[{i}, b]", i16) +
             _rk4_block(parts["rhs"], parts["proj"], n, "up_{}", i16, "r", local=True) +
             _each(n, "X[{i}, b] = x_{i}", i16))
+
+
+def _law(law, args):
+    """``(law, (Ts, h, n_sub))`` of the whole-loop calls' arguments after ``noise``: a law kernel and three
+    numbers, or (deprecated, the calls before controllers shipped their kernels) the PI's gains ``kp, ki`` and
+    three numbers."""
+    if hasattr(law, "output") and hasattr(law, "consts"):
+        if len(args) != 3:
+            raise TypeError(f"the whole loop takes a law kernel then Ts, h, n_sub (got {len(args)} numbers)")
+        return law, tuple(args)
+    if len(args) != 4:
+        raise TypeError("the whole loop takes a law kernel (Controller.law_kernel(Ts)) then Ts, h, n_sub")
+    import warnings
+
+    from ..control.kernel import PIKernel
+
+    warnings.warn("PlantKernels.closed_loop(..., kp, ki, Ts, h, n_sub) is deprecated: pass the controller's "
+                  "law_kernel(Ts) instead of kp, ki (this form goes in the next release)", DeprecationWarning,
+                  stacklevel=3)
+    return PIKernel(law, args[0]), tuple(args[1:])
 
 
 class PlantKernels(_Compiled):
@@ -109,12 +126,39 @@ class PlantKernels(_Compiled):
         for name, want in (("rhs", n), ("proj", n), ("out", p), ("sat", m)):
             if self.parts[name].n_out != want:
                 raise TraceError(f"{plant.name}.{name} returns {self.parts[name].n_out} values, not {want}")
-        self.source = "\n\n".join([_loop_source(self.parts, n, m, p), _loop_source_batch(self.parts, n, m, p)])
-        self.module = _module(self.source)
         self.n, self.m, self.p = n, m, p
+        self._modules = {}
 
-    def closed_loop(self, s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, *, keep_uc=True, keep_up=True):
-        """``(state, y, u_c, u_p)`` run-major ``(B, N, k)`` (``u_c``/``u_p`` ``None`` when not kept)."""
+    def _sources(self, law):
+        return [_loop_source(self.parts, law, self.n, self.m, self.p),
+                _loop_source_batch(self.parts, law, self.n, self.m, self.p)]
+
+    def source_for(self, law):
+        """The generated source of the loop with the controller's ``law`` (a
+        :class:`~rzda_compare.control.kernel.LawKernel`)."""
+        return "\n\n".join(self._sources(law))
+
+    def module_for(self, law):
+        """The compiled module of :meth:`source_for` (built once per kind and size of law: its constants are an
+        argument)."""
+        key = (type(law), law.n_state, getattr(law, "m", None), getattr(law, "p", None))
+        mod = self._modules.get(key)
+        if mod is None:
+            mod = self._modules[key] = _module(self.source_for(law))
+        return mod
+
+    def __getstate__(self):  # pickled without the compiled modules (a worker loads them from the cache)
+        return {k: v for k, v in self.__dict__.items() if k != "_modules"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, _modules={})
+
+    def closed_loop(self, s0, c0, r, uff, alpha, noise, law, *args, keep_uc=True, keep_up=True):
+        """``(state, y, u_c, u_p)`` run-major ``(B, N, k)`` (``u_c``/``u_p`` ``None`` when not kept).
+
+        ``law``: the controller's :meth:`~rzda_compare.control.Controller.law_kernel`, then ``Ts, h, n_sub``.
+        """
+        law, (Ts, h, n_sub) = _law(law, args)
         B, N = s0.shape[0], r.shape[0]
         f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         rs = np.empty((B, N, self.n))
@@ -123,15 +167,16 @@ class PlantKernels(_Compiled):
         rup = np.empty((B, N if keep_up else 1, self.m))
         noise = np.zeros((B, 0, self.p)) if noise is None else f64(noise)
         c = {k: t.consts for k, t in self.parts.items()}
-        self.module.closed_loop(f64(s0), f64(c0), f64(r), f64(uff), f64(alpha), noise, f64(kp), f64(ki),
-                                float(Ts), float(h), int(n_sub), c["rhs"], c["proj"], c["out"], c["sat"],
-                                rs, ry, ruc, rup)
+        self.module_for(law).closed_loop(f64(s0), f64(c0), f64(r), f64(uff), f64(alpha), noise, f64(law.consts),
+                                         float(Ts), float(h), int(n_sub), c["rhs"], c["proj"], c["out"], c["sat"],
+                                         rs, ry, ruc, rup)
         return rs, ry, (ruc if keep_uc else None), (rup if keep_up else None)
 
-    def closed_loop_batch(self, s0, c0, r, uff, alpha, noise, kp, ki, Ts, h, n_sub, *, keep_uc=True, keep_up=True,
+    def closed_loop_batch(self, s0, c0, r, uff, alpha, noise, law, *args, keep_uc=True, keep_up=True,
                           gain=None, inputs=None):
         """:meth:`closed_loop` with the batch innermost (``noise`` time-major ``(N, B, p)``): the same numbers and
         records.  ``gain`` and ``inputs``: a :class:`DisturbedLoop`'s, time-major."""
+        law, (Ts, h, n_sub) = _law(law, args)
         B, N = s0.shape[0], r.shape[0]
         f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         rs = np.empty((B, N, self.n))
@@ -142,9 +187,9 @@ class PlantKernels(_Compiled):
         c = {k: t.consts for k, t in self.parts.items()}
         X, C = f64(np.transpose(s0)), f64(np.transpose(c0))  # the run axis last
         extra = self._extra(gain, inputs, N, B)
-        self.module.closed_loop_batch(X, C, f64(r), f64(uff), f64(alpha), noise, f64(kp), f64(ki), float(Ts),
-                                      float(h), int(n_sub), c["rhs"], c["proj"], c["out"], c["sat"], rs, ry, ruc, rup,
-                                      *extra)
+        self.module_for(law).closed_loop_batch(X, C, f64(r), f64(uff), f64(alpha), noise, f64(law.consts), float(Ts),
+                                               float(h), int(n_sub), c["rhs"], c["proj"], c["out"], c["sat"], rs, ry,
+                                               ruc, rup, *extra)
         return rs, ry, (ruc if keep_uc else None), (rup if keep_up else None)
 
     def _extra(self, gain, inputs, N, B):
@@ -170,9 +215,11 @@ class DisturbedLoop(PlantKernels):
         if self.parts["rhs"].n_out != n:
             raise TraceError(f"{plant.name}: the disturbed vector field returns {self.parts['rhs'].n_out} values, "
                              f"not {n}")
-        self.source = _loop_source_batch(self.parts, n, m, p, q=q, gain=gain)
-        self.module = _module(self.source)
         self.n, self.m, self.p, self.q, self.gain = n, m, p, q, gain
+        self._modules = {}
+
+    def _sources(self, law):
+        return [_loop_source_batch(self.parts, law, self.n, self.m, self.p, q=self.q, gain=self.gain)]
 
     def closed_loop(self, *args, **kwargs):
         raise NotImplementedError("a DisturbedLoop has the batch-innermost kernel only (closed_loop_batch)")

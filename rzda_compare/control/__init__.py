@@ -14,9 +14,10 @@ References
 """
 
 from .base import ANTI_WINDUP, DISCRETISATIONS, Controller, closed_loop_poles, kalman_gain
+from .kernel import LawKernel, PIKernel, StateSpaceKernel
 from .loops import loop_rest_state, loop_step
 from .lti import LTIController
 from .pi import PIController
 
 __all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "loop_step", "loop_rest_state",
-           "kalman_gain", "ANTI_WINDUP", "DISCRETISATIONS"]
+           "kalman_gain", "ANTI_WINDUP", "DISCRETISATIONS", "LawKernel", "PIKernel", "StateSpaceKernel"]

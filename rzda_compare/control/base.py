@@ -73,6 +73,27 @@ class Controller(Hyperparameters):
         m = getattr(self, "model", None)
         return np.zeros(np.shape(r)[:-1] + ((m.n_inputs if m is not None else np.shape(r)[-1]),))
 
+    def u_ff_sequence(self, r):
+        """``u_ff`` of every row of ``r`` ``(N, p)``, each row computed as :meth:`step` computes it (once per
+        stretch where the row is held: a reference is mostly held)."""
+        r = np.asarray(r, dtype=float)
+        if len(r) == 0:
+            return np.zeros((0, self.model.n_inputs))
+        start = np.flatnonzero(np.concatenate([[True], np.any(r[1:] != r[:-1], axis=1)]))  # where r changes
+        held = np.stack([self.u_ff(np.array(r[k])) for k in start])
+        return np.repeat(held, np.diff(np.append(start, len(r))), axis=0)
+
+    def law_kernel(self, Ts):
+        """The controller's own kernel: its law at sample period ``Ts`` as compiled code
+        (:class:`~rzda_compare.control.kernel.LawKernel`), which the compiled loops inline.
+
+        Returns
+        -------
+        LawKernel or None
+            ``None`` (the default) when the law has no kernel: the loops that run it run on numpy.
+        """
+        return None
+
     def pi_form(self):
         """The controller's law as a decentralised PI, when it is one: what compiled paths run.
 

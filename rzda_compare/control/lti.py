@@ -7,6 +7,7 @@ import numpy as np
 from ..base import Param
 from ..plant import Plant
 from .base import DISCRETISATIONS, Controller
+from .kernel import StateSpaceKernel
 
 __all__ = ["LTIController"]
 
@@ -101,6 +102,13 @@ class LTIController(Controller):
                 sd = ct.c2d(ct.ss(A, B, C, D), Ts, method=self.method)
                 self._discrete[Ts] = tuple(np.asarray(M, float) for M in (sd.A, sd.B, sd.C, sd.D))
         return self._discrete[Ts]
+
+    def law_kernel(self, Ts):
+        """:class:`~rzda_compare.control.kernel.StateSpaceKernel` of the law discretised at ``Ts``
+        (:meth:`discrete`), unless a subclass changes :meth:`output` or :meth:`step` (then ``None``)."""
+        if type(self).step is not LTIController.step or type(self).u_ff is not LTIController.u_ff:
+            return None
+        return StateSpaceKernel(*self.discrete(Ts))
 
     def u_ff(self, r):
         if not self.feedforward:

@@ -7,6 +7,7 @@ import numpy as np
 from ..base import Param
 from ..plant import Plant
 from .base import ANTI_WINDUP, Controller
+from .kernel import PIKernel
 
 __all__ = ["PIController"]
 
@@ -86,6 +87,12 @@ class PIController(Controller):
         own = type(self).output is PIController.output and type(self).step is PIController.step
         return (self.proportional_gain, self.integral_gain) if own and self.anti_windup == "none" else None
 
+    def law_kernel(self, Ts):
+        """:class:`~rzda_compare.control.kernel.PIKernel` when the law is a plain PI (:meth:`pi_form`), else
+        ``None``."""
+        form = self.pi_form()
+        return None if form is None else PIKernel(*form)
+
     def state_space(self):
         """``(0, I, diag(ki), diag(kp))``: the integrators ``c' = e`` and ``u = kp e + ki c`` (anti-windup aside)."""
         m = len(self.kp)
@@ -112,16 +119,6 @@ class PIController(Controller):
             r = np.array(r, dtype=float)
             last = self._held = (r, self.u_ff(r))
         return last[1]
-
-    def u_ff_sequence(self, r):
-        """``u_ff`` of every row of ``r`` ``(N, p)``, each row computed as :meth:`step` computes it (once per
-        stretch where the row is held: a reference is mostly held)."""
-        r = np.asarray(r, dtype=float)
-        if len(r) == 0:
-            return np.zeros((0, self.model.n_inputs))
-        start = np.flatnonzero(np.concatenate([[True], np.any(r[1:] != r[:-1], axis=1)]))  # where r changes
-        held = np.stack([self.u_ff(np.array(r[k])) for k in start])
-        return np.repeat(held, np.diff(np.append(start, len(r))), axis=0)
 
     def step(self, c, r, y, Ts):
         """``(u_c, c_next)``: the output now and the integrator after one sample of ``Ts``."""

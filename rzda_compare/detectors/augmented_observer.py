@@ -222,18 +222,19 @@ class AugmentedObserver(Detector):
         return innov
 
     def _run(self, u_p, y):
-        """A whole record in one compiled kernel when the setup's back end is compiled (a PI for the loop and the
-        command); else sample by sample (:meth:`_update`)."""
+        """A whole record in one compiled kernel when the setup's back end is compiled (for the loop and the
+        command: a controller with a law kernel); else sample by sample (:meth:`_update`)."""
         st = self.setup_
         model, ctrl, p = st.model, st.controller, st.model.n_outputs
         kern = None
         own = all(getattr(type(self), k) is getattr(AugmentedObserver, k) for k in ("_update", "_measure", "_command"))
-        pi = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.pi_form() is not None
-        if st.backend == "compiled" and own and (self.drive == "u_p" or pi):
+        law = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.law_kernel(st.Ts) is not None
+        if st.backend == "compiled" and own and (self.drive == "u_p" or law):
             from rzda_compare.compiled import build_kernel
             from rzda_compare.detectors.augmented_observer_kernel import AugmentedKernel
 
-            kern = build_kernel(lambda: AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate),
+            kern = build_kernel(lambda: AugmentedKernel(model, ctrl, self._measure, self.drive, self.saturate,
+                                                        Ts=st.Ts),
                                 f"AugmentedObserver on {model.name}")
         if kern is None:
             return super()._run(u_p, y)
@@ -249,7 +250,7 @@ class AugmentedObserver(Detector):
                 self.c_ = np.asarray(ctrl.state_for_output(u_p[:, 0], r, y[:, 0, :p], st.Ts), float)
             r0, ff0 = np.asarray(self.setpoint_, float), ctrl.u_ff(np.array(self.setpoint_, dtype=float))
         s_hat = np.array(self.s_hat_, dtype=float)
-        c = np.zeros((u_p.shape[0], m)) if self.c_ is None else np.array(self.c_, dtype=float)
+        c = np.zeros((u_p.shape[0], kern.law.n_state)) if self.c_ is None else np.array(self.c_, dtype=float)
         L = getattr(self, "L_", np.zeros((model.n_states, y.shape[2])))
         res = kern.run(s_hat, c, u_p, y, L, r0, ff0, st.Ts, self._h, st.n_sub)
         self.s_hat_ = s_hat

@@ -14,9 +14,11 @@ from rzda_compare.compiled.codegen import (
     _rk4_block,
 )
 from rzda_compare.compiled.trace import TraceError, trace
+from rzda_compare.control.kernel import PIKernel
+from rzda_compare.detectors.nominal_residual_kernel import _law_of
 
 
-def _augmented_source(parts, n, m, p, q, drive, saturate):
+def _augmented_source(parts, law, n, m, p, q, drive, saturate):
     """The augmented observer over a whole record, the batch innermost (see
     :class:`~rzda_compare.detectors.augmented_observer.AugmentedObserver`): per sample the innovation on every
     measured channel and the model's input (its loop, ``u_p`` or the rebuilt command, with the correction),
@@ -29,28 +31,27 @@ def _augmented_source(parts, n, m, p, q, drive, saturate):
             _each(q, "nu_{i} = y[b, k, {i}] - h_{i}", i12) + _each(q, "res[b, k, {i}] = nu_{i}", i12))
     if drive == "loop":  # the nominal loop referenced to the measured output
         body += (_emit(parts["out"], {"x": "x_{}"}, "c_out_{}", "xm_{}", "ob", i12) +
-                 _each(p, "yk_{i} = y[b, k, {i}]", i12) + _each(m, "ci_{i} = C[{i}, b]", i12) +
+                 _each(p, "yk_{i} = y[b, k, {i}]", i12) + _each(law.n_state, "ci_{i} = C[{i}, b]", i12) +
                  _emit(parts["uff"], {"r": "yk_{}"}, "c_uff_{}", "ff_{}", "f", i12) +
-                 _each(m, "uc_{i} = ff_{i} + kp_{i} * (yk_{i} - xm_{i}) + ki_{i} * ci_{i}", i12) +
-                 _each(m, "C[{i}, b] = ci_{i} + Ts * (yk_{i} - xm_{i})", i12) + sat)
+                 law.output("uc_{}", "ff_{}", "(yk_{} - xm_{})", "ci_{}", i12) +
+                 law.update("C[{}, b]", "(yk_{} - xm_{})", "ci_{}", i12) + sat)
     else:
         if drive == "u_p":
             body += _each(m, "u_{i} = u_p[b, k, {i}]", i12)
         else:  # the command rebuilt around the commissioning set-point r0 (its feedforward ff0)
-            body += (_each(m, "e_{i} = r0[{i}] - y[b, k, {i}]", i12) + _each(m, "ci_{i} = C[{i}, b]", i12) +
-                     _each(m, "uc_{i} = ff0[{i}] + kp_{i} * e_{i} + ki_{i} * ci_{i}", i12) +
-                     _each(m, "C[{i}, b] = ci_{i} + Ts * e_{i}", i12) + sat)
+            body += (_each(m, "e_{i} = r0[{i}] - y[b, k, {i}]", i12) + _each(law.n_state, "ci_{i} = C[{i}, b]", i12) +
+                     law.output("uc_{}", "ff0[{}]", "e_{}", "ci_{}", i12) +
+                     law.update("C[{}, b]", "e_{}", "ci_{}", i12) + sat)
         body += "".join(f"{i12}S[{i}, b] = x_{i} + ({' + '.join(f'nu_{j} * L[{i}, {j}]' for j in range(q))})\n"
                         for i in range(n))
     body += _each(m, "U[{i}, b] = u_{i}", i12)
     return ("@njit(cache=True, nogil=True)\n"
-            "def augmented_run(S, C, u_p, y, L, r0, ff0, kp, ki, Ts, h, n_sub, c_meas, c_out, c_uff, c_sat, c_rhs,\n"
+            "def augmented_run(S, C, u_p, y, L, r0, ff0, law, Ts, h, n_sub, c_meas, c_out, c_uff, c_sat, c_rhs,\n"
             "                  c_proj, res):\n"
             '    """S (n, B): the model\'s state, C (m, B): its controller\'s integrator (advanced in place);\n'
             '    y (B, N, q): the measured channels; res (B, N, q): the innovations."""\n'
             "    B = S.shape[1]\n"
-            f"    U = np.empty(({m}, B))\n" + _consts(parts, " " * 4) +
-            _each(m, "kp_{i} = kp[{i}]", " " * 4) + _each(m, "ki_{i} = ki[{i}]", " " * 4) +
+            f"    U = np.empty(({m}, B))\n" + _consts(parts, " " * 4) + law.load("law", " " * 4) +
             "    for k in range(y.shape[1]):\n"
             "        for b in range(B):\n" + body +
             "        for _ in range(n_sub):\n"
@@ -62,17 +63,21 @@ def _augmented_source(parts, n, m, p, q, drive, saturate):
 
 class AugmentedKernel(_Compiled):
     """The augmented observer's record compiled (``drive`` ``"loop"``, ``"u_p"`` or ``"command"``): the model's
-    measurement map, vector field, projection, saturation and the PI's feedforward traced.
+    measurement map, vector field, projection, saturation and the controller's feedforward traced, its law's
+    kernel at ``Ts`` inlined.
 
-    Needs a decentralised PI with as many inputs as outputs for the loop and the command; raises
-    :class:`TraceError` otherwise or when a part cannot be traced.
+    Needs a controller with a law kernel (:meth:`~rzda_compare.control.Controller.law_kernel`) and as many
+    inputs as outputs for the loop and the command; raises :class:`TraceError` otherwise or when a part cannot
+    be traced.
     """
 
-    def __init__(self, model, controller, measure, drive, saturate=True):
+    def __init__(self, model, controller, measure, drive, saturate=True, Ts=None):
         n, m, p = model.n_states, model.n_inputs, model.n_outputs
-        if drive != "u_p" and (getattr(controller, "pi_form", lambda: None)() is None or m != p):
-            raise TraceError("the compiled augmented observer needs a decentralised PI with as many inputs as "
-                             "outputs")
+        law = _law_of(controller, Ts) if drive != "u_p" else None
+        if drive != "u_p" and (law is None or m != p):
+            raise TraceError("the compiled augmented observer needs a controller with a law kernel "
+                             "(Controller.law_kernel) and as many inputs as outputs")
+        self.law = law if law is not None else PIKernel(np.zeros(m), np.zeros(m))  # u_p: no law runs
         self.parts = {"meas": trace(measure, (("x", n),), "meas")}
         if drive == "loop":
             self.parts["rhs"] = trace(model.rhs if saturate else model.dynamics, (("x", n), ("u", m)), "rhs")
@@ -87,21 +92,19 @@ class AugmentedKernel(_Compiled):
         for name, want in (("rhs", n), ("out", p), ("uff", m), ("sat", m), ("proj", n)):
             if name in self.parts and self.parts[name].n_out != want:
                 raise TraceError(f"{name} returns {self.parts[name].n_out} values, not {want}")
-        pi = controller.pi_form() if drive != "u_p" else None
-        self.kp, self.ki = pi if pi is not None else (np.zeros(m), np.zeros(m))
-        self.source = _augmented_source(self.parts, n, m, p, q, drive, "sat" in self.parts)
+        self.source = _augmented_source(self.parts, self.law, n, m, p, q, drive, "sat" in self.parts)
         self.module = _module(self.source)
         self.n, self.m, self.q = n, m, q
 
     def run(self, s_hat, c, u_p, y, L, r0, ff0, Ts, h, n_sub):
-        """The innovations ``(B, N, q)``; ``s_hat`` ``(B, n)`` and ``c`` ``(B, m)`` are advanced in place."""
+        """The innovations ``(B, N, q)``; ``s_hat`` ``(B, n)`` and ``c`` ``(B, nc)`` are advanced in place."""
         f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         B, N = u_p.shape[:2]
         res = np.empty((B, N, self.q))
         S, C = f64(s_hat.T), f64(c.T)  # the run axis last
         cs = {k: self.parts[k].consts if k in self.parts else np.zeros(0)
               for k in ("meas", "out", "uff", "sat", "rhs", "proj")}
-        self.module.augmented_run(S, C, f64(u_p), f64(y), f64(L), f64(r0), f64(ff0), f64(self.kp), f64(self.ki),
+        self.module.augmented_run(S, C, f64(u_p), f64(y), f64(L), f64(r0), f64(ff0), self.law.consts,
                                   float(Ts), float(h), int(n_sub), cs["meas"], cs["out"], cs["uff"], cs["sat"],
                                   cs["rhs"], cs["proj"], res)
         s_hat[...], c[...] = S.T, C.T

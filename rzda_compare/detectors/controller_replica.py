@@ -47,14 +47,17 @@ class ControllerReplica(Detector):
         """A whole record at once: compiled, or with numpy (the PI's integrator is a running sum: ``np.cumsum``
         adds in the loop's order); both give the residuals of :meth:`_update` exactly."""
         ctrl = self.controller_
-        form = ctrl.pi_form()
-        if form is None:  # not a plain PI: sample by sample through the controller's own step
-            return super()._run(u_p, y)
-        kp, ki = form
         Ts, N = self.setup_.Ts, u_p.shape[1]
+        form = ctrl.pi_form()
+        if form is None and ctrl.law_kernel(Ts) is None:  # sample by sample through the controller's own step
+            return super()._run(u_p, y)
         r = np.asarray(self.reference_((self.n_samples_ + np.arange(N)) * Ts), float)
-        if self.c_ is None:
+        if self.c_ is None and form is not None:
+            kp, ki = form
             self.c_ = (u_p[:, 0] - ctrl.u_ff(r[0]) - kp * (r[0] - y[:, 0])) / ki
+        elif self.c_ is None:  # as _update starts it
+            self.c_ = np.asarray(ctrl.state_for_output(u_p[:, 0], np.broadcast_to(r[0], y[:, 0].shape), y[:, 0], Ts),
+                                 float)
         if self.setup_.backend == "compiled" and u_p.shape[2] == y.shape[2]:
             from rzda_compare.detectors.controller_replica_kernel import replica_run
 
@@ -63,6 +66,9 @@ class ControllerReplica(Detector):
             if res is not None:
                 self.c_ = c
                 return res
+        if form is None:  # the law's kernel did not compile: sample by sample, from the state set above
+            return super()._run(u_p, y)
+        kp, ki = form
         uff = ctrl.u_ff_sequence(r)
         e = r[None] - y
         c = np.cumsum(np.concatenate([self.c_[:, None], Ts * e], axis=1), axis=1)

@@ -159,15 +159,15 @@ class DisturbanceObserver(Detector):
 
     def _run(self, u_p, y):
         """A whole record in one compiled kernel when the setup's back end is compiled and the loop's controller
-        a PI (else sample by sample, :meth:`_update`)."""
+        ships its law's kernel (else sample by sample, :meth:`_update`)."""
         st = self.setup_
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and \
-                type(self)._update is DisturbanceObserver._update and st.controller.pi_form() is not None:
+                type(self)._update is DisturbanceObserver._update and st.controller.law_kernel(st.Ts) is not None:
             from rzda_compare.compiled import build_kernel
             from rzda_compare.detectors.disturbance_observer_kernel import ObserverKernel
 
-            kern = build_kernel(lambda: ObserverKernel(st.model, st.controller, self.saturate),
+            kern = build_kernel(lambda: ObserverKernel(st.model, st.controller, self.saturate, Ts=st.Ts),
                                 f"DisturbanceObserver on {st.model.name}")
         if kern is None:
             return super()._run(u_p, y)

@@ -106,18 +106,20 @@ class NominalResidual(Detector):
         return r
 
     def _kernel(self):
-        """The compiled loop when the setup's back end is compiled and this loop has one (a PI, as many outputs
-        measured as the model has, this class's own update), else ``None``; looked up once per reset."""
+        """The compiled loop when the setup's back end is compiled and this loop has one (a controller with a law
+        kernel, as many outputs measured as the model has, this class's own update), else ``None``; looked up once
+        per reset."""
         if "kernel" in self._kern:
             return self._kern["kernel"]
         st = self.setup_
         kern = None
         if st.backend == "compiled" and st.n_y == st.model.n_outputs and type(self)._update is NominalResidual._update \
-                and self._pi and (self._drive == "output" or self.reference_ is not None):
+                and st.controller.law_kernel(st.Ts) is not None and (self._drive == "output" or
+                                                                      self.reference_ is not None):
             from rzda_compare.compiled import build_kernel
             from rzda_compare.detectors.nominal_residual_kernel import NominalLoopKernel
 
-            kern = build_kernel(lambda: NominalLoopKernel(st.model, st.controller, self.saturate),
+            kern = build_kernel(lambda: NominalLoopKernel(st.model, st.controller, self.saturate, Ts=st.Ts),
                                 f"NominalResidual on {st.model.name}")
         self._kern["kernel"] = kern
         return kern
@@ -148,6 +150,8 @@ class NominalResidual(Detector):
         st = self.setup_
         if self.state_ is None:
             self.state_ = np.ascontiguousarray(self.model_.rest_state(y[:, 0]), dtype=float)
+        if self.s_ is None:  # not a PI: the law's state at rest at the first measured output (as _update)
+            self.s_ = loop_rest_state(self.controller_, self.model_, y[:, 0], st.Ts)
         X = np.ascontiguousarray(self.state_, dtype=float)
         C = np.ascontiguousarray(self.s_, dtype=float)
         ref = y

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import disturbed_loop, plant_kernels
+from ..compiled import TraceError, disturbed_loop, fallback_warning, plant_kernels
 from ..components import ClosedLoop, Readback
 from ..components.standard import (
     AlarmBlock,
@@ -109,22 +109,22 @@ def _passive_detector(plant, detector, u_m, rec, extra_req, extra_noise, keep):
     return np.swapaxes(res, 0, 1), {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 
 
-def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend):
+def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend, Ts):
     """The plant's compiled kernels when the whole loop can run compiled, else ``None``.
 
-    That is: the compiled back end, a decentralised PI without anti-windup,
+    That is: the compiled back end, a controller that ships its law's kernel (:meth:`Controller.law_kernel`),
     no in-loop detector, mitigator or disturbance, and no attack or an
     open-loop one (:attr:`Attack.open_loop`, set by the attack's own class: its signal is known in advance).
     """
     if backend != "compiled" or detector is not None or mitigator is not None or (applied is not None and
                                                                                   applied.plants):
         return None
-    if controller.pi_form() is None or plant.n_inputs != plant.n_outputs or (attack is not None and
+    if controller.law_kernel(Ts) is None or plant.n_inputs != plant.n_outputs or (attack is not None and
                                                                             not _open_loop(attack)):
         return None
     kernels = plant_kernels(plant)
     if kernels is None or applied is None:
-        return kernels
+        return _with_law(kernels, controller.law_kernel(Ts), plant.name)
     m = plant.n_inputs
     nw = 0 if applied.w is None else applied.w.shape[-1]
     nd = 0 if applied.dx is None else applied.dx.shape[-1]
@@ -132,7 +132,22 @@ def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied,
     def rate(s, v):
         return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
 
-    return disturbed_loop(plant, rate, nw + nd, applied.gain is not None, key=(nw, nd, _disturbed_rate))
+    return _with_law(disturbed_loop(plant, rate, nw + nd, applied.gain is not None, key=(nw, nd, _disturbed_rate)),
+                     controller.law_kernel(Ts), None)
+
+
+def _with_law(kernels, law, what):
+    """``kernels`` with their module for the controller's ``law`` built, or ``None`` (with a warning naming
+    ``what``, unless ``None``) when it cannot be."""
+    if kernels is None:
+        return None
+    try:
+        kernels.module_for(law)
+    except TraceError as exc:
+        if what is not None:
+            fallback_warning(what, str(exc))
+        return None
+    return kernels
 
 
 def _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
@@ -148,8 +163,8 @@ def _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c
     uff = controller.u_ff_sequence(r_all)
     # open loop: the same signal for every run, whatever the loop does
     alpha = np.zeros((N, m)) if attack is None else np.ascontiguousarray(attack.open_loop_signal(t, r_all), float)
-    kp, ki = controller.pi_form()
-    state, y, u_c, u_p = kernels.closed_loop_batch(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, kp, ki, Ts, h,
+    law = controller.law_kernel(Ts)
+    state, y, u_c, u_p = kernels.closed_loop_batch(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, law, Ts, h,
                                                    n_sub, keep_uc="u_c" in keep, keep_up="u_p" in keep, **extra)
     rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
            "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,

@@ -206,7 +206,7 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     # an in-loop detector that switches nothing leaves the loop as it is: the loop runs whole, then the detector
     passive = detector is not None and mitigator is None and cal is None
     kernels = None if not after else _whole_loop_kernels(plant, controller, attack, None if passive else detector,
-                                                         mitigator, applied, backend)
+                                                         mitigator, applied, backend, float(Ts))
     if kernels is not None:
         readback = next((comp for comp in reversed(components) if isinstance(comp, Readback)), None)  # the last one
         measured = readback is not None and not readback.identity()
