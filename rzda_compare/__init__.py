@@ -18,8 +18,9 @@ from .components import ActuatorLag, ClosedLoop, LoopComponent, LoopContext, Loo
 from .control import Controller, LTIController, PIController, closed_loop_poles
 from .detector import Detector, DetectorSetup, NotResetError
 from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
-from .disclosure_attack import DisclosureZDA, FilteredDisclosureZDA
+from .disclosure_attack import DisclosureZDA
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
+from .filtered_disclosure import FilteredDisclosureZDA
 from .injection_attacks import BiasInjection, CovertAttack
 from .metrics import (
     AlarmRule,

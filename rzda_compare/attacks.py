@@ -195,6 +195,14 @@ class Attack(Hyperparameters):
             self._observe(u_p)
             self._watch(t, y, u_p)
 
+    def kernel(self, ctx):
+        """The attack's compiled form in a loop (:class:`~rzda_compare.components.Kernel`): lines that write the
+        signal ``alpha`` (and ``beta`` if it writes the sensors) from ``t``, ``r`` and ``y_m`` at each sample
+        and, in the update phase, move its state with ``u_p``: the same operations as :meth:`signal` and
+        :meth:`advance`, window included.  Called after :meth:`reset`; default ``None`` (the loop runs sample
+        by sample)."""
+        return None
+
     def open_loop_signal(self, t, r):
         """An open-loop attack's signal ``(N, m)`` at the samples ``t`` (reference ``r`` ``(N, p)``), the same for
         every run; computed for one run from a fresh reset, after which the attack is left reset for one run.

@@ -70,7 +70,7 @@ def test_the_disclosure_attack_on_a_plant_without_closed_forms_is_refused_before
 
 
 def _filtered_runs(plant_kind, **kw):
-    from rzda_compare.disclosure_attack import FilteredDisclosureZDA
+    from rzda_compare.filtered_disclosure import FilteredDisclosureZDA
 
     plant, nominal = ft.four_tank(plant_kind), ft.four_tank(ft.NOMINAL)
     out = {}
@@ -103,10 +103,20 @@ def test_the_filtered_disclosure_form_under_mismatch_hides_better_than_the_open_
 
 
 def test_the_filtered_disclosure_form_adds_nothing_at_rest_under_mismatch():
-    from rzda_compare.disclosure_attack import FilteredDisclosureZDA
+    from rzda_compare.filtered_disclosure import FilteredDisclosureZDA
 
     plant, nominal = ft.four_tank(ft.TRUE), ft.four_tank(ft.NOMINAL)
     a = FilteredDisclosureZDA(onset=700.0, end=1000.0, delta0=[0.0, 0.0])  # no offset: nothing to drive
     tr = rc.simulate(plant, ft.paper_pi(nominal), rc.Constant(10.0), horizon=1000.0, attack=a, detector_model=nominal)
     # the discrepancy of the loop at rest (volts under the paper's mismatch) is not cancelled: the input stays put
     assert np.abs(tr.alpha[0]).max() < 1e-6
+
+
+def test_the_filtered_disclosure_attack_under_its_old_module_is_found_with_a_deprecation_warning():
+    import rzda_compare.disclosure_attack as old
+    from rzda_compare.filtered_disclosure import FilteredDisclosureZDA
+
+    with pytest.warns(DeprecationWarning, match="moved to rzda_compare.filtered_disclosure"):
+        assert old.FilteredDisclosureZDA is FilteredDisclosureZDA
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        old.nothing  # noqa: B018

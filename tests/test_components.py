@@ -368,3 +368,64 @@ def test_a_component_that_replaces_a_term_writer_must_contribute_the_term_too():
         loop.inserted(_Writes(writes=("u_c",), reads=("y",)))
     mine = loop.inserted(_Writes(writes=("u_c",), reads=("y",), contributes=(("u_cmd", "u_c", 1),)))
     assert [c.label for c in mine].count("_Writes") == 1
+
+
+def _no_sample_loop(monkeypatch):
+    def run(*args, **kwargs):
+        raise AssertionError("the loop ran sample by sample")
+
+    monkeypatch.setattr(ClosedLoop, "run", run)
+
+
+def test_a_component_that_ships_a_kernel_is_compiled_into_the_loop_with_the_sample_loops_numbers(loop_parts,
+                                                                                                  monkeypatch):
+    sample = _run(loop_parts, "numpy", components=[ActuatorLag(tau=5.0)])
+    _no_sample_loop(monkeypatch)
+    compiled = _run(loop_parts, "compiled", components=[ActuatorLag(tau=5.0)])
+    for name in ("state", "y", "u_c", "u_p"):
+        np.testing.assert_array_equal(getattr(compiled, name), getattr(sample, name), err_msg=name)
+
+
+def test_a_component_without_a_kernel_runs_the_loop_sample_by_sample_with_the_same_numbers(loop_parts):
+    class Lag(LoopComponent):  # ActuatorLag without its kernel
+        wraps = ("u_p",)
+
+        def __init__(self):
+            self.inner = ActuatorLag(tau=5.0)
+
+        def start(self, ctx):
+            self.inner.start(ctx)
+
+        def output(self, k, s):
+            return self.inner.output(k, s)
+
+    a = _run(loop_parts, "compiled", components=[Lag()])
+    b = _run(loop_parts, "compiled", components=[ActuatorLag(tau=5.0)])
+    np.testing.assert_array_equal(a.u_p, b.u_p)
+
+
+def test_the_compiled_loop_is_generated_from_the_list_and_refuses_a_taken_array_name(loop_parts):
+    from rzda_compare.compiled import TraceError
+    from rzda_compare.components import Kernel, compile_loop
+    from rzda_compare.engine.loop import default_components
+
+    model, ctrl, ref = loop_parts
+    t = np.arange(5) * 0.25
+    r = np.asarray(ref(t), float)
+    s0, u0 = model.steady_state(r[0])
+    ctx = LoopContext(plant=model, t=t, Ts=0.25, n_sub=1, seed=0, run_ids=np.arange(2), r=r)
+    c0 = np.tile(ctrl.initial_state_at(u0, r[0], 0.25), (2, 1))
+
+    class Twin(LoopComponent):  # declares an array of the plant's name
+        wraps = ("u_p",)
+
+        def kernel(self, ctx):
+            return Kernel(arrays={"pl_X": np.zeros(1)})
+
+    loop = default_components(model, ctrl, state=np.tile(s0, (2, 1)), c0=c0, Ts=0.25, components=[Twin()])
+    with pytest.raises(TraceError, match="Twin: its kernel's array name 'pl_X' is taken"):
+        compile_loop(loop, ctx, r, ["state"])
+    loop = default_components(model, ctrl, state=np.tile(s0, (2, 1)), c0=c0, Ts=0.25)
+    rec = compile_loop(loop, ctx, r, ["state", "u_p"])
+    assert rec["state"].shape == (2, 5, model.n_states) and rec["u_p"].shape == (2, 5, model.n_inputs)
+    np.testing.assert_allclose(rec["state"][:, 0], np.tile(s0, (2, 1)))

@@ -11,8 +11,8 @@ from scipy.integrate import solve_ivp
 
 from rzda_compare.attacks import AttackSetup
 from rzda_compare.control import LTIController
-from rzda_compare.disclosure_attack import FilteredDisclosureZDA
 from rzda_compare.engine import simulate
+from rzda_compare.filtered_disclosure import FilteredDisclosureZDA
 from rzda_compare.hydro_turbine import HYDRO_LU, HYDRO_NU, HydroTurbine, bi_form
 from rzda_compare.references import Constant
 from rzda_compare.van_de_vusse import VanDeVusse

@@ -9,7 +9,8 @@ A spec adds components in ``[[components]]`` by registered name (entry-point gro
 
 from .closed_loop import EXOGENOUS, ClosedLoop
 from .contract import SIGNALS, LoopComponent, LoopContext, LoopError
+from .kernel import Kernel, compile_loop, signal
 from .sensors import READBACK_STREAM, ActuatorLag, Readback
 
 __all__ = ["ClosedLoop", "LoopComponent", "LoopContext", "LoopError", "SIGNALS", "EXOGENOUS",
-           "Readback", "ActuatorLag", "READBACK_STREAM"]
+           "Readback", "ActuatorLag", "READBACK_STREAM", "Kernel", "compile_loop", "signal"]

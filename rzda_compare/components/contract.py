@@ -71,6 +71,9 @@ class LoopContext:
         The runs of the batch ``(B,)``.
     backend : str
         ``"compiled"`` or ``"numpy"``.
+    r : numpy.ndarray, optional
+        The reference at the samples ``(N, p)`` (what the scheduler writes as ``r``; a component's kernel may
+        precompute from it what the sample loop computes sample by sample, a feedforward).
     """
 
     plant: object
@@ -80,6 +83,7 @@ class LoopContext:
     seed: int
     run_ids: np.ndarray
     backend: str = "compiled"
+    r: np.ndarray | None = None
 
     @property
     def n_runs(self):
@@ -187,6 +191,13 @@ class LoopComponent:
     def identity(self) -> bool:
         """True when this wrapper changes nothing (the loop leaves it out); default ``False``."""
         return False
+
+    def kernel(self, ctx: LoopContext):
+        """Its compiled form for the batch of ``ctx`` (:class:`~rzda_compare.components.kernel.Kernel`): the
+        same operations as :meth:`output` and :meth:`update`, as lines on the loop's signals; or ``None`` (the
+        default) when it has none.  When every component of a loop has one, the loop runs as one compiled
+        function (:func:`~rzda_compare.components.kernel.compile_loop`); else sample by sample."""
+        return None
 
     def __repr__(self):
         return self.label

@@ -14,7 +14,9 @@ import math
 import numpy as np
 
 from ..base import Hyperparameters, Param
+from ..compiled.codegen import _each
 from .contract import LoopComponent
+from .kernel import Kernel, signal
 
 __all__ = ["Readback", "ActuatorLag", "READBACK_STREAM", "first_order"]
 
@@ -83,6 +85,14 @@ class Readback(Hyperparameters, LoopComponent):
             v = self.quantum * np.round(v / self.quantum)
         return v
 
+    def kernel(self, ctx):
+        """The exact readback's: ``u_m = u_p`` (a readback with noise, resolution or lag has none: the engine
+        runs it after a compiled loop, :meth:`whole`)."""
+        if not self.identity():
+            return None
+        return Kernel(sample=_each(ctx.plant.n_inputs, signal("u_m", "{i}") + " = " + signal("u_p", "{i}"),
+                                   " " * 12))
+
     def output(self, k, s):
         if self.identity():
             return {"u_m": s["u_p"]}
@@ -125,6 +135,15 @@ class ActuatorLag(Hyperparameters, LoopComponent):
     def start(self, ctx):
         self.a_ = first_order(self.tau, ctx.Ts)
         self.w_ = None
+
+    def kernel(self, ctx):
+        """The lag compiled: its state ``W`` ``(m, B)``, the first sample at rest (as :meth:`output`)."""
+        m, i12 = ctx.plant.n_inputs, " " * 12
+        u = signal("u_p", "{i}")
+        return Kernel(arrays={"lag_W": np.zeros((m, ctx.n_runs)), "lag_a": np.array([first_order(self.tau, ctx.Ts)])},
+                      setup="    lag_a0 = lag_a[0]\n",
+                      sample=_each(m, f"lag_W[{{i}}, b] = {u} if k == 0 else lag_a0 * lag_W[{{i}}, b] + "
+                                      f"(1.0 - lag_a0) * {u}", i12) + _each(m, f"{u} = lag_W[{{i}}, b]", i12))
 
     def output(self, k, s):
         u = s["u_p"]

@@ -9,6 +9,8 @@ import numpy as np
 
 from ..attacks import rk4_autonomous
 from ..compiled import flow, plant_flow
+from . import block_kernels
+from .block_kernels import _disturbed_rate
 from .contract import LoopComponent
 
 __all__ = ["PlantBlock", "OutputSensor", "ExtraSensor", "AttackBlock", "ControllerBlock", "Saturation",
@@ -54,6 +56,9 @@ class PlantBlock(_Block):
         self.flow_ = plant_flow(self.plant) if ctx.backend == "compiled" and self.applied is None else None
         self.dflows_ = {} if ctx.backend == "compiled" else None  # the disturbed plants' compiled steps
 
+    def kernel(self, ctx):
+        return block_kernels.plant_kernel(self, ctx)
+
     def write(self, k, s):
         plant, current = self.plant, self.current_
         st = self.state_ if self.applied is None or current is plant else plant.state_from(current, self.state_)
@@ -83,6 +88,9 @@ class OutputSensor(_Block):
 
     def __init__(self, noise=None):
         self.noise = noise
+
+    def kernel(self, ctx):
+        return block_kernels.sensor_kernel(self, ctx)
 
     def write(self, k, s):
         y = s["y_true"]
@@ -130,6 +138,9 @@ class AttackBlock(_Block):
     def label(self):
         return f"attack {type(self.attack).__name__}"
 
+    def kernel(self, ctx):
+        return block_kernels.attack_kernel(self, ctx)
+
     def write(self, k, s):
         a, t, r, y = self.attack, s["t"], s["r"], s["y_m"]
         s["alpha"] = a.signal(t, r, y) if self.ahead is None else self.ahead[k]
@@ -162,6 +173,9 @@ class ControllerBlock(_Block):
     def start(self, ctx):
         self.c_ = self.c0
 
+    def kernel(self, ctx):
+        return block_kernels.controller_kernel(self, ctx)
+
     def write(self, k, s):
         s["u_c"], self.c_ = self.controller.step(self.c_, s["r"], s["y"], self.Ts)
 
@@ -175,6 +189,9 @@ class Saturation(_Block):
 
     def __init__(self, plant):
         self.plant = plant
+
+    def kernel(self, ctx):
+        return block_kernels.saturation_kernel(self, ctx)
 
     def write(self, k, s):
         s["u_p"] = self.plant.saturate(s["u_cmd"])
@@ -256,17 +273,6 @@ class RecoveryBlock(_Block):
     def update(self, k, s):
         self.correction_ = self.mitigator.update(s["y"], s.get("residual"), s.get("alarm"),
                                                  None if self.alarm is None else self.alarm.mean, u_c=s["u_c"])
-
-
-def _disturbed_rate(plant, s, u, w, dx):
-    """``x'`` of the true plant under disturbances: ``rhs(s, u)`` plus the declared inputs' and the channels'
-    parts (``w``, ``dx`` may be ``None``); one definition for the numpy and the compiled step."""
-    d = plant.rhs(s, u)
-    if w is not None:
-        d = d + plant.disturbance_rhs(s, plant.saturate(u), w)
-    if dx is not None:
-        d = d + dx
-    return d
 
 
 def _disturbed_flow(plant, applied):

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import TraceError, disturbed_loop, fallback_warning, plant_kernels
-from ..components import ClosedLoop, Readback
+from ..components import ClosedLoop, Readback, compile_loop
 from ..components.standard import (
     AlarmBlock,
     AttackBlock,
@@ -17,7 +16,6 @@ from ..components.standard import (
     PlantBlock,
     RecoveryBlock,
     Saturation,
-    _disturbed_rate,
     _publish,
 )
 from .records import (
@@ -77,6 +75,34 @@ def _sample_loop(loop, ctx, r_all, keep):
     return out, extra
 
 
+def _compiled_loop(loop, ctx, r_all, keep):
+    """:func:`_sample_loop`'s records from the component list compiled as one function
+    (:func:`~rzda_compare.components.compile_loop`), or ``None`` when a component ships no kernel."""
+    p, m = ctx.plant.n_outputs, ctx.plant.n_inputs
+    names = {"state"} | (set(keep) & set(_RUN_ARRAYS))
+    readback = loop.writer("u_m")
+    if readback is None or readback.identity():
+        names.discard("u_m")
+    rec = compile_loop(loop, ctx, r_all, [n for n in _RUN_ARRAYS if n in names])
+    if rec is None:
+        return None
+    B, N = ctx.n_runs, ctx.n_samples
+    fill = {"alpha": (m, 0.0), "beta": (p, 0.0), "z_r": (m, 0.0), "residual": (m, np.nan)}
+    out = {}
+    for k in _RUN_ARRAYS:
+        if k in ("x", "z"):
+            continue
+        if k in rec:
+            out[k] = rec[k]
+        elif k in names and k == "alarm":
+            out[k] = np.zeros((B, N), dtype=bool)
+        elif k in names and k in fill:
+            out[k] = np.full((B, N, fill[k][0]), fill[k][1])
+        else:
+            out[k] = None
+    return out, {}
+
+
 def _measured(plant, y, state, extra_req, extra_noise, k):
     """What the in-loop detector measures at sample ``k``: ``y`` ``(B, p)``, then the signals it asks for of the
     plant's ``state`` ``(B, n)`` with their noise (:meth:`~rzda_compare.detector.Detector.extra_measurements`)."""
@@ -109,67 +135,3 @@ def _passive_detector(plant, detector, u_m, rec, extra_req, extra_noise, keep):
     return np.swapaxes(res, 0, 1), {k: np.swapaxes(v, 0, 1) for k, v in extra.items()}
 
 
-def _whole_loop_kernels(plant, controller, attack, detector, mitigator, applied, backend, Ts):
-    """The plant's compiled kernels when the whole loop can run compiled, else ``None``.
-
-    That is: the compiled back end, a controller that ships its law's kernel (:meth:`Controller.law_kernel`),
-    no in-loop detector, mitigator or disturbance, and no attack or an
-    open-loop one (:attr:`Attack.open_loop`, set by the attack's own class: its signal is known in advance).
-    """
-    if backend != "compiled" or detector is not None or mitigator is not None or (applied is not None and
-                                                                                  applied.plants):
-        return None
-    if controller.law_kernel(Ts) is None or plant.n_inputs != plant.n_outputs or (attack is not None and
-                                                                            not _open_loop(attack)):
-        return None
-    kernels = plant_kernels(plant)
-    if kernels is None or applied is None:
-        return _with_law(kernels, controller.law_kernel(Ts), plant.name)
-    m = plant.n_inputs
-    nw = 0 if applied.w is None else applied.w.shape[-1]
-    nd = 0 if applied.dx is None else applied.dx.shape[-1]
-
-    def rate(s, v):
-        return _disturbed_rate(plant, s, v[:m], v[m:m + nw] if nw else None, v[m + nw:] if nd else None)
-
-    return _with_law(disturbed_loop(plant, rate, nw + nd, applied.gain is not None, key=(nw, nd, _disturbed_rate)),
-                     controller.law_kernel(Ts), None)
-
-
-def _with_law(kernels, law, what):
-    """``kernels`` with their module for the controller's ``law`` built, or ``None`` (with a warning naming
-    ``what``, unless ``None``) when it cannot be."""
-    if kernels is None:
-        return None
-    try:
-        kernels.module_for(law)
-    except TraceError as exc:
-        if what is not None:
-            fallback_warning(what, str(exc))
-        return None
-    return kernels
-
-
-def _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c0, n_all, keep, Ts, h, n_sub, m):
-    """The loop of :func:`_whole_loop_kernels` in one compiled call (``n_all``: time-major noise ``(N, B, p)``;
-    ``applied``: disturbances without parameter changes, or ``None``); run-major records."""
-    N, B = len(t), c0.shape[0]
-    extra = {}
-    if applied is not None:  # the gains and the further inputs time-major, (N, B, k)
-        tm = lambda a: np.swapaxes(np.broadcast_to(a, (B,) + a.shape[-2:]), 0, 1)  # noqa: E731
-        parts = [tm(a) for a in (applied.w, applied.dx) if a is not None]
-        extra = {"gain": None if applied.gain is None else tm(applied.gain),
-                 "inputs": np.concatenate(parts, axis=-1) if parts else None}
-    uff = controller.u_ff_sequence(r_all)
-    # open loop: the same signal for every run, whatever the loop does
-    alpha = np.zeros((N, m)) if attack is None else np.ascontiguousarray(attack.open_loop_signal(t, r_all), float)
-    law = controller.law_kernel(Ts)
-    state, y, u_c, u_p = kernels.closed_loop_batch(np.tile(s0, (B, 1)), c0, r_all, uff, alpha, n_all, law, Ts, h,
-                                                   n_sub, keep_uc="u_c" in keep, keep_up="u_p" in keep, **extra)
-    rec = {"state": state, "y": y if "y" in keep else None, "u_c": u_c, "u_p": u_p,
-           "alpha": np.broadcast_to(alpha, (B, N, m)).copy() if "alpha" in keep else None,
-           "beta": np.zeros((B, N, plant.n_outputs)) if "beta" in keep else None,
-           "z_r": np.zeros((B, N, m)) if "z_r" in keep else None,
-           "residual": np.full((B, N, m), np.nan) if "residual" in keep else None,
-           "alarm": np.zeros((B, N), dtype=bool) if "alarm" in keep else None}
-    return rec, {}

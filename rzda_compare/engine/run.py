@@ -16,11 +16,10 @@ from ..mitigation import Mitigator, MitigatorSetup
 from ..plant import Plant
 from ..references import reference_for
 from .loop import (
+    _compiled_loop,
     _open_loop,
     _passive_detector,
     _sample_loop,
-    _whole_loop,
-    _whole_loop_kernels,
     default_components,
 )
 from .records import (
@@ -197,22 +196,29 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
         if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
             applied = None
 
-    ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend)
-    # the package's readback only measures the applied input (and a wrapper that changes nothing leaves the loop):
-    # the loop may run whole, the readback after it; any other component runs in the sample loop
-    after = all(isinstance(comp, Readback) or (comp.wraps and not comp.writes and comp.identity())
-                for comp in components)
-    h = Ts / n_sub
-    # an in-loop detector that switches nothing leaves the loop as it is: the loop runs whole, then the detector
+    ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend,
+                      r=r_all)
+    ahead = None
+    if backend == "compiled" and _open_loop(attack):  # its whole signal in one compiled call
+        ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
+    parts = dict(state=state, c0=c, Ts=float(Ts), noise=n_all, attack=attack, ahead=ahead, alarm=cal,
+                 mitigator=mitigator, applied=applied, switches=switches, publish="extra" in keep)
+    # an in-loop detector that switches nothing, and the package's readback (it only measures the applied input),
+    # leave the loop as it is: the loop may run as one compiled function, then they run on its records
     passive = detector is not None and mitigator is None and cal is None
-    kernels = None if not after else _whole_loop_kernels(plant, controller, attack, None if passive else detector,
-                                                         mitigator, applied, backend, float(Ts))
-    if kernels is not None:
-        readback = next((comp for comp in reversed(components) if isinstance(comp, Readback)), None)  # the last one
-        measured = readback is not None and not readback.identity()
+    readback = next((comp for comp in reversed(components) if isinstance(comp, Readback)), None)  # the last one
+    measured = readback is not None and not readback.identity()
+    inner = tuple(comp for comp in components if not isinstance(comp, Readback))
+    out = None
+    if backend == "compiled" and not (measured and any("u_m" in tuple(comp.reads) + tuple(comp.observes)
+                                                        for comp in inner)):
         need = ({"y", "u_p"} if passive else set()) | ({"u_p"} if measured else set())
-        rec, extra = _whole_loop(kernels, plant, controller, attack, applied, r_all, t, s0, u0, c, n_all,
-                                 keep | need, Ts, h, n_sub, m)
+        loop = default_components(plant, controller, detector=None if passive else detector,
+                                  extra=(extra_req, extra_noise) if extra_req and not passive else None,
+                                  components=inner, **parts)
+        out = _compiled_loop(loop, ctx, r_all, keep | need)
+    if out is not None:
+        rec, extra = out
         if measured:
             readback.start(ctx)
             rec["u_m"] = readback.whole({"u_p": rec["u_p"]})["u_m"]
@@ -221,15 +227,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                            extra_noise, keep)
             rec["residual"] = res if "residual" in keep else None
         rec.update({k: None for k in ("y", "u_p", "u_m") if k not in keep and k in rec})
-    else:
-        ahead = None
-        if backend == "compiled" and _open_loop(attack):  # its whole signal in one compiled call
-            ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
-        loop = default_components(plant, controller, state=state, c0=c, Ts=float(Ts), noise=n_all, attack=attack,
-                                  ahead=ahead, detector=detector,
-                                  extra=(extra_req, extra_noise) if extra_req else None, alarm=cal,
-                                  mitigator=mitigator, applied=applied, switches=switches, components=components,
-                                  publish="extra" in keep)
+    else:  # sample by sample: each component on numpy or with its own compiled step
+        loop = default_components(plant, controller, detector=detector,
+                                  extra=(extra_req, extra_noise) if extra_req else None, components=components,
+                                  **parts)
         rec, extra = _sample_loop(loop, ctx, r_all, keep)
     st = rec["state"]
     signals = Derived(plant.signals, st)  # computed when read: a detection study reads neither these nor the events
