@@ -13,7 +13,8 @@ sample) simulated by:
 * the same loop with the batch innermost (each phase of a sample a loop over the runs, which
   the compiler vectorises), recording run-major ``(B, N, k)`` as the engine does, and time-major
   ``(N, B, k)``: the reference for the cost of a run-step in a batch;
-* the engine's own whole-loop kernel alone in both layouts (batch innermost and run by run);
+* the engine's loop alone (its component list compiled, batch innermost) and the plant's run-by-run
+  loop kernel;
 * a plain per-run Python loop of the same sampled-data model (controller, attack, one RK4
   step of the plant per sample), written with scalar ``math`` (the fastest peer without a
   compiler) and with the plant's numpy ``rhs`` (what a researcher writes first);
@@ -89,24 +90,34 @@ def time_engine(B, horizon=HORIZON, repeat=1, backend="compiled"):
 
 
 def time_layouts(B, horizon, repeat):
-    """The engine's whole-loop kernel alone (no Python around it), batch innermost and run by run, per run-step."""
+    """The engine's loop alone (the component list compiled by ``compile_loop``, batch innermost, no ``simulate``
+    around it) and the plant's run-by-run loop kernel (``PlantKernels.closed_loop``), per run-step."""
     from rzda_compare.compiled import plant_kernels
+    from rzda_compare.components import LoopContext, compile_loop
+    from rzda_compare.engine.loop import default_components
 
     f, s0, plant, ctrl, attack = closed_loop_ode()
     kern = plant_kernels(plant)
     N = int(round(horizon / TS)) + 1
     r = np.full((N, 2), 10.0)
     t = np.arange(N) * TS
-    attack.reset(rc.AttackSetup(model=ctrl.model, Ts=TS))
+    attack.reset(rc.AttackSetup(model=ctrl.model, Ts=TS, n_runs=B))
     alpha = attack.open_loop_signal(t, r)
     x0, u0 = plant.steady_state(r[0])
     S0, C0 = np.tile(x0, (B, 1)), np.tile(ctrl.initial_state_at(u0, r[0], TS), (B, 1))
+    ctx = LoopContext(plant=plant, t=t, Ts=TS, n_sub=1, seed=0, run_ids=np.arange(B), r=r)
+    ahead = np.broadcast_to(alpha[:, None], (N, B, 2))
+
+    def engine():
+        loop = default_components(plant, ctrl, state=S0, c0=C0, Ts=TS, attack=attack, ahead=ahead)
+        return compile_loop(loop, ctx, r, ["state", "y", "u_p"])
+
     args = (S0, C0, r, ctrl.u_ff_sequence(r), alpha, None, ctrl.law_kernel(TS), TS, TS, 1)
-    out = {}
-    for name, fn in (("batch", kern.closed_loop_batch), ("run", kern.closed_loop)):
-        out[name] = cpu(lambda fn=fn: fn(*args, keep_uc=False), max(repeat, 3)) / (B * N)
-    a, b = kern.closed_loop_batch(*args, keep_uc=False), kern.closed_loop(*args, keep_uc=False)
-    out["equal"] = all(np.array_equal(x, y) for x, y in zip(a, b, strict=True) if x is not None)
+    out = {"batch": cpu(engine, max(repeat, 3)) / (B * N),
+           "run": cpu(lambda: kern.closed_loop(*args, keep_uc=False), max(repeat, 3)) / (B * N)}
+    a, b = engine(), kern.closed_loop(*args, keep_uc=False)
+    out["equal"] = all(np.array_equal(a[k], x) for k, x in zip(("state", "y"), b[:2], strict=True)) and \
+        np.array_equal(a["u_p"], b[3])
     return out
 
 
@@ -510,8 +521,8 @@ def main():
         if B == 1:
             te_one = time_engine(1, horizon, max(a.repeat, 3), "compiled")
     t_layout = time_layouts(a.batches[-1], horizon, a.repeat)
-    print(f"\nthe engine's loop kernel alone at {a.batches[-1]} runs, per run-step: batch innermost (the engine's) "
-          f"{t_layout['batch'] * 1e9:.0f} ns, run by run {t_layout['run'] * 1e9:.0f} ns "
+    print(f"\nthe engine's loop alone at {a.batches[-1]} runs, per run-step: its component list compiled, batch "
+          f"innermost {t_layout['batch'] * 1e9:.0f} ns, the plant's run-by-run kernel {t_layout['run'] * 1e9:.0f} ns "
           f"({t_layout['run'] / t_layout['batch']:.1f}x); the same numbers bit for bit: {t_layout['equal']}")
     print(f"\nheadline at {a.batches[-1]} runs: the compiled engine costs {last['compiled'] / last['batch run']:.2f}x "
           f"the hand-written batch-innermost loop (numba) that records the same (B, N, k) arrays per run-step "

@@ -99,3 +99,24 @@ def test_the_window_sums_are_numpys_sum_over_the_window_view(plant):
     seq = np.concatenate([np.zeros((3, w - 1, m)), u], axis=1)
     want = np.lib.stride_tricks.sliding_window_view(seq, w, axis=1).sum(axis=-1)
     np.testing.assert_array_equal(det.run(u, y), want / np.minimum(np.arange(1, 601), w)[None, :, None] - det.u_ref_)
+
+
+def test_a_long_window_is_a_compiled_moving_sum_equal_to_numpys_to_round_off_and_the_same_in_pieces():
+    from rzda_compare.detector import DetectorSetup
+    from rzda_compare.detectors.input_drift import LONG_WINDOW
+    from rzda_compare.hydro_turbine import HydroTurbine
+
+    model = HydroTurbine()
+    ctrl = rc.LTIController([1.8124, -18.8558, 0.1523], [0.01, 1.0, 0.0], model=model)
+    u = 0.011 + np.cumsum(np.random.default_rng(1).normal(0.0, 1e-5, (2, 30000, 1)), axis=1)
+    record = {"t": np.arange(500) * 0.001, "u_p": u[0, :500], "y": np.zeros((500, 1))}
+    out = {}
+    for backend, cuts in (("numpy", [0, 30000]), ("compiled", [0, 30000]), ("pieces", [0, 7, 12000, 30000])):
+        det = InputDrift(window=20.0)
+        det.reset(DetectorSetup(model=model, controller=ctrl, n_runs=2, Ts=0.001, commissioning=record,
+                                backend="numpy" if backend == "numpy" else "compiled"))
+        assert det.n_window_ == 20000 > LONG_WINDOW and (det._long is None) == (backend == "numpy")
+        out[backend] = np.concatenate([det.run(u[:, a:b], u[:, a:b]) for a, b in zip(cuts, cuts[1:])], axis=1)
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out["pieces"], out["compiled"])
+    assert np.abs(out["numpy"]).max() > 1e-4

@@ -16,7 +16,11 @@ import numpy as np
 from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 
-__all__ = ["InputDrift"]
+__all__ = ["InputDrift", "LONG_WINDOW"]
+
+#: Above this many samples in the window, the compiled back end carries the window's sum from sample to sample
+#: (:class:`~rzda_compare.detectors.input_drift_kernel.MovingSum`) instead of summing every window.
+LONG_WINDOW = 1000
 
 
 class InputDrift(Detector):
@@ -72,9 +76,22 @@ class InputDrift(Detector):
         # the window's memory between calls: the last n_window_ - 1 inputs, oldest first (zeros before the run)
         self.history_ = np.zeros((setup.n_runs, self.n_window_ - 1, setup.n_u))
         self.u_ref_ = np.asarray(setup.commissioning["u_p"], float).mean(axis=0)  # (m,) commissioning mean
+        self._long = None
+        if setup.backend == "compiled" and self.n_window_ > LONG_WINDOW:
+            # a long window (Park's 20 s at 1 ms: 20,000 samples): the moving sum carried in compiled code, one
+            # pass over the record, compensated (numpy's sum of every window costs N w additions); it agrees with
+            # numpy's to round-off, not to the bit
+            from rzda_compare.compiled import build_kernel
+            from rzda_compare.detectors.input_drift_kernel import MovingSum
+
+            self._long = build_kernel(lambda: MovingSum(setup.n_runs, self.n_window_, setup.n_u),
+                                      "InputDrift's moving sum")
 
     def _run(self, u_p, y):
         w = self.n_window_
+        count = np.minimum(self.n_samples_ + np.arange(1, u_p.shape[1] + 1), w)
+        if self._long is not None:
+            return self._long(u_p) / count[None, :, None] - self.u_ref_
         seq = np.concatenate([self.history_, u_p], axis=1)
         # one window per new sample, summed the same way whatever the length of the call: numpy's sum over the
         # window axis of the view, which adds sequentially (oldest first) when there are several inputs and
@@ -87,7 +104,6 @@ class InputDrift(Detector):
             sums = windows[..., 0].copy()
             for j in range(1, w):
                 sums += windows[..., j]
-        count = np.minimum(self.n_samples_ + np.arange(1, u_p.shape[1] + 1), w)
         self.history_ = seq[:, seq.shape[1] - (w - 1):]
         return sums / count[None, :, None] - self.u_ref_
 
