@@ -116,7 +116,8 @@ def test_a_long_window_is_a_compiled_moving_sum_equal_to_numpys_to_round_off_and
         det.reset(DetectorSetup(model=model, controller=ctrl, n_runs=2, Ts=0.001, commissioning=record,
                                 backend="numpy" if backend == "numpy" else "compiled"))
         assert det.n_window_ == 20000 > LONG_WINDOW and (det._long is None) == (backend == "numpy")
-        out[backend] = np.concatenate([det.run(u[:, a:b], u[:, a:b]) for a, b in zip(cuts, cuts[1:])], axis=1)
+        out[backend] = np.concatenate([det.run(u[:, a:b], u[:, a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)],
+                                      axis=1)
     np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(out["pieces"], out["compiled"])
     assert np.abs(out["numpy"]).max() > 1e-4
