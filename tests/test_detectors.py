@@ -5,6 +5,7 @@ import pytest
 
 import rzda_compare as rc
 from rzda_compare import four_tank as ft
+from rzda_compare.detector import DetectorSetup
 from rzda_compare.detectors.augmented_observer import AugmentedObserver
 from rzda_compare.detectors.controller_replica import ControllerReplica
 from rzda_compare.detectors.linear_zda_filter import LinearZDAFilter
@@ -226,3 +227,25 @@ def test_every_detector_declares_what_it_reads_and_knows():
     assert command.knows == ("controller", "nominal_model", "commissioning") and command.includes(loop)
     with pytest.raises(ValueError, match="unknown item"):
         Information(knows=("telepathy",))
+
+
+def test_the_zero_dynamics_growth_over_a_long_window_is_a_carried_fit_equal_to_the_products_to_round_off():
+    from rzda_compare.compiled.linear import LONG_WINDOW
+    from rzda_compare.hydro_turbine import HydroTurbine
+
+    model = HydroTurbine()
+    ctrl = rc.LTIController([1.8124, -18.8558, 0.1523], [0.01, 1.0, 0.0], model=model)
+    rng = np.random.default_rng(2)
+    u = 0.011 + np.cumsum(rng.normal(0.0, 1e-5, (2, 20000, 1)), axis=1)
+    u[:, 12000:] += 1e-4 * np.expm1(0.25 * 0.001 * np.arange(8000))[None, :, None]  # growth at the zeros' rate
+    record = {"t": np.arange(500) * 0.001, "u_p": u[0, :500], "y": np.zeros((500, 1))}
+    out = {}
+    for backend in ("numpy", "compiled"):
+        d = make_detector("zero_dynamics_growth")
+        d.reset(DetectorSetup(model=model, controller=ctrl, n_runs=2, Ts=0.001, x_design=(0.0,), backend=backend,
+                              commissioning=record))
+        assert d.n_window_ == 8000 > LONG_WINDOW
+        out[backend] = np.concatenate([d.run(u[:, :9000], u[:, :9000]), d.run(u[:, 9000:], u[:, 9000:])], axis=1)
+    scale = np.abs(out["numpy"]).max()
+    assert scale > 1e-5
+    np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-10 * scale)

@@ -102,8 +102,8 @@ def test_the_window_sums_are_numpys_sum_over_the_window_view(plant):
 
 
 def test_a_long_window_is_a_compiled_moving_sum_equal_to_numpys_to_round_off_and_the_same_in_pieces():
+    from rzda_compare.compiled.linear import LONG_WINDOW
     from rzda_compare.detector import DetectorSetup
-    from rzda_compare.detectors.input_drift import LONG_WINDOW
     from rzda_compare.hydro_turbine import HydroTurbine
 
     model = HydroTurbine()

@@ -10,7 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lti_run", "fir_run", "window_products"]
+__all__ = ["lti_run", "fir_run", "window_products", "LONG_WINDOW"]
+
+#: Above this many samples in a sliding window, the compiled back end carries a window's sums from sample to
+#: sample (one pass over the record) instead of computing every window's sum or product (its length times the
+#: samples); the two agree to round-off.  Shorter windows keep numpy's numbers bit for bit.
+LONG_WINDOW = 1000
 
 
 def _sum(terms):

@@ -14,13 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.base import Param
+from rzda_compare.compiled.linear import LONG_WINDOW
 from rzda_compare.detector import Detector
 
-__all__ = ["InputDrift", "LONG_WINDOW"]
-
-#: Above this many samples in the window, the compiled back end carries the window's sum from sample to sample
-#: (:class:`~rzda_compare.detectors.input_drift_kernel.MovingSum`) instead of summing every window.
-LONG_WINDOW = 1000
+__all__ = ["InputDrift"]
 
 
 class InputDrift(Detector):

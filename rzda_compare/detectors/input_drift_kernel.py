@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rzda_compare.compiled.codegen import _module, available
+from rzda_compare.compiled.codegen import _Compiled, _module, available
 from rzda_compare.compiled.trace import TraceError
 
 _SOURCE = '''@njit(cache=True, nogil=True)
@@ -42,10 +42,12 @@ def moving_sum(seq, hi, lo, out):
 '''
 
 
-class MovingSum:
+class MovingSum(_Compiled):
     """The moving sum of the last ``w`` inputs of ``B`` runs of ``m`` channels, compiled, from rest (zeros
     before the first input).  Raises :class:`TraceError` when numba is missing or the kernel cannot be
-    written."""
+    written.  Pickles without its module (a worker loads it again from the cache)."""
+
+    source = _SOURCE
 
     def __init__(self, B, w, m):
         if not available():

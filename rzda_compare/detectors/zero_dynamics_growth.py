@@ -36,7 +36,9 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.base import Param, PlantError
+from rzda_compare.compiled.linear import LONG_WINDOW, window_products
 from rzda_compare.detector import Detector
+from rzda_compare.detectors.zero_dynamics_growth_kernel import growth_fit
 
 __all__ = ["ZeroDynamicsGrowth"]
 
@@ -88,8 +90,10 @@ class ZeroDynamicsGrowth(Detector):
             self.history_ = np.repeat(s[:, :1], self.n_window_ - 1, axis=1)
         seq = np.concatenate([self.history_, s], axis=1)
         self.history_ = seq[:, seq.shape[1] - (self.n_window_ - 1):]
-        from rzda_compare.compiled.linear import window_products
-
+        if self.setup_.backend == "compiled" and self.n_window_ > LONG_WINDOW:  # Park's 8,000 samples at 1 ms
+            out = growth_fit(seq, self.n_window_, self.rate_, self.setup_.Ts)
+            if out is not None:
+                return out[..., None]
         return window_products(seq, self.weights_, self.setup_.backend)[..., None]  # compiled: 4x on 324 samples
 
     def _update(self, u_p, y):
