@@ -56,9 +56,23 @@ def plant_kernel(block, ctx):
     arrays.update({"pl_X": np.ascontiguousarray(np.transpose(block.state0), dtype=float),
                    "pl_U": np.empty((m + q, ctx.n_runs)), "c_rhs": parts["rhs"].consts,
                    "c_proj": parts["proj"].consts, "c_out": parts["out"].consts})
+    key = ("plant", gain) + ((0, 0) if applied is None or applied.empty else (nw, nd))
+    return Kernel(arrays=arrays, **_lines(base, key, lambda: _plant_lines(parts, n, m, q, gain)))
+
+
+def _lines(owner, key, build):
+    """The kernel's lines, generated once per traced parts (kept on ``owner``, the plant's cached kernels): a
+    loop of one run is built in a millisecond."""
+    cache = owner.__dict__.setdefault("_kernel_lines", {})
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
+
+
+def _plant_lines(parts, n, m, q, gain):
     held = "pl_U[{i}, b] = " + signal("u_p", "{i}") + (" * pl_G[k, b, {i}]" if gain else "")
-    return Kernel(
-        arrays=arrays, setup=_consts(parts, I4),
+    return dict(
+        setup=_consts(parts, I4),
         sample=_each(n, signal("state", "{i}") + " = pl_X[{i}, b]", I12) +
         _emit(parts["out"], {"x": signal("state")}, "c_out_{}", signal("y_true"), "o", I12),
         update=_each(m, held, I12) + "".join(f"{I12}pl_U[{m + j}, b] = pl_E[k, b, {j}]\n" for j in range(q)),
@@ -114,5 +128,6 @@ def saturation_kernel(block, ctx):
     if base is None:
         return None
     sat = base.parts["sat"]
-    return Kernel(arrays={"c_sat": sat.consts}, setup=_consts({"sat": sat}, I4),
-                  sample=_emit(sat, {"u": signal("u_cmd")}, "c_sat_{}", signal("u_p"), "v", I12))
+    return Kernel(arrays={"c_sat": sat.consts}, **_lines(base, ("saturation",), lambda: dict(
+        setup=_consts({"sat": sat}, I4),
+        sample=_emit(sat, {"u": signal("u_cmd")}, "c_sat_{}", signal("u_p"), "v", I12))))
