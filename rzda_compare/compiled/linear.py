@@ -10,12 +10,25 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lti_run", "fir_run", "window_products", "LONG_WINDOW"]
+__all__ = ["lti_run", "fir_run", "window_products", "LONG_WINDOW", "COMPENSATED_ADD"]
 
 #: Above this many samples in a sliding window, the compiled back end carries a window's sums from sample to
 #: sample (one pass over the record) instead of computing every window's sum or product (its length times the
 #: samples); the two agree to round-off.  Shorter windows keep numpy's numbers bit for bit.
 LONG_WINDOW = 1000
+
+#: A compiled helper for kernels that carry a sum: ``(s, c) <- s + v`` with Neumaier's compensation ``c`` (the sum
+#: is ``s + c``); paste it before a kernel's source.
+COMPENSATED_ADD = '''@njit(cache=True, nogil=True, inline="always")
+def compensated_add(s, c, v):
+    """s + v and the compensation c plus what that addition lost (Neumaier)."""
+    t = s + v
+    if abs(s) >= abs(v):
+        return t, c + ((s - t) + v)
+    return t, c + ((v - t) + s)
+
+
+'''
 
 
 def _sum(terms):

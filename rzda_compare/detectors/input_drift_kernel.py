@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.compiled.codegen import _Compiled, _module, available
+from rzda_compare.compiled.linear import COMPENSATED_ADD
 from rzda_compare.compiled.trace import TraceError
 
-_SOURCE = '''@njit(cache=True, nogil=True)
+_SOURCE = COMPENSATED_ADD + '''@njit(cache=True, nogil=True)
 def moving_sum(seq, hi, lo, out):
     """out[b, k, j]: the sum of the w = seq.shape[1] - out.shape[1] inputs ending at seq[b, w + k, j]
     (seq: the window's w inputs before the new ones, then the new ones), carried in (hi, lo), compensated."""
@@ -22,20 +23,8 @@ def moving_sum(seq, hi, lo, out):
             s = hi[b, j]
             c = lo[b, j]
             for k in range(N):
-                v = seq[b, w + k, j]
-                t = s + v
-                if abs(s) >= abs(v):
-                    c += (s - t) + v
-                else:
-                    c += (v - t) + s
-                s = t
-                v = -seq[b, k, j]
-                t = s + v
-                if abs(s) >= abs(v):
-                    c += (s - t) + v
-                else:
-                    c += (v - t) + s
-                s = t
+                s, c = compensated_add(s, c, seq[b, w + k, j])
+                s, c = compensated_add(s, c, -seq[b, k, j])
                 out[b, k, j] = s + c
             hi[b, j] = s
             lo[b, j] = c

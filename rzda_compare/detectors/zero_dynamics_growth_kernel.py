@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from rzda_compare.compiled.codegen import _module, available
+from rzda_compare.compiled.linear import COMPENSATED_ADD
 from rzda_compare.compiled.trace import TraceError
 
-_SOURCE = '''@njit(cache=True, nogil=True)
+_SOURCE = COMPENSATED_ADD + '''@njit(cache=True, nogil=True)
 def growth_fit(seq, n, rho, rhon, a, c, out):
     """out[b, i] = sum_j (a + c rho^(n-1-j)) seq[b, i + j], the sums carried from i to i + 1."""
     B, N = out.shape
@@ -24,24 +25,14 @@ def growth_fit(seq, n, rho, rhon, a, c, out):
         e = 0.0
         for j in range(n):
             v = seq[b, j]
-            t = s + v
-            if abs(s) >= abs(v):
-                cs += (s - t) + v
-            else:
-                cs += (v - t) + s
-            s = t
+            s, cs = compensated_add(s, cs, v)
             e = e * rho + v
         out[b, 0] = a * (s + cs) + c * e
         for i in range(1, N):
             v_in = seq[b, i + n - 1]
             v_out = seq[b, i - 1]
-            for v in (v_in, -v_out):
-                t = s + v
-                if abs(s) >= abs(v):
-                    cs += (s - t) + v
-                else:
-                    cs += (v - t) + s
-                s = t
+            s, cs = compensated_add(s, cs, v_in)
+            s, cs = compensated_add(s, cs, -v_out)
             e = rho * e + (v_in - rhon * v_out)
             out[b, i] = a * (s + cs) + c * e
 '''
