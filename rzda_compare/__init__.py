@@ -37,7 +37,8 @@ from .metrics import (
 )
 from .mitigation import Mitigator, MitigatorSetup
 from .mitigators import AdaptiveCompensator, NNRecovery
-from .normal_form import NormalForm, NumericalNormalForm
+from .normal_form import NormalForm
+from .numerical_normal_form import NumericalNormalForm
 from .plant import Plant, PlantError, Signal
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector

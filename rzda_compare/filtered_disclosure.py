@@ -10,6 +10,7 @@ from .attacks import Attack, RobustZDA, rk4_autonomous
 from .base import Param
 from .disclosure_attack import DisclosureZDA
 from .disclosure_kernel import filtered_disclosure_kernel
+from .numerical_normal_form import _jvp
 
 __all__ = ["FilteredDisclosureZDA"]
 
@@ -307,7 +308,5 @@ class FilteredDisclosureZDA(DisclosureZDA):
 
 def _zero_rate(nf, x, A_inv):
     """``z'`` at state ``x`` under the input that holds the output's ``r``-th derivative at zero."""
-    from .normal_form import _jvp
-
     u = -A_inv @ nf.drift(x)
     return np.asarray(_jvp(nf.zero_coordinates, x, nf.plant.dynamics(x, u)))

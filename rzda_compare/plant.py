@@ -11,7 +11,7 @@ leading batch axes: ``x`` is ``(..., n)``, ``u`` is ``(..., m)``, ``y`` is
 ``(..., p)``.  The framework never looks inside: the engine calls
 :meth:`Plant.rhs`, :meth:`Plant.output` and :meth:`Plant.project`; the
 attack and the recovery use :meth:`Plant.normal_form`, which is derived
-generically (:class:`rzda_compare.normal_form.NumericalNormalForm`) unless
+generically (:class:`rzda_compare.numerical_normal_form.NumericalNormalForm`) unless
 the plant supplies closed forms.
 
 Time is in seconds throughout the framework.  A plant whose literature
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import PlantError
-from .normal_form import NumericalNormalForm
+from .numerical_normal_form import NumericalNormalForm
 from .plant_plugin import PlantPlugin
 
 __all__ = ["Signal", "Plant", "PlantError"]
@@ -375,7 +375,7 @@ class Plant(PlantPlugin):
         ev = nf.eigenvalues(y_star)
         sys, _, _ = self.linearize(y_star)
         zeros = np.asarray(ct.zeros(sys))
-        from .normal_form import measured_relative_degree
+        from .numerical_normal_form import measured_relative_degree
 
         return {"y_star": y_star, "x_star": x_eq, "u_star": u_eq, "zero_dynamics_eigenvalues": ev,
                 "invariant_zeros": zeros, "robust_zda": bool(ev.size and np.max(ev.real) > 0),

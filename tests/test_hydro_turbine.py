@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rzda_compare.hydro_turbine import HYDRO_LU, HYDRO_NU, HYDRO_SU, HydroTurbine, HydroTurbineParams, bi_form
-from rzda_compare.normal_form import NumericalNormalForm, measured_relative_degree
+from rzda_compare.numerical_normal_form import NumericalNormalForm, measured_relative_degree
 from rzda_compare.registry import resolve
 
 PRESETS = [HYDRO_NU, HYDRO_SU, HYDRO_LU]

@@ -21,7 +21,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from rzda_compare.four_tank import NOMINAL, P_MINUS, TRUE, FourTank, FourTankNormalForm, FourTankParams
-from rzda_compare.normal_form import NumericalNormalForm, measured_relative_degree
+from rzda_compare.numerical_normal_form import NumericalNormalForm, measured_relative_degree
 from rzda_compare.plant import Plant, PlantError, Signal
 from rzda_compare.van_de_vusse import VDV_NOMINAL, VanDeVusse
 
@@ -427,3 +427,14 @@ def test_minimum_phase_p_minus_has_no_unstable_direction():
     # the hand-derived Jacobian agrees: both eigenvalues negative
     w = LevelFourTank(P_MINUS).normal_form().z_star(y)
     assert np.all(np.linalg.eigvals(analytic_level_jacobian(P_MINUS, *w)).real < 0)
+
+
+def test_the_numerical_normal_form_under_its_old_module_is_found_with_a_deprecation_warning():
+    import rzda_compare.normal_form as old
+
+    with pytest.warns(DeprecationWarning, match="moved to rzda_compare.numerical_normal_form"):
+        assert old.NumericalNormalForm is NumericalNormalForm
+    with pytest.warns(DeprecationWarning):
+        assert old.measured_relative_degree is measured_relative_degree
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        old.nothing  # noqa: B018

@@ -7,7 +7,7 @@ output ``y = cB`` [mol/L] (``output_index = (1,)``)::
     cB' =  k1 cA - k2 cB   - D cB.
 
 The output has relative degree 1 (``d cB' / d D = -cB``), so the generic
-:class:`~rzda_compare.normal_form.NumericalNormalForm` applies with the zero
+:class:`~rzda_compare.numerical_normal_form.NumericalNormalForm` applies with the zero
 coordinate ``z = cA``.  The steady-state curve ``cB(D)`` has a peak; left of
 it (smaller ``D``) the steady-state gain ``d cB / d D`` is positive and the
 zero dynamics (``cA`` with ``cB`` held) are unstable, right of it the gain is
