@@ -581,13 +581,14 @@ def test_an_lti_controllers_law_is_compiled_into_the_detectors_and_agrees_with_n
     np.testing.assert_allclose(out["compiled"], out["numpy"], rtol=0, atol=1e-11)
 
 
-def test_park_et_al_s_robust_zda_is_compiled_into_the_loop_and_agrees_with_numpy(monkeypatch):
+@pytest.mark.parametrize("onset,end", [(8.0, 18.0), (0.0, 12.0), (30.0, 40.0)])  # mid-run, at sample 0, never
+def test_park_et_al_s_robust_zda_is_compiled_into_the_loop_and_agrees_with_numpy(onset, end, monkeypatch):
     plant, model, ctrl, _ = _park_trace()
     kw = dict(horizon=20.0, Ts=0.005, n_runs=2, noise=rc.MeasurementNoise(std=0.0005), x0=[0.011, 0.0, 0.0])
 
     def attack():
         return rc.registry.resolve("attack", "disclosure_zda_filtered")(
-            onset=8.0, end=18.0, delta0=0.001, tau=0.01, alpha=[2.0, 1.0], observe_window=5.0)
+            onset=onset, end=end, delta0=0.001, tau=0.01, alpha=[2.0, 1.0], observe_window=5.0)
 
     a = rc.simulate(plant, ctrl, rc.Constant(0.0), backend="numpy", attack=attack(), **kw)
 
@@ -596,9 +597,9 @@ def test_park_et_al_s_robust_zda_is_compiled_into_the_loop_and_agrees_with_numpy
 
     monkeypatch.setattr("rzda_compare.components.closed_loop.ClosedLoop.run", sample_loop)
     b = rc.simulate(plant, ctrl, rc.Constant(0.0), backend="compiled", attack=attack(), **kw)
-    k_on, k_end = int(round(8.0 / 0.005)), int(round(18.0 / 0.005))
+    k_on, k_end = int(round(onset / 0.005)), int(round(end / 0.005))
     assert np.all(a.alpha[:, :k_on + 1] == 0) and np.all(a.alpha[:, k_end:] == 0)
-    assert np.abs(a.alpha[:, k_on + 1:k_end]).max() > 1e-4  # the attack acts
-    scale = np.abs(a.alpha).max()
+    assert (np.abs(a.alpha).max() > 1e-4) == (onset < 20.0)  # the attack acts, if it starts
+    scale = max(np.abs(a.alpha).max(), 1.0)
     np.testing.assert_allclose(b.alpha, a.alpha, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-12)

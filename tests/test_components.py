@@ -386,7 +386,7 @@ def test_a_component_that_ships_a_kernel_is_compiled_into_the_loop_with_the_samp
         np.testing.assert_array_equal(getattr(compiled, name), getattr(sample, name), err_msg=name)
 
 
-def test_a_component_without_a_kernel_runs_the_loop_sample_by_sample_with_the_same_numbers(loop_parts):
+def test_a_component_without_a_kernel_runs_the_loop_sample_by_sample_with_the_same_numbers(loop_parts, monkeypatch):
     class Lag(LoopComponent):  # ActuatorLag without its kernel
         wraps = ("u_p",)
 
@@ -399,13 +399,35 @@ def test_a_component_without_a_kernel_runs_the_loop_sample_by_sample_with_the_sa
         def output(self, k, s):
             return self.inner.output(k, s)
 
+    class Slower(ActuatorLag):  # changes the output below the class that wrote the kernel: it has none
+        def output(self, k, s):
+            return {"u_p": 0.5 * super().output(k, s)["u_p"]}
+
+    ran = []
+    run = ClosedLoop.run
+
+    def counted(self, *args, **kwargs):
+        ran.append(self)
+        return run(self, *args, **kwargs)
+
+    monkeypatch.setattr(ClosedLoop, "run", counted)
     a = _run(loop_parts, "compiled", components=[Lag()])
+    assert len(ran) == 1  # sample by sample
     b = _run(loop_parts, "compiled", components=[ActuatorLag(tau=5.0)])
+    assert len(ran) == 1  # compiled
     np.testing.assert_array_equal(a.u_p, b.u_p)
+    c = _run(loop_parts, "compiled", components=[Slower(tau=5.0)])
+    assert len(ran) == 2
+    d = _run(loop_parts, "numpy", components=[Slower(tau=5.0)])
+    np.testing.assert_array_equal(c.u_p, d.u_p)
+    # two instances of one kernel component (a second-order actuator): the sample loop, the numpy numbers
+    two = [ActuatorLag(tau=2.0), ActuatorLag(tau=5.0)]
+    e = _run(loop_parts, "compiled", components=two)
+    f = _run(loop_parts, "numpy", components=[ActuatorLag(tau=2.0), ActuatorLag(tau=5.0)])
+    np.testing.assert_array_equal(e.u_p, f.u_p)
 
 
-def test_the_compiled_loop_is_generated_from_the_list_and_refuses_a_taken_array_name(loop_parts):
-    from rzda_compare.compiled import TraceError
+def test_the_compiled_loop_is_generated_from_the_list_and_leaves_a_taken_array_name_to_the_sample_loop(loop_parts):
     from rzda_compare.components import Kernel, compile_loop
     from rzda_compare.engine.loop import default_components
 
@@ -423,8 +445,7 @@ def test_the_compiled_loop_is_generated_from_the_list_and_refuses_a_taken_array_
             return Kernel(arrays={"pl_X": np.zeros(1)})
 
     loop = default_components(model, ctrl, state=np.tile(s0, (2, 1)), c0=c0, Ts=0.25, components=[Twin()])
-    with pytest.raises(TraceError, match="Twin: its kernel's array name 'pl_X' is taken"):
-        compile_loop(loop, ctx, r, ["state"])
+    assert compile_loop(loop, ctx, r, ["state"]) is None
     loop = default_components(model, ctrl, state=np.tile(s0, (2, 1)), c0=c0, Ts=0.25)
     rec = compile_loop(loop, ctx, r, ["state", "u_p"])
     assert rec["state"].shape == (2, 5, model.n_states) and rec["u_p"].shape == (2, 5, model.n_inputs)

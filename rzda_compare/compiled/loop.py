@@ -19,8 +19,9 @@ def _loop_source(parts, law, n, m, p):
     return ("@njit(cache=True, nogil=True)\n"
             "def closed_loop(s0, c0, r, uff, alpha, noise, law, Ts, h, n_sub, c_rhs, c_proj, c_out, c_sat,\n"
             "                rs, ry, ruc, rup):\n"
-            '    """Every run over every sample: measure, PI, add alpha, saturate, RK4 (rs, ry, ruc, rup: the\n'
-            '    recorded state, output, controller output and plant input; a record of one sample is scratch)."""\n'
+            '    """Every run over every sample: measure, the controller\'s law, add alpha, saturate, RK4 (rs, ry,\n'
+            '    ruc, rup: the recorded state, output, controller output and plant input; a record of one sample is\n'
+            '    scratch)."""\n'
             "    noisy = noise.shape[1] > 0\n"
             "    kuc = 1 if ruc.shape[1] > 1 else 0\n"
             "    kup = 1 if rup.shape[1] > 1 else 0\n" + _consts(parts, " " * 4) + law.load("law", " " * 4) +

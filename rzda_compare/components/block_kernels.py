@@ -53,7 +53,7 @@ def plant_kernel(block, ctx):
             arrays["pl_G"] = tm(applied.gain)
         if q:
             arrays["pl_E"] = np.concatenate([tm(a) for a in (applied.w, applied.dx) if a is not None], axis=-1)
-    arrays.update({"pl_X": np.ascontiguousarray(np.transpose(block.state0), dtype=float),
+    arrays.update({"pl_X": np.array(np.transpose(block.state0), dtype=float, order="C"),  # a copy: advanced in place
                    "pl_U": np.empty((m + q, ctx.n_runs)), "c_rhs": parts["rhs"].consts,
                    "c_proj": parts["proj"].consts, "c_out": parts["out"].consts})
     key = ("plant", gain) + ((0, 0) if applied is None or applied.empty else (nw, nd))
@@ -114,12 +114,13 @@ def controller_kernel(block, ctx):
     m, nc = law.m, law.n_state
     c0 = np.asarray(block.c0, float).reshape(ctx.n_runs, nc)
     return Kernel(
-        arrays={"ct_C": np.ascontiguousarray(c0.T), "ct_uff": np.ascontiguousarray(ctrl.u_ff_sequence(ctx.r)),
+        arrays={"ct_C": np.array(c0.T, order="C"), "ct_uff": np.ascontiguousarray(ctrl.u_ff_sequence(ctx.r)),
                 "ct_law": np.asarray(law.consts, float)},
         setup=law.load("ct_law", I4), step=_each(m, "ct_f_{i} = ct_uff[k, {i}]", I8),
-        sample=_each(p, "e_{i} = " + signal("r", "{i}") + " - " + signal("y", "{i}"), I12) +
-        _each(nc, "ci_{i} = ct_C[{i}, b]", I12) + law.output(signal("u_c"), "ct_f_{}", "e_{}", "ci_{}", I12) +
-        law.update("ct_C[{}, b]", "e_{}", "ci_{}", I12))
+        sample=_each(p, "ct_e_{i} = " + signal("r", "{i}") + " - " + signal("y", "{i}"), I12) +
+        _each(nc, "ct_c_{i} = ct_C[{i}, b]", I12) +
+        law.output(signal("u_c"), "ct_f_{}", "ct_e_{}", "ct_c_{}", I12) +
+        law.update("ct_C[{}, b]", "ct_e_{}", "ct_c_{}", I12))
 
 
 def saturation_kernel(block, ctx):

@@ -46,7 +46,10 @@ class Kernel:
         Lines of one run in each of the ``n_sub`` sub-steps of the sample (16 spaces; the plant's integration).
 
     A kernel's lines may use the loop's ``Ts`` (sample period), ``h`` (sub-step), ``n_sub``, ``B`` (runs),
-    ``N`` (samples), ``k`` and ``b``.  Locals other than signals are the component's own: prefix them.
+    ``N`` (samples), ``k`` and ``b``.  Its arrays and locals other than signals are its own: give them a prefix
+    of its own (the standard kernels use ``pl_``, ``sn_``, ``at_``, ``ct_``, ``lag_``, ``dz_``, and the plant's
+    and the law's ``x_``, ``s_``, ``k1_`` to ``k4_``, ``q_``, ``up_``, ``c_<part>_``, ``kp_``, ``ki_``, ``la_`` to
+    ``ln_`` and the traced temporaries ``o``, ``v``, ``r``...; ``sg_``, ``rec_``, ``kr_`` are the scheduler's).
     """
 
     def __init__(self, *, arrays=None, setup="", step="", sample="", update="", substep=""):
@@ -66,9 +69,19 @@ def _compose_lines(target, width, terms, indent):
     return out
 
 
+def _own_kernel(c):
+    """Whether ``c``'s kernel is its class's: a subclass that changes ``output``, ``write``, ``update`` or
+    ``start`` below the class that wrote the kernel has none (its kernel would not run its change)."""
+    mro = type(c).__mro__
+    owner = next(k for k in mro if "kernel" in k.__dict__)
+    below = mro[:mro.index(owner)]
+    return not any(name in k.__dict__ for k in below for name in ("output", "write", "update", "start"))
+
+
 def compile_loop(loop, ctx, r_all, keep):
     """Run the component list ``loop`` as one compiled function when every component ships a kernel
-    (:meth:`LoopComponent.kernel`); else ``None`` (the sample loop runs it).
+    (:meth:`LoopComponent.kernel`, its class's own); else ``None`` (the sample loop runs it).  Two kernels that
+    name one array (two instances of one component) also leave the loop to the sample loop.
 
     Returns run-major records ``{name: (B, N, width)}`` of the signals in ``keep`` the loop writes (the plant
     state ``state`` among them).
@@ -77,7 +90,7 @@ def compile_loop(loop, ctx, r_all, keep):
         return None
     kernels = []
     for c in loop:
-        if c.rate != 1:
+        if c.rate != 1 or not _own_kernel(c):
             return None
         kern = c.kernel(ctx)
         if kern is None:
@@ -89,10 +102,10 @@ def compile_loop(loop, ctx, r_all, keep):
         after.setdefault(last, []).append((target, terms))
     names = [n for n in keep if n in widths]
     arrays = {}
-    for c, kern in zip(loop, kernels, strict=True):
+    for kern in kernels:
         for name, a in kern.arrays.items():
-            if name in arrays or name in ("r", "t") or name.startswith("rec_"):
-                raise TraceError(f"{c.label}: its kernel's array name {name!r} is taken")
+            if name in arrays or name in ("r", "t") or name.startswith(("rec_", "kr_", "sg_")):
+                return None  # taken: the sample loop runs the loop (each component's locals are its own there)
             arrays[name] = a
     i4, i8, i12 = " " * 4, " " * 8, " " * 12
     p = r_all.shape[1]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import Hyperparameters
+from .kernel import PIKernel
 
 __all__ = ["Controller", "closed_loop_poles", "kalman_gain", "ANTI_WINDUP", "DISCRETISATIONS"]
 
@@ -90,12 +91,15 @@ class Controller(Hyperparameters):
         Returns
         -------
         LawKernel or None
-            ``None`` (the default) when the law has no kernel: the loops that run it run on numpy.
+            A :class:`~rzda_compare.control.kernel.PIKernel` when :meth:`pi_form` gives the law as a plain PI;
+            else ``None`` (the default): the loops that run it run on numpy.
         """
-        return None
+        form = self.pi_form()
+        return None if form is None else PIKernel(*form)
 
     def pi_form(self):
-        """The controller's law as a decentralised PI, when it is one: what compiled paths run.
+        """The controller's law as a decentralised PI, when it is one: the default :meth:`law_kernel` compiles
+        it.
 
         Returns
         -------

@@ -105,7 +105,7 @@ class LTIController(Controller):
 
     def law_kernel(self, Ts):
         """:class:`~rzda_compare.control.kernel.StateSpaceKernel` of the law discretised at ``Ts``
-        (:meth:`discrete`), unless a subclass changes :meth:`output` or :meth:`step` (then ``None``)."""
+        (:meth:`discrete`), unless a subclass changes :meth:`step` or :meth:`u_ff` (then ``None``)."""
         if type(self).step is not LTIController.step or type(self).u_ff is not LTIController.u_ff:
             return None
         return StateSpaceKernel(*self.discrete(Ts))

@@ -7,7 +7,6 @@ import numpy as np
 from ..base import Param
 from ..plant import Plant
 from .base import ANTI_WINDUP, Controller
-from .kernel import PIKernel
 
 __all__ = ["PIController"]
 
@@ -86,12 +85,6 @@ class PIController(Controller):
         """
         own = type(self).output is PIController.output and type(self).step is PIController.step
         return (self.proportional_gain, self.integral_gain) if own and self.anti_windup == "none" else None
-
-    def law_kernel(self, Ts):
-        """:class:`~rzda_compare.control.kernel.PIKernel` when the law is a plain PI (:meth:`pi_form`), else
-        ``None``."""
-        form = self.pi_form()
-        return None if form is None else PIKernel(*form)
 
     def state_space(self):
         """``(0, I, diag(ki), diag(kp))``: the integrators ``c' = e`` and ``u = kp e + ki c`` (anti-windup aside)."""

@@ -210,8 +210,8 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     measured = readback is not None and not readback.identity()
     inner = tuple(comp for comp in components if not isinstance(comp, Readback))
     out = None
-    if backend == "compiled" and not (measured and any("u_m" in tuple(comp.reads) + tuple(comp.observes)
-                                                        for comp in inner)):
+    if backend == "compiled" and not (measured and any("u_m" in tuple(comp.reads) + tuple(comp.observes) +
+                                                        tuple(comp.wraps) for comp in inner)):
         need = ({"y", "u_p"} if passive else set()) | ({"u_p"} if measured else set())
         loop = default_components(plant, controller, detector=None if passive else detector,
                                   extra=(extra_req, extra_noise) if extra_req and not passive else None,
