@@ -195,7 +195,8 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     import time
 
     spec = tmp_path / "slow.toml"
-    spec.write_text(SLOW)
+    # 120 tasks of one run: the study outlasts the poll below even when its loop is compiled and cached
+    spec.write_text(SLOW.replace("block_runs = 2", "block_runs = 1").replace("n_runs = 4", "n_runs = 100"))
     out = tmp_path / "o"
     p = _rzda("run", spec, "--out", out, "--quiet")
     deadline = time.monotonic() + 300

@@ -34,10 +34,11 @@ def test_every_registered_component_resolves_to_its_contract(kind, name):
 
 def test_every_detector_module_in_the_detectors_folder_is_registered():
     stems = {p.stem for p in (ROOT / "rzda_compare" / "detectors").glob("*.py") if p.stem != "__init__"}
-    kernels = {s for s in stems if s.endswith("_kernel")}  # a detector's compiled kernel, beside its numpy code
+    # a detector's compiled kernel beside its numpy code: <detector>_kernel, or <detector>_kernel_<part>
+    kernels = {s for s in stems if s.endswith("_kernel") or "_kernel_" in s}
     registered = {v.split(":")[0].rsplit(".", 1)[1] for v in DECLARED[GROUPS["detector"]].values()}
     assert stems - kernels == registered
-    assert {s.removesuffix("_kernel") for s in kernels} <= registered
+    assert {s.split("_kernel")[0] for s in kernels} <= registered
 
 
 @pytest.mark.parametrize("kind, name, message", [

@@ -16,7 +16,7 @@ from rzda_compare.compiled.codegen import (
     fallback_warning,
 )
 from rzda_compare.compiled.trace import TraceError, trace
-from rzda_compare.detectors.ukf_batch_kernel import _ukf_batch_source
+from rzda_compare.detectors.ukf_kernel_batch import _ukf_batch_source
 
 _UKF = """
 @njit(cache=True, nogil=True, inline="always")
