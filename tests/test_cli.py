@@ -195,8 +195,11 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     import time
 
     spec = tmp_path / "slow.toml"
-    # 120 tasks of one run: the study outlasts the poll below even when its loop is compiled and cached
-    spec.write_text(SLOW.replace("block_runs = 2", "block_runs = 1").replace("n_runs = 4", "n_runs = 100"))
+    # 2 cases of 60 tasks of one run, 4000 s each: the study outlasts the poll below (on a busy machine too) now
+    # that its loop is compiled and cached
+    spec.write_text(SLOW.replace("block_runs = 2", "block_runs = 1").replace("n_runs = 4", "n_runs = 40")
+                    .replace("noise_std = 0.05", "noise_std = [0.05, 0.1]").replace("horizon = 1000.0",
+                                                                                   "horizon = 4000.0"))
     out = tmp_path / "o"
     p = _rzda("run", spec, "--out", out, "--quiet")
     deadline = time.monotonic() + 300
@@ -214,7 +217,7 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
     import pandas as pd
 
-    assert len(pd.read_csv(out / "summary.csv")) == 3  # 3 detectors
+    assert len(pd.read_csv(out / "summary.csv")) == 6  # 2 cases, 3 detectors
 
 
 def test_resuming_a_folder_of_other_code_is_refused_unless_forced(tmp_path, capsys):
