@@ -201,7 +201,9 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
                     .replace("noise_std = 0.05", "noise_std = [0.05, 0.1]").replace("horizon = 1000.0",
                                                                                    "horizon = 4000.0"))
     out = tmp_path / "o"
-    p = _rzda("run", spec, "--out", out, "--quiet")
+    # the child's Ctrl-C as a terminal's: a process that ignores SIGINT (a background job, a test worker after
+    # another test's cluster) hands the ignoring on to its children, and Python then raises no KeyboardInterrupt
+    p = _rzda("run", spec, "--out", out, "--quiet", preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while not list((out / "tasks").rglob("*.npz")) and time.monotonic() < deadline and p.poll() is None:
         time.sleep(0.05)
