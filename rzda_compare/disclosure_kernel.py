@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .compiled.codegen import _each
 from .components.kernel import Kernel, signal
 
 I4, I8, I12, I16 = " " * 4, " " * 8, " " * 12, " " * 16
@@ -51,7 +52,7 @@ def filtered_disclosure_kernel(attack, ctx):
     on = np.flatnonzero([attack.active(tk) for tk in t])
     B = ctx.n_runs
     if on.size == 0:  # never active: nothing it writes, nothing it keeps
-        return Kernel(sample=_each_line(m, signal("alpha", "{i}") + " = 0.0", I12))
+        return Kernel(sample=_each(m, signal("alpha", "{i}") + " = 0.0", I12))
     k_on = int(on[0])
     k_end = int(on[-1]) + 1
     if not np.all(np.diff(on) == 1):
@@ -112,6 +113,3 @@ def filtered_disclosure_kernel(attack, ctx):
               "".join(f"{I16}{pu[i]} = {up[i]}\n{I16}{py[i]} = {y[i]}\n" for i in range(p)))
     return Kernel(arrays=arrays, setup="".join(setup), sample=sample, update=update)
 
-
-def _each_line(k, fmt, indent):
-    return "".join(f"{indent}{fmt.format(i=i)}\n" for i in range(k))

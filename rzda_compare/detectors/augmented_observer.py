@@ -228,8 +228,7 @@ class AugmentedObserver(Detector):
         model, ctrl, p = st.model, st.controller, st.model.n_outputs
         kern = None
         own = all(getattr(type(self), k) is getattr(AugmentedObserver, k) for k in ("_update", "_measure", "_command"))
-        law = getattr(ctrl, "anti_windup", "none") == "none" and ctrl.law_kernel(st.Ts) is not None
-        if st.backend == "compiled" and own and (self.drive == "u_p" or law):
+        if st.backend == "compiled" and own and (self.drive == "u_p" or ctrl.law_kernel(st.Ts) is not None):
             from rzda_compare.compiled import build_kernel
             from rzda_compare.detectors.augmented_observer_kernel import AugmentedKernel
 
