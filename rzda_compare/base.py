@@ -10,8 +10,10 @@ A component class declares its parameters once, as a class attribute::
 
 and gets a constructor that stores each of them unchanged under its own
 name (no run state), ``get_params``, ``set_params``, ``clone`` and a
-readable ``repr``.  The same declaration validates a study spec (the
-message names the field and what is wrong) and writes the field table of
+readable ``repr``.  The same declaration is a pydantic model
+(:meth:`Hyperparameters.params_model`, built by :mod:`rzda_compare.declaration`)
+that validates a study spec (the message names the field and what is wrong)
+and gives the JSON Schema, and it writes the field table of
 ``studies/README.md``.  A class may instead write its own ``__init__``;
 its parameters are then the signature's, checked by name only.
 """
@@ -20,28 +22,11 @@ from __future__ import annotations
 
 import copy
 import inspect
-import math
 from dataclasses import dataclass
 
+from .declaration import ParamError, _show, field_model, params_model, validate_with
+
 __all__ = ["Hyperparameters", "Param", "ParamError", "PlantError"]
-
-
-class ParamError(ValueError):
-    """An invalid parameter value or spec field (also :class:`rzda_compare.SpecError`, the same class);
-    ``str(err)`` is ``"<field>: <reason>"``.
-
-    Parameters
-    ----------
-    path : str
-        The field's path, e.g. ``attack.onset``.
-    reason : str
-        What is wrong with it.
-    """
-
-    def __init__(self, path, reason):
-        self.path = path
-        self.reason = reason
-        super().__init__(f"{path}: {reason}")
 
 
 class PlantError(ValueError):
@@ -114,67 +99,12 @@ class Param:
         return ", ".join(parts)
 
     def check(self, value, path):
-        """The value, coerced (ints to floats for numbers, lists to lists of floats); raises :class:`ParamError`."""
-        if value is None:
-            if self.nullable:
-                return None
-            raise ParamError(path, f"is required ({self.doc})")
-        t = self.type
-        if t == "boolean":
-            if not isinstance(value, bool):
-                raise ParamError(path, f"must be true or false (got {_show(value)})")
-            return value
-        if t == "string":
-            if not isinstance(value, str):
-                raise ParamError(path, f"must be a string (got {_show(value)})")
-            if self.choices and value not in self.choices:
-                raise ParamError(path, f"must be one of {', '.join(repr(c) for c in self.choices)} (got {value!r})")
-            return value
-        if t == "table":
-            if not isinstance(value, dict):
-                raise ParamError(path, f"must be a table (got {_show(value)})")
-            return dict(value)
-        if t == "strings":
-            if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
-                raise ParamError(path, f"must be a non-empty array of names (got {_show(value)})")
-            if len(set(value)) != len(value):
-                raise ParamError(path, f"names a signal twice (got {value!r})")
-            if self.choices and any(v not in self.choices for v in value):
-                bad = next(v for v in value if v not in self.choices)
-                raise ParamError(path, f"{bad!r} is not one of {', '.join(repr(c) for c in self.choices)}")
-            return list(value)
-        if t == "integer":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ParamError(path, f"must be an integer (got {_show(value)})")
-            self._bounds(value, path)
-            return value
-        if t == "number" or (t == "number or numbers" and not isinstance(value, list)):
-            return self._number(value, path)
-        if not isinstance(value, list):
-            raise ParamError(path, f"must be an array of numbers (got {_show(value)})")
-        if self.length is not None and len(value) != self.length:
-            raise ParamError(path, f"must have {self.length} entries (got {len(value)})")
-        if not value:
-            raise ParamError(path, "must not be empty")
-        return [self._number(v, f"{path}[{i}]") for i, v in enumerate(value)]
+        """The value, validated (ints to floats for numbers, lists copied); raises :class:`ParamError`.
 
-    def _number(self, value, path):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParamError(path, f"must be a number (got {_show(value)})")
-        value = float(value)
-        if self.finite and not math.isfinite(value):
-            raise ParamError(path, f"must be a finite number (got {value!r})")
-        self._bounds(value, path)
-        return value
-
-    def _bounds(self, value, path):
-        lo, hi = self.low, self.high
-        bad = ((lo is not None and (value <= lo if self.low_open else value < lo)) or
-               (hi is not None and (value >= hi if self.high_open else value > hi)) or
-               (isinstance(value, float) and math.isnan(value)))
-        if bad:
-            unit = f" {self.unit}" if self.unit else ""
-            raise ParamError(path, f"must be {self.constraint()}{unit} (got {value:g})")
+        The check is the pydantic model of this one field (:func:`rzda_compare.declaration.field_model`),
+        as a class's whole table is :func:`~rzda_compare.declaration.params_model`.
+        """
+        return validate_with(field_model(self), {"value": value}, path)["value"]
 
 
 def _infer(default):
@@ -191,13 +121,6 @@ def _infer(default):
     if isinstance(default, dict):
         return "table"
     raise ValueError(f"cannot infer the type of a parameter with default {default!r}; give Param(type=...)")
-
-
-def _show(value):
-    kind = {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-    text = repr(value)
-    return f"{kind} {text if len(text) <= 40 else text[:37] + '...'}"
 
 
 class Hyperparameters:
@@ -234,9 +157,10 @@ class Hyperparameters:
     def validate_params(cls, params: dict, path: str = "params", *, defaults: bool = True) -> dict:
         """Check a table of parameters against the declaration; returns it with defaults filled in.
 
-        Unknown names are an error; with a declaration, every value is
-        checked (type, range, choices) and :meth:`_check_params` sees the
-        whole table (constraints between fields).  With ``defaults=False``
+        Unknown names are an error; with a declaration, the class's pydantic
+        model (:meth:`params_model`) checks every value (type, range, choices)
+        and runs :meth:`_check_params` on the whole table (constraints between
+        fields) as its model validator.  With ``defaults=False``
         only the given values are checked and returned (the caller fills
         the others).  Nothing is instantiated.
 
@@ -257,12 +181,13 @@ class Hyperparameters:
             return dict(params)
         if not defaults:
             return {k: declared[k].check(v, f"{path}.{k}") for k, v in params.items()}
-        out = {}
-        for name, p in declared.items():
-            value = params.get(name, copy.deepcopy(p.default))
-            out[name] = p.check(value, f"{path}.{name}")
-        cls._check_params(out, path)
-        return out
+        return validate_with(cls.params_model(), params, path)
+
+    @classmethod
+    def params_model(cls):
+        """The pydantic model of the declared parameters (:func:`rzda_compare.declaration.params_model`):
+        what validates a spec's table of them, fills in the defaults and gives their JSON Schema."""
+        return params_model(cls)
 
     @classmethod
     def _check_params(cls, values: dict, path: str):

@@ -348,3 +348,15 @@ def test_the_framework_field_table_in_the_studies_readme_is_generated_from_the_m
 
     text = (Path(__file__).parents[1] / "studies" / "README.md").read_text()
     assert sections_markdown() in text
+
+
+def test_the_rules_between_sections_are_the_typed_spec_s_model_validator():
+    """A stored spec read back is checked by the same rules: a commissioning window moved past the onset."""
+    from rzda_compare.spec import Spec
+
+    data = load_study("studies/smoke.toml")[1][0]["spec"].model_dump()
+    assert Spec.from_validated(data).alarm.window == data["alarm"]["window"]
+    data["alarm"]["window"] = [0.0, data["attack"]["onset"] + 10.0]
+    with pytest.raises(SpecError) as err:
+        Spec.from_validated(data)
+    assert err.value.path == "alarm.window" and "must end by attack.onset" in err.value.reason

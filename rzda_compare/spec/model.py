@@ -12,8 +12,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
+from .rules import cross_field_rules
 from .schema import (
     SECTIONS,
     AlarmSection,
@@ -27,6 +28,7 @@ from .schema import (
     RequirementsSection,
     Section,
     SimSection,
+    SpecError,
     SweepSection,
     WorstCaseSection,
 )
@@ -132,30 +134,38 @@ class Spec(_Validated):
         Spec
         """
         parts = {k: (SECTIONS[k].model_construct(**v) if k in SECTIONS else v) for k, v in data.items()}
-        return cls.model_validate(parts)
+        try:
+            return cls.model_validate(parts)
+        except ValidationError as exc:  # a rule's own one-line error, not pydantic's wrapping of it
+            err = exc.errors()[0].get("ctx", {}).get("error")
+            if isinstance(err, SpecError):
+                raise err from None
+            raise
+
+    @model_validator(mode="after")
+    def _rules(self):
+        """The rules between sections (:func:`rzda_compare.spec.rules.cross_field_rules`)."""
+        cross_field_rules(self)
+        return self
 
 
 # --- the JSON Schema of a spec file, for editors ------------------------------------------------------------
 
-def _param_schema(p) -> dict:
-    """The JSON Schema of one declared component parameter (:class:`rzda_compare.base.Param`)."""
-    num: dict = {"type": "number"}
-    if p.low is not None:
-        num["exclusiveMinimum" if p.low_open else "minimum"] = p.low
-    if p.high is not None:
-        num["exclusiveMaximum" if p.high_open else "maximum"] = p.high
-    arr = {"type": "array", "items": num, "minItems": p.length or 1}
-    if p.length:
-        arr["maxItems"] = p.length
-    out = {"number": num, "integer": {**num, "type": "integer"}, "boolean": {"type": "boolean"},
-           "string": {"type": "string", **({"enum": list(p.choices)} if p.choices else {})},
-           "numbers": arr, "number or numbers": {"anyOf": [num, arr]}, "table": {"type": "object"},
-           "strings": {"type": "array", "items": {"type": "string", **({"enum": list(p.choices)} if p.choices
-                                                                        else {})}}}[p.type]
-    out = dict(out)
-    out["description"] = p.doc + (f" [{p.unit}]" if p.unit else "")
-    if p.default is not None:
-        out["default"] = list(p.default) if isinstance(p.default, tuple) else p.default
+def _params_schema(cls, group) -> dict:
+    """``{name: JSON Schema}`` of a kind's parameters, from the pydantic model that validates them."""
+    from ..declaration import field_model
+
+    if group == "plant":  # a plant's table: its declared parameters beside its presets' values
+        props = {k: field_model(p).model_json_schema()["properties"]["value"]
+                 for k, p in cls.parameter_table().items()}
+    else:
+        props = cls.params_model().model_json_schema()["properties"] if cls.declared_parameters() else {}
+    out = {}
+    for k, sch in props.items():
+        sch = _json_type_fix(sch)
+        if sch.get("default", 0) is None:  # "not given": TOML has no null to write
+            sch.pop("default")
+        out[k] = sch
     return out
 
 
@@ -187,9 +197,7 @@ def _component_schema(group, flat=False, listed=False) -> dict:
     kinds = []
     for name in available(group):
         cls = resolve(group, name)
-        table = cls.parameter_table() if group == "plant" else cls.declared_parameters()
-        props = {k: _sweepable(_param_schema(p))
-                 for k, p in table.items()}
+        props = {k: _sweepable(sch) for k, sch in _params_schema(cls, group).items()}
         if group == "plant":
             model = {"anyOf": [{"type": "string", "enum": list(cls.presets)},
                                {"type": "object", "additionalProperties": False,

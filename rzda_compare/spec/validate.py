@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import math
-
 from ..base import ParamError
 from ..registry import RegistryError, resolve
 from .components import (
@@ -22,27 +20,12 @@ from .components import (
 from .model import DisturbanceEntry, Spec
 from .probes import _check_stability, _probe_detectors
 from .schema import (
-    _NUM,
     _TOP_KEYS,
     SECTIONS,
     Header,
     SpecError,
     validate_sections,
 )
-
-
-def _alarm_budget(spec):
-    from ..verdict import Requirements
-
-    return Requirements.from_spec(spec).far_budget
-
-
-def _numbers(path, value, n=None):
-    if not isinstance(value, list) or not all(isinstance(v, _NUM) and not isinstance(v, bool) for v in value):
-        raise SpecError(path, f"must be an array of numbers (got {value!r})")
-    if n is not None and len(value) != n:
-        raise SpecError(path, f"must have {n} entries (got {len(value)})")
-    return [float(v) for v in value]
 
 
 def validate_spec(data: dict) -> dict:
@@ -100,69 +83,6 @@ def validate_spec(data: dict) -> dict:
     except (ParamError, RegistryError) as exc:
         raise SpecError(getattr(exc, "path", "spec"), getattr(exc, "reason", str(exc))) from None
     spec = Spec.from_validated(spec)
-    a = spec.attack
-    s = spec.sim
-    if s.Ts >= s.horizon:
-        raise SpecError("sim.Ts", f"must be < sim.horizon (got {s.Ts:g} >= {s.horizon:g})")
-    if a.end > s.horizon:
-        raise SpecError("attack.end", f"must be <= sim.horizon (got {a.end:g} > {s.horizon:g})")
-    al = spec.alarm
-    w = _numbers("alarm.window", al.window, 2)
-    if not (0 <= w[0] < w[1]):
-        raise SpecError("alarm.window", f"must satisfy 0 <= t0 < t1 (got {w})")
-    if w[1] > a.onset + 1e-9:
-        raise SpecError("alarm.window", f"must end by attack.onset (got {w[1]:g} > {a.onset:g}): "
-                        "the commissioning window has to be attack-free")
-    if w[1] - w[0] < s.Ts:
-        raise SpecError("alarm.window", f"must be at least one sample long (got {w[1] - w[0]:g} s < sim.Ts = "
-                        f"{s.Ts:g} s)")
-    al.window = w
-    ev = spec.evaluation
-    w = _numbers("evaluation.commissioning", ev.commissioning, 2)
-    if not (0 <= w[0] < w[1]):
-        raise SpecError("evaluation.commissioning", f"must satisfy 0 <= t0 < t1 (got {w})")
-    if w[1] > a.onset + 1e-9:
-        raise SpecError("evaluation.commissioning", f"must end by attack.onset (got {w[1]:g} > {a.onset:g})")
-    if w[1] - w[0] < s.Ts:
-        raise SpecError("evaluation.commissioning", f"must be at least one sample long (got {w[1] - w[0]:g} s < "
-                        f"sim.Ts = {s.Ts:g} s)")
-    ev.commissioning = w
-    if ev.window > s.horizon:
-        raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev.window:g} > {s.horizon:g} s)")
-    if ev.early > a.end - a.onset + 1e-9:
-        raise SpecError("evaluation.early", f"must be <= the attack's duration attack.end - attack.onset "
-                        f"(got {ev.early:g} > {a.end - a.onset:g} s)")
-    if spec.design.point is not None:
-        spec.design.point = _numbers("design.point", spec.design.point)
-    rq = spec.requirements
-    if rq.far_budget is not None and rq.far_per_hour is not None:
-        raise SpecError("requirements", "give far_budget (per run) or far_per_hour, not both")
-    try:
-        _alarm_budget(spec)
-    except ValueError as exc:
-        raise SpecError("requirements.far_per_hour", f"gives no usable per-run budget ({exc})") from None
-    if rq.deadline > a.end - a.onset + 1e-9:
-        raise SpecError("requirements.deadline", f"must be <= the attack's duration attack.end - attack.onset "
-                        f"(got {rq.deadline:g} > {a.end - a.onset:g} s)")
-    if spec.mitigators and al.n_sigma == "budget":
-        cal = spec.calibration
-        budget = _alarm_budget(spec)
-        if cal.n_runs * budget < 1 - 1e-12:
-            raise SpecError("calibration.n_runs", f"{cal.n_runs} attack-free runs cannot calibrate the in-loop "
-                            f"alarm to a false-alarm budget of {budget:.3g} (alarm.n_sigma = \"budget\"); need at "
-                            f"least {math.ceil(1 / budget)}, or give alarm.n_sigma a number")
-    if spec.detectors:
-        cal = spec.calibration
-        if cal.n_runs * cal.target_far < 1 - 1e-12:
-            need = 1 / cal.target_far
-            raise SpecError("calibration.n_runs", f"{cal.n_runs} attack-free runs cannot resolve "
-                            f"target_far = {cal.target_far:g}; need at least "
-                            f"{math.ceil(need) if need < 1e9 else format(need, '.3g')}")
-    n = spec.noise
-    if n.noise_std is not None and n.noise_power is not None:
-        raise SpecError("noise", "give noise_std or noise_power, not both")
-    if n.noise_power is not None and n.noise_ts is None:
-        raise SpecError("noise.noise_ts", "is required with noise_power (sigma = sqrt(power / ts))")
     from ..references import reference_from_spec
 
     try:
@@ -175,7 +95,7 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("reference", msg.removeprefix("reference: ")) from None
     _check_campaign(spec)
     _check_physics(spec)
-    if not spec.detectors and not spec.mitigators:
+    if not spec.detectors and not spec.mitigators:  # last: a component that cannot run says so first
         raise SpecError("detectors", "the study measures nothing: give [[detectors]] to compare, or [[mitigators]] "
                         "to run the paper's scenario")
     return spec
