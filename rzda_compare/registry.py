@@ -85,9 +85,10 @@ def _base(kind):
     if kind == "component":
         from .components import LoopComponent
         return LoopComponent
-    if kind == "metric":
+    if kind == "metric":  # a score of the runs, or of a detector
+        from .metrics.detection import DetectionMetric
         from .metrics.plugins import Metric
-        return Metric
+        return (Metric, DetectionMetric)
     raise KeyError(kind)
 
 
@@ -202,7 +203,8 @@ def resolve(kind: str, name: str, *, spec: bool = False):
     base = _base(kind)
     if not (isinstance(obj, type) and issubclass(obj, base)):
         what = type(obj).__name__ if not isinstance(obj, type) else f"class {obj.__name__}"
-        raise RegistryError(f"{kind} {name!r} is a {what}, not a subclass of {base.__module__}.{base.__name__}; "
+        bases = " or ".join(f"{b.__module__}.{b.__name__}" for b in (base if isinstance(base, tuple) else (base,)))
+        raise RegistryError(f"{kind} {name!r} is a {what}, not a subclass of {bases}; "
                             f"a spec may name only {kind} classes")
     return obj
 

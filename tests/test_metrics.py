@@ -341,3 +341,43 @@ def test_a_metric_that_reads_a_signal_is_given_it_recorded_and_a_derived_one_is_
     sm = res.summary
     assert (sm["status"] == "ok").all() and sm["metric_effort"].between(0.5, 10).all()
     assert "metric_effort_error" not in sm
+
+
+def test_a_detector_s_own_metric_is_one_class_in_each_detector_s_row_and_on_a_report_page(tmp_path, monkeypatch):
+    """The docs' second metric (a score of a detector, from its DetectionRecord) computed again from results.csv."""
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from rzda_compare.report import report_figures
+    from rzda_compare.spec import read_spec_file
+    from rzda_compare.stats import binomial_interval
+
+    root = Path(__file__).resolve().parent.parent
+    monkeypatch.syspath_prepend(str(root / "docs" / "examples"))
+    spec = read_spec_file(root / "studies" / "smoke.toml")
+    spec.update(name="metric", noise={"noise_std": 0.05}, metrics=[
+        {"kind": "my_metric:DetectedWithin", "label": "soon", "params": {"within": 40.0}}])
+    spec["sim"].update(n_runs=6)
+    res = rc.run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
+    sm, rs = res.summary, pd.read_csv(tmp_path / "o" / "results.csv")
+    assert "metric_soon" not in rs  # a detector's score: in the summary only
+    ok = sm[sm["status"] == "ok"]
+    assert len(ok) >= 2
+    for _, row in ok.iterrows():
+        att = rs[(rs["kind"] == "attacked") & (rs["detector"] == row["detector"]) & (rs["case"] == row["case"])]
+        k = int((att["detection_delay"] <= 40.0).sum())
+        assert row["metric_soon"] == pytest.approx(k / len(att), abs=1e-15)
+        assert (row["metric_soon_lo"], row["metric_soon_hi"]) == pytest.approx(binomial_interval(k, len(att)))
+        assert row["metric_soon_scope"] == "detector" and pd.isna(row["metric_soon_unit"])  # no unit: a fraction
+    with pytest.raises(rc.SpecError, match=r"^metrics\[0\]\.params\.within: must be > 0"):
+        rc.run_study({**spec, "metrics": [{"kind": "my_metric:DetectedWithin", "params": {"within": 0.0}}]},
+                     tmp_path / "bad", progress="none", allow_imports=True)
+    assert not (tmp_path / "bad").exists()
+    sys.modules.pop("my_metric", None)
+    figures = report_figures([tmp_path / "o"])
+    page = [f for f in figures if any("the detectors' metrics" in t.get_text() for t in f.texts)]
+    assert len(page) == 1 and "my_metric" not in sys.modules
+    cells = [c.get_text().get_text() for ax in page[0].axes for tab in ax.tables for c in tab.get_celld().values()]
+    assert set(ok["detector"]) <= set(cells)

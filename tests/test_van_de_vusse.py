@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
 from rzda_compare.control import PIController, closed_loop_poles
-from rzda_compare.normal_form import NumericalNormalForm
+from rzda_compare.numerical_normal_form import NumericalNormalForm
 from rzda_compare.plant import PlantError
 from rzda_compare.van_de_vusse import (
     VDV_KI,

@@ -23,31 +23,43 @@ def _cell(row, label):
     return f"{fmt(v)}{unit}"
 
 
-def fig_metric_table(summary, metrics, cases, title, subtitle=""):
-    """The median over the attacked runs of each metric, with its interval, one row per case.
+def fig_metric_table(summary, metrics, cases, title, subtitle="", per_detector=False):
+    """The median over the attacked runs of each metric, with its interval, one row per case (or per case and
+    detector, for the scores of a detector).
 
     Parameters
     ----------
     summary : pandas.DataFrame
-        The study's summary table (a metric's columns are the same on every detector's row of a case).
+        The study's summary table (a score of the runs is the same on every detector's row of a case).
     metrics : sequence of (label, kind, meaning)
         The metrics in spec order.
     cases : dict
         ``{case: label}`` of the swept values.
     title, subtitle : str
+    per_detector : bool
+        The metrics score a detector: one row per case and detector.
     """
     ok = summary[summary["status"] == "ok"] if "status" in summary else summary
-    first = ok.drop_duplicates("case").sort_values("case")
-    header = ["case"] + [f"{label}\n({kind})" for label, kind, _ in metrics]
-    widths = [0.34] + [0.66 / max(len(metrics), 1)] * len(metrics)
-    rows = [[str(cases.get(int(r["case"]), r["case"]))] + [_cell(r, label) for label, _, _ in metrics]
-            for _, r in first.iterrows()]
-    fig, axes = new_page(1, 1, title=f"{title}: the study's metrics", subtitle=subtitle, bottom=0.14)
+    if per_detector:
+        first = ok.sort_values(["case"], kind="stable")
+        head, what = ["case", "detector"], "the detectors' metrics"
+    else:
+        first = ok.drop_duplicates("case").sort_values("case")
+        head, what = ["case"], "the study's metrics"
+    header = head + [f"{label}\n({kind})" for label, kind, _ in metrics]
+    lead = [0.22, 0.22] if per_detector else [0.34]
+    widths = lead + [(1 - sum(lead)) / max(len(metrics), 1)] * len(metrics)
+    rows = [[str(cases.get(int(r["case"]), r["case"]))] + ([str(r["detector"])] if per_detector else []) +
+            [_cell(r, label) for label, _, _ in metrics] for _, r in first.iterrows()]
+    fig, axes = new_page(1, 1, title=f"{title}: {what}", subtitle=subtitle, bottom=0.14)
     ax = axes[0, 0]
     size = 8.0
     while size > 5.5 and table_height(fig, ax, rows, widths, fontsize=size, header=header) > 1.0:
         size -= 0.5
     draw_table(ax, rows, widths, header=header, fontsize=size)
-    caption(fig, "Each metric's median over the attacked runs of the case, in brackets its 95 % percentile "
-            "bootstrap interval over runs. " + " ".join(f"{label}: {meaning}." for label, _, meaning in metrics))
+    lead_text = ("Each detector's score on the attacked runs of the case, in brackets its 95 % interval where the "
+                 "metric gives one. " if per_detector else
+                 "Each metric's median over the attacked runs of the case, in brackets its 95 % percentile "
+                 "bootstrap interval over runs. ")
+    caption(fig, lead_text + " ".join(f"{label}: {meaning}." for label, _, meaning in metrics))
     return fig

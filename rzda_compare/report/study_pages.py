@@ -303,14 +303,20 @@ def _attack_pages(st):
 
 
 def _metric_pages(st):
-    """The study's own metrics (``[[metrics]]``), one row per case, when it declares any."""
+    """The study's own metrics (``[[metrics]]``) when it declares any: the scores of the runs, one row per case;
+    the scores of a detector, one row per case and detector."""
     sm, name, case0 = st["summary"], _name(st), st["case0"]
     metrics = [(m.label, m.kind, _first(sm, f"metric_{m.label}_meaning", m.kind)) for m in
                getattr(case0, "metrics", []) if f"metric_{m.label}" in sm]
-    if not metrics:
-        return []
-    return [_Page(f"{name}/study_metrics", f"{name}: the study's metrics",
-                  lambda: plots.fig_metric_table(sm, metrics, _case_labels(st), name, subtitle=case0.description), "")]
+    pages = []
+    for scope, what in (("runs", "the study's metrics"), ("detector", "the detectors' metrics")):
+        these = [m for m in metrics if _first(sm, f"metric_{m[0]}_scope", "runs") == scope]
+        if these:
+            pages.append(_Page(f"{name}/study_metrics" + ("" if scope == "runs" else "_detectors"), f"{name}: {what}",
+                               lambda these=these, scope=scope: plots.fig_metric_table(
+                                   sm, these, _case_labels(st), name, subtitle=case0.description,
+                                   per_detector=scope == "detector"), ""))
+    return pages
 
 
 def _first(table, column, default):

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..detector import DetectorSetup
 from ..engine import MeasurementNoise, simulate
-from ..metrics import AlarmRule, Evaluation, alarm_margin, calibrate_threshold
+from ..metrics import AlarmRule, Evaluation, Metric, alarm_margin, calibrate_threshold
 from ..references import Constant, Shifted, reference_for, reference_from_spec
 from ..spec import Spec, build, build_controller, build_plants, reference_table
 from ..spec.model import DisturbanceEntry
@@ -205,8 +205,10 @@ class Loop:
         return build("detector", entry)
 
     def metrics(self):
-        """``[(label, Metric)]`` of ``[[metrics]]``, built fresh."""
-        return [(entry.label, build("metric", entry)) for entry in self.spec.metrics]
+        """``[(label, Metric)]`` of ``[[metrics]]`` that score the runs (a detector's are scored with its
+        threshold, by the case's tables), built fresh."""
+        built = [(entry.label, build("metric", entry)) for entry in self.spec.metrics]
+        return [(label, m) for label, m in built if isinstance(m, Metric)]
 
     def components(self):
         """The loop components of ``[[components]]``, built fresh (a readback, an actuator's dynamics...), in every

@@ -10,8 +10,15 @@ import pandas as pd
 
 from ..detector import Information
 from ..metrics import Evaluation, calibrate_threshold
+from ..metrics.detection import (
+    DetectionMetric,
+    DetectionRecord,
+    detection_scores,
+    interval_columns,
+    rate_columns,
+)
 from ..spec import build
-from ..stats import auc_interval, binomial_interval, calibration_note, median_interval, rank_auc
+from ..stats import calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case
 
@@ -117,12 +124,14 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
             deadlines, onset, target)]
         describe = ev_res[0]["detectors"][lab]["describe"]
-        summary.append({**base, "status": "ok", "error": "", **_detection_scores(
-            h, req, target, cal_max, cat(ev_res, "normal", "max_monitored"), outcome, delay, coincident, failure,
-            event, (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
-            (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            _bootstrap_seeds(int(spec.sim.seed), case.index, position), t_alarm=t_alarm,
-            excursion=(exc_alarm, exc_max)), **describe, **metric_cols})
+        record = DetectionRecord(
+            threshold=h, calibration=cal_max, normal=cat(ev_res, "normal", "max_monitored"), outcome=outcome,
+            delay=delay, t_alarm=t_alarm, coincident=coincident, failure=failure, event=event,
+            window=(cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
+            early=(cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
+            excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position))
+        summary.append({**base, "status": "ok", "error": "", **_detection_scores(record, req, target), **describe,
+                        **metric_cols, **_detector_metrics(case, record)})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
 
@@ -142,13 +151,16 @@ def _metric_values(case, ev_res):
     {summary column: value})``, the summary holding each metric's median over the attacked runs with its
     bootstrap interval (``metric_<label>``, ``..._lo``, ``..._hi``; seeded by ``sim.seed``, the case and the
     metric's position, so every detector's row of the case shows the same numbers), its unit and meaning
-    (``..._unit``, ``..._meaning``: the report reads them without importing the metric), or, for a metric that
-    failed, ``..._error``."""
+    (``..._unit``, ``..._meaning``: the report reads them without importing the metric; ``..._scope`` is
+    ``"runs"``, where a detector's own metric says ``"detector"``), or, for a metric that failed, ``..._error``."""
     per_run, cols = {}, {}
     for j, entry in enumerate(case.spec.metrics):
         col = metric_column(entry.label)
         metric = build("metric", entry)
+        if isinstance(metric, DetectionMetric):  # a detector's score: in that detector's row
+            continue
         cols[f"{col}_unit"], cols[f"{col}_meaning"] = str(metric.unit), metric.describe()
+        cols[f"{col}_scope"] = "runs"
         got = [r.get("metrics", {}).get(entry.label) for r in ev_res]
         bad = next((g for g in got if isinstance(g, str)), None)
         if bad is not None or any(g is None for g in got):
@@ -158,7 +170,7 @@ def _metric_values(case, ev_res):
         per_run[col] = v
         seed = np.random.SeedSequence([int(case.spec.sim.seed), _METRIC_TAG], spawn_key=(case.index, j))
         finite = v[np.isfinite(v)]
-        _with_interval(cols, col, float(np.median(finite)) if finite.size else np.nan, median_interval(v, seed=seed))
+        interval_columns(cols, col, float(np.median(finite)) if finite.size else np.nan, median_interval(v, seed=seed))
     return per_run, cols
 
 
@@ -207,83 +219,35 @@ def _bootstrap_seeds(seed, case_index, position):
                                       "excursion_max"))}
 
 
-def _with_interval(out, name, value, interval):
-    out[name] = value
-    out[f"{name}_lo"], out[f"{name}_hi"] = interval
-
-
-def _rate(out, name, k, n):
-    """``k / n`` with its Clopper-Pearson interval (``nan`` without runs)."""
-    _with_interval(out, name, *((k / n, binomial_interval(k, n)) if n else (np.nan, (np.nan, np.nan))))
-
-
-def _detection_scores(h, req, target, cal_max, normal_max, outcome, delay, coincident, failure, event, window, early,
-                      seeds, t_alarm=None, excursion=None):
-    """The summary's scores of one detector, each rate and median with a 95 % interval.
-
-    The attacked runs' outcomes (:data:`rzda_compare.verdict.OUTCOMES`) are counted over all attacked
-    runs (``detected_rate + late_rate + missed_rate + pre_onset_rate = 1``); ``missed_or_late``, what
-    the verdict reads, over the runs that had not alarmed before the onset.  Rates get the
-    Clopper-Pearson interval of their count; ``delay_median`` (over the detected and the late runs:
-    the first attributable alarm), ``auc`` and ``auc_early`` a percentile bootstrap interval, seeded
-    by ``seeds``.  The AUCs compare attack-free and attacked runs of different twin pairs only
-    (:func:`rzda_compare.stats.rank_auc` with ``paired=True``) and resample the pairs together.
-    ``excursion = (at_alarm, max)``, per attacked run, gives ``excursion_at_alarm_median`` (over the runs
-    with an attributable alarm: how far the zero dynamics had moved when the detector first saw the
-    attack) and ``excursion_max_median`` (over all attacked runs: the largest excursion during the attack),
-    each with its bootstrap interval.
-    """
-    n_cal, n_runs = int(cal_max.size), int(normal_max.size)
-    n_att = int(outcome.size)
-    out = {"threshold": h, "target_far": target, "far_budget": req.far_budget, "deadline": req.deadline,
-           "miss_budget": req.miss_budget}
-    _rate(out, "far", int(np.sum(normal_max > h)), n_runs)
-    _rate(out, "far_calibration", int(np.sum(cal_max > h)), n_cal)
-    counts = {k: int(np.sum(outcome == k)) for k in ("detected", "late", "missed", "pre_onset")}
-    for k, c in counts.items():
-        _rate(out, f"{k}_rate", c, n_att)
-    _rate(out, "missed_or_late", counts["missed"] + counts["late"], n_att - counts["pre_onset"])
-    _rate(out, "coincident_rate", int(np.sum(coincident)), n_att)
-    seen = np.isfinite(delay)
-    out["delay_mean"] = float(np.mean(delay[seen])) if seen.any() else np.nan
-    _with_interval(out, "delay_median", float(np.median(delay[seen])) if seen.any() else np.nan,
-                   median_interval(delay, seed=seeds["delay_median"]))
-    out["delay_max"] = float(np.max(delay[seen])) if seen.any() else np.nan
-    if event:
-        out[f"{event}_median"] = float(np.nanmedian(failure)) if np.isfinite(failure).any() else np.nan
-        if t_alarm is not None:
-            out.update(_damage(failure, t_alarm, seeds.get("margin_median")))
-    for name, (s0, s1) in (("auc", window), ("auc_early", early)):
-        paired = s0.size == s1.size and s0.size >= 2
-        value = rank_auc(s0, s1, paired=paired) if s0.size and s1.size else np.nan
-        _with_interval(out, name, value, auc_interval(s0, s1, seed=seeds[name], paired=paired))
-    if excursion is not None:
-        for name, v in zip(("excursion_at_alarm", "excursion_max"), excursion, strict=True):
-            v = np.asarray(v, float)
-            seen = np.isfinite(v)
-            _with_interval(out, f"{name}_median", float(np.median(v[seen])) if seen.any() else np.nan,
-                           median_interval(v, seed=seeds[name]) if seen.any() else (np.nan, np.nan))
+def _detection_scores(record, req, target):
+    """The summary's scores of one detector: the requirements it is judged by, then every score of
+    :data:`~rzda_compare.metrics.detection.DETECTION_METRICS` (each rate and median with its 95 % interval),
+    then the run counts and the calibration's note."""
+    n_cal, n_runs = int(record.calibration.size), int(record.normal.size)
+    out = {"threshold": record.threshold, "target_far": target, "far_budget": req.far_budget,
+           "deadline": req.deadline, "miss_budget": req.miss_budget}
+    out.update(detection_scores(record))
     out.update({"n_calibration": n_cal, "n_runs": n_runs, "calibration_note": calibration_note(n_cal, target)})
     return out
 
 
-def _damage(failure, t_alarm, seed):
-    """What the attack achieves against the detector, over the attacked runs whose plant fails (the failure
-    event of the plant, e.g. an emptied tank).
-
-    ``attack_success_rate``: the plant fails before the detector's first attributable alarm (or without
-    one), over all attacked runs.  ``margin_median``: the median of failure time minus alarm time over the
-    runs detected before the failure, the time a defender has to act.  Both with their 95 % intervals;
-    ``nan`` where no run fails.
-    """
-    failure, t_alarm = np.asarray(failure, float), np.asarray(t_alarm, float)
-    fails = np.isfinite(failure)
-    caught = fails & np.isfinite(t_alarm) & (t_alarm <= failure)
+def _detector_metrics(case, record):
+    """The ``[[metrics]]`` that score a detector (:class:`~rzda_compare.metrics.detection.DetectionMetric`):
+    ``metric_<label>`` with its interval where it gives one, its unit and meaning, or ``..._error``."""
     out = {}
-    _rate(out, "attack_success_rate", int(np.sum(fails & ~caught)), int(failure.size))
-    margin = np.where(caught, failure - t_alarm, np.nan)
-    _with_interval(out, "margin_median", float(np.median(margin[caught])) if caught.any() else np.nan,
-                   median_interval(margin, seed=seed) if caught.any() else (np.nan, np.nan))
+    for entry in case.spec.metrics:
+        metric = build("metric", entry)
+        if not isinstance(metric, DetectionMetric):
+            continue
+        col = metric_column(entry.label)
+        out[f"{col}_unit"], out[f"{col}_meaning"] = str(metric.unit), metric.describe()
+        out[f"{col}_scope"] = "detector"
+        try:
+            got = metric.evaluate(record)
+            value, interval = got if isinstance(got, tuple) else (got, (np.nan, np.nan))
+            interval_columns(out, col, float(value), tuple(float(x) for x in interval))
+        except Exception as exc:  # a failing metric is a message in its column, not a failed case
+            out[col], out[f"{col}_error"] = np.nan, f"{type(metric).__name__}: {type(exc).__name__}: {exc}"
     return out
 
 
@@ -311,8 +275,8 @@ def summarize_detection(results: pd.DataFrame, target_far: float) -> pd.DataFram
             nrm, att = nrm.sort_values("run"), att.sort_values("run")
         h = max(calibrate_threshold(cal, target_far), Evaluation.threshold_floor)
         row = {"case": case, "detector": det, "threshold": h, "target_far": target_far}
-        _rate(row, "far", int(np.sum(nrm.max_monitored.to_numpy() > h)), len(nrm))
-        _rate(row, "window_alarm_rate", int(np.sum(att.max_window.to_numpy() > h)), len(att))
+        rate_columns(row, "far", int(np.sum(nrm.max_monitored.to_numpy() > h)), len(nrm))
+        rate_columns(row, "window_alarm_rate", int(np.sum(att.max_window.to_numpy() > h)), len(att))
         paired = "run" in g and len(nrm) == len(att) >= 2 and (nrm.run.to_numpy() == att.run.to_numpy()).all()
         row["auc"] = rank_auc(nrm.max_window.to_numpy(), att.max_window.to_numpy(), paired=paired)
         row.update(n_calibration=int(cal.size), n_runs=len(nrm),
