@@ -618,7 +618,8 @@ def _assert_same(a, b, where):
 
 
 def test_work_is_shared_inside_a_group_only_and_residuals_are_read_only_there():
-    from rzda_compare.study.loop import build_loop, shared_work, trace_key
+    from rzda_compare.study.loop import build_loop
+    from rzda_compare.study.shared import shared_work, trace_key
     from rzda_compare.study.tasks import _residuals
 
     case = _sibling_cases()[0]
@@ -642,7 +643,8 @@ def test_work_is_shared_inside_a_group_only_and_residuals_are_read_only_there():
 
 
 def test_detectors_that_measure_alike_share_one_measurement_and_keep_their_numbers():
-    from rzda_compare.study.loop import build_loop, shared_work
+    from rzda_compare.study.loop import build_loop
+    from rzda_compare.study.shared import shared_work
     from rzda_compare.study.tasks import _measured
 
     lp = build_loop(_sibling_cases()[0].spec)

@@ -8,8 +8,6 @@ runner, the scenario scoring and the detector reductions receive a
 from __future__ import annotations
 
 import json
-import threading
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,86 +19,17 @@ from ..references import Constant, Shifted, reference_for, reference_from_spec
 from ..spec import Spec, build, build_controller, build_plants, reference_table
 from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
+from .shared import remember_key, shared, simulation_spec
 
-__all__ = ["Loop", "build_loop", "simulation_spec", "shared_work", "shared", "trace_key"]
+__all__ = ["Loop", "build_loop"]
 
 #: Per process: the commissioned policy's baseline runs, by the spec of their design conditions.
 _BASELINES: dict = {}
 #: Per process: the in-loop alarm's calibrated ``n_sigma``, by the spec of its calibration runs.
 _ALARMS: dict = {}
-#: The work that the tasks of one group share (:func:`shared_work`), per thread: ``None`` outside a group.
-_SHARED = threading.local()
-#: The key of what each trace a :class:`Loop` simulated (:meth:`Loop.simulation_key`), while it lives:
-#: ``{id(trace): (weak reference, key)}`` (a trace is not hashable).
-_KEYS: dict = {}
-#: Spec sections that no simulation of a detection task reads (the calibration's, part by part, in
-#: :func:`simulation_spec`)
-_NOT_SIMULATED = ("name", "description", "claims", "evaluation", "calibration", "requirements", "sweep", "worst_case",
-                  "detectors")
 #: The in-loop alarm's ``n_sigma`` under ``"budget"`` when the calibration runs are all alike (no noise): the
 #: paper's 5 standard deviations, or just above the attack-free runs' own peak deviation if that is larger.
 NOISE_FREE_N_SIGMA = 5.0
-
-
-def simulation_spec(spec, part, condition=0):
-    """What the runs of a case's ``part`` are simulated from: its spec without the sections no simulation reads
-    (detectors, evaluation, requirements...) and, for the calibration runs, what the policy makes of them: under
-    a fixed policy (commissioned, campaign) the design conditions, not the case's reference and disturbances,
-    and campaign ``condition`` (0: the quiet design conditions).  Two cases with equal values simulate the same
-    runs (the cases of a sweep over calibration policies, or over the variations a fixed policy does not see).
-
-    Returns
-    -------
-    dict
-    """
-    d = {k: v for k, v in spec.model_dump().items() if k not in _NOT_SIMULATED}
-    if part == "calibration":
-        cal = spec.calibration
-        fixed = cal.policy in ("commissioned", "campaign")
-        d["calibration"] = {"fixed": fixed, "condition": cal.model_dump()["campaign"][condition - 1]
-                            if fixed and condition else None}
-        if fixed:
-            d.pop("reference")
-            d.pop("disturbances")
-    return d
-
-
-class shared_work:
-    """A context in which the tasks run in this thread share what they compute alike: simulated traces and
-    detectors' residuals, by the key of what they were computed from (:meth:`Loop.simulation_key`).  Outside one
-    nothing is shared; inside, the residuals are read-only (the traces are read by the detectors' kernels, which
-    a read-only array would compile again; no detector writes to its inputs, a contract check).  The numbers are
-    those of each task alone."""
-
-    def __enter__(self):
-        self._outer = shared()  # inside another: its work is this one's
-        if self._outer is None:
-            _SHARED.work = {}
-        return _SHARED.work
-
-    def __exit__(self, *exc):
-        _SHARED.work = self._outer
-        return False
-
-
-def shared():
-    """The shared work of the current group (a dict), or ``None`` outside :class:`shared_work`."""
-    return getattr(_SHARED, "work", None)
-
-
-def trace_key(trace):
-    """The key of what ``trace`` was simulated from (:meth:`Loop.simulation_key`), or ``None``."""
-    ref, key = _KEYS.get(id(trace), (None, None))
-    return key if ref is not None and ref() is trace else None
-
-
-def _set_key(trace, key):
-    i = id(trace)
-    def forget(ref, i=i):
-        if _KEYS.get(i, (None,))[0] is ref:
-            del _KEYS[i]
-
-    _KEYS[i] = (weakref.ref(trace, forget), key)
 
 
 @dataclass
@@ -378,7 +307,7 @@ class Loop:
         tr = self._simulate(run_ids, attack=attack, detector=detector, mitigator=mitigator, part=part, record=record,
                             condition=condition)
         if key is not None:
-            _set_key(tr, key)
+            remember_key(tr, key)
             if work is not None:
                 work[("trace", key)] = tr  # the detectors' contract: they do not write to their inputs
         return tr
@@ -440,3 +369,17 @@ def build_loop(spec, *, Ts=None, n_sub=None) -> Loop:
                 Ts=float(sim.Ts if Ts is None else Ts), n_sub=int(sim.n_sub if n_sub is None else n_sub),
                 horizon=float(sim.horizon), seed=int(sim.seed),
                 x0=None if sim.x0 is None else tuple(float(v) for v in sim.x0))
+
+
+def __getattr__(name):
+    """What the tasks share, which moved to :mod:`rzda_compare.study.shared`, for one release with a
+    :class:`DeprecationWarning`."""
+    if name in ("simulation_spec", "shared_work", "trace_key"):
+        import warnings
+
+        warnings.warn(f"rzda_compare.study.loop.{name} moved to rzda_compare.study.shared.{name}; this name goes "
+                      "in the next release", DeprecationWarning, stacklevel=2)
+        from . import shared as moved
+
+        return getattr(moved, name)
+    raise AttributeError(f"module 'rzda_compare.study.loop' has no attribute {name!r}")

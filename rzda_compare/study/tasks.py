@@ -15,9 +15,10 @@ from ..detector import measure_signals
 from ..engine.records import RECORDABLE
 from ..metrics import RunGroup, evaluate_metrics, reduce_statistic
 from .cases import Task
-from .loop import build_loop, shared, shared_work, simulation_spec, trace_key
+from .loop import build_loop
 from .process import quick_exit
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
+from .shared import shared, shared_work, simulation_spec, trace_key
 
 __all__ = ["run_task", "run_tasks", "group_tasks", "detector_statistics", "excursion", "READ"]
 
@@ -207,7 +208,7 @@ def excursion(attacked, normal, onset, end):
 
 def run_tasks(tasks) -> list[dict]:
     """:func:`run_task` on each of ``tasks`` (a group of :func:`group_tasks`), in order; what they compute alike,
-    they compute once (:class:`~rzda_compare.study.loop.shared_work`): the same results as one at a time."""
+    they compute once (:class:`~rzda_compare.study.shared.shared_work`): the same results as one at a time."""
     tasks = list(tasks)
     _keep_kernels()
     quick_exit()  # a worker's exit
@@ -253,7 +254,7 @@ def _release_memory():
 
 def group_tasks(tasks):
     """``tasks`` in groups that share simulations (:func:`run_tasks`): the tasks of one part and one block of runs
-    whose cases simulate alike (:func:`~rzda_compare.study.loop.simulation_spec`), such as the cases of a sweep
+    whose cases simulate alike (:func:`~rzda_compare.study.shared.simulation_spec`), such as the cases of a sweep
     over calibration policies.  Order is kept within a group; groups come in the order of their first task."""
     groups = {}
     for t in tasks:
