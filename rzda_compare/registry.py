@@ -161,8 +161,13 @@ def _import(target, kind):
     return obj
 
 
-def resolve(kind: str, name: str, *, spec: bool = False):
+def resolve(kind: str, name: str, *, spec: bool = True):
     """The class of ``kind`` for a registry name or ``module:Class``; nothing of it is called.
+
+    The one gate between data and code: every reader of a spec or a results folder resolves its kinds
+    here, and ``module:Class``, which imports the module and so runs its code, is refused before any
+    import unless imports are allowed (:func:`allow_imports`, ``--allow-imports``,
+    ``RZDA_ALLOW_IMPORTS=1``).
 
     Parameters
     ----------
@@ -170,9 +175,10 @@ def resolve(kind: str, name: str, *, spec: bool = False):
         One of :data:`GROUPS` (``"plant"``, ``"detector"``, ...).
     name : str
         A registry name, or ``"module:Class"``.
-    spec : bool, default False
-        The name comes from a spec (data): ``module:Class`` is refused, before
-        any import, unless :func:`imports_allowed`.
+    spec : bool, default True
+        The name may come from data (a spec, a folder's files): ``module:Class`` is
+        refused, before any import, unless :func:`imports_allowed`.  ``False`` only
+        where the name is the caller's own code (an argument written in Python).
 
     Returns
     -------
@@ -223,7 +229,10 @@ def available_detectors() -> dict:
 
 
 def get_detector(name: str):
-    """The detector class for a registry name or ``module:Class``.
+    """The detector class for a registry name or ``module:Class``, named in the caller's own code.
+
+    A name read from data (a spec, a folder) goes through :func:`resolve`, which refuses ``module:Class``
+    without the opt-in.
 
     Parameters
     ----------
@@ -241,7 +250,7 @@ def get_detector(name: str):
         ``"detector.kind: ..."`` for a name that does not resolve to a Detector.
     """
     try:
-        return resolve("detector", name)
+        return resolve("detector", name, spec=False)
     except RegistryError as exc:
         raise ValueError(f"detector.kind: {exc}") from None
 

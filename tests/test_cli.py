@@ -1,5 +1,7 @@
 """The rzda command: runs a spec; bad input exits 2 with one line naming the field, writing nothing."""
 
+import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -442,3 +444,35 @@ def test_reproduce_writes_a_report_for_a_paper_whose_studies_run_no_recovery(tmp
     assert reproduce(tmp_path / "out", quick=True, progress="none", paper=rep) is False
     assert (tmp_path / "out" / "report.pdf").stat().st_size > 0
     assert (tmp_path / "out" / "scenario.csv").exists()
+
+
+@pytest.mark.parametrize("where, kind", [("plant", "evilplant:Plant"), ("detector", "evilplant:Detector"),
+                                         ("plant", "this:Zen")])
+def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, where, kind):
+    """A stored case spec edited to name ``module:Class``, with the module beside it: ``cd F && rzda report .``
+    refuses it before importing anything (exit 2, one line) where it needs the class (the plant's units and
+    limits), and never imports it where it does not (a detector's row is read from the tables)."""
+    monkeypatch.delenv("RZDA_ALLOW_IMPORTS", raising=False)
+    spec = SMOKE.read_text().replace("noise_std = [0.05, 0.1]", "noise_std = 0.05")
+    (tmp_path / "s.toml").write_text(spec)
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "s.toml", "--out", "F", "--quiet"]) == 0
+    stored = next((tmp_path / "F" / "cases").iterdir()) / "spec.json"
+    data = json.loads(stored.read_text())
+    if where == "plant":
+        data["plant"]["kind"] = kind
+    else:
+        data["detectors"][0]["kind"] = kind
+    stored.write_text(json.dumps(data))
+    sentinel = tmp_path / "sentinel"
+    (tmp_path / "F" / "evilplant.py").write_text(f"open({str(sentinel)!r}, 'w').write('ran')\n")
+    monkeypatch.chdir(tmp_path / "F")
+    capsys.readouterr()
+    rc = main(["report", "."])
+    out, err = capsys.readouterr()
+    assert not sentinel.exists() and "Beautiful is better than ugly" not in out + err
+    if where == "plant":
+        assert rc == 2 and not (tmp_path / "F" / "report.pdf").exists()
+        assert f"{kind!r} is not registered" in err and "--allow-imports" in err and len(err.strip().splitlines()) == 1
+    else:
+        assert rc == 0 and "evilplant" not in sys.modules

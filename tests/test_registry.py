@@ -53,7 +53,7 @@ def test_every_detector_module_in_the_detectors_folder_is_registered():
     ("mitigator", "no_such_module_xyz:Thing", "cannot import module 'no_such_module_xyz'"),
 ])
 def test_a_name_of_the_wrong_contract_is_refused_without_calling_it(kind, name, message):
-    with pytest.raises(RegistryError) as exc:
+    with allow_imports(), pytest.raises(RegistryError) as exc:
         resolve(kind, name)
     assert message in str(exc.value)
 
@@ -90,13 +90,15 @@ def test_a_spec_naming_module_class_imports_nothing_unless_imports_are_allowed(m
     assert "this" in sys.modules and "Beautiful is better than ugly" in capfd.readouterr().out
 
 
-def test_code_that_calls_resolve_may_name_module_class_without_opting_in(monkeypatch):
+def test_module_class_is_refused_by_default_and_named_by_code_only_on_purpose(monkeypatch):
+    """The one gate: ``resolve`` refuses ``module:Class`` unless imports are allowed; code that names a class
+    of its own says so (``spec=False``)."""
     monkeypatch.delenv(ALLOW_IMPORTS_ENV, raising=False)
-    assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger").__name__ == "Luenberger"
     with pytest.raises(RegistryError, match="is not registered"):
-        resolve("detector", "rzda_compare.detectors.luenberger:Luenberger", spec=True)
+        resolve("detector", "rzda_compare.detectors.luenberger:Luenberger")
+    assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger", spec=False).__name__ == "Luenberger"
     with allow_imports():
-        assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger", spec=True).__name__ == "Luenberger"
+        assert resolve("detector", "rzda_compare.detectors.luenberger:Luenberger").__name__ == "Luenberger"
         with allow_imports(False):
             assert not imports_allowed()
         assert imports_allowed()
@@ -107,7 +109,8 @@ def test_a_detector_in_the_current_folder_plugs_in_without_pythonpath(tmp_path, 
         "from rzda_compare import Detector\n\n\nclass Mine(Detector):\n    parameters = {}\n\n"
         "    def _reset(self, setup, rng):\n        pass\n\n    def _update(self, u_p, y):\n        return u_p * 0\n")
     monkeypatch.chdir(tmp_path)
-    cls = resolve("detector", "my_local_detector:Mine")
+    with allow_imports():
+        cls = resolve("detector", "my_local_detector:Mine")
     assert cls.__name__ == "Mine"
 
 

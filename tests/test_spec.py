@@ -188,7 +188,8 @@ def _plant(kind, **table):
         return PlantSpec.model_validate(_validate_plant({"kind": f"test_spec:{kind}", **table}))
 
 
-def test_a_true_table_is_applied_to_a_plant_without_presets():
+def test_a_true_table_is_applied_to_a_plant_without_presets(monkeypatch):
+    monkeypatch.setenv("RZDA_ALLOW_IMPORTS", "1")  # the plant is this module's class
     pl = _plant("ParamsNoPresets", true={"a": 2.0})
     true, nominal = plant_models(pl)
     assert true.params.a == 2.0 and nominal.params.a == 2.0  # the nominal model defaults to the true one
@@ -209,7 +210,8 @@ def test_a_plant_without_parameters_refuses_models_and_mismatch_by_field(table, 
     assert str(exc.value).startswith(f"{path}: NoParams declares no parameters (no Params)")
 
 
-def test_mismatch_interpolates_a_plant_without_presets():
+def test_mismatch_interpolates_a_plant_without_presets(monkeypatch):
+    monkeypatch.setenv("RZDA_ALLOW_IMPORTS", "1")  # the plant is this module's class
     pl = _plant("ParamsNoPresets", true={"a": 2.0}, nominal={"a": 1.0}, mismatch=0.25)
     _, nominal = plant_models(pl)
     assert nominal.params.a == pytest.approx(1.75)

@@ -7,6 +7,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from ..registry import imports_allowed
 from ..spec import Spec, load_study
 
 __all__ = ["Case", "Task", "expand_cases", "plan_tasks", "estimate_resources", "check_resources", "MAX_RUN_STEPS"]
@@ -24,6 +25,9 @@ class Case:
     case_id: str
     params: tuple
     spec: Spec = field(compare=False, hash=False)
+    #: The study was expanded with imports allowed (``--allow-imports``): its tasks, in any process, may
+    #: resolve the ``module:Class`` names its spec gives.
+    imports: bool = field(default=False, compare=False, hash=False)
 
     @property
     def n_eval(self):
@@ -57,7 +61,7 @@ def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
         cid = hashlib.sha256(json.dumps(_identity(c["spec"].model_dump()), sort_keys=True,
                                         default=str).encode()).hexdigest()[:12]
         out.append(Case(index=c["index"], case_id=f"{c['index']:04d}-{cid}", params=tuple(c["params"].items()),
-                        spec=c["spec"]))
+                        spec=c["spec"], imports=imports_allowed()))
     check_resources(out)
     return raw, out
 

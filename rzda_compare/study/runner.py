@@ -151,6 +151,7 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     if len(set(outs)) < len(outs):
         raise StudyError("run_studies: two studies cannot share an output folder")
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_imports(allow_imports))  # the provenance and the tables name the user's classes again
         runs = []
         for i, (raw, cases, out) in enumerate(expanded):
             out.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,7 @@ import numpy as np
 from ..detector import measure_signals
 from ..engine.records import RECORDABLE
 from ..metrics import RunGroup, evaluate_metrics, reduce_statistic
+from ..registry import allow_imports
 from .cases import Task
 from .loop import build_loop
 from .process import quick_exit
@@ -269,7 +270,8 @@ def run_task(task: Task) -> dict:
     Returns ``{"key", "status", "error", "detectors", "scenario", "traces", "t_window", "failure", "excursion",
     "event", "run_ids"}``.
     """
-    with one_blas_thread(), shared_work():  # within the task: detectors that measure alike
+    # within the task: detectors that measure alike share; module:Class only if the study was run with the opt-in
+    with one_blas_thread(), shared_work(), allow_imports(task.case.imports):
         return _run_task(task)
 
 
