@@ -81,8 +81,12 @@ def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_p
         build_report(smoke, tmp_path / "b.pdf", jobs=2).read_bytes()  # the same bytes every time
 
 
-def test_more_processes_than_study_pages_to_share_give_the_same_pages(smoke, tmp_path):
+def test_more_processes_than_study_pages_to_share_give_the_same_pages(smoke, tmp_path, monkeypatch):
     from pypdf import PdfReader
+
+    from rzda_compare.study import workers
+
+    monkeypatch.setattr(workers, "usable_cores", lambda: 4)  # four processes allowed on any machine
 
     one = PdfReader(build_report(smoke, tmp_path / "one.pdf"))
     many = PdfReader(build_report(smoke, tmp_path / "many.pdf", jobs=4))  # the last worker has no turn

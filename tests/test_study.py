@@ -685,3 +685,48 @@ def test_studies_side_by_side_check_every_spec_before_writing_anything(tmp_path)
     with pytest.raises(study.StudyError, match="share an output folder"):
         study.run_studies([(SMOKE, tmp_path / "c"), (SMOKE, tmp_path / "c")], progress="none")
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("edit, field, words", [
+    ({"sim": {"n_runs": 10 ** 9, "Ts": 10.0}}, "sim.n_runs", "tasks of at most sim.block_runs"),
+    ({"sim": {"horizon": 1e308}}, "sim.Ts", "samples per run"),
+    ({"sim": {"n_runs": 10 ** 7, "block_runs": 1000, "Ts": 100.0}}, "sim.n_runs", "the tables of one case"),
+])
+def test_absurd_sizes_are_refused_before_anything_is_planned_or_written(tmp_path, monkeypatch, edit, field, words):
+    """The plan's size is estimated from the spec alone: no task list, no folder."""
+    from rzda_compare.spec import read_spec_file
+    from rzda_compare.study import cases
+
+    monkeypatch.setattr(cases, "_physical_memory", lambda: 16e9)  # the same limits on any machine
+
+    spec = read_spec_file(SMOKE)
+    for section, values in edit.items():
+        spec[section].update(values)
+    with pytest.raises(rc.SpecError) as err:
+        rc.run_study(spec, tmp_path / "o", progress="none")
+    assert err.value.path == field and words in err.value.reason
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_task_holds_a_range_of_run_ids():
+    _, cases = expand_cases(SMOKE)
+    tasks = plan_tasks(cases)
+    assert all(isinstance(t.run_ids, range) for t in tasks)
+    ids = sorted(i for t in tasks if t.case.index == 0 for i in t.run_ids)
+    assert ids == list(range(cases[0].n_eval + cases[0].n_calibration))
+
+
+def test_jobs_above_the_cores_are_refused_and_dask_workers_above_them_warned(tmp_path, monkeypatch):
+    from rzda_compare.study import workers
+
+    monkeypatch.setattr(workers, "usable_cores", lambda: 2)
+    with pytest.raises(study.StudyError, match=r"^--jobs 3: this machine gives this process 2 core\(s\); give at"):
+        rc.run_study(SMOKE, tmp_path / "o", jobs=3, progress="none")
+    assert not (tmp_path / "o").exists()
+    assert workers.check_jobs(2) == 2
+    with pytest.warns(RuntimeWarning, match="--dask-workers 3: more local worker processes than the 2 core"):
+        workers.check_dask_workers(3)
+    from rzda_compare.report import ReportError, build_report
+
+    with pytest.raises(ReportError, match=r"^--jobs 5: this machine"):
+        build_report([tmp_path], jobs=5)

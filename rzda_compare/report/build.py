@@ -10,6 +10,7 @@ from .. import style
 from ..layout import fig_key_value_pages, key_value_rows
 from ..plots import caption, draw_table, new_page
 from ..reproduction import reproduction_of
+from ..study.workers import check_jobs
 from .common import (
     _name,
     _Page,
@@ -73,6 +74,10 @@ def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Pa
     folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
     if not folders:
         raise ReportError("no study folder given")
+    try:
+        check_jobs(jobs)
+    except ValueError as exc:
+        raise ReportError(str(exc)) from None
     for f in folders:
         if not f.is_dir():
             raise ReportError(f"{f}: no such folder")

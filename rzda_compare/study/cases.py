@@ -45,7 +45,8 @@ class Task:
     case: Case
     part: str
     block: int
-    run_ids: tuple
+    #: The runs of the block, a ``range`` (a plan of many blocks holds no tuple of ids per block).
+    run_ids: range
 
     @property
     def key(self):
@@ -69,6 +70,13 @@ def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
 #: The most run-steps (runs x samples x sub-steps, summed over a study) a spec may ask for: about a
 #: CPU-week at the engine's speed.  A bigger study is split into several specs.
 MAX_RUN_STEPS = 1e12
+#: The most tasks a study may be cut into (blocks of ``sim.block_runs`` runs); each is a file on disk and an
+#: entry of the plan held in memory.
+MAX_TASKS = 100_000
+#: The most samples one run may have (``sim.horizon / sim.Ts``): a trace of one run then holds about 10 GB.
+MAX_SAMPLES = 1e8
+#: Bytes a row of ``results.csv`` takes in memory while a case's tables are built (about 40 columns).
+ROW_BYTES = 400
 #: Factor on the memory estimate for numpy's temporaries.  The estimate counts 8 bytes per recorded
 #: number of every trace a task holds (the engine keeps 193 bytes per run-sample on the four-tank).
 _SAFETY = 2.0
@@ -111,12 +119,23 @@ def estimate_resources(cases) -> list[dict]:
             true, _ = build_plants(c.spec)
             dims[key] = (true.n_states, true.n_inputs, true.n_outputs, len(true.signal_list()))
         sim = c.spec.sim
-        n = int(math.floor(float(sim.horizon) / float(sim.Ts) + 1e-9)) + 1
+        ratio = float(sim.horizon) / float(sim.Ts)
+        if not ratio < MAX_SAMPLES:  # inf too: nothing below converts it to an integer
+            from ..spec import SpecError
+
+            raise SpecError("sim.Ts", f"gives {ratio:.4g} samples per run (sim.horizon {sim.horizon:g} s / "
+                            f"sim.Ts {sim.Ts:g} s), more than the limit of {MAX_SAMPLES:.0e}; shorten sim.horizon "
+                            "or raise sim.Ts")
+        n = int(math.floor(ratio + 1e-9)) + 1
         runs = min(int(sim.block_runs), max(c.n_eval, c.n_calibration))
         kinds = 2 + len(c.spec.mitigators)
+        size = int(sim.block_runs)
+        tasks = -(-c.n_eval // size) + -(-c.n_calibration // size)
+        rows = (2 * c.n_eval + c.n_calibration) * max(len(c.spec.detectors), 1)
         out.append({"samples": n, "runs_per_task": runs, "task_bytes": runs * n * _bytes_per_run_sample(c, dims[key]),
                     "run_bytes": n * _bytes_per_run_sample(c, dims[key]),
-                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim.n_sub)})
+                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim.n_sub),
+                    "tasks": tasks, "table_bytes": rows * ROW_BYTES})
     return out
 
 
@@ -144,6 +163,21 @@ def check_resources(cases, *, jobs=1, memory=None):
                             f"need about {_fmt_bytes(jobs * e['task_bytes'])} of memory, more than half of this "
                             f"machine's {_fmt_bytes(memory)}{where}; lower sim.block_runs (one run needs about "
                             f"{_fmt_bytes(e['run_bytes'])})" + (" or --jobs" if jobs > 1 else ""))
+    n_tasks = sum(e["tasks"] for e in est)
+    if n_tasks > MAX_TASKS:
+        sim, cal = cases[0].spec.sim, cases[0].spec.calibration
+        field = "sim.n_runs" if cases[0].n_eval >= cases[0].n_calibration else "calibration.n_runs"
+        raise SpecError(field, f"the study would be cut into {n_tasks:,} tasks of at most sim.block_runs = "
+                        f"{sim.block_runs} runs ({len(cases)} case(s), sim.n_runs {sim.n_runs}, calibration.n_runs "
+                        f"{cal.n_runs}), more than the limit of {MAX_TASKS:,}; lower {field} or raise sim.block_runs")
+    if memory is not None:
+        worst = max(range(len(est)), key=lambda i: est[i]["table_bytes"])
+        if est[worst]["table_bytes"] > 0.5 * memory:
+            c = cases[worst]
+            raise SpecError("sim.n_runs", f"the tables of one case ({2 * c.n_eval + c.n_calibration:,} runs x "
+                            f"{max(len(c.spec.detectors), 1)} detector(s)) need about "
+                            f"{_fmt_bytes(est[worst]['table_bytes'])} of memory, more than half of this machine's "
+                            f"{_fmt_bytes(memory)}; lower sim.n_runs or calibration.n_runs")
     total = float(sum(e["run_steps"] for e in est))
     if total > MAX_RUN_STEPS:
         c = cases[0].spec
@@ -178,7 +212,7 @@ def plan_tasks(cases) -> list[Task]:
             parts.append(("calibration", c.n_eval, c.n_eval + c.n_calibration))
         for part, lo, hi in parts:
             for j, start in enumerate(range(lo, hi, size)):
-                tasks.append(Task(case=c, part=part, block=j, run_ids=tuple(range(start, min(start + size, hi)))))
+                tasks.append(Task(case=c, part=part, block=j, run_ids=range(start, min(start + size, hi))))
     return tasks
 
 

@@ -25,6 +25,7 @@ from .store import (
 )
 from .tables import finalize_case
 from .tasks import one_blas_thread
+from .workers import check_dask_workers, check_jobs
 
 __all__ = ["StudyResult", "run_study", "run_studies"]
 
@@ -133,8 +134,12 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
     for spec, out in studies:
         with _imports(allow_imports):
             expanded.append((*expand_cases(spec), Path(out)))
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise StudyError(f"--jobs must be an integer >= 1 (got {jobs!r})")
+    try:
+        check_jobs(jobs)
+        if dask_workers is not None and not hasattr(dask_workers, "scheduler_address"):  # a cluster object: tests
+            check_dask_workers(dask_workers)
+    except ValueError as exc:
+        raise StudyError(str(exc)) from None
     given = [name for name, v in (("--jobs", jobs > 1), ("--dask-workers", dask_workers is not None),
                                   ("--scheduler", scheduler is not None)) if v]
     if len(given) > 1:
