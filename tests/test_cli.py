@@ -174,6 +174,7 @@ def test_a_folder_another_run_is_writing_to_is_refused(tmp_path, capsys):
     assert main(["run", str(SMOKE), "--out", str(out), "--quiet"]) == 0  # the lock is gone with its holder
 
 
+@pytest.mark.slow
 def test_two_runs_of_different_specs_on_one_fresh_folder_exactly_one_is_refused(tmp_path):
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"  # whichever comes second is refused, overlapping or not
     a.write_text(SLOW)
@@ -192,6 +193,7 @@ def test_two_runs_of_different_specs_on_one_fresh_folder_exactly_one_is_refused(
     assert json.loads((out / "manifest.json").read_text())["spec_name"] in ("smoke", "smoke-b")
 
 
+@pytest.mark.slow
 def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     import signal
     import time
@@ -301,6 +303,7 @@ class WrongShape(Drift):
 '''
 
 
+@pytest.mark.slow
 def test_a_user_detector_in_the_current_folder_runs_by_module_class_without_pythonpath(tmp_path):
     import os
 

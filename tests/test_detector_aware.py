@@ -70,6 +70,7 @@ def searched():
     return lp, rows
 
 
+@pytest.mark.slow
 def test_a_noise_free_residual_leaves_the_attacker_next_to_nothing(searched):
     _, rows = searched
     # the controller law's residual is u_p - C(y): exactly the injection, judged against the scale floor (1e-6 V)

@@ -32,6 +32,7 @@ def test_contract(detector, check):
 
 @pytest.mark.slow
 @parametrize_with_checks([UKF(backend="filterpy")], plants=[("four_tank", "P+ nominal")])
+@pytest.mark.slow
 def test_contract_filterpy_backend(detector, check):
     # the reference implementation (one filterpy filter per run): its contract on one plant (its code does not
     # depend on the plant), its numbers against the compiled filter's in test_ukf_batched_equals_filterpy
@@ -80,6 +81,7 @@ def test_luenberger_bad_hyperparameters(bad, message):
         Luenberger(**bad).reset(contract_setup(1))
 
 
+@pytest.mark.slow
 def test_ukf_batched_equals_filterpy(attacked):
     tr, setup = attacked
     sl = slice(2000, 2400)  # around the attack onset (700 s = sample 2800 is outside; mid-run is enough)

@@ -4,6 +4,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -18,6 +19,7 @@ def test_the_python_api_example_runs():
     assert tr.n_runs == 2 and abs(tr.x - 1.117).max() < 0.2 and float(np.ptp(tr.signal("cA"))) > 1.0
 
 
+@pytest.mark.slow
 def test_the_readme_results_are_the_tables():
     """Every generated block of the README says what docs/results/ (the study tables) give, through the verdict."""
     import importlib.util

@@ -61,11 +61,13 @@ def test_the_same_folder_gives_the_same_bytes(smoke, tmp_path):
     assert a == b
 
 
+@pytest.mark.slow
 def test_a_scenario_report_gives_the_same_bytes_every_time(paper_a, smoke, tmp_path):
     a = build_report([paper_a, smoke], tmp_path / "a.pdf").read_bytes()
     assert build_report([paper_a, smoke], tmp_path / "b.pdf").read_bytes() == a
 
 
+@pytest.mark.slow
 def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_path):
     from pypdf import PdfReader
 
@@ -81,6 +83,7 @@ def test_pages_drawn_by_two_processes_are_the_pages_of_one(paper_a, smoke, tmp_p
         build_report(smoke, tmp_path / "b.pdf", jobs=2).read_bytes()  # the same bytes every time
 
 
+@pytest.mark.slow
 def test_more_processes_than_study_pages_to_share_give_the_same_pages(smoke, tmp_path, monkeypatch):
     from pypdf import PdfReader
 

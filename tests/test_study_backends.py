@@ -28,6 +28,7 @@ def _same(a, b):
         pd.testing.assert_frame_equal(a[name], b[name], check_exact=True)
 
 
+@pytest.mark.slow
 def test_joblib_workers_give_the_serial_tables(serial, tmp_path):
     run_study(SMOKE, tmp_path / "j2", jobs=2, progress="none")
     _same(serial, _tables(tmp_path / "j2"))
