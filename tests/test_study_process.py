@@ -15,3 +15,44 @@ def test_quick_exit_freezes_the_collector_once_per_process_at_exit():
             "print(gc.get_freeze_count() > 0)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["1", "True", "True"]
+
+
+def test_kill_9_of_a_study_leaves_no_process_of_it_alive_after_5_s(tmp_path):
+    """``kill -9`` runs no handler in the killed process: the joblib workers and loky's resource tracker must
+    see it gone on their own (each worker watches the study's process, :func:`end_with`)."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import psutil
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the process tree is read the Linux way")
+    smoke = (Path(__file__).resolve().parent.parent / "studies" / "smoke.toml").read_text()
+    spec = tmp_path / "long.toml"  # small blocks, many of them: workers busy for a while
+    spec.write_text(smoke.replace("block_runs = 10", "block_runs = 2").replace("n_runs = 4", "n_runs = 40"))
+    proc = subprocess.Popen([sys.executable, "-m", "rzda_compare", "run", str(spec), "--out", str(tmp_path / "o"),
+                             "--jobs", "2", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    main = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 120
+    workers = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers = [p for p in main.children(recursive=True) if "loky" in " ".join(p.cmdline())]
+        if len(workers) >= 2:
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None and len(workers) >= 2, "the study ended before its workers could be seen"
+    family = main.children(recursive=True)
+    proc.kill()
+    proc.wait()
+    gone, alive = psutil.wait_procs(family, timeout=5)
+    names = []
+    for p in alive:  # not to leave them behind whatever the test says
+        try:
+            names.append(f"{p.pid} {p.name()}")
+            p.kill()
+        except psutil.Error:
+            pass
+    assert not alive, f"alive 5 s after kill -9: {names}"

@@ -9,6 +9,8 @@ spec and run ids.
 
 from __future__ import annotations
 
+import functools
+import os
 import sys
 import time
 
@@ -28,14 +30,16 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
     groups = group_tasks(tasks)
     if not groups:
         return
+    main = os.getpid()  # local workers end with this process, however it ends
     if scheduler is not None or dask_workers is not None:
-        for res in _dask(groups, run_tasks, scheduler, dask_workers):
+        fn = run_tasks if scheduler is not None else functools.partial(run_tasks, main_pid=main)
+        for res in _dask(groups, fn, scheduler, dask_workers):
             yield from res
     elif jobs > 1:
         from joblib import Parallel, delayed
 
         par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
-        for res in par(delayed(run_tasks)(g) for g in groups):
+        for res in par(delayed(run_tasks)(g, main) for g in groups):
             yield from res
     else:
         for g in groups:

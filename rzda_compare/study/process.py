@@ -1,8 +1,9 @@
-"""How a process that runs a study's work ends (the command's, a joblib worker's): :func:`quick_exit`."""
+"""How a process that runs a study's work ends (the command's, a joblib worker's): :func:`quick_exit`, and a
+worker with the study's main process: :func:`end_with`."""
 
 from __future__ import annotations
 
-__all__ = ["quick_exit"]
+__all__ = ["quick_exit", "end_with"]
 
 _QUICK_EXIT = []
 
@@ -18,3 +19,36 @@ def quick_exit():
 
         atexit.register(gc.freeze)
         _QUICK_EXIT.append(True)
+
+
+_WATCHED = []
+#: Seconds between two looks of a worker at the study's main process.
+WATCH_EVERY = 0.5
+
+
+def end_with(main_pid):
+    """Make this worker process end within :data:`WATCH_EVERY` seconds of the study's main process ``main_pid``,
+    however that ends (``kill -9`` too, which runs no handler of its own): a daemon thread looks whether the main
+    process is still there and ends this one at once when it is not.  Nothing in the main process itself, or when
+    ``main_pid`` is ``None`` (a remote Dask worker outlives any one study).  Once per process; on any system with
+    ``os.kill(pid, 0)`` (POSIX; on Windows the call would end the process, so nothing is watched there)."""
+    import os
+    import sys
+    import threading
+    import time
+
+    if main_pid is None or main_pid == os.getpid() or _WATCHED or sys.platform.startswith("win"):
+        return
+
+    def watch():
+        while True:
+            time.sleep(WATCH_EVERY)
+            try:
+                os.kill(main_pid, 0)
+            except ProcessLookupError:
+                os._exit(70)  # the study's process is gone: nothing here is worth finishing
+            except PermissionError:  # another user's process took the pid: ours is gone
+                os._exit(70)
+
+    threading.Thread(target=watch, name="rzda-end-with-main", daemon=True).start()
+    _WATCHED.append(main_pid)

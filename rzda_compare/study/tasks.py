@@ -17,7 +17,7 @@ from ..metrics import RunGroup, evaluate_metrics, reduce_statistic
 from ..registry import allow_imports
 from .cases import Task
 from .loop import build_loop
-from .process import quick_exit
+from .process import end_with, quick_exit
 from .scenario import example_run, failure_times, scenario_traces, score_scenario
 from .shared import shared, shared_work, simulation_spec, trace_key
 
@@ -207,12 +207,14 @@ def excursion(attacked, normal, onset, end):
     return np.linalg.norm(np.asarray(attacked.z, float)[:, win, :] - np.asarray(normal.z, float)[:, win, :], axis=2)
 
 
-def run_tasks(tasks) -> list[dict]:
+def run_tasks(tasks, main_pid=None) -> list[dict]:
     """:func:`run_task` on each of ``tasks`` (a group of :func:`group_tasks`), in order; what they compute alike,
-    they compute once (:class:`~rzda_compare.study.shared.shared_work`): the same results as one at a time."""
+    they compute once (:class:`~rzda_compare.study.shared.shared_work`): the same results as one at a time.
+    ``main_pid``: the study's process, which a local worker ends with (:func:`~rzda_compare.study.process.end_with`)."""
     tasks = list(tasks)
     _keep_kernels()
     quick_exit()  # a worker's exit
+    end_with(main_pid)
     try:
         if len(tasks) == 1:
             return [run_task(tasks[0])]
