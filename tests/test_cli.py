@@ -161,7 +161,7 @@ def _rzda(*args, **kw):
 
 
 def test_a_folder_another_run_is_writing_to_is_refused(tmp_path, capsys):
-    from rzda_compare.study.store import FolderLock
+    from rzda_compare.study.lock import FolderLock
 
     out = tmp_path / "o"
     out.mkdir()
@@ -194,7 +194,9 @@ def test_two_runs_of_different_specs_on_one_fresh_folder_exactly_one_is_refused(
 
 
 @pytest.mark.slow
-def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
+@pytest.mark.parametrize("sig, status, word", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
+def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path, sig, status, word):
+    """Ctrl-C and SIGTERM (a scheduler's stop) end a run the same way: finished tasks saved, one line, its status."""
     import signal
     import time
 
@@ -212,12 +214,12 @@ def test_sigint_ends_with_one_line_and_the_study_resumes(tmp_path):
     while not list((out / "tasks").rglob("*.npz")) and time.monotonic() < deadline and p.poll() is None:
         time.sleep(0.05)
     assert p.poll() is None, "the study ended before it could be interrupted"
-    p.send_signal(signal.SIGINT)
+    p.send_signal(getattr(signal, sig))
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 130, err  # the message says what ended the run otherwise
+    assert p.returncode == status, err  # the message says what ended the run otherwise
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
-    assert lines[0].startswith("rzda: interrupted; ")
+    assert lines[0].startswith(f"rzda: {word}; ")
     assert lines[0].endswith(f"resume with: rzda run {spec} --out {out}")
     assert "case(s) finished" in lines[0] and "are saved in" in lines[0]
     assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
@@ -479,3 +481,57 @@ def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, wh
         assert f"{kind!r} is not registered" in err and "--allow-imports" in err and len(err.strip().splitlines()) == 1
     else:
         assert rc == 0 and "evilplant" not in sys.modules
+
+
+@pytest.mark.parametrize("error, status, words", [
+    (OSError(28, "No space left on device", "o/tasks/x.npz"), 4, "no space left on the device writing o/tasks/x.npz"),
+    (MemoryError(), 5, "out of memory; finished tasks are saved: lower sim.block_runs"),
+])
+def test_a_failure_from_outside_the_spec_exits_with_its_own_status_and_one_line(tmp_path, monkeypatch, capsys,
+                                                                                 error, status, words):
+    from rzda_compare.study import runner
+
+    def fail(*a, **k):
+        raise error
+
+    original = runner.write_task
+    monkeypatch.setattr(runner, "write_task", fail)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SLOW)
+    capsys.readouterr()
+    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == status
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rzda: error: {words}") and "run the same command again" in err
+    assert len(err.splitlines()) == 1
+    monkeypatch.setattr(runner, "write_task", original)
+    assert main(["run", "s.toml", "--out", "o", "--quiet"]) == 0  # it resumes
+
+
+LOST_DETECTOR = USER_DETECTOR + '''
+
+class Lost(Drift):
+    """A detector whose worker process dies (os._exit) outside the process that started the study."""
+
+    def _reset(self, setup, rng):
+        import os
+        if str(os.getpid()) != os.environ["RZDA_TEST_MAIN"]:
+            os._exit(9)
+        super()._reset(setup, rng)
+'''
+
+
+@pytest.mark.slow
+def test_a_lost_worker_exits_3_saying_so_and_the_study_resumes(tmp_path, monkeypatch, capsys):
+    import os
+
+    monkeypatch.setenv("RZDA_TEST_MAIN", str(os.getpid()))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lost_det.py").write_text(LOST_DETECTOR)
+    (tmp_path / "s.toml").write_text(SLOW.replace('kind = "luenberger"', 'kind = "lost_det:Lost"'))
+    capsys.readouterr()
+    assert main(["run", "s.toml", "--out", "o", "--quiet", "--jobs", "2", "--allow-imports"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rzda: error: a worker process or the Dask scheduler was lost (")
+    assert len(err.splitlines()) == 1
+    assert "run the same command again to resume" in err
+    assert main(["run", "s.toml", "--out", "o", "--quiet", "--allow-imports"]) == 0  # in this process: it runs

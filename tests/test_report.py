@@ -363,3 +363,14 @@ def test_a_scenario_study_sweeping_the_onset_gets_a_report(tmp_path):
     run_study(raw, out, progress="none")
     pdf = build_report(out, tmp_path / "r.pdf")
     assert _pages(pdf) > 3
+
+
+def test_a_folder_a_run_is_writing_to_is_reported_only_when_the_run_has_ended(smoke, tmp_path):
+    from rzda_compare.report import ReportError
+    from rzda_compare.study.lock import FolderLock, writer_of
+
+    with FolderLock(smoke):
+        assert writer_of(smoke).startswith("pid ")
+        with pytest.raises(ReportError, match=r"a study is running in this folder \(pid \d+\); its tables are not"):
+            build_report(smoke, tmp_path / "r.pdf")
+    assert writer_of(smoke) is None and not (tmp_path / "r.pdf").exists()

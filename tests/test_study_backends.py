@@ -123,3 +123,48 @@ def test_auto_progress_is_plain_lines_when_not_a_terminal():
     with pytest.raises(ValueError, match="progress must be"):
         Progress(total=1, mode="fancy")
 
+
+
+def test_a_dask_scheduler_without_workers_says_so_instead_of_waiting(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    from rzda_compare.study import StudyError, backends
+
+    monkeypatch.setattr(backends, "WORKERS_GRACE", 1.0)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(StudyError, match=r"no Dask worker joined it within 1 s; start one \(dask worker "):
+            run_study(Path(__file__).resolve().parent.parent / "studies" / "smoke.toml", tmp_path / "o",
+                      scheduler=cluster.scheduler_address,
+                      progress="none")
+
+
+def test_a_scheduler_that_loses_every_worker_cancels_the_run_and_says_so(monkeypatch):
+    """While a study runs: no worker for WORKERS_GRACE seconds cancels its futures (the run then ends, exit 3)."""
+    import threading
+
+    from rzda_compare.study import backends
+
+    class Client:
+        cancelled = None
+
+        def __init__(self):
+            self.workers = {"w1": {}}
+
+        def scheduler_info(self):
+            return {"workers": self.workers}
+
+        def cancel(self, futures):
+            Client.cancelled = futures
+
+    monkeypatch.setattr(backends, "WORKERS_GRACE", 0.2)
+    client, stop, gone = Client(), threading.Event(), []
+    watch = threading.Thread(target=backends._watch_workers, args=(client, ["f1"], stop, gone, 0.05))
+    watch.start()
+    client.workers = {}
+    watch.join(timeout=10)
+    assert not watch.is_alive() and Client.cancelled == ["f1"]
+    assert gone == ["every Dask worker left and none came back within 0.2 s"]
+    from rzda_compare.cli.failures import outside_failure
+
+    status, line = outside_failure(backends.WorkersGone(gone[0]))
+    assert status == 3 and "every Dask worker left" in line

@@ -47,7 +47,18 @@ def test_kill_9_of_a_study_leaves_no_process_of_it_alive_after_5_s(tmp_path):
     family = main.children(recursive=True)
     proc.kill()
     proc.wait()
-    gone, alive = psutil.wait_procs(family, timeout=5)
+    deadline = time.monotonic() + 5
+
+    def running(p):  # a zombie has ended; whoever adopted it reaps it when it will
+        try:
+            return p.status() != psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return False
+
+    alive = family
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = [p for p in alive if running(p)]
     names = []
     for p in alive:  # not to leave them behind whatever the test says
         try:

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from .failures import EXIT_STATUS, Terminated
 from .tables import (
     _print_study,
     _progress_mode,
@@ -23,9 +24,11 @@ def cmd_run(args):
                         retry_failed=args.retry_failed, force=args.force, allow_imports=args.allow_imports)
     except StudyInterrupted as exc:
         again = " --allow-imports" if args.allow_imports else ""
-        print(f"rzda: {exc}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}{again}",
+        terminated = isinstance(exc.__context__, Terminated)  # SIGTERM, raised where Ctrl-C is
+        text = str(exc).replace("interrupted", "terminated", 1) if terminated else str(exc)
+        print(f"rzda: {text}; resume with: rzda run {_quote(args.spec)} --out {_quote(args.out)}{again}",
               file=sys.stderr)
-        return 130
+        return EXIT_STATUS["terminated" if terminated else "interrupted"]
     import signal
 
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the study is complete: print its tables

@@ -17,6 +17,7 @@ from .commands import (
     cmd_schema,
     cmd_worst_case,
 )
+from .failures import EXIT_STATUS, Terminated, outside_failure, terminate_as_interrupt
 from .reproduce import (
     cmd_reproduce,
 )
@@ -53,7 +54,9 @@ def build_parser():
     fmt = _Help
     p = _Parser(prog="rzda", description="Robust zero-dynamics attack detection, compared.",
                                 epilog="exit status: 0 success, 1 some case or detector failed, 2 invalid input "
-                                "(nothing simulated or written), 130 interrupted (resumable)")
+                                "(nothing simulated or written), 3 a worker or the Dask scheduler lost, 4 no space "
+                                "left, 5 out of memory (3-5: finished tasks saved, run again to resume), 130 "
+                                "interrupted, 143 terminated (both resumable)")
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add = sub.add_parser
@@ -128,6 +131,7 @@ def main(argv=None):
         from ..study.process import quick_exit
 
         quick_exit()
+        terminate_as_interrupt()  # SIGTERM saves what is finished, as Ctrl-C does
     try:
         try:
             return args.func(args)
@@ -139,9 +143,18 @@ def main(argv=None):
     except (SpecError, StudyError, ReportError, ValueError, TypeError) as exc:
         print(f"rzda: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("rzda: terminated", file=sys.stderr)
+        return EXIT_STATUS["terminated"]
     except KeyboardInterrupt:
         print("rzda: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # from outside the spec: a lost worker, a full disk, no memory
+        known = outside_failure(exc)
+        if known is None:
+            raise
+        print(f"rzda: error: {known[1]}", file=sys.stderr)
+        return known[0]
 
 
 def _one_line(exc):

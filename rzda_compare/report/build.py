@@ -10,6 +10,7 @@ from .. import style
 from ..layout import fig_key_value_pages, key_value_rows
 from ..plots import caption, draw_table, new_page
 from ..reproduction import reproduction_of
+from ..study.lock import writer_of
 from ..study.workers import check_jobs
 from .common import (
     _name,
@@ -81,6 +82,10 @@ def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Pa
     for f in folders:
         if not f.is_dir():
             raise ReportError(f"{f}: no such folder")
+        holder = writer_of(f)
+        if holder is not None:
+            raise ReportError(f"{f}: a study is running in this folder ({holder}); its tables are not complete "
+                              "yet: report it when the run has ended")
     pdf = Path(pdf) if pdf is not None else folders[0] / "report.pdf"
     if pdf.is_dir():
         raise ReportError(f"--pdf {pdf}: is a folder; give a file name, e.g. {pdf / 'report.pdf'}")

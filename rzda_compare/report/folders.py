@@ -11,7 +11,6 @@ import pandas as pd
 
 from ..engine import Trace
 from ..spec import Spec, SpecError, expand_spec, validate_spec
-from ..study.store import FolderLock, StudyError
 
 
 class ReportError(ValueError):
@@ -125,20 +124,14 @@ def _first_case(folder, spec, manifest):
 
 
 def _incomplete(st):
-    """One line per reason the folder's results are not final (unfinished cases, a run still writing)."""
+    """One line per reason the folder's results are not final (unfinished cases)."""
 
     folder, cases = st["folder"], st["manifest"].get("cases", [])
     done = sum((folder / "cases" / c["case_id"] / "done").exists() for c in cases)
     out = []
     if done < len(cases):
         out.append(f"{folder}: {done} of {len(cases)} case(s) finished; the report shows those only")
-    if (folder / ".lock").exists():
-        try:
-            with FolderLock(folder):
-                pass
-        except StudyError:
-            out.append(f"{folder}: an rzda run is still writing to it")
-    return out
+    return out  # a folder a run is writing to is refused before (build_report)
 
 
 def _json(p):

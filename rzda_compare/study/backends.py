@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import threading
 import time
 
 __all__ = ["execute", "Progress", "check_scheduler", "shutdown_workers"]
@@ -97,13 +98,60 @@ def _dask(tasks, fn, scheduler, dask_workers):
                                dashboard_address=None)
         client = Client(cluster)
     try:
+        if scheduler is not None:
+            try:
+                client.wait_for_workers(1, timeout=WORKERS_GRACE)
+            except (TimeoutError, OSError):
+                from .store import StudyError
+
+                raise StudyError(f"--scheduler {scheduler}: no Dask worker joined it within {WORKERS_GRACE:g} s; "
+                                 f"start one (dask worker {scheduler}) or run with --jobs") from None
         futures = client.map(fn, tasks, pure=False)
-        for fut in as_completed(futures):
-            yield fut.result()
+        stop, gone = threading.Event(), []
+        watch = threading.Thread(target=_watch_workers, args=(client, futures, stop, gone), daemon=True)
+        watch.start()
+        try:
+            for fut in as_completed(futures):
+                if gone:
+                    raise WorkersGone(gone[0])
+                yield fut.result()
+        except Exception:
+            if gone:
+                raise WorkersGone(gone[0]) from None
+            raise
+        finally:
+            stop.set()
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+#: Seconds a Dask scheduler may go without a worker before the run stops (and waits for the first one).
+WORKERS_GRACE = 30.0
+
+
+class WorkersGone(RuntimeError):
+    """Every Dask worker left and none came back within :data:`WORKERS_GRACE` seconds."""
+
+
+def _watch_workers(client, futures, stop, gone, every=2.0):
+    """Cancel the study's futures once the scheduler has had no worker for :data:`WORKERS_GRACE` seconds (it
+    would wait without a word), saying so in ``gone``."""
+    empty_since = None
+    while not stop.wait(every):
+        try:
+            n = len(client.scheduler_info().get("workers", {}))
+        except Exception:  # the scheduler itself is gone: the futures say so
+            return
+        if n:
+            empty_since = None
+            continue
+        empty_since = time.monotonic() if empty_since is None else empty_since
+        if time.monotonic() - empty_since >= WORKERS_GRACE:
+            gone.append(f"every Dask worker left and none came back within {WORKERS_GRACE:g} s")
+            client.cancel(futures)
+            return
 
 
 class Progress:
@@ -119,8 +167,8 @@ class Progress:
         The study's name (the bar's title, the head of every line).
     n_cases, cases_done : int
         Cases in the study and cases already finished.
-    jobs : int
-        Worker processes (stated in the first line).
+    jobs : int or str
+        Worker processes (stated in the first line), or who gives them (``"the Dask scheduler's"``).
     every : float
         Lines mode: seconds between two task lines (a finished case always prints one).
     position : int, optional

@@ -10,8 +10,8 @@ import pandas as pd
 
 from .backends import Progress
 from .cases import check_resources, expand_cases, plan_tasks
+from .lock import FolderLock
 from .store import (
-    FolderLock,
     StudyError,
     StudyInterrupted,
     check_out,
@@ -162,7 +162,10 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
             out.mkdir(parents=True, exist_ok=True)
             stack.enter_context(FolderLock(out))
             prepare_out(out, raw, cases, force=force)
-            runs.append(_StudyRun(out, raw, cases, jobs, progress, retry_failed, t0,
+            workers = (dask_workers if isinstance(dask_workers, int) else
+                       "the Dask scheduler's" if scheduler is not None else
+                       "a Dask cluster's" if dask_workers is not None else jobs)
+            runs.append(_StudyRun(out, raw, cases, workers, progress, retry_failed, t0,
                                   position=i if len(expanded) > 1 else None))
         return _execute(runs, jobs, scheduler, dask_workers)
 

@@ -35,7 +35,7 @@ import pandas as pd
 from ..spec import spec_hash
 from .cases import Case
 
-__all__ = ["RESULTS_FORMAT", "StudyError", "StudyInterrupted", "FolderLock", "check_out", "code_version", "prepare_out",
+__all__ = ["RESULTS_FORMAT", "StudyError", "StudyInterrupted", "check_out", "code_version", "prepare_out",
            "task_path", "write_task", "read_task", "drop_tasks", "write_case", "combine"]
 
 
@@ -157,46 +157,6 @@ def code_version(cases=None):
     """
     v, src = _package_version()
     return {"version": v, "source": src, "components": _component_sources(cases)}
-
-
-class FolderLock:
-    """An exclusive lock on a study folder (``<out>/.lock``), held while a run writes to it."""
-
-    def __init__(self, out: Path):
-        self.path = Path(out) / ".lock"
-        self._fh = None
-
-    def __enter__(self):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX: no lock
-            return self
-        self._fh = open(self.path, "a+")  # noqa: SIM115 - held until __exit__
-        try:
-            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self._fh.seek(0)
-            holder = self._fh.read().strip() or "another process"
-            self._fh.close()
-            self._fh = None
-            raise StudyError(f"--out {self.path.parent}: another rzda run is writing to this folder "
-                             f"({holder}); wait for it to finish or choose another folder") from None
-        self._fh.seek(0)
-        self._fh.truncate()
-        self._fh.write(f"pid {os.getpid()}")
-        self._fh.flush()
-        return self
-
-    def __exit__(self, *exc):
-        if self._fh is not None:
-            import fcntl
-
-            self._fh.seek(0)
-            self._fh.truncate()
-            fcntl.flock(self._fh, fcntl.LOCK_UN)
-            self._fh.close()
-            self._fh = None
-        return False
 
 
 def check_out(out: Path):
@@ -420,3 +380,17 @@ def read_task(out, task):
         p.unlink(missing_ok=True)
         return None
     return result
+
+
+def __getattr__(name):
+    """The run lock, which moved to :mod:`rzda_compare.study.lock`, for one release with a DeprecationWarning."""
+    if name == "FolderLock":
+        import importlib
+        import warnings
+
+        lock = importlib.import_module("rzda_compare.study.lock")  # lock imports this module: no cycle at import
+        warnings.warn("rzda_compare.study.store.FolderLock moved to rzda_compare.study.lock.FolderLock; this name "
+                      "goes in the next release", DeprecationWarning, stacklevel=2)
+        return lock.FolderLock
+    raise AttributeError(f"module 'rzda_compare.study.store' has no attribute {name!r}")
+
