@@ -469,6 +469,7 @@ def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, wh
     else:
         data["detectors"][0]["kind"] = kind
     stored.write_text(json.dumps(data))
+    (stored.parent / "done").write_bytes(b"")  # its record dropped too: the gate, not the checksum, must refuse
     sentinel = tmp_path / "sentinel"
     (tmp_path / "F" / "evilplant.py").write_text(f"open({str(sentinel)!r}, 'w').write('ran')\n")
     monkeypatch.chdir(tmp_path / "F")

@@ -191,6 +191,8 @@ def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_p
 
     old = tmp_path / "old"
     shutil.copytree(smoke, old)
+    for done in old.glob("cases/*/done"):  # written before the cases recorded their checksums
+        done.write_bytes(b"")
     for p in [old / "summary.csv", *old.glob("cases/*/summary.csv")]:
         t = pd.read_csv(p)
         added = [c for c in t.columns if c.endswith(("_lo", "_hi")) or c == "calibration_note"]
@@ -261,16 +263,22 @@ def test_report_on_a_damaged_manifest_exits_2_naming_the_file(smoke, tmp_path, c
     assert err.startswith(f"rzda: error: {bad / file}: ") and message in err and len(err.splitlines()) == 1
 
 
-def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, capsys):
+@pytest.mark.parametrize("recorded", [True, False])
+def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, capsys, recorded):
+    """A case's record catches a cut trace before it is read; a folder without records, when it is read."""
     import shutil
 
     bad = tmp_path / "bad"
     shutil.copytree(paper_a, bad)
     trace = sorted((bad / "traces").rglob("*.npz"))[0]
     trace.write_bytes(trace.read_bytes()[:200])
+    if not recorded:
+        for done in bad.glob("cases/*/done"):
+            done.write_bytes(b"")
     assert main(["report", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1
+    said = "differs from what the case wrote (its checksum does not match" if recorded else "cannot be read as a trace"
+    assert err.startswith(f"rzda: error: {trace}: {said}") and len(err.splitlines()) == 1
 
 
 def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a, tmp_path, capsys):
@@ -288,6 +296,8 @@ def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a
     start = info.header_offset + 30 + len(info.filename) + len(info.extra)  # the entry's data, after its header
     data[start + info.compress_size // 2] ^= 0xFF
     trace.write_bytes(bytes(data))
+    for done in bad.glob("cases/*/done"):  # no record: the damage is met when a page reads the trace
+        done.write_bytes(b"")
     assert main(["report", str(bad), "--pdf", str(tmp_path / "r.pdf")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1

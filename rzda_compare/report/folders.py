@@ -11,6 +11,7 @@ import pandas as pd
 
 from ..engine import Trace
 from ..spec import Spec, SpecError, expand_spec, validate_spec
+from ..study.integrity import verify_case
 
 
 class ReportError(ValueError):
@@ -88,6 +89,12 @@ def load_study_folder(folder) -> dict:
         raise ReportError(f"{folder}: no study results here (manifest.json is missing)")
     manifest = _json(man)
     spec = _json(folder / "spec.json") if (folder / "spec.json").exists() else {}
+    cases_dir = folder / "cases"
+    for d in sorted(cases_dir.iterdir()) if cases_dir.is_dir() else []:
+        damaged = verify_case(folder, d.name)  # every finished case's files against the record it wrote
+        if damaged is not None:
+            raise ReportError(f"{damaged}; run the study's `rzda run SPEC --out {folder}` again: it computes that "
+                              "case again and rewrites the tables")
     tables = {name: _read_table(folder, name) for name in _TABLES}
     # written since the trade-off pages exist; older folders have none
     tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()

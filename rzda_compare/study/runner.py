@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,6 +11,7 @@ import pandas as pd
 
 from .backends import Progress
 from .cases import check_resources, expand_cases, plan_tasks
+from .integrity import remove_temporaries, verify_case
 from .lock import FolderLock
 from .store import (
     StudyError,
@@ -167,7 +169,11 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
                        "a Dask cluster's" if dask_workers is not None else jobs)
             runs.append(_StudyRun(out, raw, cases, workers, progress, retry_failed, t0,
                                   position=i if len(expanded) > 1 else None))
-        return _execute(runs, jobs, scheduler, dask_workers)
+        try:
+            return _execute(runs, jobs, scheduler, dask_workers)
+        finally:  # no temporary file outlives the run, however it ends
+            for run in runs:
+                remove_temporaries(run.out)
 
 
 def _imports(allowed):
@@ -232,6 +238,12 @@ class _StudyRun:
         self.tasks = tasks
         self.by_case = {c.case_id: [t for t in tasks if t.case.case_id == c.case_id] for c in cases}
         done_cases = {c.case_id for c in cases if (out / "cases" / c.case_id / "done").exists()}
+        for c in cases:  # a finished case whose files no longer match its record is computed again
+            damaged = verify_case(out, c.case_id) if c.case_id in done_cases else None
+            if damaged is not None:
+                print(f"rzda: warning: {damaged}; computing case {c.index} again", file=sys.stderr)
+                (out / "cases" / c.case_id / "done").unlink()
+                done_cases.discard(c.case_id)
         self.kept_failed = 0
         for c in cases:
             if c.case_id in done_cases and _case_failed(out, c):

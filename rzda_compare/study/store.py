@@ -6,13 +6,15 @@ Output folder::
     spec.json         the spec as given
     tasks/<case>/     one ``.npz`` per finished task of an unfinished case (what a resumed study
                       skips); removed when the case's tables are written
-    cases/<case>/     the case's tables, written when its last task finishes
+    cases/<case>/     the case's tables, written when its last task finishes, and ``done``: the record of the
+                      sha256 of every file the case wrote (tables, spec, traces), checked by every reader
     results.csv       row = case x detector x run kind x run (swept fields as columns)
     summary.csv       row = case x detector: threshold, false alarms, misses, delay, AUC, their 95 % intervals
     scenario.csv      row = case x run kind x run: the paper's indices (with mitigation)
     traces/<case>/    run 0 of every run kind (``Trace`` npz), for figures
 
-Every table file is written atomically (a temporary file, then a rename).
+Every table file is written atomically (a temporary file, then a rename); a task file carries the sha256 of
+its content.  A damaged file is computed again by ``rzda run`` (:mod:`rzda_compare.study.integrity`).
 Nothing in the folder is read with pickle: task results are numpy arrays
 (``allow_pickle=False``) and JSON, so a folder someone hands you cannot run
 code when it is resumed or reported.
@@ -20,6 +22,7 @@ code when it is resumed or reported.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -34,6 +37,7 @@ import pandas as pd
 
 from ..spec import spec_hash
 from .cases import Case
+from .integrity import case_record, remove_temporaries, verify_case
 
 __all__ = ["RESULTS_FORMAT", "StudyError", "StudyInterrupted", "check_out", "code_version", "prepare_out",
            "task_path", "write_task", "read_task", "drop_tasks", "write_case", "combine"]
@@ -208,6 +212,7 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
     if out.exists() and any(not _hidden(p) for p in out.iterdir()):
         raise StudyError(f"--out {out}: is not empty and holds no study manifest; choose another folder")
     out.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(out)  # what an interrupted write of an earlier run left (the lock is ours: no run writes now)
     info = {"results_format": RESULTS_FORMAT, "spec_name": raw.get("name"), "spec_hash": h, "code": code,
             "versions": _versions(),
             "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -235,14 +240,17 @@ def drop_tasks(out, case):
 
 
 def write_case(out, case, tables, traces):
-    """A finished case: its tables, its traces, the validated spec it ran (``spec.json``), then ``done``."""
+    """A finished case: its tables, its traces, the validated spec it ran (``spec.json``), then ``done``, the record
+    of their checksums (:func:`~rzda_compare.study.integrity.case_record`)."""
     folder = out / "cases" / case.case_id
     folder.mkdir(parents=True, exist_ok=True)
     # the default loop and scores (no [[components]], no [[metrics]]) are written as before the sections existed
     dump = case.spec.model_dump(exclude={k for k in ("components", "metrics") if not getattr(case.spec, k)})
     _atomic_bytes(folder / "spec.json", json.dumps(dump, indent=2, sort_keys=True, default=str).encode())
+    written = [folder / "spec.json"]
     for name, table in tables.items():
         _atomic_csv(table, folder / f"{name}.csv")
+        written.append(folder / f"{name}.csv")
     if traces:
         tdir = out / "traces" / case.case_id
         tdir.mkdir(parents=True, exist_ok=True)
@@ -250,7 +258,9 @@ def write_case(out, case, tables, traces):
             tmp = tdir / f".{kind}.tmp.npz"
             tr.save(tmp)
             tmp.replace(tdir / f"{kind}.npz")
-    _atomic_bytes(folder / "done", b"")
+            written.append(tdir / f"{kind}.npz")
+    # last: the record of what the case wrote, which every reader checks the files against
+    _atomic_bytes(folder / "done", case_record(out, written, {name: len(t) for name, t in tables.items()}))
 
 
 #: The top-level tables, and those a running study keeps up to date (:func:`combine` with ``partial``): the per-run
@@ -268,6 +278,9 @@ def combine(out, cases, *, partial=False):
         folder = out / "cases" / c.case_id
         if not (folder / "done").exists():
             continue
+        damaged = verify_case(out, c.case_id)
+        if damaged is not None:  # the runner checks every finished case before it starts: this is new damage
+            raise StudyError(f"{damaged}; run the same command again: it computes case {c.index} again")
         for name in frames:
             p = folder / f"{name}.csv"
             if p.exists() and p.stat().st_size > 1:
@@ -355,8 +368,18 @@ def write_task(out, task, result):
     arrays = {}
     meta = json.dumps(_encode(result, arrays))
     buf = io.BytesIO()
-    np.savez(buf, __meta__=np.array(meta), **arrays)
+    np.savez(buf, __meta__=np.array(meta), __sha256__=np.array(_task_digest(meta, arrays)), **arrays)
     _atomic_bytes(p, buf.getvalue())
+
+
+def _task_digest(meta, arrays):
+    """sha256 of a task file's content: its JSON and every array's name, type, shape and bytes, in name order."""
+    h = hashlib.sha256(meta.encode())
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def read_task(out, task):
@@ -371,7 +394,11 @@ def read_task(out, task):
     try:
         with np.load(p, allow_pickle=False) as d:
             arrays = {k: d[k] for k in d.files}
-        result = _decode(json.loads(str(arrays.pop("__meta__"))), arrays)
+        meta = str(arrays.pop("__meta__"))
+        digest = str(arrays.pop("__sha256__")) if "__sha256__" in arrays else None
+        if digest is not None and digest != _task_digest(meta, arrays):
+            raise ValueError("its checksum does not match its content (damaged or edited)")
+        result = _decode(json.loads(meta), arrays)
         if not isinstance(result, dict) or result.get("key") != task.key:
             raise ValueError("not the result of this task")
     except Exception as exc:  # noqa: BLE001 - any damage means: compute it again
