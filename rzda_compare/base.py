@@ -175,7 +175,8 @@ class Hyperparameters:
         names = list(declared) or cls._param_names()
         unknown = sorted(set(params) - set(names))
         if unknown:
-            raise ParamError(f"{path}.{unknown[0]}", f"unknown parameter of {cls.__name__} "
+            also = f"; so are {', '.join(unknown[1:])}" if unknown[1:] else ""  # every unknown name at once
+            raise ParamError(f"{path}.{unknown[0]}", f"unknown parameter of {cls.__name__}{also} "
                              f"(known: {', '.join(names) or 'none'})")
         if not declared:
             return dict(params)

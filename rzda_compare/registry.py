@@ -141,16 +141,9 @@ def _import(target, kind):
     try:
         obj = importlib.import_module(mod)
     except ModuleNotFoundError as exc:
-        cwd = str(Path.cwd())
-        if exc.name != mod.split(".")[0] or cwd in sys.path:
+        if exc.name != mod.split(".")[0]:
             raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc})") from None
-        sys.path.append(cwd)  # a module in the folder the user runs from
-        try:
-            obj = importlib.import_module(mod)
-        except ImportError as exc2:
-            raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc2})") from None
-        finally:
-            sys.path.remove(cwd)
+        obj = _import_beside(mod, kind, target, exc)
     except ImportError as exc:
         raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc})") from None
     for part in attr.split("."):
@@ -159,6 +152,42 @@ def _import(target, kind):
         except AttributeError:
             raise RegistryError(f"{kind} {target!r}: module {mod!r} has no attribute {attr!r}") from None
     return obj
+
+
+#: Folders a ``module:Class`` is looked for in after ``sys.path``: the spec's own (:func:`modules_beside`).
+_BESIDE: list = []
+
+
+@contextlib.contextmanager
+def modules_beside(folder):
+    """Look for ``module:Class`` modules in ``folder`` too (the spec file's folder), inside the ``with`` block;
+    ``None``: nothing added."""
+    _BESIDE.append(None if folder is None else str(Path(folder).resolve()))
+    try:
+        yield
+    finally:
+        _BESIDE.pop()
+
+
+def _import_beside(mod, kind, target, exc):
+    """``mod`` from the folder the user runs from, else from the spec's folder (:func:`modules_beside`)."""
+    tried = []
+    for folder in [str(Path.cwd()), *reversed([f for f in _BESIDE if f])]:
+        if folder in sys.path or folder in tried:
+            continue
+        tried.append(folder)
+        sys.path.append(folder)
+        try:
+            return importlib.import_module(mod)
+        except ModuleNotFoundError as exc2:
+            if exc2.name != mod.split(".")[0]:
+                raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc2})") from None
+        except ImportError as exc2:
+            raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc2})") from None
+        finally:
+            sys.path.remove(folder)
+    where = f"; looked on sys.path and in {', '.join(tried)}" if tried else ""
+    raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc}{where})") from None
 
 
 def resolve(kind: str, name: str, *, spec: bool = True):

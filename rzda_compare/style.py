@@ -70,7 +70,10 @@ def _display_name(group, kind):
         name = getattr(resolve(group, kind), "display_name", None)
     except (RegistryError, TypeError, ValueError):
         name = None
-    return name or str(kind).replace("_", " ")
+    if name:
+        return name
+    kind = str(kind)
+    return kind.rpartition(":")[2] if ":" in kind else kind.replace("_", " ")  # module:Class: the class's name
 _SPARE = ("#17becf", "#bcbd22", "#7f7f7f", "#8c564b", "#e377c2", "#9467bd")
 _SPARE_LS = ("-", "--", "-.", ":")
 

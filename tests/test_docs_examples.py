@@ -77,3 +77,18 @@ def test_the_example_component_is_the_lag_and_noise_it_says(examples):
                      components=[SlowPump(tau=5.0, readback_std=0.01)])
     np.testing.assert_array_equal(noisy.u_p, tr.u_p)
     assert 0.008 < np.std(noisy.u_m - noisy.u_p) < 0.012
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_the_example_spec_runs_from_any_folder_with_its_modules_beside_it(tmp_path, monkeypatch, jobs):
+    """`rzda run docs/examples/my_plant.toml` from the repository's root (its comment) or from anywhere: the spec's
+    `module:Class` names are looked for beside the spec, in the workers too."""
+    import sys
+
+    for name in ("my_plant", "my_detector"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    monkeypatch.syspath_prepend(str(tmp_path))  # (not the examples' folder: sys.path as a user has it)
+    monkeypatch.chdir(tmp_path)
+    assert str(EXAMPLES) not in sys.path
+    assert main(["run", str(EXAMPLES / "my_plant.toml"), "--out", "o", "--quiet", "--allow-imports",
+                 "--jobs", jobs]) == 0

@@ -730,3 +730,23 @@ def test_jobs_above_the_cores_are_refused_and_dask_workers_above_them_warned(tmp
 
     with pytest.raises(ReportError, match=r"^--jobs 5: this machine"):
         build_report([tmp_path], jobs=5)
+
+
+def test_a_plant_whose_integration_diverges_is_said_to_be_the_plant_s_with_the_sample_and_the_hint():
+    from types import SimpleNamespace
+
+    from rzda_compare.study.loop import _check_finite_state
+
+    state = np.ones((2, 10, 3))
+    state[1, 6:] = np.inf
+    tr = SimpleNamespace(state=state, run_ids=np.array([4, 5]))
+    class Heater:
+        pass
+
+    with pytest.raises(ValueError) as err:
+        _check_finite_state(tr, Heater(), 0.5, 1)
+    msg = str(err.value)
+    assert msg.startswith("Heater: ")
+    assert "its state is not finite from sample 6 (t = 3 s, run 5; the state before: [1. 1. 1.])" in msg
+    assert "raise sim.n_sub (1 RK4 step(s) per sample now) or lower sim.Ts (0.5 s now)" in msg
+    _check_finite_state(SimpleNamespace(state=np.ones((1, 3, 2)), run_ids=None), object(), 1.0, 1)  # finite: quiet

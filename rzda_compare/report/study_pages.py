@@ -53,7 +53,8 @@ def _scenario_pages(st, enums=None):
     pages = [_Page(f"{name}/indices", f"{name}: measured indices per run kind",
                    lambda: _indices_page(name, sc, claims, names, labels, _output_unit(spec)),
                    "Means over the runs of each kind; detection and event times in seconds; gamma 0 means the "
-                   "recovery undid the attack, 1 that it did nothing. The paper's values are in the last line.")]
+                   "recovery undid the attack, 1 that it did nothing."
+                   + (" The paper's values are in the last line." if claims else ""))]
     u_lim = (lo, hi) if lo is not None else None
     att0 = c0_run[c0_run.kind == "attacked"]
     err = float(att0["max_track_err_attack"].iloc[0]) if "max_track_err_attack" in att0 and len(att0) else np.nan
@@ -155,8 +156,9 @@ def _scenario_pages(st, enums=None):
         cap = ("Filled: gamma over the whole run; hollow: over the attack window only; "
                + (f"bars: 95 % bootstrap intervals over {runs} runs. " if runs > 1 else
                   "one noise-free run per point, so no interval. ")
-               + "The paper's values are the vertical black lines; gamma = 1 (grey) is no better than no recovery. "
-                 "A value beyond the axis is printed at its edge.")
+               + ("The paper's values are the vertical black lines; " if any(str(k).startswith("gamma")
+                                                                              for k in (claims or {})) else "")
+               + "gamma = 1 (grey) is no better than no recovery. A value beyond the axis is printed at its edge.")
         pages.append(_Page(f"{name}/gamma", f"{name}: attack success rate gamma with intervals",
                            lambda: plots.fig_mitigation(ok, name, claims, names=names, case_labels=labels,
                                                         subtitle=spec.description), cap))

@@ -10,6 +10,7 @@ from ..registry import RegistryError, resolve
 from .schema import (
     _NUM,
     SpecError,
+    unknown_keys,
 )
 
 PLANT_SCALED = ("sim.horizon", "alarm.window", "alarm.floor", "evaluation.commissioning", "evaluation.early",
@@ -93,7 +94,7 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
         known = {"kind", "params"} | ({"label"} if label else set()) | ({"during"} if group == "disturbance" else set())
         bad = sorted(set(table) - known)
         if bad:
-            raise SpecError(f"{path}.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+            raise unknown_keys(f"{path}.", bad, known)
         params = table.get("params", {})
         prefix = f"{path}.params"
     if group == "controller":  # gains not given come from the true plant's preset (see _check_physics)
@@ -173,7 +174,7 @@ def _validate_plant(table):
     known = {"kind", "true", "nominal", "mismatch"}
     bad = sorted(set(table) - known)
     if bad:
-        raise SpecError(f"plant.{bad[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+        raise unknown_keys("plant.", bad, known)
     kind = _kind_of(table, "plant", None)
     try:
         cls = resolve("plant", kind, spec=True)

@@ -43,6 +43,14 @@ class _Reason:
         self.text = text
 
 
+def unknown_keys(prefix, bad, known) -> ParamError:
+    """The error of a table's unknown keys ``bad`` (all of them, the first as the field) among ``known``; ``prefix``
+    is the table's path with its dot (``"plant."``, ``""`` at the top)."""
+    bad = sorted(bad)
+    also = f"; so are {', '.join(prefix + k for k in bad[1:])}" if bad[1:] else ""
+    return SpecError(prefix + bad[0], f"unknown key{also} (known: {', '.join(sorted(known))})")
+
+
 def _finite_table(v):
     bad = next(((k, x) for k, x in v.items() if isinstance(x, bool) or not isinstance(x, _NUM)
                 or not math.isfinite(x)), None)
@@ -373,8 +381,9 @@ def validate_sections(data, model, prefix=""):
         errors = exc.errors()
     first = errors[0]
     key = first["loc"][0]
-    if first["type"] == "extra_forbidden":
-        raise SpecError(prefix + str(key), f"unknown key (known: {', '.join(sorted(model.model_fields))})") from None
+    if first["type"] == "extra_forbidden":  # every unknown key at once
+        raise unknown_keys(prefix, {str(e["loc"][0]) for e in errors if e["type"] == "extra_forbidden"},
+                           model.model_fields) from None
     kinds = {e["type"] for e in errors if e["loc"][:1] == (key,)}
     info = model.model_fields[key]
     value = data[key]

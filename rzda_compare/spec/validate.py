@@ -24,6 +24,7 @@ from .schema import (
     SECTIONS,
     Header,
     SpecError,
+    unknown_keys,
     validate_sections,
 )
 
@@ -51,7 +52,7 @@ def validate_spec(data: dict) -> dict:
         raise SpecError("spec", f"must be a table (got {type(data).__name__})")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
-        raise SpecError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+        raise unknown_keys("", unknown, _TOP_KEYS)
     data = _with_plant_defaults(data)
     spec = validate_sections({k: v for k, v in data.items() if k in Header.model_fields}, Header).model_dump()
     for section, model in SECTIONS.items():
@@ -244,7 +245,7 @@ def _check_campaign(spec):
         path = f"calibration.campaign[{i}]"
         unknown = sorted(set(entry) - {"label", "reference", "disturbances"})
         if unknown:
-            raise SpecError(f"{path}.{unknown[0]}", "unknown key (known: disturbances, label, reference)")
+            raise unknown_keys(f"{path}.", unknown, ("disturbances", "label", "reference"))
         label = entry.get("label", f"condition {i + 1}")
         if not isinstance(label, str) or not label:
             raise SpecError(f"{path}.label", f"must be a non-empty string (got {label!r})")

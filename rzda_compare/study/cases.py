@@ -6,8 +6,9 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from ..registry import imports_allowed
+from ..registry import imports_allowed, modules_beside
 from ..spec import Spec, load_study
 
 __all__ = ["Case", "Task", "expand_cases", "plan_tasks", "estimate_resources", "check_resources", "MAX_RUN_STEPS"]
@@ -28,6 +29,8 @@ class Case:
     #: The study was expanded with imports allowed (``--allow-imports``): its tasks, in any process, may
     #: resolve the ``module:Class`` names its spec gives.
     imports: bool = field(default=False, compare=False, hash=False)
+    #: The folder of the spec file, where its ``module:Class`` modules are looked for too (``None``: a table).
+    folder: str | None = field(default=None, compare=False, hash=False)
 
     @property
     def n_eval(self):
@@ -56,13 +59,15 @@ class Task:
 def expand_cases(data_or_path) -> tuple[dict, list[Case]]:
     """``(raw spec, cases)``: every case validated (components resolved, parameters checked, the
     resources estimated) before anything runs."""
-    raw, cases = load_study(data_or_path)
+    folder = str(Path(data_or_path).resolve().parent) if isinstance(data_or_path, (str, Path)) else None
+    with modules_beside(folder):
+        raw, cases = load_study(data_or_path)
     out = []
     for c in cases:
         cid = hashlib.sha256(json.dumps(_identity(c["spec"].model_dump()), sort_keys=True,
                                         default=str).encode()).hexdigest()[:12]
         out.append(Case(index=c["index"], case_id=f"{c['index']:04d}-{cid}", params=tuple(c["params"].items()),
-                        spec=c["spec"], imports=imports_allowed()))
+                        spec=c["spec"], imports=imports_allowed(), folder=folder))
     check_resources(out)
     return raw, out
 

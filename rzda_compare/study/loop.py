@@ -336,7 +336,7 @@ class Loop:
         attacker = attack if isinstance(attack, Attack) else (self.attack() if attack else None)
         # an attacker with full model knowledge (its resources) is computed from the true plant
         attack_model = self.plant if attacker is not None and attacker.resources().model == "true" else None
-        return simulate(self.plant, self.controller, reference, horizon=self.horizon, Ts=self.Ts,
+        tr = simulate(self.plant, self.controller, reference, horizon=self.horizon, Ts=self.Ts,
                         n_sub=self.n_sub, noise=self.noise, seed=self.seed, run_ids=run_ids,
                         detector_model=self.nominal, attack=attacker, attack_model=attack_model,
                         detector=detector, mitigator=mitigator, alarm=self.alarm if mitigator is not None else None,
@@ -344,6 +344,23 @@ class Loop:
                         disturbances=self.disturbances(part, condition), backend=self.backend, record=record,
                         components=self.components(),
                         x0=None if self.x0 is None else np.asarray(self.x0, float))
+        _check_finite_state(tr, self.plant, self.Ts, self.n_sub)
+        return tr
+
+
+def _check_finite_state(tr, plant, Ts, n_sub):
+    """The plant's own divergence said as the plant's (before any detector reads its non-finite outputs)."""
+    state = getattr(tr, "state", None)
+    if state is None or np.isfinite(state).all():
+        return
+    bad = ~np.isfinite(state).all(axis=2)  # (B, N)
+    b = int(np.argmax(bad.any(axis=1)))
+    k = int(np.argmax(bad[b]))
+    last = state[b, max(k - 1, 0)]
+    raise ValueError(f"{type(plant).__name__}: its state is not finite from sample {k} (t = {k * Ts:g} s, run "
+                     f"{int(tr.run_ids[b]) if tr.run_ids is not None else b}; the state before: "
+                     f"{np.array2string(last, precision=4)}): its integration diverged; raise sim.n_sub "
+                     f"({n_sub} RK4 step(s) per sample now) or lower sim.Ts ({Ts:g} s now)")
 
 
 def _noise(spec):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..registry import modules_beside
 from .backends import Progress
 from .cases import check_resources, expand_cases, plan_tasks
 from .integrity import remove_temporaries, verify_case
@@ -152,13 +153,16 @@ def run_studies(studies, *, jobs=1, scheduler=None, dask_workers=None, progress=
         check_scheduler(scheduler)  # before anything is written
     for _, cases, out in expanded:
         if jobs > 1:  # expand_cases checked one task at a time
-            check_resources(cases, jobs=jobs)
+            with _imports(allow_imports), modules_beside(cases[0].folder if cases else None):
+                check_resources(cases, jobs=jobs)
         check_out(out)
     outs = [o.resolve() for *_, o in expanded]
     if len(set(outs)) < len(outs):
         raise StudyError("run_studies: two studies cannot share an output folder")
     with contextlib.ExitStack() as stack:
         stack.enter_context(_imports(allow_imports))  # the provenance and the tables name the user's classes again
+        for _, cases, _ in expanded:  # ... from beside their spec files too
+            stack.enter_context(modules_beside(cases[0].folder if cases else None))
         runs = []
         for i, (raw, cases, out) in enumerate(expanded):
             out.mkdir(parents=True, exist_ok=True)

@@ -14,7 +14,7 @@ import numpy as np
 from ..detector import measure_signals
 from ..engine.records import RECORDABLE
 from ..metrics import RunGroup, evaluate_metrics, reduce_statistic
-from ..registry import allow_imports
+from ..registry import allow_imports, modules_beside
 from .cases import Task
 from .loop import build_loop
 from .process import end_with, quick_exit
@@ -219,7 +219,11 @@ def run_tasks(tasks, main_pid=None) -> list[dict]:
         if len(tasks) == 1:
             return [run_task(tasks[0])]
         with one_blas_thread(), shared_work():
-            return [_run_task(t) for t in tasks]
+            out = []
+            for t in tasks:  # a group may hold the tasks of several studies: each with its own opt-in and folder
+                with allow_imports(t.case.imports), modules_beside(t.case.folder):
+                    out.append(_run_task(t))
+            return out
     finally:
         _release_memory()
 
@@ -273,7 +277,7 @@ def run_task(task: Task) -> dict:
     "event", "run_ids"}``.
     """
     # within the task: detectors that measure alike share; module:Class only if the study was run with the opt-in
-    with one_blas_thread(), shared_work(), allow_imports(task.case.imports):
+    with one_blas_thread(), shared_work(), allow_imports(task.case.imports), modules_beside(task.case.folder):
         return _run_task(task)
 
 
