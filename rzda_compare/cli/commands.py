@@ -108,8 +108,8 @@ def _declared_words(kind, cls):
         return f"({what} unknown with the default parameters: {type(exc).__name__}: {exc})"
 
 
-def plant_report(name, at=None, preset=None):
-    """Lines describing a registered plant at output set-points (``rzda plant``)."""
+def plant_report(name, at=None, preset=None, suggest=False):
+    """Lines describing a registered plant at output set-points (``rzda plant``); ``suggest``: PI gains too."""
     from ..control import closed_loop_poles
     from ..plant import PlantError
     from ..registry import resolve
@@ -170,7 +170,22 @@ def plant_report(name, at=None, preset=None):
             poles = closed_loop_poles(plant, ctrl, y)
             lines.append(f"  closed loop with the preset's controller ({ctrl_table['kind']}, feedforward from "
                          f"{cls.nominal_of.get(preset, preset)!r}): slowest pole {poles.real.max():+.4g} 1/s")
+        if suggest:
+            lines += _suggested_pi(plant, y)
     return lines
+
+
+def _suggested_pi(plant, y):
+    from ..control import suggest_pi
+
+    try:
+        s = suggest_pi(plant, y)
+    except ValueError as exc:
+        return [f"  suggested PI: none ({exc})"]
+    fmt = ", ".join
+    return [f"  suggested PI (channel i on output i): kp = [{fmt(f'{v:.4g}' for v in s.kp)}], "
+            f"ki = [{fmt(f'{v:.4g}' for v in s.ki)}]; slowest pole of the linearised loop {s.slowest_pole:+.4g} 1/s "
+            f"(it decays at {s.margin:.4g} 1/s at least; near y* only: check it in a study)"]
 
 
 def _c(z):
@@ -238,9 +253,14 @@ def _setpoints(texts):
 
 
 def cmd_plant(args):
+    import contextlib
+
+    from ..registry import allow_imports
+
     at = _setpoints(args.at) if args.at else None
-    for line in plant_report(args.name, at, args.preset):
-        print(line)
+    with allow_imports() if args.allow_imports else contextlib.nullcontext():
+        for line in plant_report(args.name, at, args.preset, suggest=args.suggest_pi):
+            print(line)
     return 0
 
 

@@ -117,6 +117,11 @@ def build_parser():
                     help="output set-point(s), components separated by commas: --at 10,10 5,5 "
                     "(a negative first component: --at=-5,5)")
     pl.add_argument("--preset", default=None, help="parameter set (default: the plant's first)")
+    pl.add_argument("--suggest-pi", action="store_true",
+                    help="also suggest decentralised PI gains that stabilise the linearised loop at each set-point, "
+                         "with its slowest decay rate (rzda_compare.control.suggest_pi)")
+    pl.add_argument("--allow-imports", action="store_true",
+                    help="NAME may be module:Class (imports that module and runs its code)")
     pl.set_defaults(func=cmd_plant)
     return p
 

@@ -18,6 +18,8 @@ from .kernel import LawKernel, PIKernel, StateSpaceKernel
 from .loops import loop_rest_state, loop_step
 from .lti import LTIController
 from .pi import PIController
+from .tuning import PISuggestion, suggest_pi
 
 __all__ = ["Controller", "PIController", "LTIController", "closed_loop_poles", "loop_step", "loop_rest_state",
-           "kalman_gain", "ANTI_WINDUP", "DISCRETISATIONS", "LawKernel", "PIKernel", "StateSpaceKernel"]
+           "kalman_gain", "ANTI_WINDUP", "DISCRETISATIONS", "LawKernel", "PIKernel", "StateSpaceKernel", "suggest_pi",
+           "PISuggestion"]

@@ -45,6 +45,9 @@ class PIController(Controller):
         return [*cls.parameters, "model"]
 
     def __init__(self, kp, ki, model, feedforward=True, anti_windup="none"):
+        if isinstance(kp, Plant) or isinstance(ki, Plant):
+            raise TypeError("PIController(kp, ki, model): the plant is the model (PIController(kp, ki, model=plant)); "
+                            "rzda_compare.control.suggest_pi(plant, y_star) suggests gains for a new plant")
         self.kp = tuple(float(v) for v in np.ravel(kp))
         self.ki = tuple(float(v) for v in np.ravel(ki))
         if not isinstance(model, Plant):
