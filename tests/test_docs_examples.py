@@ -92,3 +92,22 @@ def test_the_example_spec_runs_from_any_folder_with_its_modules_beside_it(tmp_pa
     assert str(EXAMPLES) not in sys.path
     assert main(["run", str(EXAMPLES / "my_plant.toml"), "--out", "o", "--quiet", "--allow-imports",
                  "--jobs", jobs]) == 0
+
+
+def test_the_example_detector_with_parameters_and_commissioning_passes_its_suite_and_runs_in_a_study(
+        examples, tmp_path):
+    from my_detector import InputAboveCommissioning
+
+    import rzda_compare as rc
+
+    assert InputAboveCommissioning(tau=30.0).get_params() == {"tau": 30.0, "absolute": False}
+    failed = [r for r in check_detector(InputAboveCommissioning()) if not r["passed"]]
+    assert not failed, failed
+    spec = read_spec_file(EXAMPLES.parent.parent / "studies" / "smoke.toml")
+    spec["detectors"] = [{"kind": "my_detector:InputAboveCommissioning", "params": {"tau": 30.0}}]
+    res = rc.run_study(spec, tmp_path / "o", progress="none", allow_imports=True)
+    ok = res.summary[res.summary["status"] == "ok"]
+    assert len(ok) == res.summary["case"].nunique() and (ok["information"] == "u_p, y; commissioning").all()
+    with pytest.raises(rc.SpecError, match=r"^detectors\[0\]\.params\.tau: must be > 0 s \(got 0\)"):
+        spec["detectors"][0]["params"] = {"tau": 0.0}
+        rc.run_study(spec, tmp_path / "bad", progress="none", allow_imports=True)
