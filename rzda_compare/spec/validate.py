@@ -117,6 +117,7 @@ def _check_physics(spec):
         true, nominal = build_plants(spec)
     except (ValueError, TypeError) as exc:
         raise SpecError("plant.mismatch" if spec.plant.mismatch is not None else "plant", str(exc)) from None
+    _check_noise_scale(spec, true)
     ctrl = spec.controller
     preset = spec.plant.true.preset
     base = dict(type(true).controller_of.get(preset, {}))
@@ -291,3 +292,31 @@ def _check_disturbances(spec, true):
             raise SpecError(f"{path}.{exc.path}", exc.reason) from None
         except (ValueError, TypeError) as exc:
             raise SpecError(path, str(exc)) from None
+
+
+def _check_noise_scale(spec, true):
+    """Measurement noise no larger than the outputs' whole range: a value that passes the field's own check
+    and cannot run (``noise_std = 1e308`` made every detector fail on a non-finite input) is refused here."""
+    import numpy as np
+
+    n = spec.noise
+    if n.noise_std is not None:
+        sigma, field = np.broadcast_to(np.asarray(n.noise_std, float), (true.n_outputs,)), "noise.noise_std"
+    elif n.noise_power is not None:
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the value refused below
+            sigma = np.broadcast_to(np.sqrt(np.asarray(n.noise_power, float) / float(n.noise_ts)),
+                                    (true.n_outputs,))
+        field = "noise.noise_power"
+    else:
+        return
+    span = np.asarray(true.y_max, float) - np.asarray(true.y_min, float)
+    span = np.where(np.isfinite(span), span, np.maximum(1.0, np.abs(np.asarray(true.y_max, float))) * 1e6)
+    span = np.where(np.isfinite(span), span, 1e12)
+    bad = np.flatnonzero(~np.isfinite(sigma) | (sigma > span))
+    if bad.size:
+        j = int(bad[0])
+        out = true.outputs[j]
+        raise SpecError(field, f"gives a noise standard deviation of {sigma[j]:.4g} {out.unit} on {out.name}, more "
+                        f"than its whole range ({span[j]:.4g} {out.unit}): the measurement would carry no "
+                        "information and its samples overflow; give a noise below the output's range")
+
