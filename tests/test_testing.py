@@ -225,3 +225,23 @@ def test_a_detector_overriding_reset_instead_of_the_hook_is_refused_at_class_def
 
             def update(self, u_p, y):
                 return y
+
+
+def test_the_plant_suite_tries_a_reference_step_and_names_a_loop_that_diverges(monkeypatch):
+    """The docs' example plant passes; made unstable, its suite fails with the sample and the hint."""
+    from pathlib import Path
+
+    from rzda_compare.testing import check_plant
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "docs" / "examples"))
+    from my_plant import TankAndStore
+
+    class Unstable(TankAndStore):
+        def rhs(self, x, u):
+            return super().rhs(x, u) + 5.0 * np.asarray(x)
+
+    rows = {r["check"]: r for r in check_plant(TankAndStore())}
+    assert rows["check_plant_step"]["passed"]
+    row = next(r for r in check_plant(Unstable()) if r["check"] == "check_plant_step")
+    assert not row["passed"] and "the state is not finite from sample" in row["message"]
+    assert "sim.n_sub" in row["message"] and "contract_scales['Ts']" in row["message"]

@@ -237,7 +237,45 @@ def check_plant_signals(p):
         assert np.shape(v) == (1, 2), f"{name}: signal {k!r} has shape {np.shape(v)}, expected (1, 2)"
 
 
-PLANT_CHECKS = (check_plant_dimensions, check_plant_steady_state, check_plant_zero_dynamics, check_plant_signals)
+def check_plant_step(p):
+    """A reference step at the plant's scales, closed with its declared controller (or a suggested PI): the state
+    stays finite and in the plant's range over 600 samples (an integration that diverges at the plant's own
+    ``Ts`` and ``n_sub`` fails here, not later as every detector's non-finite input)."""
+    from ..control import PIController, suggest_pi
+    from ..engine import simulate
+    from ..references import Steps
+    from ..registry import resolve
+
+    name, cls = _name(p), type(p)
+    preset = _preset_of(p)
+    y0 = np.asarray(cls.setpoints.get(preset, 0.5 * (p.y_min + p.y_max)), float)
+    declared = dict(getattr(cls, "contract_scales", {}) or {})
+    Ts = float(declared.get("Ts", 0.25))
+    step = declared.get("step")
+    after = 1.1 * y0 if step is None else y0 + np.broadcast_to(np.asarray(step, float), y0.shape)
+    after = np.where((after > p.y_min) & (after <= p.y_max), after, y0)  # a step that stays a set-point
+    table = dict(cls.controller_of.get(preset) or {})
+    if table:
+        ctrl = resolve("controller", table.pop("kind"), spec=False)(**table, model=p)
+    else:
+        s = suggest_pi(p, y0)  # raises, saying why, when no PI of the searched family stabilises the loop
+        ctrl = PIController(s.kp, s.ki, p)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging state is what this check reports
+        tr = simulate(p, ctrl, Steps(levels=(y0, after), times=(200 * Ts,)), horizon=600 * Ts, Ts=Ts,
+                      backend="numpy", record=("y",))
+    state = np.asarray(tr.state)
+    bad = ~np.isfinite(state).all(axis=-1)[0]
+    assert not bad.any(), (f"{name}: the state is not finite from sample {int(np.argmax(bad))} of a reference step "
+                           f"{y0.tolist()} -> {after.tolist()} at Ts = {Ts:g} s with {type(ctrl).__name__}: the "
+                           "loop diverges (an unstable loop, or an RK4 step too long for the plant: declare "
+                           "contract_scales['Ts'], or run it with a smaller sim.Ts or a larger sim.n_sub)")
+    projected = np.asarray(p.project(state[0]))
+    assert np.allclose(projected, state[0], atol=1e-9 * (1 + np.abs(state).max())), (
+        f"{name}: the state leaves the plant's own range (project() moves it) during a reference step")
+
+
+PLANT_CHECKS = (check_plant_dimensions, check_plant_steady_state, check_plant_zero_dynamics, check_plant_signals,
+                check_plant_step)
 
 
 def _rows(obj, checks, what):
