@@ -92,6 +92,11 @@ def test_the_example_spec_runs_from_any_folder_with_its_modules_beside_it(tmp_pa
     assert str(EXAMPLES) not in sys.path
     assert main(["run", str(EXAMPLES / "my_plant.toml"), "--out", "o", "--quiet", "--allow-imports",
                  "--jobs", jobs]) == 0
+    # the report from anywhere too: the folder's manifest says where the spec (and its modules) were
+    for name in ("my_plant", "my_detector"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    assert main(["report", "o", "--quiet"]) == 2  # the plant is module:Class: the opt-in first
+    assert main(["report", "o", "--quiet", "--allow-imports", "--jobs", jobs]) == 0
 
 
 def test_the_example_detector_with_parameters_and_commissioning_passes_its_suite_and_runs_in_a_study(

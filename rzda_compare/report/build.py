@@ -9,6 +9,7 @@ from pathlib import Path
 from .. import style
 from ..layout import fig_key_value_pages, key_value_rows
 from ..plots import caption, draw_table, new_page
+from ..registry import allow_imports, imports_allowed, modules_beside
 from ..reproduction import reproduction_of
 from ..study.lock import writer_of
 from ..study.workers import check_jobs
@@ -21,6 +22,7 @@ from .folders import (
     ReportError,
     _incomplete,
     load_study_folder,
+    spec_folders,
 )
 from .front import (
     _contents_page,
@@ -96,12 +98,14 @@ def build_report(folders, pdf=None, title=None, reproduction=None, jobs=1) -> Pa
     if pdf.exists() and pdf.read_bytes()[:5] != b"%PDF-":
         raise ReportError(f"--pdf {pdf}: exists and is not a PDF; choose another name")
     tmp = pdf.with_name(f".{pdf.name}.tmp")
+    where = (imports_allowed(), spec_folders(folders))  # a user's classes: the opt-in, and beside their specs
     try:
-        if jobs > 1:
-            _build_parallel(folders, tmp, title, reproduction, jobs)
-        else:
-            studies, notes = _load(folders)
-            _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
+        with _resolving(*where):
+            if jobs > 1:
+                _build_parallel(folders, tmp, title, reproduction, jobs, where)
+            else:
+                studies, notes = _load(folders)
+                _write_pages(_pages(studies, title, notes, reproduction=reproduction), tmp)
     except BaseException:  # a page that cannot be made (a trace damaged inside, read when drawn): no part left
         tmp.unlink(missing_ok=True)
         raise
@@ -169,7 +173,13 @@ def _own(page):
     return page.make is None
 
 
-def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.0):
+def _render_part(folders, path, reproduction, jobs, k, counts_file, timeout=600.0, where=(False, ())):
+    """:func:`_render_own_part` with the opt-in and the spec folders of the process that asked for it."""
+    with _resolving(*where):
+        return _render_own_part(folders, path, reproduction, jobs, k, counts_file, timeout)
+
+
+def _render_own_part(folders, path, reproduction, jobs, k, counts_file, timeout):
     """Worker ``k`` of :func:`_build_parallel`: its turns of the study pages, into ``path``.
 
     The study pages need no page number to be made, only their footers do: the worker makes its figures while
@@ -235,7 +245,18 @@ def _write_counts(counts_file, counts):
     part.replace(counts_file)
 
 
-def _build_parallel(folders, tmp, title, reproduction, jobs):
+def _resolving(imports, beside):
+    """The opt-in and the spec folders a report resolves a user's kinds with (in its workers too)."""
+    import contextlib
+
+    stack = contextlib.ExitStack()
+    stack.enter_context(allow_imports(imports))
+    for folder in beside:
+        stack.enter_context(modules_beside(folder))
+    return stack
+
+
+def _build_parallel(folders, tmp, title, reproduction, jobs, where=(False, ())):
     """The pages drawn by ``jobs`` processes (this one and ``jobs - 1`` workers), merged in order.  The workers
     start first, and load the folders while this process loads and checks them; they write nothing before
     this process has planned the pages (:func:`_render_part`)."""
@@ -251,7 +272,8 @@ def _build_parallel(folders, tmp, title, reproduction, jobs):
     owners, mine, told = [], [], []
     # joblib's pool (in a reproduction, the studies' workers, already started): the workers start at once
     futures = Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
-        delayed(_render_part)(folders, parts[k], reproduction, jobs, k, counts_file) for k in range(1, jobs))
+        delayed(_render_part)(folders, parts[k], reproduction, jobs, k, counts_file, where=where)
+        for k in range(1, jobs))
 
     def planned(counts, plan):  # the workers read the page counts as soon as they are known
         shares = [_share(jobs, k, counts) for k in range(jobs)]

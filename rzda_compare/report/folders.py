@@ -196,3 +196,18 @@ def _trace(Trace, p):
 
 def _unreadable(p, exc):
     return ReportError(f"{p}: cannot be read as a trace ({type(exc).__name__}: {exc})")
+
+
+def spec_folders(folders) -> list:
+    """The folders the studies' spec files were in (``spec_folder`` of each manifest, where it is recorded):
+    where a report looks for a spec's ``module:Class`` modules, with the opt-in."""
+    out = []
+    for f in folders:
+        try:
+            folder = json.loads((Path(f) / "manifest.json").read_text()).get("spec_folder")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(folder, str) and folder not in out:
+            out.append(folder)
+    return out
+

@@ -214,6 +214,7 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
     out.mkdir(parents=True, exist_ok=True)
     remove_temporaries(out)  # what an interrupted write of an earlier run left (the lock is ours: no run writes now)
     info = {"results_format": RESULTS_FORMAT, "spec_name": raw.get("name"), "spec_hash": h, "code": code,
+            "spec_folder": cases[0].folder if cases else None,  # where a report looks for the spec's modules
             "versions": _versions(),
             "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "cases": [{"case": c.index, "case_id": c.case_id, "params": dict(c.params),
