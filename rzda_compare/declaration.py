@@ -59,6 +59,16 @@ def _not_nan(v):
     return v
 
 
+def _int_bounds(p):
+    def check(v):
+        lo, hi = p.low, p.high
+        if (lo is not None and (v <= lo if p.low_open else v < lo)) or \
+                (hi is not None and (v >= hi if p.high_open else v > hi)):
+            raise ValueError("greater_than")  # the reason is the declaration's bounds (_reason)
+        return v
+    return check
+
+
 def _one_of(choices):
     def check(v):
         bad = next((x for x in v if x not in choices), None)
@@ -77,8 +87,8 @@ def _annotation(p):
         num = Annotated[num, AfterValidator(_not_nan)]
     if p.type == "number":
         return num
-    if p.type == "integer":
-        return Annotated[int, Field(**bounds)]
+    if p.type == "integer":  # its bounds may be floats or infinities: compared, not coerced to integers
+        return Annotated[int, AfterValidator(_int_bounds(p))] if bounds else int
     if p.type == "boolean":
         return bool
     if p.type == "string":
@@ -98,10 +108,12 @@ def _annotation(p):
     return num | vector  # "number or numbers"
 
 
-def _field(p):
-    """``(annotation, FieldInfo)`` of a :class:`Param`: its type, default, meaning and unit."""
+def _field(p, alias=None):
+    """``(annotation, FieldInfo)`` of a :class:`Param`: its type, default, meaning and unit (``alias``: its name
+    in the data, when the model's attribute is another)."""
     ann = _annotation(p) | None if p.nullable else _annotation(p)
     info = Field(default=copy.deepcopy(p.default), description=p.doc + (f" [{p.unit}]" if p.unit else ""),
+                 alias=alias,
                  json_schema_extra={"unit": p.unit} if p.unit else None,
                  union_mode="left_to_right" if p.type == "number or numbers" else None)
     return ann, info
@@ -132,27 +144,34 @@ def params_model(cls) -> type[BaseModel]:
         return model
     declared = cls.declared_parameters()
 
+    attrs = {name: f"p{i}" for i, name in enumerate(declared)}  # a parameter may be named model_config, json...
+
     def _constraints(self, info):
-        values = {name: getattr(self, name) for name in declared}
+        values = {name: getattr(self, attrs[name]) for name in declared}
         cls._check_params(values, (info.context or {}).get("path", cls.__name__))
         return self
 
-    fields = {name: _field(p) for name, p in declared.items()}
+    fields = {}
+    for name, p in declared.items():
+        fields[attrs[name]] = _field(p, alias=name)
     model = create_model(f"{cls.__name__}Params", __base__=_Params, __doc__=(cls.__doc__ or cls.__name__),
                          __validators__={"_constraints": model_validator(mode="after")(_constraints)}, **fields)
     model.declared = declared
+    model.attrs = attrs
     _MODELS[cls] = model
     return model
 
 
 def field_model(p) -> type[BaseModel]:
-    """A model of the one field ``value`` declared by ``p`` (what :meth:`Param.check` validates with)."""
-    model = _MODELS.get(id(p))
-    if model is None or model.param is not p:
+    """A model of the one field ``value`` declared by ``p`` (what :meth:`Param.check` validates with); one per
+    distinct declaration (a plant's table of parameters is built again on every call)."""
+    key = ("field", repr(p))
+    model = _MODELS.get(key)
+    if model is None:
         model = create_model("Value", __base__=_Params, value=_field(p))
         model.param = p
         model.declared = {"value": p}
-        _MODELS[id(p)] = model
+        _MODELS[key] = model
     return model
 
 
@@ -170,7 +189,8 @@ def validate_with(model, values: dict, path: str) -> dict:
         raise _error(model, values, path, exc.errors()) from None
     except ParamError:
         raise
-    return {name: getattr(out, name) for name in model.declared}
+    attrs = getattr(model, "attrs", None) or {name: name for name in model.declared}
+    return {name: getattr(out, attrs[name]) for name in model.declared}
 
 
 def _error(model, values, path, errors):
@@ -178,6 +198,10 @@ def _error(model, values, path, errors):
     if not first["loc"]:  # the model validator: the class's own constraint between fields
         err = first.get("ctx", {}).get("error")
         return err if isinstance(err, ParamError) else ParamError(path, str(err or first["msg"]))
+    names = {a: n for n, a in (getattr(model, "attrs", None) or {}).items()}
+    errors = [{**e, "loc": (names.get(e["loc"][0], e["loc"][0]),) + tuple(e["loc"][1:])} if e["loc"] else e
+              for e in errors]  # a default's error names the model's attribute, an input's the parameter
+    first = errors[0]
     name = first["loc"][0]
     p = model.declared[name]
     value = values.get(name, p.default)
@@ -203,6 +227,8 @@ def _reason(p, err, item, value, whole):
     kind = err["type"]
     if value is None:
         return f"is required ({p.doc})"
+    if kind == "value_error" and str(err.get("ctx", {}).get("error", "")) == "greater_than":
+        kind = "greater_than"  # an integer out of its bounds (_int_bounds)
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         unit = f" {p.unit}" if p.unit else ""
         words = [f"{'>' if p.low_open else '>='} {p.low:g}"] if p.low is not None else []

@@ -34,6 +34,7 @@ import numpy as np
 
 from .attacks import RobustZDA
 from .base import Param
+from .registry import allow_imports, modules_beside
 from .stats import binomial_interval, median_interval
 from .verdict import first_attributable
 
@@ -275,15 +276,16 @@ def _one(item):
     head = {"case": case.index, "case_id": case.case_id, **dict(case.params), "detector": entry.label}
     wc = spec.worst_case
     try:
-        lp = build_loop(spec)
-        reason = lp.detector(entry).skip(lp.nominal)
-        if reason:
-            row = {**head, "status": "skipped", "error": reason}
-        else:
-            row = {**head, "status": "ok", "error": "", **worst_case_attack(
-                lp, entry, delta0=wc.delta0, gain=tuple(wc.gain), n_train=int(wc.n_train), margin=float(wc.margin),
-                popsize=int(wc.popsize), maxiter=int(wc.maxiter), seed=int(wc.seed))}
-            row["detector"] = entry.label
+        with allow_imports(case.imports), modules_beside(case.folder):  # in a worker: the study's opt-in, its folder
+            lp = build_loop(spec)
+            reason = lp.detector(entry).skip(lp.nominal)
+            if reason:
+                row = {**head, "status": "skipped", "error": reason}
+            else:
+                row = {**head, "status": "ok", "error": "", **worst_case_attack(
+                    lp, entry, delta0=wc.delta0, gain=tuple(wc.gain), n_train=int(wc.n_train),
+                    margin=float(wc.margin), popsize=int(wc.popsize), maxiter=int(wc.maxiter), seed=int(wc.seed))}
+                row["detector"] = entry.label
     except Exception as exc:  # a failed search is a row, not a crash
         row = {**head, "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
     tmp = out_file.with_suffix(".tmp")

@@ -70,18 +70,46 @@ def test_the_json_schema_of_a_component_is_its_model_s():
     assert set(props["shape"]["enum"]) == {"step", "ramp"}
 
 
-def test_every_registered_kind_validates_its_own_defaults():
-    """Each shipped kind's model accepts the kind's defaults (a plant's are its presets', checked per field)."""
+def test_every_registered_kind_s_defaults_pass_their_own_fields():
+    """Each declared default passes its field's model (a default outside its own range would refuse every spec
+    that leaves it out); a default left unset (``None``) is said to be required unless it may be unset."""
     for group in GROUPS:
         if group == "plant":
             continue
         for name in available(group):
             cls = resolve(group, name)
             declared = cls.declared_parameters()
-            if not declared:
-                continue
             given = {k: p.default for k, p in declared.items() if p.default is not None}
-            try:
-                cls.validate_params(given, name)
-            except ParamError as exc:  # a default left for the plant or the spec to fill
-                assert "is required" in exc.reason or "must be" in exc.reason, (name, exc)
+            assert cls.validate_params(given, name, defaults=False).keys() == given.keys()
+            for k, p in declared.items():
+                if p.default is None and not p.nullable:
+                    with pytest.raises(ParamError, match=r"is required"):
+                        p.check(None, f"{name}.{k}")
+
+
+def test_an_integer_with_a_float_or_infinite_bound_and_a_parameter_named_like_pydantic_s_methods():
+    import math
+
+    class Odd(Hyperparameters):
+        parameters = {"n": Param(3, "n", low=0.5), "m": Param(3, "m", high=math.inf),
+                      "model_config": Param(1.0, "a name pydantic's models use"), "json": Param(True, "another")}
+
+    assert Odd.validate_params({"n": 1, "model_config": 2}, "x") == {"n": 1, "m": 3, "model_config": 2.0,
+                                                                    "json": True}
+    with pytest.raises(ParamError, match=r"^x\.n: must be >= 0\.5 \(got 0\)$"):
+        Odd.validate_params({"n": 0}, "x")
+    assert list(Odd.params_model().model_json_schema()["properties"]) == ["n", "m", "model_config", "json"]
+
+
+def test_a_plant_s_table_built_again_on_every_call_makes_no_new_model():
+    from rzda_compare.declaration import _MODELS
+    from rzda_compare.four_tank import FourTank
+
+    for _ in range(3):
+        for p in FourTank.parameter_table().values():
+            p.check(p.default if p.default is not None else 1.0, "plant.true.x")
+    n = len(_MODELS)
+    for _ in range(20):
+        for p in FourTank.parameter_table().values():
+            p.check(p.default if p.default is not None else 1.0, "plant.true.x")
+    assert len(_MODELS) == n

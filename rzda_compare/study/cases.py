@@ -179,7 +179,8 @@ def check_resources(cases, *, jobs=1, memory=None):
         worst = max(range(len(est)), key=lambda i: est[i]["table_bytes"])
         if est[worst]["table_bytes"] > 0.5 * memory:
             c = cases[worst]
-            raise SpecError("sim.n_runs", f"the tables of one case ({2 * c.n_eval + c.n_calibration:,} runs x "
+            field = "sim.n_runs" if 2 * c.n_eval >= c.n_calibration else "calibration.n_runs"
+            raise SpecError(field, f"the tables of one case ({2 * c.n_eval + c.n_calibration:,} runs x "
                             f"{max(len(c.spec.detectors), 1)} detector(s)) need about "
                             f"{_fmt_bytes(est[worst]['table_bytes'])} of memory, more than half of this machine's "
                             f"{_fmt_bytes(memory)}; lower sim.n_runs or calibration.n_runs")

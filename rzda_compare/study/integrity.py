@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 __all__ = ["sha256_bytes", "sha256_file", "case_record", "verify_case", "remove_temporaries", "RECORD_FORMAT"]
@@ -68,9 +69,14 @@ def verify_case(out, case_id) -> str | None:
     return None
 
 
+#: The temporaries a study's writes make: ``.<name>.<pid>.tmp`` (tables, records, task files) and
+#: ``.<kind>.tmp.npz`` (traces).  A report's own (``.report.pdf.tmp...``) are not a run's to remove.
+_TEMPORARY = re.compile(r"^\..+\.\d+\.tmp$|^\.[^.]+\.tmp\.npz$")
+
+
 def remove_temporaries(out):
-    """Remove the hidden temporary files an interrupted write left in ``out`` (``.<name>.tmp...``)."""
+    """Remove the hidden temporary files an interrupted write of a study left in ``out``."""
     out = Path(out)
-    for p in list(out.rglob(".*.tmp*")):
-        if p.is_file():
+    for p in list(out.rglob(".*tmp*")):
+        if p.is_file() and _TEMPORARY.match(p.name):
             p.unlink(missing_ok=True)
