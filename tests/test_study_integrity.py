@@ -110,3 +110,14 @@ def test_an_edited_task_file_is_computed_again_and_no_temporary_file_outlives_th
     assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
     assert _digests(out) == _digests(original)
     assert not list(out.rglob(".*.tmp*"))
+
+
+def test_traces_removed_to_save_space_are_not_damage(finished, tmp_path):
+    spec, original = finished
+    out = tmp_path / "o"
+    shutil.copytree(original, out)
+    shutil.rmtree(out / "traces")
+    assert main(["report", str(out), "--pdf", str(tmp_path / "r.pdf"), "--quiet"]) == 0
+    before = _digests(out)
+    assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
+    assert _digests(out) == before  # nothing computed again

@@ -45,7 +45,8 @@ def case_record(out, files, rows) -> bytes:
 def verify_case(out, case_id) -> str | None:
     """Why the finished case ``case_id`` of folder ``out`` cannot be trusted (one line naming the file), or ``None``.
 
-    ``None`` too for a case without a record (written before records existed) and for an unfinished case.
+    ``None`` too for a case without a record (written before records existed), for an unfinished case, and for
+    trace files removed (to save space: the tables do not need them; one that is there must match).
     """
     out = Path(out)
     done = out / "cases" / case_id / "done"
@@ -63,6 +64,8 @@ def verify_case(out, case_id) -> str | None:
     for rel, entry in sorted(files.items()):
         p = out / rel
         if not p.is_file():
+            if rel.startswith("traces/"):  # traces removed to save space: the tables do not need them
+                continue
             return f"{p}: is missing (the case wrote it)"
         if p.stat().st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
             return f"{p}: differs from what the case wrote (its checksum does not match: damaged or edited)"
