@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .. import style
 from ..layout import fig_key_value_pages, key_value_rows
-from ..plots import caption, draw_table, new_page
+from ..plots import draw_table, new_page
 from ..registry import allow_imports, imports_allowed, modules_beside
 from ..reproduction import reproduction_of
 from ..study.lock import writer_of
@@ -30,6 +30,11 @@ from .front import (
     _renumber,
     _summary_pages,
 )
+from .pages import METADATA as _METADATA
+from .pages import add_footer as _add_footer
+from .pages import footer as _footer
+from .pages import made as _made
+from .pages import write_pages as _write_pages
 from .study_pages import (
     _detector_pages,
     _scenario_pages,
@@ -121,28 +126,6 @@ def _load(folders):
     for n in notes:
         print(f"rzda: warning: {n}", file=sys.stderr)
     return studies, notes
-
-
-#: The report's metadata (no date: the same folders give the same bytes)
-_METADATA = {"Creator": "rzda-compare", "CreationDate": None}
-
-
-def _add_footer(fig, footer):
-    """A page's footer ``(left, right)`` (:func:`_footer`), in the bottom margin."""
-    fig.text(0.03, 0.012, footer[0], fontsize=7, color="0.4")
-    fig.text(0.97, 0.012, footer[1], fontsize=7, color="0.4", ha="right")
-
-
-def _write_pages(pages, path):
-    """Draw ``(figure, footer)`` pages into the PDF ``path``."""
-    import matplotlib.pyplot as plt
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    with style.context(), PdfPages(path, metadata=_METADATA) as out:
-        for fig, footer in pages:
-            _add_footer(fig, footer)
-            out.savefig(fig)
-            plt.close(fig)
 
 
 #: Process 0's weight in the turns of the study pages, against 2 for each worker: it also plans the pages and draws
@@ -440,16 +423,3 @@ def _body(studies, rep, enums=None):
         body = [_Page(key, contents, make, caption=cap, section="reproduction")
                 for key, contents, make, cap in rep.pages(by_name)] + body
     return body
-
-
-def _made(page):
-    """A planned study page's figure, with its caption."""
-    fig = page.make()
-    if page.caption:
-        caption(fig, page.caption)
-    return fig
-
-
-def _footer(section, i, n):
-    """The footer of page index ``i`` (from 0) of ``n``: its section and number."""
-    return f"rzda-compare report  ·  {section}", f"page {i + 1} of {n}"
