@@ -40,9 +40,13 @@ def end_with(main_pid):
     if main_pid is None or main_pid == os.getpid() or _WATCHED or sys.platform.startswith("win"):
         return
 
+    child = os.getppid() == main_pid  # a joblib worker: the study's process is its parent
+
     def watch():
         while True:
             time.sleep(WATCH_EVERY)
+            if child and os.getppid() != main_pid:  # adopted: the parent is gone, even if its pid is reused
+                os._exit(70)
             try:
                 os.kill(main_pid, 0)
             except ProcessLookupError:
