@@ -127,8 +127,9 @@ def _dask(tasks, fn, scheduler, dask_workers):
             cluster.close()
 
 
-#: Seconds a Dask scheduler may go without a worker before the run stops (and waits for the first one).
-WORKERS_GRACE = 30.0
+#: Seconds a Dask scheduler may go without a worker before the run stops (and waits for the first one);
+#: ``RZDA_DASK_WORKERS_GRACE`` sets it (a batch queue may take minutes to start the workers).
+WORKERS_GRACE = float(os.environ.get("RZDA_DASK_WORKERS_GRACE", "30") or 30)
 
 
 class WorkersGone(RuntimeError):
