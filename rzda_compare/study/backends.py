@@ -129,7 +129,15 @@ def _dask(tasks, fn, scheduler, dask_workers):
 
 #: Seconds a Dask scheduler may go without a worker before the run stops (and waits for the first one);
 #: ``RZDA_DASK_WORKERS_GRACE`` sets it (a batch queue may take minutes to start the workers).
-WORKERS_GRACE = float(os.environ.get("RZDA_DASK_WORKERS_GRACE", "30") or 30)
+def _grace(default=30.0):
+    try:
+        value = float(os.environ.get("RZDA_DASK_WORKERS_GRACE", default))
+    except ValueError:  # not a number: the default (the variable is a tuning knob, not an input to refuse)
+        return default
+    return value if value > 0 and value == value else default
+
+
+WORKERS_GRACE = _grace()
 
 
 class WorkersGone(RuntimeError):
