@@ -94,7 +94,8 @@ def load_study_folder(folder) -> dict:
         damaged = verify_case(folder, d.name)  # every finished case's files against the record it wrote
         if damaged is not None:
             raise ReportError(f"{damaged}; run the study's `rzda run SPEC --out {folder}` again: it computes that "
-                              "case again and rewrites the tables")
+                              "case again and rewrites the tables (the same `rzda reproduce --out DIR` for a "
+                              "folder of a reproduction; --allow-imports for a spec that names module:Class)")
     tables = {name: _read_table(folder, name) for name in _TABLES}
     # written since the trade-off pages exist; older folders have none
     tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()
