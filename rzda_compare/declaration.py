@@ -59,12 +59,19 @@ def _not_nan(v):
     return v
 
 
+def _range_words(p, value):
+    """``"must be >= 0, < 1 s (got 2)"``: a value outside the declared bounds, in words."""
+    words = [f"{'>' if p.low_open else '>='} {p.low:g}"] if p.low is not None else []
+    words += [f"{'<' if p.high_open else '<='} {p.high:g}"] if p.high is not None else []
+    return f"must be {', '.join(words)}{' ' + p.unit if p.unit else ''} (got {value:g})"
+
+
 def _int_bounds(p):
     def check(v):
         lo, hi = p.low, p.high
         if (lo is not None and (v <= lo if p.low_open else v < lo)) or \
                 (hi is not None and (v >= hi if p.high_open else v > hi)):
-            raise ValueError("greater_than")  # the reason is the declaration's bounds (_reason)
+            raise ValueError(_range_words(p, v))
         return v
     return check
 
@@ -227,13 +234,8 @@ def _reason(p, err, item, value, whole):
     kind = err["type"]
     if value is None:
         return f"is required ({p.doc})"
-    if kind == "value_error" and str(err.get("ctx", {}).get("error", "")) == "greater_than":
-        kind = "greater_than"  # an integer out of its bounds (_int_bounds)
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-        unit = f" {p.unit}" if p.unit else ""
-        words = [f"{'>' if p.low_open else '>='} {p.low:g}"] if p.low is not None else []
-        words += [f"{'<' if p.high_open else '<='} {p.high:g}"] if p.high is not None else []
-        return f"must be {', '.join(words)}{unit} (got {item:g})"
+        return _range_words(p, item)
     if kind == "finite_number":
         return f"must be a finite number (got {item!r})"
     if kind == "value_error":  # a validator of the field: its message is the reason

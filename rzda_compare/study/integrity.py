@@ -67,9 +67,18 @@ def verify_case(out, case_id) -> str | None:
             if rel.startswith("traces/"):  # traces removed to save space: the tables do not need them
                 continue
             return f"{p}: is missing (the case wrote it)"
-        if p.stat().st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
+        st = p.stat()
+        key = (str(p.resolve()), st.st_size, st.st_mtime_ns, entry.get("sha256"))
+        if key in _VERIFIED:  # hashed already and not touched since (a run combines its tables every 10 s)
+            continue
+        if st.st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
             return f"{p}: differs from what the case wrote (its checksum does not match: damaged or edited)"
+        _VERIFIED.add(key)
     return None
+
+
+#: Files this process has hashed and found as recorded, with their size and modification time then.
+_VERIFIED: set = set()
 
 
 #: The temporaries a study's writes make: ``.<name>.<pid>.tmp`` (tables, records, task files) and
