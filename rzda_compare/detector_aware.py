@@ -36,6 +36,7 @@ from .attacks import RobustZDA
 from .base import Param
 from .registry import allow_imports, modules_beside
 from .stats import binomial_interval, median_interval
+from .study.integrity import record_in_manifest
 from .verdict import first_attributable
 
 __all__ = ["ScaledZDA", "worst_case_attack", "run_worst_case", "STEALTH_MARGIN"]
@@ -378,6 +379,7 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
     table = table.sort_values(["case", "detector"], key=lambda c: c.map(order) if c.name == "detector" else c,
                               kind="stable").reset_index(drop=True)
     table.to_csv(out / "worst_case.csv", index=False)
+    record_in_manifest(out, [out / "worst_case.csv"], {out / "worst_case.csv": len(table)})  # a study's folder
     return table
 
 

@@ -28,3 +28,20 @@ def fail_noise_case(monkeypatch):
         monkeypatch.setattr(loop, "simulate", flaky)
 
     return install
+
+
+@pytest.fixture
+def unrecorded():
+    """Make a study folder one written before the checksums: empty case records, no checksums in the manifest."""
+    import json
+
+    def strip(folder):
+        for done in folder.glob("cases/*/done"):
+            done.write_bytes(b"")
+        man = folder / "manifest.json"
+        data = json.loads(man.read_text())
+        data.pop("checksums", None)
+        man.write_text(json.dumps(data, indent=2))
+        return folder
+
+    return strip

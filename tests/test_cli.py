@@ -453,7 +453,7 @@ def test_reproduce_writes_a_report_for_a_paper_whose_studies_run_no_recovery(tmp
 
 @pytest.mark.parametrize("where, kind", [("plant", "evilplant:Plant"), ("detector", "evilplant:Detector"),
                                          ("plant", "this:Zen")])
-def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, where, kind):
+def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, unrecorded, where, kind):
     """A stored case spec edited to name ``module:Class``, with the module beside it: ``cd F && rzda report .``
     refuses it before importing anything (exit 2, one line) where it needs the class (the plant's units and
     limits), and never imports it where it does not (a detector's row is read from the tables)."""
@@ -469,7 +469,7 @@ def test_a_hostile_results_folder_runs_no_code(tmp_path, monkeypatch, capsys, wh
     else:
         data["detectors"][0]["kind"] = kind
     stored.write_text(json.dumps(data))
-    (stored.parent / "done").write_bytes(b"")  # its record dropped too: the gate, not the checksum, must refuse
+    unrecorded(tmp_path / "F")  # the records and checksums dropped too: the gate, not the checksum, must refuse
     sentinel = tmp_path / "sentinel"
     (tmp_path / "F" / "evilplant.py").write_text(f"open({str(sentinel)!r}, 'w').write('ran')\n")
     monkeypatch.chdir(tmp_path / "F")

@@ -169,11 +169,12 @@ def test_report_of_a_folder_without_results_exits_2(tmp_path, capsys):
     assert not (tmp_path / "empty" / "report.pdf").exists()
 
 
-def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys):
+def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys, unrecorded):
     import shutil
 
     bad = tmp_path / "bad"
     shutil.copytree(smoke, bad)
+    unrecorded(bad)  # a folder without checksums: the columns are checked
     pd.read_csv(bad / "results.csv").drop(columns=["max_early"]).to_csv(bad / "results.csv", index=False)
     assert main(["report", str(bad)]) == 2
     assert "results.csv: is missing column(s) ['max_early']" in capsys.readouterr().err
@@ -186,13 +187,12 @@ def test_report_of_a_table_missing_columns_exits_2(smoke, tmp_path, capsys):
     assert not list(out.iterdir())
 
 
-def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_path):
+def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_path, unrecorded):
     import shutil
 
     old = tmp_path / "old"
     shutil.copytree(smoke, old)
-    for done in old.glob("cases/*/done"):  # written before the cases recorded their checksums
-        done.write_bytes(b"")
+    unrecorded(old)  # written before the cases recorded their checksums
     for p in [old / "summary.csv", *old.glob("cases/*/summary.csv")]:
         t = pd.read_csv(p)
         added = [c for c in t.columns if c.endswith(("_lo", "_hi")) or c == "calibration_note"]
@@ -241,13 +241,36 @@ def _damaged(smoke, tmp_path, how):
     (lambda p: p.write_text(p.read_text().splitlines()[0] + "\n"), "has 0 row(s) but the finished cases wrote"),
     (lambda p: p.write_text("\n".join(p.read_text().splitlines()[:3]) + "\n"), "has 2 row(s) but"),
 ], ids=["truncated", "empty", "header-only", "rows-lost"])
-def test_report_on_a_damaged_table_exits_2_naming_the_file(smoke, tmp_path, capsys, name, how, message):
-    bad = _damaged(smoke, tmp_path, lambda d: how(d / f"{name}.csv"))
+@pytest.mark.parametrize("recorded", [True, False])
+def test_report_on_a_damaged_table_exits_2_naming_the_file(smoke, tmp_path, capsys, unrecorded, name, how, message,
+                                                           recorded):
+    """The manifest's checksum of the table catches any damage; a folder without checksums is read and checked."""
+    bad = _damaged(smoke, tmp_path, lambda d: how((d if recorded else unrecorded(d)) / f"{name}.csv"))
     assert main(["report", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert err.startswith(f"rzda: error: {bad / (name + '.csv')}: ") and message in err
+    said = "differs from what the run wrote (its checksum in the manifest does not match" if recorded else message
+    assert err.startswith(f"rzda: error: {bad / (name + '.csv')}: ") and said in err
     assert not (bad / "report.pdf").exists()
+
+
+def test_a_plausible_value_edited_in_a_table_is_refused_and_a_run_rewrites_it(smoke, tmp_path, capsys):
+    """A number changed inside ``results.csv`` keeps every row and column: only the manifest's checksum sees it;
+    ``rzda run`` again rewrites the table from the verified case files, to the same bytes."""
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(smoke, bad)
+    before = (bad / "results.csv").read_bytes()
+    t = pd.read_csv(bad / "results.csv")
+    row = t["max_window"].first_valid_index()
+    t.loc[row, "max_window"] *= 1.01
+    t.to_csv(bad / "results.csv", index=False)
+    assert (bad / "results.csv").read_bytes() != before
+    assert main(["report", str(bad)]) == 2
+    assert "results.csv: differs from what the run wrote" in capsys.readouterr().err
+    assert main(["run", str(STUDIES / "smoke.toml"), "--out", str(bad), "--quiet"]) == 0
+    assert (bad / "results.csv").read_bytes() == before
 
 
 @pytest.mark.parametrize("how, file, message", [
@@ -264,7 +287,7 @@ def test_report_on_a_damaged_manifest_exits_2_naming_the_file(smoke, tmp_path, c
 
 
 @pytest.mark.parametrize("recorded", [True, False])
-def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, capsys, recorded):
+def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, capsys, unrecorded, recorded):
     """A case's record catches a cut trace before it is read; a folder without records, when it is read."""
     import shutil
 
@@ -273,15 +296,14 @@ def test_report_on_a_truncated_trace_exits_2_naming_the_file(paper_a, tmp_path, 
     trace = sorted((bad / "traces").rglob("*.npz"))[0]
     trace.write_bytes(trace.read_bytes()[:200])
     if not recorded:
-        for done in bad.glob("cases/*/done"):
-            done.write_bytes(b"")
+        unrecorded(bad)
     assert main(["report", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     said = "differs from what the case wrote (its checksum does not match" if recorded else "cannot be read as a trace"
     assert err.startswith(f"rzda: error: {trace}: {said}") and len(err.splitlines()) == 1
 
 
-def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a, tmp_path, capsys):
+def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a, tmp_path, capsys, unrecorded):
     """A trace is read when a page draws it: a damaged entry (its directory intact) is a one-line error then,
     and no part of the report is left."""
     import shutil
@@ -296,8 +318,7 @@ def test_a_trace_damaged_inside_is_an_error_naming_it_and_leaves_nothing(paper_a
     start = info.header_offset + 30 + len(info.filename) + len(info.extra)  # the entry's data, after its header
     data[start + info.compress_size // 2] ^= 0xFF
     trace.write_bytes(bytes(data))
-    for done in bad.glob("cases/*/done"):  # no record: the damage is met when a page reads the trace
-        done.write_bytes(b"")
+    unrecorded(bad)  # no record: the damage is met when a page reads the trace
     assert main(["report", str(bad), "--pdf", str(tmp_path / "r.pdf")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"rzda: error: {trace}: cannot be read as a trace") and len(err.splitlines()) == 1
@@ -352,7 +373,7 @@ def test_report_on_an_unfinished_study_says_so(smoke, tmp_path, capsys):
     case = sorted((bad / "cases").iterdir())[1]
     shutil.rmtree(case)  # the second case never finished
     from rzda_compare.study.cases import expand_cases
-    from rzda_compare.study.store import combine
+    from rzda_compare.study.combine import combine
 
     combine(bad, expand_cases(STUDIES / "smoke.toml")[1])
     assert main(["report", str(bad)]) == 0

@@ -27,44 +27,6 @@ def test_the_build_records_the_revision_an_installed_copy_reports(tmp_path):
     assert _git_revision(tmp_path / "rzda_compare") is None
 
 
-def _case_tables(tmp_path, frames):
-    """Case folders ``cases/<id>/results.csv`` of ``frames``, finished; the cases as combine() takes them."""
-    from types import SimpleNamespace
-
-    cases = []
-    for i, frame in enumerate(frames):
-        folder = tmp_path / "cases" / f"c{i}"
-        folder.mkdir(parents=True)
-        frame.to_csv(folder / "results.csv", index=False)
-        (folder / "done").write_bytes(b"")
-        cases.append(SimpleNamespace(case_id=f"c{i}"))
-    return cases
-
-
-def test_combine_writes_the_bytes_pandas_writes_for_the_stacked_case_tables(tmp_path):
-    """The case tables stacked as text when they have the same columns of the same types, else through pandas:
-    the same bytes either way (an int column in one case and a float one in another is written as floats)."""
-    import numpy as np
-    import pandas as pd
-
-    from rzda_compare.study.store import combine
-
-    rng = np.random.default_rng(0)
-
-    def frame(n, runs):
-        return pd.DataFrame({"case": n, "detector": ["a, b", 'q"uote'] * 3, "run": runs,
-                             "x": rng.normal(size=6) * 10.0 ** rng.integers(-20, 20, 6), "ok": [True, False] * 3,
-                             "note": ["", "·–≤", None, "x", "", "y"]})
-
-    for label, frames in (("alike", [frame(0, np.arange(6)), frame(1, np.arange(6))]),
-                          ("int and float", [frame(0, np.arange(6)), frame(1, np.arange(6) + 0.5)])):
-        out = tmp_path / label
-        tables = combine(out, _case_tables(out, frames))
-        want = pd.concat([pd.read_csv(out / "cases" / f"c{i}" / "results.csv") for i in range(2)], ignore_index=True)
-        assert (out / "results.csv").read_bytes() == want.to_csv(index=False).encode(), label
-        pd.testing.assert_frame_equal(tables["results"], want)
-
-
 def test_the_manifest_states_the_results_format(tmp_path):
     import json
     from pathlib import Path

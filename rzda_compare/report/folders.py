@@ -11,7 +11,8 @@ import pandas as pd
 
 from ..engine import Trace
 from ..spec import Spec, SpecError, expand_spec, validate_spec
-from ..study.integrity import verify_case
+from ..study.integrity import verify_case, verify_recorded
+from ..study.store import code_version
 
 
 class ReportError(ValueError):
@@ -25,10 +26,28 @@ _TABLES = {
 }
 
 
-def _csv(p):
-    """A table written by the study runner, or :class:`ReportError` naming the file when it is damaged."""
+def _rerun(folder, command="run"):
+    """How to rewrite a study folder's files: ``rzda run SPEC --out FOLDER`` again, with ``--force`` when the
+    folder was written by another version of the code (the run refuses it otherwise)."""
+    try:
+        was = (json.loads((Path(folder) / "manifest.json").read_text()).get("code") or {}).get("source")
+    except (OSError, ValueError, AttributeError):
+        was = None
+    force = " --force" if was is not None and was != code_version()["source"] else ""
+    why = (" (--force: the folder was written by another version of rzda-compare; or run into a new folder)"
+           if force else "")
+    return f"run the study's `rzda {command} SPEC --out {folder}{force}` again to rewrite it{why}"
+
+
+def _csv(p, folder=None):
+    """A table written by the study runner, or :class:`ReportError` naming the file when it is damaged (against
+    the manifest's checksum of it too, where the manifest has one)."""
+    folder = p.parent if folder is None else folder
+    rerun = _rerun(folder, "worst-case" if p.name == "worst_case.csv" else "run")
+    damaged = verify_recorded(p.parent, p.name)
+    if damaged is not None:
+        raise ReportError(f"{damaged}; {rerun}")
     data = p.read_bytes()
-    rerun = "run the study's `rzda run SPEC --out FOLDER` again to rewrite it"
     if not data:
         raise ReportError(f"{p}: is empty (0 bytes; the runner writes at least a line); {rerun}")
     if not data.endswith(b"\n"):
@@ -50,7 +69,7 @@ def _case_rows(folder, name):
     for d in sorted(cases.iterdir()):
         p = d / f"{name}.csv"
         if (d / "done").exists() and p.exists() and p.stat().st_size > 1:
-            n += len(_csv(p))
+            n += len(_csv(p, folder))
     return n
 
 
@@ -62,7 +81,7 @@ def _read_table(folder, name):
     expected = _case_rows(folder, name)
     if expected is not None and len(t) != expected:
         raise ReportError(f"{p}: has {len(t)} row(s) but the finished cases wrote {expected}; the file is damaged "
-                          f"or was edited; run the study's `rzda run SPEC --out {folder}` again to rewrite it")
+                          f"or was edited; {_rerun(folder)}")
     if len(t):
         ok = t[t["status"] == "ok"] if "status" in t else t
         need = _TABLES[name] if len(ok) else {"case", "status"}
@@ -93,9 +112,9 @@ def load_study_folder(folder) -> dict:
     for d in sorted(cases_dir.iterdir()) if cases_dir.is_dir() else []:
         damaged = verify_case(folder, d.name)  # every finished case's files against the record it wrote
         if damaged is not None:
-            raise ReportError(f"{damaged}; run the study's `rzda run SPEC --out {folder}` again: it computes that "
-                              "case again and rewrites the tables (the same `rzda reproduce --out DIR` for a "
-                              "folder of a reproduction; --allow-imports for a spec that names module:Class)")
+            raise ReportError(f"{damaged}; {_rerun(folder)}: it computes that case again and rewrites the tables "
+                              "(the same `rzda reproduce --out DIR` for a folder of a reproduction; --allow-imports "
+                              "for a spec that names module:Class)")
     tables = {name: _read_table(folder, name) for name in _TABLES}
     # written since the trade-off pages exist; older folders have none
     tables["tradeoff"] = _csv(folder / "tradeoff.csv") if (folder / "tradeoff.csv").exists() else pd.DataFrame()

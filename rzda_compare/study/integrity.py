@@ -5,17 +5,24 @@ validated spec, its traces) and the rows of each table.  A task file carries the
 file that no longer matches its record is damaged (cut short, overwritten, edited by hand): ``rzda run`` computes
 that case or task again (the same bytes: every task is a pure function of its spec and run ids), and
 ``rzda report`` names the file and says so.  A folder written before the records existed (an empty ``done``) is
-read as it is.  The checksums guard against accidents, not against someone who rewrites them too.
+read as it is.
+
+The manifest's ``checksums`` hold the sha256, size (and rows, for a table) of the top-level tables, of
+``worst_case.csv`` and of every finished case's record, written each time the tables are: a record edited with
+the file it describes, or a top-level table edited after the run, no longer matches.  The checksums guard
+against accidents, not against someone who rewrites them all.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 from pathlib import Path
 
-__all__ = ["sha256_bytes", "sha256_file", "case_record", "verify_case", "remove_temporaries", "RECORD_FORMAT"]
+__all__ = ["sha256_bytes", "sha256_file", "case_record", "verify_case", "remove_temporaries", "RECORD_FORMAT",
+           "record_in_manifest", "forget_in_manifest", "verify_recorded", "expected_rows"]
 
 #: The version of a case record's layout (``done``).
 RECORD_FORMAT = 1
@@ -52,6 +59,9 @@ def verify_case(out, case_id) -> str | None:
     done = out / "cases" / case_id / "done"
     if not done.is_file():
         return None
+    recorded = verify_recorded(out, f"cases/{case_id}/done")
+    if recorded is not None:
+        return recorded
     text = done.read_bytes()
     if not text.strip():
         return None  # a folder from before the records: nothing to check against
@@ -92,3 +102,79 @@ def remove_temporaries(out):
     for p in list(out.rglob(".*tmp*")):
         if p.is_file() and _TEMPORARY.match(p.name):
             p.unlink(missing_ok=True)
+
+
+# --- the manifest's checksums ------------------------------------------------------------------------------
+
+def _manifest(out):
+    try:
+        data = json.loads((Path(out) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _write_manifest(out, data):
+    path = Path(out) / "manifest.json"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(json.dumps(data, indent=2, default=str).encode())
+    tmp.replace(path)
+
+
+def record_in_manifest(out, files, rows=None):
+    """Put the sha256 and size of ``files`` (paths inside ``out``; ``rows`` ``{path: rows}`` for tables) into the
+    manifest's ``checksums``; nothing when the folder has no manifest."""
+    out = Path(out)
+    data = _manifest(out)
+    if data is None:
+        return
+    sums = data.get("checksums") if isinstance(data.get("checksums"), dict) else {}
+    rows = rows or {}
+    for f in files:
+        f = Path(f)
+        rel = f.relative_to(out).as_posix()
+        entry = {"sha256": sha256_file(f), "bytes": f.stat().st_size}
+        if f in rows:
+            entry["rows"] = int(rows[f])
+        sums[rel] = entry
+    data["checksums"] = dict(sorted(sums.items()))
+    _write_manifest(out, data)
+
+
+def forget_in_manifest(out, rels):
+    """Drop the manifest's checksums of ``rels`` (paths inside ``out``): files about to be written again."""
+    data = _manifest(out)
+    sums = data.get("checksums") if data else None
+    if isinstance(sums, dict) and any(r in sums for r in rels):
+        for r in rels:
+            sums.pop(r, None)
+        _write_manifest(out, data)
+
+
+def verify_recorded(out, rel) -> str | None:
+    """Why the file ``rel`` of folder ``out`` differs from the manifest's checksum of it (one line), or ``None``
+    (it matches, or the manifest has no checksum of it)."""
+    out = Path(out)
+    data = _manifest(out)
+    sums = data.get("checksums") if data else None
+    entry = sums.get(rel) if isinstance(sums, dict) else None
+    if not isinstance(entry, dict):
+        return None
+    p = out / rel
+    if not p.is_file():
+        return f"{p}: is missing (the manifest records it)"
+    st = p.stat()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, entry.get("sha256"))
+    if key in _VERIFIED:
+        return None
+    if st.st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
+        return f"{p}: differs from what the run wrote (its checksum in the manifest does not match: damaged or edited)"
+    _VERIFIED.add(key)
+    return None
+
+
+def expected_rows(summary_status, n_eval, n_calibration) -> int:
+    """The rows of a finished case's ``results.csv`` its plan gives: per detector row of its summary, an attacked
+    and an attack-free row per evaluation run and a row per calibration run when the detector ran (``"ok"``),
+    else one row saying why not."""
+    return sum(2 * int(n_eval) + int(n_calibration) if st == "ok" else 1 for st in summary_status)

@@ -12,13 +12,13 @@ import pandas as pd
 from ..registry import modules_beside
 from .backends import Progress
 from .cases import check_resources, expand_cases, plan_tasks
-from .integrity import remove_temporaries, verify_case
+from .combine import combine
+from .integrity import forget_in_manifest, remove_temporaries, verify_case
 from .lock import FolderLock
 from .store import (
     StudyError,
     StudyInterrupted,
     check_out,
-    combine,
     drop_tasks,
     prepare_out,
     read_task,
@@ -232,6 +232,12 @@ def _execute(runs, jobs, scheduler, dask_workers):
         raise StudyInterrupted(run.out, len(run.done_cases), len(run.cases), run.saved()) from None
 
 
+def _undo(out, case):
+    """Mark a finished case as to be computed again: its record goes, and the manifest's checksum of it."""
+    forget_in_manifest(out, [f"cases/{case.case_id}/done"])
+    (out / "cases" / case.case_id / "done").unlink()
+
+
 class _StudyRun:
     """One study's state while its tasks run: what is done, what is left, its progress; a case's tables are
     written when its last task is in."""
@@ -246,14 +252,14 @@ class _StudyRun:
             damaged = verify_case(out, c.case_id) if c.case_id in done_cases else None
             if damaged is not None:
                 print(f"rzda: warning: {damaged}; computing case {c.index} again", file=sys.stderr)
-                (out / "cases" / c.case_id / "done").unlink()
+                _undo(out, c)
                 done_cases.discard(c.case_id)
         self.kept_failed = 0
         for c in cases:
             if c.case_id in done_cases and _case_failed(out, c):
                 if retry_failed:
                     done_cases.discard(c.case_id)
-                    (out / "cases" / c.case_id / "done").unlink()
+                    _undo(out, c)
                     drop_tasks(out, c)
                 else:
                     self.kept_failed += 1

@@ -2,7 +2,8 @@
 
 Output folder::
 
-    manifest.json     spec hash, versions, git revision, cases and their seeds
+    manifest.json     spec hash, versions, git revision, cases and their seeds; ``checksums``: sha256, size
+                      and rows of the top-level tables and the sha256 of every case record
     spec.json         the spec as given
     tasks/<case>/     one ``.npz`` per finished task of an unfinished case (what a resumed study
                       skips); removed when the case's tables are written
@@ -37,10 +38,10 @@ import pandas as pd
 
 from ..spec import spec_hash
 from .cases import Case
-from .integrity import case_record, remove_temporaries, verify_case
+from .integrity import case_record, remove_temporaries
 
 __all__ = ["RESULTS_FORMAT", "StudyError", "StudyInterrupted", "check_out", "code_version", "prepare_out",
-           "task_path", "write_task", "read_task", "drop_tasks", "write_case", "combine"]
+           "task_path", "write_task", "read_task", "drop_tasks", "write_case"]
 
 
 class StudyError(ValueError):
@@ -262,57 +263,6 @@ def write_case(out, case, tables, traces):
             written.append(tdir / f"{kind}.npz")
     # last: the record of what the case wrote, which every reader checks the files against
     _atomic_bytes(folder / "done", case_record(out, written, {name: len(t) for name, t in tables.items()}))
-
-
-#: The top-level tables, and those a running study keeps up to date (:func:`combine` with ``partial``): the per-run
-#: tables are written when the study ends or is interrupted
-TABLES = ("results", "summary", "scenario", "tradeoff")
-PARTIAL_TABLES = ("summary", "scenario")
-
-
-def combine(out, cases, *, partial=False):
-    """Concatenate the finished cases' tables in case order into the top-level tables (``partial``: only the
-    small ones, :data:`PARTIAL_TABLES`, while a study runs); returns ``{name: DataFrame}``."""
-    frames = {name: [] for name in (PARTIAL_TABLES if partial else TABLES)}
-    texts = {name: [] for name in frames}
-    for c in cases:
-        folder = out / "cases" / c.case_id
-        if not (folder / "done").exists():
-            continue
-        damaged = verify_case(out, c.case_id)
-        if damaged is not None:  # the runner checks every finished case before it starts: this is new damage
-            raise StudyError(f"{damaged}; run the same command again: it computes case {c.index} again")
-        for name in frames:
-            p = folder / f"{name}.csv"
-            if p.exists() and p.stat().st_size > 1:
-                with open(p, encoding="utf-8", newline="") as fh:  # the text as written, line ends included
-                    text = fh.read()
-                try:
-                    frames[name].append(pd.read_csv(io.StringIO(text)))
-                except pd.errors.EmptyDataError:
-                    continue
-                texts[name].append(text)
-    tables = {}
-    for name, fs in frames.items():
-        table = pd.concat(fs, ignore_index=True) if fs else pd.DataFrame()
-        _atomic_bytes(out / f"{name}.csv", _stacked_csv(table, fs, texts[name]))
-        tables[name] = table
-    return tables
-
-
-def _stacked_csv(table, parts, texts):
-    """The CSV text of ``table``, the concatenation of ``parts`` read from ``texts``: those texts one after
-    another under one header when every part has the same columns of the same types and each line ends in a
-    newline alone (the text pandas writes, row for row, without formatting a per-run table of a sweep again),
-    else pandas' own.  Either file reads as ``table``.  The stacked one keeps the case files' own text where
-    pandas, writing what it read, would differ: a field it reads as missing (``NA``, ``None``) it writes
-    empty, the integers of a column with gaps as floats; a study's tables have neither (the tests compare the
-    bytes)."""
-    heads = {t.partition("\n")[0] for t in texts}
-    if len(heads) == 1 and all(t.endswith("\n") and "\r" not in t for t in texts) and \
-            all(f.dtypes.equals(parts[0].dtypes) for f in parts[1:]):
-        return (texts[0] + "".join(t.partition("\n")[2] for t in texts[1:])).encode()
-    return table.to_csv(index=False).encode()
 
 
 def _encode(obj, arrays):
