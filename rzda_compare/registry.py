@@ -146,6 +146,7 @@ def _import(target, kind):
         obj = _import_beside(mod, kind, target, exc)
     except ImportError as exc:
         raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc})") from None
+    _check_clash(mod, kind, target)
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
@@ -156,6 +157,22 @@ def _import(target, kind):
 
 #: Folders a ``module:Class`` is looked for in after ``sys.path``: the spec's own (:func:`modules_beside`).
 _BESIDE: list = []
+#: Top-level module name -> the folder it was imported from by :func:`_import_beside`.
+_FROM_FOLDER: dict = {}
+
+
+def _check_clash(mod, kind, target):
+    """Refuse a module already imported from another spec's folder where this spec's folder has its own of the
+    same name: one process holds one module of a name, so the second spec would run the first's code."""
+    top = mod.split(".")[0]
+    was = _FROM_FOLDER.get(top)
+    here = next((f for f in reversed(_BESIDE) if f), None)
+    if was is None or here is None or here == was or str(Path.cwd()) == was:
+        return
+    if (Path(here) / f"{top}.py").is_file() or (Path(here) / top / "__init__.py").is_file():
+        raise RegistryError(f"{kind} {target!r}: module {top!r} is already imported from {was}, and {here} has "
+                            "another of the same name; one process imports one module of a name: rename one, "
+                            "or run the two specs in separate commands")
 
 
 @contextlib.contextmanager
@@ -178,7 +195,9 @@ def _import_beside(mod, kind, target, exc):
         tried.append(folder)
         sys.path.append(folder)
         try:
-            return importlib.import_module(mod)
+            found = importlib.import_module(mod)
+            _FROM_FOLDER.setdefault(mod.split(".")[0], folder)
+            return found
         except ModuleNotFoundError as exc2:
             if exc2.name != mod.split(".")[0]:
                 raise RegistryError(f"{kind} {target!r}: cannot import module {mod!r} ({exc2})") from None

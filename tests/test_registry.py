@@ -119,3 +119,30 @@ def test_the_field_tables_of_the_studies_readme_are_generated_from_the_declarati
     begin, end = "<!-- rzda fields: begin -->\n", "<!-- rzda fields: end -->"
     block = text[text.index(begin) + len(begin):text.index(end)]
     assert block == fields_markdown(), "run `rzda fields` and paste its output between the markers"
+
+
+def test_two_spec_folders_with_a_module_of_one_name_are_refused_not_mixed(tmp_path, monkeypatch):
+    """``a/same_name_det.py`` and ``b/same_name_det.py``: one process holds one module of a name, so the spec
+    beside ``b`` is refused, naming both folders, instead of running ``a``'s class."""
+    import sys
+
+    from rzda_compare import registry
+
+    body = ("from rzda_compare import Detector\n\n\nclass D(Detector):\n    parameters = {}\n    WHERE = {!r}\n\n"
+            "    def _reset(self, setup, rng):\n        pass\n\n"
+            "    def _update(self, u_p, y):\n        return u_p * 0\n")
+    for name in "ab":
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "same_name_det.py").write_text(body.replace("{!r}", repr(name)))
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    monkeypatch.setattr(registry, "_FROM_FOLDER", {})
+    monkeypatch.delitem(sys.modules, "same_name_det", raising=False)
+    with allow_imports():
+        with registry.modules_beside(tmp_path / "a"):
+            assert resolve("detector", "same_name_det:D").WHERE == "a"
+            assert resolve("detector", "same_name_det:D").WHERE == "a"  # the same folder again: the same module
+        with registry.modules_beside(tmp_path / "b"), pytest.raises(RegistryError) as err:
+            resolve("detector", "same_name_det:D")
+    assert f"already imported from {tmp_path / 'a'}, and {tmp_path / 'b'} has another" in str(err.value)
+    sys.modules.pop("same_name_det", None)
