@@ -1,5 +1,9 @@
 """The end of a study's processes (rzda_compare.study.process)."""
 
+import sys
+
+import pytest
+
 
 def test_quick_exit_freezes_the_collector_once_per_process_at_exit():
     """A worker's (and the command's) exit skips the collector's last sweep; registered once however often asked."""
@@ -67,3 +71,30 @@ def test_kill_9_of_a_study_leaves_no_process_of_it_alive_after_5_s(tmp_path):
         except psutil.Error:
             pass
     assert not alive, f"alive 5 s after kill -9: {names}"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a process's start time is read from Linux's /proc")
+def test_a_worker_ends_when_the_main_pid_is_taken_by_another_process():
+    """A worker whose main process is not its parent (a local Dask worker) watches the pid and its start time:
+    the pid alive but taken by another process (its start time changed) ends the worker too."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from rzda_compare.study.process import _start_time
+
+    me = os.getpid()
+    assert _start_time(me) is not None and _start_time(me) == _start_time(me)
+    assert _start_time(2**22 + 12345) is None  # no such process
+    code = ("import time\n"
+            "from rzda_compare.study import process\n"
+            "real, calls = process._start_time, []\n"
+            "def reused(pid):\n"
+            "    calls.append(pid)\n"
+            "    return real(pid) + (len(calls) > 3)\n"  # the pid is taken by a newer process after 1.5 s
+            f"process._start_time = reused\nprocess.end_with({me})\n"
+            "time.sleep(30)\n")
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", code], timeout=20)
+    assert proc.returncode == 70 and time.monotonic() - t0 < 10

@@ -41,6 +41,7 @@ def end_with(main_pid):
         return
 
     child = os.getppid() == main_pid  # a joblib worker: the study's process is its parent
+    born = _start_time(main_pid)  # a local Dask worker is the nanny's child: the pid alone could be reused
 
     def watch():
         while True:
@@ -53,6 +54,21 @@ def end_with(main_pid):
                 os._exit(70)  # the study's process is gone: nothing here is worth finishing
             except PermissionError:  # another user's process took the pid: ours is gone
                 os._exit(70)
+            if born is not None and _start_time(main_pid) != born:  # another process of ours took the pid
+                os._exit(70)
 
     threading.Thread(target=watch, name="rzda-end-with-main", daemon=True).start()
     _WATCHED.append(main_pid)
+
+
+def _start_time(pid):
+    """When process ``pid`` started, in clock ticks since boot (Linux ``/proc``), or ``None`` where unknown: with
+    the pid, it names one process (a pid is reused, a pid and its start time are not)."""
+    try:
+        with open(f"/proc/{int(pid)}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return None
+    # the command name (2nd field) is in parentheses and may hold spaces: the fields after its last ")" are fixed
+    fields = stat[stat.rfind(b")") + 2:].split()
+    return int(fields[19]) if len(fields) > 19 else None
