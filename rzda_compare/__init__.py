@@ -11,7 +11,11 @@ Plants are plugins (:mod:`rzda_compare.four_tank`, :mod:`rzda_compare.van_de_vus
 the framework imported here knows only their contract, :class:`Plant`.
 """
 
-from . import study, style  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
+from . import (  # noqa: E402, F401  (rc.study.run_study, rc.style.context(): the report's look)
+    _worker,  # noqa: F401  (first: a joblib worker importing the package ends with its parent, Linux)
+    study,
+    style,
+)
 from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
 from .components import ActuatorLag, ClosedLoop, LoopComponent, LoopContext, LoopError, Readback

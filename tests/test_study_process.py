@@ -66,7 +66,7 @@ def test_kill_9_of_a_study_leaves_no_process_of_it_alive_after_5_s(tmp_path):
     names = []
     for p in alive:  # not to leave them behind whatever the test says
         try:
-            names.append(f"{p.pid} {p.name()}")
+            names.append(f"{p.pid} {p.name()} {' '.join(p.cmdline())[-90:]} {p.status()} ppid={p.ppid()}")
             p.kill()
         except psutil.Error:
             pass

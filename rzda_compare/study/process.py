@@ -37,10 +37,14 @@ def end_with(main_pid):
     import threading
     import time
 
+    from .._worker import die_with_parent
+
     if main_pid is None or main_pid == os.getpid() or _WATCHED or sys.platform.startswith("win"):
         return
 
     child = os.getppid() == main_pid  # a joblib worker: the study's process is its parent
+    if child and die_with_parent() and os.getppid() != main_pid:  # Linux: the kernel ends it with its parent
+        os._exit(70)  # the parent went before the signal was asked for
     born = _start_time(main_pid)  # a local Dask worker is the nanny's child: the pid alone could be reused
 
     def watch():
@@ -72,3 +76,12 @@ def _start_time(pid):
     # the command name (2nd field) is in parentheses and may hold spaces: the fields after its last ")" are fixed
     fields = stat[stat.rfind(b")") + 2:].split()
     return int(fields[19]) if len(fields) > 19 else None
+
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return False
