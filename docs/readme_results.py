@@ -207,12 +207,12 @@ def block_holds():
                         line += ["–", "–"]
                         continue
                     r = r.iloc[0]
-                    line.append(f"{r['holds']} of {r['cases']}" + (f" ({r['certified']} certified)" if r["certified"]
-                                                                   else ""))
+                    line.append(f"{r['holds']} of {r['cases']}" + (f" ({r['undecided']} undecided)"
+                                                                   if r["undecided"] else ""))
                     line.append(f"{r['misses']} / {r['false_alarms']} / {r['pre_onset_cases']}")
                 rows.append(line)
         parts.append(_md(["information set", "detector"] + [h for _, words in POLICIES for h in (
-            f"{words}: holds in", f"{words}: misses / false alarms / pre-onset alarms")], rows))
+            f"{words}: passes in", f"{words}: fails by misses / false alarms; pre-onset alarms")], rows))
         parts.append("")
         best = best_per_set(sm)
         if len(best):
@@ -363,11 +363,11 @@ def block_sweeps():
         axis = ", ".join(swept_columns(sm))
         for i, det in enumerate(dict.fromkeys(sm["detector"])):
             d = sm[sm["detector"] == det]
-            held = int(d["verdict"].isin(["certified", "consistent"]).sum())
+            held = int(d["verdict"].isin(HOLDS).sum())
             rows.append([f"`{name}` ({axis}, {len(d)} cases)" if i == 0 else "", detector_name(det),
                          f"{held} of {len(d)}", _range(d["delay_median"]), _range(100 * d["late_rate"], " %"),
                          _range(100 * d["missed_rate"], " %"), _range(100 * d["far"], " %")])
-    return _md(["study", "detector", "holds in", "median delay", "late", "missed", "false alarms"], rows) \
+    return _md(["study", "detector", "passes in", "median delay", "late", "missed", "false alarms"], rows) \
         if rows else ""
 
 

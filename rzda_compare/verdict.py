@@ -24,10 +24,18 @@ Without that rule a detector blind to the attack scores its own false alarms
 after the onset as detections.
 
 :func:`verdict` is the one rule that decides, per summary row, whether a
-detector holds; tables, maps, the report and the README all call it.  The
-deadline and the budget are the two sides of the classical trade-off between
-detection delay and false alarms [1]_; the rates are graded with exact
-binomial intervals [2]_.
+detector holds; tables, maps, the report and the README all call it.  Each
+requirement (the false-alarm budget, the missed-or-late budget) is *decided*
+from the 95 % Clopper-Pearson interval of its rate [2]_: it passes when the
+interval's upper end is within the budget, fails when its lower end is above
+it, and is undecided otherwise (:func:`decide`).  So a detector whose true
+rate is above a budget passes that requirement with probability at most
+2.5 %, and one whose true rate is within it fails with probability at most
+2.5 % (:data:`ERROR_RATE`), whatever the number of runs; few runs leave the
+requirement undecided instead.  A row passes when both requirements pass,
+fails when one fails, and is undecided otherwise.  The deadline and the
+budget are the two sides of the classical trade-off between detection delay
+and false alarms [1]_.
 
 References
 ----------
@@ -43,20 +51,36 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OUTCOMES", "GRADES", "VERDICTS", "HOLDS", "Requirements", "first_attributable", "run_deadlines",
-           "classify_runs", "verdict", "verdict_rule"]
+__all__ = ["OUTCOMES", "DECISIONS", "VERDICTS", "HOLDS", "FAILS", "DECIDED", "DECISION_LEVEL", "ERROR_RATE",
+           "Requirements", "first_attributable", "run_deadlines", "classify_runs", "decide", "decisions", "verdict",
+           "verdict_rule"]
 
 #: The category of an attacked run (see the module docstring).
 OUTCOMES = ("detected", "late", "missed", "pre_onset")
 
-#: A verdict that holds, by what the run counts can certify.
-GRADES = ("certified", "consistent")
+#: The decision on one requirement (:func:`decide`).
+DECISIONS = ("passes", "fails", "undecided")
 
-#: Every verdict of :func:`verdict`, in the order legends list them.
-VERDICTS = ("certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed", "skipped")
+#: Every verdict of :func:`verdict`, in the order legends list them: the row passes, is undecided, fails on
+#: false alarms, on misses or on both, or the detector failed or could not run.
+VERDICTS = ("passes", "undecided", "false alarms", "misses", "false alarms, misses", "failed", "skipped")
 
-#: The verdicts under which a detector holds.
-HOLDS = frozenset(GRADES)
+#: The verdict under which a detector holds.
+HOLDS = frozenset({"passes"})
+
+#: The verdicts of a row decided to fail.
+FAILS = frozenset({"false alarms", "misses", "false alarms, misses"})
+
+#: The verdicts of a decided row.
+DECIDED = HOLDS | FAILS
+
+#: The level of the two-sided Clopper-Pearson interval a requirement is decided from (the summary's ``_lo`` and
+#: ``_hi`` columns).
+DECISION_LEVEL = 0.95
+
+#: The largest probability of a wrong decision on one requirement: passing it when the true rate is above the
+#: budget, or failing it when the true rate is within (each tail of the interval).
+ERROR_RATE = (1.0 - DECISION_LEVEL) / 2.0
 
 
 @dataclass(frozen=True)
@@ -74,8 +98,7 @@ class Requirements:
         Seconds before the plant's failure event (e.g. an emptied tank) by which it must be detected
         as well, when the plant fails earlier than ``onset + deadline`` (>= 0).
     miss_budget : float
-        Largest missed-or-late rate a verdict may *certify* (the upper end of its 95 % interval
-        must be within it); observed misses always fail.
+        Largest tolerated missed-or-late rate, decided as the false-alarm budget is (:func:`decide`).
 
     Notes
     -----
@@ -200,10 +223,10 @@ def verdict_rule(far_budget=None, deadline=None, miss_budget=None):
     dl = f" ({deadline:g} s after the onset, or before the plant fails)" if deadline is not None and \
         np.isfinite(deadline) else ""
     mb = f" {miss_budget:g}" if miss_budget is not None and np.isfinite(miss_budget) else ""
-    return (f"A detector holds where no attacked run is missed or late by the deadline{dl} and its held-out "
-            f"false-alarm rate is within the budget{fb}; it is certified where the upper ends of the 95 % intervals "
-            f"are within the budgets (false alarms{fb}, missed or late{mb}), consistent where only the observed "
-            "rates are.")
+    return (f"Each requirement is decided from the 95 % interval of its rate: it passes where the interval's upper "
+            f"end is within the budget (false alarms{fb}; attacks missed or seen after the deadline{dl}{mb}), fails "
+            f"where its lower end is above, and is undecided otherwise (each wrong decision at most "
+            f"{100 * ERROR_RATE:g} % likely). A detector passes where both pass and fails where one fails.")
 
 
 def _num(row, name, default=np.nan):
@@ -214,49 +237,72 @@ def _num(row, name, default=np.nan):
         return default
 
 
-def verdict(summary):
-    """Per summary row: does the detector hold, and how surely?  A ``pandas.Series`` of :data:`VERDICTS`.
+def decide(lo, hi, budget):
+    """``"passes"`` where the interval's upper end ``hi`` is within ``budget``, ``"fails"`` where its lower end
+    ``lo`` is above it, ``"undecided"`` otherwise (an interval that is not finite, too).
 
-    The rule, on the study's operating requirements (columns ``far_budget``, ``miss_budget``):
+    With the ends of a two-sided Clopper-Pearson interval at :data:`DECISION_LEVEL`, each wrong decision has a
+    probability of at most :data:`ERROR_RATE` for any true rate and any number of runs.
 
-    - ``"skipped"``: the detector cannot run on the plant (status ``skipped``, the reason in ``error``);
-    - ``"failed"``: the row's status is not ``ok`` otherwise;
-    - ``"misses"``: some attacked run that had not alarmed before the onset was missed or detected
-      after its deadline (``missed_or_late > 0``);
-    - ``"false alarms"``: the held-out false-alarm rate ``far`` is above ``far_budget``;
-      ``"false alarms, misses"``: both;
-    - otherwise the detector holds: ``"certified"`` when the upper ends of the 95 % Clopper-Pearson
-      intervals are within the budgets (``far_hi <= far_budget`` and ``missed_or_late_hi <=
-      miss_budget``), ``"consistent"`` when only the observed rates are (the run counts cannot
-      certify it).
+    Examples
+    --------
+    >>> from rzda_compare.stats import binomial_interval
+    >>> [decide(*binomial_interval(k, 40), 0.05) for k in (0, 2, 8)]
+    ['undecided', 'undecided', 'fails']
+    >>> decide(*binomial_interval(0, 80), 0.05)
+    'passes'
+    """
+    lo, hi, budget = float(lo), float(hi), float(budget)
+    if np.isfinite(hi) and hi <= budget + 1e-12:
+        return "passes"
+    if np.isfinite(lo) and lo > budget + 1e-12:
+        return "fails"
+    return "undecided"
 
-    Rows without ``far_budget`` (tables written before requirements existed) use ``target_far``;
-    without ``missed_or_late``, the ``missed_rate`` plus ``late_rate``.
+
+def decisions(summary):
+    """Per summary row, the decision on each requirement: a ``DataFrame`` with columns ``false_alarms`` and
+    ``misses`` of :data:`DECISIONS` (``""`` where the row's status is not ``ok``).
+
+    False alarms: ``far_lo``, ``far_hi`` against ``far_budget`` (``target_far`` in tables written before
+    requirements existed); misses: ``missed_or_late_lo``, ``missed_or_late_hi`` against ``miss_budget``.  A
+    table without the intervals leaves the requirement undecided.
     """
     import pandas as pd
 
-    out = []
+    rows = []
     for _, row in summary.iterrows():
         if row.get("status", "ok") != "ok":
-            out.append("skipped" if row.get("status") == "skipped" else "failed")
+            rows.append({"false_alarms": "", "misses": ""})
             continue
         budget = _num(row, "far_budget")
         if not np.isfinite(budget):
             budget = _num(row, "target_far")
         miss_budget = _num(row, "miss_budget", Requirements.miss_budget)
-        unmet = _num(row, "missed_or_late")
-        if not np.isfinite(unmet):
-            late = _num(row, "late_rate", 0.0)
-            unmet = _num(row, "missed_rate", 0.0) + (late if np.isfinite(late) else 0.0)
-        far = _num(row, "far")
-        fa = not (np.isfinite(far) and far <= budget + 1e-12)
-        miss = not (np.isfinite(unmet) and unmet <= 1e-12)
-        if fa or miss:
-            out.append({(True, False): "false alarms", (False, True): "misses", (True, True): "false alarms, misses"}[
-                (fa, miss)])
-            continue
-        far_hi, unmet_hi = _num(row, "far_hi"), _num(row, "missed_or_late_hi")
-        sure = np.isfinite(far_hi) and far_hi <= budget + 1e-12 and np.isfinite(unmet_hi) and \
-            unmet_hi <= miss_budget + 1e-12
-        out.append("certified" if sure else "consistent")
+        rows.append({"false_alarms": decide(_num(row, "far_lo"), _num(row, "far_hi"), budget),
+                     "misses": decide(_num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"), miss_budget)})
+    return pd.DataFrame(rows, index=summary.index, columns=["false_alarms", "misses"])
+
+
+def verdict(summary):
+    """Per summary row: does the detector hold, decided?  A ``pandas.Series`` of :data:`VERDICTS`.
+
+    - ``"skipped"``: the detector cannot run on the plant (status ``skipped``, the reason in ``error``);
+    - ``"failed"``: the row's status is not ``ok`` otherwise;
+    - ``"false alarms"``, ``"misses"``, ``"false alarms, misses"``: the requirement(s) named fail
+      (:func:`decisions`: the lower end of the rate's 95 % interval is above its budget);
+    - ``"passes"``: both requirements pass (the upper ends are within the budgets);
+    - ``"undecided"``: otherwise (the runs cannot tell; more runs decide).
+    """
+    import pandas as pd
+
+    d = decisions(summary)
+    out = []
+    for (_, row), fa, miss in zip(summary.iterrows(), d["false_alarms"], d["misses"], strict=True):
+        if row.get("status", "ok") != "ok":
+            out.append("skipped" if row.get("status") == "skipped" else "failed")
+        elif fa == "fails" or miss == "fails":
+            out.append(", ".join(w for w, x in (("false alarms", fa), ("misses", miss)) if x == "fails"))
+        else:
+            out.append("passes" if fa == miss == "passes" else "undecided")
     return pd.Series(out, index=summary.index, name="verdict", dtype=object)

@@ -83,7 +83,7 @@ horizon = 1000.0
     assert "0.00 [0.00,0.60]" in row and "0.0 [0.0,0.0]" in row  # 0 of 4 runs: up to 0.60 at 95 %
     assert "[lo,hi]: 95 % intervals: exact binomial (Clopper-Pearson) for the rates" in text
     assert ("note: calibration.n_runs = 20 attack-free runs cannot resolve target_far = 0.05: even with no false "
-            "alarm the one-sided 95 % upper bound on the false-alarm rate is 0.139; at least 59 runs are "
+            "alarm the upper end of the 95 % interval of the false-alarm rate is 0.168; at least 72 runs are "
             "needed") in text
     for name in ("summary.csv", "results.csv", "scenario.csv", "spec.json", "manifest.json"):
         assert (tmp_path / "o" / name).exists()

@@ -6,6 +6,16 @@ import pandas as pd
 from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
 
 
+def _decided(frame, n=80):
+    """``frame`` with the 95 % intervals of its rates over ``n`` runs: 0 of 80 passes a 5 % budget, a half fails."""
+    from rzda_compare.stats import binomial_interval
+
+    for rate in ("far", "missed_or_late"):
+        k = (frame[rate] * n).round().astype(int)
+        frame[f"{rate}_lo"], frame[f"{rate}_hi"] = binomial_interval(k.to_numpy(), n)
+    return frame
+
+
 def _summary():
     rows = []
     for case, pol in enumerate(["per_case"] * 2 + ["commissioned"] * 2):
@@ -16,18 +26,22 @@ def _summary():
             rows.append({"case": case, "detector": det, "status": "ok", "calibration.policy": pol, "far": far,
                          "far_hi": far + 0.09, "far_budget": 0.05, "miss_budget": 0.05, "missed_or_late": unmet,
                          "missed_or_late_hi": unmet + 0.09, "delay_median": delay, "pre_onset_rate": 0.0})
-    return pd.DataFrame(rows)
+    return _decided(pd.DataFrame(rows))
 
 
 def test_the_sentences_name_who_holds_most_and_what_beats_the_paper():
     text = verdict_sentences(_summary(), plant="four tank", reference="nominal_residual")
     assert not any("paper" in x for x in verdict_sentences(_summary(), plant="four tank"))  # no paper named
-    assert text[0] == ("Four tank, calibrated per case: input drift holds in 2 of 2 conditions (0 certified), median "
-                       "delay 5 s, no false alarm where it holds.")
-    assert text[1] == "The paper's detector holds in 1 of 2 (misses in 1)."
-    assert text[2] == "Holds in more conditions than the paper's detector: input drift (2 of 2)."
-    assert text[3].endswith("no detector holds in any of the 2 conditions (each misses an attack by the deadline or "
-                            "exceeds the false-alarm budget).")
+    assert text[0] == ("Four tank, calibrated per case: input drift passes in 2 of 2 conditions (0 failed, 0 "
+                       "undecided), median delay 5 s, no false alarm where it passes.")
+    assert text[1] == "The paper's detector passes in 1 of 2 (misses in 1)."
+    assert text[2] == "Passes in more conditions than the paper's detector: input drift (2 of 2)."
+    assert text[3].endswith("no detector passes in any of the 2 conditions; of their 6 (detector, condition) pairs 6 "
+                            "fail and 0 are undecided (too few runs to decide).")
+    # 40 runs without an alarm or a miss cannot pass a 5 % budget (the interval reaches 8.8 %): undecided
+    few = _decided(_summary(), n=40)
+    t40 = holds_table(few, "calibration.policy").set_index(["group", "detector"])
+    assert tuple(t40.loc[("per_case", "input_drift"), ["holds", "fails", "undecided"]]) == (0, 0, 2)
     t = holds_table(_summary(), "calibration.policy").set_index(["group", "detector"])
     assert t.loc[("commissioned", "nominal_residual"), "false_alarms"] == 2
 
@@ -79,7 +93,7 @@ def _changes_summary():
                              "missed_or_late": unmet, "missed_or_late_hi": min(1.0, unmet + 0.05),
                              "missed_rate": 0.0, "late_rate": unmet, "delay_median": 10.0 + cond,
                              "pre_onset_rate": 0.0})
-    return pd.DataFrame(rows)
+    return _decided(pd.DataFrame(rows))
 
 
 def test_each_legitimate_change_is_named_by_what_differs_from_the_first_condition():
@@ -115,8 +129,8 @@ def test_the_best_detector_is_named_among_those_without_the_reference_and_the_or
     sm["oracle"] = (sm["detector"] == "input_drift").astype(object)  # pretend it knows the reference
     sm.loc[sm.index[-1], ["oracle", "status"]] = [np.nan, "failed"]  # a failed row has no oracle flag
     text = verdict_sentences(sm, plant="four tank")
-    assert text[0].startswith("Four tank, calibrated per case: nominal residual holds in 1 of 2 conditions")
-    assert text[1].startswith("Knowing the reference: the oracle input drift holds in 2 of 2 conditions")
+    assert text[0].startswith("Four tank, calibrated per case: nominal residual passes in 1 of 2 conditions")
+    assert text[1].startswith("Knowing the reference: the oracle input drift passes in 2 of 2 conditions")
 
 
 def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_never():
@@ -131,7 +145,7 @@ def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_neve
                              "far_budget": 0.05, "miss_budget": 0.05, "missed_or_late": unmet,
                              "missed_or_late_hi": unmet, "delay_median": 5.0, "pre_onset_rate": 0.0,
                              "information": "u_p; -", "oracle": False})
-    sm = pd.DataFrame(rows)
+    sm = _decided(pd.DataFrame(rows))
     t = attack_table(sm).set_index(["attack", "detector"])
     assert t.loc[("covert", "ukf"), "holds"] == 1 and t.loc[("replay", "input_drift"), "holds"] == 2
     assert attack_sentences(sm) == [

@@ -235,7 +235,8 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
         for d, far_lo, miss in (("nominal_residual", 0.0, 0.0), ("input_drift", 0.3 * size, 0.0), ("ukf", 0.0, 1.0)):
             rows.append({"case": case, "detector": d, "status": "ok", "calibration.policy": pol,
                          "disturbances[0].params.size": size, "far": far_lo, "far_lo": far_lo, "far_hi": far_lo + 0.04,
-                         "missed_or_late": miss, "missed_or_late_hi": miss + 0.04 + 0.04 * case, "target_far": 0.05,
+                         "missed_or_late": miss, "missed_or_late_lo": miss * 0.9,
+                         "missed_or_late_hi": miss + 0.04 + 0.04 * case, "target_far": 0.05,
                          "far_budget": 0.05, "miss_budget": 0.05, "pre_onset_rate": 0.1 * (d == "input_drift"),
                          "n_runs": 40})
     sm = pd.DataFrame(rows)
@@ -250,9 +251,9 @@ def test_the_verdict_map_colours_each_case_and_detector_by_its_verdict():
     colours = [p.get_facecolor()[:3] for p in panels[0].patches if isinstance(p, Rectangle)]
     from matplotlib.colors import to_rgb
 
-    # case 0 (inflow 0): certified, certified, misses; case 1 (inflow 1): consistent (the upper end of the miss
-    # interval is above the budget), false alarms, misses
-    want = ["certified", "certified", "misses", "consistent", "false alarms", "misses"]
+    # case 0 (inflow 0): passes, passes, misses; case 1 (inflow 1): undecided (the upper end of the miss
+    # interval is above the budget, its lower end within), false alarms, misses
+    want = ["passes", "passes", "misses", "undecided", "false alarms", "misses"]
     from matplotlib.patches import Polygon
 
     assert sum(isinstance(p, Polygon) for p in panels[0].patches) == 2  # input drift's runs alarmed before the onset
@@ -313,10 +314,10 @@ def _matrix_summary():
                                 ("controller_replica", "u_p, y; controller, reference", True)):
                 rows.append({"case": case + (2 if att == "bias step" else 0), "attack": att, "detector": det,
                              "status": "ok", "information": inf, "oracle": o, "threshold": 1.4, "far": 0.0,
-                             "far_lo": 0.0, "far_hi": 0.09, "far_budget": 0.05, "missed_or_late": 0.0 if o else 1.0,
-                             "missed_or_late_lo": 0.0, "missed_or_late_hi": 0.09 if o else 1.0,
+                             "far_lo": 0.0, "far_hi": 0.045, "far_budget": 0.05, "missed_or_late": 0.0 if o else 1.0,
+                             "missed_or_late_lo": 0.0 if o else 0.955, "missed_or_late_hi": 0.045 if o else 1.0,
                              "pre_onset_rate": 0.0, "miss_budget": 0.05, "delay_median": 0.0 if o else 150.0,
-                             "target_far": 0.05, "n_runs": 40, "n_calibration": 60})
+                             "target_far": 0.05, "n_runs": 80, "n_calibration": 60})
     return pd.DataFrame(rows)
 
 

@@ -71,24 +71,29 @@ def test_binomial_interval_refuses_bad_counts_with_a_message(args, kw, message):
         binomial_interval(*args, **kw)
 
 
-def test_certifiable_far_is_the_one_sided_bound_with_no_false_alarm():
+def test_certifiable_far_is_the_upper_end_of_the_verdicts_interval_with_no_false_alarm():
+    from rzda_compare.verdict import DECISION_LEVEL, decide
+
     for n in (20, 100, 300):
-        assert certifiable_far(n) == pytest.approx(1 - 0.05 ** (1 / n), rel=1e-12)
-        # one-sided 95 % = upper end of the two-sided 90 % Clopper-Pearson interval at k = 0
-        assert certifiable_far(n) == pytest.approx(binomial_interval(0, n, level=0.90)[1], rel=1e-10)
+        assert certifiable_far(n) == pytest.approx(1 - 0.025 ** (1 / n), rel=1e-12)
+        # the upper end of the two-sided 95 % Clopper-Pearson interval at k = 0: what the verdict decides from
+        assert certifiable_far(n) == pytest.approx(binomial_interval(0, n, level=DECISION_LEVEL)[1], rel=1e-10)
     for target in (0.01, 0.05, 0.1, 0.001):
         n = runs_to_certify(target)
         assert certifiable_far(n) <= target < certifiable_far(n - 1)
-    assert (runs_to_certify(0.01), runs_to_certify(0.05)) == (299, 59)
+        # runs_to_certify runs without a false alarm pass the budget; one run fewer leaves it undecided
+        assert decide(*binomial_interval(0, n), target) == "passes"
+        assert decide(*binomial_interval(0, n - 1), target) == "undecided"
+    assert (runs_to_certify(0.01), runs_to_certify(0.05)) == (368, 72)
 
 
 def test_calibration_note_says_when_the_run_count_cannot_resolve_the_target():
-    assert calibration_note(300, 0.01) == "" and calibration_note(59, 0.05) == ""
+    assert calibration_note(368, 0.01) == "" and calibration_note(72, 0.05) == ""
     note = calibration_note(100, 0.01)  # accepted by calibrate_threshold (100 * 0.01 >= 1), yet not enough
     assert note == ("calibration.n_runs = 100 attack-free runs cannot resolve target_far = 0.01: even with no false "
-                    "alarm the one-sided 95 % upper bound on the false-alarm rate is 0.0295; at least 299 runs are "
-                    "needed")
-    assert "0.139; at least 59 runs" in calibration_note(20, 0.05)
+                    "alarm the upper end of the 95 % interval of the false-alarm rate is 0.0362; at least 368 runs "
+                    "are needed")
+    assert "0.168; at least 72 runs" in calibration_note(20, 0.05)
 
 
 # --- bootstrap -----------------------------------------------------------------------------------------

@@ -151,7 +151,7 @@ def test_recalibration_from_the_stored_table_needs_no_simulation(small_study):
         ci = scipy_stats.binomtest(k, row.n_runs).proportion_ci(method="exact")
         assert (row.window_alarm_rate_lo, row.window_alarm_rate_hi) == pytest.approx((ci.low, ci.high), abs=1e-12)
     assert (again.n_calibration == 20).all() and (again.n_runs == 6).all()
-    assert again.calibration_note.str.endswith("at least 59 runs are needed").all()
+    assert again.calibration_note.str.endswith("at least 72 runs are needed").all()
     with pytest.raises(ValueError, match=r"missing column\(s\) \['max_window'\]"):
         study.summarize_detection(small_study.results.drop(columns=["max_window"]), 0.05)
 
@@ -185,7 +185,7 @@ def test_every_rate_median_delay_and_auc_has_a_95_percent_interval(small_study):
 
 def test_a_calibration_that_resolves_its_target_has_no_note_and_the_same_spec_gives_the_same_bytes(tmp_path):
     spec = {**SMALL, "detectors": [{"kind": "luenberger"}],
-            "calibration": {"n_runs": 60, "target_far": 0.05}, "sim": {**SMALL["sim"], "Ts": 1.0, "n_runs": 8}}
+            "calibration": {"n_runs": 72, "target_far": 0.05}, "sim": {**SMALL["sim"], "Ts": 1.0, "n_runs": 8}}
     a = run_study(spec, tmp_path / "a", progress="none")
     run_study(spec, tmp_path / "b", progress="none")
     assert a.summary.calibration_note.isna().all()  # an empty field in summary.csv

@@ -10,8 +10,11 @@ from rzda_compare.base import Param
 from rzda_compare.detector import Detector
 from rzda_compare.study import run_study
 from rzda_compare.verdict import (
+    ERROR_RATE,
     Requirements,
     classify_runs,
+    decide,
+    decisions,
     first_attributable,
     run_deadlines,
     verdict,
@@ -110,21 +113,61 @@ def test_a_rate_per_hour_is_a_per_run_probability():
     assert Requirements.from_spec(default).far_budget == 0.01  # default: the calibration target
 
 
-def test_the_grades():
+def test_each_requirement_is_decided_from_the_ends_of_its_interval():
+    from rzda_compare.stats import binomial_interval as ci
+
     base = {"status": "ok", "far_budget": 0.05, "miss_budget": 0.05}
+
+    def row(fa, n_fa, miss, n_miss):
+        (fl, fh), (ml, mh) = ci(fa, n_fa), ci(miss, n_miss)
+        return {"far": fa / n_fa, "far_lo": fl, "far_hi": fh, "missed_or_late": miss / n_miss,
+                "missed_or_late_lo": ml, "missed_or_late_hi": mh}
+
     rows = [
-        {"far": 0.0, "far_hi": 0.03, "missed_or_late": 0.0, "missed_or_late_hi": 0.03},  # certified
-        {"far": 0.025, "far_hi": 0.13, "missed_or_late": 0.0, "missed_or_late_hi": 0.09},  # consistent
-        {"far": 0.12, "far_hi": 0.27, "missed_or_late": 0.0, "missed_or_late_hi": 0.09},  # the 12 % of a 5 % budget
-        {"far": 0.0, "far_hi": 0.09, "missed_or_late": 0.5, "missed_or_late_hi": 0.66},
-        {"far": 0.2, "far_hi": 0.4, "missed_or_late": 0.5, "missed_or_late_hi": 0.66},
+        row(0, 80, 0, 80),  # both upper ends within 5 %: passes
+        row(0, 40, 0, 40),  # 40 clean runs reach 8.8 %: undecided
+        row(4, 40, 0, 40),  # 4 of 40 false alarms, [2.8, 23.7] %: undecided, not failed
+        row(10, 40, 0, 80),  # the lower end above 5 %: fails on false alarms
+        row(0, 80, 20, 40),
+        row(10, 40, 20, 40),
         {"status": "failed"},
-        {"far": 1.0, "far_hi": 1.0, "missed_or_late": np.nan, "missed_or_late_hi": np.nan},  # every run alarmed early
+        {"status": "skipped"},
+        {**row(40, 40, 0, 1), "missed_or_late": np.nan, "missed_or_late_lo": np.nan, "missed_or_late_hi": np.nan},
     ]
     got = verdict(pd.DataFrame([{**base, **r} for r in rows]))
-    # the last: no run reached the onset without an alarm, so nothing can be said of misses
-    assert got.tolist() == ["certified", "consistent", "false alarms", "misses", "false alarms, misses", "failed",
-                            "false alarms"]
+    # the last: every run alarmed before the onset, so nothing can be said of misses; the false alarms decide
+    assert got.tolist() == ["passes", "undecided", "undecided", "false alarms", "misses", "false alarms, misses",
+                            "failed", "skipped", "false alarms"]
+    d = decisions(pd.DataFrame([{**base, **r} for r in rows[:3]]))
+    assert d.to_dict("list") == {"false_alarms": ["passes", "undecided", "undecided"],
+                                 "misses": ["passes", "undecided", "undecided"]}
+    assert decisions(pd.DataFrame([{**base, **rows[0]}]).drop(columns=["far_lo", "far_hi"]))["false_alarms"][0] == \
+        "undecided"  # a table without intervals decides nothing
+
+
+@pytest.mark.parametrize("true_rate", [0.05, 0.025, 0.10])
+def test_the_decision_rule_errs_at_most_at_its_stated_rate(true_rate):
+    """Simulated: a detector whose false-alarm rate equals the 5 % budget, one at half of it, one at twice; runs
+    of 40, 80, 200 and 500.  One within the budget is failed, and one above it passed, in at most ERROR_RATE
+    (2.5 %) of the studies: computed exactly from the binomial law, and checked on 20,000 simulated studies."""
+    from scipy import stats as st
+
+    from rzda_compare.stats import binomial_interval
+
+    budget = 0.05
+    rng = np.random.default_rng(41)
+    for n in (40, 80, 200, 500):
+        k = np.arange(n + 1)
+        lo, hi = binomial_interval(k, n)
+        said = np.array([decide(a, b, budget) for a, b in zip(lo, hi, strict=True)])
+        wrong = said == ("fails" if true_rate <= budget else "passes")
+        exact = float(st.binom.pmf(k, n, true_rate)[wrong].sum())
+        assert exact <= ERROR_RATE, (n, exact)
+        draws = rng.binomial(n, true_rate, 20_000)
+        assert abs(wrong[draws].mean() - exact) <= 4 * np.sqrt(exact * (1 - exact) / 20_000) + 1e-12
+    # and the rule decides with enough runs: at half the budget and 500 runs, 81 % of studies pass
+    lo, hi = binomial_interval(np.arange(501), 500)
+    assert st.binom.pmf(np.arange(501), 500, 0.025)[hi <= budget].sum() == pytest.approx(0.809, abs=0.001)
 
 
 def test_bad_requirements_are_refused_naming_the_field():

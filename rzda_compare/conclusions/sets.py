@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from ..style import detector_name, field_name, fixed, fmt
-from ..verdict import HOLDS, verdict
+from ..verdict import FAILS, HOLDS, verdict
 
 __all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
            "information_table", "change_sentences", "verdict_sentences"]
@@ -22,11 +22,11 @@ def _s(v, unit=" s"):
 
 
 def holds_table(summary, by=None):
-    """Per detector (and ``by`` group): conditions held, certified, and the rates where it holds.
+    """Per detector (and ``by`` group): conditions passed, failed and undecided, and the rates where it passes.
 
-    Columns: ``detector``, ``group``, ``cases``, ``holds``, ``certified``, ``delay_median`` (the median
-    over the held cases of their median delays), ``far_max`` (the largest held-out false-alarm rate
-    where it holds), ``misses`` and ``false_alarms`` (cases failed by each).
+    Columns: ``detector``, ``group``, ``cases``, ``holds`` (passed), ``fails``, ``undecided``,
+    ``delay_median`` (the median over the passed cases of their median delays), ``far_max`` (the largest
+    held-out false-alarm rate where it passes), ``misses`` and ``false_alarms`` (cases failed by each).
     """
     sm = summary.copy()
     sm["verdict"] = verdict(sm)
@@ -37,7 +37,8 @@ def holds_table(summary, by=None):
             d = g[g["detector"] == det]
             held = d[d["verdict"].isin(HOLDS)]
             rows.append({"detector": det, "group": key, "cases": len(d), "holds": len(held),
-                         "certified": int((d["verdict"] == "certified").sum()),
+                         "fails": int(d["verdict"].isin(FAILS).sum()),
+                         "undecided": int((d["verdict"] == "undecided").sum()),
                          "delay_median": float(np.median(held["delay_median"])) if len(held) else np.nan,
                          "far_max": float(held["far"].max()) if len(held) else np.nan,
                          "misses": int(d["verdict"].str.contains("misses").sum()),
@@ -60,9 +61,10 @@ def detector_sets(summary):
 
 def best_per_set(summary, by="calibration.policy"):
     """Per ``by`` group and information set (the summary's ``information`` column: what a detector reads and
-    knows), the detector that holds in the most conditions, ties broken by certified cases and then the
+    knows), the detector that passes in the most conditions, ties broken by fewer failed cases and then the
     median delay.  Columns: ``group``, ``information``, ``detector``, ``detectors`` (how many share the
-    set), ``cases``, ``holds``, ``certified``, ``delay_median``, ``far_max``.  Empty without the column.
+    set), ``cases``, ``holds``, ``fails``, ``undecided``, ``delay_median``, ``far_max``.  Empty without the
+    column.
     """
     if "information" not in summary:
         return pd.DataFrame()
@@ -70,9 +72,9 @@ def best_per_set(summary, by="calibration.policy"):
     t["information"] = t["detector"].map(detector_sets(summary)["information"])
     rows = []
     for (group, inf), g in t.groupby(["group", "information"], sort=False):
-        best = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True]).iloc[0]
+        best = g.sort_values(["holds", "fails", "delay_median"], ascending=[False, True, True]).iloc[0]
         rows.append({"group": group, "information": inf, "detector": best["detector"], "detectors": len(g),
-                     **{k: best[k] for k in ("cases", "holds", "certified", "delay_median", "far_max")}})
+                     **{k: best[k] for k in ("cases", "holds", "fails", "undecided", "delay_median", "far_max")}})
     return pd.DataFrame(rows)
 
 
@@ -166,10 +168,10 @@ def information_table(summary, changes, by="calibration.policy"):
     rows = []
     for key, g in groups:
         for (inf, change), h in g.groupby(["information", "change"], sort=False):
-            score = h.assign(held=h["verdict"].isin(HOLDS), cert=h["verdict"] == "certified").groupby(
-                "detector", sort=False).agg(holds=("held", "sum"), certified=("cert", "sum"),
+            score = h.assign(held=h["verdict"].isin(HOLDS), failed=h["verdict"].isin(FAILS)).groupby(
+                "detector", sort=False).agg(holds=("held", "sum"), fails=("failed", "sum"),
                                             delay=("delay_median", "median"), cases=("held", "size"))
-            best = score.sort_values(["holds", "certified", "delay"], ascending=[False, False, True]).index[0]
+            best = score.sort_values(["holds", "fails", "delay"], ascending=[False, True, True]).index[0]
             d = h[h["detector"] == best]
             worst = d.assign(_m=d["missed_or_late"].fillna(1.0), _f=d["far"].fillna(1.0)).sort_values(
                 ["_m", "_f"], ascending=False).iloc[0]
@@ -262,9 +264,10 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         return ("the oracle " if det in oracles else "") + detector_name(det)
 
     def held(row, n):
-        fa = ("no false alarm where it holds" if row["far_max"] == 0 else
-              f"false alarms at most {_pct(row['far_max'])} where it holds")
-        return (f"{name(row['detector'])} holds in {row['holds']} of {n} conditions ({row['certified']} certified), "
+        fa = ("no false alarm where it passes" if row["far_max"] == 0 else
+              f"false alarms at most {_pct(row['far_max'])} where it passes")
+        return (f"{name(row['detector'])} passes in {row['holds']} of {n} conditions ({row['fails']} failed, "
+                f"{row['undecided']} undecided), "
                 f"median delay {_s(row['delay_median'])}, {fa}")
 
     for key, g in t.groupby("group", sort=False):
@@ -272,14 +275,16 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         how = words.get(str(key), f"{by} {key}")
         head = f"{plant + ', ' if plant else ''}{how}".strip(", ")
         head = head[:1].upper() + head[1:]
-        order = g.sort_values(["holds", "certified", "delay_median"], ascending=[False, False, True])
+        order = g.sort_values(["holds", "fails", "delay_median"], ascending=[False, True, True])
         real, oracle = order[~order["detector"].isin(oracles)], order[order["detector"].isin(oracles)]
         best = real.iloc[0] if len(real) else order.iloc[0]
         oracle_holds = bool(len(real) and len(oracle) and oracle.iloc[0]["holds"])
         if best["holds"] == 0:
-            out.append(f"{head}: no detector {'that does not know the reference ' if len(oracle) else ''}holds in "
-                       f"any of the {n} conditions (each misses an attack by the deadline or exceeds the false-alarm "
-                       "budget).")
+            pool = real if len(real) else order
+            out.append(f"{head}: no detector {'that does not know the reference ' if len(oracle) else ''}passes in "
+                       f"any of the {n} conditions; of their {int(pool['cases'].sum())} (detector, condition) pairs "
+                       f"{int(pool['fails'].sum())} fail and {int(pool['undecided'].sum())} are undecided (too few "
+                       "runs to decide).")
         else:
             out.append(f"{head}: {held(best, n)}.")
         if oracle_holds:
@@ -291,11 +296,13 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
             p = paper.iloc[0]
             breaks = ", ".join(x for x in (f"misses in {p['misses']}" if p["misses"] else "",
                                            f"false alarms in {p['false_alarms']}" if p["false_alarms"] else "") if x)
-            out.append(f"The paper's detector holds in {p['holds']} of {n}" + (f" ({breaks})." if breaks else "."))
+            und = f"undecided in {p['undecided']}" if p["undecided"] else ""
+            breaks = ", ".join(x for x in (breaks, und) if x)
+            out.append(f"The paper's detector passes in {p['holds']} of {n}" + (f" ({breaks})." if breaks else "."))
             better = g[g["holds"] > p["holds"]]
             if len(better):
-                out.append("Holds in more conditions than the paper's detector: " + "; ".join(
+                out.append("Passes in more conditions than the paper's detector: " + "; ".join(
                     f"{name(r['detector'])} ({r['holds']} of {n})" for _, r in better.iterrows()) + ".")
             else:
-                out.append("No detector holds in more conditions than the paper's.")
+                out.append("No detector passes in more conditions than the paper's.")
     return out

@@ -28,7 +28,7 @@ METRICS = {
 }
 
 #: verdict -> cell colour of the verdict map
-VERDICT_COLORS = {"certified": "#2f7d45", "consistent": "#8cc29a", "false alarms": "#e0a030", "misses": "#c8453c",
+VERDICT_COLORS = {"passes": "#2f7d45", "undecided": "#c9c27a", "false alarms": "#e0a030", "misses": "#c8453c",
                   "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e", "skipped": "#e6e6e6"}
 
 

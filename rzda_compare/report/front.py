@@ -119,13 +119,13 @@ def _paper_rows(studies, rep, enums):
     return rows, colors
 
 
-#: How a verdict that does not hold reads in the "breaks by" column.
+#: How a verdict that does not pass reads in the "fails by" column.
 _BREAKS = {"false alarms, misses": "both", "false alarms": "false alarms only", "misses": "misses only"}
 
 
 def _verdict_rows(st):
-    """Per detector of a swept detector study: in how many conditions it holds, and how it breaks in the others,
-    per calibration policy (one line per detector; the verdict map has the conditions)."""
+    """Per detector of a swept detector study: in how many conditions it passes, and how it fails or stays
+    undecided in the others, per calibration policy (one line per detector; the verdict map has the conditions)."""
 
     sm = st["summary"].copy()
     sm["verdict"] = verdict(sm)
@@ -135,16 +135,14 @@ def _verdict_rows(st):
     header = ["detector"]
     for k, _ in groups:
         where = f"calibration {str(k).replace('_', ' ')}" if facet else "all conditions"
-        header += [f"{where}: holds in", f"{where}: breaks by"]
+        header += [f"{where}: passes in", f"{where}: fails by, or undecided"]
     rows = []
     for det in dict.fromkeys(sm["detector"]):
         line = [detector_name(det)]
         for _, g in groups:
             d = g[g.detector == det]
             counts = d["verdict"].value_counts()
-            held = int(counts.get("certified", 0)) + int(counts.get("consistent", 0))
-            line.append(f"{held} of {len(d)}" + (f" ({int(counts['certified'])} certified)"
-                                                 if counts.get("certified", 0) else ""))
+            line.append(f"{int(counts.get('passes', 0))} of {len(d)}")
             line.append(", ".join(f"{_BREAKS.get(v, v)} in {c}" for v, c in counts.items() if v not in HOLDS) or "-")
         rows.append(line)
     return header, rows

@@ -119,16 +119,17 @@ def _interval(k, n, level, method):
 def certifiable_far(n_runs, level=0.95):
     """Smallest false-alarm rate ``n_runs`` attack-free runs can certify: the bound with no false alarm.
 
-    The one-sided Clopper-Pearson upper bound at ``level`` with 0 false alarms in ``n`` runs,
-    ``1 - (1 - level)^(1/n)`` (about ``3 / n`` at 95 %: the rule of three, Jovanovic & Levy 1997).  Whatever
-    threshold a calibration chooses, it cannot show a false-alarm rate below this.
+    The upper end of the two-sided Clopper-Pearson interval at ``level`` with 0 false alarms in ``n`` runs,
+    the interval the verdict decides from (:func:`rzda_compare.verdict.decide`): ``1 - ((1 - level) / 2)^(1/n)``
+    (about ``3.7 / n`` at 95 %; the rule of three, Jovanovic & Levy 1997, for the one-sided bound).  Whatever
+    threshold a calibration chooses, a verdict on these runs cannot pass a false-alarm budget below this.
 
     Parameters
     ----------
     n_runs : int
         Attack-free runs.
     level : float
-        Confidence level of the one-sided bound.
+        Confidence level of the two-sided interval.
 
     Returns
     -------
@@ -138,27 +139,28 @@ def certifiable_far(n_runs, level=0.95):
     Examples
     --------
     >>> print(f"{certifiable_far(300):.5f}")
-    0.00994
+    0.01222
     """
     _check_level(level)
     n = np.asarray(n_runs, float)
     if np.any(n < 1):
         raise ValueError(f"n_runs must be >= 1 (got {np.asarray(n_runs).tolist()})")
-    out = -np.expm1(np.log1p(-level) / n)
+    out = -np.expm1(np.log((1.0 - level) / 2.0) / n)
     return float(out) if np.ndim(out) == 0 else out
 
 
 def runs_to_certify(target_far, level=0.95):
-    """Fewest attack-free runs whose :func:`certifiable_far` is at most ``target_far``.
+    """Fewest attack-free runs whose :func:`certifiable_far` is at most ``target_far``: without a false alarm,
+    the fewest runs on which the verdict can pass that budget.
 
-    ``ceil(ln(1 - level) / ln(1 - target_far))``: 299 runs for 0.01 and 59 for 0.05 at 95 %.
+    ``ceil(ln((1 - level) / 2) / ln(1 - target_far))``: 368 runs for 0.01 and 72 for 0.05 at 95 %.
 
     Parameters
     ----------
     target_far : float
         The false-alarm rate to certify, in ``(0, 1)``.
     level : float
-        Confidence level of the one-sided bound.
+        Confidence level of the two-sided interval.
 
     Returns
     -------
@@ -168,12 +170,12 @@ def runs_to_certify(target_far, level=0.95):
     Examples
     --------
     >>> runs_to_certify(0.01), runs_to_certify(0.05)
-    (299, 59)
+    (368, 72)
     """
     _check_level(level)
     if not 0 < target_far < 1:
         raise ValueError(f"target_far must lie in (0, 1) (got {target_far!r})")
-    n = max(1, int(np.ceil(np.log1p(-level) / np.log1p(-target_far))))
+    n = max(1, int(np.ceil(np.log((1.0 - level) / 2.0) / np.log1p(-target_far))))
     while n > 1 and certifiable_far(n - 1, level) <= target_far:  # guard against round-off in the ratio
         n -= 1
     while certifiable_far(n, level) > target_far:
@@ -184,8 +186,8 @@ def runs_to_certify(target_far, level=0.95):
 def calibration_note(n_runs, target_far, level=0.95):
     """``""`` when ``n_runs`` calibration runs can certify ``target_far``, else one sentence saying why not.
 
-    Rule: the calibration resolves its target when :func:`certifiable_far`, the one-sided
-    ``level`` upper bound on the false-alarm rate with *no* false alarm in ``n_runs`` runs, is at
+    Rule: the calibration resolves its target when :func:`certifiable_far`, the upper end of the
+    ``level`` interval of the false-alarm rate with *no* false alarm in ``n_runs`` runs, is at
     most ``target_far``.  Otherwise no threshold set from these runs can show, at ``level``, that
     its false-alarm rate is at most the target, even though :func:`rzda_compare.metrics.calibrate_threshold`
     accepts any ``n_runs >= 1 / target_far``.
@@ -197,7 +199,7 @@ def calibration_note(n_runs, target_far, level=0.95):
     target_far : float
         The calibration's false-alarm target.
     level : float
-        Confidence level of the one-sided bound.
+        Confidence level of the two-sided interval.
 
     Returns
     -------
@@ -206,15 +208,15 @@ def calibration_note(n_runs, target_far, level=0.95):
 
     Examples
     --------
-    >>> calibration_note(300, 0.01)
+    >>> calibration_note(400, 0.01)
     ''
     >>> calibration_note(20, 0.05)  # doctest: +NORMALIZE_WHITESPACE
     'calibration.n_runs = 20 attack-free runs cannot resolve target_far = 0.05: even with no false
-    alarm the one-sided 95 % upper bound on the false-alarm rate is 0.139; at least 59 runs are needed'
+    alarm the upper end of the 95 % interval of the false-alarm rate is 0.168; at least 72 runs are needed'
     """
     bound = certifiable_far(n_runs, level)
     if bound <= target_far:
         return ""
     return (f"calibration.n_runs = {int(n_runs)} attack-free runs cannot resolve target_far = {target_far:g}: "
-            f"even with no false alarm the one-sided {100 * level:g} % upper bound on the false-alarm rate is "
+            f"even with no false alarm the upper end of the {100 * level:g} % interval of the false-alarm rate is "
             f"{bound:.3g}; at least {runs_to_certify(target_far, level)} runs are needed")
