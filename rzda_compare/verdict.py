@@ -266,7 +266,8 @@ def decisions(summary):
 
     False alarms: ``far_lo``, ``far_hi`` against ``far_budget`` (``target_far`` in tables written before
     requirements existed); misses: ``missed_or_late_lo``, ``missed_or_late_hi`` against ``miss_budget``.  A
-    table without the intervals leaves the requirement undecided.
+    table without the intervals leaves the requirement undecided.  A row whose runs are copies of one
+    (``runs_alike``: a noise-free case) is decided on its observed rates, which are exact.
     """
     import pandas as pd
 
@@ -279,6 +280,10 @@ def decisions(summary):
         if not np.isfinite(budget):
             budget = _num(row, "target_far")
         miss_budget = _num(row, "miss_budget", Requirements.miss_budget)
+        if str(row.get("runs_alike", "")).lower() == "true":  # copies of one run: the observed rates are exact
+            far, unmet = _num(row, "far"), _num(row, "missed_or_late")
+            rows.append({"false_alarms": decide(far, far, budget), "misses": decide(unmet, unmet, miss_budget)})
+            continue
         rows.append({"false_alarms": decide(_num(row, "far_lo"), _num(row, "far_hi"), budget),
                      "misses": decide(_num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"), miss_budget)})
     return pd.DataFrame(rows, index=summary.index, columns=["false_alarms", "misses"])

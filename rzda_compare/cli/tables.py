@@ -88,6 +88,10 @@ def _print_detection(name, summary, out=None):
         from ..stats import INTERVALS
 
         print(f"[lo,hi]: {INTERVALS}", file=out)
+        if "decision_level" in ok and ok["decision_level"].notna().any():
+            level, most = float(ok["decision_level"].max()), int(ok["max_runs"].max())
+            print(f"         the rates' at {100 * level:.4g} % instead: a sequential design's runs (up to {most}), the "
+                  "verdict's error spent over its stages", file=out)
     notes = ok["calibration_note"].dropna() if "calibration_note" in ok else pd.Series(dtype=str)
     for note in dict.fromkeys(n for n in notes.astype(str) if n):
         print(f"note: {note}", file=out)

@@ -46,6 +46,9 @@ class DetectionRecord:
         ``(at_alarm, max)``: the zero dynamics' excursion at the first attributable alarm and the largest.
     seeds : dict
         ``{score: numpy.random.SeedSequence}`` of the bootstrap intervals.
+    level : float
+        The level of the rates' intervals: the one the verdict decides from (0.95; higher at each stage of a
+        sequential design, :attr:`rzda_compare.study.cases.Case.decision_level`).
     """
 
     threshold: float
@@ -61,6 +64,7 @@ class DetectionRecord:
     event: str | None = None
     excursion: tuple | None = None
     seeds: dict = field(default_factory=dict)
+    level: float = 0.95
 
 
 def interval_columns(out, name, value, interval):
@@ -69,9 +73,9 @@ def interval_columns(out, name, value, interval):
     out[f"{name}_lo"], out[f"{name}_hi"] = interval
 
 
-def rate_columns(out, name, k, n):
-    """``k / n`` with its Clopper-Pearson interval (``nan`` without runs)."""
-    interval_columns(out, name, *((k / n, binomial_interval(k, n)) if n else (np.nan, (np.nan, np.nan))))
+def rate_columns(out, name, k, n, level=0.95):
+    """``k / n`` with its Clopper-Pearson interval at ``level`` (``nan`` without runs)."""
+    interval_columns(out, name, *((k / n, binomial_interval(k, n, level)) if n else (np.nan, (np.nan, np.nan))))
 
 
 def _median(out, name, v, seed):
@@ -107,7 +111,7 @@ class FalseAlarms(DetectionMetric):
     def evaluate(self, record):
         out = {}
         h = record.threshold
-        rate_columns(out, "far", int(np.sum(record.normal > h)), int(record.normal.size))
+        rate_columns(out, "far", int(np.sum(record.normal > h)), int(record.normal.size), record.level)
         rate_columns(out, "far_calibration", int(np.sum(record.calibration > h)), int(record.calibration.size))
         return out
 
@@ -125,7 +129,7 @@ class Outcomes(DetectionMetric):
         counts = {k: int(np.sum(record.outcome == k)) for k in ("detected", "late", "missed", "pre_onset")}
         for k, c in counts.items():
             rate_columns(out, f"{k}_rate", c, n)
-        rate_columns(out, "missed_or_late", counts["missed"] + counts["late"], n - counts["pre_onset"])
+        rate_columns(out, "missed_or_late", counts["missed"] + counts["late"], n - counts["pre_onset"], record.level)
         rate_columns(out, "coincident_rate", int(np.sum(record.coincident)), n)
         return out
 

@@ -27,6 +27,7 @@ from .schema import (
     ReferenceSection,
     RequirementsSection,
     Section,
+    SequentialSection,
     SimSection,
     SpecError,
     SweepSection,
@@ -110,6 +111,7 @@ class Spec(_Validated):
     sim: SimSection
     sweep: SweepSection
     worst_case: WorstCaseSection
+    sequential: SequentialSection = SequentialSection()  # stored specs from before the section: one stage
     plant: PlantSpec
     controller: Component
     attack: AttackSpec

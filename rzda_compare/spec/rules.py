@@ -92,6 +92,17 @@ def cross_field_rules(spec):
             raise SpecError("calibration.n_runs", f"{cal.n_runs} attack-free runs cannot resolve "
                             f"target_far = {cal.target_far:g}; need at least "
                             f"{math.ceil(need) if need < 1e9 else format(need, '.3g')}")
+    seq = spec.sequential
+    if seq.stage_runs is not None and seq.max_runs is None:
+        raise SpecError("sequential.stage_runs", "is given without sequential.max_runs (the cap on the runs the "
+                        "stages add)")
+    if seq.max_runs is not None:
+        if seq.max_runs < spec.sim.n_runs:
+            raise SpecError("sequential.max_runs", f"must be at least sim.n_runs, the first stage's runs (got "
+                            f"{seq.max_runs} < {spec.sim.n_runs})")
+        if not spec.detectors:
+            raise SpecError("sequential.max_runs", "a sequential design adds runs until the detectors' verdicts "
+                            "are decided: the study has no [[detectors]]")
     n = spec.noise
     if n.noise_std is not None and n.noise_power is not None:
         raise SpecError("noise", "give noise_std or noise_power, not both")

@@ -173,16 +173,17 @@ class CalibrationSection(Section):
 class RequirementsSection(Section):
     """``[requirements]``: the operator's requirements the verdict is judged against."""
 
-    far_budget: Number | None = _f(None, "tolerated false-alarm probability per attack-free run; default "
-                                   "calibration.target_far", gt=0, lt=1)
+    far_budget: Number | None = _f(None, "tolerated false-alarm probability per attack-free run; passed where "
+                                   "the upper end of its 95 % interval is within; default calibration.target_far",
+                                   gt=0, lt=1)
     far_per_hour: Number | None = _f(None, "instead of far_budget: a false-alarm rate per hour of attack-free "
                                      "operation", "1/h", gt=0)
     deadline: Number | None = _f(None, "an attack must be detected within this time of its onset (and before "
                                  "the plant's failure less failure_margin); default the plant's", "s", gt=0)
     failure_margin: Number = _f(0.0, "how long before the plant's failure event the detection must come", "s",
                                 ge=0)
-    miss_budget: Number = _f(0.05, "largest missed-or-late rate a verdict certifies (upper end of its 95 % "
-                             "interval)", gt=0, lt=1)
+    miss_budget: Number = _f(0.05, "tolerated missed-or-late rate of the attacked runs, decided as the "
+                             "false-alarm budget is", gt=0, lt=1)
 
 
 class AlarmSection(Section):
@@ -232,6 +233,15 @@ class WorstCaseSection(Section):
     seed: int = _f(0, "the optimiser's seed", ge=0)
 
 
+class SequentialSection(Section):
+    """``[sequential]``: evaluation runs added in stages until every detector's verdict is decided."""
+
+    max_runs: int | None = _f(None, "cap on a case's evaluation runs: after each stage a case with an undecided "
+                              "detector gets stage_runs more, up to this; default none (sim.n_runs, one stage)", ge=1)
+    stage_runs: int | None = _f(None, "evaluation runs added per stage after the first (sim.n_runs); default "
+                                "sim.n_runs", ge=1)
+
+
 class SweepSection(Section):
     """``[sweep]``: groups of swept fields that move together."""
 
@@ -243,6 +253,7 @@ SECTIONS: dict[str, type[Section]] = {
     "reference": ReferenceSection, "design": DesignSection, "noise": NoiseSection,
     "evaluation": EvaluationSection, "calibration": CalibrationSection, "requirements": RequirementsSection,
     "alarm": AlarmSection, "sim": SimSection, "sweep": SweepSection, "worst_case": WorstCaseSection,
+    "sequential": SequentialSection,
 }
 
 

@@ -11,7 +11,8 @@ from pathlib import Path
 from ..registry import imports_allowed, modules_beside
 from ..spec import Spec, load_study
 
-__all__ = ["Case", "Task", "expand_cases", "plan_tasks", "estimate_resources", "check_resources", "MAX_RUN_STEPS"]
+__all__ = ["Case", "Task", "expand_cases", "plan_tasks", "stage_tasks", "estimate_resources", "check_resources",
+           "MAX_RUN_STEPS"]
 
 
 @dataclass(frozen=True)
@@ -34,11 +35,42 @@ class Case:
 
     @property
     def n_eval(self):
+        """Evaluation runs of the first stage (of every stage but the sequential design's later ones)."""
         return int(self.spec.sim.n_runs)
 
     @property
     def n_calibration(self):
         return int(self.spec.calibration.n_runs) if self.spec.detectors else 0
+
+    @property
+    def sequential(self):
+        """Runs are added in stages until every detector's verdict is decided (``[sequential] max_runs``)."""
+        return self.spec.sequential.max_runs is not None
+
+    @property
+    def n_eval_max(self):
+        """The most evaluation runs the case can have: the cap of a sequential design, else :attr:`n_eval`."""
+        return int(self.spec.sequential.max_runs) if self.sequential else self.n_eval
+
+    def stages(self):
+        """``[(first run, end)]`` of the evaluation runs of each stage: ``sim.n_runs``, then ``stage_runs`` more
+        each, up to :attr:`n_eval_max`."""
+        out, lo = [(0, self.n_eval)], self.n_eval
+        step = int(self.spec.sequential.stage_runs or self.n_eval)
+        while lo < self.n_eval_max:
+            out.append((lo, min(lo + step, self.n_eval_max)))
+            lo = out[-1][1]
+        return out
+
+    @property
+    def decision_level(self):
+        """The level of the intervals the verdict decides from: :data:`~rzda_compare.verdict.DECISION_LEVEL` for a
+        fixed design; for a sequential one of ``K`` stages, ``1 - 2 ERROR_RATE / K`` at each stage (the error
+        spent evenly over the looks, Bonferroni), so that a wrong decision at any look stays within
+        :data:`~rzda_compare.verdict.ERROR_RATE`."""
+        from ..verdict import DECISION_LEVEL, ERROR_RATE
+
+        return 1.0 - 2.0 * ERROR_RATE / len(self.stages()) if self.sequential else DECISION_LEVEL
 
 
 @dataclass(frozen=True)
@@ -132,14 +164,15 @@ def estimate_resources(cases) -> list[dict]:
                             f"sim.Ts {sim.Ts:g} s), more than the limit of {MAX_SAMPLES:.0e}; shorten sim.horizon "
                             "or raise sim.Ts")
         n = int(math.floor(ratio + 1e-9)) + 1
+        n_eval = c.n_eval_max  # a sequential design is planned at its cap
         runs = min(int(sim.block_runs), max(c.n_eval, c.n_calibration))
         kinds = 2 + len(c.spec.mitigators)
         size = int(sim.block_runs)
-        tasks = -(-c.n_eval // size) + -(-c.n_calibration // size)
-        rows = (2 * c.n_eval + c.n_calibration) * max(len(c.spec.detectors), 1)
+        tasks = sum(-(-(hi - lo) // size) for lo, hi in c.stages()) + -(-c.n_calibration // size)
+        rows = (2 * n_eval + c.n_calibration) * max(len(c.spec.detectors), 1)
         out.append({"samples": n, "runs_per_task": runs, "task_bytes": runs * n * _bytes_per_run_sample(c, dims[key]),
                     "run_bytes": n * _bytes_per_run_sample(c, dims[key]),
-                    "run_steps": (c.n_eval * kinds + c.n_calibration) * n * int(sim.n_sub),
+                    "run_steps": (n_eval * kinds + c.n_calibration) * n * int(sim.n_sub),
                     "tasks": tasks, "table_bytes": rows * ROW_BYTES})
     return out
 
@@ -205,21 +238,33 @@ def check_resources(cases, *, jobs=1, memory=None):
 
 
 def plan_tasks(cases) -> list[Task]:
-    """Cut every case into blocks of at most ``sim.block_runs`` runs.
+    """Cut every case into blocks of at most ``sim.block_runs`` runs: its calibration runs and the evaluation runs
+    of its first stage (:func:`stage_tasks` the later stages' of a sequential design).
 
     Evaluation runs have ids ``0 .. n_runs-1`` (each simulated attack-free
-    and attacked with the same noise); calibration runs come after them.
+    and attacked with the same noise); calibration runs come after them, after the cap of a sequential design
+    (so the stages never move them, nor the thresholds set on them).
     """
     tasks = []
     for c in cases:
-        size = int(c.spec.sim.block_runs)
-        parts = [("evaluation", 0, c.n_eval)]
+        tasks += stage_tasks(c, 0)
         if c.n_calibration:
-            parts.append(("calibration", c.n_eval, c.n_eval + c.n_calibration))
-        for part, lo, hi in parts:
-            for j, start in enumerate(range(lo, hi, size)):
-                tasks.append(Task(case=c, part=part, block=j, run_ids=range(start, min(start + size, hi))))
+            size = int(c.spec.sim.block_runs)
+            lo, hi = c.n_eval_max, c.n_eval_max + c.n_calibration
+            tasks += [Task(case=c, part="calibration", block=j, run_ids=range(start, min(start + size, hi)))
+                      for j, start in enumerate(range(lo, hi, size))]
     return tasks
+
+
+def stage_tasks(case, stage) -> list[Task]:
+    """The evaluation blocks of stage ``stage`` of ``case`` (:meth:`Case.stages`), numbered after the earlier
+    stages' blocks."""
+    size = int(case.spec.sim.block_runs)
+    stages = case.stages()
+    first = sum(-(-(hi - lo) // size) for lo, hi in stages[:stage])
+    lo, hi = stages[stage]
+    return [Task(case=case, part="evaluation", block=first + j, run_ids=range(start, min(start + size, hi)))
+            for j, start in enumerate(range(lo, hi, size))]
 
 
 def _identity(spec):
@@ -227,10 +272,13 @@ def _identity(spec):
     ``sim.x0`` (the default start, as before the field existed), without
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
     ``worst_case`` (the detector-aware attack's search, which the study's tables do not read), and without an
-    empty ``components`` or ``metrics`` (the default loop and scores, as before the sections existed)."""
+    empty ``components`` or ``metrics`` (the default loop and scores, as before the sections existed), nor
+    ``sequential`` for a fixed design."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend" and not (k == "x0" and v is None)}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)
     drop = {"worst_case"} | {k for k in ("components", "metrics") if not spec.get(k)}  # none: as before they existed
+    if not (spec.get("sequential") or {}).get("max_runs"):
+        drop.add("sequential")  # a fixed design: as before the section existed
     return {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}

@@ -50,7 +50,7 @@ def combine(out, cases, *, partial=False):
                 frames[name].append(read[name])
                 texts[name].append(text)
         if "results" in frames and "summary" in read:  # the rows the case's plan gives (the last write checks)
-            want = expected_rows(read["summary"]["status"], c.n_eval, c.n_calibration)
+            want = expected_rows(read["summary"]["status"], _evaluation_runs(c, read["summary"]), c.n_calibration)
             got = len(read.get("results", ()))
             if got != want:
                 raise StudyError(f"{folder / 'results.csv'}: has {got} row(s) where case {c.index}'s plan gives "
@@ -78,3 +78,13 @@ def _stacked_csv(table, parts, texts):
             all(f.dtypes.equals(parts[0].dtypes) for f in parts[1:]):
         return (texts[0] + "".join(t.partition("\n")[2] for t in texts[1:])).encode()
     return table.to_csv(index=False).encode()
+
+
+def _evaluation_runs(case, summary):
+    """The evaluation runs a finished case has: its plan's, or for a sequential design the runs its stages added
+    (``n_runs`` of its summary; one of the stages' ends, else the plan's first stage, which the check refuses)."""
+    if not case.sequential or "n_runs" not in summary:
+        return case.n_eval
+    ok = summary.loc[summary["status"] == "ok", "n_runs"]
+    ends = {hi for _, hi in case.stages()}
+    return int(ok.iloc[0]) if len(ok) and int(ok.iloc[0]) in ends else case.n_eval

@@ -10,8 +10,9 @@ from pathlib import Path
 import pandas as pd
 
 from ..registry import modules_beside
+from ..verdict import verdict
 from .backends import Progress
-from .cases import check_resources, expand_cases, plan_tasks
+from .cases import check_resources, expand_cases, plan_tasks, stage_tasks
 from .combine import combine
 from .integrity import forget_in_manifest, remove_temporaries, verify_case
 from .lock import FolderLock
@@ -206,23 +207,26 @@ def _execute(runs, jobs, scheduler, dask_workers):
     """Every study's remaining tasks through one pool (results go to their study as they finish)."""
     from .backends import execute
 
-    owner = {}
-    todo = []
-    for run in runs:
-        for t in run.todo:
-            owner[t.key] = (run, t)
-            todo.append(t)
     try:
         # the tasks that run here (--jobs 1, the threads of an in-process cluster) and the statistics
         with one_blas_thread():
             for run in runs:
                 run.finish_ready()  # cases whose tasks all finished before an interruption
             results = {}  # a study's tables are combined as soon as its last case is written, while others run
-            for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
-                run, task = owner[res["key"]]
-                run.accept(task, res)
-                if len(run.done_cases) == len(run.cases) and id(run) not in results:
-                    results[id(run)] = run.result()
+            while True:  # one round per stage of a sequential design (a fixed design has one round)
+                owner, todo = {}, []
+                for run in runs:
+                    for t in run.todo:
+                        owner[t.key] = (run, t)
+                        todo.append(t)
+                    run.todo = []
+                if not todo:
+                    break
+                for res in execute(todo, jobs=jobs, scheduler=scheduler, dask_workers=dask_workers):
+                    run, task = owner[res["key"]]
+                    run.accept(task, res)  # a case left undecided at its stage puts its next stage in run.todo
+                    if len(run.done_cases) == len(run.cases) and id(run) not in results:
+                        results[id(run)] = run.result()
             return [results[id(run)] if id(run) in results else run.result() for run in runs]
     except KeyboardInterrupt:
         for run in runs:
@@ -281,8 +285,10 @@ class _StudyRun:
                             name=raw.get("name", ""), n_cases=len(cases), cases_done=len(done_cases), jobs=jobs,
                             position=position)
         self.combined = time.perf_counter()  # when the top-level tables were last written
+        self.computed = 0  # tasks computed by this run
 
     def accept(self, task, res):
+        self.computed += 1
         write_task(self.out, task, res)
         self.results[res["key"]] = res
         self.bar.task_done(task)
@@ -290,28 +296,62 @@ class _StudyRun:
 
     def finish_ready(self):
         out = self.out
-        for c in self.cases:
-            if c.case_id in self.done_cases:
-                continue
-            keys = [t.key for t in self.by_case[c.case_id]]
-            if all(k in self.results for k in keys):
-                res = [self.results[k] for k in keys]
-                tables = finalize_case(c, res)
-                failed = any(r["status"] != "ok" for r in res) or (
-                    not tables["summary"].empty and (tables["summary"]["status"] != "ok").any())
-                traces = next((r.get("traces") for r in res if r.get("traces")), None)
-                write_case(out, c, tables, traces)
-                self.done_cases.add(c.case_id)
-                drop_tasks(out, c)
-                for k in keys:
-                    self.results.pop(k)
-                # the top-level summary and scenario tables follow the finished cases at most every COMBINE_EVERY
-                # seconds (writing them reads every case: after each case, a study of many cases would spend its
-                # time there); every table is written at the end and at an interruption
-                if time.perf_counter() - self.combined >= COMBINE_EVERY:
-                    combine(out, self.cases, partial=True)
-                    self.combined = time.perf_counter()
-                self.bar.case_done(c, failed)
+        more = True
+        while more:  # a next stage found on disk (a resumed sequential study) may finish its case at once
+            more = False
+            for c in self.cases:
+                if c.case_id not in self.done_cases:
+                    more |= self._finish(c, out)
+
+    def _next_stage(self, case, tables):
+        """Plan the next stage of a sequential case whose tables leave a detector undecided; ``True`` where one is
+        planned (its tasks read from disk where a run before saved them)."""
+        if not case.sequential or tables["summary"].empty:
+            return False
+        done = sum(len(t.run_ids) for t in self.by_case[case.case_id] if t.part == "evaluation")
+        stages = case.stages()
+        stage = next((i for i, (lo, _) in enumerate(stages) if lo == done), None)
+        sm = tables["summary"]
+        if stage is None or not (verdict(sm) == "undecided").any():
+            return False
+        new = stage_tasks(case, stage)
+        self.tasks += new
+        self.by_case[case.case_id] += new
+        self.bar.total += len(new)
+        for t in new:
+            res = read_task(self.out, t)
+            if res is not None:
+                self.results[t.key] = res
+                self.bar.done += 1
+            else:
+                self.todo.append(t)
+        return True
+
+    def _finish(self, c, out):
+        """Write case ``c`` when all its tasks are in (or plan its next stage); ``True`` where tasks were added."""
+        keys = [t.key for t in self.by_case[c.case_id]]
+        if not all(k in self.results for k in keys):
+            return False
+        res = [self.results[k] for k in keys]
+        tables = finalize_case(c, res)
+        if self._next_stage(c, tables):
+            return True
+        failed = any(r["status"] != "ok" for r in res) or (
+            not tables["summary"].empty and (tables["summary"]["status"] != "ok").any())
+        traces = next((r.get("traces") for r in res if r.get("traces")), None)
+        write_case(out, c, tables, traces)
+        self.done_cases.add(c.case_id)
+        drop_tasks(out, c)
+        for k in keys:
+            self.results.pop(k)
+        # the top-level summary and scenario tables follow the finished cases at most every COMBINE_EVERY
+        # seconds (writing them reads every case: after each case, a study of many cases would spend its
+        # time there); every table is written at the end and at an interruption
+        if time.perf_counter() - self.combined >= COMBINE_EVERY:
+            combine(out, self.cases, partial=True)
+            self.combined = time.perf_counter()
+        self.bar.case_done(c, failed)
+        return False
 
     def saved(self):
         return sum(1 for t in self.tasks if t.case.case_id not in self.done_cases and task_path(self.out, t).exists())
@@ -322,5 +362,5 @@ class _StudyRun:
         n_failed = sum(_case_failed(self.out, c) for c in self.cases)  # from the case files: earlier runs' count too
         return StudyResult(out=self.out, results=tables["results"], summary=tables["summary"],
                            scenario=tables["scenario"], n_cases=len(self.cases), n_failed=n_failed,
-                           n_computed=len(self.todo), wall_time=time.perf_counter() - self.t0, spec=self.raw,
+                           n_computed=self.computed, wall_time=time.perf_counter() - self.t0, spec=self.raw,
                            n_failed_kept=self.kept_failed)

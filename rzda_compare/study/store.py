@@ -219,8 +219,9 @@ def prepare_out(out: Path, raw: dict, cases: list[Case], *, force=False):
             "versions": _versions(),
             "git_revision": _git_revision(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "cases": [{"case": c.index, "case_id": c.case_id, "params": dict(c.params),
-                       "seed": int(c.spec.sim.seed), "evaluation_runs": [0, c.n_eval],
-                       "calibration_runs": [c.n_eval, c.n_eval + c.n_calibration]} for c in cases]}
+                       "seed": int(c.spec.sim.seed), "evaluation_runs": [0, c.n_eval_max],
+                       "calibration_runs": [c.n_eval_max, c.n_eval_max + c.n_calibration],
+                       **({"stages": c.stages()} if c.sequential else {})} for c in cases]}
     _atomic_bytes(manifest, json.dumps(info, indent=2, default=str).encode())
     _atomic_bytes(out / "spec.json", json.dumps(raw, indent=2, sort_keys=True, default=str).encode())
     return info
@@ -247,7 +248,8 @@ def write_case(out, case, tables, traces):
     folder = out / "cases" / case.case_id
     folder.mkdir(parents=True, exist_ok=True)
     # the default loop and scores (no [[components]], no [[metrics]]) are written as before the sections existed
-    dump = case.spec.model_dump(exclude={k for k in ("components", "metrics") if not getattr(case.spec, k)})
+    dump = case.spec.model_dump(exclude={k for k in ("components", "metrics") if not getattr(case.spec, k)} |
+                                ({"sequential"} if not case.sequential else set()))
     _atomic_bytes(folder / "spec.json", json.dumps(dump, indent=2, sort_keys=True, default=str).encode())
     written = [folder / "spec.json"]
     for name, table in tables.items():

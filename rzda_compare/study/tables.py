@@ -129,11 +129,24 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             delay=delay, t_alarm=t_alarm, coincident=coincident, failure=failure, event=event,
             window=(cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
             early=(cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
-            excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position))
-        summary.append({**base, "status": "ok", "error": "", **_detection_scores(record, req, target), **describe,
-                        **metric_cols, **_detector_metrics(case, record)})
+            excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position),
+            level=case.decision_level)
+        stages = {"decision_level": case.decision_level, "max_runs": case.n_eval_max} if case.sequential else {}
+        if _runs_alike(record):  # noise-free: every run the same, so the observed rates are the true ones
+            stages["runs_alike"] = True
+        summary.append({**base, "status": "ok", "error": "", **_detection_scores(record, req, target), **stages,
+                        **describe, **metric_cols, **_detector_metrics(case, record)})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
+
+
+def _runs_alike(record):
+    """Every attack-free run (calibration and twins) gives the same statistic and every attacked run the same
+    outcome and delay: the runs are copies of one (a noise-free case), so a rate is 0 or 1 exactly."""
+    free = np.concatenate([record.calibration, record.normal])
+    delay = record.delay[np.isfinite(record.delay)]
+    return bool(free.size and np.ptp(free) == 0 and np.unique(record.outcome).size == 1
+                and (delay.size in (0, record.delay.size)) and (delay.size == 0 or np.ptp(delay) == 0))
 
 
 #: First entropy word after ``sim.seed`` of the metrics' bootstrap seeds (ASCII "metr").
