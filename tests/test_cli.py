@@ -104,7 +104,29 @@ def test_a_summary_without_intervals_prints_the_values_alone():
     text = out.getvalue()
     assert "[lo,hi]" not in text and "0.01 [" not in text and "note:" not in text
     assert text.splitlines()[-1].split() == ["nominal_residual", "1.44", "0.01", "0.00", "35.4", "1.00", "0.50",
-                                             "u_p,", "y"]
+                                             "undecided", "u_p,", "y"]
+
+
+def test_the_console_table_counts_late_runs_with_the_missed_and_prints_the_verdict():
+    """Every run detected after the deadline: the table says missed or late 1.00 and the row fails on misses
+    (it said "missed 0.00")."""
+    import io
+
+    import pandas as pd
+
+    from rzda_compare.cli.tables import _print_detection
+    from rzda_compare.stats import binomial_interval
+
+    (lo, hi), (flo, fhi) = binomial_interval(40, 40), binomial_interval(0, 40)
+    row = {"case": 0, "detector": "slow", "status": "ok", "error": "", "threshold": 1.0, "target_far": 0.05,
+           "far_budget": 0.05, "miss_budget": 0.05, "far": 0.0, "far_lo": flo, "far_hi": fhi, "missed_rate": 0.0,
+           "late_rate": 1.0, "missed_or_late": 1.0, "missed_or_late_lo": lo, "missed_or_late_hi": hi,
+           "delay_median": 90.0, "auc": 1.0, "auc_early": 0.5, "information": "u_p"}
+    out = io.StringIO()
+    _print_detection("late", pd.DataFrame([row]), out=out)
+    lines = out.getvalue().splitlines()
+    assert "missed or late" in lines[2] and "verdict" in lines[2]
+    assert lines[3].split()[4:6] == ["1.00", "[0.91,1.00]"] and lines[3].split()[-2:] == ["misses", "u_p"]
 
 
 def test_unknown_detector_in_a_comparison_exits_2(tmp_path, capsys):

@@ -64,9 +64,16 @@ def _print_detection(name, summary, out=None):
 
     swept = swept_columns(summary)
     ok = summary[summary["status"] == "ok"]
-    cells = [(_ci(row, "far", _f2), _ci(row, "missed_rate", _f2), _ci(row, "delay_median", _f1),
-              _ci(row, "auc", _f2), _ci(row, "auc_early", _f2)) for _, row in ok.iterrows()]
-    heads = ("FAR", "missed", "delay [s]", "AUC", "AUC early")
+    from ..verdict import verdict
+
+    said = verdict(ok) if len(ok) else []
+    # missed or late by the deadline (what the verdict reads): "missed" alone read 0.00 where every run was late
+    unmet = "missed_or_late" if "missed_or_late" in ok else "missed_rate"
+    cells = [(_ci(row, "far", _f2), _ci(row, unmet, _f2), _ci(row, "delay_median", _f1),
+              _ci(row, "auc", _f2), _ci(row, "auc_early", _f2), v) for (_, row), v in zip(ok.iterrows(), said,
+                                                                                             strict=True)]
+    heads = ("FAR", "missed or late" if unmet == "missed_or_late" else "missed", "delay [s]", "AUC", "AUC early",
+             "verdict")
     widths = [max([len(h)] + [len(c[j]) for c in cells]) + 2 for j, h in enumerate(heads)]
     w_det = max([len("detector")] + [len(str(d)) for d in summary["detector"]]) + 2
     lead = "".join(f"{c:>18}  " for c in swept)
