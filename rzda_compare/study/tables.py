@@ -104,8 +104,10 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         for i, rid in enumerate(cal_ids):
             rows.append({**base, "status": "ok", "error": "", "kind": "calibration", "run": int(rid),
                          "max_monitored": cal_max[i], "threshold": h, "alarm": bool(cal_max[i] > h)})
+        windows = _windows_until_failure(ev_res, lab, stat_w, twin_w, t_w, failure, spec) if event else {}
         for kind in ("normal", "attacked"):
             mm, mw, me, mp = (cat(ev_res, kind, n) for n in ("max_monitored", "max_window", "max_early", "max_pre"))
+            mw, me = windows.get(kind, (mw, me))
             for i, rid in enumerate(run_ids):
                 row = {**base, "status": "ok", "error": "", "kind": kind, "run": int(rid), "max_monitored": mm[i],
                        "max_pre": mp[i], "max_window": mw[i], "max_early": me[i], "threshold": h}
@@ -127,8 +129,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         record = DetectionRecord(
             threshold=h, calibration=cal_max, normal=cat(ev_res, "normal", "max_monitored"), outcome=outcome,
             delay=delay, t_alarm=t_alarm, coincident=coincident, failure=failure, event=event,
-            window=(cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window")),
-            early=(cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early")),
+            window=windows.get("window", (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window"))),
+            early=windows.get("early", (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early"))),
             excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position),
             level=case.decision_level)
         stages = {"decision_level": case.decision_level, "max_runs": case.n_eval_max} if case.sequential else {}
@@ -138,6 +140,27 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                         **describe, **metric_cols, **_detector_metrics(case, record)})
     return {"results": pd.DataFrame(rows), "summary": pd.DataFrame(summary), "scenario": scenario,
             "tradeoff": pd.DataFrame(tradeoff)}
+
+
+def _windows_until_failure(ev_res, lab, stat_w, twin_w, t_w, failure, spec):
+    """The attack windows' maxima (whole and early) of a plant with a failure event, each run's ending where the
+    attacked run fails, for it and its attack-free twin alike: after the failure a statistic sees the failed plant,
+    not the attack, and an AUC over it credits a blind detector with the failure (``{kind: (max_window,
+    max_early)}`` and ``{"window"/"early": (attack-free, attacked)}``)."""
+    onset, end = float(spec.attack.onset), float(spec.attack.end)
+    early_end = min(onset + float(spec.evaluation.early), end)
+    stop = np.where(np.isfinite(failure), failure, np.inf)[:, None]
+
+    def upto(stat, until):
+        keep = t_w[None, :] < np.minimum(stop, until) - 1e-9
+        keep[:, 0] = True  # the onset's sample at least
+        return np.where(keep, stat, -np.inf).max(axis=1)
+
+    out = {"normal": (upto(twin_w, end), upto(twin_w, early_end)),
+           "attacked": (upto(stat_w, end), upto(stat_w, early_end))}
+    out["window"] = (out["normal"][0], out["attacked"][0])
+    out["early"] = (out["normal"][1], out["attacked"][1])
+    return out
 
 
 def _runs_alike(record):
