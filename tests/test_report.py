@@ -198,8 +198,8 @@ def test_a_folder_written_before_the_intervals_still_gives_a_report(smoke, tmp_p
         added = [c for c in t.columns if c.endswith(("_lo", "_hi")) or c == "calibration_note"]
         # far, far_calibration, detected, late, missed, pre_onset, missed_or_late, coincident, delay_median,
         # auc, auc_early, attack_success_rate, margin_median (the four-tank has a failure event),
-        # excursion_at_alarm_median, excursion_max_median; the note
-        assert len(added) == 31, p
+        # excursion_at_alarm_median, excursion_max_median, far_per_hour, mtbfa_hours; the note
+        assert len(added) == 35, p
         t.drop(columns=added).to_csv(p, index=False)
     assert _pages(build_report(old, tmp_path / "old.pdf")) == _pages(build_report(smoke, tmp_path / "new.pdf"))
 

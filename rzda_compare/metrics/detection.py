@@ -19,8 +19,8 @@ import numpy as np
 from ..base import Hyperparameters
 from ..stats import auc_interval, binomial_interval, median_interval, rank_auc
 
-__all__ = ["DetectionRecord", "DetectionMetric", "FalseAlarms", "Outcomes", "DetectionDelay", "Damage",
-           "AUC", "Excursion", "DETECTION_METRICS", "detection_scores", "interval_columns", "rate_columns"]
+__all__ = ["DetectionRecord", "DetectionMetric", "FalseAlarms", "FalseAlarmsPerHour", "Outcomes", "DetectionDelay",
+           "Damage", "AUC", "Excursion", "DETECTION_METRICS", "detection_scores", "interval_columns", "rate_columns"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,9 @@ class DetectionRecord:
     level : float
         The level of the rates' intervals: the one the verdict decides from (0.95; higher at each stage of a
         sequential design, :attr:`rzda_compare.study.cases.Case.decision_level`).
+    monitored : float
+        Seconds of each attack-free run monitored for false alarms (the end of commissioning to the end of
+        the run; ``nan``: unknown).
     """
 
     threshold: float
@@ -65,6 +68,7 @@ class DetectionRecord:
     excursion: tuple | None = None
     seeds: dict = field(default_factory=dict)
     level: float = 0.95
+    monitored: float = float("nan")
 
 
 def interval_columns(out, name, value, interval):
@@ -207,7 +211,40 @@ class Excursion(DetectionMetric):
 
 
 #: The package's scores of every detector, in the order of their columns in ``summary.csv``.
-DETECTION_METRICS = (FalseAlarms(), Outcomes(), DetectionDelay(), Damage(), AUC(), Excursion())
+class FalseAlarmsPerHour(DetectionMetric):
+    """False alarms in the field's units: the rate per hour of attack-free operation and the mean time between them.
+
+    A run monitored ``T`` seconds that raises a false alarm with probability ``p`` is, for a Poisson process of
+    alarms, one of rate ``lam = -ln(1 - p) 3600 / T`` per hour (Basseville & Nikiforov 1993, sec. 4.4;
+    :meth:`rzda_compare.verdict.Requirements.per_run` the other way round); ``far_per_hour`` with the interval
+    of ``far`` mapped the same way, ``mtbfa_hours = 1 / far_per_hour`` (``inf`` without false alarm; its
+    interval from the rate's ends).  A lower bound only where runs alarm more than once: a run counts one.
+    """
+
+    def evaluate(self, record):
+        from math import isfinite
+
+        t = float(record.monitored)
+        if not (isfinite(t) and t > 0):
+            return {}
+        h = record.threshold
+        k, n = int(np.sum(record.normal > h)), int(record.normal.size)
+        if not n:
+            return {}
+        lo, hi = binomial_interval(k, n, record.level)
+
+        def rate(p):
+            return float(-np.log1p(-min(p, 1.0 - 1e-16)) * 3600.0 / t)
+
+        out = {}
+        interval_columns(out, "far_per_hour", rate(k / n), (rate(lo), rate(hi)))
+        mt = [np.inf if r == 0 else 1.0 / r for r in (rate(k / n), rate(hi), rate(lo))]
+        interval_columns(out, "mtbfa_hours", mt[0], (mt[1], mt[2]))
+        return out
+
+
+DETECTION_METRICS = (FalseAlarms(), Outcomes(), DetectionDelay(), Damage(), AUC(), Excursion(),
+                     FalseAlarmsPerHour())
 
 
 def detection_scores(record: DetectionRecord, metrics=DETECTION_METRICS) -> dict:

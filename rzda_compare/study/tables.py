@@ -132,7 +132,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             window=windows.get("window", (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window"))),
             early=windows.get("early", (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early"))),
             excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position),
-            level=case.decision_level)
+            level=case.decision_level,
+            monitored=float(spec.sim.horizon) - float(spec.evaluation.commissioning[1]))
         stages = {"decision_level": case.decision_level, "max_runs": case.n_eval_max} if case.sequential else {}
         if _runs_alike(record):  # noise-free: every run the same, so the observed rates are the true ones
             stages["runs_alike"] = True
