@@ -381,3 +381,15 @@ def test_a_detector_s_own_metric_is_one_class_in_each_detector_s_row_and_on_a_re
     assert len(page) == 1 and "my_metric" not in sys.modules
     cells = [c.get_text().get_text() for ax in page[0].axes for tab in ax.tables for c in tab.get_celld().values()]
     assert set(ok["detector"]) <= set(cells)
+
+
+def test_no_sample_between_commissioning_and_the_onset_means_no_alarm_before_it():
+    """Commissioning ends half a sample before the onset: nothing is monitored before the onset (it raised
+    "no sample in [699.5, 700) to monitor" for every case)."""
+    from rzda_compare.metrics.evaluation import reduce_statistic
+
+    t = np.arange(0.0, 10.0, 1.0)
+    stat = np.tile(np.arange(10.0), (2, 1))
+    out = reduce_statistic(t, stat, 4.5, 5.0, 10.0, 7.0)
+    assert out["max_pre"].tolist() == [0.0, 0.0] and out["max_window"].tolist() == [9.0, 9.0]
+    assert reduce_statistic(t, stat, 3.0, 5.0, 10.0, 7.0)["max_pre"].tolist() == [4.0, 4.0]

@@ -366,7 +366,7 @@ def test_the_rules_between_sections_are_the_typed_spec_s_model_validator():
 
 @pytest.mark.parametrize("noise, field", [({"noise_std": 1e308}, "noise.noise_std"),
                                           ({"noise_std": 25.0}, "noise.noise_std"),
-                                          ({"noise_power": 1e300, "noise_ts": 1e-300}, "noise.noise_power")])
+                                          ({"noise_power": 1e300, "noise_ts": 1.0}, "noise.noise_power")])
 def test_a_noise_larger_than_the_outputs_range_is_refused_by_validation(noise, field):
     """A value its field accepts and that cannot run (every detector then met a non-finite input)."""
     data = {**BASE, "noise": noise}

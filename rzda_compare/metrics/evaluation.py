@@ -314,7 +314,9 @@ def reduce_statistic(t, stat, t1, onset, end, early_end):
            "max_window": monitored_max(t, stat, onset, end),
            "max_early": monitored_max(t, stat, onset, early_end),
            "stat_window": stat[:, win]}
-    out["max_pre"] = monitored_max(t, stat, t1, onset) if onset > t1 + 1e-9 else np.zeros(stat.shape[0])
+    pre = (t >= t1 - 1e-9) & (t < onset - 1e-9)
+    # no sample between commissioning and the onset: nothing there to alarm on
+    out["max_pre"] = monitored_max(t, stat, t1, onset) if pre.any() else np.zeros(stat.shape[0])
     return out
 
 

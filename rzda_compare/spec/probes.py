@@ -87,6 +87,34 @@ def _probe_detectors(spec, true, nominal, controller, ref):
                             f"({msg})")
 
 
+def _probe_attack(spec, true, nominal):
+    """Build and reset the attack as a run would, before the study runs: parameter values an attack checks only
+    in ``reset`` (a filter's coefficients, time constants that overflow its model) are refused here, naming the
+    section, instead of failing every case after the simulation started.  Cached per plant and attack."""
+    from ..attacks import AttackSetup
+
+    key = json.dumps(["attack", spec.plant.model_dump(), spec.attack.model_dump(), spec.sim.Ts, spec.sim.n_sub],
+                     sort_keys=True, default=str)
+    if key not in _PROBED:
+        msg = None
+        try:
+            attack = build("attack", spec.attack)
+            model = true if attack.resources().model == "true" else nominal
+            attack.reset(AttackSetup(model=model, Ts=float(spec.sim.Ts), n_runs=1, n_sub=int(spec.sim.n_sub),
+                                     backend="numpy"), seed=0)
+        except Exception as exc:  # noqa: BLE001 - whatever a user's attack raises is the message
+            msg = f"{type(exc).__name__}: {exc}"
+        _PROBED[key] = msg
+    msg = _PROBED[key]
+    if msg:
+        import re
+
+        cls = resolve("attack", spec.attack.kind)
+        m = re.match(r"\w+: attack\.(\w+)", msg)
+        path = f"attack.{m.group(1)}" if m and m.group(1) in cls.declared_parameters() else "attack"
+        raise SpecError(path, f"{spec.attack.kind} cannot be set up before the study runs ({msg})")
+
+
 def _check_stability(plant, controller, y):
     import numpy as np
 

@@ -43,6 +43,11 @@ def _window(path, value, spec, what=""):
     return w
 
 
+def _first_sample(t, Ts):
+    """The first sample time ``k Ts`` at or after ``t``."""
+    return math.ceil(float(t) / float(Ts) - 1e-9) * float(Ts)
+
+
 def cross_field_rules(spec):
     """Check ``spec`` (a :class:`~rzda_compare.spec.Spec`) across its sections; the windows become floats.
 
@@ -66,6 +71,25 @@ def cross_field_rules(spec):
     if ev.early > a.end - a.onset + 1e-9:
         raise SpecError("evaluation.early", f"must be <= the attack's duration attack.end - attack.onset "
                         f"(got {ev.early:g} > {a.end - a.onset:g} s)")
+    first = _first_sample(a.onset, s.Ts)
+    if not first < a.end - 1e-9:
+        raise SpecError("attack.end", f"the attack window [{a.onset:g}, {a.end:g}) s holds no sample of sim.Ts = "
+                        f"{s.Ts:g} s (the first at or after the onset is at {first:g} s)")
+    early_end = min(a.onset + ev.early, a.end)
+    if not first < early_end - 1e-9:
+        gap = first - a.onset
+        need = f"above {gap:g} s" if gap > 1e-9 else f"to at least sim.Ts = {s.Ts:g} s"
+        raise SpecError("evaluation.early", f"the early attack window [{a.onset:g}, {early_end:g}) s holds no sample "
+                        f"of sim.Ts = {s.Ts:g} s (the first at or after the onset is at {first:g} s): raise "
+                        f"evaluation.early {need} or lower sim.Ts")
+    n = spec.noise
+    if n.noise_ts is not None:
+        from ..study.cases import MAX_SAMPLES
+
+        if not s.horizon / n.noise_ts < MAX_SAMPLES:
+            raise SpecError("noise.noise_ts", f"gives {s.horizon / n.noise_ts:.4g} noise draws per run (sim.horizon "
+                            f"{s.horizon:g} s / noise.noise_ts {n.noise_ts:g} s), more than the limit of "
+                            f"{MAX_SAMPLES:.0e}; raise noise.noise_ts")
     if spec.design.point is not None:
         spec.design.point = _numbers("design.point", spec.design.point)
     rq = spec.requirements

@@ -18,7 +18,7 @@ from .components import (
     reference_table,
 )
 from .model import DisturbanceEntry, Spec
-from .probes import _check_stability, _probe_detectors
+from .probes import _check_stability, _probe_attack, _probe_detectors
 from .schema import (
     _TOP_KEYS,
     SECTIONS,
@@ -177,6 +177,7 @@ def _check_physics(spec):
     _check_campaign_references(spec, true, nominal, r[0])
     _check_disturbances(spec, true)
     _probe_detectors(spec, true, nominal, controller, ref)
+    _probe_attack(spec, true, nominal)
 
 
 def _check_reference_range(ref, path, spec, true, nominal, what=""):
