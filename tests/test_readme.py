@@ -37,7 +37,19 @@ def test_the_readme_results_are_the_tables():
             "docs/readme_results.py"
         assert mod.render(text) == text, f"{page.name} differs from docs/results/: run python docs/readme_results.py"
     assert names == set(mod.BLOCKS)  # every block is on a page
-    assert "<!-- results:verdict -->" in README.read_text()  # the README states the verdict
+    assert "<!-- results:summary -->" in README.read_text()  # the README states the verdict
+
+
+def test_the_readmes_verdict_is_read_in_a_minute():
+    """The README's results section: at most five numbered lines before the tables, under 600 words (a word:
+    a run of characters holding a letter or a digit, so a table's bars are not words)."""
+    text = README.read_text()
+    section = text[text.index("## What it found"):]
+    section = section[:section.index("\n## ", 3)]
+    assert len(re.findall(r"[A-Za-z0-9][^ |]*", section)) < 600
+    block = section[section.index("<!-- results:summary -->"):]
+    before_tables = block[:block.index("\n|")]
+    assert len(re.findall(r"^\d+\. ", before_tables, re.M)) <= 5
 
 
 def test_a_number_reads_the_same_in_the_terminal_and_the_readme():
@@ -60,3 +72,15 @@ def test_a_number_reads_the_same_in_the_terminal_and_the_readme():
     _print_detection("s", pd.DataFrame([row]), out=out)
     assert " 35.3 " in out.getvalue() and "[34.3,36.8]" in out.getvalue()
     assert mod._ci(row, "delay_median", unit=" s") == "35.3 s [34.3, 36.8]"
+
+
+def test_the_hand_written_numbers_of_the_results_page_are_the_tables():
+    """The naive-baseline table of docs/results.md is written by hand: its early AUC at 0.5 cm is the stored
+    noise study's."""
+    import pandas as pd
+
+    text = (README.parent / "docs" / "results.md").read_text()
+    s = pd.read_csv(README.parent / "docs" / "results" / "noise" / "summary.csv")
+    row = s[(s["noise.noise_std"] == 0.5) & (s["detector"] == "nominal_residual")].iloc[0]
+    assert f"early AUC {row['auc_early']:.3f} against" in text
+    assert "not built yet" not in text

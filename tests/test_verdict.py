@@ -190,7 +190,8 @@ STORED = sorted((Path(__file__).resolve().parent.parent / "docs" / "results").gl
 @pytest.mark.parametrize("path", STORED, ids=[p.parent.name for p in STORED])
 def test_stored_study_tables_keep_the_verdict_and_auc_promises(path):
     """The shipped studies' tables behind the README: every AUC interval contains its estimate, and no case
-    holds with a delay past its deadline, a false-alarm rate above its budget or a missed run."""
+    passes unless the upper ends of its false-alarm and missed-or-late intervals are within their budgets (or,
+    for runs that are copies of one, the rates themselves)."""
     from rzda_compare.verdict import HOLDS
 
     sm = pd.read_csv(path)
@@ -198,8 +199,10 @@ def test_stored_study_tables_keep_the_verdict_and_auc_promises(path):
         ok = sm[sm[f"{col}_lo"].notna()]
         assert ((ok[f"{col}_lo"] <= ok[col] + 1e-12) & (ok[col] <= ok[f"{col}_hi"] + 1e-12)).all(), col
     held = sm[verdict(sm).isin(HOLDS)]
-    assert (held["far"] <= held["far_budget"] + 1e-12).all()
-    assert (held["delay_max"].fillna(0) <= held["deadline"] + 1e-9).all()
-    assert (held["missed_rate"] == 0).all() and (held["late_rate"] == 0).all()
+    alike = held["runs_alike"].eq(True) if "runs_alike" in held else pd.Series(False, index=held.index)
+    far = held["far"].where(alike, held["far_hi"])
+    unmet = held["missed_or_late"].where(alike, held["missed_or_late_hi"])
+    assert (far <= held["far_budget"] + 1e-12).all()
+    assert (unmet <= held["miss_budget"] + 1e-12).all()
     rates = sm[["detected_rate", "late_rate", "missed_rate", "pre_onset_rate"]].sum(axis=1)
     assert np.allclose(rates[sm["status"] == "ok"], 1.0)

@@ -16,6 +16,10 @@ from .schema import _NUM, SpecError
 __all__ = ["cross_field_rules"]
 
 
+#: The most samples one run may have (``sim.horizon / sim.Ts``): a trace of one run then holds about 10 GB.
+MAX_SAMPLES = 1e8
+
+
 def _alarm_budget(spec):
     from ..verdict import Requirements
 
@@ -84,8 +88,6 @@ def cross_field_rules(spec):
                         f"evaluation.early {need} or lower sim.Ts")
     n = spec.noise
     if n.noise_ts is not None:
-        from ..study.cases import MAX_SAMPLES
-
         if not s.horizon / n.noise_ts < MAX_SAMPLES:
             raise SpecError("noise.noise_ts", f"gives {s.horizon / n.noise_ts:.4g} noise draws per run (sim.horizon "
                             f"{s.horizon:g} s / noise.noise_ts {n.noise_ts:g} s), more than the limit of "

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..registry import imports_allowed, modules_beside
 from ..spec import Spec, load_study
+from ..spec.rules import MAX_SAMPLES
 
 __all__ = ["Case", "Task", "expand_cases", "plan_tasks", "stage_tasks", "estimate_resources", "check_resources",
            "MAX_RUN_STEPS"]
@@ -110,8 +111,6 @@ MAX_RUN_STEPS = 1e12
 #: The most tasks a study may be cut into (blocks of ``sim.block_runs`` runs); each is a file on disk and an
 #: entry of the plan held in memory.
 MAX_TASKS = 100_000
-#: The most samples one run may have (``sim.horizon / sim.Ts``): a trace of one run then holds about 10 GB.
-MAX_SAMPLES = 1e8
 #: Bytes a row of ``results.csv`` takes in memory while a case's tables are built (about 40 columns).
 ROW_BYTES = 400
 #: Factor on the memory estimate for numpy's temporaries.  The estimate counts 8 bytes per recorded
