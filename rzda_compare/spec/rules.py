@@ -47,6 +47,24 @@ def _window(path, value, spec, what=""):
     return w
 
 
+#: Parameters that are a length of time read before the onset (the attack's observation or recording, the
+#: recovery's averaging of x*): ``(section, parameter)``.
+_BEFORE_ONSET = (("attack", "observe"), ("attack", "record"), ("mitigators", "x_star_window"))
+
+
+def _before_onset_windows(spec):
+    """``(field path, seconds)`` of every window of :data:`_BEFORE_ONSET` the spec sets."""
+    out = []
+    for section, name in _BEFORE_ONSET:
+        entries = [("attack", spec.attack)] if section == "attack" else [
+            (f"mitigators[{i}]", m) for i, m in enumerate(spec.mitigators)]
+        for path, entry in entries:
+            v = entry.params.get(name)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                out.append((f"{path}.{name}" if section == "attack" else f"{path}.params.{name}", float(v)))
+    return out
+
+
 def _first_sample(t, Ts):
     """The first sample time ``k Ts`` at or after ``t``."""
     return math.ceil(float(t) / float(Ts) - 1e-9) * float(Ts)
@@ -86,6 +104,10 @@ def cross_field_rules(spec):
         raise SpecError("evaluation.early", f"the early attack window [{a.onset:g}, {early_end:g}) s holds no sample "
                         f"of sim.Ts = {s.Ts:g} s (the first at or after the onset is at {first:g} s): raise "
                         f"evaluation.early {need} or lower sim.Ts")
+    for path, v in _before_onset_windows(spec):
+        if not (s.Ts - 1e-9 <= v <= a.onset + 1e-9):
+            raise SpecError(path, f"must span at least one sample and at most the time before the onset "
+                            f"(sim.Ts = {s.Ts:g} s <= value <= attack.onset = {a.onset:g} s; got {v:g} s)")
     n = spec.noise
     if n.noise_ts is not None:
         if not s.horizon / n.noise_ts < MAX_SAMPLES:

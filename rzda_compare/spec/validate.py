@@ -118,6 +118,7 @@ def _check_physics(spec):
     except (ValueError, TypeError) as exc:
         raise SpecError("plant.mismatch" if spec.plant.mismatch is not None else "plant", str(exc)) from None
     _check_noise_scale(spec, true)
+    _check_readback(spec, true)
     ctrl = spec.controller
     preset = spec.plant.true.preset
     base = dict(type(true).controller_of.get(preset, {}))
@@ -295,6 +296,34 @@ def _check_disturbances(spec, true):
             raise SpecError(path, str(exc)) from None
 
 
+def _span(low, high):
+    """The width of a range, a large finite one where a bound is infinite."""
+    import numpy as np
+
+    span = np.asarray(high, float) - np.asarray(low, float)
+    span = np.where(np.isfinite(span), span, np.maximum(1.0, np.abs(np.asarray(high, float))) * 1e6)
+    return np.where(np.isfinite(span), span, 1e12)
+
+
+def _check_readback(spec, true):
+    """A readback's noise no larger than the inputs' range and a resolution the inputs can be divided by: a
+    noise of 1e308, or a quantum of 1e-308, made every detector fail on a non-finite measured input."""
+    import numpy as np
+
+    span = _span(true.u_min, true.u_max)
+    for i, entry in enumerate(spec.components):
+        for name in ("noise_std", "quantum"):
+            v = entry.params.get(name)
+            if v is None or v == 0:
+                continue
+            too = (v > span.min()) if name == "noise_std" else (float(span.max()) / float(v) > 1e12)
+            if too or not np.isfinite(float(v)):
+                what = ("more than the inputs' whole range" if name == "noise_std" else
+                        "finer than a millionth of a millionth of the inputs' range")
+                raise SpecError(f"components[{i}].params.{name}", f"= {float(v):.4g} is {what} ({float(span.min()):.4g}"
+                                "): the measured input would carry no information or overflow")
+
+
 def _check_noise_scale(spec, true):
     """Measurement noise no larger than the outputs' whole range: a value that passes the field's own check
     and cannot run (``noise_std = 1e308`` made every detector fail on a non-finite input) is refused here."""
@@ -310,9 +339,7 @@ def _check_noise_scale(spec, true):
         field = "noise.noise_power"
     else:
         return
-    span = np.asarray(true.y_max, float) - np.asarray(true.y_min, float)
-    span = np.where(np.isfinite(span), span, np.maximum(1.0, np.abs(np.asarray(true.y_max, float))) * 1e6)
-    span = np.where(np.isfinite(span), span, 1e12)
+    span = _span(true.y_min, true.y_max)
     bad = np.flatnonzero(~np.isfinite(sigma) | (sigma > span))
     if bad.size:
         j = int(bad[0])
