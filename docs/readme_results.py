@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from rzda_compare.conclusions import (
+    DEFINITION,
     attack_matrix_rows,
     attack_sentences,
     attack_table,
@@ -34,6 +35,8 @@ from rzda_compare.conclusions import (
     detector_sets,
     holds_table,
     information_table,
+    minute_lines,
+    plant_table,
     set_order,
     study_changes,
     verdict_sentences,
@@ -190,99 +193,19 @@ def block_verdict():
     return "\n".join(parts).rstrip()
 
 
-#: plain words for what a detector reads and knows (its information set), in the README's tables
-_NEEDS = {"u_p": "input", "y": "output", "controller": "controller", "model": "model",
-          "reference": "set-point", "commissioning": "record", "-": "nothing more"}
-
-
-def _needs(information):
-    """``"u_p, y; controller, model"`` in plain words: "input, output; controller, model"."""
-    reads, _, knows = str(information).partition("; ")
-
-    def words(part):
-        return ", ".join(_NEEDS.get(w, w) for w in part.split(", ") if w)
-
-    return words(reads) + ("; " + words(knows) if knows and knows != "-" else "")
-
-
-def _pfu(v):
-    """``"passes/fails/undecided"`` counts of a set of verdicts."""
-    from rzda_compare.verdict import FAILS
-
-    return f"{int((v == 'passes').sum())}/{int(v.isin(FAILS).sum())}/{int((v == 'undecided').sum())}"
-
-
 def block_summary():
     """The verdict in a minute: at most five lines, then one table per plant (the fair tests)."""
-    from rzda_compare.verdict import HOLDS
-
-    lines, tables = [], []
-    oracle_words, commissioned = [], []
-    for name, plant, sm, spec in _fair():
-        sm = sm.assign(verdict=verdict(sm), change=study_changes(sm, spec).values)
-        sm = sm[sm["status"] == "ok"]
-        sets = detector_sets(sm)
-        per = sm[sm["calibration.policy"] == "per_case"]
-        score = per.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
-        real = [d for d in score.index if not sets.loc[d, "oracle"]]
-        oracles = [d for d in score.index if sets.loc[d, "oracle"]]
-        best = max(real, key=lambda d: (score[d], -per.loc[per.detector == d, "delay_median"].median()))
-        b = per[per.detector == best]
-        held = b[b["verdict"].isin(HOLDS)]
-        broke = [c for c, g in b.groupby("change", sort=False) if not g["verdict"].isin(HOLDS).any()]
-        n = len(b)
-        line = (f"**{plant}**: deploy {detector_name(best)} (it needs {_needs(sets.loc[best, 'information'])}); "
-                f"calibrated per condition it passes in {len(held)} of {n} conditions")
-        if len(held):
-            top = float(held["far_per_hour"].max()) if "far_per_hour" in held else np.nan
-            line += f", median delay {fmt(held['delay_median'].median(), 3)} s, " + (
-                "no false alarm seen" if top == 0 else f"at most {fmt(top, 2)} false alarms per hour")
-        line += (f"; it does not pass under {', '.join(broke)}." if broke else ".")
-        lines.append(line)
-        com = sm[sm["calibration.policy"] == "commissioned"]
-        com_score = com.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
-        com_best = max((d for d in com_score.index if not sets.loc[d, "oracle"]), key=lambda d: com_score[d])
-        commissioned.append(f"{com_score[com_best]} of {n} ({detector_name(com_best)})")
-        if oracles:
-            o = max(oracles, key=lambda d: score[d])
-            oracle_words.append((detector_name(o), f"{score[o]} of {n} on the {plant}"))
-        cols = list(dict.fromkeys(per["change"]))
-        rows, never = [], []
-        for det in sorted(score.index, key=lambda d: (-score[d], d)):
-            if not sm.loc[sm.detector == det, "verdict"].isin(HOLDS).any():
-                never.append(detector_name(det))
-                continue
-            d = sm[sm.detector == det]
-            dp = d[d["calibration.policy"] == "per_case"]
-            row = [detector_name(det), _needs(sets.loc[det, "information"])]
-            row += [_pfu(dp.loc[dp.change == c, "verdict"]) for c in cols]
-            ok = dp[dp["verdict"].isin(HOLDS)]
-            row.append(f"{fmt(ok['delay_median'].median(), 3)} s" if len(ok) else "–")
-            row.append(fmt(ok["far_per_hour"].max(), 2) if len(ok) and "far_per_hour" in ok else "–")
-            rows.append(row)
-        runs = sorted(set(sm["n_runs"]))
-        per_change = int(per.groupby("detector").size().max() // max(len(cols), 1))
-        tables.append(f"**{plant}** (`{name}`, {runs[0]}–{runs[-1]} runs per condition), calibrated per condition: "
-                      f"conditions passed/failed/undecided of {per_change}:\n")
-        tables.append(_md(["detector", "needs", *[("no change" if c == "none" else c) for c in cols],
-                           "median delay", "false alarms / h"], rows))
+    fair = list(_fair())
+    lines = minute_lines([(plant, sm, spec) for _, plant, sm, spec in fair])
+    parts = [DEFINITION + "\n"] + [f"{i + 1}. {x}" for i, x in enumerate(lines)] + [""]
+    for name, plant, sm, spec in fair:
+        header, rows, never, caption = plant_table(sm, spec)
+        parts.append(f"**{plant}** (`{name}`, {caption}):\n")
+        parts.append(_md(header, rows))
         if never:
-            tables.append(f"\nPasses nowhere: {', '.join(never)}.")
-        tables.append("")
-    if oracle_words:
-        names = list(dict.fromkeys(n for n, _ in oracle_words))
-        where = " and ".join(w if len(names) == 1 else f"{w} ({n})" for n, w in oracle_words)
-        lines.append(f"Placed with the controller, knowing the set-point: {names[0] if len(names) == 1 else 'the best'}"
-                     f" passes in {where}.")
-    lines.append("Commissioned once at the design conditions instead, the best passes in " + " and ".join(commissioned)
-                 + ": a legitimate change after commissioning looks like an attack.")
-    lines.append("Not yet searched: attacks outside the robust-ZDA family, e.g. on the sensors through the loop's "
-                 "own controller.")
-    head = ("A detector **passes** a condition when the 95 % intervals of its false-alarm rate and of its "
-            "missed-or-late rate lie within the budgets, **fails** when one lies above, else is **undecided** (a "
-            "wrong call at most 2.5 % likely); runs are added until decided. *Needs*: what it reads; what it knows "
-            "(*record*: a quiet commissioning record).\n")
-    return "\n".join([head] + [f"{i + 1}. {x}" for i, x in enumerate(lines[:5])] + [""] + tables).rstrip()
+            parts.append(f"\nPasses nowhere: {', '.join(never)}.")
+        parts.append("")
+    return "\n".join(parts).rstrip()
 
 
 def block_holds():

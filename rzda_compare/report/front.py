@@ -6,9 +6,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..conclusions import (
+    DEFINITION,
     attack_sentences,
     best_per_set,
     claim_rows,
+    minute_lines,
+    plant_table,
     verdict_sentences,
     worst_case_sentences,
     worst_case_table,
@@ -243,9 +246,21 @@ def _summary_pages(studies, where, rep, enums, title, header, renumber=None):
                                    f"{st['summary']['case'].nunique()} cases, the conditions counted {per})",
                                    reference=rep.detector if rep is not None else None)
     req = _requirements_sentence(fair or studies)
+    minute = minute_lines([(_plant_words(st), st["summary"], st["spec"]) for st in fair], bold=False)
+    if minute:  # the verdict in a minute: what to deploy, then one table per plant
+        block("The verdict in a minute", [[DEFINITION.replace("**", "").replace("*", "")]]
+              + [[f"{i + 1}. {x}"] for i, x in enumerate(minute)], [1.0], None, fontsize=7.5)
+        for st in fair:
+            header, rows, never, cap = plant_table(st["summary"], st["spec"])
+            if rows:
+                n = len(header) - 4
+                block(f"{_plant_words(st)} ({_name(st)}): {cap}", rows, [0.17, 0.25] + [0.4 / n] * n + [0.09, 0.09],
+                      header)
+            if never:
+                block(f"{_plant_words(st)}: passes nowhere", [[", ".join(never)]], [1.0], None, fontsize=7.5)
     if lines:
-        block("The verdict, written from the tables", [[x] for x in lines + ([req] if req else [])], [1.0], None,
-              fontsize=7.5)
+        block("The verdict in sentences, written from the tables", [[x] for x in lines + ([req] if req else [])],
+              [1.0], None, fontsize=7.5)
     for st in studies:  # the attack matrix: one sentence per attack; the detector-aware attack: who limits it
         sm = st["summary"]
         if "attack" in sm and sm["attack"].nunique() > 1:
