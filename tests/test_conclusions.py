@@ -61,7 +61,7 @@ def test_each_claim_is_scored_from_the_runs():
     assert got["the plant stays within its limits under recovery (X)"] == ["1 of 1 runs fail (emptied in 1)", "no"]
     # tracking is judged against the attack-free runs' own error, not against zero
     assert got["the output follows the reference (X)"] == ["max |y - r| 1.5 from the onset, 0.1 without attack "
-                                                           "(band 0.2)", "no"]
+                                                           "(band 0.2); the plant failed in 1 of 1 runs", "no"]
     assert got["without interfering with the closed loop (no alarm without attack)"][1] == "yes"
 
 
@@ -215,3 +215,18 @@ def test_the_verdict_in_a_minute_names_what_to_deploy_and_tabulates_each_plant()
     assert "conditions passed/failed/undecided of 2" in caption
     assert needs_words("u_p, y, h3; controller, reference") == "input, output, h3; controller, set-point"
     assert minute_lines([]) == []
+
+
+def test_the_tracking_claim_needs_a_plant_that_survives():
+    """Scenario B's recovery keeps |y - r| within the attack-free runs' band until tank 3 empties at 760 s: the
+    output does not follow the reference (it read "yes" while every run failed)."""
+    rows = [{"kind": "normal", "run": 0, "detection_time": np.nan, "false_alarm": False, "max_track_err_attack": 1.5,
+             "failed_time": np.nan},
+            {"kind": "recovery_x", "run": 0, "detection_time": 40.0, "false_alarm": False, "nn_attack_gap": 0.01,
+             "max_track_err_attack": 1.5, "failed_time": 760.0}]
+    got = {r[0]: r[1:] for r in claim_rows(pd.DataFrame(rows), {"recovery_x": "NN"}, {}, "failed_time")}
+    text, met = got["the output follows the reference (NN)"]
+    assert met == "no" and text.endswith("; the plant failed in 1 of 1 runs")
+    rows[1]["failed_time"] = np.nan
+    got = {r[0]: r[1:] for r in claim_rows(pd.DataFrame(rows), {"recovery_x": "NN"}, {}, "failed_time")}
+    assert got["the output follows the reference (NN)"][1] == "yes"

@@ -35,7 +35,8 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
     alpha) / RMS(alpha)``); that the output follows the reference under recovery (``max |y - r|`` from
     the onset); and that the detector does not interfere with the closed
     loop (no in-loop alarm, which would switch a recovery on, in an attack-free run).  The tracking
-    claim is met when the recovery's error is within the band of the attack-free runs' own.  A run fails
+    claim is met when the recovery's error is within the band of the attack-free runs' own and no run's plant
+    failed (an emptied tank does not follow the reference, whatever the error until it emptied).  A run fails
     where the plant's ``failure_event`` column is set (without it: any event column); the other event
     columns say how.  The gaps are taken over the last tenth of the attack before the plant failed.
     """
@@ -73,8 +74,8 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
                      f"gap {fmt(gap, 2)} of the attack's size" if np.isfinite(gap) else "not measured",
                      "-" if not np.isfinite(gap) else ("yes" if gap < CLAIM_TOLERANCE else "no")])
         events = [c for c in g.columns if c.endswith("_time") and c not in _NOT_EVENTS]
+        failed = np.zeros(len(g), bool)
         if events:
-            failed = np.zeros(len(g), bool)
             words = []
             for c in events:
                 hit = np.isfinite(g[c].to_numpy(float))
@@ -91,10 +92,14 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
         err = _mean(g["max_track_err_attack"]) if "max_track_err_attack" in g else np.nan
         base = _mean(nrm["max_track_err_attack"]) if "max_track_err_attack" in nrm and len(nrm) else 0.0
         base = base if np.isfinite(base) else 0.0
+        # tracking is claimed of a plant that survives: a run whose plant failed does not follow the reference,
+        # however small the error measured until it failed
+        lost = f"; the plant failed in {int(failed.sum())} of {len(g)} runs" if failed.any() else ""
         rows.append([f"the output follows the reference ({label})",
                      f"max |y - r| {fmt(err, 2)} from the onset, {fmt(base, 2)} without attack (band {RECOVERY_BAND:g})"
-                     if np.isfinite(err) else "not measured",
-                     "-" if not np.isfinite(err) else ("yes" if err <= base + RECOVERY_BAND else "no")])
+                     + lost if np.isfinite(err) else "not measured",
+                     "-" if not np.isfinite(err) else ("yes" if err <= base + RECOVERY_BAND and not failed.any()
+                                                       else "no")])
     if len(nrm):
         k = int(nrm["false_alarm"].astype(bool).sum())
         rows.append(["without interfering with the closed loop (no alarm without attack)",
