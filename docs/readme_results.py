@@ -316,12 +316,19 @@ def _run_names(spec):
     return out
 
 
+def _noise_free_floor(spec):
+    """The in-loop alarm's floor of a stored raw spec without measurement noise (``None`` otherwise)."""
+    noise = spec.get("noise") or {}
+    quiet = not noise.get("noise_std") and not noise.get("noise_power")
+    return (spec.get("alarm") or {}).get("floor") if quiet else None
+
+
 def block_claims():
     """The paper's claims, each scored with a figure measured on the scenarios' runs."""
     rows = []
     for name, sc, spec in _scenarios():
         for i, (claim, measured, met) in enumerate(claim_rows(sc, _run_names(spec), spec.get("claims"),
-                                                              _failure_event(spec))):
+                                                              _failure_event(spec), _noise_free_floor(spec))):
             rows.append([name.removeprefix("paper_").upper() if i == 0 else "", claim, measured, met])
     return _md(["scenario", "claim", "measured", "met"], rows) if rows else ""
 

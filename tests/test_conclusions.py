@@ -230,3 +230,11 @@ def test_the_tracking_claim_needs_a_plant_that_survives():
     rows[1]["failed_time"] = np.nan
     got = {r[0]: r[1:] for r in claim_rows(pd.DataFrame(rows), {"recovery_x": "NN"}, {}, "failed_time")}
     assert got["the output follows the reference (NN)"][1] == "yes"
+
+
+def test_a_noise_free_detection_time_says_the_floor_sets_it():
+    rows = [{"kind": "attacked", "run": 0, "detection_time": 12.0, "outcome": "detected", "false_alarm": False}]
+    text = claim_rows(pd.DataFrame(rows), {}, {"detection_time": 0.0}, None, 0.05)[0][1]
+    assert text.endswith("noise-free: the threshold is at least alarm.floor = 0.05, which the residual must first "
+                         "exceed, so the floor sets this time, not the detector")
+    assert "floor" not in claim_rows(pd.DataFrame(rows), {}, {"detection_time": 0.0})[0][1]

@@ -24,7 +24,7 @@ def _mean(x):
     return float(x.mean()) if x.size else np.nan
 
 
-def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
+def claim_rows(scenario, run_names=None, claims=None, failure_event=None, floor=None):
     """The paper's qualitative claims, each scored with a figure measured on a scenario study's runs.
 
     Returns rows ``[claim, measured, met]`` (``met`` is ``"yes"``, ``"no"`` or ``"-"`` where the runs
@@ -39,6 +39,8 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
     failed (an emptied tank does not follow the reference, whatever the error until it emptied).  A run fails
     where the plant's ``failure_event`` column is set (without it: any event column); the other event
     columns say how.  The gaps are taken over the last tenth of the attack before the plant failed.
+    ``floor``: the in-loop alarm's smallest threshold in a noise-free scenario, which the residual must exceed
+    first, so it sets the detection time (the row says so).
     """
     from ..study.scenario import RECOVERY_BAND
 
@@ -60,6 +62,9 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None):
                                                        ("pre_onset", "alarmed before the onset")) if counts[k])
         text = (f"median {fmt(med, 3)} s after the onset; {counts['detected']} of {len(det)} runs detected by the "
                 "deadline" + (f" ({how})" if how else "") if seen.any() else f"not detected in {len(det)} runs")
+        if floor is not None and seen.any():
+            text += (f"; noise-free: the threshold is at least alarm.floor = {floor:g}, which the residual must "
+                     "first exceed, so the floor sets this time, not the detector")
         rows.append(["detection time" + (f" (paper: {p:g} s)" if p is not None else ""), text,
                      "-" if p is None else ("yes" if counts["detected"] == len(det) and abs(med - p) <= 1.0
                                             else "no")])

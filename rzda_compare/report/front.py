@@ -282,8 +282,10 @@ def _summary_pages(studies, where, rep, enums, title, header, renumber=None):
         scen = rep.label(_name(st)) if rep is not None else _name(st)
         ok = sc[sc["case"] == sc["case"].min()] if "case" in sc else sc
         event = _u_limits(st["case0"])[2]
-        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(st["case0"]), st["case0"].claims,
-                                                              event)):
+        c0 = st["case0"]
+        quiet = not c0.noise.noise_std and not c0.noise.noise_power
+        for i, (claim, measured, met) in enumerate(claim_rows(ok, _run_names(c0), c0.claims, event,
+                                                              c0.alarm.floor if quiet else None)):
             claims.append([scen if i == 0 else "", claim, measured, met])
     if claims:
         colors = {(i, 3): {"yes": "#e3f1e5", "no": "#fbeede"}.get(r[3], "#ffffff") for i, r in enumerate(claims)}
