@@ -125,7 +125,13 @@ def _check_stability(plant, controller, y):
     key = (repr(plant.params) if hasattr(plant, "params") else repr(plant), repr(controller), tuple(np.ravel(y)))
     worst = _STABILITY.get(key)
     if worst is None:
-        worst = float(closed_loop_poles(plant, controller, y).real.max())
+        with np.errstate(all="ignore"):  # a non-finite linearisation is the error below
+            try:
+                worst = float(closed_loop_poles(plant, controller, y).real.max())
+            except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+                raise SpecError("plant.true", f"the linearised loop of {plant.name} at y* = {np.ravel(y).tolist()} "
+                                f"cannot be computed ({exc}): a parameter of the plant is out of any physical "
+                                "range (a zero area, an infinite gain)") from None
         _STABILITY[key] = worst
     if worst >= 0:
         if isinstance(controller, PIController):
