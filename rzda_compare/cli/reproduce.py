@@ -33,6 +33,8 @@ def _override(raw, changes):
             continue
         if key == "n_runs" and section == "sim":
             value = min(value, int(raw.get("sim", {}).get("n_runs", 1)))
+        if value is None and section not in raw:  # unsetting what the study does not set
+            continue
         raw.setdefault(section, {})[key] = value
     return raw
 

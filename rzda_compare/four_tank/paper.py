@@ -135,7 +135,7 @@ BEHNIA2025 = Behnia2025(
     as_shipped=_SCENARIOS + ("detectors_at_design_point", "where_linear_fails"),
     moderate={"sim.n_runs": 30, "calibration.n_runs": 100},
     quick={"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
-           "calibration.target_far": 0.05},
+           "calibration.target_far": 0.05, "sequential.max_runs": None, "sequential.stage_runs": None},
     # the fair test keeps its policies and variations under --quick: 8 of 32 cases
     quick_sweeps={"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}},
     labels={name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
