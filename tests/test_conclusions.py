@@ -37,7 +37,7 @@ def test_the_sentences_name_who_holds_most_and_what_beats_the_paper():
     assert text[1] == "The paper's detector passes in 1 of 2 (misses in 1)."
     assert text[2] == "Passes in more conditions than the paper's detector: input drift (2 of 2)."
     assert text[3].endswith("no detector passes in any of the 2 conditions; of their 6 (detector, condition) pairs 6 "
-                            "fail and 0 are undecided (too few runs to decide).")
+                            "fail.")
     # 40 runs without an alarm or a miss cannot pass a 5 % budget (the interval reaches 8.8 %): undecided
     few = _decided(_summary(), n=40)
     t40 = holds_table(few, "calibration.policy").set_index(["group", "detector"])

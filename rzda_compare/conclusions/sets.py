@@ -281,10 +281,11 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         oracle_holds = bool(len(real) and len(oracle) and oracle.iloc[0]["holds"])
         if best["holds"] == 0:
             pool = real if len(real) else order
+            und = int(pool["undecided"].sum())
             out.append(f"{head}: no detector {'that does not know the reference ' if len(oracle) else ''}passes in "
                        f"any of the {n} conditions; of their {int(pool['cases'].sum())} (detector, condition) pairs "
-                       f"{int(pool['fails'].sum())} fail and {int(pool['undecided'].sum())} are undecided (too few "
-                       "runs to decide).")
+                       f"{int(pool['fails'].sum())} fail" + (f" and {und} are undecided (too few runs to decide)."
+                                                            if und else "."))
         else:
             out.append(f"{head}: {held(best, n)}.")
         if oracle_holds:
