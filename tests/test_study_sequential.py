@@ -104,6 +104,16 @@ def test_serial_parallel_and_resumed_runs_write_the_same_bytes(serial, tmp_path,
     assert res.n_computed == n_tasks - 5  # the saved tasks, of both stages, were not computed again
 
 
+def test_a_dask_cluster_runs_the_stages_to_the_same_bytes(serial, tmp_path):
+    """The stages go through one round of the pool each: a Dask cluster gives the serial run's bytes."""
+    distributed = pytest.importorskip("distributed")
+    _, clean = serial
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        run_study(SEQ, tmp_path / "dask", dask_workers=cluster, progress="none")
+    assert _digests(tmp_path / "dask") == _digests(clean)
+
+
 @pytest.mark.parametrize("looks", [[40, 80, 160, 400], [20, 60, 100, 140, 180, 220, 260, 300, 340, 380]])
 def test_the_spent_level_keeps_a_wrong_decision_over_every_look_within_the_error_rate(looks):
     """Simulated: a detector whose false-alarm rate is exactly the budget (the hardest case for failing it
