@@ -32,12 +32,15 @@ def die_with_parent() -> bool:
 
 def bind_worker_to_parent():
     """In a loky worker process (named ``LokyProcess-N``), :func:`die_with_parent`; a worker whose parent has
-    already gone (adopted by init) exits at once."""
+    already gone (it was adopted: its parent is no longer the process that started it) exits at once.  Run
+    when the package is imported and, as the pool's initializer, when the worker starts."""
     import multiprocessing
 
     if not multiprocessing.current_process().name.startswith("LokyProcess"):
         return
-    if die_with_parent() and os.getppid() == 1:
+    parent = multiprocessing.parent_process()
+    started_by = parent.pid if parent is not None else None
+    if die_with_parent() and (os.getppid() == 1 or (started_by is not None and os.getppid() != started_by)):
         os._exit(70)
 
 

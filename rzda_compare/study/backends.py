@@ -38,8 +38,14 @@ def execute(tasks, *, jobs=1, scheduler=None, dask_workers=None):
             yield from res
     elif jobs > 1:
         from joblib import Parallel, delayed
+        from joblib._parallel_backends import LokyBackend
 
-        par = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
+        from .._worker import bind_worker_to_parent
+
+        # each worker binds itself to this process as it starts, before it waits for a task (Linux: it ends with
+        # it even when killed before its first task, which would import the package and bind it then)
+        par = Parallel(n_jobs=jobs, return_as="generator_unordered",
+                       backend=LokyBackend(initializer=bind_worker_to_parent))
         for res in par(delayed(run_tasks)(g, main) for g in groups):
             yield from res
     else:
