@@ -17,6 +17,7 @@ from .components import (
     reference_table,
 )
 from .fields import fields_markdown as fields_markdown
+from .fields import sections_markdown
 from .files import (
     load_spec,
     load_study,
@@ -30,7 +31,6 @@ from .schema import (
     SCHEMA,
     SECTIONS,
     SpecError,
-    sections_markdown,
     validate_sections,
 )
 from .sweeps import FIXED_LISTS as FIXED_LISTS

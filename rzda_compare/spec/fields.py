@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..registry import resolve
+from .schema import SECTIONS, Header, _constraint
 
 # --- the component field tables, derived from the declarations --------------------------------------------
 
@@ -43,3 +44,28 @@ def fields_markdown() -> str:
                 out.append(f"| `{pname}` | {p.unit} | {_fmt_default(p.default)} | {p.constraint()} | {p.doc} |")
             out.append("")
     return "\n".join(out).rstrip() + "\n"
+
+
+def sections_markdown() -> str:
+    """Markdown table of the framework sections' fields (in ``studies/README.md``), from the models.
+
+    Returns
+    -------
+    str
+        One table: field, unit, default, constraint, meaning.
+    """
+    out = ["| field | unit | default | constraint | meaning |", "|---|---|---|---|---|"]
+
+    def rows(fields, prefix):
+        for name, info in fields.items():
+            bounds, _ = _constraint(info)
+            words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+            cons = ", ".join(f"{words[k]} {v:g}" for k, v in bounds.items())
+            unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
+            out.append(f"| `{prefix}{name}` | {unit} | {_fmt_default(info.default)} | {cons} | {info.description} |")
+
+    rows(Header.model_fields, "")
+    for section, model in SECTIONS.items():
+        out.append(f"| **`[{section}]`** | | | | {model.__doc__.split(': ', 1)[-1]} |")
+        rows(model.model_fields, "")
+    return "\n".join(out) + "\n"

@@ -19,7 +19,6 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from ..base import ParamError
-from .fields import _fmt_default
 
 #: An invalid study specification: the one error class of a spec's fields and a component's parameters
 #: (:class:`~rzda_compare.base.ParamError`; ``str(err)`` is ``"<field.path>: <reason>"``).
@@ -402,30 +401,3 @@ def validate_sections(data, model, prefix=""):
     if reason is None:  # a validator's own message
         reason = str(first.get("ctx", {}).get("error", first["msg"]))
     raise SpecError(prefix + str(key), reason) from None
-
-
-# --- docs: the field table, from the same declarations --------------------------------------------------------
-
-def sections_markdown() -> str:
-    """Markdown table of the framework sections' fields (in ``studies/README.md``), from the models.
-
-    Returns
-    -------
-    str
-        One table: field, unit, default, constraint, meaning.
-    """
-    out = ["| field | unit | default | constraint | meaning |", "|---|---|---|---|---|"]
-
-    def rows(fields, prefix):
-        for name, info in fields.items():
-            bounds, _ = _constraint(info)
-            words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
-            cons = ", ".join(f"{words[k]} {v:g}" for k, v in bounds.items())
-            unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
-            out.append(f"| `{prefix}{name}` | {unit} | {_fmt_default(info.default)} | {cons} | {info.description} |")
-
-    rows(Header.model_fields, "")
-    for section, model in SECTIONS.items():
-        out.append(f"| **`[{section}]`** | | | | {model.__doc__.split(': ', 1)[-1]} |")
-        rows(model.model_fields, "")
-    return "\n".join(out) + "\n"
