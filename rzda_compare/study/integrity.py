@@ -77,14 +77,22 @@ def verify_case(out, case_id) -> str | None:
             if rel.startswith("traces/"):  # traces removed to save space: the tables do not need them
                 continue
             return f"{p}: is missing (the case wrote it)"
-        st = p.stat()
-        key = (str(p.resolve()), st.st_size, st.st_mtime_ns, entry.get("sha256"))
-        if key in _VERIFIED:  # hashed already and not touched since (a run combines its tables every 10 s)
-            continue
-        if st.st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
+        if not _matches(p, entry):
             return f"{p}: differs from what the case wrote (its checksum does not match: damaged or edited)"
-        _VERIFIED.add(key)
     return None
+
+
+def _matches(p, entry):
+    """Whether file ``p`` has the size and sha256 of ``entry``; a file hashed already and not touched since (same
+    size and modification time) is not hashed again (a run combines its tables every 10 s)."""
+    st = p.stat()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, entry.get("sha256"))
+    if key in _VERIFIED:
+        return True
+    if st.st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
+        return False
+    _VERIFIED.add(key)
+    return True
 
 
 #: Files this process has hashed and found as recorded, with their size and modification time then.
@@ -107,11 +115,23 @@ def remove_temporaries(out):
 # --- the manifest's checksums ------------------------------------------------------------------------------
 
 def _manifest(out):
+    """The folder's manifest as a dict (``None``: none, or unreadable), parsed once while the file is unchanged:
+    every case's check reads it, and a manifest lists every case."""
+    path = Path(out) / "manifest.json"
     try:
-        data = json.loads((Path(out) / "manifest.json").read_text())
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        if _MANIFESTS.get("key") != key:
+            data = json.loads(path.read_text())
+            _MANIFESTS.update(key=key, data=data if isinstance(data, dict) else None)
     except (OSError, ValueError):
         return None
-    return data if isinstance(data, dict) else None
+    data = _MANIFESTS["data"]
+    return None if data is None else dict(data)  # callers that change it write it back
+
+
+#: The last manifest read: ``{"key": (path, size, mtime), "data": dict}``.
+_MANIFESTS: dict = {}
 
 
 def _write_manifest(out, data):
@@ -128,7 +148,7 @@ def record_in_manifest(out, files, rows=None):
     data = _manifest(out)
     if data is None:
         return
-    sums = data.get("checksums") if isinstance(data.get("checksums"), dict) else {}
+    sums = dict(data["checksums"]) if isinstance(data.get("checksums"), dict) else {}
     rows = rows or {}
     for f in files:
         f = Path(f)
@@ -146,8 +166,7 @@ def forget_in_manifest(out, rels):
     data = _manifest(out)
     sums = data.get("checksums") if data else None
     if isinstance(sums, dict) and any(r in sums for r in rels):
-        for r in rels:
-            sums.pop(r, None)
+        data["checksums"] = {k: v for k, v in sums.items() if k not in rels}
         _write_manifest(out, data)
 
 
@@ -163,13 +182,8 @@ def verify_recorded(out, rel) -> str | None:
     p = out / rel
     if not p.is_file():
         return f"{p}: is missing (the manifest records it)"
-    st = p.stat()
-    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, entry.get("sha256"))
-    if key in _VERIFIED:
-        return None
-    if st.st_size != entry.get("bytes") or sha256_file(p) != entry.get("sha256"):
+    if not _matches(p, entry):
         return f"{p}: differs from what the run wrote (its checksum in the manifest does not match: damaged or edited)"
-    _VERIFIED.add(key)
     return None
 
 
