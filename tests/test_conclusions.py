@@ -196,7 +196,7 @@ def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who
     assert "under 2 of 3 detectors" in s[3] and "lowest: 95 %" in s[3]  # over the conditions, not the worst one
 
 
-def test_the_verdict_in_a_minute_names_what_to_deploy_and_tabulates_each_plant():
+def test_the_verdict_in_a_minute_names_who_passes_most_and_tabulates_each_plant():
     from rzda_compare.conclusions import minute_lines, needs_words, plant_table
 
     sm = _changes_summary()
@@ -205,9 +205,9 @@ def test_the_verdict_in_a_minute_names_what_to_deploy_and_tabulates_each_plant()
     sm["far_per_hour"] = 0.0
     lines = minute_lines([("four-tank", sm, spec)])
     # law passes in 4 of 6 (no change and inflow), paper in 2 (no change), other nowhere
-    assert lines[0].startswith("**four-tank**: deploy law (it needs input, output; controller, record); calibrated "
-                               "per condition it passes in 4 of 6 conditions")
-    assert "no false alarm seen" in lines[0] and lines[-1].startswith("Not yet searched")
+    assert lines[0].startswith("**four-tank**: against the robust ZDA, law passes most (it needs input, output; "
+                               "controller, record); calibrated per condition, in 4 of 6 conditions")
+    assert "no false alarm seen" in lines[0] and lines[-1].startswith("Not searched")
     header, rows, never, caption = plant_table(sm, spec)
     assert header[:2] == ["detector", "needs"] and header[-2:] == ["median delay", "false alarms / h"]
     assert [r[0] for r in rows] == ["law", "paper"] and never == ["other"]

@@ -354,7 +354,7 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
     from matplotlib.text import Text
 
     page1 = " ".join(t.get_text() for t in figs[0].findobj(Text)) + " ".join(c for r in _cells(figs[0]) for c in r)
-    assert "The verdict in a minute" in page1 and "deploy" in page1 and "passes in" in page1
+    assert "The verdict in a minute" in page1 and "passes most" in page1 and "passes in" in page1
     # every AUC interval of every study contains its estimate (twin pairs left out of both)
     for name in BEHNIA2025.studies:
         if (out / name / "summary.csv").stat().st_size <= 1:  # a scenario study: no detector table

@@ -1,4 +1,4 @@
-"""The verdict in a minute: a few lines on what to deploy on each plant and one table per plant, from the fair
+"""The verdict in a minute: a few lines on the detector that passes most on each plant and one table per plant, from the fair
 tests' summaries (the README's results and the report's first page both call it)."""
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ def _judged(summary, spec):
 
 
 def minute_lines(fair, bold=True):
-    """At most five lines: per plant what to deploy (the detector that does not know the set-point passing in
-    the most conditions calibrated per condition), with what it needs, its delay and false alarms per hour and
+    """At most five lines: per plant the detector that passes most against the robust ZDA (not knowing the
+    set-point, calibrated per condition), with what it needs, its delay and false alarms per hour and
     where it does not pass; what a detector knowing the set-point reaches; what commissioning once costs; what
     is not searched.  ``fair``: ``(plant words, summary, raw spec)`` per plant."""
     lines, oracle_words, commissioned = [], [], []
@@ -64,8 +64,9 @@ def minute_lines(fair, bold=True):
         broke = [c for c, g in b.groupby("change", sort=False) if not g["verdict"].isin(HOLDS).any()]
         n = len(b)
         name = f"**{plant}**" if bold else plant
-        line = (f"{name}: deploy {detector_name(best)} (it needs {needs_words(sets.loc[best, 'information'])}); "
-                f"calibrated per condition it passes in {len(held)} of {n} conditions")
+        line = (f"{name}: against the robust ZDA, {detector_name(best)} passes most (it needs "
+                f"{needs_words(sets.loc[best, 'information'])}); calibrated per condition, in {len(held)} of {n} "
+                "conditions")
         if len(held):
             top = float(held["far_per_hour"].max()) if "far_per_hour" in held else np.nan
             line += f", median delay {fmt(held['delay_median'].median(), 3)} s" + (
@@ -93,8 +94,8 @@ def minute_lines(fair, bold=True):
     if commissioned:
         lines.append("Commissioned once at the design conditions instead, the best passes in "
                      + " and ".join(commissioned) + ": a legitimate change after commissioning looks like an attack.")
-    lines.append("Not yet searched: attacks outside the robust-ZDA family, e.g. on the sensors through the loop's "
-                 "own controller.")
+    lines.append("Not searched, so not shown resisted: attacks outside the robust-ZDA family (on the sensors, "
+                 "through the controller).")
     return lines[:5]
 
 
