@@ -1,5 +1,5 @@
-"""The verdict in a minute: a few lines on the detector that passes most on each plant and one table per plant, from the fair
-tests' summaries (the README's results and the report's first page both call it)."""
+"""The verdict in a minute: a few lines on the detector that passes most on each plant and one table per plant,
+from the fair tests' summaries (the README's results and the report's first page both call it)."""
 
 from __future__ import annotations
 
