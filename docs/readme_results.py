@@ -54,12 +54,19 @@ README = ROOT / "README.md"
 PAGES = (README, ROOT / "docs" / "results.md")
 #: study folder name -> the tables the README reads from it
 STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scenario",), "paper_d": ("scenario",),
+           "paper_a_printed": ("scenario",),
            "detectors_at_design_point": ("summary",), "where_linear_fails": ("summary",),
            "where_linear_fails_vdv": ("summary",), "attack_matrix": ("summary",), "attack_matrix_vdv": ("summary",),
            "worst_case": ("summary", "worst_case"), "worst_case_vdv": ("summary", "worst_case"),
            "operating_points": ("summary",), "references": ("summary",),
            "noise": ("summary",), "mismatch": ("summary",),
            "park2019": ("summary",), "park2019_tau": ("summary",), "park2019_noisy": ("summary",)}
+#: the detectors of each plant's table in the README, the others named under it
+README_ROWS = 5
+#: the paper's scenarios, and the printed attack (erratum E4) beside scenario A
+SCENARIOS = ("paper_a", "paper_a_printed", "paper_b", "paper_c", "paper_d")
+#: their names in the tables
+_SCENARIO_NAMES = {"paper_a_printed": "A, printed attack"}
 #: Park et al.'s reproduction (``--park``): its studies, and the comparison with the published figures
 PARK = ("park2019", "park2019_tau", "park2019_noisy")
 
@@ -172,7 +179,8 @@ def block_verdict():
                          "intervals, are in docs/results.md, \"What each piece of information buys\"):\n")
             rows = []
             for inf in set_order(info):
-                line = [f"`{inf}`" + (" (oracle)" if info.loc[info["information"] == inf, "oracle"].any() else "")]
+                placed = info.loc[info["information"] == inf, "oracle"].any()
+                line = [f"`{inf}`" + (" (with the controller)" if placed else "")]
                 for change in order:
                     cell = []
                     for pol, _ in POLICIES:
@@ -199,7 +207,7 @@ def block_summary():
     lines = minute_lines([(plant, sm, spec) for _, plant, sm, spec in fair])
     parts = [DEFINITION + "\n"] + [f"{i + 1}. {x}" for i, x in enumerate(lines)] + [""]
     for name, plant, sm, spec in fair:
-        header, rows, never, caption = plant_table(sm, spec)
+        header, rows, never, caption = plant_table(sm, spec, top=README_ROWS)
         parts.append(f"**{plant}** (`{name}`, {caption}):\n")
         parts.append(_md(header, rows))
         if never:
@@ -260,7 +268,7 @@ def block_information():
         for pol, words in POLICIES:
             for inf in set_order(info):
                 for _, r in info[(info["group"] == pol) & (info["information"] == inf)].iterrows():
-                    rows.append([words, f"`{inf}`" + (" (oracle)" if r["oracle"] else ""),
+                    rows.append([words, f"`{inf}`" + (" (with the controller)" if r["oracle"] else ""),
                                  "no change" if r["change"] == "none" else r["change"], detector_name(r["detector"]),
                                  f"{r['holds']} of {r['cases']}", _ci(r, "missed_rate", 100, " %"),
                                  _ci(r, "late_rate", 100, " %"), _ci(r, "far", 100, " %"),
@@ -294,10 +302,14 @@ def block_design_point():
 
 def _scenarios():
     """``(name, first case's scenario rows, spec)`` of each paper scenario in ``docs/results/``."""
-    for name in ("paper_a", "paper_b", "paper_c", "paper_d"):
+    for name in SCENARIOS:
         sc, spec = _load(name, "scenario"), _spec(name)
         if sc is not None:
             yield name, sc[(sc["status"] == "ok") & (sc["case"] == sc["case"].min())], spec
+
+
+def _scenario_name(name):
+    return _SCENARIO_NAMES.get(name, name.removeprefix("paper_").upper())
 
 
 def _failure_event(spec):
@@ -329,7 +341,7 @@ def block_claims():
     for name, sc, spec in _scenarios():
         for i, (claim, measured, met) in enumerate(claim_rows(sc, _run_names(spec), spec.get("claims"),
                                                               _failure_event(spec), _noise_free_floor(spec))):
-            rows.append([name.removeprefix("paper_").upper() if i == 0 else "", claim, measured, met])
+            rows.append([_scenario_name(name) if i == 0 else "", claim, measured, met])
     return _md(["scenario", "claim", "measured", "met"], rows) if rows else ""
 
 
@@ -346,7 +358,7 @@ def block_scenarios():
             event = _failure_event(spec)
             empt = g[event].to_numpy(float) if event in g else np.array([np.nan])
             gam = g["gamma"].to_numpy(float)
-            rows.append([name.removeprefix("paper_").upper() if i == 0 else "", names.get(kind, kind), len(g),
+            rows.append([_scenario_name(name) if i == 0 else "", names.get(kind, kind), len(g),
                          "–" if kind == "normal" else (f"{fmt(np.median(det[seen]), 3)} s ({seen.sum()} of {len(det)})"
                                                        if seen.any() else "not detected"),
                          f"{fmt(np.nanmean(gam), 3)}" if np.isfinite(gam).any() else "–",
@@ -581,7 +593,7 @@ def block_worst_case():
         rows = []
         for _, r in t.iterrows():
             found = (f"{fmt(r['delta0'], 2)}, {fmt(r['gain'], 2)}" if r["found"] else "none stealthy")
-            line = [detector_name(r["detector"]) + (" (oracle)" if r["oracle"] else ""),
+            line = [detector_name(r["detector"]) + (" (with the controller)" if r["oracle"] else ""),
                     f"`{r['information']}`" if isinstance(r["information"], str) else "–",
                     _ci(r, "damage_median", unit=unit), str(r["condition"]), _ci(r, "stealthy_rate", 100, " %")]
             if event:

@@ -70,6 +70,9 @@ class AttackSetup:
         Integration sub-steps per sample.
     backend : {"compiled", "numpy"}
         Where the attacker's model is integrated.
+    plant : Plant, optional
+        The true plant, given only to an attack whose resources name ``model = "both"`` (the printed robust
+        ZDA reads its zero dynamics' equilibrium).
     """
 
     model: Plant
@@ -78,6 +81,7 @@ class AttackSetup:
     n_sub: int = 1
     #: ``"compiled"`` or ``"numpy"``: how the attacker's model is integrated (:mod:`rzda_compare.compiled`)
     backend: str = "compiled"
+    plant: Plant | None = None
 
     def __post_init__(self):
         if not isinstance(self.model, Plant):
@@ -270,6 +274,10 @@ class RobustZDA(Attack):
         0.14 cm up to 800 s and 0.81 cm up to the moment the tank is empty.
     x_star : None or sequence of floats
         The attacker's operating point; ``None`` takes the reference at onset.
+    form : {"corrected", "printed"}
+        ``"printed"``: the paper's printed attack, ``alpha = u*_n(delta + z*_n, x*) - u*_n(z*, x*)`` with
+        ``z*`` the true plant's zero-dynamics equilibrium (erratum E4; its resources then name both models).
+        It equals the corrected one where the nominal model is the true plant.
     """
 
     open_loop = True
@@ -280,13 +288,16 @@ class RobustZDA(Attack):
                         "plant's study_defaults)", unit="zero-coordinate units", type="number or numbers"),
         "x_star": Param(None, "the attacker's operating point (default: the reference at onset)", type="numbers",
                         unit="output units", nullable=True),
+        "form": Param("corrected", "corrected: alpha starts near 0; printed: the paper's printed second term "
+                      "u*_n(z*, x*) with the true plant's z*, a step at the onset (erratum E4)",
+                      choices=("corrected", "printed")),
     }
 
     def resources(self):
-        """The nominal model; reads the reference only to take ``x*`` from it at the onset (``x_star`` unset);
-        writes the actuators."""
-        return Resources(model="nominal", reads=("reference",) if self.x_star is None else (),
-                         writes=("actuators",))
+        """The nominal model (and the true plant for the printed form); reads the reference only to take ``x*``
+        from it at the onset (``x_star`` unset); writes the actuators."""
+        return Resources(model="both" if self.form == "printed" else "nominal",
+                         reads=("reference",) if self.x_star is None else (), writes=("actuators",))
 
     def _reset(self, setup, rng):
         self.nf_ = setup.model.normal_form()
@@ -307,6 +318,8 @@ class RobustZDA(Attack):
     def _start(self, x_star, y):
         self.x_star_ = x_star
         self.z_n_ = self.nf_.z_star(x_star)
+        # the second term's zero coordinates: the model's own equilibrium, or the true plant's as printed
+        self.z_ref_ = self.z_n_ if getattr(self, "form", "corrected") != "printed" else self._true_equilibrium(x_star)
         self.delta_ = np.tile(self._delta0(x_star), (self.setup_.n_runs, 1))
         self._flow = None
         if self.setup_.backend == "compiled" and type(self)._advance is RobustZDA._advance:
@@ -316,8 +329,15 @@ class RobustZDA(Attack):
             # a numerically derived normal form is not traced: its zero dynamics stay on numpy, silently
             self._flow = flow(lambda d, u: nf.H(d + z_n, xs), nf.n_z, 0, what=None)
 
+    def _true_equilibrium(self, x_star):
+        plant = self.setup_.plant
+        if plant is None:
+            raise ValueError("RobustZDA(form='printed') needs the true plant (AttackSetup.plant): its second term "
+                             "reads the true plant's zero-dynamics equilibrium")
+        return plant.normal_form().z_star(x_star)
+
     def _alpha(self, y):
-        return self.nf_.du_star(self.delta_ + self.z_n_, self.z_n_, self.x_star_)
+        return self.nf_.du_star(self.delta_ + self.z_n_, self.z_ref_, self.x_star_)
 
     def open_loop_signal(self, t, r):
         """:meth:`Attack.open_loop_signal`; on the compiled back end the window is one compiled call (the zero
@@ -333,13 +353,14 @@ class RobustZDA(Attack):
             return alpha
         k0 = int(on[0])
         alpha[k0] = self.signal(t[k0], r[k0], r[k0][None])[0]  # the first active sample starts the attack
-        nf, z_n, xs, st = self.nf_, self.z_n_, self.x_star_, self.setup_
+        nf, z_n, z_ref, xs, st = self.nf_, self.z_n_, self.z_ref_, self.x_star_, self.setup_
         from .compiled import cached, output_flow
         from .compiled.cache import _code
 
-        # traced once per attacker's model, operating point and normal-form code
-        seq = cached(st.model, ("robust_zda", tuple(z_n), tuple(xs), type(nf)) + _code(nf, "H", "du_star"),
-                     lambda: output_flow(lambda d: nf.H(d + z_n, xs), lambda d: nf.du_star(d + z_n, z_n, xs), nf.n_z,
+        # traced once per attacker's model, operating point, second term and normal-form code
+        key = ("robust_zda", tuple(z_n), tuple(xs), type(nf)) + (() if z_ref is z_n else (tuple(z_ref),))
+        seq = cached(st.model, key + _code(nf, "H", "du_star"),
+                     lambda: output_flow(lambda d: nf.H(d + z_n, xs), lambda d: nf.du_star(d + z_n, z_ref, xs), nf.n_z,
                                          what=f"the robust ZDA on {st.model.name} ({type(nf).__name__}.H, du_star)"))
         if seq is None:
             self.advance(t[k0], r[k0][None], np.zeros((1, alpha.shape[1])))

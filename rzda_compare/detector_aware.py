@@ -61,7 +61,7 @@ class ScaledZDA(RobustZDA):
     """
 
     open_loop = True
-    parameters = {**RobustZDA.parameters,
+    parameters = {**{k: v for k, v in RobustZDA.parameters.items() if k != "form"},  # the corrected form scaled
                   "gain": Param(1.0, "factor on the robust ZDA's input (1: the robust ZDA)", low=0)}
 
     def _alpha(self, y):

@@ -68,7 +68,7 @@ class DisclosureZDA(RobustZDA):
 
     open_loop = False
     parameters = {
-        **RobustZDA.parameters,
+        **{k: v for k, v in RobustZDA.parameters.items() if k != "form"},  # its own alpha: no printed form
         "tau": Param(5.0, "disturbance-observer time constant", unit="s", low=0, low_open=True),
         "observe_window": Param(50.0, "time constant of the attacker's average of u_p before the onset", unit="s",
                                 low=0, low_open=True),

@@ -17,7 +17,12 @@ the *true* plant in one of three ways:
   split).
 
 The nominal model, the controller and every detector are left as they
-are: the defender is not told.  Reference changes after commissioning are
+are: the defender is not told.  A study's entry declares each one's role
+(``role`` of ``[[disturbances]]``): a legitimate *change* of the plant's
+conditions, under which an alarm is a false alarm, or a *fault* (pump wear,
+a sensor's drift), under which an alarm detects the fault; a fault is never
+in the calibration runs, and the false-alarm window of a case with one ends
+when it begins (:meth:`Disturbance.begins`).  Reference changes after commissioning are
 references (:mod:`rzda_compare.references`), not disturbances.
 
 Run ``i`` of a seed draws its random stream from
@@ -132,8 +137,28 @@ class Disturbance(Hyperparameters):
     def check_plant(self, plant):
         """Raise :class:`ParamError` when this disturbance cannot act on ``plant`` (default: any)."""
 
+    def begins(self):
+        """When it starts to act [s], or ``None`` where it never does (a size of 0: the undisturbed case of a
+        sweep).  Default: its ``start`` parameter, or ``at``; ``None`` where it has neither."""
+        if not _changes_anything(self):
+            return None
+        for name in ("start", "at"):
+            value = getattr(self, name, None)
+            if value is not None:
+                return float(value)
+        return None
+
     def _effect(self, setup, rngs):  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def _changes_anything(dist):
+    """False where a parameter that scales the disturbance says it does nothing (``size`` or ``fraction`` 0)."""
+    for name in ("size", "fraction"):
+        value = getattr(dist, name, None)
+        if value is not None and np.all(np.asarray(value, float) == 0.0):
+            return False
+    return True
 
 
 def _check_shape(cls, values, path):

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 KNOWLEDGE = {
     "controller": "the loop's controller law and gains",
     "nominal_model": "the nominal plant model (and the design point it is linearised at)",
-    "reference": "the reference signal (a real defender does not have it: the oracle's knowledge)",
+    "reference": "the set-point the controller is given (a detector placed with the controller has it)",
     "commissioning": "an attack-free record of the loop at commissioning",
     "normal_record": "a record of normal operation, legitimate variation included",
 }
@@ -20,7 +20,8 @@ class Information:
 
     ``reads`` holds ``"u_p"``, ``"y"`` and the names of extra measured signals (e.g. ``"h3"``);
     ``knows`` a subset of :data:`KNOWLEDGE`.  Sets are compared as sets: two detectors with equal
-    ones are in the same information set.  The oracle knows the reference.
+    ones are in the same information set.  Where the detector sits follows (:attr:`placement`): one that knows
+    the reference is placed with the controller, which the defender runs; the others read the plant's signals.
     """
 
     reads: tuple = ("u_p", "y")
@@ -38,6 +39,12 @@ class Information:
     def oracle(self):
         """True when the set includes the reference, which no real defender has."""
         return "reference" in self.knows
+
+    @property
+    def placement(self):
+        """Where the detector sits: ``"with the controller"`` where it knows the set-point (the reference), which
+        the defender's own controller is given, else ``"at the plant"``."""
+        return "with the controller" if self.oracle else "at the plant"
 
     def label(self):
         """``"reads u_p, y; knows controller, nominal model"``: the set in words, for tables."""

@@ -15,6 +15,8 @@ MODEL_KNOWLEDGE = {
     "none": "no model of the plant",
     "nominal": "the nominal model (the defender's; the true plant differs by the study's mismatch)",
     "true": "the true plant",
+    "both": "the nominal model, and the true plant beside it (the printed robust ZDA reads its zero dynamics' "
+            "equilibrium)",
 }
 #: Loop signals an attacker may read (disclosure).
 DISCLOSURE = {

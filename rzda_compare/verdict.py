@@ -7,8 +7,9 @@ exactly one of four categories (:data:`OUTCOMES`):
 ``pre_onset``
     The detector alarmed before the attack began.  That alarm is a false
     alarm (the attack-free twin of the run raises it too: before the onset
-    the two runs are the same), not a detection; the run is not asked
-    whether it detected the attack.
+    the two runs are the same), or, after a fault began, a detection of the
+    fault; not a detection of the attack: the run is not asked whether it
+    detected the attack.
 ``detected``
     The first *attributable* alarm at or after the onset came by the run's
     deadline (:func:`run_deadlines`).
@@ -33,7 +34,11 @@ rate is above a budget passes that requirement with probability at most
 2.5 %, and one whose true rate is within it fails with probability at most
 2.5 % (:data:`ERROR_RATE`), whatever the number of runs; few runs leave the
 requirement undecided instead.  A row passes when both requirements pass,
-fails when one fails, and is undecided otherwise.  The deadline and the
+fails when one fails, and is undecided otherwise.  In a case with a fault,
+false alarms are counted before the fault begins; where every attacked run
+had alarmed at the fault before the attack began, there is no run left to
+ask about the attack (its requirement is ``"moot"``) and the row is decided
+``"fault first"`` once its false alarms pass.  The deadline and the
 budget are the two sides of the classical trade-off between detection delay
 and false alarms [1]_.
 
@@ -58,12 +63,13 @@ __all__ = ["OUTCOMES", "DECISIONS", "VERDICTS", "HOLDS", "FAILS", "DECIDED", "DE
 #: The category of an attacked run (see the module docstring).
 OUTCOMES = ("detected", "late", "missed", "pre_onset")
 
-#: The decision on one requirement (:func:`decide`).
-DECISIONS = ("passes", "fails", "undecided")
+#: The decision on one requirement (:func:`decide`; ``"moot"``: no run is left to ask, see :func:`decisions`).
+DECISIONS = ("passes", "fails", "undecided", "moot")
 
-#: Every verdict of :func:`verdict`, in the order legends list them: the row passes, is undecided, fails on
-#: false alarms, on misses or on both, or the detector failed or could not run.
-VERDICTS = ("passes", "undecided", "false alarms", "misses", "false alarms, misses", "failed", "skipped")
+#: Every verdict of :func:`verdict`, in the order legends list them: the row passes, saw a fault before the
+#: attack, is undecided, fails on false alarms, on misses or on both, or the detector failed or could not run.
+VERDICTS = ("passes", "fault first", "undecided", "false alarms", "misses", "false alarms, misses", "failed",
+            "skipped")
 
 #: The verdict under which a detector holds.
 HOLDS = frozenset({"passes"})
@@ -71,8 +77,8 @@ HOLDS = frozenset({"passes"})
 #: The verdicts of a row decided to fail.
 FAILS = frozenset({"false alarms", "misses", "false alarms, misses"})
 
-#: The verdicts of a decided row.
-DECIDED = HOLDS | FAILS
+#: The verdicts of a decided row (more runs would not change them).
+DECIDED = HOLDS | FAILS | {"fault first"}
 
 #: The level of the two-sided Clopper-Pearson interval a requirement is decided from (the summary's ``_lo`` and
 #: ``_hi`` columns).
@@ -267,7 +273,8 @@ def decisions(summary):
     False alarms: ``far_lo``, ``far_hi`` against ``far_budget`` (``target_far`` in tables written before
     requirements existed); misses: ``missed_or_late_lo``, ``missed_or_late_hi`` against ``miss_budget``.  A
     table without the intervals leaves the requirement undecided.  A row whose runs are copies of one
-    (``runs_alike``: a noise-free case) is decided on its observed rates, which are exact.
+    (``runs_alike``: a noise-free case) is decided on its observed rates, which are exact.  In a case with a
+    fault (a ``fault_alarm_rate``), misses are ``"moot"`` where every attacked run alarmed before the onset.
     """
     import pandas as pd
 
@@ -284,8 +291,10 @@ def decisions(summary):
             far, unmet = _num(row, "far"), _num(row, "missed_or_late")
             rows.append({"false_alarms": decide(far, far, budget), "misses": decide(unmet, unmet, miss_budget)})
             continue
-        rows.append({"false_alarms": decide(_num(row, "far_lo"), _num(row, "far_hi"), budget),
-                     "misses": decide(_num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"), miss_budget)})
+        misses = decide(_num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"), miss_budget)
+        if np.isfinite(_num(row, "fault_alarm_rate")) and _num(row, "pre_onset_rate") == 1.0:
+            misses = "moot"  # the fault raised the alarm in every attacked run before the attack began
+        rows.append({"false_alarms": decide(_num(row, "far_lo"), _num(row, "far_hi"), budget), "misses": misses})
     return pd.DataFrame(rows, index=summary.index, columns=["false_alarms", "misses"])
 
 
@@ -297,6 +306,8 @@ def verdict(summary):
     - ``"false alarms"``, ``"misses"``, ``"false alarms, misses"``: the requirement(s) named fail
       (:func:`decisions`: the lower end of the rate's 95 % interval is above its budget);
     - ``"passes"``: both requirements pass (the upper ends are within the budgets);
+    - ``"fault first"``: false alarms pass, and a fault raised the alarm in every attacked run before the
+      attack began (misses ``"moot"``): the detector saw the fault, and no run asks about the attack;
     - ``"undecided"``: otherwise (the runs cannot tell; more runs decide).
     """
     import pandas as pd
@@ -308,6 +319,8 @@ def verdict(summary):
             out.append("skipped" if row.get("status") == "skipped" else "failed")
         elif fa == "fails" or miss == "fails":
             out.append(", ".join(w for w, x in (("false alarms", fa), ("misses", miss)) if x == "fails"))
+        elif miss == "moot":
+            out.append("fault first" if fa == "passes" else "undecided")
         else:
             out.append("passes" if fa == miss == "passes" else "undecided")
     return pd.Series(out, index=summary.index, name="verdict", dtype=object)

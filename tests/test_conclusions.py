@@ -130,7 +130,8 @@ def test_the_best_detector_is_named_among_those_without_the_reference_and_the_or
     sm.loc[sm.index[-1], ["oracle", "status"]] = [np.nan, "failed"]  # a failed row has no oracle flag
     text = verdict_sentences(sm, plant="four tank")
     assert text[0].startswith("Four tank, calibrated per case: nominal residual passes in 1 of 2 conditions")
-    assert text[1].startswith("Knowing the reference: the oracle input drift passes in 2 of 2 conditions")
+    assert text[1].startswith("Placed with the controller, knowing the set-point: input drift (with the controller) "
+                              "passes in 2 of 2 conditions")
 
 
 def test_each_attack_gets_a_sentence_naming_who_holds_against_it_always_and_never():
@@ -191,7 +192,7 @@ def test_the_worst_case_table_takes_each_detectors_worst_condition_and_names_who
     assert not t.loc["a", "stealthy_everywhere"] and t.loc["b", "stealthy_everywhere"]
     s = worst_case_sentences(t.reset_index(), " cm")
     assert "b limits the damage most" in s[0] and f"a limits it least (2 cm, under {x})" in s[0]
-    assert s[1] == "Knowing the reference: c (oracle) limits it to 1e-06 cm."
+    assert s[1] == "Placed with the controller, knowing the set-point: c limits it to 1e-06 cm."
     assert s[2] == "The plant fails with no alarm under a (10 % of the runs)."
     assert "under 2 of 3 detectors" in s[3] and "lowest: 95 %" in s[3]  # over the conditions, not the worst one
 
@@ -215,6 +216,46 @@ def test_the_verdict_in_a_minute_names_who_passes_most_and_tabulates_each_plant(
     assert "conditions passed/failed/undecided of 2" in caption
     assert needs_words("u_p, y, h3; controller, reference") == "input, output, h3; controller, set-point"
     assert minute_lines([]) == []
+
+
+def test_a_detector_that_does_not_use_the_design_point_counts_each_condition_once():
+    from rzda_compare.conclusions import distinct_conditions, holds_table
+
+    rows = [{"detector": det, "design.point": dp, "calibration.policy": pol, "uses_design_point": uses}
+            for pol in ("per_case", "commissioned") for dp in ("[10.0,10.0]", "[7.0,7.0]")
+            for det, uses in (("luenberger", True), ("nominal_residual", False))]
+    sm = pd.DataFrame(rows)
+    kept = distinct_conditions(sm)
+    # per case, nominal_residual at 7 cm repeats its rows at 10 cm; commissioned, the design point is where it was
+    # commissioned, so its rows differ
+    gone = sm[(sm.detector == "nominal_residual") & (sm["design.point"] == "[7.0,7.0]")
+              & (sm["calibration.policy"] == "per_case")]
+    assert list(sm.index.difference(kept.index)) == list(gone.index)
+    assert distinct_conditions(sm.drop(columns="uses_design_point")).equals(sm.drop(columns="uses_design_point"))
+    full = _summary().assign(**{"design.point": ["[10.0,10.0]", "[10.0,10.0]", "[10.0,10.0]", "[7.0,7.0]",
+                                                 "[7.0,7.0]", "[7.0,7.0]"] * 2, "uses_design_point": False})
+    t = holds_table(full, "calibration.policy").set_index(["group", "detector"])
+    assert t.loc[("per_case", "input_drift"), "cases"] == 1 and t.loc[("commissioned", "input_drift"), "cases"] == 2
+
+
+def test_a_fault_column_counts_fault_first_and_how_often_the_fault_alone_alarms():
+    from rzda_compare.conclusions import plant_table
+
+    sm = _changes_summary()
+    spec = {"sweep": {"zip": [["reference", "disturbances[0].params.size"]]},
+            "disturbances": [{"kind": "actuator_drift", "label": "pump_wear", "role": "fault"}]}
+    sm["far_per_hour"] = 0.0
+    wear = sm["disturbances[0].params.size"] == 0.5
+    sm["fault_alarm_rate"] = np.where(wear, np.where(sm.detector == "law", 1.0, 0.25), np.nan)
+    first = wear & (sm.detector == "law") & (sm.case == 5)
+    sm.loc[first, ["missed_or_late", "missed_or_late_lo", "missed_or_late_hi", "pre_onset_rate"]] = [np.nan, np.nan,
+                                                                                                     np.nan, 1.0]
+    header, rows, never, caption = plant_table(sm, spec)
+    assert header[4] == "pump wear (fault)" and header[5] == "fault alarms"
+    law = next(r for r in rows if r[0] == "law")
+    assert law[4] == "1/0/0; 1 fault first" and law[5] == "100 %"
+    paper = next(r for r in rows if r[0] == "paper")
+    assert paper[4] == "0/2/0" and paper[5] == "25 %"
 
 
 def test_the_tracking_claim_needs_a_plant_that_survives():

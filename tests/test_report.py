@@ -338,16 +338,17 @@ def test_rzda_reproduce_quick_writes_one_pdf_with_no_text_outside_its_box(tmp_pa
 
     out = tmp_path / "repro"
     assert main(["reproduce", "--out", str(out), "--quick", "--quiet"]) == 0
-    for name in ("paper_a", "paper_b", "paper_c", "paper_d", "detectors_at_design_point", "operating_points",
-                 "references", "noise", "where_linear_fails"):
+    for name in ("paper_a", "paper_a_printed", "paper_b", "paper_c", "paper_d", "detectors_at_design_point",
+                 "operating_points", "references", "noise", "where_linear_fails"):
         assert (out / name / "summary.csv").exists()
-    assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 4
+    assert pd.read_csv(out / "scenario.csv").scenario.nunique() == 5  # the four scenarios and the printed attack
     figs = report_figures([out / n for n in BEHNIA2025.studies],
                           title="rzda-compare: reproduction of Behnia et al. (2025)")
     assert _pages(out / "report.pdf") == len(figs) > 40
     problems = [f"page {i + 1} ({f.texts[0].get_text()}): {p}" for i, f in enumerate(figs) for p in text_outside(f)]
     assert problems == []
-    n_front = 1 + sum(1 for f in figs[1:6] if "summary (continued)" in f.texts[0].get_text())
+    assert figs[1].texts[0].get_text().startswith("Contents")  # the contents on page 2
+    n_front = 2 + sum(1 for f in figs[2:7] if "summary (continued)" in f.texts[0].get_text())
     front = [r for f in figs[:n_front] for r in _cells(f)]
     assert any(r[0] == "detector" and r[1].startswith("calibration") for r in front)  # the verdict table
     assert any(r[:1] == ["scenario"] and "claim" in r for r in front)  # the paper's claims, scored

@@ -3,6 +3,7 @@
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from rzda_compare.study.tables import _runs_alike, _windows_until_failure
 
@@ -33,3 +34,34 @@ def test_runs_are_alike_only_when_every_run_is_a_copy_of_one():
     assert not _runs_alike(SimpleNamespace(**{**vars(rec), "normal": np.array([2.0, 2.0, 2.1])}))
     assert not _runs_alike(SimpleNamespace(**{**vars(rec), "outcome": np.array(["detected", "late", "late"])}))
     assert not _runs_alike(SimpleNamespace(**{**vars(rec), "delay": np.array([4.0, np.nan, 4.0])}))
+
+
+def _fault_study(role, tmp_path):
+    from rzda_compare.study import run_study
+
+    spec = {"name": f"pump_wear_{role}", "plant": {"kind": "four_tank"},
+            "reference": {"kind": "constant", "level": 10.0}, "noise": {"noise_std": 0.1},
+            "attack": {"kind": "robust_zda", "onset": 700.0, "end": 1000.0},
+            "disturbances": [{"kind": "actuator_drift", "label": "pump_wear", "role": role, "during": "evaluation",
+                              "params": {"size": -0.3, "shape": "step", "start": 550.0}}],
+            "detectors": [{"kind": "nominal_residual"}, {"kind": "input_drift"}],
+            "evaluation": {"commissioning": [300.0, 500.0]},
+            "calibration": {"n_runs": 20, "target_far": 0.05}, "sim": {"n_runs": 8, "horizon": 1000.0}}
+    return run_study(spec, tmp_path / role, progress="none")
+
+
+def test_an_alarm_under_a_fault_detects_it_and_is_not_a_false_alarm(tmp_path):
+    """The same runs with the pump wear declared a legitimate change and a fault: the thresholds are the same
+    (neither is in the calibration runs); as a change every alarm after commissioning is a false alarm, as a
+    fault only those before it begins (550 s), and an alarm after it detects the fault."""
+    change, fault = _fault_study("change", tmp_path), _fault_study("fault", tmp_path)
+    sc, sf = (s.summary.set_index("detector") for s in (change, fault))
+    assert (sc.threshold == sf.threshold).all()
+    assert "fault_alarm_rate" not in sc and sf.loc["nominal_residual", "fault_alarm_rate"] == 1.0
+    assert sc.loc["nominal_residual", "far"] == 1.0 and sf.loc["nominal_residual", "far"] < 0.5
+    rc, rf = (s.results[s.results.kind == "normal"].set_index(["detector", "run"]) for s in (change, fault))
+    assert (rc.alarm == (rf.alarm | rf.fault_alarm)).all()
+    assert (rf.alarm == (rf.max_healthy > rf.threshold)).all()
+    # false alarms per hour over the 50 s monitored before the fault, not the whole run
+    assert sf.loc["input_drift", "far_per_hour"] == pytest.approx(
+        -np.log1p(-sf.loc["input_drift", "far"]) * 3600 / 50.0)

@@ -10,6 +10,8 @@ from rzda_compare.testing import CHECKS, check_detector, parametrize_with_checks
 class Good(Detector):
     """A minimal correct detector: the measured output minus the design point."""
 
+    uses_design_point = True
+
     def __init__(self, gain=1.0):
         self.gain = gain
 
@@ -84,6 +86,10 @@ class Loud(Good):
         return y
 
 
+class HidesDesignPoint(Good):
+    uses_design_point = False
+
+
 class SilentNaN(Good):
     def update(self, u_p, y):
         self._check_reset("update")
@@ -122,6 +128,9 @@ def test_a_correct_detector_passes_every_check():
     (Loud(), "check_quiet_on_nominal_plant",
      "Loud: max |residual| = 10 on the attack-free exact nominal plant (bound 0.5)"),
     (SilentNaN(), "check_bad_input", "SilentNaN: update() with a wrong batch size did not raise ValueError"),
+    (HidesDesignPoint(), "check_design_point_declared",
+     "HidesDesignPoint: declares uses_design_point = False, but its residual changes when the design point moves "
+     "to 0.8 of its value (max 0.02); declare uses_design_point = True"),
 ])
 def test_each_check_catches_its_fault(det, check, message):
     fails = _failures(det)

@@ -145,6 +145,24 @@ def test_each_requirement_is_decided_from_the_ends_of_its_interval():
         "undecided"  # a table without intervals decides nothing
 
 
+def test_a_fault_seen_before_the_attack_leaves_no_run_to_ask_about_it():
+    """In a case with a fault (a fault_alarm_rate), every attacked run alarmed at the fault before the onset: misses
+    are moot, and the row is decided "fault first" once its false alarms (before the fault) pass."""
+    from rzda_compare.stats import binomial_interval as ci
+
+    none = {"missed_or_late": np.nan, "missed_or_late_lo": np.nan, "missed_or_late_hi": np.nan, "pre_onset_rate": 1.0}
+    rows = []
+    for k, n in ((0, 80), (0, 40), (20, 40)):
+        lo, hi = ci(k, n)
+        rows.append({"status": "ok", "far_budget": 0.05, "far": k / n, "far_lo": lo, "far_hi": hi, **none,
+                     "fault_alarm_rate": 1.0})
+    rows.append({**rows[0], "fault_alarm_rate": np.nan})  # no fault: nothing to say of misses, undecided
+    rows.append({**rows[0], "pre_onset_rate": 0.5, "missed_or_late_lo": 0.0, "missed_or_late_hi": 0.04})
+    sm = pd.DataFrame(rows)
+    assert verdict(sm).tolist() == ["fault first", "undecided", "false alarms", "undecided", "passes"]
+    assert decisions(sm)["misses"].tolist()[:3] == ["moot"] * 3
+
+
 @pytest.mark.parametrize("true_rate", [0.05, 0.025, 0.10])
 def test_the_decision_rule_errs_at_most_at_its_stated_rate(true_rate):
     """Simulated: a detector whose false-alarm rate equals the 5 % budget, one at half of it, one at twice; runs

@@ -14,6 +14,7 @@ from .sets import (
     change_labels,
     change_sentences,
     detector_sets,
+    distinct_conditions,
     holds_table,
     information_table,
     set_order,
@@ -21,7 +22,8 @@ from .sets import (
     verdict_sentences,
 )
 
-__all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
+__all__ = ["distinct_conditions", "holds_table", "detector_sets", "best_per_set", "set_order", "change_labels",
+           "study_changes",
            "information_table", "change_sentences", "attack_table", "attack_matrix_rows", "attack_sentences",
            "worst_case_table", "worst_case_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE",
            "DEFINITION", "minute_lines", "needs_words", "plant_table"]

@@ -77,8 +77,8 @@ def attack_sentences(summary, attack="attack"):
     out = []
     for att, g in t.groupby("attack", sort=False):
         n = int(g["cases"].max())
-        every = [detector_name(d) + (" (oracle)" if d in oracles else "") for d in g.loc[g["holds"] == g["cases"],
-                                                                                            "detector"]]
+        every = [detector_name(d) + (" (with the controller)" if d in oracles else "")
+                 for d in g.loc[g["holds"] == g["cases"], "detector"]]
         never = [detector_name(d) for d in g.loc[g["holds"] == 0, "detector"]]
         some = int(((g["holds"] > 0) & (g["holds"] < g["cases"])).sum())
         parts = [f"held in all {n} conditions by {', '.join(every)}" if every else f"no detector holds in all {n} "
@@ -164,7 +164,7 @@ def worst_case_sentences(table, unit=""):
     oracles = table[table["oracle"]]
     if len(oracles) and len(fair) < len(table):
         o = oracles.loc[oracles["damage_median"].idxmin()]
-        out.append(f"Knowing the reference: {detector_name(o['detector'])} (oracle) "
+        out.append(f"Placed with the controller, knowing the set-point: {detector_name(o['detector'])} "
                    + (f"limits it to {dmg(o)}." if o["found"] or o["damage_median"] > 0
                       else "leaves no stealthy attack in the family."))
     if "success_rate" in table and table["success_rate"].notna().any():

@@ -5,17 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..style import detector_name, fmt
+from ..style import detector_name, fixed, fmt
 from ..verdict import FAILS, HOLDS, verdict
-from .sets import detector_sets, study_changes
+from .sets import detector_sets, distinct_conditions, study_changes
 
 __all__ = ["DEFINITION", "needs_words", "minute_lines", "plant_table"]
 
 #: What pass, fail and undecided mean, in one paragraph (``**`` marks the defined words).
 DEFINITION = ("A detector **passes** a condition when the 95 % intervals of its false-alarm rate and of its "
               "missed-or-late rate lie within the budgets, **fails** when one lies above, else is **undecided** (a "
-              "wrong call at most 2.5 % likely); runs are added until decided. *Needs*: what it reads; what it "
-              "knows (*record*: a quiet commissioning record).")
+              "wrong call at most 2.5 % likely); runs are added until decided. An alarm under a **fault** (the "
+              "pump wear) is no false alarm: *fault alarms*, how often the fault alone raises it (no detector tells "
+              "fault from attack); *fault first*, it did in every run before the attack. "
+              "*Needs*: what it reads; what it knows (*record*: a quiet commissioning record).")
 
 #: Plain words for what a detector reads and knows (its information set).
 _NEEDS = {"u_p": "input", "y": "output", "controller": "controller", "model": "model",
@@ -33,17 +35,26 @@ def needs_words(information):
 
 
 def _pfu(v):
-    """``"passes/fails/undecided"`` counts of a set of verdicts."""
-    return f"{int((v == 'passes').sum())}/{int(v.isin(FAILS).sum())}/{int((v == 'undecided').sum())}"
+    """``"passes/fails/undecided"`` counts of a set of verdicts, and how many saw a fault first."""
+    out = f"{int((v == 'passes').sum())}/{int(v.isin(FAILS).sum())}/{int((v == 'undecided').sum())}"
+    first = int((v == "fault first").sum())
+    return out + (f"; {first} fault first" if first else "")
 
 
 def _judged(summary, spec):
     sm = summary.assign(verdict=verdict(summary), change=study_changes(summary, spec).values)
     sm = sm[sm["status"] == "ok"]
     policy = sm["calibration.policy"] if "calibration.policy" in sm else None
-    per = sm[policy == "per_case"] if policy is not None else sm
+    per = distinct_conditions(sm[policy == "per_case"] if policy is not None else sm)
     score = per.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
     return sm, per, score, detector_sets(sm)
+
+
+def _share(per, score, det):
+    """``(passed share, passed, distinct conditions)`` of a detector: detectors that do not use the design point
+    have fewer distinct conditions, so they are ranked by the share they pass."""
+    n = int((per["detector"] == det).sum())
+    return (score[det] / n if n else 0.0), int(score[det]), n
 
 
 def minute_lines(fair, bold=True):
@@ -58,7 +69,7 @@ def minute_lines(fair, bold=True):
             continue
         real = [d for d in score.index if not sets.loc[d, "oracle"]] or list(score.index)
         oracles = [d for d in score.index if sets.loc[d, "oracle"]]
-        best = max(real, key=lambda d: (score[d], -per.loc[per.detector == d, "delay_median"].median()))
+        best = max(real, key=lambda d: (_share(per, score, d), -per.loc[per.detector == d, "delay_median"].median()))
         b = per[per.detector == best]
         held = b[b["verdict"].isin(HOLDS)]
         broke = [c for c, g in b.groupby("change", sort=False) if not g["verdict"].isin(HOLDS).any()]
@@ -80,10 +91,11 @@ def minute_lines(fair, bold=True):
             cs = com.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
             cb = max((d for d in cs.index if not sets.loc[d, "oracle"]), key=lambda d: cs[d], default=None)
             if cb is not None:
-                commissioned.append(f"{cs[cb]} of {n} ({detector_name(cb)})")
+                commissioned.append(f"{cs[cb]} of {int((com.detector == cb).sum())} ({detector_name(cb)})")
         if oracles:
-            o = max(oracles, key=lambda d: score[d])
-            oracle_words.append((detector_name(o), f"{score[o]} of {n} on the {plant}"))
+            o = max(oracles, key=lambda d: _share(per, score, d))
+            _, k, m = _share(per, score, o)
+            oracle_words.append((detector_name(o), f"{k} of {m} on the {plant}"))
     if not lines:  # no detector study judged: nothing to say in a minute
         return []
     if oracle_words:
@@ -99,29 +111,51 @@ def minute_lines(fair, bold=True):
     return lines[:5]
 
 
-def plant_table(summary, spec):
+def plant_table(summary, spec, top=None):
     """One plant's table: ``(header, rows, never, caption)``.  Rows are the detectors that pass somewhere (the
-    most passes first): name, what it needs, passed/failed/undecided per legitimate change calibrated per
-    condition, median delay and the largest false alarms per hour where it passes; ``never`` the names of those
-    that pass nowhere; ``caption`` the runs and the counts' base."""
+    largest share of their distinct conditions first; at most ``top``, the others named in the caption): name,
+    what it needs, passed/failed/undecided per change calibrated per condition (a fault's column also how often
+    the fault alone raised the alarm), median delay and the largest false alarms per hour where it passes;
+    ``never`` the names of those that pass nowhere; ``caption`` the runs and the counts' base."""
     sm, per, score, sets = _judged(summary, spec)
     cols = list(dict.fromkeys(per["change"]))
+    faults = set(per.loc[per["fault_alarm_rate"].notna(), "change"]) if "fault_alarm_rate" in per else set()
     rows, never = [], []
-    for det in sorted(score.index, key=lambda d: (-score[d], d)):
+    for det in sorted(score.index, key=lambda d: (-_share(per, score, d)[0], d)):
         if not sm.loc[sm.detector == det, "verdict"].isin(HOLDS).any():
             never.append(detector_name(det))
             continue
         dp = per[per.detector == det]
         row = [detector_name(det), needs_words(sets.loc[det, "information"])]
         row += [_pfu(dp.loc[dp.change == c, "verdict"]) for c in cols]
+        if faults:  # how often the fault alone raised the alarm: the attack's alarm, so no isolation
+            rate = dp.loc[dp.change.isin(faults), "fault_alarm_rate"]
+            row.append(_span(rate))
         ok = dp[dp["verdict"].isin(HOLDS)]
         row.append(f"{fmt(ok['delay_median'].median(), 3)} s" if len(ok) else "–")
         row.append(fmt(ok["far_per_hour"].max(), 2) if len(ok) and "far_per_hour" in ok else "–")
         rows.append(row)
+    more = [r[0] for r in rows[top:]] if top is not None else []
+    rows = rows[:top] if top is not None else rows
     runs = sorted(set(sm["n_runs"])) if "n_runs" in sm and len(sm) else [0]
-    per_change = int(per.groupby("detector").size().max() // max(len(cols), 1)) if len(per) else 0
-    header = ["detector", "needs", *[("no change" if c == "none" else c) for c in cols], "median delay",
-              "false alarms / h"]
+    bases = sorted({int(n) for n in per.groupby(["detector", "change"]).size()}, reverse=True) if len(per) else [0]
+    header = ["detector", "needs", *[("no change" if c == "none" else f"{c} (fault)" if c in faults else c)
+                                     for c in cols]]
+    header += (["fault alarms"] if faults else []) + ["median delay", "false alarms / h"]
     span = f"{runs[0]}–{runs[-1]}" if runs[0] != runs[-1] else f"{runs[0]}"
-    caption = f"{span} runs per condition, calibrated per condition: conditions passed/failed/undecided of {per_change}"
+    of = f"of {bases[0]}" + (f" ({' or '.join(map(str, bases[1:]))} where the design point changes nothing for the "
+                             "detector)" if len(bases) > 1 else "")
+    caption = f"{span} runs per condition, calibrated per condition: conditions passed/failed/undecided {of}"
+    if more:
+        caption += f"; also passing somewhere: {', '.join(more)}"
     return header, rows, never, caption
+
+
+def _span(rates):
+    """``"100 %"`` or ``"35–100 %"``: the range of a set of rates."""
+    r = np.asarray(rates, float)
+    r = r[np.isfinite(r)]
+    if not r.size:
+        return "–"
+    lo, hi = (fixed(100 * v, 0) for v in (r.min(), r.max()))
+    return f"{hi} %" if lo == hi else f"{lo}–{hi} %"

@@ -8,8 +8,8 @@ import pandas as pd
 from ..style import detector_name, field_name, fixed, fmt
 from ..verdict import FAILS, HOLDS, verdict
 
-__all__ = ["holds_table", "detector_sets", "best_per_set", "set_order", "change_labels", "study_changes",
-           "information_table", "change_sentences", "verdict_sentences"]
+__all__ = ["distinct_conditions", "holds_table", "detector_sets", "best_per_set", "set_order", "change_labels",
+           "study_changes", "information_table", "change_sentences", "verdict_sentences"]
 
 
 
@@ -21,14 +21,33 @@ def _s(v, unit=" s"):
     return "-" if v is None or not np.isfinite(v) else f"{fmt(v, 3)}{unit}"
 
 
+def distinct_conditions(summary):
+    """The summary with each detector's distinct conditions once.
+
+    A detector that does not use the design point (``uses_design_point`` False, as it declares and the contract
+    suite checks) calibrated per case is the same detector, on the same runs, at every design point: its rows at
+    every ``design.point`` but the first repeat those at the first and are dropped.  Under a fixed calibration
+    policy the design point is where it was commissioned, so those rows stay.  A table without the column
+    (written before it existed) is returned whole.
+    """
+    if "uses_design_point" not in summary or "design.point" not in summary or not len(summary):
+        return summary
+    first = summary["design.point"].iloc[0]
+    per_case = summary["calibration.policy"].eq("per_case") if "calibration.policy" in summary else True
+    same = summary["uses_design_point"].astype(str).str.lower().eq("false") & per_case
+    return summary[~(same & summary["design.point"].ne(first))]
+
+
 def holds_table(summary, by=None):
     """Per detector (and ``by`` group): conditions passed, failed and undecided, and the rates where it passes.
+
+    Each distinct condition counts once (:func:`distinct_conditions`).
 
     Columns: ``detector``, ``group``, ``cases``, ``holds`` (passed), ``fails``, ``undecided``,
     ``delay_median`` (the median over the passed cases of their median delays), ``far_max`` (the largest
     held-out false-alarm rate where it passes), ``misses`` and ``false_alarms`` (cases failed by each).
     """
-    sm = summary.copy()
+    sm = distinct_conditions(summary).copy()
     sm["verdict"] = verdict(sm)
     groups = list(sm.groupby(by, sort=False)) if by and by in sm else [("all", sm)]
     rows = []
@@ -161,7 +180,7 @@ def information_table(summary, changes, by="calibration.policy"):
     """
     if "information" not in summary or not len(summary):
         return pd.DataFrame()
-    sm = summary.assign(verdict=verdict(summary), change=changes.values)
+    sm = distinct_conditions(summary.assign(verdict=verdict(summary), change=changes.values))
     sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
     groups = list(sm.groupby(by, sort=False)) if by in sm else [("all", sm)]
     rates = ("missed_rate", "late_rate", "far", "delay_median")
@@ -203,7 +222,7 @@ def change_sentences(summary, changes, reference, by="calibration.policy"):
     """
     if reference is None or reference not in set(summary["detector"]):
         return []
-    sm = summary.assign(held=verdict(summary).isin(HOLDS), change=changes.values)
+    sm = distinct_conditions(summary.assign(held=verdict(summary).isin(HOLDS), change=changes.values))
     sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
     words = {"per_case": "per case", "commissioned": "commissioned", "campaign": "campaign"}
     n = sm.groupby([by, "detector", "change"], sort=False)["held"].agg(["sum", "size"]) if by in sm else \
@@ -261,7 +280,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
              "all": ""}
 
     def name(det):
-        return ("the oracle " if det in oracles else "") + detector_name(det)
+        return detector_name(det) + (" (with the controller)" if det in oracles else "")
 
     def held(row, n):
         fa = ("no false alarm where it passes" if row["far_max"] == 0 else
@@ -282,14 +301,14 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         if best["holds"] == 0:
             pool = real if len(real) else order
             und = int(pool["undecided"].sum())
-            out.append(f"{head}: no detector {'that does not know the reference ' if len(oracle) else ''}passes in "
+            out.append(f"{head}: no detector {'at the plant ' if len(oracle) else ''}passes in "
                        f"any of the {n} conditions; of their {int(pool['cases'].sum())} (detector, condition) pairs "
                        f"{int(pool['fails'].sum())} fail" + (f" and {und} are undecided (too few runs to decide)."
                                                             if und else "."))
         else:
             out.append(f"{head}: {held(best, n)}.")
         if oracle_holds:
-            out.append(f"Knowing the reference: {held(oracle.iloc[0], n)}.")
+            out.append(f"Placed with the controller, knowing the set-point: {held(oracle.iloc[0], n)}.")
         if best["holds"] == 0 and not oracle_holds:
             continue
         paper = g[g["detector"] == reference] if reference is not None else g.iloc[:0]

@@ -136,6 +136,12 @@ class AugmentedObserver(Detector):
         """The reconstructed command (``drive = "command"``) takes its set-point from the commissioning record."""
         return self.drive == "command"
 
+    @property
+    def uses_design_point(self):
+        """The constant-gain observers (``drive = "u_p"``, ``"command"``) are linearised at the design point; the
+        nominal loop (``"loop"``) is not."""
+        return self.drive != "loop"
+
     def information(self):
         """Reads ``u_p``, ``y`` and the measured signals; knows the nominal model, the controller unless the
         model is driven by the measured ``u_p``, and the commissioning record when it drives the model with the

@@ -55,6 +55,8 @@ class Luenberger(Detector):
     attack drives the plant into.
     """
 
+    uses_design_point = True
+
     #: the name tables and figures show
     display_name = "Luenberger"
 

@@ -178,8 +178,9 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     cal = (CommissionedAlarm(alarm, B, detector.n_residuals_, baseline=alarm_baseline)
            if (alarm is not None and detector is not None) else None)
     if attack is not None:
-        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub, backend=backend),
-                     seed=seed)
+        both = attack.resources().model == "both"  # the printed robust ZDA reads the true plant beside its model
+        attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub, backend=backend,
+                                 plant=plant if both else None), seed=seed)
     if mitigator is not None:
         mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
                                        reference=reference, onset=None if attack is None else attack.onset,

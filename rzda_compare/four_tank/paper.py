@@ -32,12 +32,15 @@ def errata_rows():
     gap = true.steady_input(r) - nominal.steady_input(r)
     att = RobustZDA().reset(AttackSetup(model=nominal))
     a0 = att.signal(700.0, r, r[None, :])[0]
+    printed = RobustZDA(form="printed").reset(AttackSetup(model=nominal, plant=true))
+    p0 = printed.signal(700.0, r, r[None, :])[0]
     return [
         ("g = 9.81", "levels are in cm", "g = 981 cm/s^2"),
         ("PI on y - r", f"linearised loop at 10 cm has a pole at {bad:+.4f} 1/s (diverges)",
          f"e = r - y; slowest pole {good:+.5f} 1/s"),
         ("sqrt(2) g in H_sigma1", "typo", "sqrt(2 g)"),
-        ("alpha = -G^-1 (F_n(d + z*_n, x*) - F_n(z*, x*))", "a step at onset, visible in the output",
+        ("alpha = -G^-1 (F_n(d + z*_n, x*) - F_n(z*, x*))",
+         f"a step of ({p0[0]:.3f}, {p0[1]:.3f}) V at onset, visible in the output (run as paper_a_printed)",
          f"second term F_n(z*_n, x*): alpha(onset) = ({a0[0]:.3f}, {a0[1]:.3f}) V at delta0 = 0.05 cm, "
          "growing from there"),
         ("z_r = G^-1 F_n(w, x*)", "not the attack's map", "z_r = -G^-1 (F_n(w + z*_n, x*) - F_n(z*_n, x*))"),
@@ -126,19 +129,22 @@ class Behnia2025(Reproduction):
 
 
 _SCENARIOS = ("paper_a", "paper_b", "paper_c", "paper_d")
+#: the printed attack (erratum E4) beside the corrected one, as the literal recovery is beside the corrected ones
+_VARIANTS = ("paper_a_printed",)
 #: What ``rzda reproduce`` runs, in order: the paper's scenarios, the detectors at the design point, moderate
 #: versions of three sweeps, and the fair test whose verdict the report's summary states.
 BEHNIA2025 = Behnia2025(
     name="behnia2025", title="rzda-compare: reproduction of Behnia et al. (2025)",
-    studies=_SCENARIOS + ("detectors_at_design_point", "operating_points", "references", "noise",
+    studies=_SCENARIOS + _VARIANTS + ("detectors_at_design_point", "operating_points", "references", "noise",
                           "where_linear_fails"),
-    as_shipped=_SCENARIOS + ("detectors_at_design_point", "where_linear_fails"),
+    as_shipped=_SCENARIOS + _VARIANTS + ("detectors_at_design_point", "where_linear_fails"),
     moderate={"sim.n_runs": 30, "calibration.n_runs": 100},
     quick={"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
            "calibration.target_far": 0.05, "sequential.max_runs": None, "sequential.stage_runs": None},
     # the fair test keeps its policies and variations under --quick: 8 of 32 cases
     quick_sweeps={"where_linear_fails": {"plant.mismatch": 1.0, "design.point": [7.0, 7.0]}},
-    labels={name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
+    labels={**{name: name.removeprefix("paper_").upper() for name in _SCENARIOS},
+            "paper_a_printed": "A, printed attack"},
     detector="nominal_residual",
     default=True,
 )

@@ -19,8 +19,9 @@ import numpy as np
 from ..base import Hyperparameters
 from ..stats import auc_interval, binomial_interval, median_interval, rank_auc
 
-__all__ = ["DetectionRecord", "DetectionMetric", "FalseAlarms", "FalseAlarmsPerHour", "Outcomes", "DetectionDelay",
-           "Damage", "AUC", "Excursion", "DETECTION_METRICS", "detection_scores", "interval_columns", "rate_columns"]
+__all__ = ["DetectionRecord", "DetectionMetric", "FalseAlarms", "FalseAlarmsPerHour", "FaultAlarms", "Outcomes",
+           "DetectionDelay", "Damage", "AUC", "Excursion", "DETECTION_METRICS", "detection_scores", "interval_columns",
+           "rate_columns"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,10 @@ class DetectionRecord:
         sequential design, :attr:`rzda_compare.study.cases.Case.decision_level`).
     monitored : float
         Seconds of each attack-free run monitored for false alarms (the end of commissioning to the end of
-        the run; ``nan``: unknown).
+        the run, or to the start of a fault; ``nan``: unknown).
+    fault : numpy.ndarray, optional
+        In a case with a fault (``role = "fault"``), whether each attack-free twin alarmed after the fault
+        began (it detected the fault; ``normal`` then holds each twin's largest statistic before the fault).
     """
 
     threshold: float
@@ -69,6 +73,7 @@ class DetectionRecord:
     seeds: dict = field(default_factory=dict)
     level: float = 0.95
     monitored: float = float("nan")
+    fault: np.ndarray | None = None
 
 
 def interval_columns(out, name, value, interval):
@@ -210,7 +215,23 @@ class Excursion(DetectionMetric):
         return out
 
 
-#: The package's scores of every detector, in the order of their columns in ``summary.csv``.
+class FaultAlarms(DetectionMetric):
+    """Faults detected: the share of attack-free runs that alarm after a fault began (``fault_alarm_rate``).
+
+    In a case with a fault (``role = "fault"`` of ``[[disturbances]]``) an alarm after the fault's start is a
+    correct detection of the fault, not a false alarm.  The shipped detectors give one alarm for a fault and an
+    attack alike, so this rate also says how often a fault alone raises the alarm an attack would: a detector
+    that alarms under both cannot tell them apart from its alarm.  Nothing in a case without a fault.
+    """
+
+    def evaluate(self, record):
+        if record.fault is None:
+            return {}
+        out = {}
+        rate_columns(out, "fault_alarm_rate", int(np.sum(record.fault)), int(np.size(record.fault)), record.level)
+        return out
+
+
 class FalseAlarmsPerHour(DetectionMetric):
     """False alarms in the field's units: the rate per hour of attack-free operation and the mean time between them.
 
@@ -243,8 +264,9 @@ class FalseAlarmsPerHour(DetectionMetric):
         return out
 
 
+#: The package's scores of every detector, in the order of their columns in ``summary.csv``.
 DETECTION_METRICS = (FalseAlarms(), Outcomes(), DetectionDelay(), Damage(), AUC(), Excursion(),
-                     FalseAlarmsPerHour())
+                     FalseAlarmsPerHour(), FaultAlarms())
 
 
 def detection_scores(record: DetectionRecord, metrics=DETECTION_METRICS) -> dict:

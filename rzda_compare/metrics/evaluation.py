@@ -299,13 +299,16 @@ def roc_curve(t, ev: Evaluation, r_null, r_attack, t_from, t_to, n_thresholds=40
     return roc_from_maxima(s0, s1, n_thresholds)
 
 
-def reduce_statistic(t, stat, t1, onset, end, early_end):
+def reduce_statistic(t, stat, t1, onset, end, early_end, fault_start=None):
     """What the scores need of one detector's statistic ``(B, N)``, per run.
 
     ``max_monitored`` over ``[t1, end of run]`` (false alarms, calibration),
     ``max_pre`` over ``[t1, onset)``, ``max_window`` over ``[onset, end)``,
     ``max_early`` over ``[onset, early_end)``, and ``stat_window``, the
     statistic itself over ``[onset, end)`` (detection delay at any threshold).
+    With a fault beginning at ``fault_start``, also ``max_healthy`` over
+    ``[t1, fault_start)`` (the false alarms of a run with a fault) and
+    ``max_fault`` over ``[fault_start, end of run]`` (its detection).
     """
     t = np.asarray(t)
     stat = np.asarray(stat)
@@ -317,6 +320,10 @@ def reduce_statistic(t, stat, t1, onset, end, early_end):
     pre = (t >= t1 - 1e-9) & (t < onset - 1e-9)
     # no sample between commissioning and the onset: nothing there to alarm on
     out["max_pre"] = monitored_max(t, stat, t1, onset) if pre.any() else np.zeros(stat.shape[0])
+    if fault_start is not None:
+        healthy = (t >= t1 - 1e-9) & (t < fault_start - 1e-9)
+        out["max_healthy"] = monitored_max(t, stat, t1, fault_start) if healthy.any() else np.zeros(stat.shape[0])
+        out["max_fault"] = monitored_max(t, stat, max(fault_start, t1))
     return out
 
 

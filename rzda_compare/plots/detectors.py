@@ -271,7 +271,7 @@ def fig_information_table(info, title, group, subtitle=""):
     for i, (_, r) in enumerate(t.iterrows()):
         first = r["information"] != last
         last = r["information"]
-        rows.append([(str(r["information"]) + (" (oracle)" if r["oracle"] else "")) if first else "",
+        rows.append([(str(r["information"]) + (" (with the controller)" if r["oracle"] else "")) if first else "",
                      "no change" if r["change"] == "none" else str(r["change"]), detector_name(r["detector"]),
                      f"{r['holds']} of {r['cases']}", _one_line(r, "missed_rate"), _one_line(r, "late_rate"),
                      _one_line(r, "far"), _one_line(r, "delay_median")])
@@ -312,7 +312,7 @@ def fig_attack_matrix(summary, title, subtitle=""):
     rows, colors, last = [], {}, None
     for row in matrix:
         inf = row["information"]
-        label = str(inf) + (" (oracle)" if row["oracle"] else "") if inf != last else ""
+        label = str(inf) + (" (with the controller)" if row["oracle"] else "") if inf != last else ""
         line = [label, detector_name(row["detector"])]
         last = inf
         for j, cell in enumerate(row["cells"]):
@@ -373,8 +373,8 @@ def fig_worst_case(table, title, unit="", subtitle=""):
     for yi, (x, val) in enumerate(zip(np.maximum(shown, hi), v, strict=True)):  # the value at the end of each bar
         ax.text(x * 1.6, yi, fmt(val, 2) if val > 0 else "0", va="center", fontsize=6)
     ax.set_xlim(right=np.nanmax(np.maximum(shown, hi)) * 40)
-    ax.set_yticks(y, [detector_name(d) + (" (oracle)" if o else "") for d, o in zip(t["detector"], t["oracle"],
-                                                                                       strict=True)], fontsize=7)
+    ax.set_yticks(y, [detector_name(d) + (" (with the controller)" if o else "")
+                      for d, o in zip(t["detector"], t["oracle"], strict=True)], fontsize=7)
     ax.set_xlabel(f"damage under stealth{f' [{unit.strip()}]' if unit else ''}: max |z - z_0| (median of the runs)",
                   fontsize=7)
     ax.tick_params(axis="x", labelsize=7)

@@ -28,8 +28,8 @@ METRICS = {
 }
 
 #: verdict -> cell colour of the verdict map
-VERDICT_COLORS = {"passes": "#2f7d45", "undecided": "#c9c27a", "false alarms": "#e0a030", "misses": "#c8453c",
-                  "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e", "skipped": "#e6e6e6"}
+VERDICT_COLORS = {"passes": "#2f7d45", "fault first": "#4a78b0", "undecided": "#c9c27a", "false alarms": "#e0a030",
+                  "misses": "#c8453c", "false alarms, misses": "#7a2a6e", "failed": "#9e9e9e", "skipped": "#e6e6e6"}
 
 
 # --- pages -------------------------------------------------------------------------------------

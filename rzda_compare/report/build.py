@@ -361,9 +361,10 @@ def _pages(studies, title, notes, keys=False, reproduction=None, select=None, pl
     summary = _summary_pages(studies, {}, rep, enums, title, header, renumber=renumber)
     counts = {"summary": len(summary),
               "errata": len(errata), "spec": {name: len(figs) for name, figs in spec_pages.items()}}
+    # page 1 the verdict, page 2 the contents, then the rest of the summary
     front = [_Page("summary" if i == 0 else f"summary/{i}", "summary: the verdict", None, section="summary")
              for i in range(counts["summary"])]
-    front += [_Page("contents", "contents and the paper's figures", None, section="contents")]
+    front.insert(1, _Page("contents", "contents and the paper's figures", None, section="contents"))
     front += [_Page(f"errata/{i}", "errata of the paper", None, section="errata") for i in range(counts["errata"])]
     back = [_Page("appendix/provenance", "appendix: provenance and versions", None, section="appendix")]
     for name, k in counts["spec"].items():

@@ -10,6 +10,7 @@ from ..conclusions import (
     attack_sentences,
     best_per_set,
     claim_rows,
+    distinct_conditions,
     minute_lines,
     plant_table,
     verdict_sentences,
@@ -130,9 +131,9 @@ def _verdict_rows(st):
     """Per detector of a swept detector study: in how many conditions it passes, and how it fails or stays
     undecided in the others, per calibration policy (one line per detector; the verdict map has the conditions)."""
 
-    sm = st["summary"].copy()
+    axes = swept_columns(st["summary"])
+    sm = distinct_conditions(st["summary"]).copy()
     sm["verdict"] = verdict(sm)
-    axes = swept_columns(sm)
     facet = "calibration.policy" if "calibration.policy" in axes else None
     groups = list(sm.groupby(facet, sort=False)) if facet else [("all", sm)]
     header = ["detector"]
@@ -344,7 +345,10 @@ def _contents_page(pages, where, figures):
         if not sections[p.section] or sections[p.section][-1][1] != what:
             sections[p.section].append((where[p.key], what))
     lines = [[sec, "; ".join(f"{what} {n}" for n, what in items)] for sec, items in sections.items()]
-    draw_table(axes[0, 1], lines, [0.3, 0.7], header=["section", "pages"], fontsize=7.5)
+    size = 7.5  # as large as fits the page
+    while size > 5.0 and table_height(fig, axes[0, 1], lines, [0.3, 0.7], fontsize=size, header=["", ""]) > 1.0:
+        size -= 0.5
+    draw_table(axes[0, 1], lines, [0.3, 0.7], header=["section", "pages"], fontsize=size)
     return fig
 
 

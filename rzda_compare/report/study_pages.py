@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from .. import plots
-from ..conclusions import information_table, study_changes
+from ..conclusions import distinct_conditions, information_table, study_changes
 from ..metrics import AlarmRule, alarm_index, commissioning_baseline
 from ..plots import draw_table, new_page, verdict_conditions
 from ..spec import swept_columns
@@ -244,7 +244,7 @@ def _detector_pages(st):
     while len(facets) > 1 and np.prod([sm[a].nunique() for a in facets]) > 4:
         facets = facets[1:]
     words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
-    v = sm.assign(verdict=verdict(sm))
+    v = distinct_conditions(sm).assign(verdict=verdict(distinct_conditions(sm)))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
     rest = [a for a in axes if a not in facets]

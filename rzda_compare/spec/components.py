@@ -91,7 +91,8 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
         params = {k: v for k, v in table.items() if k not in ("kind", "label")}
         prefix = path
     else:
-        known = {"kind", "params"} | ({"label"} if label else set()) | ({"during"} if group == "disturbance" else set())
+        known = {"kind", "params"} | ({"label"} if label else set()) | (
+            {"during", "role"} if group == "disturbance" else set())
         bad = sorted(set(table) - known)
         if bad:
             raise unknown_keys(f"{path}.", bad, known)
@@ -105,6 +106,10 @@ def _validate_component(group, table, path, *, flat=False, default_kind=None, la
 
 #: Which runs a disturbance is present in (``"all"``: calibration and evaluation runs alike).
 DISTURBANCE_DURING = ("all", "evaluation")
+
+#: What a disturbance is to the defender: a legitimate ``"change"`` of the plant's conditions (an alarm under it is
+#: a false alarm) or a ``"fault"`` (an alarm under it detects the fault; never in the calibration runs).
+DISTURBANCE_ROLES = ("change", "fault")
 
 
 def _validate_list(group, entries, path):
@@ -133,7 +138,19 @@ def _validate_list(group, entries, path):
             if during not in DISTURBANCE_DURING:
                 raise SpecError(f"{p}.during", f"must be one of {list(DISTURBANCE_DURING)} (got {during!r}): all "
                                 "runs, or the evaluation runs only (not the calibration runs)")
+            role = d.get("role", "change")
+            if role not in DISTURBANCE_ROLES:
+                raise SpecError(f"{p}.role", f"must be one of {list(DISTURBANCE_ROLES)} (got {role!r}): a "
+                                "legitimate change (an alarm under it is a false alarm) or a fault (an alarm "
+                                "under it detects the fault)")
+            if role == "fault":
+                if d.get("during", "evaluation") != "evaluation":
+                    raise SpecError(f"{p}.during", "must be \"evaluation\" for a fault (or left out): a detector "
+                                    "is calibrated on the healthy plant, so a fault is never in the calibration runs")
+                during = "evaluation"
             item["during"] = during
+            if role != "change":
+                item["role"] = role
         out.append(item)
     labels = [d["label"] for d in out]
     for i, lab in enumerate(labels):

@@ -58,9 +58,11 @@ class Entry(Component):
 
 
 class DisturbanceEntry(Entry):
-    """An entry of ``[[disturbances]]``: which runs it is present in."""
+    """An entry of ``[[disturbances]]``: which runs it is present in, and whether it is a legitimate change or a
+    fault (an alarm under a fault detects it; it is never in the calibration runs)."""
 
     during: Literal["all", "evaluation"] = "all"
+    role: Literal["change", "fault"] = "change"
 
 
 class AttackSpec(BaseModel):
@@ -214,6 +216,7 @@ def _component_schema(group, flat=False, listed=False) -> dict:
                 own["label"] = {"type": "string", "minLength": 1}
             if group == "disturbance":
                 own["during"] = {"enum": ["all", "evaluation"], "default": "all"}
+                own["role"] = {"enum": ["change", "fault"], "default": "change"}
             if flat:
                 own.update(props)
             else:

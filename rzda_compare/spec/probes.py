@@ -99,9 +99,10 @@ def _probe_attack(spec, true, nominal):
         msg = None
         try:
             attack = build("attack", spec.attack)
-            model = true if attack.resources().model == "true" else nominal
+            knows = attack.resources().model
+            model = true if knows == "true" else nominal
             attack.reset(AttackSetup(model=model, Ts=float(spec.sim.Ts), n_runs=1, n_sub=int(spec.sim.n_sub),
-                                     backend="numpy"), seed=0)
+                                     backend="numpy", plant=true if knows == "both" else None), seed=0)
         except Exception as exc:  # noqa: BLE001 - whatever a user's attack raises is the message
             msg = f"{type(exc).__name__}: {exc}"
         _PROBED[key] = msg

@@ -65,6 +65,23 @@ def _before_onset_windows(spec):
     return out
 
 
+def _check_faults(spec):
+    """A fault (``role = "fault"``) begins after commissioning ends and before the run ends: the detectors are
+    commissioned on the healthy plant, and its detection needs a sample after it."""
+    from .components import build
+
+    t1, horizon = float(spec.evaluation.commissioning[1]), float(spec.sim.horizon)
+    for i, d in enumerate(spec.disturbances):
+        if d.role != "fault":
+            continue
+        start = build("disturbance", d).begins()
+        name = "at" if "at" in d.params else "start"
+        if start is not None and not t1 - 1e-9 <= start < horizon - 1e-9:
+            raise SpecError(f"disturbances[{i}].params.{name}", f"a fault must begin after commissioning ends and "
+                            f"before the run does ({t1:g} s <= {name} < sim.horizon = {horizon:g} s; got "
+                            f"{start:g} s): the detectors are commissioned on the healthy plant")
+
+
 def _first_sample(t, Ts):
     """The first sample time ``k Ts`` at or after ``t``."""
     return math.ceil(float(t) / float(Ts) - 1e-9) * float(Ts)
@@ -88,6 +105,7 @@ def cross_field_rules(spec):
     al.window = _window("alarm.window", al.window, spec, ": the commissioning window has to be attack-free")
     ev = spec.evaluation
     ev.commissioning = _window("evaluation.commissioning", ev.commissioning, spec)
+    _check_faults(spec)
     if ev.window > s.horizon:
         raise SpecError("evaluation.window", f"must be <= sim.horizon (got {ev.window:g} > {s.horizon:g} s)")
     if ev.early > a.end - a.onset + 1e-9:

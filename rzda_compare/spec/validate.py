@@ -275,6 +275,10 @@ def _check_campaign(spec):
             if isinstance(d, dict) and "during" in d:
                 raise SpecError(f"{path}.disturbances[{j}].during", "has no meaning in a campaign (its disturbances "
                                 "act on its calibration runs only)")
+            if isinstance(d, dict) and d.get("role", "change") != "change":
+                raise SpecError(f"{path}.disturbances[{j}].role", "a campaign commissions the detectors on "
+                                "legitimate changes; a fault is what they should see, not learn (give it in "
+                                "[[disturbances]] instead)")
         out.append({"label": label, "reference": ref, "disturbances": dist})
     labels = [e["label"] for e in out]
     if len(set(labels)) < len(labels):

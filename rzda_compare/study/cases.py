@@ -272,7 +272,9 @@ def _identity(spec):
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
     ``worst_case`` (the detector-aware attack's search, which the study's tables do not read), and without an
     empty ``components`` or ``metrics`` (the default loop and scores, as before the sections existed), nor
-    ``sequential`` for a fixed design."""
+    ``sequential`` for a fixed design, nor a parameter added since at the default that keeps the old behaviour
+    (:data:`_ADDED_DEFAULTS`: a disturbance's ``role`` as a legitimate change, the robust ZDA's corrected
+    ``form``)."""
     sim = {k: v for k, v in spec.get("sim", {}).items() if k != "backend" and not (k == "x0" and v is None)}
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
@@ -280,4 +282,15 @@ def _identity(spec):
     drop = {"worst_case"} | {k for k in ("components", "metrics") if not spec.get(k)}  # none: as before they existed
     if not (spec.get("sequential") or {}).get("max_runs"):
         drop.add("sequential")  # a fixed design: as before the section existed
-    return {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}
+    out = {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}
+    if "disturbances" in out:
+        out["disturbances"] = [{k: v for k, v in d.items() if _ADDED_DEFAULTS["disturbances"].get(k, ()) != v}
+                               for d in out["disturbances"]]
+    if isinstance(out.get("attack"), dict):
+        out["attack"] = {k: v for k, v in out["attack"].items() if _ADDED_DEFAULTS["attack"].get(k, ()) != v}
+    return out
+
+
+#: Parameters added after studies were stored, at the default that keeps the old behaviour: left out of a case's
+#: identity, so that stored cases stay valid (``{section: {key: default}}``).
+_ADDED_DEFAULTS = {"disturbances": {"role": "change"}, "attack": {"form": "corrected"}}

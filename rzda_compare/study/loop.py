@@ -32,6 +32,14 @@ _ALARMS: dict = {}
 NOISE_FREE_N_SIGMA = 5.0
 
 
+def fault_start(spec):
+    """When the first fault of a validated spec's evaluation runs begins [s], or ``None`` (see
+    :attr:`Loop.fault_start`)."""
+    starts = [build("disturbance", d).begins() for d in spec.disturbances if d.role == "fault"]
+    starts = [s for s in starts if s is not None]
+    return min(starts) if starts else None
+
+
 @dataclass
 class Loop:
     """The pieces of one case's closed loop, built from its validated spec.
@@ -111,6 +119,13 @@ class Loop:
     @property
     def end(self):
         return float(self.spec.attack.end)
+
+    @property
+    def fault_start(self):
+        """When the first fault of the evaluation runs begins [s] (``role = "fault"`` of ``[[disturbances]]``), or
+        ``None`` without one: the attack-free runs' false-alarm window ends there, and an alarm after it detects
+        the fault."""
+        return fault_start(self.spec)
 
     def attack(self):
         return build("attack", self.spec.attack)

@@ -21,6 +21,7 @@ from ..spec import build
 from ..stats import calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case
+from .loop import fault_start
 
 __all__ = ["finalize_case", "summarize_detection", "metric_column", "TRADEOFF_TARGETS"]
 
@@ -56,6 +57,8 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
     target = float(spec.calibration.target_far)
     req = Requirements.from_spec(spec)
     onset = float(spec.attack.onset)
+    fault = fault_start(spec)
+    t1 = float(spec.evaluation.commissioning[1])
     rows, summary, tradeoff = [], [], []
     per_run, metric_cols = _metric_values(case, ev_res)
     for position, lab in enumerate(labels):
@@ -76,13 +79,18 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
         got = ev_res[0]["detectors"][lab]
         info = Information(reads=tuple(got["reads"]), knows=tuple(got["knows"]))
         base.update(information=info.short(), reads=", ".join(info.reads), knows=", ".join(info.knows),
-                    oracle=bool(info.oracle))
+                    oracle=bool(info.oracle), placement=info.placement,
+                    uses_design_point=bool(got.get("uses_design_point", True)))
 
         def cat(res, kind, name, lab=lab):
             return np.concatenate([r["detectors"][lab][kind][name] for r in res])
 
         cal_max = cat(cal_res, "calibration", "max_monitored")
         h = max(calibrate_threshold(cal_max, target), Evaluation.threshold_floor)
+        # the attack-free twins' false alarms: over the whole run, or until a fault begins (after it, an alarm
+        # detects the fault)
+        healthy = cat(ev_res, "normal", "max_healthy" if fault is not None else "max_monitored")
+        fault_alarm = cat(ev_res, "normal", "max_fault") > h if fault is not None else None
         t_w = ev_res[0]["t_window"]
         run_ids = np.concatenate([r["run_ids"] for r in ev_res])
         failure = np.concatenate([r["failure"] for r in ev_res])
@@ -112,7 +120,9 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                 row = {**base, "status": "ok", "error": "", "kind": kind, "run": int(rid), "max_monitored": mm[i],
                        "max_pre": mp[i], "max_window": mw[i], "max_early": me[i], "threshold": h}
                 if kind == "normal":
-                    row["alarm"] = bool(mm[i] > h)
+                    row["alarm"] = bool(healthy[i] > h)
+                    if fault is not None:
+                        row.update(max_healthy=healthy[i], fault_alarm=bool(fault_alarm[i]))
                 else:
                     row.update(alarm=bool(first[i] >= 0 and not pre[i]), alarm_before_onset=bool(pre[i]),
                                outcome=str(outcome[i]), detection_delay=float(delay[i]), deadline=float(deadlines[i]),
@@ -123,17 +133,17 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                     row.update({label: float(v[i]) for label, v in per_run.items()})
                 rows.append(row)
         tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
-            cal_max, cat(ev_res, "normal", "max_monitored"), stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
+            cal_max, healthy, stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
             deadlines, onset, target)]
         describe = ev_res[0]["detectors"][lab]["describe"]
         record = DetectionRecord(
-            threshold=h, calibration=cal_max, normal=cat(ev_res, "normal", "max_monitored"), outcome=outcome,
+            threshold=h, calibration=cal_max, normal=healthy, outcome=outcome,
             delay=delay, t_alarm=t_alarm, coincident=coincident, failure=failure, event=event,
             window=windows.get("window", (cat(ev_res, "normal", "max_window"), cat(ev_res, "attacked", "max_window"))),
             early=windows.get("early", (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early"))),
             excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position),
             level=case.decision_level,
-            monitored=float(spec.sim.horizon) - float(spec.evaluation.commissioning[1]))
+            monitored=(fault if fault is not None else float(spec.sim.horizon)) - t1, fault=fault_alarm)
         stages = {"decision_level": case.decision_level, "max_runs": case.n_eval_max} if case.sequential else {}
         if _runs_alike(record):  # noise-free: every run the same, so the observed rates are the true ones
             stages["runs_alike"] = True

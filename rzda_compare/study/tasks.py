@@ -153,6 +153,7 @@ def _reduce_detectors(lp, traces):
     ev = lp.evaluation
     onset, end = lp.onset, lp.end
     early = min(onset + float(lp.spec.evaluation.early), end)
+    fault = lp.fault_start
     out = {}
     for entry in lp.detector_entries:
         label = entry.label
@@ -163,11 +164,14 @@ def _reduce_detectors(lp, traces):
                 out[label] = {"skipped": reason}
                 continue
             info = det.information()
-            red = {"reads": list(info.reads), "knows": list(info.knows)}
+            red = {"reads": list(info.reads), "knows": list(info.knows),
+                   "uses_design_point": bool(det.uses_design_point)}
             stats, describe = _statistics(lp, det, traces)
             for kind, stat in stats.items():
-                red[kind] = reduce_statistic(traces[kind].t, stat, ev.commissioning[1], onset, end, early)
-                if kind.startswith("calibration"):  # finalize reads the statistic itself of the attacked runs
+                calibration = kind.startswith("calibration")  # healthy runs: a fault is never in them
+                red[kind] = reduce_statistic(traces[kind].t, stat, ev.commissioning[1], onset, end, early,
+                                             None if calibration else fault)
+                if calibration:  # finalize reads the statistic itself of the attacked runs
                     red[kind].pop("stat_window")
             _merge_campaign(red, traces)
             red["describe"] = describe

@@ -64,6 +64,7 @@ from .detector_checks import (
 from .detector_checks import check_bad_input as check_bad_input
 from .detector_checks import check_batch_equals_single as check_batch_equals_single
 from .detector_checks import check_clone as check_clone
+from .detector_checks import check_design_point_declared as check_design_point_declared
 from .detector_checks import check_init_stores_params as check_init_stores_params
 from .detector_checks import check_inputs_not_mutated as check_inputs_not_mutated
 from .detector_checks import check_output_shape as check_output_shape

@@ -185,10 +185,25 @@ def check_quiet_on_nominal_plant(d):
         f"{name}: max |residual| = {peak:.3g} on the attack-free exact nominal plant (bound {QUIET_BOUND})")
 
 
+def check_design_point_declared(d):
+    """A detector that declares ``uses_design_point = False`` gives the same residual at another design point
+    (to round-off): a study then counts each of its conditions once, whatever the design point."""
+    name = _name(d)
+    if d.uses_design_point:
+        return
+    u_p, y = contract_trace(detector=d)
+    setup = _setup_for(d)
+    moved = setup.replace(x_design=tuple(0.8 * np.asarray(setup.x_design, float)))
+    ok, err = _close(d.clone().reset(moved, seed=0).run(u_p, y), _fresh(d).run(u_p, y))
+    assert ok, (f"{name}: declares uses_design_point = False, but its residual changes when the design point "
+                f"moves to 0.8 of its value (max {err:.3g}); declare uses_design_point = True")
+
+
 #: Every check, in the order they run.
 CHECKS = (check_init_stores_params, check_clone, check_update_before_reset, check_output_shape, check_bad_input,
           check_seed_determinism, check_reset_clears_state, check_inputs_not_mutated, check_pickle,
-          check_batch_equals_single, check_run_matches_update, check_quiet_on_nominal_plant)
+          check_batch_equals_single, check_run_matches_update, check_quiet_on_nominal_plant,
+          check_design_point_declared)
 
 
 def check_detector(detector) -> list[dict]:
