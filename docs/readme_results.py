@@ -60,7 +60,8 @@ STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scen
            "worst_case": ("summary", "worst_case"), "worst_case_vdv": ("summary", "worst_case"),
            "operating_points": ("summary",), "references": ("summary",),
            "noise": ("summary",), "mismatch": ("summary",),
-           "park2019": ("summary",), "park2019_tau": ("summary",), "park2019_noisy": ("summary",)}
+           "park2019": ("summary",), "park2019_tau": ("summary",), "park2019_noisy": ("summary",),
+           "delay_vs_false_alarms": ("tradeoff",)}
 #: the detectors of each plant's table in the README, the others named under it
 README_ROWS = 5
 #: the paper's scenarios, and the printed attack (erratum E4) beside scenario A
@@ -71,7 +72,7 @@ _SCENARIO_NAMES = {"paper_a_printed": "A, printed attack"}
 PARK = ("park2019", "park2019_tau", "park2019_noisy")
 
 
-def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park=None):
+def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park=None, delays=None):
     """Copy the tables and specs the README reads into ``docs/results/<study>/``.
 
     ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
@@ -79,9 +80,11 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park
     sweeps are the moderate versions, not these); ``matrices`` a folder holding ``attack_matrix`` and
     ``attack_matrix_vdv``; ``worst`` a folder holding ``worst_case`` and ``worst_case_vdv``, each the folder
     of ``rzda run`` and then ``rzda worst-case`` of its spec; ``park`` a folder holding Park et al.'s studies
-    (:data:`PARK`), whose comparison with the published figures is computed from their traces here.
+    (:data:`PARK`), whose comparison with the published figures is computed from their traces here; ``delays``
+    the folder of ``studies/delay_vs_false_alarms.toml``.
     """
-    outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST) + PARK
+    outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST) + PARK + (
+        "delay_vs_false_alarms",)
     sources = {name: Path(reproduction) / name for name in STUDIES if name not in outside}
     if vdv is not None:
         sources["where_linear_fails_vdv"] = Path(vdv)
@@ -91,6 +94,8 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park
         sources.update({name: Path(matrices) / name for name, _ in MATRICES})
     if worst is not None:
         sources.update({name: Path(worst) / name for name, _ in WORST})
+    if delays is not None:
+        sources["delay_vs_false_alarms"] = Path(delays)
     if park is not None:
         sources.update({name: Path(park) / name for name in PARK})
         _collect_park(Path(park))
@@ -408,6 +413,41 @@ def block_sweeps():
         if rows else ""
 
 
+def block_delays():
+    """Per detector: the mean time between false alarms and Lorden's worst-case delay over the onsets, at two
+    calibration targets (:func:`rzda_compare.conclusions.lorden_table`)."""
+    from rzda_compare.conclusions import lorden_table
+
+    tr = _load("delay_vs_false_alarms", "tradeoff")
+    t = lorden_table(tr) if tr is not None else pd.DataFrame()
+    if not len(t):
+        return ""
+
+    def mtbfa(r):
+        return f"> {fmt(r['mtbfa_hours_lo'], 2)} h (none seen)" if not np.isfinite(r["mtbfa_hours"]) else \
+            f"{fmt(r['mtbfa_hours'], 2)} h"
+
+    def delay(r):
+        return ("≥ " if r["censored"] else "") + f"{fmt(r['lorden_delay'], 3)} s (at {r['worst_onset']:g} s)"
+
+    rows = []
+    targets = [v for v in (0.01, 0.05) if v in set(t["target_far"])]
+    by = {tg: t[t["target_far"] == tg].set_index("detector") for tg in targets}
+    order = by[targets[0]].sort_values("lorden_delay").index if targets else []
+    for det in order:
+        line = [detector_name(det)]
+        for tg in targets:
+            r = by[tg].loc[det]
+            line += [mtbfa(r), delay(r)]
+        rows.append(line)
+    n = int(tr["attack.onset"].nunique())
+    head = (f"{n} onsets, {int(tr['n_free'].max())} attack-free runs each; thresholds at a false-alarm "
+            "probability per run of " + " and ".join(f"{v:g}" for v in targets) + ".\n\n")
+    cols = ["detector"] + [c for v in targets for c in (f"mean time between false alarms ({v:g})",
+                                                          f"worst mean delay ({v:g})")]
+    return head + _md(cols, rows)
+
+
 #: the detectors of the information-set comparison, scored beside the paper's under every change
 NEW_DETECTORS = ("controller_law", "nominal_reference", "zero_dynamics_growth", "disturbance_observer",
                  "augmented_observer (u_p)", "augmented_observer (command)", "controller_replica")
@@ -643,7 +683,7 @@ def block_park():
     return "\n".join(parts).rstrip()
 
 
-BLOCKS = {"summary": block_summary, "scenarios": block_scenarios, "claims": block_claims,
+BLOCKS = {"delays": block_delays, "summary": block_summary, "scenarios": block_scenarios, "claims": block_claims,
           "design_point": block_design_point,
           "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
           "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix,
@@ -670,10 +710,11 @@ def main(argv=None):
     ap.add_argument("--matrices", help="a folder with attack_matrix and attack_matrix_vdv, run as shipped")
     ap.add_argument("--worst", help="a folder with worst_case and worst_case_vdv (rzda run, then rzda worst-case)")
     ap.add_argument("--park", help="a folder with park2019, park2019_tau and park2019_noisy (rzda run)")
+    ap.add_argument("--delays", help="the folder of studies/delay_vs_false_alarms.toml (rzda run)")
     ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
     args = ap.parse_args(argv)
     if args.collect:
-        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst, args.park)
+        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst, args.park, args.delays)
     stale = []
     for page in PAGES:
         text = page.read_text()

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from rzda_compare.conclusions import claim_rows, holds_table, verdict_sentences
 
@@ -279,3 +280,21 @@ def test_a_noise_free_detection_time_says_the_floor_sets_it():
     assert text.endswith("noise-free: the threshold is at least alarm.floor = 0.05, which the residual must first "
                          "exceed, so the floor sets this time, not the detector")
     assert "floor" not in claim_rows(pd.DataFrame(rows), {}, {"detection_time": 0.0})[0][1]
+
+
+def test_lordens_delay_is_the_worst_mean_delay_over_the_onsets_with_the_false_alarms_in_hours():
+    from rzda_compare.conclusions import lorden_table
+
+    rows = []
+    for onset, delays in ((550.0, (4.0, 6.0)), (700.0, (9.0, 7.0)), (800.0, (5.0, 5.0))):
+        for tgt, d, far, cens in ((0.01, delays[0], 0.0, 0.0), (0.05, delays[1], 0.05, 0.1)):
+            rows.append({"detector": "a", "attack.onset": onset, "target_far": tgt, "far": far,
+                         "delay_mean_censored": d, "censored_rate": cens if onset == 700.0 else 0.0,
+                         "monitored": 500.0, "n_free": 200})
+    t = lorden_table(pd.DataFrame(rows)).set_index("target_far")
+    assert t.loc[0.01, "lorden_delay"] == 9.0 and t.loc[0.01, "worst_onset"] == 700.0
+    assert t.loc[0.05, "lorden_delay"] == 7.0 and bool(t.loc[0.05, "censored"]) and not bool(t.loc[0.01, "censored"])
+    # 5 % of 500-s runs: a Poisson rate of -ln(0.95) per 500 s, one false alarm every 2.7 h
+    assert t.loc[0.05, "mtbfa_hours"] == pytest.approx(500.0 / 3600.0 / -np.log(0.95))
+    assert np.isinf(t.loc[0.01, "mtbfa_hours"]) and 0 < t.loc[0.01, "mtbfa_hours_lo"] < np.inf
+    assert lorden_table(pd.DataFrame(rows).drop(columns="attack.onset")).empty

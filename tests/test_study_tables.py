@@ -65,3 +65,19 @@ def test_an_alarm_under_a_fault_detects_it_and_is_not_a_false_alarm(tmp_path):
     # false alarms per hour over the 50 s monitored before the fault, not the whole run
     assert sf.loc["input_drift", "far_per_hour"] == pytest.approx(
         -np.log1p(-sf.loc["input_drift", "far"]) * 3600 / 50.0)
+
+
+def test_the_tradeoffs_mean_delay_counts_a_miss_as_the_whole_window():
+    from rzda_compare.study.tables import _tradeoff
+
+    t_w = np.arange(100.0, 110.0)
+    stat = np.zeros((3, 10))
+    stat[0, 2:] = 5.0  # detected 2 s after the onset
+    stat[1, :] = 0.0  # missed
+    stat[2, :] = 5.0
+    twin = np.zeros((3, 10))
+    pre = np.array([0.0, 0.0, 5.0])  # run 2 alarmed before the onset: not asked
+    rows = _tradeoff(np.linspace(0, 1, 100), np.zeros(3), stat, twin, pre, t_w, np.full(3, 160.0), 100.0, 0.05,
+                     window=10.0)
+    row = next(r for r in rows if r["target_far"] == 0.05)
+    assert row["delay_mean_censored"] == (2.0 + 10.0) / 2 and row["censored_rate"] == 0.5 and row["n_free"] == 3

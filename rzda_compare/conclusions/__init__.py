@@ -8,6 +8,7 @@ DataFrames and its spec); the report's first page and the README's generated blo
 
 from .attacks import attack_matrix_rows, attack_sentences, attack_table, worst_case_sentences, worst_case_table
 from .claims import CLAIM_TOLERANCE, claim_rows
+from .lorden import lorden_table
 from .minute import DEFINITION, minute_lines, needs_words, plant_table
 from .sets import (
     best_per_set,
@@ -26,4 +27,4 @@ __all__ = ["distinct_conditions", "holds_table", "detector_sets", "best_per_set"
            "study_changes",
            "information_table", "change_sentences", "attack_table", "attack_matrix_rows", "attack_sentences",
            "worst_case_table", "worst_case_sentences", "verdict_sentences", "claim_rows", "CLAIM_TOLERANCE",
-           "DEFINITION", "minute_lines", "needs_words", "plant_table"]
+           "DEFINITION", "minute_lines", "needs_words", "plant_table", "lorden_table"]

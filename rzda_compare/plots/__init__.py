@@ -24,6 +24,7 @@ from .detectors import (
     fig_tradeoff,
     fig_worst_case,
 )
+from .lorden import fig_delay_mtbfa
 from .metrics import fig_metric_table
 from .page import (
     METRICS,
@@ -62,4 +63,5 @@ __all__ = ["fig_metric_table", "PAGE", "METRICS", "VERDICT_COLORS", "new_page", 
            "fig_mitigation", "fig_cases", "fig_roc", "fig_detection_table", "fig_information_table",
            "fig_attack_matrix", "fig_worst_case",
            "fig_detector_metrics", "fig_axis",
-           "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff"]
+           "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff",
+           "fig_delay_mtbfa"]

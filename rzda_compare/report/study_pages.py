@@ -266,6 +266,7 @@ def _detector_pages(st):
     pages += _information_pages(st)
     pages += _attack_pages(st)
     pages += _metric_pages(st)
+    pages += _lorden_pages(st)
     sep = _separating_cases(sm)
     if sep and len(st.get("tradeoff", ())):
         labels = plots.verdict_conditions(sm, axes, words)
@@ -282,6 +283,28 @@ def _detector_pages(st):
                            f"attack-free runs reach higher residual maxima in those {early} than the attacked ones; "
                            "the verdict uses the alarm times, not this ranking."))
     return pages
+
+
+def _lorden_pages(st):
+    """Delay against the mean time between false alarms, worst over the onsets (a study sweeping the onset)."""
+    from ..conclusions import lorden_table
+    from ..conclusions.lorden import ONSET
+
+    tr, name = st.get("tradeoff"), _name(st)
+    if tr is None or ONSET not in tr or tr[ONSET].nunique() < 2:
+        return []
+    t = lorden_table(tr)
+    if not len(t):
+        return []
+    onsets = ", ".join(f"{v:g}" for v in sorted(tr[ONSET].unique()))
+    return [_Page(f"{name}/lorden", f"{name}: delay against the mean time between false alarms",
+                  lambda: plots.fig_delay_mtbfa(t, name, subtitle=st["case0"].description),
+                  f"Per detector, one point per calibration target: the mean time between false alarms of the "
+                  f"attack-free runs (per hour of monitored operation, a Poisson rate from the per-run rate) and "
+                  f"the worst, over the onsets {onsets} s, of the mean delay of the runs that had not alarmed before "
+                  "the onset: Lorden's worst-case delay (Basseville & Nikiforov 1993, sec. 6.3) with the history "
+                  "before the onset searched only as far as the runs' noise goes, so a lower bound. A miss counts "
+                  "as the attack's whole window (open marker: some did).")]
 
 
 def _attack_pages(st):

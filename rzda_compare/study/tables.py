@@ -132,9 +132,10 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
                         row[event] = float(failure[i])
                     row.update({label: float(v[i]) for label, v in per_run.items()})
                 rows.append(row)
-        tradeoff += [{**head, "detector": lab, **r} for r in _tradeoff(
+        monitored = (fault if fault is not None else float(spec.sim.horizon)) - t1
+        tradeoff += [{**head, "detector": lab, "monitored": monitored, **r} for r in _tradeoff(
             cal_max, healthy, stat_w, twin_w, cat(ev_res, "attacked", "max_pre"), t_w,
-            deadlines, onset, target)]
+            deadlines, onset, target, float(spec.attack.end) - onset)]
         describe = ev_res[0]["detectors"][lab]["describe"]
         record = DetectionRecord(
             threshold=h, calibration=cal_max, normal=healthy, outcome=outcome,
@@ -143,7 +144,7 @@ def finalize_case(case: Case, results: list[dict]) -> dict:
             early=windows.get("early", (cat(ev_res, "normal", "max_early"), cat(ev_res, "attacked", "max_early"))),
             excursion=(exc_alarm, exc_max), seeds=_bootstrap_seeds(int(spec.sim.seed), case.index, position),
             level=case.decision_level,
-            monitored=(fault if fault is not None else float(spec.sim.horizon)) - t1, fault=fault_alarm)
+            monitored=monitored, fault=fault_alarm)
         stages = {"decision_level": case.decision_level, "max_runs": case.n_eval_max} if case.sequential else {}
         if _runs_alike(record):  # noise-free: every run the same, so the observed rates are the true ones
             stages["runs_alike"] = True
@@ -225,12 +226,15 @@ def _metric_values(case, ev_res):
 TRADEOFF_TARGETS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 
 
-def _tradeoff(cal_max, normal_max, stat_w, twin_w, max_pre, t_w, deadlines, onset, target):
+def _tradeoff(cal_max, normal_max, stat_w, twin_w, max_pre, t_w, deadlines, onset, target, window=np.nan):
     """Detection against false alarms from the same runs: one row per calibration target.
 
     For each target the threshold is calibrated on the calibration runs as the summary's is; the
     held-out false-alarm rate, the share of attacked runs detected by their deadline (attributable
-    alarms, :mod:`rzda_compare.verdict`) and the median delay of the attributable alarms follow.
+    alarms, :mod:`rzda_compare.verdict`) and the median delay of the attributable alarms follow, and the
+    mean delay over the runs that had not alarmed before the onset with a miss counted as the attack's
+    ``window`` [s] (``delay_mean_censored``, a lower bound where ``censored_rate`` > 0): the conditional
+    mean delay of Lorden's worst case (:func:`rzda_compare.conclusions.lorden_table`).
     """
     out = []
     for tgt in sorted({*TRADEOFF_TARGETS, float(target)}):
@@ -241,10 +245,15 @@ def _tradeoff(cal_max, normal_max, stat_w, twin_w, max_pre, t_w, deadlines, onse
         t_alarm = np.where(first >= 0, t_w[np.clip(first, 0, None)], np.nan)
         outcome, delay = classify_runs(t_alarm, max_pre > h, deadlines, onset)
         seen = np.isfinite(delay)
+        judged = outcome != "pre_onset"
+        capped = np.where(seen, np.minimum(delay, window), window)[judged]
         out.append({"target_far": tgt, "threshold": h, "far": float(np.mean(normal_max > h)),
+                    "n_free": int(normal_max.size),
                     "detected_rate": float(np.mean(outcome == "detected")),
                     "pre_onset_rate": float(np.mean(outcome == "pre_onset")),
                     "delay_median": float(np.median(delay[seen])) if seen.any() else np.nan,
+                    "delay_mean_censored": float(np.mean(capped)) if capped.size else np.nan,
+                    "censored_rate": float(np.mean(~seen[judged])) if capped.size else np.nan,
                     "calibrated": bool(abs(tgt - float(target)) < 1e-12)})
     return out
 
