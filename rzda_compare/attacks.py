@@ -296,7 +296,7 @@ class RobustZDA(Attack):
     def resources(self):
         """The nominal model (and the true plant for the printed form); reads the reference only to take ``x*``
         from it at the onset (``x_star`` unset); writes the actuators."""
-        return Resources(model="both" if self.form == "printed" else "nominal",
+        return Resources(model="both" if getattr(self, "form", "corrected") == "printed" else "nominal",
                          reads=("reference",) if self.x_star is None else (), writes=("actuators",))
 
     def _reset(self, setup, rng):

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Constant", "Steps", "Sine", "Ramp", "Shifted", "reference_from_spec", "reference_for"]
+__all__ = ["Constant", "Steps", "Sine", "Ramp", "Shifted", "reference_from_spec", "reference_for",
+           "step_times"]
 
 
 def _pair(v, name):
@@ -202,6 +203,19 @@ class Shifted:
 
     def __repr__(self):
         return f"Shifted({self.base.tolist()}, {self.offset!r})"
+
+
+def step_times(reference):
+    """The times a reference steps [s]: those of :class:`Steps`, through a :class:`Shifted` or
+    :class:`PerOutput` around one; ``()`` for any other kind (a sine or a ramp moves
+    continuously, a constant never)."""
+    if isinstance(reference, Steps):
+        return tuple(reference.times)
+    if isinstance(reference, Shifted):
+        return step_times(reference.offset)
+    if isinstance(reference, PerOutput):
+        return step_times(reference.reference)
+    return ()
 
 
 def reference_for(reference, n_outputs):

@@ -393,3 +393,18 @@ def test_no_sample_between_commissioning_and_the_onset_means_no_alarm_before_it(
     out = reduce_statistic(t, stat, 4.5, 5.0, 10.0, 7.0)
     assert out["max_pre"].tolist() == [0.0, 0.0] and out["max_window"].tolist() == [9.0, 9.0]
     assert reduce_statistic(t, stat, 3.0, 5.0, 10.0, 7.0)["max_pre"].tolist() == [4.0, 4.0]
+
+
+def test_a_rebaselined_residual_pauses_after_a_set_point_step_and_takes_its_new_mean():
+    from rzda_compare.metrics import Evaluation
+
+    ev = Evaluation(commissioning=(0.0, 10.0))
+    t = np.arange(0.0, 40.0)
+    r = np.where(t >= 20.0, 3.0, 1.0)[None, :, None] + np.zeros((2, 1, 1))
+    r[1, 30:, 0] += 0.5  # run 1 moves again after the pause: that is still seen
+    out = ev.rebaselined(t, r, (np.array([1.0]), np.array([0.1])), changes=(20.0,), pause=6.0)
+    assert np.all(out[:, 20:26] == 1.0)  # the pause: held at the baseline's mean
+    assert np.allclose(out[0, 26:], 1.0) and np.allclose(out[1, 30:], 1.5)  # the step's offset is gone
+    assert np.array_equal(out[:, :20], r[:, :20]) and not np.shares_memory(out, r)
+    # no change, no re-baselining
+    assert np.array_equal(ev.rebaselined(t, r, (np.array([1.0]), np.array([0.1])), (), 6.0), r)

@@ -424,3 +424,29 @@ def test_the_wrap_measures_a_line_whole_where_a_font_kerns_across_spaces():
                        for _ in range(rng.randint(0, 60)))
         for avail in [rng.uniform(-0.1, 3.0) for _ in range(4)] + [0.0]:
             assert m._wrap(text, avail) == _wrap_measuring_every_line(m.width, text, avail), (text, avail)
+
+
+def test_the_all_cases_page_draws_the_top_of_the_plants_range_where_a_run_goes_above_it(traces):
+    """With upper = 3.6 cm (h4 at rest is 3.43 cm, the attack takes it to 3.79 cm; h3 stays near 4.16 cm) the line
+    is drawn on h4's panel only, where a run crosses it inside the axes."""
+    by_case = {0: traces, 1: traces}
+    fig = plots.fig_cases(by_case, {0: "a", 1: "b"}, "t", 700.0, 800.0, upper={"h4": 3.6},
+                          upper_label="top of the range")
+    tops = [ax for ax in fig.axes if any(line.get_label() == "top of the range" for line in ax.get_lines())]
+    assert [ax.get_ylabel().split(" ")[0] for ax in tops] == ["h4"]
+    fig = plots.fig_cases(by_case, {0: "a", 1: "b"}, "t", 700.0, 800.0, upper=1e3, upper_label="top of the range")
+    assert not any(line.get_label() == "top of the range" for ax in fig.axes for line in ax.get_lines())
+
+
+def test_the_tradeoff_page_has_one_legend_beside_its_panels_and_tells_every_detector_apart():
+    from rzda_compare.layout import text_outside
+
+    dets = [f"d{i}" for i in range(14)]
+    rows = [{"case": c, "detector": d, "target_far": t, "far": t, "detected_rate": min(1.0, 3 * t),
+             "delay_median": 10.0, "calibrated": t == 0.01} for c in (0, 1, 2) for d in dets
+            for t in (0.005, 0.01, 0.05)]
+    fig = plots.fig_tradeoff(pd.DataFrame(rows), "t", cases=[0, 1, 2], labels={0: "a", 1: "b", 2: "c"})
+    assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+    looks = {(line.get_color(), line.get_marker(), str(line.get_linestyle())) for line in fig.legends[0].get_lines()}
+    assert len(looks) == len(dets)
+    assert text_outside(fig) == []

@@ -33,3 +33,11 @@ def test_the_engine_refuses_a_reference_outside_the_plants_range():
     plant = ft.four_tank()
     with pytest.raises(ValueError, match=r"reference: h1 must lie in \(0, 20\] cm for FourTank \(got 0 at t = 301 s\)"):
         rc.simulate(plant, ft.paper_pi(), rc.Steps(levels=(10.0, 0.0), times=(300.0,)), horizon=400.0, Ts=1.0)
+
+
+def test_step_times_are_those_of_a_steps_reference_however_wrapped():
+    from rzda_compare.references import Constant, Shifted, Sine, Steps, step_times
+
+    steps = Steps([0.0, 1.0, 2.0], [550.0, 800.0])
+    assert step_times(reference_for(Shifted([10.0, 10.0], reference_for(steps, 2)), 2)) == (550.0, 800.0)
+    assert step_times(Constant(10.0)) == () and step_times(Sine(10.0, 1.0, 0.01)) == ()

@@ -406,3 +406,26 @@ def test_a_folder_a_run_is_writing_to_is_reported_only_when_the_run_has_ended(sm
         with pytest.raises(ReportError, match=r"a study is running in this folder \(pid \d+\); its tables are not"):
             build_report(smoke, tmp_path / "r.pdf")
     assert writer_of(smoke) is None and not (tmp_path / "r.pdf").exists()
+
+
+def test_a_verdict_map_of_many_conditions_gets_one_page_per_calibration_policy(smoke):
+    """More than MAP_CASES conditions on one map are unreadable at screen size: one map per policy instead, the
+    first keeping the key the summary cites."""
+    from rzda_compare.report.folders import load_study_folder
+    from rzda_compare.report.study_pages import MAP_CASES, _detector_pages
+
+    st = load_study_folder(smoke)
+    one = st["summary"][st["summary"]["case"] == st["summary"]["case"].min()]
+    n = MAP_CASES // 2 + 1  # per policy: two policies hold more than MAP_CASES conditions
+    rows = [one.assign(case=2 * k + p, **{"noise.noise_std": 0.01 * k, "calibration.policy": pol})
+            for k in range(n) for p, pol in enumerate(("per_case", "commissioned"))]
+    st = {**st, "summary": pd.concat(rows, ignore_index=True), "tradeoff": pd.DataFrame()}
+    pages = {p.key: p for p in _detector_pages(st)}
+    name = st["spec"]["name"]
+    assert {f"{name}/verdict", f"{name}/verdict:commissioned", f"{name}/delays",
+            f"{name}/delays:commissioned"} <= set(pages)
+    fig = pages[f"{name}/verdict:commissioned"].make()
+    assert "calibration commissioned" in fig.texts[0].get_text()
+    st["summary"] = st["summary"][st["summary"]["case"] < MAP_CASES]  # few enough: one map
+    keys = [p.key for p in _detector_pages(st)]
+    assert f"{name}/verdict" in keys and not any(k.startswith(f"{name}/verdict:") for k in keys)

@@ -86,12 +86,19 @@ def minute_lines(fair, bold=True):
         line += (f"; it does not pass under {', '.join(broke)}." if broke and len(broke) < b['change'].nunique()
                  else ".")
         lines.append(line)
-        if "calibration.policy" in sm and (sm["calibration.policy"] == "commissioned").any():
-            com = sm[sm["calibration.policy"] == "commissioned"]
-            cs = com.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
-            cb = max((d for d in cs.index if not sets.loc[d, "oracle"]), key=lambda d: cs[d], default=None)
-            if cb is not None:
-                commissioned.append(f"{cs[cb]} of {int((com.detector == cb).sum())} ({detector_name(cb)})")
+        best_fixed = {}
+        for pol in ("commissioned", "rebaselined"):
+            if "calibration.policy" in sm and (sm["calibration.policy"] == pol).any():
+                com = sm[sm["calibration.policy"] == pol]
+                cs = com.groupby("detector", sort=False)["verdict"].agg(lambda v: int(v.isin(HOLDS).sum()))
+                cb = max((d for d in cs.index if not sets.loc[d, "oracle"]), key=lambda d: cs[d], default=None)
+                if cb is not None:
+                    best_fixed[pol] = (cs[cb], int((com.detector == cb).sum()), detector_name(cb))
+        if "commissioned" in best_fixed:
+            k, m, who = best_fixed["commissioned"]
+            again = best_fixed.get("rebaselined")
+            commissioned.append(f"{k} of {m} ({who}" + (f"; {again[0]} re-baselined after the operator's step"
+                                                        if again else "") + ")")
         if oracles:
             o = max(oracles, key=lambda d: _share(per, score, d))
             _, k, m = _share(per, score, o)
@@ -105,7 +112,7 @@ def minute_lines(fair, bold=True):
                      f" passes in {where}.")
     if commissioned:
         lines.append("Commissioned once at the design conditions instead, the best passes in "
-                     + " and ".join(commissioned) + ": a legitimate change after commissioning looks like an attack.")
+                     + " and ".join(commissioned) + ": a change after commissioning looks like an attack.")
     lines.append("Not searched, so not shown resisted: attacks outside the robust-ZDA family (on the sensors, "
                  "through the controller).")
     return lines[:5]

@@ -224,7 +224,8 @@ def change_sentences(summary, changes, reference, by="calibration.policy"):
         return []
     sm = distinct_conditions(summary.assign(held=verdict(summary).isin(HOLDS), change=changes.values))
     sm = sm[sm["status"] != "skipped"] if "status" in sm else sm
-    words = {"per_case": "per case", "commissioned": "commissioned", "campaign": "campaign"}
+    words = {"per_case": "per case", "commissioned": "commissioned", "campaign": "campaign",
+             "rebaselined": "re-baselined"}
     n = sm.groupby([by, "detector", "change"], sort=False)["held"].agg(["sum", "size"]) if by in sm else \
         sm.assign(_g="all").groupby(["_g", "detector", "change"], sort=False)["held"].agg(["sum", "size"])
     out = []
@@ -276,6 +277,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
     oracles = set(detector_sets(summary).query("oracle").index)
     out = []
     words = {"per_case": "calibrated per case", "commissioned": "commissioned once at the design conditions",
+             "rebaselined": "commissioned once, re-baselined after each set-point step the operator makes",
              "campaign": "commissioned on a campaign with legitimate changes",
              "all": ""}
 

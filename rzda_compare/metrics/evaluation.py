@@ -122,6 +122,28 @@ class Evaluation:
                 return out
         return self.statistic_of(t, self.standardize(t, r, baseline))
 
+    def rebaselined(self, t, r, baseline, changes, pause):
+        """The residual ``r`` ``(B, N, n_r)`` as a detector that re-baselines after known set-point changes sees it.
+
+        For each change at ``ts`` in ``changes`` [s]: over ``[ts, ts + pause)`` monitoring pauses (the residual
+        is held at the baseline's mean, so its standardised value is 0), the mean of the residual over the
+        pause's second half, ``[ts + pause / 2, ts + pause)``, becomes the baseline's mean from ``ts + pause``
+        on (per run and channel; the baseline's scale is kept).  An attack during a pause is not seen until it
+        ends, the price of the re-estimate.  ``baseline`` is the fixed ``(mean, std)`` of :meth:`baseline`.
+        """
+        t = np.asarray(t)
+        r = np.array(r, float)
+        mean0 = np.asarray(baseline[0], float)
+        for ts in changes:
+            hold = (t >= ts - 1e-9) & (t < ts + pause - 1e-9)
+            est = (t >= ts + pause / 2 - 1e-9) & (t < ts + pause - 1e-9)
+            if not est.any():
+                continue
+            shift = r[:, est, :].mean(axis=1, keepdims=True) - mean0
+            r[:, hold, :] = mean0
+            r[:, t >= ts + pause - 1e-9, :] -= shift
+        return r
+
     def baseline(self, t, r):
         """A fixed baseline ``(mean, std)``, each ``(n_r,)``: the commissioning window of all runs ``r`` pooled."""
         sel = self._window_mask(t)

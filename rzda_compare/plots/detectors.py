@@ -222,27 +222,35 @@ def fig_tradeoff(tradeoff, title, cases=None, labels=None, subtitle=""):
     else:
         panels = [(data[data["case"] == c], "detected_rate", "detected by the deadline [-]",
                    (labels or {}).get(c, f"case {c}")) for c in cases]
+    # one legend for every panel, beside them; each detector its own colour, marker and dash (14 colours alone
+    # are too alike to tell apart)
     fig, axes = new_page(1, len(panels), title=f"{title}: detection against false alarms", subtitle=subtitle,
-                         wspace=0.25, top=0.84, bottom=0.4)
+                         wspace=0.3, top=0.84, bottom=0.3, right=0.8)
+    dets = list(dict.fromkeys(data["detector"]))
+    look = {det: (_MARKERS[i % len(_MARKERS)], ("-", "--", ":", "-.")[(i // len(_MARKERS)) % 4])
+            for i, det in enumerate(dets)}
     for ax, (d, col, ylabel, name) in zip(axes[0], panels, strict=True):
-        shared = {}
         for det, g in d.groupby("detector", sort=False):
             g = g.sort_values("far")
-            k = shared[colors[det]] = shared.get(colors[det], -1) + 1  # a colour already used here: another dash
-            ax.plot(g["far"], g[col], lw=1.4, marker="o", ms=3, mfc="white", color=colors[det],
-                    ls=("-", "--", ":", "-.")[k % 4], label=detector_name(det), clip_on=False)
+            marker, dash = look[det]
+            ax.plot(g["far"], g[col], lw=1.2, marker=marker, ms=3.5, mfc="white", color=colors[det], ls=dash,
+                    label=detector_name(det), clip_on=False)
             own = g[g["calibrated"].astype(bool)] if "calibrated" in g else g.iloc[:0]
-            ax.plot(own["far"], own[col], ls="none", marker="o", ms=5, color=colors[det], clip_on=False)
+            ax.plot(own["far"], own[col], ls="none", marker=marker, ms=5.5, color=colors[det], clip_on=False)
         ax.set_xscale("symlog", linthresh=0.01)
         ax.set_xlim(0, 1)
         ax.set_xlabel("false-alarm rate, held-out attack-free runs [-]")
         ax.set_ylabel(ylabel)
         if col == "detected_rate":
             ax.set_ylim(0, 1.04)
-        ax.set_title("\n".join(textwrap.wrap(str(name), 50)), fontsize=9)
-        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2 if len(panels) < 3 else 1,
-                  frameon=False)
+        ax.set_title("\n".join(textwrap.wrap(str(name), 40)), fontsize=9)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=6.5, loc="upper left", bbox_to_anchor=(0.81, 0.84), frameon=False)
     return fig
+
+
+#: markers that tell detectors of alike colours apart
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X")
 
 
 def _one_line(row, c):

@@ -147,6 +147,19 @@ def _zoom(ax, tr, normal, j, band, alarm, onset):
     ins.set_title("zoom: the alarm", fontsize=7, pad=2)
 
 
+def _upper_line(ax, name, upper, series, label):
+    """The upper limit of signal ``name`` (``upper``: a number or ``{signal: number}``) as a thin dashed line
+    where one of ``series`` goes above it inside the axes' limits; the limit, or ``None`` where none is given."""
+    top = upper.get(name) if isinstance(upper, dict) else upper
+    top = float(top) if top is not None and np.isfinite(top) else None
+    if top is not None:
+        lo, hi = ax.get_ylim()
+        if lo < top < hi and any(np.nanmax(np.asarray(y, float)) > top for y in series):
+            ax.axhline(top, color=style.EVENT_COLORS["saturation"], lw=0.7, ls=(0, (4, 3)), label=label)
+            ax.set_ylim(lo, hi)
+    return top
+
+
 def fig_zero_and_unmeasured(traces, title, onset, end, *, names=None, clip=(), failure=None, subtitle="",
                             upper=None, upper_label="upper limit"):
     """Zero coordinates (top) and the plant's unmeasured signals (bottom), one line per run kind.
@@ -177,13 +190,7 @@ def fig_zero_and_unmeasured(traces, title, onset, end, *, names=None, clip=(), f
         plot_run_kinds(ax, first.t, {k: tr.signals[name][0] for k, tr in traces.items()}, names=names, clip=clip)
         ax.set_ylabel(style.signal_label(name, _unit(first, name), "not measured"))
         plot_attack_window(ax, onset, end, label=False)
-        top = upper.get(name) if isinstance(upper, dict) else upper
-        top = float(top) if top is not None and np.isfinite(top) else None
-        if top is not None:
-            lo, hi = ax.get_ylim()
-            if lo < top < hi and any(np.nanmax(tr.signals[name][0]) > top for tr in traces.values()):
-                ax.axhline(top, color=style.EVENT_COLORS["saturation"], lw=0.7, ls=(0, (4, 3)), label=upper_label)
-                ax.set_ylim(lo, hi)
+        top = _upper_line(ax, name, upper, [tr.signals[name][0] for tr in traces.values()], upper_label)
         if failure is not None:
             event, times = failure
             for kind, te in times.items():
@@ -237,11 +244,13 @@ def fig_recovery_signal(traces, title, onset, end, *, names=None, subtitle=""):
     return fig
 
 
-def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle=""):
+def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle="", upper=None,
+              upper_label="upper limit"):
     """Every case of a swept scenario on one page: zero coordinates (top) and unmeasured signals (bottom).
 
     A run kind whose trace is the same in every case is drawn once; one that differs is drawn per case in
-    its colour with a line style per case, labelled by ``labels[case]``.
+    its colour with a line style per case, labelled by ``labels[case]``.  ``upper``: the unmeasured signals'
+    upper limit, drawn where a run goes above it (as :func:`fig_zero_and_unmeasured`).
     """
     names = names or {}
     cases = sorted(traces_by_case)
@@ -282,6 +291,9 @@ def fig_cases(traces_by_case, labels, title, onset, end, *, names=None, subtitle
                 continue
             plot_attack_window(ax, onset, end, label=i == 0 and j == 0)
             name = (zn[j] if j < len(zn) else f"z{j + 1}") if i == 0 else hidden[j]
+            if i == 1:
+                _upper_line(ax, name, upper, [tr.signals[name][0] for trs in traces_by_case.values()
+                                              for tr in trs.values()], upper_label)
             ax.set_ylabel(style.signal_label(name, _unit(any_tr, name), "zero dynamics" if i == 0 else "not measured"))
         axes[1, j].set_xlabel("time [s]")
     page_legend(fig, axes, ncol=3)

@@ -53,7 +53,7 @@ def _csv(p, folder=None):
     if not data.endswith(b"\n"):
         raise ReportError(f"{p}: is cut short (its last line is incomplete); {rerun}")
     try:
-        return pd.read_csv(p)
+        return pd.read_csv(p, low_memory=False)  # whole columns: a flag only some rows carry keeps one type
     except pd.errors.EmptyDataError:
         return pd.DataFrame()
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:

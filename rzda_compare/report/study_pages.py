@@ -166,7 +166,8 @@ def _scenario_pages(st, enums=None):
         pages.append(_Page(f"{name}/cases", f"{name}: all {sc['case'].nunique()} cases",
                            lambda: plots.fig_cases({c: _ordered(t, spec) for c, t in st["traces"].items()}, labels,
                                                    name, onset, end, names=names,
-                                                   subtitle=spec.description),
+                                                   subtitle=spec.description, upper=_y_limit(spec),
+                                                   upper_label="top of the plant's range"),
                            "Every case of the sweep on one page: the run kinds that differ between cases are drawn "
                            "once per case (line style per case); the others once."))
     return pages
@@ -239,10 +240,15 @@ def _detector_pages(st):
                            "separates every attacked run from every attack-free one, 0.5 is a coin."))
     # panels: the calibration policy and the mismatch (two or three values each), at most four panels (else the
     # one with more values alone); the last runs across the page
-    facets = sorted((a for a in ("calibration.policy", "plant.mismatch") if a in axes and 2 <= sm[a].nunique() <= 3),
+    facets = sorted((a for a in ("calibration.policy", "plant.mismatch") if a in axes and 2 <= sm[a].nunique() <= 4),
                     key=lambda a: (sm[a].nunique(), a == "plant.mismatch"))
     while len(facets) > 1 and np.prod([sm[a].nunique() for a in facets]) > 4:
         facets = facets[1:]
+    # a map of more conditions than a page shows readably: one page per calibration policy, the mismatch as its
+    # panels (the first page keeps the key the summary cites)
+    split = ("calibration.policy" in axes and sm["case"].nunique() > MAP_CASES
+             and 2 <= sm["calibration.policy"].nunique() <= 4)
+    inner = [a for a in ("plant.mismatch",) if a in axes and 2 <= sm[a].nunique() <= 3] if split else facets
     words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
     v = distinct_conditions(sm).assign(verdict=verdict(distinct_conditions(sm)))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
@@ -251,18 +257,25 @@ def _detector_pages(st):
     if len(rest) > 1:
         first = plots.verdict_conditions(sm, rest, words, every=True)[sm["case"].min()]
         cap += f" 'as designed' is the first case: {first}; other columns name what differs from it."
-    pages.append(_Page(f"{name}/verdict", f"{name}: verdict map (where each detector holds)",
-                       lambda: plots.fig_verdict(sm, name, facets=facets, names=words), cap))
+    parts = list(sm.groupby("calibration.policy", sort=False)) if split else [(None, sm)]
+
+    def maps(key, what, layer, text):
+        for i, (policy, g) in enumerate(parts):
+            how = "" if policy is None else f", calibration {str(policy).replace('_', ' ')}"
+            pages.append(_Page(f"{name}/{key}" if i == 0 else f"{name}/{key}:{policy}", f"{name}: {what}{how}",
+                               lambda g=g, how=how: plots.fig_verdict(g, f"{name}{how}", facets=inner, names=words,
+                                                                      layer=layer), text))
+
+    maps("verdict", "verdict map (where each detector holds)", "verdict", cap)
     if "delay_median" in sm:
         dl = sm["deadline"].dropna() if "deadline" in sm else pd.Series(dtype=float)
-        pages.append(_Page(f"{name}/delays", f"{name}: detection delays against the deadline",
-                           lambda: plots.fig_verdict(sm, name, facets=facets, names=words, layer="delay"),
+        maps("delays", "detection delays against the deadline", "delay",
                            "Per case and detector: the median delay of the first attributable alarm (an alarm the "
                            "attack-free twin does not raise) over the detected and late runs, and below it the "
                            "longest, in seconds after the onset"
                            + (f"; the deadline is {float(dl.iloc[0]):g} s (or the plant's failure, if earlier)"
                               if len(dl) else "") + ". Green: every delay within the deadline; orange: some "
-                           "later; grey: no run detected. The verdict map has the missed and false-alarm rates."))
+                           "later; grey: no run detected. The verdict map has the missed and false-alarm rates.")
     pages += _information_pages(st)
     pages += _attack_pages(st)
     pages += _metric_pages(st)
@@ -283,6 +296,10 @@ def _detector_pages(st):
                            f"attack-free runs reach higher residual maxima in those {early} than the attacked ones; "
                            "the verdict uses the alarm times, not this ranking."))
     return pages
+
+
+#: The most conditions one verdict map shows on a page; a study with more gets one map per calibration policy.
+MAP_CASES = 24
 
 
 def _lorden_pages(st):

@@ -27,6 +27,7 @@ from .files import (
 from .model import AttackSpec, Component, DisturbanceEntry, Entry, PlantModel, PlantSpec, Spec, json_schema
 from .schema import CALIBRATION_POLICIES as CALIBRATION_POLICIES
 from .schema import COMPONENT_DEFAULTS as COMPONENT_DEFAULTS
+from .schema import FIXED_POLICIES as FIXED_POLICIES
 from .schema import (
     SCHEMA,
     SECTIONS,

@@ -26,9 +26,12 @@ SpecError = ParamError
 
 
 _NUM = (int, float)
-#: How thresholds are set: on attack-free runs of each case, once at the design conditions, or on a
-#: commissioning campaign at the design conditions that also runs declared legitimate changes.
-CALIBRATION_POLICIES = ("per_case", "commissioned", "campaign")
+#: How thresholds are set: on attack-free runs of each case, once at the design conditions, on a
+#: commissioning campaign at the design conditions that also runs declared legitimate changes, or once at the
+#: design conditions with the baseline re-estimated after each set-point change the operator makes.
+CALIBRATION_POLICIES = ("per_case", "commissioned", "campaign", "rebaselined")
+#: The policies that fix the baseline and thresholds once at the design conditions.
+FIXED_POLICIES = ("commissioned", "campaign", "rebaselined")
 
 #: A number as TOML gives it: an integer stays an integer (a case's id hashes the values as given).
 Number = int | float
@@ -154,10 +157,15 @@ class EvaluationSection(Section):
 class CalibrationSection(Section):
     """``[calibration]``: how thresholds are set."""
 
-    policy: Literal["per_case", "commissioned", "campaign"] = _f(
+    policy: Literal["per_case", "commissioned", "campaign", "rebaselined"] = _f(
         "per_case", "per_case: thresholds on attack-free runs of each case; commissioned: baseline and "
         "thresholds fixed once at the design conditions and used unchanged; campaign: as commissioned, the "
-        "thresholds set on a commissioning campaign that also runs the conditions of calibration.campaign")
+        "thresholds set on a commissioning campaign that also runs the conditions of calibration.campaign; "
+        "rebaselined: as commissioned, and after each set-point change the operator makes (a step of the "
+        "reference, known where the controller is) monitoring pauses for calibration.pause and the baseline's "
+        "mean is estimated again")
+    pause: Number = _f(100.0, "rebaselined: how long monitoring pauses after a set-point change; the residual's "
+                       "mean over the pause's second half becomes the baseline's", "s", gt=0)
     campaign: list[dict] = _f(
         [], "campaign: the legitimate variation the operator expects, one table per condition {label, reference, "
         "disturbances}: a [reference] table giving the change from the design point (levels = [0, 1]: a step of "

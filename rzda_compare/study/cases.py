@@ -279,6 +279,8 @@ def _identity(spec):
     cal = dict(spec.get("calibration", {}))
     if cal.get("policy") != "campaign":
         cal.pop("campaign", None)
+    if cal.get("policy") != "rebaselined":
+        cal.pop("pause", None)  # no other policy reads it
     drop = {"worst_case"} | {k for k in ("components", "metrics") if not spec.get(k)}  # none: as before they existed
     if not (spec.get("sequential") or {}).get("max_runs"):
         drop.add("sequential")  # a fixed design: as before the section existed

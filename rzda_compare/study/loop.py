@@ -15,8 +15,8 @@ import numpy as np
 from ..detector import DetectorSetup
 from ..engine import MeasurementNoise, simulate
 from ..metrics import AlarmRule, Evaluation, Metric, alarm_margin, calibrate_threshold
-from ..references import Constant, Shifted, reference_for, reference_from_spec
-from ..spec import Spec, build, build_controller, build_plants, reference_table
+from ..references import Constant, Shifted, reference_for, reference_from_spec, step_times
+from ..spec import FIXED_POLICIES, Spec, build, build_controller, build_plants, reference_table
 from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
 from .shared import remember_key, shared, simulation_spec
@@ -166,14 +166,24 @@ class Loop:
 
     @property
     def policy(self):
-        """The calibration policy, ``"per_case"``, ``"commissioned"`` or ``"campaign"`` (see :meth:`simulate`)."""
+        """The calibration policy, ``"per_case"``, ``"commissioned"``, ``"campaign"`` or ``"rebaselined"`` (see
+        :meth:`simulate`)."""
         return self.spec.calibration.policy
 
     @property
     def fixed(self):
         """True when the baseline and thresholds are fixed once at the design conditions (``commissioned``, and
         ``campaign``, whose thresholds also see the campaign's conditions)."""
-        return self.policy in ("commissioned", "campaign")
+        return self.policy in FIXED_POLICIES
+
+    def set_point_changes(self):
+        """When the operator changes the set-point after commissioning [s]: the step times of the evaluation
+        runs' reference (a reference of another kind changes none), where the ``rebaselined`` policy re-estimates
+        the baseline (``()`` under another policy)."""
+        if self.policy != "rebaselined":
+            return ()
+        t1 = float(self.evaluation.commissioning[1])
+        return tuple(t for t in step_times(self.reference) if t >= t1 - 1e-9)
 
     def campaign_size(self):
         """Conditions of the commissioning campaign: the quiet design conditions and ``calibration.campaign``."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 import threading
 import weakref
 
+from ..spec.schema import FIXED_POLICIES
+
 __all__ = ["simulation_spec", "shared_work", "shared", "trace_key", "remember_key"]
 
 #: The work that the tasks of one group share (:func:`shared_work`), per thread: ``None`` outside a group.
@@ -27,9 +29,10 @@ _NOT_SIMULATED = ("name", "description", "claims", "evaluation", "calibration", 
 def simulation_spec(spec, part, condition=0):
     """What the runs of a case's ``part`` are simulated from: its spec without the sections no simulation reads
     (detectors, evaluation, requirements...) and, for the calibration runs, what the policy makes of them: under
-    a fixed policy (commissioned, campaign) the design conditions, not the case's reference and disturbances,
-    and campaign ``condition`` (0: the quiet design conditions).  Two cases with equal values simulate the same
-    runs (the cases of a sweep over calibration policies, or over the variations a fixed policy does not see).
+    a fixed policy (commissioned, campaign, rebaselined) the design conditions, not the case's reference and
+    disturbances, and campaign ``condition`` (0: the quiet design conditions).  Two cases with equal values
+    simulate the same runs (the cases of a sweep over calibration policies, or over the variations a fixed
+    policy does not see).
 
     Returns
     -------
@@ -38,7 +41,7 @@ def simulation_spec(spec, part, condition=0):
     d = {k: v for k, v in spec.model_dump().items() if k not in _NOT_SIMULATED}
     if part == "calibration":
         cal = spec.calibration
-        fixed = cal.policy in ("commissioned", "campaign")
+        fixed = cal.policy in FIXED_POLICIES
         d["calibration"] = {"fixed": fixed, "condition": cal.model_dump()["campaign"][condition - 1]
                             if fixed and condition else None}
         if fixed:

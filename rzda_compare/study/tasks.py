@@ -144,7 +144,12 @@ def _statistics(lp, det, traces):
         out, describe = _residuals(lp, det, trs, kinds)
         res.update(out)
     baseline = ev.baseline(lp.baseline_trace().t, res["baseline"]) if lp.fixed else None
-    stats = {kind: ev.standardized_statistic(tr.t, res[kind], baseline) for kind, tr in traces.items()}
+    changes, pause = lp.set_point_changes(), float(lp.spec.calibration.pause)
+    stats = {}
+    for kind, tr in traces.items():  # the rebaselined policy: the baseline re-estimated after each set-point step
+        r = res[kind] if not changes or kind.startswith("calibration") else ev.rebaselined(tr.t, res[kind],
+                                                                                            baseline, changes, pause)
+        stats[kind] = ev.standardized_statistic(tr.t, r, baseline)
     return stats, (det.describe() if describe is None else describe)
 
 
