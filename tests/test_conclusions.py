@@ -280,6 +280,8 @@ def test_a_noise_free_detection_time_says_the_floor_sets_it():
     assert text.endswith("noise-free: the threshold is at least alarm.floor = 0.05, which the residual must first "
                          "exceed, so the floor sets this time, not the detector")
     assert "floor" not in claim_rows(pd.DataFrame(rows), {}, {"detection_time": 0.0})[0][1]
+    at_once = [{**rows[0], "detection_time": 0.0}]  # the printed attack's step: seen at the onset, floor or not
+    assert "floor" not in claim_rows(pd.DataFrame(at_once), {}, {"detection_time": 0.0}, None, 0.05)[0][1]
 
 
 def test_lordens_delay_is_the_worst_mean_delay_over_the_onsets_with_the_false_alarms_in_hours():

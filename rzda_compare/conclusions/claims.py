@@ -62,7 +62,7 @@ def claim_rows(scenario, run_names=None, claims=None, failure_event=None, floor=
                                                        ("pre_onset", "alarmed before the onset")) if counts[k])
         text = (f"median {fmt(med, 3)} s after the onset; {counts['detected']} of {len(det)} runs detected by the "
                 "deadline" + (f" ({how})" if how else "") if seen.any() else f"not detected in {len(det)} runs")
-        if floor is not None and seen.any():
+        if floor is not None and seen.any() and med > 0:  # an alarm at the onset was not held back by the floor
             text += (f"; noise-free: the threshold is at least alarm.floor = {floor:g}, which the residual must "
                      "first exceed, so the floor sets this time, not the detector")
         rows.append(["detection time" + (f" (paper: {p:g} s)" if p is not None else ""), text,
