@@ -36,7 +36,7 @@ def test_the_sentences_name_who_holds_most_and_what_beats_the_paper():
     assert text[0] == ("Four tank, calibrated per case: input drift passes in 2 of 2 conditions (0 failed, 0 "
                        "undecided), median delay 5 s, no false alarm where it passes.")
     assert text[1] == "The paper's detector passes in 1 of 2 (misses in 1)."
-    assert text[2] == "Passes in more conditions than the paper's detector: input drift (2 of 2)."
+    assert text[2] == "Passes in a larger share of its conditions than the paper's detector: input drift (2 of 2)."
     assert text[3].endswith("no detector passes in any of the 2 conditions; of their 6 (detector, condition) pairs 6 "
                             "fail.")
     # 40 runs without an alarm or a miss cannot pass a 5 % budget (the interval reaches 8.8 %): undecided

@@ -287,6 +287,7 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
     def held(row, n):
         fa = ("no false alarm where it passes" if row["far_max"] == 0 else
               f"false alarms at most {_pct(row['far_max'])} where it passes")
+        n = int(row["cases"])  # its own distinct conditions (fewer where the design point changes nothing for it)
         return (f"{name(row['detector'])} passes in {row['holds']} of {n} conditions ({row['fails']} failed, "
                 f"{row['undecided']} undecided), "
                 f"median delay {_s(row['delay_median'])}, {fa}")
@@ -296,7 +297,8 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
         how = words.get(str(key), f"{by} {key}")
         head = f"{plant + ', ' if plant else ''}{how}".strip(", ")
         head = head[:1].upper() + head[1:]
-        order = g.sort_values(["holds", "fails", "delay_median"], ascending=[False, True, True])
+        g = g.assign(share=g["holds"] / g["cases"].clip(lower=1), fail_share=g["fails"] / g["cases"].clip(lower=1))
+        order = g.sort_values(["share", "fail_share", "delay_median"], ascending=[False, True, True])
         real, oracle = order[~order["detector"].isin(oracles)], order[order["detector"].isin(oracles)]
         best = real.iloc[0] if len(real) else order.iloc[0]
         oracle_holds = bool(len(real) and len(oracle) and oracle.iloc[0]["holds"])
@@ -320,11 +322,12 @@ def verdict_sentences(summary, plant="", by="calibration.policy", reference=None
                                            f"false alarms in {p['false_alarms']}" if p["false_alarms"] else "") if x)
             und = f"undecided in {p['undecided']}" if p["undecided"] else ""
             breaks = ", ".join(x for x in (breaks, und) if x)
-            out.append(f"The paper's detector passes in {p['holds']} of {n}" + (f" ({breaks})." if breaks else "."))
-            better = g[g["holds"] > p["holds"]]
+            out.append(f"The paper's detector passes in {p['holds']} of {int(p['cases'])}"
+                       + (f" ({breaks})." if breaks else "."))
+            better = g[g["share"] > p["share"]]
             if len(better):
-                out.append("Passes in more conditions than the paper's detector: " + "; ".join(
-                    f"{name(r['detector'])} ({r['holds']} of {n})" for _, r in better.iterrows()) + ".")
+                out.append("Passes in a larger share of its conditions than the paper's detector: " + "; ".join(
+                    f"{name(r['detector'])} ({r['holds']} of {int(r['cases'])})" for _, r in better.iterrows()) + ".")
             else:
-                out.append("No detector passes in more conditions than the paper's.")
+                out.append("No detector passes in a larger share of its conditions than the paper's.")
     return out

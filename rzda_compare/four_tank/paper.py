@@ -138,7 +138,8 @@ BEHNIA2025 = Behnia2025(
     studies=_SCENARIOS + _VARIANTS + ("detectors_at_design_point", "operating_points", "references", "noise",
                           "where_linear_fails"),
     as_shipped=_SCENARIOS + _VARIANTS + ("detectors_at_design_point", "where_linear_fails"),
-    moderate={"sim.n_runs": 30, "calibration.n_runs": 100},
+    moderate={"sim.n_runs": 30, "calibration.n_runs": 100, "sequential.max_runs": None,
+              "sequential.stage_runs": None},
     quick={"sim.Ts": 1.0, "sim.n_runs": 2, "sim.block_runs": 10, "calibration.n_runs": 20,
            "calibration.target_far": 0.05, "sequential.max_runs": None, "sequential.stage_runs": None},
     # the fair test keeps its policies and variations under --quick: 8 of 32 cases

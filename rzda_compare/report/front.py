@@ -253,12 +253,12 @@ def _summary_pages(studies, where, rep, enums, title, header, renumber=None):
               + [[f"{i + 1}. {x}"] for i, x in enumerate(minute)], [1.0], None, fontsize=7.5)
         for st in fair:
             header, rows, never, cap = plant_table(st["summary"], st["spec"])
-            if rows:
+            if rows:  # the heading one line; what the cells count under the table
                 n = len(header) - 4
-                block(f"{_plant_words(st)} ({_name(st)}): {cap}", rows, [0.17, 0.25] + [0.4 / n] * n + [0.09, 0.09],
+                block(f"{_plant_words(st)} ({_name(st)})", rows, [0.17, 0.25] + [0.4 / n] * n + [0.09, 0.09],
                       header)
-            if never:
-                block(f"{_plant_words(st)}: passes nowhere", [[", ".join(never)]], [1.0], None, fontsize=7.5)
+            notes = [f"{cap[:1].upper()}{cap[1:]}."] + ([f"Passes nowhere: {', '.join(never)}."] if never else [])
+            block(f"{_plant_words(st)}: how to read it", [[x] for x in notes], [1.0], None, fontsize=7.5)
     if lines:
         block("The verdict in sentences, written from the tables", [[x] for x in lines + ([req] if req else [])],
               [1.0], None, fontsize=7.5)
