@@ -138,8 +138,12 @@ class Requirements:
         """The requirements of a validated spec (``[requirements]``; see ``studies/README.md`` for the defaults)."""
         req = spec.requirements
         budget = req.far_budget
-        if req.far_per_hour is not None:
-            monitored = float(spec.sim.horizon) - float(spec.evaluation.commissioning[1])
+        if req.far_per_hour is not None:  # over the time monitored for false alarms: to the end, or to a fault
+            from .study.loop import fault_start
+
+            fault = fault_start(spec)
+            end = float(spec.sim.horizon) if fault is None else fault
+            monitored = end - float(spec.evaluation.commissioning[1])
             budget = cls.per_run(req.far_per_hour, monitored)
         if budget is None:
             budget = float(spec.calibration.target_far)

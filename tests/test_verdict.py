@@ -111,6 +111,10 @@ def test_a_rate_per_hour_is_a_per_run_probability():
     assert Requirements.from_spec(validate_spec(spec)).far_budget == pytest.approx(1 - np.exp(-0.1 * 500 / 3600))
     default = validate_spec({**spec, "requirements": {}})
     assert Requirements.from_spec(default).far_budget == 0.01  # default: the calibration target
+    # with a fault from 900 s the false alarms are counted over the 200 s before it
+    wear = {"kind": "actuator_drift", "role": "fault", "params": {"size": -0.05, "start": 900.0, "stop": 1100.0}}
+    faulty = validate_spec({**spec, "disturbances": [wear]})
+    assert Requirements.from_spec(faulty).far_budget == pytest.approx(1 - np.exp(-0.1 * 200 / 3600))
 
 
 def test_each_requirement_is_decided_from_the_ends_of_its_interval():
