@@ -14,7 +14,9 @@ the *true* plant in one of three ways:
   added to its derivative (state unit per second);
 * a gain on the actuators (the pumps wear: ``u_eff = gain * u_p``);
 * a change of the true plant's parameters from some time on (e.g. a valve
-  split).
+  split);
+* an offset on an output sensor (a sensor drifts: the controller and the
+  detectors read ``y + d(t)``; the plant is untouched).
 
 The nominal model, the controller and every detector are left as they
 are: the defender is not told.  A study's entry declares each one's role
@@ -41,8 +43,8 @@ import numpy as np
 from .base import Hyperparameters, Param, ParamError
 from .plant import Plant
 
-__all__ = ["Disturbance", "DisturbanceSetup", "Effect", "ProcessDisturbance", "ActuatorDrift", "ParameterChange",
-           "combine_effects", "SHAPES"]
+__all__ = ["Disturbance", "DisturbanceSetup", "Effect", "ProcessDisturbance", "ActuatorDrift", "SensorDrift",
+           "ParameterChange", "combine_effects", "SHAPES"]
 
 #: Shapes of a disturbance's time profile (see :func:`profile`).
 SHAPES = ("step", "ramp", "random_walk")
@@ -76,11 +78,14 @@ class Effect:
         ``{input name: (B, N) array}``: multiplicative actuator gains.
     plant_changes : list
         ``[(time, {parameter: value})]``: the true plant's parameters change from ``time`` on.
+    sensors : dict
+        ``{output name: (B, N) array}``: additive offsets on the measured outputs.
     """
 
     channels: dict = field(default_factory=dict)
     gain: dict = field(default_factory=dict)
     plant_changes: list = field(default_factory=list)
+    sensors: dict = field(default_factory=dict)
 
 
 def profile(t, shape, size, start, stop, rng, n_runs):
@@ -247,6 +252,41 @@ class ActuatorDrift(Disturbance):
         return Effect(gain={n: 1.0 + d for n in names})
 
 
+class SensorDrift(Disturbance):
+    """A drifting output sensor: the controller and the detectors read ``y + d(t)`` on ``output``; the plant is
+    untouched (a fault, declared ``role = "fault"``, or a recalibration the operator knows of).
+
+    Parameters
+    ----------
+    output : str
+        The measured output that drifts (four-tank ``h1``, ``h2``).
+    size : float
+        The offset (step height, ramp end value, or random-walk intensity per square-root second), in the output's
+        unit.
+    """
+
+    parameters = {
+        "output": Param(None, "the measured output whose sensor drifts (four-tank h1, h2)", type="string"),
+        "size": Param(0.1, "offset of the reading (step height, ramp end value, or random-walk intensity per "
+                      "sqrt(s)), in the output's unit"),
+        **{**_SHAPE_PARAMS, "shape": Param("ramp", "time profile of the offset", choices=SHAPES),
+           "stop": Param(None, "ramp: when the offset reaches size; step: when it ends", unit="s",
+                         type="number", nullable=True, low=0)},
+    }
+    _check_params = classmethod(_check_shape)
+
+    def check_plant(self, plant):
+        names = [s.name for s in plant.outputs]
+        if self.output not in names:
+            raise ParamError("output", f"{plant.name} has no measured output {self.output!r} (known: "
+                             f"{', '.join(names)})")
+
+    def _effect(self, setup, rngs):
+        d = profile(setup.t, self.shape, float(self.size), float(self.start),
+                    None if self.stop is None else float(self.stop), rngs, len(setup.run_ids))
+        return Effect(sensors={self.output: d})
+
+
 class ParameterChange(Disturbance):
     """The true plant's parameters change at ``at`` (a valve split is moved, an outlet clogs, ...).
 
@@ -306,17 +346,20 @@ class Applied:
 
     ``w`` ``(B, N, n_w)`` declared disturbance inputs (or ``None``),
     ``dx`` ``(B, N, n)`` additive state derivatives (or ``None``), ``gain``
-    ``(B, N, m)`` (or ``None``), ``plants`` ``[(sample index, Plant)]`` sorted.
+    ``(B, N, m)`` (or ``None``), ``plants`` ``[(sample index, Plant)]`` sorted,
+    ``dy`` ``(B, N, p)`` offsets of the measured outputs (or ``None``; the engine adds them to the
+    measurement noise).
     """
 
     w: np.ndarray | None = None
     dx: np.ndarray | None = None
     gain: np.ndarray | None = None
     plants: list = field(default_factory=list)
+    dy: np.ndarray | None = None
 
     @property
     def empty(self):
-        return self.w is None and self.dx is None and self.gain is None and not self.plants
+        return self.w is None and self.dx is None and self.gain is None and not self.plants and self.dy is None
 
 
 def combine_effects(plant, t, effects) -> Applied:
@@ -326,6 +369,7 @@ def combine_effects(plant, t, effects) -> Applied:
     w_names = [s.name for s in plant.disturbance_inputs]
     x_names = [s.name for s in plant.states]
     u_names = [s.name for s in plant.inputs]
+    y_names = [s.name for s in plant.outputs]
     changes = []
     for eff in effects:
         for name, v in eff.channels.items():
@@ -347,6 +391,13 @@ def combine_effects(plant, t, effects) -> Applied:
             if out.gain is None:
                 out.gain = np.ones(v.shape + (len(u_names),))
             out.gain[..., u_names.index(name)] *= v
+        for name, v in eff.sensors.items():
+            v = np.asarray(v, float)
+            if not np.any(v):
+                continue
+            if out.dy is None:
+                out.dy = np.zeros(v.shape + (len(y_names),))
+            out.dy[..., y_names.index(name)] += v
         changes.extend(eff.plant_changes)
     current = plant
     for at, ch in sorted(changes, key=lambda c: c[0]):

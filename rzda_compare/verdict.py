@@ -139,7 +139,7 @@ class Requirements:
         req = spec.requirements
         budget = req.far_budget
         if req.far_per_hour is not None:  # over the time monitored for false alarms: to the end, or to a fault
-            from .study.loop import fault_start
+            from .spec.components import fault_start
 
             fault = fault_start(spec)
             end = float(spec.sim.horizon) if fault is None else fault

@@ -14,6 +14,7 @@ from rzda_compare.disturbances import (
     DisturbanceSetup,
     ParameterChange,
     ProcessDisturbance,
+    SensorDrift,
     profile,
 )
 from rzda_compare.spec import SpecError, load_study
@@ -109,6 +110,21 @@ def test_profiles_step_ramp_and_walk():
     assert np.allclose(ramp, 3.0 * np.clip((t - 2) / 6, 0, 1))
     walk = profile(t, "random_walk", 1.0, 2.0, 6.0, [np.random.default_rng(1)], 1)[0]
     assert np.all(walk[t < 2] == 0) and np.all(walk[t >= 6] == walk[np.searchsorted(t, 6.0) - 1])
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_a_drifting_sensor_moves_the_reading_not_the_plant_until_the_loop_answers(backend):
+    """The reading of h1 jumps by 1 cm at 100 s; the controller then takes the true h1 down, so that the reading
+    returns to the set-point; before the controller answers the true level has not moved."""
+    plant, ctrl = _loop()
+    drift = SensorDrift(output="h1", size=1.0, shape="step", start=100.0)
+    a = rc.simulate(plant, ctrl, rc.Constant(10.0), horizon=2000.0, disturbances=[drift], backend=backend)
+    k = int(np.searchsorted(a.t, 100.0))
+    assert a.y[0, k, 0] - a.signals["h1"][0, k] == pytest.approx(1.0, abs=1e-9)  # the reading, not the tank
+    assert a.signals["h1"][0, k] == pytest.approx(a.signals["h1"][0, k - 1], abs=1e-6)
+    assert a.y[0, -1, 0] == pytest.approx(10.0, abs=0.05) and a.signals["h1"][0, -1] == pytest.approx(9.0, abs=0.05)
+    with pytest.raises(ParamError, match="no measured output 'h9'.*h1, h2"):
+        SensorDrift(output="h9").check_plant(plant)
 
 
 def test_a_disturbance_refuses_a_channel_or_parameter_the_plant_does_not_have():

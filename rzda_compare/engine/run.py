@@ -194,6 +194,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                             position=j)) for j, d in enumerate(disturbances)]
         applied = combine_effects(plant, t, effects)
         switches = dict(applied.plants)
+        if applied.dy is not None:  # a drifting sensor: its offset joins the measurement noise, (N, B, p)
+            drift = np.ascontiguousarray(np.swapaxes(applied.dy, 0, 1))
+            n_all = drift if n_all is None else n_all + drift
+            applied.dy = None
         if applied.empty:  # every disturbance is of size zero: the undisturbed loop, on the undisturbed path
             applied = None
 

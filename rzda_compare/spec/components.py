@@ -257,6 +257,15 @@ def build(group, entry):
     return resolve(group, entry.kind)(**entry.params)
 
 
+def fault_start(spec):
+    """When the first fault of a validated spec's evaluation runs begins [s] (``role = "fault"`` of
+    ``[[disturbances]]``, :meth:`~rzda_compare.disturbances.Disturbance.begins`), or ``None`` without one: the
+    false-alarm window of its runs ends there."""
+    starts = [build("disturbance", d).begins() for d in spec.disturbances if d.role == "fault"]
+    starts = [s for s in starts if s is not None]
+    return min(starts) if starts else None
+
+
 def reference_table(spec):
     """The reference parameters of a validated spec (``None`` entries dropped)."""
     return {k: v for k, v in spec.reference.model_dump().items() if v is not None}

@@ -17,6 +17,7 @@ from ..engine import MeasurementNoise, simulate
 from ..metrics import AlarmRule, Evaluation, Metric, alarm_margin, calibrate_threshold
 from ..references import Constant, Shifted, reference_for, reference_from_spec, step_times
 from ..spec import FIXED_POLICIES, Spec, build, build_controller, build_plants, reference_table
+from ..spec.components import fault_start
 from ..spec.model import DisturbanceEntry
 from ..verdict import Requirements
 from .shared import remember_key, shared, simulation_spec
@@ -30,14 +31,6 @@ _ALARMS: dict = {}
 #: The in-loop alarm's ``n_sigma`` under ``"budget"`` when the calibration runs are all alike (no noise): the
 #: paper's 5 standard deviations, or just above the attack-free runs' own peak deviation if that is larger.
 NOISE_FREE_N_SIGMA = 5.0
-
-
-def fault_start(spec):
-    """When the first fault of a validated spec's evaluation runs begins [s], or ``None`` (see
-    :attr:`Loop.fault_start`)."""
-    starts = [build("disturbance", d).begins() for d in spec.disturbances if d.role == "fault"]
-    starts = [s for s in starts if s is not None]
-    return min(starts) if starts else None
 
 
 @dataclass

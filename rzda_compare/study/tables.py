@@ -18,10 +18,10 @@ from ..metrics.detection import (
     rate_columns,
 )
 from ..spec import build
+from ..spec.components import fault_start
 from ..stats import calibration_note, median_interval, rank_auc
 from ..verdict import Requirements, classify_runs, first_attributable, run_deadlines
 from .cases import Case
-from .loop import fault_start
 
 __all__ = ["finalize_case", "summarize_detection", "metric_column", "TRADEOFF_TARGETS"]
 
