@@ -192,10 +192,11 @@ class Detector(Hyperparameters):
         ``reads`` and :meth:`extra_measurements` it makes the detector's
         :meth:`information` set.
     uses_design_point : bool
-        True when the residual depends on the design point ``DetectorSetup.x_design`` (a model linearised
-        there, a filter designed there).  A detector that does not is the same detector at every design point,
-        so a study's tables count each of its conditions once, not once per design point (a property where a
-        hyperparameter decides, as the augmented observer's ``drive``).  The contract tests check the claim.
+        True (the default) when the residual may depend on the design point ``DetectorSetup.x_design`` (a model
+        linearised there, a filter designed there).  A detector that declares False is the same detector at
+        every design point, so a study's tables count each of its conditions once, not once per design point (a
+        property where a hyperparameter decides, as the augmented observer's ``drive``).  The contract tests
+        check a False claim.
     """
 
     #: residual channels; ``None``: one per plant input (set in ``reset``)
@@ -204,7 +205,7 @@ class Detector(Hyperparameters):
     needs_commissioning = False
     reads = ("u_p", "y")
     knows = ("controller", "nominal_model")
-    uses_design_point = False
+    uses_design_point = True
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)

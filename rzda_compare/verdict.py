@@ -291,14 +291,14 @@ def decisions(summary):
         if not np.isfinite(budget):
             budget = _num(row, "target_far")
         miss_budget = _num(row, "miss_budget", Requirements.miss_budget)
-        if str(row.get("runs_alike", "")).lower() == "true":  # copies of one run: the observed rates are exact
-            far, unmet = _num(row, "far"), _num(row, "missed_or_late")
-            rows.append({"false_alarms": decide(far, far, budget), "misses": decide(unmet, unmet, miss_budget)})
-            continue
-        misses = decide(_num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"), miss_budget)
+        alike = str(row.get("runs_alike", "")).lower() == "true"  # copies of one run: the rates are exact
+        far_lo, far_hi = (_num(row, "far"),) * 2 if alike else (_num(row, "far_lo"), _num(row, "far_hi"))
+        unmet_lo, unmet_hi = (_num(row, "missed_or_late"),) * 2 if alike else (
+            _num(row, "missed_or_late_lo"), _num(row, "missed_or_late_hi"))
+        misses = decide(unmet_lo, unmet_hi, miss_budget)
         if np.isfinite(_num(row, "fault_alarm_rate")) and _num(row, "pre_onset_rate") == 1.0:
             misses = "moot"  # the fault raised the alarm in every attacked run before the attack began
-        rows.append({"false_alarms": decide(_num(row, "far_lo"), _num(row, "far_hi"), budget), "misses": misses})
+        rows.append({"false_alarms": decide(far_lo, far_hi, budget), "misses": misses})
     return pd.DataFrame(rows, index=summary.index, columns=["false_alarms", "misses"])
 
 

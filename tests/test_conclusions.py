@@ -233,6 +233,15 @@ def test_a_detector_that_does_not_use_the_design_point_counts_each_condition_onc
               & (sm["calibration.policy"] == "per_case")]
     assert list(sm.index.difference(kept.index)) == list(gone.index)
     assert distinct_conditions(sm.drop(columns="uses_design_point")).equals(sm.drop(columns="uses_design_point"))
+    # a policy that is not swept is read from calibration_policy; a design point zipped with the reference gives
+    # no two rows that differ in the design point alone
+    fixed = pd.DataFrame([{"detector": "d", "design.point": dp, "calibration_policy": "commissioned",
+                           "uses_design_point": False} for dp in ("[10.0,10.0]", "[7.0,7.0]")])
+    assert len(distinct_conditions(fixed)) == 2
+    zipped = pd.DataFrame([{"detector": "d", "design.point": dp, "reference": ref, "calibration_policy": "per_case",
+                            "uses_design_point": "False"}
+                           for dp, ref in (("[10.0,10.0]", "10 cm"), ("[7.0,7.0]", "7 cm"))])
+    assert len(distinct_conditions(zipped)) == 2
     full = _summary().assign(**{"design.point": ["[10.0,10.0]", "[10.0,10.0]", "[10.0,10.0]", "[7.0,7.0]",
                                                  "[7.0,7.0]", "[7.0,7.0]"] * 2, "uses_design_point": False})
     t = holds_table(full, "calibration.policy").set_index(["group", "detector"])
@@ -300,3 +309,15 @@ def test_lordens_delay_is_the_worst_mean_delay_over_the_onsets_with_the_false_al
     assert t.loc[0.05, "mtbfa_hours"] == pytest.approx(500.0 / 3600.0 / -np.log(0.95))
     assert np.isinf(t.loc[0.01, "mtbfa_hours"]) and 0 < t.loc[0.01, "mtbfa_hours_lo"] < np.inf
     assert lorden_table(pd.DataFrame(rows).drop(columns="attack.onset")).empty
+
+
+def test_lordens_delay_keeps_the_other_swept_fields_apart():
+    from rzda_compare.conclusions import lorden_table
+
+    rows = [{"detector": "a", "attack.onset": onset, "attack.end": onset + 200.0, "plant.mismatch": mm,
+             "target_far": 0.01, "far": 0.0, "delay_mean_censored": d + 10 * mm, "censored_rate": 0.0,
+             "monitored": 500.0, "n_free": 100}
+            for mm in (0.0, 1.0) for onset, d in ((550.0, 4.0), (700.0, 9.0))]
+    t = lorden_table(pd.DataFrame(rows))
+    assert t.attrs["conditions"] == ["plant.mismatch"]  # the end moves with the onset: not a condition
+    assert t.set_index("plant.mismatch")["lorden_delay"].to_dict() == {0.0: 9.0, 1.0: 19.0}

@@ -408,3 +408,13 @@ def test_a_rebaselined_residual_pauses_after_a_set_point_step_and_takes_its_new_
     assert np.array_equal(out[:, :20], r[:, :20]) and not np.shares_memory(out, r)
     # no change, no re-baselining
     assert np.array_equal(ev.rebaselined(t, r, (np.array([1.0]), np.array([0.1])), (), 6.0), r)
+
+
+def test_a_pause_that_the_run_cuts_short_still_holds_the_residual():
+    from rzda_compare.metrics import Evaluation
+
+    ev = Evaluation(commissioning=(0.0, 10.0))
+    t = np.arange(0.0, 40.0)
+    r = np.where(t >= 36.0, 5.0, 1.0)[None, :, None]
+    out = ev.rebaselined(t, r, (np.array([1.0]), np.array([0.1])), changes=(36.0,), pause=10.0)
+    assert np.all(out[0, 36:, 0] == 1.0)  # no sample left to re-estimate from: held to the end

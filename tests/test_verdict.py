@@ -162,8 +162,10 @@ def test_a_fault_seen_before_the_attack_leaves_no_run_to_ask_about_it():
                      "fault_alarm_rate": 1.0})
     rows.append({**rows[0], "fault_alarm_rate": np.nan})  # no fault: nothing to say of misses, undecided
     rows.append({**rows[0], "pre_onset_rate": 0.5, "missed_or_late_lo": 0.0, "missed_or_late_hi": 0.04})
+    rows.append({"status": "ok", "far_budget": 0.05, "far": 0.0, "far_lo": np.nan, "far_hi": np.nan, **none,
+                 "fault_alarm_rate": 1.0, "runs_alike": True})  # noise-free: exact rates, fault first too
     sm = pd.DataFrame(rows)
-    assert verdict(sm).tolist() == ["fault first", "undecided", "false alarms", "undecided", "passes"]
+    assert verdict(sm).tolist() == ["fault first", "undecided", "false alarms", "undecided", "passes", "fault first"]
     assert decisions(sm)["misses"].tolist()[:3] == ["moot"] * 3
 
 

@@ -37,7 +37,8 @@ def lorden_table(tradeoff, by=ONSET):
     Returns
     -------
     pandas.DataFrame
-        Columns ``detector``, ``target_far``, ``far``, ``far_per_hour``, ``mtbfa_hours`` with ``mtbfa_hours_lo``
+        One row per condition (the other swept fields, as columns), detector and target: ``detector``,
+        ``target_far``, ``far``, ``far_per_hour``, ``mtbfa_hours`` with ``mtbfa_hours_lo``
         (from the upper end of the false-alarm rate's 95 % interval: ``inf`` is "no false alarm seen"),
         ``lorden_delay``, ``worst_onset``, ``onsets`` (how many) and ``censored``; empty where the table cannot
         give them.
@@ -45,8 +46,15 @@ def lorden_table(tradeoff, by=ONSET):
     need = {"detector", "target_far", "far", "delay_mean_censored", "censored_rate", "monitored", by}
     if tradeoff is None or not len(tradeoff) or not need <= set(tradeoff.columns):
         return pd.DataFrame()
+    # the other swept fields are conditions of their own (a field swept together with the onset, as its end, is not)
+    from ..spec import swept_columns
+
+    onsets = tradeoff[by].nunique()
+    keys = [c for c in swept_columns(tradeoff) if c != by and not (
+        tradeoff[c].nunique() == onsets and (tradeoff.groupby(by)[c].nunique() == 1).all())]
     rows = []
-    for (det, tgt), g in tradeoff.groupby(["detector", "target_far"], sort=False):
+    for group, g in tradeoff.groupby(keys + ["detector", "target_far"], sort=False):
+        *cond, det, tgt = group
         g = g[np.isfinite(g["delay_mean_censored"].astype(float))]
         if not len(g):
             continue
@@ -57,9 +65,12 @@ def lorden_table(tradeoff, by=ONSET):
         n = int(g["n_free"].min()) if "n_free" in g else 0
         hi = binomial_interval(round(far * n), n)[1] if n else np.nan  # the rate's upper end: MTBFA's lower
         rate_hi = float(-np.log1p(-min(hi, 1.0 - 1e-16)) / hours) if hours > 0 and np.isfinite(hi) else np.nan
-        rows.append({"detector": det, "target_far": float(tgt), "far": far, "far_per_hour": rate,
+        rows.append({**dict(zip(keys, cond, strict=True)), "detector": det, "target_far": float(tgt), "far": far,
+                     "far_per_hour": rate,
                      "mtbfa_hours": np.inf if rate == 0 else 1.0 / rate,
                      "mtbfa_hours_lo": 1.0 / rate_hi if rate_hi and np.isfinite(rate_hi) else np.nan,
                      "lorden_delay": float(worst["delay_mean_censored"]), "worst_onset": float(worst[by]),
                      "onsets": int(g[by].nunique()), "censored": bool((g["censored_rate"].astype(float) > 0).any())})
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    out.attrs["conditions"] = keys  # the columns that name a condition
+    return out

@@ -25,17 +25,22 @@ def distinct_conditions(summary):
     """The summary with each detector's distinct conditions once.
 
     A detector that does not use the design point (``uses_design_point`` False, as it declares and the contract
-    suite checks) calibrated per case is the same detector, on the same runs, at every design point: its rows at
-    every ``design.point`` but the first repeat those at the first and are dropped.  Under a fixed calibration
-    policy the design point is where it was commissioned, so those rows stay.  A table without the column
-    (written before it existed) is returned whole.
+    suite checks) calibrated per case is the same detector, on the same runs, at every design point: of its rows
+    that differ only in ``design.point`` the first is kept.  Under a fixed calibration policy the design point is
+    where it was commissioned, so those rows stay; a ``design.point`` swept together with another field (zipped)
+    gives no such pair.  A table without the column (written before it existed) is returned whole.
     """
+    from ..spec import swept_columns
+
     if "uses_design_point" not in summary or "design.point" not in summary or not len(summary):
         return summary
-    first = summary["design.point"].iloc[0]
-    per_case = summary["calibration.policy"].eq("per_case") if "calibration.policy" in summary else True
+    policy = summary["calibration_policy"] if "calibration_policy" in summary else summary.get("calibration.policy")
+    per_case = policy.eq("per_case") if policy is not None else pd.Series(True, index=summary.index)
     same = summary["uses_design_point"].astype(str).str.lower().eq("false") & per_case
-    return summary[~(same & summary["design.point"].ne(first))]
+    others = [c for c in swept_columns(summary) if c != "design.point"] + ["detector"]
+    key = summary[others].astype(str).agg("\x1f".join, axis=1)
+    repeat = same & key.duplicated(keep="first")
+    return summary[~repeat]
 
 
 def holds_table(summary, by=None):

@@ -30,6 +30,8 @@ class ControllerReplica(Detector):
         Saturate the replica's output like the pumps (default True).
     """
 
+    uses_design_point = False
+
     #: the name tables and figures show
     display_name = "controller replica"
 

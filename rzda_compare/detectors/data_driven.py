@@ -86,6 +86,8 @@ class DataDriven(Detector):
     saturation.
     """
 
+    uses_design_point = False
+
     #: the name tables and figures show
     display_name = "data-driven"
 

@@ -74,7 +74,6 @@ class DisturbanceObserver(Detector):
         Apply the model's input saturation to ``u_mc`` and to the models' inputs.
     """
 
-    uses_design_point = True
 
     #: the name tables and figures show
     display_name = "disturbance observer"

@@ -56,6 +56,8 @@ class InputDrift(Detector):
     plant input's mean, stealthy in the output or not.
     """
 
+    uses_design_point = False
+
     #: the name tables and figures show
     display_name = "input drift"
 

@@ -63,7 +63,6 @@ class LinearZDAFilter(Detector):
         instead of the two-channel residual.
     """
 
-    uses_design_point = True
 
     #: the name tables and figures show
     display_name = "linear ZDA filter"

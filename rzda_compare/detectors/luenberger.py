@@ -55,7 +55,6 @@ class Luenberger(Detector):
     attack drives the plant into.
     """
 
-    uses_design_point = True
 
     #: the name tables and figures show
     display_name = "Luenberger"

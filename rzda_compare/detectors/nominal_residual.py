@@ -51,6 +51,8 @@ class NominalResidual(Detector):
     commissioning baseline (see :mod:`rzda_compare.metrics`).
     """
 
+    uses_design_point = False
+
     #: the name tables and figures show
     display_name = "nominal residual"
 

@@ -58,6 +58,8 @@ class UKF(Detector):
     follows the attack's zero-dynamics drift instead of flagging it.
     """
 
+    uses_design_point = False
+
     #: the name tables and figures show
     display_name = "UKF"
 

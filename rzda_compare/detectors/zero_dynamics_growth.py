@@ -52,7 +52,6 @@ class ZeroDynamicsGrowth(Detector):
         Length of the sliding fit [s]; unset: ``2 / lambda`` (two e-foldings of the attack).
     """
 
-    uses_design_point = True
 
     #: the name tables and figures show
     display_name = "zero-dynamics growth"

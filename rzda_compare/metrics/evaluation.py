@@ -137,11 +137,10 @@ class Evaluation:
         for ts in changes:
             hold = (t >= ts - 1e-9) & (t < ts + pause - 1e-9)
             est = (t >= ts + pause / 2 - 1e-9) & (t < ts + pause - 1e-9)
-            if not est.any():
-                continue
-            shift = r[:, est, :].mean(axis=1, keepdims=True) - mean0
+            after = t >= ts + pause - 1e-9
+            if est.any():  # (a pause that the run's end cuts short has nothing after it to re-baseline)
+                r[:, after, :] -= r[:, est, :].mean(axis=1, keepdims=True) - mean0
             r[:, hold, :] = mean0
-            r[:, t >= ts + pause - 1e-9, :] -= shift
         return r
 
     def baseline(self, t, r):

@@ -314,14 +314,18 @@ def _lorden_pages(st):
     if not len(t):
         return []
     onsets = ", ".join(f"{v:g}" for v in sorted(tr[ONSET].unique()))
-    return [_Page(f"{name}/lorden", f"{name}: delay against the mean time between false alarms",
-                  lambda: plots.fig_delay_mtbfa(t, name, subtitle=st["case0"].description),
+    keys = list(t.attrs.get("conditions", []))
+    parts = list(t.groupby(keys, sort=False)) if keys else [((), t)]
+    return [_Page(f"{name}/lorden" + (f":{i}" if i else ""), f"{name}: delay against the mean time between false "
+                  "alarms" + (f" ({', '.join(f'{k} {v}' for k, v in zip(keys, np.atleast_1d(cond), strict=True))})"
+                              if keys else ""),
+                  lambda g=g: plots.fig_delay_mtbfa(g, name, subtitle=st["case0"].description),
                   f"Per detector, one point per calibration target: the mean time between false alarms of the "
                   f"attack-free runs (per hour of monitored operation, a Poisson rate from the per-run rate) and "
                   f"the worst, over the onsets {onsets} s, of the mean delay of the runs that had not alarmed before "
                   "the onset: Lorden's worst-case delay (Basseville & Nikiforov 1993, sec. 6.3) with the history "
                   "before the onset searched only as far as the runs' noise goes, so a lower bound. A miss counts "
-                  "as the attack's whole window (open marker: some did).")]
+                  "as the attack's whole window (open marker: some did).") for i, (cond, g) in enumerate(parts)]
 
 
 def _attack_pages(st):

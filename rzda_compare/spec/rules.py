@@ -70,16 +70,17 @@ def _check_faults(spec):
     commissioned on the healthy plant, and its detection needs a sample after it."""
     from .components import build
 
-    t1, horizon = float(spec.evaluation.commissioning[1]), float(spec.sim.horizon)
+    t1, horizon, Ts = float(spec.evaluation.commissioning[1]), float(spec.sim.horizon), float(spec.sim.Ts)
     for i, d in enumerate(spec.disturbances):
         if d.role != "fault":
             continue
         start = build("disturbance", d).begins()
         name = "at" if "at" in d.params else "start"
-        if start is not None and not t1 - 1e-9 <= start < horizon - 1e-9:
-            raise SpecError(f"disturbances[{i}].params.{name}", f"a fault must begin after commissioning ends and "
-                            f"before the run does ({t1:g} s <= {name} < sim.horizon = {horizon:g} s; got "
-                            f"{start:g} s): the detectors are commissioned on the healthy plant")
+        if start is not None and not t1 + Ts - 1e-9 <= start < horizon - 1e-9:
+            raise SpecError(f"disturbances[{i}].params.{name}", f"a fault must begin at least one sample after "
+                            f"commissioning ends and before the run does ({t1:g} s + sim.Ts = {t1 + Ts:g} s <= "
+                            f"{name} < sim.horizon = {horizon:g} s; got {start:g} s): the detectors are commissioned "
+                            "on the healthy plant, and its runs are watched for false alarms until it begins")
 
 
 def _first_sample(t, Ts):

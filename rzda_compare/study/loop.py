@@ -170,13 +170,13 @@ class Loop:
         return self.policy in FIXED_POLICIES
 
     def set_point_changes(self):
-        """When the operator changes the set-point after commissioning [s]: the step times of the evaluation
-        runs' reference (a reference of another kind changes none), where the ``rebaselined`` policy re-estimates
-        the baseline (``()`` under another policy)."""
+        """When the operator changes the set-point [s]: the step times of the evaluation runs' reference whose
+        pause (``calibration.pause``) reaches past commissioning (a reference of another kind changes none), where
+        the ``rebaselined`` policy re-estimates the baseline (``()`` under another policy)."""
         if self.policy != "rebaselined":
             return ()
-        t1 = float(self.evaluation.commissioning[1])
-        return tuple(t for t in step_times(self.reference) if t >= t1 - 1e-9)
+        t1, pause = float(self.evaluation.commissioning[1]), float(self.spec.calibration.pause)
+        return tuple(t for t in step_times(self.reference) if t + pause > t1 + 1e-9)  # its pause reaches past t1
 
     def campaign_size(self):
         """Conditions of the commissioning campaign: the quiet design conditions and ``calibration.campaign``."""
