@@ -27,10 +27,8 @@ from .common import (
     _run_names,
     _u_limits,
 )
-from .study_pages import (
-    _case_labels,
-    _zero_unit,
-)
+from .extra_pages import _zero_unit
+from .study_pages import _case_labels
 
 
 # --- front matter ------------------------------------------------------------------------------

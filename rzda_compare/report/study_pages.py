@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from .. import plots
-from ..conclusions import distinct_conditions, information_table, study_changes
+from ..conclusions import distinct_conditions
 from ..metrics import AlarmRule, alarm_index, commissioning_baseline
 from ..plots import draw_table, new_page, verdict_conditions
 from ..spec import swept_columns
@@ -22,10 +22,10 @@ from .common import (
     _output_unit,
     _Page,
     _run_names,
-    _true_plant,
     _u_limits,
     _y_limit,
 )
+from .extra_pages import _attack_pages, _information_pages, _lorden_pages
 
 
 def _scenario_pages(st, enums=None):
@@ -302,52 +302,6 @@ def _detector_pages(st):
 MAP_CASES = 24
 
 
-def _lorden_pages(st):
-    """Delay against the mean time between false alarms, worst over the onsets (a study sweeping the onset)."""
-    from ..conclusions import lorden_table
-    from ..conclusions.lorden import ONSET
-
-    tr, name = st.get("tradeoff"), _name(st)
-    if tr is None or ONSET not in tr or tr[ONSET].nunique() < 2:
-        return []
-    t = lorden_table(tr)
-    if not len(t):
-        return []
-    onsets = ", ".join(f"{v:g}" for v in sorted(tr[ONSET].unique()))
-    keys = list(t.attrs.get("conditions", []))
-    parts = list(t.groupby(keys, sort=False)) if keys else [((), t)]
-    return [_Page(f"{name}/lorden" + (f":{i}" if i else ""), f"{name}: delay against the mean time between false "
-                  "alarms" + (f" ({', '.join(f'{k} {v}' for k, v in zip(keys, np.atleast_1d(cond), strict=True))})"
-                              if keys else ""),
-                  lambda g=g: plots.fig_delay_mtbfa(g, name, subtitle=st["case0"].description),
-                  f"Per detector, one point per calibration target: the mean time between false alarms of the "
-                  f"attack-free runs (per hour of monitored operation, a Poisson rate from the per-run rate) and "
-                  f"the worst, over the onsets {onsets} s, of the mean delay of the runs that had not alarmed before "
-                  "the onset: Lorden's worst-case delay (Basseville & Nikiforov 1993, sec. 6.3) with the history "
-                  "before the onset searched only as far as the runs' noise goes, so a lower bound. A miss counts "
-                  "as the attack's whole window (open marker: some did).") for i, (cond, g) in enumerate(parts)]
-
-
-def _attack_pages(st):
-    """The attack x detector matrix (a study that sweeps ``attack``) and the detector-aware attack's damage under
-    each detector (``worst_case.csv`` in the folder: ``rzda worst-case``)."""
-    sm, name, pages = st["summary"], _name(st), []
-    desc = st["case0"].description
-    if "attack" in sm and sm["attack"].nunique() > 1:
-        pages.append(_Page(f"{name}/attack_matrix", f"{name}: attack x detector",
-                           lambda: plots.fig_attack_matrix(sm, name, subtitle=desc), ""))
-    wc = st.get("worst_case")
-    if wc is not None and len(wc):
-        from ..conclusions import worst_case_table
-
-        unit = _zero_unit(st["case0"])
-        t = worst_case_table(wc, sm, st["spec"])
-        if len(t):
-            pages.append(_Page(f"{name}/worst_case", f"{name}: the detector-aware attack",
-                               lambda: plots.fig_worst_case(t, name, unit, subtitle=desc), ""))
-    return pages
-
-
 def _metric_pages(st):
     """The study's own metrics (``[[metrics]]``) when it declares any: the scores of the runs, one row per case;
     the scores of a detector, one row per case and detector."""
@@ -371,24 +325,6 @@ def _first(table, column, default):
         return default
     v = table[column].dropna()
     return str(v.iloc[0]) if len(v) else default
-
-
-def _zero_unit(spec):
-    """The unit of the plant's zero coordinates when they share one (``" cm"``), or ``""``."""
-    units = {s.unit for s in _true_plant(spec).zero_signals()}
-    return f" {units.pop()}" if len(units) == 1 and "" not in units else ""
-
-
-def _information_pages(st):
-    """One page per calibration policy: what each piece of information buys (a study with a legitimate change
-    swept by ``sweep.zip`` and detectors of more than one information set)."""
-    sm, name = st["summary"], _name(st)
-    if "information" not in sm or sm["information"].nunique() < 2 or not (st["spec"].get("sweep") or {}).get("zip"):
-        return []
-    info = information_table(sm, study_changes(sm, st["spec"]))
-    return [_Page(f"{name}/information:{group}", f"{name}: what each piece of information buys ({group})",
-                  lambda group=group: plots.fig_information_table(info, name, group, subtitle=st["case0"].description),
-                  "") for group in dict.fromkeys(info["group"])]
 
 
 _TRADEOFF_CAPTION = ("From the same runs: for each false-alarm target the threshold is set on the calibration runs; "
