@@ -15,8 +15,8 @@ __all__ = ["DEFINITION", "needs_words", "minute_lines", "plant_table"]
 DEFINITION = ("A detector **passes** a condition when the 95 % intervals of its false-alarm rate and of its "
               "missed-or-late rate lie within the budgets, **fails** when one lies above, else is **undecided** (a "
               "wrong call at most 2.5 % likely); runs are added until decided. An alarm under a **fault** (the "
-              "pump wear) is no false alarm: *fault alarms*, how often the fault alone raises it (no detector tells "
-              "fault from attack); *fault first*, it did in every run before the attack. "
+              "pump wear) is no false alarm: *fault alarms*, how often the fault alone raises it (no shipped detector "
+              "tells fault from attack by its alarm); *fault first*, it did in every run before the attack. "
               "*Needs*: what it reads; what it knows (*record*: a quiet commissioning record).")
 
 #: Plain words for what a detector reads and knows (its information set).

@@ -250,7 +250,8 @@ def _detector_pages(st):
              and 2 <= sm["calibration.policy"].nunique() <= 4)
     inner = [a for a in ("plant.mismatch",) if a in axes and 2 <= sm[a].nunique() <= 3] if split else facets
     words = {a: field_name(a, unit, st["spec"], unit=False) for a in axes}  # labels of values: no bracketed unit
-    v = distinct_conditions(sm).assign(verdict=verdict(distinct_conditions(sm)))
+    d = distinct_conditions(sm)
+    v = d.assign(verdict=verdict(d))
     held = v.groupby("detector", sort=False)["verdict"].agg(lambda x: f"{int(x.isin(HOLDS).sum())} of {len(x)}")
     cap = "Holds in: " + "; ".join(f"{detector_name(d)} {k}" for d, k in held.items()) + " conditions."
     rest = [a for a in axes if a not in facets]
