@@ -20,12 +20,14 @@ from .attacks import Attack, AttackSetup, RobustZDA
 from .base import Param, ParamError
 from .components import ActuatorLag, ClosedLoop, LoopComponent, LoopContext, LoopError, Readback
 from .control import Controller, LTIController, PIController, closed_loop_poles
+from .controller_steering import ControllerSteering
 from .detector import Detector, DetectorSetup, NotResetError
 from .detector_aware import ScaledZDA, run_worst_case, worst_case_attack
 from .disclosure_attack import DisclosureZDA
 from .engine import DEFAULT_N_SUB, DEFAULT_TS, MeasurementNoise, Trace, simulate
 from .filtered_disclosure import FilteredDisclosureZDA
 from .injection_attacks import BiasInjection, CovertAttack
+from .input_override import InputOverride
 from .metrics import (
     AlarmRule,
     CommissionedAlarm,
@@ -44,11 +46,13 @@ from .mitigators import AdaptiveCompensator, NNRecovery
 from .normal_form import NormalForm
 from .numerical_normal_form import NumericalNormalForm
 from .plant import Plant, PlantError, Signal
+from .readback_attack import ReadbackAttack
 from .references import Constant, Ramp, Sine, Steps, reference_from_spec
 from .registry import available_detectors, get_detector, make_detector
 from .replay_attack import ReplayAttack
 from .resources import Resources
 from .spec import SpecError, load_spec, validate_spec
+from .statistic_matching import StatisticMatching
 from .stats import (
     auc_interval,
     binomial_interval,
@@ -65,7 +69,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Attack", "AttackSetup", "RobustZDA", "DisclosureZDA", "FilteredDisclosureZDA", "ReplayAttack", "BiasInjection",
-    "CovertAttack", "ScaledZDA", "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
+    "CovertAttack", "ScaledZDA", "InputOverride", "ControllerSteering", "StatisticMatching", "ReadbackAttack",
+    "Resources", "worst_case_attack", "run_worst_case", "AdaptiveCompensator", "Mitigator",
     "MitigatorSetup",
     "Controller", "PIController", "LTIController", "closed_loop_poles", "Detector", "DetectorSetup", "NotResetError",
     "Plant", "PlantError", "Signal", "NormalForm", "NumericalNormalForm", "Param", "ParamError",

@@ -73,6 +73,11 @@ class AttackSetup:
     plant : Plant, optional
         The true plant, given only to an attack whose resources name ``model = "both"`` (the printed robust
         ZDA reads its zero dynamics' equilibrium).
+    controller : Controller, optional
+        The loop's controller law (a fresh instance with the loop's parameters), given only to an attack that
+        knows it or a detector (``"controller"`` or ``"detector"`` in its resources' ``knows``).
+    reference : callable, optional
+        ``reference(t) -> (N, p)``, the loop's reference, given only to an attack that reads it.
     """
 
     model: Plant
@@ -82,10 +87,19 @@ class AttackSetup:
     #: ``"compiled"`` or ``"numpy"``: how the attacker's model is integrated (:mod:`rzda_compare.compiled`)
     backend: str = "compiled"
     plant: Plant | None = None
+    controller: object = None
+    reference: object = None
 
     def __post_init__(self):
         if not isinstance(self.model, Plant):
             raise TypeError(f"AttackSetup.model must be a Plant (got {type(self.model).__name__})")
+        if self.controller is not None:
+            from .control import Controller
+
+            if not isinstance(self.controller, Controller):
+                raise TypeError(f"AttackSetup.controller must be a Controller (got {type(self.controller).__name__})")
+            # the law, not the loop's object: nothing the loop's controller holds from its runs reaches the attack
+            object.__setattr__(self, "controller", type(self.controller)(**self.controller.get_params()))
         check_backend(self.backend, "AttackSetup.backend")
         if not (np.isfinite(self.Ts) and self.Ts > 0):
             raise ValueError(f"AttackSetup.Ts must be > 0 (got {self.Ts!r})")
@@ -110,10 +124,12 @@ class Attack(Hyperparameters):
     model_knowledge = "nominal"
     reads = ()
     writes = ("actuators",)
+    knows = ()
 
     def resources(self) -> Resources:
         """The attack's resources (:class:`~rzda_compare.resources.Resources`), from its declaration."""
-        return Resources(model=self.model_knowledge, reads=tuple(self.reads), writes=tuple(self.writes))
+        return Resources(model=self.model_knowledge, reads=tuple(self.reads), writes=tuple(self.writes),
+                         knows=tuple(self.knows))
 
     @classmethod
     def _check_params(cls, v, path):

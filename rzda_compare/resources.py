@@ -29,6 +29,14 @@ DISCLOSURE = {
 DISRUPTION = {
     "actuators": "the plant input (an injection on u_c)",
     "sensors": "the measured output the controller and the detectors see",
+    "readback": "the measured plant input u_m the detectors read (the actuator readback)",
+}
+#: What an attacker knows of the defence besides the plant model: the controller's law and gains, the structure of a
+#: detector (it runs a copy) and that detector's calibrated threshold.
+KNOWLEDGE = {
+    "controller": "the controller's law and gains",
+    "detector": "a detector's structure and model (the attacker runs a copy of it)",
+    "threshold": "the detector's calibrated threshold",
 }
 
 
@@ -46,31 +54,37 @@ class Resources:
         A subset of :data:`DISCLOSURE` (the loop signals the attack reads).
     writes : tuple of str
         A non-empty subset of :data:`DISRUPTION` (the channels it writes).
+    knows : tuple of str
+        A subset of :data:`KNOWLEDGE` (what it knows of the controller and the detectors; default nothing).
     """
 
     model: str = "nominal"
     reads: tuple = ()
     writes: tuple = ("actuators",)
+    knows: tuple = ()
 
     def __post_init__(self):
         if self.model not in MODEL_KNOWLEDGE:
             raise ValueError(f"Resources.model: must be one of {', '.join(MODEL_KNOWLEDGE)} (got {self.model!r})")
-        for name, value, known in (("reads", self.reads, DISCLOSURE), ("writes", self.writes, DISRUPTION)):
+        for name, value, known in (("reads", self.reads, DISCLOSURE), ("writes", self.writes, DISRUPTION),
+                                   ("knows", self.knows, KNOWLEDGE)):
             unknown = sorted(set(value) - set(known))
             if unknown:
                 raise ValueError(f"Resources.{name}: unknown item(s) {unknown} (known: {', '.join(known)})")
             order = {k: i for i, k in enumerate(known)}
             object.__setattr__(self, name, tuple(sorted(set(value), key=order.get)))
         if not self.writes:
-            raise ValueError("Resources.writes: an attack writes at least one channel (actuators, sensors)")
+            raise ValueError(f"Resources.writes: an attack writes at least one channel ({', '.join(DISRUPTION)})")
 
     def label(self):
-        """``"model nominal; reads y, u_p; writes actuators"``: the resources in words, for tables."""
+        """``"model nominal; reads y, u_p; writes actuators"``: the resources in words, for tables (``; knows
+        controller`` after them when the attack knows more than the model)."""
         reads = ", ".join(self.reads) or "nothing"
-        return f"model {self.model}; reads {reads}; writes {', '.join(self.writes)}"
+        knows = f"; knows {', '.join(self.knows)}" if self.knows else ""
+        return f"model {self.model}; reads {reads}; writes {', '.join(self.writes)}{knows}"
 
     def includes(self, other):
         """True when these resources hold everything ``other`` holds (a stronger or equal adversary)."""
         rank = list(MODEL_KNOWLEDGE)
         return (rank.index(self.model) >= rank.index(other.model) and set(other.reads) <= set(self.reads)
-                and set(other.writes) <= set(self.writes))
+                and set(other.writes) <= set(self.writes) and set(other.knows) <= set(self.knows))

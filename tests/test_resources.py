@@ -38,3 +38,14 @@ def test_resources_compare_as_sets_and_rank_model_knowledge():
     assert Resources(reads=("u_p", "y")) == Resources(reads=("y", "u_p"))
     assert Resources("true", ("y",), ("actuators", "sensors")).includes(Resources("nominal", (), ("actuators",)))
     assert Resources("nominal", ("y",)).label() == "model nominal; reads y; writes actuators"
+
+
+def test_knowledge_of_the_controller_and_the_readback_channel():
+    steer = rc.ControllerSteering().resources()
+    assert steer.label() == "model none; reads y, u_p, reference; writes sensors; knows controller"
+    match = rc.StatisticMatching().resources()
+    assert match.includes(rc.InputOverride().resources()) and not steer.includes(match)
+    assert not Resources(knows=()).includes(Resources(knows=("controller",)))
+    assert rc.ReadbackAttack().resources().writes == ("actuators", "readback")
+    with pytest.raises(ValueError, match=r"Resources.knows: unknown item\(s\) \['plant'\]"):
+        Resources(knows=("plant",))

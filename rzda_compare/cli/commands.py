@@ -67,6 +67,22 @@ def cmd_worst_case(args):
     return 0
 
 
+def cmd_attack_search(args):
+    from ..search_study import run_attack_search
+
+    def say(line):
+        print(line, file=sys.stderr, flush=True)
+
+    table = run_attack_search(args.spec, args.out, jobs=args.jobs, detectors=args.detectors,
+                              progress=None if args.quiet else say)
+    if not args.quiet:
+        cols = [c for c in ("case", "detector", "resources", "knows", "status", "start", "stealthy_rate",
+                            "damage_median", "evaluations") if c in table]
+        print(table[cols].to_string(index=False))
+        print(f"\nwrote {args.out}/attack_search.csv ({len(table)} rows)")
+    return 0
+
+
 def cmd_report(args):
     import contextlib
 

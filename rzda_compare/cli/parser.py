@@ -9,6 +9,7 @@ from pathlib import Path
 
 from .commands import (
     _positive_int,
+    cmd_attack_search,
     cmd_fields,
     cmd_list,
     cmd_plant,
@@ -87,6 +88,14 @@ def build_parser():
     wc.add_argument("--detectors", nargs="+", default=None, metavar="LABEL", help="only these detector labels")
     wc.add_argument("--quiet", action="store_true", help="no progress and no table")
     wc.set_defaults(func=cmd_worst_case)
+    sr = sub.add_parser("attack-search", help="the worst case by resource class: the most damaging stealthy attack "
+                        "signal per detector, case and attacker's channels and knowledge (attack_search.csv)")
+    sr.add_argument("spec", help="path of the TOML spec (its [attack_search] section sets the search)")
+    sr.add_argument("--out", required=True, help="output folder (resumes the searches saved there)")
+    sr.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes")
+    sr.add_argument("--detectors", nargs="+", default=None, metavar="LABEL", help="only these detector labels")
+    sr.add_argument("--quiet", action="store_true", help="no progress and no table")
+    sr.set_defaults(func=cmd_attack_search)
     rp = sub.add_parser("reproduce", help="a registered paper's reproduction: its studies run, one PDF")
     rp.add_argument("--paper", default=None, help="the reproduction (`rzda list`; default: the only one registered)")
     rp.add_argument("--out", default="reports/reproduction", help="output folder (one sub-folder per study)")

@@ -96,9 +96,18 @@ def attack_kernel(block, ctx):
     (:meth:`~rzda_compare.attacks.Attack.kernel`), or ``None``."""
     if block.ahead is None:
         return block.attack.kernel(ctx)
+    m = ctx.plant.n_inputs
+    if block.ahead_beta is not None or block.ahead.strides[1] != 0:  # per run: a population of signal attacks
+        arrays = {"at_alpha": np.ascontiguousarray(block.ahead, dtype=float)}
+        sample = _each(m, signal("alpha", "{i}") + " = at_alpha[k, b, {i}]", I12)
+        if block.sensors:
+            if block.ahead_beta is None:
+                return None
+            arrays["at_beta"] = np.ascontiguousarray(block.ahead_beta, dtype=float)
+            sample += _each(ctx.plant.n_outputs, signal("beta", "{i}") + " = at_beta[k, b, {i}]", I12)
+        return Kernel(arrays=arrays, sample=sample)
     if block.sensors:
         return None
-    m = ctx.plant.n_inputs
     ahead = np.ascontiguousarray(block.ahead[:, 0, :], dtype=float)  # open loop: one signal for every run
     return Kernel(arrays={"at_alpha": ahead}, step=_each(m, "at_a_{i} = at_alpha[k, {i}]", I8),
                   sample=_each(m, signal("alpha", "{i}") + " = at_a_{i}", I12))

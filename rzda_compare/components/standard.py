@@ -122,14 +122,15 @@ class AttackBlock(_Block):
     (a term of ``y``).  Its update moves the attacker's state, watching ``y_m`` and the applied ``u_p``.
 
     ``ahead``: the whole signal ``(N, B, m)`` of an open-loop attack computed before the run (its state is then
-    not advanced sample by sample)."""
+    not advanced sample by sample); ``ahead_beta`` ``(N, B, p)``: its sensor injection too, when it writes the
+    sensors and gives its signals per run (:meth:`~rzda_compare.signal_attack.SignalAttack.run_signals`)."""
 
     role = "attack"
     reads = ("t", "r", "y_m")
     observes = ("u_p",)
 
-    def __init__(self, attack, ahead=None):
-        self.attack, self.ahead = attack, ahead
+    def __init__(self, attack, ahead=None, ahead_beta=None):
+        self.attack, self.ahead, self.ahead_beta = attack, ahead, ahead_beta
         self.sensors = "sensors" in attack.resources().writes
         self.writes = ("alpha", "beta") if self.sensors else ("alpha",)
         self.contributes = (("u_cmd", "alpha", 1),) + ((("y", "beta", 1),) if self.sensors else ())
@@ -145,7 +146,7 @@ class AttackBlock(_Block):
         a, t, r, y = self.attack, s["t"], s["r"], s["y_m"]
         s["alpha"] = a.signal(t, r, y) if self.ahead is None else self.ahead[k]
         if self.sensors:  # what the controller and the detectors see; the attacker read the sensors themselves
-            s["beta"] = a.sensor_signal(t, r, y)
+            s["beta"] = a.sensor_signal(t, r, y) if self.ahead_beta is None else self.ahead_beta[k]
 
     def has_update(self):
         return self.ahead is None  # an open-loop signal computed ahead has no state to move

@@ -30,7 +30,8 @@ def _open_loop(attack):
         "sensors" not in attack.resources().writes
 
 
-def default_components(plant, controller, *, state, c0, Ts, noise=None, attack=None, ahead=None, detector=None,
+def default_components(plant, controller, *, state, c0, Ts, noise=None, attack=None, ahead=None, ahead_beta=None,
+                       detector=None,
                        extra=None, alarm=None, mitigator=None, applied=None, switches=None, components=(),
                        publish=True):
     """The loop of :func:`~rzda_compare.engine.simulate` as components, in output order: plant, output sensors,
@@ -41,7 +42,7 @@ def default_components(plant, controller, *, state, c0, Ts, noise=None, attack=N
     ``extra``: ``(requests, noise (N, B, q))`` of the detector's extra sensors, or ``None``."""
     parts = [PlantBlock(plant, state, applied=applied, switches=switches), OutputSensor(noise)]
     if attack is not None:
-        parts.append(AttackBlock(attack, ahead))
+        parts.append(AttackBlock(attack, ahead, ahead_beta))
     parts.append(ControllerBlock(controller, c0, Ts))
     if mitigator is not None:
         parts.append(RecoveryBlock(mitigator, detector=detector is not None, alarm=alarm))

@@ -81,9 +81,12 @@ class MeasurementNoise:
         else:
             idx = np.floor(t / self.ts + 1e-9).astype(int)
         n = int(idx.max()) + 1
+        drawn = {}  # a run id given twice (a population of attacks on the same runs) is drawn once
         for b, i in enumerate(run_ids):
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(i),)))
-            (out[:, b] if time_major else out[b])[...] = self.sigma * rng.standard_normal((n, n_out))[idx]
+            if int(i) not in drawn:
+                rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(i),)))
+                drawn[int(i)] = self.sigma * rng.standard_normal((n, n_out))[idx]
+            (out[:, b] if time_major else out[b])[...] = drawn[int(i)]
         return out
 
 

@@ -126,6 +126,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                                                                      alarm is None):
         raise ValueError("a mitigator with switch='alarm' needs an in-loop detector and an alarm rule")
     check_backend(backend)
+    spoofed = attack is not None and "readback" in attack.resources().writes  # the readback rewritten after the loop
+    if spoofed and detector is not None:
+        raise ValueError(f"attack: {type(attack).__name__} writes the readback after the loop, which an in-loop "
+                         "detector reads inside it; run the detectors on the trace")
     components = tuple(components)
     for comp in components:  # before any part is reset
         if not isinstance(comp, LoopComponent):
@@ -133,6 +137,9 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     keep = set(RECORDABLE if record is None else record) - {"state"}  # the state is always kept
     if not keep <= set(RECORDABLE):
         raise ValueError(f"record: unknown array(s) {sorted(keep - set(RECORDABLE))} (known: {', '.join(RECORDABLE)})")
+    asked = set(keep)
+    if spoofed:  # the readback is rewritten from the applied input and the controller's command
+        keep |= {"u_p", "u_c"}
     p, m = plant.n_outputs, plant.n_inputs
     run_ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=int)
     B = len(run_ids)
@@ -178,9 +185,12 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
     cal = (CommissionedAlarm(alarm, B, detector.n_residuals_, baseline=alarm_baseline)
            if (alarm is not None and detector is not None) else None)
     if attack is not None:
-        both = attack.resources().model == "both"  # the printed robust ZDA reads the true plant beside its model
+        res = attack.resources()
+        both = res.model == "both"  # the printed robust ZDA reads the true plant beside its model
+        law = bool({"controller", "detector"} & set(res.knows))
         attack.reset(AttackSetup(model=attack_model or dmodel, Ts=float(Ts), n_runs=B, n_sub=n_sub, backend=backend,
-                                 plant=plant if both else None), seed=seed)
+                                 plant=plant if both else None, controller=controller if law else None,
+                                 reference=reference if "reference" in res.reads else None), seed=seed)
     if mitigator is not None:
         mitigator.reset(MitigatorSetup(model=dmodel, controller=controller, Ts=float(Ts), n_runs=B, n_sub=n_sub,
                                        reference=reference, onset=None if attack is None else attack.onset,
@@ -203,10 +213,13 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
 
     ctx = LoopContext(plant=plant, t=t, Ts=float(Ts), n_sub=n_sub, seed=seed, run_ids=run_ids, backend=backend,
                       r=r_all)
-    ahead = None
-    if backend == "compiled" and _open_loop(attack):  # its whole signal in one compiled call
+    ahead = ahead_beta = None
+    if backend == "compiled" and hasattr(attack, "run_signals"):  # signals given per run: read per run in the loop
+        ahead, ahead_beta = attack.run_signals(t)
+    elif backend == "compiled" and _open_loop(attack):  # its whole signal in one compiled call
         ahead = np.broadcast_to(np.asarray(attack.open_loop_signal(t, r_all), float)[:, None], (N, B, m))
-    parts = dict(state=state, c0=c, Ts=float(Ts), noise=n_all, attack=attack, ahead=ahead, alarm=cal,
+    parts = dict(state=state, c0=c, Ts=float(Ts), noise=n_all, attack=attack, ahead=ahead, ahead_beta=ahead_beta,
+                 alarm=cal,
                  mitigator=mitigator, applied=applied, switches=switches, publish="extra" in keep)
     # an in-loop detector that switches nothing, and the package's readback (it only measures the applied input),
     # leave the loop as it is: the loop may run as one compiled function, then they run on its records
@@ -237,6 +250,10 @@ def simulate(plant: Plant, controller: Controller, reference, *, horizon=None,
                                   extra=(extra_req, extra_noise) if extra_req else None, components=components,
                                   **parts)
         rec, extra = _sample_loop(loop, ctx, r_all, keep)
+    if spoofed:
+        base = rec.get("u_m")
+        rec["u_m"] = attack.readback_view(t, rec["u_p"] if base is None else base, rec["u_p"], rec["u_c"])
+        rec.update({k: None for k in ("u_p", "u_c") if k not in asked and k in rec})
     st = rec["state"]
     signals = Derived(plant.signals, st)  # computed when read: a detection study reads neither these nor the events
     info = {"Ts": float(Ts), "n_sub": n_sub, "seed": seed, "plant": repr(plant),

@@ -18,6 +18,7 @@ from .rules import cross_field_rules
 from .schema import (
     SECTIONS,
     AlarmSection,
+    AttackSearchSection,
     CalibrationSection,
     DesignSection,
     EvaluationSection,
@@ -113,6 +114,7 @@ class Spec(_Validated):
     sim: SimSection
     sweep: SweepSection
     worst_case: WorstCaseSection
+    attack_search: AttackSearchSection = AttackSearchSection()  # stored specs from before the section: defaults
     sequential: SequentialSection = SequentialSection()  # stored specs from before the section: one stage
     plant: PlantSpec
     controller: Component

@@ -87,22 +87,27 @@ def _probe_detectors(spec, true, nominal, controller, ref):
                             f"({msg})")
 
 
-def _probe_attack(spec, true, nominal):
+def _probe_attack(spec, true, nominal, controller=None, ref=None):
     """Build and reset the attack as a run would, before the study runs: parameter values an attack checks only
     in ``reset`` (a filter's coefficients, time constants that overflow its model) are refused here, naming the
     section, instead of failing every case after the simulation started.  Cached per plant and attack."""
     from ..attacks import AttackSetup
 
-    key = json.dumps(["attack", spec.plant.model_dump(), spec.attack.model_dump(), spec.sim.Ts, spec.sim.n_sub],
+    key = json.dumps(["attack", spec.plant.model_dump(), spec.attack.model_dump(), spec.controller.model_dump(),
+                      spec.sim.Ts, spec.sim.n_sub],
                      sort_keys=True, default=str)
     if key not in _PROBED:
         msg = None
         try:
             attack = build("attack", spec.attack)
-            knows = attack.resources().model
+            res = attack.resources()
+            knows = res.model
             model = true if knows == "true" else nominal
+            law = bool({"controller", "detector"} & set(res.knows))
             attack.reset(AttackSetup(model=model, Ts=float(spec.sim.Ts), n_runs=1, n_sub=int(spec.sim.n_sub),
-                                     backend="numpy", plant=true if knows == "both" else None), seed=0)
+                                     backend="numpy", plant=true if knows == "both" else None,
+                                     controller=controller if law else None,
+                                     reference=ref if "reference" in res.reads else None), seed=0)
         except Exception as exc:  # noqa: BLE001 - whatever a user's attack raises is the message
             msg = f"{type(exc).__name__}: {exc}"
         _PROBED[key] = msg

@@ -240,6 +240,26 @@ class WorstCaseSection(Section):
     seed: int = _f(0, "the optimiser's seed", ge=0)
 
 
+class AttackSearchSection(Section):
+    """``[attack_search]``: the worst-case search by resource class (``rzda attack-search``)."""
+
+    classes: list[Literal["actuators", "sensors", "readback", "actuators+sensors", "actuators+readback"]] = _f(
+        ["actuators", "sensors", "readback", "actuators+sensors", "actuators+readback"],
+        "the resource classes searched: the channels the attacker writes")
+    knowledge: list[Literal["detector", "none"]] = _f(
+        ["detector", "none"], "detector: the attacker knows the detector and its threshold (one search per "
+        "detector); none: nothing of the defence (it keeps its readings within band; one search per case)")
+    n_basis: int = _f(20, "knots of the piecewise-linear basis per written channel over the attack window", ge=2)
+    n_train: int = _f(20, "the attacker's own runs (noise of run ids after every run of the case)", ge=1)
+    budget: int = _f(300, "candidate evaluations per search (each on the n_train runs)", ge=20)
+    margin: Number = _f(0.02, "the attacker keeps its statistic below (1 - margin) times the threshold, or within "
+                        "margin times it of the attack-free twin's", gt=0, lt=1)
+    band: Number | None = _f(None, "knowledge none: the largest change of the readings the attacker allows itself "
+                             "(default: the measurement noise's standard deviation, or 1e-3 of the outputs' range "
+                             "without noise)", "output units", gt=0)
+    seed: int = _f(0, "the search's seed", ge=0)
+
+
 class SequentialSection(Section):
     """``[sequential]``: evaluation runs added in stages until every detector's verdict is decided."""
 
@@ -260,6 +280,7 @@ SECTIONS: dict[str, type[Section]] = {
     "reference": ReferenceSection, "design": DesignSection, "noise": NoiseSection,
     "evaluation": EvaluationSection, "calibration": CalibrationSection, "requirements": RequirementsSection,
     "alarm": AlarmSection, "sim": SimSection, "sweep": SweepSection, "worst_case": WorstCaseSection,
+    "attack_search": AttackSearchSection,
     "sequential": SequentialSection,
 }
 

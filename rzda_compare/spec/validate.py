@@ -178,7 +178,7 @@ def _check_physics(spec):
     _check_campaign_references(spec, true, nominal, r[0])
     _check_disturbances(spec, true)
     _probe_detectors(spec, true, nominal, controller, ref)
-    _probe_attack(spec, true, nominal)
+    _probe_attack(spec, true, nominal, controller, ref)
 
 
 def _check_reference_range(ref, path, spec, true, nominal, what=""):

@@ -270,7 +270,7 @@ def _identity(spec):
     """What names a case: its spec without ``sim.backend`` (both back ends compute the same case) and an unset
     ``sim.x0`` (the default start, as before the field existed), without
     ``calibration.campaign`` unless the case calibrates on it (no other policy reads it), and without
-    ``worst_case`` (the detector-aware attack's search, which the study's tables do not read), and without an
+    ``worst_case`` and ``attack_search`` (the searches, which the study's tables do not read), and without an
     empty ``components`` or ``metrics`` (the default loop and scores, as before the sections existed), nor
     ``sequential`` for a fixed design, nor a parameter added since at the default that keeps the old behaviour
     (:data:`_ADDED_DEFAULTS`: a disturbance's ``role`` as a legitimate change, the robust ZDA's corrected
@@ -281,7 +281,8 @@ def _identity(spec):
         cal.pop("campaign", None)
     if cal.get("policy") != "rebaselined":
         cal.pop("pause", None)  # no other policy reads it
-    drop = {"worst_case"} | {k for k in ("components", "metrics") if not spec.get(k)}  # none: as before they existed
+    # the searches' sections; no components or metrics: as before they existed
+    drop = {"worst_case", "attack_search"} | {k for k in ("components", "metrics") if not spec.get(k)}
     if not (spec.get("sequential") or {}).get("max_runs"):
         drop.add("sequential")  # a fixed design: as before the section existed
     out = {**{k: v for k, v in spec.items() if k not in drop}, "sim": sim, "calibration": cal}

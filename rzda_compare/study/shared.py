@@ -23,7 +23,7 @@ _KEYS: dict = {}
 #: Spec sections that no simulation of a detection task reads (the calibration's, part by part, in
 #: :func:`simulation_spec`)
 _NOT_SIMULATED = ("name", "description", "claims", "evaluation", "calibration", "requirements", "sweep", "worst_case",
-                  "detectors")
+                  "attack_search", "detectors")
 
 
 def simulation_spec(spec, part, condition=0):

@@ -59,15 +59,23 @@ def check_attack_before_reset(a):
 
 
 def check_attack_window(a):
-    """The attack is zero outside ``[onset, end)``, finite and ``(B, m)`` inside, and moves the input."""
+    """The attack is zero outside ``[onset, end)`` on every channel it writes, finite and ``(B, m)`` inside, and
+    moves what it writes: the plant input, the readings, the readback."""
     name = _name(a)
     tr, a = _attack_loop(a)
     t = tr.t
     outside = (t < a.onset - 1e-9) | (t >= a.end - 1e-9)
     assert tr.alpha.shape == tr.u_p.shape, f"{name}: alpha has shape {tr.alpha.shape}, expected {tr.u_p.shape}"
     assert np.all(tr.alpha[:, outside] == 0), f"{name}: nonzero attack outside [onset, end)"
-    assert np.all(np.isfinite(tr.alpha)), f"{name}: non-finite attack signal"
-    assert np.abs(tr.alpha[:, ~outside]).max() > 0, f"{name}: the attack never moves the plant input"
+    assert np.all(tr.beta[:, outside] == 0), f"{name}: nonzero sensor injection outside [onset, end)"
+    assert np.all(np.isfinite(tr.alpha)) and np.all(np.isfinite(tr.beta)), f"{name}: non-finite attack signal"
+    writes = a.resources().writes
+    moved = {"actuators": np.abs(tr.alpha[:, ~outside]).max() > 0, "sensors": np.abs(tr.beta[:, ~outside]).max() > 0,
+             "readback": np.abs(tr.measured_input - tr.u_p)[:, ~outside].max() > 0}
+    still = [ch for ch in writes if not moved[ch]]
+    assert not still, f"{name}: the attack declares it writes the {', '.join(still)} but never moves them"
+    wrote = [ch for ch, v in moved.items() if v and ch not in writes]
+    assert not wrote, f"{name}: the attack moves the {', '.join(wrote)}, which its resources do not name"
 
 
 def check_attack_reuse(a):
