@@ -3,8 +3,9 @@
 run resumes, as ``attack_search.csv``.
 
 One row per case, resource class, knowledge and detector: the attack found (its start and factor, the evaluations
-spent of the budget, the CPU seconds) and its score on the case's evaluation runs against that detector.  With
-``knowledge = "none"`` one search per case and class is scored against every detector.
+spent of the budget, the CPU seconds), its score on the case's evaluation runs against that detector, and the
+linearised loop's bound beside it (:func:`~rzda_compare.attack_bounds.linearised_bound`: ``bound``, ``gain``,
+``blind``).  With ``knowledge = "none"`` one search per case and class is scored against every detector.
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ def _item(item):
                        **{k: v for k, v in f.items() if k != "attack"}, **score_attack(searcher, f, entry)}
                 row["threshold"] = searcher.case(entry).threshold
                 rows.append(row)
+            rows = _bounds(lp, searcher, rows)
     except Exception as exc:  # a failed search is a row, not a crash
         rows = [{**head, "detector": e.label, "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
                 for e in entries]
@@ -135,6 +137,7 @@ def run_attack_search(spec, out, *, jobs=1, detectors=None, progress=None):
                     else:
                         todo.append((case, resource_class, knowledge, pos, f))
     todo.sort(key=lambda it: it[3] is not None)  # the searches of every detector at once first: the longest
+    rows = _with_bounds(rows, cases, folder)  # searches saved before the bounds existed get theirs
 
     def done(new):
         rows.extend(r for r in new if not detectors or r["detector"] in detectors)
@@ -161,6 +164,49 @@ def run_attack_search(spec, out, *, jobs=1, detectors=None, progress=None):
     table.to_csv(out / "attack_search.csv", index=False)
     record_in_manifest(out, [out / "attack_search.csv"], {out / "attack_search.csv": len(table)})
     return table
+
+
+def _bounds(lp, searcher, rows):
+    """:func:`~rzda_compare.attack_bounds.linearised_bound` into each ok row (once per class and detector)."""
+    from .attack_bounds import linearised_bound
+
+    entries = {e.label: e for e in lp.detector_entries}
+    done = {}
+    for r in rows:
+        if r.get("status") != "ok" or "bound" in r:
+            continue
+        key = (r["resources"], r["detector"])
+        if key not in done:
+            done[key] = linearised_bound(searcher, entries[r["detector"]], CLASSES[r["resources"]])
+        r.update(done[key])
+    return rows
+
+
+def _with_bounds(rows, cases, folder):
+    """Rows of saved searches without a bound get it (and their files are rewritten with it)."""
+    from .study.loop import build_loop
+
+    missing = {r["case_id"] for r in rows if r.get("status") == "ok" and "bound" not in r}
+    if not missing:
+        return rows
+    by_id = {c.case_id: c for c in cases}
+    for case_id in sorted(missing):
+        case = by_id[case_id]
+        with allow_imports(case.imports), modules_beside(case.folder):
+            lp = build_loop(case.spec)
+            searcher = Searcher(lp, n_basis=int(case.spec.attack_search.n_basis),
+                                n_train=int(case.spec.attack_search.n_train))
+            for f in sorted(folder.glob(f"{case_id}-*.json")):
+                saved = _bounds(lp, searcher, json.loads(f.read_text()))
+                tmp = f.with_suffix(".tmp")
+                tmp.write_text(json.dumps(saved, default=float))
+                tmp.replace(f)
+    keep = {(r["case_id"], r["resources"], r["knows"], r["detector"]) for r in rows}
+    out = []
+    for f in sorted(folder.glob("*.json")):
+        out += [r for r in json.loads(f.read_text())
+                if (r["case_id"], r["resources"], r["knows"], r["detector"]) in keep]
+    return out
 
 
 def _line(row, i):
