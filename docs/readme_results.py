@@ -61,7 +61,7 @@ STUDIES = {"paper_a": ("scenario",), "paper_b": ("scenario",), "paper_c": ("scen
            "operating_points": ("summary",), "references": ("summary",),
            "noise": ("summary",), "mismatch": ("summary",),
            "park2019": ("summary",), "park2019_tau": ("summary",), "park2019_noisy": ("summary",),
-           "delay_vs_false_alarms": ("tradeoff",)}
+           "delay_vs_false_alarms": ("tradeoff",), "attack_search": ("attack_search",)}
 #: the detectors of each plant's table in the README, the others named under it
 README_ROWS = 5
 #: the paper's scenarios, and the printed attack (erratum E4) beside scenario A
@@ -72,7 +72,7 @@ _SCENARIO_NAMES = {"paper_a_printed": "A, printed attack"}
 PARK = ("park2019", "park2019_tau", "park2019_noisy")
 
 
-def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park=None, delays=None):
+def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park=None, delays=None, search=None):
     """Copy the tables and specs the README reads into ``docs/results/<study>/``.
 
     ``reproduction`` is an ``rzda reproduce`` folder; ``vdv`` the van de Vusse fair test's folder;
@@ -81,10 +81,11 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park
     ``attack_matrix_vdv``; ``worst`` a folder holding ``worst_case`` and ``worst_case_vdv``, each the folder
     of ``rzda run`` and then ``rzda worst-case`` of its spec; ``park`` a folder holding Park et al.'s studies
     (:data:`PARK`), whose comparison with the published figures is computed from their traces here; ``delays``
-    the folder of ``studies/delay_vs_false_alarms.toml``.
+    the folder of ``studies/delay_vs_false_alarms.toml``; ``search`` that of ``rzda attack-search`` on
+    ``studies/attack_search.toml``.
     """
     outside = SWEEPS + tuple(name for name, _ in MATRICES) + tuple(name for name, _ in WORST) + PARK + (
-        "delay_vs_false_alarms",)
+        "delay_vs_false_alarms", "attack_search")
     sources = {name: Path(reproduction) / name for name in STUDIES if name not in outside}
     if vdv is not None:
         sources["where_linear_fails_vdv"] = Path(vdv)
@@ -96,6 +97,8 @@ def collect(reproduction, vdv=None, sweeps=None, matrices=None, worst=None, park
         sources.update({name: Path(worst) / name for name, _ in WORST})
     if delays is not None:
         sources["delay_vs_false_alarms"] = Path(delays)
+    if search is not None:
+        sources["attack_search"] = Path(search)
     if park is not None:
         sources.update({name: Path(park) / name for name in PARK})
         _collect_park(Path(park))
@@ -209,7 +212,7 @@ def block_verdict():
 def block_summary():
     """The verdict in a minute: at most five lines, then one table per plant (the fair tests)."""
     fair = list(_fair())
-    lines = minute_lines([(plant, sm, spec) for _, plant, sm, spec in fair])
+    lines = minute_lines([(plant, sm, spec) for _, plant, sm, spec in fair], searched=_searched())
     parts = [DEFINITION + "\n"] + [f"{i + 1}. {x}" for i, x in enumerate(lines)] + [""]
     for name, plant, sm, spec in fair:
         header, rows, never, caption = plant_table(sm, spec, top=README_ROWS)
@@ -613,6 +616,65 @@ def _zero_unit(spec):
     return f" {units.pop()}" if len(units) == 1 else ""
 
 
+SEARCHED = (("attack_search", "four-tank"),)
+
+
+def _searched():
+    """``(plant words, resource table, unit)`` of each study searched by resource class."""
+    from rzda_compare.conclusions.resources import resource_table
+
+    out = []
+    for name, plant in SEARCHED:
+        t = _load(name, "attack_search")
+        if t is not None:
+            spec = _spec(name)
+            out.append((plant, resource_table(t, spec), _zero_unit(spec)))
+    return out
+
+
+def block_attack_search():
+    """Per plant: the worst stealthy damage per detector and resource class, with the linearised bound."""
+    from rzda_compare.conclusions.resources import RESOURCE_WORDS, cell, resource_sentences
+
+    parts = []
+    for (name, _), (plant, t, unit) in zip(SEARCHED, _searched(), strict=False):
+        raw = _load(name, "attack_search")
+        spec = _spec(name)
+        cfg = spec.get("attack_search", {})
+        ok = raw[raw["status"] == "ok"]
+        evals, secs = ok["evaluations"], ok["seconds"]
+        searched = ok[ok["evaluations"] > 0].drop_duplicates(["case", "resources", "knows", "start", "seconds"])
+        parts.append(
+            f"**{plant}** (`{name}`: {raw['case'].nunique()} legitimate changes, calibrated per case; per search a "
+            f"budget of {cfg.get('budget', 300)} candidate evaluations of {cfg.get('n_train', 20)} runs, "
+            f"{int(evals.max())} used at most; {len(searched)} searches, {fmt(secs[secs > 0].median(), 2)} s CPU "
+            f"median, {fmt(secs.max(), 2)} s at most, {fmt(searched['seconds'].sum() / 3600, 2)} h in all).  A cell: "
+            f"the most damaging attack found, median over the {int(ok['n_runs'].max())} scored runs of the zero "
+            "dynamics' excursion while no alarm is attributable to it, in the worst condition (stealthy in at least "
+            "half the runs, else 0); *plant fails* where it fails unseen in most runs; then the bound of the "
+            "linearised loop over the searched family (`≤`), or the channel the detector is blind to there:\n")
+        parts += [f"- {x}" for x in resource_sentences(t, unit)]
+        parts.append("")
+        known = t[t["knows"] == "detector"]
+        none = t[t["knows"] == "none"]
+        classes = [c for c in RESOURCE_WORDS if c in set(known["resources"]) and c != "readback"]
+        rows = []
+        for det in dict.fromkeys(known["detector"]):
+            line = [detector_name(det)]
+            for c in classes:
+                r = known[(known["detector"] == det) & (known["resources"] == c)]
+                line.append(cell(r.iloc[0], unit) if len(r) else "–")
+            n = none[none["detector"] == det]
+            line.append(f"{fmt(n['damage'].max(), 2)}{unit}" if len(n) else "–")
+            rows.append(line)
+        parts.append(_md(["detector"] + [f"{RESOURCE_WORDS[c]}, knowing the detector" for c in classes]
+                         + ["knowing nothing (worst class)"], rows))
+        if "readback" in set(t["resources"]):
+            parts.append("\nThe readback alone reaches nothing the plant receives: 0 under every detector.")
+        parts.append("")
+    return "\n".join(parts).rstrip()
+
+
 def block_worst_case():
     """Per plant: the detector-aware attack's damage under each detector, and which detector limits it most."""
     parts = []
@@ -689,11 +751,13 @@ BLOCKS = {"delays": block_delays, "summary": block_summary, "scenarios": block_s
           "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix,
           "matrix_full": block_matrix_full,
           "worst_case": block_worst_case, "park2019": block_park}
+#: generated where their tables are stored (``docs/results/<name>``): the worst case by resource class
+OPTIONAL = {"attack_search": block_attack_search}
 
 
 def render(text):
     """``text`` with every results block replaced by what the tables give."""
-    for name, make in BLOCKS.items():
+    for name, make in {**BLOCKS, **OPTIONAL}.items():
         pat = re.compile(rf"(<!-- results:{name} -->\n)(.*?)(<!-- /results:{name} -->)", re.S)
         if not pat.search(text):
             continue
@@ -711,10 +775,12 @@ def main(argv=None):
     ap.add_argument("--worst", help="a folder with worst_case and worst_case_vdv (rzda run, then rzda worst-case)")
     ap.add_argument("--park", help="a folder with park2019, park2019_tau and park2019_noisy (rzda run)")
     ap.add_argument("--delays", help="the folder of studies/delay_vs_false_alarms.toml (rzda run)")
+    ap.add_argument("--search", help="the folder of studies/attack_search.toml (rzda attack-search)")
     ap.add_argument("--check", action="store_true", help="exit 1 if the README differs from the tables")
     args = ap.parse_args(argv)
     if args.collect:
-        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst, args.park, args.delays)
+        collect(args.collect, args.vdv, args.sweeps, args.matrices, args.worst, args.park, args.delays,
+                args.search)
     stale = []
     for page in PAGES:
         text = page.read_text()

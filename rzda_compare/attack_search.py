@@ -170,7 +170,8 @@ class Searcher:
         tile = (lambda a: np.tile(np.asarray(a), (P,) + (1,) * (np.ndim(a) - 1)))  # noqa: E731
         win = self.win
         exc = np.linalg.norm(np.asarray(tr.z, float)[:, win] - tile(normal.z)[:, win], axis=2)
-        readings = np.abs(_moving_mean(np.asarray(tr.y, float)[:, win] - tile(normal.y)[:, win], self.smooth))
+        # the readings' change (0 before the onset) as a moving mean over the whole run, read on the window
+        readings = np.abs(_moving_mean(np.asarray(tr.y, float) - tile(normal.y), self.smooth))[:, win]
         failure = failure_times(self.lp, tr)
         stop = _stop_index(tr.t[win], failure)
         live = np.arange(win.sum())[None, :] < stop[:, None]
@@ -317,9 +318,10 @@ def warm_starts(searcher, channels):
         if alpha is None and beta is None:
             continue
         rb = getattr(atk, "mode", "none") if "readback" in writes else "none"
-        out.append(Start(label, searcher, alpha=alpha, beta=beta, readback=rb))
-        if "readback" in channels and rb == "none" and alpha is not None:  # the same, its injection hidden
+        if "readback" in channels and rb == "none" and alpha is not None:  # the same, its injection hidden (first:
+            # a tie goes to it, the attacker hides what it can)
             out.append(Start(f"{label}, readback spoofed", searcher, alpha=alpha, beta=beta, readback="command"))
+        out.append(Start(label, searcher, alpha=alpha, beta=beta, readback=rb))
     return out
 
 

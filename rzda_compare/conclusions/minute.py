@@ -57,11 +57,13 @@ def _share(per, score, det):
     return (score[det] / n if n else 0.0), int(score[det]), n
 
 
-def minute_lines(fair, bold=True):
+def minute_lines(fair, bold=True, searched=()):
     """At most five lines: per plant the detector that passes most against the robust ZDA (not knowing the
     set-point, calibrated per condition), with what it needs, its delay and false alarms per hour and
     where it does not pass; what a detector knowing the set-point reaches; what commissioning once costs; what
-    is not searched.  ``fair``: ``(plant words, summary, raw spec)`` per plant."""
+    the attacker of the resource classes does, or that it is not searched.  ``fair``: ``(plant words, summary,
+    raw spec)`` per plant; ``searched``: ``(plant words, resource_table, zero unit)`` per plant searched by
+    resource class (:func:`~rzda_compare.conclusions.resources.resource_table`)."""
     lines, oracle_words, commissioned = [], [], []
     for plant, summary, spec in fair:
         sm, per, score, sets = _judged(summary, spec)
@@ -113,8 +115,17 @@ def minute_lines(fair, bold=True):
     if commissioned:
         lines.append("Commissioned once at the design conditions instead, the best passes in "
                      + " and ".join(commissioned) + ": a change after commissioning looks like an attack.")
-    lines.append("Not searched, so not shown resisted: attacks outside the robust-ZDA family (on the sensors, "
-                 "through the controller).")
+    searched = [s for s in searched if s[1] is not None and not s[1].empty]
+    if searched:
+        from .resources import minute_sentence
+
+        lines.append(" ".join(minute_sentence(t, plant, unit) for plant, t, unit in searched))
+        missing = [plant for plant, _, _ in fair if plant not in {p for p, _, _ in searched}]
+        if missing:
+            lines[-1] += f" Not searched on the {' and the '.join(missing)}: not shown resisted there."
+    else:
+        lines.append("Not searched, so not shown resisted: attacks outside the robust-ZDA family (on the sensors, "
+                     "through the controller).")
     return lines[:5]
 
 

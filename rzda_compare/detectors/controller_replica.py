@@ -1,9 +1,15 @@
 """Oracle: the controller re-run from the measured output and the *known* reference.
 
 This detector uses information the others do not have (the reference
-signal), so it is labelled ``oracle`` in every output.  It bounds what any
-input-residual detector can achieve: without noise its residual is exactly
-the attack (minus any recovery), whatever the plant.
+signal), so it is labelled ``oracle`` in every output.  Against an attack
+on the actuators alone it bounds what any input-residual detector can
+achieve: without noise its residual is exactly the attack (minus any
+recovery), whatever the plant.  It is blind to an attack on the sensors
+that steers the loop through its controller
+(:class:`~rzda_compare.controller_steering.ControllerSteering`: the
+readings and the input it sees are exactly consistent with the controller)
+and to a readback that shows the controller's command
+(:class:`~rzda_compare.readback_attack.ReadbackAttack`).
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ def _csv(p, folder=None):
     """A table written by the study runner, or :class:`ReportError` naming the file when it is damaged (against
     the manifest's checksum of it too, where the manifest has one)."""
     folder = p.parent if folder is None else folder
-    rerun = _rerun(folder, "worst-case" if p.name == "worst_case.csv" else "run")
+    rerun = _rerun(folder, {"worst_case.csv": "worst-case", "attack_search.csv": "attack-search"}.get(p.name, "run"))
     damaged = verify_recorded(p.parent, p.name)
     if damaged is not None:
         raise ReportError(f"{damaged}; {rerun}")
@@ -121,6 +121,9 @@ def load_study_folder(folder) -> dict:
     # the detector-aware attack's searches (rzda worst-case into the study's folder), when there are any
     tables["worst_case"] = (_csv(folder / "worst_case.csv") if (folder / "worst_case.csv").exists()
                             else pd.DataFrame())
+    # the worst case by resource class (rzda attack-search), when there is one
+    tables["attack_search"] = (_csv(folder / "attack_search.csv") if (folder / "attack_search.csv").exists()
+                               else pd.DataFrame())
     if all(t.empty for t in tables.values()):
         raise ReportError(f"{folder}: the study has no finished case yet (all tables are empty)")
     traces = {}

@@ -167,6 +167,20 @@ def _fair_studies(studies):
     return fair or ([max(swept, key=lambda st: st["summary"]["case"].nunique())] if swept else [])
 
 
+def _searched(studies):
+    """``(plant words, resource table, zero unit)`` of each study searched by resource class (``rzda
+    attack-search`` into its folder)."""
+    from ..conclusions.resources import resource_table
+    from .extra_pages import _zero_unit
+
+    out = []
+    for st in studies:
+        t = st.get("attack_search")
+        if t is not None and not t.empty:
+            out.append((_plant_words(st), resource_table(t, st["spec"]), _zero_unit(st["spec"])))
+    return out
+
+
 def _plant_words(st):
     kind = st["case0"].plant.kind
     return str(kind).replace("_", " ")
@@ -245,7 +259,8 @@ def _summary_pages(studies, where, rep, enums, title, header, renumber=None):
                                    f"{st['summary']['case'].nunique()} cases, the conditions counted {per})",
                                    reference=rep.detector if rep is not None else None)
     req = _requirements_sentence(fair or studies)
-    minute = minute_lines([(_plant_words(st), st["summary"], st["spec"]) for st in fair], bold=False)
+    minute = minute_lines([(_plant_words(st), st["summary"], st["spec"]) for st in fair], bold=False,
+                          searched=_searched(studies))
     if minute:  # the verdict in a minute: what to deploy, then one table per plant
         block("The verdict in a minute", [[DEFINITION.replace("**", "").replace("*", "")]]
               + [[f"{i + 1}. {x}"] for i, x in enumerate(minute)], [1.0], None, fontsize=7.5)

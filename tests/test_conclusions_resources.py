@@ -1,0 +1,52 @@
+"""Conclusions of the worst-case search by resource class (rzda_compare.conclusions.resources)."""
+
+import numpy as np
+import pandas as pd
+
+from rzda_compare.conclusions import minute_lines
+from rzda_compare.conclusions.resources import cell, minute_sentence, resource_sentences, resource_table
+
+
+def _rows():
+    rows = []
+    for case, change in ((0, 10.0), (1, 11.0)):
+        for det, sens, act, bound in (("controller_replica", 20.0 + case, 0.0, np.inf),
+                                      ("zero_dynamics_growth", 10.0, 14.0 + case, 3.5e5)):
+            for res, dmg, rate in (("sensors", sens, 1.0), ("actuators", act, 0.4 if det == "controller_replica"
+                                                                               else 1.0)):
+                rows.append({"case": case, "reference.level": change, "detector": det, "resources": res,
+                             "knows": "detector", "status": "ok", "damage_median": dmg, "stealthy_rate": rate,
+                             "failed_unseen": 1.0 if dmg > 15 else 0.0, "start": "steering +u1" if dmg else "",
+                             "bound": bound if res == "sensors" else 1.0, "blind": "sensors" if np.isinf(bound)
+                             and res == "sensors" else "", "evaluations": 300, "budget": 300, "seconds": 30.0})
+    return pd.DataFrame(rows)
+
+
+def test_the_worst_condition_counts_only_attacks_stealthy_in_most_runs():
+    t = resource_table(_rows())
+    r = t.set_index(["detector", "resources"])
+    assert r.loc[("controller_replica", "sensors"), "damage"] == 21.0  # the worse of the two conditions
+    assert r.loc[("controller_replica", "actuators"), "damage"] == 0.0  # seen in 60 % of the runs: not counted
+    assert r.loc[("zero_dynamics_growth", "actuators"), "damage"] == 15.0
+    assert np.isinf(r.loc[("controller_replica", "sensors"), "bound"])
+
+
+def test_a_cell_reads_damage_failure_and_bound():
+    t = resource_table(_rows()).set_index(["detector", "resources"])
+    assert cell(t.loc[("controller_replica", "sensors")], " cm") == "21 cm (plant fails); blind: sensors"
+    assert cell(t.loc[("zero_dynamics_growth", "actuators")], " cm") == "15 cm; ≤ 1"
+
+
+def test_the_sentences_and_the_minute_say_what_each_channel_buys():
+    t = resource_table(_rows())
+    s = resource_sentences(t, " cm")
+    assert s[0] == ("Writing the sensors, a detector-aware attacker moves the zero dynamics by 10–21 cm unseen under "
+                    "every detector (least: zero-dynamics growth).")
+    assert "no stealthy attack found against controller replica" in s[1]
+    line = minute_sentence(t, "four-tank", " cm")
+    assert "at least 10 cm unseen under every detector" in line and "nothing stealthy against controller replica" \
+        in line
+
+
+def test_without_a_search_the_minute_says_it_was_not_searched():
+    assert minute_lines([], searched=()) == []
