@@ -5,8 +5,8 @@ A candidate evaluation is one attack simulated on the attacker's ``n_train`` run
 judged against its twins'.  The reference is :mod:`rzda_compare.detector_aware`'s: one
 :class:`~rzda_compare.detector_aware.ScaledZDA` per call.  The batched search evaluates a population of candidates
 as one batch of runs (:meth:`~rzda_compare.attack_search.Searcher.score`): open-loop basis signals (one compiled
-call), and the feedback attacks scaled per run (the sample-by-sample loop: their attacker's copy of the controller
-has no compiled form yet).
+call), and the feedback attacks scaled per run (the controller steering's kernel, its copy of the PI compiled into
+the loop).
 
 Case 0 of ``studies/worst_case.toml`` (four-tank P+, 10 cm, 0.1 cm noise), detector ``nominal_residual``.
 
@@ -62,7 +62,7 @@ def main(argv=None):
         st = starts[label]
         s.score(st.make(factors[:1], R), 1, entry, STEALTH_MARGIN, 0.1)  # kernels built or loaded beforehand
         t = best_of(lambda st=st: s.score(st.make(factors, R), len(factors), entry, STEALTH_MARGIN, 0.1), repeat)
-        kind = "feedback, sample by sample" if st.feedback else "basis signal, one compiled call"
+        kind = "feedback, one compiled call" if st.feedback else "basis signal, one compiled call"
         rows.append((f"{label}: {len(factors)} candidates per batch ({kind})", len(factors), t))
     print(f"four-tank, nominal_residual, {R} runs per candidate, best of {repeat} (CPU s)")
     print(f"{'evaluation':72s} {'s/batch':>8s} {'eval/s':>8s} {'ratio':>6s}")

@@ -246,6 +246,28 @@ class Perturbed(Attack):
         self.base.advance(t, y, u_p)
         self.extra.advance(t, y, u_p)
 
+    def kernel(self, ctx):
+        """The base's kernel with the signal attack's injections added per run, or ``None`` without one."""
+        from .compiled.codegen import _each
+        from .components.kernel import Kernel, signal
+
+        kb = self.base.kernel(ctx)
+        if kb is None:
+            return None
+        alpha, beta = self.extra.run_signals(ctx.t)
+        i12 = " " * 12
+        arrays = {**kb.arrays, "pt_a": np.ascontiguousarray(alpha)}
+        a = signal("alpha", "{i}")
+        sample = kb.sample + _each(ctx.plant.n_inputs, f"{a} = {a} + pt_a[k, b, {{i}}]", i12)
+        if beta is not None:
+            arrays["pt_b"] = np.ascontiguousarray(beta)
+            bt = signal("beta", "{i}")
+            own = "sensors" in self.base.resources().writes
+            sample += _each(ctx.plant.n_outputs, f"{bt} = {bt} + pt_b[k, b, {{i}}]" if own else
+                            f"{bt} = pt_b[k, b, {{i}}]", i12)
+        return Kernel(arrays=arrays, setup=kb.setup, step=kb.step, sample=sample, update=kb.update,
+                      substep=kb.substep)
+
 
 #: The parameter that scales each shipped attack of :data:`WARM_STARTS` when it is a feedback attack (its signal
 #: reads the loop): a search scales it per run.

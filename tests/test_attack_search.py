@@ -60,3 +60,25 @@ def test_rzda_attack_search_writes_a_row_per_case_class_and_detector_and_resumes
     saved = pd.read_csv(tmp_path / "attack_search.csv")
     again = run_attack_search(SMALL, tmp_path)  # every search saved: nothing is computed again
     assert len(again) == len(saved) and np.allclose(again.damage_median, saved.damage_median)
+
+
+def test_a_population_of_feedback_attacks_with_signals_added_is_the_same_compiled_and_on_numpy():
+    import rzda_compare as rc
+    from rzda_compare import four_tank as ft
+    from rzda_compare.attack_search import Perturbed
+    from rzda_compare.signal_attack import SignalAttack
+
+    model = ft.four_tank(ft.NOMINAL)
+    ctrl = ft.paper_pi(model)
+    rng = np.random.default_rng(1)
+    runs = []
+    for backend in ("compiled", "numpy"):
+        base = rc.ControllerSteering(onset=300.0, end=500.0, amplitude=np.repeat([0.2, 0.6], 2), band=[0.5, 1.0])
+        extra = SignalAttack(onset=300.0, end=500.0, n_basis=6, alpha=rng.normal(0, 0.05, (4, 6, 2)),
+                             beta=rng.normal(0, 0.05, (4, 6, 2)))
+        rng = np.random.default_rng(1)
+        runs.append(rc.simulate(model, ctrl, rc.Constant(10.0), horizon=500.0, attack=Perturbed(base=base, extra=extra),
+                                noise=rc.MeasurementNoise(std=0.1), run_ids=[0, 1, 0, 1], backend=backend))
+    for name in ("y", "u_p", "x", "alpha", "beta"):
+        assert np.allclose(getattr(runs[0], name), getattr(runs[1], name), atol=1e-9, rtol=0), name
+    assert not np.allclose(runs[0].u_p[0], runs[0].u_p[2])  # the two amplitudes differ on the same noise

@@ -29,7 +29,9 @@ def test_the_controller_itself_commands_the_target_and_the_actuators_are_untouch
     model, ctrl, tr, free, a = steered
     on = (tr.t >= 700.0 - 1e-9) & (tr.t < 1000.0 - 1e-9)
     assert np.all(tr.alpha == 0)
-    assert np.allclose(tr.u_p[:, on], a.u_bar_[:, None] + 0.5 * a.direction_, atol=1e-9, rtol=0)
+    held = tr.u_p[:, (tr.t >= 650.0 - 1e-9) & (tr.t < 700.0 - 1e-9)].mean(axis=1)
+    assert np.allclose(tr.u_p[:, on], held[:, None] + 0.5 * a.unit_direction(np.array([10.0, 10.0])), atol=1e-9,
+                       rtol=0)
     assert np.allclose(tr.u_c[:, on], tr.u_p[:, on], atol=1e-12, rtol=0)
     assert np.abs(tr.z - free.z).max() > 1.0
 

@@ -24,7 +24,8 @@ def overridden():
 def test_the_plant_input_is_the_target_while_the_controller_commands_otherwise(overridden):
     model, ctrl, tr, free, a = overridden
     on = (tr.t >= 700.0 - 1e-9) & (tr.t < 1000.0 - 1e-9)
-    target = a.u_bar_[:, None] + a.direction_
+    held = tr.u_p[:, (tr.t >= 650.0 - 1e-9) & (tr.t < 700.0 - 1e-9)].mean(axis=1)
+    target = held[:, None] + a.unit_direction(np.array([10.0, 10.0]))
     assert np.allclose(tr.u_p[:, on], target, atol=1e-9, rtol=0)
     assert np.abs(tr.u_c[:, on] - tr.u_p[:, on]).max() > 0.5  # the controller answers the moving levels
     assert np.abs(tr.z - free.z).max() > 1.0  # the upper tanks leave their levels (cm)

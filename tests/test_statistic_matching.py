@@ -28,7 +28,9 @@ def test_the_papers_residual_keeps_its_level_while_the_plant_is_driven_away(matc
     level = res[:, (tr.t >= 650.0 - 1e-9) & (tr.t < 700.0 - 1e-9)].mean(axis=1)
     assert np.abs(res[:, on] - level[:, None]).max() < 1e-6
     ramp = np.arange(int(on.sum())) / on.sum()  # from 0 at the onset to 1 at the end
-    assert np.allclose(tr.u_p[:, on], a.u_bar_[:, None] + 2.0 * ramp[None, :, None] * a.direction_, atol=1e-9)
+    held = tr.u_p[:, (tr.t >= 650.0 - 1e-9) & (tr.t < 700.0 - 1e-9)].mean(axis=1)
+    target = held[:, None] + 2.0 * ramp[None, :, None] * a.unit_direction(np.array([10.0, 10.0]))
+    assert np.allclose(tr.u_p[:, on], target, atol=1e-9)
     assert np.abs(tr.z - free.z).max() > 3.0
 
 

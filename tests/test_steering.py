@@ -70,7 +70,8 @@ def test_orthogonal_to_the_zero_dynamics_removes_the_robust_zdas_input_direction
     nf = model.normal_form()
     x = np.array([10.0, 10.0])
     v = nf.du_star_dz(nf.z_star(x), x) @ nf.unstable_direction(x)
-    assert abs(a.direction_ @ v) < 1e-12 and np.isclose(np.linalg.norm(a.direction_), 1.0)
+    d = a.unit_direction(x)
+    assert abs(d @ v) < 1e-12 and np.isclose(np.linalg.norm(d), 1.0)
     with pytest.raises(ValueError, match="nothing is left of it orthogonal"):
         InputOverride(onset=300.0, end=500.0, direction=list(v), orthogonal_to="zero_dynamics").reset(
             rc.AttackSetup(model=model, controller=ctrl)).unit_direction(x)
