@@ -78,16 +78,6 @@ class ControllerSteering(SteeringAttack):
         if reason:
             raise ValueError(f"{type(self).__name__}: {reason}")
 
-    def kernel(self, ctx):
-        """The compiled form on a plain PI (:func:`~rzda_compare.steering_kernel.steering_kernel`); ``None`` for a
-        subclass that changes a step, or another controller."""
-        own = ("_steer", "_watch", "_start", "_advance", "target", "signal", "advance", "_band")
-        if any(getattr(type(self), n) is not getattr(ControllerSteering, n) for n in own):
-            return None
-        from .steering_kernel import steering_kernel
-
-        return steering_kernel(self, ctx, steer=True)
-
     def _steer(self, y, u_t):
         u_c = self.copy_.command(self.r_, y)
         J = self.copy_.sensitivity(self.r_, y)  # (B, m, p)

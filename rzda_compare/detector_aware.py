@@ -329,27 +329,10 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
         For a folder that holds another spec's study or searches (nothing is written).
     """
     import json
-    from pathlib import Path
 
     import pandas as pd
 
-    from .spec import SpecError
-    from .study.cases import expand_cases
-
-    raw, cases = expand_cases(spec)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"--jobs must be an integer >= 1 (got {jobs!r})")
-    labels = [d.label for d in cases[0].spec.detectors]
-    if not labels:
-        raise SpecError("detectors", "the study has no detector to attack")
-    unknown = sorted(set(detectors or ()) - set(labels))
-    if unknown:
-        raise SpecError("detectors", f"no detector labelled {unknown} in the study (labels: {labels})")
-    out = Path(out)
-    _check_folder(out, raw)
-    (out / "worst_case").mkdir(parents=True, exist_ok=True)
-    if not (out / "spec.json").exists():
-        (out / "spec.json").write_text(json.dumps(raw, indent=2, sort_keys=True, default=str))
+    raw, cases, labels, out = open_search(spec, out, jobs, detectors, "worst_case")
     todo, rows = [], []
     for case in cases:
         for position, label in enumerate(d.label for d in case.spec.detectors):
@@ -381,6 +364,40 @@ def run_worst_case(spec, out, *, jobs=1, detectors=None, progress=None):
     table.to_csv(out / "worst_case.csv", index=False)
     record_in_manifest(out, [out / "worst_case.csv"], {out / "worst_case.csv": len(table)})  # a study's folder
     return table
+
+
+def open_search(spec, out, jobs, detectors, sub):
+    """A study's searches checked before anything is written: ``(raw spec, cases, detector labels, out)``, with
+    ``out/<sub>`` made and the spec saved beside it.
+
+    Raises
+    ------
+    SpecError
+        For an invalid spec or an unknown detector label (nothing is written).
+    StudyError
+        For a folder that holds another spec's study or searches (nothing is written).
+    """
+    import json
+    from pathlib import Path
+
+    from .spec import SpecError
+    from .study.cases import expand_cases
+
+    raw, cases = expand_cases(spec)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"--jobs must be an integer >= 1 (got {jobs!r})")
+    labels = [d.label for d in cases[0].spec.detectors]
+    if not labels:
+        raise SpecError("detectors", "the study has no detector to attack")
+    unknown = sorted(set(detectors or ()) - set(labels))
+    if unknown:
+        raise SpecError("detectors", f"no detector labelled {unknown} in the study (labels: {labels})")
+    out = Path(out)
+    _check_folder(out, raw)
+    (out / sub).mkdir(parents=True, exist_ok=True)
+    if not (out / "spec.json").exists():
+        (out / "spec.json").write_text(json.dumps(raw, indent=2, sort_keys=True, default=str))
+    return raw, cases, labels, out
 
 
 def _check_folder(out, raw):

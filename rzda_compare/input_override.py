@@ -56,15 +56,5 @@ class InputOverride(SteeringAttack):
         return Resources(model="nominal" if self.orthogonal_to == "zero_dynamics" else "none",
                          reads=("y", "u_p", "reference"), writes=("actuators",), knows=("controller",))
 
-    def kernel(self, ctx):
-        """The compiled form on a plain PI (:func:`~rzda_compare.steering_kernel.steering_kernel`); ``None`` for a
-        subclass that changes a step, or another controller."""
-        own = ("_steer", "_watch", "_start", "_advance", "target", "signal", "advance", "_band")
-        if any(getattr(type(self), n) is not getattr(InputOverride, n) for n in own):
-            return None
-        from .steering_kernel import steering_kernel
-
-        return steering_kernel(self, ctx, steer=False)
-
     def _steer(self, y, u_t):
         return u_t - self.copy_.command(self.r_, y), y

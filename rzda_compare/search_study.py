@@ -11,7 +11,6 @@ linearised loop's bound beside it (:func:`~rzda_compare.attack_bounds.linearised
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
@@ -104,25 +103,10 @@ def run_attack_search(spec, out, *, jobs=1, detectors=None, progress=None):
     """
     import pandas as pd
 
-    from .detector_aware import _check_folder
-    from .spec import SpecError
-    from .study.cases import expand_cases
+    from .detector_aware import open_search
 
-    raw, cases = expand_cases(spec)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"--jobs must be an integer >= 1 (got {jobs!r})")
-    labels = [d.label for d in cases[0].spec.detectors]
-    if not labels:
-        raise SpecError("detectors", "the study has no detector to attack")
-    unknown = sorted(set(detectors or ()) - set(labels))
-    if unknown:
-        raise SpecError("detectors", f"no detector labelled {unknown} in the study (labels: {labels})")
-    out = Path(out)
-    _check_folder(out, raw)
+    raw, cases, labels, out = open_search(spec, out, jobs, detectors, "attack_search")
     folder = out / "attack_search"
-    folder.mkdir(parents=True, exist_ok=True)
-    if not (out / "spec.json").exists():
-        (out / "spec.json").write_text(json.dumps(raw, indent=2, sort_keys=True, default=str))
     todo, rows = [], []
     for case in cases:
         cfg = case.spec.attack_search

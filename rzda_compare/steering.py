@@ -222,5 +222,18 @@ class SteeringAttack(Attack):
             hi = np.minimum(hi, self.r_ + float(self.band[1]))
         return np.clip(y_seen, lo, hi)
 
+    def kernel(self, ctx):
+        """The compiled form of the input override and the controller steering on a plain PI
+        (:func:`~rzda_compare.steering_kernel.steering_kernel`); ``None`` for any other class (a subclass may change
+        a step) or controller."""
+        from .controller_steering import ControllerSteering
+        from .input_override import InputOverride
+
+        if type(self) not in (InputOverride, ControllerSteering):
+            return None
+        from .steering_kernel import steering_kernel
+
+        return steering_kernel(self, ctx, steer=type(self) is ControllerSteering)
+
     def _steer(self, y, u_t):  # pragma: no cover - abstract
         raise NotImplementedError
