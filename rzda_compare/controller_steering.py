@@ -48,6 +48,7 @@ class ControllerSteering(SteeringAttack):
         Readings kept within ``[r - band[0], r + band[1]]`` on every output.
     """
 
+    _kernel_steer = True  # its kernel: steering_kernel
     parameters = {**WINDOW, **TARGET, **BAND}
 
     def resources(self):

@@ -48,6 +48,7 @@ class InputOverride(SteeringAttack):
         Seconds before the onset over which the held input is averaged.
     """
 
+    _kernel_steer = False  # its kernel: steering_kernel
     parameters = {**WINDOW, **TARGET}
 
     def resources(self):

@@ -223,17 +223,15 @@ class SteeringAttack(Attack):
         return np.clip(y_seen, lo, hi)
 
     def kernel(self, ctx):
-        """The compiled form of the input override and the controller steering on a plain PI
-        (:func:`~rzda_compare.steering_kernel.steering_kernel`); ``None`` for any other class (a subclass may change
-        a step) or controller."""
-        from .controller_steering import ControllerSteering
-        from .input_override import InputOverride
-
-        if type(self) not in (InputOverride, ControllerSteering):
+        """The compiled form on a plain PI (:func:`~rzda_compare.steering_kernel.steering_kernel`) of a class that
+        declares ``_kernel_steer`` itself (``True``: it writes the sensors; the input override and the controller
+        steering); ``None`` for any other class (a subclass may change a step) or controller."""
+        steer = type(self).__dict__.get("_kernel_steer")  # only the class's own declaration counts
+        if steer is None:
             return None
         from .steering_kernel import steering_kernel
 
-        return steering_kernel(self, ctx, steer=type(self) is ControllerSteering)
+        return steering_kernel(self, ctx, steer=steer)
 
     def _steer(self, y, u_t):  # pragma: no cover - abstract
         raise NotImplementedError

@@ -50,3 +50,16 @@ def test_the_sentences_and_the_minute_say_what_each_channel_buys():
 
 def test_without_a_search_the_minute_says_it_was_not_searched():
     assert minute_lines([], searched=()) == []
+
+
+def test_the_report_page_draws_one_row_per_detector():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from rzda_compare.plots import fig_attack_search
+
+    fig = fig_attack_search(resource_table(_rows()), "search", " cm")
+    texts = [t.get_text() for t in fig.axes[0].tables[0].get_celld().values() if hasattr(t, "get_text")]
+    cells = [c.get_text().get_text() for c in fig.axes[0].tables[0].get_celld().values()]
+    assert "21 cm (plant fails); blind: sensors" in cells and "zero-dynamics growth" in cells
+    assert texts is not None

@@ -42,6 +42,7 @@ from .page import (
     plot_run_kinds,
     table_height,
 )
+from .resources import fig_attack_search
 from .scenario import (
     fig_cases,
     fig_mitigation,
@@ -64,4 +65,4 @@ __all__ = ["fig_metric_table", "PAGE", "METRICS", "VERDICT_COLORS", "new_page", 
            "fig_attack_matrix", "fig_worst_case",
            "fig_detector_metrics", "fig_axis",
            "fig_heatmap", "fig_verdict", "verdict_conditions", "detector_colors", "fig_tradeoff",
-           "fig_delay_mtbfa"]
+           "fig_delay_mtbfa", "fig_attack_search"]

@@ -53,6 +53,25 @@ def _attack_pages(st):
         if len(t):
             pages.append(_Page(f"{name}/worst_case", f"{name}: the detector-aware attack",
                                lambda: plots.fig_worst_case(t, name, unit, subtitle=desc), ""))
+    search = st.get("attack_search")
+    if search is not None and len(search):
+        from ..conclusions.resources import STEALTHY_SHARE, resource_table
+
+        unit = _zero_unit(st["case0"])
+        rt = resource_table(search, st["spec"])
+        if len(rt):
+            cfg = st["spec"].get("attack_search", {})
+            pages.append(_Page(
+                f"{name}/attack_search", f"{name}: the worst case by the attacker's channels",
+                lambda: plots.fig_attack_search(rt, name, unit, subtitle=desc),
+                f"A cell: over the legitimate conditions, the largest median damage (the zero dynamics' excursion "
+                f"from the attack-free twin while no alarm is attributable) of the attack found by rzda "
+                f"attack-search for that detector and those channels, counted where it is stealthy in at least "
+                f"{STEALTHY_SHARE:.0%} of the scored runs; 'plant fails' where the plant fails unseen in most runs; "
+                f"then the linearised loop's bound over the searched family (<=), or the channels it is blind to. "
+                f"Budget {cfg.get('budget', 300)} candidate evaluations of {cfg.get('n_train', 20)} runs per "
+                "search. Knowing nothing: the attacker keeps its readings within the noise of the attack-free "
+                "ones."))
     return pages
 
 
