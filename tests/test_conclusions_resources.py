@@ -59,7 +59,5 @@ def test_the_report_page_draws_one_row_per_detector():
     from rzda_compare.plots import fig_attack_search
 
     fig = fig_attack_search(resource_table(_rows()), "search", " cm")
-    texts = [t.get_text() for t in fig.axes[0].tables[0].get_celld().values() if hasattr(t, "get_text")]
     cells = [c.get_text().get_text() for c in fig.axes[0].tables[0].get_celld().values()]
     assert "21 cm (plant fails); blind: sensors" in cells and "zero-dynamics growth" in cells
-    assert texts is not None
