@@ -48,9 +48,9 @@ def test_every_detector_module_in_the_detectors_folder_is_registered():
     ("detector", "rzda_compare.mitigators:NNRecovery", "is a class NNRecovery, not a subclass of "
                                                        "rzda_compare.detector.Detector"),
     ("plant", "builtins:dict", "is a class dict, not a subclass of rzda_compare.plant.Plant"),
-    ("attack", "nope", "unknown attack 'nope' (registered: basis_signal, bias_injection, controller_steering, covert, "
-                       "disclosure_zda, disclosure_zda_filtered, input_override, readback_zda, replay, robust_zda, "
-                       "scaled_zda, statistic_matching; or give"),
+    ("attack", "nope", "unknown attack 'nope' (registered: basis_signal, bias_injection, controller_steering, "
+                       "covert, denial_of_service, disclosure_zda, disclosure_zda_filtered, input_override, "
+                       "readback_zda, replay, robust_zda, scaled_zda, statistic_matching; or give"),
     ("mitigator", "no_such_module_xyz:Thing", "cannot import module 'no_such_module_xyz'"),
 ])
 def test_a_name_of_the_wrong_contract_is_refused_without_calling_it(kind, name, message):
