@@ -652,7 +652,9 @@ def block_attack_search():
             f"the most damaging attack found, median over the {int(ok['n_runs'].max())} scored runs of the zero "
             "dynamics' excursion while no alarm is attributable to it, in the worst condition (stealthy in at least "
             "half the runs, else 0); *plant fails* where it fails unseen in most runs; then the bound of the "
-            "linearised loop over the searched family (`≤`), or the channel the detector is blind to there:\n")
+            "linearised loop over the searched family (`≤`; far above the plant's range it bounds nothing in "
+            "practice: the linearised detector nearly misses a direction), or the channels the detector is blind to "
+            "there in some condition:\n")
         parts += [f"- {x}" for x in resource_sentences(t, unit)]
         parts.append("")
         known = t[t["knows"] == "detector"]
@@ -750,9 +752,9 @@ BLOCKS = {"delays": block_delays, "summary": block_summary, "scenarios": block_s
           "sweeps": block_sweeps, "verdict": block_verdict, "holds": block_holds, "information": block_information,
           "new_detectors": block_new_detectors, "attacks": block_attacks, "attack_matrix": block_attack_matrix,
           "matrix_full": block_matrix_full,
-          "worst_case": block_worst_case, "park2019": block_park}
-#: generated where their tables are stored (``docs/results/<name>``): the worst case by resource class
-OPTIONAL = {"attack_search": block_attack_search}
+          "worst_case": block_worst_case, "attack_search": block_attack_search, "park2019": block_park}
+#: blocks generated only on the pages that hold their markers
+OPTIONAL = {}
 
 
 def render(text):

@@ -44,8 +44,9 @@ def test_the_sentences_and_the_minute_say_what_each_channel_buys():
                     "every detector (least: zero-dynamics growth).")
     assert "no stealthy attack found against controller replica" in s[1]
     line = minute_sentence(t, "four-tank", " cm")
-    assert "at least 10 cm unseen under every detector" in line and "nothing stealthy against controller replica" \
-        in line
+    assert line == ("Searched by the attacker's channels (four-tank, knowing the detector): sensors alone, with the "
+                    "PI's gains, move the zero dynamics ≥ 10 cm unseen under every detector; actuators alone, none "
+                    "stealthy against controller replica.")
 
 
 def test_without_a_search_the_minute_says_it_was_not_searched():

@@ -61,9 +61,10 @@ def minute_lines(fair, bold=True, searched=()):
     """At most five lines: per plant the detector that passes most against the robust ZDA (not knowing the
     set-point, calibrated per condition), with what it needs, its delay and false alarms per hour and
     where it does not pass; what a detector knowing the set-point reaches; what commissioning once costs; what
-    the attacker of the resource classes does, or that it is not searched.  ``fair``: ``(plant words, summary,
-    raw spec)`` per plant; ``searched``: ``(plant words, resource_table, zero unit)`` per plant searched by
-    resource class (:func:`~rzda_compare.conclusions.resources.resource_table`)."""
+    the attacker of the resource classes does on the plants searched (each sentence names its plant), or that no
+    attack outside the robust-ZDA family was searched.  ``fair``: ``(plant words, summary, raw spec)`` per plant;
+    ``searched``: ``(plant words, resource_table, zero unit)`` per plant searched by resource class
+    (:func:`~rzda_compare.conclusions.resources.resource_table`)."""
     lines, oracle_words, commissioned = [], [], []
     for plant, summary, spec in fair:
         sm, per, score, sets = _judged(summary, spec)
@@ -120,9 +121,6 @@ def minute_lines(fair, bold=True, searched=()):
         from .resources import minute_sentence
 
         lines.append(" ".join(minute_sentence(t, plant, unit) for plant, t, unit in searched))
-        missing = [plant for plant, _, _ in fair if plant not in {p for p, _, _ in searched}]
-        if missing:
-            lines[-1] += f" Not searched on the {' and the '.join(missing)}: not shown resisted there."
     else:
         lines.append("Not searched, so not shown resisted: attacks outside the robust-ZDA family (on the sensors, "
                      "through the controller).")

@@ -50,7 +50,7 @@ def resource_table(table, spec=None):
         counted = g[g["stealthy_rate"] >= STEALTHY_SHARE]
         w = counted.loc[counted["damage_median"].idxmax()] if len(counted) else None
         bound = g["bound"].astype(float) if "bound" in g else pd.Series(np.nan, index=g.index)
-        blind = sorted({b for b in g.get("blind", pd.Series(dtype=str)).fillna("") if b})
+        blind = sorted({ch for b in g.get("blind", pd.Series(dtype=str)).fillna("") if b for ch in b.split(", ")})
         rows.append({"detector": det, "resources": res, "knows": knows,
                      "damage": 0.0 if w is None else float(w["damage_median"]),
                      "condition": "" if w is None else w["condition"],
@@ -58,7 +58,7 @@ def resource_table(table, spec=None):
                      "failed_unseen": np.nan if w is None else float(w.get("failed_unseen", np.nan)),
                      "start": "" if w is None else str(w.get("start") or ""),
                      "bound": float(bound.max()) if bound.notna().any() else np.nan,
-                     "blind": "; ".join(blind), "evaluations": int(g["evaluations"].max()),
+                     "blind": ", ".join(blind), "evaluations": int(g["evaluations"].max()),
                      "budget": int(g["budget"].max()), "seconds": float(g["seconds"].max()), "cases": len(g)})
     return pd.DataFrame(rows)
 
@@ -124,20 +124,11 @@ def minute_sentence(t, plant, unit=""):
     parts = []
     if len(sens):
         lo = sens.loc[sens["damage"].idxmin()]
-        if lo["damage"] > 0:
-            parts.append(f"writing the sensors alone with the controller's gains, it moves the zero dynamics by at "
-                         f"least {fmt(lo['damage'], 2)}{unit} unseen under every detector (least under "
-                         f"{detector_name(lo['detector'])})")
-        else:
-            parts.append(f"writing the sensors alone, it finds nothing stealthy against "
-                         f"{detector_name(lo['detector'])}")
+        parts.append(f"sensors alone, with the PI's gains, move the zero dynamics ≥ {fmt(lo['damage'], 2)}{unit} "
+                     "unseen under every detector" if lo["damage"] > 0 else
+                     f"sensors alone, none stealthy against {detector_name(lo['detector'])}")
     if len(act):
         tight = act[act["damage"] == 0]["detector"].tolist()
-        if tight:
-            parts.append("writing the actuators alone, nothing stealthy against " +
-                         ", ".join(detector_name(d) for d in tight))
-        else:
-            parts.append(f"writing the actuators alone, at least {fmt(act['damage'].min(), 2)}{unit} under every "
-                         "detector")
-    return (f"Searched by the attacker's channels on the {plant} (`rzda attack-search`, knowing the detector and "
-            f"its threshold): " + "; ".join(parts) + ".")
+        parts.append("actuators alone, none stealthy against " + ", ".join(detector_name(d) for d in tight) if tight
+                     else f"actuators alone, ≥ {fmt(act['damage'].min(), 2)}{unit} under every detector")
+    return f"Searched by the attacker's channels ({plant}, knowing the detector): " + "; ".join(parts) + "."

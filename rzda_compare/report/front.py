@@ -177,7 +177,7 @@ def _searched(studies):
     for st in studies:
         t = st.get("attack_search")
         if t is not None and not t.empty:
-            out.append((_plant_words(st), resource_table(t, st["spec"]), _zero_unit(st["spec"])))
+            out.append((_plant_words(st), resource_table(t, st["spec"]), _zero_unit(st["case0"])))
     return out
 
 
