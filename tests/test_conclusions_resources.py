@@ -49,8 +49,15 @@ def test_the_sentences_and_the_minute_say_what_each_channel_buys():
                     "stealthy against controller replica.")
 
 
-def test_without_a_search_the_minute_says_it_was_not_searched():
-    assert minute_lines([], searched=()) == []
+def test_the_minute_says_not_searched_without_a_search_and_what_the_search_found_with_one():
+    import json
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "docs" / "results" / "where_linear_fails"
+    fair = [("four-tank", pd.read_csv(folder / "summary.csv"), json.loads((folder / "spec.json").read_text()))]
+    assert minute_lines(fair)[-1].startswith("Not searched, so not shown resisted")
+    searched = minute_lines(fair, searched=[("four-tank", resource_table(_rows()), " cm")])[-1]
+    assert searched.startswith("Searched by the attacker's channels (four-tank") and "Not searched" not in searched
 
 
 def test_the_report_page_draws_one_row_per_detector():
